@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(sonomap VERSION 0.1.0 LANGUAGES CXX)
+
+# Layout and dependency rules: README.md ("Layout") and ../shared/DESIGN.md.
+# Each folder is one library target; a target links only what its row of the
+# layout table allows, so a forbidden include fails to build.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithAsserts CACHE STRING "Build type" FORCE)
+endif()
+# Release speed with assert() kept on: the default build for tests and demos.
+set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "" FORCE)
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+add_compile_options(-Wall -Wextra -Werror)
+
+option(SONOMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(SONOMAP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Boost 1.81 REQUIRED COMPONENTS json)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Protobuf 3.21 REQUIRED)
+find_package(SQLite3 3.40 REQUIRED)
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+find_package(OpenCVComponents 4.6 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3 fftw3f)
+pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+
+# Includes are written from the repository root ("common/pose2.h"); generated
+# protobuf headers from the build root ("proto/sonomap/v1/frame.pb.h").
+include_directories(${PROJECT_SOURCE_DIR})
+configure_file(common/version.h.in ${PROJECT_BINARY_DIR}/common/version.h @ONLY)
+
+add_subdirectory(proto)
+add_subdirectory(common)
+add_subdirectory(robot_agent)
+add_subdirectory(server)
+
+enable_testing()
+add_subdirectory(tests)

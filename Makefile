@@ -1,0 +1,46 @@
+# The two commands of the README: `make demo` and `make test`.
+# Both install what is missing (deploy/install-deps.sh), then build.
+BUILD      ?= build
+ASAN_BUILD ?= build-asan
+JOBS       ?= $(shell nproc)
+GENERATOR  := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
+CTEST_ARGS ?= --output-on-failure -j $(JOBS) --timeout 900
+
+.PHONY: all deps build build-asan demo test test-release test-asan bench clean
+
+all: build
+
+deps:
+	@bash deploy/install-deps.sh
+
+$(BUILD)/build.ninja $(BUILD)/Makefile: | deps
+	cmake -S . -B $(BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithAsserts
+
+build: deps $(BUILD)/build.ninja
+	cmake --build $(BUILD) -j $(JOBS)
+
+build-asan: deps
+	cmake -S . -B $(ASAN_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=Debug -DSONOMAP_SANITIZE=ON \
+	  -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g"
+	cmake --build $(ASAN_BUILD) -j $(JOBS)
+
+# The main job on its embedded defaults: record the corridor scenario with the
+# simulator (the agent's sensor source) and summarise what was written.
+DEMO_OUT ?= $(BUILD)/demo
+demo: build
+	$(BUILD)/bin/sonomap-agent demo --out $(DEMO_OUT)
+
+test-release: build
+	cd $(BUILD) && ctest $(CTEST_ARGS)
+
+test-asan: build-asan
+	cd $(ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
+	  ctest $(CTEST_ARGS) -LE slow
+
+test: test-release test-asan
+
+bench: build
+	$(BUILD)/bin/sonomap-bench-sim
+
+clean:
+	rm -rf $(BUILD) $(ASAN_BUILD)

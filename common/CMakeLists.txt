@@ -1,0 +1,17 @@
+# sonomap_common: geometry, time, occupancy grid, map I/O, proto conversions.
+add_library(sonomap_common STATIC
+  occupancy_grid.cpp
+  map_io.cpp
+  proto_conversions.cpp
+  cli.cpp
+)
+target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR})
+target_link_libraries(sonomap_common
+  PUBLIC Eigen3::Eigen sonomap_proto
+  PRIVATE OpenCV::core OpenCV::imgcodecs)
+
+# The one translation unit that compiles Boost.Asio and Boost.Beast, linked by
+# the networking folders only (robot_agent/uplink, server/net).
+add_library(sonomap_beast STATIC beast/beast_src.cpp)
+target_compile_definitions(sonomap_beast PUBLIC BOOST_BEAST_SEPARATE_COMPILATION BOOST_ASIO_SEPARATE_COMPILATION)
+target_link_libraries(sonomap_beast PUBLIC Boost::boost Threads::Threads)

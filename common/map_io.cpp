@@ -1,0 +1,176 @@
+#include "common/map_io.h"
+
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+namespace sonomap {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string Trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r");
+  return s.substr(b, e - b + 1);
+}
+
+std::string Unquote(const std::string& s) {
+  if (s.size() >= 2 && (s.front() == '"' || s.front() == '\'') && s.back() == s.front())
+    return s.substr(1, s.size() - 2);
+  return s;
+}
+
+// The map YAML is a flat mapping of scalars and one flow list (origin);
+// this reads exactly that subset and says so when it meets anything else.
+Result<std::map<std::string, std::string>> ParseFlatYaml(const std::string& text) {
+  std::map<std::string, std::string> out;
+  std::istringstream in(text);
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    std::string content = line;
+    bool quoted = false;
+    for (size_t i = 0; i < content.size(); ++i) {
+      if (content[i] == '"' || content[i] == '\'') quoted = !quoted;
+      if (content[i] == '#' && !quoted) {
+        content.resize(i);
+        break;
+      }
+    }
+    content = Trim(content);
+    if (content.empty() || content == "---") continue;
+    const auto colon = content.find(':');
+    if (colon == std::string::npos || line[0] == ' ' || line[0] == '\t')
+      return Status::Error("line " + std::to_string(line_no) + ": expected 'key: value', got \"" +
+                           content + "\"");
+    out[Trim(content.substr(0, colon))] = Unquote(Trim(content.substr(colon + 1)));
+  }
+  return out;
+}
+
+Result<double> ParseNumber(const std::string& key, const std::string& value) {
+  double v = 0;
+  const char* end = value.data() + value.size();
+  auto [ptr, ec] = std::from_chars(value.data(), end, v);
+  if (ec != std::errc() || ptr != end || !std::isfinite(v))
+    return Status::Error(key + ": expected a number, got \"" + value + "\"");
+  return v;
+}
+
+Result<std::vector<double>> ParseNumberList(const std::string& key, const std::string& value) {
+  if (value.size() < 2 || value.front() != '[' || value.back() != ']')
+    return Status::Error(key + ": expected a list [x, y, yaw], got \"" + value + "\"");
+  std::vector<double> out;
+  std::stringstream items(value.substr(1, value.size() - 2));
+  std::string item;
+  while (std::getline(items, item, ',')) {
+    auto v = ParseNumber(key, Trim(item));
+    if (!v.ok()) return v.status();
+    out.push_back(*v);
+  }
+  return out;
+}
+
+}  // namespace
+
+Result<OccupancyGrid> LoadMap(const std::string& yaml_path) {
+  std::ifstream file(yaml_path);
+  if (!file) return Status::Error(yaml_path + ": cannot open");
+  std::stringstream text;
+  text << file.rdbuf();
+  auto parsed = ParseFlatYaml(text.str());
+  if (!parsed.ok()) return parsed.status().WithContext(yaml_path);
+  auto& kv = *parsed;
+  const auto fail = [&](const std::string& message) {
+    return Status::Error(yaml_path + ": " + message);
+  };
+  for (const char* key : {"image", "resolution", "origin"})
+    if (!kv.count(key)) return fail(std::string("missing key '") + key + "'");
+
+  auto resolution = ParseNumber("resolution", kv["resolution"]);
+  if (!resolution.ok()) return fail(resolution.message());
+  if (*resolution <= 0) return fail("resolution: expected a positive number, got " + kv["resolution"]);
+  auto origin = ParseNumberList("origin", kv["origin"]);
+  if (!origin.ok()) return fail(origin.message());
+  if (origin->size() != 3) return fail("origin: expected 3 numbers [x, y, yaw], got " + kv["origin"]);
+  if ((*origin)[2] != 0.0) return fail("origin: a non-zero yaw is not supported, got " + kv["origin"]);
+
+  const auto number_or = [&](const char* key, double fallback) -> Result<double> {
+    return kv.count(key) ? ParseNumber(key, kv[key]) : Result<double>(fallback);
+  };
+  auto negate = number_or("negate", 0);
+  auto occupied_thresh = number_or("occupied_thresh", 0.65);
+  auto free_thresh = number_or("free_thresh", 0.196);
+  for (const auto* r : {&negate, &occupied_thresh, &free_thresh})
+    if (!r->ok()) return fail(r->message());
+  if (*negate != 0 && *negate != 1) return fail("negate: expected 0 or 1, got " + kv["negate"]);
+  if (!(*free_thresh >= 0 && *free_thresh < *occupied_thresh && *occupied_thresh <= 1))
+    return fail("free_thresh/occupied_thresh: expected 0 <= free_thresh < occupied_thresh <= 1, got " +
+                kv["free_thresh"] + "/" + kv["occupied_thresh"]);
+  const std::string mode = kv.count("mode") ? kv["mode"] : "trinary";
+  if (mode != "trinary" && mode != "scale" && mode != "raw")
+    return fail("mode: expected trinary, scale or raw, got \"" + mode + "\"");
+
+  fs::path image_path = kv["image"];
+  if (image_path.is_relative()) image_path = fs::path(yaml_path).parent_path() / image_path;
+  if (!fs::exists(image_path)) return fail("image: file not found: " + image_path.string());
+  const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_GRAYSCALE);
+  if (image.empty()) return fail("image: cannot read " + image_path.string());
+
+  OccupancyGrid grid(image.cols, image.rows, *resolution, {(*origin)[0], (*origin)[1]});
+  for (int row = 0; row < image.rows; ++row) {
+    const uint8_t* pixels = image.ptr<uint8_t>(row);
+    const int y = image.rows - 1 - row;  // image top row = maximum y
+    for (int x = 0; x < image.cols; ++x) {
+      const int v = pixels[x];
+      Cell cell;
+      if (mode == "raw") {
+        cell = v == 255 ? Cell::kUnknown : (v >= 100 * *occupied_thresh ? Cell::kOccupied : Cell::kFree);
+      } else {
+        const double p = *negate ? v / 255.0 : (255 - v) / 255.0;
+        cell = p > *occupied_thresh ? Cell::kOccupied : (p < *free_thresh ? Cell::kFree : Cell::kUnknown);
+      }
+      grid.set({x, y}, cell);
+    }
+  }
+  return grid;
+}
+
+Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path) {
+  const fs::path yaml(yaml_path);
+  const fs::path image_name = yaml.stem().string() + ".pgm";
+  cv::Mat image(grid.height(), grid.width(), CV_8UC1);
+  for (int y = 0; y < grid.height(); ++y) {
+    uint8_t* pixels = image.ptr<uint8_t>(grid.height() - 1 - y);
+    for (int x = 0; x < grid.width(); ++x) {
+      const Cell c = grid.at({x, y});
+      pixels[x] = c == Cell::kOccupied ? 0 : (c == Cell::kFree ? 254 : 205);
+    }
+  }
+  const fs::path image_path = yaml.parent_path() / image_name;
+  try {
+    if (!cv::imwrite(image_path.string(), image)) return Status::Error(image_path.string() + ": cannot write");
+  } catch (const cv::Exception& e) {
+    return Status::Error(image_path.string() + ": cannot write: " + e.what());
+  }
+  std::ofstream out(yaml_path);
+  if (!out) return Status::Error(yaml_path + ": cannot write");
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "image: %s\nmode: trinary\nresolution: %.17g\norigin: [%.17g, %.17g, 0]\n"
+                "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+                image_name.string().c_str(), grid.resolution(), grid.origin().x(), grid.origin().y());
+  out << buf;
+  out.close();
+  if (!out) return Status::Error(yaml_path + ": write failed");
+  return OkStatus();
+}
+
+}  // namespace sonomap

@@ -1,0 +1,24 @@
+# Unit tests mirror the source tree; each folder's tests are one binary.
+include(GoogleTest)
+
+function(sonomap_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+    PROPERTIES LABELS "${T_LABELS}" ENVIRONMENT "SONOMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+sonomap_test(common_test
+  SOURCES unit/common/pose2_test.cpp unit/common/occupancy_grid_test.cpp
+          unit/common/map_io_test.cpp unit/common/cli_test.cpp
+  LIBS sonomap_common)
+sonomap_test(proto_test
+  SOURCES unit/proto/proto_roundtrip_test.cpp
+  LIBS sonomap_common sonomap_proto)
+
+# add_subdirectory(unit/sim)
+# add_subdirectory(bench)
+# add_subdirectory(integration)

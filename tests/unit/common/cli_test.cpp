@@ -1,0 +1,42 @@
+#include "common/cli.h"
+
+#include <gtest/gtest.h>
+
+namespace sonomap {
+namespace {
+
+const std::vector<CliOption> kOptions = {
+    {"out", "DIR", "output", ""}, {"seconds", "S", "duration", "10"}, {"quiet", "", "no progress", ""}};
+
+Result<CliArgs> Parse(std::vector<std::string> words) {
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(w.data());
+  return CliArgs::Parse(static_cast<int>(argv.size()), argv.data(), 0, kOptions);
+}
+
+TEST(CliTest, ParsesValuesFlagsAndPositionals) {
+  const auto args = Parse({"--out", "d", "--seconds=2.5", "--quiet", "extra"});
+  ASSERT_TRUE(args.ok()) << args.message();
+  EXPECT_EQ(args->GetOr("out", ""), "d");
+  EXPECT_DOUBLE_EQ(*args->GetDouble("seconds", 0), 2.5);
+  EXPECT_TRUE(args->Has("quiet"));
+  ASSERT_EQ(args->positional().size(), 1u);
+  EXPECT_EQ(args->positional()[0], "extra");
+}
+
+TEST(CliTest, ErrorsNameTheOptionAndValue) {
+  auto args = Parse({"--colour", "red"});
+  ASSERT_FALSE(args.ok());
+  EXPECT_EQ(args.message(), "unknown option --colour (see --help)");
+  args = Parse({"--out"});
+  ASSERT_FALSE(args.ok());
+  EXPECT_EQ(args.message(), "--out needs a value DIR");
+  args = Parse({"--seconds", "ten"});
+  ASSERT_TRUE(args.ok());
+  const auto seconds = args->GetDouble("seconds", 1);
+  ASSERT_FALSE(seconds.ok());
+  EXPECT_EQ(seconds.message(), "--seconds: expected a number, got \"ten\"");
+}
+
+}  // namespace
+}  // namespace sonomap
