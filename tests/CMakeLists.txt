@@ -19,6 +19,6 @@ sonomap_test(proto_test
   SOURCES unit/proto/proto_roundtrip_test.cpp
   LIBS sonomap_common sonomap_proto)
 
-# add_subdirectory(unit/sim)
-# add_subdirectory(bench)
-# add_subdirectory(integration)
+add_subdirectory(unit/sim)
+sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)
+add_subdirectory(bench)

@@ -1,0 +1,202 @@
+#include "robot_agent/commands.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "common/map_io.h"
+#include "common/time.h"
+#include "robot_agent/io/recording.h"
+#include "robot_agent/progress.h"
+#include "robot_agent/sim/scenario.h"
+#include "robot_agent/sim/simulator.h"
+
+namespace sonomap::agent {
+namespace {
+
+namespace fs = std::filesystem;
+
+int Fail(const char* command, const std::string& message) {
+  std::fprintf(stderr, "sonomap-agent %s: %s\n", command, message.c_str());
+  return 1;
+}
+
+struct RecordSummary {
+  double simulated_s = 0, wall_s = 0, odometry_drift_m = 0;
+  size_t channels = 0, sweeps = 0;
+  double fs = 0;
+};
+
+// Simulates `scenario_path` into a recording directory at `out_dir`.
+Result<RecordSummary> Record(const std::string& scenario_path, const std::string& out_dir,
+                             const sim::SimulatorOptions& options, bool quiet) {
+  auto scenario = sim::LoadScenario(scenario_path);
+  if (!scenario.ok()) return scenario.status();
+  auto simulator = sim::Simulator::Create(std::move(scenario).value(), options);
+  if (!simulator.ok()) return simulator.status();
+  sim::Simulator& s = **simulator;
+
+  io::RecordingMeta meta;
+  meta.scenario = s.scenario().name;
+  meta.fs = s.fs();
+  meta.microphones = s.scenario().robot.array.positions;
+  meta.lasers = s.scenario().robot.lasers;
+  meta.start_time = UnixClock::now();
+  meta.seed = s.seed();
+  meta.speed_of_sound = s.scenario().acoustics.speed_of_sound;
+  meta.processing = s.scenario().processing;
+  meta.start_pose = s.scenario().robot.start;
+  auto writer = io::RecordingWriter::Create(out_dir, meta, s.world().prior_map());
+  if (!writer.ok()) return writer.status();
+
+  RecordSummary summary;
+  summary.channels = s.channels();
+  summary.fs = s.fs();
+  Progress progress("recording " + s.scenario().name, s.ExpectedDuration(), quiet);
+  sim::SimBlock block;
+  Pose2 last_truth, last_odometry;
+  while (s.Next(block)) {
+    SONOMAP_RETURN_IF_ERROR((*writer)->WriteAudio(block.audio.data(), block.samples));
+    SONOMAP_RETURN_IF_ERROR((*writer)->WriteGroundTruth({block.truth.t_s, block.truth.pose}));
+    SONOMAP_RETURN_IF_ERROR((*writer)->WriteOdometry({block.odometry.t_s, block.odometry.pose}));
+    for (const auto& sweep : block.sweeps) {
+      SONOMAP_RETURN_IF_ERROR((*writer)->WriteLaser(static_cast<size_t>(sweep.laser), {sweep.t_s, sweep.ranges}));
+      ++summary.sweeps;
+    }
+    last_truth = block.truth.pose;
+    last_odometry = block.odometry.pose;
+    summary.simulated_s = block.t_s + static_cast<double>(block.samples) / s.fs();
+    progress.Update(summary.simulated_s);
+  }
+  SONOMAP_RETURN_IF_ERROR((*writer)->Close());
+  progress.Finish(summary.simulated_s);
+  summary.wall_s = progress.Elapsed();
+  summary.odometry_drift_m = (last_truth.translation() - last_odometry.translation()).norm();
+  return summary;
+}
+
+sim::SimulatorOptions SimOptions(const CliArgs& args, Status& status) {
+  sim::SimulatorOptions options;
+  auto seed = args.GetInt("seed", -1);
+  auto duration = args.GetDouble("duration", 0);
+  if (!seed.ok()) status = seed.status();
+  else if (*seed >= 0) options.seed = static_cast<uint64_t>(*seed);
+  if (!duration.ok()) status = duration.status();
+  else if (args.Has("duration")) {
+    if (*duration <= 0) status = Status::Error("--duration: expected a positive number of seconds, got " + *args.Get("duration"));
+    options.duration_s = *duration;
+  }
+  return options;
+}
+
+void PrintSummary(const std::string& out, const RecordSummary& s) {
+  uintmax_t bytes = 0;
+  for (const auto& e : fs::directory_iterator(out))
+    if (e.is_regular_file()) bytes += e.file_size();
+  std::printf("wrote %s: %.1f s of audio, %zu channels at %.0f Hz, %zu laser sweeps, %.1f MB\n", out.c_str(),
+              s.simulated_s, s.channels, s.fs, s.sweeps, static_cast<double>(bytes) / 1e6);
+  std::printf("simulated %.1f s in %.1f s (%.1fx real time); odometry drift at the end %.3f m\n", s.simulated_s,
+              s.wall_s, s.wall_s > 0 ? s.simulated_s / s.wall_s : 0.0, s.odometry_drift_m);
+}
+
+const std::vector<CliOption> kSimOptions = {
+    {"seed", "N", "random seed", "the scenario's"},
+    {"duration", "S", "simulated seconds", "until the path ends"},
+    {"quiet", "", "no progress output", ""},
+};
+
+std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+int RunRecord(const CliArgs& args) {
+  const auto scenario = args.Get("scenario");
+  const auto out = args.Get("out");
+  if (!scenario || !out) return Fail("record", "--scenario FILE and --out DIR are required (see --help)");
+  Status status;
+  const auto options = SimOptions(args, status);
+  if (!status.ok()) return Fail("record", status.message());
+  auto summary = Record(*scenario, *out, options, args.Has("quiet"));
+  if (!summary.ok()) return Fail("record", summary.message());
+  PrintSummary(*out, *summary);
+  return 0;
+}
+
+int RunDemo(const CliArgs& args) {
+  const std::string scenario = args.GetOr("scenario", std::string(SONOMAP_SCENARIO_DIR) + "/corridor-3src.json");
+  const std::string out = args.GetOr("out", "demo-recording");
+  Status status;
+  const auto options = SimOptions(args, status);
+  if (!status.ok()) return Fail("demo", status.message());
+  std::printf("demo: simulating %s (the agent's simulated sensors) into %s\n", scenario.c_str(), out.c_str());
+  auto summary = Record(scenario, out, options, args.Has("quiet"));
+  if (!summary.ok()) return Fail("demo", summary.message());
+  PrintSummary(out, *summary);
+  auto check = io::RecordingReader::Open(out);
+  if (!check.ok()) return Fail("demo", "the recording does not read back: " + check.message());
+  std::printf("listen to microphone 1:  sox %s/audio.wav -b 16 mic1.wav remix 1 gain -n -1 && play mic1.wav\n",
+              out.c_str());
+  std::printf("look at the prior map:   %s/map.pgm (ROS map_server image, see %s/map.yaml)\n", out.c_str(),
+              out.c_str());
+  return 0;
+}
+
+int RunMap(const CliArgs& args) {
+  const auto scenario_path = args.Get("scenario");
+  const auto out = args.Get("out");
+  if (!scenario_path || !out) return Fail("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
+  auto scenario = sim::LoadScenario(*scenario_path);
+  if (!scenario.ok()) return Fail("map", scenario.message());
+  const sim::World world(*scenario);
+  const Status saved = SaveMap(world.prior_map(), *out);
+  if (!saved.ok()) return Fail("map", saved.message());
+  const auto& grid = world.prior_map();
+  size_t counts[3] = {};
+  for (Cell c : grid.cells()) ++counts[c == Cell::kFree ? 0 : c == Cell::kOccupied ? 1 : 2];
+  std::printf("wrote %s: %d x %d cells at %.3f m, %zu free, %zu occupied, %zu unknown\n", out->c_str(), grid.width(),
+              grid.height(), grid.resolution(), counts[0], counts[1], counts[2]);
+  return 0;
+}
+
+int RunInspect(const CliArgs& args) {
+  const auto dir = args.Get("recording");
+  if (!dir) return Fail("inspect", "--recording DIR is required (see --help)");
+  auto reader = io::RecordingReader::Open(*dir);
+  if (!reader.ok()) return Fail("inspect", reader.message());
+  const auto& r = **reader;
+  std::printf("%s: valid recording of \"%s\"\n", dir->c_str(), r.meta().scenario.c_str());
+  std::printf("  audio: %zu channels at %.0f Hz, %.2f s\n", r.channels(), r.meta().fs, r.duration_s());
+  std::printf("  odometry: %zu poses; ground truth: %zu poses\n", r.odometry().size(), r.ground_truth().size());
+  for (size_t l = 0; l < r.meta().lasers.size(); ++l)
+    std::printf("  laser %s: %zu sweeps of %d rays\n", r.meta().lasers[l].name.c_str(), r.laser_scan_count(l),
+                r.meta().lasers[l].rays);
+  std::printf("  map: %d x %d cells at %.3f m\n", r.map().width(), r.map().height(), r.map().resolution());
+  return 0;
+}
+
+}  // namespace
+
+const std::vector<Command>& Commands() {
+  static const std::vector<Command> commands = {
+      {"demo", "simulate the corridor scenario into a recording and check it (make demo)", "[options]",
+       With({{"scenario", "FILE", "scenario to run", "robot_agent/scenarios/corridor-3src.json"},
+             {"out", "DIR", "recording directory to write", "demo-recording"}},
+            kSimOptions),
+       RunDemo},
+      {"record", "simulate a scenario and write a recording directory", "--scenario FILE --out DIR [options]",
+       With({{"scenario", "FILE", "scenario file (sonomap-scenario/1)", ""},
+             {"out", "DIR", "recording directory to write", ""}},
+            kSimOptions),
+       RunRecord},
+      {"map", "export a scenario's prior occupancy grid (ROS map_server PGM+YAML)", "--scenario FILE --out FILE.yaml",
+       {{"scenario", "FILE", "scenario file", ""}, {"out", "FILE.yaml", "map YAML to write (the PGM goes beside it)", ""}},
+       RunMap},
+      {"inspect", "check a recording directory and summarise it", "--recording DIR",
+       {{"recording", "DIR", "recording directory", ""}},
+       RunInspect},
+  };
+  return commands;
+}
+
+}  // namespace sonomap::agent

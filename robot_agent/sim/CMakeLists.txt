@@ -1,0 +1,10 @@
+# sonomap_sim: scenario loader, world, acoustic image-source simulation,
+# lasers, odometry, path following. Links libsndfile only to read
+# {"wav": ...} source signals.
+add_library(sonomap_sim STATIC
+  scenario.cpp world.cpp signals.cpp image_sources.cpp acoustic_simulator.cpp motion.cpp simulator.cpp)
+target_link_libraries(sonomap_sim
+  PUBLIC sonomap_common Eigen3::Eigen
+  PRIVATE Boost::json PkgConfig::SNDFILE)
+# The renderer's inner loops are written to vectorise; -O3 lets GCC do it.
+set_source_files_properties(acoustic_simulator.cpp PROPERTIES COMPILE_OPTIONS -O3)

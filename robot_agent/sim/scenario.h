@@ -1,0 +1,147 @@
+#pragma once
+// A Sonomap scenario (format `sonomap-scenario/1`, see
+// robot_agent/scenarios/FORMAT.md): the world, the robot and the ground
+// truth, as typed, validated structs. Units are SI; angles here are radians
+// (the file's degrees are converted on load), except where a name says _deg.
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/pose2.h"
+#include "common/status.h"
+
+namespace sonomap::sim {
+
+enum class AcousticKind { kOpaque, kTransparent, kReflective };
+
+struct Wall {
+  std::vector<Eigen::Vector2d> points;
+  bool closed = false;
+  double thickness = 0.1;          // metres, what the laser and the grid see
+  std::optional<double> height;    // metres; none = floor to ceiling
+  double absorption = 0.3;         // energy absorption coefficient in [0, 1]
+  bool laser_visible = true;
+  AcousticKind acoustic = AcousticKind::kOpaque;
+};
+
+// Gain (pressure, on-axis = 1) as a function of the horizontal angle from the
+// source's main axis.
+struct Directivity {
+  enum class Kind { kOmni, kCardioid, kSupercardioid, kPattern };
+  Kind kind = Kind::kOmni;
+  std::vector<double> pattern;  // kPattern: gains at evenly spaced angles from 0
+  double Gain(double angle_from_axis) const;
+};
+
+enum class NoiseColour { kWhite, kPink, kBrown };
+
+struct Signal {
+  enum class Kind { kWhite, kPink, kBrown, kAirConditioner, kComputerFan, kServerRack, kSpeechLike, kWav };
+  Kind kind = Kind::kWhite;
+  std::string wav_path;  // kWav: absolute, or relative to the scenario file
+};
+
+struct ActiveInterval {
+  double start_s = 0;
+  std::optional<double> end_s;  // none = forever
+};
+
+struct Source {
+  std::string id;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();  // acoustic centre, world
+  double height = 0.0;                                 // metres above the floor
+  double orientation = 0.0;                            // main axis, world, radians
+  Directivity directivity;
+  Signal signal;
+  double level_db = 0.0;      // dB SPL on axis at ref_distance
+  double ref_distance = 1.0;  // metres
+  std::optional<Eigen::Vector2d> body;  // [w, d], d along the axis; none = laser-invisible
+  std::vector<ActiveInterval> active;
+  bool ActiveAt(double t_s) const;
+};
+
+struct FloorCeiling {
+  double floor_absorption = 0.1;
+  double ceiling_height = 2.7;
+  double ceiling_absorption = 0.5;
+};
+
+struct Acoustics {
+  double speed_of_sound = 343.0;
+  int reflection_order = 2;
+  std::optional<FloorCeiling> floor_ceiling;
+  double background_noise_db = 30.0;
+  NoiseColour background_noise = NoiseColour::kPink;
+};
+
+struct Laser {
+  std::string name;
+  Pose2 pose;               // robot frame
+  double fov = kTwoPi * 0.75;  // radians, centred on the pose's yaw
+  int rays = 1080;
+  double max_range = 30.0;
+  double range_noise_std = 0.01;
+  double rate_hz = 40.0;
+  double height = 0.3;
+  // Angle of ray i in the laser frame.
+  double RayAngle(int i) const { return -fov / 2 + (rays > 1 ? fov * i / (rays - 1) : 0.0); }
+  double AngleIncrement() const { return rays > 1 ? fov / (rays - 1) : 0.0; }
+};
+
+struct OdometryNoise {
+  double trans_per_m = 0.0;  // std of the translation error after 1 m, metres
+  double rot_per_rad = 0.0;  // std of the heading error after turning 1 rad, radians
+  double rot_per_m = 0.0;    // std of the heading error after 1 m, radians
+};
+
+struct MicrophoneArray {
+  std::vector<Eigen::Vector3d> positions;  // robot frame, z above the floor
+  double fs = 48000.0;                     // Hz
+};
+
+struct Robot {
+  Pose2 start;
+  double speed = 0.5;  // m/s
+  std::vector<Eigen::Vector2d> path;
+  int loops = 1;
+  double self_noise_db = 0.0;  // SPL at the array while moving at `speed`
+  MicrophoneArray array;
+  std::vector<Laser> lasers;
+  OdometryNoise odometry_noise;
+};
+
+struct Processing {
+  std::string method = "srp";  // srp | srp_phat | music
+  double window_s = 0.025;
+  double hop_s = 0.010;
+  int frames_per_scan = 10;
+  double band_min_hz = 1000;
+  double band_max_hz = 5000;
+  int azimuths = 360;
+  std::optional<int> music_sources;  // none = estimate
+};
+
+struct Scenario {
+  std::string name;
+  std::string description;
+  uint64_t seed = 0;
+  std::optional<double> duration_s;
+  double resolution = 0.05;
+  Eigen::Vector2d bounds_min = Eigen::Vector2d::Zero();
+  Eigen::Vector2d bounds_max = Eigen::Vector2d::Zero();
+  std::vector<Wall> walls;
+  Acoustics acoustics;
+  std::vector<Source> sources;
+  Robot robot;
+  Processing processing;
+  std::string file_path;  // where it was loaded from (for relative wav paths)
+};
+
+// Parses and validates; every error names the key path and the value, e.g.
+// `sources[2].level_db: expected a number, got "loud"`.
+Result<Scenario> ParseScenario(const std::string& json_text, const std::string& file_path = "");
+Result<Scenario> LoadScenario(const std::string& path);
+
+}  // namespace sonomap::sim

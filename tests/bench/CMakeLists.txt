@@ -1,0 +1,5 @@
+# Benchmarks (Google Benchmark): speed targets are shown here, as ratios in
+# one run, never in timed unit tests. Run with `make bench`.
+add_executable(sonomap-bench-sim sim_bench.cpp)
+target_compile_definitions(sonomap-bench-sim PRIVATE SONOMAP_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+target_link_libraries(sonomap-bench-sim PRIVATE sonomap_sim benchmark::benchmark)
