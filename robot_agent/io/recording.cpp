@@ -2,6 +2,7 @@
 
 #include <boost/json.hpp>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -195,20 +196,22 @@ Status RecordingWriter::WriteGroundTruth(const TimedPose& p) { return WritePose(
 
 Status RecordingWriter::WriteLaser(size_t laser, const TimedRanges& scan) {
   FILE* f = lasers_.at(laser);
-  std::string row;
-  row.reserve(scan.ranges.size() * 7 + 16);
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6f", scan.t_s);
-  row += buf;
+  // to_chars: this is the bulk of a recording's text (2 x 1080 ranges at 40 Hz).
+  std::string row(16 + scan.ranges.size() * 12, '\0');
+  char* p = row.data();
+  char* const end = row.data() + row.size();
+  p = std::to_chars(p, end, scan.t_s, std::chars_format::fixed, 6).ptr;
   for (float r : scan.ranges) {
+    *p++ = ',';
     if (std::isinf(r)) {
-      row += ",inf";
+      std::memcpy(p, "inf", 3);
+      p += 3;
     } else {
-      std::snprintf(buf, sizeof buf, ",%.4f", static_cast<double>(r));
-      row += buf;
+      p = std::to_chars(p, end, r, std::chars_format::fixed, 4).ptr;
     }
   }
-  row += '\n';
+  *p++ = '\n';
+  row.resize(static_cast<size_t>(p - row.data()));
   if (std::fwrite(row.data(), 1, row.size(), f) != row.size()) return Status::Error(dir_ + ": laser write failed");
   return OkStatus();
 }

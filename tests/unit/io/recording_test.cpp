@@ -4,7 +4,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include "robot_agent/sim/simulator.h"
@@ -112,7 +111,9 @@ TEST_F(RecordingTest, ChannelCountMustMatchGeometry) {
   const auto end = meta.find("]]", meta.find("\"microphones\""));
   const auto last = meta.rfind(",[", end);
   meta = meta.substr(0, last) + meta.substr(end + 1);
-  meta = std::regex_replace(meta, std::regex("\"channels\":7"), "\"channels\":6");
+  const auto channels = meta.find("\"channels\":7");
+  ASSERT_NE(channels, std::string::npos);
+  meta.replace(channels, 12, "\"channels\":6");
   Write("meta.json", meta);
   EXPECT_NE(OpenError().find("audio.wav: 7 channels, but meta.json has 6 microphones"), std::string::npos) << OpenError();
 }
