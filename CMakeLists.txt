@@ -18,6 +18,15 @@ set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "" FORCE)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 add_compile_options(-Wall -Wextra -Werror)
 
+# The DoA and the simulator are written to vectorise; x86-64-v3 (AVX2, FMA:
+# every x86 server and NUC since 2013) doubles their speed over the x86-64
+# baseline. The binaries check the CPU at start-up (common/cpu_check.h).
+# -DSONOMAP_ARCH=native for this machine only, or "" for the baseline.
+set(SONOMAP_ARCH "x86-64-v3" CACHE STRING "-march for x86-64 builds")
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND SONOMAP_ARCH)
+  add_compile_options(-march=${SONOMAP_ARCH})
+endif()
+
 option(SONOMAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 if(SONOMAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

@@ -41,6 +41,7 @@ test: test-release test-asan
 
 bench: build
 	$(BUILD)/bin/sonomap-bench-sim
+	$(BUILD)/bin/sonomap-bench-doa
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD)

@@ -1,11 +1,16 @@
 #include "robot_agent/commands.h"
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "common/map_io.h"
 #include "common/time.h"
+#include "robot_agent/doa/doa_pipeline.h"
 #include "robot_agent/io/recording.h"
 #include "robot_agent/progress.h"
 #include "robot_agent/sim/scenario.h"
@@ -175,6 +180,139 @@ int RunInspect(const CliArgs& args) {
   return 0;
 }
 
+// The DoA options of a recording: its geometry and rate, its default
+// processing parameters, then the command line's overrides.
+Result<doa::DoaOptions> DoaOptionsFor(const io::RecordingMeta& meta, const CliArgs& args) {
+  doa::DoaOptions o;
+  o.fs = meta.fs;
+  o.mics = meta.microphones;
+  o.speed_of_sound = meta.speed_of_sound;
+  const auto& p = meta.processing;
+  auto method = doa::ParseMethod(args.GetOr("method", p.method));
+  if (!method.ok()) return Status::Error("--" + method.message());
+  o.method = *method;
+  o.window_s = p.window_s;
+  o.hop_s = p.hop_s;
+  o.frames_per_scan = p.frames_per_scan;
+  o.band_min_hz = p.band_min_hz;
+  o.band_max_hz = p.band_max_hz;
+  auto azimuths = args.GetInt("azimuths", p.azimuths);
+  if (!azimuths.ok()) return azimuths.status();
+  o.azimuths = static_cast<int>(*azimuths);
+  auto sources = args.GetInt("sources", p.music_sources.value_or(0));
+  if (!sources.ok()) return sources.status();
+  o.music_sources = static_cast<int>(*sources);
+  SONOMAP_RETURN_IF_ERROR(o.Validate());
+  return o;
+}
+
+double ScanDb(const doa::AudioScan& scan, double power) {
+  // SRP: dB SPL of the band's mean square; the others: dB of a dimensionless value.
+  const double ref = scan.calibrated ? 20e-6 * 20e-6 : 1.0;
+  return 10.0 * std::log10(std::max(power, 1e-30) / ref);
+}
+
+Status WritePlot(const std::string& path, const std::vector<std::vector<float>>& rows_db) {
+  if (rows_db.empty()) return Status::Error("--plot: no scans to plot");
+  const int h = static_cast<int>(rows_db.size()), w = static_cast<int>(rows_db[0].size());
+  cv::Mat grey(h, w, CV_8UC1);
+  for (int y = 0; y < h; ++y) {
+    const auto& row = rows_db[static_cast<size_t>(y)];
+    // Each scan from its own minimum to its maximum (SRP without PHAT has a
+    // high floor: the peaks stand a few dB above it).
+    const auto [lo, hi] = std::minmax_element(row.begin(), row.end());
+    const float span = std::max(*hi - *lo, 1e-3f);
+    for (int x = 0; x < w; ++x)
+      grey.at<uint8_t>(y, x) = static_cast<uint8_t>((row[static_cast<size_t>(x)] - *lo) / span * 255.0f);
+  }
+  cv::Mat colour, big;
+  cv::applyColorMap(grey, colour, cv::COLORMAP_INFERNO);
+  const int sx = std::max(1, 720 / w), sy = std::max(1, 600 / h);
+  cv::resize(colour, big, cv::Size(w * sx, h * sy), 0, 0, cv::INTER_NEAREST);
+  try {
+    if (!cv::imwrite(path, big)) return Status::Error("--plot: cannot write " + path);
+  } catch (const cv::Exception& e) {
+    return Status::Error("--plot: cannot write " + path + ": " + e.what());
+  }
+  return OkStatus();
+}
+
+int RunDoa(const CliArgs& args) {
+  const auto dir = args.Get("recording");
+  if (!dir) return Fail("doa", "--recording DIR is required (see --help)");
+  auto reader = io::RecordingReader::Open(*dir);
+  if (!reader.ok()) return Fail("doa", reader.message());
+  auto options = DoaOptionsFor((*reader)->meta(), args);
+  if (!options.ok()) return Fail("doa", options.message());
+  // Offline: scans in batches of 10 (one steering-table pass per second of audio).
+  auto pipeline = doa::DoaPipeline::Create(*options, 10);
+  if (!pipeline.ok()) return Fail("doa", pipeline.message());
+
+  FILE* csv = nullptr;
+  if (const auto out = args.Get("out")) {
+    csv = std::fopen(out->c_str(), "w");
+    if (!csv) return Fail("doa", "--out: cannot write " + *out);
+    std::fprintf(csv, "t,peaks_deg,peaks_db");
+    for (int i = 0; i < options->azimuths; ++i) std::fprintf(csv, ",p%d", i);
+    std::fprintf(csv, "\n");
+  }
+  const double fs = options->fs;
+  const size_t q = options->mics.size();
+  std::vector<float> chunk(4096 * q);
+  std::vector<doa::AudioScan> scans;
+  std::vector<std::vector<float>> plot_rows;
+  size_t total_scans = 0;
+  double cpu_s = 0;
+  Progress progress("doa " + std::string(doa::MethodName(options->method)), (*reader)->duration_s(), args.Has("quiet"));
+  const auto emit = [&] {
+    for (const auto& scan : scans) {
+      std::vector<float> db(scan.powers.size());
+      for (size_t i = 0; i < db.size(); ++i) db[i] = static_cast<float>(ScanDb(scan, scan.powers[i]));
+      if (csv) {
+        std::string peaks_deg, peaks_db;
+        for (const auto& p : scan.peaks) {
+          char buf[64];
+          std::snprintf(buf, sizeof buf, "%s%.2f", peaks_deg.empty() ? "" : ";", RadToDeg(p.azimuth));
+          peaks_deg += buf;
+          std::snprintf(buf, sizeof buf, "%s%.2f", peaks_db.empty() ? "" : ";", ScanDb(scan, p.power));
+          peaks_db += buf;
+        }
+        std::fprintf(csv, "%.4f,%s,%s", scan.centre_sample() / fs, peaks_deg.c_str(), peaks_db.c_str());
+        for (float v : db) std::fprintf(csv, ",%.2f", static_cast<double>(v));
+        std::fprintf(csv, "\n");
+      }
+      if (args.Has("plot")) plot_rows.push_back(std::move(db));
+      ++total_scans;
+    }
+    scans.clear();
+  };
+  double done_s = 0;
+  while (true) {
+    const size_t got = (*reader)->ReadAudio(chunk.data(), 4096);
+    if (got == 0) break;
+    const auto t0 = std::chrono::steady_clock::now();
+    (*pipeline)->Push(chunk.data(), got, scans);
+    cpu_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    emit();
+    done_s += static_cast<double>(got) / fs;
+    progress.Update(done_s);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  (*pipeline)->Flush(scans);
+  cpu_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  emit();
+  progress.Finish(done_s);
+  if (csv && std::fclose(csv) != 0) return Fail("doa", "--out: write failed");
+  if (const auto plot = args.Get("plot")) {
+    const Status s = WritePlot(*plot, plot_rows);
+    if (!s.ok()) return Fail("doa", s.message());
+  }
+  std::printf("%zu scans (%s, %d azimuths, band %.0f-%.0f Hz) from %.1f s of audio; DoA took %.3f s: %.0fx real time\n",
+              total_scans, doa::MethodName(options->method), options->azimuths, options->band_min_hz,
+              options->band_max_hz, done_s, cpu_s, cpu_s > 0 ? done_s / cpu_s : 0.0);
+  return 0;
+}
+
 }  // namespace
 
 const std::vector<Command>& Commands() {
@@ -192,6 +330,15 @@ const std::vector<Command>& Commands() {
       {"map", "export a scenario's prior occupancy grid (ROS map_server PGM+YAML)", "--scenario FILE --out FILE.yaml",
        {{"scenario", "FILE", "scenario file", ""}, {"out", "FILE.yaml", "map YAML to write (the PGM goes beside it)", ""}},
        RunMap},
+      {"doa", "compute the direction-of-arrival scans of a recording", "--recording DIR [options]",
+       {{"recording", "DIR", "recording directory", ""},
+        {"method", "M", "srp, srp_phat or music", "the recording's processing.method"},
+        {"azimuths", "N", "steering directions", "the recording's processing.azimuths"},
+        {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the recording's"},
+        {"out", "FILE.csv", "one row per scan: t, peaks_deg, peaks_db, p0..p{N-1} (dB)", "none: summary only"},
+        {"plot", "FILE.png", "azimuth-time spectrogram", ""},
+        {"quiet", "", "no progress output", ""}},
+       RunDoa},
       {"inspect", "check a recording directory and summarise it", "--recording DIR",
        {{"recording", "DIR", "recording directory", ""}},
        RunInspect},

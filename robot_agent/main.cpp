@@ -5,6 +5,7 @@
 #include <cstring>
 #include <string>
 
+#include "common/cpu_check.h"
 #include "common/version.h"
 #include "robot_agent/commands.h"
 
@@ -24,6 +25,10 @@ void PrintUsage() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) {
+    std::fprintf(stderr, "sonomap-agent: %s\n", cpu.c_str());
+    return 1;
+  }
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
       std::strcmp(argv[1], "help") == 0) {
     PrintUsage();

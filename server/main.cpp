@@ -7,6 +7,7 @@
 #include <string>
 
 #include "common/cli.h"
+#include "common/cpu_check.h"
 #include "common/version.h"
 
 namespace {
@@ -32,6 +33,10 @@ void PrintUsage() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) {
+    std::fprintf(stderr, "sonomap-server: %s\n", cpu.c_str());
+    return 1;
+  }
   auto args = sonomap::CliArgs::Parse(argc, argv, 1, kOptions);
   if (!args.ok()) {
     std::fprintf(stderr, "sonomap-server: %s\n", args.message().c_str());

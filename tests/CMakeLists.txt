@@ -22,3 +22,4 @@ sonomap_test(proto_test
 add_subdirectory(unit/sim)
 sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)
 add_subdirectory(bench)
+sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim)

@@ -3,3 +3,6 @@
 add_executable(sonomap-bench-sim sim_bench.cpp)
 target_compile_definitions(sonomap-bench-sim PRIVATE SONOMAP_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
 target_link_libraries(sonomap-bench-sim PRIVATE sonomap_sim benchmark::benchmark)
+
+add_executable(sonomap-bench-doa doa_bench.cpp)
+target_link_libraries(sonomap-bench-doa PRIVATE sonomap_doa benchmark::benchmark)

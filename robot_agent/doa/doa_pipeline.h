@@ -1,0 +1,90 @@
+#pragma once
+// Audio in, audio scans out: STFT -> per-scan cross-spectra -> SRP,
+// SRP-PHAT or MUSIC over the azimuth grid -> peaks.
+//
+// SRP (paper 1, eq. 1-2, no phase transform): the delay-and-sum power
+// averaged over the band and the scan's L frames, computed from the pair
+// cross-spectra with the steering table (one matrix product). Calibration:
+//   J(theta) = 2 / (N * sum(w^2)) * (1/L) sum_t sum_f |(1/Q) sum_q X_q e^{...}|^2,
+// the mean-square pressure in the band (Pa^2) of what arrives from theta: for
+// a plane wave whose band-limited part has mean square p^2, J peaks at p^2 (so
+// 10 log10(J / (20 uPa)^2) reads its band SPL). The paper's P averages over
+// bins instead; the two differ by the constant 2 #F / (N sum w^2).
+// SRP-PHAT: the same with every X_q(f, t) normalised to unit magnitude
+// (coherence, dimensionless, 1 for a perfectly coherent plane wave).
+// MUSIC (paper 2): per bin, the spatial covariance over the scan's frames,
+// its noise subspace (the Q - K smallest eigenvectors; K given, or estimated
+// by MDL on the band-averaged eigenvalues), the pseudo-spectrum
+// 1 / (a^H E_n E_n^H a) normalised to a maximum of 1 per bin (NormMUSIC) and
+// averaged over the band (incoherent combination, dimensionless in [0, 1]).
+//
+// Scans are computed `batch` at a time (one matrix-matrix product instead of
+// one matrix-vector product per scan: the steering table is read once per
+// batch). batch = 1 gives each scan as soon as its last frame is in.
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "robot_agent/doa/doa_options.h"
+#include "robot_agent/doa/peaks.h"
+#include "robot_agent/doa/steering.h"
+#include "robot_agent/doa/stft.h"
+
+namespace sonomap::doa {
+
+struct AudioScan {
+  Method method = Method::kSrp;
+  bool calibrated = false;       // true: powers in Pa^2 (SRP); false: dimensionless
+  int64_t first_sample = 0;      // first sample of the scan's first frame
+  int64_t end_sample = 0;        // one past the last sample of its last frame
+  std::vector<float> powers;     // one per azimuth, azimuth i = 2 pi i / N
+  std::vector<Peak> peaks;       // strongest first
+  int music_sources = 0;         // MUSIC: the subspace size used
+  // The scan's time: the centre of its samples, in samples.
+  double centre_sample() const { return 0.5 * static_cast<double>(first_sample + end_sample - 1); }
+};
+
+class DoaPipeline {
+ public:
+  static Result<std::unique_ptr<DoaPipeline>> Create(const DoaOptions& options, int batch = 1,
+                                                     const PeakOptions& peaks = {});
+
+  // Feeds interleaved audio (frames x Q); appends the scans completed.
+  void Push(const float* interleaved, size_t frames, std::vector<AudioScan>& scans);
+  // Computes the scans still waiting in a partial batch.
+  void Flush(std::vector<AudioScan>& scans);
+
+  const DoaOptions& options() const { return options_; }
+  const SteeringTable& steering() const { return steering_; }
+
+ private:
+  using ColMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
+  DoaPipeline(const DoaOptions& options, int batch, const PeakOptions& peaks);
+  void OnFrame(const SpectraMatrix& spectra, int64_t first_sample);
+  void ComputeBatch(std::vector<AudioScan>& scans);
+  void ComputeMusic(int count, std::vector<AudioScan>& batch);
+
+  const DoaOptions options_;
+  const int batch_;
+  const PeakOptions peak_options_;
+  const int q_, f_, m_, l_;
+  Stft stft_;
+  SteeringTable steering_;
+
+  int frames_in_scan_ = 0;
+  int scans_in_batch_ = 0;
+  // The frame's spectra split into real and imaginary parts, Q x bins.
+  RowMatrixXf re_, im_;
+  // SRP: per batch slot (column), the scan's pair cross-spectra summed over
+  // its frames, real and imaginary parts, in the steering tables' column
+  // order (one contiguous column per scan).
+  ColMatrixXf pair_re_, pair_im_;
+  std::vector<double> diagonal_;  // per slot: sum over bins and mics of |X_q|^2
+  // MUSIC: per slot, the scan's snapshots: [slot][bin] is Q x L.
+  std::vector<std::vector<Eigen::MatrixXcf>> snapshots_;
+  std::vector<int64_t> first_sample_, end_sample_;  // per slot
+  RowMatrixXf half_a_, half_b_;  // steering rows x batch: cos . Re c, sin . Im c
+};
+
+}  // namespace sonomap::doa

@@ -1,0 +1,255 @@
+// The DoA pipeline against plane waves of known direction and level, the
+// simulator, and the plain reference implementation (tests/doa_reference.h).
+
+#include <fftw3.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "robot_agent/doa/doa_pipeline.h"
+#include "robot_agent/sim/simulator.h"
+#include "common/pose2.h"
+#include "tests/doa_reference.h"
+
+namespace sonomap::doa {
+namespace {
+
+DoaOptions Array16() {
+  DoaOptions o;
+  o.fs = 48000;
+  for (int i = 0; i < 16; ++i) o.mics.emplace_back(0.155 * std::cos(2 * M_PI * i / 16), 0.155 * std::sin(2 * M_PI * i / 16), 0.9);
+  o.window_s = 0.025;
+  o.hop_s = 0.010;
+  o.band_min_hz = 1000;
+  o.band_max_hz = 5000;
+  o.azimuths = 360;
+  return o;
+}
+
+// The ray-tracing paper's array: six on a 0.09 m circle and one in the centre, 16 kHz.
+DoaOptions Array7() {
+  DoaOptions o;
+  o.fs = 16000;
+  for (int i = 0; i < 6; ++i) o.mics.emplace_back(0.045 * std::cos(2 * M_PI * i / 6), 0.045 * std::sin(2 * M_PI * i / 6), 0.6);
+  o.mics.emplace_back(0, 0, 0.6);
+  o.window_s = 0.032;
+  o.hop_s = 0.010;
+  o.band_min_hz = 500;
+  o.band_max_hz = 3000;
+  o.azimuths = 360;
+  return o;
+}
+
+// Plane waves of white noise (each with its azimuth and RMS, Pa) plus
+// uncorrelated white noise of RMS noise_rms at every microphone, `seconds`
+// long. Delays are exact: applied as phases in the frequency domain.
+std::vector<float> PlaneWaves(const DoaOptions& o, const std::vector<std::pair<double, double>>& waves,
+                              double noise_rms, double seconds, uint32_t seed = 1) {
+  const int n = static_cast<int>(seconds * o.fs), q = static_cast<int>(o.mics.size());
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> gauss(0, 1);
+  std::vector<double> out(static_cast<size_t>(n) * q, 0.0);
+  std::vector<double> time(static_cast<size_t>(n));
+  std::vector<fftw_complex> freq(static_cast<size_t>(n / 2 + 1));
+  fftw_plan forward = fftw_plan_dft_r2c_1d(n, time.data(), freq.data(), FFTW_ESTIMATE);
+  fftw_plan inverse = fftw_plan_dft_c2r_1d(n, freq.data(), time.data(), FFTW_ESTIMATE);
+  for (const auto& [azimuth, rms] : waves) {
+    std::vector<double> source(static_cast<size_t>(n));
+    for (double& v : source) v = rms * gauss(rng);
+    for (int c = 0; c < q; ++c) {
+      const double advance = (o.mics[c].x() * std::cos(azimuth) + o.mics[c].y() * std::sin(azimuth)) / o.speed_of_sound;
+      time = source;
+      fftw_execute(forward);
+      for (int k = 0; k <= n / 2; ++k) {
+        const std::complex<double> z = std::complex<double>(freq[k][0], freq[k][1]) *
+                                       std::polar(1.0, 2 * M_PI * k * o.fs / n * advance) / static_cast<double>(n);
+        freq[k][0] = z.real();
+        freq[k][1] = z.imag();
+      }
+      fftw_execute(inverse);
+      for (int i = 0; i < n; ++i) out[static_cast<size_t>(i) * q + c] += time[static_cast<size_t>(i)];
+    }
+  }
+  fftw_destroy_plan(forward);
+  fftw_destroy_plan(inverse);
+  std::vector<float> audio(out.size());
+  for (size_t i = 0; i < out.size(); ++i) audio[i] = static_cast<float>(out[i] + noise_rms * gauss(rng));
+  return audio;
+}
+
+std::vector<AudioScan> Process(const DoaOptions& o, const std::vector<float>& audio, int batch = 1) {
+  auto pipeline = DoaPipeline::Create(o, batch);
+  EXPECT_TRUE(pipeline.ok()) << pipeline.message();
+  std::vector<AudioScan> scans;
+  (*pipeline)->Push(audio.data(), audio.size() / o.mics.size(), scans);
+  (*pipeline)->Flush(scans);
+  return scans;
+}
+
+double AngleErrorDeg(double a, double b) { return std::abs(RadToDeg(std::remainder(a - b, 2 * M_PI))); }
+
+TEST(DoaTest, SinglePlaneWaveWithinOneDegreeAllAroundEveryMethod) {
+  for (const auto& [name, base] : {std::pair{"16 mics", Array16()}, std::pair{"7 mics", Array7()}}) {
+    for (Method method : {Method::kSrp, Method::kSrpPhat, Method::kMusic}) {
+      DoaOptions o = base;
+      o.method = method;
+      for (double deg = 3.5; deg < 360; deg += 23.3) {
+        // SNR 10 dB: the wave's RMS 1, the noise's sqrt(0.1) at each microphone.
+        const auto scans = Process(o, PlaneWaves(o, {{DegToRad(deg), 1.0}}, std::sqrt(0.1), 0.2));
+        ASSERT_FALSE(scans.empty());
+        for (const auto& scan : scans) {
+          ASSERT_FALSE(scan.peaks.empty());
+          EXPECT_LT(AngleErrorDeg(scan.peaks[0].azimuth, DegToRad(deg)), 1.0)
+              << name << " " << MethodName(method) << " at " << deg << " deg";
+        }
+      }
+    }
+  }
+}
+
+TEST(DoaTest, TwoSourcesFortyDegreesApartAreResolved) {
+  for (Method method : {Method::kSrp, Method::kMusic}) {
+    DoaOptions o = Array16();
+    o.method = method;
+    const double a = DegToRad(100), b = DegToRad(140);
+    const auto scans = Process(o, PlaneWaves(o, {{a, 1.0}, {b, 1.0}}, std::sqrt(0.1), 0.5));
+    for (const auto& scan : scans) {
+      ASSERT_GE(scan.peaks.size(), 2u) << MethodName(method);
+      const double p0 = scan.peaks[0].azimuth, p1 = scan.peaks[1].azimuth;
+      const double err = std::min(std::max(AngleErrorDeg(p0, a), AngleErrorDeg(p1, b)),
+                                  std::max(AngleErrorDeg(p0, b), AngleErrorDeg(p1, a)));
+      EXPECT_LT(err, 2.0) << MethodName(method) << ": peaks at " << RadToDeg(p0) << ", " << RadToDeg(p1);
+    }
+  }
+}
+
+TEST(DoaTest, SrpIsCalibratedToTheBandMeanSquare) {
+  // Tones in the band from 60 degrees: their mean square is sum A^2 / 2.
+  DoaOptions o = Array16();
+  const int n = 24000;
+  const std::vector<std::pair<double, double>> tones = {{1510.0, 0.1}, {2730.0, 0.05}, {3990.0, 0.2}};
+  std::vector<float> audio(static_cast<size_t>(n) * 16);
+  const double az = DegToRad(60);
+  double mean_square = 0;
+  for (const auto& [hz, amplitude] : tones) {
+    mean_square += amplitude * amplitude / 2;
+    for (int c = 0; c < 16; ++c) {
+      const double advance = (o.mics[c].x() * std::cos(az) + o.mics[c].y() * std::sin(az)) / o.speed_of_sound;
+      for (int i = 0; i < n; ++i)
+        audio[static_cast<size_t>(i) * 16 + c] += static_cast<float>(amplitude * std::sin(2 * M_PI * hz * (i / o.fs + advance)));
+    }
+  }
+  for (const auto& scan : Process(o, audio)) {
+    ASSERT_TRUE(scan.calibrated);
+    ASSERT_FALSE(scan.peaks.empty());
+    EXPECT_LT(AngleErrorDeg(scan.peaks[0].azimuth, az), 1.0);
+    EXPECT_NEAR(10 * std::log10(scan.peaks[0].power / mean_square), 0.0, 0.2);
+  }
+}
+
+TEST(DoaTest, MatchesThePlainReference) {
+  struct Case {
+    DoaOptions options;
+    Method method;
+  };
+  std::vector<Case> cases;
+  for (Method m : {Method::kSrp, Method::kSrpPhat, Method::kMusic}) {
+    cases.push_back({Array7(), m});
+    cases.push_back({Array16(), m});
+  }
+  for (auto& c : cases) {
+    DoaOptions o = c.options;
+    o.method = c.method;
+    o.music_sources = 2;
+    o.azimuths = 180;
+    const auto audio = PlaneWaves(o, {{DegToRad(30), 1.0}, {DegToRad(200), 0.5}}, 0.3, 0.25);
+    const auto fast = Process(o, audio, 2);
+    const auto ref = reference::Scans(o, audio);
+    ASSERT_EQ(fast.size(), ref.size());
+    ASSERT_GE(fast.size(), 1u);
+    for (size_t s = 0; s < fast.size(); ++s) {
+      double top = 0, worst = 0;
+      for (size_t i = 0; i < ref[s].size(); ++i) top = std::max(top, std::abs(ref[s][i]));
+      for (size_t i = 0; i < ref[s].size(); ++i) worst = std::max(worst, std::abs(fast[s].powers[i] - ref[s][i]));
+      EXPECT_LT(worst / top, 1e-4) << MethodName(c.method) << " with " << o.mics.size() << " mics";
+    }
+  }
+}
+
+TEST(DoaTest, SrpFollowsTheLevelAndSrpPhatDoesNot) {
+  // Simulated free field: a source 2 m and then 4 m from the robot.
+  auto scenario = sim::ParseScenario(R"({
+    "format": "sonomap-scenario/1", "name": "doa", "seed": 3, "duration_s": 0.5,
+    "world": {"resolution": 0.05, "bounds": [[-10, -10], [10, 10]], "walls": []},
+    "acoustics": {"reflection_order": 0, "background_noise_db": 20},
+    "sources": [{"position": [0, 0], "height": 0.9, "signal": "pink", "level_db": 80, "ref_distance": 1}],
+    "robot": {"start": [2, 0, 0], "speed": 0.5, "path": [[2, 0]],
+              "array": {"type": "circular", "mics": 16, "diameter": 0.31, "height": 0.9, "fs": 48000}}
+  })");
+  ASSERT_TRUE(scenario.ok()) << scenario.message();
+  DoaOptions o = Array16();
+  double srp[2], phat[2];
+  for (int i = 0; i < 2; ++i) {
+    const double d = i == 0 ? 2.0 : 4.0;
+    scenario->robot.start = {d, 0, 0};
+    scenario->robot.path = {{d, 0}};
+    auto sim = sim::Simulator::Create(*scenario);
+    ASSERT_TRUE(sim.ok());
+    std::vector<float> audio;
+    sim::SimBlock block;
+    while ((*sim)->Next(block)) audio.insert(audio.end(), block.audio.begin(), block.audio.end());
+    for (Method m : {Method::kSrp, Method::kSrpPhat}) {
+      o.method = m;
+      double sum = 0;
+      const auto scans = Process(o, audio);
+      for (const auto& scan : scans) {
+        ASSERT_FALSE(scan.peaks.empty());
+        EXPECT_LT(AngleErrorDeg(scan.peaks[0].azimuth, M_PI), 1.0);  // the source is behind the robot
+        sum += 10 * std::log10(scan.peaks[0].power);
+      }
+      (m == Method::kSrp ? srp : phat)[i] = sum / static_cast<double>(scans.size());
+    }
+  }
+  EXPECT_NEAR(srp[0] - srp[1], 6.02, 0.5);
+  EXPECT_LT(std::abs(phat[0] - phat[1]), 1.0);
+}
+
+TEST(DoaTest, BadOptionsAreErrorsNamingTheField) {
+  DoaOptions o = Array16();
+  o.band_max_hz = 30000;
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "band_hz[1]: expected at most fs/2, got 30000");
+  o = Array16();
+  o.azimuths = 2;
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "azimuths: expected an integer >= 4, got 2");
+  o = Array16();
+  o.mics.resize(1);
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "microphones: expected at least 2, got 1");
+  EXPECT_EQ(ParseMethod("beamform").message(), "method: expected srp, srp_phat or music, got \"beamform\"");
+}
+
+TEST(PeaksTest, FindsRefinedPeaksWithWidths) {
+  // Two Gaussian bumps on a floor: at 90.4 and 250 degrees, widths 10 and 20 (FWHM).
+  std::vector<float> p(360);
+  for (int i = 0; i < 360; ++i) {
+    const auto bump = [&](double centre, double fwhm, double height) {
+      const double d = std::remainder(i - centre, 360.0);
+      return height * std::exp(-4 * std::log(2.0) * d * d / (fwhm * fwhm));
+    };
+    p[static_cast<size_t>(i)] = static_cast<float>(0.01 + bump(90.4, 10, 1.0) + bump(250, 20, 0.5));
+  }
+  const auto peaks = FindPeaks(p, {});
+  ASSERT_EQ(peaks.size(), 2u);
+  EXPECT_NEAR(RadToDeg(peaks[0].azimuth), 90.4, 0.2);
+  EXPECT_NEAR(RadToDeg(peaks[0].width), 10, 1.0);
+  EXPECT_NEAR(RadToDeg(peaks[1].azimuth), 250, 0.2);
+  EXPECT_NEAR(RadToDeg(peaks[1].width), 20, 1.5);
+  PeakOptions strict;
+  strict.min_relative_db = -2;  // the second is 3 dB down
+  EXPECT_EQ(FindPeaks(p, strict).size(), 1u);
+  EXPECT_DOUBLE_EQ(ThresholdNearObstacles(30, 20, 0.1, 0.3), 0.3);
+  EXPECT_DOUBLE_EQ(ThresholdNearObstacles(5, 20, 0.1, 0.3), 0.1);
+}
+
+}  // namespace
+}  // namespace sonomap::doa
