@@ -42,6 +42,7 @@ test: test-release test-asan
 bench: build
 	$(BUILD)/bin/sonomap-bench-sim
 	$(BUILD)/bin/sonomap-bench-doa
+	$(BUILD)/bin/sonomap-bench-localization
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD)

@@ -1,13 +1,19 @@
 # The agent that runs on the robot. One library target per folder:
 #   sim/   sonomap_sim        scenario, world, acoustic/laser/odometry simulation
 #   io/    sonomap_agent_io   recording directories
-#   doa/   sonomap_doa        STFT, SRP, SRP-PHAT, MUSIC, peaks (pure math)
-# localization/ and uplink/ arrive with their issues.
+#   doa/            sonomap_doa           STFT, SRP, SRP-PHAT, MUSIC, peaks (pure math)
+#   localization/   sonomap_localization  particle filter on the prior map
+#   sensors/        sonomap_sensors       the SensorSource seam: simulator, recording, live driver
+#   frames/         sonomap_frames        the frame pipeline: DoA + pose + lasers -> v1::Frame
+# uplink/ arrives with the Ingest issue.
 add_subdirectory(sim)
 add_subdirectory(io)
 add_subdirectory(doa)
+add_subdirectory(localization)
+add_subdirectory(sensors)
+add_subdirectory(frames)
 
 add_executable(sonomap-agent main.cpp commands.cpp)
 target_compile_definitions(sonomap-agent PRIVATE SONOMAP_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios")
-target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa
+target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames
   OpenCV::core OpenCV::imgproc OpenCV::imgcodecs)

@@ -11,6 +11,9 @@
 #include "common/map_io.h"
 #include "common/time.h"
 #include "robot_agent/doa/doa_pipeline.h"
+#include "robot_agent/frames/frame_builder.h"
+#include "robot_agent/io/frame_file.h"
+#include "robot_agent/sensors/sensor_source.h"
 #include "robot_agent/io/recording.h"
 #include "robot_agent/progress.h"
 #include "robot_agent/sim/scenario.h"
@@ -125,25 +128,6 @@ int RunRecord(const CliArgs& args) {
   auto summary = Record(*scenario, *out, options, args.Has("quiet"));
   if (!summary.ok()) return Fail("record", summary.message());
   PrintSummary(*out, *summary);
-  return 0;
-}
-
-int RunDemo(const CliArgs& args) {
-  const std::string scenario = args.GetOr("scenario", std::string(SONOMAP_SCENARIO_DIR) + "/corridor-3src.json");
-  const std::string out = args.GetOr("out", "demo-recording");
-  Status status;
-  const auto options = SimOptions(args, status);
-  if (!status.ok()) return Fail("demo", status.message());
-  std::printf("demo: simulating %s (the agent's simulated sensors) into %s\n", scenario.c_str(), out.c_str());
-  auto summary = Record(scenario, out, options, args.Has("quiet"));
-  if (!summary.ok()) return Fail("demo", summary.message());
-  PrintSummary(out, *summary);
-  auto check = io::RecordingReader::Open(out);
-  if (!check.ok()) return Fail("demo", "the recording does not read back: " + check.message());
-  std::printf("listen to microphone 1:  sox %s/audio.wav -b 16 mic1.wav remix 1 gain -n -1 && play mic1.wav\n",
-              out.c_str());
-  std::printf("look at the prior map:   %s/map.pgm (ROS map_server image, see %s/map.yaml)\n", out.c_str(),
-              out.c_str());
   return 0;
 }
 
@@ -313,15 +297,209 @@ int RunDoa(const CliArgs& args) {
   return 0;
 }
 
+const std::vector<CliOption> kFrameOptions = {
+    {"method", "M", "DoA method: srp, srp_phat or music", "the scenario's or recording's"},
+    {"azimuths", "N", "steering directions", "the scenario's or recording's"},
+    {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the scenario's or recording's"},
+    {"particles", "N", "particle filter size", "500"},
+    {"out", "FILE", "write the frames to FILE (sonomap-frames/1)", "none: summary only"},
+    {"quiet", "", "no progress output", ""},
+};
+
+// Runs the frame pipeline over a sensor source; the summary goes to stdout.
+int BuildFrames(const char* command, sensors::SensorSource& source, const CliArgs& args) {
+  const auto& setup = source.setup();
+  frames::FrameBuilderOptions options;
+  options.doa = frames::DefaultDoaOptions(setup);
+  if (auto m = args.Get("method")) {
+    auto method = doa::ParseMethod(*m);
+    if (!method.ok()) return Fail(command, "--" + method.message());
+    options.doa.method = *method;
+  }
+  auto azimuths = args.GetInt("azimuths", options.doa.azimuths);
+  auto sources = args.GetInt("sources", options.doa.music_sources);
+  auto particles = args.GetInt("particles", options.localization.particles);
+  for (const auto* r : {&azimuths, &sources, &particles})
+    if (!r->ok()) return Fail(command, r->message());
+  options.doa.azimuths = static_cast<int>(*azimuths);
+  options.doa.music_sources = static_cast<int>(*sources);
+  options.localization.particles = static_cast<int>(*particles);
+  auto builder = frames::FrameBuilder::Create(setup, options);
+  if (!builder.ok()) return Fail(command, builder.message());
+
+  std::unique_ptr<io::FrameFileWriter> writer;
+  if (const auto out = args.Get("out")) {
+    auto w = io::FrameFileWriter::Create(*out);
+    if (!w.ok()) return Fail(command, w.message());
+    writer = std::move(w).value();
+    v1::AgentMessage hello;
+    *hello.mutable_hello() = (*builder)->MakeHello();
+    const Status s = writer->Write(hello);
+    if (!s.ok()) return Fail(command, s.message());
+  }
+  Progress progress(std::string(command) + " " + setup.name, setup.expected_duration_s, args.Has("quiet"));
+  sensors::SensorChunk chunk;
+  std::vector<v1::Frame> out;
+  uint64_t frames = 0, last_seq = 0;
+  double sensor_s = 0;
+  const auto write = [&]() -> Status {
+    for (auto& f : out) {
+      ++frames;
+      last_seq = f.seq();
+      if (writer) {
+        v1::AgentMessage m;
+        *m.mutable_frame() = std::move(f);
+        SONOMAP_RETURN_IF_ERROR(writer->Write(m));
+      }
+    }
+    out.clear();
+    return OkStatus();
+  };
+  while (source.Next(chunk)) {
+    (*builder)->Push(chunk, out);
+    const Status s = write();
+    if (!s.ok()) return Fail(command, s.message());
+    sensor_s = chunk.t_s + static_cast<double>(chunk.samples) / setup.fs;
+    progress.Update(sensor_s);
+  }
+  (*builder)->Finish(out);
+  if (const Status s = write(); !s.ok()) return Fail(command, s.message());
+  if (writer) {
+    v1::AgentMessage end;
+    end.mutable_end_session()->set_last_seq(last_seq);
+    Status s = writer->Write(end);
+    if (s.ok()) s = writer->Close();
+    if (!s.ok()) return Fail(command, s.message());
+  }
+  progress.Finish(sensor_s);
+  const auto& b = **builder;
+  const double cpu = b.doa_cpu_s() + b.localization_cpu_s();
+  std::printf("%llu frames from %.1f s of sensor data (%s, %d azimuths)%s%s\n",
+              static_cast<unsigned long long>(frames), sensor_s, doa::MethodName(options.doa.method),
+              options.doa.azimuths, args.Get("out") ? "; wrote " : "", args.GetOr("out", "").c_str());
+  std::printf("CPU: DoA %.2f s, localisation %.2f s: %.0f frames per CPU second (%.0fx real time)\n", b.doa_cpu_s(),
+              b.localization_cpu_s(), cpu > 0 ? static_cast<double>(frames) / cpu : 0.0, cpu > 0 ? sensor_s / cpu : 0.0);
+  if (b.stats().frames > 0)
+    std::printf("localisation vs ground truth: RMS %.3f m / %.2f deg (max %.3f m / %.2f deg); odometry alone: RMS %.3f m (max %.3f m)\n",
+                b.stats().rms_position(), RadToDeg(b.stats().rms_heading()), b.stats().max_position,
+                RadToDeg(b.stats().max_heading), b.stats().rms_odometry(), b.stats().max_odometry);
+  return 0;
+}
+
+int RunSimulate(const CliArgs& args) {
+  const auto scenario = args.Get("scenario");
+  if (!scenario) return Fail("simulate", "--scenario FILE is required (see --help)");
+  Status status;
+  const auto options = SimOptions(args, status);
+  if (!status.ok()) return Fail("simulate", status.message());
+  auto source = sensors::OpenSimulation(*scenario, options);
+  if (!source.ok()) return Fail("simulate", source.message());
+  return BuildFrames("simulate", **source, args);
+}
+
+int RunReplay(const CliArgs& args) {
+  const auto dir = args.Get("recording");
+  if (!dir) return Fail("replay", "--recording DIR is required (see --help)");
+  auto source = sensors::OpenRecording(*dir);
+  if (!source.ok()) return Fail("replay", source.message());
+  return BuildFrames("replay", **source, args);
+}
+
+int RunFrames(const CliArgs& args) {
+  const auto path = args.Get("file");
+  if (!path) return Fail("frames", "--file FILE is required (see --help)");
+  auto reader = io::FrameFileReader::Open(*path);
+  if (!reader.ok()) return Fail("frames", reader.message());
+  const bool csv = args.Has("csv");
+  if (csv) std::printf("seq,t,x,y,theta_deg,peaks_deg\n");
+  v1::AgentMessage m;
+  uint64_t frames = 0;
+  int64_t first_ns = 0, last_ns = 0, start_ns = 0;
+  std::string description;
+  size_t lasers = 0, azimuths = 0;
+  double sum_peaks = 0;
+  while (true) {
+    auto more = (*reader)->Next(m);
+    if (!more.ok()) return Fail("frames", more.message());
+    if (!*more) break;
+    if (m.has_hello()) {
+      start_ns = m.hello().started_at_unix_ns();
+      description = m.hello().source_description();
+      continue;
+    }
+    if (!m.has_frame()) continue;
+    const auto& f = m.frame();
+    if (frames++ == 0) first_ns = f.time_unix_ns();
+    last_ns = f.time_unix_ns();
+    lasers = static_cast<size_t>(f.lasers_size());
+    azimuths = static_cast<size_t>(f.audio().powers_size());
+    sum_peaks += f.audio().peaks_size();
+    if (csv) {
+      std::string peaks;
+      for (const auto& p : f.audio().peaks()) {
+        char buf[32];
+        std::snprintf(buf, sizeof buf, "%s%.2f", peaks.empty() ? "" : ";", RadToDeg(p.azimuth()));
+        peaks += buf;
+      }
+      std::printf("%llu,%.4f,%.4f,%.4f,%.3f,%s\n", static_cast<unsigned long long>(f.seq()),
+                  static_cast<double>(f.time_unix_ns() - start_ns) * 1e-9, f.pose().pose().x(), f.pose().pose().y(),
+                  RadToDeg(f.pose().pose().theta()), peaks.c_str());
+    }
+  }
+  if (!csv)
+    std::printf("%s: %llu frames (%s), t = %.2f .. %.2f s, %zu azimuths, %zu laser scans per frame, %.1f peaks per scan\n",
+                path->c_str(), static_cast<unsigned long long>(frames), description.c_str(),
+                static_cast<double>(first_ns - start_ns) * 1e-9, static_cast<double>(last_ns - start_ns) * 1e-9,
+                azimuths, lasers, frames ? sum_peaks / static_cast<double>(frames) : 0.0);
+  return 0;
+}
+
+int RunDemo(const CliArgs& args) {
+  const std::string scenario = args.GetOr("scenario", std::string(SONOMAP_SCENARIO_DIR) + "/corridor-3src.json");
+  const std::string out = args.GetOr("out", "demo");
+  Status status;
+  const auto options = SimOptions(args, status);
+  if (!status.ok()) return Fail("demo", status.message());
+  // The agent's main job as far as it exists: simulated sensors -> DoA +
+  // localisation -> frames (to a file until the server takes them).
+  std::error_code ec;
+  fs::create_directories(out, ec);
+  const std::string frames_path = (fs::path(out) / "frames.sonomap").string();
+  std::printf("demo: simulating %s; frames to %s\n", scenario.c_str(), frames_path.c_str());
+  auto source = sensors::OpenSimulation(scenario, options);
+  if (!source.ok()) return Fail("demo", source.message());
+  std::vector<std::string> words = {"demo", "--out", frames_path};
+  if (args.Has("quiet")) words.push_back("--quiet");
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(w.data());
+  auto frame_args = CliArgs::Parse(static_cast<int>(argv.size()), argv.data(), 1, kFrameOptions);
+  if (!frame_args.ok()) return Fail("demo", frame_args.message());
+  const int rc = BuildFrames("demo", **source, *frame_args);
+  if (rc != 0) return rc;
+  std::printf("look at them:  build/bin/sonomap-agent frames --file %s --csv | head\n", frames_path.c_str());
+  std::printf("record the same run to listen to it: build/bin/sonomap-agent record --scenario %s --out rec\n",
+              scenario.c_str());
+  return 0;
+}
+
 }  // namespace
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
-      {"demo", "simulate the corridor scenario into a recording and check it (make demo)", "[options]",
+      {"demo", "simulate the corridor scenario through the whole agent into a frames file (make demo)", "[options]",
        With({{"scenario", "FILE", "scenario to run", "robot_agent/scenarios/corridor-3src.json"},
-             {"out", "DIR", "recording directory to write", "demo-recording"}},
+             {"out", "DIR", "folder for the frames file", "demo"}},
             kSimOptions),
        RunDemo},
+      {"simulate", "run the agent on a simulated scenario: DoA + localisation -> frames", "--scenario FILE [options]",
+       With(With({{"scenario", "FILE", "scenario file (sonomap-scenario/1)", ""}}, kSimOptions), kFrameOptions),
+       RunSimulate},
+      {"replay", "run the agent on a recording directory: DoA + localisation -> frames", "--recording DIR [options]",
+       With({{"recording", "DIR", "recording directory", ""}}, kFrameOptions),
+       RunReplay},
+      {"frames", "summarise a frames file, or print one CSV line per frame", "--file FILE [--csv]",
+       {{"file", "FILE", "frames file (sonomap-frames/1)", ""}, {"csv", "", "seq,t,x,y,theta_deg,peaks_deg per frame", ""}},
+       RunFrames},
       {"record", "simulate a scenario and write a recording directory", "--scenario FILE --out DIR [options]",
        With({{"scenario", "FILE", "scenario file (sonomap-scenario/1)", ""},
              {"out", "DIR", "recording directory to write", ""}},

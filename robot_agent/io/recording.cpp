@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -35,32 +36,42 @@ bool ReadLine(FILE* f, std::string& line) {
   return !line.empty();
 }
 
-// Splits a CSV row of numbers; "inf" parses as +inf. Error names the column.
-Status ParseRow(const std::string& line, std::vector<double>& values, size_t expected,
+// Splits a CSV row of numbers ("inf" is +inf); the error names the column.
+// from_chars: exact, so values written shortest-round-trip read back the same.
+template <typename T>
+Status ParseRow(const std::string& line, std::vector<T>& values, size_t expected,
                 const std::vector<std::string>* header) {
   values.clear();
-  const char* p = line.c_str();
+  const char* p = line.data();
+  const char* const end = line.data() + line.size();
   while (true) {
-    char* end = nullptr;
-    errno = 0;
-    const double v = std::strtod(p, &end);
+    T v{};
+    const auto [next, ec] = std::from_chars(p, end, v);
     const size_t column = values.size();
-    if (end == p || std::isnan(v)) {
+    if (ec != std::errc() || std::isnan(v)) {
       const std::string name = header && column < header->size() ? (*header)[column] : std::to_string(column);
-      const char* stop = std::strchr(p, ',');
-      return Status::Error("column " + name + ": expected a number, got \"" +
-                           std::string(p, stop ? stop : p + std::strlen(p)) + "\"");
+      const char* stop = std::find(p, end, ',');
+      return Status::Error("column " + name + ": expected a number, got \"" + std::string(p, stop) + "\"");
     }
     values.push_back(v);
-    p = end;
-    while (*p == ' ') ++p;
-    if (*p == '\0') break;
+    p = next;
+    if (p == end) break;
     if (*p != ',') return Status::Error("expected ',' after column " + std::to_string(column));
     ++p;
   }
   if (values.size() != expected)
     return Status::Error("expected " + std::to_string(expected) + " columns, got " + std::to_string(values.size()));
   return OkStatus();
+}
+
+// Appends the shortest text that reads back as exactly `v`.
+template <typename T>
+char* WriteNumber(char* p, char* end, T v) {
+  if (std::isinf(v)) {
+    std::memcpy(p, "inf", 3);
+    return p + 3;
+  }
+  return std::to_chars(p, end, v).ptr;
 }
 
 Result<std::vector<TimedPose>> ReadPoseCsv(const fs::path& path, bool required) {
@@ -186,7 +197,15 @@ Status RecordingWriter::WriteAudio(const float* interleaved, size_t frames) {
 }
 
 static Status WritePose(FILE* f, const TimedPose& p, const std::string& what) {
-  if (std::fprintf(f, "%.6f,%.6f,%.6f,%.7f\n", p.t_s, p.pose.x, p.pose.y, p.pose.theta) < 0)
+  char row[128];
+  char* q = row;
+  char* const end = row + sizeof row;
+  for (double v : {p.t_s, p.pose.x, p.pose.y, p.pose.theta}) {
+    if (q != row) *q++ = ',';
+    q = WriteNumber(q, end, v);
+  }
+  *q++ = '\n';
+  if (std::fwrite(row, 1, static_cast<size_t>(q - row), f) != static_cast<size_t>(q - row))
     return Status::Error(what + ": write failed");
   return OkStatus();
 }
@@ -197,18 +216,13 @@ Status RecordingWriter::WriteGroundTruth(const TimedPose& p) { return WritePose(
 Status RecordingWriter::WriteLaser(size_t laser, const TimedRanges& scan) {
   FILE* f = lasers_.at(laser);
   // to_chars: this is the bulk of a recording's text (2 x 1080 ranges at 40 Hz).
-  std::string row(16 + scan.ranges.size() * 12, '\0');
+  std::string row(32 + scan.ranges.size() * 16, '\0');
   char* p = row.data();
   char* const end = row.data() + row.size();
-  p = std::to_chars(p, end, scan.t_s, std::chars_format::fixed, 6).ptr;
+  p = WriteNumber(p, end, scan.t_s);
   for (float r : scan.ranges) {
     *p++ = ',';
-    if (std::isinf(r)) {
-      std::memcpy(p, "inf", 3);
-      p += 3;
-    } else {
-      p = std::to_chars(p, end, r, std::chars_format::fixed, 4).ptr;
-    }
+    p = WriteNumber(p, end, r);
   }
   *p++ = '\n';
   row.resize(static_cast<size_t>(p - row.data()));
@@ -402,11 +416,13 @@ size_t RecordingReader::ReadAudio(float* out, size_t frames) {
 
 bool RecordingReader::ReadLaser(size_t laser, TimedRanges& out) {
   if (!ReadLine(laser_files_.at(laser), line_)) return false;
-  std::vector<double> values;
   // Rows were validated on Open; a file changed since reads as ended.
-  if (!ParseRow(line_, values, static_cast<size_t>(meta_.lasers[laser].rays) + 1, nullptr).ok()) return false;
-  out.t_s = values[0];
-  out.ranges.assign(values.begin() + 1, values.end());
+  const auto comma = line_.find(',');
+  if (comma == std::string::npos) return false;
+  if (std::from_chars(line_.data(), line_.data() + comma, out.t_s).ec != std::errc()) return false;
+  std::vector<float> ranges;
+  if (!ParseRow(line_.substr(comma + 1), ranges, static_cast<size_t>(meta_.lasers[laser].rays), nullptr).ok()) return false;
+  out.ranges = std::move(ranges);
   return true;
 }
 

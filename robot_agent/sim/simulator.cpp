@@ -1,5 +1,6 @@
 #include "robot_agent/sim/simulator.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace sonomap::sim {
@@ -15,7 +16,8 @@ Simulator::Simulator(Scenario scenario, const SimulatorOptions& options)
       odometry_(scenario_.robot.start, scenario_.robot.odometry_noise, seed_ * 1000 + 900),
       laser_noise_(seed_ * 1000 + 901),
       block_samples_(static_cast<size_t>(std::max(1.0, std::round(options.block_s * scenario_.robot.array.fs)))),
-      next_sweep_(scenario_.robot.lasers.size(), 0) {}
+      next_sweep_(scenario_.robot.lasers.size(), 0),
+      render_audio_(options.render_audio) {}
 
 Result<std::unique_ptr<Simulator>> Simulator::Create(Scenario scenario, const SimulatorOptions& options) {
   if (options.duration_s && !(*options.duration_s > 0))
@@ -35,7 +37,7 @@ double Simulator::ExpectedDuration() const {
 bool Simulator::Next(SimBlock& block) {
   if (done_) return false;
   const double fs = scenario_.robot.array.fs;
-  const int64_t n0 = acoustics_->samples_rendered();
+  const int64_t n0 = render_audio_ ? acoustics_->samples_rendered() : silent_samples_;
   const double t0 = static_cast<double>(n0) / fs;
   const double block_dt = static_cast<double>(block_samples_) / fs;
   if (duration_s_ && t0 >= *duration_s_ - 1e-12) {
@@ -61,7 +63,12 @@ bool Simulator::Next(SimBlock& block) {
     poses.push_back(follower_.pose());
   }
   block.audio.resize(block_samples_ * channels());
-  acoustics_->RenderBlock(start, follower_.pose(), v_start, follower_.linear_velocity(), block.audio.data());
+  if (render_audio_) {
+    acoustics_->RenderBlock(start, follower_.pose(), v_start, follower_.linear_velocity(), block.audio.data());
+  } else {
+    std::fill(block.audio.begin(), block.audio.end(), 0.0f);
+    silent_samples_ += static_cast<int64_t>(block_samples_);
+  }
 
   for (size_t l = 0; l < scenario_.robot.lasers.size(); ++l) {
     const Laser& laser = scenario_.robot.lasers[l];

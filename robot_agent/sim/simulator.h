@@ -44,6 +44,10 @@ struct SimulatorOptions {
   std::optional<uint64_t> seed;       // default: the scenario's
   std::optional<double> duration_s;   // default: the scenario's, else until the path ends
   double block_s = 0.010;
+  // false: the audio of every block is silence (the motion, odometry and
+  // lasers are unchanged), for work that needs no sound, e.g. scoring
+  // localisation quickly.
+  bool render_audio = true;
 };
 
 class Simulator {
@@ -74,6 +78,8 @@ class Simulator {
   GaussianNoise laser_noise_;
   size_t block_samples_;
   std::vector<int64_t> next_sweep_;  // per laser: index of its next sweep
+  bool render_audio_;
+  int64_t silent_samples_ = 0;  // samples of silence when not rendering
   bool done_ = false;
   double stopped_for_s_ = 0;
 };

@@ -6,3 +6,7 @@ target_link_libraries(sonomap-bench-sim PRIVATE sonomap_sim benchmark::benchmark
 
 add_executable(sonomap-bench-doa doa_bench.cpp)
 target_link_libraries(sonomap-bench-doa PRIVATE sonomap_doa benchmark::benchmark)
+
+add_executable(sonomap-bench-localization localization_bench.cpp)
+target_compile_definitions(sonomap-bench-localization PRIVATE SONOMAP_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
+target_link_libraries(sonomap-bench-localization PRIVATE sonomap_frames benchmark::benchmark)

@@ -1,0 +1,103 @@
+#pragma once
+// The agent's frame pipeline: sensor chunks in, one sonomap.v1.Frame per
+// audio scan out (10 Hz with the default processing).
+//
+// Time alignment. A frame's time is its audio scan's: the centre of the
+// scan's samples. Its pose is the particle filter's estimate at the last
+// laser sweep at or before that time, carried forward to it by the odometry
+// (odometry is interpolated linearly between its samples); the covariance is
+// the filter's at that sweep. Its laser scans are, per laser, the sweep
+// nearest in time. Sweeps are not de-skewed for the robot's motion during a
+// sweep: the simulator's sweeps are instantaneous, and for a real 40 Hz
+// scanner at 0.8 m/s the skew is at most 2 cm, under half a map cell. A frame
+// is emitted once the filter has processed a sweep at or after its time.
+//
+// With no lasers the pose is dead reckoning from the start pose.
+
+#include <deque>
+#include <memory>
+#include <vector>
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "robot_agent/doa/doa_pipeline.h"
+#include "robot_agent/localization/particle_filter.h"
+#include "robot_agent/sensors/sensor_source.h"
+
+namespace sonomap::frames {
+
+struct FrameBuilderOptions {
+  doa::DoaOptions doa;  // fs, microphones and speed of sound come from the setup
+  localization::ParticleFilterOptions localization;
+  // The particle filter's starting guess; default: the setup's start pose.
+  std::optional<Pose2> initial_guess;
+  // Frames before this sensor time are not scored against ground truth
+  // (to score a recovery after the filter has converged).
+  double score_after_s = 0;
+};
+
+// Localisation error against ground truth, accumulated per frame.
+struct LocalisationStats {
+  size_t frames = 0;
+  double sum_sq_position = 0, sum_sq_heading = 0, max_position = 0, max_heading = 0;
+  double sum_sq_odometry = 0, max_odometry = 0;  // dead reckoning from the start pose
+  double rms_position() const { return frames ? std::sqrt(sum_sq_position / frames) : 0; }
+  double rms_heading() const { return frames ? std::sqrt(sum_sq_heading / frames) : 0; }
+  double rms_odometry() const { return frames ? std::sqrt(sum_sq_odometry / frames) : 0; }
+};
+
+// The processing parameters: the setup's defaults (from its scenario or
+// recording) with the DoA fields filled from the setup.
+doa::DoaOptions DefaultDoaOptions(const sensors::SensorSetup& setup);
+
+class FrameBuilder {
+ public:
+  static Result<std::unique_ptr<FrameBuilder>> Create(const sensors::SensorSetup& setup,
+                                                      const FrameBuilderOptions& options);
+
+  // The session's Hello (no robot id, token or site: the uplink adds them).
+  v1::Hello MakeHello() const;
+
+  void Push(const sensors::SensorChunk& chunk, std::vector<v1::Frame>& frames);
+  // Emits the frames still waiting at the end of the data.
+  void Finish(std::vector<v1::Frame>& frames);
+
+  const LocalisationStats& stats() const { return stats_; }
+  double doa_cpu_s() const { return doa_cpu_s_; }
+  double localization_cpu_s() const { return localization_cpu_s_; }
+
+ private:
+  FrameBuilder(const sensors::SensorSetup& setup, const FrameBuilderOptions& options,
+               std::unique_ptr<doa::DoaPipeline> doa, std::optional<localization::ParticleFilter> filter);
+  struct Estimate {
+    double t_s;
+    localization::PoseEstimate estimate;
+    Pose2 odometry;  // the odometry pose at t_s
+  };
+  std::optional<Pose2> OdometryAt(double t) const;
+  static std::optional<Pose2> Interpolated(const std::deque<io::TimedPose>& poses, double t);
+  void ProcessSweeps(bool flush);
+  void EmitReady(bool flush, std::vector<v1::Frame>& frames);
+  v1::Frame MakeFrame(const doa::AudioScan& scan);
+
+  const sensors::SensorSetup& setup_;
+  const FrameBuilderOptions options_;
+  std::unique_ptr<doa::DoaPipeline> doa_;
+  std::optional<localization::ParticleFilter> filter_;
+
+  std::deque<io::TimedPose> odometry_, truth_;
+  std::deque<sensors::SensorChunk::Sweep> pending_sweeps_;     // not yet given to the filter
+  std::vector<sensors::SensorChunk::Sweep> sweeps_in_use_;     // scratch: the sweeps of one Correct
+  std::vector<std::deque<sensors::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames
+  std::deque<Estimate> estimates_;
+  std::optional<Pose2> filter_odometry_;  // odometry pose the filter was last moved to
+  std::optional<Pose2> odometry_first_;   // the session's first odometry pose (dead reckoning origin)
+  double last_sweep_t_ = -1;
+  std::deque<doa::AudioScan> pending_scans_;
+  std::vector<doa::AudioScan> scans_scratch_;
+  uint64_t seq_ = 0;
+  LocalisationStats stats_;
+  double doa_cpu_s_ = 0, localization_cpu_s_ = 0;
+};
+
+}  // namespace sonomap::frames

@@ -1,0 +1,58 @@
+#include "robot_agent/io/frame_file.h"
+
+#include <google/protobuf/io/zero_copy_stream_impl.h>
+#include <google/protobuf/util/delimited_message_util.h>
+
+#include <cstring>
+
+namespace sonomap::io {
+
+Result<std::unique_ptr<FrameFileWriter>> FrameFileWriter::Create(const std::string& path) {
+  auto w = std::make_unique<FrameFileWriter>();
+  w->path_ = path;
+  w->out_.open(path, std::ios::binary | std::ios::trunc);
+  if (!w->out_) return Status::Error(path + ": cannot write");
+  w->out_.write(kFrameFileMagic, static_cast<std::streamsize>(std::strlen(kFrameFileMagic)));
+  return w;
+}
+
+Status FrameFileWriter::Write(const v1::AgentMessage& message) {
+  if (!google::protobuf::util::SerializeDelimitedToOstream(message, &out_) || !out_)
+    return Status::Error(path_ + ": write failed");
+  return OkStatus();
+}
+
+Status FrameFileWriter::Close() {
+  out_.close();
+  if (!out_) return Status::Error(path_ + ": write failed");
+  return OkStatus();
+}
+
+Result<std::unique_ptr<FrameFileReader>> FrameFileReader::Open(const std::string& path) {
+  std::unique_ptr<FrameFileReader> r(new FrameFileReader());
+  r->path_ = path;
+  r->in_.open(path, std::ios::binary);
+  if (!r->in_) return Status::Error(path + ": cannot open");
+  char magic[32] = {};
+  const size_t n = std::strlen(kFrameFileMagic);
+  r->in_.read(magic, static_cast<std::streamsize>(n));
+  if (static_cast<size_t>(r->in_.gcount()) != n || std::memcmp(magic, kFrameFileMagic, n) != 0)
+    return Status::Error(path + ": not a frames file (expected it to start with \"sonomap-frames/1\")");
+  r->stream_ = std::make_unique<google::protobuf::io::IstreamInputStream>(&r->in_);
+  return r;
+}
+
+FrameFileReader::~FrameFileReader() = default;
+
+Result<bool> FrameFileReader::Next(v1::AgentMessage& message) {
+  message.Clear();  // the delimited parser merges into what is there
+  bool clean_eof = false;
+  if (!google::protobuf::util::ParseDelimitedFromZeroCopyStream(&message, stream_.get(), &clean_eof)) {
+    if (clean_eof) return false;
+    return Status::Error(path_ + ": message " + std::to_string(index_) + " is truncated or corrupt");
+  }
+  ++index_;
+  return true;
+}
+
+}  // namespace sonomap::io

@@ -1,0 +1,49 @@
+#pragma once
+// The frames file: the agent's output when it is not streaming to a server,
+// and the store-and-forward format. The line "sonomap-frames/1\n", then
+// length-delimited sonomap.v1.AgentMessage protobufs, exactly the messages
+// of the /ws/agent protocol: one Hello, the Frames in seq order, an EndSession.
+
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+
+namespace google::protobuf::io {
+class IstreamInputStream;
+}
+
+namespace sonomap::io {
+
+inline constexpr const char* kFrameFileMagic = "sonomap-frames/1\n";
+
+class FrameFileWriter {
+ public:
+  static Result<std::unique_ptr<FrameFileWriter>> Create(const std::string& path);
+  Status Write(const v1::AgentMessage& message);
+  Status Close();
+
+ private:
+  std::string path_;
+  std::ofstream out_;
+};
+
+class FrameFileReader {
+ public:
+  static Result<std::unique_ptr<FrameFileReader>> Open(const std::string& path);
+  ~FrameFileReader();
+  // The next message; false at the clean end of the file. A truncated or
+  // corrupt message is an error naming the message's index.
+  Result<bool> Next(v1::AgentMessage& message);
+
+ private:
+  FrameFileReader() = default;
+  std::string path_;
+  std::ifstream in_;
+  std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
+  size_t index_ = 0;
+};
+
+}  // namespace sonomap::io

@@ -1,0 +1,8 @@
+# End-to-end tests: the binaries run as a user runs them.
+add_executable(agent_integration_test agent_test.cpp)
+target_link_libraries(agent_integration_test PRIVATE sonomap_agent_io GTest::gtest GTest::gtest_main)
+target_compile_definitions(agent_integration_test PRIVATE
+  SONOMAP_AGENT="$<TARGET_FILE:sonomap-agent>" SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
+add_dependencies(agent_integration_test sonomap-agent sonomap-server)
+gtest_discover_tests(agent_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)

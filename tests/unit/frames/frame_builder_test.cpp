@@ -1,0 +1,98 @@
+// The frame pipeline: frame contents and timing, and localisation accuracy
+// on a simulated scenario (lasers and odometry; audio silent where it plays
+// no part).
+
+#include "robot_agent/frames/frame_builder.h"
+
+#include <gtest/gtest.h>
+
+namespace sonomap::frames {
+namespace {
+
+struct PipelineRun {
+  std::vector<v1::Frame> frames;
+  LocalisationStats stats;
+  v1::Hello hello;
+};
+
+PipelineRun BuildAll(const std::string& scenario, double seconds, bool audio, FrameBuilderOptions options = {},
+             bool use_defaults = true) {
+  sim::SimulatorOptions sim_options;
+  sim_options.duration_s = seconds;
+  sim_options.render_audio = audio;
+  auto source = sensors::OpenSimulation("robot_agent/scenarios/" + scenario + ".json", sim_options);
+  EXPECT_TRUE(source.ok()) << source.message();
+  if (use_defaults) options.doa = DefaultDoaOptions((*source)->setup());
+  auto builder = FrameBuilder::Create((*source)->setup(), options);
+  EXPECT_TRUE(builder.ok()) << builder.message();
+  PipelineRun run;
+  run.hello = (*builder)->MakeHello();
+  sensors::SensorChunk chunk;
+  while ((*source)->Next(chunk)) (*builder)->Push(chunk, run.frames);
+  (*builder)->Finish(run.frames);
+  run.stats = (*builder)->stats();
+  return run;
+}
+
+TEST(FrameBuilderTest, FramesAtTenHertzWithEverythingAligned) {
+  const PipelineRun run = BuildAll("room7x4-mixed", 3.0, true);
+  ASSERT_GE(run.frames.size(), 28u);
+  EXPECT_EQ(run.hello.array().microphones_size(), 7);
+  EXPECT_EQ(run.hello.lasers_size(), 1);
+  EXPECT_EQ(run.hello.prior_map().width(), 160u);
+  const int64_t start = run.hello.started_at_unix_ns();
+  for (size_t i = 0; i < run.frames.size(); ++i) {
+    const v1::Frame& f = run.frames[i];
+    EXPECT_EQ(f.seq(), i + 1);
+    // Scans of 10 frames of 10 ms: one every 100 ms, centred on their samples.
+    const double t = static_cast<double>(f.time_unix_ns() - start) * 1e-9;
+    EXPECT_NEAR(t, 0.1 * static_cast<double>(i) + (0.09 + 0.032) / 2, 1e-4);
+    EXPECT_EQ(f.audio().method(), v1::DOA_METHOD_MUSIC);
+    EXPECT_EQ(f.audio().powers_size(), 72);
+    EXPECT_LE(f.audio().window_start_unix_ns(), f.time_unix_ns());
+    EXPECT_GE(f.audio().window_end_unix_ns(), f.time_unix_ns());
+    ASSERT_EQ(f.lasers_size(), 1);
+    EXPECT_EQ(f.lasers(0).ranges_size(), 1080);
+    EXPECT_LE(std::abs(f.lasers(0).time_unix_ns() - f.time_unix_ns()), 12'500'001);  // nearest sweep at 40 Hz
+    EXPECT_EQ(f.pose().covariance_size(), 9);
+    EXPECT_TRUE(f.has_true_pose());
+  }
+}
+
+TEST(FrameBuilderTest, LocalisesWithinFiveCentimetres) {
+  const PipelineRun run = BuildAll("room-1src", 30.0, false);
+  ASSERT_GT(run.stats.frames, 250u);
+  EXPECT_LT(run.stats.rms_position(), 0.05);
+  EXPECT_LT(RadToDeg(run.stats.rms_heading()), 1.0);
+  EXPECT_LT(run.stats.rms_position(), 0.5 * run.stats.rms_odometry());  // the odometry alone drifts
+}
+
+TEST(FrameBuilderTest, RecoversFromAnOffStartingGuess) {
+  FrameBuilderOptions options;
+  options.initial_guess = Pose2{1.0 + 0.5, 1.0, DegToRad(10)};  // room-1src starts at (1, 1, 0)
+  options.score_after_s = 5.0;
+  const PipelineRun run = BuildAll("room-1src", 20.0, false, options);
+  ASSERT_GT(run.stats.frames, 100u);
+  EXPECT_LT(run.stats.max_position, 0.1);
+  EXPECT_LT(run.stats.rms_position(), 0.05);
+}
+
+TEST(FrameBuilderTest, BadProcessingIsAnErrorNamingTheField) {
+  sim::SimulatorOptions sim_options;
+  sim_options.duration_s = 0.1;
+  auto source = sensors::OpenSimulation("robot_agent/scenarios/room-1src.json", sim_options);
+  ASSERT_TRUE(source.ok());
+  FrameBuilderOptions options;
+  options.doa = DefaultDoaOptions((*source)->setup());
+  options.doa.azimuths = 1;
+  EXPECT_EQ(FrameBuilder::Create((*source)->setup(), options).message(),
+            "processing: azimuths: expected an integer >= 4, got 1");
+  options = {};
+  options.doa = DefaultDoaOptions((*source)->setup());
+  options.localization.particles = 3;
+  EXPECT_EQ(FrameBuilder::Create((*source)->setup(), options).message(),
+            "localisation: particles: expected an integer in [10, 1000000], got 3");
+}
+
+}  // namespace
+}  // namespace sonomap::frames
