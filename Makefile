@@ -24,8 +24,8 @@ build-asan: deps
 	  -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g"
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 
-# The main job on its embedded defaults: record the corridor scenario with the
-# simulator (the agent's sensor source) and summarise what was written.
+# The main job on its embedded defaults: the agent on the simulated corridor
+# (DoA + localisation -> frames file) and its summary.
 DEMO_OUT ?= $(BUILD)/demo
 demo: build
 	$(BUILD)/bin/sonomap-agent demo --out $(DEMO_OUT)

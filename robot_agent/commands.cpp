@@ -466,6 +466,7 @@ int RunDemo(const CliArgs& args) {
   fs::create_directories(out, ec);
   const std::string frames_path = (fs::path(out) / "frames.sonomap").string();
   std::printf("demo: simulating %s; frames to %s\n", scenario.c_str(), frames_path.c_str());
+  std::fflush(stdout);  // before the progress lines on stderr
   auto source = sensors::OpenSimulation(scenario, options);
   if (!source.ok()) return Fail("demo", source.message());
   std::vector<std::string> words = {"demo", "--out", frames_path};

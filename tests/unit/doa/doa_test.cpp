@@ -177,6 +177,41 @@ TEST(DoaTest, MatchesThePlainReference) {
   }
 }
 
+TEST(DoaTest, SimulatedSourceWithinOneDegreeAllAroundEveryMethod) {
+  // The simulator's free field, a white source 3 m away at several azimuths,
+  // diffuse background 10 dB below the source's level at the array.
+  for (const auto& [name, array] : {std::pair{"16 mics", Array16()}, std::pair{"7 mics", Array7()}}) {
+    for (double deg = 10; deg < 360; deg += 50) {
+      const double a = DegToRad(deg);
+      const std::string geometry = array.mics.size() == 16
+          ? R"("type": "circular", "mics": 16, "diameter": 0.31, "height": 0.9, "fs": 48000)"
+          : R"("type": "circular", "mics": 6, "diameter": 0.09, "center_mic": true, "height": 0.9, "fs": 16000)";
+      auto scenario = sim::ParseScenario(R"({
+        "format": "sonomap-scenario/1", "name": "doa", "seed": 3, "duration_s": 0.3,
+        "world": {"resolution": 0.05, "bounds": [[-10, -10], [10, 10]], "walls": []},
+        "acoustics": {"reflection_order": 0, "background_noise_db": 60.5, "background_noise": "white"},
+        "sources": [{"position": [)" + std::to_string(3 * std::cos(a)) + ", " + std::to_string(3 * std::sin(a)) + R"(],
+                     "height": 0.9, "signal": "white", "level_db": 80, "ref_distance": 1}],
+        "robot": {"start": [0, 0, 0], "speed": 0.5, "path": [[0, 0]], "array": {)" + geometry + R"(}}
+      })");
+      ASSERT_TRUE(scenario.ok()) << scenario.message();
+      auto sim = sim::Simulator::Create(*scenario);
+      ASSERT_TRUE(sim.ok());
+      std::vector<float> audio;
+      sim::SimBlock block;
+      while ((*sim)->Next(block)) audio.insert(audio.end(), block.audio.begin(), block.audio.end());
+      for (Method method : {Method::kSrp, Method::kSrpPhat, Method::kMusic}) {
+        DoaOptions o = array;
+        o.method = method;
+        for (const auto& scan : Process(o, audio)) {
+          ASSERT_FALSE(scan.peaks.empty());
+          EXPECT_LT(AngleErrorDeg(scan.peaks[0].azimuth, a), 1.0) << name << " " << MethodName(method) << " at " << deg;
+        }
+      }
+    }
+  }
+}
+
 TEST(DoaTest, SrpFollowsTheLevelAndSrpPhatDoesNot) {
   // Simulated free field: a source 2 m and then 4 m from the robot.
   auto scenario = sim::ParseScenario(R"({
