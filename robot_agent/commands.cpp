@@ -164,30 +164,20 @@ int RunInspect(const CliArgs& args) {
   return 0;
 }
 
-// The DoA options of a recording: its geometry and rate, its default
-// processing parameters, then the command line's overrides.
-Result<doa::DoaOptions> DoaOptionsFor(const io::RecordingMeta& meta, const CliArgs& args) {
-  doa::DoaOptions o;
-  o.fs = meta.fs;
-  o.mics = meta.microphones;
-  o.speed_of_sound = meta.speed_of_sound;
-  const auto& p = meta.processing;
-  auto method = doa::ParseMethod(args.GetOr("method", p.method));
-  if (!method.ok()) return Status::Error("--" + method.message());
-  o.method = *method;
-  o.window_s = p.window_s;
-  o.hop_s = p.hop_s;
-  o.frames_per_scan = p.frames_per_scan;
-  o.band_min_hz = p.band_min_hz;
-  o.band_max_hz = p.band_max_hz;
-  auto azimuths = args.GetInt("azimuths", p.azimuths);
+// The command line's --method, --azimuths and --sources over `options`.
+Status ApplyDoaFlags(const CliArgs& args, doa::DoaOptions& options) {
+  if (const auto m = args.Get("method")) {
+    auto method = doa::ParseMethod(*m);
+    if (!method.ok()) return Status::Error("--" + method.message());
+    options.method = *method;
+  }
+  auto azimuths = args.GetInt("azimuths", options.azimuths);
   if (!azimuths.ok()) return azimuths.status();
-  o.azimuths = static_cast<int>(*azimuths);
-  auto sources = args.GetInt("sources", p.music_sources.value_or(0));
+  auto sources = args.GetInt("sources", options.music_sources);
   if (!sources.ok()) return sources.status();
-  o.music_sources = static_cast<int>(*sources);
-  SONOMAP_RETURN_IF_ERROR(o.Validate());
-  return o;
+  options.azimuths = static_cast<int>(*azimuths);
+  options.music_sources = static_cast<int>(*sources);
+  return options.Validate();
 }
 
 double ScanDb(const doa::AudioScan& scan, double power) {
@@ -226,10 +216,11 @@ int RunDoa(const CliArgs& args) {
   if (!dir) return Fail("doa", "--recording DIR is required (see --help)");
   auto reader = io::RecordingReader::Open(*dir);
   if (!reader.ok()) return Fail("doa", reader.message());
-  auto options = DoaOptionsFor((*reader)->meta(), args);
-  if (!options.ok()) return Fail("doa", options.message());
+  const auto& meta = (*reader)->meta();
+  auto options = frames::DoaOptionsFrom(meta.processing, meta.fs, meta.microphones, meta.speed_of_sound);
+  if (const Status s = ApplyDoaFlags(args, options); !s.ok()) return Fail("doa", s.message());
   // Offline: scans in batches of 10 (one steering-table pass per second of audio).
-  auto pipeline = doa::DoaPipeline::Create(*options, 10);
+  auto pipeline = doa::DoaPipeline::Create(options, 10);
   if (!pipeline.ok()) return Fail("doa", pipeline.message());
 
   FILE* csv = nullptr;
@@ -237,17 +228,17 @@ int RunDoa(const CliArgs& args) {
     csv = std::fopen(out->c_str(), "w");
     if (!csv) return Fail("doa", "--out: cannot write " + *out);
     std::fprintf(csv, "t,peaks_deg,peaks_db");
-    for (int i = 0; i < options->azimuths; ++i) std::fprintf(csv, ",p%d", i);
+    for (int i = 0; i < options.azimuths; ++i) std::fprintf(csv, ",p%d", i);
     std::fprintf(csv, "\n");
   }
-  const double fs = options->fs;
-  const size_t q = options->mics.size();
+  const double fs = options.fs;
+  const size_t q = options.mics.size();
   std::vector<float> chunk(4096 * q);
   std::vector<doa::AudioScan> scans;
   std::vector<std::vector<float>> plot_rows;
   size_t total_scans = 0;
   double cpu_s = 0;
-  Progress progress("doa " + std::string(doa::MethodName(options->method)), (*reader)->duration_s(), args.Has("quiet"));
+  Progress progress("doa " + std::string(doa::MethodName(options.method)), (*reader)->duration_s(), args.Has("quiet"));
   const auto emit = [&] {
     for (const auto& scan : scans) {
       std::vector<float> db(scan.powers.size());
@@ -292,8 +283,8 @@ int RunDoa(const CliArgs& args) {
     if (!s.ok()) return Fail("doa", s.message());
   }
   std::printf("%zu scans (%s, %d azimuths, band %.0f-%.0f Hz) from %.1f s of audio; DoA took %.3f s: %.0fx real time\n",
-              total_scans, doa::MethodName(options->method), options->azimuths, options->band_min_hz,
-              options->band_max_hz, done_s, cpu_s, cpu_s > 0 ? done_s / cpu_s : 0.0);
+              total_scans, doa::MethodName(options.method), options.azimuths, options.band_min_hz,
+              options.band_max_hz, done_s, cpu_s, cpu_s > 0 ? done_s / cpu_s : 0.0);
   return 0;
 }
 
@@ -311,18 +302,9 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   const auto& setup = source.setup();
   frames::FrameBuilderOptions options;
   options.doa = frames::DefaultDoaOptions(setup);
-  if (auto m = args.Get("method")) {
-    auto method = doa::ParseMethod(*m);
-    if (!method.ok()) return Fail(command, "--" + method.message());
-    options.doa.method = *method;
-  }
-  auto azimuths = args.GetInt("azimuths", options.doa.azimuths);
-  auto sources = args.GetInt("sources", options.doa.music_sources);
+  if (const Status s = ApplyDoaFlags(args, options.doa); !s.ok()) return Fail(command, s.message());
   auto particles = args.GetInt("particles", options.localization.particles);
-  for (const auto* r : {&azimuths, &sources, &particles})
-    if (!r->ok()) return Fail(command, r->message());
-  options.doa.azimuths = static_cast<int>(*azimuths);
-  options.doa.music_sources = static_cast<int>(*sources);
+  if (!particles.ok()) return Fail(command, particles.message());
   options.localization.particles = static_cast<int>(*particles);
   auto builder = frames::FrameBuilder::Create(setup, options);
   if (!builder.ok()) return Fail(command, builder.message());

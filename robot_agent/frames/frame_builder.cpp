@@ -25,11 +25,15 @@ v1::DoaMethod ToProto(doa::Method m) {
 }  // namespace
 
 doa::DoaOptions DefaultDoaOptions(const sensors::SensorSetup& setup) {
+  return DoaOptionsFrom(setup.processing, setup.fs, setup.microphones, setup.speed_of_sound);
+}
+
+doa::DoaOptions DoaOptionsFrom(const sim::Processing& p, double fs, const std::vector<Eigen::Vector3d>& microphones,
+                               double speed_of_sound) {
   doa::DoaOptions o;
-  o.fs = setup.fs;
-  o.mics = setup.microphones;
-  o.speed_of_sound = setup.speed_of_sound;
-  const auto& p = setup.processing;
+  o.fs = fs;
+  o.mics = microphones;
+  o.speed_of_sound = speed_of_sound;
   if (auto m = doa::ParseMethod(p.method); m.ok()) o.method = *m;
   o.window_s = p.window_s;
   o.hop_s = p.hop_s;

@@ -46,8 +46,11 @@ struct LocalisationStats {
   double rms_odometry() const { return frames ? std::sqrt(sum_sq_odometry / frames) : 0; }
 };
 
-// The processing parameters: the setup's defaults (from its scenario or
-// recording) with the DoA fields filled from the setup.
+// DoA options from a scenario's or recording's `processing` block and the
+// array it belongs to.
+doa::DoaOptions DoaOptionsFrom(const sim::Processing& processing, double fs,
+                               const std::vector<Eigen::Vector3d>& microphones, double speed_of_sound);
+// The same for a sensor setup.
 doa::DoaOptions DefaultDoaOptions(const sensors::SensorSetup& setup);
 
 class FrameBuilder {
