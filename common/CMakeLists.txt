@@ -4,6 +4,7 @@ add_library(sonomap_common STATIC
   map_io.cpp
   proto_conversions.cpp
   cli.cpp
+  sha256.cpp
 )
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR})
 target_link_libraries(sonomap_common

@@ -1,0 +1,13 @@
+# Writes OUT: a C++ source holding every migrations/NNNN_*.sql, in order.
+file(GLOB files "${MIGRATIONS_DIR}/[0-9][0-9][0-9][0-9]_*.sql")
+list(SORT files)
+set(body "")
+foreach(f ${files})
+  get_filename_component(name ${f} NAME)
+  string(SUBSTRING ${name} 0 4 number)
+  math(EXPR version "${number}")
+  file(READ ${f} sql)
+  string(APPEND body "    {${version}, \"${name}\", R\"sonomap_sql(${sql})sonomap_sql\"},\n")
+endforeach()
+file(WRITE ${OUT}.tmp "// Generated from migrations/ by embed_migrations.cmake.\n#include \"server/storage/migrations.h\"\n\nnamespace sonomap::storage {\n\nconst std::vector<Migration>& EmbeddedMigrations() {\n  static const std::vector<Migration> migrations = {\n${body}  };\n  return migrations;\n}\n\n}  // namespace sonomap::storage\n")
+file(COPY_FILE ${OUT}.tmp ${OUT} ONLY_IF_DIFFERENT)

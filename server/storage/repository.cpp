@@ -1,0 +1,192 @@
+#include "server/storage/repository.h"
+
+#include "common/sha256.h"
+
+namespace sonomap::storage {
+namespace {
+
+constexpr const char* kSessionColumns =
+    "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, s.status, "
+    "(SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id), "
+    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id) "
+    "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id";
+
+SessionRecord ReadSession(const Statement& st) {
+  SessionRecord r;
+  r.id = st.Int(0);
+  r.site = st.Text(1);
+  r.robot = st.Text(2);
+  r.started_at_ns = st.Int(3);
+  if (!st.IsNull(4)) r.ended_at_ns = st.Int(4);
+  r.status = st.Text(5);
+  r.frame_count = st.Int(6);
+  r.last_seq = st.Int(7);
+  return r;
+}
+
+SiteRecord ReadSite(const Statement& st) {
+  SiteRecord s;
+  s.id = st.Int(0);
+  s.name = st.Text(1);
+  s.map_sha256 = st.Text(2);
+  s.resolution = st.Double(3);
+  s.origin_x = st.Double(4);
+  s.origin_y = st.Double(5);
+  s.width = st.Int(6);
+  s.height = st.Int(7);
+  s.created_at_ns = st.Int(8);
+  return s;
+}
+
+constexpr const char* kSiteColumns =
+    "SELECT id, name, map_sha256, resolution, origin_x, origin_y, width, height, created_at_ns FROM sites";
+
+}  // namespace
+
+Result<std::optional<SiteRecord>> Repository::FindSite(const std::string& name) {
+  auto st = db_.Prepare(std::string(kSiteColumns) + " WHERE name = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, name);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return std::optional<SiteRecord>();
+  return std::optional<SiteRecord>(ReadSite(*st));
+}
+
+Result<SiteRecord> Repository::FindOrCreateSite(const NewSite& site, int64_t now_ns) {
+  const std::string sha = Sha256Hex(site.map);
+  auto existing = FindSite(site.name);
+  if (!existing.ok()) return existing.status();
+  if (*existing) {
+    if ((*existing)->map_sha256 != sha)
+      return Status::Error("site \"" + site.name + "\": the prior map differs from the site's (sha256 " +
+                           sha.substr(0, 12) + "... vs " + (*existing)->map_sha256.substr(0, 12) + "...)");
+    return **existing;
+  }
+  auto st = db_.Prepare(
+      "INSERT INTO sites (name, map_sha256, resolution, origin_x, origin_y, width, height, map, created_at_ns) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site.name).Bind(2, sha).Bind(3, site.resolution).Bind(4, site.origin_x).Bind(5, site.origin_y);
+  st->Bind(6, site.width).Bind(7, site.height).BindBlob(8, site.map).Bind(9, now_ns);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  auto created = FindSite(site.name);
+  if (!created.ok()) return created.status();
+  return **created;
+}
+
+Result<std::vector<SiteRecord>> Repository::ListSites() {
+  auto st = db_.Prepare(std::string(kSiteColumns) + " ORDER BY name");
+  if (!st.ok()) return st.status();
+  std::vector<SiteRecord> out;
+  while (true) {
+    auto row = st->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) return out;
+    out.push_back(ReadSite(*st));
+  }
+}
+
+Result<int64_t> Repository::FindOrCreateRobot(const std::string& name, int64_t now_ns) {
+  auto insert = db_.Prepare("INSERT OR IGNORE INTO robots (name, created_at_ns) VALUES (?, ?)");
+  if (!insert.ok()) return insert.status();
+  insert->Bind(1, name).Bind(2, now_ns);
+  if (auto done = insert->Step(); !done.ok()) return done.status();
+  auto find = db_.Prepare("SELECT id FROM robots WHERE name = ?");
+  if (!find.ok()) return find.status();
+  find->Bind(1, name);
+  auto row = find->Step();
+  if (!row.ok()) return row.status();
+  return find->Int(0);
+}
+
+Result<int64_t> Repository::CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns,
+                                          const std::string& hello) {
+  auto st = db_.Prepare(
+      "INSERT INTO sessions (site_id, robot_id, started_at_ns, status, hello) VALUES (?, ?, ?, 'open', ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, robot_id).Bind(3, started_at_ns).BindBlob(4, hello);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  return static_cast<int64_t>(sqlite3_last_insert_rowid(db_.handle()));
+}
+
+Status Repository::CloseSession(int64_t session_id, int64_t ended_at_ns) {
+  auto st = db_.Prepare("UPDATE sessions SET status = 'closed', ended_at_ns = ? WHERE id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, ended_at_ns).Bind(2, session_id);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  if (sqlite3_changes(db_.handle()) != 1) return Status::Error("session " + std::to_string(session_id) + ": no such session");
+  return OkStatus();
+}
+
+Result<std::optional<SessionRecord>> Repository::GetSession(int64_t session_id) {
+  auto st = db_.Prepare(std::string("SELECT ") + kSessionColumns + " WHERE s.id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return std::optional<SessionRecord>();
+  return std::optional<SessionRecord>(ReadSession(*st));
+}
+
+Result<std::vector<SessionRecord>> Repository::ListSessions(const std::string& site) {
+  auto st = db_.Prepare(std::string("SELECT ") + kSessionColumns + " WHERE si.name = ? ORDER BY s.id");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site);
+  std::vector<SessionRecord> out;
+  while (true) {
+    auto row = st->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) return out;
+    out.push_back(ReadSession(*st));
+  }
+}
+
+Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames) {
+  SONOMAP_RETURN_IF_ERROR(db_.Exec("BEGIN IMMEDIATE"));
+  auto st = db_.Prepare(
+      "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload) VALUES (?, ?, ?, ?, ?)");
+  if (!st.ok()) {
+    (void)db_.Exec("ROLLBACK");
+    return st.status();
+  }
+  int64_t inserted = 0;
+  for (const FrameRow& f : frames) {
+    st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, f.payload);
+    auto done = st->Step();
+    if (!done.ok()) {
+      (void)db_.Exec("ROLLBACK");
+      return done.status();
+    }
+    inserted += sqlite3_changes(db_.handle());
+    st->Reset();
+  }
+  SONOMAP_RETURN_IF_ERROR(db_.Exec("COMMIT"));
+  return inserted;
+}
+
+Result<int64_t> Repository::LastSeq(int64_t session_id) {
+  auto st = db_.Prepare("SELECT COALESCE(MAX(seq), 0) FROM frames WHERE session_id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  return st->Int(0);
+}
+
+Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t after_seq, int64_t limit) {
+  auto st = db_.Prepare(
+      "SELECT seq, time_unix_ns, received_at_ns, payload FROM frames WHERE session_id = ? AND seq > ? "
+      "ORDER BY seq LIMIT ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id).Bind(2, after_seq).Bind(3, limit);
+  std::vector<FrameRow> out;
+  while (true) {
+    auto row = st->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) return out;
+    out.push_back({session_id, st->Int(0), st->Int(1), st->Int(2), st->Blob(3)});
+  }
+}
+
+}  // namespace sonomap::storage

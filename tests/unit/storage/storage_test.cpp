@@ -1,0 +1,140 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "common/sha256.h"
+#include "server/storage/repository.h"
+
+namespace sonomap::storage {
+namespace {
+
+namespace fs = std::filesystem;
+
+class StorageTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("sonomap_db_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Path() const { return (dir_ / "sonomap.db").string(); }
+  std::unique_ptr<Database> OpenOrDie(const std::vector<Migration>& m = EmbeddedMigrations()) {
+    auto db = Database::Open(Path(), {}, m);
+    EXPECT_TRUE(db.ok()) << db.message();
+    return db.ok() ? std::move(db).value() : nullptr;
+  }
+  fs::path dir_;
+};
+
+NewSite Site(const std::string& name, const std::string& map) { return {name, map, 0.05, -1, -1, 10, 20}; }
+
+TEST_F(StorageTest, CreatesTheSchemaFromTheEmbeddedMigrations) {
+  ASSERT_FALSE(EmbeddedMigrations().empty());
+  EXPECT_EQ(EmbeddedMigrations().front().name, "0001_initial.sql");
+  auto db = OpenOrDie();
+  EXPECT_EQ(db->schema_version(), EmbeddedMigrations().back().version);
+  auto st = db->Prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name IN "
+                        "('sites', 'robots', 'sessions', 'frames', 'map_cells', 'sources')");
+  ASSERT_TRUE(st.ok());
+  ASSERT_TRUE(*st->Step());
+  EXPECT_EQ(st->Int(0), 6);
+  auto mode = db->Prepare("PRAGMA journal_mode");
+  ASSERT_TRUE(*mode->Step());
+  EXPECT_EQ(mode->Text(0), "wal");
+}
+
+TEST_F(StorageTest, FramesAreStoredOnceAndSurviveReopening) {
+  int64_t session = 0;
+  {
+    auto db = OpenOrDie();
+    Repository repo(*db);
+    auto site = repo.FindOrCreateSite(Site("lab", "map-bytes"), 1);
+    ASSERT_TRUE(site.ok()) << site.message();
+    auto robot = repo.FindOrCreateRobot("r1", 1);
+    ASSERT_TRUE(robot.ok());
+    auto s = repo.CreateSession(site->id, *robot, 100, "hello");
+    ASSERT_TRUE(s.ok()) << s.message();
+    session = *s;
+    std::vector<FrameRow> batch;
+    for (int64_t seq = 1; seq <= 50; ++seq) batch.push_back({session, seq, seq * 100'000'000, 5, "frame"});
+    EXPECT_EQ(*repo.InsertFrames(batch), 50);
+    // The same frames again, and some new: only the new ones count.
+    for (int64_t seq = 51; seq <= 60; ++seq) batch.push_back({session, seq, seq * 100'000'000, 5, "frame"});
+    EXPECT_EQ(*repo.InsertFrames(batch), 10);
+    EXPECT_EQ(*repo.LastSeq(session), 60);
+  }
+  auto db = OpenOrDie();
+  Repository repo(*db);
+  auto record = repo.GetSession(session);
+  ASSERT_TRUE(record.ok());
+  ASSERT_TRUE(record->has_value());
+  EXPECT_EQ((*record)->frame_count, 60);
+  EXPECT_EQ((*record)->status, "open");
+  EXPECT_EQ((*record)->site, "lab");
+  EXPECT_EQ((*record)->robot, "r1");
+  ASSERT_TRUE(repo.CloseSession(session, 999).ok());
+  const auto sessions = repo.ListSessions("lab");
+  ASSERT_TRUE(sessions.ok());
+  ASSERT_EQ(sessions->size(), 1u);
+  EXPECT_EQ((*sessions)[0].status, "closed");
+  EXPECT_EQ((*sessions)[0].ended_at_ns, 999);
+  const auto frames = repo.Frames(session, 55);
+  ASSERT_TRUE(frames.ok());
+  ASSERT_EQ(frames->size(), 5u);
+  EXPECT_EQ(frames->front().seq, 56);
+  EXPECT_FALSE(repo.CloseSession(12345, 1).ok());
+}
+
+TEST_F(StorageTest, ASiteKeepsItsMap) {
+  auto db = OpenOrDie();
+  Repository repo(*db);
+  const auto first = repo.FindOrCreateSite(Site("plant", "map A"), 1);
+  ASSERT_TRUE(first.ok());
+  EXPECT_EQ(first->map_sha256, Sha256Hex("map A"));
+  const auto again = repo.FindOrCreateSite(Site("plant", "map A"), 2);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->id, first->id);
+  const auto other = repo.FindOrCreateSite(Site("plant", "map B"), 3);
+  ASSERT_FALSE(other.ok());
+  EXPECT_NE(other.message().find("site \"plant\": the prior map differs"), std::string::npos) << other.message();
+  EXPECT_EQ(repo.ListSites()->size(), 1u);
+}
+
+TEST_F(StorageTest, OlderDatabasesAreUpgradedNewerOnesRefused) {
+  const std::vector<Migration> v1 = {EmbeddedMigrations().front()};
+  std::vector<Migration> v2 = v1;
+  v2.push_back({2, "0002_test.sql", "CREATE TABLE extra (x INTEGER);"});
+  EXPECT_EQ(OpenOrDie(v1)->schema_version(), 1);
+  {
+    auto db = OpenOrDie(v2);
+    EXPECT_EQ(db->schema_version(), 2);
+    EXPECT_TRUE(db->Exec("INSERT INTO extra VALUES (1)").ok());
+  }
+  const auto refused = Database::Open(Path(), {}, v1);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("schema version 2, newer than this server's 1"), std::string::npos)
+      << refused.message();
+}
+
+TEST_F(StorageTest, AFailingMigrationIsRolledBackAndNamed) {
+  std::vector<Migration> bad = {EmbeddedMigrations().front(), {2, "0002_broken.sql", "CREATE TABLE t (x); SELEC 1;"}};
+  const auto db = Database::Open(Path(), {}, bad);
+  ASSERT_FALSE(db.ok());
+  EXPECT_NE(db.message().find("migration 0002_broken.sql failed"), std::string::npos) << db.message();
+  auto reopened = OpenOrDie({EmbeddedMigrations().front()});
+  EXPECT_EQ(reopened->schema_version(), 1);
+  EXPECT_FALSE(reopened->Exec("SELECT * FROM t").ok());  // rolled back with the migration
+}
+
+TEST(Sha256Test, KnownVectors) {
+  EXPECT_EQ(Sha256Hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(Sha256Hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(Sha256Hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  EXPECT_EQ(Sha256Hex(std::string(1000000, 'a')), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+}  // namespace
+}  // namespace sonomap::storage
