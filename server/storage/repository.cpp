@@ -142,7 +142,8 @@ Result<std::vector<SessionRecord>> Repository::ListSessions(const std::string& s
   }
 }
 
-Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames) {
+Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames, std::vector<bool>* flags) {
+  if (flags) flags->clear();
   SONOMAP_RETURN_IF_ERROR(db_.Exec("BEGIN IMMEDIATE"));
   auto st = db_.Prepare(
       "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload) VALUES (?, ?, ?, ?, ?)");
@@ -158,7 +159,9 @@ Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames) {
       (void)db_.Exec("ROLLBACK");
       return done.status();
     }
-    inserted += sqlite3_changes(db_.handle());
+    const int changed = sqlite3_changes(db_.handle());
+    inserted += changed;
+    if (flags) flags->push_back(changed > 0);
     st->Reset();
   }
   SONOMAP_RETURN_IF_ERROR(db_.Exec("COMMIT"));

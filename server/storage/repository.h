@@ -63,8 +63,9 @@ class Repository {
   Result<std::vector<SessionRecord>> ListSessions(const std::string& site);
 
   // Stores the frames in one transaction; a (session, seq) already stored is
-  // left as it is. Returns how many were new.
-  Result<int64_t> InsertFrames(const std::vector<FrameRow>& frames);
+  // left as it is. Returns how many were new; `inserted`, when given, gets
+  // one flag per frame.
+  Result<int64_t> InsertFrames(const std::vector<FrameRow>& frames, std::vector<bool>* inserted = nullptr);
   Result<int64_t> LastSeq(int64_t session_id);
   // Frames of a session in seq order (for rebuilding maps).
   Result<std::vector<FrameRow>> Frames(int64_t session_id, int64_t after_seq = 0, int64_t limit = 1000);

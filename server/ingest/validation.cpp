@@ -1,0 +1,107 @@
+#include "server/ingest/validation.h"
+
+#include <cctype>
+#include <cmath>
+#include <limits>
+
+namespace sonomap::ingest {
+namespace {
+
+Status Bad(const std::string& field, const std::string& what) { return Status::Error(field + ": " + what); }
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+bool ValidName(const std::string& s) {
+  if (s.empty() || s.size() > 64) return false;
+  for (char c : s)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.')) return false;
+  return true;
+}
+
+}  // namespace
+
+Result<SessionShape> ValidateHello(const v1::Hello& h) {
+  if (!ValidName(h.robot_id()))
+    return Bad("hello.robot_id", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.robot_id() + "\"");
+  if (!ValidName(h.site())) return Bad("hello.site", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.site() + "\"");
+  if (h.array().microphones_size() < 2)
+    return Bad("hello.array.microphones", "expected at least 2, got " + std::to_string(h.array().microphones_size()));
+  for (int i = 0; i < h.array().microphones_size(); ++i) {
+    const auto& m = h.array().microphones(i);
+    if (!std::isfinite(m.x()) || !std::isfinite(m.y()) || !std::isfinite(m.z()))
+      return Bad("hello.array.microphones[" + std::to_string(i) + "]", "expected finite coordinates");
+  }
+  if (!(h.array().sample_rate_hz() > 0) || !std::isfinite(h.array().sample_rate_hz()))
+    return Bad("hello.array.sample_rate_hz", "expected a positive rate, got " + Num(h.array().sample_rate_hz()));
+  const auto& p = h.processing();
+  if (p.method() == v1::DOA_METHOD_UNSPECIFIED) return Bad("hello.processing.method", "expected a DoA method");
+  if (p.azimuths() < 4 || p.azimuths() > 36000)
+    return Bad("hello.processing.azimuths", "expected an integer in [4, 36000], got " + std::to_string(p.azimuths()));
+  SessionShape shape;
+  shape.azimuths = p.azimuths();
+  for (int i = 0; i < h.lasers_size(); ++i) {
+    const auto& l = h.lasers(i);
+    const std::string field = "hello.lasers[" + std::to_string(i) + "]";
+    if (l.name().empty()) return Bad(field + ".name", "expected a name");
+    for (const auto& n : shape.laser_names)
+      if (n == l.name()) return Bad(field + ".name", "duplicate \"" + l.name() + "\"");
+    if (l.rays() < 1 || l.rays() > 100000) return Bad(field + ".rays", "expected an integer in [1, 100000], got " + std::to_string(l.rays()));
+    shape.laser_names.push_back(l.name());
+    shape.laser_rays.push_back(l.rays());
+  }
+  return shape;
+}
+
+Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t previous_time_unix_ns) {
+  if (f.seq() == 0) return Bad("frame.seq", "expected 1 or more, got 0");
+  const std::string at = "frame " + std::to_string(f.seq());
+  if (f.time_unix_ns() <= previous_time_unix_ns)
+    return Bad(at + ": time_unix_ns", std::to_string(f.time_unix_ns()) + " is not after the previous frame's " +
+                                          std::to_string(previous_time_unix_ns));
+  const auto& pose = f.pose().pose();
+  for (auto [name, v] : {std::pair{"x", pose.x()}, {"y", pose.y()}, {"theta", pose.theta()}})
+    if (!std::isfinite(v)) return Bad(at + ": pose." + name, "expected a finite number, got " + Num(v));
+  if (std::abs(pose.theta()) > 4 * M_PI) return Bad(at + ": pose.theta", "expected radians, got " + Num(pose.theta()));
+  if (f.pose().covariance_size() != 0 && f.pose().covariance_size() != 9)
+    return Bad(at + ": pose.covariance", "expected 0 or 9 values, got " + std::to_string(f.pose().covariance_size()));
+  for (double c : f.pose().covariance())
+    if (!std::isfinite(c)) return Bad(at + ": pose.covariance", "expected finite numbers, got " + Num(c));
+
+  const auto& a = f.audio();
+  if (static_cast<uint32_t>(a.powers_size()) != shape.azimuths)
+    return Bad(at + ": audio.powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
+                                          std::to_string(a.powers_size()));
+  for (int i = 0; i < a.powers_size(); ++i)
+    if (!std::isfinite(a.powers(i)) || a.powers(i) < 0)
+      return Bad(at + ": audio.powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(a.powers(i)));
+  if (!(a.azimuth_start() >= 0 && a.azimuth_start() < 2 * M_PI))
+    return Bad(at + ": audio.azimuth_start", "expected radians in [0, 2 pi), got " + Num(a.azimuth_start()));
+  for (int i = 0; i < a.peaks_size(); ++i) {
+    const auto& p = a.peaks(i);
+    if (!(p.azimuth() >= 0 && p.azimuth() < 2 * M_PI + 1e-9) || !std::isfinite(p.power()) || !std::isfinite(p.width()))
+      return Bad(at + ": audio.peaks[" + std::to_string(i) + "]", "expected an azimuth in [0, 2 pi) and finite power and width");
+  }
+
+  for (int i = 0; i < f.lasers_size(); ++i) {
+    const auto& l = f.lasers(i);
+    const std::string field = at + ": lasers[" + std::to_string(i) + "]";
+    size_t k = 0;
+    while (k < shape.laser_names.size() && shape.laser_names[k] != l.name()) ++k;
+    if (k == shape.laser_names.size()) return Bad(field + ".name", "\"" + l.name() + "\" was not declared in the Hello");
+    if (static_cast<uint32_t>(l.ranges_size()) != shape.laser_rays[k])
+      return Bad(field + ".ranges", "expected " + std::to_string(shape.laser_rays[k]) + " values, got " +
+                                        std::to_string(l.ranges_size()));
+    for (int r = 0; r < l.ranges_size(); ++r) {
+      const float v = l.ranges(r);
+      if (std::isnan(v) || v < 0 || (std::isinf(v) && v < 0))
+        return Bad(field + ".ranges[" + std::to_string(r) + "]", "expected a range >= 0 or +inf, got " + Num(v));
+    }
+  }
+  return OkStatus();
+}
+
+}  // namespace sonomap::ingest

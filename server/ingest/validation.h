@@ -1,0 +1,31 @@
+#pragma once
+// What the server accepts from an agent. Every check returns an error that
+// names the field and the value; nothing here trusts the wire.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+
+namespace sonomap::ingest {
+
+// What a session declared in its Hello, against which its frames are checked.
+struct SessionShape {
+  uint32_t azimuths = 0;
+  std::vector<uint32_t> laser_rays;  // per declared laser, by name order of Hello.lasers
+  std::vector<std::string> laser_names;
+};
+
+// Checks a Hello: robot id and site names, the array, processing, lasers and
+// (when present) the prior map. Returns the shape its frames must have.
+Result<SessionShape> ValidateHello(const v1::Hello& hello);
+
+// Checks a frame against its session: seq > 0, finite numbers, a scan of the
+// declared size with azimuths in range, laser scans of declared lasers and
+// sizes, ranges >= 0 or +inf (no return), and time strictly after
+// `previous_time_unix_ns` (pass INT64_MIN for the first frame).
+Status ValidateFrame(const v1::Frame& frame, const SessionShape& shape, int64_t previous_time_unix_ns);
+
+}  // namespace sonomap::ingest

@@ -1,0 +1,192 @@
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <future>
+#include <limits>
+#include <thread>
+
+#include "server/ingest/frame_writer.h"
+#include "server/ingest/validation.h"
+
+namespace sonomap::ingest {
+namespace {
+
+namespace fs = std::filesystem;
+
+v1::Hello GoodHello() {
+  v1::Hello h;
+  h.set_robot_id("r1");
+  h.set_site("lab");
+  for (int i = 0; i < 4; ++i) {
+    auto& m = *h.mutable_array()->add_microphones();
+    m.set_x(0.1 * std::cos(i));
+    m.set_y(0.1 * std::sin(i));
+  }
+  h.mutable_array()->set_sample_rate_hz(16000);
+  h.mutable_processing()->set_method(v1::DOA_METHOD_SRP);
+  h.mutable_processing()->set_azimuths(72);
+  auto& l = *h.add_lasers();
+  l.set_name("front");
+  l.set_rays(10);
+  return h;
+}
+
+v1::Frame GoodFrame(uint64_t seq) {
+  v1::Frame f;
+  f.set_seq(seq);
+  f.set_time_unix_ns(static_cast<int64_t>(seq) * 100'000'000);
+  f.mutable_pose()->mutable_pose()->set_x(1);
+  for (int i = 0; i < 72; ++i) f.mutable_audio()->add_powers(1e-4f);
+  auto& l = *f.add_lasers();
+  l.set_name("front");
+  for (int i = 0; i < 10; ++i) l.add_ranges(i == 3 ? std::numeric_limits<float>::infinity() : 2.0f);
+  return f;
+}
+
+TEST(ValidationTest, AcceptsAGoodSession) {
+  const auto shape = ValidateHello(GoodHello());
+  ASSERT_TRUE(shape.ok()) << shape.message();
+  EXPECT_EQ(shape->azimuths, 72u);
+  EXPECT_TRUE(ValidateFrame(GoodFrame(1), *shape, std::numeric_limits<int64_t>::min()).ok());
+}
+
+TEST(ValidationTest, BadHellosNameTheField) {
+  v1::Hello h = GoodHello();
+  h.set_robot_id("robot one");
+  EXPECT_EQ(ValidateHello(h).message(), "hello.robot_id: expected 1-64 characters of [A-Za-z0-9._-], got \"robot one\"");
+  h = GoodHello();
+  h.mutable_processing()->set_azimuths(2);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 2");
+  h = GoodHello();
+  h.mutable_array()->mutable_microphones()->RemoveLast();
+  h.mutable_array()->mutable_microphones()->RemoveLast();
+  h.mutable_array()->mutable_microphones()->RemoveLast();
+  EXPECT_EQ(ValidateHello(h).message(), "hello.array.microphones: expected at least 2, got 1");
+  h = GoodHello();
+  *h.add_lasers() = h.lasers(0);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.lasers[1].name: duplicate \"front\"");
+}
+
+TEST(ValidationTest, BadFramesNameTheField) {
+  const auto shape = *ValidateHello(GoodHello());
+  const int64_t first = std::numeric_limits<int64_t>::min();
+  v1::Frame f = GoodFrame(5);
+  f.mutable_audio()->mutable_powers()->RemoveLast();
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(),
+            "frame 5: audio.powers: expected 72 values (the session's azimuths), got 71");
+  f = GoodFrame(5);
+  f.mutable_audio()->set_powers(7, std::nanf(""));
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio.powers[7]: expected a finite power >= 0, got nan");
+  f = GoodFrame(5);
+  f.mutable_pose()->mutable_pose()->set_y(std::numeric_limits<double>::infinity());
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: pose.y: expected a finite number, got inf");
+  f = GoodFrame(5);
+  f.mutable_lasers(0)->set_ranges(2, -1.0f);
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: lasers[0].ranges[2]: expected a range >= 0 or +inf, got -1");
+  f = GoodFrame(5);
+  f.mutable_lasers(0)->set_name("back");
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: lasers[0].name: \"back\" was not declared in the Hello");
+  f = GoodFrame(5);
+  EXPECT_EQ(ValidateFrame(f, shape, f.time_unix_ns()).message(),
+            "frame 5: time_unix_ns: 500000000 is not after the previous frame's 500000000");
+  f = GoodFrame(5);
+  f.mutable_audio()->set_azimuth_start(7.0);
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio.azimuth_start: expected radians in [0, 2 pi), got 7");
+  EXPECT_EQ(ValidateFrame(GoodFrame(0), shape, first).message(), "frame.seq: expected 1 or more, got 0");
+}
+
+class FrameWriterTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("sonomap_writer_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::unique_ptr<storage::Database> Open() {
+    auto db = storage::Database::Open((dir_ / "db").string());
+    EXPECT_TRUE(db.ok()) << db.message();
+    return std::move(db).value();
+  }
+  // A site, a robot and a session, created on the writer thread.
+  int64_t MakeSession(FrameWriter& writer) {
+    std::promise<int64_t> id;
+    writer.Post([&](storage::Repository& repo) {
+      const auto site = repo.FindOrCreateSite({"lab", "map", 0.05, 0, 0, 1, 1}, 1);
+      const auto robot = repo.FindOrCreateRobot("r1", 1);
+      id.set_value(*repo.CreateSession(site->id, *robot, 1, "hello"));
+    });
+    return id.get_future().get();
+  }
+  fs::path dir_;
+};
+
+TEST_F(FrameWriterTest, EveryFrameIsAnsweredAndStoredOnce) {
+  FrameWriter writer(Open(), {64, 100000});
+  const int64_t session = MakeSession(writer);
+  // Four producers, each sending seq 1..500 of the same session: every
+  // frame arrives four times and must be stored once.
+  std::atomic<int> done{0}, stored{0}, errors{0};
+  std::vector<std::thread> producers;
+  for (int p = 0; p < 4; ++p)
+    producers.emplace_back([&] {
+      for (int64_t seq = 1; seq <= 500; ++seq)
+        while (!writer.Submit({session, seq, seq, 0, "payload"}, [&](const Status& s, bool was_new) {
+          if (!s.ok()) ++errors;
+          if (was_new) ++stored;
+          ++done;
+        }))
+          std::this_thread::yield();
+    });
+  for (auto& t : producers) t.join();
+  writer.Stop();
+  EXPECT_EQ(done, 2000);
+  EXPECT_EQ(errors, 0);
+  EXPECT_EQ(stored, 500);
+  const auto stats = writer.stats();
+  EXPECT_EQ(stats.frames_committed, 2000u);
+  EXPECT_EQ(stats.frames_new, 500u);
+  EXPECT_LT(stats.batches, 2000u);  // grouped
+  // Durable: a fresh connection sees them all.
+  auto db = Open();
+  storage::Repository repo(*db);
+  EXPECT_EQ((*repo.GetSession(session))->frame_count, 500);
+}
+
+TEST_F(FrameWriterTest, CallbackSeesTheFrameInTheDatabase) {
+  FrameWriter writer(Open());
+  const int64_t session = MakeSession(writer);
+  auto reader = Open();  // a second connection, as the REST side would use
+  storage::Repository repo(*reader);
+  std::promise<int64_t> seen;
+  writer.Submit({session, 1, 1, 0, "x"}, [&](const Status&, bool) { seen.set_value(*repo.LastSeq(session)); });
+  EXPECT_EQ(seen.get_future().get(), 1);
+}
+
+TEST_F(FrameWriterTest, AFullQueueRefusesAndStopDrains) {
+  FrameWriter writer(Open(), {16, 10});
+  const int64_t session = MakeSession(writer);
+  // Hold the writer thread so the queue fills.
+  std::promise<void> release;
+  auto released = release.get_future().share();
+  writer.Post([released](storage::Repository&) { released.wait(); });
+  int accepted = 0, refused = 0;
+  std::atomic<int> callbacks{0};
+  for (int64_t seq = 1; seq <= 20; ++seq)
+    (writer.Submit({session, seq, seq, 0, "x"}, [&](const Status&, bool) { ++callbacks; }) ? accepted : refused)++;
+  EXPECT_EQ(accepted, 10);
+  EXPECT_EQ(refused, 10);
+  release.set_value();
+  writer.Stop();  // commits what was queued
+  EXPECT_EQ(callbacks, 10);
+  EXPECT_FALSE(writer.Submit({session, 99, 99, 0, "x"}, [](const Status&, bool) {}));
+  auto db = Open();
+  storage::Repository repo(*db);
+  EXPECT_EQ(*repo.LastSeq(session), 10);
+}
+
+}  // namespace
+}  // namespace sonomap::ingest
