@@ -1,7 +1,9 @@
 // sonomap-server: ingests the agents' frame streams, keeps the maps in SQLite
-// and serves them. This build knows its options and version; the serving
-// parts come with the Ingest issue (see README.md, "Status").
+// and serves them. This build serves the REST API and /metrics over the
+// stored data; the agent endpoint /ws/agent comes with the rest of the
+// Ingest issue (see README.md, "Status").
 
+#include <charconv>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -9,15 +11,18 @@
 #include "common/cli.h"
 #include "common/cpu_check.h"
 #include "common/version.h"
+#include "server/api/rest.h"
+#include "server/ingest/frame_writer.h"
+#include "server/net/server.h"
 
 namespace {
 
 const std::vector<sonomap::CliOption> kOptions = {
-    {"db", "PATH", "SQLite database file", "./sonomap.db"},
+    {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
-    {"auth", "FILE", "token file (required unless listening on loopback)", ""},
-    {"web", "DIR", "folder of the browser viewer to serve", ""},
-    {"config", "FILE", "server configuration file", ""},
+    {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
+    {"threads", "N", "I/O threads", "2"},
+    {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
     {"help", "", "print this help and exit", ""},
     {"version", "", "print the version and exit", ""},
 };
@@ -30,18 +35,17 @@ void PrintUsage() {
       sonomap::FormatOptions(kOptions).c_str());
 }
 
+int Fail(const std::string& message, int code = 1) {
+  std::fprintf(stderr, "sonomap-server: %s\n", message.c_str());
+  return code;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) {
-    std::fprintf(stderr, "sonomap-server: %s\n", cpu.c_str());
-    return 1;
-  }
+  if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) return Fail(cpu);
   auto args = sonomap::CliArgs::Parse(argc, argv, 1, kOptions);
-  if (!args.ok()) {
-    std::fprintf(stderr, "sonomap-server: %s\n", args.message().c_str());
-    return 2;
-  }
+  if (!args.ok()) return Fail(args.message(), 2);
   if (args->Has("help")) {
     PrintUsage();
     return 0;
@@ -50,6 +54,56 @@ int main(int argc, char** argv) {
     std::printf("sonomap-server %s\n", sonomap::kVersion);
     return 0;
   }
-  std::fprintf(stderr, "sonomap-server: serving is not built yet (Ingest issue); see --help\n");
-  return 1;
+  if (!args->positional().empty()) return Fail("unexpected argument \"" + args->positional()[0] + "\" (see --help)", 2);
+
+  sonomap::net::ServerOptions options;
+  const std::string listen = args->GetOr("listen", "127.0.0.1:8080");
+  const auto colon = listen.rfind(':');
+  unsigned port = 0;
+  if (colon == std::string::npos || colon == 0 ||
+      std::from_chars(listen.data() + colon + 1, listen.data() + listen.size(), port).ec != std::errc() || port > 65535)
+    return Fail("--listen: expected HOST:PORT, got \"" + listen + "\"", 2);
+  options.host = listen.substr(0, colon);
+  if (options.host.size() > 2 && options.host.front() == '[' && options.host.back() == ']')
+    options.host = options.host.substr(1, options.host.size() - 2);
+  options.port = static_cast<uint16_t>(port);
+  auto threads = args->GetInt("threads", 2);
+  if (!threads.ok()) return Fail(threads.message(), 2);
+  if (*threads < 1 || *threads > 256) return Fail("--threads: expected 1 to 256, got " + std::to_string(*threads), 2);
+  options.threads = static_cast<int>(*threads);
+  const std::string sync = args->GetOr("synchronous", "normal");
+  if (sync != "normal" && sync != "full") return Fail("--synchronous: expected normal or full, got \"" + sync + "\"", 2);
+
+  sonomap::net::Auth auth = sonomap::net::Auth::Open();
+  if (const auto path = args->Get("auth")) {
+    auto loaded = sonomap::net::Auth::Load(*path);
+    if (!loaded.ok()) return Fail("--auth: " + loaded.message(), 2);
+    auth = std::move(loaded).value();
+  } else if (!sonomap::net::IsLoopback(options.host)) {
+    return Fail("refusing to listen on " + options.host +
+                    " without --auth FILE: unauthenticated clients are accepted on loopback only",
+                2);
+  }
+
+  const std::string db_path = args->GetOr("db", "./sonomap.db");
+  sonomap::storage::DatabaseOptions db_options;
+  db_options.synchronous_full = sync == "full";
+  auto writer_db = sonomap::storage::Database::Open(db_path, db_options);
+  if (!writer_db.ok()) return Fail(writer_db.message());
+  auto reader_db = sonomap::storage::Database::Open(db_path, db_options);
+  if (!reader_db.ok()) return Fail(reader_db.message());
+  sonomap::ingest::FrameWriter writer(std::move(writer_db).value());
+  sonomap::api::Metrics metrics;
+  sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
+
+  sonomap::net::Server server(options, std::move(auth), rest, metrics);
+  auto bound = server.Bind();
+  if (!bound.ok()) return Fail(bound.message());
+  const bool v6 = options.host.find(':') != std::string::npos;
+  std::printf("listening on http://%s%s%s:%u\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
+  std::fflush(stdout);
+  server.Run();
+  writer.Stop();  // everything queued is committed before the database closes
+  std::fprintf(stderr, "sonomap-server: stopped\n");
+  return 0;
 }

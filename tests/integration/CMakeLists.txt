@@ -6,3 +6,10 @@ target_compile_definitions(agent_integration_test PRIVATE
 add_dependencies(agent_integration_test sonomap-agent sonomap-server)
 gtest_discover_tests(agent_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)
+
+add_executable(server_integration_test server_test.cpp)
+target_link_libraries(server_integration_test PRIVATE sonomap_storage sonomap_beast Boost::json GTest::gtest GTest::gtest_main)
+target_compile_definitions(server_integration_test PRIVATE SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
+add_dependencies(server_integration_test sonomap-server)
+gtest_discover_tests(server_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,3 @@
+# sonomap_api: REST handlers and metrics, transport-free.
+add_library(sonomap_api STATIC rest.cpp metrics.cpp)
+target_link_libraries(sonomap_api PUBLIC sonomap_storage PRIVATE Boost::json)

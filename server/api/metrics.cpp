@@ -1,0 +1,52 @@
+#include "server/api/metrics.h"
+
+#include <cstdio>
+
+namespace sonomap::api {
+
+void Metrics::ObserveIngestLatency(double seconds) {
+  size_t i = 0;
+  while (i < kBuckets.size() && seconds > kBuckets[i]) ++i;
+  latency_counts_[i].fetch_add(1, std::memory_order_relaxed);
+  latency_sum_us_.fetch_add(static_cast<uint64_t>(seconds * 1e6), std::memory_order_relaxed);
+}
+
+std::string Metrics::Prometheus() const {
+  std::string out;
+  char line[256];
+  const auto counter = [&](const char* name, const char* help, uint64_t v) {
+    std::snprintf(line, sizeof line, "# HELP %s %s\n# TYPE %s counter\n%s %llu\n", name, help, name, name,
+                  static_cast<unsigned long long>(v));
+    out += line;
+  };
+  counter("sonomap_frames_received_total", "Frames received from agents.", frames_received);
+  counter("sonomap_frames_stored_total", "Frames committed to the database (first time seen).", frames_stored);
+  counter("sonomap_frames_duplicated_total", "Frames received again and not stored twice.", frames_duplicated);
+  counter("sonomap_frames_rejected_total", "Frames refused by validation.", frames_rejected);
+  counter("sonomap_sessions_opened_total", "Agent sessions opened or resumed.", sessions_opened);
+  counter("sonomap_sessions_closed_total", "Agent sessions closed by EndSession.", sessions_closed);
+  counter("sonomap_http_requests_total", "HTTP requests served.", http_requests);
+  counter("sonomap_bad_messages_total", "Malformed or unexpected messages.", bad_messages);
+  counter("sonomap_auth_failures_total", "Refused tokens.", auth_failures);
+  std::snprintf(line, sizeof line, "# HELP sonomap_connections Open connections.\n# TYPE sonomap_connections gauge\nsonomap_connections %lld\n",
+                static_cast<long long>(connections.load()));
+  out += line;
+  out += "# HELP sonomap_ingest_latency_seconds Frame receive-to-commit latency.\n# TYPE sonomap_ingest_latency_seconds histogram\n";
+  uint64_t cumulative = 0;
+  for (size_t i = 0; i < kBuckets.size(); ++i) {
+    cumulative += latency_counts_[i].load();
+    std::snprintf(line, sizeof line, "sonomap_ingest_latency_seconds_bucket{le=\"%g\"} %llu\n", kBuckets[i],
+                  static_cast<unsigned long long>(cumulative));
+    out += line;
+  }
+  cumulative += latency_counts_.back().load();
+  std::snprintf(line, sizeof line,
+                "sonomap_ingest_latency_seconds_bucket{le=\"+Inf\"} %llu\nsonomap_ingest_latency_seconds_sum %.6f\n"
+                "sonomap_ingest_latency_seconds_count %llu\n",
+                static_cast<unsigned long long>(cumulative), static_cast<double>(latency_sum_us_.load()) * 1e-6,
+                static_cast<unsigned long long>(cumulative));
+  out += line;
+  return out;
+}
+
+}  // namespace sonomap::api

@@ -1,0 +1,29 @@
+#pragma once
+// The server's counters and the ingest-latency histogram, exposed in the
+// Prometheus text format on /metrics. Updated from any thread (atomics).
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+namespace sonomap::api {
+
+class Metrics {
+ public:
+  std::atomic<uint64_t> frames_received{0}, frames_stored{0}, frames_duplicated{0}, frames_rejected{0};
+  std::atomic<uint64_t> sessions_opened{0}, sessions_closed{0};
+  std::atomic<int64_t> connections{0};
+  std::atomic<uint64_t> http_requests{0}, bad_messages{0}, auth_failures{0};
+
+  // Receive-to-commit latency of one frame, seconds.
+  void ObserveIngestLatency(double seconds);
+  std::string Prometheus() const;
+
+ private:
+  static constexpr std::array<double, 12> kBuckets = {0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5};
+  std::array<std::atomic<uint64_t>, kBuckets.size() + 1> latency_counts_{};  // last: +Inf
+  std::atomic<uint64_t> latency_sum_us_{0};
+};
+
+}  // namespace sonomap::api

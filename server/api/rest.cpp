@@ -1,0 +1,121 @@
+#include "server/api/rest.h"
+
+#include <boost/json.hpp>
+#include <charconv>
+#include <ctime>
+
+#include "common/version.h"
+#include "server/storage/repository.h"
+
+namespace sonomap::api {
+namespace {
+
+namespace json = boost::json;
+
+RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n"}; }
+RestResponse Error(int status, const std::string& message) { return Json(status, json::object{{"error", message}}); }
+
+// RFC 3339, UTC, milliseconds.
+std::string Rfc3339(int64_t unix_ns) {
+  const std::time_t s = static_cast<std::time_t>(unix_ns / 1'000'000'000);
+  std::tm tm{};
+  gmtime_r(&s, &tm);
+  char buf[40];
+  const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
+  std::snprintf(buf + n, sizeof buf - n, ".%03dZ", static_cast<int>((unix_ns / 1'000'000) % 1000));
+  return buf;
+}
+
+json::object SiteJson(const storage::SiteRecord& s) {
+  return {{"name", s.name},
+          {"map_sha256", s.map_sha256},
+          {"resolution", s.resolution},
+          {"origin", json::array{s.origin_x, s.origin_y}},
+          {"width", s.width},
+          {"height", s.height},
+          {"created_at", Rfc3339(s.created_at_ns)}};
+}
+
+json::object SessionJson(const storage::SessionRecord& s, bool detail) {
+  json::object o{{"id", s.id},
+                 {"robot", s.robot},
+                 {"started_at", Rfc3339(s.started_at_ns)},
+                 {"ended_at", s.ended_at_ns ? json::value(Rfc3339(*s.ended_at_ns)) : json::value(nullptr)},
+                 {"status", s.status},
+                 {"frame_count", s.frame_count}};
+  if (detail) {
+    o["site"] = s.site;
+    o["last_seq"] = s.last_seq;
+    o["started_at_unix_ns"] = s.started_at_ns;
+  }
+  return o;
+}
+
+// Splits "/a/b/c?q" into {"a", "b", "c"}; percent-escapes are refused.
+std::vector<std::string> Segments(const std::string& target) {
+  std::vector<std::string> out;
+  const std::string path = target.substr(0, target.find('?'));
+  size_t i = 1;
+  while (i <= path.size()) {
+    const size_t j = path.find('/', i);
+    out.push_back(path.substr(i, j == std::string::npos ? std::string::npos : j - i));
+    if (j == std::string::npos) break;
+    i = j + 1;
+  }
+  if (!out.empty() && out.back().empty()) out.pop_back();  // trailing slash
+  return out;
+}
+
+}  // namespace
+
+RestApi::RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics)
+    : db_(std::move(reader)), metrics_(metrics) {}
+
+RestResponse RestApi::Handle(const std::string& method, const std::string& target) {
+  if (target.find("..") != std::string::npos || target.find('%') != std::string::npos)
+    return Error(400, "bad request target");
+  const auto seg = Segments(target);
+  if (seg.size() == 1 && seg[0] == "metrics") {
+    if (method != "GET") return Error(405, "only GET");
+    return {200, "text/plain; version=0.0.4", metrics_.Prometheus()};
+  }
+  if (seg.size() < 3 || seg[0] != "api" || seg[1] != "v1") return Error(404, "no such resource: " + target);
+  if (method != "GET") return Error(405, "only GET is supported on " + target);
+  std::lock_guard<std::mutex> lock(mutex_);
+  storage::Repository repo(*db_);
+  if (seg.size() == 3 && seg[2] == "health")
+    return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
+  if (seg[2] == "sites") {
+    if (seg.size() == 3) {
+      auto sites = repo.ListSites();
+      if (!sites.ok()) return Error(500, sites.message());
+      json::array a;
+      for (const auto& s : *sites) a.push_back(SiteJson(s));
+      return Json(200, a);
+    }
+    auto site = repo.FindSite(seg[3]);
+    if (!site.ok()) return Error(500, site.message());
+    if (!*site) return Error(404, "no site \"" + seg[3] + "\"");
+    if (seg.size() == 4) return Json(200, SiteJson(**site));
+    if (seg.size() == 5 && seg[4] == "sessions") {
+      auto sessions = repo.ListSessions(seg[3]);
+      if (!sessions.ok()) return Error(500, sessions.message());
+      json::array a;
+      for (const auto& s : *sessions) a.push_back(SessionJson(s, false));
+      return Json(200, a);
+    }
+  }
+  if (seg[2] == "sessions" && seg.size() == 4) {
+    int64_t id = 0;
+    const auto [end, ec] = std::from_chars(seg[3].data(), seg[3].data() + seg[3].size(), id);
+    if (ec != std::errc() || end != seg[3].data() + seg[3].size() || id <= 0)
+      return Error(400, "session id: expected a positive integer, got \"" + seg[3] + "\"");
+    auto session = repo.GetSession(id);
+    if (!session.ok()) return Error(500, session.message());
+    if (!*session) return Error(404, "no session " + seg[3]);
+    return Json(200, SessionJson(**session, true));
+  }
+  return Error(404, "no such resource: " + target);
+}
+
+}  // namespace sonomap::api

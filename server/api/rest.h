@@ -1,0 +1,42 @@
+#pragma once
+// The REST API (JSON) and /metrics, independent of the transport: a request
+// target in, a status, content type and body out.
+//
+//   GET /api/v1/health
+//   GET /api/v1/sites
+//   GET /api/v1/sites/{site}
+//   GET /api/v1/sites/{site}/sessions
+//   GET /api/v1/sessions/{id}
+//   GET /metrics                         (Prometheus text format)
+//
+// Reads go through their own database connection (WAL: readers never block
+// the writer), one request at a time.
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "server/api/metrics.h"
+#include "server/storage/database.h"
+
+namespace sonomap::api {
+
+struct RestResponse {
+  int status = 200;
+  std::string content_type = "application/json";
+  std::string body;
+};
+
+class RestApi {
+ public:
+  RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics);
+  // `method` as sent ("GET"); `target` the request target (path and query).
+  RestResponse Handle(const std::string& method, const std::string& target);
+
+ private:
+  std::mutex mutex_;
+  std::unique_ptr<storage::Database> db_;
+  const Metrics& metrics_;
+};
+
+}  // namespace sonomap::api

@@ -1,0 +1,60 @@
+#include "server/net/auth.h"
+
+#include <fstream>
+#include <sstream>
+
+namespace sonomap::net {
+namespace {
+
+// Compares without an early exit, so the time taken does not reveal how much
+// of a token matched.
+bool ConstantTimeEqual(const std::string& a, const std::string& b) {
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  const size_t n = std::max(a.size(), b.size());
+  for (size_t i = 0; i < n; ++i)
+    diff |= static_cast<unsigned char>((i < a.size() ? a[i] : 0) ^ (i < b.size() ? b[i] : 0));
+  return diff == 0;
+}
+
+}  // namespace
+
+Result<Auth> Auth::Load(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return Status::Error(path + ": cannot open");
+  Auth auth;
+  auth.enabled_ = true;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream words(line);
+    std::string token, role, robot;
+    words >> token >> role >> robot;
+    if (token.empty()) continue;
+    const std::string where = path + ": line " + std::to_string(n);
+    if (token.size() < 16) return Status::Error(where + ": a token needs at least 16 characters");
+    Principal p;
+    if (role == "agent") {
+      if (robot.empty()) return Status::Error(where + ": an agent token needs its robot id");
+      p = {Role::kAgent, robot};
+    } else if (role == "viewer") {
+      p = {Role::kViewer, ""};
+    } else if (role == "admin") {
+      p = {Role::kAdmin, ""};
+    } else {
+      return Status::Error(where + ": role: expected agent, viewer or admin, got \"" + role + "\"");
+    }
+    auth.entries_.push_back({token, p});
+  }
+  if (auth.entries_.empty()) return Status::Error(path + ": no tokens");
+  return auth;
+}
+
+std::optional<Principal> Auth::Check(const std::string& token) const {
+  if (!enabled_) return Principal{Role::kAdmin, ""};
+  std::optional<Principal> found;
+  for (const auto& e : entries_)  // every entry, always: no timing hint either
+    if (ConstantTimeEqual(e.token, token) && !found) found = e.principal;
+  return found;
+}
+
+}  // namespace sonomap::net

@@ -1,0 +1,53 @@
+#pragma once
+// The HTTP/WebSocket server, structured after Boost.Beast's advanced server:
+// a listener accepts connections, each an HttpSession on its own strand that
+// reads requests with a body limit and a timeout and answers them in order.
+// I/O runs on `threads` threads. Stop() (also on SIGINT/SIGTERM, see Run)
+// stops accepting, lets sessions finish, and returns from Run.
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/status.h"
+#include "server/api/metrics.h"
+#include "server/api/rest.h"
+#include "server/net/auth.h"
+
+namespace sonomap::net {
+
+struct ServerOptions {
+  std::string host = "127.0.0.1";
+  uint16_t port = 8080;  // 0: any free port
+  int threads = 2;
+  size_t body_limit = 64 * 1024;  // HTTP request bodies, bytes
+  int timeout_s = 30;             // idle HTTP connection
+};
+
+// Whether `host` is a loopback address (127.0.0.0/8, ::1, localhost).
+bool IsLoopback(const std::string& host);
+
+class Server {
+ public:
+  Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics);
+  ~Server();
+  // Binds the listening socket; the port actually bound (for port 0).
+  Result<uint16_t> Bind();
+  // Serves until Stop() or SIGINT/SIGTERM.
+  void Run();
+  void Stop();
+
+ private:
+  class Listener;
+  ServerOptions options_;
+  Auth auth_;
+  api::RestApi& rest_;
+  api::Metrics& metrics_;
+  boost::asio::io_context io_;
+  std::shared_ptr<Listener> listener_;
+};
+
+}  // namespace sonomap::net
