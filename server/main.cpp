@@ -1,7 +1,6 @@
-// sonomap-server: ingests the agents' frame streams, keeps the maps in SQLite
-// and serves them. This build serves the REST API and /metrics over the
-// stored data; the agent endpoint /ws/agent comes with the rest of the
-// Ingest issue (see README.md, "Status").
+// sonomap-server: ingests the agents' frame streams on /ws/agent, keeps them
+// in SQLite and serves the REST API and /metrics. The mapping engines and the
+// viewer come with their issues (see README.md, "Status").
 
 #include <charconv>
 #include <cstdio>
@@ -96,7 +95,8 @@ int main(int argc, char** argv) {
   sonomap::api::Metrics metrics;
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
 
-  sonomap::net::Server server(options, std::move(auth), rest, metrics);
+  sonomap::ingest::IngestService ingest(writer);
+  sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
   const bool v6 = options.host.find(':') != std::string::npos;

@@ -1,4 +1,4 @@
 # sonomap_ingest: what the server accepts (validation) and the writer thread
 # that makes it durable. No networking: the net layer calls in.
-add_library(sonomap_ingest STATIC validation.cpp frame_writer.cpp)
+add_library(sonomap_ingest STATIC validation.cpp frame_writer.cpp ingest_service.cpp)
 target_link_libraries(sonomap_ingest PUBLIC sonomap_storage sonomap_proto Threads::Threads)

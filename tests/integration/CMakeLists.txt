@@ -8,7 +8,7 @@ gtest_discover_tests(agent_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_D
   PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)
 
 add_executable(server_integration_test server_test.cpp)
-target_link_libraries(server_integration_test PRIVATE sonomap_storage sonomap_beast Boost::json GTest::gtest GTest::gtest_main)
+target_link_libraries(server_integration_test PRIVATE sonomap_storage sonomap_proto sonomap_beast Boost::json GTest::gtest GTest::gtest_main)
 target_compile_definitions(server_integration_test PRIVATE SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
 add_dependencies(server_integration_test sonomap-server)
 gtest_discover_tests(server_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}

@@ -9,12 +9,14 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
 #include <boost/json.hpp>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <thread>
 
+#include "proto/sonomap/v1/agent.pb.h"
 #include "server/storage/repository.h"
 
 namespace {
@@ -217,6 +219,266 @@ TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
 
   Process busy = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:99999"});
   EXPECT_EQ(busy.Wait(), 2);
+}
+
+namespace v1 = sonomap::v1;
+namespace websocket = beast::websocket;
+
+// A minimal agent for the protocol tests: one WebSocket, blocking calls.
+class TestAgent {
+ public:
+  explicit TestAgent(uint16_t port) : ws_(io_) {
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws_).connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+    beast::get_lowest_layer(ws_).expires_never();
+    ws_.handshake("127.0.0.1", "/ws/agent");
+    ws_.binary(true);
+  }
+  void Send(const v1::AgentMessage& m) { ws_.write(boost::asio::buffer(m.SerializeAsString())); }
+  void SendRaw(const std::string& bytes) { ws_.write(boost::asio::buffer(bytes)); }
+  // The next message, or nothing when the server closed the connection.
+  std::optional<v1::ServerMessage> Receive() {
+    beast::flat_buffer buffer;
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    ws_.read(buffer, ec);
+    if (ec) return std::nullopt;
+    v1::ServerMessage m;
+    EXPECT_TRUE(m.ParseFromArray(buffer.data().data(), static_cast<int>(buffer.size())));
+    return m;
+  }
+  // Reads until an Ack covers `seq` (acks may be coalesced).
+  bool AwaitAck(uint64_t seq) {
+    while (auto m = Receive()) {
+      if (m->has_ack() && m->ack().up_to_seq() >= seq) return true;
+      if (m->has_error()) return false;
+    }
+    return false;
+  }
+  websocket::close_reason CloseReason() const { return ws_.reason(); }
+  void Drop() {
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().close(ec);
+  }
+
+ private:
+  boost::asio::io_context io_;
+  websocket::stream<beast::tcp_stream> ws_;
+};
+
+v1::AgentMessage HelloMessage(const std::string& robot, uint64_t resume = 0, int map_variant = 0, const std::string& token = "") {
+  v1::AgentMessage m;
+  auto& h = *m.mutable_hello();
+  h.set_robot_id(robot);
+  h.set_site("lab");
+  h.set_token(token);
+  h.set_resume_session_id(resume);
+  for (int i = 0; i < 4; ++i) {
+    auto& mic = *h.mutable_array()->add_microphones();
+    mic.set_x(0.1 * std::cos(i));
+    mic.set_y(0.1 * std::sin(i));
+  }
+  h.mutable_array()->set_sample_rate_hz(16000);
+  h.mutable_processing()->set_method(v1::DOA_METHOD_SRP);
+  h.mutable_processing()->set_azimuths(72);
+  auto& l = *h.add_lasers();
+  l.set_name("front");
+  l.set_rays(10);
+  auto& map = *h.mutable_prior_map();
+  map.set_resolution(0.05);
+  map.set_width(4);
+  map.set_height(4);
+  map.set_cells(std::string(16, map_variant == 0 ? '\0' : 'd'));
+  h.set_started_at_unix_ns(1'700'000'000'000'000'000);
+  return m;
+}
+
+v1::AgentMessage FrameMessage(uint64_t seq) {
+  v1::AgentMessage m;
+  auto& f = *m.mutable_frame();
+  f.set_seq(seq);
+  f.set_time_unix_ns(1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * 100'000'000);
+  f.mutable_pose()->mutable_pose()->set_x(1.0 + 0.01 * static_cast<double>(seq));
+  for (int i = 0; i < 72; ++i) f.mutable_audio()->add_powers(1e-4f * static_cast<float>(i));
+  auto& l = *f.add_lasers();
+  l.set_name("front");
+  for (int i = 0; i < 10; ++i) l.add_ranges(2.0f);
+  return m;
+}
+
+v1::AgentMessage EndMessage(uint64_t last) {
+  v1::AgentMessage m;
+  m.mutable_end_session()->set_last_seq(last);
+  return m;
+}
+
+int64_t StoredFrames(const std::string& db_path) {
+  auto db = sonomap::storage::Database::Open(db_path);
+  auto st = (*db)->Prepare("SELECT COUNT(*), COUNT(DISTINCT session_id || '/' || seq) FROM frames");
+  EXPECT_TRUE(*st->Step());
+  EXPECT_EQ(st->Int(0), st->Int(1));  // never a (session, seq) twice
+  return st->Int(0);
+}
+
+class AgentProtocolTest : public ServerTest {
+ protected:
+  Process StartServer(std::vector<std::string> extra = {}) {
+    std::vector<std::string> args = {SONOMAP_SERVER, "--db", Path("p.db"), "--listen", "127.0.0.1:0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    Process p = Process::Start(args);
+    EXPECT_TRUE(p.WaitFor("listening on http://127.0.0.1:")) << p.text;
+    EXPECT_TRUE(p.WaitFor("\n"));
+    return p;
+  }
+};
+
+TEST_F(AgentProtocolTest, OneSessionEndToEnd) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  TestAgent agent(port);
+  agent.Send(HelloMessage("r1"));
+  const auto welcome = agent.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  EXPECT_EQ(welcome->welcome().last_durable_seq(), 0u);
+  const uint64_t session = welcome->welcome().session_id();
+  for (uint64_t seq = 1; seq <= 50; ++seq) agent.Send(FrameMessage(seq));  // windowed: no waiting
+  ASSERT_TRUE(agent.AwaitAck(50));
+  for (uint64_t seq = 10; seq <= 20; ++seq) agent.Send(FrameMessage(seq));  // a replay: acked, not stored
+  ASSERT_TRUE(agent.AwaitAck(50));
+  agent.Send(EndMessage(50));
+  std::optional<v1::ServerMessage> closed;
+  while ((closed = agent.Receive()) && !closed->has_session_closed()) {}
+  ASSERT_TRUE(closed);
+  EXPECT_EQ(closed->session_closed().session_id(), session);
+  EXPECT_EQ(closed->session_closed().frame_count(), 50u);
+  EXPECT_FALSE(agent.Receive());  // then the server closes
+  EXPECT_EQ(agent.CloseReason().code, websocket::close_code::normal);
+
+  const auto r = Get(port, "/api/v1/sessions/" + std::to_string(session));
+  const auto body = json::parse(r.body);
+  EXPECT_EQ(body.at("status"), "closed");
+  EXPECT_EQ(body.at("frame_count"), 50);
+  const std::string metrics = Get(port, "/metrics").body;
+  EXPECT_NE(metrics.find("sonomap_frames_stored_total 50\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_frames_duplicated_total 11\n"), std::string::npos) << metrics;
+  EXPECT_EQ(StoredFrames(Path("p.db")), 50);
+}
+
+TEST_F(AgentProtocolTest, ResumesAfterADroppedConnection) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  uint64_t session = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("r2"));
+    session = agent.Receive()->welcome().session_id();
+    for (uint64_t seq = 1; seq <= 30; ++seq) agent.Send(FrameMessage(seq));
+    ASSERT_TRUE(agent.AwaitAck(30));
+    agent.Drop();
+  }
+  TestAgent again(port);
+  again.Send(HelloMessage("r2", session));
+  const auto welcome = again.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome());
+  EXPECT_EQ(welcome->welcome().session_id(), session);
+  EXPECT_EQ(welcome->welcome().last_durable_seq(), 30u);
+  for (uint64_t seq = 25; seq <= 40; ++seq) again.Send(FrameMessage(seq));  // overlaps what is stored
+  again.Send(EndMessage(40));
+  std::optional<v1::ServerMessage> closed;
+  while ((closed = again.Receive()) && !closed->has_session_closed()) {}
+  ASSERT_TRUE(closed);
+  EXPECT_EQ(closed->session_closed().frame_count(), 40u);
+}
+
+TEST_F(AgentProtocolTest, ServerKilledMidSessionLosesNothingAndStoresNothingTwice) {
+  uint64_t session = 0, acked = 0;
+  {
+    Process server = StartServer();
+    TestAgent agent(Port(server));
+    agent.Send(HelloMessage("r3"));
+    session = agent.Receive()->welcome().session_id();
+    for (uint64_t seq = 1; seq <= 200; ++seq) agent.Send(FrameMessage(seq));
+    // Read a few acks, then kill the server with frames still in flight.
+    while (auto m = agent.Receive()) {
+      if (m->has_ack()) acked = m->ack().up_to_seq();
+      if (acked >= 50) break;
+    }
+    kill(server.pid, SIGKILL);
+    EXPECT_EQ(server.Wait(), 128 + SIGKILL);
+  }
+  ASSERT_GE(acked, 50u);
+  Process server = StartServer();
+  TestAgent agent(Port(server));
+  agent.Send(HelloMessage("r3", session));
+  const auto welcome = agent.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  // Everything acknowledged survived the kill.
+  EXPECT_GE(welcome->welcome().last_durable_seq(), acked);
+  for (uint64_t seq = welcome->welcome().last_durable_seq() + 1; seq <= 200; ++seq) agent.Send(FrameMessage(seq));
+  agent.Send(EndMessage(200));
+  std::optional<v1::ServerMessage> closed;
+  while ((closed = agent.Receive()) && !closed->has_session_closed()) {}
+  ASSERT_TRUE(closed);
+  EXPECT_EQ(closed->session_closed().frame_count(), 200u);
+  EXPECT_EQ(StoredFrames(Path("p.db")), 200);
+}
+
+// Sends `first` (and `second`) and returns the Error the server answers with.
+v1::Error ErrorFor(uint16_t port, const std::string& first, const std::string& second = "") {
+  TestAgent agent(port);
+  agent.SendRaw(first);
+  if (!second.empty()) {
+    const auto welcome = agent.Receive();
+    EXPECT_TRUE(welcome && welcome->has_welcome());
+    agent.SendRaw(second);
+  }
+  while (auto m = agent.Receive())
+    if (m->has_error()) {
+      EXPECT_FALSE(agent.Receive());  // and the connection is closed
+      EXPECT_EQ(std::string(agent.CloseReason().reason.c_str()), m->error().message().substr(0, 120));
+      return m->error();
+    }
+  return {};
+}
+
+TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
+  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nadmin-token-0123456789 admin\n";
+  Process server = StartServer({"--auth", Path("auth")});
+  const uint16_t port = Port(server);
+  const std::string hello = HelloMessage("r1", 0, 0, "agent-token-0123456789").SerializeAsString();
+
+  auto e = ErrorFor(port, "\xff\xff garbage");
+  EXPECT_EQ(e.code(), v1::Error::CODE_BAD_MESSAGE);
+  EXPECT_EQ(e.message(), "expected a binary sonomap.v1.AgentMessage");
+  e = ErrorFor(port, FrameMessage(1).SerializeAsString());
+  EXPECT_EQ(e.message(), "a Frame before Hello");
+  e = ErrorFor(port, v1::AgentMessage().SerializeAsString());
+  EXPECT_EQ(e.message(), "an empty or unknown message type");
+  e = ErrorFor(port, HelloMessage("r1", 0, 0, "wrong-token-0123456789").SerializeAsString());
+  EXPECT_EQ(e.code(), v1::Error::CODE_UNAUTHENTICATED);
+  e = ErrorFor(port, HelloMessage("r9", 0, 0, "agent-token-0123456789").SerializeAsString());
+  EXPECT_EQ(e.message(), "this token may not speak for robot \"r9\"");
+  v1::AgentMessage bad_frame = FrameMessage(1);
+  bad_frame.mutable_frame()->mutable_audio()->mutable_powers()->RemoveLast();
+  e = ErrorFor(port, hello, bad_frame.SerializeAsString());
+  EXPECT_EQ(e.code(), v1::Error::CODE_INVALID_FRAME);
+  EXPECT_EQ(e.message(), "frame 1: audio.powers: expected 72 values (the session's azimuths), got 71");
+  e = ErrorFor(port, HelloMessage("r1", 0, 1, "agent-token-0123456789").SerializeAsString());  // another map for "lab"
+  EXPECT_EQ(e.code(), v1::Error::CODE_MAP_MISMATCH);
+  EXPECT_NE(e.message().find("the prior map differs"), std::string::npos) << e.message();
+  e = ErrorFor(port, HelloMessage("r1", 999, 0, "agent-token-0123456789").SerializeAsString());
+  EXPECT_EQ(e.message(), "resume_session_id: no session 999");
+  v1::AgentMessage bad_hello = HelloMessage("r1", 0, 0, "agent-token-0123456789");
+  bad_hello.mutable_hello()->mutable_processing()->set_azimuths(1);
+  e = ErrorFor(port, bad_hello.SerializeAsString());
+  EXPECT_EQ(e.message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 1");
+
+  const std::string metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+  EXPECT_NE(metrics.find("sonomap_bad_messages_total 3\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_auth_failures_total 2\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
+  // The server is still up and serving.
+  EXPECT_EQ(Get(port, "/api/v1/health", "admin-token-0123456789").status, 200);
 }
 
 }  // namespace

@@ -1,0 +1,97 @@
+#include "server/ingest/ingest_service.h"
+
+#include <limits>
+
+#include "common/sha256.h"
+#include "common/time.h"
+
+namespace sonomap::ingest {
+
+void IngestService::Open(const v1::Hello& hello, OpenDone done) {
+  auto shape = ValidateHello(hello);
+  if (!shape.ok()) {
+    const SessionError e{v1::Error::CODE_BAD_MESSAGE, shape.message()};
+    done(nullptr, &e);
+    return;
+  }
+  // The map's canonical bytes: deterministic serialization of what was parsed.
+  std::string map;
+  if (hello.has_prior_map()) {
+    google::protobuf::io::StringOutputStream raw(&map);
+    google::protobuf::io::CodedOutputStream coded(&raw);
+    coded.SetSerializationDeterministic(true);
+    hello.prior_map().SerializeToCodedStream(&coded);
+  }
+  v1::Hello stored = hello;
+  stored.clear_token();  // never store credentials
+  stored.clear_prior_map();  // kept once, with the site
+  std::string hello_bytes = stored.SerializeAsString();
+  const bool posted = writer_.Post([hello, shape = *shape, map = std::move(map), hello_bytes = std::move(hello_bytes),
+                                    done](storage::Repository& repo) mutable {
+    const auto fail = [&](v1::Error::Code code, const std::string& message) {
+      const SessionError e{code, message};
+      done(nullptr, &e);
+    };
+    const int64_t now = ToUnixNanos(UnixClock::now());
+    auto site = repo.FindSite(hello.site());
+    if (!site.ok()) return fail(v1::Error::CODE_INTERNAL, site.message());
+    if (!*site) {
+      if (map.empty())
+        return fail(v1::Error::CODE_MAP_MISMATCH, "site \"" + hello.site() + "\" is new to this server: send its prior_map");
+      const auto& m = hello.prior_map();
+      auto created = repo.FindOrCreateSite({hello.site(), map, m.resolution(), m.origin().x(), m.origin().y(),
+                                            static_cast<int64_t>(m.width()), static_cast<int64_t>(m.height())}, now);
+      if (!created.ok()) return fail(v1::Error::CODE_MAP_MISMATCH, created.message());
+      site = std::optional<storage::SiteRecord>(*created);
+    } else {
+      const std::string sha = map.empty() ? hello.prior_map_sha256() : Sha256Hex(map);
+      if (!sha.empty() && sha != (*site)->map_sha256)
+        return fail(v1::Error::CODE_MAP_MISMATCH, "site \"" + hello.site() + "\": the prior map differs from the site's (sha256 " +
+                                                      sha.substr(0, 12) + "... vs " + (*site)->map_sha256.substr(0, 12) + "...)");
+    }
+    auto robot = repo.FindOrCreateRobot(hello.robot_id(), now);
+    if (!robot.ok()) return fail(v1::Error::CODE_INTERNAL, robot.message());
+
+    OpenedSession opened;
+    opened.shape = shape;
+    opened.last_time_unix_ns = std::numeric_limits<int64_t>::min();
+    if (hello.resume_session_id() != 0) {
+      const int64_t id = static_cast<int64_t>(hello.resume_session_id());
+      auto existing = repo.GetSession(id);
+      if (!existing.ok()) return fail(v1::Error::CODE_INTERNAL, existing.message());
+      if (!*existing) return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: no session " + std::to_string(id));
+      if ((*existing)->robot != hello.robot_id() || (*existing)->site != hello.site())
+        return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
+                                                         " belongs to another robot or site");
+      if ((*existing)->status != "open")
+        return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) + " is closed");
+      opened.session_id = id;
+      opened.resumed = true;
+      opened.last_durable_seq = (*existing)->last_seq;
+      if (opened.last_durable_seq > 0) {
+        auto last = repo.Frames(id, opened.last_durable_seq - 1, 1);
+        if (last.ok() && !last->empty()) opened.last_time_unix_ns = last->front().time_unix_ns;
+      }
+    } else {
+      auto id = repo.CreateSession((*site)->id, *robot, hello.started_at_unix_ns(), hello_bytes);
+      if (!id.ok()) return fail(v1::Error::CODE_INTERNAL, id.message());
+      opened.session_id = *id;
+    }
+    done(&opened, nullptr);
+  });
+  if (!posted) {
+    const SessionError e{v1::Error::CODE_OVERLOADED, "the server is shutting down"};
+    done(nullptr, &e);
+  }
+}
+
+void IngestService::Close(int64_t session_id, int64_t ended_at_ns, CloseDone done) {
+  const bool posted = writer_.Post([session_id, ended_at_ns, done](storage::Repository& repo) {
+    const Status s = repo.CloseSession(session_id, ended_at_ns);
+    auto session = repo.GetSession(session_id);
+    done(s, session.ok() && *session ? (*session)->frame_count : 0);
+  });
+  if (!posted) done(Status::Error("the server is shutting down"), 0);
+}
+
+}  // namespace sonomap::ingest

@@ -1,0 +1,54 @@
+#pragma once
+// Opening, resuming and closing agent sessions: the database side of the
+// /ws/agent protocol, run on the writer thread (so it is ordered with the
+// frames). Transport-free: the net layer calls in and gets callbacks.
+
+#include <functional>
+#include <string>
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "server/ingest/frame_writer.h"
+#include "server/ingest/validation.h"
+
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+
+namespace sonomap::ingest {
+
+struct OpenedSession {
+  int64_t session_id = 0;
+  int64_t last_durable_seq = 0;    // 0: nothing stored yet
+  int64_t last_time_unix_ns = 0;   // of that frame (INT64_MIN when none)
+  SessionShape shape;
+  bool resumed = false;
+};
+
+// An error for the agent: the protocol code and a message.
+struct SessionError {
+  v1::Error::Code code;
+  std::string message;
+};
+
+class IngestService {
+ public:
+  explicit IngestService(FrameWriter& writer) : writer_(writer) {}
+
+  using OpenDone = std::function<void(const OpenedSession* opened, const SessionError* error)>;
+  // Validates the Hello, finds or creates the site (its map must match) and
+  // the robot, then opens a new session or resumes `resume_session_id`.
+  // `done` runs on the writer thread.
+  void Open(const v1::Hello& hello, OpenDone done);
+
+  using CloseDone = std::function<void(const Status& status, int64_t frame_count)>;
+  // Closes the session after everything submitted before this call is
+  // committed. `done` runs on the writer thread.
+  void Close(int64_t session_id, int64_t ended_at_ns, CloseDone done);
+
+  FrameWriter& writer() { return writer_; }
+
+ private:
+  FrameWriter& writer_;
+};
+
+}  // namespace sonomap::ingest
