@@ -51,10 +51,11 @@ Result<Auth> Auth::Load(const std::string& path) {
 
 std::optional<Principal> Auth::Check(const std::string& token) const {
   if (!enabled_) return Principal{Role::kAdmin, ""};
-  std::optional<Principal> found;
-  for (const auto& e : entries_)  // every entry, always: no timing hint either
-    if (ConstantTimeEqual(e.token, token) && !found) found = e.principal;
-  return found;
+  size_t match = entries_.size();
+  for (size_t i = 0; i < entries_.size(); ++i)  // every entry, always: no timing hint either
+    if (ConstantTimeEqual(entries_[i].token, token) && match == entries_.size()) match = i;
+  if (match == entries_.size()) return std::nullopt;
+  return entries_[match].principal;
 }
 
 }  // namespace sonomap::net
