@@ -5,15 +5,16 @@
 #   localization/   sonomap_localization  particle filter on the prior map
 #   sensors/        sonomap_sensors       the SensorSource seam: simulator, recording, live driver
 #   frames/         sonomap_frames        the frame pipeline: DoA + pose + lasers -> v1::Frame
-# uplink/ arrives with the Ingest issue.
+#   uplink/         sonomap_uplink        spool + WebSocket client to sonomap-server
 add_subdirectory(sim)
 add_subdirectory(io)
 add_subdirectory(doa)
 add_subdirectory(localization)
 add_subdirectory(sensors)
 add_subdirectory(frames)
+add_subdirectory(uplink)
 
 add_executable(sonomap-agent main.cpp commands.cpp)
 target_compile_definitions(sonomap-agent PRIVATE SONOMAP_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios")
-target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames
+target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames sonomap_uplink
   OpenCV::core OpenCV::imgproc OpenCV::imgcodecs)

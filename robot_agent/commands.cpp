@@ -14,6 +14,8 @@
 #include "robot_agent/frames/frame_builder.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/sensors/sensor_source.h"
+#include "robot_agent/uplink/uplink.h"
+#include <thread>
 #include "robot_agent/io/recording.h"
 #include "robot_agent/progress.h"
 #include "robot_agent/sim/scenario.h"
@@ -294,6 +296,12 @@ const std::vector<CliOption> kFrameOptions = {
     {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the scenario's or recording's"},
     {"particles", "N", "particle filter size", "500"},
     {"out", "FILE", "write the frames to FILE (sonomap-frames/1)", "none: summary only"},
+    {"server", "ws://HOST:PORT", "stream the frames to sonomap-server", ""},
+    {"site", "NAME", "with --server: the site (its prior map is sent when new)", ""},
+    {"robot", "ID", "with --server: this robot's id", ""},
+    {"token", "T", "with --server: this robot's token", ""},
+    {"spool", "FILE", "with --server: the store-and-forward spool", "./sonomap-spool-ROBOT.db"},
+    {"realtime", "", "pace the frames to the sensor clock", ""},
     {"quiet", "", "no progress output", ""},
 };
 
@@ -319,6 +327,24 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     const Status s = writer->Write(hello);
     if (!s.ok()) return Fail(command, s.message());
   }
+  std::unique_ptr<uplink::Uplink> link;
+  if (const auto url = args.Get("server")) {
+    auto options = uplink::ParseServerUrl(*url);
+    if (!options.ok()) return Fail(command, options.message());
+    const auto site = args.Get("site");
+    const auto robot = args.Get("robot");
+    if (!site || !robot) return Fail(command, "--server needs --site NAME and --robot ID");
+    options->spool_path = args.GetOr("spool", "./sonomap-spool-" + *robot + ".db");
+    v1::Hello hello = (*builder)->MakeHello();
+    hello.set_site(*site);
+    hello.set_robot_id(*robot);
+    hello.set_token(args.GetOr("token", ""));
+    auto started = uplink::Uplink::Start(*options, hello);
+    if (!started.ok()) return Fail(command, started.message());
+    link = std::move(started).value();
+  }
+  const bool realtime = args.Has("realtime");
+  const auto wall_start = std::chrono::steady_clock::now();
   Progress progress(std::string(command) + " " + setup.name, setup.expected_duration_s, args.Has("quiet"));
   sensors::SensorChunk chunk;
   std::vector<v1::Frame> out;
@@ -328,6 +354,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     for (auto& f : out) {
       ++frames;
       last_seq = f.seq();
+      if (link) link->Send(f);
       if (writer) {
         v1::AgentMessage m;
         *m.mutable_frame() = std::move(f);
@@ -338,6 +365,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     return OkStatus();
   };
   while (source.Next(chunk)) {
+    if (realtime) std::this_thread::sleep_until(wall_start + std::chrono::duration<double>(chunk.t_s));
     (*builder)->Push(chunk, out);
     const Status s = write();
     if (!s.ok()) return Fail(command, s.message());
@@ -354,6 +382,17 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     if (!s.ok()) return Fail(command, s.message());
   }
   progress.Finish(sensor_s);
+  if (link) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto stats = link->Finish(last_seq);
+    if (!stats.ok()) return Fail(command, stats.message());
+    std::printf("server: session %llu closed with %llu frames; sent %llu, acked %llu, retransmitted %llu, "
+                "reconnects %llu (waited %.1f s for the last acks)\n",
+                static_cast<unsigned long long>(stats->session_id), static_cast<unsigned long long>(stats->frame_count),
+                static_cast<unsigned long long>(stats->sent), static_cast<unsigned long long>(stats->acked),
+                static_cast<unsigned long long>(stats->retransmitted), static_cast<unsigned long long>(stats->reconnects),
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
   const auto& b = **builder;
   const double cpu = b.doa_cpu_s() + b.localization_cpu_s();
   std::printf("%llu frames from %.1f s of sensor data (%s, %d azimuths)%s%s\n",

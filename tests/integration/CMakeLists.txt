@@ -13,3 +13,11 @@ target_compile_definitions(server_integration_test PRIVATE SONOMAP_SERVER="$<TAR
 add_dependencies(server_integration_test sonomap-server)
 gtest_discover_tests(server_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)
+
+add_executable(uplink_integration_test uplink_test.cpp)
+target_link_libraries(uplink_integration_test PRIVATE sonomap_storage GTest::gtest GTest::gtest_main)
+target_compile_definitions(uplink_integration_test PRIVATE
+  SONOMAP_AGENT="$<TARGET_FILE:sonomap-agent>" SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
+add_dependencies(uplink_integration_test sonomap-agent sonomap-server)
+gtest_discover_tests(uplink_integration_test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  PROPERTIES LABELS "integration" DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,3 @@
+# sonomap_uplink: the spool and the WebSocket client to sonomap-server.
+add_library(sonomap_uplink STATIC spool.cpp uplink.cpp)
+target_link_libraries(sonomap_uplink PUBLIC sonomap_common sonomap_proto sonomap_beast SQLite::SQLite3)

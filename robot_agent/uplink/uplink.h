@@ -1,0 +1,62 @@
+#pragma once
+// The agent's connection to sonomap-server (/ws/agent): store-and-forward
+// with a window. Every frame is spooled (spool.h) before it is sent and
+// leaves the spool when acknowledged; up to `window` frames are in flight. A
+// lost connection is retried with exponential backoff and full jitter and the
+// session resumed from the server's last durable seq; an agent restarted
+// with the same spool resumes its session too (frames it produces again with
+// a seq already spooled are skipped: the simulator and a replay produce the
+// same frames for the same seq).
+//
+// Threads: Send() and Finish() may be called from one producer thread; the
+// network runs on the uplink's own thread, which alone touches the spool.
+
+#include <atomic>
+#include <future>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "robot_agent/uplink/spool.h"
+
+namespace sonomap::uplink {
+
+struct UplinkOptions {
+  std::string host = "127.0.0.1";
+  uint16_t port = 8080;
+  std::string spool_path;  // required
+  int window = 256;        // frames in flight
+  double max_backoff_s = 5.0;
+};
+
+// Parses "ws://HOST:PORT" (the path, if any, must be /ws/agent).
+Result<UplinkOptions> ParseServerUrl(const std::string& url);
+
+struct UplinkStats {
+  uint64_t sent = 0, acked = 0, retransmitted = 0, reconnects = 0, skipped = 0;
+  uint64_t session_id = 0, frame_count = 0;  // from SessionClosed
+};
+
+class Uplink {
+ public:
+  // Opens the spool (resuming the session it holds, if any: it must be for
+  // the same site and robot) and starts connecting.
+  static Result<std::unique_ptr<Uplink>> Start(const UplinkOptions& options, const v1::Hello& hello);
+  ~Uplink();
+
+  // Queues a frame (spooled on the uplink thread, then sent).
+  void Send(v1::Frame frame);
+  // Sends EndSession once every frame up to `last_seq` is acknowledged and
+  // waits for the server's SessionClosed. A fatal error (refused token, bad
+  // frame, map mismatch) ends it early with that error.
+  Result<UplinkStats> Finish(uint64_t last_seq);
+
+ private:
+  class Impl;
+  explicit Uplink(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace sonomap::uplink
