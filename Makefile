@@ -43,6 +43,7 @@ bench: build
 	$(BUILD)/bin/sonomap-bench-sim
 	$(BUILD)/bin/sonomap-bench-doa
 	$(BUILD)/bin/sonomap-bench-localization
+	$(BUILD)/bin/sonomap-bench-ingest
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD)

@@ -102,6 +102,8 @@ class Uplink::Impl {
                               beast::get_lowest_layer(*ws_).async_connect(results, [this](beast::error_code ec2, const tcp::endpoint&) {
                                 if (ec2) return Retry("connect: " + ec2.message());
                                 beast::get_lowest_layer(*ws_).expires_never();
+                                beast::error_code nodelay_ec;  // frames go out as they are made
+                                beast::get_lowest_layer(*ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
                                 ws_->set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
                                 ws_->binary(true);
                                 ws_->read_message_max(16 * 1024 * 1024);

@@ -44,6 +44,9 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   ~AgentSession() { --shared_.metrics.connections; }
 
   void Run(http::request<http::string_body> request) {
+    // Small messages (acks) must not wait for Nagle's algorithm (+40 ms with delayed ACKs).
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.read_message_max(shared_.options.message_limit);
     ws_.binary(true);
