@@ -24,11 +24,10 @@ build-asan: deps
 	  -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g"
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 
-# The main job on its embedded defaults: the agent on the simulated corridor
-# (DoA + localisation -> frames file) and its summary.
-DEMO_OUT ?= $(BUILD)/demo
+# The main job on its embedded defaults: a server, the agent on the simulated
+# corridor streaming to it, the session read back over REST (deploy/demo.sh).
 demo: build
-	$(BUILD)/bin/sonomap-agent demo --out $(DEMO_OUT)
+	bash deploy/demo.sh $(BUILD)
 
 test-release: build
 	cd $(BUILD) && ctest $(CTEST_ARGS)

@@ -387,10 +387,11 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     auto stats = link->Finish(last_seq);
     if (!stats.ok()) return Fail(command, stats.message());
     std::printf("server: session %llu closed with %llu frames; sent %llu, acked %llu, retransmitted %llu, "
-                "reconnects %llu (waited %.1f s for the last acks)\n",
+                "reconnects %llu in %.1f s (%.1f s waiting for the last acks)\n",
                 static_cast<unsigned long long>(stats->session_id), static_cast<unsigned long long>(stats->frame_count),
                 static_cast<unsigned long long>(stats->sent), static_cast<unsigned long long>(stats->acked),
                 static_cast<unsigned long long>(stats->retransmitted), static_cast<unsigned long long>(stats->reconnects),
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count(),
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
   const auto& b = **builder;

@@ -66,8 +66,10 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
 
   void OnRead(beast::error_code ec, size_t) {
     if (ec == websocket::error::message_too_big) {
+      // Beast has already failed the connection with close code 1009 (too big).
       ++shared_.metrics.bad_messages;
-      return Fail(v1::Error::CODE_BAD_MESSAGE, "message larger than " + std::to_string(shared_.options.message_limit) + " bytes");
+      state_ = State::kClosed;
+      return;
     }
     if (ec) return;  // closed, reset or timed out: the session stays open for a resume
     v1::AgentMessage message;

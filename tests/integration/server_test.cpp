@@ -473,8 +473,16 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   e = ErrorFor(port, bad_hello.SerializeAsString());
   EXPECT_EQ(e.message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 1");
 
+  // One message over the 64 MiB limit: closed with the WebSocket code for it.
+  {
+    TestAgent big(port);
+    big.SendRaw(std::string(64 * 1024 * 1024 + 16, 'x'));
+    EXPECT_FALSE(big.Receive());
+    EXPECT_EQ(big.CloseReason().code, websocket::close_code::too_big);
+  }
+
   const std::string metrics = Get(port, "/metrics", "admin-token-0123456789").body;
-  EXPECT_NE(metrics.find("sonomap_bad_messages_total 3\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_bad_messages_total 4\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_auth_failures_total 2\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
   // The server is still up and serving.
