@@ -5,6 +5,8 @@
 #include <charconv>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include "common/cli.h"
@@ -20,6 +22,8 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
     {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
+    {"web", "DIR", "serve the files of DIR (the browser viewer) at /", ""},
+    {"config", "FILE", "settings as `name: value` lines, the same names as these options; flags win", ""},
     {"threads", "N", "I/O threads", "2"},
     {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
     {"help", "", "print this help and exit", ""},
@@ -54,6 +58,35 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (!args->positional().empty()) return Fail("unexpected argument \"" + args->positional()[0] + "\" (see --help)", 2);
+  if (const auto config = args->Get("config")) {
+    // The file's settings go in front of the command line, so flags win.
+    std::ifstream in(*config);
+    if (!in) return Fail("--config: " + *config + ": cannot open", 2);
+    std::vector<std::string> words = {"sonomap-server"};
+    std::string line;
+    for (int n = 1; std::getline(in, line); ++n) {
+      const auto hash = line.find('#');
+      if (hash != std::string::npos) line.resize(hash);
+      const auto colon = line.find(':');
+      const auto trim = [](std::string v) {
+        const auto b = v.find_first_not_of(" \t\r"), e = v.find_last_not_of(" \t\r");
+        return b == std::string::npos ? std::string() : v.substr(b, e - b + 1);
+      };
+      if (trim(line).empty()) continue;
+      if (colon == std::string::npos) return Fail("--config: " + *config + ": line " + std::to_string(n) + ": expected `name: value`", 2);
+      const std::string name = trim(line.substr(0, colon)), value = trim(line.substr(colon + 1));
+      if (name == "config" || name == "help" || name == "version")
+        return Fail("--config: " + *config + ": line " + std::to_string(n) + ": \"" + name + "\" cannot be set here", 2);
+      words.push_back("--" + name);
+      words.push_back(value);
+    }
+    for (int i = 1; i < argc; ++i) words.push_back(argv[i]);
+    std::vector<char*> merged;
+    for (auto& w : words) merged.push_back(w.data());
+    auto reparsed = sonomap::CliArgs::Parse(static_cast<int>(merged.size()), merged.data(), 1, kOptions);
+    if (!reparsed.ok()) return Fail("--config: " + *config + ": " + reparsed.message(), 2);
+    args = std::move(reparsed);
+  }
 
   sonomap::net::ServerOptions options;
   const std::string listen = args->GetOr("listen", "127.0.0.1:8080");
@@ -73,6 +106,10 @@ int main(int argc, char** argv) {
   const std::string sync = args->GetOr("synchronous", "normal");
   if (sync != "normal" && sync != "full") return Fail("--synchronous: expected normal or full, got \"" + sync + "\"", 2);
 
+  if (const auto web = args->Get("web")) {
+    if (!std::filesystem::is_directory(*web)) return Fail("--web: \"" + *web + "\" is not a directory", 2);
+    options.web_root = std::filesystem::canonical(*web).string();
+  }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
   if (const auto path = args->Get("auth")) {
     auto loaded = sonomap::net::Auth::Load(*path);

@@ -6,6 +6,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/version.hpp>
 #include <boost/beast/websocket.hpp>
+#include <cstring>
 #include <deque>
 #include <limits>
 
@@ -314,8 +315,40 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         return Respond(Reply(401, "{\"error\": \"a viewer or admin token is required\"}\n", "application/json"));
       }
     }
-    const api::RestResponse r = rest_.Handle(std::string(req.method_string()), std::string(req.target()));
+    const std::string target(req.target());
+    if (!options_.web_root.empty() && target.rfind("/api/", 0) != 0 && target != "/metrics") return ServeFile(req.method(), target);
+    const api::RestResponse r = rest_.Handle(std::string(req.method_string()), target);
     Respond(Reply(r.status, r.body, r.content_type));
+  }
+
+  // A static file under --web; "/" is index.html. Paths with ".." or "%"
+  // escapes are refused, so nothing outside the folder is reachable.
+  void ServeFile(http::verb method, const std::string& target) {
+    if (method != http::verb::get && method != http::verb::head)
+      return Respond(Reply(405, "{\"error\": \"only GET\"}\n", "application/json"));
+    std::string path = target.substr(0, target.find('?'));
+    if (path.find("..") != std::string::npos || path.find('%') != std::string::npos || path.find('\\') != std::string::npos)
+      return Respond(Reply(400, "{\"error\": \"bad path\"}\n", "application/json"));
+    if (path.empty() || path.back() == '/') path += "index.html";
+    const std::string full = options_.web_root + path;
+    beast::error_code ec;
+    http::file_body::value_type body;
+    body.open(full.c_str(), beast::file_mode::scan, ec);
+    if (ec) return Respond(Reply(404, "{\"error\": \"no such file: " + path + "\"}\n", "application/json"));
+    static const std::pair<const char*, const char*> kTypes[] = {
+        {".html", "text/html"}, {".js", "text/javascript"}, {".css", "text/css"}, {".json", "application/json"},
+        {".png", "image/png"}, {".svg", "image/svg+xml"}, {".wasm", "application/wasm"}};
+    std::string type = "application/octet-stream";
+    for (const auto& [ext, t] : kTypes)
+      if (path.size() >= std::strlen(ext) && path.compare(path.size() - std::strlen(ext), std::string::npos, ext) == 0) type = t;
+    auto res = std::make_shared<http::response<http::file_body>>(http::status::ok, 11);
+    res->set(http::field::server, std::string("sonomap-server/") + kVersion);
+    res->set(http::field::content_type, type);
+    res->keep_alive(parser_->get().keep_alive());
+    res->body() = std::move(body);
+    res->prepare_payload();
+    file_response_ = res;
+    http::async_write(stream_, *res, beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), res->keep_alive()));
   }
 
   http::response<http::string_body> Reply(int status, std::string body, const std::string& type) {
@@ -348,6 +381,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   std::shared_ptr<http::response<http::string_body>> response_;
+  std::shared_ptr<http::response<http::file_body>> file_response_;
   const Shared& shared_;
   const ServerOptions& options_;
   const Auth& auth_;

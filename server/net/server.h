@@ -30,6 +30,7 @@ struct ServerOptions {
   int timeout_s = 30;             // idle HTTP connection
   size_t message_limit = 64 * 1024 * 1024;  // one WebSocket message (a Hello carries the map)
   size_t write_queue_limit = 4096;           // messages queued to a slow agent before it is dropped
+  std::string web_root;  // --web: static files served for paths outside /api, /metrics, /ws; empty = none
 };
 
 struct Shared;

@@ -186,6 +186,37 @@ TEST_F(ServerTest, ServesTheStoredSessionsOverRestAndStopsOnSigterm) {
   EXPECT_NE(server.text.find("sonomap-server: stopped"), std::string::npos);
 }
 
+TEST_F(ServerTest, ServesStaticFilesAndReadsAConfigFile) {
+  fs::create_directories(dir_ / "web" / "js");
+  std::ofstream(Path("web/index.html")) << "<h1>viewer</h1>";
+  std::ofstream(Path("web/js/app.js")) << "console.log(1)";
+  std::ofstream(Path("secret")) << "not for the web";
+  std::ofstream(Path("server.conf")) << "# settings\ndb: " << Path("c.db") << "\nlisten: 127.0.0.1:1\nweb: " << Path("web") << "\n";
+  // The flag wins over the file's `listen`.
+  Process server = Process::Start({SONOMAP_SERVER, "--config", Path("server.conf"), "--listen", "127.0.0.1:0"});
+  ASSERT_TRUE(server.WaitFor("listening on http://127.0.0.1:")) << server.text;
+  ASSERT_TRUE(server.WaitFor("\n"));
+  const uint16_t port = Port(server);
+  Reply r = Get(port, "/");
+  EXPECT_EQ(r.status, 200);
+  EXPECT_EQ(r.body, "<h1>viewer</h1>");
+  EXPECT_EQ(Get(port, "/js/app.js").body, "console.log(1)");
+  EXPECT_EQ(Get(port, "/missing.html").status, 404);
+  EXPECT_EQ(Get(port, "/../secret").status, 400);
+  EXPECT_EQ(Get(port, "/%2e%2e/secret").status, 400);
+  EXPECT_EQ(Get(port, "/api/v1/health").status, 200);  // the API is still the API
+  EXPECT_TRUE(fs::exists(Path("c.db")));               // the file's `db`
+
+  std::ofstream(Path("bad.conf")) << "db " << Path("x.db") << "\n";
+  Process bad = Process::Start({SONOMAP_SERVER, "--config", Path("bad.conf")});
+  EXPECT_EQ(bad.Wait(), 2);
+  EXPECT_NE(bad.text.find("bad.conf: line 1: expected `name: value`"), std::string::npos) << bad.text;
+  std::ofstream(Path("unknown.conf")) << "colour: red\n";
+  Process unknown = Process::Start({SONOMAP_SERVER, "--config", Path("unknown.conf")});
+  EXPECT_EQ(unknown.Wait(), 2);
+  EXPECT_NE(unknown.text.find("unknown option --colour"), std::string::npos) << unknown.text;
+}
+
 TEST_F(ServerTest, TokensAreRequiredWithAuth) {
   std::ofstream(Path("auth")) << "# tokens\nviewer-token-0123456789 viewer\nagent-token-0123456789 agent r1\n";
   Process server = Process::Start({SONOMAP_SERVER, "--db", Path("a.db"), "--listen", "127.0.0.1:0", "--auth", Path("auth")});
@@ -421,6 +452,32 @@ TEST_F(AgentProtocolTest, ServerKilledMidSessionLosesNothingAndStoresNothingTwic
   ASSERT_TRUE(closed);
   EXPECT_EQ(closed->session_closed().frame_count(), 200u);
   EXPECT_EQ(StoredFrames(Path("p.db")), 200);
+}
+
+TEST_F(AgentProtocolTest, AFloodDoesNotCrashOrLoseAcknowledgedFrames) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  uint64_t acked = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("flood"));
+    ASSERT_TRUE(agent.Receive()->has_welcome());
+    // 30,000 frames as fast as the socket takes them, acks unread meanwhile.
+    for (uint64_t seq = 1; seq <= 30000; ++seq) agent.Send(FrameMessage(seq));
+    // The server keeps up (acks up to the end) or says it is overloaded.
+    while (auto m = agent.Receive()) {
+      if (m->has_ack()) acked = m->ack().up_to_seq();
+      if (m->has_error()) {
+        EXPECT_EQ(m->error().code(), v1::Error::CODE_OVERLOADED) << m->error().message();
+        break;
+      }
+      if (acked == 30000) break;
+    }
+  }
+  EXPECT_GT(acked, 0u);
+  EXPECT_EQ(Get(port, "/api/v1/health").status, 200);  // still serving
+  // Every acknowledged frame is stored, and none twice.
+  EXPECT_GE(StoredFrames(Path("p.db")), static_cast<int64_t>(acked));
 }
 
 // Sends `first` (and `second`) and returns the Error the server answers with.
