@@ -18,6 +18,7 @@
 
 #include "proto/sonomap/v1/agent.pb.h"
 #include "server/storage/repository.h"
+#include "tests/integration/process.h"
 
 namespace {
 
@@ -27,70 +28,7 @@ namespace http = beast::http;
 namespace json = boost::json;
 using tcp = boost::asio::ip::tcp;
 
-// A child process with its stdout and stderr read into strings.
-struct Process {
-  pid_t pid = -1;
-  int out = -1;  // stdout+stderr pipe
-  std::string text;
-
-  static Process Start(const std::vector<std::string>& args) {
-    int fds[2];
-    EXPECT_EQ(pipe(fds), 0);
-    Process p;
-    p.pid = fork();
-    if (p.pid == 0) {
-      dup2(fds[1], 1);
-      dup2(fds[1], 2);
-      close(fds[0]);
-      std::vector<char*> argv;
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    close(fds[1]);
-    p.out = fds[0];
-    return p;
-  }
-  // Reads until `needle` shows up or the deadline passes (bounded wait).
-  bool WaitFor(const std::string& needle, double seconds = 10) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (text.find(needle) == std::string::npos && std::chrono::steady_clock::now() < deadline) {
-      fd_set set;
-      FD_ZERO(&set);
-      FD_SET(out, &set);
-      timeval tv{0, 100000};
-      if (select(out + 1, &set, nullptr, nullptr, &tv) > 0) {
-        char buf[4096];
-        const ssize_t n = read(out, buf, sizeof buf);
-        if (n <= 0) break;
-        text.append(buf, static_cast<size_t>(n));
-      }
-    }
-    return text.find(needle) != std::string::npos;
-  }
-  // Waits (bounded) for the exit code; -1 if it did not exit.
-  int Wait(double seconds = 10) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (std::chrono::steady_clock::now() < deadline) {
-      int status = 0;
-      if (waitpid(pid, &status, WNOHANG) == pid) {
-        WaitFor("\x01", 0.2);  // drain what is left
-        pid = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return -1;
-  }
-  ~Process() {
-    if (pid > 0) {
-      kill(pid, SIGKILL);
-      waitpid(pid, nullptr, 0);
-    }
-    if (out >= 0) close(out);
-  }
-};
+using sonomap::testing::Process;
 
 struct Reply {
   int status = 0;
