@@ -72,7 +72,6 @@ class Uplink::Impl {
         return;
       }
       if (Status s = spool_->Append(seq, frame.SerializeAsString()); !s.ok()) return Fatal("spool: " + s.message());
-      last_produced_ = std::max(last_produced_, seq);
       Pump();
     });
   }
@@ -97,10 +96,10 @@ class Uplink::Impl {
     auto resolver = std::make_shared<tcp::resolver>(io_);
     resolver->async_resolve(options_.host, std::to_string(options_.port),
                             [this, resolver](beast::error_code ec, tcp::resolver::results_type results) {
-                              if (ec) return Retry("resolve " + options_.host + ": " + ec.message());
+                              if (ec) return Retry();
                               beast::get_lowest_layer(*ws_).expires_after(std::chrono::seconds(10));
                               beast::get_lowest_layer(*ws_).async_connect(results, [this](beast::error_code ec2, const tcp::endpoint&) {
-                                if (ec2) return Retry("connect: " + ec2.message());
+                                if (ec2) return Retry();
                                 beast::get_lowest_layer(*ws_).expires_never();
                                 beast::error_code nodelay_ec;  // frames go out as they are made
                                 beast::get_lowest_layer(*ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
@@ -108,7 +107,7 @@ class Uplink::Impl {
                                 ws_->binary(true);
                                 ws_->read_message_max(16 * 1024 * 1024);
                                 ws_->async_handshake(options_.host, "/ws/agent", [this](beast::error_code ec3) {
-                                  if (ec3) return Retry("handshake: " + ec3.message());
+                                  if (ec3) return Retry();
                                   connected_ = true;
                                   SendHello();
                                   Read();
@@ -128,7 +127,7 @@ class Uplink::Impl {
 
   void Read() {
     ws_->async_read(in_, [this](beast::error_code ec, size_t) {
-      if (ec) return Retry("connection lost: " + ec.message());
+      if (ec) return Retry();
       v1::ServerMessage m;
       const bool ok = m.ParseFromArray(in_.data().data(), static_cast<int>(in_.size()));
       in_.consume(in_.size());
@@ -165,7 +164,7 @@ class Uplink::Impl {
       done_.set_value("");
     } else if (m.has_error()) {
       const auto code = m.error().code();
-      if (code == v1::Error::CODE_OVERLOADED || code == v1::Error::CODE_INTERNAL) return Retry("server: " + m.error().message());
+      if (code == v1::Error::CODE_OVERLOADED || code == v1::Error::CODE_INTERNAL) return Retry();
       return Fatal("server refused: " + m.error().message());
     }
   }
@@ -209,7 +208,7 @@ class Uplink::Impl {
     writing_ = true;
     ws_->async_write(asio::buffer(outbox_.front()), [this](beast::error_code ec, size_t) {
       writing_ = false;
-      if (ec) return Retry("send: " + ec.message());
+      if (ec) return Retry();
       outbox_.pop_front();
       if (!outbox_.empty()) return Write();
       Pump();
@@ -217,9 +216,8 @@ class Uplink::Impl {
   }
 
   // --- failure ------------------------------------------------------------
-  void Retry(const std::string& why) {
+  void Retry() {
     if (stopped_ || finished_ || !BeginRetry()) return;
-    last_error_ = why;
     connected_ = welcomed_ = writing_ = false;
     outbox_.clear();
     ++stats_.reconnects;
@@ -269,11 +267,10 @@ class Uplink::Impl {
   std::thread thread_;
   std::promise<std::string> done_;
   UplinkStats stats_;
-  uint64_t acked_ = 0, next_ = 1, highest_sent_ = 0, last_produced_ = 0, last_seq_ = 0;
+  uint64_t acked_ = 0, next_ = 1, highest_sent_ = 0, last_seq_ = 0;
   int attempts_ = 0;
   bool connected_ = false, welcomed_ = false, writing_ = false, finishing_ = false, end_sent_ = false;
   bool finished_ = false, stopped_ = false, retry_pending_ = false;
-  std::string last_error_;  // why the last connection failed
 };
 
 Uplink::Uplink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
