@@ -224,6 +224,12 @@ class TestAgent {
     }
     return false;
   }
+  // Reads until SessionClosed; nothing if the connection ends first.
+  std::optional<v1::ServerMessage> AwaitSessionClosed() {
+    while (auto m = Receive())
+      if (m->has_session_closed()) return m;
+    return std::nullopt;
+  }
   websocket::close_reason CloseReason() const { return ws_.reason(); }
   void Drop() {
     beast::error_code ec;
@@ -315,8 +321,7 @@ TEST_F(AgentProtocolTest, OneSessionEndToEnd) {
   for (uint64_t seq = 10; seq <= 20; ++seq) agent.Send(FrameMessage(seq));  // a replay: acked, not stored
   ASSERT_TRUE(agent.AwaitAck(50));
   agent.Send(EndMessage(50));
-  std::optional<v1::ServerMessage> closed;
-  while ((closed = agent.Receive()) && !closed->has_session_closed()) {}
+  const auto closed = agent.AwaitSessionClosed();
   ASSERT_TRUE(closed);
   EXPECT_EQ(closed->session_closed().session_id(), session);
   EXPECT_EQ(closed->session_closed().frame_count(), 50u);
@@ -353,8 +358,7 @@ TEST_F(AgentProtocolTest, ResumesAfterADroppedConnection) {
   EXPECT_EQ(welcome->welcome().last_durable_seq(), 30u);
   for (uint64_t seq = 25; seq <= 40; ++seq) again.Send(FrameMessage(seq));  // overlaps what is stored
   again.Send(EndMessage(40));
-  std::optional<v1::ServerMessage> closed;
-  while ((closed = again.Receive()) && !closed->has_session_closed()) {}
+  const auto closed = again.AwaitSessionClosed();
   ASSERT_TRUE(closed);
   EXPECT_EQ(closed->session_closed().frame_count(), 40u);
 }
@@ -385,8 +389,7 @@ TEST_F(AgentProtocolTest, ServerKilledMidSessionLosesNothingAndStoresNothingTwic
   EXPECT_GE(welcome->welcome().last_durable_seq(), acked);
   for (uint64_t seq = welcome->welcome().last_durable_seq() + 1; seq <= 200; ++seq) agent.Send(FrameMessage(seq));
   agent.Send(EndMessage(200));
-  std::optional<v1::ServerMessage> closed;
-  while ((closed = agent.Receive()) && !closed->has_session_closed()) {}
+  const auto closed = agent.AwaitSessionClosed();
   ASSERT_TRUE(closed);
   EXPECT_EQ(closed->session_closed().frame_count(), 200u);
   EXPECT_EQ(StoredFrames(Path("p.db")), 200);
