@@ -163,23 +163,22 @@ void FrameBuilder::ProcessSweeps(bool flush) {
     const double t = pending_sweeps_.front().scan.t_s;
     // The odometry must reach the sweep's time (interpolation, not extrapolation).
     if (!flush && odometry_.back().t_s < t) break;
+    // The sweeps taken at t are at the front; the views point into them
+    // (a deque's elements stay put) until they are popped after Correct.
     std::vector<localization::LaserSweepView> views;
-    while (!pending_sweeps_.empty() && std::abs(pending_sweeps_.front().scan.t_s - t) < 1e-9) {
-      const auto& s = pending_sweeps_.front();
+    size_t count = 0;
+    for (; count < pending_sweeps_.size() && std::abs(pending_sweeps_[count].scan.t_s - t) < 1e-9; ++count) {
+      const auto& s = pending_sweeps_[count];
       const sim::Laser& l = setup_.lasers[static_cast<size_t>(s.laser)];
       views.push_back({l.pose, l.RayAngle(0), l.AngleIncrement(), s.scan.ranges.data(),
                        static_cast<int>(s.scan.ranges.size()), l.max_range});
-      // The views point into the sweeps: keep them until Correct is done.
-      sweeps_in_use_.push_back(std::move(pending_sweeps_.front()));
-      pending_sweeps_.pop_front();
-      views.back().ranges = sweeps_in_use_.back().scan.ranges.data();
     }
     const Pose2 odom = *OdometryAt(t);
     if (!filter_odometry_) filter_odometry_ = odom;
     filter_->Predict(*filter_odometry_, odom);
     filter_odometry_ = odom;
     filter_->Correct(views);
-    sweeps_in_use_.clear();
+    pending_sweeps_.erase(pending_sweeps_.begin(), pending_sweeps_.begin() + static_cast<std::ptrdiff_t>(count));
     estimates_.push_back({t, filter_->Estimate(), odom});
     last_sweep_t_ = t;
   }

@@ -90,7 +90,6 @@ class FrameBuilder {
 
   std::deque<io::TimedPose> odometry_, truth_;
   std::deque<sensors::SensorChunk::Sweep> pending_sweeps_;     // not yet given to the filter
-  std::vector<sensors::SensorChunk::Sweep> sweeps_in_use_;     // scratch: the sweeps of one Correct
   std::vector<std::deque<sensors::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames
   std::deque<Estimate> estimates_;
   std::optional<Pose2> filter_odometry_;  // odometry pose the filter was last moved to
