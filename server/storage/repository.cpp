@@ -38,6 +38,18 @@ SiteRecord ReadSite(const Statement& st) {
   return s;
 }
 
+// Every row of `st`, each made by `read`.
+template <typename T, typename Read>
+Result<std::vector<T>> ReadRows(Statement& st, Read read) {
+  std::vector<T> out;
+  while (true) {
+    auto row = st.Step();
+    if (!row.ok()) return row.status();
+    if (!*row) return out;
+    out.push_back(read(st));
+  }
+}
+
 constexpr const char* kSiteColumns =
     "SELECT id, name, map_sha256, resolution, origin_x, origin_y, width, height, created_at_ns FROM sites";
 
@@ -78,13 +90,7 @@ Result<SiteRecord> Repository::FindOrCreateSite(const NewSite& site, int64_t now
 Result<std::vector<SiteRecord>> Repository::ListSites() {
   auto st = db_.Prepare(std::string(kSiteColumns) + " ORDER BY name");
   if (!st.ok()) return st.status();
-  std::vector<SiteRecord> out;
-  while (true) {
-    auto row = st->Step();
-    if (!row.ok()) return row.status();
-    if (!*row) return out;
-    out.push_back(ReadSite(*st));
-  }
+  return ReadRows<SiteRecord>(*st, ReadSite);
 }
 
 Result<int64_t> Repository::FindOrCreateRobot(const std::string& name, int64_t now_ns) {
@@ -133,13 +139,7 @@ Result<std::vector<SessionRecord>> Repository::ListSessions(const std::string& s
   auto st = db_.Prepare(std::string("SELECT ") + kSessionColumns + " WHERE si.name = ? ORDER BY s.id");
   if (!st.ok()) return st.status();
   st->Bind(1, site);
-  std::vector<SessionRecord> out;
-  while (true) {
-    auto row = st->Step();
-    if (!row.ok()) return row.status();
-    if (!*row) return out;
-    out.push_back(ReadSession(*st));
-  }
+  return ReadRows<SessionRecord>(*st, ReadSession);
 }
 
 Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames, std::vector<bool>* flags) {
@@ -183,13 +183,9 @@ Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t aft
       "ORDER BY seq LIMIT ?");
   if (!st.ok()) return st.status();
   st->Bind(1, session_id).Bind(2, after_seq).Bind(3, limit);
-  std::vector<FrameRow> out;
-  while (true) {
-    auto row = st->Step();
-    if (!row.ok()) return row.status();
-    if (!*row) return out;
-    out.push_back({session_id, st->Int(0), st->Int(1), st->Int(2), st->Blob(3)});
-  }
+  return ReadRows<FrameRow>(*st, [session_id](const Statement& row) {
+    return FrameRow{session_id, row.Int(0), row.Int(1), row.Int(2), row.Blob(3)};
+  });
 }
 
 }  // namespace sonomap::storage
