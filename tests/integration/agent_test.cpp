@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/test_dir.h"
+
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -48,9 +50,7 @@ std::vector<sonomap::v1::AgentMessage> ReadFrames(const std::string& path) {
 class AgentTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("sonomap_agent_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("agent");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }

@@ -1,6 +1,8 @@
 // sonomap-server as a process: real socket, real HTTP, real SQLite file.
 
 #include <gtest/gtest.h>
+
+#include "tests/test_dir.h"
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -55,10 +57,7 @@ Reply Get(uint16_t port, const std::string& target, const std::string& token = "
 class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("sonomap_server_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("server");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& n) const { return (dir_ / n).string(); }

@@ -2,6 +2,8 @@
 // stored twice, across the server's and the agent's deaths.
 
 #include <gtest/gtest.h>
+
+#include "tests/test_dir.h"
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -23,10 +25,7 @@ using sonomap::testing::Process;
 class UplinkTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("sonomap_uplink_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("uplink");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path(const std::string& n) const { return (dir_ / n).string(); }

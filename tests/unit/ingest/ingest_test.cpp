@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include "tests/test_dir.h"
+
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -100,10 +102,7 @@ TEST(ValidationTest, BadFramesNameTheField) {
 class FrameWriterTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("sonomap_writer_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("writer");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::unique_ptr<storage::Database> Open() {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/test_dir.h"
+
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -16,10 +18,7 @@ namespace fs = std::filesystem;
 class RecordingTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("sonomap_rec_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("rec");
   }
   void TearDown() override { fs::remove_all(dir_); }
 

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include "tests/test_dir.h"
+
 #include <filesystem>
 
 #include "common/sha256.h"
@@ -13,10 +15,7 @@ namespace fs = std::filesystem;
 class StorageTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("sonomap_db_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = ::sonomap::testing::FreshTestDir("db");
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Path() const { return (dir_ / "sonomap.db").string(); }
