@@ -47,12 +47,25 @@ find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
 
 # Includes are written from the repository root ("common/pose2.h"); generated
-# protobuf headers from the build root ("proto/sonomap/v1/frame.pb.h").
-include_directories(${PROJECT_SOURCE_DIR})
-configure_file(common/version.h.in ${PROJECT_BINARY_DIR}/common/version.h @ONLY)
+# headers from the build root ("proto/sonomap/v1/agent.pb.h"). The root is NOT
+# an include folder: each library exposes only its own folder, through an
+# include root of its own that holds one link to it (sonomap_expose), so a
+# target sees exactly the folders it links and a forbidden include fails to
+# build (tested in tests/layout/).
+function(sonomap_expose target folder)
+  set(root ${PROJECT_BINARY_DIR}/include/${target})
+  get_filename_component(parent ${root}/${folder} DIRECTORY)
+  file(MAKE_DIRECTORY ${parent})
+  if(NOT EXISTS ${root}/${folder})
+    file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${folder} ${root}/${folder} SYMBOLIC)
+  endif()
+  target_include_directories(${target} PUBLIC ${root})
+endfunction()
+configure_file(common/version.h.in ${PROJECT_BINARY_DIR}/generated/common/version.h @ONLY)
 
 add_subdirectory(proto)
 add_subdirectory(common)
+add_subdirectory(sensor)
 add_subdirectory(robot_agent)
 add_subdirectory(server)
 

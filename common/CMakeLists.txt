@@ -5,10 +5,12 @@ add_library(sonomap_common STATIC
   proto_conversions.cpp
   cli.cpp
   sha256.cpp
+  json_reader.cpp
 )
-target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR})
+sonomap_expose(sonomap_common common)
+target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(sonomap_common
-  PUBLIC Eigen3::Eigen sonomap_proto
+  PUBLIC Eigen3::Eigen sonomap_proto Boost::json
   PRIVATE OpenCV::core OpenCV::imgcodecs)
 
 # The one translation unit that compiles Boost.Asio and Boost.Beast, linked by

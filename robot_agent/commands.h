@@ -15,6 +15,7 @@ struct Command {
   std::string usage;  // after "sonomap-agent NAME"
   std::vector<CliOption> options;
   int (*run)(const CliArgs& args);
+  size_t max_positional = 0;  // positional arguments the command takes
 };
 
 const std::vector<Command>& Commands();

@@ -52,9 +52,9 @@ int main(int argc, char** argv) {
                   command.summary.c_str(), sonomap::FormatOptions(options).c_str());
       return 0;
     }
-    if (!args->positional().empty()) {
+    if (args->positional().size() > command.max_positional) {
       std::fprintf(stderr, "sonomap-agent %s: unexpected argument \"%s\" (see --help)\n", argv[1],
-                   args->positional()[0].c_str());
+                   args->positional()[command.max_positional].c_str());
       return 2;
     }
     return command.run(*args);

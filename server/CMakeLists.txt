@@ -11,4 +11,5 @@ add_subdirectory(api)
 add_subdirectory(net)
 
 add_executable(sonomap-server main.cpp)
+sonomap_expose(sonomap-server server)  # the program links every folder of the server
 target_link_libraries(sonomap-server PRIVATE sonomap_common sonomap_net sonomap_ingest sonomap_api)

@@ -5,6 +5,8 @@ function(sonomap_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  # Tests include their own helpers from the root ("tests/test_dir.h").
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
     PROPERTIES LABELS "${T_LABELS}" ENVIRONMENT "SONOMAP_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
@@ -23,7 +25,8 @@ add_subdirectory(unit/sim)
 sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)
 add_subdirectory(bench)
 sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim)
-sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames)
+sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames sonomap_sim)
 add_subdirectory(integration)
 sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_storage)
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp LIBS sonomap_ingest)
+add_subdirectory(layout)

@@ -1,44 +1,40 @@
 #pragma once
-// Direction-of-arrival processing parameters, validated in one place
-// (Cartographer style: built once, stored const by the classes that use them).
+// What one DoA pipeline runs: one method of the processing options
+// (sensor/processing_options.h, the one place they are described and
+// validated) over one microphone array. Nothing here restates a parameter;
+// the accessors derive the sample counts and bins the math needs.
 //
 // Frames: microphone positions and azimuths are in the robot frame (x
 // forward, y left); azimuth 0 = +x, counter-clockwise, radians unless _deg.
 
 #include <Eigen/Core>
-#include <string>
 #include <vector>
 
 #include "common/status.h"
+#include "sensor/array_geometry.h"
+#include "sensor/processing_options.h"
 
 namespace sonomap::doa {
 
-enum class Method { kSrp, kSrpPhat, kMusic };
-
-const char* MethodName(Method m);  // "srp", "srp_phat", "music"
-Result<Method> ParseMethod(const std::string& name);
+using Method = sensor::DoaMethod;
+using sensor::MethodName;
+using sensor::ParseMethod;
 
 struct DoaOptions {
   Method method = Method::kSrp;
-  double fs = 48000;                    // Hz
-  std::vector<Eigen::Vector3d> mics;    // robot frame, metres
-  double window_s = 0.025;              // STFT window (periodic Hann)
-  double hop_s = 0.010;                 // STFT hop
-  int frames_per_scan = 10;             // L: STFT frames averaged per scan
-  double band_min_hz = 1000;
-  double band_max_hz = 5000;
-  int azimuths = 360;                   // evenly spaced from 0
-  int music_sources = 0;                // signal-subspace size; 0 = estimate (MDL)
-  double speed_of_sound = 343.0;        // m/s
+  sensor::ProcessingOptions processing;
+  sensor::ArrayGeometry array;
 
-  int window_samples() const;
-  int hop_samples() const;
+  int window_samples() const { return processing.WindowSamples(array.sample_rate_hz); }
+  int hop_samples() const { return processing.HopSamples(array.sample_rate_hz); }
   // First and last STFT bin (inclusive) inside the band.
-  int bin_min() const;
-  int bin_max() const;
-  int bins() const { return bin_max() - bin_min() + 1; }
-  // Checks every field and their combinations; the error names the field.
-  Status Validate() const;
+  int bin_min() const { return processing.BinMin(array.sample_rate_hz); }
+  int bin_max() const { return processing.BinMax(array.sample_rate_hz); }
+  int bins() const { return processing.Bins(array.sample_rate_hz); }
+  Status Validate() const {
+    SONOMAP_RETURN_IF_ERROR(array.Validate());
+    return processing.Validate(array);
+  }
 };
 
 }  // namespace sonomap::doa

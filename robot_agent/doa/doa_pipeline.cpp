@@ -1,6 +1,5 @@
 #include "robot_agent/doa/doa_pipeline.h"
 
-#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -18,30 +17,46 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
     : options_(options),
       batch_(batch),
       peak_options_(peaks),
-      q_(static_cast<int>(options.mics.size())),
-      f_(options.bins()),
-      m_(q_ * (q_ - 1) / 2),
-      l_(options.frames_per_scan),
+      mics_(static_cast<int>(options.array.microphones.size())),
+      bins_(options.bins()),
+      pairs_(mics_ * (mics_ - 1) / 2),
+      frames_per_scan_(options.processing.frames_per_scan),
       stft_(options),
       steering_(options, options.method == Method::kMusic ? SteeringTable::Layout::kBinMajor
                                                           : SteeringTable::Layout::kPairMajor),
-      re_(q_, f_),
-      im_(q_, f_),
+      re_(mics_, bins_),
+      im_(mics_, bins_),
       diagonal_(static_cast<size_t>(batch), 0.0),
       first_sample_(static_cast<size_t>(batch), 0),
       end_sample_(static_cast<size_t>(batch), 0),
       half_a_(steering_.rows(), batch),
       half_b_(steering_.rows(), batch) {
-  if (options.method == Method::kMusic)
-    snapshots_.assign(static_cast<size_t>(batch), std::vector<Eigen::MatrixXcf>(static_cast<size_t>(f_), Eigen::MatrixXcf::Zero(q_, l_)));
-  else
-    pair_re_ = pair_im_ = ColMatrixXf::Zero(m_ * f_, batch);
+  if (options.method == Method::kMusic) {
+    const auto slots = static_cast<size_t>(batch);
+    const auto bins = static_cast<size_t>(bins_);
+    const int rank = std::min(mics_, frames_per_scan_);
+    snapshots_.assign(slots, std::vector<Eigen::MatrixXcf>(bins, Eigen::MatrixXcf::Zero(mics_, frames_per_scan_)));
+    music_vectors_.assign(slots, std::vector<Eigen::MatrixXcf>(bins, Eigen::MatrixXcf::Zero(mics_, rank)));
+    music_covariance_.resize(rank, rank);
+    music_projected_.resize(mics_, rank);
+    music_solver_ = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcf>(rank);
+    music_mean_eigenvalues_.assign(static_cast<size_t>(mics_), 0.0);
+    music_subspace_.assign(slots, 0);
+    music_c_re_.resize(pairs_, batch);
+    music_c_im_.resize(pairs_, batch);
+    music_a_.resize(steering_.rows(), batch);
+    music_b_.resize(steering_.rows(), batch);
+    music_den_.assign(static_cast<size_t>(options.processing.azimuths), 0.0);
+    music_sum_.assign(slots, std::vector<double>(static_cast<size_t>(options.processing.azimuths), 0.0));
+  } else {
+    pair_re_ = pair_im_ = ColMatrixXf::Zero(pairs_ * bins_, batch);
+  }
 }
 
 void DoaPipeline::Push(const float* interleaved, size_t frames, std::vector<AudioScan>& scans) {
   stft_.Push(interleaved, frames, [&](const SpectraMatrix& spectra, int64_t first_sample) {
     OnFrame(spectra, first_sample);
-    if (frames_in_scan_ == l_) {
+    if (frames_in_scan_ == frames_per_scan_) {
       frames_in_scan_ = 0;
       if (++scans_in_batch_ == batch_) ComputeBatch(scans);
     }
@@ -67,7 +82,7 @@ void DoaPipeline::OnFrame(const SpectraMatrix& spectra, int64_t first_sample) {
   const int frame = frames_in_scan_++;
 
   if (options_.method == Method::kMusic) {
-    for (int k = 0; k < f_; ++k) snapshots_[s][static_cast<size_t>(k)].col(frame) = spectra.col(k);
+    for (int k = 0; k < bins_; ++k) snapshots_[s][static_cast<size_t>(k)].col(frame) = spectra.col(k);
     return;
   }
   re_ = spectra.real();
@@ -85,15 +100,15 @@ void DoaPipeline::OnFrame(const SpectraMatrix& spectra, int64_t first_sample) {
   float* __restrict out_re = pair_re_.col(slot).data();
   float* __restrict out_im = pair_im_.col(slot).data();
   int p = 0;
-  for (int a = 0; a < q_; ++a) {
+  for (int a = 0; a < mics_; ++a) {
     const float* ar = re_.row(a).data();
     const float* ai = im_.row(a).data();
-    for (int b = a + 1; b < q_; ++b, ++p) {
+    for (int b = a + 1; b < mics_; ++b, ++p) {
       const float* br = re_.row(b).data();
       const float* bi = im_.row(b).data();
-      float* __restrict pr = out_re + static_cast<size_t>(p) * static_cast<size_t>(f_);
-      float* __restrict pi = out_im + static_cast<size_t>(p) * static_cast<size_t>(f_);
-      for (int k = 0; k < f_; ++k) {
+      float* __restrict pr = out_re + static_cast<size_t>(p) * static_cast<size_t>(bins_);
+      float* __restrict pi = out_im + static_cast<size_t>(p) * static_cast<size_t>(bins_);
+      for (int k = 0; k < bins_; ++k) {
         pr[k] += ar[k] * br[k] + ai[k] * bi[k];
         pi[k] += ai[k] * br[k] - ar[k] * bi[k];
       }
@@ -111,7 +126,7 @@ void DoaPipeline::ComputeBatch(std::vector<AudioScan>& scans) {
     scan.method = options_.method;
     scan.first_sample = first_sample_[static_cast<size_t>(s)];
     scan.end_sample = end_sample_[static_cast<size_t>(s)];
-    scan.powers.resize(static_cast<size_t>(options_.azimuths));
+    scan.powers.resize(static_cast<size_t>(options_.processing.azimuths));
   }
   if (options_.method == Method::kMusic) {
     ComputeMusic(count, batch);
@@ -119,12 +134,12 @@ void DoaPipeline::ComputeBatch(std::vector<AudioScan>& scans) {
     // All scans of the batch in two products: (rows x P F) * (P F x batch).
     half_a_.noalias() = steering_.cos_table() * pair_re_;
     half_b_.noalias() = steering_.sin_table() * pair_im_;
-    const double q2 = static_cast<double>(q_) * q_;
+    const double q2 = static_cast<double>(mics_) * mics_;
     // SRP: calibrated to the band's mean-square pressure; PHAT: coherence
     // in [0, 1], 1 for one plane wave.
     const double scale = options_.method == Method::kSrp
-                             ? 2.0 / (options_.window_samples() * stft_.window_energy()) / l_ / q2
-                             : 1.0 / (static_cast<double>(l_) * q2 * f_);
+                             ? 2.0 / (options_.window_samples() * stft_.window_energy()) / frames_per_scan_ / q2
+                             : 1.0 / (static_cast<double>(frames_per_scan_) * q2 * bins_);
     for (int s = 0; s < count; ++s) {
       AudioScan& scan = batch[static_cast<size_t>(s)];
       scan.calibrated = options_.method == Method::kSrp;
@@ -173,74 +188,77 @@ void DoaPipeline::ComputeMusic(int count, std::vector<AudioScan>& batch) {
   // fewer snapshots than microphones it comes from the L x L Gram matrix
   // X^H X (same nonzero eigenvalues; eigenvectors u = X v / sqrt(lambda)),
   // which is cheaper and exact.
-  const bool gram = l_ < q_;
-  const int rank = std::min(q_, l_);
-  // [slot][bin]: the eigenvalues (descending) and unit eigenvectors (Q x rank).
-  std::vector<std::vector<Eigen::VectorXf>> values(static_cast<size_t>(count), std::vector<Eigen::VectorXf>(static_cast<size_t>(f_)));
-  std::vector<std::vector<Eigen::MatrixXcf>> vectors(static_cast<size_t>(count), std::vector<Eigen::MatrixXcf>(static_cast<size_t>(f_)));
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcf> solver(rank);
-  std::vector<int> subspace(static_cast<size_t>(count));
+  const bool gram = frames_per_scan_ < mics_;
+  const int rank = std::min(mics_, frames_per_scan_);
   for (int s = 0; s < count; ++s) {
-    std::vector<double> mean_eigenvalues(static_cast<size_t>(q_), 0.0);
-    for (int k = 0; k < f_; ++k) {
-      const Eigen::MatrixXcf& x = snapshots_[static_cast<size_t>(s)][static_cast<size_t>(k)];
-      solver.compute(gram ? Eigen::MatrixXcf(x.adjoint() * x) : Eigen::MatrixXcf(x * x.adjoint()));
-      Eigen::VectorXf lambda = solver.eigenvalues().reverse();  // descending
-      Eigen::MatrixXcf u = solver.eigenvectors().rowwise().reverse();
+    const auto slot = static_cast<size_t>(s);
+    std::fill(music_mean_eigenvalues_.begin(), music_mean_eigenvalues_.end(), 0.0);
+    for (int k = 0; k < bins_; ++k) {
+      const Eigen::MatrixXcf& x = snapshots_[slot][static_cast<size_t>(k)];
+      if (gram) music_covariance_.noalias() = x.adjoint() * x;
+      else music_covariance_.noalias() = x * x.adjoint();
+      music_solver_.compute(music_covariance_);
+      const auto& lambda = music_solver_.eigenvalues();  // ascending
+      // Columns in descending order of eigenvalue, written in place.
+      Eigen::MatrixXcf& u = music_vectors_[slot][static_cast<size_t>(k)];
+      const auto& v = music_solver_.eigenvectors();
       if (gram) {
-        u = x * u;
+        music_projected_.noalias() = x * v;
         for (int i = 0; i < rank; ++i) {
-          const float norm = u.col(i).norm();
-          if (norm > 0) u.col(i) /= norm;
+          const auto column = music_projected_.col(rank - 1 - i);
+          const float norm = column.norm();
+          if (norm > 0) u.col(i) = column / norm;
+          else u.col(i) = column;
         }
+      } else {
+        for (int i = 0; i < rank; ++i) u.col(i) = v.col(rank - 1 - i);
       }
       const double trace = std::max(1e-30, static_cast<double>(lambda.sum()));
-      for (int i = 0; i < rank; ++i) mean_eigenvalues[static_cast<size_t>(i)] += std::max(0.0f, lambda(i)) / trace / f_;
-      values[static_cast<size_t>(s)][static_cast<size_t>(k)] = std::move(lambda);
-      vectors[static_cast<size_t>(s)][static_cast<size_t>(k)] = std::move(u);
+      for (int i = 0; i < rank; ++i)
+        music_mean_eigenvalues_[static_cast<size_t>(i)] += std::max(0.0f, lambda(rank - 1 - i)) / trace / bins_;
     }
     // At most Q - 1 sources, and fewer than the snapshots: beyond that there
     // is no noise subspace to speak of.
-    const int max_sources = std::max(1, std::min(q_ - 1, l_ - 1));
-    subspace[static_cast<size_t>(s)] = options_.music_sources > 0
-                                           ? options_.music_sources
-                                           : EstimateSources(mean_eigenvalues, l_, max_sources);
-    batch[static_cast<size_t>(s)].music_sources = subspace[static_cast<size_t>(s)];
+    const int max_sources = std::max(1, std::min(mics_ - 1, frames_per_scan_ - 1));
+    music_subspace_[slot] = options_.processing.music_sources > 0
+                                ? options_.processing.music_sources
+                                : EstimateSources(music_mean_eigenvalues_, frames_per_scan_, max_sources);
+    batch[slot].music_sources = music_subspace_[slot];
+    std::fill(music_sum_[slot].begin(), music_sum_[slot].end(), 0.0);
   }
 
   // Per bin, for every scan of the batch: the noise projector
   // P = I - U_s U_s^H, whose quadratic form a^H P a has the SRP's pair
   // structure: trace(P) + table_bin . c(P). One product per bin for the
   // whole batch, so each bin's block of the table is read once.
-  ColMatrixXf c_re(m_, count), c_im(m_, count);
-  RowMatrixXf a(steering_.rows(), count), b(steering_.rows(), count);
-  std::vector<double> den(static_cast<size_t>(options_.azimuths));
-  std::vector<std::vector<double>> sum(static_cast<size_t>(count), std::vector<double>(static_cast<size_t>(options_.azimuths), 0.0));
-  for (int k = 0; k < f_; ++k) {
+  const int azimuths = options_.processing.azimuths;
+  for (int k = 0; k < bins_; ++k) {
     for (int s = 0; s < count; ++s) {
-      const Eigen::MatrixXcf us = vectors[static_cast<size_t>(s)][static_cast<size_t>(k)].leftCols(subspace[static_cast<size_t>(s)]);
+      const auto us = music_vectors_[static_cast<size_t>(s)][static_cast<size_t>(k)].leftCols(music_subspace_[static_cast<size_t>(s)]);
       int p = 0;
-      for (int a = 0; a < q_; ++a)
-        for (int b = a + 1; b < q_; ++b, ++p) {
+      for (int a = 0; a < mics_; ++a)
+        for (int b = a + 1; b < mics_; ++b, ++p) {
           const std::complex<float> v = -us.row(a).dot(us.row(b));  // -(U_s U_s^H)(a, b); dot conjugates its first argument
-          c_re(p, s) = v.real();
-          c_im(p, s) = -v.imag();
+          music_c_re_(p, s) = v.real();
+          music_c_im_(p, s) = -v.imag();
         }
     }
-    a.noalias() = steering_.cos_block(k) * c_re;
-    b.noalias() = steering_.sin_block(k) * c_im;
+    music_a_.leftCols(count).noalias() = steering_.cos_block(k) * music_c_re_.leftCols(count);
+    music_b_.leftCols(count).noalias() = steering_.sin_block(k) * music_c_im_.leftCols(count);
     for (int s = 0; s < count; ++s) {
       double peak = 0;
-      steering_.Combine(a, b, s, q_ - subspace[static_cast<size_t>(s)], [&](int i, double v) {
-        den[static_cast<size_t>(i)] = 1.0 / std::max(1e-9, v);
-        peak = std::max(peak, den[static_cast<size_t>(i)]);
+      steering_.Combine(music_a_, music_b_, s, mics_ - music_subspace_[static_cast<size_t>(s)], [&](int i, double v) {
+        music_den_[static_cast<size_t>(i)] = 1.0 / std::max(1e-9, v);
+        peak = std::max(peak, music_den_[static_cast<size_t>(i)]);
       });
-      for (int i = 0; i < options_.azimuths; ++i) sum[static_cast<size_t>(s)][static_cast<size_t>(i)] += den[static_cast<size_t>(i)] / peak;
+      auto& sum = music_sum_[static_cast<size_t>(s)];
+      for (int i = 0; i < azimuths; ++i) sum[static_cast<size_t>(i)] += music_den_[static_cast<size_t>(i)] / peak;
     }
   }
   for (int s = 0; s < count; ++s)
-    for (int i = 0; i < options_.azimuths; ++i)
-      batch[static_cast<size_t>(s)].powers[static_cast<size_t>(i)] = static_cast<float>(sum[static_cast<size_t>(s)][static_cast<size_t>(i)] / f_);
+    for (int i = 0; i < azimuths; ++i)
+      batch[static_cast<size_t>(s)].powers[static_cast<size_t>(i)] =
+          static_cast<float>(music_sum_[static_cast<size_t>(s)][static_cast<size_t>(i)] / bins_);
 }
 
 }  // namespace sonomap::doa

@@ -22,6 +22,7 @@
 // one matrix-vector product per scan: the steering table is read once per
 // batch). batch = 1 gives each scan as soon as its last frame is in.
 
+#include <Eigen/Eigenvalues>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -68,7 +69,7 @@ class DoaPipeline {
   const DoaOptions options_;
   const int batch_;
   const PeakOptions peak_options_;
-  const int q_, f_, m_, l_;
+  const int mics_, bins_, pairs_, frames_per_scan_;
   Stft stft_;
   SteeringTable steering_;
 
@@ -83,6 +84,20 @@ class DoaPipeline {
   std::vector<double> diagonal_;  // per slot: sum over bins and mics of |X_q|^2
   // MUSIC: per slot, the scan's snapshots: [slot][bin] is Q x L.
   std::vector<std::vector<Eigen::MatrixXcf>> snapshots_;
+  // MUSIC's working storage, sized once (the per-scan path allocates nothing):
+  // per [slot][bin] the unit eigenvectors, descending (Q x rank); the matrix
+  // whose eigenvectors they are (rank x rank); the pair coefficients of the
+  // noise projectors (pairs x batch); per slot the band sum of the normalised
+  // pseudo-spectrum (azimuths).
+  std::vector<std::vector<Eigen::MatrixXcf>> music_vectors_;
+  Eigen::MatrixXcf music_covariance_, music_projected_;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcf> music_solver_;
+  std::vector<double> music_mean_eigenvalues_;
+  std::vector<int> music_subspace_;
+  ColMatrixXf music_c_re_, music_c_im_;
+  RowMatrixXf music_a_, music_b_;
+  std::vector<double> music_den_;
+  std::vector<std::vector<double>> music_sum_;
   std::vector<int64_t> first_sample_, end_sample_;  // per slot
   RowMatrixXf half_a_, half_b_;  // steering rows x batch: cos . Re c, sin . Im c
 };

@@ -5,13 +5,11 @@
 
 #include <vector>
 
+#include "sensor/audio_scan.h"
+
 namespace sonomap::doa {
 
-struct Peak {
-  double azimuth = 0;  // radians, [0, 2 pi)
-  double power = 0;    // the scan's unit, at the refined maximum
-  double width = 0;    // radians, full width at half power
-};
+using Peak = sensor::DoaPeak;
 
 struct PeakOptions {
   // Keep peaks within this many dB of the scan's strongest peak.
@@ -23,13 +21,6 @@ struct PeakOptions {
   double min_power = 0.0;
   int max_peaks = 8;
 };
-
-// The ray-tracing paper's rule: a higher threshold where reverberation is
-// strong, i.e. when many occupied cells are near the robot.
-inline double ThresholdNearObstacles(int occupied_cells_nearby, int crowded_at, double threshold_low,
-                                     double threshold_high) {
-  return occupied_cells_nearby >= crowded_at ? threshold_high : threshold_low;
-}
 
 // Strongest first. `powers` are evenly spaced over the circle from azimuth 0.
 std::vector<Peak> FindPeaks(const std::vector<float>& powers, const PeakOptions& options);

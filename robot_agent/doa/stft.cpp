@@ -14,7 +14,7 @@ std::mutex& PlannerMutex() {
 }  // namespace
 
 Stft::Stft(const DoaOptions& options)
-    : q_(static_cast<int>(options.mics.size())),
+    : q_(static_cast<int>(options.array.microphones.size())),
       n_(options.window_samples()),
       hop_(options.hop_samples()),
       bin_min_(options.bin_min()),

@@ -1,3 +1,5 @@
-# sonomap_frames: the frame pipeline (DoA + localisation + time alignment -> v1::Frame).
-add_library(sonomap_frames STATIC frame_builder.cpp)
-target_link_libraries(sonomap_frames PUBLIC sonomap_common sonomap_sensors sonomap_doa sonomap_localization sonomap_proto)
+# sonomap_frames: the frame pipeline (DoA + localisation + time alignment ->
+# sensor::Frame) and the agent's frame sinks.
+add_library(sonomap_frames STATIC frame_builder.cpp agent_loop.cpp)
+sonomap_expose(sonomap_frames robot_agent/frames)
+target_link_libraries(sonomap_frames PUBLIC sonomap_common sonomap_sensor sonomap_sensors sonomap_doa sonomap_localization sonomap_proto)

@@ -1,21 +1,25 @@
 #pragma once
-// The agent's frame pipeline: sensor chunks in, one sonomap.v1.Frame per
-// audio scan out (10 Hz with the default processing).
+// The agent's frame pipeline: sensor chunks in, one sensor::Frame per audio
+// scan time out (10 Hz with the default processing), with one audio scan per
+// configured method (SRP and MUSIC by default), each from its own DoA
+// pipeline over the same samples.
 //
-// Time alignment. A frame's time is its audio scan's: the centre of the
-// scan's samples. Its pose is the particle filter's estimate at the last
+// Time alignment. A frame's time is its audio scans' (they share the STFT
+// framing, so every method's scan covers the same samples): the centre of
+// the scan's samples. Its pose is the particle filter's estimate at the last
 // laser sweep at or before that time, carried forward to it by the odometry
-// (odometry is interpolated linearly between its samples); the covariance is
-// the filter's at that sweep. Its laser scans are, per laser, the sweep
-// nearest in time. Sweeps are not de-skewed for the robot's motion during a
-// sweep: the simulator's sweeps are instantaneous, and for a real 40 Hz
-// scanner at 0.8 m/s the skew is at most 2 cm, under half a map cell. A frame
-// is emitted once the filter has processed a sweep at or after its time.
+// (interpolated linearly between its samples); the covariance is the
+// filter's at that sweep. Its laser scans are, per laser, the sweep nearest
+// in time. Sweeps are not de-skewed for the robot's motion during a sweep:
+// the simulator's sweeps are instantaneous, and for a real 40 Hz scanner at
+// 0.8 m/s the skew is at most 2 cm, under half a map cell. A frame is
+// emitted once the filter has processed a sweep at or after its time.
 //
 // With no lasers the pose is dead reckoning from the start pose.
 
 #include <deque>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "common/status.h"
@@ -23,16 +27,20 @@
 #include "robot_agent/doa/doa_pipeline.h"
 #include "robot_agent/localization/particle_filter.h"
 #include "robot_agent/sensors/sensor_source.h"
+#include "sensor/frame.h"
 
 namespace sonomap::frames {
 
 struct FrameBuilderOptions {
-  doa::DoaOptions doa;  // fs, microphones and speed of sound come from the setup
+  // Methods and parameters; the array comes from the setup. Default: the
+  // setup's processing (FrameBuilder::Create uses it when this is unset).
+  std::optional<sensor::ProcessingOptions> processing;
+  doa::PeakOptions peaks;
   localization::ParticleFilterOptions localization;
   // The particle filter's starting guess; default: the setup's start pose.
   std::optional<Pose2> initial_guess;
-  // Frames before this sensor time are not scored against ground truth
-  // (to score a recovery after the filter has converged).
+  // Frames before this time since the start are not scored against ground
+  // truth (to score a recovery after the filter has converged).
   double score_after_s = 0;
 };
 
@@ -46,13 +54,6 @@ struct LocalisationStats {
   double rms_odometry() const { return frames ? std::sqrt(sum_sq_odometry / frames) : 0; }
 };
 
-// DoA options from a scenario's or recording's `processing` block and the
-// array it belongs to.
-doa::DoaOptions DoaOptionsFrom(const sim::Processing& processing, double fs,
-                               const std::vector<Eigen::Vector3d>& microphones, double speed_of_sound);
-// The same for a sensor setup.
-doa::DoaOptions DefaultDoaOptions(const sensors::SensorSetup& setup);
-
 class FrameBuilder {
  public:
   static Result<std::unique_ptr<FrameBuilder>> Create(const sensors::SensorSetup& setup,
@@ -60,46 +61,53 @@ class FrameBuilder {
 
   // The session's Hello (no robot id, token or site: the uplink adds them).
   v1::Hello MakeHello() const;
+  const sensor::ProcessingOptions& processing() const { return processing_; }
 
-  void Push(const sensors::SensorChunk& chunk, std::vector<v1::Frame>& frames);
+  void Push(const sensors::SensorChunk& chunk, std::vector<sensor::Frame>& frames);
   // Emits the frames still waiting at the end of the data.
-  void Finish(std::vector<v1::Frame>& frames);
+  void Finish(std::vector<sensor::Frame>& frames);
 
   const LocalisationStats& stats() const { return stats_; }
-  double doa_cpu_s() const { return doa_cpu_s_; }
+  // CPU seconds spent in each method's DoA (in processing().methods order)
+  // and in localisation.
+  const std::vector<double>& doa_cpu_s() const { return doa_cpu_s_; }
   double localization_cpu_s() const { return localization_cpu_s_; }
 
  private:
   FrameBuilder(const sensors::SensorSetup& setup, const FrameBuilderOptions& options,
-               std::unique_ptr<doa::DoaPipeline> doa, std::optional<localization::ParticleFilter> filter);
+               std::vector<std::unique_ptr<doa::DoaPipeline>> doa, std::optional<localization::ParticleFilter> filter);
   struct Estimate {
-    double t_s;
+    Time time;
     localization::PoseEstimate estimate;
-    Pose2 odometry;  // the odometry pose at t_s
+    Pose2 odometry;  // the odometry pose at `time`
   };
-  std::optional<Pose2> OdometryAt(double t) const;
-  static std::optional<Pose2> Interpolated(const std::deque<io::TimedPose>& poses, double t);
+  static std::optional<Pose2> Interpolated(const std::deque<sensor::TimedPose>& poses, Time t);
+  Time ScanTime(const doa::AudioScan& scan) const;
   void ProcessSweeps(bool flush);
-  void EmitReady(bool flush, std::vector<v1::Frame>& frames);
-  v1::Frame MakeFrame(const doa::AudioScan& scan);
+  void EmitReady(bool flush, std::vector<sensor::Frame>& frames);
+  sensor::Frame MakeFrame(size_t scan_index);
 
   const sensors::SensorSetup& setup_;
   const FrameBuilderOptions options_;
-  std::unique_ptr<doa::DoaPipeline> doa_;
+  const sensor::ProcessingOptions processing_;
+  std::vector<std::unique_ptr<doa::DoaPipeline>> doa_;  // one per method
   std::optional<localization::ParticleFilter> filter_;
 
-  std::deque<io::TimedPose> odometry_, truth_;
-  std::deque<sensors::SensorChunk::Sweep> pending_sweeps_;     // not yet given to the filter
+  std::deque<sensor::TimedPose> odometry_, truth_;
+  std::deque<sensors::SensorChunk::Sweep> pending_sweeps_;              // not yet given to the filter
   std::vector<std::deque<sensors::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames
   std::deque<Estimate> estimates_;
   std::optional<Pose2> filter_odometry_;  // odometry pose the filter was last moved to
   std::optional<Pose2> odometry_first_;   // the session's first odometry pose (dead reckoning origin)
-  double last_sweep_t_ = -1;
-  std::deque<doa::AudioScan> pending_scans_;
+  std::optional<Time> last_sweep_;
+  // Per method, the scans not yet in a frame (the same count for every
+  // method: they are computed over the same samples).
+  std::vector<std::deque<doa::AudioScan>> pending_scans_;
   std::vector<doa::AudioScan> scans_scratch_;
   uint64_t seq_ = 0;
   LocalisationStats stats_;
-  double doa_cpu_s_ = 0, localization_cpu_s_ = 0;
+  std::vector<double> doa_cpu_s_;
+  double localization_cpu_s_ = 0;
 };
 
 }  // namespace sonomap::frames

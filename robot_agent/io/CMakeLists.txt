@@ -1,5 +1,5 @@
-# sonomap_agent_io: recording directories (WAV via libsndfile, CSV, map).
-add_library(sonomap_agent_io STATIC recording.cpp frame_file.cpp)
-target_link_libraries(sonomap_agent_io
-  PUBLIC sonomap_common sonomap_sim PkgConfig::SNDFILE
-  PRIVATE Boost::json)
+# sonomap_agent_io: recording directories (WAV via libsndfile, CSV, meta.json,
+# map) and the recording as a SensorSource; frames files. Never the simulator.
+add_library(sonomap_agent_io STATIC recording.cpp recording_source.cpp frame_file.cpp)
+sonomap_expose(sonomap_agent_io robot_agent/io)
+target_link_libraries(sonomap_agent_io PUBLIC sonomap_common sonomap_sensor sonomap_sensors sonomap_proto PkgConfig::SNDFILE)

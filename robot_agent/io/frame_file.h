@@ -10,6 +10,7 @@
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
+#include "robot_agent/sensors/frame_sink.h"
 
 namespace google::protobuf::io {
 class IstreamInputStream;
@@ -28,6 +29,18 @@ class FrameFileWriter {
  private:
   std::string path_;
   std::ofstream out_;
+};
+
+// A frames file as a frame sink: the Hello first, then every frame, and the
+// EndSession on Finish.
+class FrameFileSink : public sensors::FrameSink {
+ public:
+  static Result<std::unique_ptr<FrameFileSink>> Create(const std::string& path, const v1::Hello& hello);
+  Status Write(const sensor::Frame& frame) override;
+  Status Finish(uint64_t last_seq) override;
+
+ private:
+  std::unique_ptr<FrameFileWriter> writer_;
 };
 
 class FrameFileReader {

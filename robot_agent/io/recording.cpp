@@ -1,6 +1,5 @@
 #include "robot_agent/io/recording.h"
 
-#include <boost/json.hpp>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -11,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "common/json_reader.h"
 #include "common/map_io.h"
 
 namespace sonomap::io {
@@ -74,8 +74,8 @@ char* WriteNumber(char* p, char* end, T v) {
   return std::to_chars(p, end, v).ptr;
 }
 
-Result<std::vector<TimedPose>> ReadPoseCsv(const fs::path& path, bool required) {
-  std::vector<TimedPose> out;
+Result<std::vector<sensor::TimedPose>> ReadPoseCsv(const fs::path& path, bool required, Time start) {
+  std::vector<sensor::TimedPose> out;
   FILE* f = std::fopen(path.c_str(), "r");
   if (!f) {
     if (!required) return out;
@@ -87,6 +87,7 @@ Result<std::vector<TimedPose>> ReadPoseCsv(const fs::path& path, bool required) 
   if (!ReadLine(f, line) || line != "t,x,y,theta")
     status = Status::Error(path.filename().string() + ": line 1: expected the header t,x,y,theta");
   std::vector<double> v;
+  double last_t = -std::numeric_limits<double>::infinity();
   for (size_t line_no = 2; status.ok() && ReadLine(f, line); ++line_no) {
     const std::string where = path.filename().string() + ": line " + std::to_string(line_no);
     Status row = ParseRow(line, v, 4, &header);
@@ -94,11 +95,14 @@ Result<std::vector<TimedPose>> ReadPoseCsv(const fs::path& path, bool required) 
       status = std::move(row).WithContext(where);
     } else if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2]) || !std::isfinite(v[3])) {
       status = Status::Error(where + ": expected finite numbers");
-    } else if (!out.empty() && v[0] <= out.back().t_s) {
+    } else if (!(v[0] > last_t)) {
       status = Status::Error(where + ": t = " + std::to_string(v[0]) + " is not after the previous row's " +
-                             std::to_string(out.back().t_s) + " (timestamps must increase)");
+                             std::to_string(last_t) + " (timestamps must increase)");
+    } else if (std::abs(v[0]) > 1e7) {
+      status = Status::Error(where + ": t = " + std::to_string(v[0]) + " s is out of range (at most 1e7 s from the start)");
     } else {
-      out.push_back({v[0], {v[1], v[2], v[3]}});
+      last_t = v[0];
+      out.push_back({start + FromSeconds(v[0]), {v[1], v[2], v[3]}});
     }
   }
   std::fclose(f);
@@ -109,27 +113,108 @@ Result<std::vector<TimedPose>> ReadPoseCsv(const fs::path& path, bool required) 
 
 json::array ToJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
+// meta.json: the setup of the recording, read with the field-path reader
+// (every error names the field and the value).
+Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
+  auto parsed = ParseJson(text);
+  if (!parsed.ok()) return parsed.status();
+  JsonReader r;
+  const auto* m = r.ObjectAt(&*parsed, "", {"format", "scenario", "description", "fs", "channels", "microphones", "lasers",
+                                            "start_time_unix_ns", "seed", "speed_of_sound", "start_pose", "processing", "files"});
+  if (r.error()) return r.status();
+  const std::string format = r.String(m, "", "format");
+  if (!r.error() && format != kRecordingFormat)
+    r.Fail("format", std::string("expected \"") + kRecordingFormat + "\", got \"" + format + "\"");
+  setup.name = r.String(m, "", "scenario", "");
+  setup.description = r.String(m, "", "description", "replay " + setup.name);
+  setup.array.sample_rate_hz = r.Number(m, "", "fs");
+  r.Check(setup.array.sample_rate_hz >= 1000 && setup.array.sample_rate_hz <= 384000, "fs",
+          "a sampling rate in [1000, 384000] Hz", setup.array.sample_rate_hz);
+  if (const auto* mics = r.ArrayAt(r.Field(m, "", "microphones", true), "microphones")) {
+    if (mics->size() > static_cast<size_t>(sensor::kMaxMicrophones))
+      r.Fail("microphones", "expected at most " + std::to_string(sensor::kMaxMicrophones) + " microphones");
+    for (size_t i = 0; i < mics->size() && !r.error(); ++i) {
+      const auto v = r.Numbers(&(*mics)[i], JsonReader::Index("microphones", i), 3);
+      setup.array.microphones.emplace_back(v[0], v[1], v[2]);
+    }
+  }
+  const long long channels = r.Integer(m, "", "channels", static_cast<long long>(setup.array.channels()), 1, sensor::kMaxMicrophones);
+  if (!r.error() && static_cast<size_t>(channels) != setup.array.channels())
+    r.Fail("channels", std::to_string(channels) + " channels but " + std::to_string(setup.array.channels()) +
+                           " microphone positions");
+  if (!r.error()) {
+    r.Fail(setup.array.Validate());
+  }
+  setup.start_time = FromUnixNanos(r.Integer(m, "", "start_time_unix_ns", 0, std::numeric_limits<int64_t>::min() / 2,
+                                             std::numeric_limits<int64_t>::max() / 2));
+  if (r.Field(m, "", "seed", false))
+    setup.seed = static_cast<uint64_t>(r.Integer(m, "", "seed", 0, 0, std::numeric_limits<int64_t>::max()));
+  if (const auto* sp = r.Field(m, "", "start_pose", false)) {
+    const auto pose = r.Numbers(sp, "start_pose", 3);
+    setup.start_pose = {pose[0], pose[1], DegToRad(pose[2])};
+  }
+  if (const auto* lasers = r.ArrayAt(r.Field(m, "", "lasers", false), "lasers")) {
+    for (size_t i = 0; i < lasers->size() && !r.error(); ++i) {
+      const std::string path = JsonReader::Index("lasers", i);
+      const auto* o = r.ObjectAt(&(*lasers)[i], path, {"name", "pose", "height", "fov_deg", "rays", "max_range",
+                                                       "range_noise_std", "rate_hz", "file"});
+      sensor::LaserMounting l;
+      l.name = r.String(o, path, "name");
+      const auto p = r.Numbers(r.Field(o, path, "pose", true), path + ".pose", 3);
+      l.pose = {p[0], p[1], DegToRad(p[2])};
+      l.height = r.Number(o, path, "height");
+      l.fov = DegToRad(r.Number(o, path, "fov_deg"));
+      l.rays = static_cast<int>(r.Integer(o, path, "rays", std::nullopt, 1, sensor::kMaxLaserRays));
+      l.max_range = r.Number(o, path, "max_range");
+      l.range_noise_std = r.Number(o, path, "range_noise_std", 0.0);
+      l.rate_hz = r.Number(o, path, "rate_hz");
+      const std::string file = r.String(o, path, "file", LaserFile(l.name));
+      if (!r.error() && file != LaserFile(l.name))
+        r.Fail(path + ".file", "expected \"" + LaserFile(l.name) + "\" (laser_NAME.csv), got \"" + file + "\"");
+      if (!r.error()) {
+        r.Fail(l.Validate(path + "."));
+      }
+      for (const auto& other : setup.lasers)
+        if (other.name == l.name) r.Fail(path + ".name", "duplicate \"" + l.name + "\"");
+      setup.lasers.push_back(l);
+    }
+  }
+  // Recordings before processing.speed_of_sound kept it at the top level.
+  sensor::ProcessingOptions defaults;
+  defaults.speed_of_sound = r.Number(m, "", "speed_of_sound", defaults.speed_of_sound);
+  if (!r.error())
+    setup.processing = sensor::ReadProcessingOptions(r, r.Field(m, "", "processing", false), "processing", setup.array, defaults);
+  // Older recordings list the fixed file names; they must be the fixed ones.
+  if (const auto* files = r.ObjectAt(r.Field(m, "", "files", false), "files", {"audio", "odometry", "ground_truth", "map"}))
+    for (const auto& [key, name] : {std::pair{"audio", "audio.wav"}, {"odometry", "odometry.csv"},
+                                    {"ground_truth", "ground_truth.csv"}, {"map", "map.yaml"}})
+      if (r.String(files, "files", key, name) != name)
+        r.Fail(std::string("files.") + key, std::string("expected \"") + name + "\" (the names are fixed)");
+  return r.status();
+}
+
 }  // namespace
 
-Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& dir, const RecordingMeta& meta,
-                                                                 const OccupancyGrid& map) {
+Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& dir, const sensors::SensorSetup& setup) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return Status::Error(dir + ": cannot create: " + ec.message());
   std::unique_ptr<RecordingWriter> w(new RecordingWriter());
   w->dir_ = dir;
-  w->channels_ = meta.microphones.size();
+  w->start_time_ = setup.start_time;
+  w->channels_ = setup.array.channels();
 
   json::object m;
   m["format"] = kRecordingFormat;
-  m["scenario"] = meta.scenario;
-  m["fs"] = meta.fs;
-  m["channels"] = meta.microphones.size();
+  m["scenario"] = setup.name;
+  m["description"] = setup.description;
+  m["fs"] = setup.array.sample_rate_hz;
+  m["channels"] = setup.array.channels();
   json::array mics;
-  for (const auto& p : meta.microphones) mics.push_back(ToJson(p));
+  for (const auto& p : setup.array.microphones) mics.push_back(ToJson(p));
   m["microphones"] = std::move(mics);
   json::array lasers;
-  for (const auto& l : meta.lasers)
+  for (const auto& l : setup.lasers)
     lasers.push_back(json::object{{"name", l.name},
                                   {"pose", json::array{l.pose.x, l.pose.y, RadToDeg(l.pose.theta)}},
                                   {"height", l.height},
@@ -140,28 +225,27 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
                                   {"rate_hz", l.rate_hz},
                                   {"file", LaserFile(l.name)}});
   m["lasers"] = std::move(lasers);
-  m["start_time_unix_ns"] = ToUnixNanos(meta.start_time);
-  if (meta.seed) m["seed"] = *meta.seed;
-  m["speed_of_sound"] = meta.speed_of_sound;
-  m["start_pose"] = json::array{meta.start_pose.x, meta.start_pose.y, RadToDeg(meta.start_pose.theta)};
-  const auto& p = meta.processing;
-  json::object proc{{"method", p.method}, {"window_s", p.window_s}, {"hop_s", p.hop_s},
+  m["start_time_unix_ns"] = ToUnixNanos(setup.start_time);
+  if (setup.seed) m["seed"] = *setup.seed;
+  m["start_pose"] = json::array{setup.start_pose.x, setup.start_pose.y, RadToDeg(setup.start_pose.theta)};
+  const auto& p = setup.processing;
+  json::array methods;
+  for (auto method : p.methods) methods.push_back(json::string(sensor::MethodName(method)));
+  json::object proc{{"methods", std::move(methods)}, {"window_s", p.window_s}, {"hop_s", p.hop_s},
                     {"frames_per_scan", p.frames_per_scan}, {"band_hz", json::array{p.band_min_hz, p.band_max_hz}},
-                    {"azimuths", p.azimuths}};
-  proc["sources"] = p.music_sources ? json::value(*p.music_sources) : json::value(nullptr);
+                    {"azimuths", p.azimuths}, {"speed_of_sound", p.speed_of_sound}};
+  proc["sources"] = p.music_sources > 0 ? json::value(p.music_sources) : json::value(nullptr);
   m["processing"] = std::move(proc);
-  m["files"] = json::object{{"audio", "audio.wav"}, {"odometry", "odometry.csv"},
-                            {"ground_truth", "ground_truth.csv"}, {"map", "map.yaml"}};
   {
     std::ofstream out(fs::path(dir) / "meta.json");
     out << json::serialize(m) << "\n";
     if (!out) return Status::Error(dir + "/meta.json: cannot write");
   }
-  SONOMAP_RETURN_IF_ERROR(SaveMap(map, (fs::path(dir) / "map.yaml").string()));
+  SONOMAP_RETURN_IF_ERROR(SaveMap(setup.map, (fs::path(dir) / "map.yaml").string()));
 
   SF_INFO info{};
-  info.samplerate = static_cast<int>(std::lround(meta.fs));
-  info.channels = static_cast<int>(meta.microphones.size());
+  info.samplerate = static_cast<int>(std::lround(setup.array.sample_rate_hz));
+  info.channels = static_cast<int>(setup.array.channels());
   info.format = SF_FORMAT_WAV | SF_FORMAT_FLOAT;
   // Long multichannel runs pass 4 GiB quickly; RF64 takes over then.
   const std::string wav_path = (fs::path(dir) / "audio.wav").string();
@@ -177,7 +261,7 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
   w->odometry_ = open_csv("odometry.csv", "t,x,y,theta");
   w->truth_ = open_csv("ground_truth.csv", "t,x,y,theta");
   if (!w->odometry_ || !w->truth_) return Status::Error(dir + ": cannot write the pose files");
-  for (const auto& l : meta.lasers) {
+  for (const auto& l : setup.lasers) {
     std::string header = "t";
     for (int i = 0; i < l.rays; ++i) header += ",r" + std::to_string(i);
     FILE* f = open_csv(LaserFile(l.name), header);
@@ -196,11 +280,11 @@ Status RecordingWriter::WriteAudio(const float* interleaved, size_t frames) {
   return OkStatus();
 }
 
-static Status WritePose(FILE* f, const TimedPose& p, const std::string& what) {
+static Status WritePose(FILE* f, double t_s, const Pose2& pose, const std::string& what) {
   char row[128];
   char* q = row;
   char* const end = row + sizeof row;
-  for (double v : {p.t_s, p.pose.x, p.pose.y, p.pose.theta}) {
+  for (double v : {t_s, pose.x, pose.y, pose.theta}) {
     if (q != row) *q++ = ',';
     q = WriteNumber(q, end, v);
   }
@@ -210,23 +294,36 @@ static Status WritePose(FILE* f, const TimedPose& p, const std::string& what) {
   return OkStatus();
 }
 
-Status RecordingWriter::WriteOdometry(const TimedPose& p) { return WritePose(odometry_, p, dir_ + "/odometry.csv"); }
-Status RecordingWriter::WriteGroundTruth(const TimedPose& p) { return WritePose(truth_, p, dir_ + "/ground_truth.csv"); }
+// Seconds since the recording's start: FromSeconds reads them back as the same nanoseconds.
+Status RecordingWriter::WriteOdometry(const sensor::TimedPose& p) {
+  return WritePose(odometry_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/odometry.csv");
+}
+Status RecordingWriter::WriteGroundTruth(const sensor::TimedPose& p) {
+  return WritePose(truth_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/ground_truth.csv");
+}
 
-Status RecordingWriter::WriteLaser(size_t laser, const TimedRanges& scan) {
+Status RecordingWriter::WriteLaser(size_t laser, Time time, const std::vector<float>& ranges) {
   FILE* f = lasers_.at(laser);
   // to_chars: this is the bulk of a recording's text (2 x 1080 ranges at 40 Hz).
-  std::string row(32 + scan.ranges.size() * 16, '\0');
+  std::string row(32 + ranges.size() * 16, '\0');
   char* p = row.data();
   char* const end = row.data() + row.size();
-  p = WriteNumber(p, end, scan.t_s);
-  for (float r : scan.ranges) {
+  p = WriteNumber(p, end, ToSeconds(time - start_time_));
+  for (float r : ranges) {
     *p++ = ',';
     p = WriteNumber(p, end, r);
   }
   *p++ = '\n';
   row.resize(static_cast<size_t>(p - row.data()));
   if (std::fwrite(row.data(), 1, row.size(), f) != row.size()) return Status::Error(dir_ + ": laser write failed");
+  return OkStatus();
+}
+
+Status RecordingWriter::Write(const sensors::SensorChunk& chunk) {
+  SONOMAP_RETURN_IF_ERROR(WriteAudio(chunk.audio.data(), chunk.samples));
+  for (const auto& p : chunk.ground_truth) SONOMAP_RETURN_IF_ERROR(WriteGroundTruth(p));
+  for (const auto& p : chunk.odometry) SONOMAP_RETURN_IF_ERROR(WriteOdometry(p));
+  for (const auto& s : chunk.sweeps) SONOMAP_RETURN_IF_ERROR(WriteLaser(static_cast<size_t>(s.laser), s.time, s.ranges));
   return OkStatus();
 }
 
@@ -258,89 +355,8 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   if (!meta_file) return fail("meta.json: missing");
   std::stringstream text;
   text << meta_file.rdbuf();
-  boost::system::error_code ec;
-  const json::value meta = json::parse(text.str(), ec);
-  if (ec || !meta.is_object()) return fail("meta.json: not a JSON object");
-  const json::object& m = meta.as_object();
-  const auto number = [&](const json::object& o, const char* key, const std::string& path) -> Result<double> {
-    const auto it = o.find(key);
-    if (it == o.end()) return Status::Error("meta.json: " + path + key + ": missing");
-    if (!it->value().is_number())
-      return Status::Error("meta.json: " + path + key + ": expected a number, got " + json::serialize(it->value()));
-    return it->value().to_number<double>();
-  };
-  if (!m.contains("format") || m.at("format") != kRecordingFormat)
-    return fail(std::string("meta.json: format: expected \"") + kRecordingFormat + "\"");
-  RecordingMeta& rm = r->meta_;
-  if (const auto* s = m.if_contains("scenario"); s && s->is_string()) rm.scenario = std::string(s->as_string());
-  auto fs_hz = number(m, "fs", "");
-  if (!fs_hz.ok()) return fail(fs_hz.message());
-  rm.fs = *fs_hz;
-  if (!(rm.fs > 0)) return fail("meta.json: fs: expected a positive rate");
-  const auto* mics = m.if_contains("microphones");
-  if (!mics || !mics->is_array() || mics->as_array().empty())
-    return fail("meta.json: microphones: expected a list of [x, y, z]");
-  for (size_t i = 0; i < mics->as_array().size(); ++i) {
-    const json::value& p = mics->as_array()[i];
-    if (!p.is_array() || p.as_array().size() != 3 || !p.as_array()[0].is_number() || !p.as_array()[1].is_number() ||
-        !p.as_array()[2].is_number())
-      return fail("meta.json: microphones[" + std::to_string(i) + "]: expected [x, y, z], got " + json::serialize(p));
-    rm.microphones.emplace_back(p.as_array()[0].to_number<double>(), p.as_array()[1].to_number<double>(),
-                                p.as_array()[2].to_number<double>());
-  }
-  if (auto ch = number(m, "channels", ""); ch.ok() && static_cast<size_t>(*ch) != rm.microphones.size())
-    return fail("meta.json: channels: " + std::to_string(static_cast<long>(*ch)) + " channels but " +
-                std::to_string(rm.microphones.size()) + " microphone positions");
-  if (auto t = m.if_contains("start_time_unix_ns"); t && t->is_int64()) rm.start_time = FromUnixNanos(t->as_int64());
-  if (auto s = m.if_contains("seed"); s && s->is_number()) rm.seed = s->to_number<uint64_t>();
-  if (auto c = number(m, "speed_of_sound", ""); c.ok()) rm.speed_of_sound = *c;
-  if (auto sp = m.if_contains("start_pose"); sp && sp->is_array() && sp->as_array().size() == 3)
-    rm.start_pose = {sp->as_array()[0].to_number<double>(), sp->as_array()[1].to_number<double>(),
-                     DegToRad(sp->as_array()[2].to_number<double>())};
-  if (auto p = m.if_contains("processing"); p && p->is_object()) {
-    const json::object& po = p->as_object();
-    auto& proc = rm.processing;
-    if (auto v = po.if_contains("method"); v && v->is_string()) proc.method = std::string(v->as_string());
-    if (auto v = number(po, "window_s", "processing."); v.ok()) proc.window_s = *v;
-    if (auto v = number(po, "hop_s", "processing."); v.ok()) proc.hop_s = *v;
-    if (auto v = number(po, "frames_per_scan", "processing."); v.ok()) proc.frames_per_scan = static_cast<int>(*v);
-    if (auto v = number(po, "azimuths", "processing."); v.ok()) proc.azimuths = static_cast<int>(*v);
-    if (auto b = po.if_contains("band_hz"); b && b->is_array() && b->as_array().size() == 2) {
-      proc.band_min_hz = b->as_array()[0].to_number<double>();
-      proc.band_max_hz = b->as_array()[1].to_number<double>();
-    }
-    if (auto v = po.if_contains("sources"); v && v->is_number()) proc.music_sources = v->to_number<int>();
-  }
-  const auto* lasers = m.if_contains("lasers");
-  if (lasers && !lasers->is_array()) return fail("meta.json: lasers: expected a list");
-  for (size_t i = 0; lasers && i < lasers->as_array().size(); ++i) {
-    const std::string path = "lasers[" + std::to_string(i) + "].";
-    const json::value& lv = lasers->as_array()[i];
-    if (!lv.is_object()) return fail("meta.json: " + path + ": expected an object");
-    const json::object& lo = lv.as_object();
-    sim::Laser l;
-    if (auto n = lo.if_contains("name"); n && n->is_string()) l.name = std::string(n->as_string());
-    if (l.name.empty()) return fail("meta.json: " + path + "name: missing");
-    const auto* pose = lo.if_contains("pose");
-    if (!pose || !pose->is_array() || pose->as_array().size() != 3)
-      return fail("meta.json: " + path + "pose: expected [x, y, yaw_deg]");
-    l.pose = {pose->as_array()[0].to_number<double>(), pose->as_array()[1].to_number<double>(),
-              DegToRad(pose->as_array()[2].to_number<double>())};
-    for (auto [key, target] : {std::pair{"height", &l.height}, {"max_range", &l.max_range},
-                               {"range_noise_std", &l.range_noise_std}, {"rate_hz", &l.rate_hz}}) {
-      auto v = number(lo, key, path);
-      if (!v.ok()) return fail(v.message());
-      *target = *v;
-    }
-    auto fov = number(lo, "fov_deg", path);
-    auto rays = number(lo, "rays", path);
-    if (!fov.ok()) return fail(fov.message());
-    if (!rays.ok()) return fail(rays.message());
-    l.fov = DegToRad(*fov);
-    l.rays = static_cast<int>(*rays);
-    if (l.rays < 1) return fail("meta.json: " + path + "rays: expected at least 1");
-    rm.lasers.push_back(l);
-  }
+  if (const Status s = ReadMeta(text.str(), r->setup_); !s.ok()) return fail("meta.json: " + s.message());
+  sensors::SensorSetup& rm = r->setup_;
 
   // audio.wav
   const std::string wav_path = (root / "audio.wav").string();
@@ -348,26 +364,27 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   SF_INFO info{};
   r->wav_ = sf_open(wav_path.c_str(), SFM_READ, &info);
   if (!r->wav_) return fail(std::string("audio.wav: cannot read: ") + sf_strerror(nullptr));
-  if (static_cast<size_t>(info.channels) != rm.microphones.size())
+  if (static_cast<size_t>(info.channels) != rm.array.channels())
     return fail("audio.wav: " + std::to_string(info.channels) + " channels, but meta.json has " +
-                std::to_string(rm.microphones.size()) + " microphones");
-  if (std::abs(info.samplerate - rm.fs) > 1e-6)
+                std::to_string(rm.array.channels()) + " microphones");
+  if (std::abs(info.samplerate - rm.array.sample_rate_hz) > 1e-6)
     return fail("audio.wav: sampled at " + std::to_string(info.samplerate) + " Hz, meta.json says fs = " +
-                std::to_string(rm.fs));
+                std::to_string(rm.array.sample_rate_hz));
   r->audio_frames_ = info.frames;
+  rm.expected_duration_s = r->duration_s();
 
   // Poses.
-  auto odom = ReadPoseCsv(root / "odometry.csv", true);
+  auto odom = ReadPoseCsv(root / "odometry.csv", true, rm.start_time);
   if (!odom.ok()) return fail(odom.message());
   r->odometry_ = std::move(odom).value();
-  auto truth = ReadPoseCsv(root / "ground_truth.csv", false);
+  auto truth = ReadPoseCsv(root / "ground_truth.csv", false, rm.start_time);
   if (!truth.ok()) return fail(truth.message());
   r->ground_truth_ = std::move(truth).value();
 
   // Lasers: checked in one streaming pass, then reopened for reading.
   std::vector<double> values;
   for (const auto& l : rm.lasers) {
-    const std::string name = LaserFile(l.name);
+    const std::string name = LaserFile(l.name);  // meta.json's lasers[].file
     FILE* f = std::fopen((root / name).c_str(), "r");
     if (!f) return fail(name + ": missing");
     std::string line;
@@ -401,7 +418,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   // The prior map.
   auto map = LoadMap((root / "map.yaml").string());
   if (!map.ok()) return fail(map.message());
-  r->map_ = std::move(map).value();
+  rm.map = std::move(map).value();
   return r;
 }
 
@@ -414,15 +431,15 @@ size_t RecordingReader::ReadAudio(float* out, size_t frames) {
   return static_cast<size_t>(sf_readf_float(wav_, out, static_cast<sf_count_t>(frames)));
 }
 
-bool RecordingReader::ReadLaser(size_t laser, TimedRanges& out) {
+bool RecordingReader::ReadLaser(size_t laser, Time& time, std::vector<float>& ranges) {
   if (!ReadLine(laser_files_.at(laser), line_)) return false;
   // Rows were validated on Open; a file changed since reads as ended.
   const auto comma = line_.find(',');
   if (comma == std::string::npos) return false;
-  if (std::from_chars(line_.data(), line_.data() + comma, out.t_s).ec != std::errc()) return false;
-  std::vector<float> ranges;
-  if (!ParseRow(line_.substr(comma + 1), ranges, static_cast<size_t>(meta_.lasers[laser].rays), nullptr).ok()) return false;
-  out.ranges = std::move(ranges);
+  double t_s = 0;
+  if (std::from_chars(line_.data(), line_.data() + comma, t_s).ec != std::errc()) return false;
+  if (!ParseRow(line_.substr(comma + 1), ranges, static_cast<size_t>(setup_.lasers[laser].rays), nullptr).ok()) return false;
+  time = setup_.start_time + FromSeconds(t_s);
   return true;
 }
 

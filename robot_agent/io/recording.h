@@ -4,8 +4,9 @@
 // format"):
 //
 //   audio.wav           all microphones, float32 WAV, pascals
-//   meta.json           format, fs, microphone positions, lasers, start time
-//   odometry.csv        t,x,y,theta  (seconds since start, metres, radians)
+//   meta.json           format, fs, microphone positions, lasers (each with its
+//                       file), start time and pose, seed, processing
+//   odometry.csv        t,x,y,theta  (seconds since start_time, metres, radians)
 //   ground_truth.csv    t,x,y,theta  (optional: simulated or motion-capture truth)
 //   laser_<name>.csv    t,r0,...,r{N-1}  (metres; inf = no return)
 //   map.yaml, map.pgm   the prior occupancy grid (ROS map_server)
@@ -25,50 +26,33 @@
 #include "common/pose2.h"
 #include "common/status.h"
 #include "common/time.h"
-#include "robot_agent/sim/scenario.h"
+#include "robot_agent/sensors/sensor_source.h"
+#include "sensor/timed_pose.h"
 
 namespace sonomap::io {
 
 inline constexpr const char* kRecordingFormat = "sonomap-recording/1";
 
-struct RecordingMeta {
-  std::string scenario;  // name of the scenario it came from, or a free label
-  double fs = 0;
-  std::vector<Eigen::Vector3d> microphones;  // robot frame
-  std::vector<sim::Laser> lasers;
-  Time start_time;  // wall-clock time of t = 0
-  std::optional<uint64_t> seed;
-  double speed_of_sound = 343.0;
-  sim::Processing processing;  // default processing parameters
-  Pose2 start_pose;            // initial pose guess for localisation
-};
-
-struct TimedPose {
-  double t_s = 0;
-  Pose2 pose;
-};
-
-struct TimedRanges {
-  double t_s = 0;
-  std::vector<float> ranges;
-};
-
 class RecordingWriter {
  public:
-  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const RecordingMeta& meta,
-                                                         const OccupancyGrid& map);
+  // The setup's name, array, lasers, map, start pose and time, processing
+  // and seed go to meta.json and map.yaml.
+  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const sensors::SensorSetup& setup);
   ~RecordingWriter();
 
   Status WriteAudio(const float* interleaved, size_t frames);
-  Status WriteOdometry(const TimedPose& p);
-  Status WriteGroundTruth(const TimedPose& p);
-  Status WriteLaser(size_t laser, const TimedRanges& scan);
+  Status WriteOdometry(const sensor::TimedPose& p);
+  Status WriteGroundTruth(const sensor::TimedPose& p);
+  Status WriteLaser(size_t laser, Time time, const std::vector<float>& ranges);
+  // A whole chunk of a SensorSource.
+  Status Write(const sensors::SensorChunk& chunk);
   // Flushes and closes every file; the recording is complete only after this.
   Status Close();
 
  private:
   RecordingWriter() = default;
   std::string dir_;
+  Time start_time_;
   size_t channels_ = 0;
   SNDFILE* wav_ = nullptr;
   FILE* odometry_ = nullptr;
@@ -84,17 +68,17 @@ class RecordingReader {
   static Result<std::unique_ptr<RecordingReader>> Open(const std::string& dir);
   ~RecordingReader();
 
-  const RecordingMeta& meta() const { return meta_; }
-  const OccupancyGrid& map() const { return map_; }
-  const std::vector<TimedPose>& odometry() const { return odometry_; }
-  const std::vector<TimedPose>& ground_truth() const { return ground_truth_; }  // may be empty
+  // Everything meta.json and map.yaml say (expected_duration_s: the audio's).
+  const sensors::SensorSetup& setup() const { return setup_; }
+  const std::vector<sensor::TimedPose>& odometry() const { return odometry_; }
+  const std::vector<sensor::TimedPose>& ground_truth() const { return ground_truth_; }  // may be empty
   // Sweeps per laser (counted when the recording was checked).
   size_t laser_scan_count(size_t laser) const { return laser_counts_[laser]; }
   // Streams the next sweep of `laser`; false at its end.
-  bool ReadLaser(size_t laser, TimedRanges& out);
+  bool ReadLaser(size_t laser, Time& time, std::vector<float>& ranges);
   int64_t audio_frames() const { return audio_frames_; }
-  size_t channels() const { return meta_.microphones.size(); }
-  double duration_s() const { return static_cast<double>(audio_frames_) / meta_.fs; }
+  size_t channels() const { return setup_.array.channels(); }
+  double duration_s() const { return static_cast<double>(audio_frames_) / setup_.array.sample_rate_hz; }
 
   // Reads up to `frames` frames of audio into `out` (frames * channels);
   // returns how many were read (0 at the end).
@@ -102,9 +86,8 @@ class RecordingReader {
 
  private:
   RecordingReader() = default;
-  RecordingMeta meta_;
-  OccupancyGrid map_;
-  std::vector<TimedPose> odometry_, ground_truth_;
+  sensors::SensorSetup setup_;
+  std::vector<sensor::TimedPose> odometry_, ground_truth_;
   std::vector<size_t> laser_counts_;
   std::vector<FILE*> laser_files_;
   std::string line_;

@@ -2,9 +2,11 @@
 # lasers, odometry, path following. Links libsndfile only to read
 # {"wav": ...} source signals.
 add_library(sonomap_sim STATIC
-  scenario.cpp world.cpp signals.cpp image_sources.cpp acoustic_simulator.cpp motion.cpp simulator.cpp)
+  scenario.cpp world.cpp signals.cpp image_sources.cpp acoustic_simulator.cpp motion.cpp simulator.cpp
+  simulated_source.cpp)
+sonomap_expose(sonomap_sim robot_agent/sim)
 target_link_libraries(sonomap_sim
-  PUBLIC sonomap_common Eigen3::Eigen
-  PRIVATE Boost::json PkgConfig::SNDFILE)
+  PUBLIC sonomap_common sonomap_sensor sonomap_sensors Eigen3::Eigen
+  PRIVATE PkgConfig::SNDFILE)
 # The renderer's inner loops are written to vectorise; -O3 lets GCC do it.
 set_source_files_properties(acoustic_simulator.cpp PROPERTIES COMPILE_OPTIONS -O3)

@@ -8,9 +8,9 @@ namespace sonomap::sim {
 AcousticSimulator::AcousticSimulator(const Scenario& scenario, const World& world, size_t block_samples)
     : scenario_(scenario),
       model_(scenario, world),
-      fs_(scenario.robot.array.fs),
+      fs_(scenario.robot.array.sample_rate_hz),
       block_samples_(block_samples),
-      mics_(scenario.robot.array.positions) {}
+      mics_(scenario.robot.array.microphones) {}
 
 Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scenario& scenario, const World& world,
                                                                     uint64_t seed, size_t block_samples) {

@@ -11,6 +11,9 @@
 
 #include "common/pose2.h"
 #include "common/status.h"
+#include "sensor/array_geometry.h"
+#include "sensor/laser.h"
+#include "sensor/processing_options.h"
 
 namespace sonomap::sim {
 
@@ -76,29 +79,10 @@ struct Acoustics {
   NoiseColour background_noise = NoiseColour::kPink;
 };
 
-struct Laser {
-  std::string name;
-  Pose2 pose;               // robot frame
-  double fov = kTwoPi * 0.75;  // radians, centred on the pose's yaw
-  int rays = 1080;
-  double max_range = 30.0;
-  double range_noise_std = 0.01;
-  double rate_hz = 40.0;
-  double height = 0.3;
-  // Angle of ray i in the laser frame.
-  double RayAngle(int i) const { return -fov / 2 + (rays > 1 ? fov * i / (rays - 1) : 0.0); }
-  double AngleIncrement() const { return rays > 1 ? fov / (rays - 1) : 0.0; }
-};
-
 struct OdometryNoise {
   double trans_per_m = 0.0;  // std of the translation error after 1 m, metres
   double rot_per_rad = 0.0;  // std of the heading error after turning 1 rad, radians
   double rot_per_m = 0.0;    // std of the heading error after 1 m, radians
-};
-
-struct MicrophoneArray {
-  std::vector<Eigen::Vector3d> positions;  // robot frame, z above the floor
-  double fs = 48000.0;                     // Hz
 };
 
 struct Robot {
@@ -107,20 +91,9 @@ struct Robot {
   std::vector<Eigen::Vector2d> path;
   int loops = 1;
   double self_noise_db = 0.0;  // SPL at the array while moving at `speed`
-  MicrophoneArray array;
-  std::vector<Laser> lasers;
+  sensor::ArrayGeometry array;
+  std::vector<sensor::LaserMounting> lasers;
   OdometryNoise odometry_noise;
-};
-
-struct Processing {
-  std::string method = "srp";  // srp | srp_phat | music
-  double window_s = 0.025;
-  double hop_s = 0.010;
-  int frames_per_scan = 10;
-  double band_min_hz = 1000;
-  double band_max_hz = 5000;
-  int azimuths = 360;
-  std::optional<int> music_sources;  // none = estimate
 };
 
 struct Scenario {
@@ -135,7 +108,8 @@ struct Scenario {
   Acoustics acoustics;
   std::vector<Source> sources;
   Robot robot;
-  Processing processing;
+  // The agent's defaults for this world (speed_of_sound is the acoustics').
+  sensor::ProcessingOptions processing;
   std::string file_path;  // where it was loaded from (for relative wav paths)
 };
 

@@ -15,7 +15,7 @@ Simulator::Simulator(Scenario scenario, const SimulatorOptions& options)
       follower_(scenario_.robot),
       odometry_(scenario_.robot.start, scenario_.robot.odometry_noise, seed_ * 1000 + 900),
       laser_noise_(seed_ * 1000 + 901),
-      block_samples_(static_cast<size_t>(std::max(1.0, std::round(options.block_s * scenario_.robot.array.fs)))),
+      block_samples_(static_cast<size_t>(std::max(1.0, std::round(options.block_s * scenario_.robot.array.sample_rate_hz)))),
       next_sweep_(scenario_.robot.lasers.size(), 0),
       render_audio_(options.render_audio) {}
 
@@ -36,7 +36,7 @@ double Simulator::ExpectedDuration() const {
 
 bool Simulator::Next(SimBlock& block) {
   if (done_) return false;
-  const double fs = scenario_.robot.array.fs;
+  const double fs = scenario_.robot.array.sample_rate_hz;
   const int64_t n0 = render_audio_ ? acoustics_->samples_rendered() : silent_samples_;
   const double t0 = static_cast<double>(n0) / fs;
   const double block_dt = static_cast<double>(block_samples_) / fs;
@@ -71,7 +71,7 @@ bool Simulator::Next(SimBlock& block) {
   }
 
   for (size_t l = 0; l < scenario_.robot.lasers.size(); ++l) {
-    const Laser& laser = scenario_.robot.lasers[l];
+    const sensor::LaserMounting& laser = scenario_.robot.lasers[l];
     while (true) {
       const double t = static_cast<double>(next_sweep_[l]) / laser.rate_hz;
       if (t >= t0 + block_dt - 1e-12) break;

@@ -59,8 +59,8 @@ class Simulator {
 
   const Scenario& scenario() const { return scenario_; }
   const World& world() const { return *world_; }
-  size_t channels() const { return scenario_.robot.array.positions.size(); }
-  double fs() const { return scenario_.robot.array.fs; }
+  size_t channels() const { return scenario_.robot.array.microphones.size(); }
+  double fs() const { return scenario_.robot.array.sample_rate_hz; }
   uint64_t seed() const { return seed_; }
   // The run's length if fixed, else an estimate from the path (for progress).
   double ExpectedDuration() const;

@@ -95,7 +95,7 @@ void World::BuildPriorMap(const Scenario& scenario) {
   const int width = static_cast<int>(std::ceil(size.x() / res - 1e-9));
   const int height = static_cast<int>(std::ceil(size.y() / res - 1e-9));
   double lowest_laser = std::numeric_limits<double>::infinity();
-  for (const Laser& l : scenario.robot.lasers) lowest_laser = std::min(lowest_laser, l.height);
+  for (const sensor::LaserMounting& l : scenario.robot.lasers) lowest_laser = std::min(lowest_laser, l.height);
   if (scenario.robot.lasers.empty()) lowest_laser = 0.0;
 
   OccupancyGrid solid(width, height, res, scenario.bounds_min, Cell::kFree);

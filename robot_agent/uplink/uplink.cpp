@@ -10,6 +10,8 @@
 #include <deque>
 #include <random>
 
+#include "sensor/proto_conversions.h"
+
 namespace sonomap::uplink {
 namespace {
 
@@ -272,6 +274,18 @@ class Uplink::Impl {
   bool connected_ = false, welcomed_ = false, writing_ = false, finishing_ = false, end_sent_ = false;
   bool finished_ = false, stopped_ = false, retry_pending_ = false;
 };
+
+Status UplinkSink::Write(const sensor::Frame& frame) {
+  uplink_->Send(sensor::ToProto(frame));
+  return OkStatus();
+}
+
+Status UplinkSink::Finish(uint64_t last_seq) {
+  auto stats = uplink_->Finish(last_seq);
+  if (!stats.ok()) return stats.status();
+  stats_ = *stats;
+  return OkStatus();
+}
 
 Uplink::Uplink(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Uplink::~Uplink() = default;

@@ -19,6 +19,7 @@
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
+#include "robot_agent/sensors/frame_sink.h"
 #include "robot_agent/uplink/spool.h"
 
 namespace sonomap::uplink {
@@ -57,6 +58,20 @@ class Uplink {
   class Impl;
   explicit Uplink(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
+};
+
+// The uplink as a frame sink: Finish waits for SessionClosed; stats() then
+// holds the summary.
+class UplinkSink : public sensors::FrameSink {
+ public:
+  explicit UplinkSink(std::unique_ptr<Uplink> uplink) : uplink_(std::move(uplink)) {}
+  Status Write(const sensor::Frame& frame) override;
+  Status Finish(uint64_t last_seq) override;
+  const UplinkStats& stats() const { return stats_; }
+
+ private:
+  std::unique_ptr<Uplink> uplink_;
+  UplinkStats stats_;
 };
 
 }  // namespace sonomap::uplink

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "sensor/proto_conversions.h"
+
 namespace sonomap::ingest {
 namespace {
 
@@ -28,30 +30,25 @@ Result<SessionShape> ValidateHello(const v1::Hello& h) {
   if (!ValidName(h.robot_id()))
     return Bad("hello.robot_id", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.robot_id() + "\"");
   if (!ValidName(h.site())) return Bad("hello.site", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.site() + "\"");
-  if (h.array().microphones_size() < 2)
-    return Bad("hello.array.microphones", "expected at least 2, got " + std::to_string(h.array().microphones_size()));
-  for (int i = 0; i < h.array().microphones_size(); ++i) {
-    const auto& m = h.array().microphones(i);
-    if (!std::isfinite(m.x()) || !std::isfinite(m.y()) || !std::isfinite(m.z()))
-      return Bad("hello.array.microphones[" + std::to_string(i) + "]", "expected finite coordinates");
-  }
-  if (!(h.array().sample_rate_hz() > 0) || !std::isfinite(h.array().sample_rate_hz()))
-    return Bad("hello.array.sample_rate_hz", "expected a positive rate, got " + Num(h.array().sample_rate_hz()));
-  const auto& p = h.processing();
-  if (p.method() == v1::DOA_METHOD_UNSPECIFIED) return Bad("hello.processing.method", "expected a DoA method");
-  if (p.azimuths() < 4 || p.azimuths() > 36000)
-    return Bad("hello.processing.azimuths", "expected an integer in [4, 36000], got " + std::to_string(p.azimuths()));
+  auto array = sensor::FromProto(h.array());
+  if (!array.ok()) return array.status();
+  auto processing = sensor::FromProto(h.processing(), *array);
+  if (!processing.ok()) return processing.status();
   SessionShape shape;
-  shape.azimuths = p.azimuths();
+  shape.array = *array;
+  shape.processing = *processing;
+  shape.azimuths = static_cast<uint32_t>(processing->azimuths);
+  for (auto m : processing->methods) shape.methods.push_back(sensor::ToProto(m));
+  if (h.lasers_size() > 16) return Bad("hello.lasers", "expected at most 16 lasers, got " + std::to_string(h.lasers_size()));
   for (int i = 0; i < h.lasers_size(); ++i) {
-    const auto& l = h.lasers(i);
     const std::string field = "hello.lasers[" + std::to_string(i) + "]";
-    if (l.name().empty()) return Bad(field + ".name", "expected a name");
+    auto l = sensor::FromProto(h.lasers(i));
+    if (!l.ok()) return l.status().WithContext(field);
     for (const auto& n : shape.laser_names)
-      if (n == l.name()) return Bad(field + ".name", "duplicate \"" + l.name() + "\"");
-    if (l.rays() < 1 || l.rays() > 100000) return Bad(field + ".rays", "expected an integer in [1, 100000], got " + std::to_string(l.rays()));
-    shape.laser_names.push_back(l.name());
-    shape.laser_rays.push_back(l.rays());
+      if (n == l->name) return Bad(field + ".name", "duplicate \"" + l->name + "\"");
+    shape.laser_names.push_back(l->name);
+    shape.laser_rays.push_back(static_cast<uint32_t>(l->rays));
+    shape.lasers.push_back(*l);
   }
   return shape;
 }
@@ -71,19 +68,30 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
   for (double c : f.pose().covariance())
     if (!std::isfinite(c)) return Bad(at + ": pose.covariance", "expected finite numbers, got " + Num(c));
 
-  const auto& a = f.audio();
-  if (static_cast<uint32_t>(a.powers_size()) != shape.azimuths)
-    return Bad(at + ": audio.powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
-                                          std::to_string(a.powers_size()));
-  for (int i = 0; i < a.powers_size(); ++i)
-    if (!std::isfinite(a.powers(i)) || a.powers(i) < 0)
-      return Bad(at + ": audio.powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(a.powers(i)));
-  if (!(a.azimuth_start() >= 0 && a.azimuth_start() < 2 * M_PI))
-    return Bad(at + ": audio.azimuth_start", "expected radians in [0, 2 pi), got " + Num(a.azimuth_start()));
-  for (int i = 0; i < a.peaks_size(); ++i) {
-    const auto& p = a.peaks(i);
-    if (!(p.azimuth() >= 0 && p.azimuth() < 2 * M_PI + 1e-9) || !std::isfinite(p.power()) || !std::isfinite(p.width()))
-      return Bad(at + ": audio.peaks[" + std::to_string(i) + "]", "expected an azimuth in [0, 2 pi) and finite power and width");
+  if (f.audio_scans_size() != static_cast<int>(shape.methods.size()))
+    return Bad(at + ": audio_scans", "expected " + std::to_string(shape.methods.size()) +
+                                         " scans (one per method of the Hello), got " + std::to_string(f.audio_scans_size()));
+  for (int k = 0; k < f.audio_scans_size(); ++k) {
+    const auto& a = f.audio_scans(k);
+    const std::string scan = at + ": audio_scans[" + std::to_string(k) + "]";
+    if (a.method() != shape.methods[static_cast<size_t>(k)])
+      return Bad(scan + ".method", "expected " + v1::DoaMethod_Name(shape.methods[static_cast<size_t>(k)]) + " (the Hello's order), got " +
+                                       v1::DoaMethod_Name(a.method()));
+    if (static_cast<uint32_t>(a.powers_size()) != shape.azimuths)
+      return Bad(scan + ".powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
+                                       std::to_string(a.powers_size()));
+    for (int i = 0; i < a.powers_size(); ++i)
+      if (!std::isfinite(a.powers(i)) || a.powers(i) < 0)
+        return Bad(scan + ".powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(a.powers(i)));
+    if (!(a.azimuth_start() >= 0 && a.azimuth_start() < 2 * M_PI))
+      return Bad(scan + ".azimuth_start", "expected radians in [0, 2 pi), got " + Num(a.azimuth_start()));
+    if (a.peaks_size() > static_cast<int>(shape.azimuths))
+      return Bad(scan + ".peaks", "expected at most one peak per azimuth, got " + std::to_string(a.peaks_size()));
+    for (int i = 0; i < a.peaks_size(); ++i) {
+      const auto& p = a.peaks(i);
+      if (!(p.azimuth() >= 0 && p.azimuth() < 2 * M_PI + 1e-9) || !std::isfinite(p.power()) || !std::isfinite(p.width()))
+        return Bad(scan + ".peaks[" + std::to_string(i) + "]", "expected an azimuth in [0, 2 pi) and finite power and width");
+    }
   }
 
   for (int i = 0; i < f.lasers_size(); ++i) {

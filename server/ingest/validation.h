@@ -8,11 +8,18 @@
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
+#include "sensor/array_geometry.h"
+#include "sensor/laser.h"
+#include "sensor/processing_options.h"
 
 namespace sonomap::ingest {
 
 // What a session declared in its Hello, against which its frames are checked.
 struct SessionShape {
+  sensor::ArrayGeometry array;
+  sensor::ProcessingOptions processing;
+  std::vector<sensor::LaserMounting> lasers;  // in the Hello's order
+  std::vector<v1::DoaMethod> methods;         // the audio scans of every frame, in order
   uint32_t azimuths = 0;
   std::vector<uint32_t> laser_rays;  // per declared laser, by name order of Hello.lasers
   std::vector<std::string> laser_names;

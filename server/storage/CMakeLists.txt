@@ -9,4 +9,5 @@ add_custom_command(
   DEPENDS ${SONOMAP_MIGRATION_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_migrations.cmake
   COMMENT "Embedding migrations/")
 add_library(sonomap_storage STATIC database.cpp repository.cpp ${embedded})
+sonomap_expose(sonomap_storage server/storage)
 target_link_libraries(sonomap_storage PUBLIC sonomap_common SQLite::SQLite3)

@@ -9,9 +9,13 @@ target_link_libraries(sonomap-bench-doa PRIVATE sonomap_doa benchmark::benchmark
 
 add_executable(sonomap-bench-localization localization_bench.cpp)
 target_compile_definitions(sonomap-bench-localization PRIVATE SONOMAP_SOURCE_DIR_DEFAULT="${PROJECT_SOURCE_DIR}")
-target_link_libraries(sonomap-bench-localization PRIVATE sonomap_frames benchmark::benchmark)
+target_link_libraries(sonomap-bench-localization PRIVATE sonomap_frames sonomap_sim benchmark::benchmark)
 
 add_executable(sonomap-bench-ingest ingest_bench.cpp)
-target_link_libraries(sonomap-bench-ingest PRIVATE sonomap_proto sonomap_beast)
+target_link_libraries(sonomap-bench-ingest PRIVATE sonomap_sensor sonomap_proto sonomap_beast)
 target_compile_definitions(sonomap-bench-ingest PRIVATE SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
 add_dependencies(sonomap-bench-ingest sonomap-server)
+
+foreach(bench sonomap-bench-sim sonomap-bench-doa sonomap-bench-localization sonomap-bench-ingest)
+  target_include_directories(${bench} PRIVATE ${PROJECT_SOURCE_DIR})
+endforeach()

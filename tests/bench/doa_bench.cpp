@@ -23,13 +23,13 @@ using namespace sonomap::doa;
 DoaOptions Options(Method method, int mics, int azimuths) {
   DoaOptions o;
   o.method = method;
-  o.fs = 48000;
+  o.array.sample_rate_hz = 48000;
   for (int i = 0; i < mics; ++i) {
     const double phi = 2 * M_PI * i / mics;
-    o.mics.emplace_back(0.155 * std::cos(phi), 0.155 * std::sin(phi), 0.9);
+    o.array.microphones.emplace_back(0.155 * std::cos(phi), 0.155 * std::sin(phi), 0.9);
   }
-  o.azimuths = azimuths;
-  o.music_sources = 2;
+  o.processing.azimuths = azimuths;
+  o.processing.music_sources = 2;
   return o;
 }
 
@@ -44,18 +44,18 @@ std::vector<float> Noise(size_t samples, int channels) {
 // Floating-point operations one second of audio needs (a complex multiply-add
 // = 8, a real one = 2; FFT: 2.5 N log2 N per real transform).
 double FlopsPerSecond(const DoaOptions& o) {
-  const double q = static_cast<double>(o.mics.size()), m = q * (q - 1) / 2, f = o.bins();
-  const double n = o.window_samples(), frames = o.fs / o.hop_samples(), scans = frames / o.frames_per_scan;
+  const double q = static_cast<double>(o.array.microphones.size()), m = q * (q - 1) / 2, f = o.bins();
+  const double n = o.window_samples(), frames = o.array.sample_rate_hz / o.hop_samples(), scans = frames / o.processing.frames_per_scan;
   const double stft = frames * q * (2.5 * n * std::log2(n) + n);
   if (o.method == Method::kMusic) {
     const double covariance = frames * f * q * q * 8;  // outer products
     const double eigen = scans * f * 9 * q * q * q * 4;  // ~9 Q^3 complex flops per Hermitian eigensolve
     const double projector = scans * f * q * q * q * 8;
-    const double scan = scans * f * o.azimuths * 2 * m * 2;
+    const double scan = scans * f * o.processing.azimuths * 2 * m * 2;
     return stft + covariance + eigen + projector + scan;
   }
   const double pairs = frames * f * m * 8;
-  const double scan = scans * o.azimuths * 2 * m * f * 2;
+  const double scan = scans * o.processing.azimuths * 2 * m * f * 2;
   return stft + pairs + scan;
 }
 

@@ -8,6 +8,7 @@
 //
 //   build/bin/sonomap-bench-ingest [SECONDS_PER_RUN (default 8)] [N ...]
 
+#include "tests/builders.h"
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -56,19 +57,16 @@ std::string HelloBytes(int robot) {
   auto& h = *m.mutable_hello();
   h.set_robot_id("load-" + std::to_string(robot));
   h.set_site("load");
-  for (int i = 0; i < 16; ++i) {
-    auto& mic = *h.mutable_array()->add_microphones();
-    mic.set_x(0.155 * std::cos(i * M_PI / 8));
-    mic.set_y(0.155 * std::sin(i * M_PI / 8));
-  }
-  h.mutable_array()->set_sample_rate_hz(48000);
-  h.mutable_processing()->set_method(v1::DOA_METHOD_SRP);
-  h.mutable_processing()->set_azimuths(360);
-  for (const char* name : {"front", "back"}) {
-    auto& l = *h.add_lasers();
-    l.set_name(name);
-    l.set_rays(1080);
-  }
+  sonomap::testing::RobotShape shape;  // the paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers
+  shape.microphones = 16;
+  shape.sample_rate_hz = 48000;
+  shape.azimuths = 360;
+  shape.lasers = {"front", "back"};
+  shape.rays = 1080;
+  const v1::Hello base = sonomap::testing::TestHello(shape);
+  *h.mutable_array() = base.array();
+  *h.mutable_processing() = base.processing();
+  *h.mutable_lasers() = base.lasers();
   auto& map = *h.mutable_prior_map();
   map.set_resolution(0.05);
   map.set_width(180);
@@ -85,13 +83,16 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
   f.set_time_unix_ns(t_ns);
   f.mutable_pose()->mutable_pose()->set_x(1.0 + 0.01 * static_cast<double>(seq));
   for (int i = 0; i < 9; ++i) f.mutable_pose()->add_covariance(i % 4 == 0 ? 1e-4 : 0.0);
-  for (int i = 0; i < 360; ++i) f.mutable_audio()->add_powers(u(rng) * 1e-4f);
-  f.mutable_audio()->set_method(v1::DOA_METHOD_SRP);
-  for (int p = 0; p < 3; ++p) {
-    auto& peak = *f.mutable_audio()->add_peaks();
-    peak.set_azimuth(p);
-    peak.set_power(1e-3);
-    peak.set_width(0.2);
+  for (auto method : {v1::DOA_METHOD_SRP, v1::DOA_METHOD_MUSIC}) {  // the default: srp,music
+    auto& a = *f.add_audio_scans();
+    a.set_method(method);
+    for (int i = 0; i < 360; ++i) a.add_powers(u(rng) * 1e-4f);
+    for (int p = 0; p < 3; ++p) {
+      auto& peak = *a.add_peaks();
+      peak.set_azimuth(p);
+      peak.set_power(1e-3);
+      peak.set_width(0.2);
+    }
   }
   for (const char* name : {"front", "back"}) {
     auto& l = *f.add_lasers();

@@ -20,6 +20,7 @@
 #include <string>
 
 #include "robot_agent/frames/frame_builder.h"
+#include "robot_agent/sim/simulated_source.h"
 #include "robot_agent/sim/simulator.h"
 
 namespace {
@@ -34,13 +35,12 @@ std::string ScenarioPath(const std::string& name) {
 frames::LocalisationStats Score(const std::string& name, bool offset_start) {
   sim::SimulatorOptions sim_options;
   sim_options.render_audio = false;
-  auto source = sensors::OpenSimulation(ScenarioPath(name), sim_options);
+  auto source = sim::OpenSimulation(ScenarioPath(name), sim_options);
   if (!source.ok()) {
     std::fprintf(stderr, "%s\n", source.message().c_str());
     std::exit(1);
   }
   frames::FrameBuilderOptions options;
-  options.doa = frames::DefaultDoaOptions((*source)->setup());
   if (offset_start) {
     const Pose2 s = (*source)->setup().start_pose;
     options.initial_guess = Pose2{s.x + 0.5 * std::cos(0.7), s.y + 0.5 * std::sin(0.7), s.theta + DegToRad(10)};
@@ -52,7 +52,7 @@ frames::LocalisationStats Score(const std::string& name, bool offset_start) {
     std::exit(1);
   }
   sensors::SensorChunk chunk;
-  std::vector<v1::Frame> out;
+  std::vector<sensor::Frame> out;
   while ((*source)->Next(chunk)) {
     (*builder)->Push(chunk, out);
     out.clear();
@@ -87,7 +87,7 @@ const Recorded& CorridorSecond() {
     sim::SimulatorOptions o;
     o.render_audio = false;
     o.duration_s = 1.0;
-    auto source = sensors::OpenSimulation(ScenarioPath("corridor-3src"), o);
+    auto source = sim::OpenSimulation(ScenarioPath("corridor-3src"), o);
     r.setup = (*source)->setup();
     sensors::SensorChunk chunk;
     while ((*source)->Next(chunk)) r.chunks.push_back(chunk);
@@ -109,8 +109,8 @@ void BM_ParticleFilterOneSecond(benchmark::State& state) {
       std::vector<localization::LaserSweepView> views;
       for (const auto& s : chunk.sweeps) {
         const auto& l = data.setup.lasers[static_cast<size_t>(s.laser)];
-        views.push_back({l.pose, l.RayAngle(0), l.AngleIncrement(), s.scan.ranges.data(),
-                         static_cast<int>(s.scan.ranges.size()), l.max_range});
+        views.push_back({l.pose, l.RayAngle(0), l.AngleIncrement(), s.ranges.data(),
+                         static_cast<int>(s.ranges.size()), l.max_range});
       }
       filter->Predict(odom, chunk.odometry.front().pose);
       odom = chunk.odometry.front().pose;

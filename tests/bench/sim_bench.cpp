@@ -43,7 +43,7 @@ void Simulate(benchmark::State& state, Scenario scenario) {
   }
   state.counters["x_realtime"] =
       benchmark::Counter(kSeconds * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
-  state.counters["channels"] = static_cast<double>(scenario.robot.array.positions.size());
+  state.counters["channels"] = static_cast<double>(scenario.robot.array.microphones.size());
 }
 
 void BM_Corridor3srcFull(benchmark::State& state) { Simulate(state, Corridor()); }

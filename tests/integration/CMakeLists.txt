@@ -3,6 +3,7 @@ function(sonomap_integration_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     SONOMAP_AGENT="$<TARGET_FILE:sonomap-agent>" SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
   add_dependencies(${name} sonomap-agent sonomap-server)
@@ -12,5 +13,5 @@ endfunction()
 
 sonomap_integration_test(agent_integration_test SOURCES agent_test.cpp LIBS sonomap_agent_io)
 sonomap_integration_test(server_integration_test SOURCES server_test.cpp
-  LIBS sonomap_storage sonomap_proto sonomap_beast Boost::json)
+  LIBS sonomap_storage sonomap_sensor sonomap_proto sonomap_beast Boost::json)
 sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage)

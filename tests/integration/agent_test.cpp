@@ -77,8 +77,10 @@ TEST_F(AgentTest, ReplayingARecordingGivesTheSameFramesAsSimulating) {
     // The wall-clock start differs (now vs. when recorded); shift it away.
     const auto shift = [](sonomap::v1::Frame& f, int64_t start) {
       f.set_time_unix_ns(f.time_unix_ns() - start);
-      f.mutable_audio()->set_window_start_unix_ns(f.audio().window_start_unix_ns() - start);
-      f.mutable_audio()->set_window_end_unix_ns(f.audio().window_end_unix_ns() - start);
+      for (auto& a : *f.mutable_audio_scans()) {
+        a.set_window_start_unix_ns(a.window_start_unix_ns() - start);
+        a.set_window_end_unix_ns(a.window_end_unix_ns() - start);
+      }
       for (auto& l : *f.mutable_lasers()) l.set_time_unix_ns(l.time_unix_ns() - start);
     };
     shift(a, sim_start);
@@ -93,19 +95,30 @@ TEST_F(AgentTest, FramesCsvHasOneLinePerFrame) {
   ASSERT_EQ(csv.code, 0);
   size_t lines = 0;
   for (char c : csv.text) lines += c == '\n';
-  EXPECT_EQ(csv.text.rfind("seq,t,x,y,theta_deg,peaks_deg\n", 0), 0u);
-  EXPECT_EQ(lines, 1u + 9u);  // 1 s: scans at 0.1 s .. 0.9 s (the 10th lacks its last frame's samples)
-  const Output summary = Agent("frames --file " + Path("f"));
+  EXPECT_EQ(csv.text.rfind("seq,t,x,y,theta_deg,method,peaks_deg\n", 0), 0u);
+  // 1 s: scans at 0.1 s .. 0.9 s (the 10th lacks its last frame's samples),
+  // each frame with an SRP and a MUSIC scan (room-1src says srp; music is the other default).
+  EXPECT_EQ(lines, 1u + 9u * 2u);
+  EXPECT_NE(csv.text.find(",srp,"), std::string::npos);
+  EXPECT_NE(csv.text.find(",music,"), std::string::npos);
+  const Output summary = Agent("frames " + Path("f"));  // the file as a positional argument
   EXPECT_NE(summary.text.find("9 frames"), std::string::npos) << summary.text;
+  EXPECT_NE(summary.text.find("scans srp,music"), std::string::npos) << summary.text;
+  ASSERT_EQ(Agent("simulate --quiet --duration 1 --methods music --scenario robot_agent/scenarios/room-1src.json --out " +
+                  Path("g")).code, 0);
+  EXPECT_NE(Agent("frames " + Path("g")).text.find("scans music of"), std::string::npos);
 }
 
 TEST_F(AgentTest, BadInputIsOneClearLine) {
   Output o = Agent("simulate --scenario /nonexistent.json");
   EXPECT_EQ(o.code, 1);
   EXPECT_EQ(o.text, "sonomap-agent simulate: /nonexistent.json: cannot open\n");
-  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --method beam");
+  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --methods srp,beam");
   EXPECT_EQ(o.code, 1);
-  EXPECT_EQ(o.text, "sonomap-agent simulate: --method: expected srp, srp_phat or music, got \"beam\"\n");
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --methods: expected a list like srp,music: expected srp, srp_phat or music, "
+                    "got \"beam\"\n");
+  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --methods srp,srp");
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --methods: \"srp\" is listed twice in \"srp,srp\"\n");
   o = Agent("replay --recording /nonexistent");
   EXPECT_EQ(o.text, "sonomap-agent replay: /nonexistent: not a directory\n");
   o = Agent("frobnicate");

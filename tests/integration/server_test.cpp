@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/builders.h"
+
 #include "tests/test_dir.h"
 #include <signal.h>
 #include <sys/wait.h>
@@ -247,17 +249,10 @@ v1::AgentMessage HelloMessage(const std::string& robot, uint64_t resume = 0, int
   h.set_site("lab");
   h.set_token(token);
   h.set_resume_session_id(resume);
-  for (int i = 0; i < 4; ++i) {
-    auto& mic = *h.mutable_array()->add_microphones();
-    mic.set_x(0.1 * std::cos(i));
-    mic.set_y(0.1 * std::sin(i));
-  }
-  h.mutable_array()->set_sample_rate_hz(16000);
-  h.mutable_processing()->set_method(v1::DOA_METHOD_SRP);
-  h.mutable_processing()->set_azimuths(72);
-  auto& l = *h.add_lasers();
-  l.set_name("front");
-  l.set_rays(10);
+  const v1::Hello base = sonomap::testing::TestHello();
+  *h.mutable_array() = base.array();
+  *h.mutable_processing() = base.processing();
+  *h.mutable_lasers() = base.lasers();
   auto& map = *h.mutable_prior_map();
   map.set_resolution(0.05);
   map.set_width(4);
@@ -269,14 +264,7 @@ v1::AgentMessage HelloMessage(const std::string& robot, uint64_t resume = 0, int
 
 v1::AgentMessage FrameMessage(uint64_t seq) {
   v1::AgentMessage m;
-  auto& f = *m.mutable_frame();
-  f.set_seq(seq);
-  f.set_time_unix_ns(1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * 100'000'000);
-  f.mutable_pose()->mutable_pose()->set_x(1.0 + 0.01 * static_cast<double>(seq));
-  for (int i = 0; i < 72; ++i) f.mutable_audio()->add_powers(1e-4f * static_cast<float>(i));
-  auto& l = *f.add_lasers();
-  l.set_name("front");
-  for (int i = 0; i < 10; ++i) l.add_ranges(2.0f);
+  *m.mutable_frame() = sonomap::testing::TestFrame(seq);
   return m;
 }
 
@@ -456,10 +444,10 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   e = ErrorFor(port, HelloMessage("r9", 0, 0, "agent-token-0123456789").SerializeAsString());
   EXPECT_EQ(e.message(), "this token may not speak for robot \"r9\"");
   v1::AgentMessage bad_frame = FrameMessage(1);
-  bad_frame.mutable_frame()->mutable_audio()->mutable_powers()->RemoveLast();
+  bad_frame.mutable_frame()->mutable_audio_scans(0)->mutable_powers()->RemoveLast();
   e = ErrorFor(port, hello, bad_frame.SerializeAsString());
   EXPECT_EQ(e.code(), v1::Error::CODE_INVALID_FRAME);
-  EXPECT_EQ(e.message(), "frame 1: audio.powers: expected 72 values (the session's azimuths), got 71");
+  EXPECT_EQ(e.message(), "frame 1: audio_scans[0].powers: expected 72 values (the session's azimuths), got 71");
   e = ErrorFor(port, HelloMessage("r1", 0, 1, "agent-token-0123456789").SerializeAsString());  // another map for "lab"
   EXPECT_EQ(e.code(), v1::Error::CODE_MAP_MISMATCH);
   EXPECT_NE(e.message().find("the prior map differs"), std::string::npos) << e.message();

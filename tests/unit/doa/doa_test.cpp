@@ -17,27 +17,27 @@ namespace {
 
 DoaOptions Array16() {
   DoaOptions o;
-  o.fs = 48000;
-  for (int i = 0; i < 16; ++i) o.mics.emplace_back(0.155 * std::cos(2 * M_PI * i / 16), 0.155 * std::sin(2 * M_PI * i / 16), 0.9);
-  o.window_s = 0.025;
-  o.hop_s = 0.010;
-  o.band_min_hz = 1000;
-  o.band_max_hz = 5000;
-  o.azimuths = 360;
+  o.array.sample_rate_hz = 48000;
+  for (int i = 0; i < 16; ++i) o.array.microphones.emplace_back(0.155 * std::cos(2 * M_PI * i / 16), 0.155 * std::sin(2 * M_PI * i / 16), 0.9);
+  o.processing.window_s = 0.025;
+  o.processing.hop_s = 0.010;
+  o.processing.band_min_hz = 1000;
+  o.processing.band_max_hz = 5000;
+  o.processing.azimuths = 360;
   return o;
 }
 
 // The ray-tracing paper's array: six on a 0.09 m circle and one in the centre, 16 kHz.
 DoaOptions Array7() {
   DoaOptions o;
-  o.fs = 16000;
-  for (int i = 0; i < 6; ++i) o.mics.emplace_back(0.045 * std::cos(2 * M_PI * i / 6), 0.045 * std::sin(2 * M_PI * i / 6), 0.6);
-  o.mics.emplace_back(0, 0, 0.6);
-  o.window_s = 0.032;
-  o.hop_s = 0.010;
-  o.band_min_hz = 500;
-  o.band_max_hz = 3000;
-  o.azimuths = 360;
+  o.array.sample_rate_hz = 16000;
+  for (int i = 0; i < 6; ++i) o.array.microphones.emplace_back(0.045 * std::cos(2 * M_PI * i / 6), 0.045 * std::sin(2 * M_PI * i / 6), 0.6);
+  o.array.microphones.emplace_back(0, 0, 0.6);
+  o.processing.window_s = 0.032;
+  o.processing.hop_s = 0.010;
+  o.processing.band_min_hz = 500;
+  o.processing.band_max_hz = 3000;
+  o.processing.azimuths = 360;
   return o;
 }
 
@@ -46,7 +46,7 @@ DoaOptions Array7() {
 // long. Delays are exact: applied as phases in the frequency domain.
 std::vector<float> PlaneWaves(const DoaOptions& o, const std::vector<std::pair<double, double>>& waves,
                               double noise_rms, double seconds, uint32_t seed = 1) {
-  const int n = static_cast<int>(seconds * o.fs), q = static_cast<int>(o.mics.size());
+  const int n = static_cast<int>(seconds * o.array.sample_rate_hz), q = static_cast<int>(o.array.microphones.size());
   std::mt19937 rng(seed);
   std::normal_distribution<double> gauss(0, 1);
   std::vector<double> out(static_cast<size_t>(n) * q, 0.0);
@@ -58,12 +58,12 @@ std::vector<float> PlaneWaves(const DoaOptions& o, const std::vector<std::pair<d
     std::vector<double> source(static_cast<size_t>(n));
     for (double& v : source) v = rms * gauss(rng);
     for (int c = 0; c < q; ++c) {
-      const double advance = (o.mics[c].x() * std::cos(azimuth) + o.mics[c].y() * std::sin(azimuth)) / o.speed_of_sound;
+      const double advance = (o.array.microphones[c].x() * std::cos(azimuth) + o.array.microphones[c].y() * std::sin(azimuth)) / o.processing.speed_of_sound;
       time = source;
       fftw_execute(forward);
       for (int k = 0; k <= n / 2; ++k) {
         const std::complex<double> z = std::complex<double>(freq[k][0], freq[k][1]) *
-                                       std::polar(1.0, 2 * M_PI * k * o.fs / n * advance) / static_cast<double>(n);
+                                       std::polar(1.0, 2 * M_PI * k * o.array.sample_rate_hz / n * advance) / static_cast<double>(n);
         freq[k][0] = z.real();
         freq[k][1] = z.imag();
       }
@@ -82,7 +82,7 @@ std::vector<AudioScan> Process(const DoaOptions& o, const std::vector<float>& au
   auto pipeline = DoaPipeline::Create(o, batch);
   EXPECT_TRUE(pipeline.ok()) << pipeline.message();
   std::vector<AudioScan> scans;
-  (*pipeline)->Push(audio.data(), audio.size() / o.mics.size(), scans);
+  (*pipeline)->Push(audio.data(), audio.size() / o.array.microphones.size(), scans);
   (*pipeline)->Flush(scans);
   return scans;
 }
@@ -135,9 +135,9 @@ TEST(DoaTest, SrpIsCalibratedToTheBandMeanSquare) {
   for (const auto& [hz, amplitude] : tones) {
     mean_square += amplitude * amplitude / 2;
     for (int c = 0; c < 16; ++c) {
-      const double advance = (o.mics[c].x() * std::cos(az) + o.mics[c].y() * std::sin(az)) / o.speed_of_sound;
+      const double advance = (o.array.microphones[c].x() * std::cos(az) + o.array.microphones[c].y() * std::sin(az)) / o.processing.speed_of_sound;
       for (int i = 0; i < n; ++i)
-        audio[static_cast<size_t>(i) * 16 + c] += static_cast<float>(amplitude * std::sin(2 * M_PI * hz * (i / o.fs + advance)));
+        audio[static_cast<size_t>(i) * 16 + c] += static_cast<float>(amplitude * std::sin(2 * M_PI * hz * (i / o.array.sample_rate_hz + advance)));
     }
   }
   for (const auto& scan : Process(o, audio)) {
@@ -161,8 +161,8 @@ TEST(DoaTest, MatchesThePlainReference) {
   for (auto& c : cases) {
     DoaOptions o = c.options;
     o.method = c.method;
-    o.music_sources = 2;
-    o.azimuths = 180;
+    o.processing.music_sources = 2;
+    o.processing.azimuths = 180;
     const auto audio = PlaneWaves(o, {{DegToRad(30), 1.0}, {DegToRad(200), 0.5}}, 0.3, 0.25);
     const auto fast = Process(o, audio, 2);
     const auto ref = reference::Scans(o, audio);
@@ -172,7 +172,7 @@ TEST(DoaTest, MatchesThePlainReference) {
       double top = 0, worst = 0;
       for (size_t i = 0; i < ref[s].size(); ++i) top = std::max(top, std::abs(ref[s][i]));
       for (size_t i = 0; i < ref[s].size(); ++i) worst = std::max(worst, std::abs(fast[s].powers[i] - ref[s][i]));
-      EXPECT_LT(worst / top, 1e-4) << MethodName(c.method) << " with " << o.mics.size() << " mics";
+      EXPECT_LT(worst / top, 1e-4) << MethodName(c.method) << " with " << o.array.microphones.size() << " mics";
     }
   }
 }
@@ -183,7 +183,7 @@ TEST(DoaTest, SimulatedSourceWithinOneDegreeAllAroundEveryMethod) {
   for (const auto& [name, array] : {std::pair{"16 mics", Array16()}, std::pair{"7 mics", Array7()}}) {
     for (double deg = 10; deg < 360; deg += 50) {
       const double a = DegToRad(deg);
-      const std::string geometry = array.mics.size() == 16
+      const std::string geometry = array.array.microphones.size() == 16
           ? R"("type": "circular", "mics": 16, "diameter": 0.31, "height": 0.9, "fs": 48000)"
           : R"("type": "circular", "mics": 6, "diameter": 0.09, "center_mic": true, "height": 0.9, "fs": 16000)";
       auto scenario = sim::ParseScenario(R"({
@@ -252,15 +252,15 @@ TEST(DoaTest, SrpFollowsTheLevelAndSrpPhatDoesNot) {
 
 TEST(DoaTest, BadOptionsAreErrorsNamingTheField) {
   DoaOptions o = Array16();
-  o.band_max_hz = 30000;
-  EXPECT_EQ(DoaPipeline::Create(o).message(), "band_hz[1]: expected at most fs/2, got 30000");
+  o.processing.band_max_hz = 30000;
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "band_hz[1]: expected at most fs/2 = 24000 Hz, got 30000");
   o = Array16();
-  o.azimuths = 2;
-  EXPECT_EQ(DoaPipeline::Create(o).message(), "azimuths: expected an integer >= 4, got 2");
+  o.processing.azimuths = 2;
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "azimuths: expected an integer in [4, 36000], got 2");
   o = Array16();
-  o.mics.resize(1);
-  EXPECT_EQ(DoaPipeline::Create(o).message(), "microphones: expected at least 2, got 1");
-  EXPECT_EQ(ParseMethod("beamform").message(), "method: expected srp, srp_phat or music, got \"beamform\"");
+  o.array.microphones.resize(1);
+  EXPECT_EQ(DoaPipeline::Create(o).message(), "microphones: expected 2 to 256, got 1");
+  EXPECT_EQ(ParseMethod("beamform").message(), "expected srp, srp_phat or music, got \"beamform\"");
 }
 
 TEST(PeaksTest, FindsRefinedPeaksWithWidths) {
@@ -282,8 +282,6 @@ TEST(PeaksTest, FindsRefinedPeaksWithWidths) {
   PeakOptions strict;
   strict.min_relative_db = -2;  // the second is 3 dB down
   EXPECT_EQ(FindPeaks(p, strict).size(), 1u);
-  EXPECT_DOUBLE_EQ(ThresholdNearObstacles(30, 20, 0.1, 0.3), 0.3);
-  EXPECT_DOUBLE_EQ(ThresholdNearObstacles(5, 20, 0.1, 0.3), 0.1);
 }
 
 }  // namespace

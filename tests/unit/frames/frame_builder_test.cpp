@@ -4,6 +4,9 @@
 
 #include "robot_agent/frames/frame_builder.h"
 
+#include "robot_agent/sim/simulated_source.h"
+#include "sensor/proto_conversions.h"
+
 #include <gtest/gtest.h>
 
 namespace sonomap::frames {
@@ -15,21 +18,21 @@ struct PipelineRun {
   v1::Hello hello;
 };
 
-PipelineRun BuildAll(const std::string& scenario, double seconds, bool audio, FrameBuilderOptions options = {},
-             bool use_defaults = true) {
+PipelineRun BuildAll(const std::string& scenario, double seconds, bool audio, FrameBuilderOptions options = {}) {
   sim::SimulatorOptions sim_options;
   sim_options.duration_s = seconds;
   sim_options.render_audio = audio;
-  auto source = sensors::OpenSimulation("robot_agent/scenarios/" + scenario + ".json", sim_options);
+  auto source = sim::OpenSimulation("robot_agent/scenarios/" + scenario + ".json", sim_options);
   EXPECT_TRUE(source.ok()) << source.message();
-  if (use_defaults) options.doa = DefaultDoaOptions((*source)->setup());
   auto builder = FrameBuilder::Create((*source)->setup(), options);
   EXPECT_TRUE(builder.ok()) << builder.message();
   PipelineRun run;
   run.hello = (*builder)->MakeHello();
   sensors::SensorChunk chunk;
-  while ((*source)->Next(chunk)) (*builder)->Push(chunk, run.frames);
-  (*builder)->Finish(run.frames);
+  std::vector<sensor::Frame> frames;
+  while ((*source)->Next(chunk)) (*builder)->Push(chunk, frames);
+  (*builder)->Finish(frames);
+  for (const auto& f : frames) run.frames.push_back(sensor::ToProto(f));
   run.stats = (*builder)->stats();
   return run;
 }
@@ -47,10 +50,18 @@ TEST(FrameBuilderTest, FramesAtTenHertzWithEverythingAligned) {
     // Scans of 10 frames of 10 ms: one every 100 ms, centred on their samples.
     const double t = static_cast<double>(f.time_unix_ns() - start) * 1e-9;
     EXPECT_NEAR(t, 0.1 * static_cast<double>(i) + (0.09 + 0.032) / 2, 1e-4);
-    EXPECT_EQ(f.audio().method(), v1::DOA_METHOD_MUSIC);
-    EXPECT_EQ(f.audio().powers_size(), 72);
-    EXPECT_LE(f.audio().window_start_unix_ns(), f.time_unix_ns());
-    EXPECT_GE(f.audio().window_end_unix_ns(), f.time_unix_ns());
+    // The scenario's method first, then the other default: one scan each,
+    // over the same samples.
+    ASSERT_EQ(f.audio_scans_size(), 2);
+    EXPECT_EQ(f.audio_scans(0).method(), v1::DOA_METHOD_MUSIC);
+    EXPECT_EQ(f.audio_scans(1).method(), v1::DOA_METHOD_SRP);
+    EXPECT_EQ(f.audio_scans(1).unit(), v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2);
+    for (const auto& a : f.audio_scans()) {
+      EXPECT_EQ(a.powers_size(), 72);
+      EXPECT_LE(a.window_start_unix_ns(), f.time_unix_ns());
+      EXPECT_GE(a.window_end_unix_ns(), f.time_unix_ns());
+      EXPECT_EQ(a.window_start_unix_ns(), f.audio_scans(0).window_start_unix_ns());
+    }
     ASSERT_EQ(f.lasers_size(), 1);
     EXPECT_EQ(f.lasers(0).ranges_size(), 1080);
     EXPECT_LE(std::abs(f.lasers(0).time_unix_ns() - f.time_unix_ns()), 12'500'001);  // nearest sweep at 40 Hz
@@ -80,15 +91,18 @@ TEST(FrameBuilderTest, RecoversFromAnOffStartingGuess) {
 TEST(FrameBuilderTest, BadProcessingIsAnErrorNamingTheField) {
   sim::SimulatorOptions sim_options;
   sim_options.duration_s = 0.1;
-  auto source = sensors::OpenSimulation("robot_agent/scenarios/room-1src.json", sim_options);
+  auto source = sim::OpenSimulation("robot_agent/scenarios/room-1src.json", sim_options);
   ASSERT_TRUE(source.ok());
   FrameBuilderOptions options;
-  options.doa = DefaultDoaOptions((*source)->setup());
-  options.doa.azimuths = 1;
+  options.processing = (*source)->setup().processing;
+  options.processing->azimuths = 1;
   EXPECT_EQ(FrameBuilder::Create((*source)->setup(), options).message(),
-            "processing: azimuths: expected an integer >= 4, got 1");
+            "processing: azimuths: expected an integer in [4, 36000], got 1");
+  options.processing->azimuths = 360;
+  options.processing->methods = {};
+  EXPECT_EQ(FrameBuilder::Create((*source)->setup(), options).message(),
+            "processing: methods: expected at least one of srp, srp_phat, music");
   options = {};
-  options.doa = DefaultDoaOptions((*source)->setup());
   options.localization.particles = 3;
   EXPECT_EQ(FrameBuilder::Create((*source)->setup(), options).message(),
             "localisation: particles: expected an integer in [10, 1000000], got 3");

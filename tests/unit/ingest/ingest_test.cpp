@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include "tests/builders.h"
 #include "tests/test_dir.h"
 
 #include <atomic>
@@ -17,35 +18,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-v1::Hello GoodHello() {
-  v1::Hello h;
-  h.set_robot_id("r1");
-  h.set_site("lab");
-  for (int i = 0; i < 4; ++i) {
-    auto& m = *h.mutable_array()->add_microphones();
-    m.set_x(0.1 * std::cos(i));
-    m.set_y(0.1 * std::sin(i));
-  }
-  h.mutable_array()->set_sample_rate_hz(16000);
-  h.mutable_processing()->set_method(v1::DOA_METHOD_SRP);
-  h.mutable_processing()->set_azimuths(72);
-  auto& l = *h.add_lasers();
-  l.set_name("front");
-  l.set_rays(10);
-  return h;
-}
-
-v1::Frame GoodFrame(uint64_t seq) {
-  v1::Frame f;
-  f.set_seq(seq);
-  f.set_time_unix_ns(static_cast<int64_t>(seq) * 100'000'000);
-  f.mutable_pose()->mutable_pose()->set_x(1);
-  for (int i = 0; i < 72; ++i) f.mutable_audio()->add_powers(1e-4f);
-  auto& l = *f.add_lasers();
-  l.set_name("front");
-  for (int i = 0; i < 10; ++i) l.add_ranges(i == 3 ? std::numeric_limits<float>::infinity() : 2.0f);
-  return f;
-}
+v1::Hello GoodHello() { return testing::TestHello(); }
+v1::Frame GoodFrame(uint64_t seq) { return testing::TestFrame(seq); }
 
 TEST(ValidationTest, AcceptsAGoodSession) {
   const auto shape = ValidateHello(GoodHello());
@@ -65,7 +39,7 @@ TEST(ValidationTest, BadHellosNameTheField) {
   h.mutable_array()->mutable_microphones()->RemoveLast();
   h.mutable_array()->mutable_microphones()->RemoveLast();
   h.mutable_array()->mutable_microphones()->RemoveLast();
-  EXPECT_EQ(ValidateHello(h).message(), "hello.array.microphones: expected at least 2, got 1");
+  EXPECT_EQ(ValidateHello(h).message(), "hello.array.microphones: expected 2 to 256, got 1");
   h = GoodHello();
   *h.add_lasers() = h.lasers(0);
   EXPECT_EQ(ValidateHello(h).message(), "hello.lasers[1].name: duplicate \"front\"");
@@ -75,12 +49,12 @@ TEST(ValidationTest, BadFramesNameTheField) {
   const auto shape = *ValidateHello(GoodHello());
   const int64_t first = std::numeric_limits<int64_t>::min();
   v1::Frame f = GoodFrame(5);
-  f.mutable_audio()->mutable_powers()->RemoveLast();
+  f.mutable_audio_scans(0)->mutable_powers()->RemoveLast();
   EXPECT_EQ(ValidateFrame(f, shape, first).message(),
-            "frame 5: audio.powers: expected 72 values (the session's azimuths), got 71");
+            "frame 5: audio_scans[0].powers: expected 72 values (the session's azimuths), got 71");
   f = GoodFrame(5);
-  f.mutable_audio()->set_powers(7, std::nanf(""));
-  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio.powers[7]: expected a finite power >= 0, got nan");
+  f.mutable_audio_scans(0)->set_powers(7, std::nanf(""));
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio_scans[0].powers[7]: expected a finite power >= 0, got nan");
   f = GoodFrame(5);
   f.mutable_pose()->mutable_pose()->set_y(std::numeric_limits<double>::infinity());
   EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: pose.y: expected a finite number, got inf");
@@ -92,11 +66,34 @@ TEST(ValidationTest, BadFramesNameTheField) {
   EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: lasers[0].name: \"back\" was not declared in the Hello");
   f = GoodFrame(5);
   EXPECT_EQ(ValidateFrame(f, shape, f.time_unix_ns()).message(),
-            "frame 5: time_unix_ns: 500000000 is not after the previous frame's 500000000");
+            "frame 5: time_unix_ns: 1700000000500000000 is not after the previous frame's 1700000000500000000");
   f = GoodFrame(5);
-  f.mutable_audio()->set_azimuth_start(7.0);
-  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio.azimuth_start: expected radians in [0, 2 pi), got 7");
+  f.mutable_audio_scans(0)->set_azimuth_start(7.0);
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(), "frame 5: audio_scans[0].azimuth_start: expected radians in [0, 2 pi), got 7");
   EXPECT_EQ(ValidateFrame(GoodFrame(0), shape, first).message(), "frame.seq: expected 1 or more, got 0");
+  f = GoodFrame(5);
+  f.mutable_audio_scans()->RemoveLast();
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(),
+            "frame 5: audio_scans: expected 2 scans (one per method of the Hello), got 1");
+  f = GoodFrame(5);
+  f.mutable_audio_scans()->SwapElements(0, 1);
+  EXPECT_EQ(ValidateFrame(f, shape, first).message(),
+            "frame 5: audio_scans[0].method: expected DOA_METHOD_SRP (the Hello's order), got DOA_METHOD_MUSIC");
+}
+
+TEST(ValidationTest, BadProcessingInAHelloNamesTheField) {
+  v1::Hello h = GoodHello();
+  h.mutable_processing()->set_azimuths(100000000);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 100000000");
+  h = GoodHello();
+  h.mutable_processing()->clear_methods();
+  EXPECT_EQ(ValidateHello(h).message(), "hello.processing.methods: expected at least one of srp, srp_phat, music");
+  h = GoodHello();
+  h.mutable_processing()->set_window_s(0);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.processing.window_s: expected a window in (0, 1] s of at least 16 samples, got 0");
+  h = GoodHello();
+  h.mutable_processing()->set_band_max_hz(9000);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.processing.band_hz[1]: expected at most fs/2 = 8000 Hz, got 9000");
 }
 
 class FrameWriterTest : public ::testing::Test {

@@ -8,7 +8,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "robot_agent/sim/simulator.h"
+#include "robot_agent/sim/simulated_source.h"
 
 namespace sonomap::io {
 namespace {
@@ -22,31 +22,21 @@ class RecordingTest : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
 
-  // Simulates 0.5 s of room7x4-mixed into dir_; returns what was written.
-  void Record(std::vector<float>* audio = nullptr, std::vector<TimedPose>* truth = nullptr) {
-    auto scenario = sim::LoadScenario("robot_agent/scenarios/room7x4-mixed.json");
-    ASSERT_TRUE(scenario.ok()) << scenario.message();
+  // Simulates 0.5 s of room7x4-mixed into dir_ through the SensorSource
+  // seam; returns what was written.
+  void Record(std::vector<float>* audio = nullptr, std::vector<sensor::TimedPose>* truth = nullptr) {
     sim::SimulatorOptions options;
     options.duration_s = 0.5;
-    auto sim = sim::Simulator::Create(*scenario, options);
-    ASSERT_TRUE(sim.ok());
-    RecordingMeta meta;
-    meta.scenario = scenario->name;
-    meta.fs = scenario->robot.array.fs;
-    meta.microphones = scenario->robot.array.positions;
-    meta.lasers = scenario->robot.lasers;
-    meta.start_time = FromUnixNanos(1'700'000'000'000'000'000);
-    meta.processing = scenario->processing;
-    auto writer = RecordingWriter::Create(dir_.string(), meta, (*sim)->world().prior_map());
+    auto source = sim::OpenSimulation("robot_agent/scenarios/room7x4-mixed.json", options);
+    ASSERT_TRUE(source.ok()) << source.message();
+    start_time_ = (*source)->setup().start_time;
+    auto writer = RecordingWriter::Create(dir_.string(), (*source)->setup());
     ASSERT_TRUE(writer.ok()) << writer.message();
-    sim::SimBlock block;
-    while ((*sim)->Next(block)) {
-      ASSERT_TRUE((*writer)->WriteAudio(block.audio.data(), block.samples).ok());
-      ASSERT_TRUE((*writer)->WriteGroundTruth({block.truth.t_s, block.truth.pose}).ok());
-      ASSERT_TRUE((*writer)->WriteOdometry({block.odometry.t_s, block.odometry.pose}).ok());
-      for (const auto& s : block.sweeps) ASSERT_TRUE((*writer)->WriteLaser(0, {s.t_s, s.ranges}).ok());
-      if (audio) audio->insert(audio->end(), block.audio.begin(), block.audio.end());
-      if (truth) truth->push_back({block.truth.t_s, block.truth.pose});
+    sensors::SensorChunk chunk;
+    while ((*source)->Next(chunk)) {
+      ASSERT_TRUE((*writer)->Write(chunk).ok());
+      if (audio) audio->insert(audio->end(), chunk.audio.begin(), chunk.audio.end());
+      if (truth) truth->insert(truth->end(), chunk.ground_truth.begin(), chunk.ground_truth.end());
     }
     ASSERT_TRUE((*writer)->Close().ok());
   }
@@ -64,31 +54,35 @@ class RecordingTest : public ::testing::Test {
   }
 
   fs::path dir_;
+  Time start_time_;
 };
 
 TEST_F(RecordingTest, RoundTrip) {
   std::vector<float> audio;
-  std::vector<TimedPose> truth;
+  std::vector<sensor::TimedPose> truth;
   Record(&audio, &truth);
   auto reader = RecordingReader::Open(dir_.string());
   ASSERT_TRUE(reader.ok()) << reader.message();
   const auto& r = **reader;
-  EXPECT_EQ(r.meta().scenario, "room7x4-mixed");
+  EXPECT_EQ(r.setup().name, "room7x4-mixed");
   EXPECT_EQ(r.channels(), 7u);
-  EXPECT_DOUBLE_EQ(r.meta().fs, 16000);
+  EXPECT_DOUBLE_EQ(r.setup().array.sample_rate_hz, 16000);
   EXPECT_EQ(r.audio_frames(), 8000);
-  EXPECT_EQ(ToUnixNanos(r.meta().start_time), 1'700'000'000'000'000'000);
+  EXPECT_EQ(r.setup().start_time, start_time_);
   std::vector<float> back(audio.size());
   EXPECT_EQ((*reader)->ReadAudio(back.data(), 8000), 8000u);
   EXPECT_EQ(back, audio);  // float32 WAV: bit for bit
   ASSERT_EQ(r.ground_truth().size(), truth.size());
-  EXPECT_NEAR(r.ground_truth().back().pose.x, truth.back().pose.x, 1e-6);
+  EXPECT_EQ(r.ground_truth().back().pose.x, truth.back().pose.x);  // shortest round-trip text
+  EXPECT_EQ(r.ground_truth().back().time, truth.back().time);        // to the nanosecond
   EXPECT_EQ(r.laser_scan_count(0), 20u);  // 40 Hz for 0.5 s
-  TimedRanges scan;
-  ASSERT_TRUE((*reader)->ReadLaser(0, scan));
-  EXPECT_EQ(scan.ranges.size(), 1080u);
-  EXPECT_EQ(r.map().width(), 160);
-  EXPECT_EQ(r.meta().processing.method, "music");
+  Time t;
+  std::vector<float> ranges;
+  ASSERT_TRUE((*reader)->ReadLaser(0, t, ranges));
+  EXPECT_EQ(ranges.size(), 1080u);
+  EXPECT_EQ(r.setup().map.width(), 160);
+  // The scenario says "method": "music": music first, then the other default.
+  EXPECT_EQ(sensor::MethodNames(r.setup().processing.methods), "music,srp");
 }
 
 TEST_F(RecordingTest, MissingFilesAreNamed) {
@@ -144,6 +138,34 @@ TEST_F(RecordingTest, MalformedRowsAreNamed) {
   Record();
   Write("meta.json", "{\"format\": \"something-else\"}");
   EXPECT_NE(OpenError().find("meta.json: format: expected \"sonomap-recording/1\""), std::string::npos);
+}
+
+// meta.json is read with the scenarios' field-path reader: a wrong type, an
+// unknown value or a file name that is not the one written is one line
+// naming the field and the value (never an exception).
+TEST_F(RecordingTest, BadMetaFieldsAreNamed) {
+  const auto with = [&](const std::string& from, const std::string& to) {
+    Record();
+    std::string meta = Read("meta.json");
+    const auto at = meta.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    meta.replace(at, from.size(), to);
+    Write("meta.json", meta);
+  };
+  with("\"start_pose\":[", "\"start_pose\":\"x\",\"unused\":[");
+  EXPECT_NE(OpenError().find("meta.json: "), std::string::npos) << OpenError();
+  with("\"methods\":[\"music\",\"srp\"]", "\"methods\":[\"musik\"]");
+  EXPECT_NE(OpenError().find("meta.json: processing.methods[0]: expected srp, srp_phat or music, got \"musik\""),
+            std::string::npos) << OpenError();
+  with("\"band_hz\":[", "\"band_hz\":[\"low\",");
+  EXPECT_NE(OpenError().find("meta.json: processing.band_hz: expected 2 numbers"), std::string::npos) << OpenError();
+  with("\"seed\":1,", "\"seed\":-1,");
+  EXPECT_NE(OpenError().find("meta.json: seed: expected an integer in [0, "), std::string::npos) << OpenError();
+  with("\"file\":\"laser_front.csv\"", "\"file\":\"other.csv\"");
+  EXPECT_NE(OpenError().find("meta.json: lasers[0].file: expected \"laser_front.csv\""), std::string::npos) << OpenError();
+  with("\"rays\":1080", "\"rays\":\"many\"");
+  EXPECT_NE(OpenError().find("meta.json: lasers[0].rays: expected an integer in [1, 100000], got \"many\""),
+            std::string::npos) << OpenError();
 }
 
 }  // namespace

@@ -53,7 +53,7 @@ TEST(ProtoRoundTripTest, FrameEnvelopeSurvivesTheWire) {
   frame.set_time_unix_ns(1'700'000'000'123'456'789);
   *frame.mutable_pose()->mutable_pose() = ToProto(Pose2{1, 2, 0.5});
   for (int i = 0; i < 9; ++i) frame.mutable_pose()->add_covariance(i == 0 || i == 4 || i == 8 ? 0.01 : 0);
-  auto& audio = *frame.mutable_audio();
+  auto& audio = *frame.add_audio_scans();
   audio.set_method(v1::DOA_METHOD_SRP);
   audio.set_unit(v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2);
   for (int i = 0; i < 360; ++i) audio.add_powers(static_cast<float>(i) * 1e-4f);
@@ -68,7 +68,7 @@ TEST(ProtoRoundTripTest, FrameEnvelopeSurvivesTheWire) {
   ASSERT_EQ(back.body_case(), v1::AgentMessage::kFrame);
   EXPECT_EQ(back.frame().seq(), 42u);
   EXPECT_EQ(back.frame().time_unix_ns(), 1'700'000'000'123'456'789);
-  EXPECT_EQ(back.frame().audio().powers_size(), 360);
+  EXPECT_EQ(back.frame().audio_scans(0).powers_size(), 360);
   EXPECT_TRUE(std::isinf(back.frame().lasers(0).ranges(7)));
   EXPECT_EQ(back.SerializeAsString(), wire);
 }

@@ -83,8 +83,8 @@ TEST(AcousticsTest, InterMicrophoneDelaysMatchGeometry) {
         const auto a = testing::ToneAmplitude(audio[m], hz, fs);
         const double measured = -std::arg(a / ref) / (2 * M_PI * hz) * fs;  // samples, wrapped
         const Eigen::Vector3d source(src.x(), src.y(), 1.0);
-        const double expected = (Distance(source, s.robot.array.positions[m]) -
-                                 Distance(source, s.robot.array.positions[0])) / 343.0 * fs;
+        const double expected = (Distance(source, s.robot.array.microphones[m]) -
+                                 Distance(source, s.robot.array.microphones[0])) / 343.0 * fs;
         const double period = fs / hz;
         const double error = std::remainder(measured - expected, period);
         EXPECT_LT(std::abs(error), 0.02) << "azimuth " << azimuth_deg << " mic " << m << " at " << hz << " Hz";
@@ -271,13 +271,13 @@ TEST(AcousticsTest, MovingArrayHasNoClicks) {
   // within what the tone itself has (a click would be far above it).
   auto scenario = LoadScenario("robot_agent/scenarios/corridor-reflective.json");
   ASSERT_TRUE(scenario.ok()) << scenario.message();
-  scenario->sources[0].signal = {Signal::Kind::kWav, WriteWav("tone500.wav", scenario->robot.array.fs, {500})};
+  scenario->sources[0].signal = {Signal::Kind::kWav, WriteWav("tone500.wav", scenario->robot.array.sample_rate_hz, {500})};
   scenario->acoustics.background_noise_db = -200;
   scenario->robot.self_noise_db = 0;
   SimulatorOptions options;
   options.duration_s = 4.0;
   const auto x = Simulate(*scenario, options)[0];
-  const double w = 2 * M_PI * 500 / scenario->robot.array.fs;
+  const double w = 2 * M_PI * 500 / scenario->robot.array.sample_rate_hz;
   double peak = 0, worst = 0;
   for (size_t i = 1; i + 1 < x.size(); ++i) {
     peak = std::max(peak, double{std::abs(x[i])});

@@ -24,7 +24,7 @@ TEST(ScenarioTest, EveryShippedScenarioLoads) {
     auto s = LoadScenario(entry.path().string());
     ASSERT_TRUE(s.ok()) << s.message();
     EXPECT_FALSE(s->sources.empty()) << entry.path();
-    EXPECT_FALSE(s->robot.array.positions.empty());
+    EXPECT_FALSE(s->robot.array.microphones.empty());
     ++count;
   }
   EXPECT_GE(count, 11);
@@ -41,9 +41,9 @@ TEST(ScenarioTest, ReadsCorridorFieldsWithUnitsConverted) {
   EXPECT_NEAR(s->sources[0].orientation, kPi / 2, 1e-12);  // 90 degrees
   EXPECT_EQ(s->sources[0].directivity.kind, Directivity::Kind::kCardioid);
   EXPECT_EQ(s->sources[1].signal.kind, Signal::Kind::kComputerFan);
-  ASSERT_EQ(s->robot.array.positions.size(), 16u);
-  EXPECT_NEAR(s->robot.array.positions[0].head<2>().norm(), 0.155, 1e-12);
-  EXPECT_NEAR(s->robot.array.positions[4].y(), 0.155, 1e-12);  // counter-clockwise from +x
+  ASSERT_EQ(s->robot.array.microphones.size(), 16u);
+  EXPECT_NEAR(s->robot.array.microphones[0].head<2>().norm(), 0.155, 1e-12);
+  EXPECT_NEAR(s->robot.array.microphones[4].y(), 0.155, 1e-12);  // counter-clockwise from +x
   EXPECT_NEAR(s->robot.lasers[1].pose.theta, kPi, 1e-12);
   ASSERT_TRUE(s->acoustics.floor_ceiling);
   EXPECT_DOUBLE_EQ(s->acoustics.floor_ceiling->ceiling_height, 2.7);
@@ -111,7 +111,7 @@ TEST(ScenarioTest, RangeErrorsNameTheKey) {
 
   o = FreeField();
   o["processing"].as_object()["band_hz"] = json::array{1000, 30000};
-  EXPECT_EQ(ErrorOf(o), "processing.band_hz[1]: expected at most fs/2, got 30000");
+  EXPECT_EQ(ErrorOf(o), "processing.band_hz[1]: expected at most fs/2 = 24000 Hz, got 30000");
 
   o = FreeField();
   o["robot"].as_object().erase("start");

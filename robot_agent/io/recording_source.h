@@ -1,0 +1,16 @@
+#pragma once
+// A recording directory as a SensorSource (robot_agent/sensors): chunks of
+// 10 ms of audio with the poses and sweeps stamped in them. Validated on open
+// (RecordingReader::Open).
+
+#include <memory>
+#include <string>
+
+#include "common/status.h"
+#include "robot_agent/sensors/sensor_source.h"
+
+namespace sonomap::io {
+
+Result<std::unique_ptr<sensors::SensorSource>> OpenRecording(const std::string& dir);
+
+}  // namespace sonomap::io

@@ -1,0 +1,44 @@
+#pragma once
+// Laser range finders: how one is mounted, and one sweep.
+
+#include <string>
+#include <vector>
+
+#include "common/pose2.h"
+#include "common/status.h"
+#include "common/time.h"
+
+namespace sonomap::sensor {
+
+inline constexpr int kMaxLaserRays = 100000;
+
+struct LaserMounting {
+  std::string name;               // [a-z0-9_-]+, unique per robot
+  Pose2 pose;                     // in the robot frame
+  double height = 0.3;            // metres above the floor
+  double fov = kTwoPi * 0.75;     // radians, centred on the pose's yaw
+  int rays = 1080;                // evenly spaced across the field of view
+  double max_range = 30.0;        // metres
+  double range_noise_std = 0.01;  // metres (the datasheet's; the simulator applies it)
+  double rate_hz = 40.0;          // sweeps per second
+
+  // Angle of ray i in the laser frame.
+  double RayAngle(int i) const { return -fov / 2 + (rays > 1 ? fov * i / (rays - 1) : 0.0); }
+  double AngleIncrement() const { return rays > 1 ? fov / (rays - 1) : 0.0; }
+  Status Validate(const std::string& prefix = "") const;
+};
+
+// One sweep, self-describing as it travels in a Frame: ranges[i] is along
+// angle_min + i * angle_increment in the laser frame, whose pose in the robot
+// frame is `mounting`; +inf means no return within range_max (REP 117).
+struct LaserScan {
+  std::string name;
+  Pose2 mounting;
+  double angle_min = 0;
+  double angle_increment = 0;
+  double range_max = 0;
+  Time time;
+  std::vector<float> ranges;
+};
+
+}  // namespace sonomap::sensor

@@ -1,0 +1,48 @@
+#include <cmath>
+#include <iomanip>
+#include <sstream>
+
+#include "sensor/array_geometry.h"
+#include "sensor/laser.h"
+
+namespace sonomap::sensor {
+namespace {
+
+std::string Num(double v) {
+  std::ostringstream s;
+  s << std::setprecision(12) << v;
+  return s.str();
+}
+
+}  // namespace
+
+Status ArrayGeometry::Validate(const std::string& prefix) const {
+  if (microphones.size() < 2 || microphones.size() > static_cast<size_t>(kMaxMicrophones))
+    return Status::Error(prefix + "microphones: expected 2 to " + std::to_string(kMaxMicrophones) + ", got " +
+                         std::to_string(microphones.size()));
+  for (size_t i = 0; i < microphones.size(); ++i)
+    if (!microphones[i].allFinite())
+      return Status::Error(prefix + "microphones[" + std::to_string(i) + "]: expected finite coordinates");
+  if (!(sample_rate_hz >= 1000 && sample_rate_hz <= 384000))
+    return Status::Error(prefix + "fs: expected a sampling rate in [1000, 384000] Hz, got " + Num(sample_rate_hz));
+  return OkStatus();
+}
+
+Status LaserMounting::Validate(const std::string& prefix) const {
+  const auto bad = [&](const char* field, const std::string& what, double v) {
+    return Status::Error(prefix + field + ": expected " + what + ", got " + Num(v));
+  };
+  if (name.empty() || name.size() > 64 || name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_-") != std::string::npos)
+    return Status::Error(prefix + "name: expected 1-64 characters of [a-z0-9_-], got \"" + name + "\"");
+  if (!std::isfinite(pose.x) || !std::isfinite(pose.y) || !std::isfinite(pose.theta))
+    return Status::Error(prefix + "pose: expected finite numbers");
+  if (!(height >= 0 && height < 100)) return bad("height", "a height in [0, 100) m", height);
+  if (!(fov > 0 && fov <= kTwoPi + 1e-9)) return bad("fov_deg", "a field of view in (0, 360]", RadToDeg(fov));
+  if (rays < 1 || rays > kMaxLaserRays) return bad("rays", "an integer in [1, " + std::to_string(kMaxLaserRays) + "]", rays);
+  if (!(max_range > 0 && max_range <= 1000)) return bad("max_range", "a range in (0, 1000] m", max_range);
+  if (!(range_noise_std >= 0 && range_noise_std < 10)) return bad("range_noise_std", "a std in [0, 10) m", range_noise_std);
+  if (!(rate_hz > 0 && rate_hz <= 1000)) return bad("rate_hz", "a rate in (0, 1000] Hz", rate_hz);
+  return OkStatus();
+}
+
+}  // namespace sonomap::sensor
