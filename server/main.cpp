@@ -14,6 +14,7 @@
 #include "common/version.h"
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
+#include "server/ingest/map_feed.h"
 #include "server/net/server.h"
 
 namespace {
@@ -128,11 +129,33 @@ int main(int argc, char** argv) {
   if (!writer_db.ok()) return Fail(writer_db.message());
   auto reader_db = sonomap::storage::Database::Open(db_path, db_options);
   if (!reader_db.ok()) return Fail(reader_db.message());
+  auto feed_db = sonomap::storage::Database::Open(db_path, db_options);
+  if (!feed_db.ok()) return Fail(feed_db.message());
+  // The mapping feed: committed frames to each site's engines, in commit
+  // order, catching up from the stored frames first. The engines arrive with
+  // their issues; until then the feed orders session ends and nothing else.
+  auto feed = sonomap::ingest::MapFeed::Start(std::move(feed_db).value(), {});
+  if (!feed.ok()) return Fail("mapping feed: " + feed.message());
   sonomap::ingest::FrameWriter writer(std::move(writer_db).value());
+  writer.SetCommitListener([f = feed->get()](int64_t commit) { f->Notify(commit); });
   sonomap::api::Metrics metrics;
+  metrics.extra = [f = feed->get()] {
+    const auto s = f->stats();
+    char text[512];
+    std::snprintf(text, sizeof text,
+                  "# HELP sonomap_map_lag_items Committed frames and session ends not yet applied by the mapping engines.\n"
+                  "# TYPE sonomap_map_lag_items gauge\nsonomap_map_lag_items %lld\n"
+                  "# HELP sonomap_map_frames_applied_total Frames applied by the mapping feed.\n"
+                  "# TYPE sonomap_map_frames_applied_total counter\nsonomap_map_frames_applied_total %llu\n"
+                  "# HELP sonomap_map_engine_errors_total Frames an engine could not use (skipped).\n"
+                  "# TYPE sonomap_map_engine_errors_total counter\nsonomap_map_engine_errors_total %llu\n",
+                  static_cast<long long>(s.lag()), static_cast<unsigned long long>(s.frames_applied),
+                  static_cast<unsigned long long>(s.engine_errors));
+    return std::string(text);
+  };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
 
-  sonomap::ingest::IngestService ingest(writer);
+  sonomap::ingest::IngestService ingest(writer, feed->get());
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
@@ -141,6 +164,7 @@ int main(int argc, char** argv) {
   std::fflush(stdout);
   server.Run();
   writer.Stop();  // everything queued is committed before the database closes
+  (*feed)->Stop();  // and applied by the engines
   std::fprintf(stderr, "sonomap-server: stopped\n");
   return 0;
 }

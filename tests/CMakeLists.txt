@@ -28,5 +28,5 @@ sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim
 sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames sonomap_sim)
 add_subdirectory(integration)
 sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_storage)
-sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp LIBS sonomap_ingest)
+sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)

@@ -28,6 +28,15 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_http_requests_total", "HTTP requests served.", http_requests);
   counter("sonomap_bad_messages_total", "Malformed or unexpected messages.", bad_messages);
   counter("sonomap_auth_failures_total", "Refused tokens.", auth_failures);
+  counter("sonomap_slow_agents_dropped_total", "Agents dropped because their write queue was full.", slow_agents_dropped);
+  static const char* kReasons[] = {"unspecified", "bad_message", "unauthenticated", "invalid_frame",
+                                   "map_mismatch", "unknown_session", "overloaded", "internal"};
+  out += "# HELP sonomap_sessions_refused_total Hellos refused, by reason.\n# TYPE sonomap_sessions_refused_total counter\n";
+  for (size_t i = 0; i < sessions_refused.size(); ++i) {
+    std::snprintf(line, sizeof line, "sonomap_sessions_refused_total{reason=\"%s\"} %llu\n", kReasons[i],
+                  static_cast<unsigned long long>(sessions_refused[i].load()));
+    out += line;
+  }
   std::snprintf(line, sizeof line, "# HELP sonomap_connections Open connections.\n# TYPE sonomap_connections gauge\nsonomap_connections %lld\n",
                 static_cast<long long>(connections.load()));
   out += line;
@@ -46,6 +55,7 @@ std::string Metrics::Prometheus() const {
                 static_cast<unsigned long long>(cumulative), static_cast<double>(latency_sum_us_.load()) * 1e-6,
                 static_cast<unsigned long long>(cumulative));
   out += line;
+  if (extra) out += extra();
   return out;
 }
 

@@ -5,6 +5,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <string>
 
 namespace sonomap::api {
@@ -15,6 +16,12 @@ class Metrics {
   std::atomic<uint64_t> sessions_opened{0}, sessions_closed{0};
   std::atomic<int64_t> connections{0};
   std::atomic<uint64_t> http_requests{0}, bad_messages{0}, auth_failures{0};
+  // Hellos refused, by the protocol's error code (agent.proto Error.Code).
+  std::array<std::atomic<uint64_t>, 8> sessions_refused{};
+  std::atomic<uint64_t> slow_agents_dropped{0};
+  // More lines in the text format from other parts of the server (the
+  // mapping feed's); set before serving.
+  std::function<std::string()> extra;
 
   // Receive-to-commit latency of one frame, seconds.
   void ObserveIngestLatency(double seconds);

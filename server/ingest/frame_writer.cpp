@@ -43,11 +43,6 @@ FrameWriterStats FrameWriter::stats() const {
   return stats_;
 }
 
-size_t FrameWriter::queued() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return queued_frames_;
-}
-
 void FrameWriter::Loop() {
   std::vector<FrameItem> batch;
   std::vector<storage::FrameRow> rows;
@@ -72,6 +67,8 @@ void FrameWriter::Loop() {
     }
     if (work) {
       work(repository_);
+      if (listener_)
+        if (auto last = repository_.LastCommitId(); last.ok()) listener_(*last);
       continue;
     }
     rows.clear();
@@ -87,6 +84,8 @@ void FrameWriter::Loop() {
         stats_.failed += rows.size();
       }
     }
+    if (result.ok() && *result > 0 && listener_)
+      if (auto last = repository_.LastCommitId(); last.ok()) listener_(*last);
     for (size_t i = 0; i < batch.size(); ++i)
       batch[i].done(result.ok() ? OkStatus() : result.status(), result.ok() && stored[i]);
     batch.clear();

@@ -51,9 +51,12 @@ class FrameWriter {
   bool Post(Work work);
   // Commits everything queued, then ends the thread. Idempotent.
   void Stop();
+  // Called on the writer thread after each transaction that gave out commit
+  // ids (frames, session ends) with the highest one: the mapping feed's
+  // wake-up. Set before the first Submit; it must be quick.
+  void SetCommitListener(std::function<void(int64_t last_commit_id)> listener) { listener_ = std::move(listener); }
 
   FrameWriterStats stats() const;
-  size_t queued() const;
 
  private:
   struct FrameItem {
@@ -71,6 +74,7 @@ class FrameWriter {
   size_t queued_frames_ = 0;
   bool stopping_ = false;
   FrameWriterStats stats_;
+  std::function<void(int64_t)> listener_;
   std::thread thread_;
 };
 

@@ -86,10 +86,12 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
 }
 
 void IngestService::Close(int64_t session_id, int64_t ended_at_ns, CloseDone done) {
-  const bool posted = writer_.Post([session_id, ended_at_ns, done](storage::Repository& repo) {
-    const Status s = repo.CloseSession(session_id, ended_at_ns);
+  const bool posted = writer_.Post([this, session_id, ended_at_ns, done](storage::Repository& repo) {
+    const auto commit = repo.CloseSession(session_id, ended_at_ns);
     auto session = repo.GetSession(session_id);
-    done(s, session.ok() && *session ? (*session)->frame_count : 0);
+    const int64_t frames = session.ok() && *session ? (*session)->frame_count : 0;
+    if (!commit.ok() || !feed_) return done(commit.status(), frames);
+    feed_->WhenApplied(*commit, [done, frames] { done(OkStatus(), frames); });
   });
   if (!posted) done(Status::Error("the server is shutting down"), 0);
 }

@@ -9,6 +9,7 @@
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "server/ingest/frame_writer.h"
+#include "server/ingest/map_feed.h"
 #include "server/ingest/validation.h"
 
 #include <google/protobuf/io/coded_stream.h>
@@ -32,7 +33,9 @@ struct SessionError {
 
 class IngestService {
  public:
-  explicit IngestService(FrameWriter& writer) : writer_(writer) {}
+  // With a feed, a session is reported closed only once its site's engines
+  // have applied (and stored) every frame of it.
+  explicit IngestService(FrameWriter& writer, MapFeed* feed = nullptr) : writer_(writer), feed_(feed) {}
 
   using OpenDone = std::function<void(const OpenedSession* opened, const SessionError* error)>;
   // Validates the Hello, finds or creates the site (its map must match) and
@@ -42,13 +45,15 @@ class IngestService {
 
   using CloseDone = std::function<void(const Status& status, int64_t frame_count)>;
   // Closes the session after everything submitted before this call is
-  // committed. `done` runs on the writer thread.
+  // committed and, with a feed, applied by the mapping engines. `done` runs
+  // on the writer thread or the feed's.
   void Close(int64_t session_id, int64_t ended_at_ns, CloseDone done);
 
   FrameWriter& writer() { return writer_; }
 
  private:
   FrameWriter& writer_;
+  MapFeed* feed_;
 };
 
 }  // namespace sonomap::ingest

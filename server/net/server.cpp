@@ -115,7 +115,11 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
 
   void OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error) {
     if (state_ != State::kOpening) return;
-    if (!opened) return Fail(error->code, error->message);
+    if (!opened) {
+      const auto code = static_cast<size_t>(error->code);
+      if (code < shared_.metrics.sessions_refused.size()) ++shared_.metrics.sessions_refused[code];
+      return Fail(error->code, error->message);
+    }
     session_ = *opened;
     state_ = State::kOpen;
     highest_seq_ = acked_ = session_.last_durable_seq;
@@ -220,6 +224,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   void Enqueue(std::shared_ptr<const std::string> message) {
     if (queue_.size() >= shared_.options.write_queue_limit) {
       // A consumer this slow would hold unbounded memory: drop it.
+      ++shared_.metrics.slow_agents_dropped;
       beast::error_code ec;
       beast::get_lowest_layer(ws_).socket().close(ec);
       state_ = State::kClosed;

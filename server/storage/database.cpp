@@ -41,11 +41,15 @@ Status Database::Migrate(const std::vector<Migration>& migrations) {
   SONOMAP_RETURN_IF_ERROR(Exec(
       "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY, name TEXT NOT NULL, "
       "applied_at_ns INTEGER NOT NULL)"));
-  auto current = Prepare("SELECT COALESCE(MAX(version), 0) FROM schema_migrations");
-  if (!current.ok()) return current.status();
-  auto row = current->Step();
-  if (!row.ok()) return row.status();
-  schema_version_ = static_cast<int>(current->Int(0));
+  {
+    // Finalised before the migrations run: an open statement would lock the
+    // tables a migration drops.
+    auto current = Prepare("SELECT COALESCE(MAX(version), 0) FROM schema_migrations");
+    if (!current.ok()) return current.status();
+    auto row = current->Step();
+    if (!row.ok()) return row.status();
+    schema_version_ = static_cast<int>(current->Int(0));
+  }
   const int known = migrations.empty() ? 0 : migrations.back().version;
   if (schema_version_ > known)
     return Status::Error(path_ + ": the database has schema version " + std::to_string(schema_version_) +

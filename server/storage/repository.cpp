@@ -116,13 +116,38 @@ Result<int64_t> Repository::CreateSession(int64_t site_id, int64_t robot_id, int
   return static_cast<int64_t>(sqlite3_last_insert_rowid(db_.handle()));
 }
 
-Status Repository::CloseSession(int64_t session_id, int64_t ended_at_ns) {
-  auto st = db_.Prepare("UPDATE sessions SET status = 'closed', ended_at_ns = ? WHERE id = ?");
+Result<int64_t> Repository::NextCommitId() {
+  if (next_commit_id_ == 0) {
+    auto last = LastCommitId();
+    if (!last.ok()) return last.status();
+    next_commit_id_ = *last + 1;
+  }
+  return next_commit_id_;
+}
+
+Result<int64_t> Repository::LastCommitId() {
+  if (next_commit_id_ > 0) return next_commit_id_ - 1;
+  auto st = db_.Prepare(
+      "SELECT MAX((SELECT COALESCE(MAX(commit_id), 0) FROM frames), "
+      "(SELECT COALESCE(MAX(closed_at_commit), 0) FROM sessions))");
   if (!st.ok()) return st.status();
-  st->Bind(1, ended_at_ns).Bind(2, session_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  return st->Int(0);
+}
+
+Result<int64_t> Repository::CloseSession(int64_t session_id, int64_t ended_at_ns) {
+  auto commit = NextCommitId();
+  if (!commit.ok()) return commit.status();
+  auto st = db_.Prepare(
+      "UPDATE sessions SET status = 'closed', ended_at_ns = ?, closed_at_commit = ? WHERE id = ? AND status = 'open'");
+  if (!st.ok()) return st.status();
+  st->Bind(1, ended_at_ns).Bind(2, *commit).Bind(3, session_id);
   if (auto done = st->Step(); !done.ok()) return done.status();
-  if (sqlite3_changes(db_.handle()) != 1) return Status::Error("session " + std::to_string(session_id) + ": no such session");
-  return OkStatus();
+  if (sqlite3_changes(db_.handle()) != 1)
+    return Status::Error("session " + std::to_string(session_id) + ": no such open session");
+  ++next_commit_id_;
+  return *commit;
 }
 
 Result<std::optional<SessionRecord>> Repository::GetSession(int64_t session_id) {
@@ -142,30 +167,123 @@ Result<std::vector<SessionRecord>> Repository::ListSessions(const std::string& s
   return ReadRows<SessionRecord>(*st, ReadSession);
 }
 
-Result<int64_t> Repository::InsertFrames(const std::vector<FrameRow>& frames, std::vector<bool>* flags) {
+Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vector<bool>* flags) {
   if (flags) flags->clear();
+  auto first = NextCommitId();
+  if (!first.ok()) return first.status();
   SONOMAP_RETURN_IF_ERROR(db_.Exec("BEGIN IMMEDIATE"));
   auto st = db_.Prepare(
-      "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload) VALUES (?, ?, ?, ?, ?)");
+      "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload, commit_id) "
+      "VALUES (?, ?, ?, ?, ?, ?)");
   if (!st.ok()) {
     (void)db_.Exec("ROLLBACK");
     return st.status();
   }
-  int64_t inserted = 0;
-  for (const FrameRow& f : frames) {
+  int64_t inserted = 0, next = *first;
+  for (FrameRow& f : frames) {
     st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, f.payload);
+    st->Bind(6, next);
     auto done = st->Step();
     if (!done.ok()) {
       (void)db_.Exec("ROLLBACK");
       return done.status();
     }
     const int changed = sqlite3_changes(db_.handle());
+    f.commit_id = changed > 0 ? next++ : 0;
     inserted += changed;
     if (flags) flags->push_back(changed > 0);
     st->Reset();
   }
   SONOMAP_RETURN_IF_ERROR(db_.Exec("COMMIT"));
+  next_commit_id_ = next;
   return inserted;
+}
+
+Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id) {
+  auto st = db_.Prepare(
+      "SELECT commit_id, site_id, session_id, robot, is_end, seq, payload FROM ("
+      " SELECT f.commit_id AS commit_id, s.site_id AS site_id, f.session_id AS session_id, r.name AS robot,"
+      "        0 AS is_end, f.seq AS seq, f.payload AS payload"
+      "   FROM frames f JOIN sessions s ON s.id = f.session_id JOIN robots r ON r.id = s.robot_id"
+      "  WHERE f.commit_id > ?1 AND (?2 IS NULL OR s.site_id = ?2)"
+      " UNION ALL"
+      " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL"
+      "   FROM sessions s JOIN robots r ON r.id = s.robot_id"
+      "  WHERE s.closed_at_commit > ?1 AND (?2 IS NULL OR s.site_id = ?2))"
+      " ORDER BY commit_id LIMIT ?3");
+  if (!st.ok()) return st.status();
+  st->Bind(1, after);
+  if (site_id) st->Bind(2, *site_id);
+  else st->BindNull(2);
+  st->Bind(3, limit);
+  return ReadRows<FeedItem>(*st, [](const Statement& row) {
+    return FeedItem{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), row.Blob(6)};
+  });
+}
+
+Result<std::string> Repository::SiteMap(int64_t site_id) {
+  auto st = db_.Prepare("SELECT map FROM sites WHERE id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return Status::Error("site " + std::to_string(site_id) + ": no such site");
+  return st->Blob(0);
+}
+
+Result<std::vector<SiteRecord>> Repository::SitesById() {
+  auto st = db_.Prepare(std::string(kSiteColumns) + " ORDER BY id");
+  if (!st.ok()) return st.status();
+  return ReadRows<SiteRecord>(*st, ReadSite);
+}
+
+Result<std::optional<EngineRecord>> Repository::LoadEngine(int64_t site_id, const std::string& engine) {
+  auto st = db_.Prepare("SELECT watermark, state FROM engine_state WHERE site_id = ? AND engine = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, engine);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return std::optional<EngineRecord>();
+  EngineRecord record{st->Int(0), st->Blob(1), {}};
+  auto cells = db_.Prepare("SELECT cell, data FROM engine_cells WHERE site_id = ? AND engine = ? ORDER BY cell");
+  if (!cells.ok()) return cells.status();
+  cells->Bind(1, site_id).Bind(2, engine);
+  auto rows = ReadRows<std::pair<int64_t, std::string>>(*cells, [](const Statement& r) {
+    return std::pair<int64_t, std::string>{r.Int(0), r.Blob(1)};
+  });
+  if (!rows.ok()) return rows.status();
+  record.cells = std::move(rows).value();
+  return std::optional<EngineRecord>(std::move(record));
+}
+
+Status Repository::SaveEngine(int64_t site_id, const std::string& engine, int64_t watermark, const std::string& state,
+                              const std::vector<std::pair<int64_t, std::string>>& cells) {
+  auto put = db_.Prepare("INSERT OR REPLACE INTO engine_cells (site_id, engine, cell, data) VALUES (?, ?, ?, ?)");
+  if (!put.ok()) return put.status();
+  auto erase = db_.Prepare("DELETE FROM engine_cells WHERE site_id = ? AND engine = ? AND cell = ?");
+  if (!erase.ok()) return erase.status();
+  for (const auto& [cell, data] : cells) {
+    Statement& st = data.empty() ? *erase : *put;
+    st.Bind(1, site_id).Bind(2, engine).Bind(3, cell);
+    if (!data.empty()) st.BindBlob(4, data);
+    if (auto done = st.Step(); !done.ok()) return done.status();
+    st.Reset();
+  }
+  auto st = db_.Prepare("INSERT OR REPLACE INTO engine_state (site_id, engine, watermark, state) VALUES (?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, engine).Bind(3, watermark).BindBlob(4, state);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  return OkStatus();
+}
+
+Status Repository::DeleteEngines(int64_t site_id) {
+  for (const char* sql : {"DELETE FROM engine_cells WHERE site_id = ?", "DELETE FROM engine_state WHERE site_id = ?"}) {
+    auto st = db_.Prepare(sql);
+    if (!st.ok()) return st.status();
+    st->Bind(1, site_id);
+    if (auto done = st->Step(); !done.ok()) return done.status();
+  }
+  return OkStatus();
 }
 
 Result<int64_t> Repository::LastSeq(int64_t session_id) {

@@ -37,6 +37,26 @@ struct FrameRow {
   int64_t time_unix_ns = 0;
   int64_t received_at_ns = 0;
   std::string payload;  // serialized sonomap.v1.Frame
+  int64_t commit_id = 0;  // set when stored (the feed's order); 0 before
+};
+
+// One step of a site's history in commit order, for the mapping feed: a
+// frame, or the end of a session (end = true, no payload).
+struct FeedItem {
+  int64_t commit_id = 0;
+  int64_t site_id = 0;
+  int64_t session_id = 0;
+  std::string robot;
+  bool end = false;
+  int64_t seq = 0;
+  std::string payload;
+};
+
+// What the feed stored for one engine of one site.
+struct EngineRecord {
+  int64_t watermark = 0;  // the last commit_id applied (0: none)
+  std::string state;
+  std::vector<std::pair<int64_t, std::string>> cells;  // (packed cell key, bytes)
 };
 
 struct NewSite {
@@ -58,20 +78,44 @@ class Repository {
 
   Result<int64_t> FindOrCreateRobot(const std::string& name, int64_t now_ns);
   Result<int64_t> CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns, const std::string& hello);
-  Status CloseSession(int64_t session_id, int64_t ended_at_ns);
+  // Closes the session; its end takes the next commit_id (returned).
+  Result<int64_t> CloseSession(int64_t session_id, int64_t ended_at_ns);
   Result<std::optional<SessionRecord>> GetSession(int64_t session_id);
   Result<std::vector<SessionRecord>> ListSessions(const std::string& site);
 
-  // Stores the frames in one transaction; a (session, seq) already stored is
-  // left as it is. Returns how many were new; `inserted`, when given, gets
-  // one flag per frame.
-  Result<int64_t> InsertFrames(const std::vector<FrameRow>& frames, std::vector<bool>* inserted = nullptr);
+  // Stores the frames in one transaction, each new one with the next
+  // commit_id (set in `frames`); a (session, seq) already stored is left as
+  // it is. Returns how many were new; `inserted`, when given, gets one flag
+  // per frame.
+  Result<int64_t> InsertFrames(std::vector<FrameRow>& frames, std::vector<bool>* inserted = nullptr);
+  // The highest commit_id given so far (0: none).
+  Result<int64_t> LastCommitId();
+
+  // The feed: up to `limit` items with commit_id > `after`, in commit order,
+  // of every site or of one.
+  Result<std::vector<FeedItem>> FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id = std::nullopt);
+  // The site's prior map (serialized sonomap.v1.OccupancyGridMap).
+  Result<std::string> SiteMap(int64_t site_id);
+  Result<std::vector<SiteRecord>> SitesById();
+
+  // Engine state. Save writes the changed cells (empty bytes: delete), the
+  // state and the watermark; call it inside one transaction (Begin/Commit)
+  // so that the cells and the watermark always agree.
+  Result<std::optional<EngineRecord>> LoadEngine(int64_t site_id, const std::string& engine);
+  Status SaveEngine(int64_t site_id, const std::string& engine, int64_t watermark, const std::string& state,
+                    const std::vector<std::pair<int64_t, std::string>>& cells);
+  Status DeleteEngines(int64_t site_id);
+  Status Begin() { return db_.Exec("BEGIN IMMEDIATE"); }
+  Status Commit() { return db_.Exec("COMMIT"); }
+  void Rollback() { (void)db_.Exec("ROLLBACK"); }
   Result<int64_t> LastSeq(int64_t session_id);
   // Frames of a session in seq order (for rebuilding maps).
   Result<std::vector<FrameRow>> Frames(int64_t session_id, int64_t after_seq = 0, int64_t limit = 1000);
 
  private:
+  Result<int64_t> NextCommitId();
   Database& db_;
+  int64_t next_commit_id_ = 0;  // 0: not read yet
 };
 
 }  // namespace sonomap::storage

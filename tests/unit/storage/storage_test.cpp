@@ -29,16 +29,39 @@ class StorageTest : public ::testing::Test {
 
 NewSite Site(const std::string& name, const std::string& map) { return {name, map, 0.05, -1, -1, 10, 20}; }
 
+// A version-1 database with frames and a closed session upgrades: every
+// frame gets a commit_id in arrival order and the session's end comes after
+// its frames, so the mapping feed can replay the old history.
+TEST_F(StorageTest, MigrationTwoOrdersTheFramesOfAnOlderDatabase) {
+  const std::vector<Migration> first_only = {EmbeddedMigrations().front()};
+  {
+    auto db = OpenOrDie(first_only);
+    ASSERT_TRUE(db->Exec("INSERT INTO sites VALUES (1, 'lab', 'x', 0.05, 0, 0, 1, 1, x'00', 1);"
+                            "INSERT INTO robots VALUES (1, 'r1', 1);"
+                            "INSERT INTO sessions VALUES (1, 1, 1, 1, 9, 'closed', x'00');"
+                            "INSERT INTO frames VALUES (1, 2, 2, 20, x'00'), (1, 1, 1, 10, x'00');").ok());
+  }
+  auto db = OpenOrDie();
+  Repository repo(*db);
+  const auto feed = repo.FeedAfter(0, 10);
+  ASSERT_TRUE(feed.ok()) << feed.message();
+  ASSERT_EQ(feed->size(), 3u);
+  EXPECT_EQ((*feed)[0].seq, 1);
+  EXPECT_EQ((*feed)[1].seq, 2);
+  EXPECT_TRUE((*feed)[2].end);
+  EXPECT_EQ(*repo.LastCommitId(), (*feed)[2].commit_id);
+}
+
 TEST_F(StorageTest, CreatesTheSchemaFromTheEmbeddedMigrations) {
   ASSERT_FALSE(EmbeddedMigrations().empty());
   EXPECT_EQ(EmbeddedMigrations().front().name, "0001_initial.sql");
   auto db = OpenOrDie();
   EXPECT_EQ(db->schema_version(), EmbeddedMigrations().back().version);
   auto st = db->Prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table' AND name IN "
-                        "('sites', 'robots', 'sessions', 'frames', 'map_cells', 'sources')");
+                        "('sites', 'robots', 'sessions', 'frames', 'sources', 'engine_state', 'engine_cells')");
   ASSERT_TRUE(st.ok());
   ASSERT_TRUE(*st->Step());
-  EXPECT_EQ(st->Int(0), 6);
+  EXPECT_EQ(st->Int(0), 7);
   auto mode = db->Prepare("PRAGMA journal_mode");
   ASSERT_TRUE(*mode->Step());
   EXPECT_EQ(mode->Text(0), "wal");

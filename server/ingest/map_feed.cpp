@@ -1,0 +1,322 @@
+#include "server/ingest/map_feed.h"
+
+#include <algorithm>
+#include <limits>
+
+#include "common/proto_conversions.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "sensor/proto_conversions.h"
+
+namespace sonomap::ingest {
+
+Result<std::unique_ptr<MapFeed>> MapFeed::Start(std::unique_ptr<storage::Database> db, MapFeedOptions options) {
+  std::unique_ptr<MapFeed> feed(new MapFeed(std::move(db), std::move(options)));
+  auto last = feed->repository_.LastCommitId();
+  if (!last.ok()) return last.status();
+  // Where to start: the lowest stored watermark of any engine (every site's
+  // engines are loaded now, so none is missed); with no engines, nothing to do.
+  int64_t start = *last;
+  if (feed->options_.factory) {
+    auto sites = feed->repository_.SitesById();
+    if (!sites.ok()) return sites.status();
+    for (const auto& s : *sites) {
+      SONOMAP_RETURN_IF_ERROR(feed->LoadSite(s.id, false).WithContext("site \"" + s.name + "\""));
+      for (int64_t w : feed->sites_[s.id].watermarks) start = std::min(start, w);
+    }
+  }
+  feed->stats_.committed = *last;
+  feed->stats_.applied = feed->stats_.stored = start;
+  feed->thread_ = std::thread([f = feed.get()] { f->Loop(); });
+  return feed;
+}
+
+MapFeed::MapFeed(std::unique_ptr<storage::Database> db, MapFeedOptions options)
+    : db_(std::move(db)), repository_(*db_), options_(std::move(options)) {}
+
+MapFeed::~MapFeed() { Stop(true); }
+
+void MapFeed::Notify(int64_t commit_id) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.committed = std::max(stats_.committed, commit_id);
+  }
+  wake_.notify_one();
+}
+
+void MapFeed::WhenApplied(int64_t commit_id, std::function<void()> done) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stats_.committed = std::max(stats_.committed, commit_id);
+    waiters_.emplace_back(commit_id, std::move(done));
+  }
+  wake_.notify_one();
+}
+
+void MapFeed::Rebuild(int64_t site_id, std::function<void(const Status&)> done) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    rebuilds_.emplace_back(site_id, std::move(done));
+  }
+  wake_.notify_one();
+}
+
+void MapFeed::SetChangeListener(ChangeListener listener) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  change_listener_ = std::move(listener);
+}
+
+void MapFeed::Stop(bool flush) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stopping_ && !thread_.joinable()) return;
+    stopping_ = true;
+    flush_on_stop_ = flush;
+  }
+  wake_.notify_one();
+  if (thread_.joinable()) thread_.join();
+}
+
+MapFeedStats MapFeed::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
+  auto map_bytes = repository_.SiteMap(site_id);
+  if (!map_bytes.ok()) return map_bytes.status();
+  v1::OccupancyGridMap proto;
+  if (!proto.ParseFromString(*map_bytes)) return Status::Error("the stored prior map does not parse");
+  auto grid = FromProto(proto);
+  if (!grid.ok()) return grid.status();
+  Site site;
+  site.context = {site_id, "", std::move(grid).value()};
+  site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
+  site.dirty.resize(site.engines.size());
+  site.watermarks.assign(site.engines.size(), 0);
+  for (size_t e = 0; e < site.engines.size() && !fresh; ++e) {
+    auto& engine = *site.engines[e];
+    auto record = repository_.LoadEngine(site_id, engine.name());
+    if (!record.ok()) return record.status();
+    if (!*record) continue;
+    SONOMAP_RETURN_IF_ERROR(engine.LoadState((*record)->state).WithContext("engine " + engine.name()));
+    for (const auto& [key, bytes] : (*record)->cells)
+      SONOMAP_RETURN_IF_ERROR(engine.LoadCell(mapping::CellKey::Unpack(key), bytes).WithContext("engine " + engine.name()));
+    site.watermarks[e] = (*record)->watermark;
+  }
+  sites_[site_id] = std::move(site);
+  return OkStatus();
+}
+
+Result<MapFeed::Site*> MapFeed::SiteFor(int64_t site_id) {
+  auto it = sites_.find(site_id);
+  if (it == sites_.end()) {
+    SONOMAP_RETURN_IF_ERROR(LoadSite(site_id, false));
+    it = sites_.find(site_id);
+  }
+  return &it->second;
+}
+
+void MapFeed::Apply(const storage::FeedItem& item) {
+  auto site = SiteFor(item.site_id);
+  uint64_t errors = 0;
+  bool frame_decoded = false;
+  sensor::Frame frame;
+  if (!site.ok()) {
+    ++errors;
+  } else if (!item.end) {
+    v1::Frame proto;
+    frame_decoded = proto.ParseFromString(item.payload);
+    if (frame_decoded) frame = sensor::FromProto(proto);
+    else ++errors;
+  }
+  ChangeListener listener;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    listener = change_listener_;
+  }
+  if (site.ok()) {
+    Site& s = **site;
+    s.touched = true;
+    const mapping::FrameOrigin origin{item.session_id, item.robot};
+    for (size_t e = 0; e < s.engines.size(); ++e) {
+      if (item.commit_id <= s.watermarks[e]) continue;  // applied before the restart
+      mapping::ChangeSet changed;
+      Status status;
+      try {
+        if (item.end) status = s.engines[e]->EndSession(item.session_id, changed);
+        else if (frame_decoded) status = s.engines[e]->AddFrame(origin, frame, changed);
+      } catch (const std::exception& ex) {
+        status = Status::Error(std::string("exception: ") + ex.what());
+      }
+      if (!status.ok()) ++errors;
+      s.watermarks[e] = item.commit_id;
+      s.dirty[e].Merge(changed);
+      if (listener && !changed.empty()) listener(item.site_id, s.engines[e]->name(), changed);
+    }
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  stats_.applied = item.commit_id;
+  stats_.engine_errors += errors;
+  (item.end ? stats_.sessions_ended : stats_.frames_applied)++;
+}
+
+Status MapFeed::Store() {
+  int64_t applied;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    applied = stats_.applied;
+  }
+  bool any = false;
+  for (const auto& [id, site] : sites_) any = any || site.touched;
+  if (any) {
+    SONOMAP_RETURN_IF_ERROR(repository_.Begin());
+    for (auto& [id, site] : sites_) {
+      if (!site.touched) continue;
+      for (size_t e = 0; e < site.engines.size(); ++e) {
+        const auto& engine = *site.engines[e];
+        std::vector<std::pair<int64_t, std::string>> cells;
+        cells.reserve(site.dirty[e].size());
+        for (const auto& key : site.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
+        if (Status s = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells); !s.ok()) {
+          repository_.Rollback();
+          return s;
+        }
+      }
+    }
+    SONOMAP_RETURN_IF_ERROR(repository_.Commit());
+    for (auto& [id, site] : sites_) {
+      if (!site.touched) continue;
+      site.touched = false;
+      for (auto& d : site.dirty) d.Clear();
+    }
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  stats_.stored = applied;
+  ++stats_.stores;
+  return OkStatus();
+}
+
+void MapFeed::DoRebuild(int64_t site_id, const std::function<void(const Status&)>& done) {
+  // Everything applied so far is stored first, so the rebuild starts from a
+  // consistent database; then the site's engines start empty and replay the
+  // site's items up to where the feed is.
+  Status status = Store();
+  int64_t until;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    until = stats_.applied;
+  }
+  if (status.ok()) {
+    status = repository_.Begin();
+    if (status.ok()) status = repository_.DeleteEngines(site_id);
+    if (status.ok()) status = repository_.Commit();
+    else repository_.Rollback();
+  }
+  if (status.ok()) status = LoadSite(site_id, true);
+  int64_t after = 0;
+  while (status.ok()) {
+    auto items = repository_.FeedAfter(after, options_.read_batch, site_id);
+    if (!items.ok()) {
+      status = items.status();
+      break;
+    }
+    bool more = false;
+    Site& site = sites_[site_id];
+    for (const auto& item : *items) {
+      if (item.commit_id > until) break;
+      more = true;
+      after = item.commit_id;
+      // As Apply, without moving the feed's own position.
+      const mapping::FrameOrigin origin{item.session_id, item.robot};
+      v1::Frame proto;
+      const bool decoded = !item.end && proto.ParseFromString(item.payload);
+      const sensor::Frame frame = decoded ? sensor::FromProto(proto) : sensor::Frame{};
+      for (size_t e = 0; e < site.engines.size(); ++e) {
+        mapping::ChangeSet changed;
+        if (item.end) (void)site.engines[e]->EndSession(item.session_id, changed);
+        else if (decoded) (void)site.engines[e]->AddFrame(origin, frame, changed);
+        site.dirty[e].Merge(changed);
+      }
+    }
+    if (!more || static_cast<int64_t>(items->size()) < options_.read_batch) break;
+  }
+  if (status.ok()) {
+    Site& site = sites_[site_id];
+    site.touched = true;
+    for (auto& w : site.watermarks) w = until;
+    status = Store();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.rebuilds;
+  }
+  done(status);
+}
+
+void MapFeed::Loop() {
+  int64_t since_store = 0;
+  while (true) {
+    std::vector<std::pair<int64_t, std::function<void(const Status&)>>> rebuilds;
+    bool behind, stopping, flush;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      wake_.wait(lock, [&] {
+        return stopping_ || stats_.committed > stats_.applied || !rebuilds_.empty() ||
+               (!waiters_.empty() && stats_.stored < stats_.committed) ||
+               std::any_of(waiters_.begin(), waiters_.end(), [&](const auto& w) { return w.first <= stats_.stored; });
+      });
+      behind = stats_.committed > stats_.applied;
+      stopping = stopping_;
+      flush = flush_on_stop_;
+      rebuilds.assign(std::make_move_iterator(rebuilds_.begin()), std::make_move_iterator(rebuilds_.end()));
+      rebuilds_.clear();
+    }
+    if (stopping && !flush) return;
+    for (auto& [site, done] : rebuilds) DoRebuild(site, done);
+    bool caught_up = true;
+    if (behind) {
+      int64_t after;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        after = stats_.applied;
+      }
+      auto items = repository_.FeedAfter(after, options_.read_batch);
+      if (items.ok()) {
+        for (const auto& item : *items) {
+          Apply(item);
+          if (++since_store >= options_.persist_every) {
+            (void)Store();
+            since_store = 0;
+          }
+        }
+        caught_up = static_cast<int64_t>(items->size()) < options_.read_batch;
+        if (items->empty()) {
+          // The writer reported ids that are not readable (a failed
+          // transaction): nothing to wait for beyond what is stored.
+          std::lock_guard<std::mutex> lock(mutex_);
+          stats_.committed = stats_.applied;
+        }
+      }
+    }
+    if (caught_up) {
+      (void)Store();
+      since_store = 0;
+    }
+    // Answer the waiters whose commit is stored.
+    std::vector<std::function<void()>> ready;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = std::stable_partition(waiters_.begin(), waiters_.end(),
+                                      [&](const auto& w) { return w.first > stats_.stored; });
+      for (auto r = it; r != waiters_.end(); ++r) ready.push_back(std::move(r->second));
+      waiters_.erase(it, waiters_.end());
+    }
+    for (auto& done : ready) done();
+    if (stopping) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (stats_.committed <= stats_.applied && rebuilds_.empty()) return;
+    }
+  }
+}
+
+}  // namespace sonomap::ingest

@@ -1,0 +1,105 @@
+#pragma once
+// The mapping feed: committed frames go to their site's mapping engines in
+// commit order, on the feed's own thread, never on the I/O threads and never
+// delaying an ack (the writer only wakes it). An engine that is slow makes
+// the feed fall behind (stats().lag), one that fails on a frame is counted
+// and skipped; ingest goes on either way.
+//
+// The feed reads what it applies from the database (frames and session ends
+// by commit_id, storage::Repository::FeedAfter), so live operation, catching
+// up after a crash and rebuilding a site are one code path. Every
+// `persist_every` items, when it has caught up, and before answering a
+// WhenApplied, it stores each touched engine's changed cells, its state and
+// the watermark (the last commit_id applied) in one transaction. After a
+// SIGKILL it starts from the stored watermarks and replays the stored frames,
+// so the maps equal those of an undisturbed run, bit for bit (given the
+// engines' determinism, mapping_engine.h).
+
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "common/status.h"
+#include "server/mapping/mapping_engine.h"
+#include "server/storage/database.h"
+#include "server/storage/repository.h"
+
+namespace sonomap::ingest {
+
+struct MapFeedOptions {
+  mapping::EngineFactory factory;  // the engines of each site; unset: no maps
+  int64_t read_batch = 256;        // items per read
+  int64_t persist_every = 512;     // items applied between stores
+};
+
+struct MapFeedStats {
+  int64_t committed = 0;  // the highest commit_id the writer reported
+  int64_t applied = 0;    // everything up to here is applied
+  int64_t stored = 0;     // ... and stored
+  uint64_t frames_applied = 0, sessions_ended = 0, engine_errors = 0, stores = 0, rebuilds = 0;
+  int64_t lag() const { return committed - applied; }
+};
+
+class MapFeed {
+ public:
+  // Takes its own connection; loads every site's engines and their stored
+  // state, then catches up from the stored frames on its thread.
+  static Result<std::unique_ptr<MapFeed>> Start(std::unique_ptr<storage::Database> db, MapFeedOptions options);
+  ~MapFeed();  // Stop(true)
+  MapFeed(const MapFeed&) = delete;
+  MapFeed& operator=(const MapFeed&) = delete;
+
+  // The writer committed up to `commit_id` (FrameWriter::SetCommitListener).
+  void Notify(int64_t commit_id);
+  // `done` runs on the feed thread once everything up to `commit_id` is
+  // applied and stored (at once when it already is, still on that thread).
+  void WhenApplied(int64_t commit_id, std::function<void()> done);
+  // Recomputes a site's maps from its stored frames, in commit order, on the
+  // feed thread; `done` gets the outcome.
+  void Rebuild(int64_t site_id, std::function<void(const Status&)> done);
+  // Cells changed by one item: (site, engine, keys), on the feed thread.
+  using ChangeListener = std::function<void(int64_t site_id, const std::string& engine, const mapping::ChangeSet&)>;
+  void SetChangeListener(ChangeListener listener);
+
+  // Ends the thread. flush = false drops what is applied but not stored, as
+  // a crash would (for tests of recovery).
+  void Stop(bool flush = true);
+  MapFeedStats stats() const;
+
+ private:
+  struct Site {
+    mapping::SiteContext context;
+    std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
+    std::vector<int64_t> watermarks;          // per engine, as stored or applied
+    std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
+    bool touched = false;                     // applied anything since the last store
+  };
+  MapFeed(std::unique_ptr<storage::Database> db, MapFeedOptions options);
+  Result<Site*> SiteFor(int64_t site_id);
+  Status LoadSite(int64_t site_id, bool fresh);
+  void Apply(const storage::FeedItem& item);
+  Status Store();
+  void DoRebuild(int64_t site_id, const std::function<void(const Status&)>& done);
+  void Loop();
+
+  std::unique_ptr<storage::Database> db_;
+  storage::Repository repository_;
+  const MapFeedOptions options_;
+  std::map<int64_t, Site> sites_;  // touched only on the feed thread
+
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  MapFeedStats stats_;
+  std::vector<std::pair<int64_t, std::function<void()>>> waiters_;
+  std::deque<std::pair<int64_t, std::function<void(const Status&)>>> rebuilds_;
+  ChangeListener change_listener_;
+  bool stopping_ = false, flush_on_stop_ = true;
+  std::thread thread_;
+};
+
+}  // namespace sonomap::ingest

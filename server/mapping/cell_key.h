@@ -1,0 +1,59 @@
+#pragma once
+// Cells of a site's maps addressed by integer keys (OctoMap style): the cell
+// (x, y) of the site's prior grid, extended without bound so that a map may
+// reach past the prior map's edges. Sparse storage and change sets use them.
+
+#include <cstdint>
+#include <functional>
+#include <unordered_set>
+#include <vector>
+
+namespace sonomap::mapping {
+
+struct CellKey {
+  int32_t x = 0, y = 0;
+  bool operator==(const CellKey&) const = default;
+  // One 64-bit integer (the storage key); Unpack inverts it.
+  int64_t Pack() const {
+    return static_cast<int64_t>((static_cast<uint64_t>(static_cast<uint32_t>(x)) << 32) | static_cast<uint32_t>(y));
+  }
+  static CellKey Unpack(int64_t packed) {
+    const auto u = static_cast<uint64_t>(packed);
+    return {static_cast<int32_t>(static_cast<uint32_t>(u >> 32)), static_cast<int32_t>(static_cast<uint32_t>(u))};
+  }
+};
+
+struct CellKeyHash {
+  size_t operator()(const CellKey& k) const {
+    // splitmix64 of the packed key: neighbouring cells spread over the buckets.
+    uint64_t z = static_cast<uint64_t>(k.Pack()) + 0x9e3779b97f4a7c15ull;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return static_cast<size_t>(z ^ (z >> 31));
+  }
+};
+
+// The cells an update changed, each once (OctoMap's computeUpdate /
+// enableChangeDetection): what storage rewrites and the viewer sends.
+class ChangeSet {
+ public:
+  void Touch(CellKey key) {
+    if (seen_.insert(key).second) keys_.push_back(key);
+  }
+  void Merge(const ChangeSet& other) {
+    for (const CellKey& k : other.keys_) Touch(k);
+  }
+  const std::vector<CellKey>& keys() const { return keys_; }  // in first-touch order
+  bool empty() const { return keys_.empty(); }
+  size_t size() const { return keys_.size(); }
+  void Clear() {
+    keys_.clear();
+    seen_.clear();
+  }
+
+ private:
+  std::vector<CellKey> keys_;
+  std::unordered_set<CellKey, CellKeyHash> seen_;
+};
+
+}  // namespace sonomap::mapping

@@ -1,0 +1,67 @@
+#pragma once
+// The mapping-engine seam (shaped like Cartographer's
+// range_data_inserter_interface.h). An engine is made for one site, with the
+// site's prior map and its parameters; it is then given the site's frames in
+// commit order and the ends of sessions, and reports the cells each update
+// changed. Pure: no I/O, no threads, no clock. Everything it holds must be a
+// function of what it was given, so that replaying the stored frames gives
+// the same state bit for bit (the feed, server/ingest/map_feed.h, relies on
+// it for crash recovery and rebuilds).
+//
+// Persistence is by cell: the feed stores CellBytes of every changed cell and
+// StateBytes (whatever is not per cell) with a watermark, and a new engine is
+// brought back with LoadState and LoadCell.
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "common/occupancy_grid.h"
+#include "common/status.h"
+#include "sensor/frame.h"
+#include "server/mapping/cell_key.h"
+
+namespace sonomap::mapping {
+
+// Which session a frame belongs to.
+struct FrameOrigin {
+  int64_t session_id = 0;
+  std::string robot;
+};
+
+class MappingEngine {
+ public:
+  virtual ~MappingEngine() = default;
+  // A short lower-case name: the engine's key in storage and REST ("intensity").
+  virtual std::string name() const = 0;
+
+  // One frame, after every frame committed before it. Adds each cell it
+  // changed to `changed`. An error (a frame the engine cannot use) leaves the
+  // engine as it was.
+  virtual Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) = 0;
+  // The session has ended (after its last frame).
+  virtual Status EndSession(int64_t session_id, ChangeSet& changed) = 0;
+
+  // The stored form of one cell; empty when the cell holds nothing (then it
+  // is deleted from storage).
+  virtual std::string CellBytes(CellKey key) const = 0;
+  virtual Status LoadCell(CellKey key, std::string_view bytes) = 0;
+  // The state that is not per cell (empty when there is none).
+  virtual std::string StateBytes() const = 0;
+  virtual Status LoadState(std::string_view bytes) = 0;
+};
+
+// What an engine is made from: the site and its prior map.
+struct SiteContext {
+  int64_t site_id = 0;
+  std::string site;
+  OccupancyGrid prior_map;
+};
+
+// Makes the engines of a site (one per method the server runs).
+using EngineFactory = std::function<std::vector<std::unique_ptr<MappingEngine>>(const SiteContext& site)>;
+
+}  // namespace sonomap::mapping

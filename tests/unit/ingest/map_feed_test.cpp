@@ -1,0 +1,224 @@
+// The mapping feed with a trivial engine of the test's own (hits per cell of
+// the robot's position): commit order, SessionClosed after the engines,
+// recovery from the stored frames after the feed died between stores, and a
+// rebuild, each compared cell for cell with an undisturbed run.
+
+#include "server/ingest/map_feed.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <future>
+#include <map>
+
+#include "common/proto_conversions.h"
+#include "server/ingest/frame_writer.h"
+#include "server/ingest/ingest_service.h"
+#include "tests/builders.h"
+#include "tests/test_dir.h"
+
+namespace sonomap::ingest {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Counts frames per cell of the robot's position and keeps, as state, the
+// order of everything it saw (so any reordering would show).
+class HitCountEngine : public mapping::MappingEngine {
+ public:
+  explicit HitCountEngine(double resolution) : resolution_(resolution) {}
+  std::string name() const override { return "hits"; }
+  Status AddFrame(const mapping::FrameOrigin& origin, const sensor::Frame& frame, mapping::ChangeSet& changed) override {
+    const mapping::CellKey key{static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
+                               static_cast<int32_t>(std::floor(frame.pose.y / resolution_))};
+    ++hits_[key.Pack()];
+    changed.Touch(key);
+    log_ += "f" + std::to_string(origin.session_id) + "." + std::to_string(frame.seq) + " ";
+    return OkStatus();
+  }
+  Status EndSession(int64_t session_id, mapping::ChangeSet&) override {
+    log_ += "end" + std::to_string(session_id) + " ";
+    return OkStatus();
+  }
+  std::string CellBytes(mapping::CellKey key) const override {
+    const auto it = hits_.find(key.Pack());
+    return it == hits_.end() ? "" : std::to_string(it->second);
+  }
+  Status LoadCell(mapping::CellKey key, std::string_view bytes) override {
+    hits_[key.Pack()] = std::stoll(std::string(bytes));
+    return OkStatus();
+  }
+  std::string StateBytes() const override { return log_; }
+  Status LoadState(std::string_view bytes) override {
+    log_ = std::string(bytes);
+    return OkStatus();
+  }
+
+ private:
+  double resolution_;
+  std::map<int64_t, int64_t> hits_;
+  std::string log_;
+};
+
+MapFeedOptions HitCounting() {
+  MapFeedOptions o;
+  o.factory = [](const mapping::SiteContext& site) {
+    std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
+    engines.push_back(std::make_unique<HitCountEngine>(site.prior_map.resolution()));
+    return engines;
+  };
+  o.read_batch = 16;
+  o.persist_every = 8;
+  return o;
+}
+
+class MapFeedTest : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = ::sonomap::testing::FreshTestDir("feed"); }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::unique_ptr<storage::Database> Open(const std::string& name) {
+    auto db = storage::Database::Open((dir_ / name).string());
+    EXPECT_TRUE(db.ok()) << db.message();
+    return std::move(db).value();
+  }
+  // A site with a 1 m grid, and `n` sessions of robots r0, r1, ...
+  std::vector<int64_t> MakeSessions(FrameWriter& writer, int n) {
+    std::promise<std::vector<int64_t>> ids;
+    writer.Post([&](storage::Repository& repo) {
+      OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
+      const std::string map = ToProto(grid).SerializeAsString();
+      const auto site = repo.FindOrCreateSite({"lab", map, 1.0, 0, 0, 10, 10}, 1);
+      std::vector<int64_t> out;
+      for (int i = 0; i < n; ++i) {
+        const auto robot = repo.FindOrCreateRobot("r" + std::to_string(i), 1);
+        out.push_back(*repo.CreateSession(site->id, *robot, 1, "hello"));
+      }
+      ids.set_value(out);
+    });
+    return ids.get_future().get();
+  }
+  // Frame `seq` of a session; the robot walks along x, a cell every 3 frames.
+  static storage::FrameRow Row(int64_t session, int64_t seq) {
+    v1::Frame f = ::sonomap::testing::TestFrame(static_cast<uint64_t>(seq));
+    f.mutable_pose()->mutable_pose()->set_x(0.5 + static_cast<double>(seq / 3));
+    f.mutable_pose()->mutable_pose()->set_y(0.5 + static_cast<double>(session));
+    return {session, seq, f.time_unix_ns(), 0, f.SerializeAsString()};
+  }
+  static void SubmitAll(FrameWriter& writer, const std::vector<int64_t>& sessions, int64_t from, int64_t to) {
+    std::vector<std::future<void>> done;
+    for (int64_t seq = from; seq <= to; ++seq)
+      for (int64_t s : sessions) {  // interleaved: commit order mixes the sessions
+        auto p = std::make_shared<std::promise<void>>();
+        done.push_back(p->get_future());
+        ASSERT_TRUE(writer.Submit(Row(s, seq), [p](const Status& st, bool) {
+          EXPECT_TRUE(st.ok());
+          p->set_value();
+        }));
+      }
+    for (auto& d : done) d.get();
+  }
+  static void Close(IngestService& ingest, int64_t session) {
+    std::promise<int64_t> frames;
+    ingest.Close(session, 2, [&](const Status& s, int64_t n) {
+      EXPECT_TRUE(s.ok()) << s.message();
+      frames.set_value(n);
+    });
+    frames.get_future().get();
+  }
+  // Every stored cell and state of every engine, as text, for comparison.
+  std::string Dump(const std::string& name) {
+    auto db = Open(name);
+    std::string out;
+    auto st = db->Prepare("SELECT engine, watermark, state FROM engine_state ORDER BY site_id, engine");
+    while (*st->Step()) out += st->Text(0) + " @" + std::to_string(st->Int(1)) + " " + st->Blob(2) + "\n";
+    auto cells = db->Prepare("SELECT engine, cell, data FROM engine_cells ORDER BY site_id, engine, cell");
+    while (*cells->Step()) out += cells->Text(0) + " " + std::to_string(cells->Int(1)) + "=" + cells->Blob(2) + "\n";
+    return out;
+  }
+  // The undisturbed run: two sessions of 40 frames each, both closed.
+  std::string Reference() {
+    auto feed = MapFeed::Start(Open("ref.db"), HitCounting());
+    EXPECT_TRUE(feed.ok()) << feed.message();
+    FrameWriter writer(Open("ref.db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    IngestService ingest(writer, feed->get());
+    const auto sessions = MakeSessions(writer, 2);
+    SubmitAll(writer, sessions, 1, 40);
+    for (int64_t s : sessions) Close(ingest, s);
+    writer.Stop();
+    (*feed)->Stop();
+    return Dump("ref.db");
+  }
+  fs::path dir_;
+};
+
+TEST_F(MapFeedTest, SessionClosedComesAfterTheEnginesAppliedEveryFrame) {
+  auto feed = MapFeed::Start(Open("db"), HitCounting());
+  ASSERT_TRUE(feed.ok()) << feed.message();
+  FrameWriter writer(Open("db"));
+  writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+  IngestService ingest(writer, feed->get());
+  const auto sessions = MakeSessions(writer, 1);
+  SubmitAll(writer, sessions, 1, 30);
+  Close(ingest, sessions[0]);
+  // When Close answers, the engine has applied and stored every frame and the end.
+  const std::string dump = Dump("db");
+  EXPECT_NE(dump.find("f1.30 end1 \n"), std::string::npos) << dump;
+  EXPECT_NE(dump.find("hits @31 "), std::string::npos) << dump;  // 30 frames + the end
+  const auto stats = (*feed)->stats();
+  EXPECT_EQ(stats.frames_applied, 30u);
+  EXPECT_EQ(stats.sessions_ended, 1u);
+  EXPECT_EQ(stats.lag(), 0);
+  EXPECT_EQ(stats.engine_errors, 0u);
+}
+
+TEST_F(MapFeedTest, AfterTheFeedDiesTheStoredFramesBringTheMapBackBitForBit) {
+  const std::string reference = Reference();
+  {
+    // The first half with the feed running, then it dies without storing
+    // what it applied last (as a SIGKILL would).
+    auto feed = MapFeed::Start(Open("db"), HitCounting());
+    FrameWriter writer(Open("db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    const auto sessions = MakeSessions(writer, 2);
+    SubmitAll(writer, sessions, 1, 25);
+    (*feed)->Stop(/*flush=*/false);
+    // Frames keep arriving while no feed runs: they are durable, the map is not.
+    writer.SetCommitListener(nullptr);
+    SubmitAll(writer, sessions, 26, 33);
+    writer.Stop();
+  }
+  {
+    // A new server: the feed catches up from the watermark, then the rest.
+    auto feed = MapFeed::Start(Open("db"), HitCounting());
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    FrameWriter writer(Open("db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    IngestService ingest(writer, feed->get());
+    SubmitAll(writer, {1, 2}, 34, 40);
+    Close(ingest, 1);
+    Close(ingest, 2);
+    writer.Stop();
+    (*feed)->Stop();
+  }
+  EXPECT_EQ(Dump("db"), reference);
+}
+
+TEST_F(MapFeedTest, ARebuildFromTheStoredFramesGivesTheSameMap) {
+  const std::string reference = Reference();
+  auto feed = MapFeed::Start(Open("ref.db"), HitCounting());
+  ASSERT_TRUE(feed.ok());
+  std::promise<Status> rebuilt;
+  (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
+  const Status s = rebuilt.get_future().get();
+  EXPECT_TRUE(s.ok()) << s.message();
+  (*feed)->Stop();
+  EXPECT_EQ(Dump("ref.db"), reference);
+  // Session 1 walks along y = 1.5: cell (0, 1) has its frames 1 and 2, cell (1, 1) frames 3 to 5.
+  EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{0, 1}.Pack()) + "=2\n"), std::string::npos);
+  EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{1, 1}.Pack()) + "=3\n"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace sonomap::ingest
