@@ -1,5 +1,7 @@
 #include "robot_agent/uplink/spool.h"
 
+#include <charconv>
+
 namespace sonomap::uplink {
 namespace {
 
@@ -8,6 +10,14 @@ struct Stmt {
   sqlite3_stmt* s = nullptr;
   ~Stmt() { sqlite3_finalize(s); }
 };
+
+// Prepares `sql` into `st`; a spool that is not Sonomap's (or is corrupt)
+// fails here with SQLite's reason, never later as a missing row.
+Status Prepare(sqlite3* db, const std::string& path, const char* sql, Stmt& st) {
+  if (sqlite3_prepare_v2(db, sql, -1, &st.s, nullptr) != SQLITE_OK)
+    return Status::Error(path + ": not a usable spool: " + sqlite3_errmsg(db));
+  return OkStatus();
+}
 
 }  // namespace
 
@@ -40,32 +50,48 @@ Status Spool::Exec(const std::string& sql) {
 
 Status Spool::Set(const std::string& key, const std::string& value) {
   Stmt st;
-  sqlite3_prepare_v2(db_, "INSERT OR REPLACE INTO state (key, value) VALUES (?, ?)", -1, &st.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_, "INSERT OR REPLACE INTO state (key, value) VALUES (?, ?)", st));
   sqlite3_bind_text(st.s, 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
   sqlite3_bind_blob(st.s, 2, value.data(), static_cast<int>(value.size()), SQLITE_TRANSIENT);
   if (sqlite3_step(st.s) != SQLITE_DONE) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
   return OkStatus();
 }
 
-std::optional<std::string> Spool::Get(const std::string& key) {
+Result<std::optional<std::string>> Spool::Get(const std::string& key) {
   Stmt st;
-  sqlite3_prepare_v2(db_, "SELECT value FROM state WHERE key = ?", -1, &st.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_, "SELECT value FROM state WHERE key = ?", st));
   sqlite3_bind_text(st.s, 1, key.data(), static_cast<int>(key.size()), SQLITE_TRANSIENT);
-  if (sqlite3_step(st.s) != SQLITE_ROW) return std::nullopt;
+  const int rc = sqlite3_step(st.s);
+  if (rc == SQLITE_DONE) return std::optional<std::string>();
+  if (rc != SQLITE_ROW) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
   const void* p = sqlite3_column_blob(st.s, 0);
-  return std::string(static_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(st.s, 0)));
+  return std::optional<std::string>(
+      std::string(static_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(st.s, 0))));
+}
+
+Result<uint64_t> Spool::GetNumber(const std::string& key) {
+  auto v = Get(key);
+  if (!v.ok()) return v.status();
+  if (!*v) return uint64_t{0};
+  uint64_t n = 0;
+  const std::string& text = **v;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), n);
+  if (ec != std::errc() || end != text.data() + text.size())
+    return Status::Error(path_ + ": corrupt spool: " + key + " is \"" + text.substr(0, 40) + "\", not a number");
+  return n;
 }
 
 Status Spool::Append(uint64_t seq, const std::string& frame) {
   Stmt st;
-  sqlite3_prepare_v2(db_, "INSERT OR IGNORE INTO frames (seq, frame) VALUES (?, ?)", -1, &st.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_, "INSERT OR IGNORE INTO frames (seq, frame) VALUES (?, ?)", st));
   sqlite3_bind_int64(st.s, 1, static_cast<int64_t>(seq));
   sqlite3_bind_blob(st.s, 2, frame.data(), static_cast<int>(frame.size()), SQLITE_TRANSIENT);
   if (sqlite3_step(st.s) != SQLITE_DONE) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
   // The highest seq ever spooled, kept apart from the frames (which are deleted when acked).
   Stmt last;
-  sqlite3_prepare_v2(db_, "INSERT INTO state (key, value) VALUES ('last_seq', ?) ON CONFLICT(key) DO UPDATE SET "
-                          "value = MAX(CAST(value AS INTEGER), excluded.value)", -1, &last.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_,
+                                  "INSERT INTO state (key, value) VALUES ('last_seq', ?) ON CONFLICT(key) DO UPDATE SET "
+                                  "value = MAX(CAST(value AS INTEGER), excluded.value)", last));
   sqlite3_bind_int64(last.s, 1, static_cast<int64_t>(seq));
   if (sqlite3_step(last.s) != SQLITE_DONE) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
   return OkStatus();
@@ -73,7 +99,7 @@ Status Spool::Append(uint64_t seq, const std::string& frame) {
 
 Status Spool::AckUpTo(uint64_t seq) {
   Stmt st;
-  sqlite3_prepare_v2(db_, "DELETE FROM frames WHERE seq <= ?", -1, &st.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_, "DELETE FROM frames WHERE seq <= ?", st));
   sqlite3_bind_int64(st.s, 1, static_cast<int64_t>(seq));
   if (sqlite3_step(st.s) != SQLITE_DONE) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
   return OkStatus();
@@ -81,7 +107,7 @@ Status Spool::AckUpTo(uint64_t seq) {
 
 Result<std::vector<std::pair<uint64_t, std::string>>> Spool::After(uint64_t after, size_t limit) {
   Stmt st;
-  sqlite3_prepare_v2(db_, "SELECT seq, frame FROM frames WHERE seq > ? ORDER BY seq LIMIT ?", -1, &st.s, nullptr);
+  SONOMAP_RETURN_IF_ERROR(Prepare(db_, path_, "SELECT seq, frame FROM frames WHERE seq > ? ORDER BY seq LIMIT ?", st));
   sqlite3_bind_int64(st.s, 1, static_cast<int64_t>(after));
   sqlite3_bind_int64(st.s, 2, static_cast<int64_t>(limit));
   std::vector<std::pair<uint64_t, std::string>> out;
@@ -95,17 +121,7 @@ Result<std::vector<std::pair<uint64_t, std::string>>> Spool::After(uint64_t afte
   return out;
 }
 
-Result<uint64_t> Spool::Pending() {
-  Stmt st;
-  sqlite3_prepare_v2(db_, "SELECT COUNT(*) FROM frames", -1, &st.s, nullptr);
-  if (sqlite3_step(st.s) != SQLITE_ROW) return Status::Error(path_ + ": " + sqlite3_errmsg(db_));
-  return static_cast<uint64_t>(sqlite3_column_int64(st.s, 0));
-}
-
-Result<uint64_t> Spool::LastSeq() {
-  const auto v = Get("last_seq");
-  return v ? static_cast<uint64_t>(std::stoull(*v)) : 0;
-}
+Result<uint64_t> Spool::LastSeq() { return GetNumber("last_seq"); }
 
 Status Spool::Clear() { return Exec("DELETE FROM frames; DELETE FROM state;"); }
 

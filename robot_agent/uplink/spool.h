@@ -24,15 +24,17 @@ class Spool {
   Spool(const Spool&) = delete;
   Spool& operator=(const Spool&) = delete;
 
-  // key/value state: "hello" (serialized Hello), "session_id", "server".
+  // key/value state: "hello" (serialized Hello), "session_id", "last_seq".
+  // A spool that is corrupt or not Sonomap's is an error naming the file.
   Status Set(const std::string& key, const std::string& value);
-  std::optional<std::string> Get(const std::string& key);
+  Result<std::optional<std::string>> Get(const std::string& key);
+  // A number kept as text (0 when absent).
+  Result<uint64_t> GetNumber(const std::string& key);
 
   Status Append(uint64_t seq, const std::string& frame);  // idempotent per seq
   Status AckUpTo(uint64_t seq);                            // deletes seq <= this
   // Up to `limit` frames with seq > after, in seq order.
   Result<std::vector<std::pair<uint64_t, std::string>>> After(uint64_t after, size_t limit);
-  Result<uint64_t> Pending();      // frames not yet acknowledged
   Result<uint64_t> LastSeq();      // highest seq ever appended (0 = none)
   Status Clear();                  // a finished session: forget it
 

@@ -296,15 +296,20 @@ Result<std::unique_ptr<Uplink>> Uplink::Start(const UplinkOptions& options, cons
   if (!spool.ok()) return spool.status();
   v1::Hello session_hello = hello;
   uint64_t session_id = 0, spooled = 0;
-  if (const auto stored = (*spool)->Get("hello")) {
+  auto stored = (*spool)->Get("hello");
+  if (!stored.ok()) return stored.status();
+  if (*stored) {
     v1::Hello previous;
-    previous.ParseFromString(*stored);
+    if (!previous.ParseFromString(**stored))
+      return Status::Error("--spool " + options.spool_path + ": corrupt spool: its Hello does not parse");
     if (previous.site() != hello.site() || previous.robot_id() != hello.robot_id())
       return Status::Error("--spool " + options.spool_path + ": holds an unfinished session of robot \"" +
                            previous.robot_id() + "\" at site \"" + previous.site() + "\"; use another spool");
     session_hello = previous;  // the session's own Hello (its start time, its map)
     session_hello.set_token(hello.token());
-    if (const auto id = (*spool)->Get("session_id")) session_id = std::stoull(*id);
+    auto id = (*spool)->GetNumber("session_id");
+    if (!id.ok()) return id.status();
+    session_id = *id;
     auto last = (*spool)->LastSeq();
     if (!last.ok()) return last.status();
     spooled = *last;
