@@ -31,3 +31,5 @@ sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_sto
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)
 sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)
+sonomap_test(net_test SOURCES unit/net/net_test.cpp LIBS sonomap_net)
+sonomap_test(api_test SOURCES unit/api/rest_test.cpp LIBS sonomap_api Boost::json)

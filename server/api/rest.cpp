@@ -15,14 +15,19 @@ namespace json = boost::json;
 RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n"}; }
 RestResponse Error(int status, const std::string& message) { return Json(status, json::object{{"error", message}}); }
 
-// RFC 3339, UTC, milliseconds.
+// RFC 3339, UTC, milliseconds (rounded down, also before 1970).
 std::string Rfc3339(int64_t unix_ns) {
-  const std::time_t s = static_cast<std::time_t>(unix_ns / 1'000'000'000);
+  int64_t seconds = unix_ns / 1'000'000'000, rest_ns = unix_ns % 1'000'000'000;
+  if (rest_ns < 0) {
+    rest_ns += 1'000'000'000;
+    --seconds;
+  }
+  const std::time_t s = static_cast<std::time_t>(seconds);
   std::tm tm{};
   gmtime_r(&s, &tm);
   char buf[40];
   const size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
-  std::snprintf(buf + n, sizeof buf - n, ".%03dZ", static_cast<int>((unix_ns / 1'000'000) % 1000));
+  std::snprintf(buf + n, sizeof buf - n, ".%03dZ", static_cast<int>(rest_ns / 1'000'000));
   return buf;
 }
 

@@ -25,12 +25,20 @@ Result<Auth> Auth::Load(const std::string& path) {
   auth.enabled_ = true;
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
-    if (line.empty() || line[0] == '#') continue;
+    // A comment runs from a '#' at the start of a word to the end of the line.
+    for (size_t i = 0; i < line.size(); ++i)
+      if (line[i] == '#' && (i == 0 || line[i - 1] == ' ' || line[i - 1] == '\t')) {
+        line.resize(i);
+        break;
+      }
     std::istringstream words(line);
-    std::string token, role, robot;
-    words >> token >> role >> robot;
+    std::string token, role, robot, extra;
+    words >> token >> role >> robot >> extra;
     if (token.empty()) continue;
     const std::string where = path + ": line " + std::to_string(n);
+    if (!extra.empty()) return Status::Error(where + ": expected TOKEN ROLE [ROBOT_ID], got more: \"" + extra + "\"");
+    for (const auto& e : auth.entries_)
+      if (e.token == token) return Status::Error(where + ": this token is already given on an earlier line");
     if (token.size() < 16) return Status::Error(where + ": a token needs at least 16 characters");
     Principal p;
     if (role == "agent") {

@@ -1,0 +1,248 @@
+#include "server/net/agent_session.h"
+
+#include <boost/asio/post.hpp>
+
+#include "common/time.h"
+
+namespace sonomap::net {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+
+AgentSession::AgentSession(tcp::socket socket, SharedState& shared) : ws_(std::move(socket)), shared_(shared) {
+  ++shared_.metrics.connections;
+}
+
+AgentSession::~AgentSession() {
+  shared_.agents.Leave(this);
+  --shared_.metrics.connections;
+}
+
+void AgentSession::Run(http::request<http::string_body> request) {
+  shared_.agents.Join(shared_from_this());
+  // Small messages (acks) must not wait for Nagle's algorithm (+40 ms with delayed ACKs).
+  beast::error_code ec;
+  beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
+  ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+  ws_.read_message_max(shared_.options.message_limit);
+  ws_.binary(true);
+  ws_.async_accept(request, beast::bind_front_handler(&AgentSession::OnAccept, shared_from_this()));
+}
+
+void AgentSession::Send(std::shared_ptr<const std::string> message) {
+  asio::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message)]() mutable {
+    if (self->state_ != State::kClosed) self->Enqueue(std::move(message));
+  });
+}
+
+void AgentSession::OnAccept(beast::error_code ec) {
+  if (!ec) Read();
+}
+
+void AgentSession::Read() {
+  ws_.async_read(buffer_, beast::bind_front_handler(&AgentSession::OnRead, shared_from_this()));
+}
+
+void AgentSession::OnRead(beast::error_code ec, size_t) {
+  if (ec == websocket::error::message_too_big) {
+    // Beast has already failed the connection with close code 1009 (too big).
+    ++shared_.metrics.bad_messages;
+    state_ = State::kClosed;
+    return;
+  }
+  if (ec) return;  // closed, reset or timed out: the session stays open for a resume
+  v1::AgentMessage message;
+  const bool parsed = ws_.got_binary() && message.ParseFromArray(buffer_.data().data(), static_cast<int>(buffer_.size()));
+  buffer_.consume(buffer_.size());
+  if (!parsed) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, "expected a binary sonomap.v1.AgentMessage");
+  }
+  switch (message.body_case()) {
+    case v1::AgentMessage::kHello: OnHello(message.hello()); break;
+    case v1::AgentMessage::kFrame: OnFrame(std::move(*message.mutable_frame())); break;
+    case v1::AgentMessage::kEndSession: OnEnd(message.end_session()); break;
+    default:
+      ++shared_.metrics.bad_messages;
+      return Fail(v1::Error::CODE_BAD_MESSAGE, "an empty or unknown message type");
+  }
+  if (state_ != State::kClosed && state_ != State::kClosing) Read();
+}
+
+void AgentSession::OnHello(const v1::Hello& hello) {
+  if (state_ != State::kAwaitHello) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, "a second Hello in one connection");
+  }
+  const auto who = shared_.auth.Check(hello.token());
+  if (!who || who->role == Role::kViewer || (who->role == Role::kAgent && who->robot_id != hello.robot_id())) {
+    ++shared_.metrics.auth_failures;
+    return Fail(v1::Error::CODE_UNAUTHENTICATED, who ? "this token may not speak for robot \"" + hello.robot_id() + "\""
+                                                     : "token refused");
+  }
+  state_ = State::kOpening;
+  auto self = shared_from_this();
+  shared_.ingest.Open(hello, [self](const ingest::OpenedSession* opened, const ingest::SessionError* error) {
+    std::optional<ingest::OpenedSession> copy;
+    if (opened) copy = *opened;
+    std::optional<ingest::SessionError> err;
+    if (error) err = *error;
+    asio::post(self->ws_.get_executor(), [self, copy = std::move(copy), err = std::move(err)] { self->OnOpened(copy, err); });
+  });
+}
+
+void AgentSession::OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error) {
+  if (state_ != State::kOpening) return;
+  if (!opened) {
+    const auto code = static_cast<size_t>(error->code);
+    if (code < shared_.metrics.sessions_refused.size()) ++shared_.metrics.sessions_refused[code];
+    return Fail(error->code, error->message);
+  }
+  session_ = *opened;
+  state_ = State::kOpen;
+  highest_seq_ = acked_ = session_.last_durable_seq;
+  last_time_ = session_.last_time_unix_ns;
+  ++shared_.metrics.sessions_opened;
+  v1::ServerMessage m;
+  auto& w = *m.mutable_welcome();
+  w.set_session_id(static_cast<uint64_t>(session_.session_id));
+  w.set_last_durable_seq(static_cast<uint64_t>(session_.last_durable_seq));
+  w.set_max_frames_in_flight(shared_.options.max_frames_in_flight);
+  SendMessage(m);
+}
+
+void AgentSession::OnFrame(v1::Frame frame) {
+  ++shared_.metrics.frames_received;
+  if (state_ != State::kOpen) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, state_ == State::kOpening ? "a Frame before the Welcome" : "a Frame before Hello");
+  }
+  const int64_t seq = static_cast<int64_t>(frame.seq());
+  if (seq > 0 && seq <= highest_seq_) {  // seen already: durable or on its way
+    ++shared_.metrics.frames_duplicated;
+    if (seq <= acked_) QueueAck();
+    return;
+  }
+  if (seq != highest_seq_ + 1 && highest_seq_ != 0) {
+    ++shared_.metrics.frames_rejected;
+    return Fail(v1::Error::CODE_INVALID_FRAME, "frame " + std::to_string(seq) + ": expected seq " + std::to_string(highest_seq_ + 1));
+  }
+  if (const Status s = ingest::ValidateFrame(frame, session_.shape, last_time_); !s.ok()) {
+    ++shared_.metrics.frames_rejected;
+    return Fail(v1::Error::CODE_INVALID_FRAME, s.message());
+  }
+  highest_seq_ = seq;
+  last_time_ = frame.time_unix_ns();
+  const auto received = std::chrono::steady_clock::now();
+  auto self = shared_from_this();
+  const bool queued = shared_.ingest.writer().Submit(
+      {session_.session_id, seq, frame.time_unix_ns(), ToUnixNanos(UnixClock::now()), frame.SerializeAsString()},
+      [self, seq, received](const Status& status, bool stored) {
+        asio::post(self->ws_.get_executor(), [self, seq, received, status, stored] { self->OnCommitted(seq, received, status, stored); });
+      });
+  if (!queued) Fail(v1::Error::CODE_OVERLOADED, "the server cannot keep up; retry later");
+}
+
+void AgentSession::OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status, bool stored) {
+  if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, "storing frame " + std::to_string(seq) + " failed: " + status.message());
+  (stored ? shared_.metrics.frames_stored : shared_.metrics.frames_duplicated)++;
+  shared_.metrics.ObserveIngestLatency(std::chrono::duration<double>(std::chrono::steady_clock::now() - received).count());
+  acked_ = std::max(acked_, seq);
+  QueueAck();
+}
+
+void AgentSession::OnEnd(const v1::EndSession&) {
+  if (state_ != State::kOpen) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, "EndSession before Hello");
+  }
+  state_ = State::kClosing;
+  auto self = shared_from_this();
+  // Posted behind every frame submitted so far: they are all durable, and
+  // applied by the mapping engines, when it answers.
+  shared_.ingest.Close(session_.session_id, ToUnixNanos(UnixClock::now()), [self](const Status& status, int64_t frames) {
+    asio::post(self->ws_.get_executor(), [self, status, frames] { self->OnClosed(status, frames); });
+  });
+}
+
+void AgentSession::OnClosed(const Status& status, int64_t frames) {
+  if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, status.message());
+  ++shared_.metrics.sessions_closed;
+  acked_ = highest_seq_;
+  QueueAck();
+  v1::ServerMessage m;
+  m.mutable_session_closed()->set_session_id(static_cast<uint64_t>(session_.session_id));
+  m.mutable_session_closed()->set_frame_count(static_cast<uint64_t>(frames));
+  SendMessage(m);
+  close_after_writes_ = true;
+  CloseIfDrained(websocket::close_code::normal, "session closed");
+}
+
+// Sends an Error, then closes with a policy-violation code and the message.
+void AgentSession::Fail(v1::Error::Code code, const std::string& message) {
+  if (state_ == State::kClosed) return;
+  state_ = State::kClosed;
+  v1::ServerMessage m;
+  m.mutable_error()->set_code(code);
+  m.mutable_error()->set_message(message);
+  SendMessage(m);
+  close_after_writes_ = true;
+  close_code_ = code == v1::Error::CODE_INTERNAL || code == v1::Error::CODE_OVERLOADED ? websocket::close_code::try_again_later
+                                                                                        : websocket::close_code::policy_error;
+  close_reason_ = message.substr(0, 120);  // a close reason holds at most 123 bytes
+  CloseIfDrained(close_code_, close_reason_);
+}
+
+// One Ack in the queue at a time, carrying the latest acked seq when written.
+void AgentSession::QueueAck() {
+  if (ack_queued_) return;
+  ack_queued_ = true;
+  Enqueue(nullptr);
+}
+
+void AgentSession::SendMessage(const v1::ServerMessage& m) {
+  Enqueue(std::make_shared<const std::string>(m.SerializeAsString()));
+}
+
+void AgentSession::Enqueue(std::shared_ptr<const std::string> message) {
+  if (queue_.size() >= shared_.options.write_queue_limit) {
+    // A consumer this slow would hold unbounded memory: drop it.
+    ++shared_.metrics.slow_agents_dropped;
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().close(ec);
+    state_ = State::kClosed;
+    return;
+  }
+  queue_.push_back(std::move(message));
+  if (queue_.size() == 1) WriteFront();
+}
+
+void AgentSession::WriteFront() {
+  if (!queue_.front()) {  // the Ack marker
+    ack_queued_ = false;
+    v1::ServerMessage m;
+    m.mutable_ack()->set_up_to_seq(static_cast<uint64_t>(acked_));
+    queue_.front() = std::make_shared<const std::string>(m.SerializeAsString());
+  }
+  ws_.async_write(asio::buffer(*queue_.front()), beast::bind_front_handler(&AgentSession::OnWrite, shared_from_this()));
+}
+
+void AgentSession::OnWrite(beast::error_code ec, size_t) {
+  if (ec) return;
+  queue_.pop_front();
+  if (!queue_.empty()) return WriteFront();
+  if (close_after_writes_) CloseIfDrained(close_code_, close_reason_);
+}
+
+void AgentSession::CloseIfDrained(websocket::close_code code, const std::string& reason) {
+  close_code_ = code;
+  close_reason_ = reason;
+  if (!queue_.empty() || closing_) return;
+  closing_ = true;
+  ws_.async_close(websocket::close_reason(code, reason), [self = shared_from_this()](beast::error_code) {});
+}
+
+}  // namespace sonomap::net

@@ -1,0 +1,69 @@
+#pragma once
+// One agent on /ws/agent (proto/sonomap/v1/agent.proto): binary messages,
+// one AgentMessage or ServerMessage each. Everything runs on the
+// connection's strand; the writer's and the feed's callbacks are posted back
+// to it. A protocol error sends an Error and closes the socket with a
+// reason. Writes go through a bounded queue that starts writing when it goes
+// from empty to one; an agent too slow to read is dropped.
+
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <chrono>
+#include <deque>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "server/net/shared_state.h"
+
+namespace sonomap::net {
+
+class AgentSession : public std::enable_shared_from_this<AgentSession> {
+ public:
+  AgentSession(boost::asio::ip::tcp::socket socket, SharedState& shared);
+  ~AgentSession();
+
+  // Accepts the upgrade `request` and starts reading; joins the registry.
+  void Run(boost::beast::http::request<boost::beast::http::string_body> request);
+  // Queues a message from any thread (posted to the strand).
+  void Send(std::shared_ptr<const std::string> message);
+
+ private:
+  enum class State { kAwaitHello, kOpening, kOpen, kClosing, kClosed };
+
+  void OnAccept(boost::beast::error_code ec);
+  void Read();
+  void OnRead(boost::beast::error_code ec, size_t bytes);
+  void OnHello(const v1::Hello& hello);
+  void OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error);
+  void OnFrame(v1::Frame frame);
+  void OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status, bool stored);
+  void OnEnd(const v1::EndSession& end);
+  void OnClosed(const Status& status, int64_t frames);
+  // Sends an Error, then closes with a policy-violation code and the message.
+  void Fail(v1::Error::Code code, const std::string& message);
+  // One Ack in the queue at a time, carrying the latest acked seq when written.
+  void QueueAck();
+  void SendMessage(const v1::ServerMessage& m);
+  void Enqueue(std::shared_ptr<const std::string> message);
+  void WriteFront();
+  void OnWrite(boost::beast::error_code ec, size_t bytes);
+  void CloseIfDrained(boost::beast::websocket::close_code code, const std::string& reason);
+
+  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  SharedState& shared_;
+  boost::beast::flat_buffer buffer_;
+  std::deque<std::shared_ptr<const std::string>> queue_;
+  State state_ = State::kAwaitHello;
+  ingest::OpenedSession session_;
+  int64_t highest_seq_ = 0, acked_ = 0;
+  int64_t last_time_ = std::numeric_limits<int64_t>::min();
+  bool ack_queued_ = false, close_after_writes_ = false, closing_ = false;
+  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  std::string close_reason_;
+};
+
+}  // namespace sonomap::net

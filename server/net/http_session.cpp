@@ -1,0 +1,123 @@
+#include "server/net/http_session.h"
+
+#include <boost/asio/dispatch.hpp>
+#include <boost/beast/version.hpp>
+#include <boost/beast/websocket.hpp>
+#include <cstring>
+
+#include "common/version.h"
+#include "server/net/agent_session.h"
+
+namespace sonomap::net {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+
+HttpSession::HttpSession(tcp::socket socket, SharedState& shared) : stream_(std::move(socket)), shared_(shared) {
+  ++shared_.metrics.connections;
+}
+
+HttpSession::~HttpSession() { --shared_.metrics.connections; }
+
+void HttpSession::Start() {
+  asio::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::Read, shared_from_this()));
+}
+
+void HttpSession::Read() {
+  parser_.emplace();
+  parser_->body_limit(shared_.options.body_limit);
+  stream_.expires_after(std::chrono::seconds(shared_.options.timeout_s));
+  http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::OnRead, shared_from_this()));
+}
+
+void HttpSession::OnRead(beast::error_code ec, size_t) {
+  if (ec == http::error::end_of_stream) return Close();
+  if (ec == http::error::body_limit) return Respond(Reply(413, "{\"error\": \"request body too large\"}\n", "application/json"));
+  if (ec) return;  // timeout, reset, malformed: drop the connection
+  ++shared_.metrics.http_requests;
+  const auto& req = parser_->get();
+  if (websocket::is_upgrade(req)) {
+    if (req.target() != "/ws/agent") return Respond(Reply(404, "{\"error\": \"no WebSocket endpoint here; agents use /ws/agent\"}\n", "application/json"));
+    // The agent authenticates in its Hello; the connection becomes an agent session.
+    stream_.expires_never();
+    std::make_shared<AgentSession>(stream_.release_socket(), shared_)->Run(parser_->release());
+    return;
+  }
+  // Viewers and admins may read; with --auth a bearer token is required.
+  if (shared_.auth.enabled()) {
+    std::string token;
+    const auto h = req[http::field::authorization];
+    if (h.starts_with("Bearer ")) token = std::string(h.substr(7));
+    const auto who = shared_.auth.Check(token);
+    if (!who || who->role == Role::kAgent) {
+      ++shared_.metrics.auth_failures;
+      return Respond(Reply(401, "{\"error\": \"a viewer or admin token is required\"}\n", "application/json"));
+    }
+  }
+  const std::string target(req.target());
+  if (!shared_.options.web_root.empty() && target.rfind("/api/", 0) != 0 && target != "/metrics") return ServeFile(req.method(), target);
+  const api::RestResponse r = shared_.rest.Handle(std::string(req.method_string()), target);
+  Respond(Reply(r.status, r.body, r.content_type));
+}
+
+// A static file under --web; "/" is index.html. Paths with ".." or "%"
+// escapes are refused, so nothing outside the folder is reachable.
+
+void HttpSession::ServeFile(http::verb method, const std::string& target) {
+  if (method != http::verb::get && method != http::verb::head)
+    return Respond(Reply(405, "{\"error\": \"only GET\"}\n", "application/json"));
+  std::string path = target.substr(0, target.find('?'));
+  if (path.find("..") != std::string::npos || path.find('%') != std::string::npos || path.find('\\') != std::string::npos)
+    return Respond(Reply(400, "{\"error\": \"bad path\"}\n", "application/json"));
+  if (path.empty() || path.back() == '/') path += "index.html";
+  const std::string full = shared_.options.web_root + path;
+  beast::error_code ec;
+  http::file_body::value_type body;
+  body.open(full.c_str(), beast::file_mode::scan, ec);
+  if (ec) return Respond(Reply(404, "{\"error\": \"no such file: " + path + "\"}\n", "application/json"));
+  static const std::pair<const char*, const char*> kTypes[] = {
+      {".html", "text/html"}, {".js", "text/javascript"}, {".css", "text/css"}, {".json", "application/json"},
+      {".png", "image/png"}, {".svg", "image/svg+xml"}, {".wasm", "application/wasm"}};
+  std::string type = "application/octet-stream";
+  for (const auto& [ext, t] : kTypes)
+    if (path.size() >= std::strlen(ext) && path.compare(path.size() - std::strlen(ext), std::string::npos, ext) == 0) type = t;
+  auto res = std::make_shared<http::response<http::file_body>>(http::status::ok, 11);
+  res->set(http::field::server, std::string("sonomap-server/") + kVersion);
+  res->set(http::field::content_type, type);
+  res->keep_alive(parser_->get().keep_alive());
+  res->body() = std::move(body);
+  res->prepare_payload();
+  file_response_ = res;
+  http::async_write(stream_, *res, beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), res->keep_alive()));
+}
+
+HttpSession::StringResponse HttpSession::Reply(int status, std::string body, const std::string& type) {
+  http::response<http::string_body> res{static_cast<http::status>(status), 11};
+  res.set(http::field::server, std::string("sonomap-server/") + kVersion);
+  res.set(http::field::content_type, type);
+  res.keep_alive(parser_ && parser_->is_header_done() ? parser_->get().keep_alive() : false);
+  res.body() = std::move(body);
+  res.prepare_payload();
+  return res;
+}
+
+void HttpSession::Respond(StringResponse res) {
+  response_ = std::make_shared<http::response<http::string_body>>(std::move(res));
+  http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), response_->keep_alive()));
+}
+
+void HttpSession::OnWrite(bool keep_alive, beast::error_code ec, size_t) {
+  if (ec) return;
+  if (!keep_alive) return Close();
+  Read();
+}
+
+void HttpSession::Close() {
+  beast::error_code ec;
+  stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+}
+
+}  // namespace sonomap::net

@@ -1,0 +1,48 @@
+#include "server/net/listener.h"
+
+#include <boost/asio/post.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core/bind_handler.hpp>
+
+#include "server/net/http_session.h"
+
+namespace sonomap::net {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+using tcp = asio::ip::tcp;
+
+Listener::Listener(asio::io_context& io, SharedState& shared) : io_(io), shared_(shared), acceptor_(asio::make_strand(io)) {}
+
+Result<uint16_t> Listener::Bind() {
+  const ServerOptions& o = shared_.options;
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(o.host == "localhost" ? "127.0.0.1" : o.host, ec);
+  if (ec) return Status::Error("--listen: \"" + o.host + "\" is not an IP address");
+  const tcp::endpoint endpoint(address, o.port);
+  acceptor_.open(endpoint.protocol(), ec);
+  if (!ec) acceptor_.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor_.bind(endpoint, ec);
+  if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) return Status::Error("--listen " + o.host + ":" + std::to_string(o.port) + ": " + ec.message());
+  return acceptor_.local_endpoint().port();
+}
+
+void Listener::Accept() {
+  acceptor_.async_accept(asio::make_strand(io_), beast::bind_front_handler(&Listener::OnAccept, shared_from_this()));
+}
+
+void Listener::Close() {
+  asio::post(acceptor_.get_executor(), [self = shared_from_this()] {
+    beast::error_code ec;
+    self->acceptor_.close(ec);
+  });
+}
+
+void Listener::OnAccept(beast::error_code ec, tcp::socket socket) {
+  if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
+  if (!ec) std::make_shared<HttpSession>(std::move(socket), shared_)->Start();
+  Accept();
+}
+
+}  // namespace sonomap::net

@@ -1,0 +1,121 @@
+// Auth files and the registry of live sessions, without a network.
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <fstream>
+#include <thread>
+
+#include "server/net/auth.h"
+#include "server/net/session_registry.h"
+#include "tests/test_dir.h"
+
+namespace sonomap::net {
+namespace {
+
+class AuthTest : public ::testing::Test {
+ protected:
+  void SetUp() override { dir_ = ::sonomap::testing::FreshTestDir("auth"); }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  Result<Auth> Load(const std::string& text) {
+    const auto path = (dir_ / "tokens").string();
+    std::ofstream(path) << text;
+    return Auth::Load(path);
+  }
+  std::string Error(const std::string& text) {
+    auto a = Load(text);
+    return a.ok() ? "(no error)" : a.message().substr(a.message().find("tokens: ") + 8);
+  }
+  std::filesystem::path dir_;
+};
+
+TEST_F(AuthTest, RolesRobotsAndComments) {
+  auto auth = Load("# robots\n"
+                   "3f9a1c0e7b2d4a6f agent robot-7   # may only speak for robot-7\n"
+                   "   # an indented comment\n"
+                   "\n"
+                   "b81c44e0a9f3d2c1 viewer\n"
+                   "0d7e2a5b9c1f4e83\tadmin#not-a-comment-start\n");
+  ASSERT_FALSE(auth.ok());  // "admin#not..." is one word: not a role
+  auth = Load("3f9a1c0e7b2d4a6f agent robot-7 # may only speak for robot-7\n"
+              "   # an indented comment\n"
+              "b81c44e0a9f3d2c1 viewer\n"
+              "0d7e2a5b9c1f4e83 admin\n");
+  ASSERT_TRUE(auth.ok()) << auth.message();
+  EXPECT_TRUE(auth->enabled());
+  const auto agent = auth->Check("3f9a1c0e7b2d4a6f");
+  ASSERT_TRUE(agent);
+  EXPECT_EQ(agent->role, Role::kAgent);
+  EXPECT_EQ(agent->robot_id, "robot-7");  // not "#"
+  EXPECT_EQ(auth->Check("b81c44e0a9f3d2c1")->role, Role::kViewer);
+  EXPECT_EQ(auth->Check("0d7e2a5b9c1f4e83")->role, Role::kAdmin);
+  EXPECT_FALSE(auth->Check("0d7e2a5b9c1f4e8"));   // a prefix
+  EXPECT_FALSE(auth->Check("0d7e2a5b9c1f4e833"));  // longer
+  EXPECT_FALSE(auth->Check(""));
+}
+
+TEST_F(AuthTest, BadLinesNameTheLine) {
+  EXPECT_EQ(Error("short agent r1\n"), "line 1: a token needs at least 16 characters");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent\n"), "line 1: an agent token needs its robot id");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f king\n"), "line 1: role: expected agent, viewer or admin, got \"king\"");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 r2\n"), "line 1: expected TOKEN ROLE [ROBOT_ID], got more: \"r2\"");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f viewer\n3f9a1c0e7b2d4a6f admin\n"),
+            "line 2: this token is already given on an earlier line");
+  EXPECT_EQ(Error("# nothing\n"), "no tokens");
+}
+
+TEST(OpenAuthTest, WithoutAFileEveryoneIsAdmin) {
+  const Auth open = Auth::Open();
+  EXPECT_FALSE(open.enabled());
+  EXPECT_EQ(open.Check("anything")->role, Role::kAdmin);
+}
+
+struct FakeSession {
+  std::atomic<int> received{0};
+  void Send(const std::shared_ptr<const std::string>&) { ++received; }
+};
+
+TEST(SessionRegistryTest, SendsToTheLiveSessionsOnly) {
+  SessionRegistry<FakeSession> registry;
+  auto a = std::make_shared<FakeSession>();
+  auto b = std::make_shared<FakeSession>();
+  registry.Join(a);
+  registry.Join(b);
+  EXPECT_EQ(registry.size(), 2u);
+  const auto message = std::make_shared<const std::string>("delta");
+  registry.SendToAll(message);
+  EXPECT_EQ(a->received, 1);
+  EXPECT_EQ(b->received, 1);
+  // A session gone without leaving (its destructor has not run Leave yet)
+  // is skipped, not dereferenced.
+  FakeSession* raw_b = b.get();
+  b.reset();
+  registry.SendToAll(message);
+  EXPECT_EQ(a->received, 2);
+  EXPECT_EQ(registry.Live().size(), 1u);
+  registry.Leave(raw_b);
+  registry.Leave(a.get());
+  EXPECT_EQ(registry.size(), 0u);
+}
+
+TEST(SessionRegistryTest, JoinLeaveAndSendFromManyThreads) {
+  SessionRegistry<FakeSession> registry;
+  auto keeper = std::make_shared<FakeSession>();
+  registry.Join(keeper);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&] {
+      for (int i = 0; i < 500; ++i) {
+        auto s = std::make_shared<FakeSession>();
+        registry.Join(s);
+        registry.SendToAll(std::make_shared<const std::string>("x"));
+        registry.Leave(s.get());
+      }
+    });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(registry.size(), 1u);
+  EXPECT_EQ(keeper->received, 2000);
+}
+
+}  // namespace
+}  // namespace sonomap::net
