@@ -4,10 +4,12 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
+#include <boost/beast/core/bind_handler.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
 #include <charconv>
 #include <deque>
+#include <cstdio>
 #include <random>
 
 #include "sensor/proto_conversions.h"
@@ -43,25 +45,124 @@ Result<UplinkOptions> ParseServerUrl(const std::string& url) {
   return o;
 }
 
-class Uplink::Impl {
+// One WebSocket connection to the server, from resolve to close (as Beast's
+// websocket_client_async: named handlers bound to shared_from_this()). It
+// owns everything of that connection: the stream, the read buffer and the
+// outbox. Once Close() has been called (the owner gave up on it) its
+// handlers do nothing, so a completion of a dropped connection can never
+// touch the state of the next one.
+class Connection : public std::enable_shared_from_this<Connection> {
+ public:
+  struct Owner {
+    virtual ~Owner() = default;
+    virtual void OnConnected(Connection& c) = 0;
+    virtual void OnMessage(Connection& c, const v1::ServerMessage& m) = 0;
+    virtual void OnWritten(Connection& c) = 0;  // the outbox went empty
+    virtual void OnLost(Connection& c, const std::string& reason) = 0;
+    virtual void OnBadMessage(Connection& c) = 0;
+  };
+
+  Connection(asio::io_context& io, const UplinkOptions& options, Owner& owner)
+      : resolver_(io), ws_(io), options_(options), owner_(owner) {}
+
+  void Start() {
+    resolver_.async_resolve(options_.host, std::to_string(options_.port),
+                            beast::bind_front_handler(&Connection::OnResolve, shared_from_this()));
+  }
+  void Send(std::string bytes) {
+    if (closed_) return;
+    outbox_.push_back(std::move(bytes));
+    if (connected_ && !writing_) WriteFront();
+  }
+  bool idle() const { return outbox_.empty() && !writing_; }
+  // Ends the connection; nothing of it reaches the owner afterwards.
+  void Close() {
+    if (closed_) return;
+    closed_ = true;
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().close(ec);
+    resolver_.cancel();
+  }
+
+ private:
+  void OnResolve(beast::error_code ec, tcp::resolver::results_type results) {
+    if (closed_) return;
+    if (ec) return Lost("cannot resolve " + options_.host + ": " + ec.message());
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws_).async_connect(results, beast::bind_front_handler(&Connection::OnConnect, shared_from_this()));
+  }
+  void OnConnect(beast::error_code ec, const tcp::endpoint&) {
+    if (closed_) return;
+    if (ec) return Lost(ec.message());
+    beast::get_lowest_layer(ws_).expires_never();
+    beast::error_code nodelay_ec;  // frames go out as they are made
+    beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
+    ws_.binary(true);
+    ws_.read_message_max(16 * 1024 * 1024);
+    ws_.async_handshake(options_.host, "/ws/agent", beast::bind_front_handler(&Connection::OnHandshake, shared_from_this()));
+  }
+  void OnHandshake(beast::error_code ec) {
+    if (closed_) return;
+    if (ec) return Lost("WebSocket handshake: " + ec.message());
+    connected_ = true;
+    owner_.OnConnected(*this);
+    if (!closed_) Read();
+    if (!closed_ && !outbox_.empty() && !writing_) WriteFront();
+  }
+  void Read() { ws_.async_read(in_, beast::bind_front_handler(&Connection::OnRead, shared_from_this())); }
+  void OnRead(beast::error_code ec, size_t) {
+    if (closed_) return;
+    if (ec) return Lost(ec.message());
+    v1::ServerMessage m;
+    const bool ok = m.ParseFromArray(in_.data().data(), static_cast<int>(in_.size()));
+    in_.consume(in_.size());
+    if (!ok) return owner_.OnBadMessage(*this);
+    owner_.OnMessage(*this, m);
+    if (!closed_) Read();
+  }
+  void WriteFront() {
+    writing_ = true;
+    ws_.async_write(asio::buffer(outbox_.front()), beast::bind_front_handler(&Connection::OnWrite, shared_from_this()));
+  }
+  void OnWrite(beast::error_code ec, size_t) {
+    writing_ = false;
+    if (closed_) return;
+    if (ec) return Lost(ec.message());
+    outbox_.pop_front();
+    if (!outbox_.empty()) return WriteFront();
+    owner_.OnWritten(*this);
+  }
+  void Lost(const std::string& reason) {
+    if (closed_) return;
+    owner_.OnLost(*this, reason);
+  }
+
+  tcp::resolver resolver_;
+  websocket::stream<beast::tcp_stream> ws_;
+  const UplinkOptions& options_;
+  Owner& owner_;
+  beast::flat_buffer in_;
+  std::deque<std::string> outbox_;
+  bool connected_ = false, writing_ = false, closed_ = false;
+};
+
+class Uplink::Impl : public Connection::Owner {
  public:
   Impl(const UplinkOptions& options, std::unique_ptr<Spool> spool, v1::Hello hello, uint64_t session_id, uint64_t spooled)
       : options_(options), spool_(std::move(spool)), hello_(std::move(hello)), session_id_(session_id),
-        resume_skip_up_to_(spooled), timer_(io_), rng_(std::random_device{}()) {}
+        resume_skip_up_to_(spooled), window_(options.window), timer_(io_), rng_(std::random_device{}()) {}
 
   void StartThread() {
     asio::post(io_, [this] { Connect(); });
     thread_ = std::thread([this] { io_.run(); });
   }
 
-  ~Impl() {
+  ~Impl() override {
     asio::post(io_, [this] {
       stopped_ = true;
       timer_.cancel();
-      if (ws_) {
-        beast::error_code ec;
-        beast::get_lowest_layer(*ws_).socket().close(ec);
-      }
+      if (connection_) connection_->Close();
     });
     if (thread_.joinable()) thread_.join();
   }
@@ -93,64 +194,48 @@ class Uplink::Impl {
   // --- connection ---------------------------------------------------------
   void Connect() {
     if (stopped_ || finished_) return;
-    ws_ = std::make_unique<websocket::stream<beast::tcp_stream>>(io_);
-    connected_ = welcomed_ = writing_ = end_sent_ = false;
-    auto resolver = std::make_shared<tcp::resolver>(io_);
-    resolver->async_resolve(options_.host, std::to_string(options_.port),
-                            [this, resolver](beast::error_code ec, tcp::resolver::results_type results) {
-                              if (ec) return Retry();
-                              beast::get_lowest_layer(*ws_).expires_after(std::chrono::seconds(10));
-                              beast::get_lowest_layer(*ws_).async_connect(results, [this](beast::error_code ec2, const tcp::endpoint&) {
-                                if (ec2) return Retry();
-                                beast::get_lowest_layer(*ws_).expires_never();
-                                beast::error_code nodelay_ec;  // frames go out as they are made
-                                beast::get_lowest_layer(*ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
-                                ws_->set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
-                                ws_->binary(true);
-                                ws_->read_message_max(16 * 1024 * 1024);
-                                ws_->async_handshake(options_.host, "/ws/agent", [this](beast::error_code ec3) {
-                                  if (ec3) return Retry();
-                                  connected_ = true;
-                                  SendHello();
-                                  Read();
-                                });
-                              });
-                            });
+    welcomed_ = end_sent_ = false;
+    connection_ = std::make_shared<Connection>(io_, options_, *this);
+    connection_->Start();
   }
+  bool Current(const Connection& c) const { return connection_.get() == &c; }
 
-  void SendHello() {
+  void OnConnected(Connection& c) override {
+    if (!Current(c)) return;
     v1::AgentMessage m;
     *m.mutable_hello() = hello_;
     m.mutable_hello()->set_resume_session_id(session_id_);
     m.mutable_hello()->set_last_acked_seq(acked_);
-    outbox_.push_back(m.SerializeAsString());
-    Write();
+    c.Send(m.SerializeAsString());
   }
 
-  void Read() {
-    ws_->async_read(in_, [this](beast::error_code ec, size_t) {
-      if (ec) return Retry();
-      v1::ServerMessage m;
-      const bool ok = m.ParseFromArray(in_.data().data(), static_cast<int>(in_.size()));
-      in_.consume(in_.size());
-      if (!ok) return Fatal("the server sent something that is not a sonomap.v1.ServerMessage");
-      OnMessage(m);
-      if (connected_) Read();
-    });
+  void OnBadMessage(Connection& c) override {
+    if (Current(c)) Fatal("the server sent something that is not a sonomap.v1.ServerMessage");
   }
 
-  void OnMessage(const v1::ServerMessage& m) {
+  void OnLost(Connection& c, const std::string& reason) override {
+    if (Current(c)) Retry(reason);
+  }
+
+  void OnWritten(Connection& c) override {
+    if (Current(c)) Pump();
+  }
+
+  void OnMessage(Connection& c, const v1::ServerMessage& m) override {
+    if (!Current(c)) return;
     if (m.has_welcome()) {
       welcomed_ = true;
-      attempts_ = 0;
       if (session_id_ != 0 && m.welcome().session_id() != session_id_) return Fatal("the server resumed another session");
       session_id_ = m.welcome().session_id();
+      if (m.welcome().max_frames_in_flight() > 0)
+        window_ = static_cast<int>(std::min<uint32_t>(m.welcome().max_frames_in_flight(), 65536));
       if (Status s = spool_->Set("session_id", std::to_string(session_id_)); !s.ok()) return Fatal("spool: " + s.message());
       OnAck(m.welcome().last_durable_seq());
       // Resend everything sent but not durable.
       if (highest_sent_ > acked_) stats_.retransmitted += highest_sent_ - acked_;
       next_ = acked_ + 1;
       Pump();
+      MaybeEnd();  // a connection lost after the last ack still ends the session
     } else if (m.has_ack()) {
       OnAck(m.ack().up_to_seq());
       Pump();
@@ -160,13 +245,12 @@ class Uplink::Impl {
       stats_.frame_count = m.session_closed().frame_count();
       (void)spool_->Clear();  // the session is complete on the server
       finished_ = true;
-      connected_ = false;
-      beast::error_code ec;
-      beast::get_lowest_layer(*ws_).socket().close(ec);
+      connection_->Close();
       done_.set_value("");
     } else if (m.has_error()) {
       const auto code = m.error().code();
-      if (code == v1::Error::CODE_OVERLOADED || code == v1::Error::CODE_INTERNAL) return Retry();
+      if (code == v1::Error::CODE_OVERLOADED || code == v1::Error::CODE_INTERNAL)
+        return Retry("the server is in trouble: " + m.error().message());
       return Fatal("server refused: " + m.error().message());
     }
   }
@@ -175,25 +259,25 @@ class Uplink::Impl {
     if (up_to <= acked_) return;
     stats_.acked += up_to - acked_;
     acked_ = up_to;
+    attempts_ = 0;  // progress: the next failure starts the backoff afresh
     if (Status s = spool_->AckUpTo(up_to); !s.ok()) Fatal("spool: " + s.message());
   }
 
   // --- sending ------------------------------------------------------------
   void Pump() {
-    if (!welcomed_ || writing_ || !outbox_.empty()) return Write();
+    if (!welcomed_ || !connection_ || !connection_->idle()) return;
     const uint64_t in_flight = next_ > acked_ + 1 ? next_ - acked_ - 1 : 0;
-    if (in_flight >= static_cast<uint64_t>(options_.window)) return;
-    auto batch = spool_->After(next_ - 1, static_cast<size_t>(options_.window) - in_flight);
+    if (in_flight >= static_cast<uint64_t>(window_)) return;
+    auto batch = spool_->After(next_ - 1, static_cast<size_t>(window_) - in_flight);
     if (!batch.ok()) return Fatal("spool: " + batch.message());
     for (auto& [seq, bytes] : *batch) {
       v1::AgentMessage m;
-      m.mutable_frame()->ParseFromString(bytes);
-      outbox_.push_back(m.SerializeAsString());
+      if (!m.mutable_frame()->ParseFromString(bytes)) return Fatal("spool: corrupt frame " + std::to_string(seq));
+      connection_->Send(m.SerializeAsString());
       next_ = seq + 1;
       highest_sent_ = std::max(highest_sent_, seq);
       ++stats_.sent;
     }
-    Write();
   }
 
   void MaybeEnd() {
@@ -201,57 +285,37 @@ class Uplink::Impl {
     end_sent_ = true;
     v1::AgentMessage m;
     m.mutable_end_session()->set_last_seq(last_seq_);
-    outbox_.push_back(m.SerializeAsString());
-    Write();
-  }
-
-  void Write() {
-    if (writing_ || outbox_.empty() || !connected_) return;
-    writing_ = true;
-    ws_->async_write(asio::buffer(outbox_.front()), [this](beast::error_code ec, size_t) {
-      writing_ = false;
-      if (ec) return Retry();
-      outbox_.pop_front();
-      if (!outbox_.empty()) return Write();
-      Pump();
-    });
+    connection_->Send(m.SerializeAsString());
   }
 
   // --- failure ------------------------------------------------------------
-  void Retry() {
-    if (stopped_ || finished_ || !BeginRetry()) return;
-    connected_ = welcomed_ = writing_ = false;
-    outbox_.clear();
+  void Retry(const std::string& reason) {
+    if (stopped_ || finished_) return;
+    connection_->Close();  // its handlers still pending now do nothing
+    connection_.reset();
+    welcomed_ = false;
     ++stats_.reconnects;
     // Exponential backoff with full jitter: uniform in [0, min(max, 0.1 * 2^n)].
     const double cap = std::min(options_.max_backoff_s, 0.1 * std::pow(2.0, std::min(attempts_++, 10)));
     const double wait = std::uniform_real_distribution<double>(0.0, cap)(rng_);
+    // Every failed attempt says why, on stderr (not progress: --quiet keeps it).
+    const uint64_t last = HighestSpooled(), spooled = last > acked_ ? last - acked_ : 0;
+    std::fprintf(stderr, "server unreachable (%s), retrying in %.1f s; %llu frames spooled\n", reason.c_str(), wait,
+                 static_cast<unsigned long long>(spooled));
     timer_.expires_after(std::chrono::microseconds(static_cast<int64_t>(wait * 1e6)));
     timer_.async_wait([this](beast::error_code ec) {
-      retry_pending_ = false;
       if (!ec) Connect();
     });
   }
-  // One retry at a time: a failed read and a failed write of the same
-  // connection both land here.
-  bool BeginRetry() {
-    if (retry_pending_) return false;
-    retry_pending_ = true;
-    if (ws_) {
-      beast::error_code ec;
-      beast::get_lowest_layer(*ws_).socket().close(ec);
-    }
-    return true;
+  uint64_t HighestSpooled() {
+    auto last = spool_->LastSeq();
+    return last.ok() ? *last : 0;
   }
 
   void Fatal(const std::string& message) {
     if (finished_) return;
     finished_ = true;
-    connected_ = false;
-    if (ws_) {
-      beast::error_code ec;
-      beast::get_lowest_layer(*ws_).socket().close(ec);
-    }
+    if (connection_) connection_->Close();
     done_.set_value(message);
   }
 
@@ -260,10 +324,9 @@ class Uplink::Impl {
   v1::Hello hello_;
   uint64_t session_id_;
   uint64_t resume_skip_up_to_;
+  int window_;  // frames in flight; the server's Welcome may set it
   asio::io_context io_;
-  std::unique_ptr<websocket::stream<beast::tcp_stream>> ws_;
-  beast::flat_buffer in_;
-  std::deque<std::string> outbox_;
+  std::shared_ptr<Connection> connection_;  // the current one; null while waiting to retry
   asio::steady_timer timer_;
   std::mt19937_64 rng_;
   std::thread thread_;
@@ -271,8 +334,8 @@ class Uplink::Impl {
   UplinkStats stats_;
   uint64_t acked_ = 0, next_ = 1, highest_sent_ = 0, last_seq_ = 0;
   int attempts_ = 0;
-  bool connected_ = false, welcomed_ = false, writing_ = false, finishing_ = false, end_sent_ = false;
-  bool finished_ = false, stopped_ = false, retry_pending_ = false;
+  bool welcomed_ = false, finishing_ = false, end_sent_ = false;
+  bool finished_ = false, stopped_ = false;
 };
 
 Status UplinkSink::Write(const sensor::Frame& frame) {

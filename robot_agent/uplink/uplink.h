@@ -28,7 +28,7 @@ struct UplinkOptions {
   std::string host = "127.0.0.1";
   uint16_t port = 8080;
   std::string spool_path;  // required
-  int window = 256;        // frames in flight
+  int window = 256;        // frames in flight until the server's Welcome says otherwise
   double max_backoff_s = 5.0;
 };
 

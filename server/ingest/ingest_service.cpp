@@ -63,9 +63,12 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
       if ((*existing)->robot != hello.robot_id() || (*existing)->site != hello.site())
         return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
                                                          " belongs to another robot or site");
-      if ((*existing)->status != "open")
-        return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) + " is closed");
       opened.session_id = id;
+      if ((*existing)->status != "open") {
+        opened.already_closed = true;
+        opened.frame_count = (*existing)->frame_count;
+        return done(&opened, nullptr);
+      }
       opened.resumed = true;
       opened.last_durable_seq = (*existing)->last_seq;
       if (opened.last_durable_seq > 0) {

@@ -23,6 +23,10 @@ struct OpenedSession {
   int64_t last_time_unix_ns = 0;   // of that frame (INT64_MIN when none)
   SessionShape shape;
   bool resumed = false;
+  // A resume of a session that is already closed (its SessionClosed was
+  // lost): the agent gets SessionClosed again, with this count.
+  bool already_closed = false;
+  int64_t frame_count = 0;
 };
 
 // An error for the agent: the protocol code and a message.

@@ -102,6 +102,11 @@ void AgentSession::OnOpened(const std::optional<ingest::OpenedSession>& opened, 
     return Fail(error->code, error->message);
   }
   session_ = *opened;
+  if (session_.already_closed) {
+    // The agent missed our SessionClosed (its connection dropped): say it again.
+    state_ = State::kClosing;
+    return OnClosed(OkStatus(), session_.frame_count);
+  }
   state_ = State::kOpen;
   highest_seq_ = acked_ = session_.last_durable_seq;
   last_time_ = session_.last_time_unix_ns;
@@ -170,9 +175,11 @@ void AgentSession::OnEnd(const v1::EndSession&) {
 
 void AgentSession::OnClosed(const Status& status, int64_t frames) {
   if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, status.message());
-  ++shared_.metrics.sessions_closed;
-  acked_ = highest_seq_;
-  QueueAck();
+  if (!session_.already_closed) {
+    ++shared_.metrics.sessions_closed;
+    acked_ = highest_seq_;
+    QueueAck();
+  }
   v1::ServerMessage m;
   m.mutable_session_closed()->set_session_id(static_cast<uint64_t>(session_.session_id));
   m.mutable_session_closed()->set_frame_count(static_cast<uint64_t>(frames));

@@ -14,4 +14,4 @@ endfunction()
 sonomap_integration_test(agent_integration_test SOURCES agent_test.cpp LIBS sonomap_agent_io)
 sonomap_integration_test(server_integration_test SOURCES server_test.cpp
   LIBS sonomap_storage sonomap_sensor sonomap_proto sonomap_beast Boost::json)
-sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage)
+sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_proto sonomap_beast)

@@ -348,6 +348,17 @@ TEST_F(AgentProtocolTest, ResumesAfterADroppedConnection) {
   const auto closed = again.AwaitSessionClosed();
   ASSERT_TRUE(closed);
   EXPECT_EQ(closed->session_closed().frame_count(), 40u);
+  // The agent lost that SessionClosed and resumes: it is told again, not refused.
+  TestAgent late(port);
+  late.Send(HelloMessage("r2", session));
+  const auto again_closed = late.Receive();
+  ASSERT_TRUE(again_closed && again_closed->has_session_closed()) << (again_closed ? again_closed->DebugString() : "closed");
+  EXPECT_EQ(again_closed->session_closed().session_id(), session);
+  EXPECT_EQ(again_closed->session_closed().frame_count(), 40u);
+  EXPECT_FALSE(late.Receive());
+  EXPECT_EQ(late.CloseReason().code, websocket::close_code::normal);
+  const std::string metrics = Get(port, "/metrics").body;
+  EXPECT_NE(metrics.find("sonomap_sessions_closed_total 1\n"), std::string::npos) << metrics;
 }
 
 TEST_F(AgentProtocolTest, ServerKilledMidSessionLosesNothingAndStoresNothingTwice) {

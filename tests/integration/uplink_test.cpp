@@ -5,6 +5,8 @@
 
 #include "tests/test_dir.h"
 #include <signal.h>
+#include <sys/socket.h>
+#include <sys/time.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,6 +15,11 @@
 #include <fstream>
 #include <thread>
 
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+
+#include "proto/sonomap/v1/agent.pb.h"
 #include "server/storage/repository.h"
 #include "tests/integration/process.h"
 
@@ -110,6 +117,105 @@ TEST_F(UplinkTest, ARefusedTokenIsOneLineAndExitCodeOne) {
   EXPECT_NE(agent.text.find("sonomap-agent simulate: server refused: token refused\n"), std::string::npos) << agent.text;
   Process ok = Agent(PortOf(server), {"--duration", "1", "--token", "agent-token-0123456789", "--spool", Path("spool2.db")});
   EXPECT_EQ(ok.Wait(), 0) << ok.text;
+}
+
+// A server that misbehaves on purpose, in the test process: for its first
+// `bad` connections it welcomes the agent, reads a few frames, then answers
+// OVERLOADED or INTERNAL in the middle of the agent's writes and hangs up
+// (what a server with a full disk does). After that it is a correct
+// minimal server: it acks every frame and answers EndSession. A completion
+// of a dropped connection that touched the next one's state would crash the
+// agent here (and ASan would say where).
+class FlakyServer {
+ public:
+  explicit FlakyServer(int bad) : bad_(bad), acceptor_(io_, {boost::asio::ip::make_address("127.0.0.1"), 0}) {
+    thread_ = std::thread([this] { Serve(); });
+  }
+  ~FlakyServer() {
+    stop_ = true;
+    boost::system::error_code ec;
+    boost::asio::ip::tcp::socket wake(io_);  // unblocks the accept
+    wake.connect({boost::asio::ip::make_address("127.0.0.1"), port()}, ec);
+    thread_.join();
+  }
+  uint16_t port() const { return acceptor_.local_endpoint().port(); }
+  int connections() const { return connections_; }
+  uint64_t frames() const { return frames_; }
+
+ private:
+  void Serve() {
+    namespace websocket = boost::beast::websocket;
+    for (int n = 0; n < 200; ++n) {  // bounded: at most 200 connections
+      boost::system::error_code ec;
+      boost::asio::ip::tcp::socket socket(io_);
+      acceptor_.accept(socket, ec);
+      if (ec || stop_) return;
+      ++connections_;
+      // Blocking reads and writes give up after 10 s: the test cannot hang.
+      const timeval limit{10, 0};
+      setsockopt(socket.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &limit, sizeof limit);
+      setsockopt(socket.native_handle(), SOL_SOCKET, SO_SNDTIMEO, &limit, sizeof limit);
+      websocket::stream<boost::asio::ip::tcp::socket> ws(std::move(socket));
+      ws.accept(ec);
+      if (ec) continue;
+      ws.binary(true);
+      const bool bad = n < bad_;
+      uint64_t acked = 0;
+      for (int messages = 0; !ec; ++messages) {
+        boost::beast::flat_buffer buffer;
+        ws.read(buffer, ec);
+        if (ec) break;
+        sonomap::v1::AgentMessage in;
+        in.ParseFromArray(buffer.data().data(), static_cast<int>(buffer.size()));
+        sonomap::v1::ServerMessage out;
+        if (in.has_hello()) {
+          out.mutable_welcome()->set_session_id(7);
+          out.mutable_welcome()->set_last_durable_seq(acked_total_);
+          out.mutable_welcome()->set_max_frames_in_flight(64);
+        } else if (bad && messages >= 3) {
+          out.mutable_error()->set_code(n % 2 ? sonomap::v1::Error::CODE_OVERLOADED : sonomap::v1::Error::CODE_INTERNAL);
+          out.mutable_error()->set_message("disk full");
+          ws.write(boost::asio::buffer(out.SerializeAsString()), ec);
+          // ...and go on reading what the agent still writes, so that its
+          // writes keep completing after the error has arrived.
+          for (boost::beast::flat_buffer rest; !ec; rest.clear()) ws.read(rest, ec);
+          break;
+        } else if (in.has_frame()) {
+          if (bad) continue;  // nothing durable from a bad connection
+          acked = std::max(acked, in.frame().seq());
+          acked_total_ = std::max(acked_total_, acked);
+          ++frames_;
+          out.mutable_ack()->set_up_to_seq(acked);
+        } else if (in.has_end_session()) {
+          out.mutable_session_closed()->set_session_id(7);
+          out.mutable_session_closed()->set_frame_count(in.end_session().last_seq());
+          ws.write(boost::asio::buffer(out.SerializeAsString()), ec);
+          ws.close(websocket::close_code::normal, ec);
+          break;
+        }
+        ws.write(boost::asio::buffer(out.SerializeAsString()), ec);
+      }
+    }
+  }
+  const int bad_;
+  boost::asio::io_context io_;
+  boost::asio::ip::tcp::acceptor acceptor_;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> connections_{0};
+  std::atomic<uint64_t> frames_{0};
+  uint64_t acked_total_ = 0;
+};
+
+TEST_F(UplinkTest, ErrorsInTheMiddleOfWritesNeverReachTheNextConnection) {
+  FlakyServer server(6);
+  Process agent = Agent(server.port(), {"--duration", "3"});
+  EXPECT_EQ(agent.Wait(), 0) << agent.text;
+  EXPECT_GE(server.connections(), 7);
+  EXPECT_NE(agent.text.find("server unreachable (the server is in trouble: disk full), retrying in "), std::string::npos)
+      << agent.text;
+  EXPECT_NE(agent.text.find("frames spooled"), std::string::npos);
+  EXPECT_NE(agent.text.find("session 7 closed"), std::string::npos) << agent.text;
 }
 
 }  // namespace
