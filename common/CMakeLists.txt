@@ -18,3 +18,8 @@ target_link_libraries(sonomap_common
 add_library(sonomap_beast STATIC beast/beast_src.cpp)
 target_compile_definitions(sonomap_beast PUBLIC BOOST_BEAST_SEPARATE_COMPILATION BOOST_ASIO_SEPARATE_COMPILATION)
 target_link_libraries(sonomap_beast PUBLIC Boost::boost Threads::Threads)
+
+# The one SQLite wrapper, for the server's storage and the agent's spool.
+add_library(sonomap_sqlite STATIC sqlite/sqlite.cpp)
+sonomap_expose(sonomap_sqlite common/sqlite)
+target_link_libraries(sonomap_sqlite PUBLIC SQLite::SQLite3 sonomap_common)

@@ -5,14 +5,13 @@
 // the server has acknowledged it, so killing the agent loses nothing: the
 // next run with the same spool resumes the session.
 
-#include <sqlite3.h>
-
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "common/sqlite/sqlite.h"
 #include "common/status.h"
 
 namespace sonomap::uplink {
@@ -39,10 +38,10 @@ class Spool {
   Status Clear();                  // a finished session: forget it
 
  private:
-  Spool(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
-  Status Exec(const std::string& sql);
-  sqlite3* db_;
-  std::string path_;
+  explicit Spool(std::unique_ptr<sqlite::Connection> db) : db_(std::move(db)) {}
+  Result<sqlite::Statement> Prepare(const char* sql);
+  Status Run(sqlite::Statement& st);
+  std::unique_ptr<sqlite::Connection> db_;
 };
 
 }  // namespace sonomap::uplink

@@ -6,35 +6,13 @@ namespace sonomap::storage {
 
 Result<std::unique_ptr<Database>> Database::Open(const std::string& path, const DatabaseOptions& options,
                                                  const std::vector<Migration>& migrations) {
-  sqlite3* raw = nullptr;
-  const int rc = sqlite3_open_v2(path.c_str(), &raw, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
+  Status status;
+  sqlite3* raw = OpenRaw(path, status);
   std::unique_ptr<Database> db(new Database(raw, path));
-  if (rc != SQLITE_OK) return Status::Error(path + ": cannot open the database: " + (raw ? db->Error() : sqlite3_errstr(rc)));
-  sqlite3_busy_timeout(raw, options.busy_timeout_ms);
-  SONOMAP_RETURN_IF_ERROR(db->Exec("PRAGMA journal_mode=WAL"));
-  SONOMAP_RETURN_IF_ERROR(db->Exec(options.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL"));
-  SONOMAP_RETURN_IF_ERROR(db->Exec("PRAGMA foreign_keys=ON"));
+  SONOMAP_RETURN_IF_ERROR(status);
+  SONOMAP_RETURN_IF_ERROR(Configure(*db, options));
   SONOMAP_RETURN_IF_ERROR(db->Migrate(migrations));
   return db;
-}
-
-Database::~Database() { sqlite3_close(db_); }
-
-Status Database::Exec(const std::string& sql) {
-  char* error = nullptr;
-  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &error) != SQLITE_OK) {
-    std::string message = error ? error : Error();
-    sqlite3_free(error);
-    return Status::Error(path_ + ": " + message);
-  }
-  return OkStatus();
-}
-
-Result<Statement> Database::Prepare(std::string_view sql) {
-  sqlite3_stmt* stmt = nullptr;
-  if (sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr) != SQLITE_OK)
-    return Status::Error(path_ + ": cannot prepare \"" + std::string(sql) + "\": " + Error());
-  return Statement(stmt, db_);
 }
 
 Status Database::Migrate(const std::vector<Migration>& migrations) {
@@ -52,7 +30,7 @@ Status Database::Migrate(const std::vector<Migration>& migrations) {
   }
   const int known = migrations.empty() ? 0 : migrations.back().version;
   if (schema_version_ > known)
-    return Status::Error(path_ + ": the database has schema version " + std::to_string(schema_version_) +
+    return Status::Error(path() + ": the database has schema version " + std::to_string(schema_version_) +
                          ", newer than this server's " + std::to_string(known) + "; use a newer sonomap-server");
   for (const Migration& m : migrations) {
     if (m.version <= schema_version_) continue;
@@ -76,23 +54,6 @@ Status Database::Migrate(const std::vector<Migration>& migrations) {
     schema_version_ = m.version;
   }
   return OkStatus();
-}
-
-Result<bool> Statement::Step() {
-  const int rc = sqlite3_step(stmt_);
-  if (rc == SQLITE_ROW) return true;
-  if (rc == SQLITE_DONE) return false;
-  return Status::Error(std::string(sqlite3_errmsg(db_)) + " (in: " + sqlite3_sql(stmt_) + ")");
-}
-
-std::string Statement::Text(int col) const {
-  const auto* p = sqlite3_column_text(stmt_, col);
-  return p ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))) : "";
-}
-
-std::string Statement::Blob(int col) const {
-  const void* p = sqlite3_column_blob(stmt_, col);
-  return p ? std::string(static_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))) : "";
 }
 
 }  // namespace sonomap::storage

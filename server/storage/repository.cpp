@@ -113,7 +113,7 @@ Result<int64_t> Repository::CreateSession(int64_t site_id, int64_t robot_id, int
   if (!st.ok()) return st.status();
   st->Bind(1, site_id).Bind(2, robot_id).Bind(3, started_at_ns).BindBlob(4, hello);
   if (auto done = st->Step(); !done.ok()) return done.status();
-  return static_cast<int64_t>(sqlite3_last_insert_rowid(db_.handle()));
+  return static_cast<int64_t>(db_.LastInsertRowId());
 }
 
 Result<int64_t> Repository::NextCommitId() {
@@ -144,7 +144,7 @@ Result<int64_t> Repository::CloseSession(int64_t session_id, int64_t ended_at_ns
   if (!st.ok()) return st.status();
   st->Bind(1, ended_at_ns).Bind(2, *commit).Bind(3, session_id);
   if (auto done = st->Step(); !done.ok()) return done.status();
-  if (sqlite3_changes(db_.handle()) != 1)
+  if (db_.Changes() != 1)
     return Status::Error("session " + std::to_string(session_id) + ": no such open session");
   ++next_commit_id_;
   return *commit;
@@ -188,7 +188,7 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
       (void)db_.Exec("ROLLBACK");
       return done.status();
     }
-    const int changed = sqlite3_changes(db_.handle());
+    const int changed = db_.Changes();
     f.commit_id = changed > 0 ? next++ : 0;
     inserted += changed;
     if (flags) flags->push_back(changed > 0);

@@ -1,0 +1,65 @@
+#include "common/sqlite/sqlite.h"
+
+namespace sonomap::sqlite {
+
+sqlite3* Connection::OpenRaw(const std::string& path, Status& status) {
+  sqlite3* raw = nullptr;
+  const int rc = sqlite3_open_v2(path.c_str(), &raw, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
+  if (rc != SQLITE_OK)
+    status = Status::Error(path + ": cannot open the database: " + (raw ? sqlite3_errmsg(raw) : sqlite3_errstr(rc)));
+  return raw;
+}
+
+Status Connection::Configure(Connection& c, const Options& options) {
+  sqlite3_busy_timeout(c.db_, options.busy_timeout_ms);
+  SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_mode=WAL"));
+  SONOMAP_RETURN_IF_ERROR(c.Exec(options.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL"));
+  return c.Exec("PRAGMA foreign_keys=ON");
+}
+
+Result<std::unique_ptr<Connection>> Connection::Open(const std::string& path, const Options& options) {
+  Status status;
+  sqlite3* raw = OpenRaw(path, status);
+  std::unique_ptr<Connection> c(new Connection(raw, path));
+  SONOMAP_RETURN_IF_ERROR(status);
+  SONOMAP_RETURN_IF_ERROR(Configure(*c, options));
+  return c;
+}
+
+Connection::~Connection() { sqlite3_close(db_); }
+
+Status Connection::Exec(const std::string& sql) {
+  char* error = nullptr;
+  if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &error) != SQLITE_OK) {
+    std::string message = error ? error : Error();
+    sqlite3_free(error);
+    return Status::Error(path_ + ": " + message);
+  }
+  return OkStatus();
+}
+
+Result<Statement> Connection::Prepare(std::string_view sql) {
+  sqlite3_stmt* stmt = nullptr;
+  if (sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt, nullptr) != SQLITE_OK)
+    return Status::Error(path_ + ": cannot prepare \"" + std::string(sql) + "\": " + Error());
+  return Statement(stmt, db_);
+}
+
+Result<bool> Statement::Step() {
+  const int rc = sqlite3_step(stmt_);
+  if (rc == SQLITE_ROW) return true;
+  if (rc == SQLITE_DONE) return false;
+  return Status::Error(std::string(sqlite3_errmsg(db_)) + " (in: " + sqlite3_sql(stmt_) + ")");
+}
+
+std::string Statement::Text(int col) const {
+  const auto* p = sqlite3_column_text(stmt_, col);
+  return p ? std::string(reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))) : "";
+}
+
+std::string Statement::Blob(int col) const {
+  const void* p = sqlite3_column_blob(stmt_, col);
+  return p ? std::string(static_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))) : "";
+}
+
+}  // namespace sonomap::sqlite
