@@ -481,6 +481,11 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   EXPECT_NE(metrics.find("sonomap_bad_messages_total 4\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_auth_failures_total 2\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
+  // Every refused Hello is counted by its reason.
+  EXPECT_NE(metrics.find("sonomap_sessions_refused_total{reason=\"map_mismatch\"} 1\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_sessions_refused_total{reason=\"unknown_session\"} 1\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_sessions_refused_total{reason=\"bad_message\"} 1\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_map_lag_items 0\n"), std::string::npos) << metrics;
   // The server is still up and serving.
   EXPECT_EQ(Get(port, "/api/v1/health", "admin-token-0123456789").status, 200);
 }

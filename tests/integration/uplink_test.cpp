@@ -207,6 +207,18 @@ class FlakyServer {
   uint64_t acked_total_ = 0;
 };
 
+// Without --spool the spool is in the per-user state folder, and the agent says where.
+TEST_F(UplinkTest, TheDefaultSpoolIsInTheUsersStateFolder) {
+  Process server = Server(0);
+  std::vector<std::string> args = {"/usr/bin/env", "XDG_STATE_HOME=" + Path("state"), SONOMAP_AGENT, "simulate", "--quiet",
+                                   "--duration", "1", "--scenario", "robot_agent/scenarios/room7x4-mixed.json", "--server",
+                                   "ws://127.0.0.1:" + std::to_string(PortOf(server)), "--site", "room", "--robot", "r5"};
+  Process agent = Process::Start(args);
+  EXPECT_EQ(agent.Wait(), 0) << agent.text;
+  EXPECT_NE(agent.text.find("spool: " + Path("state") + "/sonomap/spool-r5.db\n"), std::string::npos) << agent.text;
+  EXPECT_TRUE(fs::exists(Path("state") + "/sonomap/spool-r5.db"));
+}
+
 TEST_F(UplinkTest, ErrorsInTheMiddleOfWritesNeverReachTheNextConnection) {
   FlakyServer server(6);
   Process agent = Agent(server.port(), {"--duration", "3"});
