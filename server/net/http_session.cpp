@@ -3,10 +3,12 @@
 #include <boost/asio/dispatch.hpp>
 #include <boost/beast/version.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/json.hpp>
 #include <cstring>
 
 #include "common/version.h"
 #include "server/net/agent_session.h"
+#include "server/net/static_files.h"
 
 namespace sonomap::net {
 
@@ -35,12 +37,12 @@ void HttpSession::Read() {
 
 void HttpSession::OnRead(beast::error_code ec, size_t) {
   if (ec == http::error::end_of_stream) return Close();
-  if (ec == http::error::body_limit) return Respond(Reply(413, "{\"error\": \"request body too large\"}\n", "application/json"));
+  if (ec == http::error::body_limit) return Respond(JsonError(413, "request body too large"));
   if (ec) return;  // timeout, reset, malformed: drop the connection
   ++shared_.metrics.http_requests;
   const auto& req = parser_->get();
   if (websocket::is_upgrade(req)) {
-    if (req.target() != "/ws/agent") return Respond(Reply(404, "{\"error\": \"no WebSocket endpoint here; agents use /ws/agent\"}\n", "application/json"));
+    if (req.target() != "/ws/agent") return Respond(JsonError(404, "no WebSocket endpoint here; agents use /ws/agent"));
     // The agent authenticates in its Hello; the connection becomes an agent session.
     stream_.expires_never();
     std::make_shared<AgentSession>(stream_.release_socket(), shared_)->Run(parser_->release());
@@ -54,30 +56,31 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
     const auto who = shared_.auth.Check(token);
     if (!who || who->role == Role::kAgent) {
       ++shared_.metrics.auth_failures;
-      return Respond(Reply(401, "{\"error\": \"a viewer or admin token is required\"}\n", "application/json"));
+      return Respond(JsonError(401, "a viewer or admin token is required"));
     }
   }
   const std::string target(req.target());
-  if (!shared_.options.web_root.empty() && target.rfind("/api/", 0) != 0 && target != "/metrics") return ServeFile(req.method(), target);
+  const std::string path = target.substr(0, target.find('?'));
+  if (!shared_.options.web_root.empty() && path.rfind("/api/", 0) != 0 && path != "/metrics") return ServeFile(req.method(), target);
   const api::RestResponse r = shared_.rest.Handle(std::string(req.method_string()), target);
   Respond(Reply(r.status, r.body, r.content_type));
 }
 
-// A static file under --web; "/" is index.html. Paths with ".." or "%"
-// escapes are refused, so nothing outside the folder is reachable.
-
+// A static file under --web (static_files.h decides which, if any).
 void HttpSession::ServeFile(http::verb method, const std::string& target) {
-  if (method != http::verb::get && method != http::verb::head)
-    return Respond(Reply(405, "{\"error\": \"only GET\"}\n", "application/json"));
-  std::string path = target.substr(0, target.find('?'));
-  if (path.find("..") != std::string::npos || path.find('%') != std::string::npos || path.find('\\') != std::string::npos)
-    return Respond(Reply(400, "{\"error\": \"bad path\"}\n", "application/json"));
-  if (path.empty() || path.back() == '/') path += "index.html";
-  const std::string full = shared_.options.web_root + path;
+  if (method != http::verb::get && method != http::verb::head) return Respond(JsonError(405, "only GET"));
+  const StaticTarget where = ResolveStaticTarget(shared_.options.web_root, target);
+  if (where.kind == StaticTarget::Kind::kError) return Respond(JsonError(where.status, where.message));
+  if (where.kind == StaticTarget::Kind::kRedirect) {
+    StringResponse res = JsonError(301, "moved to " + where.path);
+    res.set(http::field::location, where.path);
+    return Respond(std::move(res));
+  }
+  const std::string& path = where.path;
   beast::error_code ec;
   http::file_body::value_type body;
-  body.open(full.c_str(), beast::file_mode::scan, ec);
-  if (ec) return Respond(Reply(404, "{\"error\": \"no such file: " + path + "\"}\n", "application/json"));
+  body.open(path.c_str(), beast::file_mode::scan, ec);
+  if (ec) return Respond(JsonError(404, "cannot read " + target.substr(0, target.find('?'))));
   static const std::pair<const char*, const char*> kTypes[] = {
       {".html", "text/html"}, {".js", "text/javascript"}, {".css", "text/css"}, {".json", "application/json"},
       {".png", "image/png"}, {".svg", "image/svg+xml"}, {".wasm", "application/wasm"}};
@@ -92,6 +95,11 @@ void HttpSession::ServeFile(http::verb method, const std::string& target) {
   res->prepare_payload();
   file_response_ = res;
   http::async_write(stream_, *res, beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), res->keep_alive()));
+}
+
+HttpSession::StringResponse HttpSession::JsonError(int status, const std::string& message) {
+  // Through the JSON writer: a message quoting the request cannot inject keys.
+  return Reply(status, boost::json::serialize(boost::json::object{{"error", message}}) + "\n", "application/json");
 }
 
 HttpSession::StringResponse HttpSession::Reply(int status, std::string body, const std::string& type) {

@@ -30,6 +30,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   // A static file under --web; "/" is index.html.
   void ServeFile(boost::beast::http::verb method, const std::string& target);
   StringResponse Reply(int status, std::string body, const std::string& type);
+  StringResponse JsonError(int status, const std::string& message);
   void Respond(StringResponse res);
   void OnWrite(bool keep_alive, boost::beast::error_code ec, size_t bytes);
   void Close();

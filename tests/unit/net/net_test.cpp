@@ -8,6 +8,7 @@
 
 #include "server/net/auth.h"
 #include "server/net/session_registry.h"
+#include "server/net/static_files.h"
 #include "tests/test_dir.h"
 
 namespace sonomap::net {
@@ -115,6 +116,53 @@ TEST(SessionRegistryTest, JoinLeaveAndSendFromManyThreads) {
   for (auto& t : threads) t.join();
   EXPECT_EQ(registry.size(), 1u);
   EXPECT_EQ(keeper->received, 2000);
+}
+
+// Every way out of the web root, refused; what is inside, served.
+TEST(StaticFilesTest, NothingOutsideTheRootIsReachable) {
+  const auto base = ::sonomap::testing::FreshTestDir("web");
+  namespace fs = std::filesystem;
+  fs::create_directories(base / "web" / "sub");
+  fs::create_directories(base / "web-private");
+  std::ofstream(base / "web" / "index.html") << "<html>";
+  std::ofstream(base / "web" / "sub" / "a.js") << "x";
+  std::ofstream(base / "web-private" / "secret.txt") << "secret";
+  std::ofstream(base / "outside.txt") << "secret";
+  fs::create_symlink(base / "outside.txt", base / "web" / "link.txt");
+  fs::create_directory_symlink(base / "web-private", base / "web" / "dirlink");
+  const std::string root = fs::canonical(base / "web").string();
+  using Kind = StaticTarget::Kind;
+  struct Case {
+    std::string target;
+    Kind kind;
+    int status;
+  };
+  const Case cases[] = {
+      {"/", Kind::kFile, 200},
+      {"/index.html?v=3", Kind::kFile, 200},
+      {"/sub/a.js", Kind::kFile, 200},
+      {"/sub", Kind::kRedirect, 301},               // a folder without its slash
+      {"/sub/", Kind::kError, 404},                  // no index.html there
+      {"-private/secret.txt", Kind::kError, 400},    // no leading '/': was <root>-private/secret.txt
+      {"/../outside.txt", Kind::kError, 400},
+      {"/sub/../../outside.txt", Kind::kError, 400},
+      {"/%2e%2e/outside.txt", Kind::kError, 400},
+      {"/..\\outside.txt", Kind::kError, 400},
+      {"/link.txt", Kind::kError, 404},              // a symlink out of the root
+      {"/dirlink/secret.txt", Kind::kError, 404},
+      {"//etc/passwd", Kind::kError, 404},
+      {"/nothing", Kind::kError, 404},
+  };
+  for (const auto& c : cases) {
+    const StaticTarget t = ResolveStaticTarget(root, c.target);
+    EXPECT_EQ(t.kind, c.kind) << c.target << " -> " << t.path << t.message;
+    EXPECT_EQ(t.status, c.status) << c.target;
+    if (t.kind == Kind::kFile) {
+      EXPECT_EQ(t.path.rfind(root + "/", 0), 0u) << c.target;
+    }
+  }
+  EXPECT_EQ(ResolveStaticTarget(root, "/sub").path, "/sub/");
+  fs::remove_all(base);
 }
 
 }  // namespace
