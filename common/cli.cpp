@@ -67,6 +67,13 @@ Result<long long> CliArgs::GetInt(const std::string& name, long long fallback) c
   return out;
 }
 
+Result<long long> CliArgs::GetInt(const std::string& name, long long fallback, long long min, long long max) const {
+  auto v = GetInt(name, fallback);
+  if (!v.ok() || !Has(name) || (*v >= min && *v <= max)) return v;
+  return Status::Error("--" + name + ": expected an integer in [" + std::to_string(min) + ", " + std::to_string(max) +
+                       "], got \"" + *Get(name) + "\"");
+}
+
 std::string FormatOptions(const std::vector<CliOption>& options) {
   size_t width = 0;
   std::vector<std::string> heads;

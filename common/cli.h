@@ -31,6 +31,8 @@ class CliArgs {
   // Parses a number option; the error names the option and the value.
   Result<double> GetDouble(const std::string& name, double fallback) const;
   Result<long long> GetInt(const std::string& name, long long fallback) const;
+  // And within [min, max] (the error states the range and the value given).
+  Result<long long> GetInt(const std::string& name, long long fallback, long long min, long long max) const;
   const std::vector<std::string>& positional() const { return positional_; }
 
  private:

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 
 #include "common/map_io.h"
 #include "common/time.h"
@@ -67,10 +68,10 @@ Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& o
 
 sim::SimulatorOptions SimOptions(const CliArgs& args, Status& status) {
   sim::SimulatorOptions options;
-  auto seed = args.GetInt("seed", -1);
+  auto seed = args.GetInt("seed", 0, 0, std::numeric_limits<int64_t>::max());
   auto duration = args.GetDouble("duration", 0);
   if (!seed.ok()) status = seed.status();
-  else if (*seed >= 0) options.seed = static_cast<uint64_t>(*seed);
+  else if (args.Has("seed")) options.seed = static_cast<uint64_t>(*seed);
   if (!duration.ok()) status = duration.status();
   else if (args.Has("duration")) {
     if (*duration <= 0) status = Status::Error("--duration: expected a positive number of seconds, got " + *args.Get("duration"));
@@ -164,15 +165,10 @@ Status ApplyProcessingFlags(const CliArgs& args, const sensor::ArrayGeometry& ar
     if (!method.ok()) return Status::Error("--method: " + method.message());
     options.methods = {*method};
   }
-  auto azimuths = args.GetInt("azimuths", options.azimuths);
+  auto azimuths = args.GetInt("azimuths", options.azimuths, 4, sensor::kMaxAzimuths);
   if (!azimuths.ok()) return azimuths.status();
-  auto sources = args.GetInt("sources", options.music_sources);
+  auto sources = args.GetInt("sources", options.music_sources, 0, static_cast<long long>(array.channels()) - 1);
   if (!sources.ok()) return sources.status();
-  if (*azimuths < 4 || *azimuths > sensor::kMaxAzimuths)
-    return Status::Error("--azimuths: expected an integer in [4, " + std::to_string(sensor::kMaxAzimuths) + "], got " +
-                         *args.Get("azimuths"));
-  if (*sources < 0 || *sources > sensor::kMaxMicrophones)
-    return Status::Error("--sources: expected 0 (estimate) or a subspace size, got " + *args.Get("sources"));
   options.azimuths = static_cast<int>(*azimuths);
   options.music_sources = static_cast<int>(*sources);
   return options.Validate(array);
@@ -276,7 +272,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   frames::FrameBuilderOptions options;
   options.processing = setup.processing;
   if (const Status s = ApplyProcessingFlags(args, setup.array, *options.processing); !s.ok()) return Fail(command, s.message());
-  auto particles = args.GetInt("particles", options.localization.particles);
+  auto particles = args.GetInt("particles", options.localization.particles, 10, 1000000);
   if (!particles.ok()) return Fail(command, particles.message());
   options.localization.particles = static_cast<int>(*particles);
   auto builder = frames::FrameBuilder::Create(setup, options);

@@ -93,16 +93,17 @@ int main(int argc, char** argv) {
   const std::string listen = args->GetOr("listen", "127.0.0.1:8080");
   const auto colon = listen.rfind(':');
   unsigned port = 0;
-  if (colon == std::string::npos || colon == 0 ||
-      std::from_chars(listen.data() + colon + 1, listen.data() + listen.size(), port).ec != std::errc() || port > 65535)
-    return Fail("--listen: expected HOST:PORT, got \"" + listen + "\"", 2);
+  const char* port_end = listen.data() + listen.size();
+  const auto parsed = colon == std::string::npos ? std::from_chars_result{nullptr, std::errc::invalid_argument}
+                                                 : std::from_chars(listen.data() + colon + 1, port_end, port);
+  if (colon == std::string::npos || colon == 0 || parsed.ec != std::errc() || parsed.ptr != port_end || port > 65535)
+    return Fail("--listen: expected HOST:PORT with a port in [0, 65535], got \"" + listen + "\"", 2);
   options.host = listen.substr(0, colon);
   if (options.host.size() > 2 && options.host.front() == '[' && options.host.back() == ']')
     options.host = options.host.substr(1, options.host.size() - 2);
   options.port = static_cast<uint16_t>(port);
-  auto threads = args->GetInt("threads", 2);
+  auto threads = args->GetInt("threads", 2, 1, 256);
   if (!threads.ok()) return Fail(threads.message(), 2);
-  if (*threads < 1 || *threads > 256) return Fail("--threads: expected 1 to 256, got " + std::to_string(*threads), 2);
   options.threads = static_cast<int>(*threads);
   const std::string sync = args->GetOr("synchronous", "normal");
   if (sync != "normal" && sync != "full") return Fail("--synchronous: expected normal or full, got \"" + sync + "\"", 2);

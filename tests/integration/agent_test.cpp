@@ -119,6 +119,13 @@ TEST_F(AgentTest, BadInputIsOneClearLine) {
                     "got \"beam\"\n");
   o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --methods srp,srp");
   EXPECT_EQ(o.text, "sonomap-agent simulate: --methods: \"srp\" is listed twice in \"srp,srp\"\n");
+  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --particles 4294967306");
+  EXPECT_EQ(o.code, 1);
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --particles: expected an integer in [10, 1000000], got \"4294967306\"\n");
+  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --seed -5");
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --seed: expected an integer in [0, 9223372036854775807], got \"-5\"\n");
+  o = Agent("simulate --scenario robot_agent/scenarios/room-1src.json --azimuths 100000000");
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --azimuths: expected an integer in [4, 36000], got \"100000000\"\n");
   o = Agent("replay --recording /nonexistent");
   EXPECT_EQ(o.text, "sonomap-agent replay: /nonexistent: not a directory\n");
   o = Agent("frobnicate");

@@ -189,6 +189,9 @@ TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
 
   Process busy = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:99999"});
   EXPECT_EQ(busy.Wait(), 2);
+  Process trailing = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:18081abc"});
+  EXPECT_EQ(trailing.Wait(), 2);
+  EXPECT_EQ(trailing.text, "sonomap-server: --listen: expected HOST:PORT with a port in [0, 65535], got \"127.0.0.1:18081abc\"\n");
 }
 
 namespace v1 = sonomap::v1;

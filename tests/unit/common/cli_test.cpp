@@ -38,5 +38,23 @@ TEST(CliTest, ErrorsNameTheOptionAndValue) {
   EXPECT_EQ(seconds.message(), "--seconds: expected a number, got \"ten\"");
 }
 
+// Integers are parsed strictly: no trailing characters, and a stated range
+// (4294967306 no longer wraps to 10, -5 is not "the default").
+TEST(CliTest, IntegersAreStrictAndInRange) {
+  auto args = Parse({"--seconds", "4294967306"});
+  EXPECT_EQ(args->GetInt("seconds", 1, 10, 1000000).message(),
+            "--seconds: expected an integer in [10, 1000000], got \"4294967306\"");
+  args = Parse({"--seconds", "-5"});
+  EXPECT_EQ(args->GetInt("seconds", 1, 0, 100).message(), "--seconds: expected an integer in [0, 100], got \"-5\"");
+  args = Parse({"--seconds", "12abc"});
+  EXPECT_EQ(args->GetInt("seconds", 1, 0, 100).message(), "--seconds: expected an integer, got \"12abc\"");
+  args = Parse({"--seconds", "99999999999999999999"});
+  EXPECT_FALSE(args->GetInt("seconds", 1).ok());
+  args = Parse({"--seconds", "42"});
+  EXPECT_EQ(*args->GetInt("seconds", 1, 0, 100), 42);
+  args = Parse({});
+  EXPECT_EQ(*args->GetInt("seconds", 1000, 0, 100), 1000);  // absent: the fallback, whatever the range
+}
+
 }  // namespace
 }  // namespace sonomap
