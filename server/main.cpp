@@ -7,6 +7,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <algorithm>
+#include <map>
 #include <string>
 
 #include "common/cli.h"
@@ -59,8 +61,24 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (!args->positional().empty()) return Fail("unexpected argument \"" + args->positional()[0] + "\" (see --help)", 2);
+  // Where a setting came from when it came from --config: "FILE: line N: ",
+  // so that a bad value there names its line (flags win and name themselves).
+  std::map<std::string, int> config_line;
+  std::string config_file;
+  const auto from = [&](const std::string& name) {
+    const auto it = config_line.find(name);
+    if (it == config_line.end()) return std::string();
+    for (int i = 1; i < argc; ++i) {
+      const std::string w = argv[i];
+      if (w == "--" + name || w.rfind("--" + name + "=", 0) == 0) return std::string();
+    }
+    return "--config " + config_file + ": line " + std::to_string(it->second) + ": ";
+  };
   if (const auto config = args->Get("config")) {
     // The file's settings go in front of the command line, so flags win.
+    config_file = *config;
+    std::error_code fs_error;
+    if (!std::filesystem::is_regular_file(*config, fs_error)) return Fail("--config: " + *config + ": not a file", 2);
     std::ifstream in(*config);
     if (!in) return Fail("--config: " + *config + ": cannot open", 2);
     std::vector<std::string> words = {"sonomap-server"};
@@ -74,10 +92,15 @@ int main(int argc, char** argv) {
         return b == std::string::npos ? std::string() : v.substr(b, e - b + 1);
       };
       if (trim(line).empty()) continue;
-      if (colon == std::string::npos) return Fail("--config: " + *config + ": line " + std::to_string(n) + ": expected `name: value`", 2);
+      const std::string at = "--config: " + *config + ": line " + std::to_string(n) + ": ";
+      if (line.find('\0') != std::string::npos) return Fail(at + "not a text file", 2);
+      if (colon == std::string::npos) return Fail(at + "expected `name: value`", 2);
       const std::string name = trim(line.substr(0, colon)), value = trim(line.substr(colon + 1));
-      if (name == "config" || name == "help" || name == "version")
-        return Fail("--config: " + *config + ": line " + std::to_string(n) + ": \"" + name + "\" cannot be set here", 2);
+      if (name == "config" || name == "help" || name == "version") return Fail(at + "\"" + name + "\" cannot be set here", 2);
+      if (std::none_of(kOptions.begin(), kOptions.end(), [&](const auto& o) { return o.name == name; }))
+        return Fail(at + "unknown setting \"" + name + "\" (the names are those of --help)", 2);
+      if (config_line.count(name)) return Fail(at + "\"" + name + "\" is set twice", 2);
+      config_line[name] = n;
       words.push_back("--" + name);
       words.push_back(value);
     }
@@ -97,25 +120,26 @@ int main(int argc, char** argv) {
   const auto parsed = colon == std::string::npos ? std::from_chars_result{nullptr, std::errc::invalid_argument}
                                                  : std::from_chars(listen.data() + colon + 1, port_end, port);
   if (colon == std::string::npos || colon == 0 || parsed.ec != std::errc() || parsed.ptr != port_end || port > 65535)
-    return Fail("--listen: expected HOST:PORT with a port in [0, 65535], got \"" + listen + "\"", 2);
+    return Fail(from("listen") + "--listen: expected HOST:PORT with a port in [0, 65535], got \"" + listen + "\"", 2);
   options.host = listen.substr(0, colon);
   if (options.host.size() > 2 && options.host.front() == '[' && options.host.back() == ']')
     options.host = options.host.substr(1, options.host.size() - 2);
   options.port = static_cast<uint16_t>(port);
   auto threads = args->GetInt("threads", 2, 1, 256);
-  if (!threads.ok()) return Fail(threads.message(), 2);
+  if (!threads.ok()) return Fail(from("threads") + threads.message(), 2);
   options.threads = static_cast<int>(*threads);
   const std::string sync = args->GetOr("synchronous", "normal");
-  if (sync != "normal" && sync != "full") return Fail("--synchronous: expected normal or full, got \"" + sync + "\"", 2);
+  if (sync != "normal" && sync != "full")
+    return Fail(from("synchronous") + "--synchronous: expected normal or full, got \"" + sync + "\"", 2);
 
   if (const auto web = args->Get("web")) {
-    if (!std::filesystem::is_directory(*web)) return Fail("--web: \"" + *web + "\" is not a directory", 2);
+    if (!std::filesystem::is_directory(*web)) return Fail(from("web") + "--web: \"" + *web + "\" is not a directory", 2);
     options.web_root = std::filesystem::canonical(*web).string();
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
   if (const auto path = args->Get("auth")) {
     auto loaded = sonomap::net::Auth::Load(*path);
-    if (!loaded.ok()) return Fail("--auth: " + loaded.message(), 2);
+    if (!loaded.ok()) return Fail(from("auth") + "--auth: " + loaded.message(), 2);
     auth = std::move(loaded).value();
   } else if (!sonomap::net::IsLoopback(options.host)) {
     return Fail("refusing to listen on " + options.host +
@@ -124,6 +148,9 @@ int main(int argc, char** argv) {
   }
 
   const std::string db_path = args->GetOr("db", "./sonomap.db");
+  // SQLite takes "" (and ":memory:") for a database that is gone on exit.
+  if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
+    return Fail(from("db") + "--db: expected the path of a database file, got \"" + db_path + "\"", 2);
   sonomap::storage::DatabaseOptions db_options;
   db_options.synchronous_full = sync == "full";
   auto writer_db = sonomap::storage::Database::Open(db_path, db_options);

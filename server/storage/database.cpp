@@ -10,12 +10,27 @@ Result<std::unique_ptr<Database>> Database::Open(const std::string& path, const 
   sqlite3* raw = OpenRaw(path, status);
   std::unique_ptr<Database> db(new Database(raw, path));
   SONOMAP_RETURN_IF_ERROR(status);
+  // SQLite opens a file it may not write read-only without a word; the
+  // server would start and then fail every Hello.
+  if (sqlite3_db_readonly(raw, "main") == 1)
+    return Status::Error(path + ": the database is read-only (check the file's and its folder's permissions)");
   SONOMAP_RETURN_IF_ERROR(Configure(*db, options));
   SONOMAP_RETURN_IF_ERROR(db->Migrate(migrations));
   return db;
 }
 
 Status Database::Migrate(const std::vector<Migration>& migrations) {
+  {
+    // Another application's database is not ours to add tables to.
+    auto tables = Prepare(
+        "SELECT COUNT(*), COALESCE(SUM(name = 'schema_migrations'), 0) FROM sqlite_master WHERE type = 'table'");
+    if (!tables.ok()) return tables.status();
+    auto row = tables->Step();
+    if (!row.ok()) return Status::Error(path() + ": " + row.message());
+    if (tables->Int(0) > 0 && tables->Int(1) == 0)
+      return Status::Error(path() + ": not a Sonomap database (it has " + std::to_string(tables->Int(0)) +
+                           " tables and no schema_migrations); refusing to change it");
+  }
   SONOMAP_RETURN_IF_ERROR(Exec(
       "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY, name TEXT NOT NULL, "
       "applied_at_ns INTEGER NOT NULL)"));

@@ -189,6 +189,28 @@ TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
 
   Process busy = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:99999"});
   EXPECT_EQ(busy.Wait(), 2);
+  // Config files: what is wrong names the file and the line.
+  std::ofstream(Path("bogus.conf")) << "# settings\nthreads: 2\nbogus: 1\n";
+  Process bogus = Process::Start({SONOMAP_SERVER, "--config", Path("bogus.conf")});
+  EXPECT_EQ(bogus.Wait(), 2);
+  EXPECT_EQ(bogus.text, "sonomap-server: --config: " + Path("bogus.conf") +
+                            ": line 3: unknown setting \"bogus\" (the names are those of --help)\n");
+  std::ofstream(Path("threads.conf")) << "db: " << Path("c.db") << "\nthreads: abc\n";
+  Process threads = Process::Start({SONOMAP_SERVER, "--config", Path("threads.conf"), "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(threads.Wait(), 2);
+  EXPECT_EQ(threads.text, "sonomap-server: --config " + Path("threads.conf") +
+                              ": line 2: --threads: expected an integer, got \"abc\"\n");
+  Process folder = Process::Start({SONOMAP_SERVER, "--config", dir_.string()});
+  EXPECT_EQ(folder.Wait(), 2);
+  EXPECT_EQ(folder.text, "sonomap-server: --config: " + dir_.string() + ": not a file\n");
+  std::ofstream(Path("junk.conf")) << std::string("\x7f" "ELF\0\0:\x01\x02\n", 11);
+  Process junk = Process::Start({SONOMAP_SERVER, "--config", Path("junk.conf")});
+  EXPECT_EQ(junk.Wait(), 2);
+  EXPECT_NE(junk.text.find(": line 1: not a text file"), std::string::npos) << junk.text;
+  Process nodb = Process::Start({SONOMAP_SERVER, "--db", "", "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(nodb.Wait(), 2);
+  EXPECT_EQ(nodb.text, "sonomap-server: --db: expected the path of a database file, got \"\"\n");
+
   Process trailing = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:18081abc"});
   EXPECT_EQ(trailing.Wait(), 2);
   EXPECT_EQ(trailing.text, "sonomap-server: --listen: expected HOST:PORT with a port in [0, 65535], got \"127.0.0.1:18081abc\"\n");

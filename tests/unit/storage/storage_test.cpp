@@ -2,6 +2,9 @@
 
 #include "tests/test_dir.h"
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <filesystem>
 
 #include "common/sha256.h"
@@ -50,6 +53,43 @@ TEST_F(StorageTest, MigrationTwoOrdersTheFramesOfAnOlderDatabase) {
   EXPECT_EQ((*feed)[1].seq, 2);
   EXPECT_TRUE((*feed)[2].end);
   EXPECT_EQ(*repo.LastCommitId(), (*feed)[2].commit_id);
+}
+
+TEST_F(StorageTest, AnotherApplicationsDatabaseIsRefusedUntouched) {
+  {
+    auto other = sqlite::Connection::Open(Path());
+    ASSERT_TRUE(other.ok());
+    ASSERT_TRUE((*other)->Exec("CREATE TABLE invoices (id INTEGER)").ok());
+  }
+  auto db = Database::Open(Path());
+  ASSERT_FALSE(db.ok());
+  EXPECT_EQ(db.message(), Path() + ": not a Sonomap database (it has 1 tables and no schema_migrations); refusing to change it");
+  auto other = sqlite::Connection::Open(Path());
+  auto st = (*other)->Prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'");
+  ASSERT_TRUE(*st->Step());
+  EXPECT_EQ(st->Int(0), 1);  // nothing added
+}
+
+TEST_F(StorageTest, AReadOnlyDatabaseIsRefusedAtOpen) {
+  { OpenOrDie(); }
+  namespace fs = std::filesystem;
+  fs::permissions(Path(), fs::perms::owner_read | fs::perms::group_read | fs::perms::others_read);
+  fs::permissions(dir_, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec | fs::perms::others_read |
+                            fs::perms::others_exec);
+  // Root may write any file: open it as "nobody" in a child process then.
+  const pid_t pid = ::geteuid() == 0 ? ::fork() : 0;
+  if (pid == 0) {
+    if (::geteuid() == 0 && (::setgid(65534) != 0 || ::setuid(65534) != 0)) ::_exit(3);
+    auto db = Database::Open(Path());
+    const bool refused = !db.ok() && db.message().find("the database is read-only") != std::string::npos;
+    if (::getpid() != ::getppid() && pid == 0 && ::geteuid() == 65534) ::_exit(refused ? 0 : 1);
+    EXPECT_TRUE(refused) << (db.ok() ? "opened" : db.message());
+    return;
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "3: cannot become nobody; 1: the read-only database was not refused";
 }
 
 TEST_F(StorageTest, CreatesTheSchemaFromTheEmbeddedMigrations) {
