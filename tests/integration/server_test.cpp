@@ -153,7 +153,7 @@ TEST_F(ServerTest, ServesStaticFilesAndReadsAConfigFile) {
   std::ofstream(Path("unknown.conf")) << "colour: red\n";
   Process unknown = Process::Start({SONOMAP_SERVER, "--config", Path("unknown.conf")});
   EXPECT_EQ(unknown.Wait(), 2);
-  EXPECT_NE(unknown.text.find("unknown option --colour"), std::string::npos) << unknown.text;
+  EXPECT_NE(unknown.text.find("unknown.conf: line 1: unknown setting \"colour\""), std::string::npos) << unknown.text;
 }
 
 TEST_F(ServerTest, TokensAreRequiredWithAuth) {
