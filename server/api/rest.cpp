@@ -4,6 +4,7 @@
 #include <charconv>
 #include <ctime>
 
+#include "common/names.h"
 #include "common/version.h"
 #include "server/storage/repository.h"
 
@@ -91,6 +92,8 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
   if (seg.size() == 3 && seg[2] == "health")
     return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
   if (seg[2] == "sites") {
+    if (seg.size() >= 4 && !IsValidName(seg[3]))
+      return Error(400, std::string("site: expected ") + kNameRule + ", got \"" + seg[3] + "\"");
     if (seg.size() == 3) {
       auto sites = repo.ListSites();
       if (!sites.ok()) return Error(500, sites.message());

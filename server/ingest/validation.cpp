@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "common/names.h"
 #include "sensor/proto_conversions.h"
 
 namespace sonomap::ingest {
@@ -17,19 +18,11 @@ std::string Num(double v) {
   return buf;
 }
 
-bool ValidName(const std::string& s) {
-  if (s.empty() || s.size() > 64) return false;
-  for (char c : s)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.')) return false;
-  return true;
-}
-
 }  // namespace
 
 Result<SessionShape> ValidateHello(const v1::Hello& h) {
-  if (!ValidName(h.robot_id()))
-    return Bad("hello.robot_id", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.robot_id() + "\"");
-  if (!ValidName(h.site())) return Bad("hello.site", "expected 1-64 characters of [A-Za-z0-9._-], got \"" + h.site() + "\"");
+  if (!IsValidName(h.robot_id())) return Bad("hello.robot_id", std::string("expected ") + kNameRule + ", got \"" + h.robot_id() + "\"");
+  if (!IsValidName(h.site())) return Bad("hello.site", std::string("expected ") + kNameRule + ", got \"" + h.site() + "\"");
   auto array = sensor::FromProto(h.array());
   if (!array.ok()) return array.status();
   auto processing = sensor::FromProto(h.processing(), *array);

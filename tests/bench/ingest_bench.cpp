@@ -237,6 +237,21 @@ struct ServerProcess {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 1 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
+    std::printf("usage: sonomap-bench-ingest [SECONDS] [ROBOTS ...]\n\n"
+                "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz for SECONDS\n"
+                "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n");
+    return 0;
+  }
+  for (int i = 1; i < argc; ++i) {
+    char* end = nullptr;
+    const double v = std::strtod(argv[i], &end);
+    if (end == argv[i] || *end != '\0' || !(v > 0) || (i > 1 && v != static_cast<int>(v))) {
+      std::fprintf(stderr, "sonomap-bench-ingest: expected [SECONDS] [ROBOTS ...] as positive numbers, got \"%s\" (see --help)\n",
+                   argv[i]);
+      return 2;
+    }
+  }
   const double seconds = argc > 1 ? std::atof(argv[1]) : 8.0;
   std::vector<int> counts;
   for (int i = 2; i < argc; ++i) counts.push_back(std::atoi(argv[i]));

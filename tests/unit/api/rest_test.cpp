@@ -68,6 +68,8 @@ TEST_F(RestTest, ErrorsAreJsonWithTheRightStatus) {
   Get("/api/v1/sessions/999", 404);
   Get("/api/v1/nothing", 404);
   Get("/api/v1/sites/../x", 400);
+  EXPECT_EQ(Get("/api/v1/sites/.hidden", 400).at("error"),
+            "site: expected 1-64 characters of [A-Za-z0-9._-], not starting with '.' and without \"..\", got \".hidden\"");
   EXPECT_EQ(rest_->Handle("POST", "/api/v1/sites").status, 405);
 }
 

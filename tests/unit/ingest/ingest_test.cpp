@@ -31,7 +31,18 @@ TEST(ValidationTest, AcceptsAGoodSession) {
 TEST(ValidationTest, BadHellosNameTheField) {
   v1::Hello h = GoodHello();
   h.set_robot_id("robot one");
-  EXPECT_EQ(ValidateHello(h).message(), "hello.robot_id: expected 1-64 characters of [A-Za-z0-9._-], got \"robot one\"");
+  EXPECT_EQ(ValidateHello(h).message(),
+            "hello.robot_id: expected 1-64 characters of [A-Za-z0-9._-], not starting with '.' and without \"..\", "
+            "got \"robot one\"");
+  // One rule for names, at ingest and in REST: what cannot be addressed in a URL is refused here.
+  for (const char* site : {"..", "...", "a..b", ".hidden", ""}) {
+    h = GoodHello();
+    h.set_site(site);
+    EXPECT_FALSE(ValidateHello(h).ok()) << site;
+  }
+  h = GoodHello();
+  h.set_site("plant-2.hall_B");
+  EXPECT_TRUE(ValidateHello(h).ok());
   h = GoodHello();
   h.mutable_processing()->set_azimuths(2);
   EXPECT_EQ(ValidateHello(h).message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 2");
