@@ -29,9 +29,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Exit codes: 1 for a failure (bad input, I/O), 2 for bad usage (README).
 int Fail(const char* command, const std::string& message) {
   std::fprintf(stderr, "sonomap-agent %s: %s\n", command, message.c_str());
   return 1;
+}
+
+int Usage(const char* command, const std::string& message) {
+  std::fprintf(stderr, "sonomap-agent %s: %s\n", command, message.c_str());
+  return 2;
 }
 
 struct RecordSummary {
@@ -104,7 +110,7 @@ std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOptio
 int RunRecord(const CliArgs& args) {
   const auto scenario = args.Get("scenario");
   const auto out = args.Get("out");
-  if (!scenario || !out) return Fail("record", "--scenario FILE and --out DIR are required (see --help)");
+  if (!scenario || !out) return Usage("record", "--scenario FILE and --out DIR are required (see --help)");
   Status status;
   const auto options = SimOptions(args, status);
   if (!status.ok()) return Fail("record", status.message());
@@ -119,7 +125,7 @@ int RunRecord(const CliArgs& args) {
 int RunMap(const CliArgs& args) {
   const auto scenario_path = args.Get("scenario");
   const auto out = args.Get("out");
-  if (!scenario_path || !out) return Fail("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
+  if (!scenario_path || !out) return Usage("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
   auto scenario = sim::LoadScenario(*scenario_path);
   if (!scenario.ok()) return Fail("map", scenario.message());
   const sim::World world(*scenario);
@@ -135,7 +141,7 @@ int RunMap(const CliArgs& args) {
 
 int RunInspect(const CliArgs& args) {
   const auto dir = args.Get("recording");
-  if (!dir) return Fail("inspect", "--recording DIR is required (see --help)");
+  if (!dir) return Usage("inspect", "--recording DIR is required (see --help)");
   auto reader = io::RecordingReader::Open(*dir);
   if (!reader.ok()) return Fail("inspect", reader.message());
   const auto& r = **reader;
@@ -176,7 +182,7 @@ Status ApplyProcessingFlags(const CliArgs& args, const sensor::ArrayGeometry& ar
 
 int RunDoa(const CliArgs& args) {
   const auto dir = args.Get("recording");
-  if (!dir) return Fail("doa", "--recording DIR is required (see --help)");
+  if (!dir) return Usage("doa", "--recording DIR is required (see --help)");
   auto reader = io::RecordingReader::Open(*dir);
   if (!reader.ok()) return Fail("doa", reader.message());
   const auto& setup = (*reader)->setup();
@@ -292,7 +298,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     if (!link_options.ok()) return Fail(command, link_options.message());
     const auto site = args.Get("site");
     const auto robot = args.Get("robot");
-    if (!site || !robot) return Fail(command, "--server needs --site NAME and --robot ID");
+    if (!site || !robot) return Usage(command, "--server needs --site NAME and --robot ID");
     link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
     std::error_code ec;
     std::filesystem::create_directories(std::filesystem::path(link_options->spool_path).parent_path(), ec);
@@ -351,7 +357,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
 
 int RunSimulate(const CliArgs& args) {
   const auto scenario = args.Get("scenario");
-  if (!scenario) return Fail("simulate", "--scenario FILE is required (see --help)");
+  if (!scenario) return Usage("simulate", "--scenario FILE is required (see --help)");
   Status status;
   const auto options = SimOptions(args, status);
   if (!status.ok()) return Fail("simulate", status.message());
@@ -362,7 +368,7 @@ int RunSimulate(const CliArgs& args) {
 
 int RunReplay(const CliArgs& args) {
   const auto dir = args.Get("recording");
-  if (!dir) return Fail("replay", "--recording DIR is required (see --help)");
+  if (!dir) return Usage("replay", "--recording DIR is required (see --help)");
   auto source = io::OpenRecording(*dir);
   if (!source.ok()) return Fail("replay", source.message());
   return BuildFrames("replay", **source, args);
@@ -371,7 +377,7 @@ int RunReplay(const CliArgs& args) {
 int RunFrames(const CliArgs& args) {
   std::optional<std::string> path = args.Get("file");
   if (!path && !args.positional().empty()) path = args.positional()[0];
-  if (!path) return Fail("frames", "a frames file is required: frames FILE or --file FILE (see --help)");
+  if (!path) return Usage("frames", "a frames file is required: frames FILE or --file FILE (see --help)");
   auto reader = io::FrameFileReader::Open(*path);
   if (!reader.ok()) return Fail("frames", reader.message());
   const bool csv = args.Has("csv");

@@ -88,8 +88,12 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
   if (!proto.ParseFromString(*map_bytes)) return Status::Error("the stored prior map does not parse");
   auto grid = FromProto(proto);
   if (!grid.ok()) return grid.status();
+  std::string name;
+  if (auto sites = repository_.SitesById(); sites.ok())
+    for (const auto& s : *sites)
+      if (s.id == site_id) name = s.name;
   Site site;
-  site.context = {site_id, "", std::move(grid).value()};
+  site.context = {site_id, name, std::move(grid).value(), "{}"};
   site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
   site.dirty.resize(site.engines.size());
   site.watermarks.assign(site.engines.size(), 0);

@@ -54,11 +54,15 @@ class MappingEngine {
   virtual Status LoadState(std::string_view bytes) = 0;
 };
 
-// What an engine is made from: the site and its prior map.
+// What an engine is made from: the site, its prior map and its parameters.
 struct SiteContext {
   int64_t site_id = 0;
   std::string site;
   OccupancyGrid prior_map;
+  // The site's engine parameters, a JSON object keyed by engine name; "{}"
+  // gives every engine its defaults (the papers' Table I). Per-site values
+  // are stored and changed with the engines that read them.
+  std::string parameters = "{}";
 };
 
 // Makes the engines of a site (one per method the server runs).

@@ -130,6 +130,9 @@ TEST_F(AgentTest, BadInputIsOneClearLine) {
   EXPECT_EQ(o.text, "sonomap-agent replay: /nonexistent: not a directory\n");
   o = Agent("frobnicate");
   EXPECT_EQ(o.code, 2);
+  o = Agent("simulate --duration 1");  // bad usage is 2, a failure 1
+  EXPECT_EQ(o.code, 2);
+  EXPECT_EQ(o.text, "sonomap-agent simulate: --scenario FILE is required (see --help)\n");
   o = Agent("record --scenario x.json --out y --speed 3");
   EXPECT_EQ(o.code, 2);
   EXPECT_EQ(o.text, "sonomap-agent record: unknown option --speed (see --help)\n");

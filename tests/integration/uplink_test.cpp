@@ -63,7 +63,9 @@ class UplinkTest : public ::testing::Test {
                              "COALESCE(MIN(seq), 0), COALESCE(MAX(seq), 0) FROM frames");
     EXPECT_TRUE(*st->Step());
     EXPECT_EQ(st->Int(1), st->Int(2)) << "a frame stored twice";
-    EXPECT_EQ(st->Int(1), st->Int(4) - st->Int(3) + 1) << "a gap in the frames";
+    if (st->Int(1) > 0) {
+      EXPECT_EQ(st->Int(1), st->Int(4) - st->Int(3) + 1) << "a gap in the frames";
+    }
     return {st->Int(0), st->Int(1)};
   }
   fs::path dir_;
@@ -96,7 +98,11 @@ TEST_F(UplinkTest, AgentKilledAndRestartedWithItsSpoolResumes) {
   const uint16_t port = PortOf(server);
   {
     Process agent = Agent(port, {"--duration", "4", "--realtime"});
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    // Killed once the server holds some of its frames (not after a fixed
+    // time: under ASan on a loaded machine the start alone can take seconds).
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (Stored().second < 3 && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     agent.Kill();
   }
   const auto [sessions_before, frames_before] = Stored();
