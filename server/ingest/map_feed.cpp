@@ -278,7 +278,11 @@ void MapFeed::Loop() {
     if (stopping && !flush) return;
     for (auto& [site, done] : rebuilds) DoRebuild(site, done);
     bool caught_up = true;
-    if (behind) {
+    if (behind && !options_.factory) {
+      // No engines: nothing to read back; the feed only orders the waiters.
+      std::lock_guard<std::mutex> lock(mutex_);
+      stats_.applied = stats_.committed;
+    } else if (behind) {
       int64_t after;
       {
         std::lock_guard<std::mutex> lock(mutex_);

@@ -13,7 +13,8 @@
 // the watermark (the last commit_id applied) in one transaction. After a
 // SIGKILL it starts from the stored watermarks and replays the stored frames,
 // so the maps equal those of an undisturbed run, bit for bit (given the
-// engines' determinism, mapping_engine.h).
+// engines' determinism, mapping_engine.h). With no engines nothing is read
+// back; the feed then only answers WhenApplied in commit order.
 
 #include <condition_variable>
 #include <deque>
