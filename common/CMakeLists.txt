@@ -6,6 +6,7 @@ add_library(sonomap_common STATIC
   cli.cpp
   sha256.cpp
   json_reader.cpp
+  status.cpp
 )
 sonomap_expose(sonomap_common common)
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)

@@ -31,9 +31,7 @@ void JsonReader::Fail(const Status& status) {
 
 void JsonReader::Check(bool ok, const std::string& path, const std::string& what, double value) {
   if (ok) return;
-  std::ostringstream s;
-  s << std::setprecision(12) << value;
-  Fail(path, "expected " + what + ", got " + s.str());
+  Fail(path, "expected " + what + ", got " + NumberText(value));
 }
 
 const JsonReader::Object* JsonReader::ObjectAt(const Value* v, const std::string& path,

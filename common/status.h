@@ -35,6 +35,10 @@ class [[nodiscard]] Status {
 
 inline Status OkStatus() { return Status(); }
 
+// A number as an error message shows it: up to 12 significant digits, so
+// 100000000 reads as 100000000 and 0.025 as 0.025.
+std::string NumberText(double value);
+
 template <typename T>
 class [[nodiscard]] Result {
  public:

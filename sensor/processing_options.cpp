@@ -2,22 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <iomanip>
-#include <sstream>
 
 #include "common/json_reader.h"
 
 namespace sonomap::sensor {
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream s;
-  s << std::setprecision(12) << v;
-  return s.str();
-}
-
 Status Bad(const std::string& field, const std::string& what, double value) {
-  return Status::Error(field + ": expected " + what + ", got " + Num(value));
+  return Status::Error(field + ": expected " + what + ", got " + NumberText(value));
 }
 
 }  // namespace
@@ -88,7 +80,7 @@ Status ProcessingOptions::Validate(const ArrayGeometry& array, const std::string
     return Bad(f("frames_per_scan"), "an integer in [1, " + std::to_string(kMaxFramesPerScan) + "]", frames_per_scan);
   if (!(band_min_hz >= 0 && band_min_hz < band_max_hz))
     return Bad(f("band_hz[0]"), "0 <= band_hz[0] < band_hz[1]", band_min_hz);
-  if (!(band_max_hz <= fs / 2)) return Bad(f("band_hz[1]"), "at most fs/2 = " + Num(fs / 2) + " Hz", band_max_hz);
+  if (!(band_max_hz <= fs / 2)) return Bad(f("band_hz[1]"), "at most fs/2 = " + NumberText(fs / 2) + " Hz", band_max_hz);
   if (Bins(fs) < 1) return Bad(f("band_hz"), "a band containing at least one STFT bin, width", band_max_hz - band_min_hz);
   if (azimuths < 4 || azimuths > kMaxAzimuths)
     return Bad(f("azimuths"), "an integer in [4, " + std::to_string(kMaxAzimuths) + "]", azimuths);

@@ -1,21 +1,9 @@
 #include <cmath>
-#include <iomanip>
-#include <sstream>
 
 #include "sensor/array_geometry.h"
 #include "sensor/laser.h"
 
 namespace sonomap::sensor {
-namespace {
-
-std::string Num(double v) {
-  std::ostringstream s;
-  s << std::setprecision(12) << v;
-  return s.str();
-}
-
-}  // namespace
-
 Status ArrayGeometry::Validate(const std::string& prefix) const {
   if (microphones.size() < 2 || microphones.size() > static_cast<size_t>(kMaxMicrophones))
     return Status::Error(prefix + "microphones: expected 2 to " + std::to_string(kMaxMicrophones) + ", got " +
@@ -24,13 +12,13 @@ Status ArrayGeometry::Validate(const std::string& prefix) const {
     if (!microphones[i].allFinite())
       return Status::Error(prefix + "microphones[" + std::to_string(i) + "]: expected finite coordinates");
   if (!(sample_rate_hz >= 1000 && sample_rate_hz <= 384000))
-    return Status::Error(prefix + "fs: expected a sampling rate in [1000, 384000] Hz, got " + Num(sample_rate_hz));
+    return Status::Error(prefix + "fs: expected a sampling rate in [1000, 384000] Hz, got " + NumberText(sample_rate_hz));
   return OkStatus();
 }
 
 Status LaserMounting::Validate(const std::string& prefix) const {
   const auto bad = [&](const char* field, const std::string& what, double v) {
-    return Status::Error(prefix + field + ": expected " + what + ", got " + Num(v));
+    return Status::Error(prefix + field + ": expected " + what + ", got " + NumberText(v));
   };
   if (name.empty() || name.size() > 64 || name.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_-") != std::string::npos)
     return Status::Error(prefix + "name: expected 1-64 characters of [a-z0-9_-], got \"" + name + "\"");
