@@ -21,8 +21,8 @@ bool IsLoopback(const std::string& host) {
 Server::Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest)
     : options_(std::move(options)),
       auth_(std::move(auth)),
-      io_(options_.threads),
-      shared_(std::make_unique<SharedState>(options_, auth_, rest, metrics, ingest)) {}
+      shared_(std::make_unique<SharedState>(options_, auth_, rest, metrics, ingest)),
+      io_(options_.threads) {}
 
 Server::~Server() = default;
 

@@ -37,8 +37,11 @@ class Server {
  private:
   ServerOptions options_;
   Auth auth_;
-  boost::asio::io_context io_;
+  // Declared before io_, so destroyed after it: handlers still pending when
+  // the loop stops are destroyed with io_, and the sessions they hold read
+  // the shared state in their destructors.
   std::unique_ptr<SharedState> shared_;
+  boost::asio::io_context io_;
   std::shared_ptr<Listener> listener_;
 };
 
