@@ -7,12 +7,13 @@ add_library(sonomap_common STATIC
   sha256.cpp
   json_reader.cpp
   status.cpp
+  output_file.cpp
 )
 sonomap_expose(sonomap_common common)
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(sonomap_common
   PUBLIC Eigen3::Eigen sonomap_proto Boost::json
-  PRIVATE OpenCV::core OpenCV::imgcodecs)
+  PRIVATE OpenCV::core OpenCV::imgcodecs OpenCV::imgproc)
 
 # The one translation unit that compiles Boost.Asio and Boost.Beast, linked by
 # the networking folders only (robot_agent/uplink, server/net).

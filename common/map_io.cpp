@@ -1,12 +1,17 @@
 #include "common/map_io.h"
 
+#include <algorithm>
+
 #include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
+
+#include "common/output_file.h"
 
 namespace sonomap {
 namespace {
@@ -155,12 +160,13 @@ Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path) {
     }
   }
   const fs::path image_path = yaml.parent_path() / image_name;
+  PendingOutput pending_image(image_path.string()), pending_yaml(yaml_path);
   try {
-    if (!cv::imwrite(image_path.string(), image)) return Status::Error(image_path.string() + ": cannot write");
+    if (!cv::imwrite(pending_image.path(), image)) return Status::Error(image_path.string() + ": cannot write");
   } catch (const cv::Exception& e) {
     return Status::Error(image_path.string() + ": cannot write: " + e.what());
   }
-  std::ofstream out(yaml_path);
+  std::ofstream out(pending_yaml.path());
   if (!out) return Status::Error(yaml_path + ": cannot write");
   char buf[512];
   std::snprintf(buf, sizeof buf,
@@ -170,7 +176,69 @@ Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path) {
   out << buf;
   out.close();
   if (!out) return Status::Error(yaml_path + ": write failed");
-  return OkStatus();
+  SONOMAP_RETURN_IF_ERROR(pending_image.Commit());
+  return pending_yaml.Commit();
+}
+
+Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path, const std::vector<Eigen::Vector2d>& trajectory,
+                  const std::vector<MapMarker>& sources) {
+  if (grid.width() <= 0 || grid.height() <= 0) return Status::Error(png_path + ": the map is empty");
+  const int scale = std::clamp(800 / std::max(grid.width(), grid.height()), 1, 16);
+  constexpr int kMargin = 40;
+  const int w = grid.width() * scale, h = grid.height() * scale;
+  cv::Mat image(h + 2 * kMargin, w + 2 * kMargin, CV_8UC3, cv::Scalar(255, 255, 255));
+  for (int y = 0; y < grid.height(); ++y)
+    for (int x = 0; x < grid.width(); ++x) {
+      const Cell c = grid.at({x, y});
+      const cv::Scalar colour = c == Cell::kOccupied ? cv::Scalar(0, 0, 0)
+                                : c == Cell::kFree   ? cv::Scalar(255, 255, 255)
+                                                     : cv::Scalar(190, 190, 190);
+      cv::rectangle(image, cv::Rect(kMargin + x * scale, kMargin + (grid.height() - 1 - y) * scale, scale, scale),
+                    colour, cv::FILLED);
+    }
+  const auto pixel = [&](const Eigen::Vector2d& p) {
+    const Eigen::Vector2d u = (p - grid.origin()) / grid.resolution() * scale;
+    return cv::Point(kMargin + static_cast<int>(std::lround(u.x())), kMargin + h - static_cast<int>(std::lround(u.y())));
+  };
+  cv::rectangle(image, cv::Rect(kMargin - 1, kMargin - 1, w + 2, h + 2), cv::Scalar(0, 0, 0));
+  const auto label = [&](const std::string& text, cv::Point at, const cv::Scalar& colour) {
+    cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv::LINE_AA);
+  };
+  for (size_t i = 1; i < trajectory.size(); ++i)
+    cv::line(image, pixel(trajectory[i - 1]), pixel(trajectory[i]), cv::Scalar(200, 90, 20), 2, cv::LINE_AA);
+  if (!trajectory.empty()) cv::circle(image, pixel(trajectory.front()), 4, cv::Scalar(200, 90, 20), cv::FILLED);
+  for (const MapMarker& s : sources) {
+    const cv::Point p = pixel(s.position);
+    cv::circle(image, p, 5, cv::Scalar(30, 30, 220), cv::FILLED);
+    label(s.label, {p.x + 7, p.y - 7}, cv::Scalar(30, 30, 220));
+  }
+  // The world origin, when it is on the map.
+  const cv::Point o = pixel(Eigen::Vector2d::Zero());
+  if (o.x >= kMargin && o.x <= kMargin + w && o.y >= kMargin && o.y <= kMargin + h) {
+    cv::arrowedLine(image, o, {o.x + 25, o.y}, cv::Scalar(0, 0, 200), 1, cv::LINE_AA, 0, 0.3);
+    cv::arrowedLine(image, o, {o.x, o.y - 25}, cv::Scalar(0, 150, 0), 1, cv::LINE_AA, 0, 0.3);
+    label("origin", {o.x + 4, o.y + 14}, cv::Scalar(0, 0, 0));
+  }
+  // A scale bar of a round length about a fifth of the width.
+  const double width_m = grid.width() * grid.resolution();
+  double bar_m = std::pow(10.0, std::floor(std::log10(width_m / 5)));
+  for (double m : {5.0, 2.0})
+    if (bar_m * m <= width_m / 5) { bar_m *= m; break; }
+  const int bar_px = static_cast<int>(std::lround(bar_m / grid.resolution() * scale));
+  const int y = kMargin + h + 22;
+  cv::line(image, {kMargin, y}, {kMargin + bar_px, y}, cv::Scalar(0, 0, 0), 2);
+  char text[64];
+  std::snprintf(text, sizeof text, "%g m", bar_m);
+  label(text, {kMargin + bar_px + 8, y + 5}, cv::Scalar(0, 0, 0));
+  std::snprintf(text, sizeof text, "%d x %d cells at %g m", grid.width(), grid.height(), grid.resolution());
+  label(text, {kMargin, kMargin - 14}, cv::Scalar(0, 0, 0));
+  PendingOutput pending(png_path);
+  try {
+    if (!cv::imwrite(pending.path(), image)) return Status::Error(png_path + ": cannot write");
+  } catch (const cv::Exception& e) {
+    return Status::Error(png_path + ": cannot write: " + e.what());
+  }
+  return pending.Commit();
 }
 
 }  // namespace sonomap

@@ -9,6 +9,7 @@
 // map_saver does), so a saved and loaded map is the same map cell for cell.
 
 #include <string>
+#include <vector>
 
 #include "common/occupancy_grid.h"
 #include "common/status.h"
@@ -21,5 +22,16 @@ Result<OccupancyGrid> LoadMap(const std::string& yaml_path);
 
 // Writes `yaml_path` and, beside it, the image `<stem>.pgm`.
 Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path);
+
+// A map for people, as a PNG: walls black, free white, unknown grey, a
+// scale bar, the world origin, and when given the robot's trajectory (blue)
+// and labelled source positions (red). Small grids are scaled up to about
+// 800 pixels; large ones are drawn one pixel per cell.
+struct MapMarker {
+  std::string label;
+  Eigen::Vector2d position;  // world frame, metres
+};
+Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path,
+                  const std::vector<Eigen::Vector2d>& trajectory = {}, const std::vector<MapMarker>& sources = {});
 
 }  // namespace sonomap

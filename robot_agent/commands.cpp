@@ -9,6 +9,7 @@
 #include <limits>
 
 #include "common/map_io.h"
+#include "common/output_file.h"
 #include "common/time.h"
 #include "robot_agent/doa/doa_pipeline.h"
 #include "robot_agent/frames/agent_loop.h"
@@ -47,9 +48,9 @@ struct RecordSummary {
 };
 
 // Writes any sensor source (a simulation, a live driver) into a recording directory.
-Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& out_dir, bool quiet) {
+Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& out_dir, bool replace, bool quiet) {
   const auto& setup = source.setup();
-  auto writer = io::RecordingWriter::Create(out_dir, setup);
+  auto writer = io::RecordingWriter::Create(out_dir, setup, replace);
   if (!writer.ok()) return writer.status();
   RecordSummary summary;
   summary.channels = setup.array.channels();
@@ -83,6 +84,7 @@ sim::SimulatorOptions SimOptions(const CliArgs& args, Status& status) {
     if (*duration <= 0) status = Status::Error("--duration: expected a positive number of seconds, got " + *args.Get("duration"));
     options.duration_s = *duration;
   }
+  options.force = args.Has("force");
   return options;
 }
 
@@ -98,7 +100,8 @@ void PrintSummary(const std::string& out, const RecordSummary& s) {
 
 const std::vector<CliOption> kSimOptions = {
     {"seed", "N", "random seed", "the scenario's"},
-    {"duration", "S", "simulated seconds", "until the path ends"},
+    {"duration", "S", "simulated seconds, at most 3600 without --force", "until the path ends"},
+    {"force", "", "allow runs over 3600 s (up to 7 days); with record, replace an existing recording", ""},
     {"quiet", "", "no progress output", ""},
 };
 
@@ -114,9 +117,11 @@ int RunRecord(const CliArgs& args) {
   Status status;
   const auto options = SimOptions(args, status);
   if (!status.ok()) return Fail("record", status.message());
+  if (const Status s = CheckOutputPath("--out", *out, {*scenario}, args.Has("force")); !s.ok())
+    return Fail("record", s.message());
   auto source = sim::OpenSimulation(*scenario, options);
   if (!source.ok()) return Fail("record", source.message());
-  auto summary = Record(**source, *out, args.Has("quiet"));
+  auto summary = Record(**source, *out, args.Has("force"), args.Has("quiet"));
   if (!summary.ok()) return Fail("record", summary.message());
   PrintSummary(*out, *summary);
   return 0;
@@ -126,16 +131,27 @@ int RunMap(const CliArgs& args) {
   const auto scenario_path = args.Get("scenario");
   const auto out = args.Get("out");
   if (!scenario_path || !out) return Usage("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
+  const std::string pgm = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".pgm")).string();
+  for (const std::string& path : {*out, pgm})
+    if (const Status s = CheckOutputPath("--out", path, {*scenario_path}); !s.ok()) return Fail("map", s.message());
   auto scenario = sim::LoadScenario(*scenario_path);
   if (!scenario.ok()) return Fail("map", scenario.message());
   const sim::World world(*scenario);
   const Status saved = SaveMap(world.prior_map(), *out);
   if (!saved.ok()) return Fail("map", saved.message());
+  std::vector<Eigen::Vector2d> planned = {scenario->robot.start.translation()};
+  planned.insert(planned.end(), scenario->robot.path.begin(), scenario->robot.path.end());
+  std::vector<MapMarker> sources;
+  for (const auto& s : scenario->sources) sources.push_back({s.id, s.position});
+  const std::string png = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".png")).string();
+  if (const Status s = CheckOutputPath("--out", png, {*scenario_path}); !s.ok()) return Fail("map", s.message());
+  if (const Status s = SaveMapPng(world.prior_map(), png, planned, sources); !s.ok()) return Fail("map", s.message());
   const auto& grid = world.prior_map();
   size_t counts[3] = {};
   for (Cell c : grid.cells()) ++counts[c == Cell::kFree ? 0 : c == Cell::kOccupied ? 1 : 2];
   std::printf("wrote %s: %d x %d cells at %.3f m, %zu free, %zu occupied, %zu unknown\n", out->c_str(), grid.width(),
               grid.height(), grid.resolution(), counts[0], counts[1], counts[2]);
+  std::printf("wrote %s: the map with the planned path and the sources\n", png.c_str());
   return 0;
 }
 
@@ -144,17 +160,57 @@ int RunInspect(const CliArgs& args) {
   if (!dir) return Usage("inspect", "--recording DIR is required (see --help)");
   auto reader = io::RecordingReader::Open(*dir);
   if (!reader.ok()) return Fail("inspect", reader.message());
-  const auto& r = **reader;
+  auto& r = **reader;
   const auto& setup = r.setup();
+  // The audio in full: every sample finite, and as many frames as the header says.
+  const size_t q = r.channels();
+  const double fs = setup.array.sample_rate_hz;
+  std::vector<float> chunk(4096 * q);
+  int64_t frames = 0;
+  float peak = 0;
+  Progress progress("inspect audio", r.duration_s(), args.Has("quiet"));
+  while (const size_t got = r.ReadAudio(chunk.data(), 4096)) {
+    for (size_t i = 0; i < got * q; ++i) {
+      const float v = chunk[i];
+      if (!std::isfinite(v)) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "%s: audio.wav: sample %lld (t = %.6f s), channel %zu is %s", dir->c_str(),
+                      static_cast<long long>(frames) + static_cast<long long>(i / q),
+                      static_cast<double>(frames + static_cast<int64_t>(i / q)) / fs, i % q, std::isnan(v) ? "NaN" : "infinite");
+        return Fail("inspect", buf);
+      }
+      peak = std::max(peak, std::abs(v));
+    }
+    frames += static_cast<int64_t>(got);
+    progress.Update(static_cast<double>(frames) / fs);
+  }
+  progress.Finish(static_cast<double>(frames) / fs);
+  if (frames != r.audio_frames())
+    return Fail("inspect", *dir + ": audio.wav: the header declares " + std::to_string(r.audio_frames()) +
+                               " frames, " + std::to_string(frames) + " could be read");
+  // At least one scan must fit, or every frame would be empty.
+  const auto& p = setup.processing;
+  const int64_t scan_samples = p.WindowSamples(fs) + static_cast<int64_t>(p.frames_per_scan - 1) * p.HopSamples(fs);
+  if (scan_samples > frames) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "%s: meta.json: processing: one scan needs %.3f s of audio (window_s, hop_s, "
+                  "frames_per_scan %d), the recording has %.3f s", dir->c_str(), static_cast<double>(scan_samples) / fs,
+                  p.frames_per_scan, static_cast<double>(frames) / fs);
+    return Fail("inspect", buf);
+  }
   std::printf("%s: valid recording of \"%s\"\n", dir->c_str(), setup.name.c_str());
-  std::printf("  audio: %zu channels at %.0f Hz, %.2f s\n", r.channels(), setup.array.sample_rate_hz, r.duration_s());
+  std::printf("  audio: %zu channels at %.0f Hz, %.2f s, all samples finite, peak %.3g Pa (%.1f dB SPL)\n", r.channels(),
+              fs, r.duration_s(), static_cast<double>(peak), 20 * std::log10(std::max(static_cast<double>(peak), 1e-12) / 20e-6));
   std::printf("  odometry: %zu poses; ground truth: %zu poses\n", r.odometry().size(), r.ground_truth().size());
   for (size_t l = 0; l < setup.lasers.size(); ++l)
     std::printf("  laser %s: %zu sweeps of %d rays\n", setup.lasers[l].name.c_str(), r.laser_scan_count(l),
                 setup.lasers[l].rays);
   std::printf("  map: %d x %d cells at %.3f m\n", setup.map.width(), setup.map.height(), setup.map.resolution());
-  std::printf("  processing: %s, %d azimuths, band %.0f-%.0f Hz\n", sensor::MethodNames(setup.processing.methods).c_str(),
-              setup.processing.azimuths, setup.processing.band_min_hz, setup.processing.band_max_hz);
+  std::printf("  processing: %s, %d azimuths, band %.0f-%.0f Hz, %.0f ms per scan\n",
+              sensor::MethodNames(p.methods).c_str(), p.azimuths, p.band_min_hz, p.band_max_hz,
+              1e3 * static_cast<double>(scan_samples) / fs);
+  if (!setup.truth_sources.empty())
+    std::printf("  truth: the positions of %zu source%s\n", setup.truth_sources.size(), setup.truth_sources.size() == 1 ? "" : "s");
   return 0;
 }
 
@@ -193,28 +249,51 @@ int RunDoa(const CliArgs& args) {
   auto pipeline = doa::DoaPipeline::Create(options, 10);
   if (!pipeline.ok()) return Fail("doa", pipeline.message());
 
+  for (const char* flag : {"out", "plot"})
+    if (const auto path = args.Get(flag))
+      if (const Status s = CheckOutputPath(std::string("--") + flag, *path, {*dir}); !s.ok()) return Fail("doa", s.message());
   FILE* csv = nullptr;
+  std::optional<PendingOutput> csv_output;
   if (const auto out = args.Get("out")) {
-    csv = std::fopen(out->c_str(), "w");
+    csv_output.emplace(*out);
+    csv = std::fopen(csv_output->path().c_str(), "w");
     if (!csv) return Fail("doa", "--out: cannot write " + *out);
-    WriteDoaCsvHeader(csv, options.processing.azimuths);
   }
   const double fs = options.array.sample_rate_hz;
   const size_t q = options.array.channels();
+  const auto& truth_poses = (*reader)->ground_truth();
+  const auto& truth_sources = setup.truth_sources;
+  std::optional<DoaPlot> plot;
+  if (args.Has("plot"))
+    plot.emplace("DoA " + std::string(sensor::MethodName(options.method)) + ": " + setup.name + " (" +
+                     std::to_string(options.processing.azimuths) + " azimuths)",
+                 (*reader)->duration_s(), options.method == sensor::DoaMethod::kSrp);
+  // Robot-frame bearings of the true sources at time t, from the nearest true pose.
+  const auto bearings_at = [&](double t_s) {
+    std::vector<double> out;
+    if (truth_poses.empty() || truth_sources.empty()) return out;
+    const Time t = setup.start_time + FromSeconds(t_s);
+    auto it = std::lower_bound(truth_poses.begin(), truth_poses.end(), t,
+                               [](const sensor::TimedPose& p, Time v) { return p.time < v; });
+    if (it == truth_poses.end()) --it;
+    const Pose2& pose = it->pose;
+    for (const auto& src : truth_sources)
+      out.push_back(WrapAngle(std::atan2(src.position.y() - pose.y, src.position.x() - pose.x) - pose.theta));
+    return out;
+  };
   std::vector<float> chunk(4096 * q);
   std::vector<doa::AudioScan> scans;
-  std::vector<std::vector<float>> plot_rows;
   size_t total_scans = 0;
   double cpu_s = 0;
   Progress progress("doa " + std::string(sensor::MethodName(options.method)), (*reader)->duration_s(), args.Has("quiet"));
   const auto emit = [&] {
     for (const auto& scan : scans) {
-      if (csv) WriteDoaCsvRow(csv, scan, fs);
-      if (args.Has("plot")) {
-        std::vector<float> db(scan.powers.size());
-        for (size_t i = 0; i < db.size(); ++i) db[i] = static_cast<float>(ScanDb(scan.calibrated, scan.powers[i]));
-        plot_rows.push_back(std::move(db));
+      if (csv) {
+        if (total_scans == 0) WriteDoaCsvHeader(csv, scan);
+        WriteDoaCsvRow(csv, scan, fs);
       }
+      const double t_s = scan.centre_sample() / fs;
+      if (plot) plot->Add(t_s, scan, bearings_at(t_s));
       ++total_scans;
     }
     scans.clear();
@@ -235,14 +314,22 @@ int RunDoa(const CliArgs& args) {
   cpu_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   emit();
   progress.Finish(done_s);
+  if (csv && total_scans == 0) std::fprintf(csv, "t_s,peaks_deg,peaks_db\n");
   if (csv && std::fclose(csv) != 0) return Fail("doa", "--out: write failed");
-  if (const auto plot = args.Get("plot")) {
-    const Status s = WriteDoaPlot(*plot, plot_rows);
-    if (!s.ok()) return Fail("doa", s.message());
+  if (csv_output)
+    if (const Status s = csv_output->Commit(); !s.ok()) return Fail("doa", s.message());
+  if (plot) {
+    PendingOutput png(*args.Get("plot"));
+    if (const Status s = plot->Write(png.path()); !s.ok()) return Fail("doa", s.message());
+    if (const Status s = png.Commit(); !s.ok()) return Fail("doa", s.message());
   }
   std::printf("%zu scans (%s, %d azimuths, band %.0f-%.0f Hz) from %.1f s of audio; DoA took %.3f s: %.0fx real time\n",
               total_scans, sensor::MethodName(options.method), options.processing.azimuths, options.processing.band_min_hz,
               options.processing.band_max_hz, done_s, cpu_s, cpu_s > 0 ? done_s / cpu_s : 0.0);
+  if (csv_output) std::printf("wrote %s: one row per scan, dB per azimuth (columns db_az_DEG)\n", args.Get("out")->c_str());
+  if (plot)
+    std::printf("wrote %s: azimuth-time plot, %d x %d bins%s\n", args.Get("plot")->c_str(), DoaPlot::kColumns,
+                DoaPlot::kRows, truth_sources.empty() || truth_poses.empty() ? "" : ", true bearings in cyan");
   return 0;
 }
 
@@ -273,7 +360,8 @@ std::string DefaultSpoolPath(const std::string& robot) {
 
 // Runs the frame pipeline over a sensor source into the sinks the flags ask
 // for; the summary goes to stdout.
-int BuildFrames(const char* command, sensors::SensorSource& source, const CliArgs& args) {
+int BuildFrames(const char* command, sensors::SensorSource& source, const CliArgs& args,
+                const std::vector<std::string>& inputs) {
   const auto& setup = source.setup();
   frames::FrameBuilderOptions options;
   options.processing = setup.processing;
@@ -287,6 +375,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   std::vector<sensors::FrameSink*> sinks;
   std::unique_ptr<io::FrameFileSink> file;
   if (const auto out = args.Get("out")) {
+    if (const Status s = CheckOutputPath("--out", *out, inputs); !s.ok()) return Fail(command, s.message());
     auto created = io::FrameFileSink::Create(*out, (*builder)->MakeHello());
     if (!created.ok()) return Fail(command, created.message());
     file = std::move(created).value();
@@ -363,7 +452,7 @@ int RunSimulate(const CliArgs& args) {
   if (!status.ok()) return Fail("simulate", status.message());
   auto source = sim::OpenSimulation(*scenario, options);
   if (!source.ok()) return Fail("simulate", source.message());
-  return BuildFrames("simulate", **source, args);
+  return BuildFrames("simulate", **source, args, {*scenario});
 }
 
 int RunReplay(const CliArgs& args) {
@@ -371,7 +460,7 @@ int RunReplay(const CliArgs& args) {
   if (!dir) return Usage("replay", "--recording DIR is required (see --help)");
   auto source = io::OpenRecording(*dir);
   if (!source.ok()) return Fail("replay", source.message());
-  return BuildFrames("replay", **source, args);
+  return BuildFrames("replay", **source, args, {*dir});
 }
 
 int RunFrames(const CliArgs& args) {
@@ -381,44 +470,76 @@ int RunFrames(const CliArgs& args) {
   auto reader = io::FrameFileReader::Open(*path);
   if (!reader.ok()) return Fail("frames", reader.message());
   const bool csv = args.Has("csv");
+  const bool allow_truncated = args.Has("allow-truncated");
   if (csv) std::printf("%s\n", FramesCsvHeader());
   v1::AgentMessage m;
-  uint64_t frames = 0;
+  uint64_t frames = 0, last_seq = 0;
   int64_t first_ns = 0, last_ns = 0, start_ns = 0;
   std::string description, methods;
   size_t lasers = 0, azimuths = 0;
   double sum_peaks = 0;
-  while (true) {
+  bool hello = false, ended = false;
+  std::string damage;  // why the file is not a whole session
+  const auto at = [&] {
+    return *path + ": message " + std::to_string((*reader)->index()) + " at byte " + std::to_string((*reader)->offset());
+  };
+  while (damage.empty()) {
     auto more = (*reader)->Next(m);
-    if (!more.ok()) return Fail("frames", more.message());
+    if (!more.ok()) {
+      damage = more.message();
+      break;
+    }
     if (!*more) break;
-    if (m.has_hello()) {
+    if (ended) {
+      damage = at() + ": a message after the EndSession";
+    } else if (m.has_hello()) {
+      if (hello) damage = at() + ": a second Hello";
+      hello = true;
       start_ns = m.hello().started_at_unix_ns();
       description = m.hello().source_description();
-      continue;
+    } else if (!hello) {
+      damage = at() + ": expected the Hello first";
+    } else if (m.has_end_session()) {
+      ended = true;
+      if (m.end_session().last_seq() != last_seq)
+        damage = at() + ": the EndSession says last_seq " + std::to_string(m.end_session().last_seq()) +
+                 " after frame " + std::to_string(last_seq);
+    } else if (!m.has_frame()) {
+      damage = at() + ": neither a Hello, a Frame nor an EndSession";
+    } else {
+      const auto& f = m.frame();
+      if (f.seq() != last_seq + 1) {
+        damage = at() + ": frame seq " + std::to_string(f.seq()) + " after " + std::to_string(last_seq);
+        break;
+      }
+      last_seq = f.seq();
+      if (frames++ == 0) first_ns = f.time_unix_ns();
+      last_ns = f.time_unix_ns();
+      lasers = static_cast<size_t>(f.lasers_size());
+      methods.clear();
+      for (const auto& scan : f.audio_scans()) {
+        const auto method = sensor::FromProto(scan.method());
+        methods += (methods.empty() ? "" : ",") + std::string(method.ok() ? sensor::MethodName(*method) : "unknown");
+        azimuths = static_cast<size_t>(scan.powers_size());
+        sum_peaks += scan.peaks_size();
+      }
+      if (csv) PrintFramesCsv(f, start_ns);
     }
-    if (!m.has_frame()) continue;
-    const auto& f = m.frame();
-    if (frames++ == 0) first_ns = f.time_unix_ns();
-    last_ns = f.time_unix_ns();
-    lasers = static_cast<size_t>(f.lasers_size());
-    methods.clear();
-    for (const auto& scan : f.audio_scans()) {
-      const auto method = sensor::FromProto(scan.method());
-      methods += (methods.empty() ? "" : ",") + std::string(method.ok() ? sensor::MethodName(*method) : "unknown");
-      azimuths = static_cast<size_t>(scan.powers_size());
-      sum_peaks += scan.peaks_size();
-    }
-    if (csv) PrintFramesCsv(f, start_ns);
   }
+  if (damage.empty() && !ended) damage = *path + ": no EndSession after frame " + std::to_string(last_seq) + " (cut short?)";
   if (!csv) {
     const size_t scans_per_frame = std::max<size_t>(1, static_cast<size_t>(std::count(methods.begin(), methods.end(), ',')) + 1);
     std::printf("%s: %llu frames (%s), t = %.2f .. %.2f s, scans %s of %zu azimuths, %zu laser scans per frame, "
-                "%.1f peaks per scan\n",
+                "%.1f peaks per scan%s\n",
                 path->c_str(), static_cast<unsigned long long>(frames), description.c_str(),
                 static_cast<double>(first_ns - start_ns) * 1e-9, static_cast<double>(last_ns - start_ns) * 1e-9,
                 methods.c_str(), azimuths, lasers,
-                frames ? sum_peaks / static_cast<double>(frames * scans_per_frame) : 0.0);
+                frames ? sum_peaks / static_cast<double>(frames * scans_per_frame) : 0.0,
+                damage.empty() ? "" : " (read up to the damage)");
+  }
+  if (!damage.empty()) {
+    if (!allow_truncated) return Fail("frames", damage + "; --allow-truncated reads the frames before it");
+    std::fprintf(stderr, "sonomap-agent frames: warning: %s\n", damage.c_str());
   }
   return 0;
 }
@@ -444,7 +565,7 @@ int RunDemo(const CliArgs& args) {
   for (auto& w : words) argv.push_back(w.data());
   auto frame_args = CliArgs::Parse(static_cast<int>(argv.size()), argv.data(), 1, kFrameOptions);
   if (!frame_args.ok()) return Fail("demo", frame_args.message());
-  const int rc = BuildFrames("demo", **source, *frame_args);
+  const int rc = BuildFrames("demo", **source, *frame_args, {scenario});
   if (rc != 0) return rc;
   std::printf("look at them:  build/bin/sonomap-agent frames --file %s --csv | head\n", frames_path.c_str());
   std::printf("record the same run to listen to it: build/bin/sonomap-agent record --scenario %s --out rec\n",
@@ -469,7 +590,8 @@ const std::vector<Command>& Commands() {
        RunReplay},
       {"frames", "summarise a frames file, or print one CSV line per frame and audio scan", "FILE | --file FILE [--csv]",
        {{"file", "FILE", "frames file (sonomap-frames/1)", ""},
-        {"csv", "", "seq,t,x,y,theta_deg,method,peaks_deg per frame and scan", ""}},
+        {"csv", "", "seq,t,x,y,theta_deg,method,peaks_deg per frame and scan", ""},
+        {"allow-truncated", "", "exit 0 on a file cut short or damaged: read the frames before the damage", ""}},
        RunFrames, 1},
       {"record", "simulate a scenario and write a recording directory", "--scenario FILE --out DIR [options]",
        With({{"scenario", "FILE", "scenario file (sonomap-scenario/1)", ""},
@@ -477,19 +599,20 @@ const std::vector<Command>& Commands() {
             kSimOptions),
        RunRecord},
       {"map", "export a scenario's prior occupancy grid (ROS map_server PGM+YAML)", "--scenario FILE --out FILE.yaml",
-       {{"scenario", "FILE", "scenario file", ""}, {"out", "FILE.yaml", "map YAML to write (the PGM goes beside it)", ""}},
+       {{"scenario", "FILE", "scenario file", ""}, {"out", "FILE.yaml", "map YAML to write (the PGM and a PNG for people go beside it)", ""}},
        RunMap},
       {"doa", "compute the direction-of-arrival scans of a recording", "--recording DIR [options]",
        {{"recording", "DIR", "recording directory", ""},
         {"method", "M", "srp, srp_phat or music", "the first of the recording's processing.methods"},
         {"azimuths", "N", "steering directions", "the recording's processing.azimuths"},
         {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the recording's"},
-        {"out", "FILE.csv", "one row per scan: t, peaks_deg, peaks_db, p0..p{N-1} (dB)", "none: summary only"},
-        {"plot", "FILE.png", "azimuth-time spectrogram", ""},
+        {"out", "FILE.csv", "one row per scan: t_s, peaks_deg, peaks_db, then dB at each azimuth (db_az_DEG, robot frame)",
+         "none: summary only"},
+        {"plot", "FILE.png", "azimuth-time plot (fixed size, one dB scale, true bearings when known)", ""},
         {"quiet", "", "no progress output", ""}},
        RunDoa},
-      {"inspect", "check a recording directory and summarise it", "--recording DIR",
-       {{"recording", "DIR", "recording directory", ""}},
+      {"inspect", "check a recording directory in full (every file, every sample) and summarise it", "--recording DIR",
+       {{"recording", "DIR", "recording directory", ""}, {"quiet", "", "no progress output", ""}},
        RunInspect},
   };
   return commands;

@@ -16,12 +16,35 @@ namespace sonomap::agent {
 // dimensionless value otherwise.
 double ScanDb(bool calibrated, double power);
 
-// `doa --out`: the header (t, peaks_deg, peaks_db, p0..p{N-1}) and one row per scan.
-void WriteDoaCsvHeader(FILE* csv, int azimuths);
+// `doa --out`: the header and one row per scan. Columns: t_s (the scan's
+// centre, seconds from the start of the recording), peaks_deg and peaks_db
+// (';'-separated, strongest first), then one column per steering azimuth,
+// named for it, e.g. `db_az_90.0`: the scan's value in dB (dB SPL re 20 uPa
+// for calibrated SRP, else dB of the dimensionless value) at that azimuth
+// in degrees, robot frame (0 = ahead, counter-clockwise positive).
+void WriteDoaCsvHeader(FILE* csv, const doa::AudioScan& first_scan);
 void WriteDoaCsvRow(FILE* csv, const doa::AudioScan& scan, double fs);
 
-// `doa --plot`: rows of dB per azimuth, one per scan, as a PNG.
-Status WriteDoaPlot(const std::string& path, const std::vector<std::vector<float>>& rows_db);
+// `doa --plot`: an azimuth-time image of fixed size whatever the length:
+// time is binned (the maximum of the scans in a bin per azimuth, which keeps
+// short events), one dB scale for the whole plot with a colour bar, labelled
+// axes, and the true bearings of the sources overlaid when known. Memory is
+// fixed (kRows x kColumns) whatever the length of the recording.
+class DoaPlot {
+ public:
+  static constexpr int kRows = 540, kColumns = 720;
+  DoaPlot(std::string title, double duration_s, bool calibrated);
+  // `t_s`: seconds from the start; `truth_bearings`: robot-frame radians.
+  void Add(double t_s, const doa::AudioScan& scan, const std::vector<double>& truth_bearings);
+  Status Write(const std::string& path) const;
+
+ private:
+  std::string title_;
+  double duration_s_;
+  bool calibrated_;
+  std::vector<float> db_;         // kRows x kColumns, -inf = no scan
+  std::vector<std::vector<double>> truth_;  // per row
+};
 
 // `frames --csv`: the header, and one line per frame and audio scan.
 const char* FramesCsvHeader();

@@ -1,8 +1,11 @@
 #pragma once
 // Progress of a long job on stderr: on a terminal one line rewritten in
-// place; otherwise a line every 10 %.
+// place; otherwise a line every 10 %. With a known total, each line ends in
+// the estimated time left at the rate so far.
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <unistd.h>
@@ -22,12 +25,12 @@ class Progress {
     const int percent = total_s_ > 0 ? static_cast<int>(std::min(99.0, 100.0 * done_s / total_s_)) : 0;
     if (tty_) {
       if (wall - last_print_ < 0.2) return;
-      std::fprintf(stderr, "\r%s %3d%%  %7.1f s  %5.1fx real time ", label_.c_str(), percent, done_s,
-                   wall > 0 ? done_s / wall : 0.0);
+      std::fprintf(stderr, "\r%s %3d%%  %7.1f s  %5.1fx real time%s ", label_.c_str(), percent, done_s,
+                   wall > 0 ? done_s / wall : 0.0, Eta(done_s, wall).c_str());
     } else {
       if (percent < next_percent_) return;
-      std::fprintf(stderr, "%s %3d%%  %7.1f s  %5.1fx real time\n", label_.c_str(), percent, done_s,
-                   wall > 0 ? done_s / wall : 0.0);
+      std::fprintf(stderr, "%s %3d%%  %7.1f s  %5.1fx real time%s\n", label_.c_str(), percent, done_s,
+                   wall > 0 ? done_s / wall : 0.0, Eta(done_s, wall).c_str());
       next_percent_ = percent / 10 * 10 + 10;
     }
     last_print_ = wall;
@@ -43,6 +46,16 @@ class Progress {
   }
 
  private:
+  std::string Eta(double done_s, double wall_s) const {
+    if (!(total_s_ > 0) || !(done_s > 0) || wall_s < 0.5) return "";
+    const long left = std::lround(std::max(0.0, wall_s * (total_s_ - done_s) / done_s));
+    char buf[48];
+    if (left >= 3600) std::snprintf(buf, sizeof buf, "  ETA %ldh%02ldm", left / 3600, left / 60 % 60);
+    else if (left >= 60) std::snprintf(buf, sizeof buf, "  ETA %ldm%02lds", left / 60, left % 60);
+    else std::snprintf(buf, sizeof buf, "  ETA %lds", left);
+    return buf;
+  }
+
   std::string label_;
   double total_s_;
   bool quiet_, tty_;

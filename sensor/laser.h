@@ -11,6 +11,7 @@
 namespace sonomap::sensor {
 
 inline constexpr int kMaxLaserRays = 100000;
+inline constexpr double kMaxLaserRange = 1000.0;  // metres
 
 struct LaserMounting {
   std::string name;               // [a-z0-9_-]+, unique per robot

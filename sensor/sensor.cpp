@@ -27,7 +27,7 @@ Status LaserMounting::Validate(const std::string& prefix) const {
   if (!(height >= 0 && height < 100)) return bad("height", "a height in [0, 100) m", height);
   if (!(fov > 0 && fov <= kTwoPi + 1e-9)) return bad("fov_deg", "a field of view in (0, 360]", RadToDeg(fov));
   if (rays < 1 || rays > kMaxLaserRays) return bad("rays", "an integer in [1, " + std::to_string(kMaxLaserRays) + "]", rays);
-  if (!(max_range > 0 && max_range <= 1000)) return bad("max_range", "a range in (0, 1000] m", max_range);
+  if (!(max_range > 0 && max_range <= kMaxLaserRange)) return bad("max_range", "a range in (0, 1000] m", max_range);
   if (!(range_noise_std >= 0 && range_noise_std < 10)) return bad("range_noise_std", "a std in [0, 10) m", range_noise_std);
   if (!(rate_hz > 0 && rate_hz <= 1000)) return bad("rate_hz", "a rate in (0, 1000] Hz", rate_hz);
   return OkStatus();

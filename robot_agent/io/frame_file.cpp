@@ -10,9 +10,8 @@
 namespace sonomap::io {
 
 Result<std::unique_ptr<FrameFileWriter>> FrameFileWriter::Create(const std::string& path) {
-  auto w = std::make_unique<FrameFileWriter>();
-  w->path_ = path;
-  w->out_.open(path, std::ios::binary | std::ios::trunc);
+  std::unique_ptr<FrameFileWriter> w(new FrameFileWriter(path));
+  w->out_.open(w->output_.path(), std::ios::binary | std::ios::trunc);
   if (!w->out_) return Status::Error(path + ": cannot write");
   w->out_.write(kFrameFileMagic, static_cast<std::streamsize>(std::strlen(kFrameFileMagic)));
   return w;
@@ -51,7 +50,7 @@ Status FrameFileSink::Finish(uint64_t last_seq) {
 Status FrameFileWriter::Close() {
   out_.close();
   if (!out_) return Status::Error(path_ + ": write failed");
-  return OkStatus();
+  return output_.Commit();
 }
 
 Result<std::unique_ptr<FrameFileReader>> FrameFileReader::Open(const std::string& path) {
@@ -73,10 +72,13 @@ FrameFileReader::~FrameFileReader() = default;
 Result<bool> FrameFileReader::Next(v1::AgentMessage& message) {
   message.Clear();  // the delimited parser merges into what is there
   bool clean_eof = false;
+  const int64_t offset = static_cast<int64_t>(std::strlen(kFrameFileMagic)) + stream_->ByteCount();
   if (!google::protobuf::util::ParseDelimitedFromZeroCopyStream(&message, stream_.get(), &clean_eof)) {
     if (clean_eof) return false;
-    return Status::Error(path_ + ": message " + std::to_string(index_) + " is truncated or corrupt");
+    return Status::Error(path_ + ": message " + std::to_string(index_) + " at byte " + std::to_string(offset) +
+                         " is truncated or corrupt");
   }
+  offset_ = offset;
   ++index_;
   return true;
 }

@@ -8,6 +8,7 @@
 #include <memory>
 #include <string>
 
+#include "common/output_file.h"
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "robot_agent/sensors/frame_sink.h"
@@ -20,6 +21,8 @@ namespace sonomap::io {
 
 inline constexpr const char* kFrameFileMagic = "sonomap-frames/1\n";
 
+// Writes under a partial name; Close renames the file into place, so an
+// interrupted run never leaves a frames file that looks whole.
 class FrameFileWriter {
  public:
   static Result<std::unique_ptr<FrameFileWriter>> Create(const std::string& path);
@@ -27,7 +30,9 @@ class FrameFileWriter {
   Status Close();
 
  private:
+  explicit FrameFileWriter(const std::string& path) : path_(path), output_(path) {}
   std::string path_;
+  PendingOutput output_;
   std::ofstream out_;
 };
 
@@ -48,8 +53,14 @@ class FrameFileReader {
   static Result<std::unique_ptr<FrameFileReader>> Open(const std::string& path);
   ~FrameFileReader();
   // The next message; false at the clean end of the file. A truncated or
-  // corrupt message is an error naming the message's index.
+  // corrupt message is an error naming the message's index and its byte
+  // offset in the file.
   Result<bool> Next(v1::AgentMessage& message);
+  // Of the message Next returned last: its index (0 = the Hello) and the
+  // byte offset of its length prefix.
+  size_t index() const { return index_ - 1; }
+  int64_t offset() const { return offset_; }
+  const std::string& path() const { return path_; }
 
  private:
   FrameFileReader() = default;
@@ -57,6 +68,7 @@ class FrameFileReader {
   std::ifstream in_;
   std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
   size_t index_ = 0;
+  int64_t offset_ = 0;
 };
 
 }  // namespace sonomap::io

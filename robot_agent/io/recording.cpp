@@ -1,13 +1,14 @@
 #include "robot_agent/io/recording.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
-#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "common/json_reader.h"
@@ -111,6 +112,38 @@ Result<std::vector<sensor::TimedPose>> ReadPoseCsv(const fs::path& path, bool re
   return out;
 }
 
+// The frames a WAV (RIFF or RF64) header declares, read from the chunk
+// headers themselves: libsndfile quietly shortens a file cut mid-data to what
+// is there, and a cut recording must not pass as whole. nullopt when the
+// header cannot be read this way (then libsndfile's count stands).
+std::optional<int64_t> DeclaredWavBytes(const std::string& path, int64_t& data_offset) {
+  std::ifstream in(path, std::ios::binary);
+  char id[4];
+  uint32_t size32 = 0;
+  in.read(id, 4);
+  if (!in || (std::memcmp(id, "RIFF", 4) != 0 && std::memcmp(id, "RF64", 4) != 0)) return std::nullopt;
+  in.seekg(12);
+  std::optional<uint64_t> ds64_data;
+  for (int chunks = 0; chunks < 64 && in; ++chunks) {
+    in.read(id, 4);
+    in.read(reinterpret_cast<char*>(&size32), 4);  // little-endian on every machine we build for
+    if (!in) return std::nullopt;
+    const int64_t body = static_cast<int64_t>(in.tellg());
+    if (std::memcmp(id, "ds64", 4) == 0) {
+      uint64_t riff_size = 0, data_size = 0;
+      in.read(reinterpret_cast<char*>(&riff_size), 8);
+      in.read(reinterpret_cast<char*>(&data_size), 8);
+      ds64_data = data_size;
+    } else if (std::memcmp(id, "data", 4) == 0) {
+      data_offset = body;
+      if (size32 == 0xFFFFFFFFu && ds64_data) return static_cast<int64_t>(*ds64_data);
+      return static_cast<int64_t>(size32);
+    }
+    in.seekg(body + static_cast<int64_t>(size32) + (size32 & 1));
+  }
+  return std::nullopt;
+}
+
 json::array ToJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 // meta.json: the setup of the recording, read with the field-path reader
@@ -120,7 +153,8 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
   if (!parsed.ok()) return parsed.status();
   JsonReader r;
   const auto* m = r.ObjectAt(&*parsed, "", {"format", "scenario", "description", "fs", "channels", "microphones", "lasers",
-                                            "start_time_unix_ns", "seed", "speed_of_sound", "start_pose", "processing", "files"});
+                                            "start_time_unix_ns", "seed", "speed_of_sound", "start_pose", "processing", "files",
+                                            "truth_sources"});
   if (r.error()) return r.status();
   const std::string format = r.String(m, "", "format");
   if (!r.error() && format != kRecordingFormat)
@@ -179,6 +213,16 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
       setup.lasers.push_back(l);
     }
   }
+  if (const auto* truth = r.ArrayAt(r.Field(m, "", "truth_sources", false), "truth_sources")) {
+    for (size_t i = 0; i < truth->size() && !r.error(); ++i) {
+      const std::string path = JsonReader::Index("truth_sources", i);
+      const auto* o = r.ObjectAt(&(*truth)[i], path, {"id", "position"});
+      sensors::TruthSource t;
+      t.id = r.String(o, path, "id");
+      t.position = r.Point(r.Field(o, path, "position", true), path + ".position");
+      setup.truth_sources.push_back(t);
+    }
+  }
   // Recordings before processing.speed_of_sound kept it at the top level.
   sensor::ProcessingOptions defaults;
   defaults.speed_of_sound = r.Number(m, "", "speed_of_sound", defaults.speed_of_sound);
@@ -195,13 +239,19 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
 
 }  // namespace
 
-Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& dir, const sensors::SensorSetup& setup) {
+Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& target,
+                                                                 const sensors::SensorSetup& setup,
+                                                                 bool replace_existing) {
+  SONOMAP_RETURN_IF_ERROR(CheckOutputPath("--out", target, {}, replace_existing));
+  std::unique_ptr<RecordingWriter> w(new RecordingWriter(target));
+  const std::string& dir = w->output_.path();
   std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return Status::Error(dir + ": cannot create: " + ec.message());
-  std::unique_ptr<RecordingWriter> w(new RecordingWriter());
-  w->dir_ = dir;
+  if (const fs::path parent = fs::path(target).parent_path(); !parent.empty()) fs::create_directories(parent, ec);
+  fs::create_directory(dir, ec);
+  if (ec) return Status::Error(target + ": cannot create: " + ec.message());
   w->start_time_ = setup.start_time;
+  w->map_ = setup.map;
+  w->truth_sources_ = setup.truth_sources;
   w->channels_ = setup.array.channels();
 
   json::object m;
@@ -236,10 +286,16 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
                     {"azimuths", p.azimuths}, {"speed_of_sound", p.speed_of_sound}};
   proc["sources"] = p.music_sources > 0 ? json::value(p.music_sources) : json::value(nullptr);
   m["processing"] = std::move(proc);
+  if (!setup.truth_sources.empty()) {
+    json::array truth;
+    for (const auto& t : setup.truth_sources)
+      truth.push_back(json::object{{"id", t.id}, {"position", json::array{t.position.x(), t.position.y()}}});
+    m["truth_sources"] = std::move(truth);
+  }
   {
     std::ofstream out(fs::path(dir) / "meta.json");
     out << json::serialize(m) << "\n";
-    if (!out) return Status::Error(dir + "/meta.json: cannot write");
+    if (!out) return Status::Error(target + "/meta.json: cannot write");
   }
   SONOMAP_RETURN_IF_ERROR(SaveMap(setup.map, (fs::path(dir) / "map.yaml").string()));
 
@@ -260,18 +316,18 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
   };
   w->odometry_ = open_csv("odometry.csv", "t,x,y,theta");
   w->truth_ = open_csv("ground_truth.csv", "t,x,y,theta");
-  if (!w->odometry_ || !w->truth_) return Status::Error(dir + ": cannot write the pose files");
+  if (!w->odometry_ || !w->truth_) return Status::Error(target + ": cannot write the pose files");
   for (const auto& l : setup.lasers) {
     std::string header = "t";
     for (int i = 0; i < l.rays; ++i) header += ",r" + std::to_string(i);
     FILE* f = open_csv(LaserFile(l.name), header);
-    if (!f) return Status::Error(dir + "/" + LaserFile(l.name) + ": cannot write");
+    if (!f) return Status::Error(target + "/" + LaserFile(l.name) + ": cannot write");
     w->lasers_.push_back(f);
   }
   return w;
 }
 
-RecordingWriter::~RecordingWriter() { (void)Close(); }
+RecordingWriter::~RecordingWriter() { (void)CloseFiles(); }
 
 Status RecordingWriter::WriteAudio(const float* interleaved, size_t frames) {
   const sf_count_t written = sf_writef_float(wav_, interleaved, static_cast<sf_count_t>(frames));
@@ -294,11 +350,20 @@ static Status WritePose(FILE* f, double t_s, const Pose2& pose, const std::strin
   return OkStatus();
 }
 
+// One point per map cell travelled: the line is as fine as the map.
+void RecordingWriter::AddToTrajectory(const Eigen::Vector2d& p) {
+  if (trajectory_.empty() || (p - trajectory_.back()).norm() >= map_.resolution()) trajectory_.push_back(p);
+}
+
 // Seconds since the recording's start: FromSeconds reads them back as the same nanoseconds.
 Status RecordingWriter::WriteOdometry(const sensor::TimedPose& p) {
+  if (!trajectory_from_truth_) AddToTrajectory(p.pose.translation());
   return WritePose(odometry_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/odometry.csv");
 }
 Status RecordingWriter::WriteGroundTruth(const sensor::TimedPose& p) {
+  if (!trajectory_from_truth_) trajectory_.clear();  // the truth, when there is one, is the better line
+  trajectory_from_truth_ = true;
+  AddToTrajectory(p.pose.translation());
   return WritePose(truth_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/ground_truth.csv");
 }
 
@@ -328,6 +393,14 @@ Status RecordingWriter::Write(const sensors::SensorChunk& chunk) {
 }
 
 Status RecordingWriter::Close() {
+  SONOMAP_RETURN_IF_ERROR(CloseFiles());
+  std::vector<MapMarker> sources;
+  for (const auto& t : truth_sources_) sources.push_back({t.id, t.position});
+  SONOMAP_RETURN_IF_ERROR(SaveMapPng(map_, (fs::path(output_.path()) / "map.png").string(), trajectory_, sources));
+  return output_.Commit();
+}
+
+Status RecordingWriter::CloseFiles() {
   Status status;
   if (wav_) {
     if (sf_close(wav_) != 0 && status.ok()) status = Status::Error(dir_ + "/audio.wav: close failed");
@@ -371,12 +444,31 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
     return fail("audio.wav: sampled at " + std::to_string(info.samplerate) + " Hz, meta.json says fs = " +
                 std::to_string(rm.array.sample_rate_hz));
   r->audio_frames_ = info.frames;
+  if (info.frames <= 0) return fail("audio.wav: no samples");
+  int64_t data_offset = 0;
+  std::error_code size_ec;
+  const auto file_bytes = static_cast<int64_t>(fs::file_size(wav_path, size_ec));
+  if (const auto declared = DeclaredWavBytes(wav_path, data_offset); declared && !size_ec) {
+    const int64_t frame_bytes = static_cast<int64_t>(sizeof(float)) * info.channels;
+    if (info.format == (SF_FORMAT_WAV | SF_FORMAT_FLOAT) || info.format == (SF_FORMAT_RF64 | SF_FORMAT_FLOAT)) {
+      if (data_offset + *declared > file_bytes)
+        return fail("audio.wav: cut short: the header declares " + std::to_string(*declared / frame_bytes) +
+                    " frames, the file holds " + std::to_string((file_bytes - data_offset) / frame_bytes));
+    }
+  }
   rm.expected_duration_s = r->duration_s();
 
   // Poses.
   auto odom = ReadPoseCsv(root / "odometry.csv", true, rm.start_time);
   if (!odom.ok()) return fail(odom.message());
   r->odometry_ = std::move(odom).value();
+  // The localisation needs odometry for the whole audio: a gap at the end
+  // longer than half a second means a cut or mismatched file.
+  if (const double last = ToSeconds(r->odometry_.back().time - rm.start_time); last < r->duration_s() - 0.5) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "odometry.csv: ends at t = %.3f s, but the audio lasts %.3f s", last, r->duration_s());
+    return fail(buf);
+  }
   auto truth = ReadPoseCsv(root / "ground_truth.csv", false, rm.start_time);
   if (!truth.ok()) return fail(truth.message());
   r->ground_truth_ = std::move(truth).value();
@@ -401,6 +493,11 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
       } else if (!(values[0] > last_t)) {
         status = Status::Error(where + ": t = " + std::to_string(values[0]) +
                                " is not after the previous row's (timestamps must increase)");
+      } else if (const auto bad = std::find_if(values.begin() + 1, values.end(),
+                                               [&](double v) { return !(v >= 0 && (v <= l.max_range || std::isinf(v))); });
+                 bad != values.end()) {
+        status = Status::Error(where + ": r" + std::to_string(bad - values.begin() - 1) + " = " + NumberText(*bad) +
+                               ": expected a range in [0, " + NumberText(l.max_range) + "] m or inf (no return)");
       } else {
         last_t = values[0];
         ++count;

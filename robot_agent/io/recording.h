@@ -10,6 +10,8 @@
 //   ground_truth.csv    t,x,y,theta  (optional: simulated or motion-capture truth)
 //   laser_<name>.csv    t,r0,...,r{N-1}  (metres; inf = no return)
 //   map.yaml, map.pgm   the prior occupancy grid (ROS map_server)
+//   map.png             the map for people, with the trajectory and the true
+//                       sources when known (not read back)
 //
 // The writer streams (nothing is held in memory); the reader validates the
 // whole directory up front and then streams the audio.
@@ -23,6 +25,7 @@
 #include <vector>
 
 #include "common/occupancy_grid.h"
+#include "common/output_file.h"
 #include "common/pose2.h"
 #include "common/status.h"
 #include "common/time.h"
@@ -36,8 +39,13 @@ inline constexpr const char* kRecordingFormat = "sonomap-recording/1";
 class RecordingWriter {
  public:
   // The setup's name, array, lasers, map, start pose and time, processing
-  // and seed go to meta.json and map.yaml.
-  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const sensors::SensorSetup& setup);
+  // and seed go to meta.json and map.yaml. Everything is written to a
+  // partial folder beside `dir` and renamed onto `dir` by Close, so a run
+  // that fails or is killed never leaves a valid-looking recording. An
+  // existing recording at `dir` is refused unless `replace_existing`; any
+  // other non-empty folder always is.
+  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const sensors::SensorSetup& setup,
+                                                         bool replace_existing = false);
   ~RecordingWriter();
 
   Status WriteAudio(const float* interleaved, size_t frames);
@@ -46,18 +54,26 @@ class RecordingWriter {
   Status WriteLaser(size_t laser, Time time, const std::vector<float>& ranges);
   // A whole chunk of a SensorSource.
   Status Write(const sensors::SensorChunk& chunk);
-  // Flushes and closes every file; the recording is complete only after this.
+  // Flushes and closes every file and moves the recording into place; it is
+  // complete only after this. Without it the partial folder is removed.
   Status Close();
 
  private:
-  RecordingWriter() = default;
+  explicit RecordingWriter(const std::string& dir) : dir_(dir), output_(dir) {}
+  Status CloseFiles();
+  void AddToTrajectory(const Eigen::Vector2d& p);
   std::string dir_;
+  PendingOutput output_;
   Time start_time_;
   size_t channels_ = 0;
   SNDFILE* wav_ = nullptr;
   FILE* odometry_ = nullptr;
   FILE* truth_ = nullptr;
   std::vector<FILE*> lasers_;
+  std::vector<Eigen::Vector2d> trajectory_;  // true (else odometry) positions, for map.png
+  bool trajectory_from_truth_ = false;
+  OccupancyGrid map_;
+  std::vector<sensors::TruthSource> truth_sources_;
 };
 
 // Opens and checks a recording: meta.json's fields, the WAV's channel count

@@ -27,6 +27,13 @@
 
 namespace sonomap::sensors {
 
+// Where a source really is (simulations, surveyed sites): for plots and
+// scoring only, never for the processing.
+struct TruthSource {
+  std::string id;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();  // world frame, metres
+};
+
 struct SensorSetup {
   std::string name;                             // scenario or recording label
   std::string description;                      // "simulate corridor-3src (seed 1)", ...
@@ -38,6 +45,7 @@ struct SensorSetup {
   sensor::ProcessingOptions processing;         // default DoA parameters
   std::optional<uint64_t> seed;                 // simulations: the random seed
   double expected_duration_s = 0;               // for progress; 0 = unknown
+  std::vector<TruthSource> truth_sources;       // empty when not known
 };
 
 struct SensorChunk {

@@ -2,7 +2,9 @@
 
 #include "common/json_reader.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -22,7 +24,8 @@ void ReadWorld(Reader& r, const Reader::Object* root, Scenario& s) {
   const Reader::Object* world = r.ObjectAt(r.Field(root, "", "world", true), "world",
                                        {"resolution", "bounds", "walls"});
   s.resolution = r.Number(world, "world", "resolution");
-  r.Check(s.resolution > 0, "world.resolution", "a positive number", s.resolution);
+  r.Check(s.resolution >= kMinResolution && s.resolution <= kMaxResolution, "world.resolution",
+          "a cell size in [" + NumberText(kMinResolution) + ", " + NumberText(kMaxResolution) + "] m", s.resolution);
   const Reader::Array* bounds = r.ArrayAt(r.Field(world, "world", "bounds", true), "world.bounds");
   if (bounds && bounds->size() != 2) r.Fail("world.bounds", "expected [[xmin, ymin], [xmax, ymax]]");
   if (bounds && bounds->size() == 2) {
@@ -30,6 +33,14 @@ void ReadWorld(Reader& r, const Reader::Object* root, Scenario& s) {
     s.bounds_max = r.Point(&(*bounds)[1], "world.bounds[1]");
     if (!(s.bounds_min.array() < s.bounds_max.array()).all())
       r.Fail("world.bounds", "expected xmin < xmax and ymin < ymax");
+    else if (!r.error()) {
+      // Checked before the grid is allocated: width x height cells.
+      const Eigen::Vector2d cells = (s.bounds_max - s.bounds_min) / s.resolution;
+      if (cells.x() * cells.y() > static_cast<double>(kMaxGridCells))
+        r.Fail("world.bounds", "the grid would have " + NumberText(std::ceil(cells.x())) + " x " +
+                                   NumberText(std::ceil(cells.y())) + " cells at world.resolution " +
+                                   NumberText(s.resolution) + " m; at most " + std::to_string(kMaxGridCells));
+    }
   }
   const Reader::Array* walls = r.ArrayAt(r.Field(world, "world", "walls", true), "world.walls");
   for (size_t i = 0; walls && i < walls->size(); ++i) {
@@ -63,7 +74,8 @@ void ReadAcoustics(Reader& r, const Reader::Object* root, Scenario& s) {
       {"speed_of_sound", "reflection_order", "floor_ceiling", "background_noise_db", "background_noise"});
   Acoustics& a = s.acoustics;
   a.speed_of_sound = r.Number(o, "acoustics", "speed_of_sound", 343.0);
-  r.Check(a.speed_of_sound > 0, "acoustics.speed_of_sound", "a positive number", a.speed_of_sound);
+  r.Check(a.speed_of_sound >= 100 && a.speed_of_sound <= 2000, "acoustics.speed_of_sound",
+          "a speed in [100, 2000] m/s", a.speed_of_sound);
   a.reflection_order = static_cast<int>(r.Integer(o, "acoustics", "reflection_order", 2, 0, 6));
   const Reader::Value* fc = r.Field(o, "acoustics", "floor_ceiling", false);
   if (fc && !fc->is_null()) {
@@ -75,7 +87,15 @@ void ReadAcoustics(Reader& r, const Reader::Object* root, Scenario& s) {
       r.Check(v[2] >= 0 && v[2] <= 1, "acoustics.floor_ceiling[2]", "an absorption in [0, 1]", v[2]);
     }
   }
-  a.background_noise_db = r.Number(o, "acoustics", "background_noise_db", 30.0);
+  // null: none at all (for tests that measure one path exactly).
+  const Reader::Value* noise = r.Field(o, "acoustics", "background_noise_db", false);
+  if (noise && noise->is_null()) {
+    a.background_noise_db = -std::numeric_limits<double>::infinity();
+  } else {
+    a.background_noise_db = r.Number(o, "acoustics", "background_noise_db", 30.0);
+    r.Check(a.background_noise_db >= kMinLevelDb && a.background_noise_db <= kMaxLevelDb,
+            "acoustics.background_noise_db", std::string(kLevelRange) + " or null (none)", a.background_noise_db);
+  }
   a.background_noise = r.Choice<NoiseColour>(r.String(o, "acoustics", "background_noise", "pink"),
                               "acoustics.background_noise",
                               {{"pink", NoiseColour::kPink}, {"white", NoiseColour::kWhite},
@@ -137,7 +157,7 @@ void ReadSources(Reader& r, const Reader::Object* root, Scenario& s) {
     src.directivity = ReadDirectivity(r, r.Field(o, path, "directivity", false), path + ".directivity");
     src.signal = ReadSignal(r, r.Field(o, path, "signal", true), path + ".signal");
     src.level_db = r.Number(o, path, "level_db");
-    r.Check(src.level_db > -20 && src.level_db < 160, path + ".level_db", "a level in (-20, 160) dB SPL", src.level_db);
+    r.Check(src.level_db >= kMinLevelDb && src.level_db <= kMaxLevelDb, path + ".level_db", kLevelRange, src.level_db);
     src.ref_distance = r.Number(o, path, "ref_distance", 1.0);
     r.Check(src.ref_distance > 0, path + ".ref_distance", "a positive distance", src.ref_distance);
     const Reader::Value* body = r.Field(o, path, "body", false);
@@ -204,7 +224,7 @@ void ReadArray(Reader& r, const Reader::Object* robot, Scenario& s) {
 
 void ReadRobot(Reader& r, const Reader::Object* root, Scenario& s) {
   const Reader::Object* o = r.ObjectAt(r.Field(root, "", "robot", true), "robot",
-      {"start", "speed", "path", "loops", "self_noise_db", "array", "lasers", "odometry_noise"});
+      {"start", "speed", "path", "loops", "self_noise_db", "radius", "array", "lasers", "odometry_noise"});
   Robot& robot = s.robot;
   const auto start = r.Numbers(r.Field(o, "robot", "start", true), "robot.start", 3);
   robot.start = {start[0], start[1], WrapAngle(DegToRad(start[2]))};
@@ -217,6 +237,10 @@ void ReadRobot(Reader& r, const Reader::Object* root, Scenario& s) {
     if (!InBounds(s, robot.path[i])) r.Fail(Reader::Index("robot.path", i), "outside world.bounds");
   robot.loops = static_cast<int>(r.Integer(o, "robot", "loops", 1, 1, 1000));
   robot.self_noise_db = r.Number(o, "robot", "self_noise_db", 0.0);
+  r.Check(robot.self_noise_db >= 0 && robot.self_noise_db <= kMaxLevelDb, "robot.self_noise_db",
+          "a level in [0, 150] dB SPL (0 = none)", robot.self_noise_db);
+  robot.radius = r.Number(o, "robot", "radius", 0.2);
+  r.Check(robot.radius >= 0 && robot.radius <= 5, "robot.radius", "a radius in [0, 5] m", robot.radius);
   ReadArray(r, o, s);
 
   const Reader::Array* lasers = r.ArrayAt(r.Field(o, "robot", "lasers", false), "robot.lasers");
@@ -238,7 +262,8 @@ void ReadRobot(Reader& r, const Reader::Object* root, Scenario& s) {
     laser.fov = DegToRad(fov_deg);
     laser.rays = static_cast<int>(r.Integer(l, p, "rays", 1080, 1, sensor::kMaxLaserRays));
     laser.max_range = r.Number(l, p, "max_range", 30.0);
-    r.Check(laser.max_range > 0, p + ".max_range", "a positive range", laser.max_range);
+    r.Check(laser.max_range > 0 && laser.max_range <= sensor::kMaxLaserRange, p + ".max_range",
+            "a range in (0, " + NumberText(sensor::kMaxLaserRange) + "] m", laser.max_range);
     laser.range_noise_std = r.Number(l, p, "range_noise_std", 0.01);
     r.Check(laser.range_noise_std >= 0, p + ".range_noise_std", "a std >= 0", laser.range_noise_std);
     laser.rate_hz = r.Number(l, p, "rate_hz", 40.0);
@@ -255,6 +280,93 @@ void ReadRobot(Reader& r, const Reader::Object* root, Scenario& s) {
   for (double v : {robot.odometry_noise.trans_per_m, robot.odometry_noise.rot_per_rad,
                    robot.odometry_noise.rot_per_m})
     r.Check(v >= 0, "robot.odometry_noise", "noise figures >= 0", v);
+}
+
+double PointSegmentDistance(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return (p - (a + t * ab)).norm();
+}
+
+double Cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+double SegmentDistance(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
+                       const Eigen::Vector2d& d) {
+  const double d1 = Cross(b - a, c - a), d2 = Cross(b - a, d - a);
+  const double d3 = Cross(d - c, a - c), d4 = Cross(d - c, b - c);
+  if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0))) return 0.0;
+  return std::min({PointSegmentDistance(a, c, d), PointSegmentDistance(b, c, d), PointSegmentDistance(c, a, b),
+                   PointSegmentDistance(d, a, b)});
+}
+
+// A straight piece of something solid, with the half-width it occupies.
+struct SolidSegment {
+  Eigen::Vector2d a, b;
+  double half_width;
+  std::string what;  // "world.walls[3] (segment 1)" or "sources[0].body"
+};
+
+std::vector<SolidSegment> SolidSegments(const Scenario& s) {
+  std::vector<SolidSegment> out;
+  for (size_t i = 0; i < s.walls.size(); ++i) {
+    const Wall& w = s.walls[i];
+    const size_t n = w.points.size();
+    for (size_t k = 0; k + 1 < n + (w.closed ? 1 : 0); ++k)
+      out.push_back({w.points[k], w.points[(k + 1) % n], w.thickness / 2,
+                     "world.walls[" + std::to_string(i) + "] (segment " + std::to_string(k) + ")"});
+  }
+  for (size_t i = 0; i < s.sources.size(); ++i) {
+    const Source& src = s.sources[i];
+    if (!src.body) continue;
+    const Eigen::Vector2d axis(std::cos(src.orientation), std::sin(src.orientation));
+    const Eigen::Vector2d side(-axis.y(), axis.x());
+    const Eigen::Vector2d hd = axis * src.body->y() / 2, hw = side * src.body->x() / 2;
+    const Eigen::Vector2d c[4] = {src.position - hd - hw, src.position + hd - hw, src.position + hd + hw,
+                                  src.position - hd + hw};
+    for (int k = 0; k < 4; ++k)
+      out.push_back({c[k], c[(k + 1) % 4], 0.0, "sources[" + std::to_string(i) + "].body"});
+  }
+  return out;
+}
+
+// The robot's legs: start -> path[0] -> ... and, with loops, back to path[0].
+Status CheckDrivable(const Scenario& s) {
+  const Robot& robot = s.robot;
+  struct Leg {
+    Eigen::Vector2d from, to;
+    std::string what;
+  };
+  std::vector<Leg> legs;
+  legs.push_back({robot.start.translation(), robot.start.translation(), "robot.start"});
+  Eigen::Vector2d at = robot.start.translation();
+  std::string at_name = "robot.start";
+  for (size_t i = 0; i < robot.path.size(); ++i) {
+    const std::string name = "robot.path[" + std::to_string(i) + "]";
+    legs.push_back({at, robot.path[i], "the leg " + at_name + " -> " + name});
+    at = robot.path[i];
+    at_name = name;
+  }
+  if (robot.loops > 1 && robot.path.size() > 1)
+    legs.push_back({at, robot.path.front(), "the leg " + at_name + " -> robot.path[0] (loops)"});
+  constexpr double kTolerance = 1e-6;  // metres: touching is allowed
+  for (const SolidSegment& solid : SolidSegments(s)) {
+    for (const Leg& leg : legs) {
+      const double clearance = SegmentDistance(leg.from, leg.to, solid.a, solid.b) - solid.half_width;
+      if (clearance < robot.radius - kTolerance) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, " comes within %.3f m of %s; the robot needs robot.radius = %.3f m",
+                      std::max(0.0, clearance), solid.what.c_str(), robot.radius);
+        return Status::Error(leg.what + buf);
+      }
+    }
+  }
+  for (size_t i = 0; i < s.sources.size(); ++i)
+    for (const SolidSegment& solid : SolidSegments(s))
+      if (solid.half_width > 0 &&
+          PointSegmentDistance(s.sources[i].position, solid.a, solid.b) < solid.half_width - kTolerance)
+        return Status::Error("sources[" + std::to_string(i) + "].position: inside " + solid.what);
+  return OkStatus();
 }
 
 void ReadProcessing(Reader& r, const Reader::Object* root, Scenario& s) {
@@ -324,6 +436,7 @@ Result<Scenario> ParseScenario(const std::string& json_text, const std::string& 
     for (const auto& m : s.robot.array.microphones)
       if (m.z() <= 0 || m.z() >= ceiling) return Status::Error("robot.array: microphones must be between floor and ceiling");
   }
+  SONOMAP_RETURN_IF_ERROR(CheckDrivable(s));
   return s;
 }
 

@@ -17,6 +17,14 @@
 
 namespace sonomap::sim {
 
+// Stated bounds, checked before anything is allocated from them.
+inline constexpr double kMinResolution = 0.001;       // metres per cell
+inline constexpr double kMaxResolution = 10.0;
+inline constexpr long long kMaxGridCells = 1LL << 26;  // 64 Mi cells: 64 MiB per grid
+inline constexpr double kMinLevelDb = -20.0;           // dB SPL: below hearing
+inline constexpr double kMaxLevelDb = 150.0;           // dB SPL: a jet engine at 30 m
+inline constexpr const char* kLevelRange = "a level in [-20, 150] dB SPL";
+
 enum class AcousticKind { kOpaque, kTransparent, kReflective };
 
 struct Wall {
@@ -75,7 +83,7 @@ struct Acoustics {
   double speed_of_sound = 343.0;
   int reflection_order = 2;
   std::optional<FloorCeiling> floor_ceiling;
-  double background_noise_db = 30.0;
+  double background_noise_db = 30.0;  // dB SPL; -inf = none (null in the file)
   NoiseColour background_noise = NoiseColour::kPink;
 };
 
@@ -90,7 +98,8 @@ struct Robot {
   double speed = 0.5;  // m/s
   std::vector<Eigen::Vector2d> path;
   int loops = 1;
-  double self_noise_db = 0.0;  // SPL at the array while moving at `speed`
+  double self_noise_db = 0.0;  // SPL at the array while moving at `speed`; 0 = none
+  double radius = 0.2;         // metres: the footprint the path must keep clear of walls
   sensor::ArrayGeometry array;
   std::vector<sensor::LaserMounting> lasers;
   OdometryNoise odometry_noise;
@@ -114,7 +123,10 @@ struct Scenario {
 };
 
 // Parses and validates; every error names the key path and the value, e.g.
-// `sources[2].level_db: expected a number, got "loud"`.
+// `sources[2].level_db: expected a number, got "loud"`. Also refuses a world
+// the robot cannot drive: the start, each waypoint and each leg of the path
+// (with loops, the leg back to the first waypoint) must keep `robot.radius`
+// clear of every wall and source body; a source may not sit inside a wall.
 Result<Scenario> ParseScenario(const std::string& json_text, const std::string& file_path = "");
 Result<Scenario> LoadScenario(const std::string& path);
 

@@ -17,6 +17,7 @@ class SimulatedSource : public sensors::SensorSource {
     setup_.processing = s.processing;
     setup_.seed = sim_->seed();
     setup_.expected_duration_s = sim_->ExpectedDuration();
+    for (const auto& src : s.sources) setup_.truth_sources.push_back({src.id, src.position});
   }
   const sensors::SensorSetup& setup() const override { return setup_; }
   bool Next(sensors::SensorChunk& chunk) override {

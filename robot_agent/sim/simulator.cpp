@@ -23,6 +23,12 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(Scenario scenario, const Si
   if (options.duration_s && !(*options.duration_s > 0))
     return Status::Error("duration: expected a positive number of seconds");
   std::unique_ptr<Simulator> sim(new Simulator(std::move(scenario), options));
+  const double duration = sim->ExpectedDuration();
+  const std::string from = options.duration_s ? "--duration" : sim->scenario_.duration_s ? "duration_s" : "the path";
+  const double limit = options.force ? kMaxForcedDurationS : kMaxDurationS;
+  if (!(duration <= limit))
+    return Status::Error(from + ": " + NumberText(duration) + " s of simulated time is over the " + NumberText(limit) +
+                         " s limit" + (options.force ? "" : "; pass --force to run it anyway"));
   sim->world_ = std::make_unique<World>(sim->scenario_);
   auto acoustics = AcousticSimulator::Create(sim->scenario_, *sim->world_, sim->seed_, sim->block_samples_);
   if (!acoustics.ok()) return acoustics.status();

@@ -40,9 +40,16 @@ struct SimBlock {
   std::vector<LaserSweep> sweeps;
 };
 
+// A run longer than this is refused unless SimulatorOptions::force: at 1x
+// real time or so it is an hour of waiting, and usually a typo. Never more
+// than kMaxForcedDurationS, which keeps sample counts far inside int64.
+inline constexpr double kMaxDurationS = 3600.0;
+inline constexpr double kMaxForcedDurationS = 7 * 86400.0;
+
 struct SimulatorOptions {
   std::optional<uint64_t> seed;       // default: the scenario's
   std::optional<double> duration_s;   // default: the scenario's, else until the path ends
+  bool force = false;                 // allow runs up to kMaxForcedDurationS
   double block_s = 0.010;
   // false: the audio of every block is silence (the motion, odometry and
   // lasers are unchanged), for work that needs no sound, e.g. scoring

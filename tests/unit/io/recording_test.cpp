@@ -30,7 +30,7 @@ class RecordingTest : public ::testing::Test {
     auto source = sim::OpenSimulation("robot_agent/scenarios/room7x4-mixed.json", options);
     ASSERT_TRUE(source.ok()) << source.message();
     start_time_ = (*source)->setup().start_time;
-    auto writer = RecordingWriter::Create(dir_.string(), (*source)->setup());
+    auto writer = RecordingWriter::Create(dir_.string(), (*source)->setup(), /*replace_existing=*/true);
     ASSERT_TRUE(writer.ok()) << writer.message();
     sensors::SensorChunk chunk;
     while ((*source)->Next(chunk)) {

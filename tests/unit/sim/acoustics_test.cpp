@@ -272,7 +272,7 @@ TEST(AcousticsTest, MovingArrayHasNoClicks) {
   auto scenario = LoadScenario("robot_agent/scenarios/corridor-reflective.json");
   ASSERT_TRUE(scenario.ok()) << scenario.message();
   scenario->sources[0].signal = {Signal::Kind::kWav, WriteWav("tone500.wav", scenario->robot.array.sample_rate_hz, {500})};
-  scenario->acoustics.background_noise_db = -200;
+  scenario->acoustics.background_noise_db = -std::numeric_limits<double>::infinity();
   scenario->robot.self_noise_db = 0;
   SimulatorOptions options;
   options.duration_s = 4.0;

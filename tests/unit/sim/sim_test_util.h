@@ -24,7 +24,7 @@ inline json::object FreeField() {
     "format": "sonomap-scenario/1", "name": "test", "seed": 7, "duration_s": 1.0,
     "world": {"resolution": 0.05, "bounds": [[-10, -10], [10, 10]], "walls": []},
     "acoustics": {"speed_of_sound": 343.0, "reflection_order": 0, "floor_ceiling": null,
-                  "background_noise_db": -200, "background_noise": "white"},
+                  "background_noise_db": null, "background_noise": "white"},
     "sources": [{"id": "S", "position": [0, 0], "height": 1.0, "orientation_deg": 0,
                  "directivity": "omni", "signal": "white", "level_db": 80, "ref_distance": 1.0,
                  "body": null}],

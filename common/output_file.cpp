@@ -1,0 +1,95 @@
+#include "common/output_file.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+
+namespace sonomap {
+namespace fs = std::filesystem;
+namespace {
+
+// Absolute and normalised, with symlinks resolved as far as the path exists.
+fs::path Resolved(const std::string& p) {
+  std::error_code ec;
+  fs::path r = fs::weakly_canonical(fs::absolute(p, ec), ec);
+  return ec ? fs::absolute(p).lexically_normal() : r;
+}
+
+bool Within(const fs::path& inner, const fs::path& outer) {
+  auto i = inner.begin();
+  for (auto o = outer.begin(); o != outer.end(); ++o, ++i) {
+    if (o->empty()) continue;  // a trailing separator
+    if (i == inner.end() || *i != *o) return false;
+  }
+  return true;
+}
+
+std::string PartialName(const std::string& target, const char* tag) {
+  const fs::path t(target);
+  return (t.parent_path() / ("." + std::string(tag) + "-" + std::to_string(getpid()) + "-" +
+                             t.filename().string())).string();
+}
+
+}  // namespace
+
+Status CheckOutputPath(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
+                       bool replace_recording) {
+  if (target.empty()) return Status::Error(what + ": expected a path, got \"\"");
+  const fs::path out = Resolved(target);
+  for (const std::string& input : inputs) {
+    if (input.empty()) continue;
+    const fs::path in = Resolved(input);
+    std::error_code ec;
+    const bool in_is_dir = fs::is_directory(in, ec);
+    // A new file inside an input folder is fine; replacing what it holds is not.
+    if (out == in || Within(in, out) || (in_is_dir && Within(out, in) && fs::exists(out, ec)))
+      return Status::Error(what + ": " + target + " would overwrite the input " + input);
+  }
+  std::error_code ec;
+  if (fs::is_directory(out, ec)) {
+    if (!fs::exists(out / "meta.json", ec)) {
+      if (!fs::is_empty(out, ec))
+        return Status::Error(what + ": " + target + " is a folder that is not a recording; choose another path");
+    } else if (!replace_recording) {
+      return Status::Error(what + ": " + target + " is an existing recording; pass --force to replace it");
+    }
+  }
+  return OkStatus();
+}
+
+PendingOutput::PendingOutput(std::string target) : target_(std::move(target)), partial_(PartialName(target_, "partial")) {}
+
+PendingOutput::PendingOutput(PendingOutput&& other) noexcept
+    : target_(std::move(other.target_)), partial_(std::move(other.partial_)), committed_(other.committed_) {
+  other.committed_ = true;
+}
+
+PendingOutput::~PendingOutput() {
+  if (committed_) return;
+  std::error_code ec;
+  fs::remove_all(partial_, ec);
+}
+
+Status PendingOutput::Commit() {
+  std::error_code ec;
+  if (fs::is_directory(target_, ec)) {
+    // rename() cannot replace a non-empty folder: move the old one aside first.
+    const std::string old = PartialName(target_, "replaced");
+    fs::rename(target_, old, ec);
+    if (ec) return Status::Error(target_ + ": cannot replace: " + ec.message());
+    fs::rename(partial_, target_, ec);
+    if (ec) {
+      std::error_code undo;
+      fs::rename(old, target_, undo);
+      return Status::Error(target_ + ": cannot move into place: " + ec.message());
+    }
+    fs::remove_all(old, ec);
+  } else {
+    fs::rename(partial_, target_, ec);
+    if (ec) return Status::Error(target_ + ": cannot move into place: " + ec.message());
+  }
+  committed_ = true;
+  return OkStatus();
+}
+
+}  // namespace sonomap
