@@ -345,6 +345,8 @@ const std::vector<CliOption> kFrameOptions = {
     {"robot", "ID", "with --server: this robot's id", ""},
     {"token", "T", "with --server: this robot's token", ""},
     {"spool", "FILE", "with --server: the store-and-forward spool", "$XDG_STATE_HOME/sonomap/spool-ROBOT.db"},
+    {"give-up-after", "S", "with --server: exit 1 after S seconds without reaching the server (frames stay spooled)",
+     "0: retry for ever"},
     {"realtime", "", "pace the frames to the sensor clock", ""},
     {"quiet", "", "no progress output", ""},
 };
@@ -389,6 +391,11 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     const auto robot = args.Get("robot");
     if (!site || !robot) return Usage(command, "--server needs --site NAME and --robot ID");
     link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
+    auto give_up = args.GetDouble("give-up-after", 0);
+    if (!give_up.ok()) return Fail(command, give_up.message());
+    if (!(*give_up >= 0 && *give_up <= 1e7))
+      return Fail(command, "--give-up-after: expected seconds in [0, 1e7], got " + *args.Get("give-up-after"));
+    link_options->give_up_after_s = *give_up;
     std::error_code ec;
     std::filesystem::create_directories(std::filesystem::path(link_options->spool_path).parent_path(), ec);
     std::printf("spool: %s\n", link_options->spool_path.c_str());

@@ -13,13 +13,17 @@ std::vector<Peak> FindPeaks(const std::vector<float>& powers, const PeakOptions&
   for (int i = 0; i < n; ++i) db[static_cast<size_t>(i)] = 10.0 * std::log10(std::max(double{powers[static_cast<size_t>(i)]}, 1e-30));
   const auto at = [&](int i) { return db[static_cast<size_t>(((i % n) + n) % n)]; };
   const double step = 2.0 * M_PI / n;
-  const double best = *std::max_element(db.begin(), db.end());
+  const auto [lowest, highest] = std::minmax_element(db.begin(), db.end());
+  const double best = *highest, range = best - *lowest;
+  if (!(range >= options.min_range_db)) return peaks;
+  const double keep_within = std::min(std::abs(options.min_relative_db), options.relative_fraction * range);
+  const double min_prominence = std::min(options.min_prominence_db, options.prominence_fraction * range);
 
   for (int i = 0; i < n; ++i) {
     const double v = at(i);
     // Plateaus count once: strictly above the left neighbour, at least the right.
     if (!(v > at(i - 1) && v >= at(i + 1))) continue;
-    if (v < best + options.min_relative_db) continue;
+    if (v < best - keep_within) continue;
     if (options.min_power > 0 && powers[static_cast<size_t>(i)] < options.min_power) continue;
     // Prominence: walk each way until higher ground (or once around).
     double left_min = v, right_min = v;
@@ -34,7 +38,7 @@ std::vector<Peak> FindPeaks(const std::vector<float>& powers, const PeakOptions&
     }
     const double base = left_higher && right_higher ? std::max(left_min, right_min)
                         : left_higher ? left_min : right_higher ? right_min : std::min(left_min, right_min);
-    if (v - base < options.min_prominence_db) continue;
+    if (v - base < min_prominence) continue;
     // Parabolic refinement in dB.
     const double a = at(i - 1), b = v, c = at(i + 1);
     const double denom = a - 2 * b + c;

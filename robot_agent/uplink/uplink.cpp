@@ -8,8 +8,11 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
 #include <charconv>
-#include <deque>
+#include <chrono>
 #include <cstdio>
+#include <deque>
+#include <mutex>
+#include <optional>
 #include <random>
 
 #include "sensor/proto_conversions.h"
@@ -179,6 +182,11 @@ class Uplink::Impl : public Connection::Owner {
     });
   }
 
+  std::optional<std::string> failure() const {
+    std::lock_guard<std::mutex> lock(failure_mutex_);
+    return failure_;
+  }
+
   Result<UplinkStats> Finish(uint64_t last_seq) {
     asio::post(io_, [this, last_seq] {
       finishing_ = true;
@@ -225,6 +233,7 @@ class Uplink::Impl : public Connection::Owner {
     if (!Current(c)) return;
     if (m.has_welcome()) {
       welcomed_ = true;
+      unreachable_since_.reset();
       if (session_id_ != 0 && m.welcome().session_id() != session_id_) return Fatal("the server resumed another session");
       session_id_ = m.welcome().session_id();
       if (m.welcome().max_frames_in_flight() > 0)
@@ -297,9 +306,20 @@ class Uplink::Impl : public Connection::Owner {
     ++stats_.reconnects;
     // Exponential backoff with full jitter: uniform in [0, min(max, 0.1 * 2^n)].
     const double cap = std::min(options_.max_backoff_s, 0.1 * std::pow(2.0, std::min(attempts_++, 10)));
-    const double wait = std::uniform_real_distribution<double>(0.0, cap)(rng_);
+    double wait = std::uniform_real_distribution<double>(0.0, cap)(rng_);
     // Every failed attempt says why, on stderr (not progress: --quiet keeps it).
     const uint64_t last = HighestSpooled(), spooled = last > acked_ ? last - acked_ : 0;
+    const auto now = std::chrono::steady_clock::now();
+    if (!unreachable_since_) unreachable_since_ = now;
+    const double unreachable_s = std::chrono::duration<double>(now - *unreachable_since_).count();
+    if (options_.give_up_after_s > 0 && unreachable_s >= options_.give_up_after_s) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "server unreachable for %.0f s (--give-up-after %g); ", unreachable_s,
+                    options_.give_up_after_s);
+      return Fatal(buf + reason + "; " + std::to_string(spooled) + " frames stay in the spool " + options_.spool_path +
+                   " and go on the next run");
+    }
+    if (options_.give_up_after_s > 0) wait = std::min(wait, options_.give_up_after_s - unreachable_s);
     std::fprintf(stderr, "server unreachable (%s), retrying in %.1f s; %llu frames spooled\n", reason.c_str(), wait,
                  static_cast<unsigned long long>(spooled));
     timer_.expires_after(std::chrono::microseconds(static_cast<int64_t>(wait * 1e6)));
@@ -315,6 +335,10 @@ class Uplink::Impl : public Connection::Owner {
   void Fatal(const std::string& message) {
     if (finished_) return;
     finished_ = true;
+    {
+      std::lock_guard<std::mutex> lock(failure_mutex_);
+      failure_ = message;
+    }
     if (connection_) connection_->Close();
     done_.set_value(message);
   }
@@ -334,11 +358,15 @@ class Uplink::Impl : public Connection::Owner {
   UplinkStats stats_;
   uint64_t acked_ = 0, next_ = 1, highest_sent_ = 0, last_seq_ = 0;
   int attempts_ = 0;
+  std::optional<std::chrono::steady_clock::time_point> unreachable_since_;  // reset by a Welcome
+  mutable std::mutex failure_mutex_;
+  std::optional<std::string> failure_;  // read by the producer thread
   bool welcomed_ = false, finishing_ = false, end_sent_ = false;
   bool finished_ = false, stopped_ = false;
 };
 
 Status UplinkSink::Write(const sensor::Frame& frame) {
+  if (auto failure = uplink_->failure()) return Status::Error(*failure);
   uplink_->Send(sensor::ToProto(frame));
   return OkStatus();
 }
@@ -388,5 +416,6 @@ Result<std::unique_ptr<Uplink>> Uplink::Start(const UplinkOptions& options, cons
 
 void Uplink::Send(v1::Frame frame) { impl_->Send(std::move(frame)); }
 Result<UplinkStats> Uplink::Finish(uint64_t last_seq) { return impl_->Finish(last_seq); }
+std::optional<std::string> Uplink::failure() const { return impl_->failure(); }
 
 }  // namespace sonomap::uplink

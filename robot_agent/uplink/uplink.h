@@ -14,6 +14,7 @@
 #include <atomic>
 #include <future>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -30,6 +31,10 @@ struct UplinkOptions {
   std::string spool_path;  // required
   int window = 256;        // frames in flight until the server's Welcome says otherwise
   double max_backoff_s = 5.0;
+  // When > 0: after this long without reaching the server (no Welcome), the
+  // uplink fails (the agent exits 1); the frames stay in the spool for the
+  // next run. 0: retry for ever.
+  double give_up_after_s = 0;
 };
 
 // Parses "ws://HOST:PORT" (the path, if any, must be /ws/agent).
@@ -49,6 +54,8 @@ class Uplink {
 
   // Queues a frame (spooled on the uplink thread, then sent).
   void Send(v1::Frame frame);
+  // The error that ended the uplink early (it sends nothing more), if any.
+  std::optional<std::string> failure() const;
   // Sends EndSession once every frame up to `last_seq` is acknowledged and
   // waits for the server's SessionClosed. A fatal error (refused token, bad
   // frame, map mismatch) ends it early with that error.
@@ -60,8 +67,8 @@ class Uplink {
   std::unique_ptr<Impl> impl_;
 };
 
-// The uplink as a frame sink: Finish waits for SessionClosed; stats() then
-// holds the summary.
+// The uplink as a frame sink: Write fails once the uplink has (so a run
+// stops early); Finish waits for SessionClosed; stats() then holds the summary.
 class UplinkSink : public sensors::FrameSink {
  public:
   explicit UplinkSink(std::unique_ptr<Uplink> uplink) : uplink_(std::move(uplink)) {}

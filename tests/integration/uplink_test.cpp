@@ -236,4 +236,31 @@ TEST_F(UplinkTest, ErrorsInTheMiddleOfWritesNeverReachTheNextConnection) {
   EXPECT_NE(agent.text.find("session 7 closed"), std::string::npos) << agent.text;
 }
 
+// No server at all: each attempt says why; --give-up-after ends the run
+// with exit 1 and the frames kept, and the next run sends them.
+TEST_F(UplinkTest, GivesUpAfterTheGivenTimeAndKeepsTheFrames) {
+  // A port that refuses: bound, never listened on.
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::socket holder(io);
+  holder.open(boost::asio::ip::tcp::v4());
+  holder.bind({boost::asio::ip::make_address("127.0.0.1"), 0});
+  const uint16_t port = holder.local_endpoint().port();
+  const auto start = std::chrono::steady_clock::now();
+  Process agent = Agent(port, {"--duration", "30", "--give-up-after", "1.5"});
+  EXPECT_EQ(agent.Wait(), 1) << agent.text;
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_LT(took, 20.0) << "it should stop soon after 1.5 s without a server";
+  EXPECT_NE(agent.text.find("server unreachable (Connection refused), retrying in "), std::string::npos) << agent.text;
+  EXPECT_NE(agent.text.find("(--give-up-after 1.5); Connection refused; "), std::string::npos) << agent.text;
+  EXPECT_NE(agent.text.find("frames stay in the spool " + Path("spool.db")), std::string::npos) << agent.text;
+  holder.close();
+
+  Process server = Server(0);
+  Process again = Agent(PortOf(server), {"--duration", "30", "--give-up-after", "30"});
+  EXPECT_EQ(again.Wait(), 0) << again.text;
+  const auto [sessions, frames] = Stored();
+  EXPECT_EQ(sessions, 1);
+  EXPECT_GT(frames, 0);
+}
+
 }  // namespace

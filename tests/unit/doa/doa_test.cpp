@@ -284,5 +284,67 @@ TEST(PeaksTest, FindsRefinedPeaksWithWidths) {
   EXPECT_EQ(FindPeaks(p, strict).size(), 1u);
 }
 
+TEST(PeaksTest, RulesFollowTheScansOwnRange) {
+  // A pseudo-spectrum that spans 0.7 dB in all (reverberant MUSIC): one
+  // bump at 120 degrees, 0.01 dB ripple elsewhere.
+  std::vector<float> p(360);
+  for (int i = 0; i < 360; ++i) {
+    const double d = std::remainder(i - 120.0, 360.0);
+    const double db = 0.69 * std::exp(-d * d / (2 * 15.0 * 15.0)) + 0.005 * std::sin(i * 0.7);
+    p[static_cast<size_t>(i)] = static_cast<float>(std::pow(10.0, db / 10));
+  }
+  const auto peaks = FindPeaks(p, {});
+  ASSERT_EQ(peaks.size(), 1u);  // the ripple is under 10 % of the range
+  EXPECT_NEAR(RadToDeg(peaks[0].azimuth), 120, 1.0);
+  // Perfectly flat: no direction at all.
+  EXPECT_TRUE(FindPeaks(std::vector<float>(360, 1.0f), {}).empty());
+  // A wide range keeps the absolute rules: a 3 dB bump on a 20 dB scan is no peak.
+  for (int i = 0; i < 360; ++i) {
+    const double a = std::remainder(i - 120.0, 360.0), b = std::remainder(i - 300.0, 360.0);
+    const double db = 20 * std::exp(-a * a / (2 * 10.0 * 10.0)) + 3 * std::exp(-b * b / (2 * 10.0 * 10.0));
+    p[static_cast<size_t>(i)] = static_cast<float>(std::pow(10.0, db / 10));
+  }
+  EXPECT_EQ(FindPeaks(p, {}).size(), 1u);
+}
+
+TEST(DoaTest, MusicFindsTheSourceInAReverberantRoom) {
+  // A hard-walled 6 m x 5 m room (absorption 0.03, ceiling and floor, image
+  // sources to order 4), one source 32 degrees to the left of a still robot.
+  // The echoes flatten MUSIC's pseudo-spectrum to a fraction of a dB; the
+  // peak rules are relative to each scan's range, so the source is found.
+  const double a = DegToRad(32);
+  auto scenario = sim::ParseScenario(R"({
+    "format": "sonomap-scenario/1", "name": "reverb", "seed": 5, "duration_s": 1.5,
+    "world": {"resolution": 0.05, "bounds": [[0, 0], [6, 5]],
+              "walls": [{"points": [[0, 0], [6, 0], [6, 5], [0, 5]], "closed": true, "absorption": 0.03}]},
+    "acoustics": {"reflection_order": 4, "floor_ceiling": [0.03, 2.8, 0.03], "background_noise_db": 20},
+    "sources": [{"position": [)" + std::to_string(2 + 2.5 * std::cos(a)) + ", " + std::to_string(1.5 + 2.5 * std::sin(a)) + R"(],
+                 "height": 0.9, "signal": "pink", "level_db": 75, "ref_distance": 1}],
+    "robot": {"start": [2, 1.5, 0], "speed": 0.5, "path": [[2, 1.5]],
+              "array": {"type": "circular", "mics": 16, "diameter": 0.31, "height": 0.9, "fs": 48000}}
+  })");
+  ASSERT_TRUE(scenario.ok()) << scenario.message();
+  auto sim = sim::Simulator::Create(*scenario);
+  ASSERT_TRUE(sim.ok()) << sim.message();
+  std::vector<float> audio;
+  sim::SimBlock block;
+  while ((*sim)->Next(block)) audio.insert(audio.end(), block.audio.begin(), block.audio.end());
+  DoaOptions o = Array16();
+  o.method = Method::kMusic;
+  o.processing.music_sources = 1;
+  std::vector<double> errors, ranges;
+  for (const auto& scan : Process(o, audio)) {
+    const auto [lo, hi] = std::minmax_element(scan.powers.begin(), scan.powers.end());
+    ranges.push_back(10 * std::log10(*hi / *lo));
+    ASSERT_FALSE(scan.peaks.empty()) << "a scan of range " << ranges.back() << " dB has no peak";
+    errors.push_back(AngleErrorDeg(scan.peaks[0].azimuth, a));
+  }
+  ASSERT_GE(errors.size(), 10u);
+  std::sort(errors.begin(), errors.end());
+  std::sort(ranges.begin(), ranges.end());
+  EXPECT_LT(ranges[ranges.size() / 2], 3.0) << "the room is not reverberant enough to test this";
+  EXPECT_LT(errors[errors.size() / 2], 5.0);
+}
+
 }  // namespace
 }  // namespace sonomap::doa
