@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 
 #include "common/map_io.h"
@@ -343,7 +344,8 @@ const std::vector<CliOption> kFrameOptions = {
     {"server", "ws://HOST:PORT", "stream the frames to sonomap-server", ""},
     {"site", "NAME", "with --server: the site (its prior map is sent when new)", ""},
     {"robot", "ID", "with --server: this robot's id", ""},
-    {"token", "T", "with --server: this robot's token", ""},
+    {"token", "T", "with --server: this robot's token (visible in ps: prefer --token-file or SONOMAP_TOKEN)", ""},
+    {"token-file", "FILE", "with --server: read the token from FILE (its first line)", "$SONOMAP_TOKEN, else none"},
     {"spool", "FILE", "with --server: the store-and-forward spool", "$XDG_STATE_HOME/sonomap/spool-ROBOT.db"},
     {"give-up-after", "S", "with --server: exit 1 after S seconds without reaching the server (frames stay spooled)",
      "0: retry for ever"},
@@ -358,6 +360,23 @@ std::string DefaultSpoolPath(const std::string& robot) {
   else if (const char* home = std::getenv("HOME"); home && *home) base = std::string(home) + "/.local/state";
   else base = ".";
   return base + "/sonomap/spool-" + robot + ".db";
+}
+
+// --token, else --token-file, else $SONOMAP_TOKEN, else none.
+Result<std::string> AgentToken(const CliArgs& args) {
+  if (args.Has("token") && args.Has("token-file")) return Status::Error("--token and --token-file: give one");
+  if (const auto token = args.Get("token")) return *token;
+  if (const auto path = args.Get("token-file")) {
+    std::ifstream in(*path);
+    if (!in) return Status::Error("--token-file: cannot read " + *path);
+    std::string line;
+    std::getline(in, line);
+    const auto b = line.find_first_not_of(" \t\r"), e = line.find_last_not_of(" \t\r");
+    if (b == std::string::npos) return Status::Error("--token-file: " + *path + ": the first line is empty");
+    return line.substr(b, e - b + 1);
+  }
+  if (const char* env = std::getenv("SONOMAP_TOKEN"); env && *env) return std::string(env);
+  return std::string();
 }
 
 // Runs the frame pipeline over a sensor source into the sinks the flags ask
@@ -403,7 +422,9 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     v1::Hello hello = (*builder)->MakeHello();
     hello.set_site(*site);
     hello.set_robot_id(*robot);
-    hello.set_token(args.GetOr("token", ""));
+    auto token = AgentToken(args);
+    if (!token.ok()) return Fail(command, token.message());
+    hello.set_token(*token);
     auto started = uplink::Uplink::Start(*link_options, hello);
     if (!started.ok()) return Fail(command, started.message());
     link = std::make_unique<uplink::UplinkSink>(std::move(started).value());

@@ -2,12 +2,17 @@
 // in SQLite and serves the REST API and /metrics. The mapping engines and the
 // viewer come with their issues (see README.md, "Status").
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <charconv>
 #include <cstdio>
 #include <cstring>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
-#include <algorithm>
 #include <map>
 #include <string>
 
@@ -29,6 +34,9 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"config", "FILE", "settings as `name: value` lines, the same names as these options; flags win", ""},
     {"threads", "N", "I/O threads", "2"},
     {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
+    {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
+    {"max-connections-per-address", "N", "open connections from one client address", "64"},
+    {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
     {"help", "", "print this help and exit", ""},
     {"version", "", "print the version and exit", ""},
 };
@@ -128,6 +136,15 @@ int main(int argc, char** argv) {
   auto threads = args->GetInt("threads", 2, 1, 256);
   if (!threads.ok()) return Fail(from("threads") + threads.message(), 2);
   options.threads = static_cast<int>(*threads);
+  auto max_connections = args->GetInt("max-connections", 1024, 1, 1000000);
+  if (!max_connections.ok()) return Fail(from("max-connections") + max_connections.message(), 2);
+  options.max_connections = static_cast<size_t>(*max_connections);
+  auto per_address = args->GetInt("max-connections-per-address", 64, 1, 1000000);
+  if (!per_address.ok()) return Fail(from("max-connections-per-address") + per_address.message(), 2);
+  options.max_connections_per_address = static_cast<size_t>(*per_address);
+  auto hello_timeout = args->GetInt("hello-timeout", 10, 1, 3600);
+  if (!hello_timeout.ok()) return Fail(from("hello-timeout") + hello_timeout.message(), 2);
+  options.hello_timeout_s = static_cast<int>(*hello_timeout);
   const std::string sync = args->GetOr("synchronous", "normal");
   if (sync != "normal" && sync != "full")
     return Fail(from("synchronous") + "--synchronous: expected normal or full, got \"" + sync + "\"", 2);
@@ -151,6 +168,17 @@ int main(int argc, char** argv) {
   // SQLite takes "" (and ":memory:") for a database that is gone on exit.
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
     return Fail(from("db") + "--db: expected the path of a database file, got \"" + db_path + "\"", 2);
+  // One server per database: a second one would interleave commit ids and
+  // race the first one's writer. The lock dies with the process.
+  const std::string lock_path = db_path + ".lock";
+  const int lock_fd = open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd < 0) return Fail("--db: cannot create the lock file " + lock_path + ": " + std::strerror(errno));
+  if (flock(lock_fd, LOCK_EX | LOCK_NB) != 0)
+    return Fail("--db: " + db_path + " is in use by another sonomap-server (it holds " + lock_path + ")");
+  const std::string pid = std::to_string(getpid()) + "\n";
+  if (ftruncate(lock_fd, 0) != 0 || write(lock_fd, pid.data(), pid.size()) < 0) {
+    // the pid is for people only; the lock is what counts
+  }
   sonomap::storage::DatabaseOptions db_options;
   db_options.synchronous_full = sync == "full";
   auto writer_db = sonomap::storage::Database::Open(db_path, db_options);
@@ -182,6 +210,7 @@ int main(int argc, char** argv) {
     return std::string(text);
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
+  rest.SetStorageCheck([&writer] { return writer.last_failure(); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);

@@ -63,10 +63,12 @@ class Connection : public std::enable_shared_from_this<Connection> {
     virtual void OnWritten(Connection& c) = 0;  // the outbox went empty
     virtual void OnLost(Connection& c, const std::string& reason) = 0;
     virtual void OnBadMessage(Connection& c) = 0;
+    // The server answered the upgrade with 401 or 403: no retry will help.
+    virtual void OnRefused(Connection& c, const std::string& reason) = 0;
   };
 
-  Connection(asio::io_context& io, const UplinkOptions& options, Owner& owner)
-      : resolver_(io), ws_(io), options_(options), owner_(owner) {}
+  Connection(asio::io_context& io, const UplinkOptions& options, std::string token, Owner& owner)
+      : resolver_(io), ws_(io), options_(options), token_(std::move(token)), owner_(owner) {}
 
   void Start() {
     resolver_.async_resolve(options_.host, std::to_string(options_.port),
@@ -103,10 +105,26 @@ class Connection : public std::enable_shared_from_this<Connection> {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
     ws_.binary(true);
     ws_.read_message_max(16 * 1024 * 1024);
-    ws_.async_handshake(options_.host, "/ws/agent", beast::bind_front_handler(&Connection::OnHandshake, shared_from_this()));
+    // The token goes on the upgrade as well as in the Hello: a server with
+    // --auth lets only an authenticated upgrade send a Hello as large as a map.
+    if (!token_.empty())
+      ws_.set_option(websocket::stream_base::decorator([token = token_](websocket::request_type& req) {
+        req.set(beast::http::field::authorization, "Bearer " + token);
+      }));
+    ws_.async_handshake(upgrade_response_, options_.host + ":" + std::to_string(options_.port), "/ws/agent",
+                        beast::bind_front_handler(&Connection::OnHandshake, shared_from_this()));
   }
   void OnHandshake(beast::error_code ec) {
     if (closed_) return;
+    const unsigned status = upgrade_response_.result_int();
+    if (ec == websocket::error::upgrade_declined && (status == 401 || status == 403)) {
+      // The body is {"error": "..."}: say what the server said.
+      const std::string& body = upgrade_response_.body();
+      const auto key = body.find("\"error\":\"");
+      const auto end = key == std::string::npos ? key : body.find('"', key + 9);
+      return owner_.OnRefused(*this, end == std::string::npos ? "HTTP " + std::to_string(status)
+                                                              : body.substr(key + 9, end - key - 9));
+    }
     if (ec) return Lost("WebSocket handshake: " + ec.message());
     connected_ = true;
     owner_.OnConnected(*this);
@@ -144,6 +162,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
   tcp::resolver resolver_;
   websocket::stream<beast::tcp_stream> ws_;
   const UplinkOptions& options_;
+  const std::string token_;
+  websocket::response_type upgrade_response_;
   Owner& owner_;
   beast::flat_buffer in_;
   std::deque<std::string> outbox_;
@@ -203,7 +223,7 @@ class Uplink::Impl : public Connection::Owner {
   void Connect() {
     if (stopped_ || finished_) return;
     welcomed_ = end_sent_ = false;
-    connection_ = std::make_shared<Connection>(io_, options_, *this);
+    connection_ = std::make_shared<Connection>(io_, options_, hello_.token(), *this);
     connection_->Start();
   }
   bool Current(const Connection& c) const { return connection_.get() == &c; }
@@ -215,6 +235,10 @@ class Uplink::Impl : public Connection::Owner {
     m.mutable_hello()->set_resume_session_id(session_id_);
     m.mutable_hello()->set_last_acked_seq(acked_);
     c.Send(m.SerializeAsString());
+  }
+
+  void OnRefused(Connection& c, const std::string& reason) override {
+    if (Current(c)) Fatal("server refused: " + reason);
   }
 
   void OnBadMessage(Connection& c) override {

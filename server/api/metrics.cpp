@@ -1,5 +1,7 @@
 #include "server/api/metrics.h"
 
+#include <tuple>
+
 #include <cstdio>
 
 namespace sonomap::api {
@@ -29,8 +31,15 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_bad_messages_total", "Malformed or unexpected messages.", bad_messages);
   counter("sonomap_auth_failures_total", "Refused tokens.", auth_failures);
   counter("sonomap_slow_agents_dropped_total", "Agents dropped because their write queue was full.", slow_agents_dropped);
-  static const char* kReasons[] = {"unspecified", "bad_message", "unauthenticated", "invalid_frame",
-                                   "map_mismatch", "unknown_session", "overloaded", "internal"};
+  counter("sonomap_connections_refused_total", "Connections closed at accept: over the total or per-address cap.",
+          connections_refused);
+  counter("sonomap_accept_pauses_total", "Accepts paused for lack of file descriptors.", accept_pauses);
+  counter("sonomap_hello_timeouts_total", "Agent connections closed for sending no Hello in time.", hello_timeouts);
+  // agent.proto's Error.Code, in order.
+  static constexpr std::array<const char*, 9> kReasons = {"unspecified",     "bad_message", "unauthenticated",
+                                                          "invalid_frame",   "map_mismatch", "unknown_session",
+                                                          "overloaded",      "internal",     "superseded"};
+  static_assert(kReasons.size() == std::tuple_size_v<decltype(sessions_refused)>);
   out += "# HELP sonomap_sessions_refused_total Hellos refused, by reason.\n# TYPE sonomap_sessions_refused_total counter\n";
   for (size_t i = 0; i < sessions_refused.size(); ++i) {
     std::snprintf(line, sizeof line, "sonomap_sessions_refused_total{reason=\"%s\"} %llu\n", kReasons[i],

@@ -17,8 +17,11 @@ class Metrics {
   std::atomic<int64_t> connections{0};
   std::atomic<uint64_t> http_requests{0}, bad_messages{0}, auth_failures{0};
   // Hellos refused, by the protocol's error code (agent.proto Error.Code).
-  std::array<std::atomic<uint64_t>, 8> sessions_refused{};
+  std::array<std::atomic<uint64_t>, 9> sessions_refused{};
   std::atomic<uint64_t> slow_agents_dropped{0};
+  // Connections closed at accept (over a cap), accept pauses (out of
+  // descriptors), agents closed for sending no Hello in time.
+  std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0};
   // More lines in the text format from other parts of the server (the
   // mapping feed's); set before serving.
   std::function<std::string()> extra;

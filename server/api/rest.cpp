@@ -2,6 +2,7 @@
 
 #include <boost/json.hpp>
 #include <charconv>
+#include <cstdio>
 #include <ctime>
 
 #include "common/names.h"
@@ -77,6 +78,13 @@ std::vector<std::string> Segments(const std::string& target) {
 RestApi::RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics)
     : db_(std::move(reader)), metrics_(metrics) {}
 
+// The details go to the server's log; a client learns only that storage
+// failed (SQL text is no business of a client's, and can leak the schema).
+RestResponse RestApi::StorageError(const std::string& what, const Status& status) {
+  std::fprintf(stderr, "sonomap-server: %s: %s\n", what.c_str(), status.message().c_str());
+  return Error(500, "storage error while reading " + what + " (the server's log has the details)");
+}
+
 RestResponse RestApi::Handle(const std::string& method, const std::string& target) {
   if (target.find("..") != std::string::npos || target.find('%') != std::string::npos)
     return Error(400, "bad request target");
@@ -89,25 +97,36 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
   if (method != "GET") return Error(405, "only GET is supported on " + target);
   std::lock_guard<std::mutex> lock(mutex_);
   storage::Repository repo(*db_);
-  if (seg.size() == 3 && seg[2] == "health")
+  if (seg.size() == 3 && seg[2] == "health") {
+    // A read that touches the tables (a corrupt page fails it) and the
+    // writer's last transaction: both must be well for "ok".
+    std::string problem = storage_check_ ? storage_check_() : "";
+    if (problem.empty())
+      if (auto sites = repo.ListSites(); !sites.ok()) problem = "reading: " + sites.message();
+    if (!problem.empty()) {
+      std::fprintf(stderr, "sonomap-server: health: storage: %s\n", problem.c_str());
+      return Json(503, json::object{{"status", "storage_failing"}, {"version", kVersion},
+                                    {"detail", "the database cannot be read or written; see the server's log"}});
+    }
     return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
+  }
   if (seg[2] == "sites") {
     if (seg.size() >= 4 && !IsValidName(seg[3]))
       return Error(400, std::string("site: expected ") + kNameRule + ", got \"" + seg[3] + "\"");
     if (seg.size() == 3) {
       auto sites = repo.ListSites();
-      if (!sites.ok()) return Error(500, sites.message());
+      if (!sites.ok()) return StorageError("sites", sites.status());
       json::array a;
       for (const auto& s : *sites) a.push_back(SiteJson(s));
       return Json(200, a);
     }
     auto site = repo.FindSite(seg[3]);
-    if (!site.ok()) return Error(500, site.message());
+    if (!site.ok()) return StorageError("site " + seg[3], site.status());
     if (!*site) return Error(404, "no site \"" + seg[3] + "\"");
     if (seg.size() == 4) return Json(200, SiteJson(**site));
     if (seg.size() == 5 && seg[4] == "sessions") {
       auto sessions = repo.ListSessions(seg[3]);
-      if (!sessions.ok()) return Error(500, sessions.message());
+      if (!sessions.ok()) return StorageError("the sessions of " + seg[3], sessions.status());
       json::array a;
       for (const auto& s : *sessions) a.push_back(SessionJson(s, false));
       return Json(200, a);
@@ -119,7 +138,7 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
     if (ec != std::errc() || end != seg[3].data() + seg[3].size() || id <= 0)
       return Error(400, "session id: expected a positive integer, got \"" + seg[3] + "\"");
     auto session = repo.GetSession(id);
-    if (!session.ok()) return Error(500, session.message());
+    if (!session.ok()) return StorageError("session " + seg[3], session.status());
     if (!*session) return Error(404, "no session " + seg[3]);
     return Json(200, SessionJson(**session, true));
   }

@@ -2,7 +2,7 @@
 // The REST API (JSON) and /metrics, independent of the transport: a request
 // target in, a status, content type and body out.
 //
-//   GET /api/v1/health
+//   GET /api/v1/health                  200 ok, or 503 when storage fails
 //   GET /api/v1/sites
 //   GET /api/v1/sites/{site}
 //   GET /api/v1/sites/{site}/sessions
@@ -12,10 +12,12 @@
 // Reads go through their own database connection (WAL: readers never block
 // the writer), one request at a time.
 
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
 
+#include "common/status.h"
 #include "server/api/metrics.h"
 #include "server/storage/database.h"
 
@@ -32,8 +34,13 @@ class RestApi {
   RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics);
   // `method` as sent ("GET"); `target` the request target (path and query).
   RestResponse Handle(const std::string& method, const std::string& target);
+  // What health reports besides its own read: "" when the writer's storage
+  // is fine, else its last error (for operators: health is 503 then).
+  void SetStorageCheck(std::function<std::string()> check) { storage_check_ = std::move(check); }
 
  private:
+  RestResponse StorageError(const std::string& what, const Status& status);
+  std::function<std::string()> storage_check_;
   std::mutex mutex_;
   std::unique_ptr<storage::Database> db_;
   const Metrics& metrics_;

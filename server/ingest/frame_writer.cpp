@@ -1,5 +1,7 @@
 #include "server/ingest/frame_writer.h"
 
+#include <cstdio>
+
 namespace sonomap::ingest {
 
 FrameWriter::FrameWriter(std::unique_ptr<storage::Database> db, FrameWriterOptions options)
@@ -38,6 +40,11 @@ void FrameWriter::Stop() {
   if (thread_.joinable()) thread_.join();
 }
 
+std::string FrameWriter::last_failure() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_failure_;
+}
+
 FrameWriterStats FrameWriter::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return stats_;
@@ -46,7 +53,7 @@ FrameWriterStats FrameWriter::stats() const {
 void FrameWriter::Loop() {
   std::vector<FrameItem> batch;
   std::vector<storage::FrameRow> rows;
-  std::vector<bool> stored;
+  std::vector<Outcome> stored;
   while (true) {
     Work work;
     {
@@ -80,14 +87,18 @@ void FrameWriter::Loop() {
       if (result.ok()) {
         stats_.frames_committed += rows.size();
         stats_.frames_new += static_cast<uint64_t>(*result);
+        last_failure_.clear();
       } else {
         stats_.failed += rows.size();
+        if (last_failure_.empty())  // once per episode, not per batch
+          std::fprintf(stderr, "sonomap-server: storing %zu frames failed: %s\n", rows.size(), result.message().c_str());
+        last_failure_ = result.message();
       }
     }
     if (result.ok() && *result > 0 && listener_)
       if (auto last = repository_.LastCommitId(); last.ok()) listener_(*last);
     for (size_t i = 0; i < batch.size(); ++i)
-      batch[i].done(result.ok() ? OkStatus() : result.status(), result.ok() && stored[i]);
+      batch[i].done(result.ok() ? OkStatus() : result.status(), result.ok() ? stored[i] : Outcome::kDuplicate);
     batch.clear();
   }
 }

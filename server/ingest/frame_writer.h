@@ -33,9 +33,9 @@ struct FrameWriterStats {
 
 class FrameWriter {
  public:
-  // Called once the frame's transaction has committed (or failed): `stored`
-  // is false for a frame that was already in the database.
-  using Done = std::function<void(const Status& status, bool stored)>;
+  // Called once the frame's transaction has committed (or failed).
+  using Outcome = storage::Repository::FrameOutcome;
+  using Done = std::function<void(const Status& status, Outcome outcome)>;
   using Work = std::function<void(storage::Repository& repository)>;
 
   FrameWriter(std::unique_ptr<storage::Database> db, FrameWriterOptions options = {});
@@ -57,6 +57,9 @@ class FrameWriter {
   void SetCommitListener(std::function<void(int64_t last_commit_id)> listener) { listener_ = std::move(listener); }
 
   FrameWriterStats stats() const;
+  // The error of the last frame transaction if it failed (the storage is in
+  // trouble: disk full, I/O error, corruption); empty after one succeeds.
+  std::string last_failure() const;
 
  private:
   struct FrameItem {
@@ -74,6 +77,7 @@ class FrameWriter {
   size_t queued_frames_ = 0;
   bool stopping_ = false;
   FrameWriterStats stats_;
+  std::string last_failure_;
   std::function<void(int64_t)> listener_;
   std::thread thread_;
 };

@@ -1,5 +1,6 @@
 #include "server/ingest/ingest_service.h"
 
+#include <cstdio>
 #include <limits>
 
 #include "common/sha256.h"
@@ -32,16 +33,21 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
       const SessionError e{code, message};
       done(nullptr, &e);
     };
+    // Storage failures: the details to the log, never SQL text to a client.
+    const auto internal = [&](const std::string& what, const Status& status) {
+      std::fprintf(stderr, "sonomap-server: %s: %s\n", what.c_str(), status.message().c_str());
+      fail(v1::Error::CODE_INTERNAL, "the server's storage failed while " + what + "; retry later");
+    };
     const int64_t now = ToUnixNanos(UnixClock::now());
     auto site = repo.FindSite(hello.site());
-    if (!site.ok()) return fail(v1::Error::CODE_INTERNAL, site.message());
+    if (!site.ok()) return internal("finding the site", site.status());
     if (!*site) {
       if (map.empty())
         return fail(v1::Error::CODE_MAP_MISMATCH, "site \"" + hello.site() + "\" is new to this server: send its prior_map");
       const auto& m = hello.prior_map();
       auto created = repo.FindOrCreateSite({hello.site(), map, m.resolution(), m.origin().x(), m.origin().y(),
                                             static_cast<int64_t>(m.width()), static_cast<int64_t>(m.height())}, now);
-      if (!created.ok()) return fail(v1::Error::CODE_MAP_MISMATCH, created.message());
+      if (!created.ok()) return internal("creating the site", created.status());
       site = std::optional<storage::SiteRecord>(*created);
     } else {
       const std::string sha = map.empty() ? hello.prior_map_sha256() : Sha256Hex(map);
@@ -50,7 +56,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
                                                       sha.substr(0, 12) + "... vs " + (*site)->map_sha256.substr(0, 12) + "...)");
     }
     auto robot = repo.FindOrCreateRobot(hello.robot_id(), now);
-    if (!robot.ok()) return fail(v1::Error::CODE_INTERNAL, robot.message());
+    if (!robot.ok()) return internal("finding the robot", robot.status());
 
     OpenedSession opened;
     opened.shape = shape;
@@ -58,7 +64,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
     if (hello.resume_session_id() != 0) {
       const int64_t id = static_cast<int64_t>(hello.resume_session_id());
       auto existing = repo.GetSession(id);
-      if (!existing.ok()) return fail(v1::Error::CODE_INTERNAL, existing.message());
+      if (!existing.ok()) return internal("finding the session", existing.status());
       if (!*existing) return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: no session " + std::to_string(id));
       if ((*existing)->robot != hello.robot_id() || (*existing)->site != hello.site())
         return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
@@ -77,7 +83,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
       }
     } else {
       auto id = repo.CreateSession((*site)->id, *robot, hello.started_at_unix_ns(), hello_bytes);
-      if (!id.ok()) return fail(v1::Error::CODE_INTERNAL, id.message());
+      if (!id.ok()) return internal("creating the session", id.status());
       opened.session_id = *id;
     }
     done(&opened, nullptr);

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "common/names.h"
+#include "common/proto_conversions.h"
 #include "sensor/proto_conversions.h"
 
 namespace sonomap::ingest {
@@ -27,6 +28,8 @@ Result<SessionShape> ValidateHello(const v1::Hello& h) {
   if (!array.ok()) return array.status();
   auto processing = sensor::FromProto(h.processing(), *array);
   if (!processing.ok()) return processing.status();
+  if (h.has_prior_map())
+    if (Status s = ValidateGridProto(h.prior_map()); !s.ok()) return std::move(s).WithContext("hello");
   SessionShape shape;
   shape.array = *array;
   shape.processing = *processing;

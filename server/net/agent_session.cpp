@@ -2,6 +2,8 @@
 
 #include <boost/asio/post.hpp>
 
+#include <cstdio>
+
 #include "common/time.h"
 
 namespace sonomap::net {
@@ -12,7 +14,24 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 
-AgentSession::AgentSession(tcp::socket socket, SharedState& shared) : ws_(std::move(socket)), shared_(shared) {
+namespace {
+
+// The most a Frame of this shape can take on the wire: every laser's ranges
+// and every scan's powers as floats (5 bytes each, unpacked at worst), the
+// peaks, plus room for the pose and the envelope. Larger is padding.
+size_t FrameLimit(const ingest::SessionShape& shape) {
+  size_t bytes = 64 * 1024;
+  for (uint32_t rays : shape.laser_rays) bytes += 5 * size_t{rays} + 256;
+  bytes += shape.methods.size() * (5 * size_t{shape.azimuths} + 64 * 32 + 64);
+  return bytes;
+}
+
+}  // namespace
+
+AgentSession::AgentSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
+                           std::optional<Principal> upgrade_principal)
+    : ws_(std::move(socket)), shared_(shared), slot_(std::move(slot)), upgrade_principal_(std::move(upgrade_principal)),
+      hello_deadline_(ws_.get_executor()) {
   ++shared_.metrics.connections;
 }
 
@@ -27,9 +46,31 @@ void AgentSession::Run(http::request<http::string_body> request) {
   beast::error_code ec;
   beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
   ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
-  ws_.read_message_max(shared_.options.message_limit);
+  // Until a Hello is accepted, only a client that proved itself on the
+  // upgrade (or any, with auth off) may send a message as large as a map.
+  const bool trusted = upgrade_principal_.has_value() || !shared_.auth.enabled();
+  ws_.read_message_max(trusted ? shared_.options.message_limit : shared_.options.unauthenticated_message_limit);
   ws_.binary(true);
+  // A deadline, not an idle timeout: a trickled byte or a ping does not
+  // extend it.
+  hello_deadline_.expires_after(std::chrono::seconds(shared_.options.hello_timeout_s));
+  hello_deadline_.async_wait([weak = weak_from_this()](beast::error_code ec) {
+    auto self = weak.lock();
+    if (ec || !self || self->state_ != State::kAwaitHello) return;
+    ++self->shared_.metrics.hello_timeouts;
+    self->state_ = State::kClosed;
+    beast::error_code ignored;
+    beast::get_lowest_layer(self->ws_).socket().close(ignored);
+  });
   ws_.async_accept(request, beast::bind_front_handler(&AgentSession::OnAccept, shared_from_this()));
+}
+
+void AgentSession::Supersede(int64_t session_id) {
+  asio::post(ws_.get_executor(), [self = shared_from_this(), session_id] {
+    if (self->session_id_.load() != session_id || self->state_ == State::kClosed) return;
+    self->Fail(v1::Error::CODE_SUPERSEDED,
+               "session " + std::to_string(session_id) + " was resumed by another connection; this one is closed");
+  });
 }
 
 void AgentSession::Send(std::shared_ptr<const std::string> message) {
@@ -77,13 +118,15 @@ void AgentSession::OnHello(const v1::Hello& hello) {
     ++shared_.metrics.bad_messages;
     return Fail(v1::Error::CODE_BAD_MESSAGE, "a second Hello in one connection");
   }
-  const auto who = shared_.auth.Check(hello.token());
+  // The Hello's token, else the upgrade's.
+  const auto who = !hello.token().empty() || !upgrade_principal_ ? shared_.auth.Check(hello.token()) : upgrade_principal_;
   if (!who || who->role == Role::kViewer || (who->role == Role::kAgent && who->robot_id != hello.robot_id())) {
     ++shared_.metrics.auth_failures;
     return Fail(v1::Error::CODE_UNAUTHENTICATED, who ? "this token may not speak for robot \"" + hello.robot_id() + "\""
                                                      : "token refused");
   }
   state_ = State::kOpening;
+  hello_deadline_.cancel();
   auto self = shared_from_this();
   shared_.ingest.Open(hello, [self](const ingest::OpenedSession* opened, const ingest::SessionError* error) {
     std::optional<ingest::OpenedSession> copy;
@@ -108,6 +151,10 @@ void AgentSession::OnOpened(const std::optional<ingest::OpenedSession>& opened, 
     return OnClosed(OkStatus(), session_.frame_count);
   }
   state_ = State::kOpen;
+  session_id_ = session_.session_id;
+  for (const auto& other : shared_.agents.Live())
+    if (other.get() != this && other->session_id() == session_.session_id) other->Supersede(session_.session_id);
+  ws_.read_message_max(FrameLimit(session_.shape));
   highest_seq_ = acked_ = session_.last_durable_seq;
   last_time_ = session_.last_time_unix_ns;
   ++shared_.metrics.sessions_opened;
@@ -125,35 +172,51 @@ void AgentSession::OnFrame(v1::Frame frame) {
     ++shared_.metrics.bad_messages;
     return Fail(v1::Error::CODE_BAD_MESSAGE, state_ == State::kOpening ? "a Frame before the Welcome" : "a Frame before Hello");
   }
-  const int64_t seq = static_cast<int64_t>(frame.seq());
-  if (seq > 0 && seq <= highest_seq_) {  // seen already: durable or on its way
-    ++shared_.metrics.frames_duplicated;
-    if (seq <= acked_) QueueAck();
-    return;
+  if (frame.seq() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+    ++shared_.metrics.frames_rejected;
+    return Fail(v1::Error::CODE_INVALID_FRAME, "frame.seq: expected at most 2^63-1, got " + std::to_string(frame.seq()));
   }
-  if (seq != highest_seq_ + 1 && highest_seq_ != 0) {
+  const int64_t seq = static_cast<int64_t>(frame.seq());
+  if (seq > 0 && seq <= highest_seq_) {
+    // Seen already: durable or on its way. Resent frames go to the writer
+    // again, which acks them only if they are the same as the stored ones.
+    if (seq > acked_) {
+      ++shared_.metrics.frames_duplicated;
+      return;
+    }
+  } else if (seq != highest_seq_ + 1) {
     ++shared_.metrics.frames_rejected;
     return Fail(v1::Error::CODE_INVALID_FRAME, "frame " + std::to_string(seq) + ": expected seq " + std::to_string(highest_seq_ + 1));
   }
-  if (const Status s = ingest::ValidateFrame(frame, session_.shape, last_time_); !s.ok()) {
+  const int64_t previous_time = seq <= highest_seq_ ? std::numeric_limits<int64_t>::min() : last_time_;
+  if (const Status s = ingest::ValidateFrame(frame, session_.shape, previous_time); !s.ok()) {
     ++shared_.metrics.frames_rejected;
     return Fail(v1::Error::CODE_INVALID_FRAME, s.message());
   }
-  highest_seq_ = seq;
-  last_time_ = frame.time_unix_ns();
+  const bool resent = seq <= highest_seq_;
+  highest_seq_ = std::max(highest_seq_, seq);
+  if (!resent) last_time_ = frame.time_unix_ns();
   const auto received = std::chrono::steady_clock::now();
   auto self = shared_from_this();
   const bool queued = shared_.ingest.writer().Submit(
       {session_.session_id, seq, frame.time_unix_ns(), ToUnixNanos(UnixClock::now()), frame.SerializeAsString()},
-      [self, seq, received](const Status& status, bool stored) {
-        asio::post(self->ws_.get_executor(), [self, seq, received, status, stored] { self->OnCommitted(seq, received, status, stored); });
+      [self, seq, received](const Status& status, ingest::FrameWriter::Outcome outcome) {
+        asio::post(self->ws_.get_executor(),
+                   [self, seq, received, status, outcome] { self->OnCommitted(seq, received, status, outcome); });
       });
   if (!queued) Fail(v1::Error::CODE_OVERLOADED, "the server cannot keep up; retry later");
 }
 
-void AgentSession::OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status, bool stored) {
-  if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, "storing frame " + std::to_string(seq) + " failed: " + status.message());
-  (stored ? shared_.metrics.frames_stored : shared_.metrics.frames_duplicated)++;
+void AgentSession::OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status,
+                               ingest::FrameWriter::Outcome outcome) {
+  // The writer logs the details once; the agent retries after its backoff.
+  if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, "storing frame " + std::to_string(seq) + " failed; retry later");
+  if (outcome == ingest::FrameWriter::Outcome::kConflict) {
+    ++shared_.metrics.frames_rejected;
+    return Fail(v1::Error::CODE_INVALID_FRAME,
+                "frame " + std::to_string(seq) + ": differs from the frame " + std::to_string(seq) + " already stored for this session");
+  }
+  (outcome == ingest::FrameWriter::Outcome::kStored ? shared_.metrics.frames_stored : shared_.metrics.frames_duplicated)++;
   shared_.metrics.ObserveIngestLatency(std::chrono::duration<double>(std::chrono::steady_clock::now() - received).count());
   acked_ = std::max(acked_, seq);
   QueueAck();
@@ -174,7 +237,11 @@ void AgentSession::OnEnd(const v1::EndSession&) {
 }
 
 void AgentSession::OnClosed(const Status& status, int64_t frames) {
-  if (!status.ok()) return Fail(v1::Error::CODE_INTERNAL, status.message());
+  if (!status.ok()) {
+    std::fprintf(stderr, "sonomap-server: closing session %lld: %s\n", static_cast<long long>(session_.session_id),
+                 status.message().c_str());
+    return Fail(v1::Error::CODE_INTERNAL, "closing the session failed; retry later");
+  }
   if (!session_.already_closed) {
     ++shared_.metrics.sessions_closed;
     acked_ = highest_seq_;

@@ -10,6 +10,8 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <atomic>
+#include <boost/asio/steady_timer.hpp>
 #include <chrono>
 #include <deque>
 #include <limits>
@@ -23,13 +25,20 @@ namespace sonomap::net {
 
 class AgentSession : public std::enable_shared_from_this<AgentSession> {
  public:
-  AgentSession(boost::asio::ip::tcp::socket socket, SharedState& shared);
+  // `upgrade_principal`: who the upgrade request's bearer token named, if it
+  // had one (then the Hello's token may be empty).
+  AgentSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
+               std::optional<Principal> upgrade_principal);
   ~AgentSession();
 
   // Accepts the upgrade `request` and starts reading; joins the registry.
   void Run(boost::beast::http::request<boost::beast::http::string_body> request);
   // Queues a message from any thread (posted to the strand).
   void Send(std::shared_ptr<const std::string> message);
+  // Closes this connection (from any thread) because another one resumed
+  // its session: two live connections on one session would race.
+  void Supersede(int64_t session_id);
+  int64_t session_id() const { return session_id_.load(); }
 
  private:
   enum class State { kAwaitHello, kOpening, kOpen, kClosing, kClosed };
@@ -40,7 +49,8 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   void OnHello(const v1::Hello& hello);
   void OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error);
   void OnFrame(v1::Frame frame);
-  void OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status, bool stored);
+  void OnCommitted(int64_t seq, std::chrono::steady_clock::time_point received, const Status& status,
+                   ingest::FrameWriter::Outcome outcome);
   void OnEnd(const v1::EndSession& end);
   void OnClosed(const Status& status, int64_t frames);
   // Sends an Error, then closes with a policy-violation code and the message.
@@ -55,6 +65,10 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
 
   boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
   SharedState& shared_;
+  std::unique_ptr<ConnectionLimits::Slot> slot_;
+  std::optional<Principal> upgrade_principal_;
+  boost::asio::steady_timer hello_deadline_;
+  std::atomic<int64_t> session_id_{0};  // once open; read by other sessions' Supersede
   boost::beast::flat_buffer buffer_;
   std::deque<std::shared_ptr<const std::string>> queue_;
   State state_ = State::kAwaitHello;

@@ -8,6 +8,7 @@
 
 #include "common/version.h"
 #include "server/net/agent_session.h"
+#include "server/net/request_checks.h"
 #include "server/net/static_files.h"
 
 namespace sonomap::net {
@@ -18,7 +19,8 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 
-HttpSession::HttpSession(tcp::socket socket, SharedState& shared) : stream_(std::move(socket)), shared_(shared) {
+HttpSession::HttpSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
+    : stream_(std::move(socket)), shared_(shared), slot_(std::move(slot)) {
   ++shared_.metrics.connections;
 }
 
@@ -31,28 +33,49 @@ void HttpSession::Start() {
 void HttpSession::Read() {
   parser_.emplace();
   parser_->body_limit(shared_.options.body_limit);
+  parser_->header_limit(static_cast<std::uint32_t>(shared_.options.header_limit));
   stream_.expires_after(std::chrono::seconds(shared_.options.timeout_s));
   http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::OnRead, shared_from_this()));
 }
 
 void HttpSession::OnRead(beast::error_code ec, size_t) {
   if (ec == http::error::end_of_stream) return Close();
-  if (ec == http::error::body_limit) return Respond(JsonError(413, "request body too large"));
+  if (ec == http::error::body_limit)
+    return Respond(JsonError(413, "request body over " + std::to_string(shared_.options.body_limit) + " bytes"));
+  if (ec == http::error::header_limit)
+    return Respond(JsonError(431, "request headers over " + std::to_string(shared_.options.header_limit) + " bytes"));
   if (ec) return;  // timeout, reset, malformed: drop the connection
   ++shared_.metrics.http_requests;
   const auto& req = parser_->get();
+  // Without --auth every loopback client is admin: answer only requests that
+  // name this machine (DNS rebinding), and never a browser sent by another site.
+  if (!shared_.auth.enabled() && !IsLoopbackHostHeader(req[http::field::host]))
+    return Respond(JsonError(403, "Host \"" + std::string(req[http::field::host]) +
+                                      "\" is not accepted: without --auth this server answers loopback names only"));
+  const bool writes = req.method() != http::verb::get && req.method() != http::verb::head;
+  if ((websocket::is_upgrade(req) || writes) && !OriginMatchesHost(req[http::field::origin], req[http::field::host]))
+    return Respond(JsonError(403, "Origin \"" + std::string(req[http::field::origin]) + "\" is not this server's"));
+  const std::string token = BearerToken(req[http::field::authorization]);
   if (websocket::is_upgrade(req)) {
     if (req.target() != "/ws/agent") return Respond(JsonError(404, "no WebSocket endpoint here; agents use /ws/agent"));
-    // The agent authenticates in its Hello; the connection becomes an agent session.
+    // The agent authenticates in its Hello, or already here with a bearer
+    // header (then its Hello may carry a large map); the connection becomes
+    // an agent session.
+    std::optional<Principal> upgrade_principal;
+    if (!token.empty()) {
+      upgrade_principal = shared_.auth.Check(token);
+      if (!upgrade_principal || upgrade_principal->role == Role::kViewer) {
+        ++shared_.metrics.auth_failures;
+        return Respond(JsonError(401, upgrade_principal ? "a viewer token may not stream frames" : "token refused"));
+      }
+    }
     stream_.expires_never();
-    std::make_shared<AgentSession>(stream_.release_socket(), shared_)->Run(parser_->release());
+    std::make_shared<AgentSession>(stream_.release_socket(), shared_, std::move(slot_), upgrade_principal)
+        ->Run(parser_->release());
     return;
   }
   // Viewers and admins may read; with --auth a bearer token is required.
   if (shared_.auth.enabled()) {
-    std::string token;
-    const auto h = req[http::field::authorization];
-    if (h.starts_with("Bearer ")) token = std::string(h.substr(7));
     const auto who = shared_.auth.Check(token);
     if (!who || who->role == Role::kAgent) {
       ++shared_.metrics.auth_failures;

@@ -18,7 +18,7 @@ namespace sonomap::net {
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(boost::asio::ip::tcp::socket socket, SharedState& shared);
+  HttpSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
   ~HttpSession();
   void Start();
 
@@ -41,6 +41,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   std::shared_ptr<StringResponse> response_;
   std::shared_ptr<boost::beast::http::response<boost::beast::http::file_body>> file_response_;
   SharedState& shared_;
+  std::unique_ptr<ConnectionLimits::Slot> slot_;  // handed on to an AgentSession on upgrade
 };
 
 }  // namespace sonomap::net

@@ -4,6 +4,9 @@
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core/bind_handler.hpp>
 
+#include <cerrno>
+#include <cstdio>
+
 #include "server/net/http_session.h"
 
 namespace sonomap::net {
@@ -12,7 +15,8 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 using tcp = asio::ip::tcp;
 
-Listener::Listener(asio::io_context& io, SharedState& shared) : io_(io), shared_(shared), acceptor_(asio::make_strand(io)) {}
+Listener::Listener(asio::io_context& io, SharedState& shared)
+    : io_(io), pause_(io), shared_(shared), acceptor_(asio::make_strand(io)) {}
 
 Result<uint16_t> Listener::Bind() {
   const ServerOptions& o = shared_.options;
@@ -41,7 +45,33 @@ void Listener::Close() {
 
 void Listener::OnAccept(beast::error_code ec, tcp::socket socket) {
   if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
-  if (!ec) std::make_shared<HttpSession>(std::move(socket), shared_)->Start();
+  if (ec == asio::error::no_descriptors || ec.value() == ENFILE || ec == asio::error::no_buffer_space ||
+      ec == asio::error::no_memory) {
+    // Retrying at once would spin a core on the same error: pause, so the
+    // connections that do exist (health checks among them) get served.
+    if (!out_of_descriptors_)
+      std::fprintf(stderr, "sonomap-server: accept: %s; pausing accepts (open connections: %zu)\n",
+                   ec.message().c_str(), shared_.limits.total());
+    out_of_descriptors_ = true;
+    ++shared_.metrics.accept_pauses;
+    pause_.expires_after(std::chrono::milliseconds(100));
+    pause_.async_wait([self = shared_from_this()](beast::error_code wait_ec) {
+      if (!wait_ec) asio::post(self->acceptor_.get_executor(), [self] { self->Accept(); });
+    });
+    return;
+  }
+  if (!ec) {
+    out_of_descriptors_ = false;
+    beast::error_code peer_ec;
+    const auto peer = socket.remote_endpoint(peer_ec);
+    auto slot = shared_.limits.Admit(peer_ec ? std::string("?") : peer.address().to_string());
+    if (!slot) {
+      ++shared_.metrics.connections_refused;
+      socket.close(peer_ec);  // over a cap: refuse at once, before reading anything
+    } else {
+      std::make_shared<HttpSession>(std::move(socket), shared_, std::move(slot))->Start();
+    }
+  }
   Accept();
 }
 

@@ -4,6 +4,7 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/error.hpp>
 #include <memory>
 
@@ -24,6 +25,8 @@ class Listener : public std::enable_shared_from_this<Listener> {
  private:
   void OnAccept(boost::beast::error_code ec, boost::asio::ip::tcp::socket socket);
   boost::asio::io_context& io_;
+  boost::asio::steady_timer pause_;  // out of descriptors: wait before accepting again
+  bool out_of_descriptors_ = false;   // said once per episode
   SharedState& shared_;
   boost::asio::ip::tcp::acceptor acceptor_;
 };

@@ -9,6 +9,7 @@
 #include "server/api/rest.h"
 #include "server/ingest/ingest_service.h"
 #include "server/net/auth.h"
+#include "server/net/connection_limits.h"
 #include "server/net/session_registry.h"
 
 namespace sonomap::net {
@@ -17,9 +18,18 @@ struct ServerOptions {
   std::string host = "127.0.0.1";
   uint16_t port = 8080;  // 0: any free port
   int threads = 2;
-  size_t body_limit = 64 * 1024;  // HTTP request bodies, bytes
-  int timeout_s = 30;             // idle HTTP connection
-  size_t message_limit = 64 * 1024 * 1024;  // one WebSocket message (a Hello carries the map)
+  size_t body_limit = 64 * 1024;    // HTTP request bodies, bytes (413 beyond)
+  size_t header_limit = 16 * 1024;  // HTTP request headers, bytes (431 beyond)
+  int timeout_s = 30;               // idle HTTP connection
+  // The first message (the Hello) may carry the site's map: this much only
+  // when the upgrade request carried an agent's or admin's bearer token (or
+  // auth is off); otherwise unauthenticated_message_limit. After the Welcome
+  // a message is limited to what a frame of the session's shape can need.
+  size_t message_limit = 64 * 1024 * 1024;
+  size_t unauthenticated_message_limit = 256 * 1024;
+  int hello_timeout_s = 10;  // from the upgrade to a Hello, whatever arrives meanwhile
+  size_t max_connections = 1024;             // open sockets in all
+  size_t max_connections_per_address = 64;   // from one client address
   size_t write_queue_limit = 4096;           // messages queued to a slow agent before it is dropped
   uint32_t max_frames_in_flight = 256;       // the window each agent is given in its Welcome
   std::string web_root;  // --web: static files served for paths outside /api, /metrics, /ws; empty = none
@@ -34,6 +44,7 @@ struct SharedState {
   api::Metrics& metrics;
   ingest::IngestService& ingest;
   SessionRegistry<AgentSession> agents;
+  ConnectionLimits limits{options.max_connections, options.max_connections_per_address};
 };
 
 }  // namespace sonomap::net

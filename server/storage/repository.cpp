@@ -167,17 +167,18 @@ Result<std::vector<SessionRecord>> Repository::ListSessions(const std::string& s
   return ReadRows<SessionRecord>(*st, ReadSession);
 }
 
-Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vector<bool>* flags) {
-  if (flags) flags->clear();
+Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vector<FrameOutcome>* outcomes) {
+  if (outcomes) outcomes->clear();
   auto first = NextCommitId();
   if (!first.ok()) return first.status();
   SONOMAP_RETURN_IF_ERROR(db_.Exec("BEGIN IMMEDIATE"));
   auto st = db_.Prepare(
       "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload, commit_id) "
       "VALUES (?, ?, ?, ?, ?, ?)");
-  if (!st.ok()) {
+  auto stored = db_.Prepare("SELECT payload = ? FROM frames WHERE session_id = ? AND seq = ?");
+  if (!st.ok() || !stored.ok()) {
     (void)db_.Exec("ROLLBACK");
-    return st.status();
+    return st.ok() ? stored.status() : st.status();
   }
   int64_t inserted = 0, next = *first;
   for (FrameRow& f : frames) {
@@ -191,7 +192,18 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
     const int changed = db_.Changes();
     f.commit_id = changed > 0 ? next++ : 0;
     inserted += changed;
-    if (flags) flags->push_back(changed > 0);
+    FrameOutcome outcome = changed > 0 ? FrameOutcome::kStored : FrameOutcome::kDuplicate;
+    if (changed == 0) {  // a resend is harmless only when it is the same frame
+      stored->BindBlob(1, f.payload).Bind(2, f.session_id).Bind(3, f.seq);
+      auto row = stored->Step();
+      if (!row.ok()) {
+        (void)db_.Exec("ROLLBACK");
+        return row.status();
+      }
+      if (*row && stored->Int(0) == 0) outcome = FrameOutcome::kConflict;
+      stored->Reset();
+    }
+    if (outcomes) outcomes->push_back(outcome);
     st->Reset();
   }
   SONOMAP_RETURN_IF_ERROR(db_.Exec("COMMIT"));

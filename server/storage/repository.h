@@ -85,9 +85,10 @@ class Repository {
 
   // Stores the frames in one transaction, each new one with the next
   // commit_id (set in `frames`); a (session, seq) already stored is left as
-  // it is. Returns how many were new; `inserted`, when given, gets one flag
-  // per frame.
-  Result<int64_t> InsertFrames(std::vector<FrameRow>& frames, std::vector<bool>* inserted = nullptr);
+  // it is, and is a conflict when its payload differs. Returns how many were
+  // new; `outcomes`, when given, gets one per frame.
+  enum class FrameOutcome { kStored, kDuplicate, kConflict };
+  Result<int64_t> InsertFrames(std::vector<FrameRow>& frames, std::vector<FrameOutcome>* outcomes = nullptr);
   // The highest commit_id given so far (0: none).
   Result<int64_t> LastCommitId();
 

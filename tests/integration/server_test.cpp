@@ -16,6 +16,8 @@
 #include <boost/beast/websocket.hpp>
 #include <boost/json.hpp>
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -38,6 +40,23 @@ struct Reply {
   int status = 0;
   std::string body;
 };
+
+// One request with the given extra headers (a Host here replaces 127.0.0.1).
+Reply Request(uint16_t port, http::verb verb, const std::string& target,
+              const std::vector<std::pair<http::field, std::string>>& headers) {
+  boost::asio::io_context io;
+  beast::tcp_stream stream(io);
+  stream.expires_after(std::chrono::seconds(10));
+  stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+  http::request<http::string_body> req{verb, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  for (const auto& [field, value] : headers) req.set(field, value);
+  http::write(stream, req);
+  beast::flat_buffer buffer;
+  http::response<http::string_body> res;
+  http::read(stream, buffer, res);
+  return {static_cast<int>(res.result_int()), res.body()};
+}
 
 Reply Get(uint16_t port, const std::string& target, const std::string& token = "", http::verb verb = http::verb::get) {
   boost::asio::io_context io;
@@ -222,15 +241,24 @@ namespace websocket = beast::websocket;
 // A minimal agent for the protocol tests: one WebSocket, blocking calls.
 class TestAgent {
  public:
-  explicit TestAgent(uint16_t port) : ws_(io_) {
+  // `authorization`: an Authorization header for the upgrade, if any.
+  explicit TestAgent(uint16_t port, const std::string& authorization = "") : ws_(io_) {
     beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
     beast::get_lowest_layer(ws_).connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
     beast::get_lowest_layer(ws_).expires_never();
+    if (!authorization.empty())
+      ws_.set_option(websocket::stream_base::decorator(
+          [authorization](websocket::request_type& req) { req.set(http::field::authorization, authorization); }));
     ws_.handshake("127.0.0.1", "/ws/agent");
     ws_.binary(true);
   }
   void Send(const v1::AgentMessage& m) { ws_.write(boost::asio::buffer(m.SerializeAsString())); }
   void SendRaw(const std::string& bytes) { ws_.write(boost::asio::buffer(bytes)); }
+  // For messages the server may refuse while they are still being sent.
+  void SendRawIgnoringErrors(const std::string& bytes) {
+    beast::error_code ec;
+    ws_.write(boost::asio::buffer(bytes), ec);
+  }
   // The next message, or nothing when the server closed the connection.
   std::optional<v1::ServerMessage> Receive() {
     beast::flat_buffer buffer;
@@ -494,10 +522,11 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   e = ErrorFor(port, bad_hello.SerializeAsString());
   EXPECT_EQ(e.message(), "hello.processing.azimuths: expected an integer in [4, 36000], got 1");
 
-  // One message over the 64 MiB limit: closed with the WebSocket code for it.
+  // Before a Hello, a connection that did not authenticate on the upgrade
+  // may send 256 KiB at most: closed with the WebSocket code for it.
   {
     TestAgent big(port);
-    big.SendRaw(std::string(64 * 1024 * 1024 + 16, 'x'));
+    big.SendRawIgnoringErrors(std::string(300 * 1024, 'x'));
     EXPECT_FALSE(big.Receive());
     EXPECT_EQ(big.CloseReason().code, websocket::close_code::too_big);
   }
@@ -513,6 +542,151 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   EXPECT_NE(metrics.find("sonomap_map_lag_items 0\n"), std::string::npos) << metrics;
   // The server is still up and serving.
   EXPECT_EQ(Get(port, "/api/v1/health", "admin-token-0123456789").status, 200);
+}
+
+
+// What an attacker tried against the running server: oversized messages
+// before authentication, sockets that never say Hello, many connections from
+// one address, cross-site requests, and sequence games.
+TEST_F(AgentProtocolTest, UnauthenticatedClientsCannotHoldTheServer) {
+  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nadmin-token-0123456789 admin\n";
+  Process server = StartServer({"--auth", Path("auth"), "--hello-timeout", "1", "--max-connections-per-address", "6"});
+  const uint16_t port = Port(server);
+  // With the token on the upgrade (scheme in any case, RFC 7235), a large
+  // first message is read (and refused for what it is, not for its size).
+  {
+    TestAgent trusted(port, "bearer agent-token-0123456789");
+    trusted.SendRaw(std::string(300 * 1024, 'x'));
+    const auto m = trusted.Receive();
+    ASSERT_TRUE(m && m->has_error());
+    EXPECT_EQ(m->error().code(), v1::Error::CODE_BAD_MESSAGE) << m->error().message();
+  }
+  // A wrong token on the upgrade: 401 before any WebSocket.
+  EXPECT_THROW(TestAgent(port, "Bearer wrong-token-0123456789"), boost::system::system_error);
+  // No Hello within --hello-timeout, even with pings: closed.
+  {
+    TestAgent silent(port);
+    const auto start = std::chrono::steady_clock::now();
+    EXPECT_FALSE(silent.Receive());
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 5.0);
+  }
+  // Six connections from one address at most: the seventh is closed at accept.
+  {
+    std::vector<std::unique_ptr<TestAgent>> held;
+    for (int i = 0; i < 6; ++i) held.push_back(std::make_unique<TestAgent>(port));
+    EXPECT_THROW(TestAgent extra(port), boost::system::system_error);
+  }
+  // Cross-site: a browser's upgrade or write from another origin is refused.
+  EXPECT_EQ(Request(port, http::verb::get, "/ws/agent",
+                    {{http::field::upgrade, "websocket"}, {http::field::connection, "upgrade"},
+                     {http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ=="}, {http::field::sec_websocket_version, "13"},
+                     {http::field::origin, "http://evil.example"}})
+                .status,
+            403);
+  EXPECT_EQ(Request(port, http::verb::post, "/api/v1/sites", {{http::field::origin, "http://evil.example"},
+                                                                {http::field::authorization, "Bearer admin-token-0123456789"}})
+                .status,
+            403);
+  EXPECT_EQ(Request(port, http::verb::get, "/api/v1/health", {{http::field::authorization, "BEARER admin-token-0123456789"}}).status,
+            200);
+  const std::string metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+  EXPECT_NE(metrics.find("sonomap_hello_timeouts_total "), std::string::npos) << metrics;
+  EXPECT_EQ(metrics.find("sonomap_hello_timeouts_total 0\n"), std::string::npos) << metrics;
+  EXPECT_EQ(metrics.find("sonomap_connections_refused_total 0\n"), std::string::npos) << metrics;
+}
+
+TEST_F(AgentProtocolTest, WithoutAuthOnlyLoopbackNamesAreAnswered) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  EXPECT_EQ(Request(port, http::verb::get, "/api/v1/health", {{http::field::host, "localhost:" + std::to_string(port)}}).status, 200);
+  const Reply rebound = Request(port, http::verb::get, "/api/v1/health", {{http::field::host, "attacker.example:8080"}});
+  EXPECT_EQ(rebound.status, 403);
+  EXPECT_NE(rebound.body.find("loopback names only"), std::string::npos) << rebound.body;
+}
+
+TEST_F(AgentProtocolTest, SequenceNumbersFollowTheRules) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  // A new session starts at 1.
+  v1::Error e = ErrorFor(port, HelloMessage("r1").SerializeAsString(), FrameMessage(5).SerializeAsString());
+  EXPECT_EQ(e.message(), "frame 5: expected seq 1");
+  v1::AgentMessage huge = FrameMessage(1);
+  huge.mutable_frame()->set_seq(uint64_t{1} << 63);
+  e = ErrorFor(port, HelloMessage("r1").SerializeAsString(), huge.SerializeAsString());
+  EXPECT_EQ(e.message(), "frame.seq: expected at most 2^63-1, got 9223372036854775808");
+
+  // Frames 1 and 2 stored; a resume that resends 2 with other contents is refused.
+  uint64_t session = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("r1"));
+    const auto welcome = agent.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome());
+    session = welcome->welcome().session_id();
+    agent.Send(FrameMessage(1));
+    agent.Send(FrameMessage(2));
+    ASSERT_TRUE(agent.AwaitAck(2));
+  }
+  {
+    TestAgent again(port);
+    again.Send(HelloMessage("r1", session));
+    ASSERT_TRUE(again.Receive()->has_welcome());
+    again.Send(FrameMessage(2));  // the same frame: acked again
+    EXPECT_TRUE(again.AwaitAck(2));
+    v1::AgentMessage other = FrameMessage(2);
+    other.mutable_frame()->mutable_pose()->mutable_pose()->set_x(42);
+    again.Send(other);
+    std::optional<v1::ServerMessage> m;
+    while ((m = again.Receive()) && !m->has_error()) {
+    }
+    ASSERT_TRUE(m);
+    EXPECT_EQ(m->error().code(), v1::Error::CODE_INVALID_FRAME);
+    EXPECT_EQ(m->error().message(), "frame 2: differs from the frame 2 already stored for this session");
+  }
+  // A second connection resuming the session closes the first.
+  TestAgent first(port);
+  first.Send(HelloMessage("r1", session));
+  ASSERT_TRUE(first.Receive()->has_welcome());
+  TestAgent second(port);
+  second.Send(HelloMessage("r1", session));
+  ASSERT_TRUE(second.Receive()->has_welcome());
+  std::optional<v1::ServerMessage> m;
+  while ((m = first.Receive()) && !m->has_error()) {
+  }
+  ASSERT_TRUE(m);
+  EXPECT_EQ(m->error().code(), v1::Error::CODE_SUPERSEDED);
+  second.Send(FrameMessage(3));
+  EXPECT_TRUE(second.AwaitAck(3));
+}
+
+TEST_F(AgentProtocolTest, PriorMapsAreValidatedAndStorageErrorsStayInTheLog) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  v1::AgentMessage hello = HelloMessage("r1");
+  hello.mutable_hello()->mutable_prior_map()->set_resolution(std::numeric_limits<double>::infinity());
+  EXPECT_EQ(ErrorFor(port, hello.SerializeAsString()).message(),
+            "hello: prior_map.resolution: expected a cell size in [0.001, 100] m, got inf");
+  hello = HelloMessage("r1");
+  hello.mutable_hello()->mutable_prior_map()->set_resolution(std::nan(""));
+  EXPECT_EQ(ErrorFor(port, hello.SerializeAsString()).message(),
+            "hello: prior_map.resolution: expected a cell size in [0.001, 100] m, got nan");
+  hello = HelloMessage("r1");
+  hello.mutable_hello()->mutable_prior_map()->set_width(4000000000u);
+  EXPECT_NE(ErrorFor(port, hello.SerializeAsString()).message().find("hello: prior_map: 4000000000 x 4 cells"), std::string::npos);
+  hello = HelloMessage("r1");
+  hello.mutable_hello()->mutable_prior_map()->set_cells("");
+  hello.mutable_hello()->mutable_prior_map()->set_width(0);
+  EXPECT_EQ(ErrorFor(port, hello.SerializeAsString()).message(), "hello: prior_map: expected at least one cell, got 0 x 4");
+  // Nothing of it was stored: the sites list is valid JSON, and empty.
+  EXPECT_EQ(Get(port, "/api/v1/sites").body, "[]\n");
+}
+
+TEST_F(AgentProtocolTest, ASecondServerOnTheSameDatabaseIsRefused) {
+  Process server = StartServer();
+  Process second = Process::Start({SONOMAP_SERVER, "--db", Path("p.db"), "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(second.Wait(), 1);
+  EXPECT_EQ(second.text, "sonomap-server: --db: " + Path("p.db") + " is in use by another sonomap-server (it holds " +
+                             Path("p.db") + ".lock)\n");
 }
 
 }  // namespace

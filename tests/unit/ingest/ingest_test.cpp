@@ -141,9 +141,10 @@ TEST_F(FrameWriterTest, EveryFrameIsAnsweredAndStoredOnce) {
   for (int p = 0; p < 4; ++p)
     producers.emplace_back([&] {
       for (int64_t seq = 1; seq <= 500; ++seq)
-        while (!writer.Submit({session, seq, seq, 0, "payload"}, [&](const Status& s, bool was_new) {
+        while (!writer.Submit({session, seq, seq, 0, "payload"}, [&](const Status& s, FrameWriter::Outcome outcome) {
           if (!s.ok()) ++errors;
-          if (was_new) ++stored;
+          if (outcome == FrameWriter::Outcome::kStored) ++stored;
+          if (outcome == FrameWriter::Outcome::kConflict) ++errors;
           ++done;
         }))
           std::this_thread::yield();
@@ -169,7 +170,7 @@ TEST_F(FrameWriterTest, CallbackSeesTheFrameInTheDatabase) {
   auto reader = Open();  // a second connection, as the REST side would use
   storage::Repository repo(*reader);
   std::promise<int64_t> seen;
-  writer.Submit({session, 1, 1, 0, "x"}, [&](const Status&, bool) { seen.set_value(*repo.LastSeq(session)); });
+  writer.Submit({session, 1, 1, 0, "x"}, [&](const Status&, FrameWriter::Outcome) { seen.set_value(*repo.LastSeq(session)); });
   EXPECT_EQ(seen.get_future().get(), 1);
 }
 
@@ -183,13 +184,13 @@ TEST_F(FrameWriterTest, AFullQueueRefusesAndStopDrains) {
   int accepted = 0, refused = 0;
   std::atomic<int> callbacks{0};
   for (int64_t seq = 1; seq <= 20; ++seq)
-    (writer.Submit({session, seq, seq, 0, "x"}, [&](const Status&, bool) { ++callbacks; }) ? accepted : refused)++;
+    (writer.Submit({session, seq, seq, 0, "x"}, [&](const Status&, FrameWriter::Outcome) { ++callbacks; }) ? accepted : refused)++;
   EXPECT_EQ(accepted, 10);
   EXPECT_EQ(refused, 10);
   release.set_value();
   writer.Stop();  // commits what was queued
   EXPECT_EQ(callbacks, 10);
-  EXPECT_FALSE(writer.Submit({session, 99, 99, 0, "x"}, [](const Status&, bool) {}));
+  EXPECT_FALSE(writer.Submit({session, 99, 99, 0, "x"}, [](const Status&, FrameWriter::Outcome) {}));
   auto db = Open();
   storage::Repository repo(*db);
   EXPECT_EQ(*repo.LastSeq(session), 10);

@@ -111,7 +111,7 @@ class MapFeedTest : public ::testing::Test {
       for (int64_t s : sessions) {  // interleaved: commit order mixes the sessions
         auto p = std::make_shared<std::promise<void>>();
         done.push_back(p->get_future());
-        ASSERT_TRUE(writer.Submit(Row(s, seq), [p](const Status& st, bool) {
+        ASSERT_TRUE(writer.Submit(Row(s, seq), [p](const Status& st, FrameWriter::Outcome) {
           EXPECT_TRUE(st.ok());
           p->set_value();
         }));
