@@ -37,6 +37,8 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
     {"max-connections-per-address", "N", "open connections from one client address", "64"},
     {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
+    {"session-idle-timeout", "S", "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
+     "86400"},
     {"help", "", "print this help and exit", ""},
     {"version", "", "print the version and exit", ""},
 };
@@ -145,6 +147,12 @@ int main(int argc, char** argv) {
   auto hello_timeout = args->GetInt("hello-timeout", 10, 1, 3600);
   if (!hello_timeout.ok()) return Fail(from("hello-timeout") + hello_timeout.message(), 2);
   options.hello_timeout_s = static_cast<int>(*hello_timeout);
+  auto idle = args->GetDouble("session-idle-timeout", 86400);
+  if (!idle.ok()) return Fail(from("session-idle-timeout") + idle.message(), 2);
+  if (!(*idle >= 0 && *idle <= 1e8))
+    return Fail(from("session-idle-timeout") + "--session-idle-timeout: expected seconds in [0, 1e8], got " +
+                    *args->Get("session-idle-timeout"), 2);
+  options.session_idle_timeout_s = *idle;
   const std::string sync = args->GetOr("synchronous", "normal");
   if (sync != "normal" && sync != "full")
     return Fail(from("synchronous") + "--synchronous: expected normal or full, got \"" + sync + "\"", 2);

@@ -33,6 +33,7 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_slow_agents_dropped_total", "Agents dropped because their write queue was full.", slow_agents_dropped);
   counter("sonomap_connections_refused_total", "Connections closed at accept: over the total or per-address cap.",
           connections_refused);
+  counter("sonomap_sessions_abandoned_total", "Sessions closed by the server after the idle timeout.", sessions_abandoned);
   counter("sonomap_accept_pauses_total", "Accepts paused for lack of file descriptors.", accept_pauses);
   counter("sonomap_hello_timeouts_total", "Agent connections closed for sending no Hello in time.", hello_timeouts);
   // agent.proto's Error.Code, in order.

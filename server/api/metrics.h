@@ -13,7 +13,7 @@ namespace sonomap::api {
 class Metrics {
  public:
   std::atomic<uint64_t> frames_received{0}, frames_stored{0}, frames_duplicated{0}, frames_rejected{0};
-  std::atomic<uint64_t> sessions_opened{0}, sessions_closed{0};
+  std::atomic<uint64_t> sessions_opened{0}, sessions_closed{0}, sessions_abandoned{0};
   std::atomic<int64_t> connections{0};
   std::atomic<uint64_t> http_requests{0}, bad_messages{0}, auth_failures{0};
   // Hellos refused, by the protocol's error code (agent.proto Error.Code).

@@ -70,6 +70,17 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
         return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
                                                          " belongs to another robot or site");
       opened.session_id = id;
+      if ((*existing)->status == "abandoned") {
+        // The server closed it for silence; the robot is back: reopen it, so
+        // that its spooled frames are not lost.
+        if (Status s = repo.TouchSession(id, now); !s.ok()) return internal("reopening the session", s);
+        existing = repo.GetSession(id);
+        if (!existing.ok() || !*existing) return internal("reading the session", existing.status());
+        std::fprintf(stderr, "sonomap-server: session %lld of %s reopened (it had been abandoned)\n",
+                     static_cast<long long>(id), hello.robot_id().c_str());
+      } else if ((*existing)->status == "open") {
+        if (Status s = repo.TouchSession(id, now); !s.ok()) return internal("resuming the session", s);
+      }
       if ((*existing)->status != "open") {
         opened.already_closed = true;
         opened.frame_count = (*existing)->frame_count;
@@ -82,7 +93,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
         if (last.ok() && !last->empty()) opened.last_time_unix_ns = last->front().time_unix_ns;
       }
     } else {
-      auto id = repo.CreateSession((*site)->id, *robot, hello.started_at_unix_ns(), hello_bytes);
+      auto id = repo.CreateSession((*site)->id, *robot, hello.started_at_unix_ns(), hello_bytes, now);
       if (!id.ok()) return internal("creating the session", id.status());
       opened.session_id = *id;
     }
@@ -103,6 +114,29 @@ void IngestService::Close(int64_t session_id, int64_t ended_at_ns, CloseDone don
     feed_->WhenApplied(*commit, [done, frames] { done(OkStatus(), frames); });
   });
   if (!posted) done(Status::Error("the server is shutting down"), 0);
+}
+
+void IngestService::Touch(int64_t session_id) {
+  const int64_t now = ToUnixNanos(UnixClock::now());
+  writer_.Post([session_id, now](storage::Repository& repo) {
+    auto session = repo.GetSession(session_id);
+    if (session.ok() && *session && (*session)->status == "open") (void)repo.TouchSession(session_id, now);
+  });
+}
+
+void IngestService::AbandonIdle(double idle_s, std::vector<int64_t> live, std::function<void(size_t)> done) {
+  const int64_t cutoff = ToUnixNanos(UnixClock::now()) - static_cast<int64_t>(idle_s * 1e9);
+  writer_.Post([cutoff, live = std::move(live), done = std::move(done)](storage::Repository& repo) {
+    auto closed = repo.AbandonIdleSessions(cutoff, live);
+    if (!closed.ok()) {
+      std::fprintf(stderr, "sonomap-server: closing idle sessions: %s\n", closed.message().c_str());
+      return;
+    }
+    for (int64_t id : *closed)
+      std::fprintf(stderr, "sonomap-server: session %lld abandoned (no Hello or frame for the idle timeout)\n",
+                   static_cast<long long>(id));
+    if (done) done(closed->size());
+  });
 }
 
 }  // namespace sonomap::ingest

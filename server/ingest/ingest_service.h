@@ -5,6 +5,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
@@ -52,6 +53,13 @@ class IngestService {
   // committed and, with a feed, applied by the mapping engines. `done` runs
   // on the writer thread or the feed's.
   void Close(int64_t session_id, int64_t ended_at_ns, CloseDone done);
+
+  // The session was active now (its connection ends): the idle time
+  // starts again from here.
+  void Touch(int64_t session_id);
+  // Closes, as abandoned, the open sessions silent for `idle_s` that no
+  // connection holds (`live`); `done` gets how many (writer thread).
+  void AbandonIdle(double idle_s, std::vector<int64_t> live, std::function<void(size_t)> done = {});
 
   FrameWriter& writer() { return writer_; }
 

@@ -37,6 +37,7 @@ AgentSession::AgentSession(tcp::socket socket, SharedState& shared, std::unique_
 
 AgentSession::~AgentSession() {
   shared_.agents.Leave(this);
+  if (const int64_t id = session_id_.load(); id != 0 && state_ != State::kClosing) shared_.ingest.Touch(id);
   --shared_.metrics.connections;
 }
 

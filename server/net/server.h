@@ -10,6 +10,7 @@
 // when the writer stops (server/main.cpp).
 
 #include <boost/asio/io_context.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <memory>
 #include <string>
 
@@ -43,6 +44,8 @@ class Server {
   std::unique_ptr<SharedState> shared_;
   boost::asio::io_context io_;
   std::shared_ptr<Listener> listener_;
+  boost::asio::steady_timer sweeper_;  // closes idle sessions (options.session_idle_timeout_s)
+  void ScheduleSweep();
 };
 
 }  // namespace sonomap::net

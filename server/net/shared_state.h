@@ -28,6 +28,7 @@ struct ServerOptions {
   size_t message_limit = 64 * 1024 * 1024;
   size_t unauthenticated_message_limit = 256 * 1024;
   int hello_timeout_s = 10;  // from the upgrade to a Hello, whatever arrives meanwhile
+  double session_idle_timeout_s = 86400;     // silent this long (no connection): abandoned; 0 = never
   size_t max_connections = 1024;             // open sockets in all
   size_t max_connections_per_address = 64;   // from one client address
   size_t write_queue_limit = 4096;           // messages queued to a slow agent before it is dropped

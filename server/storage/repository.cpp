@@ -1,12 +1,16 @@
 #include "server/storage/repository.h"
 
+#include <algorithm>
+
 #include "common/sha256.h"
+#include "common/time.h"
 
 namespace sonomap::storage {
 namespace {
 
 constexpr const char* kSessionColumns =
-    "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, s.status, "
+    "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
+    "CASE WHEN s.abandoned = 1 AND s.status = 'closed' THEN 'abandoned' ELSE s.status END, "
     "(SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id), "
     "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id) "
     "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id";
@@ -107,13 +111,51 @@ Result<int64_t> Repository::FindOrCreateRobot(const std::string& name, int64_t n
 }
 
 Result<int64_t> Repository::CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns,
-                                          const std::string& hello) {
+                                          const std::string& hello, int64_t now_ns) {
+  if (now_ns < 0) now_ns = ToUnixNanos(UnixClock::now());
   auto st = db_.Prepare(
-      "INSERT INTO sessions (site_id, robot_id, started_at_ns, status, hello) VALUES (?, ?, ?, 'open', ?)");
+      "INSERT INTO sessions (site_id, robot_id, started_at_ns, status, hello, last_activity_ns) "
+      "VALUES (?, ?, ?, 'open', ?, ?)");
   if (!st.ok()) return st.status();
-  st->Bind(1, site_id).Bind(2, robot_id).Bind(3, started_at_ns).BindBlob(4, hello);
+  st->Bind(1, site_id).Bind(2, robot_id).Bind(3, started_at_ns).BindBlob(4, hello).Bind(5, now_ns);
   if (auto done = st->Step(); !done.ok()) return done.status();
   return static_cast<int64_t>(db_.LastInsertRowId());
+}
+
+Status Repository::TouchSession(int64_t session_id, int64_t now_ns) {
+  auto st = db_.Prepare(
+      "UPDATE sessions SET last_activity_ns = MAX(last_activity_ns, ?1), "
+      "  status = CASE WHEN abandoned = 1 THEN 'open' ELSE status END, "
+      "  ended_at_ns = CASE WHEN abandoned = 1 THEN NULL ELSE ended_at_ns END, abandoned = 0 "
+      "WHERE id = ?2");
+  if (!st.ok()) return st.status();
+  st->Bind(1, now_ns).Bind(2, session_id);
+  return st->Step().status();
+}
+
+Result<std::vector<int64_t>> Repository::AbandonIdleSessions(int64_t cutoff_ns, const std::vector<int64_t>& live) {
+  auto st = db_.Prepare("SELECT id, last_activity_ns FROM sessions WHERE status = 'open' AND last_activity_ns < ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, cutoff_ns);
+  std::vector<std::pair<int64_t, int64_t>> idle;
+  while (true) {
+    auto row = st->Step();
+    if (!row.ok()) return row.status();
+    if (!*row) break;
+    if (std::find(live.begin(), live.end(), st->Int(0)) == live.end()) idle.emplace_back(st->Int(0), st->Int(1));
+  }
+  std::vector<int64_t> closed;
+  for (const auto& [id, last] : idle) {
+    // Ended when last heard from; the close is a session end in the feed.
+    auto commit = CloseSession(id, last);
+    if (!commit.ok()) return commit.status();
+    auto mark = db_.Prepare("UPDATE sessions SET abandoned = 1 WHERE id = ?");
+    if (!mark.ok()) return mark.status();
+    mark->Bind(1, id);
+    SONOMAP_RETURN_IF_ERROR(mark->Step().status());
+    closed.push_back(id);
+  }
+  return closed;
 }
 
 Result<int64_t> Repository::NextCommitId() {
@@ -205,6 +247,26 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
     }
     if (outcomes) outcomes->push_back(outcome);
     st->Reset();
+  }
+  // The sessions' idle clocks: the latest receive time of each in the batch.
+  std::vector<std::pair<int64_t, int64_t>> activity;
+  for (const FrameRow& f : frames) {
+    auto it = std::find_if(activity.begin(), activity.end(), [&](const auto& a) { return a.first == f.session_id; });
+    if (it == activity.end()) activity.emplace_back(f.session_id, f.received_at_ns);
+    else it->second = std::max(it->second, f.received_at_ns);
+  }
+  auto touch = db_.Prepare("UPDATE sessions SET last_activity_ns = MAX(last_activity_ns, ?) WHERE id = ?");
+  if (!touch.ok()) {
+    (void)db_.Exec("ROLLBACK");
+    return touch.status();
+  }
+  for (const auto& [session, at] : activity) {
+    touch->Bind(1, at).Bind(2, session);
+    if (auto done = touch->Step(); !done.ok()) {
+      (void)db_.Exec("ROLLBACK");
+      return done.status();
+    }
+    touch->Reset();
   }
   SONOMAP_RETURN_IF_ERROR(db_.Exec("COMMIT"));
   next_commit_id_ = next;

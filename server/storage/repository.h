@@ -26,7 +26,7 @@ struct SessionRecord {
   std::string site, robot;
   int64_t started_at_ns = 0;
   std::optional<int64_t> ended_at_ns;
-  std::string status;     // open | closed
+  std::string status;     // open | closed | abandoned (closed by the server, idle)
   int64_t frame_count = 0;  // distinct frames stored
   int64_t last_seq = 0;     // highest stored seq (0: none)
 };
@@ -77,7 +77,15 @@ class Repository {
   Result<std::optional<SiteRecord>> FindSite(const std::string& name);
 
   Result<int64_t> FindOrCreateRobot(const std::string& name, int64_t now_ns);
-  Result<int64_t> CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns, const std::string& hello);
+  // `now_ns` (server clock) starts the idle time; -1 = now.
+  Result<int64_t> CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns, const std::string& hello,
+                                int64_t now_ns = -1);
+  // A resume: the session is active again; an abandoned one is reopened
+  // (status open; the end the feed saw stays in its history).
+  Status TouchSession(int64_t session_id, int64_t now_ns);
+  // Closes, as abandoned, every open session idle since before `cutoff_ns`
+  // except those in `live` (a connection holds them). Returns their ids.
+  Result<std::vector<int64_t>> AbandonIdleSessions(int64_t cutoff_ns, const std::vector<int64_t>& live);
   // Closes the session; its end takes the next commit_id (returned).
   Result<int64_t> CloseSession(int64_t session_id, int64_t ended_at_ns);
   Result<std::optional<SessionRecord>> GetSession(int64_t session_id);

@@ -20,6 +20,7 @@
 #include <limits>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include "proto/sonomap/v1/agent.pb.h"
@@ -687,6 +688,87 @@ TEST_F(AgentProtocolTest, ASecondServerOnTheSameDatabaseIsRefused) {
   EXPECT_EQ(second.Wait(), 1);
   EXPECT_EQ(second.text, "sonomap-server: --db: " + Path("p.db") + " is in use by another sonomap-server (it holds " +
                              Path("p.db") + ".lock)\n");
+}
+
+TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
+  Process server = StartServer({"--session-idle-timeout", "1"});
+  const uint16_t port = Port(server);
+  uint64_t session = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("r1"));
+    const auto welcome = agent.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome());
+    session = welcome->welcome().session_id();
+    agent.Send(FrameMessage(1));
+    ASSERT_TRUE(agent.AwaitAck(1));
+    agent.Drop();
+  }
+  const std::string url = "/api/v1/sessions/" + std::to_string(session);
+  std::string status;
+  for (int i = 0; i < 100 && status != "abandoned"; ++i) {  // within 10 s
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    status = boost::json::parse(Get(port, url).body).as_object()["status"].as_string().c_str();
+  }
+  EXPECT_EQ(status, "abandoned");
+  // The robot comes back: nothing it still has is lost.
+  TestAgent again(port);
+  again.Send(HelloMessage("r1", session));
+  const auto welcome = again.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  EXPECT_EQ(welcome->welcome().last_durable_seq(), 1u);
+  again.Send(FrameMessage(2));
+  EXPECT_TRUE(again.AwaitAck(2));
+  EXPECT_EQ(boost::json::parse(Get(port, url).body).as_object()["status"].as_string(), "open");
+  EXPECT_NE(Get(port, "/metrics").body.find("sonomap_sessions_abandoned_total 1\n"), std::string::npos);
+}
+
+// CPU seconds a process has used (utime + stime from /proc).
+double CpuSeconds(pid_t pid) {
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  std::istringstream fields(text.substr(text.rfind(')') + 2));
+  std::string f;
+  long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::stol(f);
+    if (i == 15) stime = std::stol(f);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// At its descriptor limit the server pauses accepting instead of spinning,
+// and serves again as soon as descriptors are free.
+TEST_F(AgentProtocolTest, OutOfDescriptorsTheServerPausesInsteadOfSpinning) {
+  Process server = Process::Start({"/usr/bin/prlimit", "--nofile=64:64", SONOMAP_SERVER, "--db", Path("p.db"), "--listen",
+                                   "127.0.0.1:0", "--max-connections-per-address", "1000"});
+  ASSERT_TRUE(server.WaitFor("listening on http://127.0.0.1:")) << server.text;
+  ASSERT_TRUE(server.WaitFor("\n"));
+  const uint16_t port = Port(server);
+  boost::asio::io_context io;
+  std::vector<std::unique_ptr<tcp::socket>> idle;
+  for (int i = 0; i < 100; ++i) {
+    auto s = std::make_unique<tcp::socket>(io);
+    boost::system::error_code ec;
+    s->connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port), ec);
+    if (!ec) idle.push_back(std::move(s));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double before = CpuSeconds(server.pid);
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const double used = CpuSeconds(server.pid) - before;
+  EXPECT_LT(used, 0.3) << "CPU seconds in 2 s at the descriptor limit";
+  EXPECT_TRUE(server.WaitFor("pausing accepts", 5)) << server.text;
+  idle.resize(10);  // frees 90 descriptors in the server once it sees the closes
+  Reply health;
+  for (int i = 0; i < 50 && health.status != 200; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    try {
+      health = Get(port, "/api/v1/health");
+    } catch (const std::exception&) {
+    }
+  }
+  EXPECT_EQ(health.status, 200);
 }
 
 }  // namespace

@@ -83,5 +83,27 @@ TEST_F(RestTest, MetricsInThePrometheusFormat) {
   EXPECT_NE(r.body.find("# TYPE sonomap_ingest_latency_seconds histogram"), std::string::npos);
 }
 
+// Storage that fails: health says so with 503 (for orchestrators), and no
+// response carries SQL text (the server's log has it).
+TEST_F(RestTest, StorageFailuresAre503AndKeepTheirSqlToTheLog) {
+  std::string writer_error;
+  rest_->SetStorageCheck([&] { return writer_error; });
+  EXPECT_EQ(Get("/api/v1/health").at("status"), "ok");
+  writer_error = "disk I/O error";
+  EXPECT_EQ(Get("/api/v1/health", 503).at("status"), "storage_failing");
+  writer_error.clear();
+  {
+    auto side = storage::Database::Open((dir_ / "db").string());
+    ASSERT_TRUE(side.ok());
+    ASSERT_TRUE((*side)->Exec("PRAGMA foreign_keys = OFF; DROP TABLE sessions; DROP TABLE sites;").ok());
+  }
+  const auto health = Get("/api/v1/health", 503);
+  EXPECT_EQ(health.at("status"), "storage_failing");
+  const RestResponse sites = rest_->Handle("GET", "/api/v1/sites");
+  EXPECT_EQ(sites.status, 500);
+  EXPECT_EQ(sites.body.find("no such table"), std::string::npos) << sites.body;
+  EXPECT_NE(sites.body.find("the server's log has the details"), std::string::npos) << sites.body;
+}
+
 }  // namespace
 }  // namespace sonomap::api
