@@ -25,6 +25,7 @@
 #include "robot_agent/sim/world.h"
 #include "robot_agent/uplink/uplink.h"
 #include "sensor/proto_conversions.h"
+#include "sensor/wire_validation.h"
 
 namespace sonomap::agent {
 namespace {
@@ -508,6 +509,8 @@ int RunFrames(const CliArgs& args) {
   double sum_peaks = 0;
   bool hello = false, ended = false;
   std::string damage;  // why the file is not a whole session
+  sensor::SessionShape shape;  // every frame is checked as the server would
+  int64_t last_time = std::numeric_limits<int64_t>::min();
   const auto at = [&] {
     return *path + ": message " + std::to_string((*reader)->index()) + " at byte " + std::to_string((*reader)->offset());
   };
@@ -525,6 +528,12 @@ int RunFrames(const CliArgs& args) {
       hello = true;
       start_ns = m.hello().started_at_unix_ns();
       description = m.hello().source_description();
+      v1::Hello named = m.hello();
+      if (named.site().empty()) named.set_site("file");  // a frames file has no site or robot yet
+      if (named.robot_id().empty()) named.set_robot_id("file");
+      auto checked = sensor::ValidateHello(named);
+      if (!checked.ok()) damage = at() + ": " + checked.message();
+      else shape = *checked;
     } else if (!hello) {
       damage = at() + ": expected the Hello first";
     } else if (m.has_end_session()) {
@@ -540,6 +549,11 @@ int RunFrames(const CliArgs& args) {
         damage = at() + ": frame seq " + std::to_string(f.seq()) + " after " + std::to_string(last_seq);
         break;
       }
+      if (const Status s = sensor::ValidateFrame(f, shape, last_time); !s.ok()) {
+        damage = at() + ": " + s.message();
+        break;
+      }
+      last_time = f.time_unix_ns();
       last_seq = f.seq();
       if (frames++ == 0) first_ns = f.time_unix_ns();
       last_ns = f.time_unix_ns();

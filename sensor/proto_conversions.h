@@ -2,7 +2,7 @@
 // ToProto/FromProto for the sensor types (Cartographer style, beside them).
 // FromProto of the parts of a Hello validates them (they come from the wire);
 // FromProto of a Frame converts only: the server validates a frame against
-// its session first (server/ingest/validation.h).
+// its session first (sensor/wire_validation.h).
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"

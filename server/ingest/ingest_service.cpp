@@ -9,7 +9,7 @@
 namespace sonomap::ingest {
 
 void IngestService::Open(const v1::Hello& hello, OpenDone done) {
-  auto shape = ValidateHello(hello);
+  auto shape = sensor::ValidateHello(hello);
   if (!shape.ok()) {
     const SessionError e{v1::Error::CODE_BAD_MESSAGE, shape.message()};
     done(nullptr, &e);

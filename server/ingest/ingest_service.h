@@ -11,7 +11,7 @@
 #include "proto/sonomap/v1/agent.pb.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
-#include "server/ingest/validation.h"
+#include "sensor/wire_validation.h"
 
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
@@ -22,7 +22,7 @@ struct OpenedSession {
   int64_t session_id = 0;
   int64_t last_durable_seq = 0;    // 0: nothing stored yet
   int64_t last_time_unix_ns = 0;   // of that frame (INT64_MIN when none)
-  SessionShape shape;
+  sensor::SessionShape shape;
   bool resumed = false;
   // A resume of a session that is already closed (its SessionClosed was
   // lost): the agent gets SessionClosed again, with this count.

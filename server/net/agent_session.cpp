@@ -19,7 +19,7 @@ namespace {
 // The most a Frame of this shape can take on the wire: every laser's ranges
 // and every scan's powers as floats (5 bytes each, unpacked at worst), the
 // peaks, plus room for the pose and the envelope. Larger is padding.
-size_t FrameLimit(const ingest::SessionShape& shape) {
+size_t FrameLimit(const sensor::SessionShape& shape) {
   size_t bytes = 64 * 1024;
   for (uint32_t rays : shape.laser_rays) bytes += 5 * size_t{rays} + 256;
   bytes += shape.methods.size() * (5 * size_t{shape.azimuths} + 64 * 32 + 64);
@@ -190,7 +190,7 @@ void AgentSession::OnFrame(v1::Frame frame) {
     return Fail(v1::Error::CODE_INVALID_FRAME, "frame " + std::to_string(seq) + ": expected seq " + std::to_string(highest_seq_ + 1));
   }
   const int64_t previous_time = seq <= highest_seq_ ? std::numeric_limits<int64_t>::min() : last_time_;
-  if (const Status s = ingest::ValidateFrame(frame, session_.shape, previous_time); !s.ok()) {
+  if (const Status s = sensor::ValidateFrame(frame, session_.shape, previous_time); !s.ok()) {
     ++shared_.metrics.frames_rejected;
     return Fail(v1::Error::CODE_INVALID_FRAME, s.message());
   }

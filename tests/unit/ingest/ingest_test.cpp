@@ -11,12 +11,14 @@
 #include <thread>
 
 #include "server/ingest/frame_writer.h"
-#include "server/ingest/validation.h"
+#include "sensor/wire_validation.h"
 
 namespace sonomap::ingest {
 namespace {
 
 namespace fs = std::filesystem;
+using sensor::ValidateFrame;
+using sensor::ValidateHello;
 
 v1::Hello GoodHello() { return testing::TestHello(); }
 v1::Frame GoodFrame(uint64_t seq) { return testing::TestFrame(seq); }

@@ -1,6 +1,8 @@
 #pragma once
-// What the server accepts from an agent. Every check returns an error that
-// names the field and the value; nothing here trusts the wire.
+// What a Hello and a Frame must be on the wire: the server checks every one
+// it receives, and `sonomap-agent frames` checks a frames file with the same
+// rules. Every check returns an error that names the field and the value;
+// nothing here trusts the wire.
 
 #include <cstdint>
 #include <string>
@@ -12,7 +14,7 @@
 #include "sensor/laser.h"
 #include "sensor/processing_options.h"
 
-namespace sonomap::ingest {
+namespace sonomap::sensor {
 
 // What a session declared in its Hello, against which its frames are checked.
 struct SessionShape {
@@ -35,4 +37,4 @@ Result<SessionShape> ValidateHello(const v1::Hello& hello);
 // `previous_time_unix_ns` (pass INT64_MIN for the first frame).
 Status ValidateFrame(const v1::Frame& frame, const SessionShape& shape, int64_t previous_time_unix_ns);
 
-}  // namespace sonomap::ingest
+}  // namespace sonomap::sensor

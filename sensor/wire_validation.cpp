@@ -1,4 +1,4 @@
-#include "server/ingest/validation.h"
+#include "sensor/wire_validation.h"
 
 #include <cctype>
 #include <cmath>
@@ -8,7 +8,7 @@
 #include "common/proto_conversions.h"
 #include "sensor/proto_conversions.h"
 
-namespace sonomap::ingest {
+namespace sonomap::sensor {
 namespace {
 
 Status Bad(const std::string& field, const std::string& what) { return Status::Error(field + ": " + what); }
@@ -108,4 +108,4 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
   return OkStatus();
 }
 
-}  // namespace sonomap::ingest
+}  // namespace sonomap::sensor
