@@ -57,6 +57,19 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
   return OkStatus();
 }
 
+Status CheckOutputFile(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
+                       const std::string& extension) {
+  SONOMAP_RETURN_IF_ERROR(CheckOutputPath(what, target, inputs));
+  std::error_code ec;
+  const fs::path parent = fs::path(target).parent_path();
+  if (!parent.empty() && !fs::is_directory(parent, ec))
+    return Status::Error(what + ": " + target + ": the folder " + parent.string() + " does not exist");
+  if (fs::is_directory(target, ec)) return Status::Error(what + ": " + target + " is a folder; expected a file name");
+  if (!extension.empty() && fs::path(target).extension() != extension)
+    return Status::Error(what + ": expected a file name ending in " + extension + ", got " + target);
+  return OkStatus();
+}
+
 PendingOutput::PendingOutput(std::string target) : target_(std::move(target)), partial_(PartialName(target_, "partial")) {}
 
 PendingOutput::PendingOutput(PendingOutput&& other) noexcept

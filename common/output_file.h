@@ -19,6 +19,11 @@ namespace sonomap {
 Status CheckOutputPath(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
                        bool replace_recording = false);
 
+// For a file: CheckOutputPath, and its folder exists, it is not a folder
+// itself, and (when given) it ends in `extension` (".png").
+Status CheckOutputFile(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
+                       const std::string& extension = "");
+
 // One output being written. Owns the partial path until Commit; the
 // destructor removes whatever is left there (a file or a folder).
 class PendingOutput {

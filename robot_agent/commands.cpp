@@ -10,6 +10,7 @@
 #include <limits>
 
 #include "common/map_io.h"
+#include "common/names.h"
 #include "common/output_file.h"
 #include "common/time.h"
 #include "robot_agent/doa/doa_pipeline.h"
@@ -135,7 +136,7 @@ int RunMap(const CliArgs& args) {
   if (!scenario_path || !out) return Usage("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
   const std::string pgm = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".pgm")).string();
   for (const std::string& path : {*out, pgm})
-    if (const Status s = CheckOutputPath("--out", path, {*scenario_path}); !s.ok()) return Fail("map", s.message());
+    if (const Status s = CheckOutputFile("--out", path, {*scenario_path}); !s.ok()) return Fail("map", s.message());
   auto scenario = sim::LoadScenario(*scenario_path);
   if (!scenario.ok()) return Fail("map", scenario.message());
   const sim::World world(*scenario);
@@ -146,7 +147,7 @@ int RunMap(const CliArgs& args) {
   std::vector<MapMarker> sources;
   for (const auto& s : scenario->sources) sources.push_back({s.id, s.position});
   const std::string png = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".png")).string();
-  if (const Status s = CheckOutputPath("--out", png, {*scenario_path}); !s.ok()) return Fail("map", s.message());
+  if (const Status s = CheckOutputFile("--out", png, {*scenario_path}); !s.ok()) return Fail("map", s.message());
   if (const Status s = SaveMapPng(world.prior_map(), png, planned, sources); !s.ok()) return Fail("map", s.message());
   const auto& grid = world.prior_map();
   size_t counts[3] = {};
@@ -253,7 +254,9 @@ int RunDoa(const CliArgs& args) {
 
   for (const char* flag : {"out", "plot"})
     if (const auto path = args.Get(flag))
-      if (const Status s = CheckOutputPath(std::string("--") + flag, *path, {*dir}); !s.ok()) return Fail("doa", s.message());
+      if (const Status s = CheckOutputFile(std::string("--") + flag, *path, {*dir}, flag == std::string("plot") ? ".png" : "");
+          !s.ok())
+        return Fail("doa", s.message());
   FILE* csv = nullptr;
   std::optional<PendingOutput> csv_output;
   if (const auto out = args.Get("out")) {
@@ -322,7 +325,7 @@ int RunDoa(const CliArgs& args) {
     if (const Status s = csv_output->Commit(); !s.ok()) return Fail("doa", s.message());
   if (plot) {
     PendingOutput png(*args.Get("plot"));
-    if (const Status s = plot->Write(png.path()); !s.ok()) return Fail("doa", s.message());
+    if (const Status s = plot->Write(png.path()); !s.ok()) return Fail("doa", "--plot: " + *args.Get("plot") + ": " + s.message());
     if (const Status s = png.Commit(); !s.ok()) return Fail("doa", s.message());
   }
   std::printf("%zu scans (%s, %d azimuths, band %.0f-%.0f Hz) from %.1f s of audio; DoA took %.3f s: %.0fx real time\n",
@@ -397,7 +400,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   std::vector<sensors::FrameSink*> sinks;
   std::unique_ptr<io::FrameFileSink> file;
   if (const auto out = args.Get("out")) {
-    if (const Status s = CheckOutputPath("--out", *out, inputs); !s.ok()) return Fail(command, s.message());
+    if (const Status s = CheckOutputFile("--out", *out, inputs); !s.ok()) return Fail(command, s.message());
     auto created = io::FrameFileSink::Create(*out, (*builder)->MakeHello());
     if (!created.ok()) return Fail(command, created.message());
     file = std::move(created).value();
@@ -410,6 +413,10 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     const auto site = args.Get("site");
     const auto robot = args.Get("robot");
     if (!site || !robot) return Usage(command, "--server needs --site NAME and --robot ID");
+    // The server's rule, checked here before anything is spooled (the robot
+    // id also names the default spool file).
+    for (const auto& [flag, value] : {std::pair{"--site", *site}, {"--robot", *robot}})
+      if (!IsValidName(value)) return Fail(command, std::string(flag) + ": expected " + kNameRule + ", got \"" + value + "\"");
     link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
     auto give_up = args.GetDouble("give-up-after", 0);
     if (!give_up.ok()) return Fail(command, give_up.message());

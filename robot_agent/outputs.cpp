@@ -161,9 +161,9 @@ Status DoaPlot::Write(const std::string& path) const {
   if (std::any_of(truth_.begin(), truth_.end(), [](const auto& t) { return !t.empty(); }))
     text("cyan: true bearings", {kLeft + kColumns - 160, kTop + kRows + 45});
   try {
-    if (!cv::imwrite(path, canvas)) return Status::Error("--plot: cannot write " + path);
+    if (!cv::imwrite(path, canvas)) return Status::Error("cannot write " + path);
   } catch (const cv::Exception& e) {
-    return Status::Error("--plot: cannot write " + path + ": " + e.what());
+    return Status::Error("cannot write " + path + ": " + e.err);
   }
   return OkStatus();
 }

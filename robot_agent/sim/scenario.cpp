@@ -441,6 +441,8 @@ Result<Scenario> ParseScenario(const std::string& json_text, const std::string& 
 }
 
 Result<Scenario> LoadScenario(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) return Status::Error(path + ": a folder; expected a scenario file (.json)");
   std::ifstream file(path);
   if (!file) return Status::Error(path + ": cannot open");
   std::stringstream text;

@@ -14,7 +14,6 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -55,10 +54,19 @@ Output RunAgent(const std::vector<std::string>& args) {
 // "a.b[2].c" -> the value there, created as objects on the way.
 json::value& At(json::value& root, const std::string& path) {
   json::value* v = &root;
-  std::regex part(R"(([^.\[\]]+)|\[(\d+)\])");
-  for (auto it = std::sregex_iterator(path.begin(), path.end(), part); it != std::sregex_iterator(); ++it) {
-    if ((*it)[1].matched) v = &v->as_object()[(*it)[1].str()];
-    else v = &v->as_array().at(std::stoul((*it)[2].str()));
+  size_t i = 0;
+  while (i < path.size()) {
+    if (path[i] == '.') {
+      ++i;
+    } else if (path[i] == '[') {
+      const size_t close = path.find(']', i);
+      v = &v->as_array().at(std::stoul(path.substr(i + 1, close - i - 1)));
+      i = close + 1;
+    } else {
+      const size_t end = path.find_first_of(".[", i);
+      v = &v->as_object()[path.substr(i, end == std::string::npos ? std::string::npos : end - i)];
+      i = end == std::string::npos ? path.size() : end;
+    }
   }
   return *v;
 }
