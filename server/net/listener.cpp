@@ -45,8 +45,10 @@ void Listener::Close() {
 
 void Listener::OnAccept(beast::error_code ec, tcp::socket socket) {
   if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
-  if (ec == asio::error::no_descriptors || ec.value() == ENFILE || ec == asio::error::no_buffer_space ||
-      ec == asio::error::no_memory) {
+  // By errno value: accept's errors are the system's, and comparing with
+  // asio's enumerators goes through a category whose vptr UBSan rejects.
+  const int error = ec.value();
+  if (ec && (error == EMFILE || error == ENFILE || error == ENOBUFS || error == ENOMEM)) {
     // Retrying at once would spin a core on the same error: pause, so the
     // connections that do exist (health checks among them) get served.
     if (!out_of_descriptors_)

@@ -6,6 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <boost/json.hpp>
 
 #include <array>
@@ -92,15 +96,31 @@ class Fixtures {
   fs::path dir, scenario, recording, frames;
 
  private:
+  // ctest runs each case in a process of its own: the fixtures are made
+  // once per agent binary (keyed by its path and time) and shared, under a
+  // lock, by every case.
   Fixtures() {
-    dir = ::sonomap::testing::FreshTestDir("badinput_base");
+    const auto stamp = fs::last_write_time(SONOMAP_AGENT).time_since_epoch().count();
+    dir = fs::temp_directory_path() /
+          ("sonomap_badinput_fixtures_" + std::to_string(std::hash<std::string>{}(SONOMAP_AGENT) ^ static_cast<size_t>(stamp)));
     scenario = "robot_agent/scenarios/room-1src.json";
     recording = dir / "rec";
     frames = dir / "base.frames";
-    const Output rec = RunAgent({"record", "--scenario", scenario.string(), "--out", recording.string(), "--duration", "1.5", "--quiet"});
-    EXPECT_EQ(rec.code, 0) << rec.text;
-    const Output sim = RunAgent({"simulate", "--scenario", scenario.string(), "--duration", "1.5", "--quiet", "--out", frames.string()});
-    EXPECT_EQ(sim.code, 0) << sim.text;
+    fs::create_directories(dir);
+    const int lock = open((dir / "lock").c_str(), O_RDWR | O_CREAT, 0644);
+    flock(lock, LOCK_EX);
+    if (!fs::exists(dir / "done")) {
+      fs::remove_all(recording);
+      const Output rec = RunAgent({"record", "--scenario", scenario.string(), "--out", recording.string(), "--duration", "1.5",
+                                   "--quiet", "--force"});
+      EXPECT_EQ(rec.code, 0) << rec.text;
+      const Output sim = RunAgent({"simulate", "--scenario", scenario.string(), "--duration", "1.5", "--quiet", "--out",
+                                   frames.string()});
+      EXPECT_EQ(sim.code, 0) << sim.text;
+      if (rec.code == 0 && sim.code == 0) WriteFile(dir / "done", "");
+    }
+    flock(lock, LOCK_UN);
+    close(lock);
   }
 };
 
@@ -108,6 +128,7 @@ struct Case {
   std::string name;
   json::object spec;
 };
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
 
 std::vector<Case> LoadCases() {
   const json::value doc = json::parse(ReadFile("tests/bad_input/cases.json"));

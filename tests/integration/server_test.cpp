@@ -740,6 +740,12 @@ double CpuSeconds(pid_t pid) {
 // At its descriptor limit the server pauses accepting instead of spinning,
 // and serves again as soon as descriptors are free.
 TEST_F(AgentProtocolTest, OutOfDescriptorsTheServerPausesInsteadOfSpinning) {
+#if defined(__SANITIZE_ADDRESS__)
+  // UBSan's vptr check probes memory through a pipe(): with no descriptor
+  // left it reports every virtual call (even ec.message()) as invalid and
+  // aborts. The release build runs this test.
+  GTEST_SKIP() << "the sanitizer runtimes need free file descriptors of their own";
+#endif
   Process server = Process::Start({"/usr/bin/prlimit", "--nofile=64:64", SONOMAP_SERVER, "--db", Path("p.db"), "--listen",
                                    "127.0.0.1:0", "--max-connections-per-address", "1000"});
   ASSERT_TRUE(server.WaitFor("listening on http://127.0.0.1:")) << server.text;
