@@ -572,6 +572,12 @@ TEST_F(AgentProtocolTest, UnauthenticatedClientsCannotHoldTheServer) {
     EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 5.0);
   }
   // Six connections from one address at most: the seventh is closed at accept.
+  // First the connections above must be gone on the server's side too (a
+  // closing handshake can take a moment): only this GET's own is left.
+  for (int i = 0; i < 100; ++i) {
+    if (Get(port, "/metrics", "admin-token-0123456789").body.find("\nsonomap_connections 1\n") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
   {
     std::vector<std::unique_ptr<TestAgent>> held;
     for (int i = 0; i < 6; ++i) held.push_back(std::make_unique<TestAgent>(port));
