@@ -204,7 +204,9 @@ struct ServerProcess {
     if (pid == 0) {
       dup2(fds[1], 1);
       close(fds[0]);
-      execl(SONOMAP_SERVER, SONOMAP_SERVER, "--db", db.c_str(), "--listen", "127.0.0.1:0", static_cast<char*>(nullptr));
+      // Every synthetic robot comes from 127.0.0.1: lift the per-address cap.
+      execl(SONOMAP_SERVER, SONOMAP_SERVER, "--db", db.c_str(), "--listen", "127.0.0.1:0", "--max-connections-per-address",
+            "100000", static_cast<char*>(nullptr));
       _exit(127);
     }
     close(fds[1]);
