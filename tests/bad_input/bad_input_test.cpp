@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "robot_agent/io/frame_file.h"
+#include "tests/run_command.h"
 #include "tests/test_dir.h"
 
 namespace {
@@ -36,23 +37,12 @@ std::string ReadFile(const fs::path& p) {
 }
 void WriteFile(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
 
-struct Output {
-  int code = -1;
-  std::string text;  // stdout and stderr
-};
+using Output = sonomap::testing::CommandOutput;
 
 Output RunAgent(const std::vector<std::string>& args) {
   std::string command = SONOMAP_AGENT;
   for (const auto& a : args) command += " '" + a + "'";
-  command += " 2>&1";
-  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(command.c_str(), "r"), pclose);
-  Output out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe.get())) > 0) out.text.append(buf.data(), n);
-  const int status = pclose(pipe.release());
-  out.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
+  return sonomap::testing::RunCommand(command);
 }
 
 // "a.b[2].c" -> the value there, created as objects on the way.

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/run_command.h"
 #include "tests/test_dir.h"
 
 #include <array>
@@ -16,22 +17,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Output {
-  int code;
-  std::string text;  // stdout and stderr
-};
+using Output = sonomap::testing::CommandOutput;
 
-Output Agent(const std::string& args) {
-  const std::string command = std::string(SONOMAP_AGENT) + " " + args + " 2>&1";
-  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(command.c_str(), "r"), pclose);
-  Output out{0, ""};
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), pipe.get())) > 0) out.text.append(buf.data(), n);
-  const int status = pclose(pipe.release());
-  out.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
+Output Agent(const std::string& args) { return sonomap::testing::RunCommand(std::string(SONOMAP_AGENT) + " " + args); }
 
 std::vector<sonomap::v1::AgentMessage> ReadFrames(const std::string& path) {
   auto reader = sonomap::io::FrameFileReader::Open(path);

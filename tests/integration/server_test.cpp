@@ -473,6 +473,19 @@ TEST_F(AgentProtocolTest, AFloodDoesNotCrashOrLoseAcknowledgedFrames) {
   EXPECT_GE(StoredFrames(Path("p.db")), static_cast<int64_t>(acked));
 }
 
+// A new session of robot r1 with frames 1..n acknowledged, then the
+// connection dropped; its id (0 if anything went wrong).
+uint64_t SessionWithFrames(uint16_t port, uint64_t n) {
+  TestAgent agent(port);
+  agent.Send(HelloMessage("r1"));
+  const auto welcome = agent.Receive();
+  if (!welcome || !welcome->has_welcome()) return 0;
+  for (uint64_t seq = 1; seq <= n; ++seq) agent.Send(FrameMessage(seq));
+  if (!agent.AwaitAck(n)) return 0;
+  agent.Drop();
+  return welcome->welcome().session_id();
+}
+
 // Sends `first` (and `second`) and returns the Error the server answers with.
 v1::Error ErrorFor(uint16_t port, const std::string& first, const std::string& second = "") {
   TestAgent agent(port);
@@ -623,17 +636,8 @@ TEST_F(AgentProtocolTest, SequenceNumbersFollowTheRules) {
   EXPECT_EQ(e.message(), "frame.seq: expected at most 2^63-1, got 9223372036854775808");
 
   // Frames 1 and 2 stored; a resume that resends 2 with other contents is refused.
-  uint64_t session = 0;
-  {
-    TestAgent agent(port);
-    agent.Send(HelloMessage("r1"));
-    const auto welcome = agent.Receive();
-    ASSERT_TRUE(welcome && welcome->has_welcome());
-    session = welcome->welcome().session_id();
-    agent.Send(FrameMessage(1));
-    agent.Send(FrameMessage(2));
-    ASSERT_TRUE(agent.AwaitAck(2));
-  }
+  const uint64_t session = SessionWithFrames(port, 2);
+  ASSERT_NE(session, 0u);
   {
     TestAgent again(port);
     again.Send(HelloMessage("r1", session));
@@ -699,17 +703,8 @@ TEST_F(AgentProtocolTest, ASecondServerOnTheSameDatabaseIsRefused) {
 TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
   Process server = StartServer({"--session-idle-timeout", "1"});
   const uint16_t port = Port(server);
-  uint64_t session = 0;
-  {
-    TestAgent agent(port);
-    agent.Send(HelloMessage("r1"));
-    const auto welcome = agent.Receive();
-    ASSERT_TRUE(welcome && welcome->has_welcome());
-    session = welcome->welcome().session_id();
-    agent.Send(FrameMessage(1));
-    ASSERT_TRUE(agent.AwaitAck(1));
-    agent.Drop();
-  }
+  const uint64_t session = SessionWithFrames(port, 1);
+  ASSERT_NE(session, 0u);
   const std::string url = "/api/v1/sessions/" + std::to_string(session);
   std::string status;
   for (int i = 0; i < 100 && status != "abandoned"; ++i) {  // within 10 s
