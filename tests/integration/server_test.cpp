@@ -56,24 +56,15 @@ Reply Request(uint16_t port, http::verb verb, const std::string& target,
   beast::flat_buffer buffer;
   http::response<http::string_body> res;
   http::read(stream, buffer, res);
+  beast::error_code ec;
+  stream.socket().shutdown(tcp::socket::shutdown_both, ec);
   return {static_cast<int>(res.result_int()), res.body()};
 }
 
 Reply Get(uint16_t port, const std::string& target, const std::string& token = "", http::verb verb = http::verb::get) {
-  boost::asio::io_context io;
-  beast::tcp_stream stream(io);
-  stream.expires_after(std::chrono::seconds(10));
-  stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
-  http::request<http::string_body> req{verb, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
-  http::write(stream, req);
-  beast::flat_buffer buffer;
-  http::response<http::string_body> res;
-  http::read(stream, buffer, res);
-  beast::error_code ec;
-  stream.socket().shutdown(tcp::socket::shutdown_both, ec);
-  return {static_cast<int>(res.result_int()), res.body()};
+  std::vector<std::pair<http::field, std::string>> headers;
+  if (!token.empty()) headers.emplace_back(http::field::authorization, "Bearer " + token);
+  return Request(port, verb, target, headers);
 }
 
 class ServerTest : public ::testing::Test {
