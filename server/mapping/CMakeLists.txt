@@ -1,6 +1,5 @@
-# sonomap_mapping: the engine interface, cell keys and change sets; the
-# mapping engines and their source detection arrive with their issues. Pure:
-# no networking, no storage, no threads.
-add_library(sonomap_mapping INTERFACE)
+# sonomap_mapping: the engine interface, cell keys and change sets, and the
+# engines: intensity (paper 1). Pure: no networking, no storage, no threads.
+add_library(sonomap_mapping STATIC intensity_engine.cpp)
 sonomap_expose(sonomap_mapping server/mapping)
-target_link_libraries(sonomap_mapping INTERFACE sonomap_common sonomap_sensor)
+target_link_libraries(sonomap_mapping PUBLIC sonomap_common sonomap_sensor)

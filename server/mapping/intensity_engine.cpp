@@ -1,0 +1,285 @@
+#include "server/mapping/intensity_engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "common/json_reader.h"
+#include "sensor/processing_options.h"
+
+namespace sonomap::mapping {
+namespace {
+
+constexpr double kReferencePressureSquared = 20e-6 * 20e-6;  // (20 µPa)², Pa²
+constexpr double kMinPowerPa2 = 1e-20;                       // below any real scan: keeps log10 finite
+
+void PutU32(std::string& out, uint32_t v) { out.append(reinterpret_cast<const char*>(&v), 4); }
+void PutF32(std::string& out, float v) { out.append(reinterpret_cast<const char*>(&v), 4); }
+uint32_t GetU32(const char* p) {
+  uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+float GetF32(const char* p) {
+  float v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+
+}  // namespace
+
+Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_object) {
+  IntensityParameters p;
+  if (json_object.empty()) return p;
+  auto parsed = ParseJson(std::string(json_object));
+  if (!parsed.ok()) return parsed.status().WithContext("intensity parameters");
+  JsonReader r;
+  const auto* o = r.ObjectAt(&*parsed, "intensity",
+                             {"sectors", "d_min_m", "d_max_m", "delta_m", "rho0_m", "process_noise_db2",
+                              "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
+                              "source_separation_m", "method"});
+  p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
+  p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
+  p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
+  p.delta_m = r.Number(o, "intensity", "delta_m", p.delta_m);
+  p.rho0_m = r.Number(o, "intensity", "rho0_m", p.rho0_m);
+  p.process_noise_db2 = r.Number(o, "intensity", "process_noise_db2", p.process_noise_db2);
+  p.measurement_noise_db2 = r.Number(o, "intensity", "measurement_noise_db2", p.measurement_noise_db2);
+  p.initial_level_db = r.Number(o, "intensity", "initial_level_db", p.initial_level_db);
+  p.initial_variance_db2 = r.Number(o, "intensity", "initial_variance_db2", p.initial_variance_db2);
+  p.min_updates = static_cast<int>(r.Integer(o, "intensity", "min_updates", p.min_updates, 0, 1'000'000'000));
+  p.source_separation_m = r.Number(o, "intensity", "source_separation_m", p.source_separation_m);
+  const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
+  if (!r.error()) {
+    auto m = sensor::ParseMethod(method);
+    if (!m.ok()) r.Fail("intensity.method", m.message());
+    else p.method = *m;
+  }
+  if (r.error()) return r.status();
+  SONOMAP_RETURN_IF_ERROR(p.Validate());
+  return p;
+}
+
+Status IntensityParameters::Validate() const {
+  const auto bad = [](const char* key, const std::string& what, double v) {
+    return Status::Error(std::string("intensity.") + key + ": expected " + what + ", got " + NumberText(v));
+  };
+  if (sectors < 1 || sectors > 360) return bad("sectors", "an integer in [1, 360]", sectors);
+  if (!(d_min_m >= 0)) return bad("d_min_m", "a distance >= 0", d_min_m);
+  if (!(d_max_m > d_min_m && d_max_m <= 1000)) return bad("d_max_m", "a distance in (d_min_m, 1000]", d_max_m);
+  if (!(delta_m >= 0 && delta_m <= 10)) return bad("delta_m", "a distance in [0, 10] m", delta_m);
+  if (!(rho0_m > 0 && rho0_m <= 100)) return bad("rho0_m", "a distance in (0, 100] m", rho0_m);
+  if (!(process_noise_db2 >= 0 && std::isfinite(process_noise_db2))) return bad("process_noise_db2", "a variance >= 0", process_noise_db2);
+  if (!(measurement_noise_db2 > 0 && std::isfinite(measurement_noise_db2)))
+    return bad("measurement_noise_db2", "a variance > 0", measurement_noise_db2);
+  if (!std::isfinite(initial_level_db)) return bad("initial_level_db", "a finite level", initial_level_db);
+  if (!(initial_variance_db2 > 0 && std::isfinite(initial_variance_db2)))
+    return bad("initial_variance_db2", "a variance > 0", initial_variance_db2);
+  if (min_updates < 0) return bad("min_updates", "an integer >= 0", min_updates);
+  if (!(source_separation_m >= 0 && source_separation_m <= 100))
+    return bad("source_separation_m", "a distance in [0, 100] m", source_separation_m);
+  if (method == sensor::DoaMethod::kMusic)
+    return Status::Error("intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");
+  return OkStatus();
+}
+
+Result<std::unique_ptr<IntensityEngine>> IntensityEngine::Create(const SiteContext& site) {
+  // The site's parameters are a JSON object keyed by engine name.
+  std::string mine;
+  if (!site.parameters.empty() && site.parameters != "{}") {
+    auto parsed = ParseJson(site.parameters);
+    if (!parsed.ok()) return parsed.status().WithContext("site parameters");
+    if (const auto* o = parsed->if_object(); o && o->contains("intensity"))
+      mine = boost::json::serialize(o->at("intensity"));
+  }
+  auto params = IntensityParameters::FromJson(mine);
+  if (!params.ok()) return params.status();
+  return std::unique_ptr<IntensityEngine>(new IntensityEngine(*params, site.prior_map));
+}
+
+IntensityEngine::IntensityEngine(IntensityParameters params, const OccupancyGrid& grid)
+    : params_(params), resolution_(grid.resolution()), origin_(grid.origin()) {
+  const int reach = static_cast<int>(std::floor(params_.delta_m / resolution_ + 1e-9));
+  neighbourhood_.push_back({0, 0});
+  for (int dy = -reach; dy <= reach; ++dy)
+    for (int dx = -reach; dx <= reach; ++dx)
+      if ((dx || dy) && std::hypot(dx, dy) * resolution_ <= params_.delta_m + 1e-9) neighbourhood_.push_back({dx, dy});
+}
+
+Eigen::Vector2d IntensityEngine::CellCentre(CellKey key) const {
+  return origin_ + resolution_ * Eigen::Vector2d(key.x + 0.5, key.y + 0.5);
+}
+
+CellKey IntensityEngine::KeyOf(const Eigen::Vector2d& world) const {
+  const Eigen::Vector2d u = (world - origin_) / resolution_;
+  return {static_cast<int32_t>(std::floor(u.x())), static_cast<int32_t>(std::floor(u.y()))};
+}
+
+void IntensityEngine::Update(CellKey key, int sector, float level_db, ChangeSet& changed) {
+  Cell& cell = cells_[key];
+  if (cell.sectors.empty())
+    cell.sectors.assign(static_cast<size_t>(params_.sectors),
+                        {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0});
+  SectorEstimate& s = cell.sectors[static_cast<size_t>(sector)];
+  // Predict, then update (NOTES.md): σ ← σ + q; K = σ/(σ + r); P ← P + K(z − P); σ ← (1 − K)σ.
+  const double sigma = s.variance_db2 + params_.process_noise_db2;
+  const double gain = sigma / (sigma + params_.measurement_noise_db2);
+  s.level_db = static_cast<float>(s.level_db + gain * (level_db - s.level_db));
+  s.variance_db2 = static_cast<float>((1 - gain) * sigma);
+  ++s.count;
+  ++cell.updates;
+  changed.Touch(key);
+}
+
+Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame, ChangeSet& changed) {
+  const sensor::AudioScan* scan = frame.Scan(params_.method);
+  if (!scan) return Status::Error(std::string("frame ") + std::to_string(frame.seq) + ": no " +
+                                  sensor::MethodName(params_.method) + " scan (the intensity map needs it)");
+  if (params_.method == sensor::DoaMethod::kSrp && !scan->calibrated)
+    return Status::Error("frame " + std::to_string(frame.seq) + ": the srp scan is not calibrated (Pa²)");
+  const size_t n = scan->powers.size();
+  if (n == 0) return OkStatus();
+  const double step = kTwoPi / static_cast<double>(n);
+
+  // For each azimuth, the laser return seen from the robot's centre at the
+  // nearest bearing: one pass over the rays (O(rays + azimuths)).
+  best_gap_.assign(n, std::numeric_limits<double>::infinity());
+  best_range_.assign(n, 0.0);
+  for (const sensor::LaserScan& laser : frame.lasers) {
+    for (size_t i = 0; i < laser.ranges.size(); ++i) {
+      const double r = laser.ranges[i];
+      if (!std::isfinite(r)) continue;  // no return
+      const double a = laser.angle_min + laser.angle_increment * static_cast<double>(i);
+      const Eigen::Vector2d hit = laser.mounting * Eigen::Vector2d(r * std::cos(a), r * std::sin(a));  // robot frame
+      const double bearing = WrapAnglePositive(std::atan2(hit.y(), hit.x()) - scan->azimuth_start);
+      const size_t k = static_cast<size_t>(std::lround(bearing / step)) % n;
+      const double gap = std::abs(WrapAngle(bearing - static_cast<double>(k) * step));
+      if (gap < best_gap_[k]) {
+        best_gap_[k] = gap;
+        best_range_[k] = hit.norm();
+      }
+    }
+  }
+  const Eigen::Vector2d robot = frame.pose.translation();
+  const double sector_width = kTwoPi / params_.sectors;
+  for (size_t k = 0; k < n; ++k) {
+    // A ray more than half a steering step away belongs to no azimuth of ours.
+    if (!(best_gap_[k] <= step / 2 + 1e-12)) continue;
+    const double rho = best_range_[k];
+    if (rho < params_.d_min_m || rho > params_.d_max_m) continue;
+    const double azimuth = frame.pose.theta + scan->azimuth_start + step * static_cast<double>(k);
+    const Eigen::Vector2d hit = robot + rho * Eigen::Vector2d(std::cos(azimuth), std::sin(azimuth));
+    const CellKey key = KeyOf(hit);
+    const Eigen::Vector2d centre = CellCentre(key);
+    const double beta = WrapAnglePositive(std::atan2(robot.y() - centre.y(), robot.x() - centre.x()));
+    const int sector = std::min(params_.sectors - 1, static_cast<int>(beta / sector_width));
+    const double z = (rho / params_.rho0_m) * (rho / params_.rho0_m) * std::max<double>(scan->powers[k], kMinPowerPa2);
+    const auto level = static_cast<float>(10.0 * std::log10(z / kReferencePressureSquared));
+    for (const CellKey& d : neighbourhood_) Update({key.x + d.x, key.y + d.y}, sector, level, changed);
+  }
+  return OkStatus();
+}
+
+Status IntensityEngine::EndSession(int64_t, ChangeSet&) { return OkStatus(); }
+
+std::string IntensityEngine::CellBytes(CellKey key) const {
+  const auto it = cells_.find(key);
+  if (it == cells_.end()) return "";
+  std::string out;
+  out.reserve(4 + 12 * it->second.sectors.size());
+  PutU32(out, it->second.updates);
+  for (const SectorEstimate& s : it->second.sectors) {
+    PutF32(out, s.level_db);
+    PutF32(out, s.variance_db2);
+    PutU32(out, s.count);
+  }
+  return out;
+}
+
+Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
+  const size_t expected = 4 + 12 * static_cast<size_t>(params_.sectors);
+  if (bytes.size() != expected)
+    return Status::Error("intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): " +
+                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(expected) +
+                         " (the site's sector count changed?)");
+  Cell cell;
+  cell.updates = GetU32(bytes.data());
+  cell.sectors.resize(static_cast<size_t>(params_.sectors));
+  for (size_t t = 0; t < cell.sectors.size(); ++t) {
+    const char* p = bytes.data() + 4 + 12 * t;
+    cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8)};
+  }
+  cells_[key] = std::move(cell);
+  return OkStatus();
+}
+
+std::optional<double> IntensityEngine::MaxLevel(CellKey key) const {
+  const auto it = cells_.find(key);
+  if (it == cells_.end()) return std::nullopt;
+  std::optional<double> best;
+  for (const SectorEstimate& s : it->second.sectors)
+    if (s.count > 0 && (!best || s.level_db > *best)) best = s.level_db;
+  return best;
+}
+
+std::vector<IntensitySource> IntensityEngine::Sources() const {
+  struct Candidate {
+    CellKey key;
+    double level;
+  };
+  std::vector<Candidate> candidates;
+  for (const auto& [key, cell] : cells_) {
+    if (cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    if (const auto level = MaxLevel(key)) candidates.push_back({key, *level});
+  }
+  // Strongest first; ties by key, so the result does not depend on the hash map's order.
+  std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
+    if (a.level != b.level) return a.level > b.level;
+    return a.key.Pack() < b.key.Pack();
+  });
+  std::vector<IntensitySource> out;
+  const double separation2 = params_.source_separation_m * params_.source_separation_m;
+  const double sector_width = kTwoPi / params_.sectors;
+  for (const Candidate& c : candidates) {
+    const Eigen::Vector2d at = CellCentre(c.key);
+    if (std::any_of(out.begin(), out.end(),
+                    [&](const IntensitySource& s) { return (Eigen::Vector2d(s.x, s.y) - at).squaredNorm() < separation2; }))
+      continue;
+    const Cell& cell = cells_.at(c.key);
+    IntensitySource s;
+    s.x = at.x();
+    s.y = at.y();
+    s.cell = c.key;
+    s.level_db = c.level;
+    s.level_db_re_1m = c.level + 20.0 * std::log10(params_.rho0_m / 1.0);
+    s.sectors = cell.sectors;
+    s.updates = cell.updates;
+    // Direction: the power-weighted circular mean of the strongest observed
+    // sector and its observed neighbours, so that a source seen across a
+    // sector boundary points between the two, and a strongly directional
+    // one points into its strongest sector.
+    const int t_count = params_.sectors;
+    int best = -1;
+    for (int t = 0; t < t_count; ++t) {
+      const auto& e = cell.sectors[static_cast<size_t>(t)];
+      if (e.count > 0 && (best < 0 || e.level_db > cell.sectors[static_cast<size_t>(best)].level_db)) best = t;
+    }
+    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+    int used = 0;
+    for (int d = -1; d <= 1 && best >= 0; ++d) {
+      if (t_count < 3 && d != 0) continue;  // with one or two sectors the neighbours are the sector itself
+      const int t = (best + d + t_count) % t_count;
+      const auto& e = cell.sectors[static_cast<size_t>(t)];
+      if (e.count == 0) continue;
+      const double w = std::pow(10.0, (e.level_db - cell.sectors[static_cast<size_t>(best)].level_db) / 10.0);
+      const double centre = (t + 0.5) * sector_width;
+      sum += w * Eigen::Vector2d(std::cos(centre), std::sin(centre));
+      ++used;
+    }
+    if (used > 0) s.direction = std::atan2(sum.y(), sum.x());
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+}  // namespace sonomap::mapping

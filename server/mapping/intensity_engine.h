@@ -1,0 +1,123 @@
+#pragma once
+// Radiated sound intensity maps with directivity (paper 1; NOTES.md,
+// "Paper 1"), as a mapping engine. Pure: no I/O, no threads, no clock.
+//
+// For each frame, from its calibrated SRP scan J_n (Pa², the band's mean
+// square pressure at the array, robot_agent/doa/doa_pipeline.h):
+//  1. each azimuth θ_n (robot frame) takes the laser ray, front or back,
+//     whose hit point is seen from the robot's centre at the bearing nearest
+//     θ_n; its range ρ_n is that hit point's distance from the centre;
+//  2. ρ_n outside [d_min, d_max] is skipped; otherwise the hit point gives
+//     the cell (the prior grid's, extended without bound: CellKey) and β,
+//     the world angle at which the robot is seen from the cell, which picks
+//     one of T sectors [2π(t−1)/T, 2πt/T);
+//  3. the observation z = (ρ_n/ρ0)² J_n is the mean square pressure the
+//     source radiates at ρ0 towards the robot; it updates the scalar Kalman
+//     filter of that sector in the cell and in every cell whose centre is
+//     within δ of it.
+//
+// Choices NOTES.md leaves open, made here (each configurable):
+//  - Units: the filter runs on levels, L = 10 log10(z / (20 µPa)²) dB SPL at
+//    ρ0, so P(α,0) = 20, σ(α,0) = 10, q = 10 and r = 0.05 of Table I read as
+//    dB and dB². A level is also reported re 1 m: L − 20 log10(1 m / ρ0).
+//  - Cells behind the first laser hit are not updated (the paper's hit cell
+//    only): the laser's first return is the surface that radiates or
+//    reflects towards the robot.
+//  - "distance < δ": cells whose centres are within δ (inclusive, 1e-9 m
+//    tolerance) of the hit cell's centre; with δ = one cell that is the cell
+//    and its 4-neighbours.
+//  - Sources: local maxima of max_t P over cells with more than K_min
+//    updates, by non-maximum suppression within `source_separation_m`,
+//    strongest first. The main radiation direction interpolates the sector
+//    profile: the power-weighted circular mean of the strongest observed
+//    sector's centre and its observed neighbours', not just the argmax.
+//
+// Memory: an observed cell holds its update count and T (level, variance,
+// count) triples: 4 + 12 T bytes of payload (76 B at T = 6) plus the hash
+// map's node; unobserved cells cost nothing.
+
+#include <optional>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "server/mapping/mapping_engine.h"
+
+namespace sonomap::mapping {
+
+struct IntensityParameters {
+  int sectors = 6;                  // T
+  double d_min_m = 0.5;             // range gate of the laser ray
+  double d_max_m = 6.0;
+  double delta_m = 0.05;            // neighbourhood of the hit cell
+  double rho0_m = 0.05;             // reference distance of the estimate
+  double process_noise_db2 = 10;    // q, added to σ before each update
+  double measurement_noise_db2 = 0.05;  // r
+  double initial_level_db = 20;     // P(α, 0)
+  double initial_variance_db2 = 10;  // σ(α, 0)
+  int min_updates = 100;            // K_min: cells with fewer are not sources
+  double source_separation_m = 0.5;  // non-maximum suppression radius
+  sensor::DoaMethod method = sensor::DoaMethod::kSrp;  // the scan it reads (calibrated SRP)
+
+  // From the site's "intensity" object (keys as above; unknown keys and bad
+  // values are errors naming the key). "{}" or empty gives Table I.
+  static Result<IntensityParameters> FromJson(std::string_view json_object);
+  Status Validate() const;
+};
+
+struct SectorEstimate {
+  float level_db = 0;     // at ρ0, dB SPL
+  float variance_db2 = 0;
+  uint32_t count = 0;     // updates of this sector; 0 = never observed
+};
+
+struct IntensitySource {
+  double x = 0, y = 0;               // world, metres (the cell's centre)
+  CellKey cell;
+  double level_db = 0;               // max over sectors, at ρ0, dB SPL
+  double level_db_re_1m = 0;         // the same at 1 m
+  std::optional<double> direction;   // main radiation direction, world radians (none: nothing observed)
+  std::vector<SectorEstimate> sectors;
+  uint32_t updates = 0;
+};
+
+class IntensityEngine : public MappingEngine {
+ public:
+  static Result<std::unique_ptr<IntensityEngine>> Create(const SiteContext& site);
+
+  std::string name() const override { return "intensity"; }
+  Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) override;
+  Status EndSession(int64_t session_id, ChangeSet& changed) override;
+  std::string CellBytes(CellKey key) const override;
+  Status LoadCell(CellKey key, std::string_view bytes) override;
+  std::string StateBytes() const override { return ""; }
+  Status LoadState(std::string_view) override { return OkStatus(); }
+
+  // Strongest first.
+  std::vector<IntensitySource> Sources() const;
+  const IntensityParameters& parameters() const { return params_; }
+  size_t observed_cells() const { return cells_.size(); }
+  // The max-over-sectors level of a cell, if observed.
+  std::optional<double> MaxLevel(CellKey key) const;
+
+ private:
+  struct Cell {
+    uint32_t updates = 0;
+    std::vector<SectorEstimate> sectors;
+  };
+  IntensityEngine(IntensityParameters params, const OccupancyGrid& grid);
+  Eigen::Vector2d CellCentre(CellKey key) const;
+  CellKey KeyOf(const Eigen::Vector2d& world) const;
+  void Update(CellKey key, int sector, float level_db, ChangeSet& changed);
+
+  IntensityParameters params_;
+  double resolution_;
+  Eigen::Vector2d origin_;
+  std::vector<CellKey> neighbourhood_;  // offsets within δ, (0, 0) first
+  std::unordered_map<CellKey, Cell, CellKeyHash> cells_;
+  // Per-frame scratch, kept to avoid allocating: the nearest ray per azimuth.
+  std::vector<double> best_gap_, best_range_;
+};
+
+}  // namespace sonomap::mapping

@@ -1,0 +1,163 @@
+// The intensity engine (paper 1) on a synthetic world whose answer is known:
+// a straight wall 3 m in front of a robot that drives along it, a source on
+// the wall, SRP scans that follow the 1/r² law and a beam pattern, and a
+// 360° laser that sees the wall.
+
+#include "server/mapping/intensity_engine.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace sonomap::mapping {
+namespace {
+
+constexpr double kWallX = 3.0;
+const Eigen::Vector2d kSource(kWallX, 0.5);
+constexpr double kLevelAt1m = 80.0;  // dB SPL
+
+OccupancyGrid WallGrid() {
+  OccupancyGrid grid(100, 160, 0.05, {-1.0, -4.0}, Cell::kFree);
+  for (int y = 0; y < 160; ++y) grid.set({80, y}, Cell::kOccupied);  // x in [3, 3.05)
+  return grid;
+}
+
+// A frame at (0, y) facing +x: a 720-ray laser and a 360-azimuth SRP scan.
+sensor::Frame FrameAt(uint64_t seq, double y) {
+  sensor::Frame f;
+  f.seq = seq;
+  f.pose = {0.0, y, 0.0};
+  sensor::LaserScan laser;
+  laser.name = "all";
+  laser.angle_min = -kPi;
+  laser.angle_increment = kTwoPi / 720;
+  laser.range_max = 30;
+  for (int i = 0; i < 720; ++i) {
+    const double a = laser.angle_min + laser.angle_increment * i;
+    const double r = std::cos(a) > 1e-6 ? kWallX / std::cos(a) : std::numeric_limits<double>::infinity();
+    laser.ranges.push_back(static_cast<float>(r <= 30 ? r : std::numeric_limits<double>::infinity()));
+  }
+  f.lasers.push_back(laser);
+  sensor::AudioScan scan;
+  scan.method = sensor::DoaMethod::kSrp;
+  scan.calibrated = true;
+  const Eigen::Vector2d to_source = kSource - f.pose.translation();
+  const double bearing = std::atan2(to_source.y(), to_source.x());
+  const double p2_at_1m = 20e-6 * 20e-6 * std::pow(10.0, kLevelAt1m / 10);
+  const double received = p2_at_1m / to_source.squaredNorm();
+  for (int k = 0; k < 360; ++k) {
+    const double d = WrapAngle(kTwoPi * k / 360 - bearing);
+    const double beam = std::exp(-0.5 * (d / DegToRad(8)) * (d / DegToRad(8)));
+    scan.powers.push_back(static_cast<float>(received * beam + 1e-9));
+  }
+  f.audio_scans.push_back(scan);
+  return f;
+}
+
+std::unique_ptr<IntensityEngine> Engine(const std::string& parameters = "{}") {
+  SiteContext site;
+  site.site = "wall";
+  site.prior_map = WallGrid();
+  site.parameters = parameters;
+  auto engine = IntensityEngine::Create(site);
+  EXPECT_TRUE(engine.ok()) << engine.message();
+  return std::move(engine).value();
+}
+
+void Drive(IntensityEngine& engine, ChangeSet* changed = nullptr) {
+  ChangeSet scratch;
+  for (int i = 0; i <= 100; ++i) {
+    ASSERT_TRUE(engine.AddFrame({1, "r1"}, FrameAt(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed ? *changed : scratch).ok());
+  }
+}
+
+TEST(IntensityEngineTest, FindsTheSourceOnTheWallWithItsLevelAndDirection) {
+  auto engine = Engine();
+  Drive(*engine);
+  const auto sources = engine->Sources();
+  ASSERT_FALSE(sources.empty());
+  const IntensitySource& s = sources.front();
+  EXPECT_LT((Eigen::Vector2d(s.x, s.y) - kSource).norm(), 0.1) << s.x << ", " << s.y;
+  // z = (ρ/ρ0)² J: the level at ρ0 = 5 cm is 26 dB above the level at 1 m.
+  EXPECT_NEAR(s.level_db_re_1m, kLevelAt1m, 1.0);
+  EXPECT_NEAR(s.level_db, kLevelAt1m + 20 * std::log10(1 / 0.05), 1.0);
+  // The robot saw it from the -x side: it radiates towards 180°.
+  ASSERT_TRUE(s.direction.has_value());
+  EXPECT_LT(std::abs(AngleDifference(*s.direction, kPi)), DegToRad(30)) << RadToDeg(*s.direction);
+  // Unobserved sectors are marked as such (count 0): the wall's far side.
+  EXPECT_EQ(s.sectors.size(), 6u);
+  EXPECT_EQ(s.sectors[0].count, 0u);
+  // Sparse: only cells at the wall were touched, none in the free space.
+  EXPECT_LT(engine->observed_cells(), 1600u);  // a tenth of the grid
+  EXPECT_FALSE(engine->MaxLevel({40, 80}).has_value());  // (1, 0): free space
+}
+
+TEST(IntensityEngineTest, ReplayIsBitForBitAndCellsRoundTrip) {
+  auto a = Engine(), b = Engine();
+  ChangeSet changed;
+  Drive(*a, &changed);
+  Drive(*b);
+  auto restored = Engine();
+  for (const CellKey& key : changed.keys()) {
+    EXPECT_EQ(a->CellBytes(key), b->CellBytes(key));
+    ASSERT_TRUE(restored->LoadCell(key, a->CellBytes(key)).ok());
+  }
+  EXPECT_EQ(changed.size(), a->observed_cells());
+  const auto sa = a->Sources(), sr = restored->Sources();
+  ASSERT_EQ(sa.size(), sr.size());
+  for (size_t i = 0; i < sa.size(); ++i) {
+    EXPECT_EQ(sa[i].cell, sr[i].cell);
+    EXPECT_EQ(sa[i].level_db, sr[i].level_db);
+  }
+  EXPECT_FALSE(restored->LoadCell({0, 0}, "short").ok());
+}
+
+TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {
+  auto engine = Engine();
+  sensor::Frame f = FrameAt(1, 0);
+  f.audio_scans[0].method = sensor::DoaMethod::kMusic;
+  ChangeSet changed;
+  EXPECT_EQ(engine->AddFrame({1, "r1"}, f, changed).message(), "frame 1: no srp scan (the intensity map needs it)");
+  f.audio_scans[0].method = sensor::DoaMethod::kSrp;
+  f.audio_scans[0].calibrated = false;
+  EXPECT_FALSE(engine->AddFrame({1, "r1"}, f, changed).ok());
+  EXPECT_TRUE(changed.empty());
+  EXPECT_EQ(engine->observed_cells(), 0u);
+}
+
+TEST(IntensityEngineTest, OneRayUpdatesTheCellAndItsFourNeighbours) {
+  // δ = one cell (Table I): the cell and its 4-neighbours. A scan with a
+  // single azimuth and one laser ray straight ahead.
+  auto engine = Engine();
+  sensor::Frame f = FrameAt(1, 0);
+  f.lasers[0].angle_min = 0;
+  f.lasers[0].ranges = {2.0f};
+  f.audio_scans[0].powers = {1e-3f};
+  ChangeSet changed;
+  ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, changed).ok());
+  EXPECT_EQ(changed.size(), 5u);
+  // Gated: a return nearer than d_min is not used.
+  f.lasers[0].ranges = {0.3f};
+  ChangeSet none;
+  ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, none).ok());
+  EXPECT_TRUE(none.empty());
+}
+
+TEST(IntensityEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
+  auto seven = Engine(R"({"intensity": {"sectors": 8, "min_updates": 5}})");
+  EXPECT_EQ(seven->parameters().sectors, 8);
+  EXPECT_EQ(seven->parameters().min_updates, 5);
+  EXPECT_EQ(seven->parameters().d_max_m, 6.0);  // the rest from Table I
+  SiteContext site;
+  site.prior_map = WallGrid();
+  site.parameters = R"({"intensity": {"sector": 8}})";
+  EXPECT_NE(IntensityEngine::Create(site).message().find("sector"), std::string::npos);
+  site.parameters = R"({"intensity": {"d_max_m": 0.1}})";
+  EXPECT_EQ(IntensityEngine::Create(site).message(), "intensity.d_max_m: expected a distance in (d_min_m, 1000], got 0.1");
+  site.parameters = R"({"intensity": {"method": "music"}})";
+  EXPECT_EQ(IntensityEngine::Create(site).message(),
+            "intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");
+}
+
+}  // namespace
+}  // namespace sonomap::mapping
