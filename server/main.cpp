@@ -1,6 +1,7 @@
 // sonomap-server: ingests the agents' frame streams on /ws/agent, keeps them
-// in SQLite and serves the REST API and /metrics. The mapping engines and the
-// viewer come with their issues (see README.md, "Status").
+// in SQLite, maps them (the intensity engine, paper 1) and serves the REST
+// API and /metrics. The other engines and the viewer come with their issues
+// (see README.md, "Status").
 
 #include <fcntl.h>
 #include <sys/file.h>
@@ -22,6 +23,7 @@
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
+#include "server/mapping/intensity_engine.h"
 #include "server/net/server.h"
 
 namespace {
@@ -198,7 +200,15 @@ int main(int argc, char** argv) {
   // The mapping feed: committed frames to each site's engines, in commit
   // order, catching up from the stored frames first. The engines arrive with
   // their issues; until then the feed orders session ends and nothing else.
-  auto feed = sonomap::ingest::MapFeed::Start(std::move(feed_db).value(), {});
+  sonomap::ingest::MapFeedOptions feed_options;
+  feed_options.factory = [](const sonomap::mapping::SiteContext& site) {
+    std::vector<std::unique_ptr<sonomap::mapping::MappingEngine>> engines;
+    auto intensity = sonomap::mapping::IntensityEngine::Create(site);
+    if (intensity.ok()) engines.push_back(std::move(intensity).value());
+    else std::fprintf(stderr, "sonomap-server: site %s: no intensity map: %s\n", site.site.c_str(), intensity.message().c_str());
+    return engines;
+  };
+  auto feed = sonomap::ingest::MapFeed::Start(std::move(feed_db).value(), std::move(feed_options));
   if (!feed.ok()) return Fail("mapping feed: " + feed.message());
   sonomap::ingest::FrameWriter writer(std::move(writer_db).value());
   writer.SetCommitListener([f = feed->get()](int64_t commit) { f->Notify(commit); });
@@ -219,6 +229,7 @@ int main(int argc, char** argv) {
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
+  rest.SetSourcesProvider([f = feed->get()](int64_t site_id, const std::string& method) { return f->Sources(site_id, method); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);

@@ -1,6 +1,10 @@
 #include "server/api/rest.h"
 
 #include <boost/json.hpp>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <map>
 #include <charconv>
 #include <cstdio>
 #include <ctime>
@@ -73,6 +77,30 @@ std::vector<std::string> Segments(const std::string& target) {
   return out;
 }
 
+// "a=1&b=2" of a target's query; a key given twice keeps the last.
+std::map<std::string, std::string> Query(const std::string& target) {
+  std::map<std::string, std::string> out;
+  const auto q = target.find('?');
+  if (q == std::string::npos) return out;
+  std::string rest = target.substr(q + 1);
+  size_t i = 0;
+  while (i <= rest.size()) {
+    const size_t j = std::min(rest.find('&', i), rest.size());
+    const std::string pair = rest.substr(i, j - i);
+    const auto eq = pair.find('=');
+    if (!pair.empty()) out[pair.substr(0, eq)] = eq == std::string::npos ? "" : pair.substr(eq + 1);
+    i = j + 1;
+  }
+  return out;
+}
+
+bool ParseNumber(const std::string& text, double& out) {
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), out);
+  return ec == std::errc() && end == text.data() + text.size() && std::isfinite(out);
+}
+
+double Deg(double radians) { return radians * 180.0 / 3.14159265358979323846; }
+
 }  // namespace
 
 RestApi::RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics)
@@ -124,6 +152,53 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
     if (!site.ok()) return StorageError("site " + seg[3], site.status());
     if (!*site) return Error(404, "no site \"" + seg[3] + "\"");
     if (seg.size() == 4) return Json(200, SiteJson(**site));
+    if (seg.size() == 5 && seg[4] == "sources") {
+      const auto query = Query(target);
+      for (const auto& [key, value] : query)
+        if (key != "method" && key != "min_level_db" && key != "bbox")
+          return Error(400, "unknown parameter \"" + key + "\" (method, min_level_db, bbox)");
+      const std::string method = query.count("method") ? query.at("method") : "intensity";
+      if (method != "intensity") return Error(400, "method: expected intensity, got \"" + method + "\"");
+      double min_level = -std::numeric_limits<double>::infinity();
+      if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
+        return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
+      std::array<double, 4> box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                                   std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+      if (query.count("bbox")) {
+        std::string text = query.at("bbox");
+        size_t k = 0, start = 0;
+        for (; k < 4; ++k) {
+          const size_t comma = k < 3 ? text.find(',', start) : text.size();
+          if (comma == std::string::npos || !ParseNumber(text.substr(start, comma - start), box[k])) break;
+          start = comma + 1;
+        }
+        if (k < 4 || box[0] > box[2] || box[1] > box[3])
+          return Error(400, "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + text + "\"");
+      }
+      const auto sources = sources_ ? sources_((*site)->id, method) : std::nullopt;
+      json::array a;
+      int rank = 0;
+      for (const auto& src : sources.value_or(std::vector<mapping::MapSource>{})) {
+        ++rank;
+        if (src.level_db && *src.level_db < min_level) continue;
+        if (src.x < box[0] || src.x > box[2] || src.y < box[1] || src.y > box[3]) continue;
+        json::array sectors;
+        for (const auto& t : src.sectors)
+          sectors.push_back(json::object{{"from_deg", Deg(t.from)}, {"to_deg", Deg(t.to)},
+                                         {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
+                                         {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
+                                         {"count", t.count}});
+        a.push_back(json::object{{"id", method + "-" + std::to_string(rank)},
+                                 {"method", method},
+                                 {"x", src.x},
+                                 {"y", src.y},
+                                 {"level_db", src.level_db ? json::value(*src.level_db) : json::value(nullptr)},
+                                 {"direction_deg", src.direction ? json::value(Deg(*src.direction)) : json::value(nullptr)},
+                                 {"sectors", std::move(sectors)},
+                                 {"confidence", src.confidence}});
+      }
+      return Json(200, a);
+    }
     if (seg.size() == 5 && seg[4] == "sessions") {
       auto sessions = repo.ListSessions(seg[3]);
       if (!sessions.ok()) return StorageError("the sessions of " + seg[3], sessions.status());

@@ -1,6 +1,7 @@
 #include "server/ingest/map_feed.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <limits>
 
 #include "common/proto_conversions.h"
@@ -20,7 +21,14 @@ Result<std::unique_ptr<MapFeed>> MapFeed::Start(std::unique_ptr<storage::Databas
     auto sites = feed->repository_.SitesById();
     if (!sites.ok()) return sites.status();
     for (const auto& s : *sites) {
-      SONOMAP_RETURN_IF_ERROR(feed->LoadSite(s.id, false).WithContext("site \"" + s.name + "\""));
+      // One site whose stored map or engine state is unusable must not stop
+      // the server: it gets no maps (said once), the others go on.
+      if (Status loaded = feed->LoadSite(s.id, false); !loaded.ok()) {
+        std::fprintf(stderr, "sonomap-server: mapping feed: site \"%s\": no maps: %s\n", s.name.c_str(),
+                     loaded.message().c_str());
+        feed->sites_[s.id] = Site{};
+        continue;
+      }
       for (int64_t w : feed->sites_[s.id].watermarks) start = std::min(start, w);
     }
   }
@@ -76,6 +84,13 @@ void MapFeed::Stop(bool flush) {
   if (thread_.joinable()) thread_.join();
 }
 
+std::optional<std::vector<mapping::MapSource>> MapFeed::Sources(int64_t site_id, const std::string& engine) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = published_.find({site_id, engine});
+  if (it == published_.end()) return std::nullopt;
+  return it->second;
+}
+
 MapFeedStats MapFeed::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return stats_;
@@ -106,6 +121,10 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
     for (const auto& [key, bytes] : (*record)->cells)
       SONOMAP_RETURN_IF_ERROR(engine.LoadCell(mapping::CellKey::Unpack(key), bytes).WithContext("engine " + engine.name()));
     site.watermarks[e] = (*record)->watermark;
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& engine : site.engines) published_[{site_id, engine->name()}] = engine->MapSources();
   }
   sites_[site_id] = std::move(site);
   return OkStatus();
@@ -188,11 +207,16 @@ Status MapFeed::Store() {
       }
     }
     SONOMAP_RETURN_IF_ERROR(repository_.Commit());
+    // What is durable is what REST shows: the sources of every touched engine.
+    std::vector<std::pair<std::pair<int64_t, std::string>, std::vector<mapping::MapSource>>> fresh;
     for (auto& [id, site] : sites_) {
       if (!site.touched) continue;
       site.touched = false;
       for (auto& d : site.dirty) d.Clear();
+      for (const auto& engine : site.engines) fresh.push_back({{id, engine->name()}, engine->MapSources()});
     }
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto& [key, sources] : fresh) published_[key] = std::move(sources);
   }
   std::lock_guard<std::mutex> lock(mutex_);
   stats_.stored = applied;

@@ -22,6 +22,8 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -67,6 +69,10 @@ class MapFeed {
   using ChangeListener = std::function<void(int64_t site_id, const std::string& engine, const mapping::ChangeSet&)>;
   void SetChangeListener(ChangeListener listener);
 
+  // The sources of a site's engine as of the last store (what is durable),
+  // from any thread; nullopt when the site has no such engine yet.
+  std::optional<std::vector<mapping::MapSource>> Sources(int64_t site_id, const std::string& engine) const;
+
   // Ends the thread. flush = false drops what is applied but not stored, as
   // a crash would (for tests of recovery).
   void Stop(bool flush = true);
@@ -99,6 +105,7 @@ class MapFeed {
   std::vector<std::pair<int64_t, std::function<void()>>> waiters_;
   std::deque<std::pair<int64_t, std::function<void(const Status&)>>> rebuilds_;
   ChangeListener change_listener_;
+  std::map<std::pair<int64_t, std::string>, std::vector<mapping::MapSource>> published_;  // under mutex_
   bool stopping_ = false, flush_on_stop_ = true;
   std::thread thread_;
 };

@@ -282,4 +282,29 @@ std::vector<IntensitySource> IntensityEngine::Sources() const {
   return out;
 }
 
+std::vector<MapSource> IntensityEngine::MapSources() const {
+  std::vector<MapSource> out;
+  const double width = kTwoPi / params_.sectors;
+  for (const IntensitySource& s : Sources()) {
+    MapSource m;
+    m.x = s.x;
+    m.y = s.y;
+    m.level_db = s.level_db_re_1m;
+    m.direction = s.direction;
+    uint32_t observed = 0;
+    for (size_t t = 0; t < s.sectors.size(); ++t) {
+      const SectorEstimate& e = s.sectors[t];
+      // Levels re 1 m, like the source's; an unobserved sector keeps count 0.
+      m.sectors.push_back({width * static_cast<double>(t), width * static_cast<double>(t + 1),
+                           e.level_db + 20.0 * std::log10(params_.rho0_m), e.variance_db2, e.count});
+      observed += e.count > 0 ? 1 : 0;
+    }
+    // The share of sectors observed, and of the update threshold reached.
+    m.confidence = std::min(1.0, static_cast<double>(s.updates) / (2.0 * std::max(1, params_.min_updates))) *
+                   static_cast<double>(observed) / static_cast<double>(params_.sectors);
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
 }  // namespace sonomap::mapping

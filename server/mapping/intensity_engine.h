@@ -96,6 +96,7 @@ class IntensityEngine : public MappingEngine {
 
   // Strongest first.
   std::vector<IntensitySource> Sources() const;
+  std::vector<MapSource> MapSources() const override;
   const IntensityParameters& parameters() const { return params_; }
   size_t observed_cells() const { return cells_.size(); }
   // The max-over-sectors level of a cell, if observed.

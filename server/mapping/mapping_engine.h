@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -30,6 +31,20 @@ namespace sonomap::mapping {
 struct FrameOrigin {
   int64_t session_id = 0;
   std::string robot;
+};
+
+// A source as any engine reports it (REST, the viewer, the report).
+struct MapSource {
+  double x = 0, y = 0;                  // world, metres
+  std::optional<double> level_db;       // radiated level re 1 m, dB SPL (engines that measure it)
+  std::optional<double> direction;      // main radiation direction, world radians
+  struct Sector {
+    double from = 0, to = 0;            // world radians
+    double level_db = 0, variance_db2 = 0;
+    uint32_t count = 0;                 // 0: never observed
+  };
+  std::vector<Sector> sectors;
+  double confidence = 0;                // in [0, 1], engine-defined
 };
 
 class MappingEngine {
@@ -52,6 +67,9 @@ class MappingEngine {
   // The state that is not per cell (empty when there is none).
   virtual std::string StateBytes() const = 0;
   virtual Status LoadState(std::string_view bytes) = 0;
+
+  // The sources the map shows now, strongest first.
+  virtual std::vector<MapSource> MapSources() const { return {}; }
 };
 
 // What an engine is made from: the site, its prior map and its parameters.

@@ -769,4 +769,34 @@ TEST_F(AgentProtocolTest, OutOfDescriptorsTheServerPausesInsteadOfSpinning) {
   EXPECT_EQ(health.status, 200);
 }
 
+// The intensity engine runs live on the frames of a real agent; its sources
+// come back over REST. (Their accuracy is measured by the report; here the
+// wiring and the answer's form.)
+TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
+                                  "--duration", "8", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room",
+                                  "--robot", "r1", "--spool", Path("spool.db")});
+  ASSERT_EQ(agent.Wait(), 0) << agent.text;
+  const Reply reply = Get(port, "/api/v1/sites/room/sources?method=intensity");
+  ASSERT_EQ(reply.status, 200) << reply.body;
+  const json::array sources = json::parse(reply.body).as_array();
+  ASSERT_FALSE(sources.empty());
+  double previous = std::numeric_limits<double>::infinity();
+  for (const auto& v : sources) {
+    const auto& s = v.as_object();
+    EXPECT_EQ(s.at("method"), "intensity");
+    EXPECT_EQ(s.at("sectors").as_array().size(), 6u);
+    const double level = s.at("level_db").to_number<double>();
+    EXPECT_LE(level, previous);  // strongest first
+    previous = level;
+  }
+  const Reply far = Get(port, "/api/v1/sites/room/sources?bbox=100,100,101,101");
+  EXPECT_EQ(far.body, "[]\n");
+  EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?method=music").status, 400);
+  EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?bbox=1,2").status, 400);
+  EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?colour=red").status, 400);
+}
+
 }  // namespace
