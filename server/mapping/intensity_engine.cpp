@@ -37,7 +37,7 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   const auto* o = r.ObjectAt(&*parsed, "intensity",
                              {"sectors", "d_min_m", "d_max_m", "delta_m", "rho0_m", "process_noise_db2",
                               "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
-                              "source_separation_m", "method"});
+                              "source_separation_m", "method", "peak_halfwidth_steps"});
   p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
@@ -49,6 +49,7 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   p.initial_variance_db2 = r.Number(o, "intensity", "initial_variance_db2", p.initial_variance_db2);
   p.min_updates = static_cast<int>(r.Integer(o, "intensity", "min_updates", p.min_updates, 0, 1'000'000'000));
   p.source_separation_m = r.Number(o, "intensity", "source_separation_m", p.source_separation_m);
+  p.peak_halfwidth_steps = r.Number(o, "intensity", "peak_halfwidth_steps", p.peak_halfwidth_steps);
   const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
   if (!r.error()) {
     auto m = sensor::ParseMethod(method);
@@ -78,6 +79,8 @@ Status IntensityParameters::Validate() const {
   if (min_updates < 0) return bad("min_updates", "an integer >= 0", min_updates);
   if (!(source_separation_m >= 0 && source_separation_m <= 100))
     return bad("source_separation_m", "a distance in [0, 100] m", source_separation_m);
+  if (!(peak_halfwidth_steps >= 0 && peak_halfwidth_steps <= 180))
+    return bad("peak_halfwidth_steps", "a number of steering steps in [0, 180]", peak_halfwidth_steps);
   if (method == sensor::DoaMethod::kMusic)
     return Status::Error("intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");
   return OkStatus();
@@ -162,9 +165,16 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
   }
   const Eigen::Vector2d robot = frame.pose.translation();
   const double sector_width = kTwoPi / params_.sectors;
+  const double peak_reach = params_.peak_halfwidth_steps * step + 1e-9;
+  const auto near_a_peak = [&](double azimuth) {
+    for (const sensor::DoaPeak& p : scan->peaks)
+      if (std::abs(WrapAngle(azimuth - p.azimuth)) <= peak_reach) return true;
+    return false;
+  };
   for (size_t k = 0; k < n; ++k) {
     // A ray more than half a steering step away belongs to no azimuth of ours.
     if (!(best_gap_[k] <= step / 2 + 1e-12)) continue;
+    if (params_.peak_halfwidth_steps > 0 && !near_a_peak(scan->azimuth_start + step * static_cast<double>(k))) continue;
     const double rho = best_range_[k];
     if (rho < params_.d_min_m || rho > params_.d_max_m) continue;
     const double azimuth = frame.pose.theta + scan->azimuth_start + step * static_cast<double>(k);

@@ -26,6 +26,15 @@
 //  - "distance < δ": cells whose centres are within δ (inclusive, 1e-9 m
 //    tolerance) of the hit cell's centre; with δ = one cell that is the cell
 //    and its 4-neighbours.
+//  - Which azimuths are mapped: only those within `peak_halfwidth_steps`
+//    of one of the scan's DoA peaks, not the whole scan as in the paper. A
+//    small array's main lobe is wide (0.31 m at 1 kHz: some 60°), so the
+//    azimuths just beside a source's body pass it and hit the surfaces
+//    behind it at two or three times the range, where (ρ/ρ0)² adds 6-10 dB:
+//    the map's maximum moves behind the source. On room-1src (the scans
+//    span 2-4 dB over a 45 dB diffuse field) mapping every azimuth puts the
+//    strongest cell 3 m from the source on the walls behind it; mapping the
+//    peaks puts it 0.13 m from it. 0 restores the paper's rule.
 //  - Sources: local maxima of max_t P over cells with more than K_min
 //    updates, by non-maximum suppression within `source_separation_m`,
 //    strongest first. The main radiation direction interpolates the sector
@@ -59,6 +68,9 @@ struct IntensityParameters {
   int min_updates = 100;            // K_min: cells with fewer are not sources
   double source_separation_m = 0.5;  // non-maximum suppression radius
   sensor::DoaMethod method = sensor::DoaMethod::kSrp;  // the scan it reads (calibrated SRP)
+  // Map only the azimuths within this many steering steps of one of the
+  // scan's peaks (see the header); 0 maps every azimuth, as the paper does.
+  double peak_halfwidth_steps = 1.5;
 
   // From the site's "intensity" object (keys as above; unknown keys and bad
   // values are errors naming the key). "{}" or empty gives Table I.

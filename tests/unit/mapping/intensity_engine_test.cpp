@@ -50,6 +50,7 @@ sensor::Frame FrameAt(uint64_t seq, double y) {
     const double beam = std::exp(-0.5 * (d / DegToRad(8)) * (d / DegToRad(8)));
     scan.powers.push_back(static_cast<float>(received * beam + 1e-9));
   }
+  scan.peaks.push_back({WrapAnglePositive(bearing), received, DegToRad(19)});
   f.audio_scans.push_back(scan);
   return f;
 }
@@ -133,6 +134,7 @@ TEST(IntensityEngineTest, OneRayUpdatesTheCellAndItsFourNeighbours) {
   f.lasers[0].angle_min = 0;
   f.lasers[0].ranges = {2.0f};
   f.audio_scans[0].powers = {1e-3f};
+  f.audio_scans[0].peaks = {{0.0, 1e-3, 0.1}};
   ChangeSet changed;
   ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, changed).ok());
   EXPECT_EQ(changed.size(), 5u);
@@ -141,6 +143,65 @@ TEST(IntensityEngineTest, OneRayUpdatesTheCellAndItsFourNeighbours) {
   ChangeSet none;
   ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, none).ok());
   EXPECT_TRUE(none.empty());
+}
+
+// A source's body 1.5 m in front of a wall 4 m away, heard through a wide
+// main lobe (40° std) over a diffuse floor: the scans barely change with
+// azimuth. Mapping every azimuth (the paper's rule) lets the wall beside and
+// behind the body win by (ρ/ρ0)²; mapping the peaks finds the body.
+TEST(IntensityEngineTest, AWideLobeDoesNotMoveTheSourceOntoTheWallBehindIt) {
+  OccupancyGrid grid(140, 160, 0.05, {-1.0, -4.0}, Cell::kFree);
+  for (int y = 0; y < 160; ++y) grid.set({100, y}, Cell::kOccupied);  // the wall, x = 4
+  const Eigen::Vector2d body(1.5, 0.0);
+  const auto frame_at = [&](uint64_t seq, double y) {
+    sensor::Frame f;
+    f.seq = seq;
+    f.pose = {0.0, y, 0.0};
+    sensor::LaserScan laser;
+    laser.angle_min = -kPi;
+    laser.angle_increment = kTwoPi / 720;
+    for (int i = 0; i < 720; ++i) {
+      const double a = laser.angle_min + laser.angle_increment * i;
+      const Eigen::Vector2d d(std::cos(a), std::sin(a));
+      double r = std::numeric_limits<double>::infinity();
+      if (d.x() > 1e-6) r = 4.0 / d.x();
+      // The body: a 0.2 m square around (1.5, 0).
+      for (double t = 0.5; t < r && t < 3; t += 0.005) {
+        const Eigen::Vector2d p = f.pose.translation() + t * d;
+        if (std::abs(p.x() - body.x()) <= 0.1 && std::abs(p.y() - body.y()) <= 0.1) {
+          r = t;
+          break;
+        }
+      }
+      laser.ranges.push_back(static_cast<float>(r));
+    }
+    f.lasers.push_back(laser);
+    sensor::AudioScan scan;
+    scan.calibrated = true;
+    const Eigen::Vector2d to = body - f.pose.translation();
+    const double bearing = std::atan2(to.y(), to.x());
+    const double received = 1e-4 / to.squaredNorm();
+    for (int k = 0; k < 360; ++k) {
+      const double d = WrapAngle(kTwoPi * k / 360 - bearing);
+      scan.powers.push_back(static_cast<float>(received * (0.5 + std::exp(-0.5 * (d / DegToRad(40)) * (d / DegToRad(40))))));
+    }
+    scan.peaks.push_back({WrapAnglePositive(bearing), received, DegToRad(90)});
+    f.audio_scans.push_back(scan);
+    return f;
+  };
+  SiteContext site;
+  site.prior_map = grid;
+  for (const char* parameters : {"{}", R"({"intensity": {"peak_halfwidth_steps": 0}})"}) {
+    site.parameters = parameters;
+    auto engine = std::move(IntensityEngine::Create(site)).value();
+    ChangeSet changed;
+    for (int i = 0; i <= 100; ++i) ASSERT_TRUE(engine->AddFrame({1, "r1"}, frame_at(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed).ok());
+    const auto sources = engine->Sources();
+    ASSERT_FALSE(sources.empty());
+    const double error = (Eigen::Vector2d(sources[0].x, sources[0].y) - body).norm();
+    if (std::string(parameters) == "{}") EXPECT_LT(error, 0.15) << "mapping the peaks";
+    else EXPECT_GT(error, 1.0) << "the paper's rule, on this geometry, puts it on the wall";
+  }
 }
 
 TEST(IntensityEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
