@@ -42,6 +42,7 @@ bench: build
 	$(BUILD)/bin/sonomap-bench-sim
 	$(BUILD)/bin/sonomap-bench-doa
 	$(BUILD)/bin/sonomap-bench-localization
+	$(BUILD)/bin/sonomap-bench-mapping
 	$(BUILD)/bin/sonomap-bench-ingest
 
 clean:

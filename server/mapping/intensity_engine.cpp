@@ -26,6 +26,21 @@ float GetF32(const char* p) {
   return v;
 }
 
+// atan2 to about 1e-5 rad (a minimax polynomial for atan on [0, 1]): the
+// association bins are a degree wide, and this is the inner loop over every
+// laser ray of every frame.
+double FastAtan2(double y, double x) {
+  const double ax = std::abs(x), ay = std::abs(y);
+  const double big = std::max(ax, ay), small = std::min(ax, ay);
+  if (big == 0) return 0;
+  const double t = small / big, t2 = t * t;
+  double r = ((((((-0.0046496475 * t2 + 0.0242186654) * t2 - 0.0596313808) * t2 + 0.1003977309) * t2 -
+                0.1420652847) * t2 + 0.1999173611) * t2 - 0.3333284627) * t2 * t + t;
+  if (ay > ax) r = kPi / 2 - r;
+  if (x < 0) r = kPi - r;
+  return y < 0 ? -r : r;
+}
+
 }  // namespace
 
 Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_object) {
@@ -144,19 +159,75 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
   if (n == 0) return OkStatus();
   const double step = kTwoPi / static_cast<double>(n);
 
+  // The azimuths within peak_halfwidth_steps of a peak, marked once per frame.
+  const bool gate = params_.peak_halfwidth_steps > 0;
+  if (gate) {
+    near_peak_.assign(n, 0);
+    const double reach = params_.peak_halfwidth_steps * step + 1e-9;
+    const auto span = static_cast<long>(std::ceil(params_.peak_halfwidth_steps)) + 1;
+    for (const sensor::DoaPeak& p : scan->peaks) {
+      const double centre = (p.azimuth - scan->azimuth_start) / step;
+      const long c = std::lround(centre);
+      for (long d = -span; d <= span; ++d)
+        if (std::abs(static_cast<double>(c + d) - centre) * step <= reach)
+          near_peak_[static_cast<size_t>(((c + d) % static_cast<long>(n) + static_cast<long>(n)) % static_cast<long>(n))] = 1;
+    }
+  }
+  // Circular prefix sums of the mask: "is any azimuth in [a, b] marked" in O(1).
+  if (gate) {
+    marked_prefix_.assign(3 * n + 1, 0);
+    for (size_t i = 0; i < 3 * n; ++i) marked_prefix_[i + 1] = marked_prefix_[i] + near_peak_[i % n];
+  }
+  const auto any_marked = [&](long first, long last) {  // bins, may be negative or past n
+    const long count = static_cast<long>(n), length = last - first + 1;
+    if (length >= count) return true;
+    const long start = ((first % count) + count) % count;  // start + length < 2n: inside the prefix sums
+    return marked_prefix_[static_cast<size_t>(start + length)] - marked_prefix_[static_cast<size_t>(start)] > 0;
+  };
   // For each azimuth, the laser return seen from the robot's centre at the
   // nearest bearing: one pass over the rays (O(rays + azimuths)).
   best_gap_.assign(n, std::numeric_limits<double>::infinity());
   best_range_.assign(n, 0.0);
   for (const sensor::LaserScan& laser : frame.lasers) {
+    // The rays' directions in the robot frame: one rotation per ray (the
+    // increment), no trigonometry inside the loop.
+    const double c_step = std::cos(laser.angle_increment), s_step = std::sin(laser.angle_increment);
+    double c = std::cos(laser.mounting.theta + laser.angle_min), s = std::sin(laser.mounting.theta + laser.angle_min);
+    const Eigen::Vector2d origin = laser.mounting.translation();
+    const double offset = origin.norm();
     for (size_t i = 0; i < laser.ranges.size(); ++i) {
+      if (i > 0) {
+        const double c_next = c * c_step - s * s_step;
+        s = s * c_step + c * s_step;
+        c = c_next;
+        if ((i & 255) == 0) {  // keep the rotation exact over a long scan
+          const double a = laser.mounting.theta + laser.angle_min + laser.angle_increment * static_cast<double>(i);
+          c = std::cos(a);
+          s = std::sin(a);
+        }
+      }
       const double r = laser.ranges[i];
       if (!std::isfinite(r)) continue;  // no return
-      const double a = laser.angle_min + laser.angle_increment * static_cast<double>(i);
-      const Eigen::Vector2d hit = laser.mounting * Eigen::Vector2d(r * std::cos(a), r * std::sin(a));  // robot frame
-      const double bearing = WrapAnglePositive(std::atan2(hit.y(), hit.x()) - scan->azimuth_start);
-      const size_t k = static_cast<size_t>(std::lround(bearing / step)) % n;
-      const double gap = std::abs(WrapAngle(bearing - static_cast<double>(k) * step));
+      // The hit's distance from the centre is within |origin| of r: rays
+      // that cannot pass the range gate are skipped before any arithmetic.
+      if (r + offset < params_.d_min_m || r - offset > params_.d_max_m) continue;
+      if (gate) {
+        // The hit's bearing is within asin(|origin| / r) of the ray's own
+        // direction: skip the ray when no marked azimuth is that near.
+        const double ray = laser.mounting.theta + laser.angle_min + laser.angle_increment * static_cast<double>(i) -
+                           scan->azimuth_start;
+        const double slack = (offset >= r ? kPi : std::asin(offset / r)) / step + 1.0;
+        const double centre = ray / step;
+        if (!any_marked(static_cast<long>(std::floor(centre - slack)), static_cast<long>(std::ceil(centre + slack)))) continue;
+      }
+      const Eigen::Vector2d hit = origin + r * Eigen::Vector2d(c, s);  // robot frame
+      // In [0, 2π) without fmod: the atan2 is in [-π, π], azimuth_start in [0, 2π).
+      double bearing = FastAtan2(hit.y(), hit.x()) - scan->azimuth_start;
+      while (bearing < 0) bearing += kTwoPi;
+      while (bearing >= kTwoPi) bearing -= kTwoPi;
+      const auto nearest = static_cast<size_t>(bearing / step + 0.5);  // may be n: azimuth 0 from above
+      const double gap = std::abs(bearing - static_cast<double>(nearest) * step);
+      const size_t k = nearest % n;
       if (gap < best_gap_[k]) {
         best_gap_[k] = gap;
         best_range_[k] = hit.norm();
@@ -165,16 +236,10 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
   }
   const Eigen::Vector2d robot = frame.pose.translation();
   const double sector_width = kTwoPi / params_.sectors;
-  const double peak_reach = params_.peak_halfwidth_steps * step + 1e-9;
-  const auto near_a_peak = [&](double azimuth) {
-    for (const sensor::DoaPeak& p : scan->peaks)
-      if (std::abs(WrapAngle(azimuth - p.azimuth)) <= peak_reach) return true;
-    return false;
-  };
   for (size_t k = 0; k < n; ++k) {
     // A ray more than half a steering step away belongs to no azimuth of ours.
     if (!(best_gap_[k] <= step / 2 + 1e-12)) continue;
-    if (params_.peak_halfwidth_steps > 0 && !near_a_peak(scan->azimuth_start + step * static_cast<double>(k))) continue;
+    if (gate && !near_peak_[k]) continue;
     const double rho = best_range_[k];
     if (rho < params_.d_min_m || rho > params_.d_max_m) continue;
     const double azimuth = frame.pose.theta + scan->azimuth_start + step * static_cast<double>(k);

@@ -131,6 +131,8 @@ class IntensityEngine : public MappingEngine {
   std::unordered_map<CellKey, Cell, CellKeyHash> cells_;
   // Per-frame scratch, kept to avoid allocating: the nearest ray per azimuth.
   std::vector<double> best_gap_, best_range_;
+  std::vector<uint8_t> near_peak_;
+  std::vector<uint32_t> marked_prefix_;
 };
 
 }  // namespace sonomap::mapping

@@ -16,6 +16,9 @@ target_link_libraries(sonomap-bench-ingest PRIVATE sonomap_sensor sonomap_proto 
 target_compile_definitions(sonomap-bench-ingest PRIVATE SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
 add_dependencies(sonomap-bench-ingest sonomap-server)
 
-foreach(bench sonomap-bench-sim sonomap-bench-doa sonomap-bench-localization sonomap-bench-ingest)
+add_executable(sonomap-bench-mapping mapping_bench.cpp)
+target_link_libraries(sonomap-bench-mapping PRIVATE sonomap_mapping benchmark::benchmark)
+
+foreach(bench sonomap-bench-sim sonomap-bench-doa sonomap-bench-localization sonomap-bench-ingest sonomap-bench-mapping)
   target_include_directories(${bench} PRIVATE ${PROJECT_SOURCE_DIR})
 endforeach()
