@@ -134,8 +134,12 @@ int RunMap(const CliArgs& args) {
   const auto scenario_path = args.Get("scenario");
   const auto out = args.Get("out");
   if (!scenario_path || !out) return Usage("map", "--scenario FILE and --out FILE.yaml are required (see --help)");
-  const std::string pgm = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".pgm")).string();
-  for (const std::string& path : {*out, pgm})
+  // The YAML, and beside it the PGM (map_server's) and the PNG (for people).
+  const auto beside = [&](const char* extension) {
+    return (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + extension)).string();
+  };
+  const std::string png = beside(".png");
+  for (const std::string& path : {*out, beside(".pgm"), png})
     if (const Status s = CheckOutputFile("--out", path, {*scenario_path}); !s.ok()) return Fail("map", s.message());
   auto scenario = sim::LoadScenario(*scenario_path);
   if (!scenario.ok()) return Fail("map", scenario.message());
@@ -146,8 +150,6 @@ int RunMap(const CliArgs& args) {
   planned.insert(planned.end(), scenario->robot.path.begin(), scenario->robot.path.end());
   std::vector<MapMarker> sources;
   for (const auto& s : scenario->sources) sources.push_back({s.id, s.position});
-  const std::string png = (fs::path(*out).parent_path() / (fs::path(*out).stem().string() + ".png")).string();
-  if (const Status s = CheckOutputFile("--out", png, {*scenario_path}); !s.ok()) return Fail("map", s.message());
   if (const Status s = SaveMapPng(world.prior_map(), png, planned, sources); !s.ok()) return Fail("map", s.message());
   const auto& grid = world.prior_map();
   size_t counts[3] = {};

@@ -19,7 +19,7 @@ Result<std::unique_ptr<FrameFileWriter>> FrameFileWriter::Create(const std::stri
 
 Status FrameFileWriter::Write(const v1::AgentMessage& message) {
   if (!google::protobuf::util::SerializeDelimitedToOstream(message, &out_) || !out_)
-    return Status::Error(path_ + ": write failed");
+    return Status::Error(output_.target() + ": write failed");
   return OkStatus();
 }
 
@@ -49,7 +49,7 @@ Status FrameFileSink::Finish(uint64_t last_seq) {
 
 Status FrameFileWriter::Close() {
   out_.close();
-  if (!out_) return Status::Error(path_ + ": write failed");
+  if (!out_) return Status::Error(output_.target() + ": write failed");
   return output_.Commit();
 }
 

@@ -30,9 +30,8 @@ class FrameFileWriter {
   Status Close();
 
  private:
-  explicit FrameFileWriter(const std::string& path) : path_(path), output_(path) {}
-  std::string path_;
-  PendingOutput output_;
+  explicit FrameFileWriter(const std::string& path) : output_(path) {}
+  PendingOutput output_;  // target(): the file's name, for messages
   std::ofstream out_;
 };
 

@@ -332,7 +332,7 @@ RecordingWriter::~RecordingWriter() { (void)CloseFiles(); }
 Status RecordingWriter::WriteAudio(const float* interleaved, size_t frames) {
   const sf_count_t written = sf_writef_float(wav_, interleaved, static_cast<sf_count_t>(frames));
   if (written != static_cast<sf_count_t>(frames))
-    return Status::Error(dir_ + "/audio.wav: write failed: " + sf_strerror(wav_));
+    return Status::Error(output_.target() + "/audio.wav: write failed: " + sf_strerror(wav_));
   return OkStatus();
 }
 
@@ -358,13 +358,13 @@ void RecordingWriter::AddToTrajectory(const Eigen::Vector2d& p) {
 // Seconds since the recording's start: FromSeconds reads them back as the same nanoseconds.
 Status RecordingWriter::WriteOdometry(const sensor::TimedPose& p) {
   if (!trajectory_from_truth_) AddToTrajectory(p.pose.translation());
-  return WritePose(odometry_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/odometry.csv");
+  return WritePose(odometry_, ToSeconds(p.time - start_time_), p.pose, output_.target() + "/odometry.csv");
 }
 Status RecordingWriter::WriteGroundTruth(const sensor::TimedPose& p) {
   if (!trajectory_from_truth_) trajectory_.clear();  // the truth, when there is one, is the better line
   trajectory_from_truth_ = true;
   AddToTrajectory(p.pose.translation());
-  return WritePose(truth_, ToSeconds(p.time - start_time_), p.pose, dir_ + "/ground_truth.csv");
+  return WritePose(truth_, ToSeconds(p.time - start_time_), p.pose, output_.target() + "/ground_truth.csv");
 }
 
 Status RecordingWriter::WriteLaser(size_t laser, Time time, const std::vector<float>& ranges) {
@@ -380,7 +380,7 @@ Status RecordingWriter::WriteLaser(size_t laser, Time time, const std::vector<fl
   }
   *p++ = '\n';
   row.resize(static_cast<size_t>(p - row.data()));
-  if (std::fwrite(row.data(), 1, row.size(), f) != row.size()) return Status::Error(dir_ + ": laser write failed");
+  if (std::fwrite(row.data(), 1, row.size(), f) != row.size()) return Status::Error(output_.target() + ": laser write failed");
   return OkStatus();
 }
 
@@ -403,15 +403,15 @@ Status RecordingWriter::Close() {
 Status RecordingWriter::CloseFiles() {
   Status status;
   if (wav_) {
-    if (sf_close(wav_) != 0 && status.ok()) status = Status::Error(dir_ + "/audio.wav: close failed");
+    if (sf_close(wav_) != 0 && status.ok()) status = Status::Error(output_.target() + "/audio.wav: close failed");
     wav_ = nullptr;
   }
   for (FILE** f : {&odometry_, &truth_}) {
-    if (*f && std::fclose(*f) != 0 && status.ok()) status = Status::Error(dir_ + ": close failed");
+    if (*f && std::fclose(*f) != 0 && status.ok()) status = Status::Error(output_.target() + ": close failed");
     *f = nullptr;
   }
   for (FILE*& f : lasers_) {
-    if (f && std::fclose(f) != 0 && status.ok()) status = Status::Error(dir_ + ": close failed");
+    if (f && std::fclose(f) != 0 && status.ok()) status = Status::Error(output_.target() + ": close failed");
     f = nullptr;
   }
   return status;

@@ -59,11 +59,10 @@ class RecordingWriter {
   Status Close();
 
  private:
-  explicit RecordingWriter(const std::string& dir) : dir_(dir), output_(dir) {}
+  explicit RecordingWriter(const std::string& dir) : output_(dir) {}
   Status CloseFiles();
   void AddToTrajectory(const Eigen::Vector2d& p);
-  std::string dir_;
-  PendingOutput output_;
+  PendingOutput output_;  // target(): the recording's folder, for messages
   Time start_time_;
   size_t channels_ = 0;
   SNDFILE* wav_ = nullptr;

@@ -350,7 +350,8 @@ Status CheckDrivable(const Scenario& s) {
   if (robot.loops > 1 && robot.path.size() > 1)
     legs.push_back({at, robot.path.front(), "the leg " + at_name + " -> robot.path[0] (loops)"});
   constexpr double kTolerance = 1e-6;  // metres: touching is allowed
-  for (const SolidSegment& solid : SolidSegments(s)) {
+  const std::vector<SolidSegment> solids = SolidSegments(s);
+  for (const SolidSegment& solid : solids) {
     for (const Leg& leg : legs) {
       const double clearance = SegmentDistance(leg.from, leg.to, solid.a, solid.b) - solid.half_width;
       if (clearance < robot.radius - kTolerance) {
@@ -362,7 +363,7 @@ Status CheckDrivable(const Scenario& s) {
     }
   }
   for (size_t i = 0; i < s.sources.size(); ++i)
-    for (const SolidSegment& solid : SolidSegments(s))
+    for (const SolidSegment& solid : solids)
       if (solid.half_width > 0 &&
           PointSegmentDistance(s.sources[i].position, solid.a, solid.b) < solid.half_width - kTolerance)
         return Status::Error("sources[" + std::to_string(i) + "].position: inside " + solid.what);

@@ -10,6 +10,7 @@
 #include <ctime>
 
 #include "common/names.h"
+#include "common/pose2.h"
 #include "common/version.h"
 #include "server/storage/repository.h"
 
@@ -99,8 +100,6 @@ bool ParseNumber(const std::string& text, double& out) {
   return ec == std::errc() && end == text.data() + text.size() && std::isfinite(out);
 }
 
-double Deg(double radians) { return radians * 180.0 / 3.14159265358979323846; }
-
 }  // namespace
 
 RestApi::RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics)
@@ -184,7 +183,7 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
         if (src.x < box[0] || src.x > box[2] || src.y < box[1] || src.y > box[3]) continue;
         json::array sectors;
         for (const auto& t : src.sectors)
-          sectors.push_back(json::object{{"from_deg", Deg(t.from)}, {"to_deg", Deg(t.to)},
+          sectors.push_back(json::object{{"from_deg", RadToDeg(t.from)}, {"to_deg", RadToDeg(t.to)},
                                          {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
                                          {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
                                          {"count", t.count}});
@@ -193,7 +192,7 @@ RestResponse RestApi::Handle(const std::string& method, const std::string& targe
                                  {"x", src.x},
                                  {"y", src.y},
                                  {"level_db", src.level_db ? json::value(*src.level_db) : json::value(nullptr)},
-                                 {"direction_deg", src.direction ? json::value(Deg(*src.direction)) : json::value(nullptr)},
+                                 {"direction_deg", src.direction ? json::value(RadToDeg(*src.direction)) : json::value(nullptr)},
                                  {"sectors", std::move(sectors)},
                                  {"confidence", src.confidence}});
       }

@@ -73,13 +73,13 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
       if ((*existing)->status == "abandoned") {
         // The server closed it for silence; the robot is back: reopen it, so
         // that its spooled frames are not lost.
-        if (Status s = repo.TouchSession(id, now); !s.ok()) return internal("reopening the session", s);
+        if (Status s = repo.TouchSession(id, now, /*reopen=*/true); !s.ok()) return internal("reopening the session", s);
         existing = repo.GetSession(id);
         if (!existing.ok() || !*existing) return internal("reading the session", existing.status());
         std::fprintf(stderr, "sonomap-server: session %lld of %s reopened (it had been abandoned)\n",
                      static_cast<long long>(id), hello.robot_id().c_str());
       } else if ((*existing)->status == "open") {
-        if (Status s = repo.TouchSession(id, now); !s.ok()) return internal("resuming the session", s);
+        if (Status s = repo.TouchSession(id, now, /*reopen=*/false); !s.ok()) return internal("resuming the session", s);
       }
       if ((*existing)->status != "open") {
         opened.already_closed = true;
@@ -118,10 +118,8 @@ void IngestService::Close(int64_t session_id, int64_t ended_at_ns, CloseDone don
 
 void IngestService::Touch(int64_t session_id) {
   const int64_t now = ToUnixNanos(UnixClock::now());
-  writer_.Post([session_id, now](storage::Repository& repo) {
-    auto session = repo.GetSession(session_id);
-    if (session.ok() && *session && (*session)->status == "open") (void)repo.TouchSession(session_id, now);
-  });
+  // Only an open one: a closed or abandoned session stays as it is.
+  writer_.Post([session_id, now](storage::Repository& repo) { (void)repo.TouchSession(session_id, now, /*reopen=*/false); });
 }
 
 void IngestService::AbandonIdle(double idle_s, std::vector<int64_t> live, std::function<void(size_t)> done) {

@@ -189,12 +189,14 @@ void AgentSession::OnFrame(v1::Frame frame) {
     ++shared_.metrics.frames_rejected;
     return Fail(v1::Error::CODE_INVALID_FRAME, "frame " + std::to_string(seq) + ": expected seq " + std::to_string(highest_seq_ + 1));
   }
-  const int64_t previous_time = seq <= highest_seq_ ? std::numeric_limits<int64_t>::min() : last_time_;
+  // A resend is compared with the stored frame by the writer; its time is
+  // not checked against the newest one.
+  const bool resent = seq <= highest_seq_;
+  const int64_t previous_time = resent ? std::numeric_limits<int64_t>::min() : last_time_;
   if (const Status s = sensor::ValidateFrame(frame, session_.shape, previous_time); !s.ok()) {
     ++shared_.metrics.frames_rejected;
     return Fail(v1::Error::CODE_INVALID_FRAME, s.message());
   }
-  const bool resent = seq <= highest_seq_;
   highest_seq_ = std::max(highest_seq_, seq);
   if (!resent) last_time_ = frame.time_unix_ns();
   const auto received = std::chrono::steady_clock::now();

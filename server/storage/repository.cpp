@@ -122,14 +122,14 @@ Result<int64_t> Repository::CreateSession(int64_t site_id, int64_t robot_id, int
   return static_cast<int64_t>(db_.LastInsertRowId());
 }
 
-Status Repository::TouchSession(int64_t session_id, int64_t now_ns) {
+Status Repository::TouchSession(int64_t session_id, int64_t now_ns, bool reopen) {
   auto st = db_.Prepare(
       "UPDATE sessions SET last_activity_ns = MAX(last_activity_ns, ?1), "
       "  status = CASE WHEN abandoned = 1 THEN 'open' ELSE status END, "
       "  ended_at_ns = CASE WHEN abandoned = 1 THEN NULL ELSE ended_at_ns END, abandoned = 0 "
-      "WHERE id = ?2");
+      "WHERE id = ?2 AND (status = 'open' OR (?3 AND abandoned = 1))");
   if (!st.ok()) return st.status();
-  st->Bind(1, now_ns).Bind(2, session_id);
+  st->Bind(1, now_ns).Bind(2, session_id).Bind(3, int64_t{reopen ? 1 : 0});
   return st->Step().status();
 }
 

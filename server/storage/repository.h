@@ -80,9 +80,10 @@ class Repository {
   // `now_ns` (server clock) starts the idle time; -1 = now.
   Result<int64_t> CreateSession(int64_t site_id, int64_t robot_id, int64_t started_at_ns, const std::string& hello,
                                 int64_t now_ns = -1);
-  // A resume: the session is active again; an abandoned one is reopened
-  // (status open; the end the feed saw stays in its history).
-  Status TouchSession(int64_t session_id, int64_t now_ns);
+  // The session was active at `now_ns`. With `reopen` (a resume), an
+  // abandoned one is reopened (status open; the end the feed saw stays in
+  // its history); without, only an open session is touched.
+  Status TouchSession(int64_t session_id, int64_t now_ns, bool reopen);
   // Closes, as abandoned, every open session idle since before `cutoff_ns`
   // except those in `live` (a connection holds them). Returns their ids.
   Result<std::vector<int64_t>> AbandonIdleSessions(int64_t cutoff_ns, const std::vector<int64_t>& live);
