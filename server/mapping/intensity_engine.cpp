@@ -172,9 +172,7 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
         if (std::abs(static_cast<double>(c + d) - centre) * step <= reach)
           near_peak_[static_cast<size_t>(((c + d) % static_cast<long>(n) + static_cast<long>(n)) % static_cast<long>(n))] = 1;
     }
-  }
-  // Circular prefix sums of the mask: "is any azimuth in [a, b] marked" in O(1).
-  if (gate) {
+    // Circular prefix sums of the mask: "is any azimuth in [a, b] marked" in O(1).
     marked_prefix_.assign(3 * n + 1, 0);
     for (size_t i = 0; i < 3 * n; ++i) marked_prefix_[i + 1] = marked_prefix_[i] + near_peak_[i % n];
   }
