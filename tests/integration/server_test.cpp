@@ -536,7 +536,14 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
     EXPECT_EQ(big.CloseReason().code, websocket::close_code::too_big);
   }
 
-  const std::string metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+  // Beast sends the 1009 close before the server's read handler runs and
+  // counts it, so the count may lag the client's view by a moment.
+  std::string metrics;
+  for (int attempt = 0; attempt < 250; ++attempt) {
+    metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+    if (metrics.find("sonomap_bad_messages_total 4\n") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   EXPECT_NE(metrics.find("sonomap_bad_messages_total 4\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_auth_failures_total 2\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
