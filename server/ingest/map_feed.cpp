@@ -7,6 +7,7 @@
 #include "common/proto_conversions.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "sensor/proto_conversions.h"
+#include "server/mapping/map_source_json.h"
 
 namespace sonomap::ingest {
 
@@ -61,9 +62,13 @@ void MapFeed::WhenApplied(int64_t commit_id, std::function<void()> done) {
 }
 
 void MapFeed::Rebuild(int64_t site_id, std::function<void(const Status&)> done) {
+  Rebuild(RebuildRequest{site_id, std::nullopt, nullptr, std::move(done)});
+}
+
+void MapFeed::Rebuild(RebuildRequest request) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    rebuilds_.emplace_back(site_id, std::move(done));
+    rebuilds_.push_back(std::move(request));
   }
   wake_.notify_one();
 }
@@ -107,10 +112,13 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
   if (auto sites = repository_.SitesById(); sites.ok())
     for (const auto& s : *sites)
       if (s.id == site_id) name = s.name;
+  auto parameters = repository_.SiteParameters(site_id);
+  if (!parameters.ok()) return parameters.status();
   Site site;
-  site.context = {site_id, name, std::move(grid).value(), "{}"};
+  site.context = {site_id, name, std::move(grid).value(), *parameters};
   site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
   site.dirty.resize(site.engines.size());
+  site.session_dirty.resize(site.engines.size());
   site.watermarks.assign(site.engines.size(), 0);
   for (size_t e = 0; e < site.engines.size() && !fresh; ++e) {
     auto& engine = *site.engines[e];
@@ -139,14 +147,26 @@ Result<MapFeed::Site*> MapFeed::SiteFor(int64_t site_id) {
   return &it->second;
 }
 
-void MapFeed::Apply(const storage::FeedItem& item) {
-  auto site = SiteFor(item.site_id);
+mapping::FrameOrigin MapFeed::OriginOf(const storage::FeedItem& item) {
+  auto it = shapes_.find(item.session_id);
+  if (it == shapes_.end()) {
+    // The Hello was validated when the session opened; one that no longer
+    // reads (a newer rule) leaves the engines without heights, not without frames.
+    std::shared_ptr<const sensor::SessionShape> shape;
+    v1::Hello hello;
+    if (auto bytes = repository_.SessionHello(item.session_id); bytes.ok() && hello.ParseFromString(*bytes))
+      if (auto parsed = sensor::ValidateHello(hello); parsed.ok())
+        shape = std::make_shared<const sensor::SessionShape>(std::move(parsed).value());
+    it = shapes_.emplace(item.session_id, std::move(shape)).first;
+  }
+  return {item.session_id, item.robot, it->second};
+}
+
+uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied) {
   uint64_t errors = 0;
   bool frame_decoded = false;
   sensor::Frame frame;
-  if (!site.ok()) {
-    ++errors;
-  } else if (!item.end) {
+  if (!item.end) {
     v1::Frame proto;
     frame_decoded = proto.ParseFromString(item.payload);
     if (frame_decoded) frame = sensor::FromProto(proto);
@@ -157,26 +177,36 @@ void MapFeed::Apply(const storage::FeedItem& item) {
     std::lock_guard<std::mutex> lock(mutex_);
     listener = change_listener_;
   }
-  if (site.ok()) {
-    Site& s = **site;
-    s.touched = true;
-    const mapping::FrameOrigin origin{item.session_id, item.robot};
-    for (size_t e = 0; e < s.engines.size(); ++e) {
-      if (item.commit_id <= s.watermarks[e]) continue;  // applied before the restart
-      mapping::ChangeSet changed;
-      Status status;
-      try {
-        if (item.end) status = s.engines[e]->EndSession(item.session_id, changed);
-        else if (frame_decoded) status = s.engines[e]->AddFrame(origin, frame, changed);
-      } catch (const std::exception& ex) {
-        status = Status::Error(std::string("exception: ") + ex.what());
-      }
-      if (!status.ok()) ++errors;
-      s.watermarks[e] = item.commit_id;
-      s.dirty[e].Merge(changed);
-      if (listener && !changed.empty()) listener(item.site_id, s.engines[e]->name(), changed);
+  site.touched = true;
+  const mapping::FrameOrigin origin = OriginOf(item);
+  for (size_t e = 0; e < site.engines.size(); ++e) {
+    if (skip_applied && item.commit_id <= site.watermarks[e]) continue;  // applied before the restart
+    auto& engine = *site.engines[e];
+    mapping::ChangeSet changed;
+    Status status;
+    try {
+      if (item.end) status = engine.EndSession(item.session_id, changed);
+      else if (frame_decoded) status = engine.AddFrame(origin, frame, changed);
+    } catch (const std::exception& ex) {
+      status = Status::Error(std::string("exception: ") + ex.what());
     }
+    if (!status.ok()) ++errors;
+    site.watermarks[e] = item.commit_id;
+    site.dirty[e].Merge(changed);
+    if (item.end) {
+      // What the session saw: the map's sources at its end.
+      site.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.MapSources())});
+    } else {
+      site.session_dirty[e][item.session_id].Merge(changed);
+    }
+    if (listener && !changed.empty()) listener(item.site_id, engine.name(), changed);
   }
+  return errors;
+}
+
+void MapFeed::Apply(const storage::FeedItem& item) {
+  auto site = SiteFor(item.site_id);
+  const uint64_t errors = site.ok() ? ApplyToSite(**site, item, true) : 1;
   std::lock_guard<std::mutex> lock(mutex_);
   stats_.applied = item.commit_id;
   stats_.engine_errors += errors;
@@ -200,9 +230,20 @@ Status MapFeed::Store() {
         std::vector<std::pair<int64_t, std::string>> cells;
         cells.reserve(site.dirty[e].size());
         for (const auto& key : site.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
-        if (Status s = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells); !s.ok()) {
+        Status saved = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells);
+        for (const auto& [session, keys] : site.session_dirty[e]) {
+          if (!saved.ok()) break;
+          std::vector<int64_t> packed;
+          packed.reserve(keys.size());
+          for (const auto& key : keys.keys()) packed.push_back(key.Pack());
+          saved = repository_.AddSessionCells(id, engine.name(), session, packed);
+        }
+        for (const auto& snapshot : site.snapshots)
+          if (saved.ok() && snapshot.engine == e)
+            saved = repository_.SaveSessionSources(id, engine.name(), snapshot.session_id, snapshot.commit_id, snapshot.sources_json);
+        if (!saved.ok()) {
           repository_.Rollback();
-          return s;
+          return saved;
         }
       }
     }
@@ -213,6 +254,8 @@ Status MapFeed::Store() {
       if (!site.touched) continue;
       site.touched = false;
       for (auto& d : site.dirty) d.Clear();
+      for (auto& d : site.session_dirty) d.clear();
+      site.snapshots.clear();
       for (const auto& engine : site.engines) fresh.push_back({{id, engine->name()}, engine->MapSources()});
     }
     std::lock_guard<std::mutex> lock(mutex_);
@@ -224,7 +267,9 @@ Status MapFeed::Store() {
   return OkStatus();
 }
 
-void MapFeed::DoRebuild(int64_t site_id, const std::function<void(const Status&)>& done) {
+void MapFeed::DoRebuild(const RebuildRequest& request) {
+  const int64_t site_id = request.site_id;
+  const auto& progress = request.progress;
   // Everything applied so far is stored first, so the rebuild starts from a
   // consistent database; then the site's engines start empty and replay the
   // site's items up to where the feed is.
@@ -237,6 +282,7 @@ void MapFeed::DoRebuild(int64_t site_id, const std::function<void(const Status&)
   if (status.ok()) {
     status = repository_.Begin();
     if (status.ok()) status = repository_.DeleteEngines(site_id);
+    if (status.ok() && request.parameters) status = repository_.SetSiteParameters(site_id, *request.parameters);
     if (status.ok()) status = repository_.Commit();
     else repository_.Rollback();
   }
@@ -255,16 +301,8 @@ void MapFeed::DoRebuild(int64_t site_id, const std::function<void(const Status&)
       more = true;
       after = item.commit_id;
       // As Apply, without moving the feed's own position.
-      const mapping::FrameOrigin origin{item.session_id, item.robot};
-      v1::Frame proto;
-      const bool decoded = !item.end && proto.ParseFromString(item.payload);
-      const sensor::Frame frame = decoded ? sensor::FromProto(proto) : sensor::Frame{};
-      for (size_t e = 0; e < site.engines.size(); ++e) {
-        mapping::ChangeSet changed;
-        if (item.end) (void)site.engines[e]->EndSession(item.session_id, changed);
-        else if (decoded) (void)site.engines[e]->AddFrame(origin, frame, changed);
-        site.dirty[e].Merge(changed);
-      }
+      (void)ApplyToSite(site, item, false);
+      if (progress && until > 0) progress(static_cast<double>(item.commit_id) / static_cast<double>(until));
     }
     if (!more || static_cast<int64_t>(items->size()) < options_.read_batch) break;
   }
@@ -278,13 +316,13 @@ void MapFeed::DoRebuild(int64_t site_id, const std::function<void(const Status&)
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.rebuilds;
   }
-  done(status);
+  if (request.done) request.done(status);
 }
 
 void MapFeed::Loop() {
   int64_t since_store = 0;
   while (true) {
-    std::vector<std::pair<int64_t, std::function<void(const Status&)>>> rebuilds;
+    std::vector<RebuildRequest> rebuilds;
     bool behind, stopping, flush;
     {
       std::unique_lock<std::mutex> lock(mutex_);
@@ -300,7 +338,7 @@ void MapFeed::Loop() {
       rebuilds_.clear();
     }
     if (stopping && !flush) return;
-    for (auto& [site, done] : rebuilds) DoRebuild(site, done);
+    for (const auto& request : rebuilds) DoRebuild(request);
     bool caught_up = true;
     if (behind && !options_.factory) {
       // No engines: nothing to read back; the feed only orders the waiters.

@@ -65,6 +65,16 @@ class MapFeed {
   // Recomputes a site's maps from its stored frames, in commit order, on the
   // feed thread; `done` gets the outcome.
   void Rebuild(int64_t site_id, std::function<void(const Status&)> done);
+  // The same, optionally with new engine parameters for the site (stored with
+  // the rebuild; validate them first: mapping::ValidateEngineParameters), and
+  // progress in [0, 1] on the feed thread.
+  struct RebuildRequest {
+    int64_t site_id = 0;
+    std::optional<std::string> parameters;
+    std::function<void(double fraction)> progress;
+    std::function<void(const Status&)> done;
+  };
+  void Rebuild(RebuildRequest request);
   // Cells changed by one item: (site, engine, keys), on the feed thread.
   using ChangeListener = std::function<void(int64_t site_id, const std::string& engine, const mapping::ChangeSet&)>;
   void SetChangeListener(ChangeListener listener);
@@ -84,26 +94,39 @@ class MapFeed {
     std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
     std::vector<int64_t> watermarks;          // per engine, as stored or applied
     std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
+    // Per engine: the cells each session changed since the last store.
+    std::vector<std::map<int64_t, mapping::ChangeSet>> session_dirty;
+    struct Snapshot {
+      size_t engine;
+      int64_t session_id, commit_id;
+      std::string sources_json;
+    };
+    std::vector<Snapshot> snapshots;          // session ends since the last store
     bool touched = false;                     // applied anything since the last store
   };
   MapFeed(std::unique_ptr<storage::Database> db, MapFeedOptions options);
   Result<Site*> SiteFor(int64_t site_id);
   Status LoadSite(int64_t site_id, bool fresh);
   void Apply(const storage::FeedItem& item);
+  // One item to every engine of the site (skip_applied: not to those whose
+  // watermark is past it); returns the errors.
+  uint64_t ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied);
+  mapping::FrameOrigin OriginOf(const storage::FeedItem& item);
   Status Store();
-  void DoRebuild(int64_t site_id, const std::function<void(const Status&)>& done);
+  void DoRebuild(const RebuildRequest& request);
   void Loop();
 
   std::unique_ptr<storage::Database> db_;
   storage::Repository repository_;
   const MapFeedOptions options_;
   std::map<int64_t, Site> sites_;  // touched only on the feed thread
+  std::map<int64_t, std::shared_ptr<const sensor::SessionShape>> shapes_;  // by session, feed thread
 
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   MapFeedStats stats_;
   std::vector<std::pair<int64_t, std::function<void()>>> waiters_;
-  std::deque<std::pair<int64_t, std::function<void(const Status&)>>> rebuilds_;
+  std::deque<RebuildRequest> rebuilds_;
   ChangeListener change_listener_;
   std::map<std::pair<int64_t, std::string>, std::vector<mapping::MapSource>> published_;  // under mutex_
   bool stopping_ = false, flush_on_stop_ = true;

@@ -52,7 +52,8 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   const auto* o = r.ObjectAt(&*parsed, "intensity",
                              {"sectors", "d_min_m", "d_max_m", "delta_m", "rho0_m", "process_noise_db2",
                               "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
-                              "source_separation_m", "method", "peak_halfwidth_steps"});
+                              "source_separation_m", "source_extent_m", "method", "peak_halfwidth_steps",
+                              "subtract_scan_floor", "use_heights", "correct_array_response"});
   p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
@@ -64,7 +65,11 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   p.initial_variance_db2 = r.Number(o, "intensity", "initial_variance_db2", p.initial_variance_db2);
   p.min_updates = static_cast<int>(r.Integer(o, "intensity", "min_updates", p.min_updates, 0, 1'000'000'000));
   p.source_separation_m = r.Number(o, "intensity", "source_separation_m", p.source_separation_m);
+  p.source_extent_m = r.Number(o, "intensity", "source_extent_m", p.source_extent_m);
   p.peak_halfwidth_steps = r.Number(o, "intensity", "peak_halfwidth_steps", p.peak_halfwidth_steps);
+  p.subtract_scan_floor = r.Bool(o, "intensity", "subtract_scan_floor", p.subtract_scan_floor);
+  p.use_heights = r.Bool(o, "intensity", "use_heights", p.use_heights);
+  p.correct_array_response = r.Bool(o, "intensity", "correct_array_response", p.correct_array_response);
   const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
   if (!r.error()) {
     auto m = sensor::ParseMethod(method);
@@ -94,6 +99,8 @@ Status IntensityParameters::Validate() const {
   if (min_updates < 0) return bad("min_updates", "an integer >= 0", min_updates);
   if (!(source_separation_m >= 0 && source_separation_m <= 100))
     return bad("source_separation_m", "a distance in [0, 100] m", source_separation_m);
+  if (!(source_extent_m >= 0 && source_extent_m <= 10))
+    return bad("source_extent_m", "a distance in [0, 10] m", source_extent_m);
   if (!(peak_halfwidth_steps >= 0 && peak_halfwidth_steps <= 180))
     return bad("peak_halfwidth_steps", "a number of steering steps in [0, 180]", peak_halfwidth_steps);
   if (method == sensor::DoaMethod::kMusic)
@@ -149,7 +156,32 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, ChangeSet&
   changed.Touch(key);
 }
 
-Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame, ChangeSet& changed) {
+double IntensityEngine::HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const {
+  if (!origin.shape || origin.shape->array.microphones.empty()) return 0.0;
+  double array_height = 0;
+  for (const auto& mic : origin.shape->array.microphones) array_height += mic.z();
+  array_height /= static_cast<double>(origin.shape->array.microphones.size());
+  for (const auto& mounting : origin.shape->lasers)
+    if (mounting.name == laser) return array_height - mounting.height;
+  return 0.0;
+}
+
+const ArrayResponse* IntensityEngine::ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise) {
+  if (!origin.shape || origin.shape->array.microphones.empty()) return nullptr;
+  for (const auto& cached : responses_)
+    if (cached.shape == origin.shape && cached.response->rise_m() == rise &&
+        cached.response->band_min_hz() == scan.band_min_hz && cached.response->band_max_hz() == scan.band_max_hz)
+      return cached.response.get();
+  // A few sessions' geometries at once (the fleet's robots); the oldest goes.
+  constexpr size_t kCached = 8;
+  if (responses_.size() >= kCached) responses_.erase(responses_.begin());
+  const double reach = params_.d_max_m + 2.0;  // the lasers' offsets from the centre, with room
+  responses_.push_back({origin.shape, std::make_unique<ArrayResponse>(origin.shape->array, scan.band_min_hz, scan.band_max_hz,
+                                                                       origin.shape->processing.speed_of_sound, rise, reach)});
+  return responses_.back().response.get();
+}
+
+Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) {
   const sensor::AudioScan* scan = frame.Scan(params_.method);
   if (!scan) return Status::Error(std::string("frame ") + std::to_string(frame.seq) + ": no " +
                                   sensor::MethodName(params_.method) + " scan (the intensity map needs it)");
@@ -186,7 +218,14 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
   // nearest bearing: one pass over the rays (O(rays + azimuths)).
   best_gap_.assign(n, std::numeric_limits<double>::infinity());
   best_range_.assign(n, 0.0);
+  best_laser_.assign(n, 0);
+  laser_rise_.clear();
+  laser_response_.clear();
   for (const sensor::LaserScan& laser : frame.lasers) {
+    const double rise = params_.use_heights ? HeightAboveHit(origin, laser.name) : 0.0;
+    laser_rise_.push_back(rise);
+    laser_response_.push_back(params_.correct_array_response ? ResponseFor(origin, *scan, rise) : nullptr);
+    const auto laser_index = static_cast<uint8_t>(std::min<size_t>(laser_rise_.size() - 1, 255));
     // The rays' directions in the robot frame: one rotation per ray (the
     // increment), no trigonometry inside the loop.
     const double c_step = std::cos(laser.angle_increment), s_step = std::sin(laser.angle_increment);
@@ -229,8 +268,21 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
       if (gap < best_gap_[k]) {
         best_gap_[k] = gap;
         best_range_[k] = hit.norm();
+        best_laser_[k] = laser_index;
       }
     }
+  }
+  // The scan's diffuse floor: its median power. What every direction
+  // receives (diffuse noise, reverberation, other sources' sidelobes) does
+  // not fall off with the range, so scaling it by (ρ/ρ0)² would credit far
+  // surfaces with sound they do not radiate; only the excess over the floor
+  // is the direct sound from the hit surface.
+  double floor_pa2 = 0;
+  if (params_.subtract_scan_floor) {
+    floor_scratch_.assign(scan->powers.begin(), scan->powers.end());
+    const auto middle = floor_scratch_.begin() + static_cast<long>(n / 2);
+    std::nth_element(floor_scratch_.begin(), middle, floor_scratch_.end());
+    floor_pa2 = *middle;
   }
   const Eigen::Vector2d robot = frame.pose.translation();
   const double sector_width = kTwoPi / params_.sectors;
@@ -246,7 +298,17 @@ Status IntensityEngine::AddFrame(const FrameOrigin&, const sensor::Frame& frame,
     const Eigen::Vector2d centre = CellCentre(key);
     const double beta = WrapAnglePositive(std::atan2(robot.y() - centre.y(), robot.x() - centre.x()));
     const int sector = std::min(params_.sectors - 1, static_cast<int>(beta / sector_width));
-    const double z = (rho / params_.rho0_m) * (rho / params_.rho0_m) * std::max<double>(scan->powers[k], kMinPowerPa2);
+    const double direct_pa2 = static_cast<double>(scan->powers[k]) - floor_pa2;
+    if (params_.subtract_scan_floor && !(direct_pa2 > 0)) continue;  // nothing above the floor from here
+    // What the hit point radiates at ρ0: the scan over the array's response
+    // to a source there (array_response.h), or, without the session's
+    // geometry, the paper's (ρ/ρ0)² J with the slant distance from the hit
+    // point, at its laser's height, to the array.
+    const ArrayResponse* response = laser_response_[best_laser_[k]];
+    const double rise = laser_rise_[best_laser_[k]];
+    const double spreading = response ? 1.0 / response->Response(step * static_cast<double>(k) + scan->azimuth_start, rho)
+                                      : rho * rho + rise * rise;
+    const double z = spreading / (params_.rho0_m * params_.rho0_m) * std::max(direct_pa2, kMinPowerPa2);
     const auto level = static_cast<float>(10.0 * std::log10(z / kReferencePressureSquared));
     for (const CellKey& d : neighbourhood_) Update({key.x + d.x, key.y + d.y}, sector, level, changed);
   }
@@ -312,47 +374,95 @@ std::vector<IntensitySource> IntensityEngine::Sources() const {
   });
   std::vector<IntensitySource> out;
   const double separation2 = params_.source_separation_m * params_.source_separation_m;
-  const double sector_width = kTwoPi / params_.sectors;
+  const double extent = params_.source_extent_m;
+  const auto reach = static_cast<int>(std::floor(extent / resolution_ + 1e-9));
   for (const Candidate& c : candidates) {
-    const Eigen::Vector2d at = CellCentre(c.key);
-    if (std::any_of(out.begin(), out.end(),
-                    [&](const IntensitySource& s) { return (Eigen::Vector2d(s.x, s.y) - at).squaredNorm() < separation2; }))
+    const Eigen::Vector2d peak = CellCentre(c.key);
+    if (std::any_of(out.begin(), out.end(), [&](const IntensitySource& s) {
+          return (CellCentre(s.cell) - peak).squaredNorm() < separation2;
+        }))
       continue;
-    const Cell& cell = cells_.at(c.key);
+    // The source's extent: the observed cells within source_extent_m of the
+    // maximum. Each cell is hit from the robot positions whose DoA ray
+    // reaches it, so a single cell's sectors show where it was hit from
+    // (often one side), not how the source radiates; pooled over the
+    // extent they do. Its position is the centroid of the extent weighted by
+    // updates × linear max level: where the hits concentrate, not the cell
+    // whose last observation was the loudest.
+    std::vector<double> power_sum(static_cast<size_t>(params_.sectors), 0.0), variance_sum(power_sum.size(), 0.0);
+    std::vector<uint32_t> counts(power_sum.size(), 0);
+    Eigen::Vector2d weighted = Eigen::Vector2d::Zero();
+    double weight_sum = 0;
+    uint32_t updates = 0;
+    for (int dy = -reach; dy <= reach; ++dy)
+      for (int dx = -reach; dx <= reach; ++dx) {
+        if (std::hypot(dx, dy) * resolution_ > extent + 1e-9) continue;
+        const CellKey key{c.key.x + dx, c.key.y + dy};
+        const auto it = cells_.find(key);
+        if (it == cells_.end()) continue;
+        const auto level = MaxLevel(key);
+        if (!level) continue;
+        const double w = static_cast<double>(it->second.updates) * std::pow(10.0, (*level - c.level) / 10.0);
+        weighted += w * CellCentre(key);
+        weight_sum += w;
+        updates += it->second.updates;
+        for (size_t t = 0; t < counts.size(); ++t) {
+          const SectorEstimate& e = it->second.sectors[t];
+          if (e.count == 0) continue;
+          power_sum[t] += e.count * std::pow(10.0, (e.level_db - c.level) / 10.0);
+          variance_sum[t] += e.count * static_cast<double>(e.variance_db2);
+          counts[t] += e.count;
+        }
+      }
     IntensitySource s;
+    const Eigen::Vector2d at = weight_sum > 0 ? Eigen::Vector2d(weighted / weight_sum) : peak;
     s.x = at.x();
     s.y = at.y();
     s.cell = c.key;
     s.level_db = c.level;
     s.level_db_re_1m = c.level + 20.0 * std::log10(params_.rho0_m / 1.0);
-    s.sectors = cell.sectors;
-    s.updates = cell.updates;
-    // Direction: the power-weighted circular mean of the strongest observed
-    // sector and its observed neighbours, so that a source seen across a
-    // sector boundary points between the two, and a strongly directional
-    // one points into its strongest sector.
-    const int t_count = params_.sectors;
-    int best = -1;
-    for (int t = 0; t < t_count; ++t) {
-      const auto& e = cell.sectors[static_cast<size_t>(t)];
-      if (e.count > 0 && (best < 0 || e.level_db > cell.sectors[static_cast<size_t>(best)].level_db)) best = t;
-    }
-    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
-    int used = 0;
-    for (int d = -1; d <= 1 && best >= 0; ++d) {
-      if (t_count < 3 && d != 0) continue;  // with one or two sectors the neighbours are the sector itself
-      const int t = (best + d + t_count) % t_count;
-      const auto& e = cell.sectors[static_cast<size_t>(t)];
-      if (e.count == 0) continue;
-      const double w = std::pow(10.0, (e.level_db - cell.sectors[static_cast<size_t>(best)].level_db) / 10.0);
-      const double centre = (t + 0.5) * sector_width;
-      sum += w * Eigen::Vector2d(std::cos(centre), std::sin(centre));
-      ++used;
-    }
-    if (used > 0) s.direction = std::atan2(sum.y(), sum.x());
+    s.updates = updates;
+    s.sectors.resize(counts.size());
+    for (size_t t = 0; t < counts.size(); ++t)
+      if (counts[t] > 0)
+        s.sectors[t] = {static_cast<float>(c.level + 10.0 * std::log10(power_sum[t] / counts[t])),
+                        static_cast<float>(variance_sum[t] / counts[t]), counts[t]};
+    s.direction = MainDirection(s.sectors);
     out.push_back(std::move(s));
   }
   return out;
+}
+
+std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEstimate>& sectors) const {
+  // The strongest observed sector, refined by a parabola through its level
+  // and its two neighbours' (in dB, as a spectral peak is interpolated) when
+  // both were observed, else by the power-weighted circular mean with the
+  // one that was: a source facing a sector boundary points at the boundary.
+  const int t_count = params_.sectors;
+  const double width = kTwoPi / t_count;
+  int best = -1;
+  for (int t = 0; t < t_count; ++t) {
+    const auto& e = sectors[static_cast<size_t>(t)];
+    if (e.count > 0 && (best < 0 || e.level_db > sectors[static_cast<size_t>(best)].level_db)) best = t;
+  }
+  if (best < 0) return std::nullopt;
+  const double centre = (best + 0.5) * width;
+  if (t_count < 3) return WrapAngle(centre);  // the neighbours are the sector itself
+  const SectorEstimate& b = sectors[static_cast<size_t>(best)];
+  const SectorEstimate& lower = sectors[static_cast<size_t>((best + t_count - 1) % t_count)];
+  const SectorEstimate& upper = sectors[static_cast<size_t>((best + 1) % t_count)];
+  if (lower.count > 0 && upper.count > 0) {
+    const double curvature = lower.level_db - 2.0 * b.level_db + upper.level_db;
+    const double offset = curvature < 0 ? std::clamp(0.5 * (lower.level_db - upper.level_db) / curvature, -0.5, 0.5) : 0.0;
+    return WrapAngle(centre + offset * width);
+  }
+  Eigen::Vector2d sum(std::cos(centre), std::sin(centre));
+  for (const auto& [e, side] : {std::pair{&lower, -1}, std::pair{&upper, 1}}) {
+    if (e->count == 0) continue;
+    const double w = std::pow(10.0, (e->level_db - b.level_db) / 10.0), a = centre + side * width;
+    sum += w * Eigen::Vector2d(std::cos(a), std::sin(a));
+  }
+  return std::atan2(sum.y(), sum.x());
 }
 
 std::vector<MapSource> IntensityEngine::MapSources() const {

@@ -14,7 +14,8 @@
 //  3. the observation z = (ρ_n/ρ0)² J_n is the mean square pressure the
 //     source radiates at ρ0 towards the robot; it updates the scalar Kalman
 //     filter of that sector in the cell and in every cell whose centre is
-//     within δ of it.
+//     within δ of it. (With the session's array geometry, z is refined: see
+//     `correct_array_response` below.)
 //
 // Choices NOTES.md leaves open, made here (each configurable):
 //  - Units: the filter runs on levels, L = 10 log10(z / (20 µPa)²) dB SPL at
@@ -35,11 +36,31 @@
 //    span 2-4 dB over a 45 dB diffuse field) mapping every azimuth puts the
 //    strongest cell 3 m from the source on the walls behind it; mapping the
 //    peaks puts it 0.13 m from it. 0 restores the paper's rule.
+//  - J_n is the excess over the scan's median power (`subtract_scan_floor`):
+//    what reaches the array from every direction (diffuse noise,
+//    reverberation, sidelobes) does not fall off with ρ, and (ρ/ρ0)² would
+//    credit it to far surfaces. An azimuth not above the floor is skipped.
+//  - The distance in z is the slant one, from the hit point at its laser's
+//    height to the array (`use_heights`), and with the session's array
+//    geometry z = J_n / (K ρ0²), K the delay-and-sum beam's response to a
+//    point source at the hit point (`correct_array_response`,
+//    array_response.h): near a source below the array the horizontal far-
+//    field steering reads several dB low, which would bend every profile
+//    towards the sectors seen from afar. On corridor-3src this takes the
+//    direction error of S2 from 70° to 18°.
 //  - Sources: local maxima of max_t P over cells with more than K_min
 //    updates, by non-maximum suppression within `source_separation_m`,
-//    strongest first. The main radiation direction interpolates the sector
-//    profile: the power-weighted circular mean of the strongest observed
-//    sector's centre and its observed neighbours', not just the argmax.
+//    strongest first. A source is then its extent, the observed cells within
+//    `source_extent_m` of the maximum: its position is their centroid
+//    weighted by updates × linear level (where the hits concentrate, not the
+//    one cell whose last observation was loudest: 0.085 m instead of 0.14 m
+//    mean error on corridor-3src), and its sector profile pools theirs
+//    (count-weighted mean power per sector), since each cell is hit from the
+//    robot positions whose DoA ray reaches it and so shows one side only.
+//    The main radiation direction interpolates the pooled profile: a
+//    parabola (in dB) through the strongest observed sector and its two
+//    neighbours when both were observed, else the power-weighted circular
+//    mean with the one that was.
 //
 // Memory: an observed cell holds its update count and T (level, variance,
 // count) triples: 4 + 12 T bytes of payload (76 B at T = 6) plus the hash
@@ -51,6 +72,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "server/mapping/array_response.h"
 #include "server/mapping/mapping_engine.h"
 
 namespace sonomap::mapping {
@@ -67,10 +89,21 @@ struct IntensityParameters {
   double initial_variance_db2 = 10;  // σ(α, 0)
   int min_updates = 100;            // K_min: cells with fewer are not sources
   double source_separation_m = 0.5;  // non-maximum suppression radius
+  double source_extent_m = 0.25;    // a source's cells around its maximum (position, profile)
   sensor::DoaMethod method = sensor::DoaMethod::kSrp;  // the scan it reads (calibrated SRP)
   // Map only the azimuths within this many steering steps of one of the
   // scan's peaks (see the header); 0 maps every azimuth, as the paper does.
   double peak_halfwidth_steps = 1.5;
+  // Map J_n minus the scan's median power (see the header); false maps J_n.
+  bool subtract_scan_floor = true;
+  // The observation's distance is the slant one, from the hit point at its
+  // laser's height to the array's height (the session's Hello); false: the
+  // laser's horizontal range, as in the paper.
+  bool use_heights = true;
+  // Divide the scan by the array's response to a source at the hit point
+  // (near field and elevation, array_response.h) instead of multiplying by
+  // the slant (ρ/ρ0)²; needs the session's array geometry.
+  bool correct_array_response = true;
 
   // From the site's "intensity" object (keys as above; unknown keys and bad
   // values are errors naming the key). "{}" or empty gives Table I.
@@ -122,6 +155,10 @@ class IntensityEngine : public MappingEngine {
   IntensityEngine(IntensityParameters params, const OccupancyGrid& grid);
   Eigen::Vector2d CellCentre(CellKey key) const;
   CellKey KeyOf(const Eigen::Vector2d& world) const;
+  // The array's height above the laser's scan plane (0 when unknown).
+  double HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const;
+  const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
+  std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
   void Update(CellKey key, int sector, float level_db, ChangeSet& changed);
 
   IntensityParameters params_;
@@ -131,8 +168,17 @@ class IntensityEngine : public MappingEngine {
   std::unordered_map<CellKey, Cell, CellKeyHash> cells_;
   // Per-frame scratch, kept to avoid allocating: the nearest ray per azimuth.
   std::vector<double> best_gap_, best_range_;
+  std::vector<uint8_t> best_laser_;  // index into the frame's lasers
+  std::vector<double> laser_rise_;
+  std::vector<const ArrayResponse*> laser_response_;
+  struct CachedResponse {
+    std::shared_ptr<const sensor::SessionShape> shape;
+    std::unique_ptr<ArrayResponse> response;
+  };
+  std::vector<CachedResponse> responses_;  // a cache: a function of the sessions' Hellos
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
+  std::vector<float> floor_scratch_;
 };
 
 }  // namespace sonomap::mapping

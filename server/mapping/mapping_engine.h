@@ -23,14 +23,18 @@
 #include "common/occupancy_grid.h"
 #include "common/status.h"
 #include "sensor/frame.h"
+#include "sensor/wire_validation.h"
 #include "server/mapping/cell_key.h"
 
 namespace sonomap::mapping {
 
-// Which session a frame belongs to.
+// Which session a frame belongs to, and what that session declared in its
+// Hello (the array, the lasers and their heights): null when unknown, and
+// then engines assume a planar world.
 struct FrameOrigin {
   int64_t session_id = 0;
   std::string robot;
+  std::shared_ptr<const sensor::SessionShape> shape;
 };
 
 // A source as any engine reports it (REST, the viewer, the report).

@@ -351,12 +351,81 @@ Status Repository::SaveEngine(int64_t site_id, const std::string& engine, int64_
 }
 
 Status Repository::DeleteEngines(int64_t site_id) {
-  for (const char* sql : {"DELETE FROM engine_cells WHERE site_id = ?", "DELETE FROM engine_state WHERE site_id = ?"}) {
+  for (const char* sql : {"DELETE FROM engine_cells WHERE site_id = ?", "DELETE FROM engine_state WHERE site_id = ?",
+                          "DELETE FROM session_cells WHERE site_id = ?", "DELETE FROM session_sources WHERE site_id = ?"}) {
     auto st = db_.Prepare(sql);
     if (!st.ok()) return st.status();
     st->Bind(1, site_id);
     if (auto done = st->Step(); !done.ok()) return done.status();
   }
+  return OkStatus();
+}
+
+Status Repository::AddSessionCells(int64_t site_id, const std::string& engine, int64_t session_id,
+                                   const std::vector<int64_t>& cells) {
+  auto st = db_.Prepare(
+      "INSERT OR IGNORE INTO session_cells (site_id, engine, session_id, cell) VALUES (?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  for (int64_t cell : cells) {
+    st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, cell);
+    if (auto done = st->Step(); !done.ok()) return done.status();
+    st->Reset();
+  }
+  return OkStatus();
+}
+
+Result<std::vector<int64_t>> Repository::SessionCells(int64_t site_id, const std::string& engine, int64_t session_id) {
+  auto st = db_.Prepare("SELECT cell FROM session_cells WHERE site_id = ? AND engine = ? AND session_id = ? ORDER BY cell");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id);
+  return ReadRows<int64_t>(*st, [](const Statement& row) { return row.Int(0); });
+}
+
+Status Repository::SaveSessionSources(int64_t site_id, const std::string& engine, int64_t session_id, int64_t commit_id,
+                                      const std::string& sources_json) {
+  auto st = db_.Prepare(
+      "INSERT OR REPLACE INTO session_sources (site_id, engine, session_id, commit_id, sources) VALUES (?, ?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, commit_id).Bind(5, sources_json);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  return OkStatus();
+}
+
+Result<std::vector<std::pair<int64_t, std::string>>> Repository::SessionSources(int64_t site_id, const std::string& engine) {
+  auto st = db_.Prepare("SELECT session_id, sources FROM session_sources WHERE site_id = ? AND engine = ? ORDER BY session_id");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, engine);
+  return ReadRows<std::pair<int64_t, std::string>>(*st, [](const Statement& row) {
+    return std::pair<int64_t, std::string>(row.Int(0), row.Text(1));
+  });
+}
+
+Result<std::string> Repository::SessionHello(int64_t session_id) {
+  auto st = db_.Prepare("SELECT hello FROM sessions WHERE id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return Status::Error("session " + std::to_string(session_id) + ": no such session");
+  return st->Blob(0);
+}
+
+Result<std::string> Repository::SiteParameters(int64_t site_id) {
+  auto st = db_.Prepare("SELECT parameters FROM sites WHERE id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id);
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return Status::Error("site " + std::to_string(site_id) + ": no such site");
+  return st->Text(0);
+}
+
+Status Repository::SetSiteParameters(int64_t site_id, const std::string& parameters_json) {
+  auto st = db_.Prepare("UPDATE sites SET parameters = ? WHERE id = ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, parameters_json).Bind(2, site_id);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  if (db_.Changes() != 1) return Status::Error("site " + std::to_string(site_id) + ": no such site");
   return OkStatus();
 }
 

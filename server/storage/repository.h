@@ -114,7 +114,22 @@ class Repository {
   Result<std::optional<EngineRecord>> LoadEngine(int64_t site_id, const std::string& engine);
   Status SaveEngine(int64_t site_id, const std::string& engine, int64_t watermark, const std::string& state,
                     const std::vector<std::pair<int64_t, std::string>>& cells);
+  // Every engine's cells, state and session records of the site (a rebuild).
   Status DeleteEngines(int64_t site_id);
+  // What each session observed and saw (migrations/0004_session_maps.sql).
+  // AddSessionCells adds packed cell keys (those already there stay once).
+  Status AddSessionCells(int64_t site_id, const std::string& engine, int64_t session_id,
+                         const std::vector<int64_t>& cells);
+  Result<std::vector<int64_t>> SessionCells(int64_t site_id, const std::string& engine, int64_t session_id);
+  Status SaveSessionSources(int64_t site_id, const std::string& engine, int64_t session_id, int64_t commit_id,
+                            const std::string& sources_json);
+  // (session id, sources JSON) of every ended session of the site, by session id.
+  Result<std::vector<std::pair<int64_t, std::string>>> SessionSources(int64_t site_id, const std::string& engine);
+  // The Hello a session was opened with (without its token).
+  Result<std::string> SessionHello(int64_t session_id);
+  // The site's engine parameters (a JSON object keyed by engine name).
+  Result<std::string> SiteParameters(int64_t site_id);
+  Status SetSiteParameters(int64_t site_id, const std::string& parameters_json);
   Status Begin() { return db_.Exec("BEGIN IMMEDIATE"); }
   Status Commit() { return db_.Exec("COMMIT"); }
   void Rollback() { (void)db_.Exec("ROLLBACK"); }

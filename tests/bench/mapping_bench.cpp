@@ -70,7 +70,7 @@ void Run(benchmark::State& state, const char* parameters) {
   ChangeSet changed;
   for (auto _ : state) {
     changed.Clear();
-    benchmark::DoNotOptimize(engine->AddFrame({1, "r1"}, frames[i++ % frames.size()], changed));
+    benchmark::DoNotOptimize(engine->AddFrame({1, "r1", nullptr}, frames[i++ % frames.size()], changed));
   }
   state.counters["cells"] = static_cast<double>(engine->observed_cells());
   state.counters["changed_per_frame"] = static_cast<double>(changed.size());
@@ -91,7 +91,7 @@ void BM_IntensitySources(benchmark::State& state) {
   site.parameters = R"({"intensity": {"peak_halfwidth_steps": 0}})";
   auto engine = std::move(IntensityEngine::Create(site)).value();
   ChangeSet changed;
-  for (const auto& f : Frames(300)) (void)engine->AddFrame({1, "r1"}, f, changed);
+  for (const auto& f : Frames(300)) (void)engine->AddFrame({1, "r1", nullptr}, f, changed);
   for (auto _ : state) benchmark::DoNotOptimize(engine->Sources());
   state.counters["cells"] = static_cast<double>(engine->observed_cells());
 }

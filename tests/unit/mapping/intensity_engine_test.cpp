@@ -68,7 +68,7 @@ std::unique_ptr<IntensityEngine> Engine(const std::string& parameters = "{}") {
 void Drive(IntensityEngine& engine, ChangeSet* changed = nullptr) {
   ChangeSet scratch;
   for (int i = 0; i <= 100; ++i) {
-    ASSERT_TRUE(engine.AddFrame({1, "r1"}, FrameAt(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed ? *changed : scratch).ok());
+    ASSERT_TRUE(engine.AddFrame({1, "r1", nullptr}, FrameAt(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed ? *changed : scratch).ok());
   }
 }
 
@@ -118,30 +118,31 @@ TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {
   sensor::Frame f = FrameAt(1, 0);
   f.audio_scans[0].method = sensor::DoaMethod::kMusic;
   ChangeSet changed;
-  EXPECT_EQ(engine->AddFrame({1, "r1"}, f, changed).message(), "frame 1: no srp scan (the intensity map needs it)");
+  EXPECT_EQ(engine->AddFrame({1, "r1", nullptr}, f, changed).message(), "frame 1: no srp scan (the intensity map needs it)");
   f.audio_scans[0].method = sensor::DoaMethod::kSrp;
   f.audio_scans[0].calibrated = false;
-  EXPECT_FALSE(engine->AddFrame({1, "r1"}, f, changed).ok());
+  EXPECT_FALSE(engine->AddFrame({1, "r1", nullptr}, f, changed).ok());
   EXPECT_TRUE(changed.empty());
   EXPECT_EQ(engine->observed_cells(), 0u);
 }
 
 TEST(IntensityEngineTest, OneRayUpdatesTheCellAndItsFourNeighbours) {
-  // δ = one cell (Table I): the cell and its 4-neighbours. A scan with a
-  // single azimuth and one laser ray straight ahead.
+  // δ = one cell (Table I): the cell and its 4-neighbours. A scan of four
+  // azimuths (the fewest a session may declare), loud straight ahead, and
+  // one laser ray straight ahead.
   auto engine = Engine();
   sensor::Frame f = FrameAt(1, 0);
   f.lasers[0].angle_min = 0;
   f.lasers[0].ranges = {2.0f};
-  f.audio_scans[0].powers = {1e-3f};
+  f.audio_scans[0].powers = {1e-3f, 1e-6f, 1e-6f, 1e-6f};
   f.audio_scans[0].peaks = {{0.0, 1e-3, 0.1}};
   ChangeSet changed;
-  ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, changed).ok());
+  ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, f, changed).ok());
   EXPECT_EQ(changed.size(), 5u);
   // Gated: a return nearer than d_min is not used.
   f.lasers[0].ranges = {0.3f};
   ChangeSet none;
-  ASSERT_TRUE(engine->AddFrame({1, "r1"}, f, none).ok());
+  ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, f, none).ok());
   EXPECT_TRUE(none.empty());
 }
 
@@ -195,7 +196,7 @@ TEST(IntensityEngineTest, AWideLobeDoesNotMoveTheSourceOntoTheWallBehindIt) {
     site.parameters = parameters;
     auto engine = std::move(IntensityEngine::Create(site)).value();
     ChangeSet changed;
-    for (int i = 0; i <= 100; ++i) ASSERT_TRUE(engine->AddFrame({1, "r1"}, frame_at(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed).ok());
+    for (int i = 0; i <= 100; ++i) ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, frame_at(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i), changed).ok());
     const auto sources = engine->Sources();
     ASSERT_FALSE(sources.empty());
     const double error = (Eigen::Vector2d(sources[0].x, sources[0].y) - body).norm();

@@ -1,0 +1,170 @@
+#!/usr/bin/env python3
+"""The accuracy runner: for each scenario, method and seed, runs the real
+pipeline (a simulated sonomap-agent streaming to a sonomap-server on a fresh
+database), fetches the sources over REST, scores them against the scenario's
+truth (scoring.py, FORMAT.md's rule) and writes REPORT/accuracy.md and
+REPORT/accuracy.json. With --check it exits 1 when a run misses a bar of the
+Intensity-maps issue. Standard library only.
+
+  tests/accuracy/run_accuracy.py                       # the three paper-1 worlds, 3 seeds
+  tests/accuracy/run_accuracy.py --scenarios room-1src --seeds 1 --check
+"""
+
+import argparse
+import concurrent.futures
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import harness  # noqa: E402
+import scoring  # noqa: E402
+
+DEFAULT_SCENARIOS = ["corridor-3src", "corridor-2src", "room-1src"]
+METHODS = ["intensity"]
+
+# The Intensity-maps issue's bars, checked on every run with --check.
+BARS = {"mean_error_m": 0.15, "max_error_m": 0.25, "direction_error_deg": 30.0}
+
+
+def run_one(build_dir, scenario_name, seed, method):
+    path = harness.scenario_path(scenario_name)
+    with open(path) as f:
+        scenario = json.load(f)
+    with tempfile.TemporaryDirectory(prefix="sonomap-accuracy-") as tmp:
+        with harness.Server(build_dir, os.path.join(tmp, "sonomap.db")) as server:
+            started = time.monotonic()
+            out = harness.run_agent(build_dir, server, path, "accuracy", "r1", os.path.join(tmp, "spool.db"),
+                                    seed=seed)
+            seconds = float(re.search(r"from ([0-9.]+) s of sensor data", out).group(1))
+            sources = server.get_json(f"/api/v1/sites/accuracy/sources?method={method}")
+            png_status, png, _ = server.request(f"/api/v1/sites/accuracy/layers/{method}.png?sector=max")
+    result = scoring.score_run(sources, scoring.active_sources(scenario, seconds))
+    result.update(scenario=scenario_name, seed=seed, method=method, sensor_s=seconds,
+                  wall_s=time.monotonic() - started, detections=sources)
+    return result, (png if png_status == 200 else None)
+
+
+def failures(result):
+    out = []
+    where = f"{result['scenario']} seed {result['seed']} {result['method']}"
+    if result["detected"] < result["true_sources"]:
+        out.append(f"{where}: {result['detected']} of {result['true_sources']} sources detected")
+    if result["false_positives_top_n"]:
+        out.append(f"{where}: {result['false_positives_top_n']} false positives among the top {result['true_sources']}")
+    for key in ("mean_error_m", "max_error_m"):
+        if result[key] is not None and result[key] > BARS[key]:
+            out.append(f"{where}: {key} {result[key]:.3f} > {BARS[key]}")
+    for s in result["sources"]:
+        if s.get("front_observed") and s.get("direction_error_deg", 0) > BARS["direction_error_deg"]:
+            out.append(f"{where}: {s['id']} direction off by {s['direction_error_deg']:.0f} deg (front seen)")
+    return out
+
+
+def fmt(mean, std, digits):
+    if mean is None:
+        return "–"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def markdown(results, command):
+    lines = ["# Accuracy", "", f"Produced by `{command}` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+             "Each row: mean ± std over seeds; errors in metres, levels in dB, directions in degrees.",
+             "Direction error counts only sources whose front sector the robot observed.", "",
+             "| scenario | method | seeds | detected | false pos. (top N) | false pos. (all) | mean error | RMS error | max error | level error | direction error |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    groups = {}
+    for r in results:
+        groups.setdefault((r["scenario"], r["method"]), []).append(r)
+    for (scenario, method), runs in groups.items():
+        def col(key, digits=3):
+            return fmt(*scoring.mean_std([r[key] for r in runs]), digits)
+        level = scoring.mean_std([s.get("level_error_db") for r in runs for s in r["sources"]])
+        direction = scoring.mean_std([s.get("direction_error_deg") for r in runs for s in r["sources"]
+                                      if s.get("front_observed")])
+        lines.append(f"| {scenario} | {method} | {len(runs)} | {sum(r['detected'] for r in runs)}/"
+                     f"{sum(r['true_sources'] for r in runs)} | {sum(r['false_positives_top_n'] for r in runs)} | "
+                     f"{sum(r['false_positives'] for r in runs)} | {col('mean_error_m')} | {col('rms_error_m')} | "
+                     f"{col('max_error_m')} | {fmt(*level, 1)} | {fmt(*direction, 0)} |")
+    lines += ["", "## Per source (like paper 1's Table II)", "",
+              "| scenario | method | source | truth (x, y) | detected (x, y) | error | level error | direction (truth) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for (scenario, method), runs in groups.items():
+        for k, first in enumerate(runs[0]["sources"]):
+            rows = [r["sources"][k] for r in runs if r["sources"][k]["detected"]]
+            xs, ys = scoring.mean_std([s["x"] for s in rows]), scoring.mean_std([s["y"] for s in rows])
+            pos = f"{xs[0]:.2f}, {ys[0]:.2f}" if rows else "missed"
+            err = fmt(*scoring.mean_std([s["error_m"] for s in rows]), 3)
+            lev = fmt(*scoring.mean_std([s.get("level_error_db") for s in rows]), 1)
+            dirs = [s["direction_deg"] for s in rows if s.get("direction_deg") is not None]
+            truth_dir = next(t["orientation_deg"] for t in json.load(open(harness.scenario_path(scenario)))["sources"]
+                             if t["id"] == first["id"])
+            d = ", ".join(f"{v:.0f}" for v in dirs) or "–"
+            lines.append(f"| {scenario} | {method} | {first['id']} | {first['truth'][0]:.2f}, {first['truth'][1]:.2f} | "
+                         f"{pos} | {err} | {lev} | {d} ({truth_dir}) |")
+    return "\n".join(lines) + "\n"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--build", default=os.path.join(harness.REPO, "build"), help="build folder (default: build)")
+    parser.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS), help="comma-separated scenario names or files")
+    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated: " + ", ".join(METHODS))
+    parser.add_argument("--seeds", type=int, default=3, help="seeds per scenario: the scenario's seed, +1, ... (default 3)")
+    parser.add_argument("--jobs", type=int, default=2, help="runs at once (default 2)")
+    parser.add_argument("--out", default=os.path.join(harness.REPO, "report"), help="report folder (default: report)")
+    parser.add_argument("--check", action="store_true", help="exit 1 when a run misses a bar")
+    args = parser.parse_args()
+    if args.seeds < 1 or args.seeds > 100:
+        parser.error(f"--seeds: expected 1..100, got {args.seeds}")
+    if args.jobs < 1 or args.jobs > 64:
+        parser.error(f"--jobs: expected 1..64, got {args.jobs}")
+    methods = args.methods.split(",")
+    for m in methods:
+        if m not in METHODS:
+            parser.error(f"--methods: unknown method \"{m}\" (expected {', '.join(METHODS)})")
+    runs = []
+    for name in args.scenarios.split(","):
+        path = harness.scenario_path(name)
+        if not os.path.isfile(path):
+            parser.error(f"--scenarios: no scenario \"{name}\" ({path})")
+        with open(path) as f:
+            seed0 = json.load(f).get("seed", 1)
+        runs += [(name, seed0 + k, m) for m in methods for k in range(args.seeds)]
+    os.makedirs(os.path.join(args.out, "renders"), exist_ok=True)
+    results = []
+    with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        futures = {pool.submit(run_one, args.build, *run): run for run in runs}
+        for n, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            result, png = future.result()
+            results.append(result)
+            name = f"{result['scenario']}-{result['method']}-seed{result['seed']}.png"
+            if png:
+                with open(os.path.join(args.out, "renders", name), "wb") as f:
+                    f.write(png)
+            print(f"[{n}/{len(runs)}] {result['scenario']} seed {result['seed']} {result['method']}: "
+                  f"{result['detected']}/{result['true_sources']} detected, mean error "
+                  f"{result['mean_error_m'] if result['mean_error_m'] is None else round(result['mean_error_m'], 3)} m "
+                  f"({result['wall_s']:.0f} s)", flush=True)
+    order = {run: k for k, run in enumerate(runs)}
+    results.sort(key=lambda r: order[(r["scenario"], r["seed"], r["method"])])
+    command = "tests/accuracy/run_accuracy.py " + " ".join(sys.argv[1:])
+    report = markdown(results, command.strip())
+    with open(os.path.join(args.out, "accuracy.md"), "w") as f:
+        f.write(report)
+    with open(os.path.join(args.out, "accuracy.json"), "w") as f:
+        json.dump({"command": command, "bars": BARS, "runs": results}, f, indent=1)
+    print(report)
+    problems = [p for r in results for p in failures(r)]
+    for p in problems:
+        print("below the bar:", p, file=sys.stderr)
+    if args.check and problems:
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

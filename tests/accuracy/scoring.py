@@ -1,0 +1,99 @@
+"""Scores detected sources against a scenario's truth, by the rule of
+robot_agent/scenarios/FORMAT.md: each detection (strongest first) is matched
+greedily by distance to the nearest true source active in the run, each true
+source used once, within 1.0 m; an unmatched true source is a miss, an
+unmatched detection a false positive. Pure functions, no I/O."""
+
+import math
+
+MATCH_RADIUS_M = 1.0
+
+
+def active_sources(scenario, duration_s):
+    """The true sources active at some time in [0, duration_s]."""
+    out = []
+    for s in scenario["sources"]:
+        for start, end in s.get("active", [[0, None]]):
+            if start < duration_s and (end is None or end > 0):
+                out.append(s)
+                break
+    return out
+
+
+def level_at_1m_db(source):
+    """The truth's on-axis level re 1 m (level_db is at ref_distance)."""
+    return source["level_db"] + 20.0 * math.log10(source.get("ref_distance", 1.0))
+
+
+def angle_difference_deg(a, b):
+    """|a - b| wrapped to [0, 180]."""
+    d = (a - b) % 360.0
+    return min(d, 360.0 - d)
+
+
+def sector_observed(detection, direction_deg):
+    """Whether the detection's sector holding `direction_deg` was observed
+    (None when the detection carries no sectors)."""
+    sectors = detection.get("sectors") or []
+    for sector in sectors:
+        width = (sector["to_deg"] - sector["from_deg"]) % 360.0 or 360.0
+        if (direction_deg - sector["from_deg"]) % 360.0 < width:
+            return sector["count"] > 0
+    return None
+
+
+def match(detections, truth):
+    """Greedy matching: list of (detection index, truth index, distance)."""
+    pairs = sorted((math.hypot(d["x"] - t["position"][0], d["y"] - t["position"][1]), i, j)
+                   for i, d in enumerate(detections) for j, t in enumerate(truth))
+    used_d, used_t, out = set(), set(), []
+    for dist, i, j in pairs:
+        if dist > MATCH_RADIUS_M or i in used_d or j in used_t:
+            continue
+        used_d.add(i)
+        used_t.add(j)
+        out.append((i, j, dist))
+    return sorted(out, key=lambda p: p[1])
+
+
+def score_run(detections, truth):
+    """Scores one run. `detections`: REST sources, strongest first; `truth`:
+    the active true sources. Also scores the top N (N = len(truth)) alone,
+    the paper's "no false positive among the N strongest"."""
+    top = detections[:len(truth)]
+    pairs = match(detections, truth)
+    top_pairs = match(top, truth)
+    per_source = []
+    for j, t in enumerate(truth):
+        row = {"id": t.get("id", str(j)), "truth": t["position"], "detected": False}
+        hit = next((p for p in pairs if p[1] == j), None)
+        if hit:
+            d = detections[hit[0]]
+            row.update(detected=True, x=d["x"], y=d["y"], error_m=hit[2], rank=hit[0] + 1)
+            if d.get("level_db") is not None:
+                row["level_error_db"] = d["level_db"] - level_at_1m_db(t)
+            if d.get("direction_deg") is not None:
+                row["direction_deg"] = d["direction_deg"]
+                row["direction_error_deg"] = angle_difference_deg(d["direction_deg"], t["orientation_deg"])
+            row["front_observed"] = sector_observed(d, t["orientation_deg"])
+        per_source.append(row)
+    errors = [r["error_m"] for r in per_source if r["detected"]]
+    return {
+        "true_sources": len(truth),
+        "detected": len(errors),
+        "detection_rate": len(errors) / len(truth) if truth else 1.0,
+        "false_positives": len(detections) - len(pairs),
+        "false_positives_top_n": len(top) - len(top_pairs),
+        "mean_error_m": sum(errors) / len(errors) if errors else None,
+        "rms_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else None,
+        "max_error_m": max(errors) if errors else None,
+        "sources": per_source,
+    }
+
+
+def mean_std(values):
+    values = [v for v in values if v is not None]
+    if not values:
+        return None, None
+    m = sum(values) / len(values)
+    return m, math.sqrt(sum((v - m) ** 2 for v in values) / len(values))
