@@ -10,6 +10,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <tuple>
+
+#include "common/pose2.h"
 
 #include "common/output_file.h"
 
@@ -148,51 +151,86 @@ Result<OccupancyGrid> LoadMap(const std::string& yaml_path) {
   return grid;
 }
 
-Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path) {
-  const fs::path yaml(yaml_path);
-  const fs::path image_name = yaml.stem().string() + ".pgm";
-  cv::Mat image(grid.height(), grid.width(), CV_8UC1);
+std::string EncodeMapPgm(const OccupancyGrid& grid) {
+  std::string out = "P5\n" + std::to_string(grid.width()) + " " + std::to_string(grid.height()) + "\n255\n";
+  const size_t header = out.size();
+  out.resize(header + static_cast<size_t>(grid.width()) * static_cast<size_t>(grid.height()));
   for (int y = 0; y < grid.height(); ++y) {
-    uint8_t* pixels = image.ptr<uint8_t>(grid.height() - 1 - y);
+    char* row = out.data() + header + static_cast<size_t>(grid.height() - 1 - y) * static_cast<size_t>(grid.width());
     for (int x = 0; x < grid.width(); ++x) {
       const Cell c = grid.at({x, y});
-      pixels[x] = c == Cell::kOccupied ? 0 : (c == Cell::kFree ? 254 : 205);
+      row[x] = static_cast<char>(c == Cell::kOccupied ? 0 : (c == Cell::kFree ? 254 : 205));
     }
   }
-  const fs::path image_path = yaml.parent_path() / image_name;
-  PendingOutput pending_image(image_path.string()), pending_yaml(yaml_path);
-  try {
-    if (!cv::imwrite(pending_image.path(), image)) return Status::Error(image_path.string() + ": cannot write");
-  } catch (const cv::Exception& e) {
-    return Status::Error(image_path.string() + ": cannot write: " + e.what());
-  }
-  std::ofstream out(pending_yaml.path());
-  if (!out) return Status::Error(yaml_path + ": cannot write");
+  return out;
+}
+
+std::string MapYaml(const OccupancyGrid& grid, const std::string& image_name) {
   char buf[512];
   std::snprintf(buf, sizeof buf,
                 "image: %s\nmode: trinary\nresolution: %.17g\norigin: [%.17g, %.17g, 0]\n"
                 "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
-                image_name.string().c_str(), grid.resolution(), grid.origin().x(), grid.origin().y());
-  out << buf;
-  out.close();
-  if (!out) return Status::Error(yaml_path + ": write failed");
+                image_name.c_str(), grid.resolution(), grid.origin().x(), grid.origin().y());
+  return buf;
+}
+
+Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path) {
+  const fs::path yaml(yaml_path);
+  const fs::path image_name = yaml.stem().string() + ".pgm";
+  const fs::path image_path = yaml.parent_path() / image_name;
+  PendingOutput pending_image(image_path.string()), pending_yaml(yaml_path);
+  for (const auto& [path, bytes, name] : {std::tuple{pending_image.path(), EncodeMapPgm(grid), image_path.string()},
+                                          std::tuple{pending_yaml.path(), MapYaml(grid, image_name.string()), yaml_path}}) {
+    std::ofstream out(path, std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.close();
+    if (!out) return Status::Error(name + ": cannot write");
+  }
   SONOMAP_RETURN_IF_ERROR(pending_image.Commit());
   return pending_yaml.Commit();
 }
 
-Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path, const std::vector<Eigen::Vector2d>& trajectory,
-                  const std::vector<MapMarker>& sources) {
-  if (grid.width() <= 0 || grid.height() <= 0) return Status::Error(png_path + ": the map is empty");
+namespace {
+
+// BGR of a colour map value in [0, 1] (OpenCV's inferno: dark is quiet).
+cv::Vec3b Inferno(double t) {
+  static const cv::Mat lut = [] {
+    cv::Mat ramp(1, 256, CV_8UC1);
+    for (int i = 0; i < 256; ++i) ramp.at<uint8_t>(0, i) = static_cast<uint8_t>(i);
+    cv::Mat colours;
+    cv::applyColorMap(ramp, colours, cv::COLORMAP_INFERNO);
+    return colours;
+  }();
+  return lut.at<cv::Vec3b>(0, std::clamp(static_cast<int>(std::lround(t * 255)), 0, 255));
+}
+
+}  // namespace
+
+Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& title, const MapLayer* layer,
+                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources) {
+  if (grid.width() <= 0 || grid.height() <= 0) return Status::Error("the map is empty");
+  if (layer && layer->values.size() != static_cast<size_t>(grid.width()) * static_cast<size_t>(grid.height()))
+    return Status::Error("the layer does not match the map's cells");
   const int scale = std::clamp(800 / std::max(grid.width(), grid.height()), 1, 16);
-  constexpr int kMargin = 40;
+  constexpr int kMargin = 40, kBar = 90;
   const int w = grid.width() * scale, h = grid.height() * scale;
-  cv::Mat image(h + 2 * kMargin, w + 2 * kMargin, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::Mat image(h + 2 * kMargin, w + 2 * kMargin + (layer ? kBar : 0), CV_8UC3, cv::Scalar(255, 255, 255));
+  const double span = layer ? std::max(layer->high - layer->low, 1e-9) : 1.0;
   for (int y = 0; y < grid.height(); ++y)
     for (int x = 0; x < grid.width(); ++x) {
       const Cell c = grid.at({x, y});
-      const cv::Scalar colour = c == Cell::kOccupied ? cv::Scalar(0, 0, 0)
-                                : c == Cell::kFree   ? cv::Scalar(255, 255, 255)
-                                                     : cv::Scalar(190, 190, 190);
+      cv::Scalar colour = c == Cell::kOccupied ? cv::Scalar(0, 0, 0)
+                          : c == Cell::kFree   ? cv::Scalar(255, 255, 255)
+                                               : cv::Scalar(190, 190, 190);
+      if (layer) {
+        const float v = layer->values[static_cast<size_t>(y) * static_cast<size_t>(grid.width()) + static_cast<size_t>(x)];
+        if (std::isfinite(v)) {
+          const cv::Vec3b b = Inferno((v - layer->low) / span);
+          colour = cv::Scalar(b[0], b[1], b[2]);
+        } else if (c == Cell::kOccupied) {
+          colour = cv::Scalar(90, 90, 90);  // walls under a layer: grey, so black reads as quiet
+        }
+      }
       cv::rectangle(image, cv::Rect(kMargin + x * scale, kMargin + (grid.height() - 1 - y) * scale, scale, scale),
                     colour, cv::FILLED);
     }
@@ -201,23 +239,45 @@ Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path, const 
     return cv::Point(kMargin + static_cast<int>(std::lround(u.x())), kMargin + h - static_cast<int>(std::lround(u.y())));
   };
   cv::rectangle(image, cv::Rect(kMargin - 1, kMargin - 1, w + 2, h + 2), cv::Scalar(0, 0, 0));
-  const auto label = [&](const std::string& text, cv::Point at, const cv::Scalar& colour) {
-    cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv::LINE_AA);
+  const auto label = [&](const std::string& text, cv::Point at, const cv::Scalar& colour, double size = 0.45) {
+    cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, size, colour, 1, cv::LINE_AA);
   };
   for (size_t i = 1; i < trajectory.size(); ++i)
     cv::line(image, pixel(trajectory[i - 1]), pixel(trajectory[i]), cv::Scalar(200, 90, 20), 2, cv::LINE_AA);
   if (!trajectory.empty()) cv::circle(image, pixel(trajectory.front()), 4, cv::Scalar(200, 90, 20), cv::FILLED);
+  const cv::Scalar marker_colour = layer ? cv::Scalar(255, 220, 0) : cv::Scalar(30, 30, 220);
   for (const MapMarker& s : sources) {
     const cv::Point p = pixel(s.position);
-    cv::circle(image, p, 5, cv::Scalar(30, 30, 220), cv::FILLED);
-    label(s.label, {p.x + 7, p.y - 7}, cv::Scalar(30, 30, 220));
+    // The rose: image y points down, so world angles are negated.
+    constexpr double kRosePx = 28;
+    const double rose_span = std::max(s.rose_top_db - s.rose_floor_db, 1e-9);
+    for (const auto& petal : s.rose) {
+      const double from_deg = -RadToDeg(petal.to), to_deg = -RadToDeg(petal.from);
+      if (!petal.level_db) {
+        cv::ellipse(image, p, {static_cast<int>(kRosePx * 0.35), static_cast<int>(kRosePx * 0.35)}, 0, from_deg, to_deg,
+                    cv::Scalar(160, 160, 160), 1, cv::LINE_AA);
+        continue;
+      }
+      const double t = std::clamp((*petal.level_db - s.rose_floor_db) / rose_span, 0.08, 1.0);
+      const int r = static_cast<int>(std::lround(kRosePx * t));
+      cv::ellipse(image, p, {r, r}, 0, from_deg, to_deg, cv::Scalar(80, 200, 80), cv::FILLED, cv::LINE_AA);
+      cv::ellipse(image, p, {r, r}, 0, from_deg, to_deg, cv::Scalar(20, 90, 20), 1, cv::LINE_AA);
+    }
+    if (s.direction) {
+      const cv::Point tip(p.x + static_cast<int>(std::lround(34 * std::cos(*s.direction))),
+                          p.y - static_cast<int>(std::lround(34 * std::sin(*s.direction))));
+      cv::arrowedLine(image, p, tip, marker_colour, 2, cv::LINE_AA, 0, 0.25);
+    }
+    cv::circle(image, p, 5, marker_colour, cv::FILLED);
+    cv::circle(image, p, 5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    label(s.label, {p.x + 7, p.y - 7}, layer ? cv::Scalar(255, 255, 255) : marker_colour);
   }
   // The world origin, when it is on the map.
   const cv::Point o = pixel(Eigen::Vector2d::Zero());
   if (o.x >= kMargin && o.x <= kMargin + w && o.y >= kMargin && o.y <= kMargin + h) {
     cv::arrowedLine(image, o, {o.x + 25, o.y}, cv::Scalar(0, 0, 200), 1, cv::LINE_AA, 0, 0.3);
     cv::arrowedLine(image, o, {o.x, o.y - 25}, cv::Scalar(0, 150, 0), 1, cv::LINE_AA, 0, 0.3);
-    label("origin", {o.x + 4, o.y + 14}, cv::Scalar(0, 0, 0));
+    label("origin", {o.x + 4, o.y + 14}, layer ? cv::Scalar(255, 255, 255) : cv::Scalar(0, 0, 0));
   }
   // A scale bar of a round length about a fifth of the width.
   const double width_m = grid.width() * grid.resolution();
@@ -227,17 +287,45 @@ Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path, const 
   const int bar_px = static_cast<int>(std::lround(bar_m / grid.resolution() * scale));
   const int y = kMargin + h + 22;
   cv::line(image, {kMargin, y}, {kMargin + bar_px, y}, cv::Scalar(0, 0, 0), 2);
-  char text[64];
+  char text[96];
   std::snprintf(text, sizeof text, "%g m", bar_m);
   label(text, {kMargin + bar_px + 8, y + 5}, cv::Scalar(0, 0, 0));
   std::snprintf(text, sizeof text, "%d x %d cells at %g m", grid.width(), grid.height(), grid.resolution());
-  label(text, {kMargin, kMargin - 14}, cv::Scalar(0, 0, 0));
-  PendingOutput pending(png_path);
-  try {
-    if (!cv::imwrite(pending.path(), image)) return Status::Error(png_path + ": cannot write");
-  } catch (const cv::Exception& e) {
-    return Status::Error(png_path + ": cannot write: " + e.what());
+  label(title.empty() ? std::string(text) : title, {kMargin, kMargin - 14}, cv::Scalar(0, 0, 0), title.empty() ? 0.45 : 0.5);
+  if (layer) {
+    // The colour bar, high at the top.
+    const int x0 = kMargin + w + 25, bar_h = std::min(h, 300);
+    for (int i = 0; i < bar_h; ++i) {
+      const cv::Vec3b b = Inferno(1.0 - static_cast<double>(i) / std::max(bar_h - 1, 1));
+      cv::line(image, {x0, kMargin + i}, {x0 + 16, kMargin + i}, cv::Scalar(b[0], b[1], b[2]));
+    }
+    cv::rectangle(image, cv::Rect(x0 - 1, kMargin - 1, 18, bar_h + 2), cv::Scalar(0, 0, 0));
+    for (int k = 0; k <= 4; ++k) {
+      const double v = layer->high - (layer->high - layer->low) * k / 4.0;
+      std::snprintf(text, sizeof text, "%.0f", v);
+      label(text, {x0 + 20, kMargin + (bar_h - 1) * k / 4 + 4}, cv::Scalar(0, 0, 0), 0.4);
+    }
+    label(layer->unit, {x0 - 4, kMargin + bar_h + 18}, cv::Scalar(0, 0, 0), 0.4);
   }
+  std::vector<uchar> png;
+  try {
+    if (!cv::imencode(".png", image, png)) return Status::Error("cannot encode the PNG");
+  } catch (const cv::Exception& e) {
+    return Status::Error(std::string("cannot encode the PNG: ") + e.what());
+  }
+  return std::string(png.begin(), png.end());
+}
+
+Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path, const std::vector<Eigen::Vector2d>& trajectory,
+                  const std::vector<MapMarker>& sources) {
+  if (grid.width() <= 0 || grid.height() <= 0) return Status::Error(png_path + ": the map is empty");
+  auto png = RenderMapPng(grid, "", nullptr, trajectory, sources);
+  if (!png.ok()) return png.status().WithContext(png_path);
+  PendingOutput pending(png_path);
+  std::ofstream out(pending.path(), std::ios::binary);
+  out.write(png->data(), static_cast<std::streamsize>(png->size()));
+  out.close();
+  if (!out) return Status::Error(png_path + ": cannot write");
   return pending.Commit();
 }
 

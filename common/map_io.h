@@ -8,6 +8,7 @@
 // Saving writes trinary values (occupied 0, free 254, unknown 205, as ROS's
 // map_saver does), so a saved and loaded map is the same map cell for cell.
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -28,10 +29,39 @@ Status SaveMap(const OccupancyGrid& grid, const std::string& yaml_path);
 // and labelled source positions (red). Small grids are scaled up to about
 // 800 pixels; large ones are drawn one pixel per cell.
 struct MapMarker {
+  MapMarker() = default;
+  MapMarker(std::string label_text, Eigen::Vector2d at) : label(std::move(label_text)), position(at) {}
   std::string label;
   Eigen::Vector2d position;  // world frame, metres
+  // Optional directivity rose: one petal per sector (world radians), its
+  // length following the level (dB) from `rose_floor_db` to `rose_top_db`;
+  // a petal without a level (never observed) is drawn as a grey outline.
+  struct Petal {
+    double from = 0, to = 0;
+    std::optional<double> level_db;
+  };
+  std::vector<Petal> rose;
+  double rose_floor_db = 0, rose_top_db = 0;
+  std::optional<double> direction;  // world radians: an arrow
 };
 Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path,
                   const std::vector<Eigen::Vector2d>& trajectory = {}, const std::vector<MapMarker>& sources = {});
+
+// A value layer over the grid's cells (row-major, y up, width × height; NaN
+// where there is none), drawn as a colour map over the grid with a colour
+// bar in `unit` from `low` to `high` (values outside are clamped).
+struct MapLayer {
+  std::vector<float> values;
+  double low = 0, high = 1;
+  std::string unit;
+};
+// The PNG bytes of the map with an optional layer, markers and a title.
+Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& title, const MapLayer* layer,
+                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources);
+
+// The ROS map_server pair in memory: the 8-bit PGM (P5; trinary: occupied 0,
+// free 254, unknown 205; top row = maximum y) and its YAML naming `image_name`.
+std::string EncodeMapPgm(const OccupancyGrid& grid);
+std::string MapYaml(const OccupancyGrid& grid, const std::string& image_name);
 
 }  // namespace sonomap

@@ -23,7 +23,7 @@
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
-#include "server/mapping/intensity_engine.h"
+#include "server/mapping/engines.h"
 #include "server/net/server.h"
 
 namespace {
@@ -202,10 +202,9 @@ int main(int argc, char** argv) {
   // their issues; until then the feed orders session ends and nothing else.
   sonomap::ingest::MapFeedOptions feed_options;
   feed_options.factory = [](const sonomap::mapping::SiteContext& site) {
-    std::vector<std::unique_ptr<sonomap::mapping::MappingEngine>> engines;
-    auto intensity = sonomap::mapping::IntensityEngine::Create(site);
-    if (intensity.ok()) engines.push_back(std::move(intensity).value());
-    else std::fprintf(stderr, "sonomap-server: site %s: no intensity map: %s\n", site.site.c_str(), intensity.message().c_str());
+    std::vector<std::string> problems;
+    auto engines = sonomap::mapping::MakeEngines(site, &problems);
+    for (const auto& p : problems) std::fprintf(stderr, "sonomap-server: site %s: no map: %s\n", site.site.c_str(), p.c_str());
     return engines;
   };
   auto feed = sonomap::ingest::MapFeed::Start(std::move(feed_db).value(), std::move(feed_options));
@@ -229,7 +228,17 @@ int main(int argc, char** argv) {
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
-  rest.SetSourcesProvider([f = feed->get()](int64_t site_id, const std::string& method) { return f->Sources(site_id, method); });
+  sonomap::api::MapBackend maps;
+  maps.sources = [f = feed->get()](int64_t site_id, const std::string& engine) { return f->Sources(site_id, engine); };
+  maps.query = [f = feed->get()](int64_t site_id, const std::string& engine,
+                                 std::function<void(const sonomap::mapping::MappingEngine*)> fn) {
+    return f->Query(site_id, engine, std::move(fn), std::chrono::seconds(5));
+  };
+  maps.rebuild = [f = feed->get()](int64_t site_id, std::optional<std::string> parameters,
+                                   std::function<void(double)> progress, std::function<void(const sonomap::Status&)> done) {
+    f->Rebuild({site_id, std::move(parameters), std::move(progress), std::move(done)});
+  };
+  rest.SetMapBackend(std::move(maps));
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);

@@ -12,14 +12,23 @@
 #include "common/names.h"
 #include "common/pose2.h"
 #include "common/version.h"
+#include "common/map_io.h"
+#include "common/proto_conversions.h"
+#include "proto/sonomap/v1/map.pb.h"
+#include "server/api/zip.h"
+#include "server/mapping/engines.h"
+#include "server/mapping/map_source_json.h"
+#include "server/mapping/source_changes.h"
 #include "server/storage/repository.h"
+
+extern const char* const kOpenApiJson;
 
 namespace sonomap::api {
 namespace {
 
 namespace json = boost::json;
 
-RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n"}; }
+RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n", ""}; }
 RestResponse Error(int status, const std::string& message) { return Json(status, json::object{{"error", message}}); }
 
 // RFC 3339, UTC, milliseconds (rounded down, also before 1970).
@@ -79,7 +88,7 @@ std::vector<std::string> Segments(const std::string& target) {
 }
 
 // "a=1&b=2" of a target's query; a key given twice keeps the last.
-std::map<std::string, std::string> Query(const std::string& target) {
+std::map<std::string, std::string> ParseQuery(const std::string& target) {
   std::map<std::string, std::string> out;
   const auto q = target.find('?');
   if (q == std::string::npos) return out;
@@ -100,9 +109,94 @@ bool ParseNumber(const std::string& text, double& out) {
   return ec == std::errc() && end == text.data() + text.size() && std::isfinite(out);
 }
 
+
+// A positive integer id, strictly.
+std::optional<int64_t> ParseId(const std::string& text) {
+  int64_t id = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), id);
+  if (ec != std::errc() || end != text.data() + text.size() || id <= 0) return std::nullopt;
+  return id;
+}
+
+// Refuses a query key outside `allowed` (named in the message).
+std::optional<std::string> UnknownKey(const std::map<std::string, std::string>& query, std::initializer_list<const char*> allowed) {
+  for (const auto& [key, value] : query) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || key == a;
+    if (!ok) {
+      std::string list;
+      for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+      return "unknown parameter \"" + key + "\" (" + (list.empty() ? "none are taken" : list) + ")";
+    }
+  }
+  return std::nullopt;
+}
+
+// Matches a path against a route pattern; "{name}" takes one segment,
+// "{name}.png" one segment ending in .png (without it).
+bool Match(const std::vector<std::string>& path, const char* pattern, std::map<std::string, std::string>& captures) {
+  const auto want = Segments(pattern);
+  if (want.size() != path.size()) return false;
+  captures.clear();
+  for (size_t i = 0; i < want.size(); ++i) {
+    const std::string& w = want[i];
+    if (w.size() > 2 && w.front() == '{') {
+      const auto close = w.find('}');
+      const std::string name = w.substr(1, close - 1), suffix = w.substr(close + 1);
+      if (!suffix.empty()) {
+        if (path[i].size() <= suffix.size() || path[i].compare(path[i].size() - suffix.size(), std::string::npos, suffix) != 0)
+          return false;
+        captures[name] = path[i].substr(0, path[i].size() - suffix.size());
+      } else {
+        if (path[i].empty()) return false;
+        captures[name] = path[i];
+      }
+    } else if (w != path[i]) {
+      return false;
+    }
+  }
+  return true;
+}
+
+json::object SourceJson(const mapping::MapSource& source, const std::string& method, int rank,
+                        std::pair<int64_t, int64_t> sessions) {
+  json::object o = mapping::SourceToJson(source);
+  json::object out{{"id", method + "-" + std::to_string(rank)}, {"method", method}};
+  for (auto& [k, v] : o) out[k] = v;
+  out["first_session"] = sessions.first ? json::value(sessions.first) : json::value(nullptr);
+  out["last_session"] = sessions.second ? json::value(sessions.second) : json::value(nullptr);
+  return out;
+}
+
+// Two sources are the same one across sessions when this near (metres).
+constexpr double kSameSourceM = 0.5;
+
 }  // namespace
 
-RestApi::RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics)
+const std::vector<Route>& RestApi::Routes() {
+  static const std::vector<Route> routes = {
+      {"GET", "/api/v1/health"},
+      {"GET", "/api/v1/openapi.json"},
+      {"GET", "/api/v1/sites"},
+      {"GET", "/api/v1/sites/{site}"},
+      {"GET", "/api/v1/sites/{site}/sessions"},
+      {"GET", "/api/v1/sites/{site}/sources"},
+      {"GET", "/api/v1/sites/{site}/sources.geojson"},
+      {"GET", "/api/v1/sites/{site}/changes"},
+      {"GET", "/api/v1/sites/{site}/layers/{layer}.png"},
+      {"GET", "/api/v1/sites/{site}/layers/{layer}"},
+      {"GET", "/api/v1/sites/{site}/export/ros"},
+      {"POST", "/api/v1/sites/{site}/rebuild"},
+      {"GET", "/api/v1/jobs/{id}"},
+      {"GET", "/api/v1/sessions/{id}"},
+      {"GET", "/metrics"},
+  };
+  return routes;
+}
+
+const char* RestApi::OpenApiJson() { return kOpenApiJson; }
+
+RestApi::RestApi(std::unique_ptr<storage::Database> reader, const api::Metrics& metrics)
     : db_(std::move(reader)), metrics_(metrics) {}
 
 // The details go to the server's log; a client learns only that storage
@@ -112,111 +206,513 @@ RestResponse RestApi::StorageError(const std::string& what, const Status& status
   return Error(500, "storage error while reading " + what + " (the server's log has the details)");
 }
 
-RestResponse RestApi::Handle(const std::string& method, const std::string& target) {
+RestResponse RestApi::Handle(const RestRequest& request) {
+  const std::string& target = request.target;
   if (target.find("..") != std::string::npos || target.find('%') != std::string::npos)
     return Error(400, "bad request target");
-  const auto seg = Segments(target);
-  if (seg.size() == 1 && seg[0] == "metrics") {
-    if (method != "GET") return Error(405, "only GET");
-    return {200, "text/plain; version=0.0.4", metrics_.Prometheus()};
+  static const std::vector<Handler> handlers = {
+      &RestApi::Health,        &RestApi::OpenApi,  &RestApi::ListSites, &RestApi::GetSite,
+      &RestApi::ListSessions,  &RestApi::Sources,  &RestApi::SourcesGeoJson, &RestApi::Changes,
+      &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::ExportRos, &RestApi::Rebuild,
+      &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
+  const auto path = Segments(target);
+  const auto query = ParseQuery(target);
+  Captures captures;
+  std::string allowed;
+  for (size_t i = 0; i < Routes().size(); ++i) {
+    if (!Match(path, Routes()[i].pattern, captures)) continue;
+    if (request.method != Routes()[i].method) {
+      allowed += (allowed.empty() ? "" : ", ") + std::string(Routes()[i].method);
+      continue;
+    }
+    if (const auto site = captures.find("site"); site != captures.end() && !IsValidName(site->second))
+      return Error(400, std::string("site: expected ") + kNameRule + ", got \"" + site->second + "\"");
+    return (this->*handlers[i])(request, captures, query);
   }
-  if (seg.size() < 3 || seg[0] != "api" || seg[1] != "v1") return Error(404, "no such resource: " + target);
-  if (method != "GET") return Error(405, "only GET is supported on " + target);
+  if (!allowed.empty()) return Error(405, "only " + allowed + " on " + target.substr(0, target.find('?')));
+  return Error(404, "no such resource: " + target);
+}
+
+RestResponse RestApi::Health(const RestRequest&, const Captures&, const Query&) {
+  // A read that touches the tables (a corrupt page fails it) and the
+  // writer's last transaction: both must be well for "ok".
   std::lock_guard<std::mutex> lock(mutex_);
   storage::Repository repo(*db_);
-  if (seg.size() == 3 && seg[2] == "health") {
-    // A read that touches the tables (a corrupt page fails it) and the
-    // writer's last transaction: both must be well for "ok".
-    std::string problem = storage_check_ ? storage_check_() : "";
-    if (problem.empty())
-      if (auto sites = repo.ListSites(); !sites.ok()) problem = "reading: " + sites.message();
-    if (!problem.empty()) {
-      std::fprintf(stderr, "sonomap-server: health: storage: %s\n", problem.c_str());
-      return Json(503, json::object{{"status", "storage_failing"}, {"version", kVersion},
-                                    {"detail", "the database cannot be read or written; see the server's log"}});
-    }
-    return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
+  std::string problem = storage_check_ ? storage_check_() : "";
+  if (problem.empty())
+    if (auto sites = repo.ListSites(); !sites.ok()) problem = "reading: " + sites.message();
+  if (!problem.empty()) {
+    std::fprintf(stderr, "sonomap-server: health: storage: %s\n", problem.c_str());
+    return Json(503, json::object{{"status", "storage_failing"}, {"version", kVersion},
+                                  {"detail", "the database cannot be read or written; see the server's log"}});
   }
-  if (seg[2] == "sites") {
-    if (seg.size() >= 4 && !IsValidName(seg[3]))
-      return Error(400, std::string("site: expected ") + kNameRule + ", got \"" + seg[3] + "\"");
-    if (seg.size() == 3) {
-      auto sites = repo.ListSites();
-      if (!sites.ok()) return StorageError("sites", sites.status());
-      json::array a;
-      for (const auto& s : *sites) a.push_back(SiteJson(s));
-      return Json(200, a);
+  return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
+}
+
+RestResponse RestApi::OpenApi(const RestRequest&, const Captures&, const Query&) {
+  return {200, "application/json", kOpenApiJson, ""};
+}
+
+RestResponse RestApi::Prometheus(const RestRequest&, const Captures&, const Query&) {
+  return {200, "text/plain; version=0.0.4", metrics_.Prometheus(), ""};
+}
+
+RestResponse RestApi::ListSites(const RestRequest&, const Captures&, const Query&) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto sites = storage::Repository(*db_).ListSites();
+  if (!sites.ok()) return StorageError("sites", sites.status());
+  json::array a;
+  for (const auto& s : *sites) a.push_back(SiteJson(s));
+  return Json(200, a);
+}
+
+RestApi::SiteOrError RestApi::FindSite(const std::string& name) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto site = storage::Repository(*db_).FindSite(name);
+  if (!site.ok()) return {std::nullopt, StorageError("site " + name, site.status())};
+  if (!*site) return {std::nullopt, Error(404, "no site \"" + name + "\"")};
+  return {**site, {}};
+}
+
+RestResponse RestApi::GetSite(const RestRequest&, const Captures& captures, const Query&) {
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  json::object o = SiteJson(*found.site);
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto parameters = storage::Repository(*db_).SiteParameters(found.site->id);
+  if (!parameters.ok()) return StorageError("the parameters of " + found.site->name, parameters.status());
+  boost::system::error_code ec;
+  o["parameters"] = json::parse(*parameters, ec);
+  if (ec) o["parameters"] = json::object{};
+  return Json(200, o);
+}
+
+RestResponse RestApi::ListSessions(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto sessions = storage::Repository(*db_).ListSessions(found.site->name);
+  if (!sessions.ok()) return StorageError("the sessions of " + found.site->name, sessions.status());
+  json::array a;
+  for (const auto& s : *sessions) a.push_back(SessionJson(s, false));
+  return Json(200, a);
+}
+
+RestResponse RestApi::GetSession(const RestRequest&, const Captures& captures, const Query&) {
+  const auto id = ParseId(captures.at("id"));
+  if (!id) return Error(400, "session id: expected a positive integer, got \"" + captures.at("id") + "\"");
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto session = storage::Repository(*db_).GetSession(*id);
+  if (!session.ok()) return StorageError("session " + captures.at("id"), session.status());
+  if (!*session) return Error(404, "no session " + captures.at("id"));
+  return Json(200, SessionJson(**session, true));
+}
+
+RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
+                                     std::vector<mapping::MapSource>& out,
+                                     std::vector<std::pair<int64_t, int64_t>>& sessions) {
+  method = query.count("method") ? query.at("method") : "intensity";
+  const auto& engines = mapping::EngineNames();
+  if (std::find(engines.begin(), engines.end(), method) == engines.end())
+    return Error(400, "method: expected intensity, got \"" + method + "\"");
+  double min_level = -std::numeric_limits<double>::infinity();
+  if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
+    return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
+  std::array<double, 4> box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                               std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+  if (query.count("bbox")) {
+    const std::string& text = query.at("bbox");
+    size_t k = 0, start = 0;
+    for (; k < 4; ++k) {
+      const size_t comma = k < 3 ? text.find(',', start) : text.size();
+      if (comma == std::string::npos || !ParseNumber(text.substr(start, comma - start), box[k])) break;
+      start = comma + 1;
     }
-    auto site = repo.FindSite(seg[3]);
-    if (!site.ok()) return StorageError("site " + seg[3], site.status());
-    if (!*site) return Error(404, "no site \"" + seg[3] + "\"");
-    if (seg.size() == 4) return Json(200, SiteJson(**site));
-    if (seg.size() == 5 && seg[4] == "sources") {
-      const auto query = Query(target);
-      for (const auto& [key, value] : query)
-        if (key != "method" && key != "min_level_db" && key != "bbox")
-          return Error(400, "unknown parameter \"" + key + "\" (method, min_level_db, bbox)");
-      const std::string method = query.count("method") ? query.at("method") : "intensity";
-      if (method != "intensity") return Error(400, "method: expected intensity, got \"" + method + "\"");
-      double min_level = -std::numeric_limits<double>::infinity();
-      if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
-        return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
-      std::array<double, 4> box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-                                   std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-      if (query.count("bbox")) {
-        std::string text = query.at("bbox");
-        size_t k = 0, start = 0;
-        for (; k < 4; ++k) {
-          const size_t comma = k < 3 ? text.find(',', start) : text.size();
-          if (comma == std::string::npos || !ParseNumber(text.substr(start, comma - start), box[k])) break;
-          start = comma + 1;
-        }
-        if (k < 4 || box[0] > box[2] || box[1] > box[3])
-          return Error(400, "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + text + "\"");
+    if (k < 4 || box[0] > box[2] || box[1] > box[3])
+      return Error(400, "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + text + "\"");
+  }
+  std::optional<int64_t> session;
+  if (query.count("session")) {
+    session = ParseId(query.at("session"));
+    if (!session) return Error(400, "session: expected a positive integer, got \"" + query.at("session") + "\"");
+  }
+  // Every ended session's sources: the one asked for, and who saw what.
+  std::vector<std::pair<int64_t, std::vector<mapping::MapSource>>> snapshots;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    storage::Repository repo(*db_);
+    if (session) {
+      auto record = repo.GetSession(*session);
+      if (!record.ok()) return StorageError("session " + std::to_string(*session), record.status());
+      if (!*record || (*record)->site != site.name)
+        return Error(404, "session: no session " + std::to_string(*session) + " on site \"" + site.name + "\"");
+      if ((*record)->status == "open")
+        return Error(409, "session " + std::to_string(*session) + " has not ended: its sources are taken at its end");
+    }
+    auto rows = repo.SessionSources(site.id, method);
+    if (!rows.ok()) return StorageError("the session sources of " + site.name, rows.status());
+    for (const auto& [id, text] : *rows) {
+      auto parsed = mapping::SourcesFromJson(text);
+      if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(id), parsed.status());
+      snapshots.emplace_back(id, std::move(parsed).value());
+    }
+  }
+  std::vector<mapping::MapSource> all;
+  int64_t up_to = std::numeric_limits<int64_t>::max();
+  if (session) {
+    const auto it = std::find_if(snapshots.begin(), snapshots.end(), [&](const auto& s) { return s.first == *session; });
+    if (it == snapshots.end())
+      return Error(404, "session " + std::to_string(*session) + ": no " + method +
+                            " sources stored at its end (it ended before this server kept them, or a rebuild is running)");
+    all = it->second;
+    up_to = *session;
+  } else {
+    const auto published = maps_.sources ? maps_.sources(site.id, method) : std::nullopt;
+    if (published && !published->note.empty() && published->sources.empty()) return Error(404, published->note);
+    if (published) all = published->sources;
+  }
+  for (const auto& s : all) {
+    if (s.level_db && *s.level_db < min_level) continue;
+    if (s.x < box[0] || s.x > box[2] || s.y < box[1] || s.y > box[3]) continue;
+    std::pair<int64_t, int64_t> seen{0, 0};
+    for (const auto& [id, list] : snapshots) {
+      if (id > up_to) break;
+      const bool has = std::any_of(list.begin(), list.end(),
+                                   [&](const auto& o) { return std::hypot(o.x - s.x, o.y - s.y) <= kSameSourceM; });
+      if (!has) continue;
+      if (!seen.first) seen.first = id;
+      seen.second = id;
+    }
+    out.push_back(s);
+    sessions.push_back(seen);
+  }
+  return {200, "", "", ""};
+}
+
+RestResponse RestApi::Sources(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  std::string method;
+  std::vector<mapping::MapSource> sources;
+  std::vector<std::pair<int64_t, int64_t>> sessions;
+  if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
+  json::array a;
+  for (size_t i = 0; i < sources.size(); ++i) a.push_back(SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
+  return Json(200, a);
+}
+
+RestResponse RestApi::SourcesGeoJson(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  std::string method;
+  std::vector<mapping::MapSource> sources;
+  std::vector<std::pair<int64_t, int64_t>> sessions;
+  if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
+  json::array features;
+  for (size_t i = 0; i < sources.size(); ++i) {
+    json::object properties = SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]);
+    properties.erase("x");
+    properties.erase("y");
+    features.push_back(json::object{{"type", "Feature"},
+                                    {"id", properties.at("id")},
+                                    {"geometry", json::object{{"type", "Point"}, {"coordinates", json::array{sources[i].x, sources[i].y}}}},
+                                    {"properties", std::move(properties)}});
+  }
+  // RFC 7946 coordinates are WGS 84; these are the site's local metres, said
+  // at the top so that no GIS takes them for degrees unawares.
+  json::object collection{{"type", "FeatureCollection"},
+                          {"sonomap:crs", "site-local metres: x, y in the frame of site " + found.site->name + "'s prior map"},
+                          {"features", std::move(features)}};
+  RestResponse r = Json(200, collection);
+  r.content_type = "application/geo+json";
+  return r;
+}
+
+RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"method", "from_session", "to_session", "level_db", "moved_m"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  const storage::SiteRecord& site = *found.site;
+  const std::string method = query.count("method") ? query.at("method") : "intensity";
+  const auto& engines = mapping::EngineNames();
+  if (std::find(engines.begin(), engines.end(), method) == engines.end())
+    return Error(400, "method: expected intensity, got \"" + method + "\"");
+  std::optional<int64_t> ids[2];
+  const char* keys[2] = {"from_session", "to_session"};
+  for (int k = 0; k < 2; ++k) {
+    if (!query.count(keys[k])) return Error(400, std::string(keys[k]) + ": required (a session id of site " + site.name + ")");
+    ids[k] = ParseId(query.at(keys[k]));
+    if (!ids[k]) return Error(400, std::string(keys[k]) + ": expected a positive integer, got \"" + query.at(keys[k]) + "\"");
+  }
+  mapping::ChangeThresholds thresholds;
+  if (query.count("level_db") && (!ParseNumber(query.at("level_db"), thresholds.level_db) || thresholds.level_db < 0))
+    return Error(400, "level_db: expected a number >= 0, got \"" + query.at("level_db") + "\"");
+  if (query.count("moved_m") && (!ParseNumber(query.at("moved_m"), thresholds.moved_m) || thresholds.moved_m < 0))
+    return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
+  std::vector<mapping::MapSource> lists[2];
+  std::vector<int64_t> observed;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    storage::Repository repo(*db_);
+    auto rows = repo.SessionSources(site.id, method);
+    if (!rows.ok()) return StorageError("the session sources of " + site.name, rows.status());
+    for (int k = 0; k < 2; ++k) {
+      auto record = repo.GetSession(*ids[k]);
+      if (!record.ok()) return StorageError("session " + std::to_string(*ids[k]), record.status());
+      if (!*record || (*record)->site != site.name)
+        return Error(404, std::string(keys[k]) + ": no session " + std::to_string(*ids[k]) + " on site \"" + site.name + "\"");
+      if ((*record)->status == "open")
+        return Error(409, std::string(keys[k]) + ": session " + std::to_string(*ids[k]) +
+                              " has not ended: its sources are taken at its end");
+      const auto it = std::find_if(rows->begin(), rows->end(), [&](const auto& r) { return r.first == *ids[k]; });
+      if (it == rows->end())
+        return Error(404, std::string(keys[k]) + ": session " + std::to_string(*ids[k]) + ": no " + method +
+                              " sources stored at its end");
+      auto parsed = mapping::SourcesFromJson(it->second);
+      if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(*ids[k]), parsed.status());
+      lists[k] = std::move(parsed).value();
+    }
+    auto cells = repo.SessionCells(site.id, method, *ids[1]);
+    if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[1]), cells.status());
+    observed = std::move(cells).value();
+  }
+  // "Observed by B": B changed a cell whose centre is within the radius.
+  std::sort(observed.begin(), observed.end());
+  const auto observed_by_to = [&](double x, double y) {
+    const double r = thresholds.observed_radius_m;
+    const auto lo_x = static_cast<int32_t>(std::floor((x - r - site.origin_x) / site.resolution));
+    const auto hi_x = static_cast<int32_t>(std::floor((x + r - site.origin_x) / site.resolution));
+    const auto lo_y = static_cast<int32_t>(std::floor((y - r - site.origin_y) / site.resolution));
+    const auto hi_y = static_cast<int32_t>(std::floor((y + r - site.origin_y) / site.resolution));
+    for (int32_t cx = lo_x; cx <= hi_x; ++cx)
+      for (int32_t cy = lo_y; cy <= hi_y; ++cy) {
+        const double dx = site.origin_x + (cx + 0.5) * site.resolution - x, dy = site.origin_y + (cy + 0.5) * site.resolution - y;
+        if (dx * dx + dy * dy <= r * r &&
+            std::binary_search(observed.begin(), observed.end(), mapping::CellKey{cx, cy}.Pack()))
+          return true;
       }
-      const auto sources = sources_ ? sources_((*site)->id, method) : std::nullopt;
-      json::array a;
-      int rank = 0;
-      for (const auto& src : sources.value_or(std::vector<mapping::MapSource>{})) {
-        ++rank;
-        if (src.level_db && *src.level_db < min_level) continue;
-        if (src.x < box[0] || src.x > box[2] || src.y < box[1] || src.y > box[3]) continue;
-        json::array sectors;
-        for (const auto& t : src.sectors)
-          sectors.push_back(json::object{{"from_deg", RadToDeg(t.from)}, {"to_deg", RadToDeg(t.to)},
-                                         {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
-                                         {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
-                                         {"count", t.count}});
-        a.push_back(json::object{{"id", method + "-" + std::to_string(rank)},
-                                 {"method", method},
-                                 {"x", src.x},
-                                 {"y", src.y},
-                                 {"level_db", src.level_db ? json::value(*src.level_db) : json::value(nullptr)},
-                                 {"direction_deg", src.direction ? json::value(RadToDeg(*src.direction)) : json::value(nullptr)},
-                                 {"sectors", std::move(sectors)},
-                                 {"confidence", src.confidence}});
-      }
-      return Json(200, a);
+    return false;
+  };
+  const auto changes = mapping::CompareSources(lists[0], lists[1], observed_by_to, thresholds);
+  json::array a;
+  for (const auto& c : changes)
+    a.push_back(json::object{{"kind", c.kind},
+                             {"from", c.from ? json::value(mapping::SourceToJson(*c.from)) : json::value(nullptr)},
+                             {"to", c.to ? json::value(mapping::SourceToJson(*c.to)) : json::value(nullptr)},
+                             {"distance_m", c.distance_m ? json::value(*c.distance_m) : json::value(nullptr)},
+                             {"level_change_db", c.level_change_db ? json::value(*c.level_change_db) : json::value(nullptr)}});
+  return Json(200, json::object{{"site", site.name},
+                                {"method", method},
+                                {"from_session", *ids[0]},
+                                {"to_session", *ids[1]},
+                                {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
+                                                            {"moved_m", thresholds.moved_m},
+                                                            {"level_db", thresholds.level_db},
+                                                            {"observed_radius_m", thresholds.observed_radius_m}}},
+                                {"changes", std::move(a)}});
+}
+
+RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
+                                mapping::LayerGrid& out) {
+  const auto& engines = mapping::EngineNames();
+  if (std::find(engines.begin(), engines.end(), engine) == engines.end())
+    return Error(404, "no layer \"" + engine + "\" (layers: intensity)");
+  if (!maps_.query) return Error(404, "this server keeps no maps");
+  // The feed thread fills it; a late answer lands in the shared holder.
+  struct Holder {
+    std::mutex mutex;
+    std::optional<Result<mapping::LayerGrid>> layer;
+    bool engine_found = false;
+  };
+  auto holder = std::make_shared<Holder>();
+  const bool answered = maps_.query(site.id, engine, [holder, sector](const mapping::MappingEngine* e) {
+    std::lock_guard<std::mutex> lock(holder->mutex);
+    holder->engine_found = e != nullptr;
+    if (e) holder->layer = e->Layer(sector);
+  });
+  std::lock_guard<std::mutex> lock(holder->mutex);
+  if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
+  if (!holder->engine_found) return Error(404, "site \"" + site.name + "\" has no " + engine + " map");
+  if (!holder->layer->ok()) return Error(400, holder->layer->message());
+  out = std::move(*holder->layer).value();
+  return {200, "", "", ""};
+}
+
+RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"sector", "format"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  const storage::SiteRecord& site = *found.site;
+  std::string format = query.count("format") ? query.at("format") : "";
+  if (format.empty()) format = request.accept.find("application/x-protobuf") != std::string::npos ? "protobuf" : "json";
+  if (format != "json" && format != "protobuf")
+    return Error(400, "format: expected json or protobuf, got \"" + format + "\"");
+  const std::string sector = query.count("sector") ? query.at("sector") : "max";
+  mapping::LayerGrid layer;
+  if (auto r = ReadLayer(site, captures.at("layer"), sector, layer); r.status != 200) return r;
+  if (format == "protobuf") {
+    v1::MapLayer proto;
+    proto.set_site(site.name);
+    proto.set_engine(captures.at("layer"));
+    proto.set_layer(sector);
+    proto.set_resolution(site.resolution);
+    proto.mutable_origin()->set_x(site.origin_x);
+    proto.mutable_origin()->set_y(site.origin_y);
+    proto.set_width(static_cast<uint32_t>(site.width));
+    proto.set_height(static_cast<uint32_t>(site.height));
+    proto.mutable_values()->Add(layer.values.begin(), layer.values.end());
+    proto.set_unit(layer.unit);
+    proto.set_description(layer.description);
+    return {200, "application/x-protobuf", proto.SerializeAsString(), ""};
+  }
+  json::array values;
+  values.reserve(layer.values.size());
+  for (float v : layer.values) values.push_back(std::isfinite(v) ? json::value(v) : json::value(nullptr));
+  return Json(200, json::object{{"site", site.name},
+                                {"engine", captures.at("layer")},
+                                {"layer", sector},
+                                {"description", layer.description},
+                                {"unit", layer.unit},
+                                {"resolution", site.resolution},
+                                {"origin", json::array{site.origin_x, site.origin_y}},
+                                {"width", site.width},
+                                {"height", site.height},
+                                {"values", std::move(values)}});
+}
+
+RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"sector"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  const storage::SiteRecord& site = *found.site;
+  const std::string engine = captures.at("layer");
+  const std::string sector = query.count("sector") ? query.at("sector") : "max";
+  mapping::LayerGrid layer;
+  if (auto r = ReadLayer(site, engine, sector, layer); r.status != 200) return r;
+  std::string map_bytes, last_session;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    storage::Repository repo(*db_);
+    auto bytes = repo.SiteMap(site.id);
+    if (!bytes.ok()) return StorageError("the map of " + site.name, bytes.status());
+    map_bytes = std::move(bytes).value();
+    auto sessions = repo.ListSessions(site.name);
+    if (!sessions.ok()) return StorageError("the sessions of " + site.name, sessions.status());
+    if (!sessions->empty())
+      last_session = "session " + std::to_string(sessions->back().id) + " (" + sessions->back().robot + ", " +
+                     sessions->back().status + ")";
+  }
+  v1::OccupancyGridMap proto;
+  if (!proto.ParseFromString(map_bytes)) return StorageError("the map of " + site.name, Status::Error("does not parse"));
+  auto grid = FromProto(proto);
+  if (!grid.ok()) return StorageError("the map of " + site.name, grid.status());
+  MapLayer colours;
+  colours.values = std::move(layer.values);
+  colours.unit = layer.unit;
+  double high = -std::numeric_limits<double>::infinity();
+  for (float v : colours.values)
+    if (std::isfinite(v)) high = std::max(high, static_cast<double>(v));
+  colours.high = std::isfinite(high) ? std::ceil(high) : 0.0;
+  colours.low = colours.high - 30.0;  // the loud part: 30 dB below the loudest cell
+  std::vector<MapMarker> markers;
+  const auto published = maps_.sources ? maps_.sources(site.id, engine) : std::nullopt;
+  int rank = 0;
+  for (const auto& s : published ? published->sources : std::vector<mapping::MapSource>{}) {
+    char label[64];
+    std::snprintf(label, sizeof label, "%d: %.0f dB", ++rank, s.level_db.value_or(0));
+    MapMarker m(label, {s.x, s.y});
+    m.direction = s.direction;
+    double top = -std::numeric_limits<double>::infinity();
+    for (const auto& t : s.sectors) {
+      m.rose.push_back({t.from, t.to, t.count ? std::optional<double>(t.level_db) : std::nullopt});
+      if (t.count) top = std::max(top, t.level_db);
     }
-    if (seg.size() == 5 && seg[4] == "sessions") {
-      auto sessions = repo.ListSessions(seg[3]);
-      if (!sessions.ok()) return StorageError("the sessions of " + seg[3], sessions.status());
-      json::array a;
-      for (const auto& s : *sessions) a.push_back(SessionJson(s, false));
-      return Json(200, a);
+    m.rose_top_db = std::isfinite(top) ? top : 0;
+    m.rose_floor_db = m.rose_top_db - 15;
+    markers.push_back(std::move(m));
+  }
+  const std::string title = site.name + " - " + layer.description + (last_session.empty() ? "" : " - after " + last_session);
+  auto png = RenderMapPng(*grid, title, &colours, {}, markers);
+  if (!png.ok()) return Error(500, "cannot render the map: " + png.message());
+  return {200, "image/png", std::move(png).value(), ""};
+}
+
+RestResponse RestApi::ExportRos(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  std::string map_bytes;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto bytes = storage::Repository(*db_).SiteMap(found.site->id);
+    if (!bytes.ok()) return StorageError("the map of " + found.site->name, bytes.status());
+    map_bytes = std::move(bytes).value();
+  }
+  v1::OccupancyGridMap proto;
+  if (!proto.ParseFromString(map_bytes)) return StorageError("the map of " + found.site->name, Status::Error("does not parse"));
+  auto grid = FromProto(proto);
+  if (!grid.ok()) return StorageError("the map of " + found.site->name, grid.status());
+  const std::string& name = found.site->name;
+  std::string zip = StoredZip({{name + ".pgm", EncodeMapPgm(*grid)}, {name + ".yaml", MapYaml(*grid, name + ".pgm")}});
+  return {200, "application/zip", std::move(zip), "attachment; filename=\"" + name + "-map.zip\""};
+}
+
+RestResponse RestApi::Rebuild(const RestRequest& request, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
+  if (!request.admin) return Error(403, "a rebuild needs an admin token");
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  if (!maps_.rebuild) return Error(404, "this server keeps no maps");
+  std::optional<std::string> parameters;
+  if (!request.body.empty()) {
+    boost::system::error_code ec;
+    const json::value body = json::parse(request.body, ec);
+    if (ec || !body.is_object()) return Error(400, "body: expected a JSON object such as {\"parameters\": {\"intensity\": {...}}}");
+    for (const auto& [key, value] : body.as_object())
+      if (key != "parameters") return Error(400, "body: unknown key \"" + std::string(key) + "\" (parameters)");
+    if (const auto* p = body.as_object().if_contains("parameters")) {
+      parameters = json::serialize(*p);
+      if (Status valid = mapping::ValidateEngineParameters(*parameters); !valid.ok()) return Error(400, valid.message());
     }
   }
-  if (seg[2] == "sessions" && seg.size() == 4) {
-    int64_t id = 0;
-    const auto [end, ec] = std::from_chars(seg[3].data(), seg[3].data() + seg[3].size(), id);
-    if (ec != std::errc() || end != seg[3].data() + seg[3].size() || id <= 0)
-      return Error(400, "session id: expected a positive integer, got \"" + seg[3] + "\"");
-    auto session = repo.GetSession(id);
-    if (!session.ok()) return StorageError("session " + seg[3], session.status());
-    if (!*session) return Error(404, "no session " + seg[3]);
-    return Json(200, SessionJson(**session, true));
+  int64_t id;
+  {
+    std::lock_guard<std::mutex> lock(jobs_->mutex);
+    id = jobs_->next_id++;
+    jobs_->by_id[id] = Job{id, found.site->name, "queued", 0, ""};
   }
-  return Error(404, "no such resource: " + target);
+  auto jobs = jobs_;
+  maps_.rebuild(
+      found.site->id, parameters,
+      [jobs, id](double fraction) {
+        std::lock_guard<std::mutex> lock(jobs->mutex);
+        auto& job = jobs->by_id[id];
+        job.state = "running";
+        job.progress = std::clamp(fraction, 0.0, 1.0);
+      },
+      [jobs, id](const Status& status) {
+        std::lock_guard<std::mutex> lock(jobs->mutex);
+        auto& job = jobs->by_id[id];
+        job.state = status.ok() ? "done" : "failed";
+        job.progress = status.ok() ? 1.0 : job.progress;
+        job.message = status.ok() ? "rebuilt from the stored frames" : status.message();
+      });
+  return Json(202, json::object{{"id", id}, {"kind", "rebuild"}, {"site", found.site->name}, {"state", "queued"},
+                                {"progress", 0.0}, {"status_url", "/api/v1/jobs/" + std::to_string(id)}});
+}
+
+RestResponse RestApi::GetJob(const RestRequest&, const Captures& captures, const Query&) {
+  const auto id = ParseId(captures.at("id"));
+  if (!id) return Error(400, "job id: expected a positive integer, got \"" + captures.at("id") + "\"");
+  std::lock_guard<std::mutex> lock(jobs_->mutex);
+  const auto it = jobs_->by_id.find(*id);
+  if (it == jobs_->by_id.end()) return Error(404, "no job " + captures.at("id") + " (jobs are kept until the server restarts)");
+  const Job& j = it->second;
+  return Json(200, json::object{{"id", j.id}, {"kind", "rebuild"}, {"site", j.site}, {"state", j.state},
+                                {"progress", j.progress}, {"message", j.message}});
 }
 
 }  // namespace sonomap::api

@@ -1,59 +1,131 @@
 #pragma once
-// The REST API (JSON) and /metrics, independent of the transport: a request
-// target in, a status, content type and body out.
-//
-//   GET /api/v1/health                  200 ok, or 503 when storage fails
-//   GET /api/v1/sites
-//   GET /api/v1/sites/{site}
-//   GET /api/v1/sites/{site}/sessions
-//   GET /api/v1/sites/{site}/sources?method=intensity[&min_level_db=X][&bbox=x0,y0,x1,y1]
-//   GET /api/v1/sessions/{id}
-//   GET /metrics                         (Prometheus text format)
+// The REST API (JSON, PNG, protobuf, zip) and /metrics, independent of the
+// transport: a request in, a status, content type and body out. The routes
+// are Routes(); server/api/openapi.json documents each one (a test checks
+// that the two agree) and is served at /api/v1/openapi.json.
 //
 // Reads go through their own database connection (WAL: readers never block
-// the writer), one request at a time.
+// the writer), one request at a time; map layers are read from the mapping
+// feed's engines (MapBackend::query), never from the I/O thread's state.
 
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <vector>
 #include <string>
+#include <vector>
 
 #include "common/status.h"
 #include "server/api/metrics.h"
 #include "server/mapping/mapping_engine.h"
 #include "server/storage/database.h"
+#include "server/storage/repository.h"
 
 namespace sonomap::api {
+
+struct RestRequest {
+  std::string method = "GET";
+  std::string target;   // path and query
+  std::string body;
+  std::string accept;   // the Accept header
+  bool admin = false;   // the caller may change things (admin token, or no --auth)
+};
 
 struct RestResponse {
   int status = 200;
   std::string content_type = "application/json";
   std::string body;
+  std::string content_disposition;  // for downloads; empty: none
+};
+
+// What REST needs of the maps; each function may be unset (no maps).
+struct MapBackend {
+  // The published sources of a site's engine (nullopt: no such map yet).
+  std::function<std::optional<mapping::MapSnapshot>(int64_t site_id, const std::string& engine)> sources;
+  // Runs fn on the feed's thread with the engine; false when it did not get to it in time.
+  std::function<bool(int64_t site_id, const std::string& engine, std::function<void(const mapping::MappingEngine*)> fn)> query;
+  // Starts a rebuild (parameters already validated).
+  std::function<void(int64_t site_id, std::optional<std::string> parameters, std::function<void(double)> progress,
+                     std::function<void(const Status&)> done)>
+      rebuild;
+};
+
+struct Route {
+  const char* method;
+  const char* pattern;  // "/api/v1/sites/{site}/sources"
 };
 
 class RestApi {
  public:
   RestApi(std::unique_ptr<storage::Database> reader, const Metrics& metrics);
-  // `method` as sent ("GET"); `target` the request target (path and query).
-  RestResponse Handle(const std::string& method, const std::string& target);
+  RestResponse Handle(const RestRequest& request);
+  RestResponse Handle(const std::string& method, const std::string& target) {
+    return Handle(RestRequest{method, target, "", "", true});
+  }
   // What health reports besides its own read: "" when the writer's storage
   // is fine, else its last error (for operators: health is 503 then).
   void SetStorageCheck(std::function<std::string()> check) { storage_check_ = std::move(check); }
-  // The mapping engines' sources (the feed's published snapshot): nullopt
-  // when the site has no map of that method yet.
-  using SourcesProvider =
-      std::function<std::optional<std::vector<mapping::MapSource>>(int64_t site_id, const std::string& method)>;
-  void SetSourcesProvider(SourcesProvider provider) { sources_ = std::move(provider); }
+  void SetMapBackend(MapBackend backend) { maps_ = std::move(backend); }
+
+  static const std::vector<Route>& Routes();
+  static const char* OpenApiJson();
 
  private:
+  struct Job {
+    int64_t id = 0;
+    std::string site;
+    std::string state = "queued";  // queued | running | done | failed
+    double progress = 0;
+    std::string message;
+  };
+  struct Jobs {
+    std::mutex mutex;
+    int64_t next_id = 1;
+    std::map<int64_t, Job> by_id;
+  };
+  using Captures = std::map<std::string, std::string>;
+  using Query = std::map<std::string, std::string>;
+  using Handler = RestResponse (RestApi::*)(const RestRequest&, const Captures&, const Query&);
+
   RestResponse StorageError(const std::string& what, const Status& status);
+  RestResponse Health(const RestRequest&, const Captures&, const Query&);
+  RestResponse OpenApi(const RestRequest&, const Captures&, const Query&);
+  RestResponse ListSites(const RestRequest&, const Captures&, const Query&);
+  RestResponse GetSite(const RestRequest&, const Captures&, const Query&);
+  RestResponse ListSessions(const RestRequest&, const Captures&, const Query&);
+  RestResponse Sources(const RestRequest&, const Captures&, const Query&);
+  RestResponse SourcesGeoJson(const RestRequest&, const Captures&, const Query&);
+  RestResponse Changes(const RestRequest&, const Captures&, const Query&);
+  RestResponse LayerRaw(const RestRequest&, const Captures&, const Query&);
+  RestResponse LayerPng(const RestRequest&, const Captures&, const Query&);
+  RestResponse ExportRos(const RestRequest&, const Captures&, const Query&);
+  RestResponse Rebuild(const RestRequest&, const Captures&, const Query&);
+  RestResponse GetJob(const RestRequest&, const Captures&, const Query&);
+  RestResponse GetSession(const RestRequest&, const Captures&, const Query&);
+  RestResponse Prometheus(const RestRequest&, const Captures&, const Query&);
+
+  // The site named in the path, or the response to give instead.
+  struct SiteOrError {
+    std::optional<storage::SiteRecord> site;
+    RestResponse error;
+  };
+  SiteOrError FindSite(const std::string& name);
+  // The sources a query asks for (live, or at a session's end), filtered;
+  // `sessions` gets each one's (first, last) session (0: none). A response
+  // with a status other than 200 is the one to give instead.
+  RestResponse CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
+                              std::vector<mapping::MapSource>& out, std::vector<std::pair<int64_t, int64_t>>& sessions);
+  // The engine's layer, or the response to give instead.
+  RestResponse ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
+                         mapping::LayerGrid& out);
+
   std::function<std::string()> storage_check_;
-  SourcesProvider sources_;
-  std::mutex mutex_;
+  MapBackend maps_;
+  std::shared_ptr<Jobs> jobs_ = std::make_shared<Jobs>();
+  std::mutex mutex_;  // db_
   std::unique_ptr<storage::Database> db_;
-  const Metrics& metrics_;
+  const api::Metrics& metrics_;
 };
 
 }  // namespace sonomap::api

@@ -89,11 +89,49 @@ void MapFeed::Stop(bool flush) {
   if (thread_.joinable()) thread_.join();
 }
 
-std::optional<std::vector<mapping::MapSource>> MapFeed::Sources(int64_t site_id, const std::string& engine) const {
+std::optional<mapping::MapSnapshot> MapFeed::Sources(int64_t site_id, const std::string& engine) const {
   std::lock_guard<std::mutex> lock(mutex_);
   const auto it = published_.find({site_id, engine});
   if (it == published_.end()) return std::nullopt;
   return it->second;
+}
+
+bool MapFeed::Query(int64_t site_id, const std::string& engine, EngineQuery fn, std::chrono::milliseconds timeout) {
+  auto done = std::make_shared<std::promise<void>>();
+  auto ready = done->get_future();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stopping_) return false;
+    queries_.push_back({site_id, engine, std::move(fn), std::move(done)});
+  }
+  wake_.notify_one();
+  if (ready.wait_for(timeout) != std::future_status::ready) return false;
+  try {
+    ready.get();  // a promise dropped unset (the feed ended) throws
+    return true;
+  } catch (const std::future_error&) {
+    return false;
+  }
+}
+
+void MapFeed::RunQueries() {
+  std::deque<PendingQuery> queries;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    queries.swap(queries_);
+  }
+  for (auto& q : queries) {
+    const mapping::MappingEngine* engine = nullptr;
+    if (auto site = SiteFor(q.site_id); site.ok())
+      for (const auto& e : (*site)->engines)
+        if (e->name() == q.engine) engine = e.get();
+    try {
+      q.fn(engine);
+    } catch (const std::exception& ex) {
+      std::fprintf(stderr, "sonomap-server: mapping feed: a query failed: %s\n", ex.what());
+    }
+    q.done->set_value();
+  }
 }
 
 MapFeedStats MapFeed::stats() const {
@@ -132,7 +170,8 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& engine : site.engines) published_[{site_id, engine->name()}] = engine->MapSources();
+    for (const auto& engine : site.engines)
+      published_[{site_id, engine->name()}] = {engine->MapSources(), engine->Note()};
   }
   sites_[site_id] = std::move(site);
   return OkStatus();
@@ -249,14 +288,15 @@ Status MapFeed::Store() {
     }
     SONOMAP_RETURN_IF_ERROR(repository_.Commit());
     // What is durable is what REST shows: the sources of every touched engine.
-    std::vector<std::pair<std::pair<int64_t, std::string>, std::vector<mapping::MapSource>>> fresh;
+    std::vector<std::pair<std::pair<int64_t, std::string>, mapping::MapSnapshot>> fresh;
     for (auto& [id, site] : sites_) {
       if (!site.touched) continue;
       site.touched = false;
       for (auto& d : site.dirty) d.Clear();
       for (auto& d : site.session_dirty) d.clear();
       site.snapshots.clear();
-      for (const auto& engine : site.engines) fresh.push_back({{id, engine->name()}, engine->MapSources()});
+      for (const auto& engine : site.engines)
+        fresh.push_back({{id, engine->name()}, {engine->MapSources(), engine->Note()}});
     }
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto& [key, sources] : fresh) published_[key] = std::move(sources);
@@ -327,7 +367,7 @@ void MapFeed::Loop() {
     {
       std::unique_lock<std::mutex> lock(mutex_);
       wake_.wait(lock, [&] {
-        return stopping_ || stats_.committed > stats_.applied || !rebuilds_.empty() ||
+        return stopping_ || stats_.committed > stats_.applied || !rebuilds_.empty() || !queries_.empty() ||
                (!waiters_.empty() && stats_.stored < stats_.committed) ||
                std::any_of(waiters_.begin(), waiters_.end(), [&](const auto& w) { return w.first <= stats_.stored; });
       });
@@ -337,7 +377,11 @@ void MapFeed::Loop() {
       rebuilds.assign(std::make_move_iterator(rebuilds_.begin()), std::make_move_iterator(rebuilds_.end()));
       rebuilds_.clear();
     }
-    if (stopping && !flush) return;
+    if (stopping && !flush) {
+      RunQueries();
+      return;
+    }
+    RunQueries();
     for (const auto& request : rebuilds) DoRebuild(request);
     bool caught_up = true;
     if (behind && !options_.factory) {
@@ -384,7 +428,7 @@ void MapFeed::Loop() {
     for (auto& done : ready) done();
     if (stopping) {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (stats_.committed <= stats_.applied && rebuilds_.empty()) return;
+      if (stats_.committed <= stats_.applied && rebuilds_.empty() && queries_.empty()) return;
     }
   }
 }

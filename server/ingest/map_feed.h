@@ -18,7 +18,9 @@
 
 #include <condition_variable>
 #include <deque>
+#include <chrono>
 #include <functional>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -81,7 +83,15 @@ class MapFeed {
 
   // The sources of a site's engine as of the last store (what is durable),
   // from any thread; nullopt when the site has no such engine yet.
-  std::optional<std::vector<mapping::MapSource>> Sources(int64_t site_id, const std::string& engine) const;
+  std::optional<mapping::MapSnapshot> Sources(int64_t site_id, const std::string& engine) const;
+
+  // Runs `fn` on the feed thread with the site's engine of that name (null
+  // when there is none), between items: it sees the map as applied so far.
+  // Returns false when the feed did not get to it within `timeout` (busy
+  // rebuilding, or stopped); `fn` may then still run later, so it must own
+  // what it writes to.
+  using EngineQuery = std::function<void(const mapping::MappingEngine* engine)>;
+  bool Query(int64_t site_id, const std::string& engine, EngineQuery fn, std::chrono::milliseconds timeout);
 
   // Ends the thread. flush = false drops what is applied but not stored, as
   // a crash would (for tests of recovery).
@@ -127,8 +137,16 @@ class MapFeed {
   MapFeedStats stats_;
   std::vector<std::pair<int64_t, std::function<void()>>> waiters_;
   std::deque<RebuildRequest> rebuilds_;
+  struct PendingQuery {
+    int64_t site_id;
+    std::string engine;
+    EngineQuery fn;
+    std::shared_ptr<std::promise<void>> done;
+  };
+  std::deque<PendingQuery> queries_;
+  void RunQueries();
   ChangeListener change_listener_;
-  std::map<std::pair<int64_t, std::string>, std::vector<mapping::MapSource>> published_;  // under mutex_
+  std::map<std::pair<int64_t, std::string>, mapping::MapSnapshot> published_;  // under mutex_
   bool stopping_ = false, flush_on_stop_ = true;
   std::thread thread_;
 };

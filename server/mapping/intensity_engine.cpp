@@ -1,6 +1,8 @@
 #include "server/mapping/intensity_engine.h"
 
 #include <algorithm>
+#include <charconv>
+#include <limits>
 #include <cmath>
 #include <cstring>
 
@@ -123,7 +125,7 @@ Result<std::unique_ptr<IntensityEngine>> IntensityEngine::Create(const SiteConte
 }
 
 IntensityEngine::IntensityEngine(IntensityParameters params, const OccupancyGrid& grid)
-    : params_(params), resolution_(grid.resolution()), origin_(grid.origin()) {
+    : params_(params), resolution_(grid.resolution()), origin_(grid.origin()), width_(grid.width()), height_(grid.height()) {
   const int reach = static_cast<int>(std::floor(params_.delta_m / resolution_ + 1e-9));
   neighbourhood_.push_back({0, 0});
   for (int dy = -reach; dy <= reach; ++dy)
@@ -183,10 +185,13 @@ const ArrayResponse* IntensityEngine::ResponseFor(const FrameOrigin& origin, con
 
 Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) {
   const sensor::AudioScan* scan = frame.Scan(params_.method);
-  if (!scan) return Status::Error(std::string("frame ") + std::to_string(frame.seq) + ": no " +
-                                  sensor::MethodName(params_.method) + " scan (the intensity map needs it)");
-  if (params_.method == sensor::DoaMethod::kSrp && !scan->calibrated)
-    return Status::Error("frame " + std::to_string(frame.seq) + ": the srp scan is not calibrated (Pa²)");
+  if (!scan || (params_.method == sensor::DoaMethod::kSrp && !scan->calibrated)) {
+    ++frames_without_scan_;
+    missing_scan_ = !scan ? std::string("no ") + sensor::MethodName(params_.method) + " scan"
+                          : "an srp scan that is not calibrated (Pa²)";
+    return Status::Error("frame " + std::to_string(frame.seq) + ": " + missing_scan_ + " (the intensity map needs it)");
+  }
+  ++frames_mapped_;
   const size_t n = scan->powers.size();
   if (n == 0) return OkStatus();
   const double step = kTwoPi / static_cast<double>(n);
@@ -317,6 +322,30 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
 
 Status IntensityEngine::EndSession(int64_t, ChangeSet&) { return OkStatus(); }
 
+std::string IntensityEngine::StateBytes() const {
+  std::string out;
+  out.append(reinterpret_cast<const char*>(&frames_mapped_), 8);
+  out.append(reinterpret_cast<const char*>(&frames_without_scan_), 8);
+  out += missing_scan_;
+  return out;
+}
+
+Status IntensityEngine::LoadState(std::string_view bytes) {
+  if (bytes.empty()) return OkStatus();  // stored before the counters were
+  if (bytes.size() < 16) return Status::Error("intensity state: " + std::to_string(bytes.size()) + " bytes, expected 16 or more");
+  std::memcpy(&frames_mapped_, bytes.data(), 8);
+  std::memcpy(&frames_without_scan_, bytes.data() + 8, 8);
+  missing_scan_ = std::string(bytes.substr(16));
+  return OkStatus();
+}
+
+std::string IntensityEngine::Note() const {
+  if (frames_mapped_ > 0 || frames_without_scan_ == 0) return "";
+  return "no intensity map: none of the site's " + std::to_string(frames_without_scan_) + " frames has a calibrated " +
+         sensor::MethodName(params_.method) + " scan (the last had " + missing_scan_ +
+         "); stream with --methods srp (or srp,music)";
+}
+
 std::string IntensityEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return "";
@@ -346,6 +375,43 @@ Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
   }
   cells_[key] = std::move(cell);
   return OkStatus();
+}
+
+std::vector<std::string> IntensityEngine::LayerNames() const {
+  std::vector<std::string> out{"max"};
+  for (int t = 1; t <= params_.sectors; ++t) out.push_back(std::to_string(t));
+  return out;
+}
+
+Result<LayerGrid> IntensityEngine::Layer(const std::string& name) const {
+  int sector = -1;  // -1: max
+  if (name != "max") {
+    int t = 0;
+    const auto [end, ec] = std::from_chars(name.data(), name.data() + name.size(), t);
+    if (ec != std::errc() || end != name.data() + name.size() || t < 1 || t > params_.sectors)
+      return Status::Error("sector: expected max or 1.." + std::to_string(params_.sectors) + ", got \"" + name + "\"");
+    sector = t - 1;
+  }
+  LayerGrid layer;
+  layer.unit = "dB re 1 m";
+  const double width_deg = 360.0 / params_.sectors;
+  char text[128];
+  if (sector < 0) std::snprintf(text, sizeof text, "intensity, max over %d sectors", params_.sectors);
+  else std::snprintf(text, sizeof text, "intensity, sector %d (%.0f-%.0f deg)", sector + 1, width_deg * sector, width_deg * (sector + 1));
+  layer.description = text;
+  layer.values.assign(static_cast<size_t>(width_) * static_cast<size_t>(height_), std::numeric_limits<float>::quiet_NaN());
+  const double re_1m = 20.0 * std::log10(params_.rho0_m);
+  for (const auto& [key, cell] : cells_) {
+    if (key.x < 0 || key.y < 0 || key.x >= width_ || key.y >= height_) continue;  // beyond the prior map
+    if (cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    std::optional<double> level;
+    if (sector < 0) level = MaxLevel(key);
+    else if (cell.sectors[static_cast<size_t>(sector)].count > 0) level = cell.sectors[static_cast<size_t>(sector)].level_db;
+    if (level)
+      layer.values[static_cast<size_t>(key.y) * static_cast<size_t>(width_) + static_cast<size_t>(key.x)] =
+          static_cast<float>(*level + re_1m);
+  }
+  return layer;
 }
 
 std::optional<double> IntensityEngine::MaxLevel(CellKey key) const {

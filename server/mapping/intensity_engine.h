@@ -136,14 +136,20 @@ class IntensityEngine : public MappingEngine {
   Status EndSession(int64_t session_id, ChangeSet& changed) override;
   std::string CellBytes(CellKey key) const override;
   Status LoadCell(CellKey key, std::string_view bytes) override;
-  std::string StateBytes() const override { return ""; }
-  Status LoadState(std::string_view) override { return OkStatus(); }
+  // The state: how many frames were mapped and how many had no usable scan.
+  std::string StateBytes() const override;
+  Status LoadState(std::string_view bytes) override;
+  std::string Note() const override;
 
   // Strongest first.
   std::vector<IntensitySource> Sources() const;
   std::vector<MapSource> MapSources() const override;
   const IntensityParameters& parameters() const { return params_; }
   size_t observed_cells() const { return cells_.size(); }
+  // "max" (max over observed sectors) and "1".."T" (sector t, counter-
+  // clockwise from +x), dB re 1 m, cells with more than K_min updates.
+  std::vector<std::string> LayerNames() const override;
+  Result<LayerGrid> Layer(const std::string& name) const override;
   // The max-over-sectors level of a cell, if observed.
   std::optional<double> MaxLevel(CellKey key) const;
 
@@ -164,8 +170,11 @@ class IntensityEngine : public MappingEngine {
   IntensityParameters params_;
   double resolution_;
   Eigen::Vector2d origin_;
+  int width_, height_;  // the prior map's, for layers
   std::vector<CellKey> neighbourhood_;  // offsets within δ, (0, 0) first
   std::unordered_map<CellKey, Cell, CellKeyHash> cells_;
+  uint64_t frames_mapped_ = 0, frames_without_scan_ = 0;
+  std::string missing_scan_;  // what the last refused frame lacked
   // Per-frame scratch, kept to avoid allocating: the nearest ray per azimuth.
   std::vector<double> best_gap_, best_range_;
   std::vector<uint8_t> best_laser_;  // index into the frame's lasers

@@ -51,6 +51,14 @@ struct MapSource {
   double confidence = 0;                // in [0, 1], engine-defined
 };
 
+// One layer of a map: values row-major over the prior map's cells (y up),
+// NaN where the map holds nothing.
+struct LayerGrid {
+  std::vector<float> values;
+  std::string unit;         // "dB re 1 m", "probability", ...
+  std::string description;  // for titles and legends
+};
+
 class MappingEngine {
  public:
   virtual ~MappingEngine() = default;
@@ -59,7 +67,7 @@ class MappingEngine {
 
   // One frame, after every frame committed before it. Adds each cell it
   // changed to `changed`. An error (a frame the engine cannot use) leaves the
-  // engine as it was.
+  // map as it was (the engine may count it, for Note()).
   virtual Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) = 0;
   // The session has ended (after its last frame).
   virtual Status EndSession(int64_t session_id, ChangeSet& changed) = 0;
@@ -74,6 +82,23 @@ class MappingEngine {
 
   // The sources the map shows now, strongest first.
   virtual std::vector<MapSource> MapSources() const { return {}; }
+  // Why the map is empty when its input cannot make one ("" otherwise),
+  // e.g. frames without the scan the engine reads.
+  virtual std::string Note() const { return ""; }
+
+  // The map as layers on the cells of the site's prior map (same origin,
+  // resolution and size), by name; an unknown name is an error that lists
+  // the names.
+  virtual std::vector<std::string> LayerNames() const { return {}; }
+  virtual Result<LayerGrid> Layer(const std::string& name) const {
+    return Status::Error("layer \"" + name + "\": engine " + this->name() + " has no layers");
+  }
+};
+
+// What the feed publishes of an engine after each store (what is durable).
+struct MapSnapshot {
+  std::vector<MapSource> sources;
+  std::string note;  // MappingEngine::Note()
 };
 
 // What an engine is made from: the site, its prior map and its parameters.

@@ -74,19 +74,25 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
         ->Run(parser_->release());
     return;
   }
-  // Viewers and admins may read; with --auth a bearer token is required.
-  if (shared_.auth.enabled()) {
+  // Viewers and admins may read, admins change; with --auth a bearer token
+  // is required (health excepted, for orchestrators' probes).
+  const std::string target(req.target());
+  const std::string path = target.substr(0, target.find('?'));
+  bool admin = !shared_.auth.enabled();
+  if (shared_.auth.enabled() && path != "/api/v1/health") {
     const auto who = shared_.auth.Check(token);
     if (!who || who->role == Role::kAgent) {
       ++shared_.metrics.auth_failures;
       return Respond(JsonError(401, "a viewer or admin token is required"));
     }
+    admin = who->role == Role::kAdmin;
   }
-  const std::string target(req.target());
-  const std::string path = target.substr(0, target.find('?'));
   if (!shared_.options.web_root.empty() && path.rfind("/api/", 0) != 0 && path != "/metrics") return ServeFile(req.method(), target);
-  const api::RestResponse r = shared_.rest.Handle(std::string(req.method_string()), target);
-  Respond(Reply(r.status, r.body, r.content_type));
+  const api::RestResponse r = shared_.rest.Handle(
+      api::RestRequest{std::string(req.method_string()), target, req.body(), std::string(req[http::field::accept]), admin});
+  StringResponse res = Reply(r.status, r.body, r.content_type);
+  if (!r.content_disposition.empty()) res.set(http::field::content_disposition, r.content_disposition);
+  Respond(std::move(res));
 }
 
 // A static file under --web (static_files.h decides which, if any).

@@ -173,10 +173,17 @@ TEST_F(ServerTest, TokensAreRequiredWithAuth) {
   ASSERT_TRUE(server.WaitFor("listening on")) << server.text;
   ASSERT_TRUE(server.WaitFor("\n"));
   const uint16_t port = Port(server);
-  EXPECT_EQ(Get(port, "/api/v1/health").status, 401);
-  EXPECT_EQ(Get(port, "/api/v1/health", "wrong-token-0123456789").status, 401);
-  EXPECT_EQ(Get(port, "/api/v1/health", "agent-token-0123456789").status, 401);
-  EXPECT_EQ(Get(port, "/api/v1/health", "viewer-token-0123456789").status, 200);
+  EXPECT_EQ(Get(port, "/api/v1/sites").status, 401);
+  EXPECT_EQ(Get(port, "/api/v1/sites", "wrong-token-0123456789").status, 401);
+  EXPECT_EQ(Get(port, "/api/v1/sites", "agent-token-0123456789").status, 401);
+  EXPECT_EQ(Get(port, "/api/v1/sites", "viewer-token-0123456789").status, 200);
+  // Health answers without a token (orchestrators' probes), and tells nothing but health.
+  EXPECT_EQ(Get(port, "/api/v1/health").status, 200);
+  // A viewer may read but not rebuild.
+  EXPECT_EQ(Request(port, http::verb::post, "/api/v1/sites/lab/rebuild",
+                    {{http::field::authorization, "Bearer viewer-token-0123456789"}})
+                .status,
+            403);
 }
 
 TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
