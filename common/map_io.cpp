@@ -240,16 +240,17 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
   };
   cv::rectangle(image, cv::Rect(kMargin - 1, kMargin - 1, w + 2, h + 2), cv::Scalar(0, 0, 0));
   const auto label = [&](const std::string& text, cv::Point at, const cv::Scalar& colour, double size = 0.45) {
+    cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, size, cv::Scalar(255, 255, 255), 3, cv::LINE_AA);  // a halo
     cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, size, colour, 1, cv::LINE_AA);
   };
   for (size_t i = 1; i < trajectory.size(); ++i)
     cv::line(image, pixel(trajectory[i - 1]), pixel(trajectory[i]), cv::Scalar(200, 90, 20), 2, cv::LINE_AA);
   if (!trajectory.empty()) cv::circle(image, pixel(trajectory.front()), 4, cv::Scalar(200, 90, 20), cv::FILLED);
-  const cv::Scalar marker_colour = layer ? cv::Scalar(255, 220, 0) : cv::Scalar(30, 30, 220);
+  const cv::Scalar marker_colour = layer ? cv::Scalar(200, 120, 0) : cv::Scalar(30, 30, 220);
   for (const MapMarker& s : sources) {
     const cv::Point p = pixel(s.position);
     // The rose: image y points down, so world angles are negated.
-    constexpr double kRosePx = 28;
+    constexpr double kRosePx = 22;
     const double rose_span = std::max(s.rose_top_db - s.rose_floor_db, 1e-9);
     for (const auto& petal : s.rose) {
       const double from_deg = -RadToDeg(petal.to), to_deg = -RadToDeg(petal.from);
@@ -260,7 +261,10 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
       }
       const double t = std::clamp((*petal.level_db - s.rose_floor_db) / rose_span, 0.08, 1.0);
       const int r = static_cast<int>(std::lround(kRosePx * t));
-      cv::ellipse(image, p, {r, r}, 0, from_deg, to_deg, cv::Scalar(80, 200, 80), cv::FILLED, cv::LINE_AA);
+      // Half-transparent, so that the layer shows through.
+      cv::Mat petal_layer = image.clone();
+      cv::ellipse(petal_layer, p, {r, r}, 0, from_deg, to_deg, cv::Scalar(80, 200, 80), cv::FILLED, cv::LINE_AA);
+      cv::addWeighted(petal_layer, 0.55, image, 0.45, 0, image);
       cv::ellipse(image, p, {r, r}, 0, from_deg, to_deg, cv::Scalar(20, 90, 20), 1, cv::LINE_AA);
     }
     if (s.direction) {
@@ -270,14 +274,14 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
     }
     cv::circle(image, p, 5, marker_colour, cv::FILLED);
     cv::circle(image, p, 5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
-    label(s.label, {p.x + 7, p.y - 7}, layer ? cv::Scalar(255, 255, 255) : marker_colour);
+    label(s.label, {p.x + 7, p.y - 7}, marker_colour);
   }
   // The world origin, when it is on the map.
   const cv::Point o = pixel(Eigen::Vector2d::Zero());
   if (o.x >= kMargin && o.x <= kMargin + w && o.y >= kMargin && o.y <= kMargin + h) {
     cv::arrowedLine(image, o, {o.x + 25, o.y}, cv::Scalar(0, 0, 200), 1, cv::LINE_AA, 0, 0.3);
     cv::arrowedLine(image, o, {o.x, o.y - 25}, cv::Scalar(0, 150, 0), 1, cv::LINE_AA, 0, 0.3);
-    label("origin", {o.x + 4, o.y + 14}, layer ? cv::Scalar(255, 255, 255) : cv::Scalar(0, 0, 0));
+    label("origin", {o.x + 4, o.y + 14}, cv::Scalar(0, 0, 0));
   }
   // A scale bar of a round length about a fifth of the width.
   const double width_m = grid.width() * grid.resolution();

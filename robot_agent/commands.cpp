@@ -108,8 +108,11 @@ const std::vector<CliOption> kSimOptions = {
     {"quiet", "", "no progress output", ""},
 };
 
+// a, then the options of b that a does not already have (by name).
 std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b) {
-  a.insert(a.end(), b.begin(), b.end());
+  for (const auto& option : b)
+    if (std::none_of(a.begin(), a.end(), [&](const CliOption& o) { return o.name == option.name; }))
+      a.push_back(option);
   return a;
 }
 
@@ -346,6 +349,8 @@ const std::vector<CliOption> kFrameOptions = {
     {"azimuths", "N", "steering directions", "the scenario's or recording's"},
     {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the scenario's or recording's"},
     {"particles", "N", "particle filter size", "500"},
+    {"map", "FILE.yaml", "localise on this prior map (ROS map_server YAML, e.g. a site's from GET /api/v1/sites/SITE/export/ros)",
+     "the scenario's or recording's"},
     {"out", "FILE", "write the frames to FILE (sonomap-frames/1)", "none: summary only"},
     {"server", "ws://HOST:PORT", "stream the frames to sonomap-server", ""},
     {"site", "NAME", "with --server: the site (its prior map is sent when new)", ""},
@@ -389,7 +394,15 @@ Result<std::string> AgentToken(const CliArgs& args) {
 // for; the summary goes to stdout.
 int BuildFrames(const char* command, sensors::SensorSource& source, const CliArgs& args,
                 const std::vector<std::string>& inputs) {
-  const auto& setup = source.setup();
+  // The robot localises on --map when given (a site's map, exported from
+  // the server), else on the source's own prior map; it is also the map its
+  // Hello sends.
+  sensors::SensorSetup setup = source.setup();
+  if (const auto map = args.Get("map")) {
+    auto loaded = LoadMap(*map);
+    if (!loaded.ok()) return Fail(command, "--map: " + loaded.message());
+    setup.map = std::move(loaded).value();
+  }
   frames::FrameBuilderOptions options;
   options.processing = setup.processing;
   if (const Status s = ApplyProcessingFlags(args, setup.array, *options.processing); !s.ok()) return Fail(command, s.message());

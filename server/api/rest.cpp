@@ -475,12 +475,11 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
       if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(*ids[k]), parsed.status());
       lists[k] = std::move(parsed).value();
     }
-    auto cells = repo.SessionCells(site.id, method, *ids[1]);
+    auto cells = repo.SessionCells(site.id, method, *ids[1], storage::Repository::SessionCellKind::kSeen);
     if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[1]), cells.status());
     observed = std::move(cells).value();
   }
-  // "Observed by B": B changed a cell whose centre is within the radius.
-  std::sort(observed.begin(), observed.end());
+  // "Observed by B": B saw a cell whose centre is within the radius.
   const auto observed_by_to = [&](double x, double y) {
     const double r = thresholds.observed_radius_m;
     const auto lo_x = static_cast<int32_t>(std::floor((x - r - site.origin_x) / site.resolution));

@@ -157,6 +157,7 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
   site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
   site.dirty.resize(site.engines.size());
   site.session_dirty.resize(site.engines.size());
+  site.session_seen.resize(site.engines.size());
   site.watermarks.assign(site.engines.size(), 0);
   for (size_t e = 0; e < site.engines.size() && !fresh; ++e) {
     auto& engine = *site.engines[e];
@@ -201,6 +202,25 @@ mapping::FrameOrigin MapFeed::OriginOf(const storage::FeedItem& item) {
   return {item.session_id, item.robot, it->second};
 }
 
+std::string MapFeed::SessionSourcesJson(const Site& site, size_t e, int64_t session_id) {
+  const auto& engine = *site.engines[e];
+  std::vector<int64_t> updated;
+  if (auto stored = repository_.SessionCells(site.context.site_id, engine.name(), session_id,
+                                             storage::Repository::SessionCellKind::kUpdated);
+      stored.ok())
+    updated = std::move(stored).value();
+  else
+    std::fprintf(stderr, "sonomap-server: mapping feed: session %lld: %s\n", static_cast<long long>(session_id),
+                 stored.message().c_str());
+  if (const auto it = site.session_dirty[e].find(session_id); it != site.session_dirty[e].end())
+    for (const auto& key : it->second.keys()) updated.push_back(key.Pack());
+  std::sort(updated.begin(), updated.end());
+  const std::function<bool(mapping::CellKey)> region = [&](mapping::CellKey key) {
+    return std::binary_search(updated.begin(), updated.end(), key.Pack());
+  };
+  return mapping::SourcesToJson(engine.MapSourcesWithin(region));
+}
+
 uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied) {
   uint64_t errors = 0;
   bool frame_decoded = false;
@@ -233,10 +253,12 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     site.watermarks[e] = item.commit_id;
     site.dirty[e].Merge(changed);
     if (item.end) {
-      // What the session saw: the map's sources at its end.
-      site.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.MapSources())});
-    } else {
+      site.snapshots.push_back({e, item.session_id, item.commit_id, SessionSourcesJson(site, e, item.session_id)});
+    } else if (frame_decoded) {
       site.session_dirty[e][item.session_id].Merge(changed);
+      mapping::ChangeSet seen;
+      engine.SeenCells(origin, frame, seen);
+      site.session_seen[e][item.session_id].Merge(seen);
     }
     if (listener && !changed.empty()) listener(item.site_id, engine.name(), changed);
   }
@@ -270,13 +292,15 @@ Status MapFeed::Store() {
         cells.reserve(site.dirty[e].size());
         for (const auto& key : site.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
         Status saved = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells);
-        for (const auto& [session, keys] : site.session_dirty[e]) {
-          if (!saved.ok()) break;
-          std::vector<int64_t> packed;
-          packed.reserve(keys.size());
-          for (const auto& key : keys.keys()) packed.push_back(key.Pack());
-          saved = repository_.AddSessionCells(id, engine.name(), session, packed);
-        }
+        for (const auto& [kind, by_session] : {std::pair{storage::Repository::SessionCellKind::kUpdated, &site.session_dirty[e]},
+                                               std::pair{storage::Repository::SessionCellKind::kSeen, &site.session_seen[e]}})
+          for (const auto& [session, keys] : *by_session) {
+            if (!saved.ok()) break;
+            std::vector<int64_t> packed;
+            packed.reserve(keys.size());
+            for (const auto& key : keys.keys()) packed.push_back(key.Pack());
+            saved = repository_.AddSessionCells(id, engine.name(), session, kind, packed);
+          }
         for (const auto& snapshot : site.snapshots)
           if (saved.ok() && snapshot.engine == e)
             saved = repository_.SaveSessionSources(id, engine.name(), snapshot.session_id, snapshot.commit_id, snapshot.sources_json);
@@ -294,6 +318,7 @@ Status MapFeed::Store() {
       site.touched = false;
       for (auto& d : site.dirty) d.Clear();
       for (auto& d : site.session_dirty) d.clear();
+      for (auto& d : site.session_seen) d.clear();
       site.snapshots.clear();
       for (const auto& engine : site.engines)
         fresh.push_back({{id, engine->name()}, {engine->MapSources(), engine->Note()}});

@@ -104,8 +104,8 @@ class MapFeed {
     std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
     std::vector<int64_t> watermarks;          // per engine, as stored or applied
     std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
-    // Per engine: the cells each session changed since the last store.
-    std::vector<std::map<int64_t, mapping::ChangeSet>> session_dirty;
+    // Per engine: the cells each session updated and saw since the last store.
+    std::vector<std::map<int64_t, mapping::ChangeSet>> session_dirty, session_seen;
     struct Snapshot {
       size_t engine;
       int64_t session_id, commit_id;
@@ -122,6 +122,9 @@ class MapFeed {
   // watermark is past it); returns the errors.
   uint64_t ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied);
   mapping::FrameOrigin OriginOf(const storage::FeedItem& item);
+  // The sources a session heard: the engine's, within the cells it updated
+  // (stored and pending).
+  std::string SessionSourcesJson(const Site& site, size_t engine, int64_t session_id);
   Status Store();
   void DoRebuild(const RebuildRequest& request);
   void Loop();

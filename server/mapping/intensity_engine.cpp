@@ -423,14 +423,30 @@ std::optional<double> IntensityEngine::MaxLevel(CellKey key) const {
   return best;
 }
 
-std::vector<IntensitySource> IntensityEngine::Sources() const {
+void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, ChangeSet& seen) const {
+  for (const sensor::LaserScan& laser : frame.lasers) {
+    const Pose2 mounting = frame.pose * laser.mounting;  // the laser in the world
+    for (size_t i = 0; i < laser.ranges.size(); ++i) {
+      const double r = laser.ranges[i];
+      if (!std::isfinite(r)) continue;
+      const double a = mounting.theta + laser.angle_min + laser.angle_increment * static_cast<double>(i);
+      const Eigen::Vector2d hit = mounting.translation() + r * Eigen::Vector2d(std::cos(a), std::sin(a));
+      const double rho = (hit - frame.pose.translation()).norm();
+      if (rho < params_.d_min_m || rho > params_.d_max_m) continue;
+      seen.Touch(KeyOf(hit));
+    }
+  }
+}
+
+std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(CellKey)>* region) const {
   struct Candidate {
     CellKey key;
     double level;
   };
   std::vector<Candidate> candidates;
+  const auto inside = [&](CellKey key) { return !region || (*region)(key); };
   for (const auto& [key, cell] : cells_) {
-    if (cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    if (cell.updates <= static_cast<uint32_t>(params_.min_updates) || !inside(key)) continue;
     if (const auto level = MaxLevel(key)) candidates.push_back({key, *level});
   }
   // Strongest first; ties by key, so the result does not depend on the hash map's order.
@@ -465,7 +481,7 @@ std::vector<IntensitySource> IntensityEngine::Sources() const {
         if (std::hypot(dx, dy) * resolution_ > extent + 1e-9) continue;
         const CellKey key{c.key.x + dx, c.key.y + dy};
         const auto it = cells_.find(key);
-        if (it == cells_.end()) continue;
+        if (it == cells_.end() || !inside(key)) continue;
         const auto level = MaxLevel(key);
         if (!level) continue;
         const double w = static_cast<double>(it->second.updates) * std::pow(10.0, (*level - c.level) / 10.0);
@@ -531,10 +547,16 @@ std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEst
   return std::atan2(sum.y(), sum.x());
 }
 
-std::vector<MapSource> IntensityEngine::MapSources() const {
+std::vector<MapSource> IntensityEngine::MapSources() const { return ToMapSources(Sources()); }
+
+std::vector<MapSource> IntensityEngine::MapSourcesWithin(const std::function<bool(CellKey)>& region) const {
+  return ToMapSources(Sources(&region));
+}
+
+std::vector<MapSource> IntensityEngine::ToMapSources(const std::vector<IntensitySource>& sources) const {
   std::vector<MapSource> out;
   const double width = kTwoPi / params_.sectors;
-  for (const IntensitySource& s : Sources()) {
+  for (const IntensitySource& s : sources) {
     MapSource m;
     m.x = s.x;
     m.y = s.y;

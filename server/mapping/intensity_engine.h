@@ -66,6 +66,7 @@
 // count) triples: 4 + 12 T bytes of payload (76 B at T = 6) plus the hash
 // map's node; unobserved cells cost nothing.
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -141,9 +142,13 @@ class IntensityEngine : public MappingEngine {
   Status LoadState(std::string_view bytes) override;
   std::string Note() const override;
 
-  // Strongest first.
-  std::vector<IntensitySource> Sources() const;
+  // Strongest first; with `region`, of the cells inside it only.
+  std::vector<IntensitySource> Sources(const std::function<bool(CellKey)>* region = nullptr) const;
   std::vector<MapSource> MapSources() const override;
+  std::vector<MapSource> MapSourcesWithin(const std::function<bool(CellKey)>& region) const override;
+  // The laser's hits within [d_min, d_max] of the robot: the surfaces it
+  // would have heard from.
+  void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const override;
   const IntensityParameters& parameters() const { return params_; }
   size_t observed_cells() const { return cells_.size(); }
   // "max" (max over observed sectors) and "1".."T" (sector t, counter-
@@ -164,6 +169,7 @@ class IntensityEngine : public MappingEngine {
   // The array's height above the laser's scan plane (0 when unknown).
   double HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const;
   const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
+  std::vector<MapSource> ToMapSources(const std::vector<IntensitySource>& sources) const;
   std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
   void Update(CellKey key, int sector, float level_db, ChangeSet& changed);
 

@@ -69,6 +69,12 @@ class MappingEngine {
   // changed to `changed`. An error (a frame the engine cannot use) leaves the
   // map as it was (the engine may count it, for Note()).
   virtual Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) = 0;
+  // The cells this frame let the robot observe: where it would have heard
+  // a source had there been one (for change detection: a source that is
+  // gone from where a session looked has disappeared). Adds to `seen`.
+  virtual void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const {
+    (void)origin, (void)frame, (void)seen;
+  }
   // The session has ended (after its last frame).
   virtual Status EndSession(int64_t session_id, ChangeSet& changed) = 0;
 
@@ -82,6 +88,12 @@ class MappingEngine {
 
   // The sources the map shows now, strongest first.
   virtual std::vector<MapSource> MapSources() const { return {}; }
+  // The sources of the part of the map inside `region` (what one session
+  // updated: what it heard), strongest first.
+  virtual std::vector<MapSource> MapSourcesWithin(const std::function<bool(CellKey)>& region) const {
+    (void)region;
+    return MapSources();
+  }
   // Why the map is empty when its input cannot make one ("" otherwise),
   // e.g. frames without the scan the engine reads.
   virtual std::string Note() const { return ""; }
