@@ -55,7 +55,8 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
                              {"sectors", "d_min_m", "d_max_m", "delta_m", "rho0_m", "process_noise_db2",
                               "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
                               "source_separation_m", "source_extent_m", "method", "peak_halfwidth_steps",
-                              "subtract_scan_floor", "use_heights", "correct_array_response"});
+                              "subtract_scan_floor", "use_heights", "correct_array_response",
+                              "peak_prominence_db", "min_updates_over_extent"});
   p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
@@ -72,6 +73,8 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   p.subtract_scan_floor = r.Bool(o, "intensity", "subtract_scan_floor", p.subtract_scan_floor);
   p.use_heights = r.Bool(o, "intensity", "use_heights", p.use_heights);
   p.correct_array_response = r.Bool(o, "intensity", "correct_array_response", p.correct_array_response);
+  p.peak_prominence_db = r.Number(o, "intensity", "peak_prominence_db", p.peak_prominence_db);
+  p.min_updates_over_extent = r.Bool(o, "intensity", "min_updates_over_extent", p.min_updates_over_extent);
   const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
   if (!r.error()) {
     auto m = sensor::ParseMethod(method);
@@ -103,6 +106,8 @@ Status IntensityParameters::Validate() const {
     return bad("source_separation_m", "a distance in [0, 100] m", source_separation_m);
   if (!(source_extent_m >= 0 && source_extent_m <= 10))
     return bad("source_extent_m", "a distance in [0, 10] m", source_extent_m);
+  if (!(peak_prominence_db >= 0 && peak_prominence_db <= 60))
+    return bad("peak_prominence_db", "a level in [0, 60] dB", peak_prominence_db);
   if (!(peak_halfwidth_steps >= 0 && peak_halfwidth_steps <= 180))
     return bad("peak_halfwidth_steps", "a number of steering steps in [0, 180]", peak_halfwidth_steps);
   if (method == sensor::DoaMethod::kMusic)
@@ -158,6 +163,33 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, ChangeSet&
   changed.Touch(key);
 }
 
+void IntensityEngine::ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths) const {
+  azimuths.clear();
+  if (params_.peak_prominence_db <= 0) {  // the agent's peaks
+    for (const sensor::DoaPeak& p : scan.peaks) azimuths.push_back(p.azimuth);
+    return;
+  }
+  // Every local maximum that stands `peak_prominence_db` above the lower of
+  // the two minima within 45° on either side: each audible source, not only
+  // those near the loudest (the agent's peak rules are relative to the
+  // strongest, and a source twice as far away is 6 dB down).
+  const auto n = static_cast<long>(scan.powers.size());
+  const double ratio = std::pow(10.0, params_.peak_prominence_db / 10.0);
+  const long window = std::max<long>(1, n / 8);
+  const auto at = [&](long i) { return scan.powers[static_cast<size_t>(((i % n) + n) % n)]; };
+  for (long k = 0; k < n; ++k) {
+    const float p = at(k);
+    if (!(p > at(k - 1) && p >= at(k + 1))) continue;
+    float left = p, right = p;
+    for (long d = 1; d <= window; ++d) {
+      left = std::min(left, at(k - d));
+      right = std::min(right, at(k + d));
+    }
+    if (p >= ratio * std::max(left, right))
+      azimuths.push_back(scan.azimuth_start + kTwoPi * static_cast<double>(k) / static_cast<double>(n));
+  }
+}
+
 double IntensityEngine::HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const {
   if (!origin.shape || origin.shape->array.microphones.empty()) return 0.0;
   double array_height = 0;
@@ -202,8 +234,9 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
     near_peak_.assign(n, 0);
     const double reach = params_.peak_halfwidth_steps * step + 1e-9;
     const auto span = static_cast<long>(std::ceil(params_.peak_halfwidth_steps)) + 1;
-    for (const sensor::DoaPeak& p : scan->peaks) {
-      const double centre = (p.azimuth - scan->azimuth_start) / step;
+    ScanPeaks(*scan, peak_azimuths_);
+    for (const double azimuth : peak_azimuths_) {
+      const double centre = (azimuth - scan->azimuth_start) / step;
       const long c = std::lround(centre);
       for (long d = -span; d <= span; ++d)
         if (std::abs(static_cast<double>(c + d) - centre) * step <= reach)
@@ -445,8 +478,9 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
   };
   std::vector<Candidate> candidates;
   const auto inside = [&](CellKey key) { return !region || (*region)(key); };
+  const bool per_cell = !params_.min_updates_over_extent;
   for (const auto& [key, cell] : cells_) {
-    if (cell.updates <= static_cast<uint32_t>(params_.min_updates) || !inside(key)) continue;
+    if ((per_cell && cell.updates <= static_cast<uint32_t>(params_.min_updates)) || !inside(key)) continue;
     if (const auto level = MaxLevel(key)) candidates.push_back({key, *level});
   }
   // Strongest first; ties by key, so the result does not depend on the hash map's order.
@@ -501,6 +535,7 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
     s.x = at.x();
     s.y = at.y();
     s.cell = c.key;
+    if (!per_cell && updates <= static_cast<uint32_t>(params_.min_updates)) continue;
     s.level_db = c.level;
     s.level_db_re_1m = c.level + 20.0 * std::log10(params_.rho0_m / 1.0);
     s.updates = updates;

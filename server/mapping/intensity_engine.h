@@ -95,6 +95,16 @@ struct IntensityParameters {
   // Map only the azimuths within this many steering steps of one of the
   // scan's peaks (see the header); 0 maps every azimuth, as the paper does.
   double peak_halfwidth_steps = 1.5;
+  // The peaks: the scan's local maxima at least this far (dB) above the
+  // lower minimum within 45° either side; 0 takes the agent's peak list.
+  double peak_prominence_db = 1.0;
+  // K_min counts the updates of a source's whole extent (true) instead of
+  // its maximum's cell (false, the paper's). True finds sources passed only
+  // briefly (room7x4-onwall-3src's C: 1078 updates over its extent, under
+  // 100 in any one cell) but lets single noisy cells through (on
+  // corridor-3src 123 detections beyond the three sources, one of them among
+  // the top three): off by default.
+  bool min_updates_over_extent = false;
   // Map J_n minus the scan's median power (see the header); false maps J_n.
   bool subtract_scan_floor = true;
   // The observation's distance is the slant one, from the hit point at its
@@ -168,6 +178,7 @@ class IntensityEngine : public MappingEngine {
   CellKey KeyOf(const Eigen::Vector2d& world) const;
   // The array's height above the laser's scan plane (0 when unknown).
   double HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const;
+  void ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths) const;
   const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
   std::vector<MapSource> ToMapSources(const std::vector<IntensitySource>& sources) const;
   std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
@@ -193,6 +204,7 @@ class IntensityEngine : public MappingEngine {
   std::vector<CachedResponse> responses_;  // a cache: a function of the sessions' Hellos
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
+  std::vector<double> peak_azimuths_;
   std::vector<float> floor_scratch_;
 };
 

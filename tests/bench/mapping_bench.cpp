@@ -7,6 +7,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include <malloc.h>
+
 #include <cmath>
 
 #include "server/mapping/intensity_engine.h"
@@ -46,11 +48,19 @@ std::vector<sensor::Frame> Frames(int count, double peak_spread = 1.0) {
     }
     sensor::AudioScan scan;
     scan.calibrated = true;
+    scan.band_min_hz = 1000;
+    scan.band_max_hz = 5000;
     const Eigen::Vector2d to = source - f.pose.translation();
     const double bearing = WrapAnglePositive(std::atan2(to.y(), to.x()) - f.pose.theta);
+    // Four sources' lobes (the first the loudest) over a floor, and the
+    // agent's four peaks at them.
     for (int k = 0; k < 360; ++k) {
-      const double d = WrapAngle(kTwoPi * k / 360 - bearing);
-      scan.powers.push_back(static_cast<float>(1e-5 * (1 + std::exp(-0.5 * d * d / 0.1))));
+      double p = 1.0;
+      for (int s = 0; s < 4; ++s) {
+        const double d = WrapAngle(kTwoPi * k / 360 - bearing - s * peak_spread);
+        p += (s == 0 ? 1.0 : 0.5) * std::exp(-0.5 * d * d / 0.1);
+      }
+      scan.powers.push_back(static_cast<float>(1e-5 * p));
     }
     for (int p = 0; p < 4; ++p)
       scan.peaks.push_back({WrapAnglePositive(bearing + p * peak_spread), 2e-5, 0.3});
@@ -60,20 +70,46 @@ std::vector<sensor::Frame> Frames(int count, double peak_spread = 1.0) {
   return frames;
 }
 
+// The session's Hello as the feed gives it to the engine: a 16-microphone
+// 0.31 m circle 0.9 m up, lasers 0.3 m up (corridor-3src's robot), so that
+// the heights and the array's response are part of the cost.
+std::shared_ptr<const sensor::SessionShape> Shape() {
+  auto shape = std::make_shared<sensor::SessionShape>();
+  shape->array.sample_rate_hz = 48000;
+  for (int i = 0; i < 16; ++i)
+    shape->array.microphones.push_back({0.155 * std::cos(kTwoPi * i / 16), 0.155 * std::sin(kTwoPi * i / 16), 0.9});
+  for (const char* name : {"front", "back"}) {
+    sensor::LaserMounting m;
+    m.name = name;
+    m.height = 0.3;
+    shape->lasers.push_back(m);
+  }
+  return shape;
+}
+
 void Run(benchmark::State& state, const char* parameters) {
   SiteContext site;
   site.prior_map = OccupancyGrid(200, 160, 0.05, {0, 0}, Cell::kFree);
   site.parameters = parameters;
   auto engine = std::move(IntensityEngine::Create(site)).value();
-  const auto frames = Frames(500);
+  auto frames = Frames(500);
+  for (size_t k = 0; k < frames.size(); ++k) {
+    frames[k].lasers[0].name = "front";
+    frames[k].lasers[1].name = "back";
+  }
+  const FrameOrigin origin{1, "r1", Shape()};
+  ChangeSet warm;
+  (void)engine->AddFrame(origin, frames[0], warm);  // the array's response table, once per session
   size_t i = 0;
   ChangeSet changed;
+  double updated = 0;
   for (auto _ : state) {
     changed.Clear();
-    benchmark::DoNotOptimize(engine->AddFrame({1, "r1", nullptr}, frames[i++ % frames.size()], changed));
+    benchmark::DoNotOptimize(engine->AddFrame(origin, frames[i++ % frames.size()], changed));
+    updated += static_cast<double>(changed.size());
   }
   state.counters["cells"] = static_cast<double>(engine->observed_cells());
-  state.counters["changed_per_frame"] = static_cast<double>(changed.size());
+  state.counters["changed_per_frame"] = updated / static_cast<double>(std::max<size_t>(i, 1));
 }
 
 // The default: the scan's peaks (four here).
@@ -85,15 +121,22 @@ void BM_IntensityFrameEveryAzimuth(benchmark::State& state) {
 BENCHMARK(BM_IntensityFramePeaks)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_IntensityFrameEveryAzimuth)->Unit(benchmark::kMicrosecond);
 
+// Sources over a map of every wall cell (every azimuth mapped), and the
+// heap the map takes per observed cell (glibc's count of bytes in use).
 void BM_IntensitySources(benchmark::State& state) {
   SiteContext site;
   site.prior_map = OccupancyGrid(200, 160, 0.05, {0, 0}, Cell::kFree);
   site.parameters = R"({"intensity": {"peak_halfwidth_steps": 0}})";
+  const size_t heap_before = mallinfo2().uordblks;
   auto engine = std::move(IntensityEngine::Create(site)).value();
   ChangeSet changed;
   for (const auto& f : Frames(300)) (void)engine->AddFrame({1, "r1", nullptr}, f, changed);
+  changed = ChangeSet();
+  const size_t heap_after = mallinfo2().uordblks;
   for (auto _ : state) benchmark::DoNotOptimize(engine->Sources());
   state.counters["cells"] = static_cast<double>(engine->observed_cells());
+  state.counters["heap_bytes_per_cell"] =
+      static_cast<double>(heap_after - heap_before) / static_cast<double>(engine->observed_cells());
 }
 BENCHMARK(BM_IntensitySources)->Unit(benchmark::kMillisecond);
 

@@ -7,6 +7,13 @@
 
 #include <boost/json.hpp>
 
+#include <set>
+
+#include "common/proto_conversions.h"
+#include "proto/sonomap/v1/map.pb.h"
+#include "server/api/zip.h"
+#include "server/mapping/intensity_engine.h"
+#include "server/mapping/map_source_json.h"
 #include "server/storage/repository.h"
 #include "tests/test_dir.h"
 
@@ -103,6 +110,189 @@ TEST_F(RestTest, StorageFailuresAre503AndKeepTheirSqlToTheLog) {
   EXPECT_EQ(sites.status, 500);
   EXPECT_EQ(sites.body.find("no such table"), std::string::npos) << sites.body;
   EXPECT_NE(sites.body.find("the server's log has the details"), std::string::npos) << sites.body;
+}
+
+}  // namespace
+}  // namespace sonomap::api
+
+namespace sonomap::api {
+namespace {
+
+// Every route is in the OpenAPI document with its method, and the document
+// has nothing that is not a route.
+TEST(OpenApiTest, DocumentsExactlyTheRoutes) {
+  const json::value doc = json::parse(RestApi::OpenApiJson());
+  EXPECT_EQ(std::string(doc.at("openapi").as_string().c_str()).substr(0, 2), "3.");
+  std::set<std::pair<std::string, std::string>> documented, routed;
+  for (const auto& [path, item] : doc.at("paths").as_object())
+    for (const auto& [verb, op] : item.as_object()) {
+      std::string upper(verb);
+      for (auto& c : upper) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+      documented.insert({std::string(path), upper});
+      EXPECT_TRUE(op.as_object().contains("responses")) << path;
+    }
+  for (const Route& r : RestApi::Routes()) routed.insert({r.pattern, r.method});
+  EXPECT_EQ(documented, routed);
+}
+
+TEST(ZipTest, StoredFilesWithTheirCrc) {
+  EXPECT_EQ(Crc32("123456789"), 0xCBF43926u);  // the CRC-32 check value
+  const std::string zip = StoredZip({{"a.txt", "hello"}, {"b.pgm", std::string(1000, '\xfe')}});
+  EXPECT_EQ(zip.substr(0, 4), std::string("PK\x03\x04", 4));
+  EXPECT_NE(zip.find("a.txt"), std::string::npos);
+  EXPECT_NE(zip.find("hello"), std::string::npos);
+  EXPECT_EQ(zip.substr(zip.size() - 22, 4), std::string("PK\x05\x06", 4));  // end of central directory, no comment
+}
+
+// A real site with a real map and a real intensity engine behind the REST
+// API (its feed is stood in for by a direct call: MapFeed::Query is tested
+// in map_feed_test).
+class RestMapsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::sonomap::testing::FreshTestDir("rest-maps");
+    auto db = storage::Database::Open((dir_ / "db").string());
+    ASSERT_TRUE(db.ok()) << db.message();
+    storage::Repository repo(**db);
+    OccupancyGrid grid(40, 30, 0.1, {-1.0, -1.0}, Cell::kFree);
+    for (int y = 0; y < 30; ++y) grid.set({30, y}, Cell::kOccupied);
+    const std::string map = ToProto(grid).SerializeAsString();
+    auto site = repo.FindOrCreateSite({"lab", map, 0.1, -1, -1, 40, 30}, 1);
+    ASSERT_TRUE(site.ok()) << site.message();
+    site_id_ = site->id;
+    const auto robot = repo.FindOrCreateRobot("r1", 1);
+    for (int k = 0; k < 2; ++k) {
+      sessions_[k] = *repo.CreateSession(site_id_, *robot, 1, "hello");
+      ASSERT_TRUE(repo.CloseSession(sessions_[k], 2).ok());
+    }
+    // Session 1 heard a source at (2, 0) and one at (2, 1); session 2 saw
+    // both places and heard only the first, 2 dB louder.
+    mapping::MapSource a, b;
+    a.x = 2.0, a.y = 0.0, a.level_db = 50;
+    b.x = 2.0, b.y = 1.0, b.level_db = 45;
+    mapping::MapSource a2 = a;
+    a2.level_db = 52;
+    ASSERT_TRUE(repo.SaveSessionSources(site_id_, "intensity", sessions_[0], 10, mapping::SourcesToJson({a, b})).ok());
+    ASSERT_TRUE(repo.SaveSessionSources(site_id_, "intensity", sessions_[1], 20, mapping::SourcesToJson({a2})).ok());
+    std::vector<int64_t> seen;
+    for (int x = 25; x < 35; ++x)
+      for (int y = 0; y < 30; ++y) seen.push_back(mapping::CellKey{x, y}.Pack());
+    ASSERT_TRUE(repo.AddSessionCells(site_id_, "intensity", sessions_[1], storage::Repository::SessionCellKind::kSeen, seen).ok());
+    auto reader = storage::Database::Open((dir_ / "db").string());
+    ASSERT_TRUE(reader.ok());
+    rest_ = std::make_unique<RestApi>(std::move(reader).value(), metrics_);
+    mapping::SiteContext context{site_id_, "lab", grid, "{}"};
+    engine_ = std::move(mapping::IntensityEngine::Create(context)).value();
+    MapBackend backend;
+    backend.sources = [this](int64_t, const std::string&) {
+      return std::optional<mapping::MapSnapshot>(mapping::MapSnapshot{{live_}, ""});
+    };
+    backend.query = [this](int64_t, const std::string& engine, std::function<void(const mapping::MappingEngine*)> fn) {
+      fn(engine == "intensity" ? engine_.get() : nullptr);
+      return true;
+    };
+    backend.rebuild = [this](int64_t, std::optional<std::string> parameters, std::function<void(double)> progress,
+                             std::function<void(const Status&)> done) {
+      rebuilt_with_ = parameters.value_or("(none)");
+      progress(0.5);
+      done(OkStatus());
+    };
+    rest_->SetMapBackend(backend);
+    live_.x = 2.0, live_.y = 0.05, live_.level_db = 51;
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  RestResponse Do(const std::string& method, const std::string& target, const std::string& body = "", bool admin = true,
+                  const std::string& accept = "") {
+    return rest_->Handle(RestRequest{method, target, body, accept, admin});
+  }
+  std::filesystem::path dir_;
+  Metrics metrics_;
+  std::unique_ptr<RestApi> rest_;
+  std::unique_ptr<mapping::IntensityEngine> engine_;
+  int64_t site_id_ = 0, sessions_[2] = {0, 0};
+  mapping::MapSource live_;
+  std::string rebuilt_with_;
+};
+
+TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
+  const auto live = json::parse(Do("GET", "/api/v1/sites/lab/sources").body).as_array();
+  ASSERT_EQ(live.size(), 1u);
+  EXPECT_EQ(live[0].at("id"), "intensity-1");
+  EXPECT_EQ(live[0].at("first_session"), sessions_[0]);
+  EXPECT_EQ(live[0].at("last_session"), sessions_[1]);
+  const auto first = json::parse(Do("GET", "/api/v1/sites/lab/sources?session=" + std::to_string(sessions_[0])).body).as_array();
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_EQ(first[1].at("last_session"), sessions_[0]);  // (2, 1) was not heard again
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/sources?session=999").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/sources?session=abc").status, 400);
+  const RestResponse geo = Do("GET", "/api/v1/sites/lab/sources.geojson");
+  EXPECT_EQ(geo.content_type, "application/geo+json");
+  const auto collection = json::parse(geo.body);
+  EXPECT_EQ(collection.at("type"), "FeatureCollection");
+  EXPECT_EQ(collection.at("features").at(0).at("geometry").at("coordinates").at(1).as_double(), 0.05);
+  EXPECT_FALSE(collection.at("features").at(0).at("properties").as_object().contains("x"));
+}
+
+TEST_F(RestMapsTest, ChangesBetweenTwoSessions) {
+  const std::string a = std::to_string(sessions_[0]), b = std::to_string(sessions_[1]);
+  const auto changes = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b).body);
+  const auto& list = changes.at("changes").as_array();
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].at("kind"), "unchanged");  // +2 dB is under the 3 dB default
+  EXPECT_EQ(list[1].at("kind"), "disappeared");
+  EXPECT_EQ(list[1].at("from").at("y").as_double(), 1.0);
+  const auto strict = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&level_db=1").body);
+  EXPECT_EQ(strict.at("changes").at(0).at("kind"), "level_changed");
+  // Backwards, B's world is A's: what A did not hear again appeared... and nothing A saw is missing.
+  const auto back = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + b + "&to_session=" + a).body);
+  EXPECT_EQ(back.at("changes").at(1).at("kind"), "appeared");
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a).body).at("error"),
+            "to_session: required (a session id of site lab)");
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=77").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&level_db=-1").status, 400);
+}
+
+TEST_F(RestMapsTest, LayersAsJsonProtobufAndPng) {
+  const auto grid = json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity").body);
+  EXPECT_EQ(grid.at("width"), 40);
+  EXPECT_EQ(grid.at("values").as_array().size(), 40u * 30u);
+  EXPECT_TRUE(grid.at("values").at(0).is_null());  // nothing heard yet
+  const RestResponse proto = Do("GET", "/api/v1/sites/lab/layers/intensity?sector=2", "", true, "application/x-protobuf");
+  EXPECT_EQ(proto.content_type, "application/x-protobuf");
+  v1::MapLayer layer;
+  ASSERT_TRUE(layer.ParseFromString(proto.body));
+  EXPECT_EQ(layer.values_size(), 40 * 30);
+  EXPECT_EQ(layer.layer(), "2");
+  const RestResponse png = Do("GET", "/api/v1/sites/lab/layers/intensity.png");
+  EXPECT_EQ(png.status, 200) << png.body;
+  EXPECT_EQ(png.content_type, "image/png");
+  EXPECT_EQ(png.body.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?sector=0").body).at("error"),
+            "sector: expected max or 1..6, got \"0\"");
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/raytrace").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?format=xml").status, 400);
+}
+
+TEST_F(RestMapsTest, RosExportRebuildAndJobs) {
+  const RestResponse zip = Do("GET", "/api/v1/sites/lab/export/ros");
+  EXPECT_EQ(zip.content_type, "application/zip");
+  EXPECT_NE(zip.body.find("lab.yaml"), std::string::npos);
+  EXPECT_NE(zip.body.find("P5\n40 30\n255\n"), std::string::npos);
+  EXPECT_NE(zip.content_disposition.find("lab-map.zip"), std::string::npos);
+  EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", "", false).status, 403);
+  EXPECT_EQ(json::parse(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"intensity": {"sectors": 0}}})").body).at("error"),
+            "intensity.sectors: expected an integer in [1, 360], got 0");
+  EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"music": {}}})").status, 400);
+  EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", R"({"colour": 1})").status, 400);
+  const RestResponse started = Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"intensity": {"sectors": 8}}})");
+  ASSERT_EQ(started.status, 202) << started.body;
+  EXPECT_EQ(rebuilt_with_, R"({"intensity":{"sectors":8}})");
+  const std::string url = json::parse(started.body).at("status_url").as_string().c_str();
+  const auto job = json::parse(Do("GET", url).body);
+  EXPECT_EQ(job.at("state"), "done");
+  EXPECT_EQ(job.at("progress").as_double(), 1.0);
+  EXPECT_EQ(Do("GET", "/api/v1/jobs/99").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rebuild").status, 405);
 }
 
 }  // namespace

@@ -123,6 +123,14 @@ TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {
   f.audio_scans[0].calibrated = false;
   EXPECT_FALSE(engine->AddFrame({1, "r1", nullptr}, f, changed).ok());
   EXPECT_TRUE(changed.empty());
+  // The site says why it has no map, and says it again after a restart.
+  EXPECT_EQ(engine->Note(),
+            "no intensity map: none of the site's 2 frames has a calibrated srp scan (the last had an srp scan that "
+            "is not calibrated (Pa²)); stream with --methods srp (or srp,music)");
+  auto restored = Engine();
+  ASSERT_TRUE(restored->LoadState(engine->StateBytes()).ok());
+  EXPECT_EQ(restored->Note(), engine->Note());
+  EXPECT_FALSE(restored->LoadState("short").ok());
   EXPECT_EQ(engine->observed_cells(), 0u);
 }
 
@@ -219,6 +227,68 @@ TEST(IntensityEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
   site.parameters = R"({"intensity": {"method": "music"}})";
   EXPECT_EQ(IntensityEngine::Create(site).message(),
             "intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");
+}
+
+}  // namespace
+}  // namespace sonomap::mapping
+
+namespace sonomap::mapping {
+namespace {
+
+TEST(IntensityEngineTest, WhatIsNotAboveTheScansFloorIsNotMapped) {
+  // A flat scan (a diffuse field, no source) with the agent's peak list
+  // (which names a peak anyway) maps nothing: the median is the floor. With
+  // the floor kept (the paper's rule) the azimuths near the agent's peak are
+  // mapped, at (ρ/ρ0)² times the diffuse power. (The engine's own peaks,
+  // the default, find no peak in a flat scan at all.)
+  for (const bool subtract : {true, false}) {
+    auto engine = Engine(subtract ? R"({"intensity": {"peak_prominence_db": 0}})"
+                                  : R"({"intensity": {"peak_prominence_db": 0, "subtract_scan_floor": false}})");
+    sensor::Frame f = FrameAt(1, 0);
+    for (auto& p : f.audio_scans[0].powers) p = 1e-6f;
+    ChangeSet changed;
+    ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, f, changed).ok());
+    EXPECT_EQ(changed.empty(), subtract);
+  }
+}
+
+TEST(IntensityEngineTest, ASessionsSourcesAndWhatItSaw) {
+  auto engine = Engine();
+  Drive(*engine);
+  EXPECT_EQ(engine->Note(), "");  // frames were mapped
+  // Within a region without the source's cells there is no source.
+  const auto far = engine->MapSourcesWithin([](CellKey key) { return key.y < 20; });  // y < -3 m
+  EXPECT_TRUE(far.empty());
+  EXPECT_EQ(engine->MapSourcesWithin([](CellKey) { return true; }).size(), engine->MapSources().size());
+  // What a frame saw: the wall within [d_min, d_max] of the robot, its cells only.
+  ChangeSet seen;
+  engine->SeenCells({1, "r1", nullptr}, FrameAt(1, 0), seen);
+  ASSERT_FALSE(seen.empty());
+  for (const CellKey& key : seen.keys()) {
+    EXPECT_TRUE(key.x == 79 || key.x == 80) << key.x;  // the wall's face, x = 3 (a float range lands either side)
+    const double y = -4.0 + 0.05 * (key.y + 0.5);
+    EXPECT_LE(std::hypot(3.0, y), 6.0 + 0.05);
+  }
+}
+
+TEST(IntensityEngineTest, LayersOnThePriorMapsCells) {
+  auto engine = Engine();
+  Drive(*engine);
+  auto max = engine->Layer("max");
+  ASSERT_TRUE(max.ok()) << max.message();
+  ASSERT_EQ(max->values.size(), 100u * 160u);
+  EXPECT_EQ(max->unit, "dB re 1 m");
+  const auto source = engine->Sources().front();
+  const float at_source = max->values[static_cast<size_t>(source.cell.y) * 100 + static_cast<size_t>(source.cell.x)];
+  EXPECT_NEAR(at_source, source.level_db_re_1m, 1e-4);
+  EXPECT_TRUE(std::isnan(max->values[80 * 100 + 40]));  // free space
+  // The robot was on the -x side: sector 4 (180-240°) holds values, sector 1 none.
+  auto four = engine->Layer("4"), one = engine->Layer("1");
+  ASSERT_TRUE(four.ok() && one.ok());
+  EXPECT_TRUE(std::any_of(four->values.begin(), four->values.end(), [](float v) { return std::isfinite(v); }));
+  EXPECT_TRUE(std::none_of(one->values.begin(), one->values.end(), [](float v) { return std::isfinite(v); }));
+  EXPECT_EQ(engine->Layer("7").message(), "sector: expected max or 1..6, got \"7\"");
+  EXPECT_EQ(engine->LayerNames().size(), 7u);
 }
 
 }  // namespace

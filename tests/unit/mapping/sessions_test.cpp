@@ -1,0 +1,113 @@
+// Change detection, the sources' JSON form and the array's response: the
+// parts of the intensity-map REST answers that are pure functions.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "common/pose2.h"
+#include "server/mapping/array_response.h"
+#include "server/mapping/map_source_json.h"
+#include "server/mapping/source_changes.h"
+
+namespace sonomap::mapping {
+namespace {
+
+MapSource At(double x, double y, double level) {
+  MapSource s;
+  s.x = x;
+  s.y = y;
+  s.level_db = level;
+  return s;
+}
+
+TEST(SourceChangesTest, EachKindFromKnownSnapshots) {
+  const std::vector<MapSource> a = {At(0, 0, 50), At(4, 0, 50), At(8, 0, 50), At(12, 0, 50), At(20, 0, 50)};
+  const std::vector<MapSource> b = {At(0.05, 0, 51), At(4.5, 0, 50), At(8, 0, 56), At(30, 0, 45)};
+  // B observed everything near x < 16: the source at 12 is gone from there,
+  // the one at 20 was not looked at.
+  const auto observed = [](double x, double) { return x < 16; };
+  const auto changes = CompareSources(a, b, observed, ChangeThresholds{});
+  ASSERT_EQ(changes.size(), 6u);
+  EXPECT_EQ(changes[0].kind, "unchanged");
+  EXPECT_NEAR(*changes[0].distance_m, 0.05, 1e-12);
+  EXPECT_NEAR(*changes[0].level_change_db, 1.0, 1e-12);
+  EXPECT_EQ(changes[1].kind, "moved");
+  EXPECT_EQ(changes[2].kind, "level_changed");
+  EXPECT_NEAR(*changes[2].level_change_db, 6.0, 1e-12);
+  EXPECT_EQ(changes[3].kind, "disappeared");
+  EXPECT_EQ(changes[3].from->x, 12);
+  EXPECT_EQ(changes[4].kind, "unobserved");
+  EXPECT_EQ(changes[5].kind, "appeared");
+  EXPECT_EQ(changes[5].to->x, 30);
+}
+
+TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
+  // 0.9 and 0.2 are both within the 1 m radius of the source at 0; the
+  // nearer one is its match, the other has appeared.
+  const auto changes = CompareSources({At(0, 0, 50)}, {At(0.9, 0, 50), At(0.2, 0, 50)},
+                                      [](double, double) { return true; }, ChangeThresholds{});
+  ASSERT_EQ(changes.size(), 2u);
+  EXPECT_EQ(changes[0].kind, "unchanged");
+  EXPECT_EQ(changes[0].to->x, 0.2);
+  EXPECT_EQ(changes[1].kind, "appeared");
+  ChangeThresholds bad;
+  bad.level_db = -1;
+  EXPECT_EQ(bad.Validate().message(), "level_db: expected a finite number >= 0, got -1");
+}
+
+TEST(MapSourceJsonTest, RoundTripsAndRefusesBadInput) {
+  MapSource s = At(1.5, -2.25, 61.5);
+  s.direction = DegToRad(30);
+  s.confidence = 0.5;
+  s.sectors = {{0, DegToRad(60), 60.0, 0.05, 12}, {DegToRad(60), DegToRad(120), 0, 0, 0}};
+  auto back = SourcesFromJson(SourcesToJson({s}));
+  ASSERT_TRUE(back.ok()) << back.message();
+  ASSERT_EQ(back->size(), 1u);
+  const MapSource& r = (*back)[0];
+  EXPECT_EQ(r.x, 1.5);
+  EXPECT_EQ(r.y, -2.25);
+  EXPECT_EQ(*r.level_db, 61.5);
+  EXPECT_NEAR(*r.direction, DegToRad(30), 1e-12);
+  ASSERT_EQ(r.sectors.size(), 2u);
+  EXPECT_EQ(r.sectors[0].count, 12u);
+  EXPECT_EQ(r.sectors[1].count, 0u);  // never observed: null level in the JSON
+  EXPECT_NE(SourcesToJson({s}).find("\"level_db\":null"), std::string::npos);
+  EXPECT_EQ(SourcesFromJson("{}").message(), "sources: expected a JSON array");
+  EXPECT_EQ(SourcesFromJson("[{\"x\": 1}]").message(), "sources[0].y: expected a number");
+}
+
+sensor::ArrayGeometry Circle(int mics, double diameter, double height) {
+  sensor::ArrayGeometry g;
+  g.sample_rate_hz = 48000;
+  for (int i = 0; i < mics; ++i)
+    g.microphones.push_back({diameter / 2 * std::cos(kTwoPi * i / mics), diameter / 2 * std::sin(kTwoPi * i / mics), height});
+  return g;
+}
+
+TEST(ArrayResponseTest, FarAwayInThePlaneIsThePlaneWaveLaw) {
+  // Far and level with the array: K → 1/d², the paper's (ρ/ρ0)² J.
+  const ArrayResponse level(Circle(16, 0.31, 0.9), 1000, 5000, 343, 0.0, 20);
+  for (double d : {8.0, 15.0}) EXPECT_NEAR(10 * std::log10(level.Response(0.3, d) * d * d), 0.0, 0.1) << d;
+}
+
+TEST(ArrayResponseTest, ANearSourceBelowTheArrayReadsLow) {
+  // 0.6 m below a 0.31 m array, 0.85 m away: the horizontal far-field
+  // steering loses several dB, most of it from the elevation; far away the
+  // loss goes (the slant distance is what remains).
+  const ArrayResponse below(Circle(16, 0.31, 0.9), 1000, 5000, 343, 0.6, 8);
+  const auto loss_db = [&](double d) { return 10 * std::log10(below.Response(0.0, d) * (d * d + 0.36)); };
+  EXPECT_LT(loss_db(0.85), -3.0);
+  EXPECT_GT(loss_db(0.85), -8.0);
+  EXPECT_LT(loss_db(0.85), loss_db(1.5));
+  EXPECT_LT(loss_db(1.5), loss_db(3.0));
+  EXPECT_NEAR(loss_db(7.0), 0.0, 0.2);
+  // A circular array of 16 is nearly the same all around.
+  EXPECT_NEAR(10 * std::log10(below.Response(DegToRad(11.25), 1.0) / below.Response(0.0, 1.0)), 0.0, 0.3);
+  // A lower band loses less than a higher one (the phase errors scale with f).
+  const ArrayResponse low(Circle(16, 0.31, 0.9), 500, 1000, 343, 0.6, 8);
+  EXPECT_GT(low.Response(0.0, 0.85), below.Response(0.0, 0.85));
+}
+
+}  // namespace
+}  // namespace sonomap::mapping
