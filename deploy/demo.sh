@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # `make demo`: the whole system on its defaults, on this machine. A server on
 # a free loopback port with a fresh database, the agent driving the simulated
-# corridor and streaming its frames to it, then the session read back over
-# REST, and the server stopped cleanly.
+# corridor and streaming its frames to it; then the sources of the intensity
+# map over REST, its renders written beside, and the server stopped cleanly.
 set -euo pipefail
 BUILD=${1:-build}
 OUT=$BUILD/demo
 mkdir -p "$OUT"
-rm -f "$OUT"/sonomap.db* "$OUT"/spool.db* "$OUT"/server.log
+rm -f "$OUT"/sonomap.db* "$OUT"/spool.db* "$OUT"/server.log "$OUT"/*.png
 
 "$BUILD"/bin/sonomap-server --db "$OUT/sonomap.db" --listen 127.0.0.1:0 >"$OUT/server.log" 2>&1 &
 server=$!
@@ -21,17 +21,28 @@ echo "demo: sonomap-server on http://127.0.0.1:$port (database $OUT/sonomap.db)"
   --server "ws://127.0.0.1:$port" --site corridor --robot demo-robot \
   --spool "$OUT/spool.db" --out "$OUT/frames.sonomap"
 
-# A plain HTTP GET through bash's /dev/tcp (a fresh machine has no curl).
-get() {
-  exec 3<>"/dev/tcp/127.0.0.1/$port"
-  printf 'GET %s HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n' "$1" >&3
-  sed '1,/^\r$/d' <&3
-  exec 3<&-
-}
-echo "demo: GET /api/v1/sites/corridor/sessions"
-get /api/v1/sites/corridor/sessions
-echo "demo: the server's counters (GET /metrics):"
-get /metrics | grep -E '^sonomap_(frames|sessions)_[a-z_]+ '
+# The session, the sources and the renders, over REST.
+/usr/bin/python3 - "$port" "$OUT" <<'PY'
+import json, sys, urllib.request
+port, out = sys.argv[1], sys.argv[2]
+def get(path):
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=60) as r:
+        return r.read()
+sessions = json.loads(get("/api/v1/sites/corridor/sessions"))
+for s in sessions:
+    print(f"demo: session {s['id']} of {s['robot']}: {s['status']}, {s['frame_count']} frames")
+sources = json.loads(get("/api/v1/sites/corridor/sources?method=intensity"))
+print(f"demo: {len(sources)} sources (GET /api/v1/sites/corridor/sources), strongest first:")
+print("  id            x (m)   y (m)   level (dB re 1 m)   faces (deg)   sectors seen")
+for s in sources:
+    seen = sum(1 for t in s["sectors"] if t["count"])
+    facing = "-" if s["direction_deg"] is None else f"{s['direction_deg'] % 360:.0f}"
+    print(f"  {s['id']:<12} {s['x']:6.2f}  {s['y']:6.2f}   {s['level_db']:8.1f}            {facing:>5}         {seen} of {len(s['sectors'])}")
+for name, query in (("intensity-max.png", "sector=max"), ("intensity-sector1.png", "sector=1")):
+    with open(f"{out}/{name}", "wb") as f:
+        f.write(get(f"/api/v1/sites/corridor/layers/intensity.png?{query}"))
+    print(f"demo: wrote {out}/{name} (GET /api/v1/sites/corridor/layers/intensity.png?{query})")
+PY
 kill -TERM "$server"
 wait "$server" || true
 trap - EXIT

@@ -17,6 +17,8 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # the demo's and the accuracy runner's scripts (standard library only)
+  python3
 )
 
 missing=()

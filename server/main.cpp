@@ -214,16 +214,18 @@ int main(int argc, char** argv) {
   sonomap::api::Metrics metrics;
   metrics.extra = [f = feed->get()] {
     const auto s = f->stats();
-    char text[512];
+    char text[768];
     std::snprintf(text, sizeof text,
                   "# HELP sonomap_map_lag_items Committed frames and session ends not yet applied by the mapping engines.\n"
                   "# TYPE sonomap_map_lag_items gauge\nsonomap_map_lag_items %lld\n"
                   "# HELP sonomap_map_frames_applied_total Frames applied by the mapping feed.\n"
                   "# TYPE sonomap_map_frames_applied_total counter\nsonomap_map_frames_applied_total %llu\n"
                   "# HELP sonomap_map_engine_errors_total Frames an engine could not use (skipped).\n"
-                  "# TYPE sonomap_map_engine_errors_total counter\nsonomap_map_engine_errors_total %llu\n",
+                  "# TYPE sonomap_map_engine_errors_total counter\nsonomap_map_engine_errors_total %llu\n"
+                  "# HELP sonomap_map_engine_cpu_seconds_total CPU time spent in the mapping engines.\n"
+                  "# TYPE sonomap_map_engine_cpu_seconds_total counter\nsonomap_map_engine_cpu_seconds_total %.6f\n",
                   static_cast<long long>(s.lag()), static_cast<unsigned long long>(s.frames_applied),
-                  static_cast<unsigned long long>(s.engine_errors));
+                  static_cast<unsigned long long>(s.engine_errors), s.engine_cpu_s);
     return std::string(text);
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);

@@ -35,3 +35,22 @@ sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)
 sonomap_test(net_test SOURCES unit/net/net_test.cpp LIBS sonomap_net)
 sonomap_test(api_test SOURCES unit/api/rest_test.cpp LIBS sonomap_api Boost::json)
 sonomap_test(localization_test SOURCES unit/localization/particle_filter_test.cpp LIBS sonomap_localization)
+
+# The accuracy runner's scoring, and the end-to-end tests of maps over many
+# sessions and robots (real servers and agents; tests/accuracy/). Debian's
+# python3 (its sqlite3 module). The end-to-end ones run in the release
+# build only: under the sanitizers the simulated agents take many minutes.
+find_program(SONOMAP_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(SONOMAP_PYTHON3)
+  add_test(NAME accuracy.scoring COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/scoring_test.py)
+  if(NOT SONOMAP_SANITIZE)
+    add_test(NAME accuracy.sessions
+             COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/sessions_test.py --build ${PROJECT_BINARY_DIR})
+    # The report's fast subset (one seed, two worlds) against the bars of
+    # the Intensity-maps issue.
+    add_test(NAME accuracy.intensity_bars
+             COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/run_accuracy.py --build ${PROJECT_BINARY_DIR}
+                     --scenarios corridor-3src,room-1src --seeds 1 --check --out ${PROJECT_BINARY_DIR}/report-quick)
+    set_tests_properties(accuracy.sessions accuracy.intensity_bars PROPERTIES LABELS integration TIMEOUT 900)
+  endif()
+endif()

@@ -475,24 +475,20 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
       if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(*ids[k]), parsed.status());
       lists[k] = std::move(parsed).value();
     }
-    auto cells = repo.SessionCells(site.id, method, *ids[1], storage::Repository::SessionCellKind::kSeen);
+    auto cells = repo.SeenCells(site.id, method, *ids[1]);
     if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[1]), cells.status());
     observed = std::move(cells).value();
   }
-  // "Observed by B": B saw a cell whose centre is within the radius.
+  // "Observed by B": B saw the block of the point or one next to it (blocks
+  // of about 0.25 m, mapping::SeenBlock).
+  const int block = mapping::SeenBlockCells(site.resolution);
   const auto observed_by_to = [&](double x, double y) {
-    const double r = thresholds.observed_radius_m;
-    const auto lo_x = static_cast<int32_t>(std::floor((x - r - site.origin_x) / site.resolution));
-    const auto hi_x = static_cast<int32_t>(std::floor((x + r - site.origin_x) / site.resolution));
-    const auto lo_y = static_cast<int32_t>(std::floor((y - r - site.origin_y) / site.resolution));
-    const auto hi_y = static_cast<int32_t>(std::floor((y + r - site.origin_y) / site.resolution));
-    for (int32_t cx = lo_x; cx <= hi_x; ++cx)
-      for (int32_t cy = lo_y; cy <= hi_y; ++cy) {
-        const double dx = site.origin_x + (cx + 0.5) * site.resolution - x, dy = site.origin_y + (cy + 0.5) * site.resolution - y;
-        if (dx * dx + dy * dy <= r * r &&
-            std::binary_search(observed.begin(), observed.end(), mapping::CellKey{cx, cy}.Pack()))
-          return true;
-      }
+    const mapping::CellKey cell{static_cast<int32_t>(std::floor((x - site.origin_x) / site.resolution)),
+                                static_cast<int32_t>(std::floor((y - site.origin_y) / site.resolution))};
+    const mapping::CellKey b = mapping::SeenBlock(cell, block);
+    for (int32_t dx = -1; dx <= 1; ++dx)
+      for (int32_t dy = -1; dy <= 1; ++dy)
+        if (std::binary_search(observed.begin(), observed.end(), mapping::CellKey{b.x + dx, b.y + dy}.Pack())) return true;
     return false;
   };
   const auto changes = mapping::CompareSources(lists[0], lists[1], observed_by_to, thresholds);
@@ -510,7 +506,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
                                 {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
                                                             {"moved_m", thresholds.moved_m},
                                                             {"level_db", thresholds.level_db},
-                                                            {"observed_radius_m", thresholds.observed_radius_m}}},
+                                                            {"observed_block_m", block * site.resolution}}},
                                 {"changes", std::move(a)}});
 }
 

@@ -1,5 +1,7 @@
 #include "server/ingest/map_feed.h"
 
+#include <time.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <limits>
@@ -10,6 +12,13 @@
 #include "server/mapping/map_source_json.h"
 
 namespace sonomap::ingest {
+namespace {
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+}  // namespace
 
 Result<std::unique_ptr<MapFeed>> MapFeed::Start(std::unique_ptr<storage::Database> db, MapFeedOptions options) {
   std::unique_ptr<MapFeed> feed(new MapFeed(std::move(db), std::move(options)));
@@ -156,8 +165,8 @@ Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
   site.context = {site_id, name, std::move(grid).value(), *parameters};
   site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
   site.dirty.resize(site.engines.size());
-  site.session_dirty.resize(site.engines.size());
   site.session_seen.resize(site.engines.size());
+  site.seen_written.resize(site.engines.size());
   site.watermarks.assign(site.engines.size(), 0);
   for (size_t e = 0; e < site.engines.size() && !fresh; ++e) {
     auto& engine = *site.engines[e];
@@ -202,25 +211,6 @@ mapping::FrameOrigin MapFeed::OriginOf(const storage::FeedItem& item) {
   return {item.session_id, item.robot, it->second};
 }
 
-std::string MapFeed::SessionSourcesJson(const Site& site, size_t e, int64_t session_id) {
-  const auto& engine = *site.engines[e];
-  std::vector<int64_t> updated;
-  if (auto stored = repository_.SessionCells(site.context.site_id, engine.name(), session_id,
-                                             storage::Repository::SessionCellKind::kUpdated);
-      stored.ok())
-    updated = std::move(stored).value();
-  else
-    std::fprintf(stderr, "sonomap-server: mapping feed: session %lld: %s\n", static_cast<long long>(session_id),
-                 stored.message().c_str());
-  if (const auto it = site.session_dirty[e].find(session_id); it != site.session_dirty[e].end())
-    for (const auto& key : it->second.keys()) updated.push_back(key.Pack());
-  std::sort(updated.begin(), updated.end());
-  const std::function<bool(mapping::CellKey)> region = [&](mapping::CellKey key) {
-    return std::binary_search(updated.begin(), updated.end(), key.Pack());
-  };
-  return mapping::SourcesToJson(engine.MapSourcesWithin(region));
-}
-
 uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied) {
   uint64_t errors = 0;
   bool frame_decoded = false;
@@ -238,6 +228,7 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
   }
   site.touched = true;
   const mapping::FrameOrigin origin = OriginOf(item);
+  const double cpu_start = ThreadCpuSeconds();
   for (size_t e = 0; e < site.engines.size(); ++e) {
     if (skip_applied && item.commit_id <= site.watermarks[e]) continue;  // applied before the restart
     auto& engine = *site.engines[e];
@@ -253,15 +244,25 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     site.watermarks[e] = item.commit_id;
     site.dirty[e].Merge(changed);
     if (item.end) {
-      site.snapshots.push_back({e, item.session_id, item.commit_id, SessionSourcesJson(site, e, item.session_id)});
+      // What the session heard, kept at its end.
+      site.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
     } else if (frame_decoded) {
-      site.session_dirty[e][item.session_id].Merge(changed);
       mapping::ChangeSet seen;
       engine.SeenCells(origin, frame, seen);
-      site.session_seen[e][item.session_id].Merge(seen);
+      // In blocks, each written once per session (seen_written).
+      const int block = mapping::SeenBlockCells(site.context.prior_map.resolution());
+      auto& written = site.seen_written[e][item.session_id];
+      auto& pending = site.session_seen[e][item.session_id];
+      for (const auto& key : seen.keys()) {
+        const mapping::CellKey b = mapping::SeenBlock(key, block);
+        if (!written.count(b.Pack())) pending.Touch(b);
+      }
     }
     if (listener && !changed.empty()) listener(item.site_id, engine.name(), changed);
   }
+  const double cpu = ThreadCpuSeconds() - cpu_start;
+  std::lock_guard<std::mutex> lock(mutex_);
+  stats_.engine_cpu_s += cpu;
   return errors;
 }
 
@@ -292,15 +293,14 @@ Status MapFeed::Store() {
         cells.reserve(site.dirty[e].size());
         for (const auto& key : site.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
         Status saved = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells);
-        for (const auto& [kind, by_session] : {std::pair{storage::Repository::SessionCellKind::kUpdated, &site.session_dirty[e]},
-                                               std::pair{storage::Repository::SessionCellKind::kSeen, &site.session_seen[e]}})
-          for (const auto& [session, keys] : *by_session) {
-            if (!saved.ok()) break;
-            std::vector<int64_t> packed;
-            packed.reserve(keys.size());
-            for (const auto& key : keys.keys()) packed.push_back(key.Pack());
-            saved = repository_.AddSessionCells(id, engine.name(), session, kind, packed);
-          }
+        for (const auto& [session, keys] : site.session_seen[e]) {
+          if (!saved.ok()) break;
+          std::vector<int64_t> packed;
+          packed.reserve(keys.size());
+          for (const auto& key : keys.keys()) packed.push_back(key.Pack());
+          saved = repository_.AddSeenCells(id, engine.name(), session, packed);
+          if (saved.ok()) site.seen_written[e][session].insert(packed.begin(), packed.end());
+        }
         for (const auto& snapshot : site.snapshots)
           if (saved.ok() && snapshot.engine == e)
             saved = repository_.SaveSessionSources(id, engine.name(), snapshot.session_id, snapshot.commit_id, snapshot.sources_json);
@@ -317,7 +317,6 @@ Status MapFeed::Store() {
       if (!site.touched) continue;
       site.touched = false;
       for (auto& d : site.dirty) d.Clear();
-      for (auto& d : site.session_dirty) d.clear();
       for (auto& d : site.session_seen) d.clear();
       site.snapshots.clear();
       for (const auto& engine : site.engines)

@@ -27,6 +27,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <unordered_set>
 #include <vector>
 
 #include "common/status.h"
@@ -47,6 +48,7 @@ struct MapFeedStats {
   int64_t applied = 0;    // everything up to here is applied
   int64_t stored = 0;     // ... and stored
   uint64_t frames_applied = 0, sessions_ended = 0, engine_errors = 0, stores = 0, rebuilds = 0;
+  double engine_cpu_s = 0;  // CPU time inside the engines (AddFrame, SeenCells, EndSession), this thread's clock
   int64_t lag() const { return committed - applied; }
 };
 
@@ -104,8 +106,10 @@ class MapFeed {
     std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
     std::vector<int64_t> watermarks;          // per engine, as stored or applied
     std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
-    // Per engine: the cells each session updated and saw since the last store.
-    std::vector<std::map<int64_t, mapping::ChangeSet>> session_dirty, session_seen;
+    // Per engine: the blocks (mapping::SeenBlock) each session saw since the
+    // last store, and those already written (a cache: rows are idempotent).
+    std::vector<std::map<int64_t, mapping::ChangeSet>> session_seen;
+    std::vector<std::map<int64_t, std::unordered_set<int64_t>>> seen_written;
     struct Snapshot {
       size_t engine;
       int64_t session_id, commit_id;
@@ -122,9 +126,6 @@ class MapFeed {
   // watermark is past it); returns the errors.
   uint64_t ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied);
   mapping::FrameOrigin OriginOf(const storage::FeedItem& item);
-  // The sources a session heard: the engine's, within the cells it updated
-  // (stored and pending).
-  std::string SessionSourcesJson(const Site& site, size_t engine, int64_t session_id);
   Status Store();
   void DoRebuild(const RebuildRequest& request);
   void Loop();

@@ -3,6 +3,8 @@
 // (x, y) of the site's prior grid, extended without bound so that a map may
 // reach past the prior map's edges. Sparse storage and change sets use them.
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <unordered_set>
@@ -55,5 +57,14 @@ class ChangeSet {
   std::vector<CellKey> keys_;
   std::unordered_set<CellKey, CellKeyHash> seen_;
 };
+
+// What sessions saw is kept in blocks of about 0.25 m (what "did the robot
+// look here" needs; a cell's 5 cm would write 25 times the rows): the block
+// of a cell, with the block's edge in cells for the site's resolution.
+inline int SeenBlockCells(double resolution) { return std::max(1, static_cast<int>(std::lround(0.25 / resolution))); }
+inline CellKey SeenBlock(CellKey cell, int block_cells) {
+  const auto down = [&](int32_t v) { return static_cast<int32_t>(v >= 0 ? v / block_cells : -((-v - 1) / block_cells) - 1); };
+  return {down(cell.x), down(cell.y)};
+}
 
 }  // namespace sonomap::mapping

@@ -56,7 +56,7 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
                               "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
                               "source_separation_m", "source_extent_m", "method", "peak_halfwidth_steps",
                               "subtract_scan_floor", "use_heights", "correct_array_response",
-                              "peak_prominence_db", "min_updates_over_extent"});
+                              "peak_prominence_db", "min_updates_over_extent", "profile_by_max"});
   p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
@@ -75,6 +75,7 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   p.correct_array_response = r.Bool(o, "intensity", "correct_array_response", p.correct_array_response);
   p.peak_prominence_db = r.Number(o, "intensity", "peak_prominence_db", p.peak_prominence_db);
   p.min_updates_over_extent = r.Bool(o, "intensity", "min_updates_over_extent", p.min_updates_over_extent);
+  p.profile_by_max = r.Bool(o, "intensity", "profile_by_max", p.profile_by_max);
   const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
   if (!r.error()) {
     auto m = sensor::ParseMethod(method);
@@ -147,11 +148,11 @@ CellKey IntensityEngine::KeyOf(const Eigen::Vector2d& world) const {
   return {static_cast<int32_t>(std::floor(u.x())), static_cast<int32_t>(std::floor(u.y()))};
 }
 
-void IntensityEngine::Update(CellKey key, int sector, float level_db, ChangeSet& changed) {
+void IntensityEngine::Update(CellKey key, int sector, float level_db, int64_t session, ChangeSet& changed) {
   Cell& cell = cells_[key];
   if (cell.sectors.empty())
     cell.sectors.assign(static_cast<size_t>(params_.sectors),
-                        {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0});
+                        {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0, 0});
   SectorEstimate& s = cell.sectors[static_cast<size_t>(sector)];
   // Predict, then update (NOTES.md): σ ← σ + q; K = σ/(σ + r); P ← P + K(z − P); σ ← (1 − K)σ.
   const double sigma = s.variance_db2 + params_.process_noise_db2;
@@ -159,6 +160,7 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, ChangeSet&
   s.level_db = static_cast<float>(s.level_db + gain * (level_db - s.level_db));
   s.variance_db2 = static_cast<float>((1 - gain) * sigma);
   ++s.count;
+  s.last_session = session;
   ++cell.updates;
   changed.Touch(key);
 }
@@ -202,16 +204,19 @@ double IntensityEngine::HeightAboveHit(const FrameOrigin& origin, const std::str
 
 const ArrayResponse* IntensityEngine::ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise) {
   if (!origin.shape || origin.shape->array.microphones.empty()) return nullptr;
+  // By content, not by session: a fleet's robots share their geometry, and
+  // the table is the costly part (some 50 ms).
+  const auto& mics = origin.shape->array.microphones;
+  const double c = origin.shape->processing.speed_of_sound;
   for (const auto& cached : responses_)
-    if (cached.shape == origin.shape && cached.response->rise_m() == rise &&
+    if (cached.microphones == mics && cached.speed_of_sound == c && cached.response->rise_m() == rise &&
         cached.response->band_min_hz() == scan.band_min_hz && cached.response->band_max_hz() == scan.band_max_hz)
       return cached.response.get();
   // A few sessions' geometries at once (the fleet's robots); the oldest goes.
   constexpr size_t kCached = 8;
   if (responses_.size() >= kCached) responses_.erase(responses_.begin());
   const double reach = params_.d_max_m + 2.0;  // the lasers' offsets from the centre, with room
-  responses_.push_back({origin.shape, std::make_unique<ArrayResponse>(origin.shape->array, scan.band_min_hz, scan.band_max_hz,
-                                                                       origin.shape->processing.speed_of_sound, rise, reach)});
+  responses_.push_back({mics, c, std::make_unique<ArrayResponse>(origin.shape->array, scan.band_min_hz, scan.band_max_hz, c, rise, reach)});
   return responses_.back().response.get();
 }
 
@@ -348,7 +353,7 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
                                       : rho * rho + rise * rise;
     const double z = spreading / (params_.rho0_m * params_.rho0_m) * std::max(direct_pa2, kMinPowerPa2);
     const auto level = static_cast<float>(10.0 * std::log10(z / kReferencePressureSquared));
-    for (const CellKey& d : neighbourhood_) Update({key.x + d.x, key.y + d.y}, sector, level, changed);
+    for (const CellKey& d : neighbourhood_) Update({key.x + d.x, key.y + d.y}, sector, level, origin.session_id, changed);
   }
   return OkStatus();
 }
@@ -383,28 +388,32 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return "";
   std::string out;
-  out.reserve(4 + 12 * it->second.sectors.size());
+  out.reserve(4 + 20 * it->second.sectors.size());
   PutU32(out, it->second.updates);
   for (const SectorEstimate& s : it->second.sectors) {
     PutF32(out, s.level_db);
     PutF32(out, s.variance_db2);
     PutU32(out, s.count);
+    out.append(reinterpret_cast<const char*>(&s.last_session), 8);
   }
   return out;
 }
 
 Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
-  const size_t expected = 4 + 12 * static_cast<size_t>(params_.sectors);
-  if (bytes.size() != expected)
+  // 20 bytes a sector; 12 in maps stored before sectors kept their last session.
+  const auto t_count = static_cast<size_t>(params_.sectors);
+  const size_t stride = bytes.size() == 4 + 20 * t_count ? 20 : 12;
+  if (bytes.size() != 4 + stride * t_count)
     return Status::Error("intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): " +
-                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(expected) +
+                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(4 + 20 * t_count) +
                          " (the site's sector count changed?)");
   Cell cell;
   cell.updates = GetU32(bytes.data());
-  cell.sectors.resize(static_cast<size_t>(params_.sectors));
-  for (size_t t = 0; t < cell.sectors.size(); ++t) {
-    const char* p = bytes.data() + 4 + 12 * t;
-    cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8)};
+  cell.sectors.resize(t_count);
+  for (size_t t = 0; t < t_count; ++t) {
+    const char* p = bytes.data() + 4 + stride * t;
+    cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8), 0};
+    if (stride == 20) std::memcpy(&cell.sectors[t].last_session, p + 12, 8);
   }
   cells_[key] = std::move(cell);
   return OkStatus();
@@ -447,12 +456,12 @@ Result<LayerGrid> IntensityEngine::Layer(const std::string& name) const {
   return layer;
 }
 
-std::optional<double> IntensityEngine::MaxLevel(CellKey key) const {
+std::optional<double> IntensityEngine::MaxLevel(CellKey key, std::optional<int64_t> session) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return std::nullopt;
   std::optional<double> best;
   for (const SectorEstimate& s : it->second.sectors)
-    if (s.count > 0 && (!best || s.level_db > *best)) best = s.level_db;
+    if (s.count > 0 && (!session || s.last_session == *session) && (!best || s.level_db > *best)) best = s.level_db;
   return best;
 }
 
@@ -471,17 +480,17 @@ void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, 
   }
 }
 
-std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(CellKey)>* region) const {
+std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> session) const {
   struct Candidate {
     CellKey key;
     double level;
   };
   std::vector<Candidate> candidates;
-  const auto inside = [&](CellKey key) { return !region || (*region)(key); };
+  const auto usable = [&](const SectorEstimate& e) { return e.count > 0 && (!session || e.last_session == *session); };
   const bool per_cell = !params_.min_updates_over_extent;
   for (const auto& [key, cell] : cells_) {
-    if ((per_cell && cell.updates <= static_cast<uint32_t>(params_.min_updates)) || !inside(key)) continue;
-    if (const auto level = MaxLevel(key)) candidates.push_back({key, *level});
+    if (per_cell && cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    if (const auto level = MaxLevel(key, session)) candidates.push_back({key, *level});
   }
   // Strongest first; ties by key, so the result does not depend on the hash map's order.
   std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
@@ -507,6 +516,7 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
     // whose last observation was the loudest.
     std::vector<double> power_sum(static_cast<size_t>(params_.sectors), 0.0), variance_sum(power_sum.size(), 0.0);
     std::vector<uint32_t> counts(power_sum.size(), 0);
+    std::vector<double> best_level(power_sum.size(), 0.0);
     Eigen::Vector2d weighted = Eigen::Vector2d::Zero();
     double weight_sum = 0;
     uint32_t updates = 0;
@@ -515,8 +525,8 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
         if (std::hypot(dx, dy) * resolution_ > extent + 1e-9) continue;
         const CellKey key{c.key.x + dx, c.key.y + dy};
         const auto it = cells_.find(key);
-        if (it == cells_.end() || !inside(key)) continue;
-        const auto level = MaxLevel(key);
+        if (it == cells_.end()) continue;
+        const auto level = MaxLevel(key, session);
         if (!level) continue;
         const double w = static_cast<double>(it->second.updates) * std::pow(10.0, (*level - c.level) / 10.0);
         weighted += w * CellCentre(key);
@@ -524,9 +534,16 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
         updates += it->second.updates;
         for (size_t t = 0; t < counts.size(); ++t) {
           const SectorEstimate& e = it->second.sectors[t];
-          if (e.count == 0) continue;
-          power_sum[t] += e.count * std::pow(10.0, (e.level_db - c.level) / 10.0);
-          variance_sum[t] += e.count * static_cast<double>(e.variance_db2);
+          if (!usable(e)) continue;
+          if (params_.profile_by_max) {
+            if (counts[t] == 0 || e.level_db > best_level[t]) {
+              best_level[t] = e.level_db;
+              variance_sum[t] = e.variance_db2;
+            }
+          } else {
+            power_sum[t] += e.count * std::pow(10.0, (e.level_db - c.level) / 10.0);
+            variance_sum[t] += e.count * static_cast<double>(e.variance_db2);
+          }
           counts[t] += e.count;
         }
       }
@@ -542,8 +559,10 @@ std::vector<IntensitySource> IntensityEngine::Sources(const std::function<bool(C
     s.sectors.resize(counts.size());
     for (size_t t = 0; t < counts.size(); ++t)
       if (counts[t] > 0)
-        s.sectors[t] = {static_cast<float>(c.level + 10.0 * std::log10(power_sum[t] / counts[t])),
-                        static_cast<float>(variance_sum[t] / counts[t]), counts[t]};
+        s.sectors[t] = params_.profile_by_max
+                           ? SectorEstimate{static_cast<float>(best_level[t]), static_cast<float>(variance_sum[t]), counts[t], 0}
+                           : SectorEstimate{static_cast<float>(c.level + 10.0 * std::log10(power_sum[t] / counts[t])),
+                                            static_cast<float>(variance_sum[t] / counts[t]), counts[t], 0};
     s.direction = MainDirection(s.sectors);
     out.push_back(std::move(s));
   }
@@ -584,8 +603,8 @@ std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEst
 
 std::vector<MapSource> IntensityEngine::MapSources() const { return ToMapSources(Sources()); }
 
-std::vector<MapSource> IntensityEngine::MapSourcesWithin(const std::function<bool(CellKey)>& region) const {
-  return ToMapSources(Sources(&region));
+std::vector<MapSource> IntensityEngine::SessionSources(int64_t session_id) const {
+  return ToMapSources(Sources(session_id));
 }
 
 std::vector<MapSource> IntensityEngine::ToMapSources(const std::vector<IntensitySource>& sources) const {

@@ -28,7 +28,15 @@
 //    tolerance) of the hit cell's centre; with δ = one cell that is the cell
 //    and its 4-neighbours.
 //  - Which azimuths are mapped: only those within `peak_halfwidth_steps`
-//    of one of the scan's DoA peaks, not the whole scan as in the paper. A
+//    of one of the scan's peaks, not the whole scan as in the paper. The
+//    peaks are the engine's own: the scan's local maxima standing
+//    `peak_prominence_db` (1 dB) above the lower minimum within 45° on
+//    either side. Not the agent's list, whose rules are relative to the
+//    strongest peak: a source twice as far away is 6 dB down and would never
+//    be mapped. Not more than 1 dB either: in room7x4-onwall-2src's
+//    reverberant room the sources stand only 1.5-2 dB above their
+//    surroundings in a 72-azimuth scan (at 2 dB one of the two is lost), and
+//    the weak reflections 1 dB lets through map 10 dB below the sources. A
 //    small array's main lobe is wide (0.31 m at 1 kHz: some 60°), so the
 //    azimuths just beside a source's body pass it and hit the surfaces
 //    behind it at two or three times the range, where (ρ/ρ0)² adds 6-10 dB:
@@ -57,14 +65,25 @@
 //    mean error on corridor-3src), and its sector profile pools theirs
 //    (count-weighted mean power per sector), since each cell is hit from the
 //    robot positions whose DoA ray reaches it and so shows one side only.
+//    Per sector the profile takes the loudest of the extent's cells
+//    (`profile_by_max`): the count-weighted mean lets the many far, grazing
+//    observations of a wall source's sides outweigh the few near ones
+//    (corridor-3src's S1 read 5 dB low on its approach side).
 //    The main radiation direction interpolates the pooled profile: a
 //    parabola (in dB) through the strongest observed sector and its two
 //    neighbours when both were observed, else the power-weighted circular
 //    mean with the one that was.
 //
+//  - What one session heard (SessionSources): the same search over the
+//    sectors that session's frames updated last. With K ≈ 1 (Table I's q and
+//    r give K = 0.995) a sector holds its last observation, so those are the
+//    session's own; the site's map keeps every sector's last observation,
+//    whoever made it.
+//
 // Memory: an observed cell holds its update count and T (level, variance,
-// count) triples: 4 + 12 T bytes of payload (76 B at T = 6) plus the hash
-// map's node; unobserved cells cost nothing.
+// count, last session) records: 4 + 20 T bytes stored (124 B at T = 6), and
+// in memory about 190 B with the hash map's node and the vector
+// (sonomap-bench-mapping measures it); unobserved cells cost nothing.
 
 #include <functional>
 #include <optional>
@@ -105,6 +124,9 @@ struct IntensityParameters {
   // corridor-3src 123 detections beyond the three sources, one of them among
   // the top three): off by default.
   bool min_updates_over_extent = false;
+  // A source's sector profile: per sector the loudest of its extent's
+  // cells (true) or their count-weighted mean power (false).
+  bool profile_by_max = true;
   // Map J_n minus the scan's median power (see the header); false maps J_n.
   bool subtract_scan_floor = true;
   // The observation's distance is the slant one, from the hit point at its
@@ -126,6 +148,7 @@ struct SectorEstimate {
   float level_db = 0;     // at ρ0, dB SPL
   float variance_db2 = 0;
   uint32_t count = 0;     // updates of this sector; 0 = never observed
+  int64_t last_session = 0;  // the session whose frame updated it last (0: unknown)
 };
 
 struct IntensitySource {
@@ -152,10 +175,11 @@ class IntensityEngine : public MappingEngine {
   Status LoadState(std::string_view bytes) override;
   std::string Note() const override;
 
-  // Strongest first; with `region`, of the cells inside it only.
-  std::vector<IntensitySource> Sources(const std::function<bool(CellKey)>* region = nullptr) const;
+  // Strongest first; with `session`, from the sectors that session updated
+  // last only (with K ≈ 1, Table I's gain, those hold its own observations).
+  std::vector<IntensitySource> Sources(std::optional<int64_t> session = std::nullopt) const;
   std::vector<MapSource> MapSources() const override;
-  std::vector<MapSource> MapSourcesWithin(const std::function<bool(CellKey)>& region) const override;
+  std::vector<MapSource> SessionSources(int64_t session_id) const override;
   // The laser's hits within [d_min, d_max] of the robot: the surfaces it
   // would have heard from.
   void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const override;
@@ -165,8 +189,8 @@ class IntensityEngine : public MappingEngine {
   // clockwise from +x), dB re 1 m, cells with more than K_min updates.
   std::vector<std::string> LayerNames() const override;
   Result<LayerGrid> Layer(const std::string& name) const override;
-  // The max-over-sectors level of a cell, if observed.
-  std::optional<double> MaxLevel(CellKey key) const;
+  // The max-over-sectors level of a cell, if observed (by `session`, when given).
+  std::optional<double> MaxLevel(CellKey key, std::optional<int64_t> session = std::nullopt) const;
 
  private:
   struct Cell {
@@ -182,7 +206,7 @@ class IntensityEngine : public MappingEngine {
   const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
   std::vector<MapSource> ToMapSources(const std::vector<IntensitySource>& sources) const;
   std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
-  void Update(CellKey key, int sector, float level_db, ChangeSet& changed);
+  void Update(CellKey key, int sector, float level_db, int64_t session, ChangeSet& changed);
 
   IntensityParameters params_;
   double resolution_;
@@ -198,10 +222,11 @@ class IntensityEngine : public MappingEngine {
   std::vector<double> laser_rise_;
   std::vector<const ArrayResponse*> laser_response_;
   struct CachedResponse {
-    std::shared_ptr<const sensor::SessionShape> shape;
+    std::vector<Eigen::Vector3d> microphones;
+    double speed_of_sound;
     std::unique_ptr<ArrayResponse> response;
   };
-  std::vector<CachedResponse> responses_;  // a cache: a function of the sessions' Hellos
+  std::vector<CachedResponse> responses_;  // a cache: a function of the sessions' geometries
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
   std::vector<double> peak_azimuths_;

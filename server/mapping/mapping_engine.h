@@ -88,10 +88,10 @@ class MappingEngine {
 
   // The sources the map shows now, strongest first.
   virtual std::vector<MapSource> MapSources() const { return {}; }
-  // The sources of the part of the map inside `region` (what one session
-  // updated: what it heard), strongest first.
-  virtual std::vector<MapSource> MapSourcesWithin(const std::function<bool(CellKey)>& region) const {
-    (void)region;
+  // The sources as one session heard them: from what its own frames last
+  // set in the map, strongest first (the feed keeps them at its end).
+  virtual std::vector<MapSource> SessionSources(int64_t session_id) const {
+    (void)session_id;
     return MapSources();
   }
   // Why the map is empty when its input cannot make one ("" otherwise),

@@ -13,7 +13,7 @@ Status ChangeThresholds::Validate() const {
     return Status::Error(std::string(key) + ": expected a finite number >= 0, got " + NumberText(v));
   };
   for (const auto& [key, v] : {std::pair{"match_radius_m", match_radius_m}, std::pair{"moved_m", moved_m},
-                               std::pair{"level_db", level_db}, std::pair{"observed_radius_m", observed_radius_m}})
+                               std::pair{"level_db", level_db}})
     if (!(v >= 0 && std::isfinite(v))) return bad(key, v);
   return OkStatus();
 }

@@ -5,8 +5,8 @@
 //  - matched: "moved" when farther apart than `moved_m`, "level_changed"
 //    when the levels differ by more than `level_db` (dB), else "unchanged";
 //  - a source of A without a match: "disappeared" when B observed its place
-//    (B changed a cell within `observed_radius_m` of it), else "unobserved"
-//    (B cannot tell);
+//    (`observed_by_to`: the caller's test, e.g. B's seen blocks), else
+//    "unobserved" (B cannot tell);
 //  - a source of B without a match: "appeared".
 // Pure; the caller says what B observed.
 
@@ -23,7 +23,6 @@ struct ChangeThresholds {
   double match_radius_m = 1.0;
   double moved_m = 0.3;
   double level_db = 3.0;
-  double observed_radius_m = 0.25;
   Status Validate() const;
 };
 

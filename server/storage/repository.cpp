@@ -352,7 +352,7 @@ Status Repository::SaveEngine(int64_t site_id, const std::string& engine, int64_
 
 Status Repository::DeleteEngines(int64_t site_id) {
   for (const char* sql : {"DELETE FROM engine_cells WHERE site_id = ?", "DELETE FROM engine_state WHERE site_id = ?",
-                          "DELETE FROM session_cells WHERE site_id = ?", "DELETE FROM session_sources WHERE site_id = ?"}) {
+                          "DELETE FROM session_seen_cells WHERE site_id = ?", "DELETE FROM session_sources WHERE site_id = ?"}) {
     auto st = db_.Prepare(sql);
     if (!st.ok()) return st.status();
     st->Bind(1, site_id);
@@ -361,25 +361,23 @@ Status Repository::DeleteEngines(int64_t site_id) {
   return OkStatus();
 }
 
-Status Repository::AddSessionCells(int64_t site_id, const std::string& engine, int64_t session_id, SessionCellKind kind,
-                                   const std::vector<int64_t>& cells) {
-  auto st = db_.Prepare(
-      "INSERT OR IGNORE INTO session_cells (site_id, engine, session_id, kind, cell) VALUES (?, ?, ?, ?, ?)");
+Status Repository::AddSeenCells(int64_t site_id, const std::string& engine, int64_t session_id,
+                                const std::vector<int64_t>& cells) {
+  auto st = db_.Prepare("INSERT OR IGNORE INTO session_seen_cells (site_id, engine, session_id, cell) VALUES (?, ?, ?, ?)");
   if (!st.ok()) return st.status();
   for (int64_t cell : cells) {
-    st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, static_cast<int64_t>(kind)).Bind(5, cell);
+    st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, cell);
     if (auto done = st->Step(); !done.ok()) return done.status();
     st->Reset();
   }
   return OkStatus();
 }
 
-Result<std::vector<int64_t>> Repository::SessionCells(int64_t site_id, const std::string& engine, int64_t session_id,
-                                                      SessionCellKind kind) {
+Result<std::vector<int64_t>> Repository::SeenCells(int64_t site_id, const std::string& engine, int64_t session_id) {
   auto st = db_.Prepare(
-      "SELECT cell FROM session_cells WHERE site_id = ? AND engine = ? AND session_id = ? AND kind = ? ORDER BY cell");
+      "SELECT cell FROM session_seen_cells WHERE site_id = ? AND engine = ? AND session_id = ? ORDER BY cell");
   if (!st.ok()) return st.status();
-  st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, static_cast<int64_t>(kind));
+  st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id);
   return ReadRows<int64_t>(*st, [](const Statement& row) { return row.Int(0); });
 }
 

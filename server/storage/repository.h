@@ -116,14 +116,10 @@ class Repository {
                     const std::vector<std::pair<int64_t, std::string>>& cells);
   // Every engine's cells, state and session records of the site (a rebuild).
   Status DeleteEngines(int64_t site_id);
-  // What each session updated and saw (migrations/0004_session_maps.sql).
-  // AddSessionCells adds packed cell keys (those already there stay once).
-  enum class SessionCellKind { kUpdated = 0, kSeen = 1 };
-  Status AddSessionCells(int64_t site_id, const std::string& engine, int64_t session_id, SessionCellKind kind,
-                         const std::vector<int64_t>& cells);
-  // Sorted.
-  Result<std::vector<int64_t>> SessionCells(int64_t site_id, const std::string& engine, int64_t session_id,
-                                            SessionCellKind kind);
+  // The cells each session saw (migrations/0004_session_maps.sql); adding
+  // a cell already there keeps it once. SeenCells is sorted.
+  Status AddSeenCells(int64_t site_id, const std::string& engine, int64_t session_id, const std::vector<int64_t>& cells);
+  Result<std::vector<int64_t>> SeenCells(int64_t site_id, const std::string& engine, int64_t session_id);
   Status SaveSessionSources(int64_t site_id, const std::string& engine, int64_t session_id, int64_t commit_id,
                             const std::string& sources_json);
   // (session id, sources JSON) of every ended session of the site, by session id.

@@ -6,6 +6,7 @@ import json
 import os
 import re
 import subprocess
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -24,9 +25,9 @@ def binary(build_dir, name):
 class Server:
     """A sonomap-server process on its own database; stopped on exit."""
 
-    def __init__(self, build_dir, db_path, extra_args=()):
+    def __init__(self, build_dir, db_path, extra_args=(), port=0):
         self.process = subprocess.Popen(
-            [binary(build_dir, "sonomap-server"), "--db", db_path, "--listen", "127.0.0.1:0", *extra_args],
+            [binary(build_dir, "sonomap-server"), "--db", db_path, "--listen", f"127.0.0.1:{port}", *extra_args],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         deadline = time.monotonic() + 30
         self.log = []
@@ -38,6 +39,8 @@ class Server:
             match = re.search(r"listening on http://127\.0\.0\.1:(\d+)", line)
             if match:
                 self.port = int(match.group(1))
+                # Keep reading its output, so that a full pipe never stalls it.
+                threading.Thread(target=lambda: self.log.extend(self.process.stdout), daemon=True).start()
                 return
         raise RuntimeError("sonomap-server did not start listening in 30 s")
 
@@ -60,6 +63,11 @@ class Server:
         if status != 200:
             raise RuntimeError(f"GET {path}: {status} {body[:300]!r}")
         return json.loads(body)
+
+    def kill(self):
+        """SIGKILL, as a crash would."""
+        self.process.kill()
+        self.process.wait()
 
     def stop(self):
         if self.process.poll() is None:
@@ -98,6 +106,24 @@ def finish_agent(process, timeout_s=900):
 
 def run_agent(build_dir, server, scenario, site, robot, spool, **kwargs):
     return finish_agent(start_agent(build_dir, server, scenario, site, robot, spool, **kwargs))
+
+
+def free_port():
+    """A loopback port free now (for a server that must come back on it)."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(predicate, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise RuntimeError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def scenario_path(name):

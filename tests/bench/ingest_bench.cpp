@@ -29,9 +29,13 @@
 #include <map>
 #include <memory>
 #include <random>
+#include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
+
+#include <boost/beast/http.hpp>
 
 #include "proto/sonomap/v1/agent.pb.h"
 
@@ -86,7 +90,23 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
   for (auto method : {v1::DOA_METHOD_SRP, v1::DOA_METHOD_MUSIC}) {  // the default: srp,music
     auto& a = *f.add_audio_scans();
     a.set_method(method);
-    for (int i = 0; i < 360; ++i) a.add_powers(u(rng) * 1e-4f);
+    // The SRP scan calibrated, as the agent sends it, so that the intensity
+    // engine maps every frame (its share of the cost is measured below).
+    if (method == v1::DOA_METHOD_SRP) a.set_unit(v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2);
+    a.set_band_min_hz(1000);
+    a.set_band_max_hz(5000);
+    // Two sources' lobes over a floor with a little noise: a scan as the
+    // agent's look, with the few peaks they have.
+    const double first = 0.01 * static_cast<double>(seq), second = first + 2.0;
+    for (int i = 0; i < 360; ++i) {
+      const double az = 2 * M_PI * i / 360;
+      double p = 1.0 + 0.05 * u(rng);
+      for (const double lobe : {first, second}) {
+        const double d = std::remainder(az - lobe, 2 * M_PI);
+        p += 2.0 * std::exp(-0.5 * d * d / 0.1);
+      }
+      a.add_powers(static_cast<float>(1e-5 * p));
+    }
     for (int p = 0; p < 3; ++p) {
       auto& peak = *a.add_peaks();
       peak.set_azimuth(p);
@@ -94,12 +114,26 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
       peak.set_width(0.2);
     }
   }
-  for (const char* name : {"front", "back"}) {
+  // The lasers see the walls of a 20 m x 10 m hall ([-5, 15] x [-5, 5]), with
+  // 1 cm of noise: the robot drives along y = 0.
+  std::normal_distribution<double> noise(0.0, 0.01);
+  const double x = 1.0 + 0.01 * static_cast<double>(seq);
+  for (const auto& [name, yaw, offset] : {std::tuple{"front", 0.0, 0.2}, std::tuple{"back", M_PI, -0.2}}) {
     auto& l = *f.add_lasers();
     l.set_name(name);
+    l.mutable_mounting()->set_x(offset);
+    l.mutable_mounting()->set_theta(yaw);
     l.set_angle_min(-2.35);
     l.set_angle_increment(0.00436);
-    for (int i = 0; i < 1080; ++i) l.add_ranges(u(rng));
+    for (int i = 0; i < 1080; ++i) {
+      const double a = yaw - 2.35 + 0.00436 * i, dx = std::cos(a), dy = std::sin(a), ox = x + offset;
+      double r = 1e9;
+      if (dx > 1e-9) r = std::min(r, (15 - ox) / dx);
+      if (dx < -1e-9) r = std::min(r, (-5 - ox) / dx);
+      if (dy > 1e-9) r = std::min(r, 5 / dy);
+      if (dy < -1e-9) r = std::min(r, -5 / dy);
+      l.add_ranges(static_cast<float>(r + noise(rng)));
+    }
   }
   return m.SerializeAsString();
 }
@@ -222,6 +256,32 @@ struct ServerProcess {
     }
     port = static_cast<uint16_t>(std::stoi(text.substr(at + 10)));
   }
+  // The server's CPU time so far (user + system), seconds.
+  double CpuSeconds() const {
+    std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+    std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+    std::istringstream fields(text.substr(text.rfind(')') + 2));  // after "pid (comm) "
+    std::string field;
+    double ticks = 0;
+    for (int i = 3; i <= 15 && fields >> field; ++i)
+      if (i == 14 || i == 15) ticks += std::stod(field);  // utime, stime
+    return ticks / static_cast<double>(sysconf(_SC_CLK_TCK));
+  }
+  // One value of the server's /metrics.
+  double Metric(const std::string& name) const {
+    asio::io_context io;
+    beast::tcp_stream stream(io);
+    stream.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+    beast::http::request<beast::http::empty_body> req{beast::http::verb::get, "/metrics", 11};
+    req.set(beast::http::field::host, "127.0.0.1");
+    beast::http::write(stream, req);
+    beast::flat_buffer buffer;
+    beast::http::response<beast::http::string_body> res;
+    beast::http::read(stream, buffer, res);
+    const std::string& body = res.body();
+    const auto at = body.find("\n" + name + " ");
+    return at == std::string::npos ? -1.0 : std::stod(body.substr(at + name.size() + 2));
+  }
   // Peak resident memory, kB (VmHWM).
   long PeakKb() const {
     std::ifstream status("/proc/" + std::to_string(pid) + "/status");
@@ -258,8 +318,8 @@ int main(int argc, char** argv) {
   std::vector<int> counts;
   for (int i = 2; i < argc; ++i) counts.push_back(std::atoi(argv[i]));
   if (counts.empty()) counts = {1, 10, 50, 200, 400};  // 400: headroom past the target
-  std::printf("%6s %10s %12s %9s %9s %9s %11s %10s %12s %7s\n", "robots", "sent", "durable/s", "p50_ms", "p99_ms", "max_ms",
-              "wire_B/fr", "db_B/fr", "server_MB", "errors");
+  std::printf("%6s %10s %12s %9s %9s %9s %11s %10s %12s %9s %7s\n", "robots", "sent", "durable/s", "p50_ms", "p99_ms", "max_ms",
+              "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
   for (int n : counts) {
     const fs::path dir = fs::temp_directory_path() / ("sonomap_bench_ingest_" + std::to_string(getpid()) + "_" + std::to_string(n));
     fs::remove_all(dir);
@@ -269,6 +329,7 @@ int main(int argc, char** argv) {
     double p50 = 0, p99 = 0, worst = 0, rate = 0;
     size_t wire = 0;
     long peak_kb = 0;
+    double engine_share = 0;
     {
       ServerProcess server(db);
       asio::io_context io;
@@ -280,6 +341,11 @@ int main(int argc, char** argv) {
       std::thread runner([&] { io.run_for(std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds + 3))); });
       runner.join();
       peak_kb = server.PeakKb();
+      // Let the feed finish what it was given, then weigh its engines' CPU
+      // against the whole server's: ingest, storage, feed and maps.
+      for (int k = 0; k < 100 && server.Metric("sonomap_map_lag_items") > 0; ++k)
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      engine_share = server.Metric("sonomap_map_engine_cpu_seconds_total") / std::max(server.CpuSeconds(), 1e-9);
       sent = shared.sent;
       acked = shared.acked;
       errors = shared.errors;
@@ -297,12 +363,13 @@ int main(int argc, char** argv) {
     }
     uintmax_t db_bytes = 0;
     for (const auto& e : fs::directory_iterator(dir)) db_bytes += e.file_size();
-    std::printf("%6d %10llu %12.0f %9.1f %9.1f %9.1f %11zu %10.0f %12.1f %7llu\n", n, static_cast<unsigned long long>(sent), rate,
-                p50, p99, worst, wire, acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0,
-                static_cast<double>(peak_kb) / 1024.0, static_cast<unsigned long long>(errors));
+    std::printf("%6d %10llu %12.0f %9.1f %9.1f %9.1f %11zu %10.0f %12.1f %9.1f %7llu\n", n, static_cast<unsigned long long>(sent),
+                rate, p50, p99, worst, wire, acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0,
+                static_cast<double>(peak_kb) / 1024.0, 100.0 * engine_share, static_cast<unsigned long long>(errors));
     std::fflush(stdout);
     fs::remove_all(dir);
   }
-  std::printf("targets: >= 2000 durable frames/s at 200 robots; p99 <= 50 ms at 50 robots\n");
+  std::printf("targets: >= 2000 durable frames/s at 200 robots; p99 <= 50 ms at 50 robots; engine_%% (the mapping\n"
+              "engines' CPU over the server's, in the same run) < 50\n");
   return 0;
 }

@@ -256,10 +256,17 @@ TEST(IntensityEngineTest, ASessionsSourcesAndWhatItSaw) {
   auto engine = Engine();
   Drive(*engine);
   EXPECT_EQ(engine->Note(), "");  // frames were mapped
-  // Within a region without the source's cells there is no source.
-  const auto far = engine->MapSourcesWithin([](CellKey key) { return key.y < 20; });  // y < -3 m
-  EXPECT_TRUE(far.empty());
-  EXPECT_EQ(engine->MapSourcesWithin([](CellKey) { return true; }).size(), engine->MapSources().size());
+  // Session 1 heard the source; session 2, driving past with it switched
+  // off (a flat scan: nothing above the floor), heard nothing.
+  EXPECT_EQ(engine->SessionSources(1).size(), engine->MapSources().size());
+  ChangeSet changed;
+  for (int i = 0; i <= 100; ++i) {
+    sensor::Frame f = FrameAt(static_cast<uint64_t>(i + 1), -1.0 + 0.02 * i);
+    for (auto& p : f.audio_scans[0].powers) p = 1e-9f;
+    ASSERT_TRUE(engine->AddFrame({2, "r1", nullptr}, f, changed).ok());
+  }
+  EXPECT_TRUE(engine->SessionSources(2).empty());
+  EXPECT_FALSE(engine->MapSources().empty());  // the site's map keeps what was last heard
   // What a frame saw: the wall within [d_min, d_max] of the robot, its cells only.
   ChangeSet seen;
   engine->SeenCells({1, "r1", nullptr}, FrameAt(1, 0), seen);
