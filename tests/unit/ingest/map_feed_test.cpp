@@ -48,6 +48,20 @@ class HitCountEngine : public mapping::MappingEngine {
     hits_[key.Pack()] = std::stoll(std::string(bytes));
     return OkStatus();
   }
+  // What a frame saw: its robot's cell; what a session heard: one "source"
+  // whose x is the session and y the frames it had (so the stored
+  // snapshots show any loss or doubling).
+  void SeenCells(const mapping::FrameOrigin&, const sensor::Frame& frame, mapping::ChangeSet& seen) const override {
+    seen.Touch({static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
+                static_cast<int32_t>(std::floor(frame.pose.y / resolution_))});
+  }
+  std::vector<mapping::MapSource> SessionSources(int64_t session_id) const override {
+    mapping::MapSource s;
+    s.x = static_cast<double>(session_id);
+    const std::string mark = "f" + std::to_string(session_id) + ".";
+    for (size_t at = log_.find(mark); at != std::string::npos; at = log_.find(mark, at + 1)) s.y += 1;
+    return {s};
+  }
   std::string StateBytes() const override { return log_; }
   Status LoadState(std::string_view bytes) override {
     log_ = std::string(bytes);
@@ -134,6 +148,13 @@ class MapFeedTest : public ::testing::Test {
     while (*st->Step()) out += st->Text(0) + " @" + std::to_string(st->Int(1)) + " " + st->Blob(2) + "\n";
     auto cells = db->Prepare("SELECT engine, cell, data FROM engine_cells ORDER BY site_id, engine, cell");
     while (*cells->Step()) out += cells->Text(0) + " " + std::to_string(cells->Int(1)) + "=" + cells->Blob(2) + "\n";
+    auto heard = db->Prepare("SELECT engine, session_id, commit_id, sources FROM session_sources ORDER BY site_id, engine, session_id");
+    while (*heard->Step())
+      out += "heard " + heard->Text(0) + " s" + std::to_string(heard->Int(1)) + " @" + std::to_string(heard->Int(2)) + " " +
+             heard->Text(3) + "\n";
+    auto seen = db->Prepare("SELECT engine, session_id, cell FROM session_seen_cells ORDER BY site_id, engine, session_id, cell");
+    while (*seen->Step())
+      out += "seen " + seen->Text(0) + " s" + std::to_string(seen->Int(1)) + " " + std::to_string(seen->Int(2)) + "\n";
     return out;
   }
   // The undisturbed run: two sessions of 40 frames each, both closed.
@@ -166,6 +187,9 @@ TEST_F(MapFeedTest, SessionClosedComesAfterTheEnginesAppliedEveryFrame) {
   const std::string dump = Dump("db");
   EXPECT_NE(dump.find("f1.30 end1 \n"), std::string::npos) << dump;
   EXPECT_NE(dump.find("hits @31 "), std::string::npos) << dump;  // 30 frames + the end
+  // What the session heard, kept at its end: its 30 frames; and what it saw.
+  EXPECT_NE(dump.find("heard hits s1 @31 [{\"x\":1E0,\"y\":3E1,"), std::string::npos) << dump;
+  EXPECT_NE(dump.find("seen hits s1 "), std::string::npos) << dump;
   const auto stats = (*feed)->stats();
   EXPECT_EQ(stats.frames_applied, 30u);
   EXPECT_EQ(stats.sessions_ended, 1u);
