@@ -390,41 +390,45 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
   return {200, "", "", ""};
 }
 
-RestResponse RestApi::Sources(const RestRequest&, const Captures& captures, const Query& query) {
+RestResponse RestApi::SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
+                                    std::vector<boost::json::object>& out) {
   if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox"})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
+  site_name = found.site->name;
   std::string method;
   std::vector<mapping::MapSource> sources;
   std::vector<std::pair<int64_t, int64_t>> sessions;
   if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
-  json::array a;
-  for (size_t i = 0; i < sources.size(); ++i) a.push_back(SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
-  return Json(200, a);
+  for (size_t i = 0; i < sources.size(); ++i) out.push_back(SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
+  return {200, "", "", ""};
+}
+
+RestResponse RestApi::Sources(const RestRequest&, const Captures& captures, const Query& query) {
+  std::string site;
+  std::vector<json::object> sources;
+  if (auto r = SourceObjects(captures, query, site, sources); r.status != 200) return r;
+  return Json(200, json::array(sources.begin(), sources.end()));
 }
 
 RestResponse RestApi::SourcesGeoJson(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox"})) return Error(400, *bad);
-  auto found = FindSite(captures.at("site"));
-  if (!found.site) return found.error;
-  std::string method;
-  std::vector<mapping::MapSource> sources;
-  std::vector<std::pair<int64_t, int64_t>> sessions;
-  if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
+  std::string site;
+  std::vector<json::object> sources;
+  if (auto r = SourceObjects(captures, query, site, sources); r.status != 200) return r;
   json::array features;
-  for (size_t i = 0; i < sources.size(); ++i) {
-    json::object properties = SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]);
+  for (json::object& properties : sources) {
+    const json::array coordinates{properties.at("x"), properties.at("y")};
     properties.erase("x");
     properties.erase("y");
     features.push_back(json::object{{"type", "Feature"},
                                     {"id", properties.at("id")},
-                                    {"geometry", json::object{{"type", "Point"}, {"coordinates", json::array{sources[i].x, sources[i].y}}}},
+                                    {"geometry", json::object{{"type", "Point"}, {"coordinates", coordinates}}},
                                     {"properties", std::move(properties)}});
   }
   // RFC 7946 coordinates are WGS 84; these are the site's local metres, said
   // at the top so that no GIS takes them for degrees unawares.
   json::object collection{{"type", "FeatureCollection"},
-                          {"sonomap:crs", "site-local metres: x, y in the frame of site " + found.site->name + "'s prior map"},
+                          {"sonomap:crs", "site-local metres: x, y in the frame of site " + site + "'s prior map"},
                           {"features", std::move(features)}};
   RestResponse r = Json(200, collection);
   r.content_type = "application/geo+json";

@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include <boost/json.hpp>
+
 #include "common/status.h"
 #include "server/api/metrics.h"
 #include "server/mapping/mapping_engine.h"
@@ -116,6 +118,10 @@ class RestApi {
   // with a status other than 200 is the one to give instead.
   RestResponse CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
                               std::vector<mapping::MapSource>& out, std::vector<std::pair<int64_t, int64_t>>& sessions);
+  // The sources of a sources or sources.geojson request as REST's JSON
+  // objects, or the response to give instead (status other than 200).
+  RestResponse SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
+                             std::vector<boost::json::object>& out);
   // The engine's layer, or the response to give instead.
   RestResponse ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
                          mapping::LayerGrid& out);

@@ -260,6 +260,12 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     }
     if (listener && !changed.empty()) listener(item.site_id, engine.name(), changed);
   }
+  if (item.end) {
+    // Its frames are over: what was kept for them goes (a resume reads its
+    // Hello again).
+    shapes_.erase(item.session_id);
+    for (auto& written : site.seen_written) written.erase(item.session_id);
+  }
   const double cpu = ThreadCpuSeconds() - cpu_start;
   std::lock_guard<std::mutex> lock(mutex_);
   stats_.engine_cpu_s += cpu;
@@ -299,7 +305,8 @@ Status MapFeed::Store() {
           packed.reserve(keys.size());
           for (const auto& key : keys.keys()) packed.push_back(key.Pack());
           saved = repository_.AddSeenCells(id, engine.name(), session, packed);
-          if (saved.ok()) site.seen_written[e][session].insert(packed.begin(), packed.end());
+          if (const auto w = site.seen_written[e].find(session); saved.ok() && w != site.seen_written[e].end())
+            w->second.insert(packed.begin(), packed.end());
         }
         for (const auto& snapshot : site.snapshots)
           if (saved.ok() && snapshot.engine == e)

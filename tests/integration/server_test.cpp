@@ -597,8 +597,18 @@ TEST_F(AgentProtocolTest, UnauthenticatedClientsCannotHoldTheServer) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   {
+    // The last GET's connection may still hold its slot until the server
+    // reads its end (on a loaded machine, a while): try again until six fit.
     std::vector<std::unique_ptr<TestAgent>> held;
-    for (int i = 0; i < 6; ++i) held.push_back(std::make_unique<TestAgent>(port));
+    for (int attempt = 0; attempt < 50 && held.size() < 6; ++attempt) {
+      try {
+        while (held.size() < 6) held.push_back(std::make_unique<TestAgent>(port));
+      } catch (const boost::system::system_error&) {
+        held.clear();
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    }
+    ASSERT_EQ(held.size(), 6u);
     EXPECT_THROW(TestAgent extra(port), boost::system::system_error);
   }
   // Cross-site: a browser's upgrade or write from another origin is refused.
