@@ -29,7 +29,8 @@ namespace sonomap::mapping {
 class ArrayResponse {
  public:
   // `rise_m`: the array centre's height above the source plane; ranges up
-  // to `max_range_m` are tabulated (beyond, the last row's far-field form).
+  // to `max_range_m` (at most 20 m) are tabulated, relative to the far-field
+  // law; beyond, the last row's loss holds.
   ArrayResponse(const sensor::ArrayGeometry& array, double band_min_hz, double band_max_hz, double speed_of_sound,
                 double rise_m, double max_range_m);
   // K(θ, ρ), 1/m²; θ robot frame, radians.
@@ -44,7 +45,7 @@ class ArrayResponse {
   static constexpr double kRangeStep = 0.02;
   double rise_m_, band_min_hz_, band_max_hz_;
   int range_bins_ = 0;
-  std::vector<float> table_;  // [azimuth bin][range bin]
+  std::vector<float> table_;  // [azimuth bin][range bin]: K (d² + rise²), the loss against the far field
 };
 
 }  // namespace sonomap::mapping

@@ -165,7 +165,7 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, int64_t se
   changed.Touch(key);
 }
 
-void IntensityEngine::ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths) const {
+void IntensityEngine::ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths) {
   azimuths.clear();
   if (params_.peak_prominence_db <= 0) {  // the agent's peaks
     for (const sensor::DoaPeak& p : scan.peaks) azimuths.push_back(p.azimuth);
@@ -176,17 +176,30 @@ void IntensityEngine::ScanPeaks(const sensor::AudioScan& scan, std::vector<doubl
   // those near the loudest (the agent's peak rules are relative to the
   // strongest, and a source twice as far away is 6 dB down).
   const auto n = static_cast<long>(scan.powers.size());
+  if (n < 3) return;
   const double ratio = std::pow(10.0, params_.peak_prominence_db / 10.0);
   const long window = std::max<long>(1, n / 8);
   const auto at = [&](long i) { return scan.powers[static_cast<size_t>(((i % n) + n) % n)]; };
+  // Sliding minima of `window` values over the scan extended by a window on
+  // either side (a monotonic deque): O(n) whatever the scan, so a noisy one
+  // with thousands of local maxima costs no more than a clean one.
+  // window_min_[j] = min of at(j - window) .. at(j - 1).
+  const long extended = n + 2 * window;
+  window_min_.assign(static_cast<size_t>(n + window + 1), 0.0f);
+  window_deque_.clear();
+  for (long i = 0; i < extended; ++i) {
+    const float v = at(i - window);
+    while (!window_deque_.empty() && at(window_deque_.back() - window) >= v) window_deque_.pop_back();
+    window_deque_.push_back(i);
+    if (window_deque_.front() <= i - window) window_deque_.pop_front();
+    if (i >= window - 1 && i - window + 1 <= n + window) window_min_[static_cast<size_t>(i - window + 1)] = at(window_deque_.front() - window);
+  }
   for (long k = 0; k < n; ++k) {
     const float p = at(k);
     if (!(p > at(k - 1) && p >= at(k + 1))) continue;
-    float left = p, right = p;
-    for (long d = 1; d <= window; ++d) {
-      left = std::min(left, at(k - d));
-      right = std::min(right, at(k + d));
-    }
+    // The window before k starts at k - window (index k of window_min_), the
+    // one after at k + 1 (index k + window + 1).
+    const float left = window_min_[static_cast<size_t>(k)], right = window_min_[static_cast<size_t>(k + window + 1)];
     if (p >= ratio * std::max(left, right))
       azimuths.push_back(scan.azimuth_start + kTwoPi * static_cast<double>(k) / static_cast<double>(n));
   }

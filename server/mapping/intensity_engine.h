@@ -82,9 +82,10 @@
 //
 // Memory: an observed cell holds its update count and T (level, variance,
 // count, last session) records: 4 + 20 T bytes stored (124 B at T = 6), and
-// in memory about 190 B with the hash map's node and the vector
-// (sonomap-bench-mapping measures it); unobserved cells cost nothing.
+// in memory about 240 B with the hash map's node and the vector of 24-byte
+// records (sonomap-bench-mapping measures it); unobserved cells cost nothing.
 
+#include <deque>
 #include <functional>
 #include <optional>
 #include <string>
@@ -202,7 +203,7 @@ class IntensityEngine : public MappingEngine {
   CellKey KeyOf(const Eigen::Vector2d& world) const;
   // The array's height above the laser's scan plane (0 when unknown).
   double HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const;
-  void ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths) const;
+  void ScanPeaks(const sensor::AudioScan& scan, std::vector<double>& azimuths);
   const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
   std::vector<MapSource> ToMapSources(const std::vector<IntensitySource>& sources) const;
   std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
@@ -230,6 +231,8 @@ class IntensityEngine : public MappingEngine {
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
   std::vector<double> peak_azimuths_;
+  std::vector<float> window_min_;
+  std::deque<long> window_deque_;
   std::vector<float> floor_scratch_;
 };
 

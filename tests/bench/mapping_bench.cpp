@@ -122,7 +122,9 @@ BENCHMARK(BM_IntensityFramePeaks)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_IntensityFrameEveryAzimuth)->Unit(benchmark::kMicrosecond);
 
 // Sources over a map of every wall cell (every azimuth mapped), and the
-// heap the map takes per observed cell (glibc's count of bytes in use).
+// heap the map takes per observed cell (glibc's count of bytes in use; run
+// it alone, --benchmark_filter=Sources, so that no other benchmark's freed
+// chunks sit in the count).
 void BM_IntensitySources(benchmark::State& state) {
   SiteContext site;
   site.prior_map = OccupancyGrid(200, 160, 0.05, {0, 0}, Cell::kFree);
