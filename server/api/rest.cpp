@@ -13,7 +13,6 @@
 #include "common/pose2.h"
 #include "common/version.h"
 #include "common/map_io.h"
-#include "common/proto_conversions.h"
 #include "proto/sonomap/v1/map.pb.h"
 #include "server/api/zip.h"
 #include "server/mapping/engines.h"
@@ -168,6 +167,17 @@ json::object SourceJson(const mapping::MapSource& source, const std::string& met
   return out;
 }
 
+// The query's method (the engine it names), intensity when none.
+std::string MethodOf(const std::map<std::string, std::string>& query) {
+  const auto it = query.find("method");
+  return it == query.end() ? "intensity" : it->second;
+}
+
+bool IsEngine(const std::string& name) {
+  const auto& engines = mapping::EngineNames();
+  return std::find(engines.begin(), engines.end(), name) != engines.end();
+}
+
 // Two sources are the same one across sessions when this near (metres).
 constexpr double kSameSourceM = 0.5;
 
@@ -312,10 +322,8 @@ RestResponse RestApi::GetSession(const RestRequest&, const Captures& captures, c
 RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
                                      std::vector<mapping::MapSource>& out,
                                      std::vector<std::pair<int64_t, int64_t>>& sessions) {
-  method = query.count("method") ? query.at("method") : "intensity";
-  const auto& engines = mapping::EngineNames();
-  if (std::find(engines.begin(), engines.end(), method) == engines.end())
-    return Error(400, "method: expected intensity, got \"" + method + "\"");
+  method = MethodOf(query);
+  if (!IsEngine(method)) return Error(400, "method: expected intensity, got \"" + method + "\"");
   double min_level = -std::numeric_limits<double>::infinity();
   if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
@@ -440,10 +448,8 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
-  const std::string method = query.count("method") ? query.at("method") : "intensity";
-  const auto& engines = mapping::EngineNames();
-  if (std::find(engines.begin(), engines.end(), method) == engines.end())
-    return Error(400, "method: expected intensity, got \"" + method + "\"");
+  const std::string method = MethodOf(query);
+  if (!IsEngine(method)) return Error(400, "method: expected intensity, got \"" + method + "\"");
   std::optional<int64_t> ids[2];
   const char* keys[2] = {"from_session", "to_session"};
   for (int k = 0; k < 2; ++k) {
@@ -516,9 +522,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
 
 RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
                                 mapping::LayerGrid& out) {
-  const auto& engines = mapping::EngineNames();
-  if (std::find(engines.begin(), engines.end(), engine) == engines.end())
-    return Error(404, "no layer \"" + engine + "\" (layers: intensity)");
+  if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: intensity)");
   if (!maps_.query) return Error(404, "this server keeps no maps");
   // The feed thread fills it; a late answer lands in the shared holder.
   struct Holder {
@@ -591,23 +595,20 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
   const std::string sector = query.count("sector") ? query.at("sector") : "max";
   mapping::LayerGrid layer;
   if (auto r = ReadLayer(site, engine, sector, layer); r.status != 200) return r;
-  std::string map_bytes, last_session;
+  std::optional<OccupancyGrid> grid;
+  std::string last_session;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     storage::Repository repo(*db_);
-    auto bytes = repo.SiteMap(site.id);
-    if (!bytes.ok()) return StorageError("the map of " + site.name, bytes.status());
-    map_bytes = std::move(bytes).value();
+    auto stored = repo.SiteGrid(site.id);
+    if (!stored.ok()) return StorageError("the map of " + site.name, stored.status());
+    grid = std::move(stored).value();
     auto sessions = repo.ListSessions(site.name);
     if (!sessions.ok()) return StorageError("the sessions of " + site.name, sessions.status());
     if (!sessions->empty())
       last_session = "session " + std::to_string(sessions->back().id) + " (" + sessions->back().robot + ", " +
                      sessions->back().status + ")";
   }
-  v1::OccupancyGridMap proto;
-  if (!proto.ParseFromString(map_bytes)) return StorageError("the map of " + site.name, Status::Error("does not parse"));
-  auto grid = FromProto(proto);
-  if (!grid.ok()) return StorageError("the map of " + site.name, grid.status());
   MapLayer colours;
   colours.values = std::move(layer.values);
   colours.unit = layer.unit;
@@ -643,16 +644,11 @@ RestResponse RestApi::ExportRos(const RestRequest&, const Captures& captures, co
   if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
-  std::string map_bytes;
+  Result<OccupancyGrid> grid = Status::Error("not read");
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    auto bytes = storage::Repository(*db_).SiteMap(found.site->id);
-    if (!bytes.ok()) return StorageError("the map of " + found.site->name, bytes.status());
-    map_bytes = std::move(bytes).value();
+    grid = storage::Repository(*db_).SiteGrid(found.site->id);
   }
-  v1::OccupancyGridMap proto;
-  if (!proto.ParseFromString(map_bytes)) return StorageError("the map of " + found.site->name, Status::Error("does not parse"));
-  auto grid = FromProto(proto);
   if (!grid.ok()) return StorageError("the map of " + found.site->name, grid.status());
   const std::string& name = found.site->name;
   std::string zip = StoredZip({{name + ".pgm", EncodeMapPgm(*grid)}, {name + ".yaml", MapYaml(*grid, name + ".pgm")}});

@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <limits>
 
-#include "common/proto_conversions.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "sensor/proto_conversions.h"
 #include "server/mapping/map_source_json.h"
@@ -149,11 +148,7 @@ MapFeedStats MapFeed::stats() const {
 }
 
 Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
-  auto map_bytes = repository_.SiteMap(site_id);
-  if (!map_bytes.ok()) return map_bytes.status();
-  v1::OccupancyGridMap proto;
-  if (!proto.ParseFromString(*map_bytes)) return Status::Error("the stored prior map does not parse");
-  auto grid = FromProto(proto);
+  auto grid = repository_.SiteGrid(site_id);
   if (!grid.ok()) return grid.status();
   std::string name;
   if (auto sites = repository_.SitesById(); sites.ok())

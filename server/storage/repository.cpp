@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "common/proto_conversions.h"
 #include "common/sha256.h"
 #include "common/time.h"
 
@@ -303,6 +304,14 @@ Result<std::string> Repository::SiteMap(int64_t site_id) {
   if (!row.ok()) return row.status();
   if (!*row) return Status::Error("site " + std::to_string(site_id) + ": no such site");
   return st->Blob(0);
+}
+
+Result<OccupancyGrid> Repository::SiteGrid(int64_t site_id) {
+  auto bytes = SiteMap(site_id);
+  if (!bytes.ok()) return bytes.status();
+  v1::OccupancyGridMap proto;
+  if (!proto.ParseFromString(*bytes)) return Status::Error("site " + std::to_string(site_id) + ": the stored prior map does not parse");
+  return FromProto(proto);
 }
 
 Result<std::vector<SiteRecord>> Repository::SitesById() {

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "common/occupancy_grid.h"
 #include "common/status.h"
 #include "server/storage/database.h"
 
@@ -106,6 +107,8 @@ class Repository {
   Result<std::vector<FeedItem>> FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id = std::nullopt);
   // The site's prior map (serialized sonomap.v1.OccupancyGridMap).
   Result<std::string> SiteMap(int64_t site_id);
+  // The same, decoded: the grid the site's maps are made on.
+  Result<OccupancyGrid> SiteGrid(int64_t site_id);
   Result<std::vector<SiteRecord>> SitesById();
 
   // Engine state. Save writes the changed cells (empty bytes: delete), the
