@@ -45,6 +45,21 @@ double FastAtan2(double y, double x) {
 
 }  // namespace
 
+const char* SectorProfileName(SectorProfile profile) {
+  switch (profile) {
+    case SectorProfile::kLoudest: return "loudest";
+    case SectorProfile::kCountWeighted: return "count_weighted";
+    case SectorProfile::kInverseVariance: return "inverse_variance";
+  }
+  return "?";
+}
+
+std::optional<SectorProfile> ParseSectorProfile(std::string_view name) {
+  for (const SectorProfile p : {SectorProfile::kLoudest, SectorProfile::kCountWeighted, SectorProfile::kInverseVariance})
+    if (name == SectorProfileName(p)) return p;
+  return std::nullopt;
+}
+
 Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_object) {
   IntensityParameters p;
   if (json_object.empty()) return p;
@@ -56,7 +71,8 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
                               "measurement_noise_db2", "initial_level_db", "initial_variance_db2", "min_updates",
                               "source_separation_m", "source_extent_m", "method", "peak_halfwidth_steps",
                               "subtract_scan_floor", "use_heights", "correct_array_response",
-                              "peak_prominence_db", "min_updates_over_extent", "profile_by_max"});
+                              "peak_prominence_db", "min_updates_over_extent", "sector_profile",
+                              "noise_grows_with_range"});
   p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
@@ -75,12 +91,18 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
   p.correct_array_response = r.Bool(o, "intensity", "correct_array_response", p.correct_array_response);
   p.peak_prominence_db = r.Number(o, "intensity", "peak_prominence_db", p.peak_prominence_db);
   p.min_updates_over_extent = r.Bool(o, "intensity", "min_updates_over_extent", p.min_updates_over_extent);
-  p.profile_by_max = r.Bool(o, "intensity", "profile_by_max", p.profile_by_max);
+  const std::string profile = r.String(o, "intensity", "sector_profile", SectorProfileName(p.sector_profile));
+  p.noise_grows_with_range = r.Bool(o, "intensity", "noise_grows_with_range", p.noise_grows_with_range);
   const std::string method = r.String(o, "intensity", "method", sensor::MethodName(p.method));
   if (!r.error()) {
     auto m = sensor::ParseMethod(method);
     if (!m.ok()) r.Fail("intensity.method", m.message());
     else p.method = *m;
+  }
+  if (!r.error()) {
+    auto sp = ParseSectorProfile(profile);
+    if (!sp) r.Fail("intensity.sector_profile", "expected loudest, count_weighted or inverse_variance, got \"" + profile + "\"");
+    else p.sector_profile = *sp;
   }
   if (r.error()) return r.status();
   SONOMAP_RETURN_IF_ERROR(p.Validate());
@@ -148,16 +170,24 @@ CellKey IntensityEngine::KeyOf(const Eigen::Vector2d& world) const {
   return {static_cast<int32_t>(std::floor(u.x())), static_cast<int32_t>(std::floor(u.y()))};
 }
 
-void IntensityEngine::Update(CellKey key, int sector, float level_db, int64_t session, ChangeSet& changed) {
+void IntensityEngine::Update(CellKey key, int sector, float level_db, float observed_from_rad, double noise_db2,
+                             int64_t session, ChangeSet& changed) {
   Cell& cell = cells_[key];
   if (cell.sectors.empty())
     cell.sectors.assign(static_cast<size_t>(params_.sectors),
-                        {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0, 0});
+                        {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0,
+                         0, 0});
   SectorEstimate& s = cell.sectors[static_cast<size_t>(sector)];
   // Predict, then update (NOTES.md): σ ← σ + q; K = σ/(σ + r); P ← P + K(z − P); σ ← (1 − K)σ.
-  const double sigma = s.variance_db2 + params_.process_noise_db2;
-  const double gain = sigma / (sigma + params_.measurement_noise_db2);
+  // The prior is as uncertain against the first observation as Table I's is
+  // against one made at ρ0: scaled by r / r0, so that a range-scaled r does
+  // not let P(α, 0) outweigh a far first observation.
+  double sigma = s.variance_db2 + params_.process_noise_db2;
+  if (s.count == 0) sigma *= noise_db2 / params_.measurement_noise_db2;
+  const double gain = sigma / (sigma + noise_db2);
   s.level_db = static_cast<float>(s.level_db + gain * (level_db - s.level_db));
+  s.observed_from_rad = static_cast<float>(s.count == 0 ? observed_from_rad
+                                                        : s.observed_from_rad + gain * (observed_from_rad - s.observed_from_rad));
   s.variance_db2 = static_cast<float>((1 - gain) * sigma);
   ++s.count;
   s.last_session = session;
@@ -171,38 +201,7 @@ void IntensityEngine::ScanPeaks(const sensor::AudioScan& scan, std::vector<doubl
     for (const sensor::DoaPeak& p : scan.peaks) azimuths.push_back(p.azimuth);
     return;
   }
-  // Every local maximum that stands `peak_prominence_db` above the lower of
-  // the two minima within 45° on either side: each audible source, not only
-  // those near the loudest (the agent's peak rules are relative to the
-  // strongest, and a source twice as far away is 6 dB down).
-  const auto n = static_cast<long>(scan.powers.size());
-  if (n < 3) return;
-  const double ratio = std::pow(10.0, params_.peak_prominence_db / 10.0);
-  const long window = std::max<long>(1, n / 8);
-  const auto at = [&](long i) { return scan.powers[static_cast<size_t>(((i % n) + n) % n)]; };
-  // Sliding minima of `window` values over the scan extended by a window on
-  // either side (a monotonic deque): O(n) whatever the scan, so a noisy one
-  // with thousands of local maxima costs no more than a clean one.
-  // window_min_[j] = min of at(j - window) .. at(j - 1).
-  const long extended = n + 2 * window;
-  window_min_.assign(static_cast<size_t>(n + window + 1), 0.0f);
-  window_deque_.clear();
-  for (long i = 0; i < extended; ++i) {
-    const float v = at(i - window);
-    while (!window_deque_.empty() && at(window_deque_.back() - window) >= v) window_deque_.pop_back();
-    window_deque_.push_back(i);
-    if (window_deque_.front() <= i - window) window_deque_.pop_front();
-    if (i >= window - 1 && i - window + 1 <= n + window) window_min_[static_cast<size_t>(i - window + 1)] = at(window_deque_.front() - window);
-  }
-  for (long k = 0; k < n; ++k) {
-    const float p = at(k);
-    if (!(p > at(k - 1) && p >= at(k + 1))) continue;
-    // The window before k starts at k - window (index k of window_min_), the
-    // one after at k + 1 (index k + window + 1).
-    const float left = window_min_[static_cast<size_t>(k)], right = window_min_[static_cast<size_t>(k + window + 1)];
-    if (p >= ratio * std::max(left, right))
-      azimuths.push_back(scan.azimuth_start + kTwoPi * static_cast<double>(k) / static_cast<double>(n));
-  }
+  for (const size_t k : peak_finder_.Find(scan.powers, params_.peak_prominence_db)) azimuths.push_back(scan.Azimuth(k));
 }
 
 double IntensityEngine::HeightAboveHit(const FrameOrigin& origin, const std::string& laser) const {
@@ -366,7 +365,15 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
                                       : rho * rho + rise * rise;
     const double z = spreading / (params_.rho0_m * params_.rho0_m) * std::max(direct_pa2, kMinPowerPa2);
     const auto level = static_cast<float>(10.0 * std::log10(z / kReferencePressureSquared));
-    for (const CellKey& d : neighbourhood_) Update({key.x + d.x, key.y + d.y}, sector, level, origin.session_id, changed);
+    // r of Table I is the noise of an observation made at ρ0; made at ρ, the
+    // direct sound is (ρ/ρ0)² weaker against the same reverberation and
+    // noise, and so is the observation's weight (`noise_grows_with_range`).
+    const double noise_db2 = params_.noise_grows_with_range
+                                 ? params_.measurement_noise_db2 * spreading / (params_.rho0_m * params_.rho0_m)
+                                 : params_.measurement_noise_db2;
+    const auto observed_from = static_cast<float>(beta - sector_width * sector);
+    for (const CellKey& d : neighbourhood_)
+      Update({key.x + d.x, key.y + d.y}, sector, level, observed_from, noise_db2, origin.session_id, changed);
   }
   return OkStatus();
 }
@@ -401,32 +408,38 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return "";
   std::string out;
-  out.reserve(4 + 20 * it->second.sectors.size());
+  out.reserve(4 + 24 * it->second.sectors.size());
   PutU32(out, it->second.updates);
   for (const SectorEstimate& s : it->second.sectors) {
     PutF32(out, s.level_db);
     PutF32(out, s.variance_db2);
     PutU32(out, s.count);
+    PutF32(out, s.observed_from_rad);
     out.append(reinterpret_cast<const char*>(&s.last_session), 8);
   }
   return out;
 }
 
 Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
-  // 20 bytes a sector; 12 in maps stored before sectors kept their last session.
+  // 24 bytes a sector. Maps stored before sectors kept where they were
+  // observed from (20 bytes: taken as the sector's middle) or their last
+  // session (12 bytes) still load; a rebuild recomputes both.
   const auto t_count = static_cast<size_t>(params_.sectors);
-  const size_t stride = bytes.size() == 4 + 20 * t_count ? 20 : 12;
-  if (bytes.size() != 4 + stride * t_count)
+  size_t stride = 0;
+  for (const size_t candidate : {24, 20, 12})
+    if (bytes.size() == 4 + candidate * t_count) stride = candidate;
+  if (stride == 0)
     return Status::Error("intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): " +
-                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(4 + 20 * t_count) +
+                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(4 + 24 * t_count) +
                          " (the site's sector count changed?)");
+  const auto middle = static_cast<float>(kPi / params_.sectors);
   Cell cell;
   cell.updates = GetU32(bytes.data());
   cell.sectors.resize(t_count);
   for (size_t t = 0; t < t_count; ++t) {
     const char* p = bytes.data() + 4 + stride * t;
-    cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8), 0};
-    if (stride == 20) std::memcpy(&cell.sectors[t].last_session, p + 12, 8);
+    cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8), stride == 24 ? GetF32(p + 12) : middle, 0};
+    if (stride >= 20) std::memcpy(&cell.sectors[t].last_session, p + (stride == 24 ? 16 : 12), 8);
   }
   cells_[key] = std::move(cell);
   return OkStatus();
@@ -527,9 +540,14 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
     // extent they do. Its position is the centroid of the extent weighted by
     // updates × linear max level: where the hits concentrate, not the cell
     // whose last observation was the loudest.
-    std::vector<double> power_sum(static_cast<size_t>(params_.sectors), 0.0), variance_sum(power_sum.size(), 0.0);
-    std::vector<uint32_t> counts(power_sum.size(), 0);
-    std::vector<double> best_level(power_sum.size(), 0.0);
+    // Per sector: the loudest cell's estimate, or the sums of a weighted
+    // mean (weights: counts over linear power, or the filters' information).
+    struct Pool {
+      double weight = 0, level = 0, observed_from = 0, variance = 0;
+      const SectorEstimate* loudest = nullptr;
+      uint32_t count = 0;
+    };
+    std::vector<Pool> pools(static_cast<size_t>(params_.sectors));
     Eigen::Vector2d weighted = Eigen::Vector2d::Zero();
     double weight_sum = 0;
     uint32_t updates = 0;
@@ -545,19 +563,31 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
         weighted += w * CellCentre(key);
         weight_sum += w;
         updates += it->second.updates;
-        for (size_t t = 0; t < counts.size(); ++t) {
+        for (size_t t = 0; t < pools.size(); ++t) {
           const SectorEstimate& e = it->second.sectors[t];
           if (!usable(e)) continue;
-          if (params_.profile_by_max) {
-            if (counts[t] == 0 || e.level_db > best_level[t]) {
-              best_level[t] = e.level_db;
-              variance_sum[t] = e.variance_db2;
+          Pool& pool = pools[t];
+          pool.count += e.count;
+          if (!pool.loudest || e.level_db > pool.loudest->level_db) pool.loudest = &e;
+          switch (params_.sector_profile) {
+            case SectorProfile::kLoudest: break;
+            case SectorProfile::kCountWeighted: {
+              const double w = e.count;
+              pool.weight += w;
+              pool.level += w * std::pow(10.0, (e.level_db - c.level) / 10.0);
+              pool.variance += w * static_cast<double>(e.variance_db2);
+              pool.observed_from += w * e.observed_from_rad;
+              break;
             }
-          } else {
-            power_sum[t] += e.count * std::pow(10.0, (e.level_db - c.level) / 10.0);
-            variance_sum[t] += e.count * static_cast<double>(e.variance_db2);
+            case SectorProfile::kInverseVariance: {
+              const double w = 1.0 / std::max(static_cast<double>(e.variance_db2), 1e-6);
+              pool.weight += w;
+              pool.level += w * e.level_db;  // in dB, as the filters run
+              pool.variance += 1;            // the pooled variance is 1 / Σ w
+              pool.observed_from += w * e.observed_from_rad;
+              break;
+            }
           }
-          counts[t] += e.count;
         }
       }
     IntensitySource s;
@@ -569,13 +599,30 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
     s.level_db = c.level;
     s.level_db_re_1m = c.level + 20.0 * std::log10(params_.rho0_m / 1.0);
     s.updates = updates;
-    s.sectors.resize(counts.size());
-    for (size_t t = 0; t < counts.size(); ++t)
-      if (counts[t] > 0)
-        s.sectors[t] = params_.profile_by_max
-                           ? SectorEstimate{static_cast<float>(best_level[t]), static_cast<float>(variance_sum[t]), counts[t], 0}
-                           : SectorEstimate{static_cast<float>(c.level + 10.0 * std::log10(power_sum[t] / counts[t])),
-                                            static_cast<float>(variance_sum[t] / counts[t]), counts[t], 0};
+    s.sectors.resize(pools.size());
+    for (size_t t = 0; t < pools.size(); ++t) {
+      const Pool& pool = pools[t];
+      if (pool.count == 0) continue;
+      SectorEstimate& e = s.sectors[t];
+      e.count = pool.count;
+      switch (params_.sector_profile) {
+        case SectorProfile::kLoudest:
+          e.level_db = pool.loudest->level_db;
+          e.variance_db2 = pool.loudest->variance_db2;
+          e.observed_from_rad = pool.loudest->observed_from_rad;
+          break;
+        case SectorProfile::kCountWeighted:
+          e.level_db = static_cast<float>(c.level + 10.0 * std::log10(pool.level / pool.weight));
+          e.variance_db2 = static_cast<float>(pool.variance / pool.weight);
+          e.observed_from_rad = static_cast<float>(pool.observed_from / pool.weight);
+          break;
+        case SectorProfile::kInverseVariance:
+          e.level_db = static_cast<float>(pool.level / pool.weight);
+          e.variance_db2 = static_cast<float>(1.0 / pool.weight);
+          e.observed_from_rad = static_cast<float>(pool.observed_from / pool.weight);
+          break;
+      }
+    }
     s.direction = MainDirection(s.sectors);
     out.push_back(std::move(s));
   }
@@ -583,10 +630,14 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
 }
 
 std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEstimate>& sectors) const {
-  // The strongest observed sector, refined by a parabola through its level
-  // and its two neighbours' (in dB, as a spectral peak is interpolated) when
-  // both were observed, else by the power-weighted circular mean with the
-  // one that was: a source facing a sector boundary points at the boundary.
+  // The strongest observed sector, refined by a parabola (in dB, as a
+  // spectral peak is interpolated) through its level and its two
+  // neighbours' when both were observed, else by the power-weighted circular
+  // mean with the one that was. Each sector's level stands at the angle it
+  // was observed from, not at its middle: a sector seen only near one edge
+  // reads that edge's level, and placing it at the middle would bend the
+  // direction towards it (corridor-3src: 16° mean error at the middles, 6°
+  // at the observed angles).
   const int t_count = params_.sectors;
   const double width = kTwoPi / t_count;
   int best = -1;
@@ -595,20 +646,29 @@ std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEst
     if (e.count > 0 && (best < 0 || e.level_db > sectors[static_cast<size_t>(best)].level_db)) best = t;
   }
   if (best < 0) return std::nullopt;
-  const double centre = (best + 0.5) * width;
-  if (t_count < 3) return WrapAngle(centre);  // the neighbours are the sector itself
+  const auto angle_of = [&](int t) { return width * t + sectors[static_cast<size_t>(t)].observed_from_rad; };
   const SectorEstimate& b = sectors[static_cast<size_t>(best)];
-  const SectorEstimate& lower = sectors[static_cast<size_t>((best + t_count - 1) % t_count)];
-  const SectorEstimate& upper = sectors[static_cast<size_t>((best + 1) % t_count)];
-  if (lower.count > 0 && upper.count > 0) {
-    const double curvature = lower.level_db - 2.0 * b.level_db + upper.level_db;
-    const double offset = curvature < 0 ? std::clamp(0.5 * (lower.level_db - upper.level_db) / curvature, -0.5, 0.5) : 0.0;
-    return WrapAngle(centre + offset * width);
+  const double centre = angle_of(best);
+  if (t_count < 3) return WrapAngle(centre);  // the neighbours are the sector itself
+  const int lower_t = (best + t_count - 1) % t_count, upper_t = (best + 1) % t_count;
+  const SectorEstimate& lower = sectors[static_cast<size_t>(lower_t)];
+  const SectorEstimate& upper = sectors[static_cast<size_t>(upper_t)];
+  const double x0 = angle_of(lower_t) - (lower_t > best ? kTwoPi : 0.0);  // unwrapped beside `centre`
+  const double x2 = angle_of(upper_t) + (upper_t < best ? kTwoPi : 0.0);
+  if (lower.count > 0 && upper.count > 0 && x0 < centre && centre < x2) {
+    // The vertex of the parabola through (x0, y0), (x1, y1), (x2, y2), kept
+    // between the outer two.
+    const double y0 = lower.level_db, y1 = b.level_db, y2 = upper.level_db;
+    const double d01 = (y1 - y0) / (centre - x0), d12 = (y2 - y1) / (x2 - centre);
+    const double a = (d12 - d01) / (x2 - x0);
+    if (!(a < 0)) return WrapAngle(centre);  // not a peak: the strongest sector stands
+    const double vertex = 0.5 * (x0 + centre) - d01 / (2 * a);
+    return WrapAngle(std::clamp(vertex, x0, x2));
   }
   Eigen::Vector2d sum(std::cos(centre), std::sin(centre));
-  for (const auto& [e, side] : {std::pair{&lower, -1}, std::pair{&upper, 1}}) {
+  for (const auto& [e, t] : {std::pair{&lower, lower_t}, std::pair{&upper, upper_t}}) {
     if (e->count == 0) continue;
-    const double w = std::pow(10.0, (e->level_db - b.level_db) / 10.0), a = centre + side * width;
+    const double w = std::pow(10.0, (e->level_db - b.level_db) / 10.0), a = angle_of(t);
     sum += w * Eigen::Vector2d(std::cos(a), std::sin(a));
   }
   return std::atan2(sum.y(), sum.x());

@@ -63,29 +63,44 @@
 //    weighted by updates × linear level (where the hits concentrate, not the
 //    one cell whose last observation was loudest: 0.085 m instead of 0.14 m
 //    mean error on corridor-3src), and its sector profile pools theirs
-//    (count-weighted mean power per sector), since each cell is hit from the
-//    robot positions whose DoA ray reaches it and so shows one side only.
-//    Per sector the profile takes the loudest of the extent's cells
-//    (`profile_by_max`): the count-weighted mean lets the many far, grazing
-//    observations of a wall source's sides outweigh the few near ones
-//    (corridor-3src's S1 read 5 dB low on its approach side).
+//    since each cell is hit from the robot positions whose DoA ray reaches
+//    it and so shows one side only. Per sector the profile is the mean
+//    level of the extent's cells weighted by their filters' information
+//    1/σ (`sector_profile`): cells seen from near outweigh those seen only
+//    from afar. (The loudest cell per sector, and the count-weighted mean
+//    power, are the other two choices: the first takes the one reading a
+//    far, grazing observation pushed up; the second lets the many far
+//    observations of a wall source's sides outweigh the few near ones.)
 //    The main radiation direction interpolates the pooled profile: a
 //    parabola (in dB) through the strongest observed sector and its two
 //    neighbours when both were observed, else the power-weighted circular
-//    mean with the one that was.
-//
+//    mean with the one that was, each sector's level placed at the angle it
+//    was observed from (the filtered mean of β), not at its middle.
+//  - The measurement noise grows with the distance (`noise_grows_with_range`):
+//    r(ρ) = r (ρ/ρ0)², r being Table I's for an observation made at ρ0.
+//    The direct sound falls off as 1/ρ² while what else the beam takes in
+//    (reverberation, reflections, another source's skirt) does not, so a
+//    far observation is that much less certain; in the paper's filter
+//    (K = 0.995) each sector holds its last observation, from wherever it
+//    was made. The prior's variance is scaled by r(ρ)/r at the first
+//    update, so it weighs as much against a far first observation as
+//    Table I's does against one at ρ0 (with r constant: the paper's filter).
+//    On corridor-3src (six seeds) these choices take the direction error
+//    from 16° mean (27° at worst) to 5° (10° at worst); the positions do
+//    not move.
 //  - What one session heard (SessionSources): the same search over the
-//    sectors that session's frames updated last. With K ≈ 1 (Table I's q and
-//    r give K = 0.995) a sector holds its last observation, so those are the
-//    session's own; the site's map keeps every sector's last observation,
+//    sectors that session's frames updated last. With q = 10 dB² added
+//    before every update a sector's estimate forgets within a few
+//    observations (K ≥ 0.5 up to 1 m, 0.1 at 3 m), so those are mostly the
+//    session's own; the site's map keeps every sector's latest estimate,
 //    whoever made it.
 //
 // Memory: an observed cell holds its update count and T (level, variance,
-// count, last session) records: 4 + 20 T bytes stored (124 B at T = 6), and
-// in memory about 240 B with the hash map's node and the vector of 24-byte
-// records (sonomap-bench-mapping measures it); unobserved cells cost nothing.
+// count, observed-from angle, last session) records: 4 + 24 T bytes stored
+// (148 B at T = 6), and in memory about 240 B with the hash map's node and
+// the vector of 24-byte records (sonomap-bench-mapping measures it);
+// unobserved cells cost nothing.
 
-#include <deque>
 #include <functional>
 #include <optional>
 #include <string>
@@ -95,8 +110,16 @@
 
 #include "server/mapping/array_response.h"
 #include "server/mapping/mapping_engine.h"
+#include "server/mapping/scan_peaks.h"
 
 namespace sonomap::mapping {
+
+// How a source's sector profile pools its extent's cells, per sector: the
+// loudest cell's estimate; the count-weighted mean power; or the
+// inverse-variance weighted mean level (the filters' own weights).
+enum class SectorProfile { kLoudest, kCountWeighted, kInverseVariance };
+const char* SectorProfileName(SectorProfile profile);
+std::optional<SectorProfile> ParseSectorProfile(std::string_view name);
 
 struct IntensityParameters {
   int sectors = 6;                  // T
@@ -125,9 +148,11 @@ struct IntensityParameters {
   // corridor-3src 123 detections beyond the three sources, one of them among
   // the top three): off by default.
   bool min_updates_over_extent = false;
-  // A source's sector profile: per sector the loudest of its extent's
-  // cells (true) or their count-weighted mean power (false).
-  bool profile_by_max = true;
+  // A source's sector profile from its extent's cells (see the header).
+  SectorProfile sector_profile = SectorProfile::kInverseVariance;
+  // The measurement noise r grows with the observation's distance as
+  // (ρ/ρ0)² (r is Table I's at ρ0; see the header); false: r at any range.
+  bool noise_grows_with_range = true;
   // Map J_n minus the scan's median power (see the header); false maps J_n.
   bool subtract_scan_floor = true;
   // The observation's distance is the slant one, from the hit point at its
@@ -149,6 +174,9 @@ struct SectorEstimate {
   float level_db = 0;     // at ρ0, dB SPL
   float variance_db2 = 0;
   uint32_t count = 0;     // updates of this sector; 0 = never observed
+  // Where in the sector the robot was seen from: β minus the sector's start,
+  // radians, filtered with the level's gains (their weighted mean).
+  float observed_from_rad = 0;
   int64_t last_session = 0;  // the session whose frame updated it last (0: unknown)
 };
 
@@ -207,7 +235,8 @@ class IntensityEngine : public MappingEngine {
   const ArrayResponse* ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise);
   std::vector<MapSource> ToMapSources(const std::vector<IntensitySource>& sources) const;
   std::optional<double> MainDirection(const std::vector<SectorEstimate>& sectors) const;
-  void Update(CellKey key, int sector, float level_db, int64_t session, ChangeSet& changed);
+  void Update(CellKey key, int sector, float level_db, float observed_from_rad, double noise_db2, int64_t session,
+              ChangeSet& changed);
 
   IntensityParameters params_;
   double resolution_;
@@ -231,8 +260,7 @@ class IntensityEngine : public MappingEngine {
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
   std::vector<double> peak_azimuths_;
-  std::vector<float> window_min_;
-  std::deque<long> window_deque_;
+  ScanPeakFinder peak_finder_;
   std::vector<float> floor_scratch_;
 };
 

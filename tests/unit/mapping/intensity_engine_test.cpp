@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 
 namespace sonomap::mapping {
 namespace {
@@ -23,7 +24,9 @@ OccupancyGrid WallGrid() {
 }
 
 // A frame at (0, y) facing +x: a 720-ray laser and a 360-azimuth SRP scan.
-sensor::Frame FrameAt(uint64_t seq, double y) {
+// With `facing` the source is a cardioid (in pressure) radiating that way
+// (world radians), else omnidirectional.
+sensor::Frame FrameAt(uint64_t seq, double y, std::optional<double> facing = std::nullopt) {
   sensor::Frame f;
   f.seq = seq;
   f.pose = {0.0, y, 0.0};
@@ -44,7 +47,8 @@ sensor::Frame FrameAt(uint64_t seq, double y) {
   const Eigen::Vector2d to_source = kSource - f.pose.translation();
   const double bearing = std::atan2(to_source.y(), to_source.x());
   const double p2_at_1m = 20e-6 * 20e-6 * std::pow(10.0, kLevelAt1m / 10);
-  const double received = p2_at_1m / to_source.squaredNorm();
+  const double gain = facing ? 0.5 * (1 + std::cos(std::atan2(-to_source.y(), -to_source.x()) - *facing)) : 1.0;
+  const double received = gain * gain * p2_at_1m / to_source.squaredNorm();
   for (int k = 0; k < 360; ++k) {
     const double d = WrapAngle(kTwoPi * k / 360 - bearing);
     const double beam = std::exp(-0.5 * (d / DegToRad(8)) * (d / DegToRad(8)));
@@ -93,6 +97,24 @@ TEST(IntensityEngineTest, FindsTheSourceOnTheWallWithItsLevelAndDirection) {
   EXPECT_FALSE(engine->MaxLevel({40, 80}).has_value());  // (1, 0): free space
 }
 
+TEST(IntensityEngineTest, TheDirectionUsesTheAnglesEachSectorWasSeenFrom) {
+  // A cardioid facing 200°, passed on one side only: seen from 225° down to
+  // 162°, so with 30° sectors each is seen (last, and so mostly) near its
+  // lower edge: from 165°, 184° and 214°. Their levels stand at those
+  // angles; at the sectors' middles (165°, 195°, 225°) the direction would
+  // read 210°.
+  auto engine = Engine(R"({"intensity": {"sectors": 12}})");
+  ChangeSet changed;
+  const double facing = DegToRad(200);
+  for (int i = 0; i <= 200; ++i)
+    ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(static_cast<uint64_t>(i + 1), -2.5 + 0.02 * i, facing), changed).ok());
+  const auto sources = engine->Sources();
+  ASSERT_FALSE(sources.empty());
+  ASSERT_TRUE(sources.front().direction.has_value());
+  EXPECT_LT(std::abs(RadToDeg(AngleDifference(*sources.front().direction, facing))), 4.0)
+      << RadToDeg(*sources.front().direction);
+}
+
 TEST(IntensityEngineTest, ReplayIsBitForBitAndCellsRoundTrip) {
   auto a = Engine(), b = Engine();
   ChangeSet changed;
@@ -111,6 +133,20 @@ TEST(IntensityEngineTest, ReplayIsBitForBitAndCellsRoundTrip) {
     EXPECT_EQ(sa[i].level_db, sr[i].level_db);
   }
   EXPECT_FALSE(restored->LoadCell({0, 0}, "short").ok());
+  // A cell stored before sectors kept where they were seen from (20 bytes a
+  // sector) still loads, seen from each sector's middle.
+  const CellKey key = sa.front().cell;
+  std::string old_bytes = a->CellBytes(key).substr(0, 4);
+  for (int t = 0; t < 6; ++t) {
+    const std::string sector = a->CellBytes(key).substr(4 + 24 * t, 24);
+    old_bytes += sector.substr(0, 12) + sector.substr(16, 8);
+  }
+  auto old = Engine();
+  ASSERT_TRUE(old->LoadCell(key, old_bytes).ok());
+  std::string expected = a->CellBytes(key);
+  const float middle = static_cast<float>(kPi / 6);
+  for (int t = 0; t < 6; ++t) expected.replace(4 + 24 * t + 12, 4, reinterpret_cast<const char*>(&middle), 4);
+  EXPECT_EQ(old->CellBytes(key), expected);
 }
 
 TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {
@@ -227,6 +263,12 @@ TEST(IntensityEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
   site.parameters = R"({"intensity": {"method": "music"}})";
   EXPECT_EQ(IntensityEngine::Create(site).message(),
             "intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");
+  site.parameters = R"({"intensity": {"sector_profile": "median"}})";
+  EXPECT_EQ(IntensityEngine::Create(site).message(),
+            "intensity.sector_profile: expected loudest, count_weighted or inverse_variance, got \"median\"");
+  auto loudest = Engine(R"({"intensity": {"sector_profile": "loudest", "noise_grows_with_range": false}})");
+  EXPECT_EQ(loudest->parameters().sector_profile, SectorProfile::kLoudest);
+  EXPECT_FALSE(loudest->parameters().noise_grows_with_range);
 }
 
 }  // namespace
