@@ -207,7 +207,9 @@ cv::Vec3b Inferno(double t) {
 }  // namespace
 
 Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& title, const MapLayer* layer,
-                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources) {
+                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources,
+                                 const std::vector<MapSegment>& segments,
+                                 const std::vector<std::pair<std::string, std::array<uint8_t, 3>>>& legend) {
   if (grid.width() <= 0 || grid.height() <= 0) return Status::Error("the map is empty");
   if (layer && layer->values.size() != static_cast<size_t>(grid.width()) * static_cast<size_t>(grid.height()))
     return Status::Error("the layer does not match the map's cells");
@@ -243,6 +245,14 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
     cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, size, cv::Scalar(255, 255, 255), 3, cv::LINE_AA);  // a halo
     cv::putText(image, text, at, cv::FONT_HERSHEY_SIMPLEX, size, colour, 1, cv::LINE_AA);
   };
+  for (const MapSegment& seg : segments)
+    cv::line(image, pixel(seg.from), pixel(seg.to), cv::Scalar(seg.rgb[2], seg.rgb[1], seg.rgb[0]), 1, cv::LINE_AA);
+  for (size_t i = 0; i < legend.size(); ++i) {
+    const cv::Point at(kMargin + w + 12, kMargin + h - 14 * static_cast<int>(legend.size() - 1 - i));
+    const auto& c = legend[i].second;
+    cv::line(image, at + cv::Point(0, -4), at + cv::Point(14, -4), cv::Scalar(c[2], c[1], c[0]), 2, cv::LINE_AA);
+    cv::putText(image, legend[i].first, at + cv::Point(18, 0), cv::FONT_HERSHEY_SIMPLEX, 0.35, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  }
   for (size_t i = 1; i < trajectory.size(); ++i)
     cv::line(image, pixel(trajectory[i - 1]), pixel(trajectory[i]), cv::Scalar(200, 90, 20), 2, cv::LINE_AA);
   if (!trajectory.empty()) cv::circle(image, pixel(trajectory.front()), 4, cv::Scalar(200, 90, 20), cv::FILLED);
@@ -306,7 +316,9 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
     cv::rectangle(image, cv::Rect(x0 - 1, kMargin - 1, 18, bar_h + 2), cv::Scalar(0, 0, 0));
     for (int k = 0; k <= 4; ++k) {
       const double v = layer->high - (layer->high - layer->low) * k / 4.0;
-      std::snprintf(text, sizeof text, "%.0f", v);
+      // Whole numbers for dB over tens; a probability needs its decimals.
+      const double span = layer->high - layer->low;
+      std::snprintf(text, sizeof text, span >= 8 ? "%.0f" : span >= 0.8 ? "%.2f" : "%.3f", v);
       label(text, {x0 + 20, kMargin + (bar_h - 1) * k / 4 + 4}, cv::Scalar(0, 0, 0), 0.4);
     }
     label(layer->unit, {x0 - 4, kMargin + bar_h + 18}, cv::Scalar(0, 0, 0), 0.4);

@@ -8,6 +8,7 @@
 // Saving writes trinary values (occupied 0, free 254, unknown 205, as ROS's
 // map_saver does), so a saved and loaded map is the same map cell for cell.
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -55,9 +56,18 @@ struct MapLayer {
   double low = 0, high = 1;
   std::string unit;
 };
-// The PNG bytes of the map with an optional layer, markers and a title.
+// A line to draw over the map (an audio ray), in a colour (8-bit RGB).
+struct MapSegment {
+  Eigen::Vector2d from, to;  // world frame, metres
+  std::array<uint8_t, 3> rgb{0, 0, 0};
+};
+// The PNG bytes of the map with an optional layer, segments (under the
+// markers), markers and a title; `legend` lines (text, colour) go under
+// the colour bar.
 Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& title, const MapLayer* layer,
-                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources);
+                                 const std::vector<Eigen::Vector2d>& trajectory, const std::vector<MapMarker>& sources,
+                                 const std::vector<MapSegment>& segments = {},
+                                 const std::vector<std::pair<std::string, std::array<uint8_t, 3>>>& legend = {});
 
 // The ROS map_server pair in memory: the 8-bit PGM (P5; trinary: occupied 0,
 // free 254, unknown 205; top row = maximum y) and its YAML naming `image_name`.

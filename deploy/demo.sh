@@ -2,7 +2,8 @@
 # `make demo`: the whole system on its defaults, on this machine. A server on
 # a free loopback port with a fresh database, the agent driving the simulated
 # corridor and streaming its frames to it; then the sources of the intensity
-# map over REST, its renders written beside, and the server stopped cleanly.
+# map and of the three-layered ray tracing over REST, their renders written
+# beside, and the server stopped cleanly.
 set -euo pipefail
 BUILD=${1:-build}
 OUT=$BUILD/demo
@@ -38,10 +39,19 @@ for s in sources:
     seen = sum(1 for t in s["sectors"] if t["count"])
     facing = "-" if s["direction_deg"] is None else f"{s['direction_deg'] % 360:.0f}"
     print(f"  {s['id']:<12} {s['x']:6.2f}  {s['y']:6.2f}   {s['level_db']:8.1f}            {facing:>5}         {seen} of {len(s['sectors'])}")
-for name, query in (("intensity-max.png", "sector=max"), ("intensity-sector1.png", "sector=1")):
+# The same frames through paper 2's three-layered ray tracing (MUSIC rays).
+rays = json.loads(get("/api/v1/sites/corridor/rays?method=raytrace"))["counts"]
+sources = json.loads(get("/api/v1/sites/corridor/sources?method=raytrace"))
+print(f"demo: raytrace: {len(sources)} sources (GET /api/v1/sites/corridor/sources?method=raytrace); rays "
+      + ", ".join(f"{k} {v}" for k, v in sorted(rays.items())))
+print("  id            x (m)   y (m)   probability   on wall")
+for s in sources:
+    print(f"  {s['id']:<12} {s['x']:6.2f}  {s['y']:6.2f}   {s['probability']:8.2f}      {'yes' if s['on_wall'] else 'no'}")
+for name, path in (("intensity-max.png", "intensity.png?sector=max"), ("intensity-sector1.png", "intensity.png?sector=1"),
+                   ("raytrace.png", "raytrace.png?rays=all")):
     with open(f"{out}/{name}", "wb") as f:
-        f.write(get(f"/api/v1/sites/corridor/layers/intensity.png?{query}"))
-    print(f"demo: wrote {out}/{name} (GET /api/v1/sites/corridor/layers/intensity.png?{query})")
+        f.write(get(f"/api/v1/sites/corridor/layers/{path}"))
+    print(f"demo: wrote {out}/{name} (GET /api/v1/sites/corridor/layers/{path})")
 PY
 kill -TERM "$server"
 wait "$server" || true

@@ -28,7 +28,8 @@ sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim
 sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames sonomap_sim)
 add_subdirectory(integration)
 sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_storage)
-sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/mapping/sessions_test.cpp LIBS sonomap_mapping)
+sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/mapping/sessions_test.cpp
+             unit/mapping/raytrace_engine_test.cpp LIBS sonomap_mapping)
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)
 sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)
@@ -46,11 +47,17 @@ if(SONOMAP_PYTHON3)
   if(NOT SONOMAP_SANITIZE)
     add_test(NAME accuracy.sessions
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/sessions_test.py --build ${PROJECT_BINARY_DIR})
-    # The report's fast subset (one seed, two worlds) against the bars of
-    # the Intensity-maps issue.
+    # The report's fast subsets (one seed, two worlds each) against the bars
+    # of the Intensity-maps and Ray-tracing issues.
     add_test(NAME accuracy.intensity_bars
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/run_accuracy.py --build ${PROJECT_BINARY_DIR}
-                     --scenarios corridor-3src,room-1src --seeds 1 --check --out ${PROJECT_BINARY_DIR}/report-quick)
-    set_tests_properties(accuracy.sessions accuracy.intensity_bars PROPERTIES LABELS integration TIMEOUT 900)
+                     --scenarios corridor-3src,room-1src --methods intensity --seeds 1 --check
+                     --out ${PROJECT_BINARY_DIR}/report-quick)
+    add_test(NAME accuracy.raytrace_bars
+             COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/run_accuracy.py --build ${PROJECT_BINARY_DIR}
+                     --scenarios room7x4-mixed,corridor-reflective --methods raytrace,raytrace_plain,triangulation
+                     --seeds 1 --check --out ${PROJECT_BINARY_DIR}/report-quick-rays)
+    set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars
+                         PROPERTIES LABELS integration TIMEOUT 900)
   endif()
 endif()

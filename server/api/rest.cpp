@@ -178,6 +178,13 @@ bool IsEngine(const std::string& name) {
   return std::find(engines.begin(), engines.end(), name) != engines.end();
 }
 
+// "intensity, raytrace, ..." for messages.
+std::string EngineList() {
+  std::string list;
+  for (const auto& n : mapping::EngineNames()) list += (list.empty() ? "" : ", ") + n;
+  return list;
+}
+
 // Two sources are the same one across sessions when this near (metres).
 constexpr double kSameSourceM = 0.5;
 
@@ -195,6 +202,7 @@ const std::vector<Route>& RestApi::Routes() {
       {"GET", "/api/v1/sites/{site}/changes"},
       {"GET", "/api/v1/sites/{site}/layers/{layer}.png"},
       {"GET", "/api/v1/sites/{site}/layers/{layer}"},
+      {"GET", "/api/v1/sites/{site}/rays"},
       {"GET", "/api/v1/sites/{site}/export/ros"},
       {"POST", "/api/v1/sites/{site}/rebuild"},
       {"GET", "/api/v1/jobs/{id}"},
@@ -223,7 +231,7 @@ RestResponse RestApi::Handle(const RestRequest& request) {
   static const std::vector<Handler> handlers = {
       &RestApi::Health,        &RestApi::OpenApi,  &RestApi::ListSites, &RestApi::GetSite,
       &RestApi::ListSessions,  &RestApi::Sources,  &RestApi::SourcesGeoJson, &RestApi::Changes,
-      &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::ExportRos, &RestApi::Rebuild,
+      &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::Rays,     &RestApi::ExportRos, &RestApi::Rebuild,
       &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
   const auto path = Segments(target);
   const auto query = ParseQuery(target);
@@ -323,7 +331,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
                                      std::vector<mapping::MapSource>& out,
                                      std::vector<std::pair<int64_t, int64_t>>& sessions) {
   method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected intensity, got \"" + method + "\"");
+  if (!IsEngine(method)) return Error(400, "method: expected one of " + EngineList() + ", got \"" + method + "\"");
   double min_level = -std::numeric_limits<double>::infinity();
   if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
@@ -449,7 +457,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
   const std::string method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected intensity, got \"" + method + "\"");
+  if (!IsEngine(method)) return Error(400, "method: expected one of " + EngineList() + ", got \"" + method + "\"");
   std::optional<int64_t> ids[2];
   const char* keys[2] = {"from_session", "to_session"};
   for (int k = 0; k < 2; ++k) {
@@ -521,26 +529,32 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
 }
 
 RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
-                                mapping::LayerGrid& out) {
-  if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: intensity)");
+                                mapping::LayerGrid& out, std::string& resolved) {
+  if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: " + EngineList() + ")");
   if (!maps_.query) return Error(404, "this server keeps no maps");
   // The feed thread fills it; a late answer lands in the shared holder.
   struct Holder {
     std::mutex mutex;
     std::optional<Result<mapping::LayerGrid>> layer;
+    std::string name;
     bool engine_found = false;
   };
   auto holder = std::make_shared<Holder>();
+  // No name: the engine's first layer (intensity's "max", raytrace's "probability").
   const bool answered = maps_.query(site.id, engine, [holder, sector](const mapping::MappingEngine* e) {
     std::lock_guard<std::mutex> lock(holder->mutex);
     holder->engine_found = e != nullptr;
-    if (e) holder->layer = e->Layer(sector);
+    if (!e) return;
+    const auto names = e->LayerNames();
+    holder->name = sector.empty() && !names.empty() ? names.front() : sector;
+    holder->layer = e->Layer(holder->name);
   });
   std::lock_guard<std::mutex> lock(holder->mutex);
   if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
   if (!holder->engine_found) return Error(404, "site \"" + site.name + "\" has no " + engine + " map");
   if (!holder->layer->ok()) return Error(400, holder->layer->message());
   out = std::move(*holder->layer).value();
+  resolved = holder->name;
   return {200, "", "", ""};
 }
 
@@ -553,9 +567,11 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
   if (format.empty()) format = request.accept.find("application/x-protobuf") != std::string::npos ? "protobuf" : "json";
   if (format != "json" && format != "protobuf")
     return Error(400, "format: expected json or protobuf, got \"" + format + "\"");
-  const std::string sector = query.count("sector") ? query.at("sector") : "max";
+  std::string sector;
   mapping::LayerGrid layer;
-  if (auto r = ReadLayer(site, captures.at("layer"), sector, layer); r.status != 200) return r;
+  if (auto r = ReadLayer(site, captures.at("layer"), query.count("sector") ? query.at("sector") : "", layer, sector);
+      r.status != 200)
+    return r;
   if (format == "protobuf") {
     v1::MapLayer proto;
     proto.set_site(site.name);
@@ -587,14 +603,18 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
 }
 
 RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"sector"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"sector", "rays"})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
   const std::string engine = captures.at("layer");
-  const std::string sector = query.count("sector") ? query.at("sector") : "max";
+  const std::string rays_shown = query.count("rays") ? query.at("rays") : "none";
+  if (rays_shown != "none" && rays_shown != "accepted" && rays_shown != "rejected" && rays_shown != "all")
+    return Error(400, "rays: expected none, accepted, rejected or all, got \"" + rays_shown + "\"");
+  std::string sector;
   mapping::LayerGrid layer;
-  if (auto r = ReadLayer(site, engine, sector, layer); r.status != 200) return r;
+  if (auto r = ReadLayer(site, engine, query.count("sector") ? query.at("sector") : "", layer, sector); r.status != 200)
+    return r;
   std::optional<OccupancyGrid> grid;
   std::string last_session;
   {
@@ -612,17 +632,25 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
   MapLayer colours;
   colours.values = std::move(layer.values);
   colours.unit = layer.unit;
+  const bool decibels = layer.unit.rfind("dB", 0) == 0;
   double high = -std::numeric_limits<double>::infinity();
   for (float v : colours.values)
     if (std::isfinite(v)) high = std::max(high, static_cast<double>(v));
-  colours.high = std::isfinite(high) ? std::ceil(high) : 0.0;
-  colours.low = colours.high - 30.0;  // the loud part: 30 dB below the loudest cell
+  if (decibels) {
+    colours.high = std::isfinite(high) ? std::ceil(high) : 0.0;
+    colours.low = colours.high - 30.0;  // the loud part: 30 dB below the loudest cell
+  } else if (layer.unit == "probability") {
+    colours.low = 0, colours.high = 1;
+  } else {  // counts
+    colours.low = 0, colours.high = std::isfinite(high) ? std::max(1.0, high) : 1.0;
+  }
   std::vector<MapMarker> markers;
   const auto published = maps_.sources ? maps_.sources(site.id, engine) : std::nullopt;
   int rank = 0;
   for (const auto& s : published ? published->sources : std::vector<mapping::MapSource>{}) {
     char label[64];
-    std::snprintf(label, sizeof label, "%d: %.0f dB", ++rank, s.level_db.value_or(0));
+    if (s.level_db) std::snprintf(label, sizeof label, "%d: %.0f dB", ++rank, *s.level_db);
+    else std::snprintf(label, sizeof label, "%d: p %.2f%s", ++rank, s.probability.value_or(0), s.on_wall.value_or(true) ? "" : " off-wall");
     MapMarker m(label, {s.x, s.y});
     m.direction = s.direction;
     double top = -std::numeric_limits<double>::infinity();
@@ -634,10 +662,95 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
     m.rose_floor_db = m.rose_top_db - 15;
     markers.push_back(std::move(m));
   }
+  // The rays asked for, coloured by why they were rejected; at most 3000
+  // (evenly taken, said in the legend), or the picture is only rays.
+  std::vector<MapSegment> segments;
+  std::vector<std::pair<std::string, std::array<uint8_t, 3>>> legend;
+  if (rays_shown != "none") {
+    auto rays = std::make_shared<std::vector<mapping::MapRay>>();
+    auto mutex = std::make_shared<std::mutex>();
+    const bool answered = maps_.query && maps_.query(site.id, engine, [rays, mutex](const mapping::MappingEngine* e) {
+      std::lock_guard<std::mutex> lock(*mutex);
+      if (e) *rays = e->Rays(std::nullopt);
+    });
+    if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
+    std::lock_guard<std::mutex> lock(*mutex);
+    static const std::vector<std::pair<std::string, std::array<uint8_t, 3>>> kColours = {
+        {"accepted", {40, 170, 60}},         {"wall_occlusion", {240, 140, 0}}, {"near_wall", {200, 200, 0}},
+        {"reflection", {220, 40, 200}},      {"off_wall_source", {0, 190, 230}}, {"occluded_source", {40, 80, 240}}};
+    std::vector<const mapping::MapRay*> shown;
+    for (const auto& r : *rays) {
+      const bool accepted = r.rejection == "accepted";
+      if (rays_shown == "all" || (rays_shown == "accepted") == accepted) shown.push_back(&r);
+    }
+    const size_t step = std::max<size_t>(1, (shown.size() + 2999) / 3000);
+    std::map<std::string, size_t> counts;
+    for (size_t i = 0; i < shown.size(); ++i) {
+      const auto& r = *shown[i];
+      ++counts[r.rejection];
+      if (i % step) continue;
+      const auto colour = std::find_if(kColours.begin(), kColours.end(), [&](const auto& c) { return c.first == r.rejection; });
+      const double length = r.hit_range_m.value_or(3.0);
+      segments.push_back({{r.x, r.y}, {r.x + length * std::cos(r.azimuth), r.y + length * std::sin(r.azimuth)},
+                          colour == kColours.end() ? std::array<uint8_t, 3>{0, 0, 0} : colour->second});
+    }
+    for (const auto& [name, rgb] : kColours)
+      if (counts.count(name)) legend.push_back({name + " " + std::to_string(counts[name]), rgb});
+    if (step > 1) legend.push_back({"(1 in " + std::to_string(step) + " drawn)", {0, 0, 0}});
+  }
   const std::string title = site.name + " - " + layer.description + (last_session.empty() ? "" : " - after " + last_session);
-  auto png = RenderMapPng(*grid, title, &colours, {}, markers);
+  auto png = RenderMapPng(*grid, title, &colours, {}, markers, segments, legend);
   if (!png.ok()) return Error(500, "cannot render the map: " + png.message());
   return {200, "image/png", std::move(png).value(), ""};
+}
+
+RestResponse RestApi::Rays(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"method", "session"})) return Error(400, *bad);
+  auto found = FindSite(captures.at("site"));
+  if (!found.site) return found.error;
+  const std::string method = query.count("method") ? query.at("method") : "raytrace";
+  if (method != "raytrace" && method != "raytrace_plain" && method != "triangulation")
+    return Error(400, "method: expected raytrace, raytrace_plain or triangulation (the engines that cast rays), got \"" + method + "\"");
+  std::optional<int64_t> session;
+  if (query.count("session")) {
+    session = ParseId(query.at("session"));
+    if (!session) return Error(400, "session: expected a positive integer, got \"" + query.at("session") + "\"");
+  }
+  if (!maps_.query) return Error(404, "this server keeps no maps");
+  struct Holder {
+    std::mutex mutex;
+    std::vector<mapping::MapRay> rays;
+    bool engine_found = false;
+  };
+  auto holder = std::make_shared<Holder>();
+  const bool answered = maps_.query(found.site->id, method, [holder, session](const mapping::MappingEngine* e) {
+    std::lock_guard<std::mutex> lock(holder->mutex);
+    holder->engine_found = e != nullptr;
+    if (e) holder->rays = e->Rays(session);
+  });
+  std::lock_guard<std::mutex> lock(holder->mutex);
+  if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
+  if (!holder->engine_found) return Error(404, "site \"" + found.site->name + "\" has no " + method + " map");
+  json::array rays;
+  json::object counts;
+  rays.reserve(holder->rays.size());
+  for (const auto& r : holder->rays) {
+    rays.push_back(json::object{{"session", r.session_id},
+                                {"seq", r.seq},
+                                {"x", r.x},
+                                {"y", r.y},
+                                {"azimuth_deg", RadToDeg(r.azimuth)},
+                                {"strength_db", r.strength_db},
+                                {"hit_range_m", r.hit_range_m ? json::value(*r.hit_range_m) : json::value(nullptr)},
+                                {"rejection", r.rejection},
+                                {"layer", r.layer}});
+    counts[r.rejection] = (counts.contains(r.rejection) ? counts[r.rejection].as_int64() : 0) + 1;
+  }
+  return Json(200, json::object{{"site", found.site->name},
+                                {"method", method},
+                                {"session", session ? json::value(*session) : json::value(nullptr)},
+                                {"counts", std::move(counts)},
+                                {"rays", std::move(rays)}});
 }
 
 RestResponse RestApi::ExportRos(const RestRequest&, const Captures& captures, const Query& query) {

@@ -98,6 +98,7 @@ class RestApi {
   RestResponse ListSessions(const RestRequest&, const Captures&, const Query&);
   RestResponse Sources(const RestRequest&, const Captures&, const Query&);
   RestResponse SourcesGeoJson(const RestRequest&, const Captures&, const Query&);
+  RestResponse Rays(const RestRequest&, const Captures&, const Query&);
   RestResponse Changes(const RestRequest&, const Captures&, const Query&);
   RestResponse LayerRaw(const RestRequest&, const Captures&, const Query&);
   RestResponse LayerPng(const RestRequest&, const Captures&, const Query&);
@@ -124,7 +125,8 @@ class RestApi {
                              std::vector<boost::json::object>& out);
   // The engine's layer, or the response to give instead.
   RestResponse ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
-                         mapping::LayerGrid& out);
+                         mapping::LayerGrid& out,
+                         std::string& resolved);
 
   std::function<std::string()> storage_check_;
   MapBackend maps_;

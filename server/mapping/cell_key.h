@@ -25,6 +25,14 @@ struct CellKey {
   }
 };
 
+// Keys in row INT32_MIN are an engine's records, not cells: no map reaches
+// 2^31 cells below its origin. The ray engines keep their rays there, in
+// blocks (the feed stores them as it stores cells: only the blocks that
+// changed).
+inline constexpr int32_t kRecordRow = INT32_MIN;
+inline constexpr CellKey RecordKey(int32_t index) { return {index, kRecordRow}; }
+inline constexpr bool IsRecord(CellKey key) { return key.y == kRecordRow; }
+
 struct CellKeyHash {
   size_t operator()(const CellKey& k) const {
     // splitmix64 of the packed key: neighbouring cells spread over the buckets.

@@ -23,12 +23,17 @@ json::object SourceToJson(const MapSource& source) {
                                    {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
                                    {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
                                    {"count", t.count}});
-  return {{"x", source.x},
-          {"y", source.y},
-          {"level_db", Optional(source.level_db)},
-          {"direction_deg", source.direction ? json::value(RadToDeg(*source.direction)) : json::value(nullptr)},
-          {"sectors", std::move(sectors)},
-          {"confidence", source.confidence}};
+  json::object out{{"x", source.x},
+                   {"y", source.y},
+                   {"level_db", Optional(source.level_db)},
+                   {"direction_deg", source.direction ? json::value(RadToDeg(*source.direction)) : json::value(nullptr)},
+                   {"sectors", std::move(sectors)},
+                   {"confidence", source.confidence}};
+  // The probability engines' fields, present only where an engine gives them.
+  if (source.probability) out["probability"] = *source.probability;
+  if (source.cluster_size) out["cluster_size"] = *source.cluster_size;
+  if (source.on_wall) out["on_wall"] = *source.on_wall;
+  return out;
 }
 
 std::string SourcesToJson(const std::vector<MapSource>& sources) {
@@ -56,6 +61,9 @@ Result<std::vector<MapSource>> SourcesFromJson(std::string_view text) {
     s.confidence = *c;
     if (const auto* v = o->if_contains("level_db"); v && v->is_number()) s.level_db = v->to_number<double>();
     if (const auto* v = o->if_contains("direction_deg"); v && v->is_number()) s.direction = DegToRad(v->to_number<double>());
+    if (const auto* v = o->if_contains("probability"); v && v->is_number()) s.probability = v->to_number<double>();
+    if (const auto* v = o->if_contains("cluster_size"); v && v->is_number()) s.cluster_size = v->to_number<uint32_t>();
+    if (const auto* v = o->if_contains("on_wall"); v && v->is_bool()) s.on_wall = v->as_bool();
     const auto* sectors = o->if_contains("sectors");
     if (sectors && sectors->is_array())
       for (const auto& tv : sectors->as_array()) {

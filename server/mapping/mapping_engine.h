@@ -49,6 +49,24 @@ struct MapSource {
   };
   std::vector<Sector> sectors;
   double confidence = 0;                // in [0, 1], engine-defined
+  // The probability engines' (ray tracing, triangulation): the source's
+  // probability, how many cells (or intersection points) its cluster holds,
+  // and whether it stands on what the laser sees.
+  std::optional<double> probability;
+  std::optional<uint32_t> cluster_size;
+  std::optional<bool> on_wall;
+};
+
+// An audio ray as the ray engines keep it (REST's rays, the viewer).
+struct MapRay {
+  int64_t session_id = 0;
+  uint64_t seq = 0;
+  double x = 0, y = 0;       // the robot, world metres
+  double azimuth = 0;        // world radians
+  double strength_db = 0;    // the peak over its scan's median
+  std::optional<double> hit_range_m;  // the first occupied cell along it within r_max
+  std::string rejection;     // "accepted" or why it was rejected (audio_rays.h)
+  int layer = 0;             // the layer that rejected it; 0 accepted
 };
 
 // One layer of a map: values row-major over the prior map's cells (y up),
@@ -93,6 +111,11 @@ class MappingEngine {
   virtual std::vector<MapSource> SessionSources(int64_t session_id) const {
     (void)session_id;
     return MapSources();
+  }
+  // The rays an engine cast (for one session, or all), in the order cast.
+  virtual std::vector<MapRay> Rays(std::optional<int64_t> session_id) const {
+    (void)session_id;
+    return {};
   }
   // Why the map is empty when its input cannot make one ("" otherwise),
   // e.g. frames without the scan the engine reads.

@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
-"""The accuracy runner: for each scenario, method and seed, runs the real
-pipeline (a simulated sonomap-agent streaming to a sonomap-server on a fresh
-database), fetches the sources over REST, scores them against the scenario's
-truth (scoring.py, FORMAT.md's rule) and writes REPORT/accuracy.md and
-REPORT/accuracy.json. With --check it exits 1 when a run misses a bar of the
-Intensity-maps issue. Standard library only.
+"""The accuracy runner: for each scenario and seed, runs the real pipeline
+(a simulated sonomap-agent streaming to a sonomap-server on a fresh
+database), fetches every method's sources over REST (all four engines map
+the same frames), scores them against the scenario's truth (scoring.py,
+FORMAT.md's rule) and writes REPORT/accuracy.md, REPORT/accuracy.json and
+the renders. With --check it exits 1 when a run misses a bar: the
+Intensity-maps issue's for intensity on paper 1's worlds, the Ray-tracing
+issue's for raytrace on paper 2's. Standard library only.
 
-  tests/accuracy/run_accuracy.py                       # the three paper-1 worlds, 3 seeds
+  tests/accuracy/run_accuracy.py                                # paper 1's worlds, 3 seeds
+  tests/accuracy/run_accuracy.py --scenarios paper2 --seeds 5   # paper 2's worlds, its 5 Monte-Carlo runs
   tests/accuracy/run_accuracy.py --scenarios room-1src --seeds 1 --check
 """
 
@@ -23,44 +26,102 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import harness  # noqa: E402
 import scoring  # noqa: E402
 
-DEFAULT_SCENARIOS = ["corridor-3src", "corridor-2src", "room-1src"]
-METHODS = ["intensity"]
+PAPER1 = ["corridor-3src", "corridor-2src", "room-1src"]
+PAPER2 = ["room7x4-onwall-2src", "room7x4-onwall-3src", "room7x4-onwall-4src", "room7x4-isolated",
+          "room7x4-lowwalls-1src", "room7x4-lowwalls-2src", "room7x4-mixed", "corridor-reflective"]
+SUITES = {"paper1": PAPER1, "paper2": PAPER2, "all": PAPER1 + PAPER2}
+METHODS = ["intensity", "raytrace", "raytrace_plain", "triangulation"]
+RAY_METHODS = METHODS[1:]
 
-# The Intensity-maps issue's bars, checked on every run with --check.
+# The Intensity-maps issue's bars (intensity on paper 1's worlds, every run).
 BARS = {"mean_error_m": 0.15, "max_error_m": 0.25, "direction_error_deg": 30.0}
+# The Ray-tracing issue's (raytrace on paper 2's worlds): every source, no
+# false positive in every run; RMS error per scenario over the seeds; and
+# better than both baselines in RMS error or in detection (more sources
+# found, or as many with fewer false ones).
+RAY_BARS = {"rms_error_m": 0.10}
 
 
-def run_one(build_dir, scenario_name, seed, method):
+def run_one(build_dir, scenario_name, seed, methods):
+    """One agent run on a fresh server; one result per method."""
     path = harness.scenario_path(scenario_name)
     with open(path) as f:
         scenario = json.load(f)
+    results = []
     with tempfile.TemporaryDirectory(prefix="sonomap-accuracy-") as tmp:
         with harness.Server(build_dir, os.path.join(tmp, "sonomap.db")) as server:
             started = time.monotonic()
             out = harness.run_agent(build_dir, server, path, "accuracy", "r1", os.path.join(tmp, "spool.db"),
                                     seed=seed)
             seconds = float(re.search(r"from ([0-9.]+) s of sensor data", out).group(1))
-            sources = server.get_json(f"/api/v1/sites/accuracy/sources?method={method}")
-            png_status, png, _ = server.request(f"/api/v1/sites/accuracy/layers/{method}.png?sector=max")
-    result = scoring.score_run(sources, scoring.active_sources(scenario, seconds))
-    result.update(scenario=scenario_name, seed=seed, method=method, sensor_s=seconds,
-                  wall_s=time.monotonic() - started, detections=sources)
-    return result, (png if png_status == 200 else None)
+            wall = time.monotonic() - started
+            for method in methods:
+                status, body, _ = server.request(f"/api/v1/sites/accuracy/sources?method={method}")
+                note = None
+                if status == 404:  # the frames cannot make this map; it says why
+                    sources, note = [], json.loads(body).get("error")
+                elif status != 200:
+                    raise RuntimeError(f"sources of {method}: {status} {body[:300]!r}")
+                else:
+                    sources = json.loads(body)
+                rays = (server.get_json(f"/api/v1/sites/accuracy/rays?method={method}")["counts"]
+                        if method in RAY_METHODS else None)
+                query = "?rays=all" if method in ("raytrace", "raytrace_plain") else ""
+                png_status, png, _ = server.request(f"/api/v1/sites/accuracy/layers/{method}.png{query}")
+                result = scoring.score_run(sources, scoring.active_sources(scenario, seconds))
+                result.update(scenario=scenario_name, seed=seed, method=method, sensor_s=seconds, wall_s=wall,
+                              detections=sources, note=note, ray_counts=rays)
+                results.append((result, png if png_status == 200 else None))
+    return results
 
 
 def failures(result):
+    """The bars one run misses."""
     out = []
     where = f"{result['scenario']} seed {result['seed']} {result['method']}"
-    if result["detected"] < result["true_sources"]:
-        out.append(f"{where}: {result['detected']} of {result['true_sources']} sources detected")
-    if result["false_positives_top_n"]:
-        out.append(f"{where}: {result['false_positives_top_n']} false positives among the top {result['true_sources']}")
-    for key in ("mean_error_m", "max_error_m"):
-        if result[key] is not None and result[key] > BARS[key]:
-            out.append(f"{where}: {key} {result[key]:.3f} > {BARS[key]}")
-    for s in result["sources"]:
-        if s.get("front_observed") and s.get("direction_error_deg", 0) > BARS["direction_error_deg"]:
-            out.append(f"{where}: {s['id']} direction off by {s['direction_error_deg']:.0f} deg (front seen)")
+    if result["method"] == "intensity" and result["scenario"] in PAPER1:
+        if result["detected"] < result["true_sources"]:
+            out.append(f"{where}: {result['detected']} of {result['true_sources']} sources detected")
+        if result["false_positives_top_n"]:
+            out.append(f"{where}: {result['false_positives_top_n']} false positives among the top {result['true_sources']}")
+        for key in ("mean_error_m", "max_error_m"):
+            if result[key] is not None and result[key] > BARS[key]:
+                out.append(f"{where}: {key} {result[key]:.3f} > {BARS[key]}")
+        for s in result["sources"]:
+            if s.get("front_observed") and s.get("direction_error_deg", 0) > BARS["direction_error_deg"]:
+                out.append(f"{where}: {s['id']} direction off by {s['direction_error_deg']:.0f} deg (front seen)")
+    if result["method"] == "raytrace" and result["scenario"] in PAPER2:
+        if result["detected"] < result["true_sources"]:
+            out.append(f"{where}: {result['detected']} of {result['true_sources']} sources detected")
+        if result["false_positives"]:
+            out.append(f"{where}: {result['false_positives']} false positives")
+    return out
+
+
+def scenario_failures(results):
+    """The Ray-tracing issue's bars over each scenario's seeds."""
+    out = []
+    groups = {}
+    for r in results:
+        groups.setdefault((r["scenario"], r["method"]), []).append(r)
+    for (scenario, method), runs in groups.items():
+        if method != "raytrace" or scenario not in PAPER2:
+            continue
+        rms = scoring.mean_std([r["rms_error_m"] for r in runs])[0]
+        if rms is None or rms > RAY_BARS["rms_error_m"]:
+            out.append(f"{scenario} raytrace: RMS error {rms} m > {RAY_BARS['rms_error_m']} (mean over {len(runs)} seeds)")
+        for baseline in ("raytrace_plain", "triangulation"):
+            other = groups.get((scenario, baseline))
+            if not other:
+                continue
+            other_rms = scoring.mean_std([r["rms_error_m"] for r in other])[0]
+            detected, other_detected = sum(r["detected"] for r in runs), sum(r["detected"] for r in other)
+            false, other_false = sum(r["false_positives"] for r in runs), sum(r["false_positives"] for r in other)
+            # Better in detection: more sources found, or as many with fewer false ones.
+            better_detection = detected > other_detected or (detected == other_detected and false < other_false)
+            if not (better_detection or (rms is not None and (other_rms is None or rms < other_rms))):
+                out.append(f"{scenario} raytrace does not beat {baseline}: RMS {rms:.3f} vs {other_rms:.3f} m, "
+                           f"{detected} vs {other_detected} detections, {false} vs {other_false} false positives")
     return out
 
 
@@ -89,6 +150,16 @@ def markdown(results, command):
                      f"{sum(r['true_sources'] for r in runs)} | {sum(r['false_positives_top_n'] for r in runs)} | "
                      f"{sum(r['false_positives'] for r in runs)} | {col('mean_error_m')} | {col('rms_error_m')} | "
                      f"{col('max_error_m')} | {fmt(*level, 1)} | {fmt(*direction, 0)} |")
+    rays = [(k, runs) for k, runs in groups.items() if runs[0].get("ray_counts") and k[1] == "raytrace"]
+    if rays:
+        reasons = ["accepted", "wall_occlusion", "near_wall", "reflection", "off_wall_source", "occluded_source"]
+        lines += ["", "## Which rays each layer removed (raytrace, mean per run)", "",
+                  "Layer 1: wall_occlusion (CASE 1), near_wall (CASE 2), reflection (CASE 3); layer 2: off_wall_source; "
+                  "layer 3: occluded_source. The renders (`renders/*-raytrace-*.png`) draw them in these colours.", "",
+                  "| scenario | " + " | ".join(reasons) + " |", "|---|" + "---|" * len(reasons)]
+        for (scenario, _), runs in rays:
+            cells = [f"{sum(r['ray_counts'].get(k, 0) for r in runs) / len(runs):.0f}" for k in reasons]
+            lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
     lines += ["", "## Per source (like paper 1's Table II)", "",
               "| scenario | method | source | truth (x, y) | detected (x, y) | error | level error | direction (truth) |",
               "|---|---|---|---|---|---|---|---|"]
@@ -111,7 +182,8 @@ def markdown(results, command):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--build", default=os.path.join(harness.REPO, "build"), help="build folder (default: build)")
-    parser.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS), help="comma-separated scenario names or files")
+    parser.add_argument("--scenarios", default="paper1",
+                        help="comma-separated scenario names or files, or a suite: paper1 (default), paper2, all")
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated: " + ", ".join(METHODS))
     parser.add_argument("--seeds", type=int, default=3, help="seeds per scenario: the scenario's seed, +1, ... (default 3)")
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (default 2)")
@@ -127,38 +199,40 @@ def main():
         if m not in METHODS:
             parser.error(f"--methods: unknown method \"{m}\" (expected {', '.join(METHODS)})")
     runs = []
-    for name in args.scenarios.split(","):
+    names = [n for part in args.scenarios.split(",") for n in SUITES.get(part, [part])]
+    for name in names:
         path = harness.scenario_path(name)
         if not os.path.isfile(path):
             parser.error(f"--scenarios: no scenario \"{name}\" ({path})")
         with open(path) as f:
             seed0 = json.load(f).get("seed", 1)
-        runs += [(name, seed0 + k, m) for m in methods for k in range(args.seeds)]
+        runs += [(name, seed0 + k) for k in range(args.seeds)]
     os.makedirs(os.path.join(args.out, "renders"), exist_ok=True)
     results = []
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
-        futures = {pool.submit(run_one, args.build, *run): run for run in runs}
+        futures = {pool.submit(run_one, args.build, *run, methods): run for run in runs}
         for n, future in enumerate(concurrent.futures.as_completed(futures), 1):
-            result, png = future.result()
-            results.append(result)
-            name = f"{result['scenario']}-{result['method']}-seed{result['seed']}.png"
-            if png:
-                with open(os.path.join(args.out, "renders", name), "wb") as f:
-                    f.write(png)
-            print(f"[{n}/{len(runs)}] {result['scenario']} seed {result['seed']} {result['method']}: "
-                  f"{result['detected']}/{result['true_sources']} detected, mean error "
-                  f"{result['mean_error_m'] if result['mean_error_m'] is None else round(result['mean_error_m'], 3)} m "
-                  f"({result['wall_s']:.0f} s)", flush=True)
-    order = {run: k for k, run in enumerate(runs)}
+            for result, png in future.result():
+                results.append(result)
+                name = f"{result['scenario']}-{result['method']}-seed{result['seed']}.png"
+                if png:
+                    with open(os.path.join(args.out, "renders", name), "wb") as f:
+                        f.write(png)
+                error = result["mean_error_m"]
+                print(f"[{n}/{len(runs)}] {result['scenario']} seed {result['seed']} {result['method']}: "
+                      f"{result['detected']}/{result['true_sources']} detected, {result['false_positives']} false, "
+                      f"mean error {error if error is None else round(error, 3)} m ({result['wall_s']:.0f} s)", flush=True)
+    order = {(name, seed, m): k for k, (name, seed, m) in
+             enumerate((name, seed, m) for name, seed in runs for m in methods)}
     results.sort(key=lambda r: order[(r["scenario"], r["seed"], r["method"])])
     command = "tests/accuracy/run_accuracy.py " + " ".join(sys.argv[1:])
     report = markdown(results, command.strip())
     with open(os.path.join(args.out, "accuracy.md"), "w") as f:
         f.write(report)
     with open(os.path.join(args.out, "accuracy.json"), "w") as f:
-        json.dump({"command": command, "bars": BARS, "runs": results}, f, indent=1)
+        json.dump({"command": command, "bars": BARS, "ray_bars": RAY_BARS, "runs": results}, f, indent=1)
     print(report)
-    problems = [p for r in results for p in failures(r)]
+    problems = [p for r in results for p in failures(r)] + scenario_failures(results)
     for p in problems:
         print("below the bar:", p, file=sys.stderr)
     if args.check and problems:

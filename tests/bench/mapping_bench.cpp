@@ -1,5 +1,8 @@
-// The intensity engine's cost per frame (issue 11: at most 50 µs on one core
-// for 360 azimuths and two 1080-ray scans), as Google Benchmark runs. The
+// The mapping engines' costs, as Google Benchmark runs: the intensity
+// engine's per frame (issue 11: at most 50 µs on one core for 360 azimuths
+// and two 1080-ray scans); the ray engines' per scan with five DoA peaks
+// (issue 12: at most 100 µs), and layer 3 with the re-clustering at the end
+// of a 10-minute session (at most 1 s). The
 // world: a 10 m x 8 m room of 5 cm cells, the robot driving a loop 1.5 m
 // inside its walls, two 270° lasers (front and back) that see the walls,
 // an SRP scan with a source and a floor, and its DoA peaks as the agent
@@ -12,6 +15,8 @@
 #include <cmath>
 
 #include "server/mapping/intensity_engine.h"
+#include "server/mapping/raytrace_engine.h"
+#include "server/mapping/triangulation_engine.h"
 
 namespace sonomap::mapping {
 namespace {
@@ -141,6 +146,92 @@ void BM_IntensitySources(benchmark::State& state) {
       static_cast<double>(heap_after - heap_before) / static_cast<double>(engine->observed_cells());
 }
 BENCHMARK(BM_IntensitySources)->Unit(benchmark::kMillisecond);
+
+// A 10 m x 8 m room whose walls the prior map holds, five sources on them,
+// and MUSIC scans (72 azimuths, paper 2's 5°) with a lobe towards each.
+OccupancyGrid WalledRoom() {
+  OccupancyGrid grid(202, 162, 0.05, {-0.05, -0.05}, Cell::kFree);
+  for (int x = 0; x < 202; ++x) grid.set({x, 0}, Cell::kOccupied), grid.set({x, 161}, Cell::kOccupied);
+  for (int y = 0; y < 162; ++y) grid.set({0, y}, Cell::kOccupied), grid.set({201, y}, Cell::kOccupied);
+  return grid;
+}
+
+std::vector<sensor::Frame> MusicFrames(int count) {
+  const std::vector<Eigen::Vector2d> sources = {{5.0, 0.02}, {9.98, 4.0}, {2.0, 7.98}, {0.02, 2.0}, {7.5, 7.98}};
+  std::vector<sensor::Frame> frames;
+  for (int i = 0; i < count; ++i) {
+    sensor::Frame f;
+    f.seq = static_cast<uint64_t>(i + 1);
+    const double u = static_cast<double>(i % 600) / 600;  // a loop a minute
+    f.pose = {5.0 + 3.5 * std::cos(kTwoPi * u), 4.0 + 2.5 * std::sin(kTwoPi * u), kTwoPi * u + kPi / 2};
+    sensor::AudioScan scan;
+    scan.method = sensor::DoaMethod::kMusic;
+    scan.powers.assign(72, 1.0f);
+    for (size_t s = 0; s < sources.size(); ++s) {
+      const Eigen::Vector2d to = sources[s] - f.pose.translation();
+      const double bearing = std::atan2(to.y(), to.x()) - f.pose.theta;
+      for (int k = 0; k < 72; ++k) {
+        const double d = WrapAngle(kTwoPi * k / 72 - bearing) / DegToRad(8);
+        scan.powers[static_cast<size_t>(k)] += static_cast<float>((10 + 3 * s) * std::exp(-0.5 * d * d));
+      }
+    }
+    f.audio_scans.push_back(std::move(scan));
+    frames.push_back(std::move(f));
+  }
+  return frames;
+}
+
+template <typename Make>
+void RunRays(benchmark::State& state, Make make) {
+  SiteContext site;
+  site.prior_map = WalledRoom();
+  auto engine = make(site);
+  auto frames = MusicFrames(600);
+  ChangeSet changed;
+  size_t i = 0, rays = 0;
+  for (auto _ : state) {
+    changed.Clear();
+    sensor::Frame& f = frames[i % frames.size()];
+    f.seq = ++i;  // a session's frames come in order: the loop goes round, the seq on
+    benchmark::DoNotOptimize(engine->AddFrame({1, "r1", nullptr}, f, changed));
+  }
+  rays = engine->Rays(std::nullopt).size();
+  state.counters["rays_per_scan"] = static_cast<double>(rays) / static_cast<double>(std::max<size_t>(i, 1));
+}
+
+void BM_RaytraceScan(benchmark::State& state) {
+  RunRays(state, [](const SiteContext& s) { return std::move(RaytraceEngine::Create(s, RaytraceEngine::Kind::kThreeLayer)).value(); });
+}
+void BM_RaytracePlainScan(benchmark::State& state) {
+  RunRays(state, [](const SiteContext& s) { return std::move(RaytraceEngine::Create(s, RaytraceEngine::Kind::kPlain)).value(); });
+}
+void BM_TriangulationScan(benchmark::State& state) {
+  RunRays(state, [](const SiteContext& s) { return std::move(TriangulationEngine::Create(s)).value(); });
+}
+
+BENCHMARK(BM_RaytraceScan)->Unit(benchmark::kMicrosecond);
+
+BENCHMARK(BM_RaytracePlainScan)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_TriangulationScan)->Unit(benchmark::kMicrosecond);
+
+// The end of a 10-minute session (6000 scans of five peaks): layer 3 over
+// its rays, then the sources clustered from the map.
+void BM_RaytraceEndOfTenMinutes(benchmark::State& state) {
+  SiteContext site;
+  site.prior_map = WalledRoom();
+  const auto frames = MusicFrames(6000);
+  for (auto _ : state) {
+    state.PauseTiming();
+    auto engine = std::move(RaytraceEngine::Create(site, RaytraceEngine::Kind::kThreeLayer)).value();
+    ChangeSet changed;
+    for (const auto& f : frames) (void)engine->AddFrame({1, "r1", nullptr}, f, changed);
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(engine->EndSession(1, changed));
+    benchmark::DoNotOptimize(engine->MapSources());
+    state.counters["rays"] = static_cast<double>(engine->rays().size());
+  }
+}
+BENCHMARK(BM_RaytraceEndOfTenMinutes)->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 }  // namespace sonomap::mapping

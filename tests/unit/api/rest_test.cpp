@@ -13,6 +13,7 @@
 #include "proto/sonomap/v1/map.pb.h"
 #include "server/api/zip.h"
 #include "server/mapping/intensity_engine.h"
+#include "server/mapping/raytrace_engine.h"
 #include "server/mapping/map_source_json.h"
 #include "server/storage/repository.h"
 #include "tests/test_dir.h"
@@ -183,12 +184,33 @@ class RestMapsTest : public ::testing::Test {
     rest_ = std::make_unique<RestApi>(std::move(reader).value(), metrics_);
     mapping::SiteContext context{site_id_, "lab", grid, "{}"};
     engine_ = std::move(mapping::IntensityEngine::Create(context)).value();
+    // The ray engine, fed a robot at x = 0.5 that hears a source on the
+    // wall at (2, 0) in MUSIC scans.
+    raytrace_ = std::move(mapping::RaytraceEngine::Create(context, mapping::RaytraceEngine::Kind::kThreeLayer)).value();
+    mapping::ChangeSet changed;
+    for (int i = 0; i < 30; ++i) {
+      sensor::Frame f;
+      f.seq = static_cast<uint64_t>(i + 1);
+      f.pose = {0.5, -0.6 + 0.04 * i, 0.0};
+      sensor::AudioScan scan;
+      scan.method = sensor::DoaMethod::kMusic;
+      const double bearing = std::atan2(0.0 - f.pose.y, 2.0 - f.pose.x);
+      for (int k = 0; k < 72; ++k) {
+        const double d = WrapAngle(kTwoPi * k / 72 - bearing) / DegToRad(8);
+        scan.powers.push_back(static_cast<float>(1 + 20 * std::exp(-0.5 * d * d)));
+      }
+      f.audio_scans.push_back(scan);
+      ASSERT_TRUE(raytrace_->AddFrame({sessions_[1], "r1", nullptr}, f, changed).ok());
+    }
     MapBackend backend;
-    backend.sources = [this](int64_t, const std::string&) {
-      return std::optional<mapping::MapSnapshot>(mapping::MapSnapshot{{live_}, ""});
+    backend.sources = [this](int64_t, const std::string& engine) {
+      mapping::MapSource ray;
+      ray.x = 2.0, ray.probability = 0.97, ray.cluster_size = 12, ray.on_wall = true, ray.confidence = 0.97;
+      return std::optional<mapping::MapSnapshot>(mapping::MapSnapshot{{engine == "raytrace" ? ray : live_}, ""});
     };
     backend.query = [this](int64_t, const std::string& engine, std::function<void(const mapping::MappingEngine*)> fn) {
-      fn(engine == "intensity" ? engine_.get() : nullptr);
+      fn(engine == "intensity" ? static_cast<const mapping::MappingEngine*>(engine_.get())
+                               : engine == "raytrace" ? raytrace_.get() : nullptr);
       return true;
     };
     backend.rebuild = [this](int64_t, std::optional<std::string> parameters, std::function<void(double)> progress,
@@ -209,6 +231,7 @@ class RestMapsTest : public ::testing::Test {
   Metrics metrics_;
   std::unique_ptr<RestApi> rest_;
   std::unique_ptr<mapping::IntensityEngine> engine_;
+  std::unique_ptr<mapping::RaytraceEngine> raytrace_;
   int64_t site_id_ = 0, sessions_[2] = {0, 0};
   mapping::MapSource live_;
   std::string rebuilt_with_;
@@ -269,8 +292,48 @@ TEST_F(RestMapsTest, LayersAsJsonProtobufAndPng) {
   EXPECT_EQ(png.body.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?sector=0").body).at("error"),
             "sector: expected max or 1..6, got \"0\"");
-  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/raytrace").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/triangulation").status, 404);  // this backend has none
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/music").status, 404);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?format=xml").status, 400);
+}
+
+TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
+  const auto sources = json::parse(Do("GET", "/api/v1/sites/lab/sources?method=raytrace").body).as_array();
+  ASSERT_EQ(sources.size(), 1u);
+  EXPECT_EQ(sources[0].at("id"), "raytrace-1");
+  EXPECT_EQ(sources[0].at("probability").as_double(), 0.97);
+  EXPECT_EQ(sources[0].at("cluster_size"), 12);
+  EXPECT_EQ(sources[0].at("on_wall"), true);
+  EXPECT_TRUE(sources[0].at("level_db").is_null());
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources?method=music").body).at("error"),
+            "method: expected one of intensity, raytrace, raytrace_plain, triangulation, got \"music\"");
+  // The probability layer, its first without a name.
+  const auto layer = json::parse(Do("GET", "/api/v1/sites/lab/layers/raytrace").body);
+  EXPECT_EQ(layer.at("layer"), "probability");
+  EXPECT_EQ(layer.at("unit"), "probability");
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/raytrace?sector=max").status, 400);
+  // The rays, each with its reason, for the site or one session.
+  const auto rays = json::parse(Do("GET", "/api/v1/sites/lab/rays").body);
+  EXPECT_EQ(rays.at("method"), "raytrace");
+  ASSERT_EQ(rays.at("rays").as_array().size(), 30u);
+  const auto& first = rays.at("rays").at(0);
+  EXPECT_EQ(first.at("seq"), 1);
+  EXPECT_EQ(first.at("session"), sessions_[1]);
+  EXPECT_NEAR(first.at("x").as_double(), 0.5, 1e-6);
+  uint64_t counted = 0;
+  for (const auto& [reason, n] : rays.at("counts").as_object()) counted += n.as_int64();
+  EXPECT_EQ(counted, 30u);
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/rays?session=" + std::to_string(sessions_[0])).body).at("rays").as_array().size(), 0u);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?session=abc").status, 400);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?method=intensity").status, 400);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?method=triangulation").status, 404);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?colour=red").status, 400);
+  // The render with its rays; a bad choice names the values.
+  const RestResponse png = Do("GET", "/api/v1/sites/lab/layers/raytrace.png?rays=all");
+  EXPECT_EQ(png.status, 200) << png.body;
+  EXPECT_EQ(png.body.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/layers/raytrace.png?rays=some").body).at("error"),
+            "rays: expected none, accepted, rejected or all, got \"some\"");
 }
 
 TEST_F(RestMapsTest, RosExportRebuildAndJobs) {
