@@ -5,21 +5,10 @@
 #include <cstring>
 
 #include "common/pose2.h"
+#include "server/mapping/byte_io.h"
 
 namespace sonomap::mapping {
 namespace {
-
-template <typename T>
-void Put(std::string& out, T v) {
-  out.append(reinterpret_cast<const char*>(&v), sizeof v);
-}
-template <typename T>
-T Get(const char*& p) {
-  T v;
-  std::memcpy(&v, p, sizeof v);
-  p += sizeof v;
-  return v;
-}
 
 // The exact squared Euclidean distance transform of one row or column
 // (Felzenszwalb & Huttenlocher, 2012): f holds 0 at sites, +inf elsewhere.
@@ -84,26 +73,26 @@ int RejectionLayer(RayRejection rejection) {
 Eigen::Vector2d AudioRay::Direction() const { return {std::cos(azimuth), std::sin(azimuth)}; }
 
 void AudioRay::AppendBytes(std::string& out) const {
-  Put(out, session_id);
-  Put(out, seq);
-  Put(out, x);
-  Put(out, y);
-  Put(out, azimuth);
-  Put(out, strength_db);
-  Put(out, hit_range);
-  Put(out, static_cast<uint8_t>(rejection));
+  PutBytes(out, session_id);
+  PutBytes(out, seq);
+  PutBytes(out, x);
+  PutBytes(out, y);
+  PutBytes(out, azimuth);
+  PutBytes(out, strength_db);
+  PutBytes(out, hit_range);
+  PutBytes(out, static_cast<uint8_t>(rejection));
 }
 
 AudioRay AudioRay::FromBytes(const char* p) {
   AudioRay r;
-  r.session_id = Get<int64_t>(p);
-  r.seq = Get<uint64_t>(p);
-  r.x = Get<float>(p);
-  r.y = Get<float>(p);
-  r.azimuth = Get<float>(p);
-  r.strength_db = Get<float>(p);
-  r.hit_range = Get<float>(p);
-  const auto reason = Get<uint8_t>(p);
+  r.session_id = GetBytes<int64_t>(p);
+  r.seq = GetBytes<uint64_t>(p);
+  r.x = GetBytes<float>(p);
+  r.y = GetBytes<float>(p);
+  r.azimuth = GetBytes<float>(p);
+  r.strength_db = GetBytes<float>(p);
+  r.hit_range = GetBytes<float>(p);
+  const auto reason = GetBytes<uint8_t>(p);
   r.rejection = reason < kRayRejections ? static_cast<RayRejection>(reason) : RayRejection::kAccepted;
   return r;
 }
@@ -115,6 +104,27 @@ void RayLog::Append(const AudioRay& ray, ChangeSet& changed) {
 
 void RayLog::Touched(size_t index, ChangeSet& changed) const {
   changed.Touch(RecordKey(static_cast<int32_t>(index / kBlock)));
+}
+
+std::vector<MapRay> RayLog::ToMapRays(std::optional<int64_t> session_id) const {
+  std::vector<MapRay> out;
+  for (const AudioRay& r : rays_) {
+    if (session_id && r.session_id != *session_id) continue;
+    out.push_back({r.session_id, r.seq, r.x, r.y, r.azimuth, r.strength_db,
+                   std::isfinite(r.hit_range) ? std::optional<double>(r.hit_range) : std::nullopt,
+                   RejectionName(r.rejection), RejectionLayer(r.rejection)});
+  }
+  return out;
+}
+
+Status RefuseUnknownKeys(const boost::json::object& o, const std::string& engine, const std::vector<const char*>& keys) {
+  for (const auto& [key, value] : o)
+    if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; })) {
+      std::string list;
+      for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
+      return Status::Error(engine + ": unknown key \"" + std::string(key) + "\" (expected " + list + ")");
+    }
+  return OkStatus();
 }
 
 std::string RayLog::BlockBytes(CellKey key) const {

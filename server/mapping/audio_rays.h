@@ -31,6 +31,7 @@
 #include "common/status.h"
 #include "sensor/frame.h"
 #include "server/mapping/cell_key.h"
+#include "server/mapping/mapping_engine.h"
 #include "server/mapping/scan_peaks.h"
 
 namespace sonomap::mapping {
@@ -106,10 +107,15 @@ class RayLog {
   void Touched(size_t index, ChangeSet& changed) const;
   std::string BlockBytes(CellKey key) const;
   Status LoadBlock(CellKey key, std::string_view bytes);
+  // The rays (of one session, or all) as REST and the viewer take them.
+  std::vector<MapRay> ToMapRays(std::optional<int64_t> session_id) const;
 
  private:
   std::vector<AudioRay> rays_;
 };
+
+// An engine's parameter object may hold only these keys; the error lists them.
+Status RefuseUnknownKeys(const boost::json::object& o, const std::string& engine, const std::vector<const char*>& keys);
 
 // A cell of a cone: the first occupied cell of one or more sub-rays.
 struct ConeCell {

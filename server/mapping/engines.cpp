@@ -7,6 +7,14 @@
 
 namespace sonomap::mapping {
 
+Result<std::string> EngineParameters(const SiteContext& site, const std::string& engine) {
+  if (site.parameters.empty() || site.parameters == "{}") return std::string();
+  auto parsed = ParseJson(site.parameters);
+  if (!parsed.ok()) return parsed.status().WithContext("site parameters");
+  if (const auto* o = parsed->if_object(); o && o->contains(engine)) return boost::json::serialize(o->at(engine));
+  return std::string();
+}
+
 const std::vector<std::string>& EngineNames() {
   static const std::vector<std::string> names = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
   return names;

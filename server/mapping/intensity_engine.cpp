@@ -139,15 +139,9 @@ Status IntensityParameters::Validate() const {
 }
 
 Result<std::unique_ptr<IntensityEngine>> IntensityEngine::Create(const SiteContext& site) {
-  // The site's parameters are a JSON object keyed by engine name.
-  std::string mine;
-  if (!site.parameters.empty() && site.parameters != "{}") {
-    auto parsed = ParseJson(site.parameters);
-    if (!parsed.ok()) return parsed.status().WithContext("site parameters");
-    if (const auto* o = parsed->if_object(); o && o->contains("intensity"))
-      mine = boost::json::serialize(o->at("intensity"));
-  }
-  auto params = IntensityParameters::FromJson(mine);
+  auto mine = EngineParameters(site, "intensity");
+  if (!mine.ok()) return mine.status();
+  auto params = IntensityParameters::FromJson(*mine);
   if (!params.ok()) return params.status();
   return std::unique_ptr<IntensityEngine>(new IntensityEngine(*params, site.prior_map));
 }

@@ -147,6 +147,10 @@ struct SiteContext {
   std::string parameters = "{}";
 };
 
+// The site's parameters for one engine: its object as JSON text, "" when
+// the site gives none (then the engine takes its defaults).
+Result<std::string> EngineParameters(const SiteContext& site, const std::string& engine);
+
 // Makes the engines of a site (one per method the server runs).
 using EngineFactory = std::function<std::vector<std::unique_ptr<MappingEngine>>(const SiteContext& site)>;
 

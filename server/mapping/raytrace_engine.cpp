@@ -7,32 +7,12 @@
 
 #include "common/json_reader.h"
 #include "common/pose2.h"
+#include "server/mapping/byte_io.h"
 
 namespace sonomap::mapping {
 namespace {
 
 constexpr double kInvSqrtTwoPi = 0.3989422804014327;
-
-template <typename T>
-void Put(std::string& out, T v) {
-  out.append(reinterpret_cast<const char*>(&v), sizeof v);
-}
-template <typename T>
-T Get(const char*& p) {
-  T v;
-  std::memcpy(&v, p, sizeof v);
-  p += sizeof v;
-  return v;
-}
-
-// The engine's object in the site's parameters ("" when absent).
-Result<std::string> EngineObject(const std::string& parameters, const std::string& engine) {
-  if (parameters.empty() || parameters == "{}") return std::string();
-  auto parsed = ParseJson(parameters);
-  if (!parsed.ok()) return parsed.status().WithContext("site parameters");
-  if (const auto* o = parsed->if_object(); o && o->contains(engine)) return boost::json::serialize(o->at(engine));
-  return std::string();
-}
 
 }  // namespace
 
@@ -57,12 +37,7 @@ Result<RaytraceParameters> RaytraceParameters::FromJson(std::string_view json_ob
   }
   const auto* o = parsed->if_object();
   if (!o) return Status::Error(engine + ": expected an object");
-  for (const auto& [key, value] : *o)
-    if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; })) {
-      std::string list;
-      for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
-      return Status::Error(engine + ": unknown key \"" + std::string(key) + "\" (expected " + list + ")");
-    }
+  SONOMAP_RETURN_IF_ERROR(RefuseUnknownKeys(*o, engine, keys));
   p.picking.Read(r, o, engine);
   p.r_max_m = r.Number(o, engine, "r_max_m", p.r_max_m);
   p.delta_psi_deg = r.Number(o, engine, "delta_psi_deg", p.delta_psi_deg);
@@ -117,7 +92,7 @@ Status RaytraceParameters::Validate(const std::string& engine) const {
 
 Result<std::unique_ptr<RaytraceEngine>> RaytraceEngine::Create(const SiteContext& site, Kind kind) {
   const std::string name = kind == Kind::kThreeLayer ? "raytrace" : "raytrace_plain";
-  auto mine = EngineObject(site.parameters, name);
+  auto mine = EngineParameters(site, name);
   if (!mine.ok()) return mine.status();
   auto params = RaytraceParameters::FromJson(*mine, name, kind == Kind::kThreeLayer);
   if (!params.ok()) return params.status();
@@ -480,16 +455,7 @@ std::vector<MapSource> RaytraceEngine::SessionSources(int64_t session_id) const 
   return Cluster(cells, kind_ == Kind::kThreeLayer);
 }
 
-std::vector<MapRay> RaytraceEngine::Rays(std::optional<int64_t> session_id) const {
-  std::vector<MapRay> out;
-  for (const AudioRay& r : log_.rays()) {
-    if (session_id && r.session_id != *session_id) continue;
-    out.push_back({r.session_id, r.seq, r.x, r.y, r.azimuth, r.strength_db,
-                   std::isfinite(r.hit_range) ? std::optional<double>(r.hit_range) : std::nullopt,
-                   RejectionName(r.rejection), RejectionLayer(r.rejection)});
-  }
-  return out;
-}
+std::vector<MapRay> RaytraceEngine::Rays(std::optional<int64_t> session_id) const { return log_.ToMapRays(session_id); }
 
 std::vector<uint64_t> RaytraceEngine::RejectionCounts() const {
   std::vector<uint64_t> counts(kRayRejections, 0);
@@ -533,8 +499,8 @@ std::string RaytraceEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end() || it->second.rays == 0) return "";
   std::string out;
-  Put(out, it->second.likelihood);
-  Put(out, it->second.rays);
+  PutBytes(out, it->second.likelihood);
+  PutBytes(out, it->second.rays);
   return out;
 }
 
@@ -548,25 +514,25 @@ Status RaytraceEngine::LoadCell(CellKey key, std::string_view bytes) {
                          std::to_string(bytes.size()) + " bytes, expected 12");
   const char* p = bytes.data();
   RayCell cell;
-  cell.likelihood = Get<double>(p);
-  cell.rays = Get<uint32_t>(p);
+  cell.likelihood = GetBytes<double>(p);
+  cell.rays = GetBytes<uint32_t>(p);
   cells_[key] = cell;
   return OkStatus();
 }
 
 std::string RaytraceEngine::StateBytes() const {
   std::string out;
-  Put(out, frames_traced_);
-  Put(out, frames_without_scan_);
-  Put(out, frames_since_layer_two_);
-  Put(out, static_cast<uint32_t>(missing_scan_.size()));
+  PutBytes(out, frames_traced_);
+  PutBytes(out, frames_without_scan_);
+  PutBytes(out, frames_since_layer_two_);
+  PutBytes(out, static_cast<uint32_t>(missing_scan_.size()));
   out += missing_scan_;
   for (const auto* list : {&off_wall_, &confirmed_}) {
-    Put(out, static_cast<uint32_t>(list->size()));
+    PutBytes(out, static_cast<uint32_t>(list->size()));
     for (const OffWallSource& s : *list) {
-      Put(out, s.position.x());
-      Put(out, s.position.y());
-      Put(out, s.points);
+      PutBytes(out, s.position.x());
+      PutBytes(out, s.position.y());
+      PutBytes(out, s.points);
     }
   }
   return out;
@@ -578,23 +544,23 @@ Status RaytraceEngine::LoadState(std::string_view bytes) {
   if (bytes.size() < 32) return bad();
   const char* p = bytes.data();
   const char* end = bytes.data() + bytes.size();
-  frames_traced_ = Get<uint64_t>(p);
-  frames_without_scan_ = Get<uint64_t>(p);
-  frames_since_layer_two_ = Get<uint64_t>(p);
-  const auto length = Get<uint32_t>(p);
+  frames_traced_ = GetBytes<uint64_t>(p);
+  frames_without_scan_ = GetBytes<uint64_t>(p);
+  frames_since_layer_two_ = GetBytes<uint64_t>(p);
+  const auto length = GetBytes<uint32_t>(p);
   if (static_cast<size_t>(end - p) < length + 4u) return bad();
   missing_scan_.assign(p, length);
   p += length;
   for (auto* list : {&off_wall_, &confirmed_}) {
     if (end - p < 4) return bad();
-    const auto count = Get<uint32_t>(p);
+    const auto count = GetBytes<uint32_t>(p);
     if (static_cast<size_t>(end - p) < count * 20u) return bad();
     list->clear();
     for (uint32_t i = 0; i < count; ++i) {
       OffWallSource s;
-      const double x = Get<double>(p), y = Get<double>(p);
+      const double x = GetBytes<double>(p), y = GetBytes<double>(p);
       s.position = {x, y};
-      s.points = Get<uint32_t>(p);
+      s.points = GetBytes<uint32_t>(p);
       list->push_back(s);
     }
   }

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "common/json_reader.h"
+#include "server/mapping/byte_io.h"
 
 namespace sonomap::mapping {
 
@@ -21,12 +22,7 @@ Result<TriangulationEngineParameters> TriangulationEngineParameters::FromJson(st
   keys.push_back("r_max_m");
   keys.push_back("epsilon_r_m");
   keys.push_back("cluster_every_frames");
-  for (const auto& [key, value] : *o)
-    if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; })) {
-      std::string list;
-      for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
-      return Status::Error("triangulation: unknown key \"" + std::string(key) + "\" (expected " + list + ")");
-    }
+  SONOMAP_RETURN_IF_ERROR(RefuseUnknownKeys(*o, "triangulation", keys));
   JsonReader r;
   p.picking.Read(r, o, "triangulation");
   p.triangulation.Read(r, o, "triangulation");
@@ -44,14 +40,9 @@ Result<TriangulationEngineParameters> TriangulationEngineParameters::FromJson(st
 }
 
 Result<std::unique_ptr<TriangulationEngine>> TriangulationEngine::Create(const SiteContext& site) {
-  std::string mine;
-  if (!site.parameters.empty() && site.parameters != "{}") {
-    auto parsed = ParseJson(site.parameters);
-    if (!parsed.ok()) return parsed.status().WithContext("site parameters");
-    if (const auto* o = parsed->if_object(); o && o->contains("triangulation"))
-      mine = boost::json::serialize(o->at("triangulation"));
-  }
-  auto params = TriangulationEngineParameters::FromJson(mine);
+  auto mine = EngineParameters(site, "triangulation");
+  if (!mine.ok()) return mine.status();
+  auto params = TriangulationEngineParameters::FromJson(*mine);
   if (!params.ok()) return params.status();
   return std::unique_ptr<TriangulationEngine>(new TriangulationEngine(*params, site.prior_map));
 }
@@ -122,14 +113,7 @@ std::vector<MapSource> TriangulationEngine::MapSources() const {
 }
 
 std::vector<MapRay> TriangulationEngine::Rays(std::optional<int64_t> session_id) const {
-  std::vector<MapRay> out;
-  for (const AudioRay& r : log_.rays()) {
-    if (session_id && r.session_id != *session_id) continue;
-    out.push_back({r.session_id, r.seq, r.x, r.y, r.azimuth, r.strength_db,
-                   std::isfinite(r.hit_range) ? std::optional<double>(r.hit_range) : std::nullopt,
-                   RejectionName(r.rejection), RejectionLayer(r.rejection)});
-  }
-  return out;
+  return log_.ToMapRays(session_id);
 }
 
 std::string TriangulationEngine::Note() const {
@@ -169,29 +153,22 @@ Status TriangulationEngine::LoadCell(CellKey key, std::string_view bytes) {
   return log_.LoadBlock(key, bytes);
 }
 
-namespace {
-template <typename T>
-void Put(std::string& out, T v) {
-  out.append(reinterpret_cast<const char*>(&v), sizeof v);
-}
-}  // namespace
-
 // Counters, the frames since the last clustering, the last clusters, the
 // missing scan's description.
 std::string TriangulationEngine::StateBytes() const {
   std::string out;
-  Put(out, frames_traced_);
-  Put(out, frames_without_scan_);
-  Put(out, frames_since_clusters_);
-  Put(out, static_cast<uint32_t>(sources_.size()));
+  PutBytes(out, frames_traced_);
+  PutBytes(out, frames_without_scan_);
+  PutBytes(out, frames_since_clusters_);
+  PutBytes(out, static_cast<uint32_t>(sources_.size()));
   for (const TriangulatedSource& s : sources_) {
-    Put(out, s.position.x());
-    Put(out, s.position.y());
-    Put(out, s.points);
-    Put(out, s.spread_m);
-    Put(out, s.rays);
-    Put(out, s.crossing);
-    Put(out, s.heard_share);
+    PutBytes(out, s.position.x());
+    PutBytes(out, s.position.y());
+    PutBytes(out, s.points);
+    PutBytes(out, s.spread_m);
+    PutBytes(out, s.rays);
+    PutBytes(out, s.crossing);
+    PutBytes(out, s.heard_share);
   }
   return out + missing_scan_;
 }
