@@ -275,11 +275,10 @@ void RayTracer::TraceCone(const Eigen::Vector2d& from, double azimuth, double ha
         if (cone.cells[j].key == key) index = static_cast<int>(j);
     if (index < 0) {
       index = static_cast<int>(cone.cells.size());
-      cone.cells.push_back({key, CellCentre(key), i, 0, hit->range});
+      cone.cells.push_back({key, CellCentre(key), 0});
     }
     ConeCell& cell = cone.cells[static_cast<size_t>(index)];
     ++cell.subrays;
-    cell.range = std::min(cell.range, hit->range);
     cone.cell_of_subray[static_cast<size_t>(i)] = index;
   }
 }

@@ -121,8 +121,7 @@ Status RefuseUnknownKeys(const boost::json::object& o, const std::string& engine
 struct ConeCell {
   CellKey key;
   Eigen::Vector2d centre;
-  int first_subray = 0, subrays = 0;  // the sub-rays that end in it (contiguous or not: counted)
-  double range = 0;                   // the nearest sub-ray's entry range, metres
+  int subrays = 0;  // the sub-rays that end in it (contiguous or not: counted)
 };
 
 struct Cone {

@@ -124,9 +124,13 @@ void RaytraceEngine::AccumulateInto(const AudioRay& ray, std::unordered_map<Cell
 }
 
 void RaytraceEngine::Accumulate(const AudioRay& ray, int sign, ChangeSet& changed) {
+  tracer_.TraceCone(ray.origin(), ray.azimuth, DegToRad(params_.delta_psi_deg), params_.r_max_m, cone_);
+  Accumulate(ray, cone_, sign, changed);
+}
+
+void RaytraceEngine::Accumulate(const AudioRay& ray, const Cone& cone, int sign, ChangeSet& changed) {
   const double delta = DegToRad(params_.delta_psi_deg);
-  tracer_.TraceCone(ray.origin(), ray.azimuth, delta, params_.r_max_m, cone_);
-  for (const ConeCell& c : cone_.cells) {
+  for (const ConeCell& c : cone.cells) {
     const Eigen::Vector2d d = c.centre - ray.origin();
     const double x = WrapAngle(ray.azimuth - std::atan2(d.y(), d.x())) / delta;
     const double l = kInvSqrtTwoPi * std::exp(-0.5 * x * x);
@@ -235,14 +239,6 @@ bool RaytraceEngine::PointsAtOffWallSource(const AudioRay& ray) const {
   return false;
 }
 
-void RaytraceEngine::RestoreWindow(int64_t session_id, uint64_t seq) {
-  // After a restart the triangulator has no window for an open session:
-  // bring back the rays of its last window_frames frames.
-  const auto window = static_cast<uint64_t>(params_.triangulation.window_frames);
-  for (const AudioRay& r : log_.rays())
-    if (r.session_id == session_id && r.seq + window > seq) triangulator_.Remember(r);
-}
-
 Status RaytraceEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) {
   std::string missing;
   tracer_.PickRays(frame, origin.session_id, params_.picking, params_.r_max_m, frame_rays_, &missing);
@@ -263,11 +259,15 @@ Status RaytraceEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& 
       ray.rejection = LayerOne(i);
       if (ray.rejection == RayRejection::kAccepted && PointsAtOffWallSource(ray)) ray.rejection = RayRejection::kOffWallSource;
     }
-    EnsurePoints();
-    if (!frame_rays_.empty() && !triangulator_.HasWindow(origin.session_id)) RestoreWindow(origin.session_id, frame.seq);
+    triangulator_.EnsurePoints(log_.rays());
+    if (!frame_rays_.empty()) triangulator_.EnsureWindow(log_.rays(), origin.session_id, frame.seq);
   }
-  for (const AudioRay& ray : frame_rays_) {
-    if (ray.rejection == RayRejection::kAccepted) Accumulate(ray, +1, changed);
+  for (size_t i = 0; i < frame_rays_.size(); ++i) {
+    const AudioRay& ray = frame_rays_[i];
+    if (ray.rejection == RayRejection::kAccepted) {
+      if (layers) Accumulate(ray, cones_[i], +1, changed);  // layer 1 traced its cone
+      else Accumulate(ray, +1, changed);
+    }
     log_.Append(ray, changed);
     if (layers) triangulator_.Add(ray);
   }
@@ -278,14 +278,8 @@ Status RaytraceEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& 
   return OkStatus();
 }
 
-void RaytraceEngine::EnsurePoints() {
-  if (!points_stale_) return;
-  triangulator_.Rebuild(log_.rays());
-  points_stale_ = false;
-}
-
 void RaytraceEngine::LayerTwo(ChangeSet& changed) {
-  EnsurePoints();
+  triangulator_.EnsurePoints(log_.rays());
   // The off-wall sources as the rays triangulate now (early clusters move
   // and split as rays come in: the list is made afresh each time).
   std::vector<OffWallSource> found, on_wall;
@@ -506,7 +500,7 @@ std::string RaytraceEngine::CellBytes(CellKey key) const {
 
 Status RaytraceEngine::LoadCell(CellKey key, std::string_view bytes) {
   if (IsRecord(key)) {
-    points_stale_ = true;  // the triangulation's points come back from the rays
+    triangulator_.MarkStale();  // the triangulation's points come back from the rays
     return log_.LoadBlock(key, bytes);
   }
   if (bytes.size() != 12)

@@ -166,14 +166,13 @@ class RaytraceEngine : public MappingEngine {
   RaytraceEngine(Kind kind, RaytraceParameters params, const OccupancyGrid& grid);
   // Adds (sign +1) or removes (−1) an accepted ray's cone from L.
   void Accumulate(const AudioRay& ray, int sign, ChangeSet& changed);
+  // The same with the ray's cone already traced.
+  void Accumulate(const AudioRay& ray, const Cone& cone, int sign, ChangeSet& changed);
   void AccumulateInto(const AudioRay& ray, std::unordered_map<CellKey, RayCell, CellKeyHash>& cells) const;
   RayRejection LayerOne(size_t index) const;
   bool PointsAt(const AudioRay& ray, const Eigen::Vector2d& source, double max_angle) const;
   bool PointsAtOffWallSource(const AudioRay& ray) const;
   void LayerTwo(ChangeSet& changed);
-  void RestoreWindow(int64_t session_id, uint64_t seq);
-  // After a restart: the triangulation's points again from the rays.
-  void EnsurePoints();
   // `all_clusters`: also those below source_probability.
   std::vector<MapSource> Cluster(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells, bool with_off_wall,
                                  bool all_clusters = false) const;
@@ -187,7 +186,6 @@ class RaytraceEngine : public MappingEngine {
   Triangulator triangulator_;
   std::unordered_map<CellKey, RayCell, CellKeyHash> cells_;
   RayLog log_;
-  bool points_stale_ = false;  // rays were loaded: the points are to be rebuilt
   std::vector<OffWallSource> off_wall_;
   std::vector<OffWallSource> confirmed_;  // on-wall triangulated sources (layer 2's last run)
   uint64_t frames_traced_ = 0, frames_without_scan_ = 0, frames_since_layer_two_ = 0;

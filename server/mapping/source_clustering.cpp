@@ -223,6 +223,19 @@ void Triangulator::Rebuild(const std::vector<AudioRay>& rays) {
   windows_.clear();
 }
 
+void Triangulator::EnsurePoints(const std::vector<AudioRay>& rays) {
+  if (!stale_) return;
+  Rebuild(rays);
+  stale_ = false;
+}
+
+void Triangulator::EnsureWindow(const std::vector<AudioRay>& rays, int64_t session_id, uint64_t seq) {
+  if (HasWindow(session_id)) return;
+  const auto window = static_cast<uint64_t>(params_.window_frames);
+  for (const AudioRay& r : rays)
+    if (r.session_id == session_id && r.seq + window > seq) Remember(r);
+}
+
 std::vector<TriangulatedSource> Triangulator::Clusters(const std::vector<AudioRay>& all_rays) const {
   // The rays to test: at most max_rays_considered, evenly taken.
   struct Line {

@@ -134,6 +134,13 @@ class Triangulator {
   // points are not stored, the rays are). Windows are dropped after; each
   // comes back from the rays when its session casts again.
   void Rebuild(const std::vector<AudioRay>& rays);
+  // Rays were loaded from storage: the points are to be rebuilt before use.
+  void MarkStale() { stale_ = true; }
+  // Rebuilds the points from `rays` (every ray cast) if they are stale.
+  void EnsurePoints(const std::vector<AudioRay>& rays);
+  // Before a session's rays are added: its window, if it has none (after a
+  // restart), from the rays of its last window_frames frames before `seq`.
+  void EnsureWindow(const std::vector<AudioRay>& rays, int64_t session_id, uint64_t seq);
   // `rays`: every ray cast (for the inlier test; at most
   // max_rays_considered of them, evenly taken, are tested).
   std::vector<TriangulatedSource> Clusters(const std::vector<AudioRay>& rays) const;
@@ -156,6 +163,7 @@ class Triangulator {
   Eigen::Vector2d origin_;
   std::unordered_map<CellKey, PointBlock, CellKeyHash> blocks_;
   uint64_t points_ = 0;
+  bool stale_ = false;
   std::unordered_map<int64_t, std::deque<AudioRay>> windows_;  // per open session
   // Where rays were cast from, by block of path_clearance_m: for the
   // clearance test without a pass over every ray.

@@ -62,13 +62,8 @@ Status TriangulationEngine::AddFrame(const FrameOrigin& origin, const sensor::Fr
     return Status::Error("frame " + std::to_string(frame.seq) + ": " + missing + " (triangulation needs it)");
   }
   ++frames_traced_;
-  EnsurePoints();
-  if (!frame_rays_.empty() && !triangulator_.HasWindow(origin.session_id)) {
-    // After a restart: the window as it was (see RaytraceEngine::RestoreWindow).
-    const auto window = static_cast<uint64_t>(params_.triangulation.window_frames);
-    for (const AudioRay& r : log_.rays())
-      if (r.session_id == origin.session_id && r.seq + window > frame.seq) triangulator_.Remember(r);
-  }
+  triangulator_.EnsurePoints(log_.rays());
+  if (!frame_rays_.empty()) triangulator_.EnsureWindow(log_.rays(), origin.session_id, frame.seq);
   for (const AudioRay& ray : frame_rays_) {
     triangulator_.Add(ray);
     log_.Append(ray, changed);
@@ -83,14 +78,8 @@ Status TriangulationEngine::AddFrame(const FrameOrigin& origin, const sensor::Fr
   return OkStatus();
 }
 
-void TriangulationEngine::EnsurePoints() const {
-  if (!points_stale_) return;
-  triangulator_.Rebuild(log_.rays());
-  points_stale_ = false;
-}
-
 Status TriangulationEngine::EndSession(int64_t session_id, ChangeSet&) {
-  EnsurePoints();
+  triangulator_.EnsurePoints(log_.rays());
   triangulator_.EndSession(session_id);
   frames_since_clusters_ = 0;
   sources_ = triangulator_.Clusters(log_.rays());
@@ -130,7 +119,7 @@ Result<LayerGrid> TriangulationEngine::Layer(const std::string& name) const {
   layer.values.assign(static_cast<size_t>(w) * static_cast<size_t>(h), std::numeric_limits<float>::quiet_NaN());
   layer.unit = "points";
   layer.description = "triangulation points per block";
-  EnsurePoints();
+  triangulator_.EnsurePoints(log_.rays());
   // Each block's count on the cells whose centres it holds.
   const double res = grid_.resolution();
   for (const auto& [key, block] : triangulator_.blocks()) {
@@ -149,7 +138,7 @@ Status TriangulationEngine::LoadCell(CellKey key, std::string_view bytes) {
   if (!IsRecord(key))
     return Status::Error("triangulation cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) +
                          "): triangulation stores rays only");
-  points_stale_ = true;  // the points come back from the rays
+  triangulator_.MarkStale();  // the points come back from the rays
   return log_.LoadBlock(key, bytes);
 }
 

@@ -67,15 +67,12 @@ class TriangulationEngine : public MappingEngine {
 
  private:
   TriangulationEngine(TriangulationEngineParameters params, const OccupancyGrid& grid);
-  // After a restart: the points again from the rays.
-  void EnsurePoints() const;
 
   TriangulationEngineParameters params_;
   OccupancyGrid grid_;
   RayTracer tracer_;
   mutable Triangulator triangulator_;
   RayLog log_;
-  mutable bool points_stale_ = false;  // rays were loaded: the points are to be rebuilt
   std::vector<TriangulatedSource> sources_;  // the last clustering's
   uint64_t frames_traced_ = 0, frames_without_scan_ = 0, frames_since_clusters_ = 0;
   std::string missing_scan_;
