@@ -6,7 +6,7 @@ JOBS       ?= $(shell nproc)
 GENERATOR  := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 CTEST_ARGS ?= --output-on-failure -j $(JOBS) --timeout 900
 
-.PHONY: all deps build build-asan demo test test-release test-asan bench clean
+.PHONY: all deps build build-asan demo test test-release test-asan bench report clean
 
 all: build
 
@@ -20,7 +20,7 @@ build: deps $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
 build-asan: deps
-	cmake -S . -B $(ASAN_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=Debug -DSONOMAP_SANITIZE=ON \
+	cmake -S . -B $(ASAN_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=Debug -DSONOMAP_SANITIZE=ON -DSONOMAP_WEB=OFF \
 	  -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g"
 	cmake --build $(ASAN_BUILD) -j $(JOBS)
 
@@ -44,6 +44,14 @@ bench: build
 	$(BUILD)/bin/sonomap-bench-localization
 	$(BUILD)/bin/sonomap-bench-mapping
 	$(BUILD)/bin/sonomap-bench-ingest
+	node tests/browser/viewer_test.mjs --build $(BUILD)
+
+# The accuracy and performance report (report/accuracy.md, .json, renders):
+# every shipped world, every method, three seeds, then the benchmarks. Minutes;
+# not part of `make test`, which runs a fast subset against the issues' bars.
+report: build
+	/usr/bin/python3 tests/accuracy/run_accuracy.py --build $(BUILD) --scenarios all --seeds 3 --out report
+	/usr/bin/python3 tests/accuracy/performance.py --build $(BUILD) --out report
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD)

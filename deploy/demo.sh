@@ -3,7 +3,9 @@
 # a free loopback port with a fresh database, the agent driving the simulated
 # corridor and streaming its frames to it; then the sources of the intensity
 # map and of the three-layered ray tracing over REST, their renders written
-# beside, and the server stopped cleanly.
+# beside. The browser viewer (web/, built into $BUILD/web) is served by the
+# same server: its URL is printed first, and the server stays up for it
+# until Ctrl-C (under CI=true it is stopped at once).
 set -euo pipefail
 BUILD=${1:-build}
 OUT=$BUILD/demo
@@ -17,6 +19,11 @@ for _ in $(seq 1 100); do grep -q "listening on" "$OUT/server.log" && break; sle
 port=$(sed -n 's|^listening on http://127.0.0.1:\([0-9]*\)$|\1|p' "$OUT/server.log")
 [[ -n $port ]] || { echo "demo: the server did not start:"; cat "$OUT/server.log"; exit 1; }
 echo "demo: sonomap-server on http://127.0.0.1:$port (database $OUT/sonomap.db)"
+viewer=""
+if grep -q "^viewer: " "$OUT/server.log"; then
+  viewer="http://127.0.0.1:$port/#site=corridor"
+  echo "demo: the viewer: $viewer (open it to watch the maps being made)"
+fi
 
 "$BUILD"/bin/sonomap-agent simulate --scenario robot_agent/scenarios/corridor-3src.json \
   --server "ws://127.0.0.1:$port" --site corridor --robot demo-robot \
@@ -53,7 +60,13 @@ for name, path in (("intensity-max.png", "intensity.png?sector=max"), ("intensit
         f.write(get(f"/api/v1/sites/corridor/layers/{path}"))
     print(f"demo: wrote {out}/{name} (GET /api/v1/sites/corridor/layers/{path})")
 PY
-kill -TERM "$server"
-wait "$server" || true
+if [[ -n $viewer && ${CI:-} != true ]]; then
+  echo "demo: the viewer stays at $viewer; Ctrl-C stops the server"
+  trap 'kill -TERM "$server" 2>/dev/null || true' INT TERM
+  wait "$server" || true
+else
+  kill -TERM "$server"
+  wait "$server" || true
+fi
 trap - EXIT
 echo "demo: done. Frames also in $OUT/frames.sonomap (sonomap-agent frames --file ... --csv)."

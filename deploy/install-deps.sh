@@ -19,7 +19,11 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # the demo's and the accuracy runner's scripts (standard library only)
   python3
+  # the viewer's browser tests (driven by playwright-core, never a downloaded browser)
+  chromium
 )
+# The viewer is built with Node.js and npm: Debian's unless the machine has its own.
+command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -4,6 +4,7 @@ set(SONOMAP_PROTOS
   sonomap/v1/map.proto
   sonomap/v1/sensors.proto
   sonomap/v1/agent.proto
+  sonomap/v1/viewer.proto
 )
 set(generated)
 foreach(proto ${SONOMAP_PROTOS})

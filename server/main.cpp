@@ -1,7 +1,7 @@
 // sonomap-server: ingests the agents' frame streams on /ws/agent, keeps them
-// in SQLite, maps them (the intensity engine, paper 1) and serves the REST
-// API and /metrics. The other engines and the viewer come with their issues
-// (see README.md, "Status").
+// in SQLite, maps them (paper 1's intensity engine, paper 2's ray tracing and
+// its baselines) and serves the REST API, /metrics, the browser viewer and
+// its live channel /ws/viewer.
 
 #include <fcntl.h>
 #include <sys/file.h>
@@ -25,6 +25,7 @@
 #include "server/ingest/map_feed.h"
 #include "server/mapping/engines.h"
 #include "server/net/server.h"
+#include "server/net/viewer_hub.h"
 
 namespace {
 
@@ -32,7 +33,7 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
     {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
-    {"web", "DIR", "serve the files of DIR (the browser viewer) at /", ""},
+    {"web", "DIR", "serve the files of DIR (the browser viewer) at /; default: the built viewer beside the binary (../web)", ""},
     {"config", "FILE", "settings as `name: value` lines, the same names as these options; flags win", ""},
     {"threads", "N", "I/O threads", "2"},
     {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
@@ -41,6 +42,8 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
     {"session-idle-timeout", "S", "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
      "86400"},
+    {"viewer-slow-timeout", "S", "close a viewer as too slow when one write to it takes over S seconds", "20"},
+    {"viewer-queue-bytes", "N", "close a viewer as too slow when this much waits for it (layer deltas merged first)", "16777216"},
     {"help", "", "print this help and exit", ""},
     {"version", "", "print the version and exit", ""},
 };
@@ -155,6 +158,15 @@ int main(int argc, char** argv) {
     return Fail(from("session-idle-timeout") + "--session-idle-timeout: expected seconds in [0, 1e8], got " +
                     *args->Get("session-idle-timeout"), 2);
   options.session_idle_timeout_s = *idle;
+  auto viewer_slow = args->GetDouble("viewer-slow-timeout", 20);
+  if (!viewer_slow.ok()) return Fail(from("viewer-slow-timeout") + viewer_slow.message(), 2);
+  if (!(*viewer_slow >= 0.1 && *viewer_slow <= 3600))
+    return Fail(from("viewer-slow-timeout") + "--viewer-slow-timeout: expected seconds in [0.1, 3600], got " +
+                    *args->Get("viewer-slow-timeout"), 2);
+  options.viewer_slow_timeout_s = *viewer_slow;
+  auto viewer_bytes = args->GetInt("viewer-queue-bytes", 16 << 20, 65536, int64_t{1} << 32);
+  if (!viewer_bytes.ok()) return Fail(from("viewer-queue-bytes") + viewer_bytes.message(), 2);
+  options.viewer_queue_bytes = static_cast<size_t>(*viewer_bytes);
   const std::string sync = args->GetOr("synchronous", "normal");
   if (sync != "normal" && sync != "full")
     return Fail(from("synchronous") + "--synchronous: expected normal or full, got \"" + sync + "\"", 2);
@@ -162,6 +174,12 @@ int main(int argc, char** argv) {
   if (const auto web = args->Get("web")) {
     if (!std::filesystem::is_directory(*web)) return Fail(from("web") + "--web: \"" + *web + "\" is not a directory", 2);
     options.web_root = std::filesystem::canonical(*web).string();
+  } else {
+    // The viewer built with the server (build/web beside build/bin), when there is one.
+    std::error_code ec;
+    const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+    const auto built = exe.parent_path().parent_path() / "web";
+    if (!ec && std::filesystem::is_regular_file(built / "index.html", ec)) options.web_root = std::filesystem::canonical(built, ec).string();
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
   if (const auto path = args->Get("auth")) {
@@ -197,6 +215,8 @@ int main(int argc, char** argv) {
   if (!reader_db.ok()) return Fail(reader_db.message());
   auto feed_db = sonomap::storage::Database::Open(db_path, db_options);
   if (!feed_db.ok()) return Fail(feed_db.message());
+  auto viewer_db = sonomap::storage::Database::Open(db_path, db_options);
+  if (!viewer_db.ok()) return Fail(viewer_db.message());
   // The mapping feed: committed frames to each site's engines, in commit
   // order, catching up from the stored frames first. The engines arrive with
   // their issues; until then the feed orders session ends and nothing else.
@@ -242,16 +262,27 @@ int main(int argc, char** argv) {
   };
   rest.SetMapBackend(std::move(maps));
 
+  // The viewer channel's publisher: told of every applied item, it reads the
+  // engines between the feed's items on its own thread.
+  sonomap::net::ViewerHub viewer_hub(std::move(viewer_db).value(), **feed);
+  (*feed)->SetItemListener([&viewer_hub](const sonomap::ingest::MapFeed::AppliedItem& item) { viewer_hub.OnItem(item); });
+
   sonomap::ingest::IngestService ingest(writer, feed->get());
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);
+  server.shared().viewer_hub = &viewer_hub;
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
   const bool v6 = options.host.find(':') != std::string::npos;
   std::printf("listening on http://%s%s%s:%u\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
+  if (!options.web_root.empty())
+    std::printf("viewer: http://%s%s%s:%u/ (from %s)\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,
+                options.web_root.c_str());
   std::fflush(stdout);
   server.Run();
   writer.Stop();  // everything queued is committed before the database closes
   (*feed)->Stop();  // and applied by the engines
+  (*feed)->SetItemListener(nullptr);
+  viewer_hub.Stop();
   std::fprintf(stderr, "sonomap-server: stopped\n");
   return 0;
 }

@@ -33,7 +33,7 @@ sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/ma
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)
 sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)
-sonomap_test(net_test SOURCES unit/net/net_test.cpp LIBS sonomap_net)
+sonomap_test(net_test SOURCES unit/net/net_test.cpp unit/net/viewer_hub_test.cpp LIBS sonomap_net)
 sonomap_test(api_test SOURCES unit/api/rest_test.cpp LIBS sonomap_api Boost::json)
 sonomap_test(localization_test SOURCES unit/localization/particle_filter_test.cpp LIBS sonomap_localization)
 
@@ -60,4 +60,17 @@ if(SONOMAP_PYTHON3)
     set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars
                          PROPERTIES LABELS integration TIMEOUT 900)
   endif()
+endif()
+
+# The viewer: its own logic with Vitest, and the browser tests (Debian's
+# Chromium driven by playwright-core) against a real server fed by real
+# agents. Release build only, like the end-to-end tests above.
+if(SONOMAP_WEB AND NOT SONOMAP_SANITIZE)
+  find_program(SONOMAP_NODE node REQUIRED)
+  add_test(NAME web.unit COMMAND ${SONOMAP_NPM} run --silent test WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/web)
+  add_test(NAME browser.viewer COMMAND ${SONOMAP_NODE} ${PROJECT_SOURCE_DIR}/tests/browser/viewer_test.mjs --build ${PROJECT_BINARY_DIR})
+  add_test(NAME browser.auth COMMAND ${SONOMAP_NODE} ${PROJECT_SOURCE_DIR}/tests/browser/auth_test.mjs --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(browser.viewer browser.auth PROPERTIES LABELS "integration;browser" TIMEOUT 600)
+  # Three agents and a browser on two cores: not beside the other end-to-end runs.
+  set_tests_properties(browser.viewer PROPERTIES RUN_SERIAL TRUE)
 endif()

@@ -36,6 +36,11 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_sessions_abandoned_total", "Sessions closed by the server after the idle timeout.", sessions_abandoned);
   counter("sonomap_accept_pauses_total", "Accepts paused for lack of file descriptors.", accept_pauses);
   counter("sonomap_hello_timeouts_total", "Agent connections closed for sending no Hello in time.", hello_timeouts);
+  counter("sonomap_viewer_messages_sent_total", "Messages written to viewers on /ws/viewer.", viewer_messages_sent);
+  counter("sonomap_viewer_deltas_coalesced_total", "Times a viewer's pending layer deltas were merged into one.",
+          viewer_patches_coalesced);
+  counter("sonomap_slow_viewers_closed_total", "Viewers closed for falling too far behind.", slow_viewers_closed);
+  counter("sonomap_logins_total", "Viewer sign-ins (POST /api/v1/login) accepted.", logins);
   // agent.proto's Error.Code, in order.
   static constexpr std::array<const char*, 9> kReasons = {"unspecified",     "bad_message", "unauthenticated",
                                                           "invalid_frame",   "map_mismatch", "unknown_session",
@@ -49,6 +54,9 @@ std::string Metrics::Prometheus() const {
   }
   std::snprintf(line, sizeof line, "# HELP sonomap_connections Open connections.\n# TYPE sonomap_connections gauge\nsonomap_connections %lld\n",
                 static_cast<long long>(connections.load()));
+  out += line;
+  std::snprintf(line, sizeof line, "# HELP sonomap_viewers Open viewer channels.\n# TYPE sonomap_viewers gauge\nsonomap_viewers %lld\n",
+                static_cast<long long>(viewers.load()));
   out += line;
   out += "# HELP sonomap_ingest_latency_seconds Frame receive-to-commit latency.\n# TYPE sonomap_ingest_latency_seconds histogram\n";
   uint64_t cumulative = 0;

@@ -22,6 +22,11 @@ class Metrics {
   // Connections closed at accept (over a cap), accept pauses (out of
   // descriptors), agents closed for sending no Hello in time.
   std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0};
+  // The viewer channel: open viewers, messages written, times pending layer
+  // deltas were merged into one (a viewer behind), viewers closed as too slow,
+  // sign-ins.
+  std::atomic<int64_t> viewers{0};
+  std::atomic<uint64_t> viewer_messages_sent{0}, viewer_patches_coalesced{0}, slow_viewers_closed{0}, logins{0};
   // More lines in the text format from other parts of the server (the
   // mapping feed's); set before serving.
   std::function<std::string()> extra;

@@ -190,6 +190,12 @@ constexpr double kSameSourceM = 0.5;
 
 }  // namespace
 
+const std::vector<Route>& RestApi::TransportRoutes() {
+  static const std::vector<Route> routes = {
+      {"POST", "/api/v1/login"}, {"POST", "/api/v1/logout"}, {"GET", "/api/v1/whoami"}};
+  return routes;
+}
+
 const std::vector<Route>& RestApi::Routes() {
   static const std::vector<Route> routes = {
       {"GET", "/api/v1/health"},

@@ -71,6 +71,9 @@ class RestApi {
   void SetMapBackend(MapBackend backend) { maps_ = std::move(backend); }
 
   static const std::vector<Route>& Routes();
+  // The routes the HTTP session answers itself (they set cookies:
+  // server/net/http_session.cpp), documented with the others.
+  static const std::vector<Route>& TransportRoutes();
   static const char* OpenApiJson();
 
  private:

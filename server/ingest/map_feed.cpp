@@ -81,9 +81,9 @@ void MapFeed::Rebuild(RebuildRequest request) {
   wake_.notify_one();
 }
 
-void MapFeed::SetChangeListener(ChangeListener listener) {
+void MapFeed::SetItemListener(ItemListener listener) {
   std::lock_guard<std::mutex> lock(mutex_);
-  change_listener_ = std::move(listener);
+  item_listener_ = std::move(listener);
 }
 
 void MapFeed::Stop(bool flush) {
@@ -216,11 +216,12 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     if (frame_decoded) frame = sensor::FromProto(proto);
     else ++errors;
   }
-  ChangeListener listener;
+  ItemListener listener;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    listener = change_listener_;
+    listener = item_listener_;
   }
+  AppliedItem applied;
   site.touched = true;
   const mapping::FrameOrigin origin = OriginOf(item);
   const double cpu_start = ThreadCpuSeconds();
@@ -253,7 +254,22 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
         if (!written.count(b.Pack())) pending.Touch(b);
       }
     }
-    if (listener && !changed.empty()) listener(item.site_id, engine.name(), changed);
+    if (listener && !changed.empty()) applied.changed_engines.push_back(engine.name());
+  }
+  if (listener) {
+    applied.site_id = item.site_id;
+    applied.session_id = item.session_id;
+    applied.commit_id = item.commit_id;
+    applied.robot = item.robot;
+    applied.end = item.end;
+    applied.rebuild = rebuilding_;
+    applied.seq = static_cast<uint64_t>(item.seq);
+    applied.received_at_ns = item.received_at_ns;
+    if (frame_decoded) {
+      applied.pose = frame.pose;
+      applied.time_unix_s = ToSeconds(frame.time.time_since_epoch());
+    }
+    listener(applied);
   }
   if (item.end) {
     // Its frames are over: what was kept for them goes (a resume reads its
@@ -354,6 +370,7 @@ void MapFeed::DoRebuild(const RebuildRequest& request) {
   }
   if (status.ok()) status = LoadSite(site_id, true);
   int64_t after = 0;
+  rebuilding_ = true;
   while (status.ok()) {
     auto items = repository_.FeedAfter(after, options_.read_batch, site_id);
     if (!items.ok()) {
@@ -372,6 +389,7 @@ void MapFeed::DoRebuild(const RebuildRequest& request) {
     }
     if (!more || static_cast<int64_t>(items->size()) < options_.read_batch) break;
   }
+  rebuilding_ = false;
   if (status.ok()) {
     Site& site = sites_[site_id];
     site.touched = true;

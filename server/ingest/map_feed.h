@@ -79,9 +79,22 @@ class MapFeed {
     std::function<void(const Status&)> done;
   };
   void Rebuild(RebuildRequest request);
-  // Cells changed by one item: (site, engine, keys), on the feed thread.
-  using ChangeListener = std::function<void(int64_t site_id, const std::string& engine, const mapping::ChangeSet&)>;
-  void SetChangeListener(ChangeListener listener);
+  // Called on the feed thread after each item is applied (live, catching
+  // up or rebuilding): what the viewer's channel needs to know of it. It
+  // must be quick: the feed waits for it.
+  struct AppliedItem {
+    int64_t site_id = 0, session_id = 0, commit_id = 0;
+    std::string robot;
+    bool end = false;               // a session's end, not a frame
+    bool rebuild = false;           // applied by a rebuild (every cell may change)
+    uint64_t seq = 0;
+    int64_t received_at_ns = 0;     // when the frame reached the server (Unix ns)
+    std::optional<Pose2> pose;      // the frame's, when it decoded
+    double time_unix_s = 0;
+    std::vector<std::string> changed_engines;  // engines whose cells this item changed
+  };
+  using ItemListener = std::function<void(const AppliedItem&)>;
+  void SetItemListener(ItemListener listener);
 
   // The sources of a site's engine as of the last store (what is durable),
   // from any thread; nullopt when the site has no such engine yet.
@@ -149,7 +162,8 @@ class MapFeed {
   };
   std::deque<PendingQuery> queries_;
   void RunQueries();
-  ChangeListener change_listener_;
+  ItemListener item_listener_;
+  bool rebuilding_ = false;  // feed thread
   std::map<std::pair<int64_t, std::string>, mapping::MapSnapshot> published_;  // under mutex_
   bool stopping_ = false, flush_on_stop_ = true;
   std::thread thread_;

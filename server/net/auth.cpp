@@ -1,5 +1,7 @@
 #include "server/net/auth.h"
 
+#include <sys/random.h>
+
 #include <fstream>
 #include <sstream>
 
@@ -64,6 +66,57 @@ std::optional<Principal> Auth::Check(const std::string& token) const {
     if (ConstantTimeEqual(entries_[i].token, token) && match == entries_.size()) match = i;
   if (match == entries_.size()) return std::nullopt;
   return entries_[match].principal;
+}
+
+std::string LoginSessions::Create(const Principal& who) {
+  unsigned char bytes[32];
+  for (size_t got = 0; got < sizeof bytes;) {
+    const ssize_t n = getrandom(bytes + got, sizeof bytes - got, 0);
+    if (n <= 0) return "";
+    got += static_cast<size_t>(n);
+  }
+  static const char kHex[] = "0123456789abcdef";
+  std::string id;
+  for (unsigned char b : bytes) {
+    id += kHex[b >> 4];
+    id += kHex[b & 15];
+  }
+  const auto now = Clock::now();
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (sessions_.size() >= max_sessions_)
+    for (auto it = sessions_.begin(); it != sessions_.end();) it = it->second.expires <= now ? sessions_.erase(it) : std::next(it);
+  if (sessions_.size() >= max_sessions_) return "";
+  sessions_[id] = {who, now + ttl_};
+  return id;
+}
+
+std::optional<Principal> LoginSessions::Check(const std::string& id) const {
+  if (id.empty()) return std::nullopt;
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = sessions_.find(id);  // ids are random: a lookup reveals nothing worth timing
+  if (it == sessions_.end() || it->second.expires <= Clock::now()) return std::nullopt;
+  return it->second.who;
+}
+
+void LoginSessions::Remove(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  sessions_.erase(id);
+}
+
+std::string CookieValue(std::string_view header, std::string_view name) {
+  // "a=1; b=2": pairs split by ';', blanks around them ignored.
+  while (!header.empty()) {
+    const size_t semi = header.find(';');
+    std::string_view pair = header.substr(0, semi);
+    header = semi == std::string_view::npos ? std::string_view() : header.substr(semi + 1);
+    while (!pair.empty() && (pair.front() == ' ' || pair.front() == '\t')) pair.remove_prefix(1);
+    const size_t eq = pair.find('=');
+    if (eq == std::string_view::npos || pair.substr(0, eq) != name) continue;
+    std::string_view value = pair.substr(eq + 1);
+    while (!value.empty() && (value.back() == ' ' || value.back() == '\t')) value.remove_suffix(1);
+    return std::string(value);
+  }
+  return "";
 }
 
 }  // namespace sonomap::net

@@ -4,6 +4,9 @@
 // viewer or admin; blank lines and lines starting with # are ignored.
 // Tokens are compared in constant time.
 
+#include <chrono>
+#include <map>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -37,5 +40,35 @@ class Auth {
   bool enabled_ = false;
   std::vector<Entry> entries_;
 };
+
+// Browser sign-ins (POST /api/v1/login): a token exchanged for a random
+// session id, sent back as an HttpOnly, SameSite=Strict cookie, valid
+// `ttl_s` seconds or until logout. Held in memory only: a restart signs
+// everyone out. At most `max_sessions` at once (expired ones are dropped
+// first), so a flood of sign-ins cannot grow the server without bound.
+class LoginSessions {
+ public:
+  static constexpr const char* kCookie = "sonomap_session";
+  explicit LoginSessions(int ttl_s, size_t max_sessions = 10000) : ttl_(ttl_s), max_sessions_(max_sessions) {}
+  // A new session id (64 hex digits from the kernel's CSPRNG), or "" when full.
+  std::string Create(const Principal& who);
+  std::optional<Principal> Check(const std::string& id) const;
+  void Remove(const std::string& id);
+  int ttl_s() const { return static_cast<int>(ttl_.count()); }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct Entry {
+    Principal who;
+    Clock::time_point expires;
+  };
+  const std::chrono::seconds ttl_;
+  const size_t max_sessions_;
+  mutable std::mutex mutex_;
+  std::map<std::string, Entry> sessions_;
+};
+
+// The value of cookie `name` in a Cookie header ("" when absent).
+std::string CookieValue(std::string_view cookie_header, std::string_view name);
 
 }  // namespace sonomap::net

@@ -10,6 +10,7 @@
 #include "server/net/agent_session.h"
 #include "server/net/request_checks.h"
 #include "server/net/static_files.h"
+#include "server/net/viewer_session.h"
 
 namespace sonomap::net {
 
@@ -56,8 +57,38 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
   if ((websocket::is_upgrade(req) || writes) && !OriginMatchesHost(req[http::field::origin], req[http::field::host]))
     return Respond(JsonError(403, "Origin \"" + std::string(req[http::field::origin]) + "\" is not this server's"));
   const std::string token = BearerToken(req[http::field::authorization]);
+  // Who asks: a bearer token, else a viewer's sign-in cookie (auth.h).
+  const std::string cookie = CookieValue(req[http::field::cookie], LoginSessions::kCookie);
+  std::optional<Principal> who;
+  bool by_cookie = false;
+  if (!shared_.auth.enabled()) {
+    who = Principal{Role::kAdmin, ""};
+  } else if (!token.empty()) {
+    who = shared_.auth.Check(token);
+  } else if (!cookie.empty()) {
+    who = shared_.logins.Check(cookie);
+    by_cookie = who.has_value();
+  }
+  // A browser sends its cookie with whatever request a page makes, another
+  // site's page too: a cookie opens a WebSocket or changes state only from a
+  // page that says it is this server's own (cross-site WebSocket hijacking).
+  if (by_cookie && (websocket::is_upgrade(req) || writes) && req[http::field::origin].empty())
+    return Respond(JsonError(403, "a signed-in browser request that opens a WebSocket or changes state must carry this "
+                                  "server's Origin"));
+  const std::string target(req.target());
+  const std::string path = target.substr(0, target.find('?'));
   if (websocket::is_upgrade(req)) {
-    if (req.target() != "/ws/agent") return Respond(JsonError(404, "no WebSocket endpoint here; agents use /ws/agent"));
+    if (path == "/ws/viewer") {
+      if (!who || who->role == Role::kAgent) {
+        ++shared_.metrics.auth_failures;
+        return Respond(JsonError(401, who ? "an agent token may not watch the maps" : "a viewer or admin token (or sign-in) is required"));
+      }
+      stream_.expires_never();
+      std::make_shared<ViewerSession>(stream_.release_socket(), shared_, std::move(slot_))->Run(parser_->release());
+      return;
+    }
+    if (path != "/ws/agent")
+      return Respond(JsonError(404, "no WebSocket endpoint here; agents use /ws/agent, viewers /ws/viewer"));
     // The agent authenticates in its Hello, or already here with a bearer
     // header (then its Hello may carry a large map); the connection becomes
     // an agent session.
@@ -74,24 +105,72 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
         ->Run(parser_->release());
     return;
   }
-  // Viewers and admins may read, admins change; with --auth a bearer token
-  // is required (health excepted, for orchestrators' probes).
-  const std::string target(req.target());
-  const std::string path = target.substr(0, target.find('?'));
+  if (path == "/api/v1/login" || path == "/api/v1/logout" || path == "/api/v1/whoami") return SignIn(path, who, cookie);
+  // The viewer's files hold no data and include its sign-in form: served to
+  // anyone. What they fetch (REST, /ws/viewer) is checked.
+  if (!shared_.options.web_root.empty() && path.rfind("/api/", 0) != 0 && path != "/metrics") return ServeFile(req.method(), target);
+  // Viewers and admins may read, admins change; with --auth a token or a
+  // sign-in is required (health excepted, for orchestrators' probes).
   bool admin = !shared_.auth.enabled();
   if (shared_.auth.enabled() && path != "/api/v1/health") {
-    const auto who = shared_.auth.Check(token);
     if (!who || who->role == Role::kAgent) {
       ++shared_.metrics.auth_failures;
-      return Respond(JsonError(401, "a viewer or admin token is required"));
+      return Respond(JsonError(401, who ? "an agent token may not read the maps" : "a viewer or admin token is required"));
     }
     admin = who->role == Role::kAdmin;
   }
-  if (!shared_.options.web_root.empty() && path.rfind("/api/", 0) != 0 && path != "/metrics") return ServeFile(req.method(), target);
   const api::RestResponse r = shared_.rest.Handle(
       api::RestRequest{std::string(req.method_string()), target, req.body(), std::string(req[http::field::accept]), admin});
   StringResponse res = Reply(r.status, r.body, r.content_type);
   if (!r.content_disposition.empty()) res.set(http::field::content_disposition, r.content_disposition);
+  Respond(std::move(res));
+}
+
+// POST /api/v1/login {"token": "..."} signs a browser in (a cookie), POST
+// /api/v1/logout out; GET /api/v1/whoami says who the request is.
+void HttpSession::SignIn(const std::string& path, const std::optional<Principal>& who, const std::string& cookie) {
+  const auto& req = parser_->get();
+  const auto role_name = [](Role r) { return r == Role::kAdmin ? "admin" : r == Role::kViewer ? "viewer" : "agent"; };
+  if (path == "/api/v1/whoami") {
+    if (req.method() != http::verb::get) return Respond(JsonError(405, "only GET"));
+    // Always 200: a signed-out browser is an answer, not an error (nor a red line in its console).
+    boost::json::object body{{"auth", shared_.auth.enabled()}, {"signed_in", who.has_value()}};
+    if (who) body["role"] = role_name(who->role);
+    return Respond(Reply(200, boost::json::serialize(body) + "\n", "application/json"));
+  }
+  if (req.method() != http::verb::post) return Respond(JsonError(405, "only POST"));
+  if (path == "/api/v1/logout") {
+    if (!cookie.empty()) shared_.logins.Remove(cookie);
+    StringResponse res = Reply(200, "{\"signed_out\":true}\n", "application/json");
+    res.set(http::field::set_cookie, std::string(LoginSessions::kCookie) + "=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0");
+    return Respond(std::move(res));
+  }
+  if (!shared_.auth.enabled())
+    return Respond(Reply(200, "{\"auth\":false,\"role\":\"admin\"}\n", "application/json"));  // nothing to sign in to
+  boost::system::error_code ec;
+  const boost::json::value body = boost::json::parse(req.body(), ec);
+  const boost::json::string* presented = !ec && body.is_object() && body.as_object().contains("token")
+                                             ? body.as_object().at("token").if_string()
+                                             : nullptr;
+  if (!presented) return Respond(JsonError(400, "body: expected {\"token\": \"...\"}"));
+  const auto principal = shared_.auth.Check(std::string(presented->c_str()));
+  if (!principal) {
+    ++shared_.metrics.auth_failures;
+    return Respond(JsonError(401, "token refused"));
+  }
+  if (principal->role == Role::kAgent) {
+    ++shared_.metrics.auth_failures;
+    return Respond(JsonError(403, "an agent token cannot sign in to the viewer"));
+  }
+  const std::string id = shared_.logins.Create(*principal);
+  if (id.empty()) return Respond(JsonError(503, "too many signed-in browsers; try again later"));
+  ++shared_.metrics.logins;
+  StringResponse res = Reply(200,
+                             boost::json::serialize(boost::json::object{{"role", role_name(principal->role)},
+                                                                        {"expires_in_s", shared_.logins.ttl_s()}}) + "\n",
+                             "application/json");
+  res.set(http::field::set_cookie, std::string(LoginSessions::kCookie) + "=" + id +
+                                       "; HttpOnly; SameSite=Strict; Path=/; Max-Age=" + std::to_string(shared_.logins.ttl_s()));
   Respond(std::move(res));
 }
 

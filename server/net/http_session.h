@@ -2,7 +2,8 @@
 // One HTTP connection (Beast's advanced server): requests are read one at a
 // time with a body limit and a timeout and answered in order on the
 // connection's strand; REST and /metrics go to api::RestApi, other paths to
-// the --web folder; an upgrade to /ws/agent becomes an AgentSession. Errors
+// the --web folder; an upgrade to /ws/agent becomes an AgentSession, one
+// to /ws/viewer a ViewerSession; sign-in and out set the viewer's cookie. Errors
 // end the connection quietly: nothing throws out of a handler.
 
 #include <boost/asio/ip/tcp.hpp>
@@ -27,6 +28,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   using StringResponse = boost::beast::http::response<boost::beast::http::string_body>;
   void Read();
   void OnRead(boost::beast::error_code ec, size_t bytes);
+  void SignIn(const std::string& path, const std::optional<Principal>& who, const std::string& cookie);
   // A static file under --web; "/" is index.html.
   void ServeFile(boost::beast::http::verb method, const std::string& target);
   StringResponse Reply(int status, std::string body, const std::string& type);

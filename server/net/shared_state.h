@@ -33,10 +33,15 @@ struct ServerOptions {
   size_t max_connections_per_address = 64;   // from one client address
   size_t write_queue_limit = 4096;           // messages queued to a slow agent before it is dropped
   uint32_t max_frames_in_flight = 256;       // the window each agent is given in its Welcome
+  size_t viewer_queue_messages = 256;        // events waiting for a viewer before it is closed as too slow
+  size_t viewer_queue_bytes = 16 << 20;      // bytes waiting for a viewer (deltas merged) before the same
+  double viewer_slow_timeout_s = 20;         // one write to a viewer taking longer: too slow
+  int login_ttl_s = 12 * 3600;               // a viewer sign-in cookie's lifetime
   std::string web_root;  // --web: static files served for paths outside /api, /metrics, /ws; empty = none
 };
 
 class AgentSession;
+class ViewerHub;
 
 struct SharedState {
   const ServerOptions& options;
@@ -45,6 +50,8 @@ struct SharedState {
   api::Metrics& metrics;
   ingest::IngestService& ingest;
   SessionRegistry<AgentSession> agents;
+  ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
+  LoginSessions logins{options.login_ttl_s};
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};
 };
 

@@ -276,13 +276,13 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
 
 Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id) {
   auto st = db_.Prepare(
-      "SELECT commit_id, site_id, session_id, robot, is_end, seq, payload FROM ("
+      "SELECT commit_id, site_id, session_id, robot, is_end, seq, payload, received_at_ns FROM ("
       " SELECT f.commit_id AS commit_id, s.site_id AS site_id, f.session_id AS session_id, r.name AS robot,"
-      "        0 AS is_end, f.seq AS seq, f.payload AS payload"
+      "        0 AS is_end, f.seq AS seq, f.payload AS payload, f.received_at_ns AS received_at_ns"
       "   FROM frames f JOIN sessions s ON s.id = f.session_id JOIN robots r ON r.id = s.robot_id"
       "  WHERE f.commit_id > ?1 AND (?2 IS NULL OR s.site_id = ?2)"
       " UNION ALL"
-      " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL"
+      " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL, 0"
       "   FROM sessions s JOIN robots r ON r.id = s.robot_id"
       "  WHERE s.closed_at_commit > ?1 AND (?2 IS NULL OR s.site_id = ?2))"
       " ORDER BY commit_id LIMIT ?3");
@@ -292,7 +292,7 @@ Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit
   else st->BindNull(2);
   st->Bind(3, limit);
   return ReadRows<FeedItem>(*st, [](const Statement& row) {
-    return FeedItem{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), row.Blob(6)};
+    return FeedItem{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), row.Blob(6), row.Int(7)};
   });
 }
 

@@ -51,6 +51,7 @@ struct FeedItem {
   bool end = false;
   int64_t seq = 0;
   std::string payload;
+  int64_t received_at_ns = 0;  // frames: when the server received it (Unix ns); ends: 0
 };
 
 // What the feed stored for one engine of one site.

@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "proto/sonomap/v1/agent.pb.h"
+#include "proto/sonomap/v1/viewer.pb.h"
 #include "server/storage/repository.h"
 #include "tests/integration/process.h"
 
@@ -184,6 +185,87 @@ TEST_F(ServerTest, TokensAreRequiredWithAuth) {
                     {{http::field::authorization, "Bearer viewer-token-0123456789"}})
                 .status,
             403);
+}
+
+// The viewer's sign-in: a token for an HttpOnly, SameSite=Strict cookie that
+// REST and /ws/viewer accept (the latter only with this server's Origin),
+// until logout. (tests/browser/auth_test.mjs does the same in a browser.)
+TEST_F(ServerTest, SignInGivesACookieUntilSignOut) {
+  std::ofstream(Path("auth")) << "viewer-token-0123456789 viewer\nagent-token-0123456789 agent r1\n";
+  Process server = Process::Start({SONOMAP_SERVER, "--db", Path("a.db"), "--listen", "127.0.0.1:0", "--auth", Path("auth")});
+  ASSERT_TRUE(server.WaitFor("listening on")) << server.text;
+  ASSERT_TRUE(server.WaitFor("\n"));
+  const uint16_t port = Port(server);
+  const auto exchange = [&](http::verb verb, const std::string& target, const std::string& body,
+                            const std::vector<std::pair<http::field, std::string>>& headers) {
+    boost::asio::io_context io;
+    beast::tcp_stream stream(io);
+    stream.expires_after(std::chrono::seconds(10));
+    stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+    http::request<http::string_body> req{verb, target, 11};
+    req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
+    for (const auto& [field, value] : headers) req.set(field, value);
+    req.body() = body;
+    req.prepare_payload();
+    http::write(stream, req);
+    beast::flat_buffer buffer;
+    http::response<http::string_body> res;
+    http::read(stream, buffer, res);
+    return res;
+  };
+  const std::string origin = "http://127.0.0.1:" + std::to_string(port);
+  const auto anonymous = exchange(http::verb::get, "/api/v1/whoami", "", {});
+  EXPECT_EQ(anonymous.result_int(), 200u);
+  EXPECT_EQ(json::parse(anonymous.body()).at("signed_in"), false);
+  EXPECT_EQ(exchange(http::verb::post, "/api/v1/login", "{\"token\":\"wrong-token-0123456789\"}", {}).result_int(), 401u);
+  EXPECT_EQ(exchange(http::verb::post, "/api/v1/login", "{\"token\":\"agent-token-0123456789\"}", {}).result_int(), 403u);
+  const auto bad = exchange(http::verb::post, "/api/v1/login", "token=x", {});
+  EXPECT_EQ(bad.result_int(), 400u);
+  EXPECT_NE(bad.body().find("expected {\\\"token\\\""), std::string::npos) << bad.body();
+  const auto login = exchange(http::verb::post, "/api/v1/login", "{\"token\":\"viewer-token-0123456789\"}", {});
+  ASSERT_EQ(login.result_int(), 200u) << login.body();
+  const std::string set_cookie(login[http::field::set_cookie]);
+  EXPECT_NE(set_cookie.find("HttpOnly"), std::string::npos) << set_cookie;
+  EXPECT_NE(set_cookie.find("SameSite=Strict"), std::string::npos) << set_cookie;
+  EXPECT_NE(set_cookie.find("Max-Age=43200"), std::string::npos) << set_cookie;
+  const std::string cookie = set_cookie.substr(0, set_cookie.find(';'));
+  EXPECT_EQ(cookie.size(), std::string("sonomap_session=").size() + 64);
+  const auto me = exchange(http::verb::get, "/api/v1/whoami", "", {{http::field::cookie, cookie}});
+  EXPECT_EQ(me.result_int(), 200u);
+  EXPECT_EQ(json::parse(me.body()).at("role"), "viewer");
+  EXPECT_EQ(exchange(http::verb::get, "/api/v1/sites", "", {{http::field::cookie, cookie}}).result_int(), 200u);
+  // A WebSocket upgrade with the cookie needs this server's Origin.
+  const auto upgrade = [&](const std::vector<std::pair<http::field, std::string>>& extra) {
+    std::vector<std::pair<http::field, std::string>> headers = {
+        {http::field::connection, "Upgrade"}, {http::field::upgrade, "websocket"},
+        {http::field::sec_websocket_version, "13"}, {http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ=="}};
+    headers.insert(headers.end(), extra.begin(), extra.end());
+    boost::asio::io_context io;
+    beast::tcp_stream stream(io);
+    stream.expires_after(std::chrono::seconds(10));
+    stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+    http::request<http::empty_body> req{http::verb::get, "/ws/viewer", 11};
+    req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
+    for (const auto& [field, value] : headers) req.set(field, value);
+    http::write(stream, req);
+    beast::flat_buffer buffer;
+    http::response_parser<http::empty_body> res;
+    res.skip(true);  // a 101 has no body; a refusal's is not needed
+    http::read_header(stream, buffer, res);
+    return res.get().result_int();
+  };
+  EXPECT_EQ(upgrade({{http::field::cookie, cookie}}), 403u);
+  EXPECT_EQ(upgrade({{http::field::cookie, cookie}, {http::field::origin, "http://evil.example"}}), 403u);
+  EXPECT_EQ(upgrade({{http::field::cookie, cookie}, {http::field::origin, origin}}), 101u);
+  EXPECT_EQ(upgrade({}), 401u);
+  // A write with the cookie needs the Origin too.
+  EXPECT_EQ(exchange(http::verb::post, "/api/v1/sites/lab/rebuild", "", {{http::field::cookie, cookie}}).result_int(), 403u);
+  const auto out = exchange(http::verb::post, "/api/v1/logout", "", {{http::field::cookie, cookie}, {http::field::origin, origin}});
+  EXPECT_EQ(out.result_int(), 200u);
+  EXPECT_NE(std::string(out[http::field::set_cookie]).find("Max-Age=0"), std::string::npos);
+  EXPECT_EQ(json::parse(exchange(http::verb::get, "/api/v1/whoami", "", {{http::field::cookie, cookie}}).body()).at("signed_in"),
+            false);
+  EXPECT_EQ(upgrade({{http::field::cookie, cookie}, {http::field::origin, origin}}), 401u);
 }
 
 TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
@@ -823,4 +905,113 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
   EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?colour=red").status, 400);
 }
 
+
+// A viewer on /ws/viewer, blocking calls; `receive_buffer` shrinks its
+// socket's buffer (a slow reader's backlog then stays on the server).
+class TestViewer {
+ public:
+  explicit TestViewer(uint16_t port, int receive_buffer = 0) : ws_(io_) {
+    auto& socket = beast::get_lowest_layer(ws_).socket();
+    socket.open(tcp::v4());
+    if (receive_buffer) socket.set_option(boost::asio::socket_base::receive_buffer_size(receive_buffer));
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws_).connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+    ws_.handshake("127.0.0.1", "/ws/viewer");
+    beast::get_lowest_layer(ws_).expires_never();
+    ws_.binary(true);
+  }
+  void Subscribe(const std::string& site, const std::string& engine = "", const std::string& layer = "") {
+    v1::ViewerRequest r;
+    r.mutable_subscribe()->set_site(site);
+    r.mutable_subscribe()->set_engine(engine);
+    r.mutable_subscribe()->set_layer(layer);
+    ws_.write(boost::asio::buffer(r.SerializeAsString()));
+  }
+  void SendRaw(const std::string& bytes) { ws_.write(boost::asio::buffer(bytes)); }
+  std::optional<v1::ViewerMessage> Receive(int timeout_s = 10) {
+    beast::flat_buffer buffer;
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(timeout_s));
+    ws_.read(buffer, ec);
+    if (ec) return std::nullopt;
+    v1::ViewerMessage m;
+    EXPECT_TRUE(m.ParseFromArray(buffer.data().data(), static_cast<int>(buffer.size())));
+    return m;
+  }
+  websocket::close_reason CloseReason() const { return ws_.reason(); }
+
+ private:
+  boost::asio::io_context io_;
+  websocket::stream<beast::tcp_stream> ws_;
+};
+
+// The live channel over a real socket: a snapshot of the site, the robot's
+// poses as its frames are committed, a bad request answered and closed; and
+// a viewer that does not read is told and closed, while the agent's frames
+// are acknowledged and the other viewer served as before.
+TEST_F(AgentProtocolTest, ViewerChannelAndASlowViewer) {
+  Process server = StartServer({"--viewer-slow-timeout", "1", "--viewer-queue-bytes", "1000000"});
+  const uint16_t port = Port(server);
+  TestAgent agent(port);
+  v1::AgentMessage hello = HelloMessage("r1");
+  auto& map = *hello.mutable_hello()->mutable_prior_map();  // 20 m x 20 m at 5 cm: snapshots of 160 kB and more
+  map.set_width(400);
+  map.set_height(400);
+  map.set_cells(std::string(400 * 400, '\0'));
+  agent.Send(hello);
+  const auto welcome = agent.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+
+  TestViewer viewer(port);
+  viewer.Subscribe("lab");
+  auto snapshot = viewer.Receive();
+  ASSERT_TRUE(snapshot && snapshot->has_snapshot()) << (snapshot ? snapshot->DebugString() : "closed");
+  EXPECT_EQ(snapshot->snapshot().prior_map().width(), 400u);
+  EXPECT_EQ(snapshot->snapshot().layer().engine(), "intensity");
+  EXPECT_EQ(snapshot->snapshot().engines_size(), 4);
+
+  TestViewer slow(port, 4096);
+  for (int i = 0; i < 40; ++i) slow.Subscribe("lab");  // 40 snapshots it never reads
+
+  for (uint64_t seq = 1; seq <= 100; ++seq) agent.Send(FrameMessage(seq));
+  ASSERT_TRUE(agent.AwaitAck(100));  // ingest goes on
+  // The other viewer sees the robot up to its last frame.
+  bool robot_seen = false;
+  while (auto m = viewer.Receive(5)) {
+    if (m->has_robots() && m->robots().robots_size() == 1 && m->robots().robots(0).seq() == 100) {
+      EXPECT_EQ(m->robots().robots(0).robot(), "r1");
+      EXPECT_TRUE(m->robots().robots(0).live());
+      robot_seen = true;
+      break;
+    }
+  }
+  EXPECT_TRUE(robot_seen);
+  std::string metrics;
+  for (int i = 0; i < 100; ++i) {
+    metrics = Get(port, "/metrics").body;
+    if (metrics.find("sonomap_slow_viewers_closed_total 1\n") != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_NE(metrics.find("sonomap_slow_viewers_closed_total 1\n"), std::string::npos) << metrics;
+  // The slow one, reading at last, finds its channel ended.
+  int read = 0;
+  while (slow.Receive(5) && read < 1000) ++read;
+  EXPECT_LT(read, 40);
+
+  // A request that is not a ViewerRequest: a status saying so, then the close.
+  TestViewer bad(port);
+  bad.SendRaw("not a protobuf");
+  const auto status = bad.Receive();
+  ASSERT_TRUE(status && status->has_status());
+  EXPECT_EQ(status->status().level(), v1::ServerStatus::CLOSING);
+  EXPECT_FALSE(bad.Receive());
+  EXPECT_EQ(bad.CloseReason().code, websocket::close_code::policy_error);
+  // An unknown site: told, and the channel stays open for another try.
+  viewer.Subscribe("nowhere");
+  std::optional<v1::ViewerMessage> refusal;
+  while ((refusal = viewer.Receive(5)) && !refusal->has_status()) {
+  }
+  ASSERT_TRUE(refusal);
+  EXPECT_EQ(refusal->status().message(), "site \"nowhere\": no such site");
+}
 }  // namespace

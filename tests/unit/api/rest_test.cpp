@@ -133,6 +133,7 @@ TEST(OpenApiTest, DocumentsExactlyTheRoutes) {
       EXPECT_TRUE(op.as_object().contains("responses")) << path;
     }
   for (const Route& r : RestApi::Routes()) routed.insert({r.pattern, r.method});
+  for (const Route& r : RestApi::TransportRoutes()) routed.insert({r.pattern, r.method});
   EXPECT_EQ(documented, routed);
 }
 

@@ -1,0 +1,158 @@
+#pragma once
+// The publisher behind /ws/viewer (proto/sonomap/v1/viewer.proto). Viewers
+// subscribe to one (site, engine, layer); the hub answers with a snapshot
+// and then, on its own thread every `flush_interval`, sends what changed:
+// the layer's changed cells, the engine's sources when they changed, the
+// site's robots when one moved, and session starts and ends.
+//
+// It learns what changed from the mapping feed (MapFeed::AppliedItem, on
+// the feed's thread: recorded and left at once) and reads the engines
+// through MapFeed::Query between the feed's items, so it never runs on an
+// I/O thread nor slows ingest. A layer is read once per flush for all the
+// viewers of it and diffed against what they were last sent: the deltas
+// are the cells whose value changed, whatever the engine's reason (the ray
+// tracer's calibrated α moves every cell a little when it moves). Reading a
+// layer costs the grid's size once per flush and per subscribed layer, not
+// per frame nor per viewer.
+//
+// What a viewer is sent goes through ViewerSink, which coalesces (latest
+// state wins) and bounds its own queue (viewer_session.h).
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/pose2.h"
+#include "server/ingest/map_feed.h"
+#include "server/storage/database.h"
+
+namespace sonomap::net {
+
+// The changed cells of one layer, shared by every viewer of it.
+struct LayerPatch {
+  std::string engine, layer;
+  uint64_t version = 0;
+  std::vector<uint32_t> indices;  // ascending
+  std::vector<float> values;      // NaN: nothing there now
+  double newest_received_unix_ms = 0;
+};
+
+// Where the hub sends a viewer's messages; every call from the hub's thread.
+class ViewerSink {
+ public:
+  virtual ~ViewerSink() = default;
+  // In order, never dropped: snapshots, session events, status. A snapshot
+  // replaces whatever deltas and latest states are still pending.
+  virtual void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) = 0;
+  // Coalesced with the patches still pending (later values win).
+  virtual void SendPatch(std::shared_ptr<const LayerPatch> patch) = 0;
+  // Latest wins: a newer message of the same kind replaces a pending one.
+  enum class Latest { kSources, kRobots };
+  virtual void SendLatest(Latest kind, std::shared_ptr<const std::string> message) = 0;
+};
+
+struct ViewerHubOptions {
+  std::chrono::milliseconds flush_interval{100};  // deltas at most this often (issue: 100-200 ms)
+  std::chrono::milliseconds query_timeout{5000};  // for the feed to reach a query
+  size_t trajectory_points = 2000;                // kept per robot (thinned to every 5 cm)
+  std::vector<std::string> engines;               // what may be watched; empty: mapping::EngineNames()
+  std::string default_engine = "intensity";       // a Subscribe with engine ""
+};
+
+struct ViewerHubStats {
+  uint64_t subscribes = 0, snapshots = 0, patches = 0, cells_sent = 0, flushes = 0, query_timeouts = 0;
+  size_t viewers = 0;
+};
+
+class ViewerHub {
+ public:
+  // `db`: the hub's own connection (site names and prior maps).
+  ViewerHub(std::unique_ptr<storage::Database> db, ingest::MapFeed& feed, ViewerHubOptions options = {});
+  ~ViewerHub();  // Stop()
+  ViewerHub(const ViewerHub&) = delete;
+  ViewerHub& operator=(const ViewerHub&) = delete;
+
+  // From any thread. engine "" is the default engine, layer "" the engine's first.
+  // Answered on the hub's thread: a snapshot, or a ServerStatus saying why not.
+  void Subscribe(const std::shared_ptr<ViewerSink>& viewer, std::string site, std::string engine, std::string layer);
+  void Unsubscribe(const ViewerSink* viewer);
+  // MapFeed::SetItemListener's callback (the feed's thread).
+  void OnItem(const ingest::MapFeed::AppliedItem& item);
+
+  void Stop();
+  ViewerHubStats stats() const;
+
+ private:
+  struct Request {
+    std::weak_ptr<ViewerSink> viewer;
+    const ViewerSink* raw = nullptr;
+    std::string site, engine, layer;
+    bool unsubscribe = false;
+  };
+  struct Viewer {
+    std::weak_ptr<ViewerSink> sink;
+    int64_t site_id = 0;
+    std::string engine, layer;
+  };
+  struct LayerState {  // one (site, engine, layer) with viewers
+    std::vector<float> last;  // what its viewers were last sent
+    uint64_t version = 0;
+    std::string sources;      // the last SourceList sent (serialized)
+    bool dirty = false;
+    int64_t newest_received_ns = 0;
+  };
+  struct Robot {
+    std::string name;
+    int64_t session_id = 0;
+    Pose2 pose;
+    double time_unix_s = 0;
+    uint64_t seq = 0;
+    bool live = true;
+    std::deque<Pose2> trajectory;
+  };
+  struct Site {
+    std::map<std::string, Robot> robots;  // by robot name
+    bool robots_changed = false;
+    std::map<std::string, int64_t> newest_received_ns;  // per engine, since the last flush
+    std::map<std::string, bool> dirty;                  // per engine
+  };
+  using LayerKey = std::tuple<int64_t, std::string, std::string>;
+
+  void Loop();
+  void HandleRequest(const Request& request);
+  void ApplyItems(std::vector<ingest::MapFeed::AppliedItem> items);
+  void Flush();
+  // The layer and sources of `key` as the engine has them now; false when
+  // the feed did not answer or there is no such layer (message in `why`).
+  bool ReadLayer(const LayerKey& key, std::vector<float>& values, std::string& sources_bytes, std::string& why);
+  std::string RobotsMessage(const Site& site, bool with_trajectories) const;
+  void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message);
+
+  std::unique_ptr<storage::Database> db_;
+  ingest::MapFeed& feed_;
+  const ViewerHubOptions options_;
+  const std::vector<std::string> engine_names_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<Request> requests_;
+  std::vector<ingest::MapFeed::AppliedItem> items_;
+  ViewerHubStats stats_;
+  bool stopping_ = false;
+
+  // The hub thread's own.
+  std::map<const ViewerSink*, Viewer> viewers_;
+  std::map<LayerKey, LayerState> layers_;
+  std::map<int64_t, Site> sites_;
+  std::thread thread_;
+};
+
+}  // namespace sonomap::net

@@ -1,0 +1,77 @@
+#pragma once
+// One browser on /ws/viewer (proto/sonomap/v1/viewer.proto): it sends
+// Subscribe requests, the ViewerHub answers through this session's queue.
+//
+// The queue is where a slow viewer falls behind gracefully. Events
+// (snapshots, session starts and ends, status) are kept in order; layer
+// patches are merged into one while they wait (a cell's latest value wins,
+// so what waits is at most one grid); sources and robots keep only their
+// latest message. A viewer whose events overflow `viewer_queue_messages` or
+// whose queue holds more than `viewer_queue_bytes`, or whose write has not
+// finished within `viewer_slow_timeout_s`, is told (a ServerStatus, then
+// the close frame's reason) and closed. Nothing here waits on the hub or
+// on ingest: every call from the hub is posted to this connection's strand.
+
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <chrono>
+#include <deque>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "server/net/shared_state.h"
+#include "server/net/viewer_hub.h"
+
+namespace sonomap::net {
+
+class ViewerSession : public ViewerSink, public std::enable_shared_from_this<ViewerSession> {
+ public:
+  ViewerSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
+  ~ViewerSession() override;
+  // Accepts the upgrade `request` and starts reading.
+  void Run(boost::beast::http::request<boost::beast::http::string_body> request);
+
+  // ViewerSink, from the hub's thread.
+  void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) override;
+  void SendPatch(std::shared_ptr<const LayerPatch> patch) override;
+  void SendLatest(Latest kind, std::shared_ptr<const std::string> message) override;
+
+  // Merges patches in order into one (later values win), indices ascending.
+  static LayerPatch Merge(const std::vector<std::shared_ptr<const LayerPatch>>& patches);
+
+ private:
+  void OnAccept(boost::beast::error_code ec);
+  void Read();
+  void OnRead(boost::beast::error_code ec, size_t bytes);
+  void WriteNext();
+  void OnWrite(boost::beast::error_code ec, size_t bytes);
+  size_t QueuedBytes() const;
+  // Says why, then closes: the status goes first when it can, the reason in the close frame anyway.
+  void TooSlow(const std::string& why);
+  void CloseWith(boost::beast::websocket::close_code code, const std::string& reason);
+  void DrainThenClose(int polls_left);
+  void WatchSlowness();
+
+  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  SharedState& shared_;
+  std::unique_ptr<ConnectionLimits::Slot> slot_;
+  boost::beast::flat_buffer buffer_;
+  boost::asio::steady_timer watchdog_, close_timer_;
+  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  std::string close_reason_;
+
+  // On the strand.
+  std::deque<std::shared_ptr<const std::string>> events_;
+  std::vector<std::shared_ptr<const LayerPatch>> patches_;
+  size_t patch_cells_ = 0;
+  std::shared_ptr<const std::string> sources_, robots_;
+  std::shared_ptr<const std::string> writing_;  // the message being written; null when idle
+  std::chrono::steady_clock::time_point write_started_;
+  bool closing_ = false, open_ = false;
+};
+
+}  // namespace sonomap::net

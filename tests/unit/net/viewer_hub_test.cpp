@@ -1,0 +1,333 @@
+// The viewer channel's publisher on a real mapping feed and SQLite file,
+// with an engine of the test's own (frames per cell of the robot's
+// position, as a layer) and a sink that keeps what it is sent: the
+// snapshot, the deltas (only the cells that changed, applying to what the
+// snapshot held), sources and robots, session events, refusals that name
+// what was wrong; and the session queue's coalescing of deltas.
+
+#include "server/net/viewer_hub.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <future>
+#include <map>
+#include <mutex>
+
+#include "common/proto_conversions.h"
+#include "server/ingest/frame_writer.h"
+#include "server/ingest/ingest_service.h"
+#include "server/net/viewer_session.h"
+#include "sonomap/v1/viewer.pb.h"
+#include "tests/builders.h"
+#include "tests/test_dir.h"
+
+namespace sonomap::net {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Frames per cell of the robot's position, as the layer "count"; the source
+// is the busiest cell.
+class CountEngine : public mapping::MappingEngine {
+ public:
+  explicit CountEngine(const OccupancyGrid& grid) : width_(grid.width()), height_(grid.height()), resolution_(grid.resolution()) {}
+  std::string name() const override { return "count"; }
+  Status AddFrame(const mapping::FrameOrigin&, const sensor::Frame& frame, mapping::ChangeSet& changed) override {
+    const mapping::CellKey key{static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
+                               static_cast<int32_t>(std::floor(frame.pose.y / resolution_))};
+    ++hits_[key.Pack()];
+    changed.Touch(key);
+    return OkStatus();
+  }
+  Status EndSession(int64_t, mapping::ChangeSet&) override { return OkStatus(); }
+  std::string CellBytes(mapping::CellKey key) const override {
+    const auto it = hits_.find(key.Pack());
+    return it == hits_.end() ? "" : std::to_string(it->second);
+  }
+  Status LoadCell(mapping::CellKey key, std::string_view bytes) override {
+    hits_[key.Pack()] = std::stoll(std::string(bytes));
+    return OkStatus();
+  }
+  std::string StateBytes() const override { return ""; }
+  Status LoadState(std::string_view) override { return OkStatus(); }
+  std::vector<std::string> LayerNames() const override { return {"count"}; }
+  Result<mapping::LayerGrid> Layer(const std::string& name) const override {
+    if (name != "count") return Status::Error("layer \"" + name + "\": engine count has count");
+    mapping::LayerGrid grid;
+    grid.unit = "frames";
+    grid.values.assign(static_cast<size_t>(width_ * height_), std::nanf(""));
+    for (const auto& [packed, n] : hits_) {
+      const auto key = mapping::CellKey::Unpack(packed);
+      if (key.x >= 0 && key.y >= 0 && key.x < width_ && key.y < height_)
+        grid.values[static_cast<size_t>(key.y * width_ + key.x)] = static_cast<float>(n);
+    }
+    return grid;
+  }
+  std::vector<mapping::MapSource> MapSources() const override {
+    if (hits_.empty()) return {};
+    auto best = hits_.begin();
+    for (auto it = hits_.begin(); it != hits_.end(); ++it)
+      if (it->second > best->second) best = it;
+    const auto key = mapping::CellKey::Unpack(best->first);
+    mapping::MapSource s;
+    s.x = (key.x + 0.5) * resolution_;
+    s.y = (key.y + 0.5) * resolution_;
+    s.level_db = static_cast<double>(best->second);
+    return {s};
+  }
+
+ private:
+  int width_, height_;
+  double resolution_;
+  std::map<int64_t, int64_t> hits_;
+};
+
+// What the hub sent, parsed; waits are bounded.
+class RecordingSink : public ViewerSink {
+ public:
+  void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) override {
+    v1::ViewerMessage m;
+    EXPECT_TRUE(m.ParseFromString(*message));
+    EXPECT_EQ(is_snapshot, m.has_snapshot());
+    Keep([&] { events.push_back(m); });
+  }
+  void SendPatch(std::shared_ptr<const LayerPatch> patch) override {
+    Keep([&] { patches.push_back(*patch); });
+  }
+  void SendLatest(Latest kind, std::shared_ptr<const std::string> message) override {
+    v1::ViewerMessage m;
+    EXPECT_TRUE(m.ParseFromString(*message));
+    Keep([&] { (kind == Latest::kSources ? sources : robots) = m; });
+  }
+  // Waits until `ready` holds (under the lock), at most 10 s.
+  bool WaitFor(const std::function<bool()>& ready) {
+    std::unique_lock<std::mutex> lock(mutex);
+    return changed.wait_for(lock, std::chrono::seconds(10), ready);
+  }
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::vector<v1::ViewerMessage> events;
+  std::vector<LayerPatch> patches;
+  v1::ViewerMessage sources, robots;
+
+ private:
+  void Keep(const std::function<void()>& f) {
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      f();
+    }
+    changed.notify_all();
+  }
+};
+
+class ViewerHubTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::sonomap::testing::FreshTestDir("viewer-hub");
+    ingest::MapFeedOptions options;
+    options.factory = [](const mapping::SiteContext& site) {
+      std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
+      engines.push_back(std::make_unique<CountEngine>(site.prior_map));
+      return engines;
+    };
+    auto feed = ingest::MapFeed::Start(Open(), options);
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    feed_ = std::move(feed).value();
+    writer_ = std::make_unique<ingest::FrameWriter>(Open());
+    writer_->SetCommitListener([f = feed_.get()](int64_t c) { f->Notify(c); });
+    ingest_ = std::make_unique<ingest::IngestService>(*writer_, feed_.get());
+    ViewerHubOptions hub_options;
+    hub_options.flush_interval = std::chrono::milliseconds(20);
+    hub_options.engines = {"count"};
+    hub_options.default_engine = "count";
+    hub_ = std::make_unique<ViewerHub>(Open(), *feed_, hub_options);
+    feed_->SetItemListener([h = hub_.get()](const ingest::MapFeed::AppliedItem& item) { h->OnItem(item); });
+    // The site: 10 x 10 cells of 1 m, and one session.
+    std::promise<int64_t> session;
+    writer_->Post([&](storage::Repository& repo) {
+      const OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
+      const auto site = repo.FindOrCreateSite({"lab", ToProto(grid).SerializeAsString(), 1.0, 0, 0, 10, 10}, 1);
+      session.set_value(*repo.CreateSession(site->id, *repo.FindOrCreateRobot("r0", 1), 1, "hello"));
+    });
+    session_ = session.get_future().get();
+  }
+  void TearDown() override {
+    writer_->Stop();
+    feed_->Stop();
+    feed_->SetItemListener(nullptr);
+    hub_->Stop();
+    fs::remove_all(dir_);
+  }
+  std::unique_ptr<storage::Database> Open() {
+    auto db = storage::Database::Open((dir_ / "db").string());
+    EXPECT_TRUE(db.ok()) << db.message();
+    return std::move(db).value();
+  }
+  // Frames `from`..`to`; the robot stands at (x, 2.5).
+  void Frames(int64_t from, int64_t to, double x) {
+    std::vector<std::future<void>> done;
+    for (int64_t seq = from; seq <= to; ++seq) {
+      v1::Frame f = ::sonomap::testing::TestFrame(static_cast<uint64_t>(seq));
+      f.mutable_pose()->mutable_pose()->set_x(x);
+      f.mutable_pose()->mutable_pose()->set_y(2.5);
+      auto p = std::make_shared<std::promise<void>>();
+      done.push_back(p->get_future());
+      EXPECT_TRUE(writer_->Submit({session_, seq, f.time_unix_ns(), 1'700'000'000'000'000'000 + seq, f.SerializeAsString()},
+                                  [p](const Status&, ingest::FrameWriter::Outcome) { p->set_value(); }));
+    }
+    for (auto& d : done) d.get();
+  }
+  static float At(const std::vector<float>& grid, int x, int y) { return grid[static_cast<size_t>(y * 10 + x)]; }
+
+  fs::path dir_;
+  std::unique_ptr<ingest::MapFeed> feed_;
+  std::unique_ptr<ingest::FrameWriter> writer_;
+  std::unique_ptr<ingest::IngestService> ingest_;
+  std::unique_ptr<ViewerHub> hub_;
+  int64_t session_ = 0;
+};
+
+TEST_F(ViewerHubTest, SnapshotThenOnlyTheChangedCells) {
+  Frames(1, 3, 1.5);  // three frames in cell (1, 2)
+  auto viewer = std::make_shared<RecordingSink>();
+  hub_->Subscribe(viewer, "lab", "", "");
+  ASSERT_TRUE(viewer->WaitFor([&] { return !viewer->events.empty(); }));
+  ASSERT_TRUE(viewer->events[0].has_snapshot()) << viewer->events[0].DebugString();
+  const auto& snapshot = viewer->events[0].snapshot();
+  EXPECT_EQ(snapshot.prior_map().width(), 10u);
+  EXPECT_EQ(snapshot.layer().engine(), "count");
+  EXPECT_EQ(snapshot.layer().layer(), "count");  // the engine's first
+  EXPECT_EQ(snapshot.layer().unit(), "frames");
+  EXPECT_EQ(snapshot.layer().width(), 10u);
+  ASSERT_EQ(snapshot.engines_size(), 1);
+  EXPECT_EQ(snapshot.engines(0).layers(0), "count");
+  // The layer's cells that hold something, and nothing else.
+  ASSERT_EQ(snapshot.layer_cells().indices_size(), 1);
+  EXPECT_EQ(snapshot.layer_cells().indices(0), 2u * 10 + 1);
+  EXPECT_EQ(snapshot.layer_cells().values(0), 3.0f);
+  ASSERT_EQ(snapshot.sources().sources_size(), 1);
+  EXPECT_DOUBLE_EQ(snapshot.sources().sources(0).x(), 1.5);
+
+  // Two more frames there and two in (4, 2): a delta of exactly those two cells.
+  Frames(4, 5, 1.5);
+  Frames(6, 7, 4.5);
+  ASSERT_TRUE(viewer->WaitFor([&] {
+    std::map<uint32_t, float> cells;
+    for (const auto& p : viewer->patches)
+      for (size_t i = 0; i < p.indices.size(); ++i) cells[p.indices[i]] = p.values[i];
+    return cells.size() == 2 && cells[21] == 5.0f && cells[24] == 2.0f && viewer->robots.robots().robots_size() == 1 &&
+           viewer->robots.robots().robots(0).pose().x() == 4.5;
+  }));
+  {
+    std::lock_guard<std::mutex> lock(viewer->mutex);
+    uint64_t version = snapshot.layer_version();
+    for (const auto& p : viewer->patches) {
+      EXPECT_EQ(p.engine, "count");
+      EXPECT_GT(p.version, version);  // each delta continues from the one before
+      version = p.version;
+      EXPECT_GE(p.newest_received_unix_ms, 1.7e12);  // when its newest frame arrived
+    }
+    // The robot's latest pose.
+    ASSERT_EQ(viewer->robots.robots().robots_size(), 1);
+    EXPECT_EQ(viewer->robots.robots().robots(0).robot(), "r0");
+    EXPECT_DOUBLE_EQ(viewer->robots.robots().robots(0).pose().x(), 4.5);
+    EXPECT_TRUE(viewer->robots.robots().robots(0).live());
+  }
+  // A second viewer of the same layer starts from the same state.
+  auto second = std::make_shared<RecordingSink>();
+  hub_->Subscribe(second, "lab", "count", "count");
+  ASSERT_TRUE(second->WaitFor([&] { return !second->events.empty(); }));
+  const auto& again = second->events[0].snapshot();
+  ASSERT_EQ(again.layer_cells().indices_size(), 2);
+  EXPECT_EQ(again.robots().robots(0).trajectory_size(), 2);  // (1.5, 2.5) then (4.5, 2.5)
+
+  // The session's end: an event, and the robot no longer live.
+  std::promise<void> closed;
+  ingest_->Close(session_, 7, [&](const Status&, int64_t) { closed.set_value(); });
+  closed.get_future().get();
+  ASSERT_TRUE(viewer->WaitFor([&] {
+    return viewer->events.back().has_session() && viewer->events.back().session().ended() &&
+           viewer->robots.robots().robots_size() == 1 && !viewer->robots.robots().robots(0).live();
+  }));
+  EXPECT_EQ(viewer->events.back().session().session_id(), session_);
+
+  // A viewer gone (its session ended) is dropped.
+  viewer.reset();
+  second.reset();
+  Frames(8, 8, 7.5);
+  for (int i = 0; i < 200 && hub_->stats().viewers != 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(hub_->stats().viewers, 0u);
+}
+
+TEST_F(ViewerHubTest, RefusalsNameWhatWasWrong) {
+  const auto refusal = [&](const std::string& site, const std::string& engine, const std::string& layer) {
+    auto viewer = std::make_shared<RecordingSink>();
+    hub_->Subscribe(viewer, site, engine, layer);
+    EXPECT_TRUE(viewer->WaitFor([&] { return !viewer->events.empty(); }));
+    std::lock_guard<std::mutex> lock(viewer->mutex);
+    if (viewer->events.empty() || !viewer->events[0].has_status()) return std::string("(no status)");
+    EXPECT_EQ(viewer->events[0].status().level(), v1::ServerStatus::WARNING);
+    return viewer->events[0].status().message();
+  };
+  EXPECT_EQ(refusal("nowhere", "", ""), "site \"nowhere\": no such site");
+  EXPECT_EQ(refusal("lab", "sonar", ""), "engine \"sonar\": expected one of count");
+  EXPECT_EQ(refusal("lab", "count", "max"), "layer \"max\": engine count has count");
+  EXPECT_EQ(hub_->stats().viewers, 0u);
+}
+
+// A slow viewer's pending deltas merge into one: the latest value of each cell.
+TEST(ViewerSessionTest, PendingDeltasMergeLatestValueWins) {
+  auto patch = [](uint64_t version, std::vector<uint32_t> indices, std::vector<float> values, double received) {
+    auto p = std::make_shared<LayerPatch>();
+    p->engine = "intensity";
+    p->layer = "max";
+    p->version = version;
+    p->indices = std::move(indices);
+    p->values = std::move(values);
+    p->newest_received_unix_ms = received;
+    return std::shared_ptr<const LayerPatch>(p);
+  };
+  const LayerPatch merged = ViewerSession::Merge({patch(2, {1, 5, 9}, {1, 5, 9}, 100), patch(3, {5, 7}, {50, 70}, 300),
+                                                  patch(4, {0, 9}, {0, std::nanf("")}, 200)});
+  EXPECT_EQ(merged.version, 4u);
+  EXPECT_EQ(merged.newest_received_unix_ms, 300);
+  EXPECT_EQ(merged.indices, (std::vector<uint32_t>{0, 1, 5, 7, 9}));
+  ASSERT_EQ(merged.values.size(), 5u);
+  EXPECT_EQ(merged.values[2], 50);  // the later value
+  EXPECT_TRUE(std::isnan(merged.values[4]));  // cleared later
+  EXPECT_TRUE(ViewerSession::Merge({}).indices.empty());
+}
+
+TEST(LoginSessionsTest, RandomIdsThatExpireAndEnd) {
+  LoginSessions logins(3600, 2);
+  const std::string a = logins.Create({Role::kViewer, ""});
+  const std::string b = logins.Create({Role::kAdmin, ""});
+  EXPECT_EQ(a.size(), 64u);
+  EXPECT_NE(a, b);
+  EXPECT_EQ(logins.Check(a)->role, Role::kViewer);
+  EXPECT_EQ(logins.Check(b)->role, Role::kAdmin);
+  EXPECT_FALSE(logins.Check(""));
+  EXPECT_FALSE(logins.Check(a.substr(1) + "0"));
+  EXPECT_EQ(logins.Create({Role::kViewer, ""}), "");  // full: no more
+  logins.Remove(a);
+  EXPECT_FALSE(logins.Check(a));
+  EXPECT_NE(logins.Create({Role::kViewer, ""}), "");  // room again
+  LoginSessions expired(0, 2);
+  EXPECT_FALSE(expired.Check(expired.Create({Role::kViewer, ""})));
+  // Expired ones make room for new ones.
+  expired.Create({Role::kViewer, ""});
+  EXPECT_NE(expired.Create({Role::kViewer, ""}), "");
+}
+
+TEST(LoginSessionsTest, CookieHeaderValues) {
+  EXPECT_EQ(CookieValue("sonomap_session=abc", "sonomap_session"), "abc");
+  EXPECT_EQ(CookieValue("a=1; sonomap_session=abc ; b=2", "sonomap_session"), "abc");
+  EXPECT_EQ(CookieValue("xsonomap_session=abc; sonomap_session=def", "sonomap_session"), "def");
+  EXPECT_EQ(CookieValue("a=1", "sonomap_session"), "");
+  EXPECT_EQ(CookieValue("", "sonomap_session"), "");
+  EXPECT_EQ(CookieValue("sonomap_session", "sonomap_session"), "");
+}
+
+}  // namespace
+}  // namespace sonomap::net

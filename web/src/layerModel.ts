@@ -1,0 +1,117 @@
+// One map layer as the viewer holds it: the values of the prior map's cells
+// (row-major, row 0 at the minimum y, NaN where the map holds nothing),
+// brought up to date by the server's deltas, and painted into RGBA pixels
+// (row 0 at the top, as canvases store them).
+
+export interface ColourScale {
+  min: number;
+  max: number;
+  unit: string;
+  fixed: boolean; // a probability's [0, 1]; else the finite values' range
+}
+
+export class LayerModel {
+  readonly width: number;
+  readonly height: number;
+  readonly values: Float32Array;
+  version = 0;
+
+  constructor(width: number, height: number, values: ArrayLike<number>) {
+    if (values.length !== width * height)
+      throw new Error(`layer: expected ${width * height} values (${width} x ${height}), got ${values.length}`);
+    this.width = width;
+    this.height = height;
+    this.values = Float32Array.from(values);
+  }
+
+  // Applies a delta; returns how many cells it set. Indices outside the grid
+  // are an error (a delta for another layer or grid), and nothing is applied.
+  applyDelta(indices: ArrayLike<number>, values: ArrayLike<number>): number {
+    if (indices.length !== values.length)
+      throw new Error(`delta: ${indices.length} indices but ${values.length} values`);
+    const n = this.values.length;
+    for (let i = 0; i < indices.length; ++i)
+      if (indices[i] < 0 || indices[i] >= n) throw new Error(`delta: cell ${indices[i]} outside the ${n} cells`);
+    for (let i = 0; i < indices.length; ++i) this.values[indices[i]] = values[i];
+    return indices.length;
+  }
+
+  // The finite values' range; null when there are none.
+  range(): { min: number; max: number } | null {
+    let min = Infinity;
+    let max = -Infinity;
+    const values = this.values;
+    for (let i = 0; i < values.length; ++i) {
+      const v = values[i];
+      if (!(v === v) || v === Infinity || v === -Infinity) continue; // NaN: empty
+      if (v < min) min = v;
+      if (v > max) max = v;
+    }
+    return min <= max ? { min, max } : null;
+  }
+
+  scale(unit: string): ColourScale | null {
+    if (unit === "probability") return { min: 0, max: 1, unit, fixed: true };
+    const r = this.range();
+    if (!r) return null;
+    // A flat map still gets a visible bar: 1 unit wide around its value.
+    return r.max - r.min < 1e-6 ? { min: r.min - 0.5, max: r.max + 0.5, unit, fixed: false } : { ...r, unit, fixed: false };
+  }
+
+  // RGBA pixels, top row first; empty cells transparent. `colour(t)` maps
+  // t in [0, 1] to [r, g, b].
+  paint(scale: ColourScale | null, colour: (t: number) => [number, number, number], out?: Uint8ClampedArray<ArrayBuffer>): Uint8ClampedArray<ArrayBuffer> {
+    const pixels = out ?? new Uint8ClampedArray(this.width * this.height * 4);
+    pixels.fill(0);
+    if (!scale) return pixels;
+    const span = scale.max - scale.min;
+    const table = colourTable(colour);
+    for (let y = 0; y < this.height; ++y) {
+      const row = (this.height - 1 - y) * this.width;
+      for (let x = 0; x < this.width; ++x) {
+        const v = this.values[y * this.width + x];
+        if (!Number.isFinite(v)) continue;
+        const t = Math.min(1, Math.max(0, (v - scale.min) / span));
+        const c = Math.round(t * 255) * 3;
+        const p = (row + x) * 4;
+        pixels[p] = table[c];
+        pixels[p + 1] = table[c + 1];
+        pixels[p + 2] = table[c + 2];
+        pixels[p + 3] = 210;
+      }
+    }
+    return pixels;
+  }
+}
+
+// A table of 256 colours, made once per colour map: one lookup per cell, not
+// a colour-map call.
+const tables = new WeakMap<(t: number) => [number, number, number], Uint8ClampedArray>();
+function colourTable(colour: (t: number) => [number, number, number]): Uint8ClampedArray {
+  let table = tables.get(colour);
+  if (!table) {
+    table = new Uint8ClampedArray(256 * 3);
+    for (let i = 0; i < 256; ++i) table.set(colour(i / 255), i * 3);
+    tables.set(colour, table);
+  }
+  return table;
+}
+
+// The prior occupancy grid as RGBA pixels, top row first: free light,
+// occupied dark, unknown grey (sonomap.v1.OccupancyGridMap's 0/100/255).
+export function paintOccupancy(width: number, height: number, cells: Uint8Array): Uint8ClampedArray<ArrayBuffer> {
+  if (cells.length !== width * height)
+    throw new Error(`prior map: expected ${width * height} cells, got ${cells.length}`);
+  const pixels = new Uint8ClampedArray(width * height * 4);
+  for (let y = 0; y < height; ++y) {
+    const row = (height - 1 - y) * width;
+    for (let x = 0; x < width; ++x) {
+      const c = cells[y * width + x];
+      const grey = c === 255 ? 190 : c >= 50 ? 40 : 250;
+      const p = (row + x) * 4;
+      pixels[p] = pixels[p + 1] = pixels[p + 2] = grey;
+      pixels[p + 3] = 255;
+    }
+  }
+  return pixels;
+}

@@ -1,0 +1,50 @@
+import { describe, expect, it } from "vitest";
+import { LayerModel, paintOccupancy } from "../src/layerModel.js";
+
+const grey = (t: number): [number, number, number] => [Math.round(t * 255), Math.round(t * 255), Math.round(t * 255)];
+
+describe("LayerModel", () => {
+  it("applies deltas cell by cell, NaN clearing a cell", () => {
+    const m = new LayerModel(3, 2, [NaN, NaN, NaN, NaN, NaN, NaN]);
+    expect(m.range()).toBeNull();
+    expect(m.applyDelta([1, 4], [50, 60])).toBe(2);
+    expect(m.range()).toEqual({ min: 50, max: 60 });
+    m.applyDelta([4], [NaN]);
+    expect(m.range()).toEqual({ min: 50, max: 50 });
+  });
+
+  it("refuses a delta that does not fit the grid, and applies none of it", () => {
+    const m = new LayerModel(2, 2, [1, 2, 3, 4]);
+    expect(() => m.applyDelta([0, 4], [9, 9])).toThrow(/cell 4 outside the 4 cells/);
+    expect(() => m.applyDelta([0], [9, 9])).toThrow(/1 indices but 2 values/);
+    expect(Array.from(m.values)).toEqual([1, 2, 3, 4]);
+    expect(() => new LayerModel(2, 2, [1])).toThrow(/expected 4 values/);
+  });
+
+  it("paints row 0 (minimum y) at the bottom, empty cells transparent", () => {
+    // 2 x 2: bottom-left 0 dB, bottom-right empty, top row 10 dB.
+    const m = new LayerModel(2, 2, [0, NaN, 10, 10]);
+    const px = m.paint(m.scale("dB"), grey);
+    const at = (x: number, yFromTop: number) => Array.from(px.slice((yFromTop * 2 + x) * 4, (yFromTop * 2 + x) * 4 + 4));
+    expect(at(0, 1)).toEqual([0, 0, 0, 210]); // (0, 0): the scale's minimum
+    expect(at(1, 1)[3]).toBe(0); // empty
+    expect(at(0, 0)).toEqual([255, 255, 255, 210]); // (0, 1): the maximum
+  });
+
+  it("keeps probability on [0, 1] and widens a flat map's scale", () => {
+    const p = new LayerModel(1, 2, [0.2, 0.4]);
+    expect(p.scale("probability")).toMatchObject({ min: 0, max: 1, fixed: true });
+    const flat = new LayerModel(1, 2, [60, 60]);
+    expect(flat.scale("dB re 1 m")).toMatchObject({ min: 59.5, max: 60.5 });
+  });
+});
+
+describe("paintOccupancy", () => {
+  it("draws free light, occupied dark, unknown grey, flipped to the top row first", () => {
+    const px = paintOccupancy(3, 1, new Uint8Array([0, 100, 255]));
+    expect([px[0], px[4], px[8]]).toEqual([250, 40, 190]);
+    const two = paintOccupancy(1, 2, new Uint8Array([100, 0]));
+    expect([two[0], two[4]]).toEqual([250, 40]); // row 1 (free) on top
+    expect(() => paintOccupancy(2, 2, new Uint8Array(3))).toThrow(/expected 4 cells/);
+  });
+});
