@@ -18,6 +18,7 @@ import concurrent.futures
 import json
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -51,10 +52,18 @@ def run_one(build_dir, scenario_name, seed, methods):
     with tempfile.TemporaryDirectory(prefix="sonomap-accuracy-") as tmp:
         with harness.Server(build_dir, os.path.join(tmp, "sonomap.db")) as server:
             started = time.monotonic()
+            frames = os.path.join(tmp, "frames.sonomap")
             out = harness.run_agent(build_dir, server, path, "accuracy", "r1", os.path.join(tmp, "spool.db"),
-                                    seed=seed)
+                                    seed=seed, extra=("--out", frames))
             seconds = float(re.search(r"from ([0-9.]+) s of sensor data", out).group(1))
             wall = time.monotonic() - started
+            # What the mapping stands on: the robot's pose and its audio scans.
+            loc = re.search(r"localisation vs ground truth: RMS ([0-9.]+) m / ([0-9.]+) deg \(max ([0-9.]+) m / ([0-9.]+) deg\)", out)
+            localisation = ({"rms_m": float(loc.group(1)), "rms_deg": float(loc.group(2)), "max_m": float(loc.group(3)),
+                             "max_deg": float(loc.group(4))} if loc else None)
+            csv = subprocess.run([harness.binary(build_dir, "sonomap-agent"), "frames", frames, "--csv"],
+                                 capture_output=True, text=True, check=True).stdout
+            doa = scoring.doa_errors(scoring.parse_frames_csv(csv), scoring.active_sources(scenario, seconds))
             for method in methods:
                 status, body, _ = server.request(f"/api/v1/sites/accuracy/sources?method={method}")
                 note = None
@@ -70,7 +79,7 @@ def run_one(build_dir, scenario_name, seed, methods):
                 png_status, png, _ = server.request(f"/api/v1/sites/accuracy/layers/{method}.png{query}")
                 result = scoring.score_run(sources, scoring.active_sources(scenario, seconds))
                 result.update(scenario=scenario_name, seed=seed, method=method, sensor_s=seconds, wall_s=wall,
-                              detections=sources, note=note, ray_counts=rays)
+                              detections=sources, note=note, ray_counts=rays, localisation=localisation, doa=doa)
                 results.append((result, png if png_status == 200 else None))
     return results
 
@@ -150,6 +159,32 @@ def markdown(results, command):
                      f"{sum(r['true_sources'] for r in runs)} | {sum(r['false_positives_top_n'] for r in runs)} | "
                      f"{sum(r['false_positives'] for r in runs)} | {col('mean_error_m')} | {col('rms_error_m')} | "
                      f"{col('max_error_m')} | {fmt(*level, 1)} | {fmt(*direction, 0)} |")
+    # What each run's mapping stood on (the same for every method of a run).
+    lines += ["", "## Localisation and direction of arrival, per scenario", "",
+              "What a mapping error can be traced to. Localisation: the particle filter's pose against the simulator's "
+              "truth, RMS and max over the run. DoA: for every scan and every true source active within 5 m, the "
+              "angle from the scan's nearest peak to the source's bearing (from the pose estimate); median, 90th "
+              "percentile, and the share within 10°. Mean over seeds.", "",
+              "| scenario | seeds | position RMS (max) | heading RMS (max) | DoA method | pairs | median | p90 | within 10° |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    by_scenario = {}
+    for r in results:
+        by_scenario.setdefault(r["scenario"], {})[r["seed"]] = r
+    for scenario, seeds in by_scenario.items():
+        runs = list(seeds.values())
+        locs = [r["localisation"] for r in runs if r.get("localisation")]
+        def avg(values):
+            values = [v for v in values if v is not None]
+            return sum(values) / len(values) if values else None
+        pos = f"{avg([l['rms_m'] for l in locs]):.3f} m ({max(l['max_m'] for l in locs):.3f})" if locs else "–"
+        head = f"{avg([l['rms_deg'] for l in locs]):.2f}° ({max(l['max_deg'] for l in locs):.2f})" if locs else "–"
+        methods = sorted({m for r in runs for m in (r.get("doa") or {})})
+        for k, m in enumerate(methods or ["–"]):
+            d = [r["doa"][m] for r in runs if m in (r.get("doa") or {})]
+            cells = (f"{sum(x['pairs'] for x in d) // len(d)} | {avg([x['median_deg'] for x in d]):.1f}° | "
+                     f"{avg([x['p90_deg'] for x in d]):.1f}° | {100 * avg([x['within_10deg'] for x in d]):.0f} %") if d else "– | – | – | –"
+            lines.append(f"| {scenario if k == 0 else ''} | {len(runs) if k == 0 else ''} | {pos if k == 0 else ''} | "
+                         f"{head if k == 0 else ''} | {m} | {cells} |")
     rays = [(k, runs) for k, runs in groups.items() if runs[0].get("ray_counts") and k[1] == "raytrace"]
     if rays:
         reasons = ["accepted", "wall_occlusion", "near_wall", "reflection", "off_wall_source", "occluded_source"]

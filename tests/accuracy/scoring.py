@@ -97,3 +97,47 @@ def mean_std(values):
         return None, None
     m = sum(values) / len(values)
     return m, math.sqrt(sum((v - m) ** 2 for v in values) / len(values))
+
+
+def source_active_at(source, t_s):
+    return any(start <= t_s and (end is None or t_s < end) for start, end in source.get("active", [[0, None]]))
+
+
+def doa_errors(rows, truth, max_range_m=5.0):
+    """How well the audio scans point at the sources: for every scan and
+    every true source active then within `max_range_m` of the robot, the
+    angle from the scan's nearest peak to the source's bearing (from the
+    robot's pose estimate: its error is the localisation's, reported beside).
+    `rows`: (t_s, x, y, theta_deg, method, [peak azimuths, robot frame, deg]).
+    Per method: the number of such pairs, the median and 90th-percentile
+    error, and the share with a peak within 10 degrees; a scan without
+    peaks counts as 180 degrees off."""
+    per_method = {}
+    for t_s, x, y, theta_deg, method, peaks in rows:
+        for source in truth:
+            sx, sy = source["position"]
+            if math.hypot(sx - x, sy - y) > max_range_m or not source_active_at(source, t_s):
+                continue
+            bearing = math.degrees(math.atan2(sy - y, sx - x)) - theta_deg
+            error = min((angle_difference_deg(p, bearing) for p in peaks), default=180.0)
+            per_method.setdefault(method, []).append(error)
+    out = {}
+    for method, errors in sorted(per_method.items()):
+        errors.sort()
+        out[method] = {
+            "pairs": len(errors),
+            "median_deg": errors[len(errors) // 2],
+            "p90_deg": errors[min(len(errors) - 1, int(math.ceil(0.9 * len(errors))) - 1)],
+            "within_10deg": sum(1 for e in errors if e <= 10.0) / len(errors),
+        }
+    return out
+
+
+def parse_frames_csv(text):
+    """`sonomap-agent frames FILE --csv` into doa_errors' rows."""
+    rows = []
+    for line in text.splitlines()[1:]:
+        seq, t, x, y, theta, method, peaks = line.split(",", 6)
+        rows.append((float(t), float(x), float(y), float(theta), method,
+                     [float(p) for p in peaks.split(";") if p]))
+    return rows

@@ -18,6 +18,27 @@ def detection(x, y, level, direction=None, sectors=None):
     return {"x": x, "y": y, "level_db": level, "direction_deg": direction, "sectors": sectors or []}
 
 
+class DoaErrorTest(unittest.TestCase):
+    def test_the_nearest_peak_to_each_source_in_range(self):
+        truth = [{"position": [2.0, 0.0]}, {"position": [0.0, 2.0], "active": [[10, None]]},
+                 {"position": [20.0, 0.0]}]  # out of range
+        rows = [(0.0, 0.0, 0.0, 0.0, "music", [5.0, 200.0]),     # A at 0 deg: 5 off; B not yet on
+                (12.0, 0.0, 0.0, 90.0, "music", [-88.0, 1.0]),   # facing +y: A at -90 (2 off), B at 0 (1 off)
+                (12.0, 0.0, 0.0, 90.0, "srp", []),               # no peak: 180 off, for A and B
+                ]
+        r = scoring.doa_errors(rows, truth)
+        self.assertEqual(r["music"]["pairs"], 3)
+        self.assertAlmostEqual(r["music"]["median_deg"], 2.0)
+        self.assertAlmostEqual(r["music"]["p90_deg"], 5.0)
+        self.assertEqual(r["music"]["within_10deg"], 1.0)
+        self.assertEqual((r["srp"]["pairs"], r["srp"]["median_deg"], r["srp"]["within_10deg"]), (2, 180.0, 0.0))
+
+    def test_parses_the_agents_csv(self):
+        csv = "seq,t,x,y,theta_deg,method,peaks_deg\n1,0.1000,1.0,2.0,90.0,music,10.50;-20.00\n1,0.1000,1.0,2.0,90.0,srp,\n"
+        self.assertEqual(scoring.parse_frames_csv(csv),
+                         [(0.1, 1.0, 2.0, 90.0, "music", [10.5, -20.0]), (0.1, 1.0, 2.0, 90.0, "srp", [])])
+
+
 class ScoringTest(unittest.TestCase):
     def test_exact_detections_score_zero_error(self):
         r = scoring.score_run([detection(0, 0, 52.0, 90), detection(4, 0, 65.0, 10)], TRUTH)
