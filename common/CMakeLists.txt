@@ -8,6 +8,7 @@ add_library(sonomap_common STATIC
   json_reader.cpp
   status.cpp
   output_file.cpp
+  log.cpp
 )
 sonomap_expose(sonomap_common common)
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)

@@ -7,7 +7,9 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
+#include <cstdlib>
 #include <charconv>
 #include <cstdio>
 #include <cstring>
@@ -19,6 +21,7 @@
 
 #include "common/cli.h"
 #include "common/cpu_check.h"
+#include "common/log.h"
 #include "common/version.h"
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
@@ -34,7 +37,8 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
     {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
     {"web", "DIR", "serve the files of DIR (the browser viewer) at /; default: the built viewer beside the binary (../web)", ""},
-    {"config", "FILE", "settings as `name: value` lines, the same names as these options; flags win", ""},
+    {"config", "FILE", "settings as `name: value` lines, the same names as these options (also $SONOMAP_CONFIG); "
+                       "SONOMAP_<NAME> variables override it, flags override both", ""},
     {"threads", "N", "I/O threads", "2"},
     {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
     {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
@@ -44,6 +48,8 @@ const std::vector<sonomap::CliOption> kOptions = {
      "86400"},
     {"viewer-slow-timeout", "S", "close a viewer as too slow when one write to it takes over S seconds", "20"},
     {"viewer-queue-bytes", "N", "close a viewer as too slow when this much waits for it (layer deltas merged first)", "16777216"},
+    {"log-format", "FORMAT", "text (one line per event, for people) or json (one object per line, for collectors)", "text"},
+    {"log-level", "LEVEL", "error, warn, info or debug: events below it are not logged", "info"},
     {"help", "", "print this help and exit", ""},
     {"version", "", "print the version and exit", ""},
 };
@@ -76,27 +82,38 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (!args->positional().empty()) return Fail("unexpected argument \"" + args->positional()[0] + "\" (see --help)", 2);
-  // Where a setting came from when it came from --config: "FILE: line N: ",
-  // so that a bad value there names its line (flags win and name themselves).
+  // Settings come from three places, the later winning: the --config file
+  // (or $SONOMAP_CONFIG), environment variables SONOMAP_<NAME> (the option's
+  // name in capitals, '-' as '_': SONOMAP_DB, SONOMAP_VIEWER_SLOW_TIMEOUT),
+  // and the command line. A bad value names where it came from.
   std::map<std::string, int> config_line;
+  std::map<std::string, std::string> env_var;
   std::string config_file;
+  const auto env_name = [](const std::string& option) {
+    std::string v = "SONOMAP_";
+    for (char c : option) v += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    return v;
+  };
   const auto from = [&](const std::string& name) {
-    const auto it = config_line.find(name);
-    if (it == config_line.end()) return std::string();
     for (int i = 1; i < argc; ++i) {
       const std::string w = argv[i];
       if (w == "--" + name || w.rfind("--" + name + "=", 0) == 0) return std::string();
     }
+    if (const auto e = env_var.find(name); e != env_var.end()) return e->second + ": ";
+    const auto it = config_line.find(name);
+    if (it == config_line.end()) return std::string();
     return "--config " + config_file + ": line " + std::to_string(it->second) + ": ";
   };
-  if (const auto config = args->Get("config")) {
-    // The file's settings go in front of the command line, so flags win.
+  std::vector<std::string> words = {"sonomap-server"};
+  std::optional<std::string> config = args->Get("config");
+  if (!config)
+    if (const char* e = std::getenv("SONOMAP_CONFIG"); e && *e) config = e;
+  if (config) {
     config_file = *config;
     std::error_code fs_error;
     if (!std::filesystem::is_regular_file(*config, fs_error)) return Fail("--config: " + *config + ": not a file", 2);
     std::ifstream in(*config);
     if (!in) return Fail("--config: " + *config + ": cannot open", 2);
-    std::vector<std::string> words = {"sonomap-server"};
     std::string line;
     for (int n = 1; std::getline(in, line); ++n) {
       const auto hash = line.find('#');
@@ -119,13 +136,31 @@ int main(int argc, char** argv) {
       words.push_back("--" + name);
       words.push_back(value);
     }
+  }
+  for (const auto& option : kOptions) {
+    if (option.name == "config" || option.name == "help" || option.name == "version") continue;
+    const std::string var = env_name(option.name);
+    if (const char* value = std::getenv(var.c_str()); value && *value) {
+      env_var[option.name] = var;
+      words.push_back("--" + option.name);
+      words.push_back(value);
+    }
+  }
+  if (words.size() > 1) {
     for (int i = 1; i < argc; ++i) words.push_back(argv[i]);
     std::vector<char*> merged;
     for (auto& w : words) merged.push_back(w.data());
     auto reparsed = sonomap::CliArgs::Parse(static_cast<int>(merged.size()), merged.data(), 1, kOptions);
-    if (!reparsed.ok()) return Fail("--config: " + *config + ": " + reparsed.message(), 2);
+    if (!reparsed.ok()) return Fail((config ? "--config " + *config + " or SONOMAP_*: " : "SONOMAP_*: ") + reparsed.message(), 2);
     args = std::move(reparsed);
   }
+
+  const std::string log_format = args->GetOr("log-format", "text");
+  if (log_format != "text" && log_format != "json")
+    return Fail(from("log-format") + "--log-format: expected text or json, got \"" + log_format + "\"", 2);
+  auto log_level = sonomap::ParseLogLevel(args->GetOr("log-level", "info"));
+  if (!log_level.ok()) return Fail(from("log-level") + log_level.message(), 2);
+  sonomap::ConfigureLog({"sonomap-server", log_format == "json", *log_level});
 
   sonomap::net::ServerOptions options;
   const std::string listen = args->GetOr("listen", "127.0.0.1:8080");
@@ -182,10 +217,12 @@ int main(int argc, char** argv) {
     if (!ec && std::filesystem::is_regular_file(built / "index.html", ec)) options.web_root = std::filesystem::canonical(built, ec).string();
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
+  bool auth_enabled = false;
   if (const auto path = args->Get("auth")) {
     auto loaded = sonomap::net::Auth::Load(*path);
     if (!loaded.ok()) return Fail(from("auth") + "--auth: " + loaded.message(), 2);
     auth = std::move(loaded).value();
+    auth_enabled = true;
   } else if (!sonomap::net::IsLoopback(options.host)) {
     return Fail("refusing to listen on " + options.host +
                     " without --auth FILE: unauthenticated clients are accepted on loopback only",
@@ -224,7 +261,7 @@ int main(int argc, char** argv) {
   feed_options.factory = [](const sonomap::mapping::SiteContext& site) {
     std::vector<std::string> problems;
     auto engines = sonomap::mapping::MakeEngines(site, &problems);
-    for (const auto& p : problems) std::fprintf(stderr, "sonomap-server: site %s: no map: %s\n", site.site.c_str(), p.c_str());
+    for (const auto& p : problems) sonomap::LogWarn("no_map", "site " + site.site + ": no map: " + p);
     return engines;
   };
   auto feed = sonomap::ingest::MapFeed::Start(std::move(feed_db).value(), std::move(feed_options));
@@ -274,6 +311,9 @@ int main(int argc, char** argv) {
   if (!bound.ok()) return Fail(bound.message());
   const bool v6 = options.host.find(':') != std::string::npos;
   std::printf("listening on http://%s%s%s:%u\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
+  // The readiness line on stdout stays plain whatever the log format (scripts wait for it); collectors get an event.
+  if (log_format == "json")
+    sonomap::LogInfo("listening", "listening on " + options.host + ":" + std::to_string(*bound) + (auth_enabled ? ", with --auth" : ""));
   if (!options.web_root.empty())
     std::printf("viewer: http://%s%s%s:%u/ (from %s)\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,
                 options.web_root.c_str());
@@ -283,6 +323,6 @@ int main(int argc, char** argv) {
   (*feed)->Stop();  // and applied by the engines
   (*feed)->SetItemListener(nullptr);
   viewer_hub.Stop();
-  std::fprintf(stderr, "sonomap-server: stopped\n");
+  sonomap::LogInfo("stopped", "stopped");
   return 0;
 }

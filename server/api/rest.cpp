@@ -1,5 +1,7 @@
 #include "server/api/rest.h"
 
+#include "common/log.h"
+
 #include <boost/json.hpp>
 #include <array>
 #include <cmath>
@@ -226,7 +228,7 @@ RestApi::RestApi(std::unique_ptr<storage::Database> reader, const api::Metrics& 
 // The details go to the server's log; a client learns only that storage
 // failed (SQL text is no business of a client's, and can leak the schema).
 RestResponse RestApi::StorageError(const std::string& what, const Status& status) {
-  std::fprintf(stderr, "sonomap-server: %s: %s\n", what.c_str(), status.message().c_str());
+  LogError("storage_error", what + ": " + status.message());
   return Error(500, "storage error while reading " + what + " (the server's log has the details)");
 }
 
@@ -266,7 +268,7 @@ RestResponse RestApi::Health(const RestRequest&, const Captures&, const Query&) 
   if (problem.empty())
     if (auto sites = repo.ListSites(); !sites.ok()) problem = "reading: " + sites.message();
   if (!problem.empty()) {
-    std::fprintf(stderr, "sonomap-server: health: storage: %s\n", problem.c_str());
+    LogError("storage_failing", "health: storage: " + problem);
     return Json(503, json::object{{"status", "storage_failing"}, {"version", kVersion},
                                   {"detail", "the database cannot be read or written; see the server's log"}});
   }

@@ -1,5 +1,7 @@
 #include "server/ingest/frame_writer.h"
 
+#include "common/log.h"
+
 #include <cstdio>
 
 namespace sonomap::ingest {
@@ -91,7 +93,7 @@ void FrameWriter::Loop() {
       } else {
         stats_.failed += rows.size();
         if (last_failure_.empty())  // once per episode, not per batch
-          std::fprintf(stderr, "sonomap-server: storing %zu frames failed: %s\n", rows.size(), result.message().c_str());
+          LogError("store_failed", "storing " + std::to_string(rows.size()) + " frames failed: " + result.message());
         last_failure_ = result.message();
       }
     }

@@ -1,5 +1,7 @@
 #include "server/ingest/ingest_service.h"
 
+#include "common/log.h"
+
 #include <cstdio>
 #include <limits>
 
@@ -35,7 +37,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
     };
     // Storage failures: the details to the log, never SQL text to a client.
     const auto internal = [&](const std::string& what, const Status& status) {
-      std::fprintf(stderr, "sonomap-server: %s: %s\n", what.c_str(), status.message().c_str());
+      LogError("storage_error", what + ": " + status.message());
       fail(v1::Error::CODE_INTERNAL, "the server's storage failed while " + what + "; retry later");
     };
     const int64_t now = ToUnixNanos(UnixClock::now());
@@ -76,8 +78,7 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
         if (Status s = repo.TouchSession(id, now, /*reopen=*/true); !s.ok()) return internal("reopening the session", s);
         existing = repo.GetSession(id);
         if (!existing.ok() || !*existing) return internal("reading the session", existing.status());
-        std::fprintf(stderr, "sonomap-server: session %lld of %s reopened (it had been abandoned)\n",
-                     static_cast<long long>(id), hello.robot_id().c_str());
+        LogInfo("session_reopened", "session " + std::to_string(id) + " of " + hello.robot_id() + " reopened (it had been abandoned)");
       } else if ((*existing)->status == "open") {
         if (Status s = repo.TouchSession(id, now, /*reopen=*/false); !s.ok()) return internal("resuming the session", s);
       }
@@ -127,12 +128,11 @@ void IngestService::AbandonIdle(double idle_s, std::vector<int64_t> live, std::f
   writer_.Post([cutoff, live = std::move(live), done = std::move(done)](storage::Repository& repo) {
     auto closed = repo.AbandonIdleSessions(cutoff, live);
     if (!closed.ok()) {
-      std::fprintf(stderr, "sonomap-server: closing idle sessions: %s\n", closed.message().c_str());
+      LogError("storage_error", "closing idle sessions: " + closed.message());
       return;
     }
     for (int64_t id : *closed)
-      std::fprintf(stderr, "sonomap-server: session %lld abandoned (no Hello or frame for the idle timeout)\n",
-                   static_cast<long long>(id));
+      LogInfo("session_abandoned", "session " + std::to_string(id) + " abandoned (no Hello or frame for the idle timeout)");
     if (done) done(closed->size());
   });
 }

@@ -1,5 +1,7 @@
 #include "server/ingest/map_feed.h"
 
+#include "common/log.h"
+
 #include <time.h>
 
 #include <algorithm>
@@ -33,8 +35,7 @@ Result<std::unique_ptr<MapFeed>> MapFeed::Start(std::unique_ptr<storage::Databas
       // One site whose stored map or engine state is unusable must not stop
       // the server: it gets no maps (said once), the others go on.
       if (Status loaded = feed->LoadSite(s.id, false); !loaded.ok()) {
-        std::fprintf(stderr, "sonomap-server: mapping feed: site \"%s\": no maps: %s\n", s.name.c_str(),
-                     loaded.message().c_str());
+        LogWarn("no_maps", "mapping feed: site \"" + s.name + "\": no maps: " + loaded.message());
         feed->sites_[s.id] = Site{};
         continue;
       }
@@ -136,7 +137,7 @@ void MapFeed::RunQueries() {
     try {
       q.fn(engine);
     } catch (const std::exception& ex) {
-      std::fprintf(stderr, "sonomap-server: mapping feed: a query failed: %s\n", ex.what());
+      LogError("query_failed", std::string("mapping feed: a query failed: ") + ex.what());
     }
     q.done->set_value();
   }

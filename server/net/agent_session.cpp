@@ -1,5 +1,7 @@
 #include "server/net/agent_session.h"
 
+#include "common/log.h"
+
 #include <boost/asio/post.hpp>
 
 #include <cstdio>
@@ -241,8 +243,7 @@ void AgentSession::OnEnd(const v1::EndSession&) {
 
 void AgentSession::OnClosed(const Status& status, int64_t frames) {
   if (!status.ok()) {
-    std::fprintf(stderr, "sonomap-server: closing session %lld: %s\n", static_cast<long long>(session_.session_id),
-                 status.message().c_str());
+    LogError("session_close_failed", "closing session " + std::to_string(session_.session_id) + ": " + status.message());
     return Fail(v1::Error::CODE_INTERNAL, "closing the session failed; retry later");
   }
   if (!session_.already_closed) {

@@ -1,5 +1,7 @@
 #include "server/net/listener.h"
 
+#include "common/log.h"
+
 #include <boost/asio/post.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core/bind_handler.hpp>
@@ -52,8 +54,8 @@ void Listener::OnAccept(beast::error_code ec, tcp::socket socket) {
     // Retrying at once would spin a core on the same error: pause, so the
     // connections that do exist (health checks among them) get served.
     if (!out_of_descriptors_)
-      std::fprintf(stderr, "sonomap-server: accept: %s; pausing accepts (open connections: %zu)\n",
-                   ec.message().c_str(), shared_.limits.total());
+      LogWarn("accept_paused", "accept: " + ec.message() + "; pausing accepts (open connections: " +
+                                   std::to_string(shared_.limits.total()) + ")");
     out_of_descriptors_ = true;
     ++shared_.metrics.accept_pauses;
     pause_.expires_after(std::chrono::milliseconds(100));

@@ -268,6 +268,45 @@ TEST_F(ServerTest, SignInGivesACookieUntilSignOut) {
   EXPECT_EQ(upgrade({{http::field::cookie, cookie}, {http::field::origin, origin}}), 401u);
 }
 
+// Settings come from the --config file, then SONOMAP_* variables, then
+// flags, the later winning; a bad value names where it came from. Logs are
+// one line per event, JSON with --log-format json.
+TEST_F(ServerTest, SettingsFromFileEnvironmentAndFlagsInThatOrder) {
+  std::ofstream(Path("server.conf")) << "db: " << Path("c.db") << "\nlisten: 127.0.0.1:0\nlog-format: text\n";
+  const auto start = [&](std::vector<std::string> env, std::vector<std::string> flags) {
+    std::vector<std::string> args = {"/usr/bin/env"};
+    args.insert(args.end(), env.begin(), env.end());
+    args.push_back(SONOMAP_SERVER);
+    args.insert(args.end(), flags.begin(), flags.end());
+    return Process::Start(args);
+  };
+  {  // The environment beats the file: JSON events.
+    Process server = start({"SONOMAP_LOG_FORMAT=json"}, {"--config", Path("server.conf")});
+    ASSERT_TRUE(server.WaitFor("\"event\":\"listening\"")) << server.text;
+    const auto at = server.text.find("{\"ts\":");
+    ASSERT_NE(at, std::string::npos) << server.text;
+    const json::object line = json::parse(server.text.substr(at, server.text.find('\n', at) - at)).as_object();
+    EXPECT_EQ(line.at("level"), "info");
+    EXPECT_EQ(line.at("program"), "sonomap-server");
+    EXPECT_NE(std::string(line.at("msg").as_string()).find("listening on 127.0.0.1:"), std::string::npos);
+    EXPECT_NE(server.text.find("listening on http://127.0.0.1:"), std::string::npos);  // the readiness line stays
+  }
+  {  // A flag beats both; and $SONOMAP_CONFIG names the file.
+    Process server = start({"SONOMAP_LOG_FORMAT=json", "SONOMAP_CONFIG=" + Path("server.conf")}, {"--log-format", "text"});
+    ASSERT_TRUE(server.WaitFor("listening on http://127.0.0.1:")) << server.text;
+    server.Pump(0.3);
+    EXPECT_EQ(server.text.find("{\"ts\":"), std::string::npos) << server.text;
+    EXPECT_TRUE(fs::exists(Path("c.db")));
+  }
+  Process bad = start({"SONOMAP_THREADS=lots"}, {"--db", Path("d.db"), "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(bad.Wait(), 2);
+  EXPECT_NE(bad.text.find("SONOMAP_THREADS: --threads"), std::string::npos) << bad.text;
+  EXPECT_NE(bad.text.find("\"lots\""), std::string::npos) << bad.text;
+  Process level = start({}, {"--db", Path("d.db"), "--listen", "127.0.0.1:0", "--log-level", "loud"});
+  EXPECT_EQ(level.Wait(), 2);
+  EXPECT_EQ(level.text, "sonomap-server: --log-level: expected error, warn, info or debug, got \"loud\"\n");
+}
+
 TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
   Process open = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "0.0.0.0:0"});
   EXPECT_EQ(open.Wait(), 2);

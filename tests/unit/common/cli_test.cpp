@@ -58,3 +58,25 @@ TEST(CliTest, IntegersAreStrictAndInRange) {
 
 }  // namespace
 }  // namespace sonomap
+
+#include "common/log.h"
+
+namespace sonomap {
+namespace {
+
+// A log line as people read it, or as one JSON object that a message
+// quoting client input cannot break.
+TEST(LogTest, TextOrOneJsonObjectPerLine) {
+  const LogOptions text{"sonomap-server", false, LogLevel::kInfo};
+  EXPECT_EQ(FormatLogLine(text, LogLevel::kWarn, "session_closed", "closing session 7: gone", 0),
+            "sonomap-server: closing session 7: gone");
+  const LogOptions json{"sonomap-server", true, LogLevel::kInfo};
+  EXPECT_EQ(FormatLogLine(json, LogLevel::kError, "storage_error", "a \"quoted\"\nline", 1765780200123),
+            "{\"ts\":\"2025-12-15T06:30:00.123Z\",\"level\":\"error\",\"program\":\"sonomap-server\","
+            "\"event\":\"storage_error\",\"msg\":\"a \\\"quoted\\\"\\nline\"}");
+  EXPECT_EQ(*ParseLogLevel("debug"), LogLevel::kDebug);
+  EXPECT_EQ(ParseLogLevel("loud").message(), "--log-level: expected error, warn, info or debug, got \"loud\"");
+}
+
+}  // namespace
+}  // namespace sonomap
