@@ -33,6 +33,18 @@ if(SONOMAP_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# Fuzzing: a build with clang (CC=clang CXX=clang++), every library
+# instrumented for libFuzzer's coverage and checked by ASan and UBSan; the
+# targets are tests/fuzz/ (make test-fuzz, make fuzz).
+option(SONOMAP_FUZZ "Build the libFuzzer targets (needs clang)" OFF)
+if(SONOMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SONOMAP_FUZZ needs clang: configure with CC=clang CXX=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer -Wno-error)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 find_package(Boost 1.81 REQUIRED COMPONENTS json)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Protobuf 3.21 REQUIRED)

@@ -2,11 +2,13 @@
 # Both install what is missing (deploy/install-deps.sh), then build.
 BUILD      ?= build
 ASAN_BUILD ?= build-asan
+FUZZ_BUILD ?= build-fuzz
+FUZZ_SECONDS ?= 300
 JOBS       ?= $(shell nproc)
 GENERATOR  := $(shell command -v ninja >/dev/null 2>&1 && echo "-G Ninja")
 CTEST_ARGS ?= --output-on-failure -j $(JOBS) --timeout 900
 
-.PHONY: all deps build build-asan demo test test-release test-asan bench report clean
+.PHONY: all deps build build-asan build-fuzz demo test test-release test-asan test-fuzz fuzz bench report clean
 
 all: build
 
@@ -36,7 +38,20 @@ test-asan: build-asan
 	cd $(ASAN_BUILD) && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest $(CTEST_ARGS) -LE slow
 
-test: test-release test-asan
+# The fuzz targets (tests/fuzz/), built with clang: 30 s each in `make test`,
+# FUZZ_SECONDS each in `make fuzz`.
+build-fuzz: deps
+	CC=clang CXX=clang++ cmake -S . -B $(FUZZ_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithAsserts -DSONOMAP_FUZZ=ON \
+	  -DSONOMAP_WEB=OFF -DCMAKE_CXX_FLAGS_RELWITHASSERTS="-O1 -g"
+	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_frame fuzz_rest fuzz_scenario
+
+test-fuzz: build-fuzz
+	cd $(FUZZ_BUILD) && ctest --output-on-failure -L fuzz -j $(JOBS)
+
+fuzz: build-fuzz
+	cd $(FUZZ_BUILD) && SONOMAP_FUZZ_SECONDS=$(FUZZ_SECONDS) ctest --output-on-failure -L fuzz -j $(JOBS) --timeout 100000
+
+test: test-release test-asan test-fuzz
 
 bench: build
 	$(BUILD)/bin/sonomap-bench-sim
@@ -54,4 +69,4 @@ report: build
 	/usr/bin/python3 tests/accuracy/performance.py --build $(BUILD) --out report
 
 clean:
-	rm -rf $(BUILD) $(ASAN_BUILD)
+	rm -rf $(BUILD) $(ASAN_BUILD) $(FUZZ_BUILD)

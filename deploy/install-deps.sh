@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Installs exactly the Debian 12 packages Sonomap needs to build, test and run.
 # Idempotent and quiet when everything is already there; used by the Makefile,
-# by .ci/run and by the container image. Needs root (or sudo) only when
-# something is missing.
+# by .ci/run and by the container image (`--no-browser`: without the browser
+# the viewer's tests need, for images that only build). Needs root (or sudo)
+# only when something is missing.
 set -euo pipefail
 
 packages=(
@@ -17,16 +18,22 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # the fuzz targets (libFuzzer is in clang's runtime)
+  clang libclang-rt-14-dev
   # the demo's and the accuracy runner's scripts (standard library only)
   python3
   # the viewer's browser tests (driven by playwright-core, never a downloaded browser)
   chromium
 )
+if [[ ${1:-} == --no-browser ]]; then
+  packages=("${packages[@]/chromium/}")
+fi
 # The viewer is built with Node.js and npm: Debian's unless the machine has its own.
 command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do
+  [[ -n $p ]] || continue
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 ((${#missing[@]} == 0)) && exit 0

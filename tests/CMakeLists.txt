@@ -74,3 +74,15 @@ if(SONOMAP_WEB AND NOT SONOMAP_SANITIZE)
   # Three agents and a browser on two cores: not beside the other end-to-end runs.
   set_tests_properties(browser.viewer PROPERTIES RUN_SERIAL TRUE)
 endif()
+
+# The fleet in real containers (Podman): the image from this build's
+# binaries, the server and three agents on a container network, faults.
+# Skips with one line where Podman cannot run (deploy/containers-setup.sh).
+if(NOT SONOMAP_SANITIZE AND SONOMAP_PYTHON3)
+  add_test(NAME containers.fleet COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/fleet_test.py --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(containers.fleet PROPERTIES LABELS "integration;containers" TIMEOUT 1800 RUN_SERIAL TRUE SKIP_RETURN_CODE 77)
+endif()
+
+if(SONOMAP_FUZZ)
+  add_subdirectory(fuzz)
+endif()

@@ -25,6 +25,9 @@ namespace beast = boost::beast;
 namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 
+// Silence on an open connection for this long means the link is dead.
+constexpr std::chrono::seconds kLinkTimeout{10};
+
 }  // namespace
 
 Result<UplinkOptions> ParseServerUrl(const std::string& url) {
@@ -102,7 +105,15 @@ class Connection : public std::enable_shared_from_this<Connection> {
     beast::get_lowest_layer(ws_).expires_never();
     beast::error_code nodelay_ec;  // frames go out as they are made
     beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
-    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::client));
+    // A link that dies silently (a cable pulled, a network cut: no reset
+    // reaches us) must be noticed, or the agent waits on it for ever: pings
+    // after 5 s of silence, and a connection silent for 10 s is lost (then
+    // resumed from the spool like any other). Beast's client default has no
+    // idle timeout; the container fault test found the hang.
+    websocket::stream_base::timeout timeouts = websocket::stream_base::timeout::suggested(beast::role_type::client);
+    timeouts.idle_timeout = kLinkTimeout;
+    timeouts.keep_alive_pings = true;
+    ws_.set_option(timeouts);
     ws_.binary(true);
     ws_.read_message_max(16 * 1024 * 1024);
     // The token goes on the upgrade as well as in the Hello: a server with

@@ -118,12 +118,14 @@ std::vector<MapRay> RayLog::ToMapRays(std::optional<int64_t> session_id) const {
 }
 
 Status RefuseUnknownKeys(const boost::json::object& o, const std::string& engine, const std::vector<const char*>& keys) {
-  for (const auto& [key, value] : o)
+  for (const auto& entry : o) {
+    const std::string_view key = entry.key();  // not a structured binding: clang 14 cannot capture one
     if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; })) {
       std::string list;
       for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
       return Status::Error(engine + ": unknown key \"" + std::string(key) + "\" (expected " + list + ")");
     }
+  }
   return OkStatus();
 }
 

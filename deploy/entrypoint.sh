@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The container's entry point. `sonomap-entrypoint` (no arguments, or
+# options only) runs the server on 0.0.0.0:8080, its database and, when no
+# auth file is mounted, a generated admin token on the volume:
+#   /etc/sonomap/auth            a mounted token file (TOKEN ROLE [ROBOT] lines), used as it is
+#   /var/lib/sonomap/auth        else the generated one, made on first start and printed once
+#   /var/lib/sonomap/sonomap.db  the database
+# `sonomap-entrypoint agent ...` runs sonomap-agent with the rest instead (a
+# simulated robot of a compose fleet). SONOMAP_* variables set any other
+# server setting (server/README.md has the table).
+set -euo pipefail
+if [[ ${1:-} == agent ]]; then
+  shift
+  exec /usr/local/bin/sonomap-agent "$@"
+fi
+data=/var/lib/sonomap
+auth=/etc/sonomap/auth
+if [[ ! -f $auth ]]; then
+  auth=$data/auth
+  if [[ ! -f $auth ]]; then
+    token=$(od -An -tx1 -N24 /dev/urandom | tr -d ' \n')
+    (umask 077 && printf '# generated on first start\n%s admin\n' "$token" >"$auth")
+    echo "sonomap-entrypoint: no auth file mounted at /etc/sonomap/auth; generated an admin token, stored in $auth:"
+    echo "sonomap-entrypoint: admin token: $token"
+  fi
+fi
+exec /usr/local/bin/sonomap-server --listen "${SONOMAP_LISTEN:-0.0.0.0:8080}" --db "${SONOMAP_DB:-$data/sonomap.db}" \
+  --auth "${SONOMAP_AUTH:-$auth}" --web "${SONOMAP_WEB:-/usr/share/sonomap/web}" "$@"
