@@ -1,16 +1,13 @@
 # The server as a Kubernetes Deployment and Service, its database on a
-# PersistentVolumeClaim and its tokens in a Secret. Here: podman kube play
-# deploy/kube.yaml (and podman kube down deploy/kube.yaml); on a cluster,
-# kubectl apply -f with the image pushed to its registry.
-apiVersion: v1
-kind: Secret
-metadata:
-  name: sonomap-auth
-stringData:
-  auth: |
-    replace-me-admin-0123456789abcdef admin
-    replace-me-viewer-0123456789abcdef viewer
----
+# PersistentVolumeClaim. Here: podman kube play deploy/kube.yaml (and podman
+# kube down deploy/kube.yaml); on a cluster, kubectl apply -f with the image
+# pushed to its registry.
+#
+# Tokens: with no auth file mounted at /etc/sonomap/auth, the server makes
+# an admin token on first start, keeps it on the volume and prints it once
+# (podman logs sonomap-server-pod-0-server, or kubectl logs). On a cluster,
+# mount your token file from a Secret at /etc/sonomap (Debian 12's Podman
+# 4.3 crashes on a Secret volume in kube play, so this file has none).
 apiVersion: v1
 kind: PersistentVolumeClaim
 metadata:
@@ -47,7 +44,6 @@ spec:
             - {name: SONOMAP_LOG_FORMAT, value: json}
           volumeMounts:
             - {name: data, mountPath: /var/lib/sonomap}
-            - {name: auth, mountPath: /etc/sonomap, readOnly: true}
           readinessProbe:
             httpGet: {path: /api/v1/health, port: 8080}
             periodSeconds: 5
@@ -57,9 +53,6 @@ spec:
       volumes:
         - name: data
           persistentVolumeClaim: {claimName: sonomap-data}
-        - name: auth
-          secret:
-            secretName: sonomap-auth
 ---
 apiVersion: v1
 kind: Service

@@ -80,7 +80,9 @@ endif()
 # Skips with one line where Podman cannot run (deploy/containers-setup.sh).
 if(NOT SONOMAP_SANITIZE AND SONOMAP_PYTHON3)
   add_test(NAME containers.fleet COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/fleet_test.py --build ${PROJECT_BINARY_DIR})
-  set_tests_properties(containers.fleet PROPERTIES LABELS "integration;containers" TIMEOUT 1800 RUN_SERIAL TRUE SKIP_RETURN_CODE 77)
+  add_test(NAME containers.deploy COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/deploy_test.py --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(containers.fleet containers.deploy PROPERTIES LABELS "integration;containers" TIMEOUT 1800 RUN_SERIAL TRUE
+                       SKIP_RETURN_CODE 77)
 endif()
 
 if(SONOMAP_FUZZ)

@@ -86,7 +86,7 @@ def main():
     parser.add_argument("--build", default=os.path.join(REPO, "build"))
     args = parser.parse_args()
     if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
-        print(f"fleet_test: the image takes its binaries from {REPO}/build (deploy/Containerfile, ARTIFACTS=prebuilt); "
+        print(f"fleet_test: the image takes its binaries from {REPO}/build (deploy/Containerfile, --target runtime-prebuilt); "
               f"got --build {args.build}")
         return 1
     setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
@@ -95,7 +95,7 @@ def main():
         return 77
     started = time.monotonic()
     podman("build", "-q", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
-           "--build-arg", "ARTIFACTS=prebuilt", "-t", IMAGE, REPO, timeout=1800)
+           "--target", "runtime-prebuilt", "-t", IMAGE, REPO, timeout=1800)
     print(f"image built in {time.monotonic() - started:.0f} s (cached layers reused)", flush=True)
 
     tag = f"sonomap-fleet-{os.getpid()}"

@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""The shipped manifests, run for real with this build's image (tagged
+localhost/sonomap:latest, as they name it):
+
+- deploy/compose.yaml with podman-compose: the server and three agents.
+  Every session closes with all its frames, and the viewer's page is
+  served.
+- deploy/kube.yaml with podman kube play: the server answers its health
+  probe without a token, refuses the API without one, and accepts the
+  admin token it generated and printed on first start.
+
+Both publish 127.0.0.1:8080, as a user would run them. Exits 77 (skipped)
+with one line when Podman cannot run here or the port is taken. Standard
+library only.
+
+  tests/containers/deploy_test.py [--build build]
+"""
+
+import argparse
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import fleet_test  # noqa: E402  (its podman, logs, check and wait helpers)
+
+REPO = fleet_test.REPO
+DEPLOY = os.path.join(REPO, "deploy")
+VIEWER_TOKEN = "replace-me-viewer-0123456789abcdef"  # deploy/examples/auth
+
+
+def get(path, token):
+    req = urllib.request.Request(f"http://127.0.0.1:8080{path}", headers={"Authorization": f"Bearer {token}"} if token else {})
+    with urllib.request.urlopen(req, timeout=10) as r:
+        return r.status, r.read()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--build", default=os.path.join(REPO, "build"))
+    parser.parse_args()
+    setup = subprocess.run(["bash", os.path.join(DEPLOY, "containers-setup.sh")], capture_output=True, text=True)
+    if setup.returncode != 0:
+        print(f"SKIP: {(setup.stdout.strip().splitlines() or [setup.stderr.strip()])[-1]}")
+        return 77
+    with socket.socket() as s:
+        if s.connect_ex(("127.0.0.1", 8080)) == 0:
+            print("SKIP: 127.0.0.1:8080 is in use; the manifests publish it")
+            return 77
+    fleet_test.podman("build", "-q", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
+                      "--target", "runtime-prebuilt", "-t", "localhost/sonomap:latest", REPO, timeout=1800)
+    compose = ["podman-compose", "-f", os.path.join(DEPLOY, "compose.yaml")]
+    try:
+        subprocess.run([*compose, "up", "-d"], capture_output=True, text=True, check=True, timeout=300)
+        fleet_test.wait("the compose server", lambda: get("/api/v1/health", None)[0] == 200, 60)
+
+        def closed():
+            sessions = json.loads(get("/api/v1/sites/room/sessions", VIEWER_TOKEN)[1])
+            return len(sessions) == 3 and all(s["status"] == "closed" for s in sessions) and sessions
+        sessions = fleet_test.wait("three closed sessions", closed, 300, every_s=2)
+        sessions = json.loads(get("/api/v1/sites/room/sessions", VIEWER_TOKEN)[1])
+        fleet_test.check(all(s["frame_count"] == 602 for s in sessions),
+                         f"compose: three agents streamed one site with auth on ({[s['frame_count'] for s in sessions]} frames)")
+        status, page = get("/", None)
+        fleet_test.check(status == 200 and b"Sonomap" in page, "compose: the server serves the viewer's page")
+    finally:
+        subprocess.run([*compose, "down", "-v"], capture_output=True, text=True, timeout=300)
+    kube = os.path.join(DEPLOY, "kube.yaml")
+    try:
+        fleet_test.podman("kube", "play", kube, timeout=300)
+        fleet_test.wait("the kube server", lambda: get("/api/v1/health", None)[0] == 200, 60)
+        fleet_test.check(True, "kube: the Deployment's server answers /api/v1/health without a token")
+        try:
+            get("/api/v1/sites", None)
+            fleet_test.check(False, "kube: the API needs a token")
+        except urllib.error.HTTPError as e:
+            fleet_test.check(e.code == 401, f"kube: the API needs a token ({e.code})")
+        printed = re.findall(r"admin token: ([0-9a-f]+)", fleet_test.logs("sonomap-server-pod-0-server"))
+        fleet_test.check(len(printed) == 1 and get("/api/v1/sites", printed[0])[0] == 200,
+                         "kube: the admin token made on first start is printed once and accepted")
+    finally:
+        fleet_test.podman("kube", "down", kube, check_rc=False, timeout=300)
+        fleet_test.podman("volume", "rm", "-f", "sonomap-data", check_rc=False)
+    if fleet_test.failures:
+        print(f"{len(fleet_test.failures)} check(s) failed")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
