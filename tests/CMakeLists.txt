@@ -43,6 +43,10 @@ sonomap_test(localization_test SOURCES unit/localization/particle_filter_test.cp
 # build only: under the sanitizers the simulated agents take many minutes.
 find_program(SONOMAP_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SONOMAP_PYTHON3)
+  # Every route and endpoint by credential, traversal, SQL metacharacters,
+  # oversized requests (tests/security/); under the sanitizers too.
+  add_test(NAME security.matrix COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/security/security_test.py --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(security.matrix PROPERTIES LABELS integration TIMEOUT 600)
   add_test(NAME accuracy.scoring COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/scoring_test.py)
   if(NOT SONOMAP_SANITIZE)
     add_test(NAME accuracy.sessions
