@@ -217,12 +217,10 @@ int main(int argc, char** argv) {
     if (!ec && std::filesystem::is_regular_file(built / "index.html", ec)) options.web_root = std::filesystem::canonical(built, ec).string();
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
-  bool auth_enabled = false;
   if (const auto path = args->Get("auth")) {
     auto loaded = sonomap::net::Auth::Load(*path);
     if (!loaded.ok()) return Fail(from("auth") + "--auth: " + loaded.message(), 2);
     auth = std::move(loaded).value();
-    auth_enabled = true;
   } else if (!sonomap::net::IsLoopback(options.host)) {
     return Fail("refusing to listen on " + options.host +
                     " without --auth FILE: unauthenticated clients are accepted on loopback only",
@@ -313,7 +311,7 @@ int main(int argc, char** argv) {
   std::printf("listening on http://%s%s%s:%u\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
   // The readiness line on stdout stays plain whatever the log format (scripts wait for it); collectors get an event.
   if (log_format == "json")
-    sonomap::LogInfo("listening", "listening on " + options.host + ":" + std::to_string(*bound) + (auth_enabled ? ", with --auth" : ""));
+    sonomap::LogInfo("listening", "listening on " + options.host + ":" + std::to_string(*bound) + (server.shared().auth.enabled() ? ", with --auth" : ""));
   if (!options.web_root.empty())
     std::printf("viewer: http://%s%s%s:%u/ (from %s)\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,
                 options.web_root.c_str());

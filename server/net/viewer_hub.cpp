@@ -115,13 +115,12 @@ void ViewerHub::SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level,
   viewer->SendEvent(Serialized(m), false);
 }
 
-bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, std::string& sources_bytes,
-                          std::string& why) {
+bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why) {
   struct Read {
     bool found = false;
     std::string why;
     std::vector<float> values;
-    std::string sources;
+    std::string sources, unit, description;
   };
   // The query may still run after a timeout: it owns what it writes.
   auto read = std::make_shared<Read>();
@@ -137,6 +136,8 @@ bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, std::
       return;
     }
     read->values = std::move(grid->values);
+    read->unit = std::move(grid->unit);
+    read->description = std::move(grid->description);
     v1::SourceList list;
     list.set_engine(engine->name());
     for (const auto& s : engine->MapSources()) ToProto(s, *list.add_sources());
@@ -154,7 +155,9 @@ bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, std::
     return false;
   }
   values = std::move(read->values);
-  sources_bytes = std::move(read->sources);
+  state.sources = std::move(read->sources);
+  state.unit = std::move(read->unit);
+  state.description = std::move(read->description);
   return true;
 }
 
@@ -193,25 +196,19 @@ void ViewerHub::HandleRequest(const Request& request) {
     for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
     return SendStatus(sink, v1::ServerStatus::WARNING, "engine \"" + engine + "\": expected one of " + list);
   }
-  // What each engine offers, and the subscribed layer's unit and description.
+  // What each engine offers, and the subscribed engine's note.
   struct Offer {
     std::vector<std::vector<std::string>> layers;
-    std::string unit, description, note;
+    std::string note;
   };
   auto offer = std::make_shared<Offer>();
   offer->layers.resize(names.size());
   for (size_t i = 0; i < names.size(); ++i) {
     const bool wanted = names[i] == engine;
-    const std::string layer = request.layer;
-    if (!feed_.Query(site_id, names[i], [offer, i, wanted, layer](const mapping::MappingEngine* e) {
+    if (!feed_.Query(site_id, names[i], [offer, i, wanted](const mapping::MappingEngine* e) {
           if (!e) return;
           offer->layers[i] = e->LayerNames();
-          if (!wanted || offer->layers[i].empty()) return;
-          offer->note = e->Note();
-          if (auto grid = e->Layer(layer.empty() ? offer->layers[i].front() : layer); grid.ok()) {
-            offer->unit = grid->unit;
-            offer->description = grid->description;
-          }
+          if (wanted) offer->note = e->Note();
         }, options_.query_timeout))
       return SendStatus(sink, v1::ServerStatus::WARNING, "the mapping feed is busy (a rebuild?); try again");
   }
@@ -229,7 +226,7 @@ void ViewerHub::HandleRequest(const Request& request) {
   if (state == layers_.end()) {
     LayerState fresh;
     std::string why;
-    if (!ReadLayer(key, fresh.last, fresh.sources, why))
+    if (!ReadLayer(key, fresh.last, fresh, why))
       return SendStatus(sink, v1::ServerStatus::WARNING, engine + " layer " + layer + ": " + why);
     fresh.version = 1;
     state = layers_.emplace(key, std::move(fresh)).first;
@@ -253,8 +250,8 @@ void ViewerHub::HandleRequest(const Request& request) {
       cells.add_indices(static_cast<uint32_t>(i));
       cells.add_values(state->second.last[i]);
     }
-  grid.set_unit(offer->unit);
-  grid.set_description(offer->description);
+  grid.set_unit(state->second.unit);
+  grid.set_description(state->second.description);
   for (size_t i = 0; i < names.size(); ++i) {
     auto* e = snapshot.add_engines();
     e->set_engine(names[i]);
@@ -364,8 +361,9 @@ void ViewerHub::Flush() {
     const std::string& engine = std::get<1>(key);
     if (site.dirty[engine]) {
       std::vector<float> values;
-      std::string sources, why;
-      if (ReadLayer(key, values, sources, why)) {
+      const std::string previous_sources = state.sources;  // ReadLayer leaves state alone when it fails
+      std::string why;
+      if (ReadLayer(key, values, state, why)) {
         auto patch = std::make_shared<LayerPatch>();
         patch->engine = engine;
         patch->layer = std::get<2>(key);
@@ -384,8 +382,7 @@ void ViewerHub::Flush() {
           const std::shared_ptr<const LayerPatch> shared = std::move(patch);
           for (const auto& sink : sinks) sink->SendPatch(shared);
         }
-        if (sources != state.sources) {
-          state.sources = std::move(sources);
+        if (state.sources != previous_sources) {
           v1::ViewerMessage m;
           m.mutable_sources()->ParseFromString(state.sources);
           const auto message = Serialized(m);

@@ -106,6 +106,7 @@ class ViewerHub {
     std::vector<float> last;  // what its viewers were last sent
     uint64_t version = 0;
     std::string sources;      // the last SourceList sent (serialized)
+    std::string unit, description;  // the layer's, for snapshots
     bool dirty = false;
     int64_t newest_received_ns = 0;
   };
@@ -130,9 +131,10 @@ class ViewerHub {
   void HandleRequest(const Request& request);
   void ApplyItems(std::vector<ingest::MapFeed::AppliedItem> items);
   void Flush();
-  // The layer and sources of `key` as the engine has them now; false when
-  // the feed did not answer or there is no such layer (message in `why`).
-  bool ReadLayer(const LayerKey& key, std::vector<float>& values, std::string& sources_bytes, std::string& why);
+  // The layer (values, unit, description) and sources of `key` as the
+  // engine has them now, into `state`'s fields but `last` (into `values`);
+  // false when the feed did not answer or there is no such layer (message in `why`).
+  bool ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why);
   std::string RobotsMessage(const Site& site, bool with_trajectories) const;
   void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message);
 
