@@ -18,9 +18,10 @@ target_link_libraries(sonomap_common
 
 # The one translation unit that compiles Boost.Asio and Boost.Beast, linked by
 # the networking folders only (robot_agent/uplink, server/net).
-add_library(sonomap_beast STATIC beast/beast_src.cpp)
+add_library(sonomap_beast STATIC beast/beast_src.cpp beast/tls_context.cpp)
+sonomap_expose(sonomap_beast common/beast)
 target_compile_definitions(sonomap_beast PUBLIC BOOST_BEAST_SEPARATE_COMPILATION BOOST_ASIO_SEPARATE_COMPILATION)
-target_link_libraries(sonomap_beast PUBLIC Boost::boost Threads::Threads)
+target_link_libraries(sonomap_beast PUBLIC Boost::boost Threads::Threads OpenSSL::SSL OpenSSL::Crypto sonomap_common)
 
 # The one SQLite wrapper, for the server's storage and the agent's spool.
 add_library(sonomap_sqlite STATIC sqlite/sqlite.cpp)

@@ -5,6 +5,9 @@
 #   /etc/sonomap/auth            a mounted token file (TOKEN ROLE [ROBOT] lines), used as it is
 #   /var/lib/sonomap/auth        else the generated one, made on first start and printed once
 #   /var/lib/sonomap/sonomap.db  the database
+#   /etc/sonomap/tls/tls.crt     a mounted certificate chain and its key (tls.key): TLS only
+#                                (https://, wss://); without them plain HTTP with --insecure,
+#                                for a proxy or an ingress in front that terminates TLS
 # `sonomap-entrypoint agent ...` runs sonomap-agent with the rest instead (a
 # simulated robot of a compose fleet). SONOMAP_* variables set any other
 # server setting (server/README.md has the table).
@@ -24,5 +27,13 @@ if [[ ! -f $auth ]]; then
     echo "sonomap-entrypoint: admin token: $token"
   fi
 fi
+tls=(--insecure)
+if [[ -f /etc/sonomap/tls/tls.crt && -f /etc/sonomap/tls/tls.key ]]; then
+  tls=(--tls-cert /etc/sonomap/tls/tls.crt --tls-key /etc/sonomap/tls/tls.key)
+elif [[ -z ${SONOMAP_TLS_CERT:-} ]]; then
+  echo "sonomap-entrypoint: no certificate at /etc/sonomap/tls/tls.crt and tls.key: plain HTTP (--insecure); tokens cross the network in the clear unless a proxy in front terminates TLS"
+else
+  tls=()  # SONOMAP_TLS_CERT and SONOMAP_TLS_KEY name them
+fi
 exec /usr/local/bin/sonomap-server --listen "${SONOMAP_LISTEN:-0.0.0.0:8080}" --db "${SONOMAP_DB:-$data/sonomap.db}" \
-  --auth "${SONOMAP_AUTH:-$auth}" --web "${SONOMAP_WEB:-/usr/share/sonomap/web}" "$@"
+  --auth "${SONOMAP_AUTH:-$auth}" --web "${SONOMAP_WEB:-/usr/share/sonomap/web}" "${tls[@]}" "$@"

@@ -15,6 +15,7 @@ packages=(
   libfftw3-dev
   libprotobuf-dev protobuf-compiler
   libsqlite3-dev
+  libssl-dev openssl
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
   libgtest-dev libgmock-dev libbenchmark-dev

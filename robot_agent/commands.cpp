@@ -352,7 +352,9 @@ const std::vector<CliOption> kFrameOptions = {
     {"map", "FILE.yaml", "localise on this prior map (ROS map_server YAML, e.g. a site's from GET /api/v1/sites/SITE/export/ros)",
      "the scenario's or recording's"},
     {"out", "FILE", "write the frames to FILE (sonomap-frames/1)", "none: summary only"},
-    {"server", "ws://HOST:PORT", "stream the frames to sonomap-server", ""},
+    {"server", "ws://HOST:PORT", "stream the frames to sonomap-server (wss://HOST:PORT: over TLS)", ""},
+    {"ca", "FILE", "with a wss:// --server: trust the server's certificate if this PEM CA bundle signed it",
+     "the system's CA certificates"},
     {"site", "NAME", "with --server: the site (its prior map is sent when new)", ""},
     {"robot", "ID", "with --server: this robot's id", ""},
     {"token", "T", "with --server: this robot's token (visible in ps: prefer --token-file or SONOMAP_TOKEN)", ""},
@@ -433,6 +435,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     for (const auto& [flag, value] : {std::pair{"--site", *site}, {"--robot", *robot}})
       if (!IsValidName(value)) return Fail(command, std::string(flag) + ": expected " + kNameRule + ", got \"" + value + "\"");
     link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
+    link_options->ca_path = args.GetOr("ca", "");
     auto give_up = args.GetDouble("give-up-after", 0);
     if (!give_up.ok()) return Fail(command, give_up.message());
     if (!(*give_up >= 0 && *give_up <= 1e7))

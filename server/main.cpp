@@ -27,6 +27,7 @@
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
 #include "server/mapping/engines.h"
+#include "common/beast/tls_context.h"
 #include "server/net/server.h"
 #include "server/net/viewer_hub.h"
 
@@ -36,6 +37,9 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
     {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
+    {"tls-cert", "FILE", "serve TLS only (https://, wss://) with this PEM certificate chain, the leaf first", ""},
+    {"tls-key", "FILE", "the PEM private key of --tls-cert", ""},
+    {"insecure", "", "allow --auth without TLS on a non-loopback address (when a proxy in front terminates TLS)", ""},
     {"web", "DIR", "serve the files of DIR (the browser viewer) at /; default: the built viewer beside the binary (../web)", ""},
     {"config", "FILE", "settings as `name: value` lines, the same names as these options (also $SONOMAP_CONFIG); "
                        "SONOMAP_<NAME> variables override it, flags override both", ""},
@@ -105,6 +109,19 @@ int main(int argc, char** argv) {
     return "--config " + config_file + ": line " + std::to_string(it->second) + ": ";
   };
   std::vector<std::string> words = {"sonomap-server"};
+  // A switch (an option without a value, --insecure) is set by true or false.
+  const auto add_setting = [&words](const std::string& name, const std::string& value) -> sonomap::Status {
+    const auto option = std::find_if(kOptions.begin(), kOptions.end(), [&](const auto& o) { return o.name == name; });
+    if (option == kOptions.end() || !option->value_name.empty()) {
+      words.push_back("--" + name);
+      words.push_back(value);
+      return sonomap::OkStatus();
+    }
+    if (value == "true" || value == "1" || value == "yes") words.push_back("--" + name);
+    else if (value != "false" && value != "0" && value != "no")
+      return sonomap::Status::Error(name + ": expected true or false, got \"" + value + "\"");
+    return sonomap::OkStatus();
+  };
   std::optional<std::string> config = args->Get("config");
   if (!config)
     if (const char* e = std::getenv("SONOMAP_CONFIG"); e && *e) config = e;
@@ -133,8 +150,7 @@ int main(int argc, char** argv) {
         return Fail(at + "unknown setting \"" + name + "\" (the names are those of --help)", 2);
       if (config_line.count(name)) return Fail(at + "\"" + name + "\" is set twice", 2);
       config_line[name] = n;
-      words.push_back("--" + name);
-      words.push_back(value);
+      if (auto added = add_setting(name, value); !added.ok()) return Fail(at + added.message(), 2);
     }
   }
   for (const auto& option : kOptions) {
@@ -142,8 +158,7 @@ int main(int argc, char** argv) {
     const std::string var = env_name(option.name);
     if (const char* value = std::getenv(var.c_str()); value && *value) {
       env_var[option.name] = var;
-      words.push_back("--" + option.name);
-      words.push_back(value);
+      if (auto added = add_setting(option.name, value); !added.ok()) return Fail(var + ": " + added.message(), 2);
     }
   }
   if (words.size() > 1) {
@@ -227,6 +242,24 @@ int main(int argc, char** argv) {
                 2);
   }
 
+  // Tokens and sign-in cookies cross the network only inside TLS, unless
+  // the operator says a proxy in front of the server encrypts them.
+  std::unique_ptr<boost::asio::ssl::context> tls;
+  const auto tls_cert = args->Get("tls-cert");
+  const auto tls_key = args->Get("tls-key");
+  if (tls_cert || tls_key) {
+    if (!tls_cert) return Fail(from("tls-key") + "--tls-key needs --tls-cert", 2);
+    if (!tls_key) return Fail(from("tls-cert") + "--tls-cert needs --tls-key", 2);
+    auto context = sonomap::net::ServerTlsContext(*tls_cert, *tls_key);
+    if (!context.ok()) return Fail(from("tls-cert") + context.message(), 2);
+    tls = std::move(context).value();
+  } else if (args->Has("auth") && !sonomap::net::IsLoopback(options.host) && !args->Has("insecure")) {
+    return Fail("refusing --auth on " + options.host +
+                    " without TLS: tokens and sign-in cookies would cross the network in the clear; give --tls-cert "
+                    "and --tls-key, or --insecure when a proxy in front of the server terminates TLS",
+                2);
+  }
+
   const std::string db_path = args->GetOr("db", "./sonomap.db");
   // SQLite takes "" (and ":memory:") for a database that is gone on exit.
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
@@ -303,17 +336,18 @@ int main(int argc, char** argv) {
   (*feed)->SetItemListener([&viewer_hub](const sonomap::ingest::MapFeed::AppliedItem& item) { viewer_hub.OnItem(item); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
-  sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest);
+  sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest, std::move(tls));
   server.shared().viewer_hub = &viewer_hub;
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
   const bool v6 = options.host.find(':') != std::string::npos;
-  std::printf("listening on http://%s%s%s:%u\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
+  const char* scheme = server.shared().tls ? "https" : "http";
+  std::printf("listening on %s://%s%s%s:%u\n", scheme, v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
   // The readiness line on stdout stays plain whatever the log format (scripts wait for it); collectors get an event.
   if (log_format == "json")
     sonomap::LogInfo("listening", "listening on " + options.host + ":" + std::to_string(*bound) + (server.shared().auth.enabled() ? ", with --auth" : ""));
   if (!options.web_root.empty())
-    std::printf("viewer: http://%s%s%s:%u/ (from %s)\n", v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,
+    std::printf("viewer: %s://%s%s%s:%u/ (from %s)\n", scheme, v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,
                 options.web_root.c_str());
   std::fflush(stdout);
   server.Run();

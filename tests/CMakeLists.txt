@@ -47,6 +47,9 @@ if(SONOMAP_PYTHON3)
   # oversized requests (tests/security/); under the sanitizers too.
   add_test(NAME security.matrix COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/security/security_test.py --build ${PROJECT_BINARY_DIR})
   set_tests_properties(security.matrix PROPERTIES LABELS integration TIMEOUT 600)
+  # TLS on loopback with a certificate made for the run (tests/security/tls_test.py).
+  add_test(NAME security.tls COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/security/tls_test.py --build ${PROJECT_BINARY_DIR})
+  set_tests_properties(security.tls PROPERTIES LABELS integration TIMEOUT 600)
   add_test(NAME accuracy.scoring COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/scoring_test.py)
   if(NOT SONOMAP_SANITIZE)
     add_test(NAME accuracy.sessions

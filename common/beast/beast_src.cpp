@@ -2,3 +2,4 @@
 // files that use them include only declarations (see common/CMakeLists.txt).
 #include <boost/asio/impl/src.hpp>
 #include <boost/beast/src.hpp>
+#include <boost/asio/ssl/impl/src.hpp>

@@ -3,11 +3,14 @@
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/post.hpp>
+#include <boost/asio/ssl/host_name_verification.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/bind_handler.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
 #include <charconv>
+#include <openssl/x509.h>
+#include <openssl/x509_vfy.h>
 #include <chrono>
 #include <cstdio>
 #include <deque>
@@ -15,6 +18,8 @@
 #include <optional>
 #include <random>
 
+#include "common/beast/maybe_tls_stream.h"
+#include "common/beast/tls_context.h"
 #include "sensor/proto_conversions.h"
 
 namespace sonomap::uplink {
@@ -31,9 +36,10 @@ constexpr std::chrono::seconds kLinkTimeout{10};
 }  // namespace
 
 Result<UplinkOptions> ParseServerUrl(const std::string& url) {
-  const std::string prefix = "ws://";
-  if (url.rfind(prefix, 0) != 0) return Status::Error("--server: expected ws://HOST:PORT, got \"" + url + "\"");
-  std::string rest = url.substr(prefix.size());
+  const bool tls = url.rfind("wss://", 0) == 0;
+  if (!tls && url.rfind("ws://", 0) != 0)
+    return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
+  std::string rest = url.substr(tls ? 6 : 5);
   const auto slash = rest.find('/');
   if (slash != std::string::npos) {
     if (rest.substr(slash) != "/ws/agent" && rest.substr(slash) != "/")
@@ -44,8 +50,9 @@ Result<UplinkOptions> ParseServerUrl(const std::string& url) {
   unsigned port = 0;
   if (colon == std::string::npos || colon == 0 ||
       std::from_chars(rest.data() + colon + 1, rest.data() + rest.size(), port).ec != std::errc() || port == 0 || port > 65535)
-    return Status::Error("--server: expected ws://HOST:PORT, got \"" + url + "\"");
+    return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
   UplinkOptions o;
+  o.tls = tls;
   o.host = rest.substr(0, colon);
   o.port = static_cast<uint16_t>(port);
   return o;
@@ -66,12 +73,15 @@ class Connection : public std::enable_shared_from_this<Connection> {
     virtual void OnWritten(Connection& c) = 0;  // the outbox went empty
     virtual void OnLost(Connection& c, const std::string& reason) = 0;
     virtual void OnBadMessage(Connection& c) = 0;
-    // The server answered the upgrade with 401 or 403: no retry will help.
+    // The server answered the upgrade with 401 or 403, or its certificate is
+    // not trusted: no retry will help.
     virtual void OnRefused(Connection& c, const std::string& reason) = 0;
   };
 
-  Connection(asio::io_context& io, const UplinkOptions& options, std::string token, Owner& owner)
-      : resolver_(io), ws_(io), options_(options), token_(std::move(token)), owner_(owner) {}
+  // `tls` (owned by the Uplink): wss://; null: ws://.
+  Connection(asio::io_context& io, const UplinkOptions& options, asio::ssl::context* tls, std::string token, Owner& owner)
+      : resolver_(io), ws_(net::MaybeTlsStream(io.get_executor(), tls)), options_(options), token_(std::move(token)),
+        owner_(owner) {}
 
   void Start() {
     resolver_.async_resolve(options_.host, std::to_string(options_.port),
@@ -105,6 +115,37 @@ class Connection : public std::enable_shared_from_this<Connection> {
     beast::get_lowest_layer(ws_).expires_never();
     beast::error_code nodelay_ec;  // frames go out as they are made
     beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
+    if (!ws_.next_layer().is_tls()) return Upgrade();
+    auto& tls = ws_.next_layer().tls();
+    // SNI, and the certificate must name the host we asked for (not only be
+    // signed by a trusted CA). What was wrong with it is kept for the error.
+    if (!SSL_set_tlsext_host_name(tls.native_handle(), options_.host.c_str()))
+      return Lost("TLS: cannot set the server name " + options_.host);
+    tls.set_verify_callback([this, check = asio::ssl::host_name_verification(options_.host)](
+                                bool preverified, asio::ssl::verify_context& ctx) mutable {
+      const bool ok = check(preverified, ctx);
+      if (!ok && verify_error_.empty()) {
+        const int error = X509_STORE_CTX_get_error(ctx.native_handle());
+        verify_error_ = error == X509_V_OK ? "it does not name " + options_.host
+                                           : std::string(X509_verify_cert_error_string(error));
+      }
+      return ok;
+    });
+    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    tls.async_handshake(asio::ssl::stream_base::client,
+                        beast::bind_front_handler(&Connection::OnTlsHandshake, shared_from_this()));
+  }
+  void OnTlsHandshake(beast::error_code ec) {
+    if (closed_) return;
+    beast::get_lowest_layer(ws_).expires_never();
+    // A certificate we do not trust will not become trusted by retrying.
+    if (!verify_error_.empty())
+      return owner_.OnRefused(*this, "TLS: the server's certificate is not trusted: " + verify_error_ +
+                                         (options_.ca_path.empty() ? " (give its CA with --ca FILE)" : " (--ca " + options_.ca_path + ")"));
+    if (ec) return Lost("TLS handshake: " + ec.message());
+    Upgrade();
+  }
+  void Upgrade() {
     // A link that dies silently (a cable pulled, a network cut: no reset
     // reaches us) must be noticed, or the agent waits on it for ever: pings
     // after 5 s of silence, and a connection silent for 10 s is lost (then
@@ -133,9 +174,12 @@ class Connection : public std::enable_shared_from_this<Connection> {
       const std::string& body = upgrade_response_.body();
       const auto key = body.find("\"error\":\"");
       const auto end = key == std::string::npos ? key : body.find('"', key + 9);
-      return owner_.OnRefused(*this, end == std::string::npos ? "HTTP " + std::to_string(status)
-                                                              : body.substr(key + 9, end - key - 9));
+      return owner_.OnRefused(*this, "server refused: " + (end == std::string::npos ? "HTTP " + std::to_string(status)
+                                                                                     : body.substr(key + 9, end - key - 9)));
     }
+    // A TLS server drops a plain-text upgrade without a word.
+    if (ec == beast::http::error::end_of_stream && !ws_.next_layer().is_tls())
+      return Lost("WebSocket handshake: " + ec.message() + " (if the server has --tls-cert, use wss://)");
     if (ec) return Lost("WebSocket handshake: " + ec.message());
     connected_ = true;
     owner_.OnConnected(*this);
@@ -171,7 +215,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   tcp::resolver resolver_;
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<net::MaybeTlsStream> ws_;
+  std::string verify_error_;  // why the server's certificate was refused, if it was
   const UplinkOptions& options_;
   const std::string token_;
   websocket::response_type upgrade_response_;
@@ -183,8 +228,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
 
 class Uplink::Impl : public Connection::Owner {
  public:
-  Impl(const UplinkOptions& options, std::unique_ptr<Spool> spool, v1::Hello hello, uint64_t session_id, uint64_t spooled)
-      : options_(options), spool_(std::move(spool)), hello_(std::move(hello)), session_id_(session_id),
+  Impl(const UplinkOptions& options, std::unique_ptr<asio::ssl::context> tls, std::unique_ptr<Spool> spool, v1::Hello hello,
+       uint64_t session_id, uint64_t spooled)
+      : options_(options), tls_(std::move(tls)), spool_(std::move(spool)), hello_(std::move(hello)), session_id_(session_id),
         resume_skip_up_to_(spooled), window_(options.window), timer_(io_), rng_(std::random_device{}()) {}
 
   void StartThread() {
@@ -234,7 +280,7 @@ class Uplink::Impl : public Connection::Owner {
   void Connect() {
     if (stopped_ || finished_) return;
     welcomed_ = end_sent_ = false;
-    connection_ = std::make_shared<Connection>(io_, options_, hello_.token(), *this);
+    connection_ = std::make_shared<Connection>(io_, options_, tls_.get(), hello_.token(), *this);
     connection_->Start();
   }
   bool Current(const Connection& c) const { return connection_.get() == &c; }
@@ -249,7 +295,7 @@ class Uplink::Impl : public Connection::Owner {
   }
 
   void OnRefused(Connection& c, const std::string& reason) override {
-    if (Current(c)) Fatal("server refused: " + reason);
+    if (Current(c)) Fatal(reason);
   }
 
   void OnBadMessage(Connection& c) override {
@@ -379,6 +425,7 @@ class Uplink::Impl : public Connection::Owner {
   }
 
   const UplinkOptions options_;
+  std::unique_ptr<asio::ssl::context> tls_;  // wss://; null: ws://
   std::unique_ptr<Spool> spool_;
   v1::Hello hello_;
   uint64_t session_id_;
@@ -418,6 +465,14 @@ Uplink::~Uplink() = default;
 
 Result<std::unique_ptr<Uplink>> Uplink::Start(const UplinkOptions& options, const v1::Hello& hello) {
   if (options.spool_path.empty()) return Status::Error("--spool: a spool file is required");
+  std::unique_ptr<asio::ssl::context> tls;
+  if (options.tls) {
+    auto context = net::ClientTlsContext(options.ca_path);
+    if (!context.ok()) return context.status();
+    tls = std::move(context).value();
+  } else if (!options.ca_path.empty()) {
+    return Status::Error("--ca is for wss:// servers; --server is ws://");
+  }
   auto spool = Spool::Open(options.spool_path);
   if (!spool.ok()) return spool.status();
   v1::Hello session_hello = hello;
@@ -444,7 +499,7 @@ Result<std::unique_ptr<Uplink>> Uplink::Start(const UplinkOptions& options, cons
     to_store.clear_token();  // never on disk
     if (Status s = (*spool)->Set("hello", to_store.SerializeAsString()); !s.ok()) return s;
   }
-  auto impl = std::make_unique<Impl>(options, std::move(spool).value(), session_hello, session_id, spooled);
+  auto impl = std::make_unique<Impl>(options, std::move(tls), std::move(spool).value(), session_hello, session_id, spooled);
   impl->StartThread();
   return std::unique_ptr<Uplink>(new Uplink(std::move(impl)));
 }

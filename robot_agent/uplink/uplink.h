@@ -28,6 +28,8 @@ namespace sonomap::uplink {
 struct UplinkOptions {
   std::string host = "127.0.0.1";
   uint16_t port = 8080;
+  bool tls = false;        // wss://: TLS, the server's certificate verified for `host`
+  std::string ca_path;     // with tls: the PEM CA bundle to verify against; empty = the system's
   std::string spool_path;  // required
   int window = 256;        // frames in flight until the server's Welcome says otherwise
   double max_backoff_s = 5.0;
@@ -37,7 +39,8 @@ struct UplinkOptions {
   double give_up_after_s = 0;
 };
 
-// Parses "ws://HOST:PORT" (the path, if any, must be /ws/agent).
+// Parses "ws://HOST:PORT" or "wss://HOST:PORT" (the path, if any, must be
+// /ws/agent).
 Result<UplinkOptions> ParseServerUrl(const std::string& url);
 
 struct UplinkStats {

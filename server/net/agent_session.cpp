@@ -30,9 +30,9 @@ size_t FrameLimit(const sensor::SessionShape& shape) {
 
 }  // namespace
 
-AgentSession::AgentSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
+AgentSession::AgentSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
                            std::optional<Principal> upgrade_principal)
-    : ws_(std::move(socket)), shared_(shared), slot_(std::move(slot)), upgrade_principal_(std::move(upgrade_principal)),
+    : ws_(std::move(stream)), shared_(shared), slot_(std::move(slot)), upgrade_principal_(std::move(upgrade_principal)),
       hello_deadline_(ws_.get_executor()) {
   ++shared_.metrics.connections;
 }

@@ -19,6 +19,7 @@
 #include <optional>
 #include <string>
 
+#include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
 
 namespace sonomap::net {
@@ -27,7 +28,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
  public:
   // `upgrade_principal`: who the upgrade request's bearer token named, if it
   // had one (then the Hello's token may be empty).
-  AgentSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
+  AgentSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
                std::optional<Principal> upgrade_principal);
   ~AgentSession();
 
@@ -63,7 +64,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   void OnWrite(boost::beast::error_code ec, size_t bytes);
   void CloseIfDrained(boost::beast::websocket::close_code code, const std::string& reason);
 
-  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  boost::beast::websocket::stream<MaybeTlsStream> ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   std::optional<Principal> upgrade_principal_;

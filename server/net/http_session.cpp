@@ -21,21 +21,35 @@ namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 
 HttpSession::HttpSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
-    : stream_(std::move(socket)), shared_(shared), slot_(std::move(slot)) {
+    : stream_(std::move(socket), shared.tls), shared_(shared), slot_(std::move(slot)) {
   ++shared_.metrics.connections;
 }
 
 HttpSession::~HttpSession() { --shared_.metrics.connections; }
 
 void HttpSession::Start() {
-  asio::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::Read, shared_from_this()));
+  if (!stream_.is_tls())
+    return asio::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::Read, shared_from_this()));
+  // The handshake is bounded like a request: a client that never finishes it
+  // holds its connection slot no longer than an idle one.
+  beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(shared_.options.timeout_s));
+  stream_.tls().async_handshake(asio::ssl::stream_base::server,
+                                beast::bind_front_handler(&HttpSession::OnHandshake, shared_from_this()));
+}
+
+void HttpSession::OnHandshake(beast::error_code ec) {
+  if (ec) {
+    ++shared_.metrics.tls_handshake_failures;  // a plain-HTTP client, a distrusted certificate, a scanner
+    return;
+  }
+  Read();
 }
 
 void HttpSession::Read() {
   parser_.emplace();
   parser_->body_limit(shared_.options.body_limit);
   parser_->header_limit(static_cast<std::uint32_t>(shared_.options.header_limit));
-  stream_.expires_after(std::chrono::seconds(shared_.options.timeout_s));
+  beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(shared_.options.timeout_s));
   http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&HttpSession::OnRead, shared_from_this()));
 }
 
@@ -83,8 +97,8 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
         ++shared_.metrics.auth_failures;
         return Respond(JsonError(401, who ? "an agent token may not watch the maps" : "a viewer or admin token (or sign-in) is required"));
       }
-      stream_.expires_never();
-      std::make_shared<ViewerSession>(stream_.release_socket(), shared_, std::move(slot_))->Run(parser_->release());
+      beast::get_lowest_layer(stream_).expires_never();
+      std::make_shared<ViewerSession>(std::move(stream_), shared_, std::move(slot_))->Run(parser_->release());
       return;
     }
     if (path != "/ws/agent")
@@ -100,8 +114,8 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
         return Respond(JsonError(401, upgrade_principal ? "a viewer token may not stream frames" : "token refused"));
       }
     }
-    stream_.expires_never();
-    std::make_shared<AgentSession>(stream_.release_socket(), shared_, std::move(slot_), upgrade_principal)
+    beast::get_lowest_layer(stream_).expires_never();
+    std::make_shared<AgentSession>(std::move(stream_), shared_, std::move(slot_), upgrade_principal)
         ->Run(parser_->release());
     return;
   }
@@ -232,8 +246,14 @@ void HttpSession::OnWrite(bool keep_alive, beast::error_code ec, size_t) {
 }
 
 void HttpSession::Close() {
+  if (stream_.is_tls()) {
+    // close_notify, then the socket closes when the session is released.
+    beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(shared_.options.timeout_s));
+    stream_.tls().async_shutdown([self = shared_from_this()](beast::error_code) {});
+    return;
+  }
   beast::error_code ec;
-  stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  beast::get_lowest_layer(stream_).socket().shutdown(tcp::socket::shutdown_send, ec);
 }
 
 }  // namespace sonomap::net

@@ -13,6 +13,7 @@
 #include <optional>
 #include <string>
 
+#include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
 
 namespace sonomap::net {
@@ -26,6 +27,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
  private:
   using Request = boost::beast::http::request<boost::beast::http::string_body>;
   using StringResponse = boost::beast::http::response<boost::beast::http::string_body>;
+  void OnHandshake(boost::beast::error_code ec);
   void Read();
   void OnRead(boost::beast::error_code ec, size_t bytes);
   void SignIn(const std::string& path, const std::optional<Principal>& who, const std::string& cookie);
@@ -37,7 +39,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   void OnWrite(bool keep_alive, boost::beast::error_code ec, size_t bytes);
   void Close();
 
-  boost::beast::tcp_stream stream_;
+  MaybeTlsStream stream_;
   boost::beast::flat_buffer buffer_;
   std::optional<boost::beast::http::request_parser<boost::beast::http::string_body>> parser_;
   std::shared_ptr<StringResponse> response_;

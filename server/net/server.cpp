@@ -22,12 +22,16 @@ bool IsLoopback(const std::string& host) {
   return !ec && a.is_loopback();
 }
 
-Server::Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest)
+Server::Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest,
+               std::unique_ptr<asio::ssl::context> tls)
     : options_(std::move(options)),
       auth_(std::move(auth)),
+      tls_(std::move(tls)),
       shared_(std::make_unique<SharedState>(options_, auth_, rest, metrics, ingest)),
       io_(options_.threads),
-      sweeper_(io_) {}
+      sweeper_(io_) {
+  shared_->tls = tls_.get();
+}
 
 Server::~Server() = default;
 

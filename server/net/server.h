@@ -26,7 +26,9 @@ bool IsLoopback(const std::string& host);
 
 class Server {
  public:
-  Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest);
+  // `tls` (net/tls_context.h): every connection speaks TLS; null: plain TCP.
+  Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest,
+         std::unique_ptr<boost::asio::ssl::context> tls = nullptr);
   ~Server();
   // Binds the listening socket; the port actually bound (for port 0).
   Result<uint16_t> Bind();
@@ -41,6 +43,7 @@ class Server {
   // Declared before io_, so destroyed after it: handlers still pending when
   // the loop stops are destroyed with io_, and the sessions they hold read
   // the shared state in their destructors.
+  std::unique_ptr<boost::asio::ssl::context> tls_;
   std::unique_ptr<SharedState> shared_;
   boost::asio::io_context io_;
   std::shared_ptr<Listener> listener_;

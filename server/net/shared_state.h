@@ -3,6 +3,7 @@
 // sessions (the broadcast hub the viewer's channel joins). Owned by the
 // Server; outlives every session.
 
+#include <boost/asio/ssl/context.hpp>
 #include <string>
 
 #include "server/api/metrics.h"
@@ -50,6 +51,7 @@ struct SharedState {
   api::Metrics& metrics;
   ingest::IngestService& ingest;
   SessionRegistry<AgentSession> agents;
+  boost::asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
   ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
   LoginSessions logins{options.login_ttl_s};
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};

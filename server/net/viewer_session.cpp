@@ -15,8 +15,8 @@ namespace http = beast::http;
 namespace websocket = beast::websocket;
 using tcp = asio::ip::tcp;
 
-ViewerSession::ViewerSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
-    : ws_(std::move(socket)), shared_(shared), slot_(std::move(slot)), watchdog_(ws_.get_executor()), close_timer_(ws_.get_executor()) {
+ViewerSession::ViewerSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
+    : ws_(std::move(stream)), shared_(shared), slot_(std::move(slot)), watchdog_(ws_.get_executor()), close_timer_(ws_.get_executor()) {
   ++shared_.metrics.connections;
   ++shared_.metrics.viewers;
 }

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
 #include "server/net/viewer_hub.h"
 
@@ -30,7 +31,7 @@ namespace sonomap::net {
 
 class ViewerSession : public ViewerSink, public std::enable_shared_from_this<ViewerSession> {
  public:
-  ViewerSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
+  ViewerSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
   ~ViewerSession() override;
   // Accepts the upgrade `request` and starts reading.
   void Run(boost::beast::http::request<boost::beast::http::string_body> request);
@@ -56,7 +57,7 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
   void DrainThenClose(int polls_left);
   void WatchSlowness();
 
-  boost::beast::websocket::stream<boost::beast::tcp_stream> ws_;
+  boost::beast::websocket::stream<MaybeTlsStream> ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   boost::beast::flat_buffer buffer_;

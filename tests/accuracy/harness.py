@@ -36,7 +36,7 @@ class Server:
             if not line:
                 raise RuntimeError("sonomap-server exited at start:\n" + "".join(self.log))
             self.log.append(line)
-            match = re.search(r"listening on http://127\.0\.0\.1:(\d+)", line)
+            match = re.search(r"listening on https?://127\.0\.0\.1:(\d+)", line)
             if match:
                 self.port = int(match.group(1))
                 # Keep reading its output, so that a full pipe never stalls it.

@@ -8,6 +8,8 @@ localhost/sonomap:latest, as they name it):
 - deploy/kube.yaml with podman kube play: the server answers its health
   probe without a token, refuses the API without one, and accepts the
   admin token it generated and printed on first start.
+- the image with a certificate mounted at /etc/sonomap/tls: https:// only,
+  and its HEALTHCHECK passes over TLS.
 
 Both publish 127.0.0.1:8080, as a user would run them. Exits 77 (skipped)
 with one line when Podman cannot run here or the port is taken. Standard
@@ -21,14 +23,18 @@ import json
 import os
 import re
 import socket
+import ssl
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.error
 import urllib.request
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fleet_test  # noqa: E402  (its podman, logs, check and wait helpers)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "security"))
+import tls_test  # noqa: E402  (its certificates)
 
 REPO = fleet_test.REPO
 DEPLOY = os.path.join(REPO, "deploy")
@@ -53,7 +59,7 @@ def main():
         if s.connect_ex(("127.0.0.1", 8080)) == 0:
             print("SKIP: 127.0.0.1:8080 is in use; the manifests publish it")
             return 77
-    fleet_test.podman("build", "-q", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
+    fleet_test.podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
                       "--target", "runtime-prebuilt", "-t", "localhost/sonomap:latest", REPO, timeout=1800)
     compose = ["podman-compose", "-f", os.path.join(DEPLOY, "compose.yaml")]
     try:
@@ -87,6 +93,28 @@ def main():
     finally:
         fleet_test.podman("kube", "down", kube, check_rc=False, timeout=300)
         fleet_test.podman("volume", "rm", "-f", "sonomap-data", check_rc=False)
+    # TLS: a certificate mounted at /etc/sonomap/tls; the health check speaks it too.
+    with tempfile.TemporaryDirectory(prefix="sonomap-deploy-tls-") as certs:
+        tls_test.make_certificates(certs)
+        os.rename(os.path.join(certs, "server.pem"), os.path.join(certs, "tls.crt"))
+        os.rename(os.path.join(certs, "server.key"), os.path.join(certs, "tls.key"))
+        for name in os.listdir(certs):
+            os.chmod(os.path.join(certs, name), 0o644)  # the image's user reads them (a test's key only)
+        os.chmod(certs, 0o755)
+        try:
+            fleet_test.podman("run", "-d", "--name", "sonomap-tls", "-p", "127.0.0.1:8080:8080",
+                              "-v", f"{certs}:/etc/sonomap/tls:ro", "localhost/sonomap:latest", timeout=120)
+            trusted = ssl.create_default_context(cafile=os.path.join(certs, "ca.pem"))
+
+            def healthy():
+                with urllib.request.urlopen("https://localhost:8080/api/v1/health", timeout=10, context=trusted) as r:
+                    return r.status == 200
+            fleet_test.wait("the TLS server", healthy, 60)
+            fleet_test.check(True, "tls: with tls.crt and tls.key mounted the image serves https:// (verified against the CA)")
+            probe = subprocess.run(["podman", "healthcheck", "run", "sonomap-tls"], capture_output=True, text=True, timeout=60)
+            fleet_test.check(probe.returncode == 0, f"tls: the image's HEALTHCHECK passes over TLS ({probe.returncode} {probe.stdout.strip()})")
+        finally:
+            fleet_test.podman("rm", "-f", "-v", "sonomap-tls", check_rc=False, timeout=120)
     if fleet_test.failures:
         print(f"{len(fleet_test.failures)} check(s) failed")
         return 1

@@ -94,7 +94,7 @@ def main():
         print(f"SKIP: {setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]}")
         return 77
     started = time.monotonic()
-    podman("build", "-q", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
+    podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
            "--target", "runtime-prebuilt", "-t", IMAGE, REPO, timeout=1800)
     print(f"image built in {time.monotonic() - started:.0f} s (cached layers reused)", flush=True)
 
