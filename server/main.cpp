@@ -48,6 +48,10 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
     {"max-connections-per-address", "N", "open connections from one client address", "64"},
     {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
+    {"http-timeout", "S", "seconds a client may take to send a request's headers and body, or stay idle between requests "
+                          "(also the TLS handshake's bound)", "30"},
+    {"message-memory", "N", "bytes of agent messages being received at once, all connections together; a message that "
+                            "would pass it is refused (retried); at least the largest Hello (map) expected", "268435456"},
     {"session-idle-timeout", "S", "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
      "86400"},
     {"viewer-slow-timeout", "S", "close a viewer as too slow when one write to it takes over S seconds", "20"},
@@ -202,6 +206,12 @@ int main(int argc, char** argv) {
   auto hello_timeout = args->GetInt("hello-timeout", 10, 1, 3600);
   if (!hello_timeout.ok()) return Fail(from("hello-timeout") + hello_timeout.message(), 2);
   options.hello_timeout_s = static_cast<int>(*hello_timeout);
+  auto http_timeout = args->GetInt("http-timeout", 30, 1, 3600);
+  if (!http_timeout.ok()) return Fail(from("http-timeout") + http_timeout.message(), 2);
+  options.timeout_s = static_cast<int>(*http_timeout);
+  auto message_memory = args->GetInt("message-memory", 256 << 20, 1 << 20, int64_t{1} << 40);
+  if (!message_memory.ok()) return Fail(from("message-memory") + message_memory.message(), 2);
+  options.message_memory = static_cast<size_t>(*message_memory);
   auto idle = args->GetDouble("session-idle-timeout", 86400);
   if (!idle.ok()) return Fail(from("session-idle-timeout") + idle.message(), 2);
   if (!(*idle >= 0 && *idle <= 1e8))

@@ -38,6 +38,9 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_hello_timeouts_total", "Agent connections closed for sending no Hello in time.", hello_timeouts);
   counter("sonomap_tls_handshake_failures_total", "Connections that did not complete a TLS handshake (with --tls-cert).",
           tls_handshake_failures);
+  counter("sonomap_message_memory_refusals_total",
+          "Agent messages refused because the messages being received at once passed --message-memory.",
+          message_memory_refusals);
   counter("sonomap_viewer_messages_sent_total", "Messages written to viewers on /ws/viewer.", viewer_messages_sent);
   counter("sonomap_viewer_deltas_coalesced_total", "Times a viewer's pending layer deltas were merged into one.",
           viewer_patches_coalesced);

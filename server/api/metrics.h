@@ -21,7 +21,8 @@ class Metrics {
   std::atomic<uint64_t> slow_agents_dropped{0};
   // Connections closed at accept (over a cap), accept pauses (out of
   // descriptors), agents closed for sending no Hello in time.
-  std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0}, tls_handshake_failures{0};
+  std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0}, tls_handshake_failures{0},
+      message_memory_refusals{0};
   // The viewer channel: open viewers, messages written, times pending layer
   // deltas were merged into one (a viewer behind), viewers closed as too slow,
   // sign-ins.

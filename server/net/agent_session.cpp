@@ -2,6 +2,7 @@
 
 #include "common/log.h"
 
+#include <algorithm>
 #include <boost/asio/post.hpp>
 
 #include <cstdio>
@@ -38,6 +39,7 @@ AgentSession::AgentSession(MaybeTlsStream stream, SharedState& shared, std::uniq
 }
 
 AgentSession::~AgentSession() {
+  shared_.message_memory.Give(charged_);
   shared_.agents.Leave(this);
   if (const int64_t id = session_id_.load(); id != 0 && state_ != State::kClosing) shared_.ingest.Touch(id);
   --shared_.metrics.connections;
@@ -86,18 +88,41 @@ void AgentSession::OnAccept(beast::error_code ec) {
   if (!ec) Read();
 }
 
+// A message is read a chunk at a time, each charged to the server's message
+// memory first (ByteBudget); the whole message is handled once it is done.
 void AgentSession::Read() {
-  ws_.async_read(buffer_, beast::bind_front_handler(&AgentSession::OnRead, shared_from_this()));
+  constexpr size_t kChunk = 64 * 1024;
+  const size_t need = buffer_.size() + kChunk;  // what the message holds so far, and the next chunk
+  if (need > charged_ && !shared_.message_memory.Take(need - charged_)) {
+    ++shared_.metrics.message_memory_refusals;
+    return Fail(v1::Error::CODE_OVERLOADED, "the server is receiving too much at once; retry later");
+  }
+  charged_ = std::max(charged_, need);
+  ws_.async_read_some(buffer_.prepare(kChunk), beast::bind_front_handler(&AgentSession::OnReadSome, shared_from_this()));
 }
 
-void AgentSession::OnRead(beast::error_code ec, size_t) {
+void AgentSession::OnReadSome(beast::error_code ec, size_t bytes) {
+  buffer_.commit(bytes);
+  if (!ec && !ws_.is_message_done()) return Read();
+  // What is charged becomes what the message holds, given back once it is handled.
+  shared_.message_memory.Give(charged_);
+  charged_ = 0;
+  OnRead(ec);
+  // A map-sized Hello must not keep its buffer for the session's life.
+  if (buffer_.capacity() > 1024 * 1024) buffer_.shrink_to_fit();
+}
+
+void AgentSession::OnRead(beast::error_code ec) {
   if (ec == websocket::error::message_too_big) {
     // Beast has already failed the connection with close code 1009 (too big).
     ++shared_.metrics.bad_messages;
     state_ = State::kClosed;
     return;
   }
-  if (ec) return;  // closed, reset or timed out: the session stays open for a resume
+  if (ec) {  // closed, reset or timed out: the session stays open for a resume
+    buffer_.consume(buffer_.size());
+    return;
+  }
   v1::AgentMessage message;
   const bool parsed = ws_.got_binary() && message.ParseFromArray(buffer_.data().data(), static_cast<int>(buffer_.size()));
   buffer_.consume(buffer_.size());

@@ -46,7 +46,8 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
 
   void OnAccept(boost::beast::error_code ec);
   void Read();
-  void OnRead(boost::beast::error_code ec, size_t bytes);
+  void OnReadSome(boost::beast::error_code ec, size_t bytes);
+  void OnRead(boost::beast::error_code ec);
   void OnHello(const v1::Hello& hello);
   void OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error);
   void OnFrame(v1::Frame frame);
@@ -71,6 +72,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   boost::asio::steady_timer hello_deadline_;
   std::atomic<int64_t> session_id_{0};  // once open; read by other sessions' Supersede
   boost::beast::flat_buffer buffer_;
+  size_t charged_ = 0;  // of shared_.message_memory, for the message being read
   std::deque<std::shared_ptr<const std::string>> queue_;
   State state_ = State::kAwaitHello;
   ingest::OpenedSession session_;

@@ -4,6 +4,7 @@
 // with idle sockets. A slot is taken at accept and given back when the
 // connection's session (HTTP, then possibly agent) ends.
 
+#include <atomic>
 #include <cstddef>
 #include <map>
 #include <memory>
@@ -11,6 +12,30 @@
 #include <string>
 
 namespace sonomap::net {
+
+// The bytes of incoming WebSocket messages being assembled, server-wide: a
+// connection charges each chunk before it reads it, and a message that
+// would pass the budget is refused (overloaded: the agent retries later),
+// so that many clients each sending a message near its size limit (a Hello
+// with its map may be 64 MiB) cannot together exhaust memory.
+class ByteBudget {
+ public:
+  explicit ByteBudget(size_t bytes) : free_(bytes), total_(bytes) {}
+  bool Take(size_t n) {
+    size_t free = free_.load();
+    do {
+      if (free < n) return false;
+    } while (!free_.compare_exchange_weak(free, free - n));
+    return true;
+  }
+  void Give(size_t n) { free_ += n; }
+  size_t in_use() const { return total_ - free_.load(); }
+  size_t total() const { return total_; }
+
+ private:
+  std::atomic<size_t> free_;
+  const size_t total_;
+};
 
 class ConnectionLimits {
  public:

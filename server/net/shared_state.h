@@ -28,6 +28,9 @@ struct ServerOptions {
   // a message is limited to what a frame of the session's shape can need.
   size_t message_limit = 64 * 1024 * 1024;
   size_t unauthenticated_message_limit = 256 * 1024;
+  // All agent messages being received at once, in bytes (ByteBudget); at
+  // least message_limit, so that one map can always pass.
+  size_t message_memory = 256 * 1024 * 1024;
   int hello_timeout_s = 10;  // from the upgrade to a Hello, whatever arrives meanwhile
   double session_idle_timeout_s = 86400;     // silent this long (no connection): abandoned; 0 = never
   size_t max_connections = 1024;             // open sockets in all
@@ -55,6 +58,7 @@ struct SharedState {
   ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
   LoginSessions logins{options.login_ttl_s};
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};
+  ByteBudget message_memory{options.message_memory};
 };
 
 }  // namespace sonomap::net

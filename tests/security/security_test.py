@@ -2,7 +2,8 @@
 """Every REST route and WebSocket endpoint of a real server with --auth,
 asked with no token, a wrong one and each role's, and what each must
 answer; then static-file traversal, SQL metacharacters in every parameter,
-and oversized headers and bodies. The routes come from the OpenAPI
+oversized headers and bodies; then connection floods, slow and idle
+clients and many large messages at once against small limits. The routes come from the OpenAPI
 document, so a new route is covered the day it is added. Standard library
 only.
 
@@ -16,6 +17,7 @@ import os
 import socket
 import sys
 import tempfile
+import time
 import urllib.parse
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "accuracy"))
@@ -65,6 +67,134 @@ def upgrade(port, path, token=None):
     lines = [f"GET {path} HTTP/1.1", f"Host: 127.0.0.1:{port}"] + [f"{k}: {v}" for k, v in headers.items()]
     status, _ = request(port, None, None, raw=("\r\n".join(lines) + "\r\n\r\n").encode())
     return status
+
+
+def connect(port, source="127.0.0.1"):
+    s = socket.socket()
+    s.settimeout(10)
+    s.bind((source, 0))
+    s.connect(("127.0.0.1", port))
+    return s
+
+
+def closed_within(s, seconds):
+    """Whether the server closes `s` within `seconds` without answering (the seconds it took)."""
+    start = time.monotonic()
+    s.settimeout(seconds)
+    try:
+        data = s.recv(65536)
+    except (socket.timeout, TimeoutError):
+        return False, seconds
+    except ConnectionResetError:
+        data = b""
+    return data == b"", time.monotonic() - start
+
+
+def metric(port, name):
+    text = request(port, "GET", "/metrics", TOKENS["admin"])[1].decode()
+    return sum(float(line.split()[-1]) for line in text.splitlines() if line.startswith(name + " ") or line.startswith(name + "{"))
+
+
+def rss_kb(pid):
+    with open(f"/proc/{pid}/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+
+
+def ws_upgrade(port, token, source="127.0.0.1"):
+    s = connect(port, source)
+    s.sendall((f"GET /ws/agent HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: Upgrade\r\nUpgrade: websocket\r\n"
+               f"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+               f"Authorization: Bearer {token}\r\n\r\n").encode())
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += s.recv(4096)
+    assert head.startswith(b"HTTP/1.1 101"), head
+    return s
+
+
+def limits(build, tmp):
+    """Connection floods, slow and idle clients, and many large messages at once, against small limits."""
+    auth = os.path.join(tmp, "auth")
+    per_address, total, timeout_s, budget = 8, 12, 2, 2 << 20
+    with harness.Server(build, os.path.join(tmp, "limits.db"),
+                        ["--auth", auth, "--max-connections", str(total), "--max-connections-per-address", str(per_address),
+                         "--http-timeout", str(timeout_s), "--hello-timeout", str(timeout_s),
+                         "--message-memory", str(budget)]) as server:
+        port = server.port
+        # Floods: per address, then in all. The one over a cap is closed at accept.
+        held = [connect(port) for _ in range(per_address)]
+        time.sleep(0.3)
+        refused, _ = closed_within(connect(port), 2)
+        check(refused, f"connection {per_address + 1} from one address is closed at once (--max-connections-per-address {per_address})")
+        held += [connect(port, "127.0.0.2") for _ in range(total - per_address)]
+        time.sleep(0.3)
+        refused, _ = closed_within(connect(port, "127.0.0.3"), 2)
+        check(refused, f"connection {total + 1} in all, from a third address, is closed at once (--max-connections {total})")
+        for h in held:
+            h.close()
+        time.sleep(0.5)
+        check(request(port, "GET", "/api/v1/health")[0] == 200, "once they close, their slots are free again")
+        check(metric(port, "sonomap_connections_refused_total") >= 2, "the refusals are counted")
+        # A request's headers trickled a byte at a time: the deadline is the request's, not per byte.
+        s = connect(port)
+        s.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n")
+        start, cut = time.monotonic(), False
+        while time.monotonic() - start < timeout_s + 4:
+            try:
+                s.sendall(b"X")
+            except (BrokenPipeError, ConnectionResetError):
+                cut = True
+                break
+            s.settimeout(0.25)
+            try:
+                if s.recv(4096) == b"":
+                    cut = True
+                    break
+            except (socket.timeout, TimeoutError):
+                pass
+        took = time.monotonic() - start
+        check(cut and took < timeout_s + 2, f"headers trickled a byte each 0.25 s: cut after {took:.1f} s (--http-timeout {timeout_s})")
+        s.close()
+        # Idle: a connection that sends nothing, and one that stays after its answer.
+        ok, took = closed_within(connect(port), timeout_s + 3)
+        check(ok and took < timeout_s + 2, f"a connection that sends nothing is closed after {took:.1f} s")
+        s = connect(port)
+        s.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        answer = s.recv(65536)
+        ok, took = closed_within(s, timeout_s + 3)
+        check(answer.startswith(b"HTTP/1.1 200") and ok and took < timeout_s + 2,
+              f"a kept-alive connection idle after its answer is closed after {took:.1f} s")
+        # An agent's upgrade with no Hello: the Hello's deadline.
+        ok, took = closed_within(ws_upgrade(port, TOKENS["agent"]), timeout_s + 4)
+        check(ok and took < timeout_s + 3, f"an agent upgrade that sends no Hello is closed after {took:.1f} s (--hello-timeout)")
+        # Many clients each sending a message near what they are allowed (an
+        # authenticated upgrade may send a map-sized Hello): together they may
+        # hold no more than --message-memory, whatever their number.
+        before = rss_kb(server.process.pid)
+        size, clients = 3 << 20, 8  # 24 MiB in all: over the 2 MiB budget, each one too
+        header = bytes([0x82, 0x80 | 127]) + size.to_bytes(8, "big") + b"\0\0\0\0"  # one binary frame, zero mask
+        senders = []
+        for i in range(clients):
+            s = ws_upgrade(port, TOKENS["agent"], "127.0.0.%d" % (10 + i))
+            try:
+                s.sendall(header + b"\x0a" * (size - 1))  # all but the last byte: the message stays open
+            except (BrokenPipeError, ConnectionResetError, socket.timeout, TimeoutError):
+                pass  # refused: the server closed it mid-message
+            senders.append(s)
+        time.sleep(0.5)
+        grew_mb = (rss_kb(server.process.pid) - before) / 1024
+        refusals = metric(port, "sonomap_message_memory_refusals_total")
+        check(refusals >= clients - budget // size,
+              f"{clients} clients each sending a {size >> 20} MiB message, --message-memory {budget >> 20} MiB: "
+              f"{int(refusals)} refused as overloaded (retry later)")
+        check(grew_mb < budget / (1 << 20) + 8,
+              f"the server's memory grew by {grew_mb:.1f} MB, within the budget and 8 MB (unbounded: {clients * size >> 20} MiB)")
+        for s in senders:
+            s.close()
+        time.sleep(0.5)
+        out = harness.run_agent(build, server, harness.scenario_path("room-1src"), "lab", "r1",
+                                os.path.join(tmp, "spool-limits.db"), duration=2, extra=("--token", TOKENS["agent"]))
+        check("closed with" in out, "after they go, the budget is free: an agent streams its session")
 
 
 def main():
@@ -144,6 +274,7 @@ def main():
             check(request(port, "POST", "/api/v1/sites/lab/rebuild", TOKENS["admin"], body=b"{" + b" " * 100000 + b"}")[0] == 413,
                   "a 100 kB body: 413")
             check(request(port, "GET", "/api/v1/health")[0] == 200, "and the server still answers")
+        limits(args.build, tmp)
     if failures:
         print(f"{len(failures)} check(s) failed")
         return 1
