@@ -83,13 +83,18 @@ if(SONOMAP_WEB AND NOT SONOMAP_SANITIZE)
 endif()
 
 # The fleet in real containers (Podman): the image from this build's
-# binaries, the server and three agents on a container network, faults.
+# binaries, the server and three agents on a container network, faults; the
+# shipped manifests; the database volume full; 50 robots and 20 viewers.
 # Skips with one line where Podman cannot run (deploy/containers-setup.sh).
 if(NOT SONOMAP_SANITIZE AND SONOMAP_PYTHON3)
   add_test(NAME containers.fleet COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/fleet_test.py --build ${PROJECT_BINARY_DIR})
   add_test(NAME containers.deploy COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/deploy_test.py --build ${PROJECT_BINARY_DIR})
-  set_tests_properties(containers.fleet containers.deploy PROPERTIES LABELS "integration;containers" TIMEOUT 1800 RUN_SERIAL TRUE
-                       SKIP_RETURN_CODE 77)
+  add_test(NAME containers.disk_full COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/disk_full_test.py --build ${PROJECT_BINARY_DIR})
+  add_test(NAME containers.load COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/load_test.py --build ${PROJECT_BINARY_DIR})
+  # One at a time (they build and tag one image, and the deploy test
+  # publishes port 8080), beside the other tests.
+  set_tests_properties(containers.fleet containers.deploy containers.disk_full containers.load PROPERTIES LABELS "integration;containers"
+                       TIMEOUT 1800 RESOURCE_LOCK podman SKIP_RETURN_CODE 77)
 endif()
 
 if(SONOMAP_FUZZ)

@@ -269,8 +269,12 @@ RestResponse RestApi::Health(const RestRequest&, const Captures&, const Query&) 
     if (auto sites = repo.ListSites(); !sites.ok()) problem = "reading: " + sites.message();
   if (!problem.empty()) {
     LogError("storage_failing", "health: storage: " + problem);
+    // Health needs no token: the cause, without the file's path.
+    const bool full = problem.find("database or disk is full") != std::string::npos;
     return Json(503, json::object{{"status", "storage_failing"}, {"version", kVersion},
-                                  {"detail", "the database cannot be read or written; see the server's log"}});
+                                  {"detail", full ? "the database's disk is full: ingest is refused until there is space; "
+                                                    "see the server's log"
+                                                  : "the database cannot be read or written; see the server's log"}});
   }
   return Json(200, json::object{{"status", "ok"}, {"version", kVersion}, {"schema_version", db_->schema_version()}});
 }

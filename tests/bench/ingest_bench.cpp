@@ -7,6 +7,13 @@
 // stops by itself.
 //
 //   build/bin/sonomap-bench-ingest [SECONDS_PER_RUN (default 8)] [N ...]
+//
+// With --server HOST:PORT it drives a server that is already running (the
+// container load test: tests/containers/load_test.py) instead of starting
+// one, with --token (an admin's: it streams as every robot), and --viewers N
+// browsers' worth of /ws/viewer subscriptions to the robots' site, whose lag
+// (a delta's arrival minus the server's receipt of its newest frame; one
+// machine's clock) is reported.
 
 #include "tests/builders.h"
 #include <signal.h>
@@ -15,6 +22,7 @@
 
 #include <algorithm>
 #include <boost/asio/connect.hpp>
+#include <boost/asio/post.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
@@ -38,6 +46,7 @@
 #include <boost/beast/http.hpp>
 
 #include "proto/sonomap/v1/agent.pb.h"
+#include "proto/sonomap/v1/viewer.pb.h"
 
 namespace {
 
@@ -51,14 +60,22 @@ using Clock = std::chrono::steady_clock;
 
 struct Shared {
   Clock::time_point first_send = Clock::time_point::max(), last_ack{};
-  std::vector<double> latencies_ms;
-  uint64_t acked = 0, sent = 0, errors = 0;
+  std::vector<double> latencies_ms, viewer_lag_ms;
+  uint64_t acked = 0, sent = 0, errors = 0, viewer_deltas = 0, viewer_errors = 0;
   size_t wire_bytes = 0;
 };
 
-std::string HelloBytes(int robot) {
+// Where the robots and viewers connect, and as whom.
+struct Target {
+  tcp::endpoint endpoint;
+  std::string host;   // the Host header
+  std::string token;  // empty: a server without --auth
+};
+
+std::string HelloBytes(int robot, const std::string& token) {
   v1::AgentMessage m;
   auto& h = *m.mutable_hello();
+  h.set_token(token);
   h.set_robot_id("load-" + std::to_string(robot));
   h.set_site("load");
   sonomap::testing::RobotShape shape;  // the paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers
@@ -141,19 +158,18 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
 // One synthetic robot: Hello, then a frame every 100 ms until `end`.
 class Robot : public std::enable_shared_from_this<Robot> {
  public:
-  Robot(asio::io_context& io, int id, uint16_t port, Clock::time_point end, Shared& shared)
-      : ws_(asio::make_strand(io)), timer_(ws_.get_executor()), id_(id), port_(port), end_(end), shared_(shared), rng_(id) {}
+  Robot(asio::io_context& io, int id, const Target& target, Clock::time_point end, Shared& shared)
+      : ws_(asio::make_strand(io)), timer_(ws_.get_executor()), id_(id), target_(target), end_(end), shared_(shared), rng_(id) {}
 
   void Start() {
-    beast::get_lowest_layer(ws_).async_connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port_),
-                                               [self = shared_from_this()](beast::error_code ec) {
+    beast::get_lowest_layer(ws_).async_connect(target_.endpoint, [self = shared_from_this()](beast::error_code ec) {
       if (ec) return self->Error();
       beast::error_code nodelay_ec;
       beast::get_lowest_layer(self->ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
       self->ws_.binary(true);
-      self->ws_.async_handshake("127.0.0.1", "/ws/agent", [self](beast::error_code ec2) {
+      self->ws_.async_handshake(self->target_.host, "/ws/agent", [self](beast::error_code ec2) {
         if (ec2) return self->Error();
-        self->hello_ = HelloBytes(self->id_);
+        self->hello_ = HelloBytes(self->id_, self->target_.token);
         self->ws_.async_write(asio::buffer(self->hello_), [self](beast::error_code ec3, size_t) {
           if (ec3) return self->Error();
           self->Read();
@@ -217,7 +233,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
   websocket::stream<beast::tcp_stream> ws_;
   asio::steady_timer timer_;
   int id_;
-  uint16_t port_;
+  const Target& target_;
   Clock::time_point end_, next_;
   Shared& shared_;
   std::mt19937 rng_;
@@ -227,6 +243,72 @@ class Robot : public std::enable_shared_from_this<Robot> {
   std::map<uint64_t, Clock::time_point> in_flight_;
   uint64_t seq_ = 0;
 };
+
+// One browser's worth of /ws/viewer: subscribes to the robots' site and
+// measures each layer delta's lag.
+class Viewer : public std::enable_shared_from_this<Viewer> {
+ public:
+  Viewer(asio::io_context& io, const Target& target, Shared& shared) : ws_(asio::make_strand(io)), target_(target), shared_(shared) {}
+
+  void Start() {
+    beast::get_lowest_layer(ws_).async_connect(target_.endpoint, [self = shared_from_this()](beast::error_code ec) {
+      if (ec) return self->Error();
+      if (!self->target_.token.empty())
+        self->ws_.set_option(websocket::stream_base::decorator([token = self->target_.token](websocket::request_type& req) {
+          req.set(beast::http::field::authorization, "Bearer " + token);
+        }));
+      self->ws_.binary(true);
+      self->ws_.async_handshake(self->target_.host, "/ws/viewer", [self](beast::error_code ec2) {
+        if (ec2) return self->Error();
+        v1::ViewerRequest request;
+        request.mutable_subscribe()->set_site("load");
+        request.mutable_subscribe()->set_engine("intensity");
+        self->request_ = request.SerializeAsString();
+        self->ws_.async_write(asio::buffer(self->request_), [self](beast::error_code ec3, size_t) {
+          if (ec3) return self->Error();
+          self->Read();
+        });
+      });
+    });
+  }
+  void Stop() {
+    asio::post(ws_.get_executor(), [self = shared_from_this()] {
+      beast::error_code ec;
+      beast::get_lowest_layer(self->ws_).socket().close(ec);
+    });
+  }
+
+ private:
+  void Read() {
+    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, size_t) {
+      if (ec) return;
+      v1::ViewerMessage m;
+      m.ParseFromArray(self->buffer_.data().data(), static_cast<int>(self->buffer_.size()));
+      self->buffer_.consume(self->buffer_.size());
+      if (m.has_layer_delta() && m.layer_delta().newest_received_unix_ms() > 0) {
+        const double now_ms =
+            std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
+        self->shared_.viewer_lag_ms.push_back(now_ms - m.layer_delta().newest_received_unix_ms());
+        ++self->shared_.viewer_deltas;
+      }
+      if (m.has_status() && m.status().level() == v1::ServerStatus::CLOSING) ++self->shared_.viewer_errors;
+      self->Read();
+    });
+  }
+  void Error() { ++shared_.viewer_errors; }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  const Target& target_;
+  Shared& shared_;
+  beast::flat_buffer buffer_;
+  std::string request_;
+};
+
+double Percentile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+}
 
 struct ServerProcess {
   pid_t pid = -1;
@@ -300,76 +382,154 @@ struct ServerProcess {
 
 int main(int argc, char** argv) {
   if (argc > 1 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
-    std::printf("usage: sonomap-bench-ingest [SECONDS] [ROBOTS ...]\n\n"
+    std::printf("usage: sonomap-bench-ingest [--server HOST:PORT [--token T] [--viewers N]] [SECONDS] [ROBOTS ...]\n\n"
                 "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz for SECONDS\n"
-                "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n");
+                "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n"
+                "--server drives a running server instead (its token: an admin's, to stream as every robot), with\n"
+                "--viewers N /ws/viewer subscriptions to the robots' site, whose lag is reported.\n");
     return 0;
   }
+  std::string server_address, token;
+  int viewers = 0;
+  std::vector<std::string> positional;
   for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if ((a == "--server" || a == "--token" || a == "--viewers") && i + 1 < argc) {
+      const std::string v = argv[++i];
+      if (a == "--server") server_address = v;
+      if (a == "--token") token = v;
+      if (a == "--viewers") {
+        char* end = nullptr;
+        viewers = static_cast<int>(std::strtol(v.c_str(), &end, 10));
+        if (*end != '\0' || viewers < 0 || viewers > 10000) {
+          std::fprintf(stderr, "sonomap-bench-ingest: --viewers: expected a count in [0, 10000], got \"%s\"\n", v.c_str());
+          return 2;
+        }
+      }
+      continue;
+    }
+    positional.push_back(a);
+  }
+  if (viewers > 0 && server_address.empty()) {
+    std::fprintf(stderr, "sonomap-bench-ingest: --viewers needs --server\n");
+    return 2;
+  }
+  for (size_t i = 0; i < positional.size(); ++i) {
     char* end = nullptr;
-    const double v = std::strtod(argv[i], &end);
-    if (end == argv[i] || *end != '\0' || !(v > 0) || (i > 1 && v != static_cast<int>(v))) {
+    const double v = std::strtod(positional[i].c_str(), &end);
+    if (end == positional[i].c_str() || *end != '\0' || !(v > 0) || (i > 0 && v != static_cast<int>(v))) {
       std::fprintf(stderr, "sonomap-bench-ingest: expected [SECONDS] [ROBOTS ...] as positive numbers, got \"%s\" (see --help)\n",
-                   argv[i]);
+                   positional[i].c_str());
       return 2;
     }
   }
-  const double seconds = argc > 1 ? std::atof(argv[1]) : 8.0;
+  const double seconds = !positional.empty() ? std::atof(positional[0].c_str()) : 8.0;
   std::vector<int> counts;
-  for (int i = 2; i < argc; ++i) counts.push_back(std::atoi(argv[i]));
+  for (size_t i = 1; i < positional.size(); ++i) counts.push_back(std::atoi(positional[i].c_str()));
   if (counts.empty()) counts = {1, 10, 50, 200, 400};  // 400: headroom past the target
-  std::printf("%6s %10s %12s %9s %9s %9s %11s %10s %12s %9s %7s\n", "robots", "sent", "durable/s", "p50_ms", "p99_ms", "max_ms",
-              "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
+  Target target;
+  target.token = token;
+  if (!server_address.empty()) {
+    const auto colon = server_address.rfind(':');
+    asio::io_context resolve_io;
+    tcp::resolver resolver(resolve_io);
+    beast::error_code ec;
+    const auto found = colon == std::string::npos
+                           ? tcp::resolver::results_type()
+                           : resolver.resolve(server_address.substr(0, colon), server_address.substr(colon + 1), ec);
+    if (colon == std::string::npos || ec || found.empty()) {
+      std::fprintf(stderr, "sonomap-bench-ingest: --server: cannot resolve \"%s\" as HOST:PORT%s%s\n", server_address.c_str(),
+                   ec ? ": " : "", ec ? ec.message().c_str() : "");
+      return 2;
+    }
+    target.endpoint = found.begin()->endpoint();
+    target.host = server_address;
+  }
+  const bool external = !server_address.empty();
+  std::printf("%6s %10s %10s %12s %9s %9s %9s %11s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
+              "max_ms", "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
+  if (viewers > 0) std::printf(" %8s %9s %12s %12s %9s", "viewers", "deltas", "lag_p50_ms", "lag_p99_ms", "v_errors");
+  std::printf("\n");
   for (int n : counts) {
     const fs::path dir = fs::temp_directory_path() / ("sonomap_bench_ingest_" + std::to_string(getpid()) + "_" + std::to_string(n));
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-    const std::string db = (dir / "load.db").string();
     uint64_t acked = 0, sent = 0, errors = 0;
     double p50 = 0, p99 = 0, worst = 0, rate = 0;
     size_t wire = 0;
     long peak_kb = 0;
     double engine_share = 0;
+    Shared shared;
     {
-      ServerProcess server(db);
+      std::unique_ptr<ServerProcess> server;
+      if (!external) {
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+        server = std::make_unique<ServerProcess>((dir / "load.db").string());
+        target.endpoint = tcp::endpoint(asio::ip::make_address("127.0.0.1"), server->port);
+        target.host = "127.0.0.1";
+      }
       asio::io_context io;
-      Shared shared;
       const auto start = Clock::now();
       const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
-      for (int r = 0; r < n; ++r) std::make_shared<Robot>(io, r, server.port, end, shared)->Start();
+      for (int r = 0; r < n; ++r) std::make_shared<Robot>(io, r, target, end, shared)->Start();
+      // The viewers come once the robots' Hellos have made the site.
+      std::vector<std::shared_ptr<Viewer>> watching;
+      asio::steady_timer start_viewers(io);
+      start_viewers.expires_at(start + std::chrono::seconds(1));
+      start_viewers.async_wait([&](beast::error_code) {
+        for (int v = 0; v < viewers; ++v) {
+          watching.push_back(std::make_shared<Viewer>(io, target, shared));
+          watching.back()->Start();
+        }
+      });
+      asio::steady_timer stop_viewers(io);
+      stop_viewers.expires_at(end + std::chrono::seconds(2));
+      stop_viewers.async_wait([&](beast::error_code) {
+        for (auto& v : watching) v->Stop();
+      });
       // Run past the end to collect the last acks, bounded.
       std::thread runner([&] { io.run_for(std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds + 3))); });
       runner.join();
-      peak_kb = server.PeakKb();
-      // Let the feed finish what it was given, then weigh its engines' CPU
-      // against the whole server's: ingest, storage, feed and maps.
-      for (int k = 0; k < 100 && server.Metric("sonomap_map_lag_items") > 0; ++k)
-        std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      engine_share = server.Metric("sonomap_map_engine_cpu_seconds_total") / std::max(server.CpuSeconds(), 1e-9);
+      if (server) {
+        peak_kb = server->PeakKb();
+        // Let the feed finish what it was given, then weigh its engines' CPU
+        // against the whole server's: ingest, storage, feed and maps.
+        for (int k = 0; k < 100 && server->Metric("sonomap_map_lag_items") > 0; ++k)
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        engine_share = server->Metric("sonomap_map_engine_cpu_seconds_total") / std::max(server->CpuSeconds(), 1e-9);
+      }
       sent = shared.sent;
       acked = shared.acked;
       errors = shared.errors;
       wire = shared.wire_bytes;
       auto& l = shared.latencies_ms;
-      std::sort(l.begin(), l.end());
-      if (!l.empty()) {
-        p50 = l[l.size() / 2];
-        p99 = l[std::min(l.size() - 1, static_cast<size_t>(0.99 * static_cast<double>(l.size())))];
-        worst = l.back();
-      }
+      p50 = Percentile(l, 0.5);
+      p99 = Percentile(l, 0.99);
+      worst = l.empty() ? 0 : l.back();
       // Over the span actually used: first frame sent to last ack.
       const double span = std::chrono::duration<double>(shared.last_ack - shared.first_send).count();
       rate = span > 0 ? static_cast<double>(acked) / span : 0.0;
     }
-    uintmax_t db_bytes = 0;
-    for (const auto& e : fs::directory_iterator(dir)) db_bytes += e.file_size();
-    std::printf("%6d %10llu %12.0f %9.1f %9.1f %9.1f %11zu %10.0f %12.1f %9.1f %7llu\n", n, static_cast<unsigned long long>(sent),
-                rate, p50, p99, worst, wire, acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0,
-                static_cast<double>(peak_kb) / 1024.0, 100.0 * engine_share, static_cast<unsigned long long>(errors));
+    char db_text[32] = "-", mem_text[32] = "-", engine_text[32] = "-";
+    if (!external) {
+      uintmax_t db_bytes = 0;
+      for (const auto& e : fs::directory_iterator(dir)) db_bytes += e.file_size();
+      std::snprintf(db_text, sizeof db_text, "%.0f", acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0);
+      std::snprintf(mem_text, sizeof mem_text, "%.1f", static_cast<double>(peak_kb) / 1024.0);
+      std::snprintf(engine_text, sizeof engine_text, "%.1f", 100.0 * engine_share);
+      fs::remove_all(dir);
+    }
+    std::printf("%6d %10llu %10llu %12.0f %9.1f %9.1f %9.1f %11zu %10s %12s %9s %7llu", n, static_cast<unsigned long long>(sent),
+                static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, wire, db_text, mem_text, engine_text,
+                static_cast<unsigned long long>(errors));
+    if (viewers > 0)
+      std::printf(" %8d %9llu %12.1f %12.1f %9llu", viewers, static_cast<unsigned long long>(shared.viewer_deltas),
+                  Percentile(shared.viewer_lag_ms, 0.5), Percentile(shared.viewer_lag_ms, 0.99),
+                  static_cast<unsigned long long>(shared.viewer_errors));
+    std::printf("\n");
     std::fflush(stdout);
-    fs::remove_all(dir);
   }
-  std::printf("targets: >= 2000 durable frames/s at 200 robots; p99 <= 50 ms at 50 robots; engine_%% (the mapping\n"
-              "engines' CPU over the server's, in the same run) < 50\n");
+  if (!external)
+    std::printf("targets: >= 2000 durable frames/s at 200 robots; p99 <= 50 ms at 50 robots; engine_%% (the mapping\n"
+                "engines' CPU over the server's, in the same run) < 50\n");
   return 0;
 }

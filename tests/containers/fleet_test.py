@@ -2,7 +2,8 @@
 """The fleet in real containers (Podman): the server's container and three
 agents, each in its own container on a container network, talking over real
 addresses, streaming three scenarios of one room to one site with auth on.
-Faults while they stream: one agent's network is cut for 10 s, the server
+Faults while they stream: one agent's link gets latency and loss (tc netem,
+where the kernel has it), another's network is cut for 10 s, the server
 is killed (SIGKILL) twice and started again on its volume, and an agent's
 container is killed and started again on its spool volume. Then,
 from the host over the published port: every session closed with every
@@ -135,6 +136,16 @@ def main():
         wait("three sessions", lambda: len(json.loads(get(port, "/api/v1/sites/room/sessions")[1])) == 3, 60)
         check(True, "three agents in their own containers reach the server by its name on the network")
 
+        # r3's link gets latency and loss (tc netem in its container's network
+        # namespace, from the host) where the kernel has netem.
+        pid = podman("inspect", "-f", "{{.State.Pid}}", agents["r3"])
+        netem = subprocess.run(["nsenter", "-t", pid, "-n", "tc", "qdisc", "add", "dev", "eth0", "root", "netem",
+                                "delay", "60ms", "20ms", "loss", "3%"], capture_output=True, text=True)
+        if netem.returncode == 0:
+            check(True, "r3's link: 60 ± 20 ms of latency and 3 % loss (tc netem) for the rest of its session")
+        else:
+            print(f"skip latency and loss: tc netem: {netem.stderr.strip() or netem.returncode} (this kernel has no netem)",
+                  flush=True)
         time.sleep(5)
         podman("network", "disconnect", net, agents["r1"])
         time.sleep(10)

@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""The server's database volume fills up, in real containers: the server's
+volume is a tmpfs of 2 MB on the host, an agent in its own container streams
+a minute of frames (about 7 MB) to it. While the disk is full the server says
+so (its log, and /api/v1/health answers storage_failing), refuses the
+frames it cannot store, and the agent keeps them in its spool and retries.
+Then the tmpfs is grown, as an operator would free space: ingest resumes by
+itself, every frame the agent made is stored once, and after the server
+stops, SQLite's integrity check passes on the file. Standard library only.
+
+  tests/containers/disk_full_test.py [--build build]
+
+Exits 77 (skipped) with one line when Podman cannot run here, or a tmpfs
+cannot be mounted (not root).
+"""
+
+import argparse
+import json
+import os
+import re
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.error
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import fleet_test  # noqa: E402  (its podman, logs, get, check and wait helpers)
+from fleet_test import check, get, podman, wait  # noqa: E402
+
+REPO = fleet_test.REPO
+TOKENS = {"r1": "full-agent-r1-0123456789abcdef", "admin": "full-admin-0123456789abcdef"}
+IMAGE_UID = 10001  # the image's sonomap user (deploy/Containerfile)
+
+
+def health(port):
+    try:
+        return json.loads(get(port, "/api/v1/health", token="")[1])
+    except urllib.error.HTTPError as e:
+        return json.loads(e.read())
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--build", default=os.path.join(REPO, "build"))
+    args = parser.parse_args()
+    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
+        print(f"disk_full_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
+        return 1
+    setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
+    if setup.returncode != 0:
+        print(f"SKIP: {setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]}")
+        return 77
+    tmp = tempfile.mkdtemp(prefix="sonomap-full-")
+    data = os.path.join(tmp, "data")
+    os.makedirs(data)
+    mount = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m,mode=0755", "tmpfs", data], capture_output=True, text=True)
+    if mount.returncode != 0:
+        print(f"SKIP: cannot mount a tmpfs for the database volume: {mount.stderr.strip()}")
+        return 77
+    started = time.monotonic()
+    tag = f"sonomap-full-{os.getpid()}"
+    net, server, agent, spool = f"{tag}-net", f"{tag}-server", f"{tag}-r1", f"{tag}-spool"
+    try:
+        os.chown(data, IMAGE_UID, IMAGE_UID)
+        podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
+               "--target", "runtime-prebuilt", "-t", fleet_test.IMAGE, REPO, timeout=1800)
+        auth = os.path.join(tmp, "auth")
+        with open(auth, "w") as f:
+            f.write(f"{TOKENS['r1']} agent r1\n{TOKENS['admin']} admin\n")
+        os.chmod(auth, 0o644)
+        os.chmod(tmp, 0o755)
+        podman("network", "create", net)
+        podman("volume", "create", spool)
+        port = fleet_test.free_port()
+        podman("run", "-d", "--name", server, "--network", net, "--network-alias", "server", "-p", f"127.0.0.1:{port}:8080",
+               "-v", f"{data}:/var/lib/sonomap", "-v", f"{auth}:/etc/sonomap/auth:ro", fleet_test.IMAGE)
+        wait("the server's health", lambda: health(port)["status"] == "ok", 60)
+        podman("run", "-d", "--name", agent, "--network", net, "-v", f"{spool}:/var/lib/sonomap",
+               "-e", f"SONOMAP_TOKEN={TOKENS['r1']}", fleet_test.IMAGE, "agent", "simulate", "--scenario",
+               "/usr/share/sonomap/scenarios/room-1src.json", "--duration", "60", "--server", "ws://server:8080",
+               "--site", "full", "--robot", "r1", "--spool", "/var/lib/sonomap/spool.db")
+
+        wait("the disk to fill", lambda: health(port)["status"] == "storage_failing", 120)
+        said = health(port)
+        server_log = fleet_test.logs(server)
+        check("database or disk is full" in server_log,
+              f"the server says why: {[l for l in server_log.splitlines() if 'full' in l][:1]}")
+        check(said["status"] == "storage_failing" and "disk is full" in said["detail"], f"/api/v1/health answers {said}")
+        time.sleep(4)
+        agent_log = fleet_test.logs(agent)
+        spooled = re.findall(r"(\d+) frames spooled", agent_log)
+        running = podman("inspect", "-f", "{{.State.Running}}", agent) == "true"
+        check(running and spooled, f"the agent keeps its frames and retries ({spooled[-1] if spooled else '?'} spooled, running: {running})")
+        stored_while_full = sum(s["frame_count"] for s in json.loads(get(port, "/api/v1/sites/full/sessions", TOKENS["admin"])[1]))
+
+        # Space again: ingest resumes with no restart of anything.
+        subprocess.run(["mount", "-o", "remount,size=64m", data], check=True)
+        rc = int(podman("wait", agent, timeout=300) or 1)
+        made = re.findall(r"(\d+) frames from", fleet_test.logs(agent))
+        sent = int(made[-1]) if made else None
+        check(rc == 0 and sent, f"with space again the agent finishes by itself: exit {rc}, {sent} frames")
+        wait("the server's health again", lambda: health(port)["status"] == "ok", 60)
+        check(True, "/api/v1/health answers ok again")
+        sessions = json.loads(get(port, "/api/v1/sites/full/sessions", TOKENS["admin"])[1])
+        check(len(sessions) == 1 and sessions[0]["frame_count"] == sent and sessions[0]["status"] == "closed",
+              f"every frame is stored once: sent {sent}, stored {[s['frame_count'] for s in sessions]} "
+              f"({stored_while_full} before the disk had room again)")
+        podman("stop", "-t", "30", server)
+        db = sqlite3.connect(os.path.join(data, "sonomap.db"))
+        integrity = db.execute("PRAGMA integrity_check").fetchone()[0]
+        frames = db.execute("SELECT COUNT(*) FROM frames").fetchone()[0]
+        db.close()
+        check(integrity == "ok" and frames == sent, f"PRAGMA integrity_check: {integrity}; {frames} frames in the file")
+    except Exception:
+        for name in (server, agent):
+            print(f"--- podman logs {name} (last lines)")
+            print("\n".join(fleet_test.logs(name).splitlines()[-8:]))
+        raise
+    finally:
+        for name in (agent, server):
+            podman("rm", "-f", name, check_rc=False)
+        podman("volume", "rm", "-f", spool, check_rc=False)
+        podman("network", "rm", "-f", net, check_rc=False)
+        subprocess.run(["umount", data], capture_output=True)
+    print(f"disk-full test: {time.monotonic() - started:.0f} s in all")
+    if fleet_test.failures:
+        print(f"{len(fleet_test.failures)} check(s) failed")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
