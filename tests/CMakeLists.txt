@@ -23,7 +23,11 @@ sonomap_test(proto_test
 
 add_subdirectory(unit/sim)
 sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)
-add_subdirectory(bench)
+# Benchmarks measure the release build; under the sanitizers they would
+# measure the sanitizers, so that build skips them.
+if(NOT SONOMAP_SANITIZE)
+  add_subdirectory(bench)
+endif()
 sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim)
 sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames sonomap_sim)
 add_subdirectory(integration)

@@ -108,8 +108,6 @@ void AgentSession::OnReadSome(beast::error_code ec, size_t bytes) {
   shared_.message_memory.Give(charged_);
   charged_ = 0;
   OnRead(ec);
-  // A map-sized Hello must not keep its buffer for the session's life.
-  if (buffer_.capacity() > 1024 * 1024) buffer_.shrink_to_fit();
 }
 
 void AgentSession::OnRead(beast::error_code ec) {
@@ -126,6 +124,9 @@ void AgentSession::OnRead(beast::error_code ec) {
   v1::AgentMessage message;
   const bool parsed = ws_.got_binary() && message.ParseFromArray(buffer_.data().data(), static_cast<int>(buffer_.size()));
   buffer_.consume(buffer_.size());
+  // A map-sized Hello must not keep its buffer for the session's life (and
+  // only here, before the next read points into it).
+  if (buffer_.capacity() > 1024 * 1024) buffer_.shrink_to_fit();
   if (!parsed) {
     ++shared_.metrics.bad_messages;
     return Fail(v1::Error::CODE_BAD_MESSAGE, "expected a binary sonomap.v1.AgentMessage");
