@@ -21,8 +21,9 @@ $(BUILD)/build.ninja $(BUILD)/Makefile: | deps
 build: deps $(BUILD)/build.ninja
 	cmake --build $(BUILD) -j $(JOBS)
 
-# -g1 and -gline-tables-only: the line tables a sanitizer's or fuzzer's stack
-# trace needs, without the full debug information (a fifth less compile time).
+# -g1: the line tables a sanitizer's stack trace needs, without the full
+# debug information (a fifth less compile time). RelWithAsserts (the release
+# and fuzz builds) is -O2 -g1 already.
 build-asan: deps
 	cmake -S . -B $(ASAN_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=Debug -DSONOMAP_SANITIZE=ON -DSONOMAP_WEB=OFF \
 	  -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1"
@@ -44,7 +45,7 @@ test-asan: build-asan
 # FUZZ_SECONDS each in `make fuzz`.
 build-fuzz: deps
 	CC=clang CXX=clang++ cmake -S . -B $(FUZZ_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithAsserts -DSONOMAP_FUZZ=ON \
-	  -DSONOMAP_WEB=OFF -DCMAKE_CXX_FLAGS_RELWITHASSERTS="-O1 -gline-tables-only"
+	  -DSONOMAP_WEB=OFF
 	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_frame fuzz_rest fuzz_scenario fuzz_recording
 
 test-fuzz: build-fuzz

@@ -5,8 +5,9 @@ a minute of frames (about 7 MB) to it. While the disk is full the server says
 so (its log, and /api/v1/health answers storage_failing), refuses the
 frames it cannot store, and the agent keeps them in its spool and retries.
 Then the tmpfs is grown, as an operator would free space: ingest resumes by
-itself, every frame the agent made is stored once, and after the server
-stops, SQLite's integrity check passes on the file. Standard library only.
+itself, every frame the agent made is stored once, the live map equals a
+rebuild from the stored frames, and after the server stops, SQLite's
+integrity check passes on the file. Standard library only.
 
   tests/containers/disk_full_test.py [--build build]
 
@@ -107,6 +108,15 @@ def main():
         check(len(sessions) == 1 and sessions[0]["frame_count"] == sent and sessions[0]["status"] == "closed",
               f"every frame is stored once: sent {sent}, stored {[s['frame_count'] for s in sessions]} "
               f"({stored_while_full} before the disk had room again)")
+        # The map made live through the fault equals one made again from the stored frames.
+        before = {m: get(port, f"/api/v1/sites/full/sources?method={m}", TOKENS["admin"])[1] for m in ("intensity", "raytrace")}
+        _, job = get(port, "/api/v1/sites/full/rebuild", TOKENS["admin"], method="POST", body=b"{}")
+        job_id = json.loads(job)["id"]
+        wait("the rebuild", lambda: json.loads(get(port, f"/api/v1/jobs/{job_id}", TOKENS["admin"])[1])["state"] == "done", 300)
+        after = {m: get(port, f"/api/v1/sites/full/sources?method={m}", TOKENS["admin"])[1] for m in ("intensity", "raytrace")}
+        check(before == after and json.loads(after["intensity"]),
+              f"the live map equals a rebuild from the stored frames ({len(json.loads(after['intensity']))} intensity, "
+              f"{len(json.loads(after['raytrace']))} raytrace sources)")
         podman("stop", "-t", "30", server)
         db = sqlite3.connect(os.path.join(data, "sonomap.db"))
         integrity = db.execute("PRAGMA integrity_check").fetchone()[0]

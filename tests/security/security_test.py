@@ -15,6 +15,7 @@ import http.client
 import json
 import os
 import socket
+import subprocess
 import sys
 import tempfile
 import time
@@ -216,6 +217,12 @@ def main():
             out = harness.run_agent(args.build, server, harness.scenario_path("room-1src"), "lab", "r1",
                                     os.path.join(tmp, "spool.db"), duration=3, extra=("--token", TOKENS["agent"]))
             check("closed with" in out, "an agent with its token streams a session")
+            other = subprocess.run([harness.binary(args.build, "sonomap-agent"), "simulate", "--scenario",
+                                    harness.scenario_path("room-1src"), "--duration", "1", "--server", server.ws_url,
+                                    "--site", "lab", "--robot", "r2", "--token", TOKENS["agent"], "--quiet",
+                                    "--spool", os.path.join(tmp, "spool-r2.db")], capture_output=True, text=True, timeout=120)
+            check(other.returncode == 1 and 'may not speak for robot "r2"' in other.stderr,
+                  f"r1's agent token cannot stream as r2: {other.stderr.strip()!r}")
             doc = json.loads(request(port, "GET", "/api/v1/openapi.json", TOKENS["viewer"])[1])
             fill = {"{site}": "lab", "{id}": "1", "{layer}": "intensity"}
             routes = 0
