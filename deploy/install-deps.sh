@@ -2,8 +2,8 @@
 # Installs exactly the Debian 12 packages Sonomap needs to build, test and run.
 # Idempotent and quiet when everything is already there; used by the Makefile,
 # by .ci/run and by the container image (`--no-browser`: without the browser
-# the viewer's tests need, for images that only build). Needs root (or sudo)
-# only when something is missing.
+# the viewer's tests need and the fuzzing toolchain, for images that only
+# build). Needs root (or sudo) only when something is missing.
 set -euo pipefail
 
 packages=(
@@ -27,7 +27,12 @@ packages=(
   chromium
 )
 if [[ ${1:-} == --no-browser ]]; then
-  packages=("${packages[@]/chromium/}")
+  # An image that only builds: no browser for the viewer's tests, no fuzzing toolchain.
+  keep=()
+  for p in "${packages[@]}"; do
+    case $p in chromium | clang | libclang-rt-14-dev) ;; *) keep+=("$p") ;; esac
+  done
+  packages=("${keep[@]}")
 fi
 # The viewer is built with Node.js and npm: Debian's unless the machine has its own.
 command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)

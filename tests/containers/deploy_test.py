@@ -27,7 +27,6 @@ import ssl
 import subprocess
 import sys
 import tempfile
-import time
 import urllib.error
 import urllib.request
 
@@ -51,16 +50,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--build", default=os.path.join(REPO, "build"))
     parser.parse_args()
-    setup = subprocess.run(["bash", os.path.join(DEPLOY, "containers-setup.sh")], capture_output=True, text=True)
-    if setup.returncode != 0:
-        print(f"SKIP: {(setup.stdout.strip().splitlines() or [setup.stderr.strip()])[-1]}")
+    if (missing := fleet_test.podman_missing()):
+        print(f"SKIP: {missing}")
         return 77
     with socket.socket() as s:
         if s.connect_ex(("127.0.0.1", 8080)) == 0:
             print("SKIP: 127.0.0.1:8080 is in use; the manifests publish it")
             return 77
-    fleet_test.podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
-                      "--target", "runtime-prebuilt", "-t", "localhost/sonomap:latest", REPO, timeout=1800)
+    fleet_test.build_image("localhost/sonomap:latest")
     compose = ["podman-compose", "-f", os.path.join(DEPLOY, "compose.yaml")]
     try:
         subprocess.run([*compose, "up", "-d"], capture_output=True, text=True, check=True, timeout=300)
@@ -115,10 +112,7 @@ def main():
             fleet_test.check(probe.returncode == 0, f"tls: the image's HEALTHCHECK passes over TLS ({probe.returncode} {probe.stdout.strip()})")
         finally:
             fleet_test.podman("rm", "-f", "-v", "sonomap-tls", check_rc=False, timeout=120)
-    if fleet_test.failures:
-        print(f"{len(fleet_test.failures)} check(s) failed")
-        return 1
-    return 0
+    return fleet_test.result()
 
 
 if __name__ == "__main__":

@@ -49,9 +49,8 @@ def main():
     if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
         print(f"disk_full_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
         return 1
-    setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
-    if setup.returncode != 0:
-        print(f"SKIP: {setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]}")
+    if (missing := fleet_test.podman_missing()):
+        print(f"SKIP: {missing}")
         return 77
     tmp = tempfile.mkdtemp(prefix="sonomap-full-")
     data = os.path.join(tmp, "data")
@@ -65,8 +64,7 @@ def main():
     net, server, agent, spool = f"{tag}-net", f"{tag}-server", f"{tag}-r1", f"{tag}-spool"
     try:
         os.chown(data, IMAGE_UID, IMAGE_UID)
-        podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
-               "--target", "runtime-prebuilt", "-t", fleet_test.IMAGE, REPO, timeout=1800)
+        fleet_test.build_image()
         auth = os.path.join(tmp, "auth")
         with open(auth, "w") as f:
             f.write(f"{TOKENS['r1']} agent r1\n{TOKENS['admin']} admin\n")
@@ -124,9 +122,7 @@ def main():
         db.close()
         check(integrity == "ok" and frames == sent, f"PRAGMA integrity_check: {integrity}; {frames} frames in the file")
     except Exception:
-        for name in (server, agent):
-            print(f"--- podman logs {name} (last lines)")
-            print("\n".join(fleet_test.logs(name).splitlines()[-8:]))
+        fleet_test.print_logs([server, agent])
         raise
     finally:
         for name in (agent, server):
@@ -135,10 +131,7 @@ def main():
         podman("network", "rm", "-f", net, check_rc=False)
         subprocess.run(["umount", data], capture_output=True)
     print(f"disk-full test: {time.monotonic() - started:.0f} s in all")
-    if fleet_test.failures:
-        print(f"{len(fleet_test.failures)} check(s) failed")
-        return 1
-    return 0
+    return fleet_test.result()
 
 
 if __name__ == "__main__":

@@ -77,6 +77,35 @@ def wait(what, predicate, timeout_s, every_s=0.5):
     raise RuntimeError(f"timed out after {timeout_s} s waiting for {what} (last: {last})")
 
 
+def podman_missing():
+    """Why Podman cannot run here (the set-up's last line), or None once it is set up."""
+    setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
+    if setup.returncode == 0:
+        return None
+    return setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]
+
+
+def build_image(tag=IMAGE):
+    """The image from this host's build (--target runtime-prebuilt); the layers are cached between runs."""
+    podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
+           "--target", "runtime-prebuilt", "-t", tag, REPO, timeout=1800)
+
+
+def print_logs(names):
+    """What the containers said, for whoever reads a failure."""
+    for name in names:
+        print(f"--- podman logs {name} (last lines)")
+        print("\n".join(logs(name).splitlines()[-8:]))
+
+
+def result():
+    """The exit code: 1 when a check failed."""
+    if failures:
+        print(f"{len(failures)} check(s) failed")
+        return 1
+    return 0
+
+
 def healthy(port):
     status, _ = get(port, "/api/v1/health", token="")
     return status == 200
@@ -90,13 +119,11 @@ def main():
         print(f"fleet_test: the image takes its binaries from {REPO}/build (deploy/Containerfile, --target runtime-prebuilt); "
               f"got --build {args.build}")
         return 1
-    setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
-    if setup.returncode != 0:
-        print(f"SKIP: {setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]}")
+    if (missing := podman_missing()):
+        print(f"SKIP: {missing}")
         return 77
     started = time.monotonic()
-    podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
-           "--target", "runtime-prebuilt", "-t", IMAGE, REPO, timeout=1800)
+    build_image()
     print(f"image built in {time.monotonic() - started:.0f} s (cached layers reused)", flush=True)
 
     tag = f"sonomap-fleet-{os.getpid()}"
@@ -193,10 +220,7 @@ def main():
         events = [json.loads(l) for l in logs(server).splitlines() if l.startswith("{")]
         check(any(e.get("event") == "listening" for e in events), f"the server logs JSON events ({len(events)} lines)")
     except Exception:
-        # What the containers said, for whoever reads the failure.
-        for name in [server, *agents.values()]:
-            print(f"--- podman logs {name} (last lines)")
-            print("\n".join(logs(name).splitlines()[-8:]))
+        print_logs([server, *agents.values()])
         raise
     finally:
         for name in [*agents.values(), server]:
@@ -205,10 +229,7 @@ def main():
             podman("volume", "rm", "-f", v, check_rc=False)
         podman("network", "rm", "-f", net, check_rc=False)
     print(f"fleet test: {time.monotonic() - started:.0f} s in all")
-    if failures:
-        print(f"{len(failures)} check(s) failed")
-        return 1
-    return 0
+    return result()
 
 
 def free_port():

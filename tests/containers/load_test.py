@@ -14,7 +14,6 @@ Exits 77 (skipped) with one line when Podman cannot run here.
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -37,13 +36,11 @@ def main():
     if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
         print(f"load_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
         return 1
-    setup = subprocess.run(["bash", os.path.join(REPO, "deploy", "containers-setup.sh")], capture_output=True, text=True)
-    if setup.returncode != 0:
-        print(f"SKIP: {setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]}")
+    if (missing := fleet_test.podman_missing()):
+        print(f"SKIP: {missing}")
         return 77
     started = time.monotonic()
-    podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
-           "--target", "runtime-prebuilt", "-t", fleet_test.IMAGE, REPO, timeout=1800)
+    fleet_test.build_image()
     tag = f"sonomap-load-{os.getpid()}"
     net, server, load, volume = f"{tag}-net", f"{tag}-server", f"{tag}-generator", f"{tag}-data"
     tmp = tempfile.mkdtemp(prefix="sonomap-load-")
@@ -79,9 +76,7 @@ def main():
         print(f"load: {row['durable/s']} durable frames/s, ack p50 {row['p50_ms']} ms, p99 {row['p99_ms']} ms, "
               f"max {row['max_ms']} ms; viewer lag p50 {row['lag_p50_ms']} ms, p99 {row['lag_p99_ms']} ms", flush=True)
     except Exception:
-        for name in (server, load):
-            print(f"--- podman logs {name} (last lines)")
-            print("\n".join(fleet_test.logs(name).splitlines()[-8:]))
+        fleet_test.print_logs([server, load])
         raise
     finally:
         for name in (load, server):
@@ -89,10 +84,7 @@ def main():
         podman("volume", "rm", "-f", volume, check_rc=False)
         podman("network", "rm", "-f", net, check_rc=False)
     print(f"load test: {time.monotonic() - started:.0f} s in all")
-    if fleet_test.failures:
-        print(f"{len(fleet_test.failures)} check(s) failed")
-        return 1
-    return 0
+    return fleet_test.result()
 
 
 if __name__ == "__main__":
