@@ -263,7 +263,7 @@ int main(int argc, char** argv) {
     auto context = sonomap::net::ServerTlsContext(*tls_cert, *tls_key);
     if (!context.ok()) return Fail(from("tls-cert") + context.message(), 2);
     tls = std::move(context).value();
-  } else if (args->Has("auth") && !sonomap::net::IsLoopback(options.host) && !args->Has("insecure")) {
+  } else if (auth.enabled() && !sonomap::net::IsLoopback(options.host) && !args->Has("insecure")) {
     return Fail("refusing --auth on " + options.host +
                     " without TLS: tokens and sign-in cookies would cross the network in the clear; give --tls-cert "
                     "and --tls-key, or --insecure when a proxy in front of the server terminates TLS",

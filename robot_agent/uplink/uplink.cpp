@@ -131,7 +131,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
       }
       return ok;
     });
-    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
+    beast::get_lowest_layer(ws_).expires_after(kLinkTimeout);
     tls.async_handshake(asio::ssl::stream_base::client,
                         beast::bind_front_handler(&Connection::OnTlsHandshake, shared_from_this()));
   }

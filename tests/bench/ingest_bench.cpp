@@ -45,6 +45,7 @@
 
 #include <boost/beast/http.hpp>
 
+#include "common/cli.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/viewer.pb.h"
 
@@ -378,38 +379,46 @@ struct ServerProcess {
   }
 };
 
+const std::vector<sonomap::CliOption> kOptions = {
+    {"server", "HOST:PORT", "drive this running server instead of starting one", ""},
+    {"token", "T", "with --server: the token (an admin's, to stream as every robot)", "none"},
+    {"viewers", "N", "with --server: /ws/viewer subscriptions to the robots' site, whose lag is reported", "0"},
+    {"help", "", "print this help and exit", ""},
+};
+
+void PrintHelp() {
+  std::printf("usage: sonomap-bench-ingest [options] [SECONDS] [ROBOTS ...]\n\n"
+              "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz for SECONDS\n"
+              "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n\n"
+              "options:\n%s",
+              sonomap::FormatOptions(kOptions).c_str());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
-    std::printf("usage: sonomap-bench-ingest [--server HOST:PORT [--token T] [--viewers N]] [SECONDS] [ROBOTS ...]\n\n"
-                "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz for SECONDS\n"
-                "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n"
-                "--server drives a running server instead (its token: an admin's, to stream as every robot), with\n"
-                "--viewers N /ws/viewer subscriptions to the robots' site, whose lag is reported.\n");
+  if (argc > 1 && std::string(argv[1]) == "-h") {
+    PrintHelp();
     return 0;
   }
-  std::string server_address, token;
-  int viewers = 0;
-  std::vector<std::string> positional;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if ((a == "--server" || a == "--token" || a == "--viewers") && i + 1 < argc) {
-      const std::string v = argv[++i];
-      if (a == "--server") server_address = v;
-      if (a == "--token") token = v;
-      if (a == "--viewers") {
-        char* end = nullptr;
-        viewers = static_cast<int>(std::strtol(v.c_str(), &end, 10));
-        if (*end != '\0' || viewers < 0 || viewers > 10000) {
-          std::fprintf(stderr, "sonomap-bench-ingest: --viewers: expected a count in [0, 10000], got \"%s\"\n", v.c_str());
-          return 2;
-        }
-      }
-      continue;
-    }
-    positional.push_back(a);
+  auto args = sonomap::CliArgs::Parse(argc, argv, 1, kOptions);
+  if (!args.ok()) {
+    std::fprintf(stderr, "sonomap-bench-ingest: %s\n", args.message().c_str());
+    return 2;
   }
+  if (args->Has("help")) {
+    PrintHelp();
+    return 0;
+  }
+  const std::string server_address = args->GetOr("server", "");
+  const std::string token = args->GetOr("token", "");
+  auto viewer_count = args->GetInt("viewers", 0, 0, 10000);
+  if (!viewer_count.ok()) {
+    std::fprintf(stderr, "sonomap-bench-ingest: %s\n", viewer_count.message().c_str());
+    return 2;
+  }
+  const int viewers = static_cast<int>(*viewer_count);
+  const std::vector<std::string>& positional = args->positional();
   if (viewers > 0 && server_address.empty()) {
     std::fprintf(stderr, "sonomap-bench-ingest: --viewers needs --server\n");
     return 2;
