@@ -22,8 +22,12 @@ struct CliOption {
 
 class CliArgs {
  public:
-  // Parses argv[first..argc) against `options`. Positional arguments are kept.
-  static Result<CliArgs> Parse(int argc, char** argv, int first, const std::vector<CliOption>& options);
+  // Parses argv[first..argc) against `options`. Positional arguments are
+  // kept. An option given twice is an error (one of the two would be
+  // ignored), unless `later_wins`: for settings merged from layers (a
+  // config file, the environment, then the command line).
+  static Result<CliArgs> Parse(int argc, char** argv, int first, const std::vector<CliOption>& options,
+                               bool later_wins = false);
 
   bool Has(const std::string& name) const { return values_.count(name) > 0; }
   std::optional<std::string> Get(const std::string& name) const;

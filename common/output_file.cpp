@@ -36,6 +36,20 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
                        bool replace_recording) {
   if (target.empty()) return Status::Error(what + ": expected a path, got \"\"");
   const fs::path out = Resolved(target);
+  {
+    // An output is renamed into place: onto a device or a FIFO that would
+    // replace the node itself (as root, /dev/full became a file).
+    std::error_code ec;
+    const fs::file_status st = fs::status(target, ec);  // through links
+    if (!ec && fs::exists(st) && !fs::is_regular_file(st) && !fs::is_directory(st)) {
+      const char* kind = fs::is_character_file(st) ? "character device"
+                         : fs::is_block_file(st)   ? "block device"
+                         : fs::is_fifo(st)         ? "FIFO"
+                         : fs::is_socket(st)       ? "socket"
+                                                   : "special file";
+      return Status::Error(what + ": " + target + " is a " + kind + "; outputs are written only as regular files");
+    }
+  }
   for (const std::string& input : inputs) {
     if (input.empty()) continue;
     const fs::path in = Resolved(input);
@@ -67,6 +81,21 @@ Status CheckOutputFile(const std::string& what, const std::string& target, const
   if (fs::is_directory(target, ec)) return Status::Error(what + ": " + target + " is a folder; expected a file name");
   if (!extension.empty() && fs::path(target).extension() != extension)
     return Status::Error(what + ": expected a file name ending in " + extension + ", got " + target);
+  return OkStatus();
+}
+
+Status CheckDistinctOutputs(const std::vector<std::pair<std::string, std::string>>& outputs) {
+  for (size_t i = 0; i < outputs.size(); ++i)
+    for (size_t j = 0; j < i; ++j) {
+      const auto& [flag_a, a] = outputs[j];
+      const auto& [flag_b, b] = outputs[i];
+      if (a.empty() || b.empty()) continue;
+      std::error_code ec;
+      const bool same = Resolved(a) == Resolved(b) || (fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec));
+      if (same)
+        return Status::Error(flag_b + ": " + b + " is the same file as " + flag_a + " " + a +
+                             (flag_a == flag_b ? " (two outputs of one name)" : "") + "; give each output its own path");
+    }
   return OkStatus();
 }
 

@@ -6,6 +6,7 @@
 // only when complete. A killed run leaves at most a ".partial-PID-NAME".
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common/status.h"
@@ -13,7 +14,9 @@
 namespace sonomap {
 
 // Refuses `target` when it is, or is inside, a path that the command reads
-// (`inputs`: files or folders), or when it is an existing recording folder
+// (`inputs`: files or folders), when it is a device, FIFO or socket (an
+// output is renamed into place, which would replace the node), or when it
+// is an existing recording folder
 // (one with meta.json) and `replace_recording` is false. `what` names the
 // flag in the message, e.g. "--out".
 Status CheckOutputPath(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
@@ -23,6 +26,12 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
 // itself, and (when given) it ends in `extension` (".png").
 Status CheckOutputFile(const std::string& what, const std::string& target, const std::vector<std::string>& inputs,
                        const std::string& extension = "");
+
+// Refuses two outputs of one command (or an output and a file it also
+// writes, such as the spool) that are one file: the same path once links
+// are resolved, or the same device and inode. Pairs of (flag, path); empty
+// paths are skipped.
+Status CheckDistinctOutputs(const std::vector<std::pair<std::string, std::string>>& outputs);
 
 // One output being written. Owns the partial path until Commit; the
 // destructor removes whatever is left there (a file or a folder).

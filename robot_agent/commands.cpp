@@ -84,7 +84,10 @@ sim::SimulatorOptions SimOptions(const CliArgs& args, Status& status) {
   else if (args.Has("seed")) options.seed = static_cast<uint64_t>(*seed);
   if (!duration.ok()) status = duration.status();
   else if (args.Has("duration")) {
-    if (*duration <= 0) status = Status::Error("--duration: expected a positive number of seconds, got " + *args.Get("duration"));
+    // A frame is 0.1 s, and its scan needs a window of audio more: anything
+    // shorter writes no frame at all.
+    if (!(*duration >= 0.2))
+      status = Status::Error("--duration: expected at least 0.2 s (one frame and its audio window), got " + *args.Get("duration"));
     options.duration_s = *duration;
   }
   options.force = args.Has("force");
@@ -144,6 +147,8 @@ int RunMap(const CliArgs& args) {
   const std::string png = beside(".png");
   for (const std::string& path : {*out, beside(".pgm"), png})
     if (const Status s = CheckOutputFile("--out", path, {*scenario_path}); !s.ok()) return Fail("map", s.message());
+  if (const Status s = CheckDistinctOutputs({{"--out", *out}, {"--out (its PGM)", beside(".pgm")}, {"--out (its PNG)", png}}); !s.ok())
+    return Fail("map", s.message());
   auto scenario = sim::LoadScenario(*scenario_path);
   if (!scenario.ok()) return Fail("map", scenario.message());
   const sim::World world(*scenario);
@@ -262,6 +267,8 @@ int RunDoa(const CliArgs& args) {
       if (const Status s = CheckOutputFile(std::string("--") + flag, *path, {*dir}, flag == std::string("plot") ? ".png" : "");
           !s.ok())
         return Fail("doa", s.message());
+  if (const Status s = CheckDistinctOutputs({{"--out", args.GetOr("out", "")}, {"--plot", args.GetOr("plot", "")}}); !s.ok())
+    return Fail("doa", s.message());
   FILE* csv = nullptr;
   std::optional<PendingOutput> csv_output;
   if (const auto out = args.Get("out")) {
@@ -424,6 +431,9 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     sinks.push_back(file.get());
   }
   std::unique_ptr<uplink::UplinkSink> link;
+  if (!args.Get("server"))
+    for (const char* flag : {"site", "robot", "spool", "give-up-after", "ca"})
+      if (args.Has(flag)) return Usage(command, std::string("--") + flag + " goes with --server URL (there is no server to stream to)");
   if (const auto url = args.Get("server")) {
     auto link_options = uplink::ParseServerUrl(*url);
     if (!link_options.ok()) return Fail(command, link_options.message());
@@ -435,6 +445,10 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
     for (const auto& [flag, value] : {std::pair{"--site", *site}, {"--robot", *robot}})
       if (!IsValidName(value)) return Fail(command, std::string(flag) + ": expected " + kNameRule + ", got \"" + value + "\"");
     link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
+    // The spool is written too: never an input, a device, or the frames file.
+    if (const Status s = CheckOutputPath("--spool", link_options->spool_path, inputs); !s.ok()) return Fail(command, s.message());
+    if (const Status s = CheckDistinctOutputs({{"--out", args.GetOr("out", "")}, {"--spool", link_options->spool_path}}); !s.ok())
+      return Fail(command, s.message());
     link_options->ca_path = args.GetOr("ca", "");
     auto give_up = args.GetDouble("give-up-after", 0);
     if (!give_up.ok()) return Fail(command, give_up.message());

@@ -10,6 +10,13 @@
 namespace sonomap::sensor {
 
 inline constexpr int kMaxMicrophones = 256;
+// The largest array a robot carries: every microphone within this distance
+// of the array's centroid, metres. (The biggest planar arrays sold are
+// about 0.6 m across; a 2 m aperture leaves room for custom builds.)
+inline constexpr double kMaxArrayRadius = 1.0;
+// Two microphones closer than this are one point, metres (capsules are
+// several millimetres wide).
+inline constexpr double kMinMicrophoneSpacing = 0.001;
 
 struct ArrayGeometry {
   // Robot frame (x forward, y left, z up from the floor), metres. The array's
@@ -18,9 +25,13 @@ struct ArrayGeometry {
   double sample_rate_hz = 0;
 
   size_t channels() const { return microphones.size(); }
-  // At least 2 and at most kMaxMicrophones finite positions, a rate in
-  // [1000, 384000] Hz; the error names the field after `prefix`.
+  // At least 2 and at most kMaxMicrophones finite positions, distinct and
+  // within kMaxArrayRadius of their centroid, a rate in [1000, 384000] Hz;
+  // the error names the field after `prefix`.
   Status Validate(const std::string& prefix = "") const;
+  // The positions alone, for any count (a simulated world may have one
+  // microphone): finite, distinct, within kMaxArrayRadius of their centroid.
+  Status ValidateLayout(const std::string& prefix = "") const;
 };
 
 }  // namespace sonomap::sensor

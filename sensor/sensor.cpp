@@ -8,11 +8,33 @@ Status ArrayGeometry::Validate(const std::string& prefix) const {
   if (microphones.size() < 2 || microphones.size() > static_cast<size_t>(kMaxMicrophones))
     return Status::Error(prefix + "microphones: expected 2 to " + std::to_string(kMaxMicrophones) + ", got " +
                          std::to_string(microphones.size()));
+  SONOMAP_RETURN_IF_ERROR(ValidateLayout(prefix));
+  if (!(sample_rate_hz >= 1000 && sample_rate_hz <= 384000))
+    return Status::Error(prefix + "fs: expected a sampling rate in [1000, 384000] Hz, got " + NumberText(sample_rate_hz));
+  return OkStatus();
+}
+
+Status ArrayGeometry::ValidateLayout(const std::string& prefix) const {
   for (size_t i = 0; i < microphones.size(); ++i)
     if (!microphones[i].allFinite())
       return Status::Error(prefix + "microphones[" + std::to_string(i) + "]: expected finite coordinates");
-  if (!(sample_rate_hz >= 1000 && sample_rate_hz <= 384000))
-    return Status::Error(prefix + "fs: expected a sampling rate in [1000, 384000] Hz, got " + NumberText(sample_rate_hz));
+  if (microphones.empty()) return OkStatus();
+  // A robot's array: every microphone within kMaxArrayRadius of the
+  // centroid, and no two at one point (the steering would count one twice
+  // and the delays between them carry nothing).
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const auto& m : microphones) centre += m;
+  centre /= static_cast<double>(microphones.size());
+  for (size_t i = 0; i < microphones.size(); ++i) {
+    if ((microphones[i] - centre).norm() > kMaxArrayRadius)
+      return Status::Error(prefix + "microphones[" + std::to_string(i) + "]: expected within " + NumberText(kMaxArrayRadius) +
+                           " m of the array's centre, got " + NumberText((microphones[i] - centre).norm()) + " m");
+    for (size_t j = 0; j < i; ++j)
+      if ((microphones[i] - microphones[j]).norm() < kMinMicrophoneSpacing)
+        return Status::Error(prefix + "microphones[" + std::to_string(i) + "]: at the same point as microphones[" +
+                             std::to_string(j) + "] (expected at least " + NumberText(kMinMicrophoneSpacing * 1000) +
+                             " mm apart)");
+  }
   return OkStatus();
 }
 

@@ -13,6 +13,9 @@ namespace {
 
 Status Bad(const std::string& field, const std::string& what) { return Status::Error(field + ": " + what); }
 
+// Coordinates beyond this (metres) are not a building's.
+constexpr double kMaxCoordinate = 1e6;
+
 std::string Num(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%g", v);
@@ -67,12 +70,45 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
   if (f.audio_scans_size() != static_cast<int>(shape.methods.size()))
     return Bad(at + ": audio_scans", "expected " + std::to_string(shape.methods.size()) +
                                          " scans (one per method of the Hello), got " + std::to_string(f.audio_scans_size()));
+  if (f.has_true_pose())
+    for (auto [name, v] : {std::pair{"x", f.true_pose().x()}, {"y", f.true_pose().y()}, {"theta", f.true_pose().theta()}})
+      if (!std::isfinite(v) || std::abs(v) > kMaxCoordinate)
+        return Bad(at + ": true_pose." + name, "expected a finite number within 1e6, got " + Num(v));
+  for (auto [name, v] : {std::pair{"x", pose.x()}, {"y", pose.y()}})
+    if (std::abs(v) > kMaxCoordinate) return Bad(at + ": pose." + name, "expected metres within 1e6, got " + Num(v));
+
+  // Every scan is what the Hello's processing gives: its method, its
+  // azimuths, its band (the STFT bins the session's window and rate select;
+  // a band that changed frame by frame would make the engines recompute
+  // the array's response for every frame), a unit its method can have.
+  const double fs = shape.array.sample_rate_hz;
+  const double bin_hz = fs / shape.processing.WindowSamples(fs);
+  const double band_min = shape.processing.BinMin(fs) * bin_hz, band_max = shape.processing.BinMax(fs) * bin_hz;
+  const auto same_hz = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max(1.0, std::abs(b)); };
   for (int k = 0; k < f.audio_scans_size(); ++k) {
     const auto& a = f.audio_scans(k);
     const std::string scan = at + ": audio_scans[" + std::to_string(k) + "]";
     if (a.method() != shape.methods[static_cast<size_t>(k)])
       return Bad(scan + ".method", "expected " + v1::DoaMethod_Name(shape.methods[static_cast<size_t>(k)]) + " (the Hello's order), got " +
                                        v1::DoaMethod_Name(a.method()));
+    const bool pa2 = a.unit() == v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2;
+    if (!(a.unit() == v1::SCAN_POWER_UNIT_DIMENSIONLESS || (pa2 && a.method() == v1::DOA_METHOD_SRP)))
+      return Bad(scan + ".unit", "expected " + std::string(a.method() == v1::DOA_METHOD_SRP ? "MEAN_SQUARE_PA2 or " : "") +
+                                     "DIMENSIONLESS for " + v1::DoaMethod_Name(a.method()) + ", got " + v1::ScanPowerUnit_Name(a.unit()));
+    if (!same_hz(a.band_min_hz(), band_min) || !same_hz(a.band_max_hz(), band_max))
+      return Bad(scan + ".band_hz", "expected [" + Num(band_min) + ", " + Num(band_max) +
+                                        "] (the bins of the Hello's band, window and rate), got [" + Num(a.band_min_hz()) + ", " +
+                                        Num(a.band_max_hz()) + "]");
+    if (a.window_start_unix_ns() != 0 || a.window_end_unix_ns() != 0) {
+      // The scan's window holds the frame's time (its centre), within the
+      // longest window a scan can have.
+      const int64_t slack = 60'000'000'000;
+      if (!(a.window_start_unix_ns() <= a.window_end_unix_ns() && a.window_start_unix_ns() >= f.time_unix_ns() - slack &&
+            a.window_end_unix_ns() <= f.time_unix_ns() + slack))
+        return Bad(scan + ".window_unix_ns", "expected start <= end around the frame's time " + std::to_string(f.time_unix_ns()) +
+                                                 ", got [" + std::to_string(a.window_start_unix_ns()) + ", " +
+                                                 std::to_string(a.window_end_unix_ns()) + "]");
+    }
     if (static_cast<uint32_t>(a.powers_size()) != shape.azimuths)
       return Bad(scan + ".powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
                                        std::to_string(a.powers_size()));
@@ -85,8 +121,11 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
       return Bad(scan + ".peaks", "expected at most one peak per azimuth, got " + std::to_string(a.peaks_size()));
     for (int i = 0; i < a.peaks_size(); ++i) {
       const auto& p = a.peaks(i);
-      if (!(p.azimuth() >= 0 && p.azimuth() < 2 * M_PI + 1e-9) || !std::isfinite(p.power()) || !std::isfinite(p.width()))
-        return Bad(scan + ".peaks[" + std::to_string(i) + "]", "expected an azimuth in [0, 2 pi) and finite power and width");
+      if (!(p.azimuth() >= 0 && p.azimuth() < 2 * M_PI + 1e-9) || !(std::isfinite(p.power()) && p.power() >= 0) ||
+          !(p.width() >= 0 && p.width() <= 2 * M_PI + 1e-9))
+        return Bad(scan + ".peaks[" + std::to_string(i) + "]",
+                   "expected an azimuth in [0, 2 pi), a finite power >= 0 and a width in [0, 2 pi], got " + Num(p.azimuth()) +
+                       ", " + Num(p.power()) + ", " + Num(p.width()));
     }
   }
 
@@ -96,6 +135,25 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
     size_t k = 0;
     while (k < shape.laser_names.size() && shape.laser_names[k] != l.name()) ++k;
     if (k == shape.laser_names.size()) return Bad(field + ".name", "\"" + l.name() + "\" was not declared in the Hello");
+    // A sweep is of the laser the Hello declared: where it is mounted, its
+    // angles and its range (what the engines trace it with).
+    const sensor::LaserMounting& mounting = shape.lasers[k];
+    const auto near = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max(1.0, std::abs(b)); };
+    if (!near(l.mounting().x(), mounting.pose.x) || !near(l.mounting().y(), mounting.pose.y) ||
+        !near(l.mounting().theta(), mounting.pose.theta))
+      return Bad(field + ".mounting", "expected the Hello's (" + Num(mounting.pose.x) + ", " + Num(mounting.pose.y) + ", " +
+                                          Num(mounting.pose.theta) + "), got (" + Num(l.mounting().x()) + ", " +
+                                          Num(l.mounting().y()) + ", " + Num(l.mounting().theta()) + ")");
+    if (!near(l.angle_min(), mounting.RayAngle(0)) || (mounting.rays > 1 && !near(l.angle_increment(), mounting.AngleIncrement())))
+      return Bad(field + ".angles", "expected angle_min " + Num(mounting.RayAngle(0)) + " and angle_increment " +
+                                        Num(mounting.AngleIncrement()) + " (the Hello's), got " + Num(l.angle_min()) + " and " +
+                                        Num(l.angle_increment()));
+    if (!near(l.range_max(), mounting.max_range))
+      return Bad(field + ".range_max", "expected the Hello's " + Num(mounting.max_range) + ", got " + Num(l.range_max()));
+    // A sweep is matched to the frame by time: within a minute of it.
+    if (l.time_unix_ns() < f.time_unix_ns() - 60'000'000'000 || l.time_unix_ns() > f.time_unix_ns() + 60'000'000'000)
+      return Bad(field + ".time_unix_ns", "expected within 60 s of the frame's " + std::to_string(f.time_unix_ns()) + ", got " +
+                                              std::to_string(l.time_unix_ns()));
     if (static_cast<uint32_t>(l.ranges_size()) != shape.laser_rays[k])
       return Bad(field + ".ranges", "expected " + std::to_string(shape.laser_rays[k]) + " values, got " +
                                         std::to_string(l.ranges_size()));

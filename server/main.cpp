@@ -5,6 +5,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cctype>
@@ -52,6 +53,8 @@ const std::vector<sonomap::CliOption> kOptions = {
                           "(also the TLS handshake's bound)", "30"},
     {"message-memory", "N", "bytes of agent messages being received at once, all connections together; a message that "
                             "would pass it is refused (retried); at least the largest Hello (map) expected", "268435456"},
+    {"max-map-cells", "N", "the largest prior map a new site may bring, in cells (layers, renders and the viewer's snapshot "
+                           "grow with it); 4194304 is a 100 m square at 5 cm", "4194304"},
     {"session-idle-timeout", "S", "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
      "86400"},
     {"viewer-slow-timeout", "S", "close a viewer as too slow when one write to it takes over S seconds", "20"},
@@ -74,6 +77,71 @@ int Fail(const std::string& message, int code = 1) {
   std::fprintf(stderr, "sonomap-server: %s\n", message.c_str());
   return code;
 }
+
+// One server per database: PATH.lock, held with flock for the process's
+// life and removed when it ends, however it ends but a kill (a stale file
+// is harmless: the lock dies with its process). The file is re-checked
+// after locking, so that a server that locked a file another just removed
+// does not believe it holds the lock.
+class DatabaseLock {
+ public:
+  ~DatabaseLock() {
+    if (fd_ < 0) return;
+    if (held_) ::unlink(path_.c_str());  // while still locked: nobody else holds this inode
+    ::close(fd_);
+  }
+  sonomap::Status Take(const std::string& db_path) {
+    path_ = db_path + ".lock";
+    for (int attempt = 0; attempt < 10; ++attempt) {
+      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+      if (fd_ < 0) return sonomap::Status::Error("--db: cannot create the lock file " + path_ + ": " + std::strerror(errno));
+      if (flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+        ::close(fd_);
+        fd_ = -1;
+        return sonomap::Status::Error("--db: " + db_path + " is in use by another sonomap-server (it holds " + path_ + ")");
+      }
+      struct stat locked {}, named {};
+      if (fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_ino == named.st_ino &&
+          locked.st_dev == named.st_dev) {
+        held_ = true;
+        const std::string pid = std::to_string(getpid()) + "\n";
+        if (ftruncate(fd_, 0) != 0 || write(fd_, pid.data(), pid.size()) < 0) {
+          // the pid is for people only; the lock is what counts
+        }
+        return sonomap::OkStatus();
+      }
+      ::close(fd_);  // removed by its last holder meanwhile: take the new one
+      fd_ = -1;
+    }
+    return sonomap::Status::Error("--db: cannot take the lock file " + path_ + " (it keeps being replaced)");
+  }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  bool held_ = false;
+};
+
+// A database file this start created is removed again when the server does
+// not come up (a taken port, a bad certificate): a refused start leaves
+// nothing behind. Dismissed once the server listens.
+class NewDatabaseCleanup {
+ public:
+  explicit NewDatabaseCleanup(std::string db_path) : path_(std::move(db_path)) {
+    std::error_code ec;
+    created_ = !std::filesystem::exists(path_, ec);
+  }
+  ~NewDatabaseCleanup() {
+    if (!created_ || dismissed_) return;
+    std::error_code ec;
+    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path_ + suffix, ec);
+  }
+  void Dismiss() { dismissed_ = true; }
+
+ private:
+  std::string path_;
+  bool created_ = false, dismissed_ = false;
+};
 
 }  // namespace
 
@@ -148,7 +216,11 @@ int main(int argc, char** argv) {
       const std::string at = "--config: " + *config + ": line " + std::to_string(n) + ": ";
       if (line.find('\0') != std::string::npos) return Fail(at + "not a text file", 2);
       if (colon == std::string::npos) return Fail(at + "expected `name: value`", 2);
-      const std::string name = trim(line.substr(0, colon)), value = trim(line.substr(colon + 1));
+      const std::string name = trim(line.substr(0, colon));
+      std::string value = trim(line.substr(colon + 1));
+      // `db: "q.db"` is q.db, as in YAML: the quotes are not part of it.
+      if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') && value.back() == value.front())
+        value = value.substr(1, value.size() - 2);
       if (name == "config" || name == "help" || name == "version") return Fail(at + "\"" + name + "\" cannot be set here", 2);
       if (std::none_of(kOptions.begin(), kOptions.end(), [&](const auto& o) { return o.name == name; }))
         return Fail(at + "unknown setting \"" + name + "\" (the names are those of --help)", 2);
@@ -169,7 +241,7 @@ int main(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) words.push_back(argv[i]);
     std::vector<char*> merged;
     for (auto& w : words) merged.push_back(w.data());
-    auto reparsed = sonomap::CliArgs::Parse(static_cast<int>(merged.size()), merged.data(), 1, kOptions);
+    auto reparsed = sonomap::CliArgs::Parse(static_cast<int>(merged.size()), merged.data(), 1, kOptions, /*later_wins=*/true);
     if (!reparsed.ok()) return Fail((config ? "--config " + *config + " or SONOMAP_*: " : "SONOMAP_*: ") + reparsed.message(), 2);
     args = std::move(reparsed);
   }
@@ -212,6 +284,8 @@ int main(int argc, char** argv) {
   auto message_memory = args->GetInt("message-memory", 256 << 20, 1 << 20, int64_t{1} << 40);
   if (!message_memory.ok()) return Fail(from("message-memory") + message_memory.message(), 2);
   options.message_memory = static_cast<size_t>(*message_memory);
+  auto max_map_cells = args->GetInt("max-map-cells", sonomap::ingest::IngestService::kDefaultMaxMapCells, 1, int64_t{1} << 28);
+  if (!max_map_cells.ok()) return Fail(from("max-map-cells") + max_map_cells.message(), 2);
   auto idle = args->GetDouble("session-idle-timeout", 86400);
   if (!idle.ok()) return Fail(from("session-idle-timeout") + idle.message(), 2);
   if (!(*idle >= 0 && *idle <= 1e8))
@@ -275,16 +349,10 @@ int main(int argc, char** argv) {
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
     return Fail(from("db") + "--db: expected the path of a database file, got \"" + db_path + "\"", 2);
   // One server per database: a second one would interleave commit ids and
-  // race the first one's writer. The lock dies with the process.
-  const std::string lock_path = db_path + ".lock";
-  const int lock_fd = open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (lock_fd < 0) return Fail("--db: cannot create the lock file " + lock_path + ": " + std::strerror(errno));
-  if (flock(lock_fd, LOCK_EX | LOCK_NB) != 0)
-    return Fail("--db: " + db_path + " is in use by another sonomap-server (it holds " + lock_path + ")");
-  const std::string pid = std::to_string(getpid()) + "\n";
-  if (ftruncate(lock_fd, 0) != 0 || write(lock_fd, pid.data(), pid.size()) < 0) {
-    // the pid is for people only; the lock is what counts
-  }
+  // race the first one's writer.
+  DatabaseLock lock;
+  if (const sonomap::Status taken = lock.Take(db_path); !taken.ok()) return Fail(taken.message());
+  NewDatabaseCleanup cleanup(db_path);  // declared before the connections: they close first
   sonomap::storage::DatabaseOptions db_options;
   db_options.synchronous_full = sync == "full";
   auto writer_db = sonomap::storage::Database::Open(db_path, db_options);
@@ -299,6 +367,7 @@ int main(int argc, char** argv) {
   // order, catching up from the stored frames first. The engines arrive with
   // their issues; until then the feed orders session ends and nothing else.
   sonomap::ingest::MapFeedOptions feed_options;
+  feed_options.database_options = db_options;
   feed_options.factory = [](const sonomap::mapping::SiteContext& site) {
     std::vector<std::string> problems;
     auto engines = sonomap::mapping::MakeEngines(site, &problems);
@@ -324,7 +393,26 @@ int main(int argc, char** argv) {
                   "# TYPE sonomap_map_engine_cpu_seconds_total counter\nsonomap_map_engine_cpu_seconds_total %.6f\n",
                   static_cast<long long>(s.lag()), static_cast<unsigned long long>(s.frames_applied),
                   static_cast<unsigned long long>(s.engine_errors), s.engine_cpu_s);
-    return std::string(text);
+    // Per site (each maps on a lane of its own): how far behind, and what it costs.
+    std::string out = text;
+    const auto sites = f->site_stats();
+    if (!sites.empty())
+      out += "# HELP sonomap_map_site_lag_seconds While a site's mapping is behind: the age of the newest frame it applied.\n"
+             "# TYPE sonomap_map_site_lag_seconds gauge\n"
+             "# HELP sonomap_map_site_behind 1 while a site has committed items its mapping has not applied.\n"
+             "# TYPE sonomap_map_site_behind gauge\n"
+             "# HELP sonomap_map_site_engine_cpu_seconds_total CPU time spent in a site's mapping engines.\n"
+             "# TYPE sonomap_map_site_engine_cpu_seconds_total counter\n";
+    for (const auto& site : sites) {
+      char line[512];
+      // Site names are [A-Za-z0-9._-] (common/names.h): nothing to escape in a label.
+      std::snprintf(line, sizeof line,
+                    "sonomap_map_site_lag_seconds{site=\"%s\"} %.3f\nsonomap_map_site_behind{site=\"%s\"} %d\n"
+                    "sonomap_map_site_engine_cpu_seconds_total{site=\"%s\"} %.6f\n",
+                    site.site.c_str(), site.lag_s, site.site.c_str(), site.behind ? 1 : 0, site.site.c_str(), site.engine_cpu_s);
+      out += line;
+    }
+    return out;
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
@@ -346,10 +434,12 @@ int main(int argc, char** argv) {
   (*feed)->SetItemListener([&viewer_hub](const sonomap::ingest::MapFeed::AppliedItem& item) { viewer_hub.OnItem(item); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
+  ingest.set_max_map_cells(static_cast<uint64_t>(*max_map_cells));
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest, std::move(tls));
   server.shared().viewer_hub = &viewer_hub;
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
+  cleanup.Dismiss();
   const bool v6 = options.host.find(':') != std::string::npos;
   const char* scheme = server.shared().tls ? "https" : "http";
   std::printf("listening on %s://%s%s%s:%u\n", scheme, v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);

@@ -47,8 +47,14 @@ inline v1::Hello TestHello(const RobotShape& shape = {}, const std::string& robo
   return h;
 }
 
-// Frame `seq` 100 ms after the previous one; powers rise with the azimuth.
+// Frame `seq` 100 ms after the previous one, as TestHello(shape)'s agent
+// sends it (its band, its lasers' mountings); powers rise with the azimuth.
 inline v1::Frame TestFrame(uint64_t seq, const RobotShape& shape = {}) {
+  const v1::Hello hello = TestHello(shape);
+  const double fs = shape.sample_rate_hz;
+  sensor::ProcessingOptions processing;
+  processing.band_max_hz = hello.processing().band_max_hz();
+  const double bin_hz = fs / processing.WindowSamples(fs);
   v1::Frame f;
   f.set_seq(seq);
   f.set_time_unix_ns(1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * 100'000'000);
@@ -56,11 +62,19 @@ inline v1::Frame TestFrame(uint64_t seq, const RobotShape& shape = {}) {
   for (auto method : shape.methods) {
     auto& a = *f.add_audio_scans();
     a.set_method(sensor::ToProto(method));
+    a.set_unit(v1::SCAN_POWER_UNIT_DIMENSIONLESS);
+    a.set_band_min_hz(processing.BinMin(fs) * bin_hz);
+    a.set_band_max_hz(processing.BinMax(fs) * bin_hz);
     for (int i = 0; i < shape.azimuths; ++i) a.add_powers(1e-4f * static_cast<float>(i + 1));
   }
-  for (const auto& name : shape.lasers) {
+  for (const auto& mounting : hello.lasers()) {
     auto& l = *f.add_lasers();
-    l.set_name(name);
+    l.set_name(mounting.name());
+    *l.mutable_mounting() = mounting.pose();
+    l.set_angle_min(mounting.angle_min());
+    l.set_angle_increment(mounting.angle_increment());
+    l.set_range_max(mounting.range_max());
+    l.set_time_unix_ns(f.time_unix_ns());
     for (int i = 0; i < shape.rays; ++i) l.add_ranges(i == 3 ? std::numeric_limits<float>::infinity() : 2.0f);
   }
   return f;

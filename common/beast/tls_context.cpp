@@ -1,6 +1,8 @@
 #include "common/beast/tls_context.h"
 
+#include <openssl/bio.h>
 #include <openssl/err.h>
+#include <openssl/x509.h>
 
 #include <filesystem>
 
@@ -33,6 +35,9 @@ std::unique_ptr<ssl::context> Base(ssl::context::method method) {
   auto context = std::make_unique<ssl::context>(method);
   context->set_options(ssl::context::default_workarounds | ssl::context::no_sslv2 | ssl::context::no_sslv3 |
                        ssl::context::no_tlsv1 | ssl::context::no_tlsv1_1 | ssl::context::single_dh_use);
+  // TLS 1.2 with forward secrecy and AEAD only (no static RSA, no CBC such
+  // as AES128-SHA); TLS 1.3's suites are all of that kind already.
+  SSL_CTX_set_cipher_list(context->native_handle(), "ECDHE+AESGCM:ECDHE+CHACHA20");
   return context;
 }
 
@@ -56,6 +61,26 @@ Result<std::unique_ptr<ssl::context>> ServerTlsContext(const std::string& cert_p
   if (SSL_CTX_check_private_key(context->native_handle()) != 1) {
     ERR_clear_error();
     return Status::Error("--tls-key " + key_path + mismatch);
+  }
+  // An expired certificate (or one not valid yet) fails every client's
+  // handshake: better one line at start than a server nobody can reach.
+  if (const X509* leaf = SSL_CTX_get0_certificate(context->native_handle())) {
+    const auto when = [](const ASN1_TIME* t) {
+      std::string text = "?";
+      if (BIO* bio = BIO_new(BIO_s_mem())) {
+        if (ASN1_TIME_print(bio, t) == 1) {
+          char buffer[64] = {};
+          const int n = BIO_read(bio, buffer, sizeof buffer - 1);
+          if (n > 0) text.assign(buffer, static_cast<size_t>(n));
+        }
+        BIO_free(bio);
+      }
+      return text;
+    };
+    if (X509_cmp_current_time(X509_get0_notAfter(leaf)) < 0)
+      return Status::Error("--tls-cert " + cert_path + ": the certificate expired on " + when(X509_get0_notAfter(leaf)));
+    if (X509_cmp_current_time(X509_get0_notBefore(leaf)) > 0)
+      return Status::Error("--tls-cert " + cert_path + ": the certificate is not valid before " + when(X509_get0_notBefore(leaf)));
   }
   return context;
 }

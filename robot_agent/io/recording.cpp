@@ -17,6 +17,15 @@
 namespace sonomap::io {
 namespace {
 
+// Why a file did not open: "missing" only when it is not there.
+std::string OpenProblem(const std::filesystem::path& path, int error) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return "missing";
+  if (std::filesystem::is_directory(path, ec)) return "is a folder; expected a file";
+  return std::string("cannot read: ") + std::strerror(error);
+}
+
+
 namespace fs = std::filesystem;
 namespace json = boost::json;
 
@@ -79,8 +88,10 @@ Result<std::vector<sensor::TimedPose>> ReadPoseCsv(const fs::path& path, bool re
   std::vector<sensor::TimedPose> out;
   FILE* f = std::fopen(path.c_str(), "r");
   if (!f) {
-    if (!required) return out;
-    return Status::Error(path.filename().string() + ": missing");
+    const int error = errno;
+    std::error_code ec;
+    if (!required && !fs::exists(path, ec)) return out;
+    return Status::Error(path.filename().string() + ": " + OpenProblem(path, error));
   }
   std::string line;
   const std::vector<std::string> header = {"t", "x", "y", "theta"};
@@ -425,7 +436,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
 
   // meta.json
   std::ifstream meta_file(root / "meta.json");
-  if (!meta_file) return fail("meta.json: missing");
+  if (!meta_file) return fail("meta.json: " + OpenProblem(root / "meta.json", errno));
   std::stringstream text;
   text << meta_file.rdbuf();
   if (const Status s = ReadMeta(text.str(), r->setup_); !s.ok()) return fail("meta.json: " + s.message());
@@ -434,6 +445,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   // audio.wav
   const std::string wav_path = (root / "audio.wav").string();
   if (!fs::exists(wav_path)) return fail("audio.wav: missing");
+  if (fs::is_directory(wav_path)) return fail("audio.wav: is a folder; expected a WAV file");
   SF_INFO info{};
   r->wav_ = sf_open(wav_path.c_str(), SFM_READ, &info);
   if (!r->wav_) return fail(std::string("audio.wav: cannot read: ") + sf_strerror(nullptr));
@@ -478,7 +490,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   for (const auto& l : rm.lasers) {
     const std::string name = LaserFile(l.name);  // meta.json's lasers[].file
     FILE* f = std::fopen((root / name).c_str(), "r");
-    if (!f) return fail(name + ": missing");
+    if (!f) return fail(name + ": " + OpenProblem(root / name, errno));
     std::string line;
     size_t count = 0;
     double last_t = -std::numeric_limits<double>::infinity();

@@ -200,7 +200,8 @@ void ReadArray(Reader& r, const Reader::Object* robot, Scenario& s) {
   if (type == "circular") {
     const long long mics = r.Integer(o, p, "mics", std::nullopt, 1, sensor::kMaxMicrophones);
     const double diameter = r.Number(o, p, "diameter");
-    r.Check(diameter > 0, p + ".diameter", "a positive diameter", diameter);
+    r.Check(diameter >= 0.01 && diameter <= 2 * sensor::kMaxArrayRadius, p + ".diameter",
+            "a diameter in [0.01, " + NumberText(2 * sensor::kMaxArrayRadius) + "] m (a robot's array)", diameter);
     if (r.error()) return;
     for (long long i = 0; i < mics; ++i) {
       const double phi = kTwoPi * static_cast<double>(i) / static_cast<double>(mics);
@@ -220,6 +221,10 @@ void ReadArray(Reader& r, const Reader::Object* robot, Scenario& s) {
   } else {
     r.Fail(p + ".type", "expected one of circular, positions, got \"" + type + "\"");
   }
+  // The layout every array has (distinct microphones, a robot's size), as a
+  // Hello and a recording's meta.json are checked. One microphone is a
+  // world to simulate; the agent's direction finding needs two.
+  if (!r.error()) r.Fail(a.ValidateLayout(p + "."));
 }
 
 void ReadRobot(Reader& r, const Reader::Object* root, Scenario& s) {

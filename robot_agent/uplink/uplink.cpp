@@ -54,6 +54,10 @@ Result<UplinkOptions> ParseServerUrl(const std::string& url) {
   UplinkOptions o;
   o.tls = tls;
   o.host = rest.substr(0, colon);
+  // An IPv6 address is written in brackets (ws://[::1]:8080); it is resolved without them.
+  if (o.host.size() >= 2 && o.host.front() == '[' && o.host.back() == ']') o.host = o.host.substr(1, o.host.size() - 2);
+  if (o.host.empty() || o.host.find_first_of("[]") != std::string::npos)
+    return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
   o.port = static_cast<uint16_t>(port);
   return o;
 }
@@ -163,7 +167,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
       ws_.set_option(websocket::stream_base::decorator([token = token_](websocket::request_type& req) {
         req.set(beast::http::field::authorization, "Bearer " + token);
       }));
-    ws_.async_handshake(upgrade_response_, options_.host + ":" + std::to_string(options_.port), "/ws/agent",
+    const bool v6 = options_.host.find(':') != std::string::npos;
+    ws_.async_handshake(upgrade_response_, (v6 ? "[" + options_.host + "]" : options_.host) + ":" + std::to_string(options_.port), "/ws/agent",
                         beast::bind_front_handler(&Connection::OnHandshake, shared_from_this()));
   }
   void OnHandshake(beast::error_code ec) {

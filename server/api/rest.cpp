@@ -88,8 +88,9 @@ std::vector<std::string> Segments(const std::string& target) {
   return out;
 }
 
-// "a=1&b=2" of a target's query; a key given twice keeps the last.
-std::map<std::string, std::string> ParseQuery(const std::string& target) {
+// "a=1&b=2" of a target's query; `twice` gets a key given twice (which of
+// the two would count is a guess: the request is refused).
+std::map<std::string, std::string> ParseQuery(const std::string& target, std::string& twice) {
   std::map<std::string, std::string> out;
   const auto q = target.find('?');
   if (q == std::string::npos) return out;
@@ -99,7 +100,11 @@ std::map<std::string, std::string> ParseQuery(const std::string& target) {
     const size_t j = std::min(rest.find('&', i), rest.size());
     const std::string pair = rest.substr(i, j - i);
     const auto eq = pair.find('=');
-    if (!pair.empty()) out[pair.substr(0, eq)] = eq == std::string::npos ? "" : pair.substr(eq + 1);
+    if (!pair.empty()) {
+      const std::string key = pair.substr(0, eq);
+      if (out.count(key) && twice.empty()) twice = key;
+      out[key] = eq == std::string::npos ? "" : pair.substr(eq + 1);
+    }
     i = j + 1;
   }
   return out;
@@ -242,7 +247,9 @@ RestResponse RestApi::Handle(const RestRequest& request) {
       &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::Rays,     &RestApi::ExportRos, &RestApi::Rebuild,
       &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
   const auto path = Segments(target);
-  const auto query = ParseQuery(target);
+  std::string twice;
+  const auto query = ParseQuery(target, twice);
+  if (!twice.empty()) return Error(400, "query: \"" + twice + "\" given twice; give it once");
   Captures captures;
   std::string allowed;
   for (size_t i = 0; i < Routes().size(); ++i) {
@@ -727,6 +734,12 @@ RestResponse RestApi::Rays(const RestRequest&, const Captures& captures, const Q
   if (query.count("session")) {
     session = ParseId(query.at("session"));
     if (!session) return Error(400, "session: expected a positive integer, got \"" + query.at("session") + "\"");
+    // As /sources: a session that is not the site's is not found (not an empty list).
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto record = storage::Repository(*db_).GetSession(*session);
+    if (!record.ok()) return StorageError("session " + std::to_string(*session), record.status());
+    if (!*record || (*record)->site != found.site->name)
+      return Error(404, "session: no session " + std::to_string(*session) + " on site \"" + found.site->name + "\"");
   }
   if (!maps_.query) return Error(404, "this server keeps no maps");
   struct Holder {

@@ -2,6 +2,7 @@
 
 #include "common/log.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <limits>
 
@@ -12,6 +13,11 @@ namespace sonomap::ingest {
 
 void IngestService::Open(const v1::Hello& hello, OpenDone done) {
   auto shape = sensor::ValidateHello(hello);
+  if (shape.ok() && hello.has_prior_map() &&
+      uint64_t{hello.prior_map().width()} * hello.prior_map().height() > max_map_cells_)
+    shape = Status::Error("hello.prior_map: " + std::to_string(hello.prior_map().width()) + " x " +
+                          std::to_string(hello.prior_map().height()) + " cells; this server takes at most " +
+                          std::to_string(max_map_cells_) + " (--max-map-cells)");
   if (!shape.ok()) {
     const SessionError e{v1::Error::CODE_BAD_MESSAGE, shape.message()};
     done(nullptr, &e);
@@ -71,6 +77,22 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
       if ((*existing)->robot != hello.robot_id() || (*existing)->site != hello.site())
         return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
                                                          " belongs to another robot or site");
+      // A resume continues the session it opened: its frames are stored and
+      // mapped under the first Hello, so the array, processing and lasers
+      // must be the same.
+      auto first = repo.SessionHello(id);
+      if (!first.ok()) return internal("reading the session's Hello", first.status());
+      v1::Hello was;
+      if (!was.ParseFromString(*first)) return internal("reading the session's Hello", Status::Error("it does not parse"));
+      for (const auto& [field, same] :
+           {std::pair{"array", was.array().SerializeAsString() == hello.array().SerializeAsString()},
+            {"processing", was.processing().SerializeAsString() == hello.processing().SerializeAsString()},
+            {"lasers", was.lasers().size() == hello.lasers().size() &&
+                           std::equal(was.lasers().begin(), was.lasers().end(), hello.lasers().begin(),
+                                      [](const auto& a, const auto& b) { return a.SerializeAsString() == b.SerializeAsString(); })}})
+        if (!same)
+          return fail(v1::Error::CODE_BAD_MESSAGE, std::string("hello.") + field + ": differs from session " + std::to_string(id) +
+                                                       "'s first Hello (a resume continues that session; start a new one)");
       opened.session_id = id;
       if ((*existing)->status == "abandoned") {
         // The server closed it for silence; the robot is back: reopen it, so
@@ -112,7 +134,9 @@ void IngestService::Close(int64_t session_id, int64_t ended_at_ns, CloseDone don
     auto session = repo.GetSession(session_id);
     const int64_t frames = session.ok() && *session ? (*session)->frame_count : 0;
     if (!commit.ok() || !feed_) return done(commit.status(), frames);
-    feed_->WhenApplied(*commit, [done, frames] { done(OkStatus(), frames); });
+    // Its own site's maps only: another site's backlog is not this robot's wait.
+    const int64_t site_id = session.ok() && *session ? (*session)->site_id : 0;
+    feed_->WhenApplied(*commit, site_id, [done, frames] { done(OkStatus(), frames); });
   });
   if (!posted) done(Status::Error("the server is shutting down"), 0);
 }

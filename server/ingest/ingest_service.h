@@ -62,10 +62,15 @@ class IngestService {
   void AbandonIdle(double idle_s, std::vector<int64_t> live, std::function<void(size_t)> done = {});
 
   FrameWriter& writer() { return writer_; }
+  // The largest prior map a new site may bring, in cells (each layer read,
+  // render and viewer snapshot scales with it).
+  static constexpr uint64_t kDefaultMaxMapCells = 4u << 20;  // 2048 x 2048: a 100 m square at 5 cm
+  void set_max_map_cells(uint64_t cells) { max_map_cells_ = cells; }
 
  private:
   FrameWriter& writer_;
   MapFeed* feed_;
+  uint64_t max_map_cells_ = kDefaultMaxMapCells;
 };
 
 }  // namespace sonomap::ingest

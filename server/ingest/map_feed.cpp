@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "common/time.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "sensor/proto_conversions.h"
 #include "server/mapping/map_source_json.h"
@@ -19,31 +20,27 @@ double ThreadCpuSeconds() {
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
   return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
 }
+int64_t NowNs() { return ToUnixNanos(UnixClock::now()); }
+constexpr int64_t kEverything = std::numeric_limits<int64_t>::max();
 }  // namespace
 
 Result<std::unique_ptr<MapFeed>> MapFeed::Start(std::unique_ptr<storage::Database> db, MapFeedOptions options) {
   std::unique_ptr<MapFeed> feed(new MapFeed(std::move(db), std::move(options)));
   auto last = feed->repository_.LastCommitId();
   if (!last.ok()) return last.status();
-  // Where to start: the lowest stored watermark of any engine (every site's
-  // engines are loaded now, so none is missed); with no engines, nothing to do.
-  int64_t start = *last;
+  feed->committed_ = feed->discovered_ = *last;
   if (feed->options_.factory) {
     auto sites = feed->repository_.SitesById();
     if (!sites.ok()) return sites.status();
-    for (const auto& s : *sites) {
-      // One site whose stored map or engine state is unusable must not stop
-      // the server: it gets no maps (said once), the others go on.
-      if (Status loaded = feed->LoadSite(s.id, false); !loaded.ok()) {
-        LogWarn("no_maps", "mapping feed: site \"" + s.name + "\": no maps: " + loaded.message());
-        feed->sites_[s.id] = Site{};
-        continue;
-      }
-      for (int64_t w : feed->sites_[s.id].watermarks) start = std::min(start, w);
-    }
+    std::unique_lock<std::mutex> lock(feed->mutex_);
+    // Every stored site catches up to what is committed, from its own
+    // watermarks; Start returns once each has loaded its stored state, so
+    // the stored sources are served from the first request on.
+    for (const auto& s : *sites) feed->LaneFor(s.id).target = *last;
+    feed->wake_.wait(lock, [&] {
+      return std::all_of(feed->lanes_.begin(), feed->lanes_.end(), [](const auto& l) { return l.second->loaded; });
+    });
   }
-  feed->stats_.committed = *last;
-  feed->stats_.applied = feed->stats_.stored = start;
   feed->thread_ = std::thread([f = feed.get()] { f->Loop(); });
   return feed;
 }
@@ -56,18 +53,21 @@ MapFeed::~MapFeed() { Stop(true); }
 void MapFeed::Notify(int64_t commit_id) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    stats_.committed = std::max(stats_.committed, commit_id);
+    committed_ = std::max(committed_, commit_id);
   }
-  wake_.notify_one();
+  wake_.notify_all();
 }
 
-void MapFeed::WhenApplied(int64_t commit_id, std::function<void()> done) {
+void MapFeed::WhenApplied(int64_t commit_id, std::function<void()> done) { WhenApplied(commit_id, 0, std::move(done)); }
+
+void MapFeed::WhenApplied(int64_t commit_id, int64_t site_id, std::function<void()> done) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    stats_.committed = std::max(stats_.committed, commit_id);
-    waiters_.emplace_back(commit_id, std::move(done));
+    committed_ = std::max(committed_, commit_id);
+    waiters_.push_back({commit_id, site_id, std::move(done)});
+    waiters_changed_ = true;
   }
-  wake_.notify_one();
+  wake_.notify_all();
 }
 
 void MapFeed::Rebuild(int64_t site_id, std::function<void(const Status&)> done) {
@@ -77,9 +77,15 @@ void MapFeed::Rebuild(int64_t site_id, std::function<void(const Status&)> done) 
 void MapFeed::Rebuild(RebuildRequest request) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    rebuilds_.push_back(std::move(request));
+    if (!stopping_ && options_.factory) {
+      Lane& lane = LaneFor(request.site_id);
+      lane.rebuild_requests.push_back(std::move(request));
+      lane.wake.notify_one();
+      return;
+    }
   }
-  wake_.notify_one();
+  if (request.done)
+    request.done(Status::Error(options_.factory ? "the server is stopping" : "this server keeps no maps"));
 }
 
 void MapFeed::SetItemListener(ItemListener listener) {
@@ -90,12 +96,27 @@ void MapFeed::SetItemListener(ItemListener listener) {
 void MapFeed::Stop(bool flush) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (stopping_ && !thread_.joinable()) return;
-    stopping_ = true;
+    if (stopped_) return;
+    stopped_ = stopping_ = true;
     flush_on_stop_ = flush;
   }
-  wake_.notify_one();
+  cancel_rebuilds_ = true;
+  // The dispatcher first: it hands the last commits to their lanes (with
+  // flush) before the lanes are told to end.
+  wake_.notify_all();
   if (thread_.joinable()) thread_.join();
+  std::vector<Lane*> lanes;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    lanes_stopping_ = true;
+    for (auto& [id, lane] : lanes_) {
+      lanes.push_back(lane.get());
+      lane->wake.notify_all();
+    }
+  }
+  for (Lane* lane : lanes)
+    if (lane->thread.joinable()) lane->thread.join();
+  if (flush) AnswerWaiters();
 }
 
 std::optional<mapping::MapSnapshot> MapFeed::Sources(int64_t site_id, const std::string& engine) const {
@@ -111,9 +132,16 @@ bool MapFeed::Query(int64_t site_id, const std::string& engine, EngineQuery fn, 
   {
     std::lock_guard<std::mutex> lock(mutex_);
     if (stopping_) return false;
-    queries_.push_back({site_id, engine, std::move(fn), std::move(done)});
+    if (options_.factory) {
+      Lane& lane = LaneFor(site_id);
+      lane.queries.push_back({engine, std::move(fn), std::move(done)});
+      lane.wake.notify_one();
+    }
   }
-  wake_.notify_one();
+  if (!options_.factory) {  // no engines anywhere
+    fn(nullptr);
+    return true;
+  }
   if (ready.wait_for(timeout) != std::future_status::ready) return false;
   try {
     ready.get();  // a promise dropped unset (the feed ended) throws
@@ -123,17 +151,16 @@ bool MapFeed::Query(int64_t site_id, const std::string& engine, EngineQuery fn, 
   }
 }
 
-void MapFeed::RunQueries() {
+void MapFeed::RunQueries(Lane& lane) {
   std::deque<PendingQuery> queries;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    queries.swap(queries_);
+    queries.swap(lane.queries);
   }
   for (auto& q : queries) {
     const mapping::MappingEngine* engine = nullptr;
-    if (auto site = SiteFor(q.site_id); site.ok())
-      for (const auto& e : (*site)->engines)
-        if (e->name() == q.engine) engine = e.get();
+    for (const auto& e : lane.engines)
+      if (e->name() == q.engine) engine = e.get();
     try {
       q.fn(engine);
     } catch (const std::exception& ex) {
@@ -143,79 +170,163 @@ void MapFeed::RunQueries() {
   }
 }
 
-MapFeedStats MapFeed::stats() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return stats_;
+int64_t MapFeed::AppliedEverywhere() const {
+  int64_t at = discovered_;
+  for (const auto& [id, lane] : lanes_)
+    if (!lane->loaded || lane->applied < lane->target) at = std::min(at, lane->loaded ? lane->applied : 0);
+  return at;
 }
 
-Status MapFeed::LoadSite(int64_t site_id, bool fresh) {
-  auto grid = repository_.SiteGrid(site_id);
-  if (!grid.ok()) return grid.status();
+int64_t MapFeed::StoredEverywhere() const {
+  int64_t at = discovered_;
+  for (const auto& [id, lane] : lanes_)
+    if (!lane->loaded || lane->stored < lane->target) at = std::min(at, lane->loaded ? lane->stored : 0);
+  return at;
+}
+
+bool MapFeed::StoredOn(int64_t site_id, int64_t commit_id) const {
+  if (discovered_ < commit_id) return false;
+  const auto it = lanes_.find(site_id);
+  if (it == lanes_.end()) return true;  // no lane: the site has no items to map
+  const Lane& lane = *it->second;
+  return lane.loaded && lane.stored >= std::min(commit_id, lane.target);
+}
+
+MapFeedStats MapFeed::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  MapFeedStats s;
+  s.committed = committed_;
+  s.applied = AppliedEverywhere();
+  s.stored = StoredEverywhere();
+  for (const auto& [id, lane] : lanes_) {
+    s.frames_applied += lane->frames_applied;
+    s.sessions_ended += lane->sessions_ended;
+    s.engine_errors += lane->engine_errors;
+    s.stores += lane->stores;
+    s.rebuilds += lane->rebuilds;
+    s.engine_cpu_s += lane->engine_cpu_s;
+  }
+  return s;
+}
+
+std::vector<MapFeedSiteStats> MapFeed::site_stats() const {
+  const int64_t now = NowNs();
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<MapFeedSiteStats> out;
+  for (const auto& [id, lane] : lanes_) {
+    MapFeedSiteStats s;
+    s.site_id = id;
+    s.site = lane->name;
+    s.behind = !lane->loaded || lane->applied < lane->target;
+    if (s.behind) {
+      const int64_t since = std::max(lane->last_received_ns, lane->behind_since_ns);
+      s.lag_s = since > 0 ? 1e-9 * static_cast<double>(std::max<int64_t>(0, now - since)) : 0.0;
+    }
+    s.frames_applied = lane->frames_applied;
+    s.engine_errors = lane->engine_errors;
+    s.engine_cpu_s = lane->engine_cpu_s;
+    s.rebuilding = lane->rebuilding;
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+MapFeed::Lane& MapFeed::LaneFor(int64_t site_id) {
+  auto it = lanes_.find(site_id);
+  if (it != lanes_.end()) return *it->second;
+  auto lane = std::make_unique<Lane>();
+  lane->site_id = site_id;
+  lane->behind_since_ns = NowNs();
+  Lane& ref = *lane;
+  lanes_.emplace(site_id, std::move(lane));
+  ref.thread = std::thread([this, &ref] { LaneLoop(ref); });
+  return ref;
+}
+
+Status MapFeed::LoadSite(Lane& lane, bool fresh) {
+  const int64_t site_id = lane.site_id;
+  if (!lane.db) {
+    auto db = storage::Database::Open(db_->path(), options_.database_options);
+    if (!db.ok()) return db.status();
+    lane.db = std::move(db).value();
+    lane.repository = std::make_unique<storage::Repository>(*lane.db);
+  }
+  storage::Repository& repository = *lane.repository;
   std::string name;
-  if (auto sites = repository_.SitesById(); sites.ok())
+  if (auto sites = repository.SitesById(); sites.ok())
     for (const auto& s : *sites)
       if (s.id == site_id) name = s.name;
-  auto parameters = repository_.SiteParameters(site_id);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    lane.name = name;
+  }
+  auto grid = repository.SiteGrid(site_id);
+  if (!grid.ok()) return grid.status();
+  auto parameters = repository.SiteParameters(site_id);
   if (!parameters.ok()) return parameters.status();
-  Site site;
-  site.context = {site_id, name, std::move(grid).value(), *parameters};
-  site.engines = options_.factory ? options_.factory(site.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
-  site.dirty.resize(site.engines.size());
-  site.session_seen.resize(site.engines.size());
-  site.seen_written.resize(site.engines.size());
-  site.watermarks.assign(site.engines.size(), 0);
-  for (size_t e = 0; e < site.engines.size() && !fresh; ++e) {
-    auto& engine = *site.engines[e];
-    auto record = repository_.LoadEngine(site_id, engine.name());
+  lane.engines.clear();
+  lane.context = {site_id, name, std::move(grid).value(), *parameters};
+  auto engines = options_.factory ? options_.factory(lane.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
+  const size_t n = engines.size();
+  lane.dirty.assign(n, {});
+  lane.session_seen.assign(n, {});
+  lane.seen_written.assign(n, {});
+  lane.snapshots.clear();
+  lane.watermarks.assign(n, 0);
+  for (size_t e = 0; e < n && !fresh; ++e) {
+    auto& engine = *engines[e];
+    auto record = repository.LoadEngine(site_id, engine.name());
     if (!record.ok()) return record.status();
     if (!*record) continue;
     SONOMAP_RETURN_IF_ERROR(engine.LoadState((*record)->state).WithContext("engine " + engine.name()));
     for (const auto& [key, bytes] : (*record)->cells)
       SONOMAP_RETURN_IF_ERROR(engine.LoadCell(mapping::CellKey::Unpack(key), bytes).WithContext("engine " + engine.name()));
-    site.watermarks[e] = (*record)->watermark;
+    lane.watermarks[e] = (*record)->watermark;
   }
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& engine : site.engines)
-      published_[{site_id, engine->name()}] = {engine->MapSources(), engine->Note()};
-  }
-  sites_[site_id] = std::move(site);
+  lane.engines = std::move(engines);
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& engine : lane.engines) published_[{site_id, engine->name()}] = {engine->MapSources(), engine->Note()};
   return OkStatus();
 }
 
-Result<MapFeed::Site*> MapFeed::SiteFor(int64_t site_id) {
-  auto it = sites_.find(site_id);
-  if (it == sites_.end()) {
-    SONOMAP_RETURN_IF_ERROR(LoadSite(site_id, false));
-    it = sites_.find(site_id);
-  }
-  return &it->second;
-}
-
-mapping::FrameOrigin MapFeed::OriginOf(const storage::FeedItem& item) {
-  auto it = shapes_.find(item.session_id);
-  if (it == shapes_.end()) {
+mapping::FrameOrigin MapFeed::OriginOf(Lane& lane, const storage::FeedItem& item) {
+  auto it = lane.shapes.find(item.session_id);
+  if (it == lane.shapes.end()) {
     // The Hello was validated when the session opened; one that no longer
     // reads (a newer rule) leaves the engines without heights, not without frames.
     std::shared_ptr<const sensor::SessionShape> shape;
     v1::Hello hello;
-    if (auto bytes = repository_.SessionHello(item.session_id); bytes.ok() && hello.ParseFromString(*bytes))
+    if (auto bytes = lane.repository->SessionHello(item.session_id); bytes.ok() && hello.ParseFromString(*bytes))
       if (auto parsed = sensor::ValidateHello(hello); parsed.ok())
         shape = std::make_shared<const sensor::SessionShape>(std::move(parsed).value());
-    it = shapes_.emplace(item.session_id, std::move(shape)).first;
+    it = lane.shapes.emplace(item.session_id, std::move(shape)).first;
   }
   return {item.session_id, item.robot, it->second};
 }
 
-uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool skip_applied) {
+uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool skip_applied) {
   uint64_t errors = 0;
   bool frame_decoded = false;
   sensor::Frame frame;
+  const mapping::FrameOrigin origin = OriginOf(lane, item);
   if (!item.end) {
+    // Checked again against the session's Hello, as at ingest: a frame
+    // stored before a rule existed (a NaN band, say) must not reach the
+    // engines, so that a rebuild repairs what it broke.
     v1::Frame proto;
-    frame_decoded = proto.ParseFromString(item.payload);
-    if (frame_decoded) frame = sensor::FromProto(proto);
-    else ++errors;
+    Status valid = proto.ParseFromString(item.payload) ? OkStatus() : Status::Error("the stored frame does not parse");
+    if (valid.ok())
+      valid = origin.shape ? sensor::ValidateFrame(proto, *origin.shape, std::numeric_limits<int64_t>::min())
+                           : Status::Error("its session's Hello does not pass validation");
+    frame_decoded = valid.ok();
+    if (frame_decoded) {
+      frame = sensor::FromProto(proto);
+    } else {
+      ++errors;
+      if (lane.refused_sessions.insert(item.session_id).second)
+        LogWarn("frame_not_mapped", "mapping feed: site \"" + lane.context.site + "\", session " + std::to_string(item.session_id) +
+                                        ": frames not mapped (said once per session): " + valid.message());
+    }
   }
   ItemListener listener;
   {
@@ -223,12 +334,11 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     listener = item_listener_;
   }
   AppliedItem applied;
-  site.touched = true;
-  const mapping::FrameOrigin origin = OriginOf(item);
+  lane.touched = true;
   const double cpu_start = ThreadCpuSeconds();
-  for (size_t e = 0; e < site.engines.size(); ++e) {
-    if (skip_applied && item.commit_id <= site.watermarks[e]) continue;  // applied before the restart
-    auto& engine = *site.engines[e];
+  for (size_t e = 0; e < lane.engines.size(); ++e) {
+    if (skip_applied && item.commit_id <= lane.watermarks[e]) continue;  // applied before the restart
+    auto& engine = *lane.engines[e];
     mapping::ChangeSet changed;
     Status status;
     try {
@@ -238,18 +348,18 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
       status = Status::Error(std::string("exception: ") + ex.what());
     }
     if (!status.ok()) ++errors;
-    site.watermarks[e] = item.commit_id;
-    site.dirty[e].Merge(changed);
+    lane.watermarks[e] = item.commit_id;
+    lane.dirty[e].Merge(changed);
     if (item.end) {
       // What the session heard, kept at its end.
-      site.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
+      lane.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
     } else if (frame_decoded) {
       mapping::ChangeSet seen;
       engine.SeenCells(origin, frame, seen);
       // In blocks, each written once per session (seen_written).
-      const int block = mapping::SeenBlockCells(site.context.prior_map.resolution());
-      auto& written = site.seen_written[e][item.session_id];
-      auto& pending = site.session_seen[e][item.session_id];
+      const int block = mapping::SeenBlockCells(lane.context.prior_map.resolution());
+      auto& written = lane.seen_written[e][item.session_id];
+      auto& pending = lane.session_seen[e][item.session_id];
       for (const auto& key : seen.keys()) {
         const mapping::CellKey b = mapping::SeenBlock(key, block);
         if (!written.count(b.Pack())) pending.Touch(b);
@@ -263,7 +373,7 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
     applied.commit_id = item.commit_id;
     applied.robot = item.robot;
     applied.end = item.end;
-    applied.rebuild = rebuilding_;
+    applied.rebuild = lane.rebuilding_now;
     applied.seq = static_cast<uint64_t>(item.seq);
     applied.received_at_ns = item.received_at_ns;
     if (frame_decoded) {
@@ -275,205 +385,282 @@ uint64_t MapFeed::ApplyToSite(Site& site, const storage::FeedItem& item, bool sk
   if (item.end) {
     // Its frames are over: what was kept for them goes (a resume reads its
     // Hello again).
-    shapes_.erase(item.session_id);
-    for (auto& written : site.seen_written) written.erase(item.session_id);
+    lane.shapes.erase(item.session_id);
+    lane.refused_sessions.erase(item.session_id);
+    for (auto& written : lane.seen_written) written.erase(item.session_id);
   }
   const double cpu = ThreadCpuSeconds() - cpu_start;
   std::lock_guard<std::mutex> lock(mutex_);
-  stats_.engine_cpu_s += cpu;
+  lane.engine_cpu_s += cpu;
   return errors;
 }
 
-void MapFeed::Apply(const storage::FeedItem& item) {
-  auto site = SiteFor(item.site_id);
-  const uint64_t errors = site.ok() ? ApplyToSite(**site, item, true) : 1;
-  std::lock_guard<std::mutex> lock(mutex_);
-  stats_.applied = item.commit_id;
-  stats_.engine_errors += errors;
-  (item.end ? stats_.sessions_ended : stats_.frames_applied)++;
-}
-
-Status MapFeed::Store() {
+Status MapFeed::Store(Lane& lane) {
   int64_t applied;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    applied = stats_.applied;
+    applied = lane.applied;
   }
-  bool any = false;
-  for (const auto& [id, site] : sites_) any = any || site.touched;
-  if (any) {
-    SONOMAP_RETURN_IF_ERROR(repository_.Begin());
-    for (auto& [id, site] : sites_) {
-      if (!site.touched) continue;
-      for (size_t e = 0; e < site.engines.size(); ++e) {
-        const auto& engine = *site.engines[e];
-        std::vector<std::pair<int64_t, std::string>> cells;
-        cells.reserve(site.dirty[e].size());
-        for (const auto& key : site.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
-        Status saved = repository_.SaveEngine(id, engine.name(), site.watermarks[e], engine.StateBytes(), cells);
-        for (const auto& [session, keys] : site.session_seen[e]) {
-          if (!saved.ok()) break;
-          std::vector<int64_t> packed;
-          packed.reserve(keys.size());
-          for (const auto& key : keys.keys()) packed.push_back(key.Pack());
-          saved = repository_.AddSeenCells(id, engine.name(), session, packed);
-          if (const auto w = site.seen_written[e].find(session); saved.ok() && w != site.seen_written[e].end())
-            w->second.insert(packed.begin(), packed.end());
-        }
-        for (const auto& snapshot : site.snapshots)
-          if (saved.ok() && snapshot.engine == e)
-            saved = repository_.SaveSessionSources(id, engine.name(), snapshot.session_id, snapshot.commit_id, snapshot.sources_json);
-        if (!saved.ok()) {
-          repository_.Rollback();
-          return saved;
-        }
+  if (lane.touched && lane.repository) {
+    storage::Repository& repository = *lane.repository;
+    const int64_t id = lane.site_id;
+    SONOMAP_RETURN_IF_ERROR(repository.Begin());
+    for (size_t e = 0; e < lane.engines.size(); ++e) {
+      const auto& engine = *lane.engines[e];
+      std::vector<std::pair<int64_t, std::string>> cells;
+      cells.reserve(lane.dirty[e].size());
+      for (const auto& key : lane.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
+      Status saved = repository.SaveEngine(id, engine.name(), lane.watermarks[e], engine.StateBytes(), cells);
+      for (const auto& [session, keys] : lane.session_seen[e]) {
+        if (!saved.ok()) break;
+        std::vector<int64_t> packed;
+        packed.reserve(keys.size());
+        for (const auto& key : keys.keys()) packed.push_back(key.Pack());
+        saved = repository.AddSeenCells(id, engine.name(), session, packed);
+        if (const auto w = lane.seen_written[e].find(session); saved.ok() && w != lane.seen_written[e].end())
+          w->second.insert(packed.begin(), packed.end());
+      }
+      for (const auto& snapshot : lane.snapshots)
+        if (saved.ok() && snapshot.engine == e)
+          saved = repository.SaveSessionSources(id, engine.name(), snapshot.session_id, snapshot.commit_id, snapshot.sources_json);
+      if (!saved.ok()) {
+        repository.Rollback();
+        return saved;
       }
     }
-    SONOMAP_RETURN_IF_ERROR(repository_.Commit());
-    // What is durable is what REST shows: the sources of every touched engine.
-    std::vector<std::pair<std::pair<int64_t, std::string>, mapping::MapSnapshot>> fresh;
-    for (auto& [id, site] : sites_) {
-      if (!site.touched) continue;
-      site.touched = false;
-      for (auto& d : site.dirty) d.Clear();
-      for (auto& d : site.session_seen) d.clear();
-      site.snapshots.clear();
-      for (const auto& engine : site.engines)
-        fresh.push_back({{id, engine->name()}, {engine->MapSources(), engine->Note()}});
-    }
+    SONOMAP_RETURN_IF_ERROR(repository.Commit());
+    // What is durable is what REST shows: the sources of every engine.
+    lane.touched = false;
+    for (auto& d : lane.dirty) d.Clear();
+    for (auto& d : lane.session_seen) d.clear();
+    lane.snapshots.clear();
+    std::vector<std::pair<std::string, mapping::MapSnapshot>> fresh;
+    for (const auto& engine : lane.engines) fresh.push_back({engine->name(), {engine->MapSources(), engine->Note()}});
     std::lock_guard<std::mutex> lock(mutex_);
-    for (auto& [key, sources] : fresh) published_[key] = std::move(sources);
+    for (auto& [engine, sources] : fresh) published_[{id, engine}] = std::move(sources);
   }
-  std::lock_guard<std::mutex> lock(mutex_);
-  stats_.stored = applied;
-  ++stats_.stores;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    lane.stored = std::max(lane.stored, applied);
+    ++lane.stores;
+    waiters_changed_ = true;
+  }
+  wake_.notify_all();
   return OkStatus();
 }
 
-void MapFeed::DoRebuild(const RebuildRequest& request) {
-  const int64_t site_id = request.site_id;
+void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {
+  const int64_t site_id = lane.site_id;
   const auto& progress = request.progress;
+  if (!lane.repository) {
+    if (request.done) request.done(Status::Error("site " + std::to_string(site_id) + ": its database connection did not open"));
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    lane.rebuilding = true;
+  }
   // Everything applied so far is stored first, so the rebuild starts from a
   // consistent database; then the site's engines start empty and replay the
-  // site's items up to where the feed is.
-  Status status = Store();
+  // site's items up to where the lane is.
+  Status status = cancel_rebuilds_ ? Status::Error("cancelled: the server is stopping") : Store(lane);
   int64_t until;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    until = stats_.applied;
+    until = lane.applied;
   }
+  storage::Repository& repository = *lane.repository;
   if (status.ok()) {
-    status = repository_.Begin();
-    if (status.ok()) status = repository_.DeleteEngines(site_id);
-    if (status.ok() && request.parameters) status = repository_.SetSiteParameters(site_id, *request.parameters);
-    if (status.ok()) status = repository_.Commit();
-    else repository_.Rollback();
+    status = repository.Begin();
+    if (status.ok()) status = repository.DeleteEngines(site_id);
+    if (status.ok() && request.parameters) status = repository.SetSiteParameters(site_id, *request.parameters);
+    if (status.ok()) status = repository.Commit();
+    else repository.Rollback();
   }
-  if (status.ok()) status = LoadSite(site_id, true);
+  if (status.ok()) status = LoadSite(lane, true);
   int64_t after = 0;
-  rebuilding_ = true;
+  lane.rebuilding_now = true;
   while (status.ok()) {
-    auto items = repository_.FeedAfter(after, options_.read_batch, site_id);
+    auto items = repository.FeedAfter(after, options_.read_batch, site_id);
     if (!items.ok()) {
       status = items.status();
       break;
     }
     bool more = false;
-    Site& site = sites_[site_id];
     for (const auto& item : *items) {
       if (item.commit_id > until) break;
+      if (cancel_rebuilds_) {
+        status = Status::Error("cancelled: the server is stopping");
+        break;
+      }
       more = true;
       after = item.commit_id;
-      // As Apply, without moving the feed's own position.
-      (void)ApplyToSite(site, item, false);
+      // As Apply, without moving the lane's own position.
+      (void)ApplyToSite(lane, item, false);
       if (progress && until > 0) progress(static_cast<double>(item.commit_id) / static_cast<double>(until));
     }
-    if (!more || static_cast<int64_t>(items->size()) < options_.read_batch) break;
+    if (!status.ok() || !more || static_cast<int64_t>(items->size()) < options_.read_batch) break;
   }
-  rebuilding_ = false;
+  lane.rebuilding_now = false;
   if (status.ok()) {
-    Site& site = sites_[site_id];
-    site.touched = true;
-    for (auto& w : site.watermarks) w = until;
-    status = Store();
+    lane.touched = true;
+    for (auto& w : lane.watermarks) w = until;
+    status = Store(lane);
+  } else if (cancel_rebuilds_) {
+    // Half rebuilt: nothing of it is stored. The site's stored engines are
+    // gone, so the next start maps it again from its frames.
+    lane.engines.clear();
+    lane.touched = false;
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    ++stats_.rebuilds;
+    ++lane.rebuilds;
+    lane.rebuilding = false;
   }
   if (request.done) request.done(status);
 }
 
-void MapFeed::Loop() {
-  int64_t since_store = 0;
+void MapFeed::LaneLoop(Lane& lane) {
+  if (Status loaded = LoadSite(lane, false); !loaded.ok()) {
+    // One site whose stored map or engine state is unusable must not stop
+    // the server: it gets no maps (said once), the others go on.
+    LogWarn("no_maps", "mapping feed: site \"" + lane.name + "\" (id " + std::to_string(lane.site_id) + "): no maps: " + loaded.message());
+    lane.engines.clear();
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    int64_t from = lane.engines.empty() ? 0 : kEverything;
+    for (size_t e = 0; e < lane.engines.size(); ++e) from = std::min(from, lane.watermarks[e]);
+    lane.applied = lane.stored = from;
+    lane.loaded = true;
+    waiters_changed_ = true;
+  }
+  wake_.notify_all();
   while (true) {
-    std::vector<RebuildRequest> rebuilds;
+    std::deque<RebuildRequest> rebuilds;
     bool behind, stopping, flush;
+    int64_t target, after;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [&] {
-        return stopping_ || stats_.committed > stats_.applied || !rebuilds_.empty() || !queries_.empty() ||
-               (!waiters_.empty() && stats_.stored < stats_.committed) ||
-               std::any_of(waiters_.begin(), waiters_.end(), [&](const auto& w) { return w.first <= stats_.stored; });
+      lane.wake.wait(lock, [&] {
+        return lanes_stopping_ || lane.applied < lane.target || !lane.rebuild_requests.empty() || !lane.queries.empty();
       });
-      behind = stats_.committed > stats_.applied;
-      stopping = stopping_;
+      stopping = lanes_stopping_;
       flush = flush_on_stop_;
-      rebuilds.assign(std::make_move_iterator(rebuilds_.begin()), std::make_move_iterator(rebuilds_.end()));
-      rebuilds_.clear();
+      target = lane.target;
+      after = lane.applied;
+      behind = after < target;
+      rebuilds.swap(lane.rebuild_requests);
     }
-    if (stopping && !flush) {
-      RunQueries();
-      return;
-    }
-    RunQueries();
-    for (const auto& request : rebuilds) DoRebuild(request);
-    bool caught_up = true;
-    if (behind && !options_.factory) {
-      // No engines: nothing to read back; the feed only orders the waiters.
+    RunQueries(lane);
+    for (const auto& request : rebuilds) DoRebuild(lane, request);
+    if (stopping && !flush) return;
+    if (behind && lane.engines.empty()) {
+      // No engines on this site: nothing to read back.
       std::lock_guard<std::mutex> lock(mutex_);
-      stats_.applied = stats_.committed;
+      lane.applied = std::max(lane.applied, target);
     } else if (behind) {
-      int64_t after;
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        after = stats_.applied;
+      auto items = lane.repository->FeedAfter(after, options_.read_batch, lane.site_id);
+      if (!items.ok()) {
+        LogError("storage_error", "mapping feed: site \"" + lane.name + "\": reading its frames: " + items.message());
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        continue;
       }
-      auto items = repository_.FeedAfter(after, options_.read_batch);
-      if (items.ok()) {
-        for (const auto& item : *items) {
-          Apply(item);
-          if (++since_store >= options_.persist_every) {
-            (void)Store();
-            since_store = 0;
+      for (const auto& item : *items) {
+        const uint64_t errors = ApplyToSite(lane, item, true);
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          lane.applied = std::max(lane.applied, item.commit_id);
+          lane.engine_errors += errors;
+          if (item.end) ++lane.sessions_ended;
+          else {
+            ++lane.frames_applied;
+            lane.last_received_ns = item.received_at_ns;
           }
         }
-        caught_up = static_cast<int64_t>(items->size()) < options_.read_batch;
-        if (items->empty()) {
-          // The writer reported ids that are not readable (a failed
-          // transaction): nothing to wait for beyond what is stored.
-          std::lock_guard<std::mutex> lock(mutex_);
-          stats_.committed = stats_.applied;
+        if (++lane.since_store >= options_.persist_every) {
+          (void)Store(lane);
+          lane.since_store = 0;
         }
+        RunQueries(lane);  // a query waits for one item at most
+      }
+      if (static_cast<int64_t>(items->size()) < options_.read_batch) {
+        // Every item of the site up to `target` was committed before this
+        // read began, so the read saw them all.
+        std::lock_guard<std::mutex> lock(mutex_);
+        lane.applied = std::max(lane.applied, target);
       }
     }
-    if (caught_up) {
-      (void)Store();
-      since_store = 0;
-    }
-    // Answer the waiters whose commit is stored.
-    std::vector<std::function<void()>> ready;
+    bool caught_up;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      auto it = std::stable_partition(waiters_.begin(), waiters_.end(),
-                                      [&](const auto& w) { return w.first > stats_.stored; });
-      for (auto r = it; r != waiters_.end(); ++r) ready.push_back(std::move(r->second));
-      waiters_.erase(it, waiters_.end());
+      caught_up = lane.applied >= lane.target;
     }
-    for (auto& done : ready) done();
+    if (caught_up && (behind || lane.touched)) {
+      (void)Store(lane);
+      lane.since_store = 0;
+    }
     if (stopping) {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (stats_.committed <= stats_.applied && rebuilds_.empty() && queries_.empty()) return;
+      if (lane.applied >= lane.target && lane.rebuild_requests.empty() && lane.queries.empty()) return;
+    }
+  }
+}
+
+void MapFeed::AnswerWaiters() {
+  std::vector<std::function<void()>> ready;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const int64_t everywhere = StoredEverywhere();
+    auto it = std::stable_partition(waiters_.begin(), waiters_.end(), [&](const Waiter& w) {
+      return !(w.site_id == 0 ? everywhere >= w.commit_id : StoredOn(w.site_id, w.commit_id));
+    });
+    for (auto r = it; r != waiters_.end(); ++r) ready.push_back(std::move(r->done));
+    waiters_.erase(it, waiters_.end());
+  }
+  for (auto& done : ready) done();
+}
+
+void MapFeed::Loop() {
+  while (true) {
+    int64_t committed, discovered;
+    bool stopping, flush;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      wake_.wait(lock, [&] { return stopping_ || committed_ > discovered_ || waiters_changed_; });
+      waiters_changed_ = false;
+      committed = committed_;
+      discovered = discovered_;
+      stopping = stopping_;
+      flush = flush_on_stop_;
+    }
+    if (stopping && !flush) return;
+    if (committed > discovered) {
+      if (!options_.factory) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        discovered_ = committed;
+      } else if (auto sites = repository_.SitesWithItemsAfter(discovered); sites.ok()) {
+        const int64_t now = NowNs();
+        std::lock_guard<std::mutex> lock(mutex_);
+        for (const auto& [site_id, last] : *sites) {
+          Lane& lane = LaneFor(site_id);
+          if (last <= lane.target) continue;
+          if (lane.applied >= lane.target) lane.behind_since_ns = now;
+          lane.target = last;
+          lane.wake.notify_one();
+        }
+        // Items committed after `committed` may have been seen too; they
+        // are found again next time, which is harmless.
+        discovered_ = committed;
+      } else {
+        LogError("storage_error", "mapping feed: finding new frames: " + sites.message());
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    }
+    AnswerWaiters();
+    if (stopping) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (committed_ <= discovered_) return;
     }
   }
 }

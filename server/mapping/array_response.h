@@ -18,7 +18,13 @@
 // components). For a source whose mean square pressure at 1 m is p², the
 // scan reads J = p² K (flat spectrum over the band assumed), so the
 // radiated mean square at ρ0 is J / (K ρ0²); far away K → 1/d², the paper's
-// (ρ/ρ0)² J. Tabulated once per geometry (10° × 2 cm, linear in range).
+// (ρ/ρ0)² J. Tabulated once per geometry: 10° in azimuth, and ranges 2 %
+// apart from 2 cm to 20 m (the loss changes fastest near the array, where
+// the steps are smallest), linear in log range between them. Building a
+// table costs O(azimuths × ranges × microphones) sines and cosines (the
+// band's frequencies follow by one complex product each): about 1.3 ms of
+// CPU per microphone (sonomap-bench-mapping, BM_ArrayResponseTable: 21 ms
+// for 16, 0.33 s for 256), once per session and laser height.
 
 #include <vector>
 
@@ -37,15 +43,17 @@ class ArrayResponse {
   double Response(double azimuth, double range_m) const;
 
   double rise_m() const { return rise_m_; }
+  size_t bytes() const { return table_.size() * sizeof(float); }
   double band_min_hz() const { return band_min_hz_; }
   double band_max_hz() const { return band_max_hz_; }
 
  private:
   static constexpr int kAzimuthBins = 36;
-  static constexpr double kRangeStep = 0.02;
+  static constexpr double kFirstRange = 0.02, kRangeRatio = 1.02;  // bin i at kFirstRange kRangeRatio^i
+  static double RangeOfBin(int bin);
   double rise_m_, band_min_hz_, band_max_hz_;
   int range_bins_ = 0;
-  std::vector<float> table_;  // [azimuth bin][range bin]: K (d² + rise²), the loss against the far field
+  std::vector<float> table_;  // [azimuth bin][range bin]: K (ρ² + rise²), the loss against the far field
 };
 
 }  // namespace sonomap::mapping

@@ -73,7 +73,7 @@ Result<IntensityParameters> IntensityParameters::FromJson(std::string_view json_
                               "subtract_scan_floor", "use_heights", "correct_array_response",
                               "peak_prominence_db", "min_updates_over_extent", "sector_profile",
                               "noise_grows_with_range"});
-  p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 360));
+  p.sectors = static_cast<int>(r.Integer(o, "intensity", "sectors", p.sectors, 1, 72));
   p.d_min_m = r.Number(o, "intensity", "d_min_m", p.d_min_m);
   p.d_max_m = r.Number(o, "intensity", "d_max_m", p.d_max_m);
   p.delta_m = r.Number(o, "intensity", "delta_m", p.delta_m);
@@ -113,10 +113,16 @@ Status IntensityParameters::Validate() const {
   const auto bad = [](const char* key, const std::string& what, double v) {
     return Status::Error(std::string("intensity.") + key + ": expected " + what + ", got " + NumberText(v));
   };
-  if (sectors < 1 || sectors > 360) return bad("sectors", "an integer in [1, 360]", sectors);
+  // The ranges bound what a frame can cost (cells touched per frame grow
+  // with δ², d_max and the sectors), so that no parameter within them can
+  // stall a site's mapping or its rebuild: 72 sectors are 5° each, finer
+  // than any robot's array resolves a directivity; a DoA peak 1° wide
+  // spans 1.7 m at 100 m, past any cell a map can place; a hit's
+  // neighbourhood of 1 m is already wider than a machine on a wall.
+  if (sectors < 1 || sectors > 72) return bad("sectors", "an integer in [1, 72]", sectors);
   if (!(d_min_m >= 0)) return bad("d_min_m", "a distance >= 0", d_min_m);
-  if (!(d_max_m > d_min_m && d_max_m <= 1000)) return bad("d_max_m", "a distance in (d_min_m, 1000]", d_max_m);
-  if (!(delta_m >= 0 && delta_m <= 10)) return bad("delta_m", "a distance in [0, 10] m", delta_m);
+  if (!(d_max_m > d_min_m && d_max_m <= 100)) return bad("d_max_m", "a distance in (d_min_m, 100]", d_max_m);
+  if (!(delta_m >= 0 && delta_m <= 1)) return bad("delta_m", "a distance in [0, 1] m", delta_m);
   if (!(rho0_m > 0 && rho0_m <= 100)) return bad("rho0_m", "a distance in (0, 100] m", rho0_m);
   if (!(process_noise_db2 >= 0 && std::isfinite(process_noise_db2))) return bad("process_noise_db2", "a variance >= 0", process_noise_db2);
   if (!(measurement_noise_db2 > 0 && std::isfinite(measurement_noise_db2)))
@@ -210,20 +216,24 @@ double IntensityEngine::HeightAboveHit(const FrameOrigin& origin, const std::str
 
 const ArrayResponse* IntensityEngine::ResponseFor(const FrameOrigin& origin, const sensor::AudioScan& scan, double rise) {
   if (!origin.shape || origin.shape->array.microphones.empty()) return nullptr;
-  // By content, not by session: a fleet's robots share their geometry, and
-  // the table is the costly part (some 50 ms).
   const auto& mics = origin.shape->array.microphones;
   const double c = origin.shape->processing.speed_of_sound;
-  for (const auto& cached : responses_)
-    if (cached.microphones == mics && cached.speed_of_sound == c && cached.response->rise_m() == rise &&
-        cached.response->band_min_hz() == scan.band_min_hz && cached.response->band_max_hz() == scan.band_max_hz)
-      return cached.response.get();
-  // A few sessions' geometries at once (the fleet's robots); the oldest goes.
-  constexpr size_t kCached = 8;
-  if (responses_.size() >= kCached) responses_.erase(responses_.begin());
+  const auto same = [&](const CachedResponse& cached) {
+    return cached.microphones == mics && cached.speed_of_sound == c && cached.response->rise_m() == rise &&
+           cached.response->band_min_hz() == scan.band_min_hz && cached.response->band_max_hz() == scan.band_max_hz;
+  };
+  auto& mine = session_responses_[origin.session_id];
+  for (const auto& cached : mine)
+    if (same(cached)) return cached.response.get();
+  for (const auto& [session, theirs] : session_responses_)
+    for (const auto& cached : theirs)
+      if (session != origin.session_id && same(cached)) {
+        mine.push_back(cached);
+        return cached.response.get();
+      }
   const double reach = params_.d_max_m + 2.0;  // the lasers' offsets from the centre, with room
-  responses_.push_back({mics, c, std::make_unique<ArrayResponse>(origin.shape->array, scan.band_min_hz, scan.band_max_hz, c, rise, reach)});
-  return responses_.back().response.get();
+  mine.push_back({mics, c, std::make_shared<const ArrayResponse>(origin.shape->array, scan.band_min_hz, scan.band_max_hz, c, rise, reach)});
+  return mine.back().response.get();
 }
 
 Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) {
@@ -372,7 +382,10 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
   return OkStatus();
 }
 
-Status IntensityEngine::EndSession(int64_t, ChangeSet&) { return OkStatus(); }
+Status IntensityEngine::EndSession(int64_t session_id, ChangeSet&) {
+  session_responses_.erase(session_id);
+  return OkStatus();
+}
 
 std::string IntensityEngine::StateBytes() const {
   std::string out;

@@ -102,6 +102,8 @@
 // unobserved cells cost nothing.
 
 #include <functional>
+#include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -254,9 +256,14 @@ class IntensityEngine : public MappingEngine {
   struct CachedResponse {
     std::vector<Eigen::Vector3d> microphones;
     double speed_of_sound;
-    std::unique_ptr<ArrayResponse> response;
+    std::shared_ptr<const ArrayResponse> response;
   };
-  std::vector<CachedResponse> responses_;  // a cache: a function of the sessions' geometries
+  // The array responses each open session uses (one per laser height),
+  // built at its first frame and kept to its end, shared by content between
+  // sessions of one geometry (a fleet's robots): a session's tables are
+  // built once, however many sessions and lasers interleave. A function of
+  // the sessions' Hellos, so not part of the engine's state.
+  std::map<int64_t, std::vector<CachedResponse>> session_responses_;
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
   std::vector<double> peak_azimuths_;

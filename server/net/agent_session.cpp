@@ -253,10 +253,17 @@ void AgentSession::OnCommitted(int64_t seq, std::chrono::steady_clock::time_poin
   QueueAck();
 }
 
-void AgentSession::OnEnd(const v1::EndSession&) {
+void AgentSession::OnEnd(const v1::EndSession& end) {
   if (state_ != State::kOpen) {
     ++shared_.metrics.bad_messages;
     return Fail(v1::Error::CODE_BAD_MESSAGE, "EndSession before Hello");
+  }
+  // The agent's count of its frames must be the server's: a session whose
+  // last frames were never received is not closed as complete.
+  if (end.last_seq() != static_cast<uint64_t>(highest_seq_)) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, "end_session.last_seq: expected " + std::to_string(highest_seq_) +
+                                                 " (the session's last frame received), got " + std::to_string(end.last_seq()));
   }
   state_ = State::kClosing;
   auto self = shared_from_this();

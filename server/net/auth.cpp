@@ -1,5 +1,7 @@
 #include "server/net/auth.h"
 
+#include <algorithm>
+
 #include <sys/random.h>
 
 #include <fstream>
@@ -83,11 +85,47 @@ std::string LoginSessions::Create(const Principal& who) {
   }
   const auto now = Clock::now();
   std::lock_guard<std::mutex> lock(mutex_);
-  if (sessions_.size() >= max_sessions_)
+  const size_t for_others = max_sessions_ - max_sessions_ / 10;  // the rest is admins' alone
+  const auto count_others = [&] {
+    return static_cast<size_t>(std::count_if(sessions_.begin(), sessions_.end(),
+                                             [](const auto& s) { return s.second.who.role != Role::kAdmin; }));
+  };
+  const bool admin = who.role == Role::kAdmin;
+  const auto full = [&] { return sessions_.size() >= max_sessions_ || (!admin && sessions_.size() >= for_others && count_others() >= for_others); };
+  if (full())
     for (auto it = sessions_.begin(); it != sessions_.end();) it = it->second.expires <= now ? sessions_.erase(it) : std::next(it);
-  if (sessions_.size() >= max_sessions_) return "";
+  if (full()) return "";
   sessions_[id] = {who, now + ttl_};
   return id;
+}
+
+int SignInThrottle::WaitSeconds(const std::string& address) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const auto it = by_address_.find(address);
+  if (it == by_address_.end() || it->second.failures < kFreeFailures) return 0;
+  const auto left = it->second.window_start + kWindow - Clock::now();
+  if (left <= Clock::duration::zero()) {
+    by_address_.erase(it);
+    return 0;
+  }
+  return static_cast<int>(std::chrono::ceil<std::chrono::seconds>(left).count());
+}
+
+void SignInThrottle::Failed(const std::string& address) {
+  const auto now = Clock::now();
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (by_address_.size() >= kMaxAddresses)
+    for (auto it = by_address_.begin(); it != by_address_.end();)
+      it = it->second.window_start + kWindow <= now ? by_address_.erase(it) : std::next(it);
+  if (by_address_.size() >= kMaxAddresses && !by_address_.count(address)) return;  // past the cap: counted in the metric only
+  Entry& e = by_address_[address];
+  if (e.failures == 0 || e.window_start + kWindow <= now) e = {0, now};
+  ++e.failures;
+}
+
+void SignInThrottle::Succeeded(const std::string& address) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  by_address_.erase(address);
 }
 
 std::optional<Principal> LoginSessions::Check(const std::string& id) const {

@@ -50,7 +50,9 @@ class LoginSessions {
  public:
   static constexpr const char* kCookie = "sonomap_session";
   explicit LoginSessions(int ttl_s, size_t max_sessions = 10000) : ttl_(ttl_s), max_sessions_(max_sessions) {}
-  // A new session id (64 hex digits from the kernel's CSPRNG), or "" when full.
+  // A new session id (64 hex digits from the kernel's CSPRNG), or "" when
+  // full. A tenth of the slots is kept for admins: viewers signing in over
+  // and over cannot lock an admin out.
   std::string Create(const Principal& who);
   std::optional<Principal> Check(const std::string& id) const;
   void Remove(const std::string& id);
@@ -66,6 +68,30 @@ class LoginSessions {
   const size_t max_sessions_;
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
+};
+
+// Wrong sign-ins per client address: after kFreeFailures within kWindow,
+// that address is refused (429) until its window ends; a right one clears
+// it. Tokens are too long to guess, but a flood of guesses is then slow and
+// visible (sonomap_auth_failures_total).
+class SignInThrottle {
+ public:
+  static constexpr int kFreeFailures = 10;
+  static constexpr std::chrono::seconds kWindow{60};
+  // 0 when `address` may try now, else the seconds until it may.
+  int WaitSeconds(const std::string& address);
+  void Failed(const std::string& address);
+  void Succeeded(const std::string& address);
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct Entry {
+    int failures = 0;
+    Clock::time_point window_start;
+  };
+  std::mutex mutex_;
+  std::map<std::string, Entry> by_address_;  // at most kMaxAddresses (expired windows go first)
+  static constexpr size_t kMaxAddresses = 100000;
 };
 
 // The value of cookie `name` in a Cookie header ("" when absent).

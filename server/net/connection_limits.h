@@ -45,6 +45,7 @@ class ConnectionLimits {
   class Slot {
    public:
     ~Slot() { limits_.Release(address_); }
+    const std::string& address() const { return address_; }
     Slot(const Slot&) = delete;
     Slot& operator=(const Slot&) = delete;
 

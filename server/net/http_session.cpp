@@ -156,7 +156,8 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
   if (path == "/api/v1/logout") {
     if (!cookie.empty()) shared_.logins.Remove(cookie);
     StringResponse res = Reply(200, "{\"signed_out\":true}\n", "application/json");
-    res.set(http::field::set_cookie, std::string(LoginSessions::kCookie) + "=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0");
+    res.set(http::field::set_cookie,
+            std::string(LoginSessions::kCookie) + "=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0" + (shared_.tls ? "; Secure" : ""));
     return Respond(std::move(res));
   }
   if (!shared_.auth.enabled())
@@ -167,11 +168,20 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
                                              ? body.as_object().at("token").if_string()
                                              : nullptr;
   if (!presented) return Respond(JsonError(400, "body: expected {\"token\": \"...\"}"));
+  const std::string address = slot_ ? slot_->address() : "?";
+  if (const int wait = shared_.sign_in_throttle.WaitSeconds(address); wait > 0) {
+    ++shared_.metrics.auth_failures;
+    StringResponse res = JsonError(429, "too many wrong sign-ins from this address; try again in " + std::to_string(wait) + " s");
+    res.set(http::field::retry_after, std::to_string(wait));
+    return Respond(std::move(res));
+  }
   const auto principal = shared_.auth.Check(std::string(presented->c_str()));
   if (!principal) {
     ++shared_.metrics.auth_failures;
+    shared_.sign_in_throttle.Failed(address);
     return Respond(JsonError(401, "token refused"));
   }
+  shared_.sign_in_throttle.Succeeded(address);
   if (principal->role == Role::kAgent) {
     ++shared_.metrics.auth_failures;
     return Respond(JsonError(403, "an agent token cannot sign in to the viewer"));
@@ -183,8 +193,10 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
                              boost::json::serialize(boost::json::object{{"role", role_name(principal->role)},
                                                                         {"expires_in_s", shared_.logins.ttl_s()}}) + "\n",
                              "application/json");
+  // Secure over TLS: the browser never sends it back in the clear.
   res.set(http::field::set_cookie, std::string(LoginSessions::kCookie) + "=" + id +
-                                       "; HttpOnly; SameSite=Strict; Path=/; Max-Age=" + std::to_string(shared_.logins.ttl_s()));
+                                       "; HttpOnly; SameSite=Strict; Path=/; Max-Age=" + std::to_string(shared_.logins.ttl_s()) +
+                                       (shared_.tls ? "; Secure" : ""));
   Respond(std::move(res));
 }
 
@@ -212,6 +224,7 @@ void HttpSession::ServeFile(http::verb method, const std::string& target) {
   auto res = std::make_shared<http::response<http::file_body>>(http::status::ok, 11);
   res->set(http::field::server, std::string("sonomap-server/") + kVersion);
   res->set(http::field::content_type, type);
+  if (shared_.tls) res->set(http::field::strict_transport_security, "max-age=31536000");
   res->keep_alive(parser_->get().keep_alive());
   res->body() = std::move(body);
   res->prepare_payload();
@@ -228,6 +241,8 @@ HttpSession::StringResponse HttpSession::Reply(int status, std::string body, con
   http::response<http::string_body> res{static_cast<http::status>(status), 11};
   res.set(http::field::server, std::string("sonomap-server/") + kVersion);
   res.set(http::field::content_type, type);
+  // Over TLS, browsers are told to use nothing else for this host (a year).
+  if (shared_.tls) res.set(http::field::strict_transport_security, "max-age=31536000");
   res.keep_alive(parser_ && parser_->is_header_done() ? parser_->get().keep_alive() : false);
   res.body() = std::move(body);
   res.prepare_payload();

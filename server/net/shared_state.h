@@ -57,6 +57,7 @@ struct SharedState {
   boost::asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
   ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
   LoginSessions logins{options.login_ttl_s};
+  SignInThrottle sign_in_throttle;
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};
   ByteBudget message_memory{options.message_memory};
 };

@@ -29,7 +29,11 @@ StaticTarget ResolveStaticTarget(const std::string& web_root, const std::string&
   const std::string real_string = real.string();
   if (ec || !(real_string == web_root || real_string.rfind(web_root + "/", 0) == 0))
     return error(404, "no such file: " + path);
-  if (fs::is_directory(real, ec)) return {StaticTarget::Kind::kRedirect, path + "/", 301, ""};
+  if (fs::is_directory(real, ec)) {
+    // One leading slash: "//assets/" in a Location is another host to a browser.
+    const size_t first = path.find_first_not_of('/');
+    return {StaticTarget::Kind::kRedirect, "/" + (first == std::string::npos ? "" : path.substr(first)) + "/", 301, ""};
+  }
   if (!fs::is_regular_file(real, ec)) return error(404, "no such file: " + path);
   return {StaticTarget::Kind::kFile, real_string, 200, ""};
 }

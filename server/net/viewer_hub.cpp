@@ -99,8 +99,22 @@ void ViewerHub::Loop() {
       requests.swap(requests_);
       items.swap(items_);
     }
+    const bool mapped = !items.empty();
     ApplyItems(std::move(items));
     for (const auto& r : requests) HandleRequest(r);
+    if (mapped && !waiting_.empty() && std::chrono::steady_clock::now() >= next_retry_) {
+      next_retry_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+      std::vector<Request> again;
+      for (auto it = waiting_.begin(); it != waiting_.end();)
+        if (it->second.viewer.expired()) {
+          it = waiting_.erase(it);
+        } else {
+          again.push_back(it->second);
+          again.back().retry = true;
+          ++it;
+        }
+      for (const auto& r : again) HandleRequest(r);
+    }
     if (std::chrono::steady_clock::now() >= next_flush) {
       Flush();
       next_flush = std::chrono::steady_clock::now() + options_.flush_interval;
@@ -162,6 +176,12 @@ bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, Layer
 }
 
 void ViewerHub::HandleRequest(const Request& request) {
+  waiting_.erase(request.raw);
+  // Not yet there: the viewer is told once, and subscribed when it is.
+  const auto not_yet = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
+    waiting_[request.raw] = request;
+    if (!request.retry) SendStatus(sink, v1::ServerStatus::WARNING, message);
+  };
   // Whatever the viewer watched before, it watches no longer.
   if (const auto old = viewers_.find(request.raw); old != viewers_.end()) {
     const LayerKey key{old->second.site_id, old->second.engine, old->second.layer};
@@ -182,7 +202,7 @@ void ViewerHub::HandleRequest(const Request& request) {
   storage::Repository repository(*db_);
   auto site = repository.FindSite(request.site);
   if (!site.ok()) return SendStatus(sink, v1::ServerStatus::WARNING, "site \"" + request.site + "\": " + site.message());
-  if (!*site) return SendStatus(sink, v1::ServerStatus::WARNING, "site \"" + request.site + "\": no such site");
+  if (!*site) return not_yet(sink, "site \"" + request.site + "\": no such site");
   const int64_t site_id = (*site)->id;
   auto map_bytes = repository.SiteMap(site_id);
   v1::ViewerMessage message;
@@ -213,7 +233,7 @@ void ViewerHub::HandleRequest(const Request& request) {
       return SendStatus(sink, v1::ServerStatus::WARNING, "the mapping feed is busy (a rebuild?); try again");
   }
   const auto& layers = offer->layers[std::find(names.begin(), names.end(), engine) - names.begin()];
-  if (layers.empty()) return SendStatus(sink, v1::ServerStatus::WARNING, "site \"" + request.site + "\": no " + engine + " map yet");
+  if (layers.empty()) return not_yet(sink, "site \"" + request.site + "\": no " + engine + " map yet");
   const std::string layer = request.layer.empty() ? layers.front() : request.layer;
   if (std::find(layers.begin(), layers.end(), layer) == layers.end()) {
     std::string list;

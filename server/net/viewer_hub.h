@@ -96,6 +96,7 @@ class ViewerHub {
     const ViewerSink* raw = nullptr;
     std::string site, engine, layer;
     bool unsubscribe = false;
+    bool retry = false;  // again, for a viewer waiting for its site or map
   };
   struct Viewer {
     std::weak_ptr<ViewerSink> sink;
@@ -154,6 +155,11 @@ class ViewerHub {
   std::map<const ViewerSink*, Viewer> viewers_;
   std::map<LayerKey, LayerState> layers_;
   std::map<int64_t, Site> sites_;
+  // Viewers whose site or engine map did not exist yet when they
+  // subscribed: tried again (at most once a second, while frames are
+  // mapped) until it does, so they see it without subscribing again.
+  std::map<const ViewerSink*, Request> waiting_;
+  std::chrono::steady_clock::time_point next_retry_{};
   std::thread thread_;
 };
 

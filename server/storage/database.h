@@ -28,6 +28,8 @@ class Database : public sqlite::Connection {
  private:
   Database(sqlite3* db, std::string path) : sqlite::Connection(db, std::move(path)) {}
   Status Migrate(const std::vector<Migration>& migrations);
+  // Refuses another program's database, or one of a newer schema than `migrations`.
+  Status CheckOurs(const std::vector<Migration>& migrations);
   int schema_version_ = 0;
 };
 

@@ -13,7 +13,7 @@ constexpr const char* kSessionColumns =
     "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
     "CASE WHEN s.abandoned = 1 AND s.status = 'closed' THEN 'abandoned' ELSE s.status END, "
     "(SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id), "
-    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id) "
+    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id), s.site_id "
     "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id";
 
 SessionRecord ReadSession(const Statement& st) {
@@ -26,6 +26,7 @@ SessionRecord ReadSession(const Statement& st) {
   r.status = st.Text(5);
   r.frame_count = st.Int(6);
   r.last_seq = st.Int(7);
+  r.site_id = st.Int(8);
   return r;
 }
 
@@ -294,6 +295,19 @@ Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit
   return ReadRows<FeedItem>(*st, [](const Statement& row) {
     return FeedItem{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), row.Blob(6), row.Int(7)};
   });
+}
+
+Result<std::vector<std::pair<int64_t, int64_t>>> Repository::SitesWithItemsAfter(int64_t after) {
+  auto st = db_.Prepare(
+      "SELECT site_id, MAX(commit_id) FROM ("
+      " SELECT s.site_id AS site_id, f.commit_id AS commit_id"
+      "   FROM frames f JOIN sessions s ON s.id = f.session_id WHERE f.commit_id > ?1"
+      " UNION ALL"
+      " SELECT site_id, closed_at_commit FROM sessions WHERE closed_at_commit > ?1)"
+      " GROUP BY site_id ORDER BY site_id");
+  if (!st.ok()) return st.status();
+  st->Bind(1, after);
+  return ReadRows<std::pair<int64_t, int64_t>>(*st, [](const Statement& row) { return std::pair{row.Int(0), row.Int(1)}; });
 }
 
 Result<std::string> Repository::SiteMap(int64_t site_id) {

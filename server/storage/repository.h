@@ -30,6 +30,7 @@ struct SessionRecord {
   std::string status;     // open | closed | abandoned (closed by the server, idle)
   int64_t frame_count = 0;  // distinct frames stored
   int64_t last_seq = 0;     // highest stored seq (0: none)
+  int64_t site_id = 0;
 };
 
 struct FrameRow {
@@ -103,6 +104,9 @@ class Repository {
   // The highest commit_id given so far (0: none).
   Result<int64_t> LastCommitId();
 
+  // The sites with frames or session ends committed after `after`, each with
+  // its highest such commit_id, by site id (the mapping feed's dispatch).
+  Result<std::vector<std::pair<int64_t, int64_t>>> SitesWithItemsAfter(int64_t after);
   // The feed: up to `limit` items with commit_id > `after`, in commit order,
   // of every site or of one.
   Result<std::vector<FeedItem>> FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id = std::nullopt);

@@ -73,19 +73,27 @@ struct Target {
   std::string token;  // empty: a server without --auth
 };
 
+// The paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers.
+const v1::Hello& BaseHello() {
+  static const v1::Hello base = [] {
+    sonomap::testing::RobotShape shape;
+    shape.microphones = 16;
+    shape.sample_rate_hz = 48000;
+    shape.azimuths = 360;
+    shape.lasers = {"front", "back"};
+    shape.rays = 1080;
+    return sonomap::testing::TestHello(shape);
+  }();
+  return base;
+}
+
 std::string HelloBytes(int robot, const std::string& token) {
   v1::AgentMessage m;
   auto& h = *m.mutable_hello();
   h.set_token(token);
   h.set_robot_id("load-" + std::to_string(robot));
   h.set_site("load");
-  sonomap::testing::RobotShape shape;  // the paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers
-  shape.microphones = 16;
-  shape.sample_rate_hz = 48000;
-  shape.azimuths = 360;
-  shape.lasers = {"front", "back"};
-  shape.rays = 1080;
-  const v1::Hello base = sonomap::testing::TestHello(shape);
+  const v1::Hello& base = BaseHello();
   *h.mutable_array() = base.array();
   *h.mutable_processing() = base.processing();
   *h.mutable_lasers() = base.lasers();
@@ -111,8 +119,9 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
     // The SRP scan calibrated, as the agent sends it, so that the intensity
     // engine maps every frame (its share of the cost is measured below).
     if (method == v1::DOA_METHOD_SRP) a.set_unit(v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2);
-    a.set_band_min_hz(1000);
+    a.set_band_min_hz(1000);  // the bins of the Hello's band at 48 kHz: 1000 and 5000 Hz exactly
     a.set_band_max_hz(5000);
+    if (method != v1::DOA_METHOD_SRP) a.set_unit(v1::SCAN_POWER_UNIT_DIMENSIONLESS);
     // Two sources' lobes over a floor with a little noise: a scan as the
     // agent's look, with the few peaks they have.
     const double first = 0.01 * static_cast<double>(seq), second = first + 2.0;
@@ -136,15 +145,18 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
   // 1 cm of noise: the robot drives along y = 0.
   std::normal_distribution<double> noise(0.0, 0.01);
   const double x = 1.0 + 0.01 * static_cast<double>(seq);
-  for (const auto& [name, yaw, offset] : {std::tuple{"front", 0.0, 0.2}, std::tuple{"back", M_PI, -0.2}}) {
+  for (const auto& mounting : BaseHello().lasers()) {  // front and back, as the Hello declares them
     auto& l = *f.add_lasers();
-    l.set_name(name);
-    l.mutable_mounting()->set_x(offset);
-    l.mutable_mounting()->set_theta(yaw);
-    l.set_angle_min(-2.35);
-    l.set_angle_increment(0.00436);
-    for (int i = 0; i < 1080; ++i) {
-      const double a = yaw - 2.35 + 0.00436 * i, dx = std::cos(a), dy = std::sin(a), ox = x + offset;
+    l.set_name(mounting.name());
+    *l.mutable_mounting() = mounting.pose();
+    l.set_angle_min(mounting.angle_min());
+    l.set_angle_increment(mounting.angle_increment());
+    l.set_range_max(mounting.range_max());
+    l.set_time_unix_ns(t_ns);
+    const double yaw = mounting.pose().theta(), offset = mounting.pose().x();
+    for (uint32_t i = 0; i < mounting.rays(); ++i) {
+      const double a = yaw + mounting.angle_min() + mounting.angle_increment() * i, dx = std::cos(a), dy = std::sin(a),
+                   ox = x + offset;
       double r = 1e9;
       if (dx > 1e-9) r = std::min(r, (15 - ox) / dx);
       if (dx < -1e-9) r = std::min(r, (-5 - ox) / dx);

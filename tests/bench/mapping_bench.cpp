@@ -236,4 +236,22 @@ BENCHMARK(BM_RaytraceEndOfTenMinutes)->Unit(benchmark::kMillisecond)->Iterations
 }  // namespace
 }  // namespace sonomap::mapping
 
+// The array response's table (array_response.h), built once per session and
+// laser height: its cost grows with the microphones only (a Hello may declare
+// 256; issue 24 found such a session stalling every site's mapping).
+void BM_ArrayResponseTable(benchmark::State& state) {
+  using namespace sonomap;
+  using mapping::ArrayResponse;
+  sensor::ArrayGeometry array;
+  array.sample_rate_hz = 48000;
+  const int mics = static_cast<int>(state.range(0));
+  for (int i = 0; i < mics; ++i)
+    array.microphones.emplace_back(0.155 * std::cos(kTwoPi * i / mics), 0.155 * std::sin(kTwoPi * i / mics), 0.9);
+  for (auto _ : state) {
+    ArrayResponse table(array, 1000, 5000, 343, 0.6, 20);
+    benchmark::DoNotOptimize(table.Response(0.3, 1.0));
+  }
+}
+BENCHMARK(BM_ArrayResponseTable)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond);
+
 BENCHMARK_MAIN();

@@ -266,13 +266,22 @@ TEST_F(ServerTest, SignInGivesACookieUntilSignOut) {
   EXPECT_EQ(json::parse(exchange(http::verb::get, "/api/v1/whoami", "", {{http::field::cookie, cookie}}).body()).at("signed_in"),
             false);
   EXPECT_EQ(upgrade({{http::field::cookie, cookie}, {http::field::origin, origin}}), 401u);
+  // Wrong sign-ins are throttled per address: ten, then 429 with Retry-After,
+  // even for a right token, until the minute is over.
+  for (int i = 0; i < 10; ++i)
+    EXPECT_EQ(exchange(http::verb::post, "/api/v1/login", "{\"token\":\"wrong-token-0123456789\"}", {}).result_int(), 401u);
+  const auto throttled = exchange(http::verb::post, "/api/v1/login", "{\"token\":\"viewer-token-0123456789\"}", {});
+  EXPECT_EQ(throttled.result_int(), 429u) << throttled.body();
+  EXPECT_FALSE(std::string(throttled[http::field::retry_after]).empty());
+  EXPECT_NE(throttled.body().find("too many wrong sign-ins from this address"), std::string::npos) << throttled.body();
 }
 
 // Settings come from the --config file, then SONOMAP_* variables, then
 // flags, the later winning; a bad value names where it came from. Logs are
 // one line per event, JSON with --log-format json.
 TEST_F(ServerTest, SettingsFromFileEnvironmentAndFlagsInThatOrder) {
-  std::ofstream(Path("server.conf")) << "db: " << Path("c.db") << "\nlisten: 127.0.0.1:0\nlog-format: text\n";
+  // Quoted as in YAML: the quotes are not part of the path.
+  std::ofstream(Path("server.conf")) << "db: \"" << Path("c.db") << "\"\nlisten: '127.0.0.1:0'\nlog-format: text\n";
   const auto start = [&](std::vector<std::string> env, std::vector<std::string> flags) {
     std::vector<std::string> args = {"/usr/bin/env"};
     args.insert(args.end(), env.begin(), env.end());
@@ -290,6 +299,7 @@ TEST_F(ServerTest, SettingsFromFileEnvironmentAndFlagsInThatOrder) {
     EXPECT_EQ(line.at("program"), "sonomap-server");
     EXPECT_NE(std::string(line.at("msg").as_string()).find("listening on 127.0.0.1:"), std::string::npos);
     EXPECT_NE(server.text.find("listening on http://127.0.0.1:"), std::string::npos);  // the readiness line stays
+    EXPECT_TRUE(std::filesystem::exists(Path("c.db")));
   }
   {  // A flag beats both; and $SONOMAP_CONFIG names the file.
     Process server = start({"SONOMAP_LOG_FORMAT=json", "SONOMAP_CONFIG=" + Path("server.conf")}, {"--log-format", "text"});
@@ -685,6 +695,38 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
 }
 
 
+// Issue 24's two high findings, against a real server: a hostile agent's
+// frames with a NaN band, or with a band changed a little in each frame (each
+// made the engines recompute the array's response), are refused with the
+// field named; another robot's site is mapped and served as before, its
+// sources finite, and /metrics shows every site's mapping caught up.
+TEST_F(AgentProtocolTest, AHostileAgentCannotBreakOrStallAnotherSite) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  v1::AgentMessage hello = HelloMessage("bad");
+  hello.mutable_hello()->set_site("hostile");
+  for (const double band : {std::nan(""), 1000.5, 999.9}) {
+    v1::AgentMessage frame = FrameMessage(1);
+    frame.mutable_frame()->mutable_audio_scans(0)->set_band_min_hz(band);
+    const auto e = ErrorFor(port, hello.SerializeAsString(), frame.SerializeAsString());
+    EXPECT_EQ(e.code(), v1::Error::CODE_INVALID_FRAME);
+    EXPECT_NE(e.message().find("frame 1: audio_scans[0].band_hz: expected [1000, 5000]"), std::string::npos) << e.message();
+  }
+  Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
+                                  "--duration", "4", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room",
+                                  "--robot", "r1", "--spool", Path("spool.db")});
+  ASSERT_EQ(agent.Wait(), 0) << agent.text;
+  for (const char* method : {"intensity", "raytrace", "raytrace_plain", "triangulation"}) {
+    const Reply reply = Get(port, std::string("/api/v1/sites/room/sources?method=") + method);
+    ASSERT_EQ(reply.status, 200) << method << ": " << reply.body;
+    EXPECT_EQ(reply.body.find("nan"), std::string::npos) << reply.body;
+    EXPECT_EQ(reply.body.find("NaN"), std::string::npos) << reply.body;
+  }
+  const std::string metrics = Get(port, "/metrics").body;
+  EXPECT_NE(metrics.find("sonomap_map_site_behind{site=\"room\"} 0\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_frames_rejected_total 3\n"), std::string::npos) << metrics;
+}
+
 // What an attacker tried against the running server: oversized messages
 // before authentication, sockets that never say Hello, many connections from
 // one address, cross-site requests, and sequence games.
@@ -804,6 +846,21 @@ TEST_F(AgentProtocolTest, SequenceNumbersFollowTheRules) {
   EXPECT_EQ(m->error().code(), v1::Error::CODE_SUPERSEDED);
   second.Send(FrameMessage(3));
   EXPECT_TRUE(second.AwaitAck(3));
+
+  // A resume continues its session: another shape is refused, naming what differs.
+  v1::AgentMessage other_shape = HelloMessage("r1", session);
+  other_shape.mutable_hello()->mutable_processing()->set_azimuths(36);
+  e = ErrorFor(port, other_shape.SerializeAsString());
+  EXPECT_EQ(e.message(), "hello.processing: differs from session " + std::to_string(session) +
+                             "'s first Hello (a resume continues that session; start a new one)");
+  other_shape = HelloMessage("r1", session);
+  other_shape.mutable_hello()->mutable_lasers(0)->set_height(0.5);
+  e = ErrorFor(port, other_shape.SerializeAsString());
+  EXPECT_EQ(e.message(), "hello.lasers: differs from session " + std::to_string(session) +
+                             "'s first Hello (a resume continues that session; start a new one)");
+  // EndSession names the session's last frame: another count is refused.
+  e = ErrorFor(port, HelloMessage("r1", session).SerializeAsString(), EndMessage(100).SerializeAsString());
+  EXPECT_EQ(e.message(), "end_session.last_seq: expected 3 (the session's last frame received), got 100");
 }
 
 TEST_F(AgentProtocolTest, PriorMapsAreValidatedAndStorageErrorsStayInTheLog) {

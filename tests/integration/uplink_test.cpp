@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "tests/test_dir.h"
 #include <signal.h>
 #include <sys/socket.h>
@@ -48,10 +50,14 @@ class UplinkTest : public ::testing::Test {
   static uint16_t PortOf(const Process& p) {
     return static_cast<uint16_t>(std::stoi(p.text.substr(p.text.find("127.0.0.1:") + 10)));
   }
+  // The spool is spool.db unless `extra` names another.
   Process Agent(uint16_t port, const std::vector<std::string>& extra) {
     std::vector<std::string> args = {SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room7x4-mixed.json",
-                                     "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room", "--robot", "r1",
-                                     "--spool", Path("spool.db")};
+                                     "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room", "--robot", "r1"};
+    if (std::find(extra.begin(), extra.end(), "--spool") == extra.end()) {
+      args.push_back("--spool");
+      args.push_back(Path("spool.db"));
+    }
     args.insert(args.end(), extra.begin(), extra.end());
     return Process::Start(args);
   }

@@ -50,6 +50,9 @@ def make_certificates(folder):
             f.write(f"subjectAltName={san}\n")
         openssl("x509", "-req", "-in", p(name + ".csr"), "-CA", p("ca.pem"), "-CAkey", p("ca.key"), "-CAcreateserial",
                 "-out", p(name + ".pem"), "-days", "2", "-extfile", p(name + ".ext"))
+    # expired.pem: the server's key and name, valid until yesterday.
+    openssl("x509", "-req", "-in", p("server.csr"), "-CA", p("ca.pem"), "-CAkey", p("ca.key"), "-CAcreateserial",
+            "-out", p("expired.pem"), "-days", "-1", "-extfile", p("server.ext"))
 
 
 def server_refuses(build, args, expected, what):
@@ -106,6 +109,8 @@ def main():
                        "not a PEM certificate chain", "a cert file that is not PEM")
         server_refuses(args.build, ["--db", db, "--tls-cert", os.path.join(tmp, "none.pem"), "--tls-key", c("server.key")],
                        "not a file", "a cert file that is not there")
+        server_refuses(args.build, ["--db", db, "--tls-cert", c("expired.pem"), "--tls-key", c("server.key")],
+                       "the certificate expired on", "an expired certificate")
         server_refuses(args.build, ["--db", db, "--listen", "0.0.0.0:0", "--auth", auth],
                        "refusing --auth on 0.0.0.0 without TLS", "plain-text --auth off loopback")
         check(not os.path.exists(db), "no database was created by the refused starts")
@@ -131,6 +136,23 @@ def main():
                 check(False, "a client without the CA is refused")
             except (ssl.SSLError, urllib.error.URLError) as e:
                 check("CERTIFICATE_VERIFY_FAILED" in str(e), f"a client without the CA fails to verify: {e}")
+            # Browsers are told to keep to TLS, and the sign-in cookie never travels in the clear.
+            req = urllib.request.Request(f"https://localhost:{port}/api/v1/login", method="POST",
+                                         data=json.dumps({"token": ADMIN_TOKEN}).encode(),
+                                         headers={"Content-Type": "application/json"})
+            with urllib.request.urlopen(req, timeout=30, context=trusted) as reply:
+                cookie, hsts = reply.headers.get("Set-Cookie", ""), reply.headers.get("Strict-Transport-Security", "")
+            check("; Secure" in cookie and "HttpOnly" in cookie, f"the sign-in cookie is Secure over TLS: {cookie[:20]}...{cookie[-60:]}")
+            check(hsts.startswith("max-age="), f"HSTS on every answer over TLS: {hsts!r}")
+            # TLS 1.2 with a cipher without forward secrecy (AES128-SHA): no handshake.
+            weak = ssl.create_default_context(cafile=c("ca.pem"))
+            weak.maximum_version = ssl.TLSVersion.TLSv1_2
+            weak.set_ciphers("AES128-SHA")
+            try:
+                https_get(port, "/api/v1/health", weak)
+                check(False, "a TLS 1.2 client offering only AES128-SHA is refused")
+            except (ssl.SSLError, urllib.error.URLError, ConnectionResetError) as e:
+                check(True, f"a TLS 1.2 client offering only AES128-SHA is refused ({str(e)[:60]})")
             # Plain text on the TLS port: no HTTP answer, the connection is dropped.
             with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
                 s.sendall(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")

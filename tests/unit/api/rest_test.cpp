@@ -329,6 +329,14 @@ TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?method=intensity").status, 400);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?method=triangulation").status, 404);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rays?colour=red").status, 400);
+  // A session that is not the site's is not found, as on /sources.
+  const RestResponse none = Do("GET", "/api/v1/sites/lab/rays?session=999");
+  EXPECT_EQ(none.status, 404) << none.body;
+  EXPECT_EQ(json::parse(none.body).at("error"), "session: no session 999 on site \"lab\"");
+  // A parameter given twice is refused: which one counted would be a guess.
+  const RestResponse twice = Do("GET", "/api/v1/sites/lab/sources?method=raytrace&method=intensity");
+  EXPECT_EQ(twice.status, 400);
+  EXPECT_EQ(json::parse(twice.body).at("error"), "query: \"method\" given twice; give it once");
   // The render with its rays; a bad choice names the values.
   const RestResponse png = Do("GET", "/api/v1/sites/lab/layers/raytrace.png?rays=all");
   EXPECT_EQ(png.status, 200) << png.body;
@@ -345,7 +353,7 @@ TEST_F(RestMapsTest, RosExportRebuildAndJobs) {
   EXPECT_NE(zip.content_disposition.find("lab-map.zip"), std::string::npos);
   EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", "", false).status, 403);
   EXPECT_EQ(json::parse(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"intensity": {"sectors": 0}}})").body).at("error"),
-            "intensity.sectors: expected an integer in [1, 360], got 0");
+            "intensity.sectors: expected an integer in [1, 72], got 0");
   EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"music": {}}})").status, 400);
   EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", R"({"colour": 1})").status, 400);
   const RestResponse started = Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"intensity": {"sectors": 8}}})");

@@ -1,6 +1,13 @@
 #include "common/cli.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "common/output_file.h"
+#include "tests/test_dir.h"
 
 namespace sonomap {
 namespace {
@@ -36,6 +43,31 @@ TEST(CliTest, ErrorsNameTheOptionAndValue) {
   const auto seconds = args->GetDouble("seconds", 1);
   ASSERT_FALSE(seconds.ok());
   EXPECT_EQ(seconds.message(), "--seconds: expected a number, got \"ten\"");
+}
+
+TEST(CliTest, AnOptionGivenTwiceIsRefused) {
+  const auto args = Parse({"--out", "a", "--out=b"});
+  ASSERT_FALSE(args.ok());
+  EXPECT_EQ(args.message(), "--out given twice (\"a\" and \"b\"); give it once");
+}
+
+// Outputs are regular files: never a device or a FIFO (renaming onto one
+// replaces the node), and two outputs of one command are never one file.
+TEST(OutputFileTest, SpecialFilesAndOneFileTwiceAreRefused) {
+  const std::filesystem::path dir = ::sonomap::testing::FreshTestDir("outputs");
+  const std::string fifo = (dir / "pipe").string();
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(CheckOutputFile("--out", fifo, {}).message(), "--out: " + fifo + " is a FIFO; outputs are written only as regular files");
+  EXPECT_EQ(CheckOutputPath("--out", "/dev/null", {}).message(),
+            "--out: /dev/null is a character device; outputs are written only as regular files");
+  const std::string file = (dir / "a.csv").string(), link = (dir / "b.csv").string();
+  std::ofstream(file) << "x";
+  std::filesystem::create_symlink(file, link);
+  EXPECT_EQ(CheckDistinctOutputs({{"--out", file}, {"--plot", link}}).message(),
+            "--plot: " + link + " is the same file as --out " + file + "; give each output its own path");
+  EXPECT_EQ(CheckDistinctOutputs({{"--out", (dir / "x.png").string()}, {"--plot", (dir / "./x.png").string()}}).ok(), false);
+  EXPECT_TRUE(CheckDistinctOutputs({{"--out", file}, {"--plot", (dir / "c.png").string()}, {"--spool", ""}}).ok());
+  std::filesystem::remove_all(dir);
 }
 
 // Integers are parsed strictly: no trailing characters, and a stated range

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <future>
 #include <limits>
 #include <thread>
@@ -92,6 +93,62 @@ TEST(ValidationTest, BadFramesNameTheField) {
   f.mutable_audio_scans()->SwapElements(0, 1);
   EXPECT_EQ(ValidateFrame(f, shape, first).message(),
             "frame 5: audio_scans[0].method: expected DOA_METHOD_SRP (the Hello's order), got DOA_METHOD_MUSIC");
+}
+
+// Every number of a frame is finite and what its Hello declared: a NaN band
+// once reached the engines and broke a site's sources for good, and a band
+// changed a little in each frame made every frame recompute the array's
+// response (issue 24's two high findings).
+TEST(ValidationTest, EveryNumberOfAFrameIsCheckedAgainstItsHello) {
+  const auto shape = *ValidateHello(GoodHello());
+  const int64_t first = std::numeric_limits<int64_t>::min();
+  const double nan = std::nan("");
+  const auto refused = [&](const std::function<void(v1::Frame&)>& change) {
+    v1::Frame f = GoodFrame(5);
+    change(f);
+    return ValidateFrame(f, shape, first).message();
+  };
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_audio_scans(0)->set_band_min_hz(nan); }),
+            "frame 5: audio_scans[0].band_hz: expected [1000, 5000] (the bins of the Hello's band, window and rate), got [nan, 5000]");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_audio_scans(1)->set_band_max_hz(5000.5); }),
+            "frame 5: audio_scans[1].band_hz: expected [1000, 5000] (the bins of the Hello's band, window and rate), got [1000, 5000.5]");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_audio_scans(1)->set_unit(v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2); }),
+            "frame 5: audio_scans[1].unit: expected DIMENSIONLESS for DOA_METHOD_MUSIC, got SCAN_POWER_UNIT_MEAN_SQUARE_PA2");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_audio_scans(0)->set_unit(v1::SCAN_POWER_UNIT_UNSPECIFIED); }),
+            "frame 5: audio_scans[0].unit: expected MEAN_SQUARE_PA2 or DIMENSIONLESS for DOA_METHOD_SRP, got SCAN_POWER_UNIT_UNSPECIFIED");
+  EXPECT_EQ(refused([&](v1::Frame& f) {
+              f.mutable_audio_scans(0)->set_window_start_unix_ns(f.time_unix_ns() + 10);
+              f.mutable_audio_scans(0)->set_window_end_unix_ns(f.time_unix_ns());
+            }),
+            "frame 5: audio_scans[0].window_unix_ns: expected start <= end around the frame's time 1700000000500000000, got "
+            "[1700000000500000010, 1700000000500000000]");
+  EXPECT_EQ(refused([&](v1::Frame& f) {
+              auto& p = *f.mutable_audio_scans(0)->add_peaks();
+              p.set_azimuth(1);
+              p.set_power(nan);
+            }),
+            "frame 5: audio_scans[0].peaks[0]: expected an azimuth in [0, 2 pi), a finite power >= 0 and a width in [0, 2 pi], got 1, nan, 0");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_true_pose()->set_theta(nan); }),
+            "frame 5: true_pose.theta: expected a finite number within 1e6, got nan");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_pose()->mutable_pose()->set_x(1e300); }),
+            "frame 5: pose.x: expected metres within 1e6, got 1e+300");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_lasers(0)->mutable_mounting()->set_x(nan); }),
+            "frame 5: lasers[0].mounting: expected the Hello's (0.2, 0, 0), got (nan, 0, 0)");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_lasers(0)->set_angle_increment(0.5); }),
+            "frame 5: lasers[0].angles: expected angle_min -2.35619 and angle_increment 0.523599 (the Hello's), got -2.35619 and 0.5");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_lasers(0)->set_range_max(std::numeric_limits<double>::infinity()); }),
+            "frame 5: lasers[0].range_max: expected the Hello's 30, got inf");
+  EXPECT_EQ(refused([&](v1::Frame& f) { f.mutable_lasers(0)->set_time_unix_ns(0); }),
+            "frame 5: lasers[0].time_unix_ns: expected within 60 s of the frame's 1700000000500000000, got 0");
+}
+
+TEST(ValidationTest, AnArrayIsARobotsArray) {
+  v1::Hello h = GoodHello();
+  *h.mutable_array()->mutable_microphones(1) = h.array().microphones(0);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.array.microphones[1]: at the same point as microphones[0] (expected at least 1 mm apart)");
+  h = GoodHello();
+  h.mutable_array()->mutable_microphones(2)->set_x(50);
+  EXPECT_EQ(ValidateHello(h).message(), "hello.array.microphones[0]: expected within 1 m of the array's centre, got 12.425 m");
 }
 
 TEST(ValidationTest, BadProcessingInAHelloNamesTheField) {

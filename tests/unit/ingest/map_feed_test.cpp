@@ -10,6 +10,8 @@
 #include <cmath>
 #include <future>
 #include <map>
+#include <chrono>
+#include <thread>
 
 #include "common/proto_conversions.h"
 #include "server/ingest/frame_writer.h"
@@ -74,11 +76,24 @@ class HitCountEngine : public mapping::MappingEngine {
   std::string log_;
 };
 
+// HitCountEngine on a site named "slow" that takes `kSlowFrame` per frame
+// (asleep: the cost of a costly engine, without the CPU).
+constexpr auto kSlowFrame = std::chrono::milliseconds(20);
+class SlowEngine : public HitCountEngine {
+ public:
+  using HitCountEngine::HitCountEngine;
+  Status AddFrame(const mapping::FrameOrigin& origin, const sensor::Frame& frame, mapping::ChangeSet& changed) override {
+    std::this_thread::sleep_for(kSlowFrame);
+    return HitCountEngine::AddFrame(origin, frame, changed);
+  }
+};
+
 MapFeedOptions HitCounting() {
   MapFeedOptions o;
   o.factory = [](const mapping::SiteContext& site) {
     std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
-    engines.push_back(std::make_unique<HitCountEngine>(site.prior_map.resolution()));
+    if (site.site == "slow") engines.push_back(std::make_unique<SlowEngine>(site.prior_map.resolution()));
+    else engines.push_back(std::make_unique<HitCountEngine>(site.prior_map.resolution()));
     return engines;
   };
   o.read_batch = 16;
@@ -97,16 +112,16 @@ class MapFeedTest : public ::testing::Test {
     return std::move(db).value();
   }
   // A site with a 1 m grid, and `n` sessions of robots r0, r1, ...
-  std::vector<int64_t> MakeSessions(FrameWriter& writer, int n) {
+  std::vector<int64_t> MakeSessions(FrameWriter& writer, int n, const std::string& site_name = "lab") {
     std::promise<std::vector<int64_t>> ids;
     writer.Post([&](storage::Repository& repo) {
       OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
       const std::string map = ToProto(grid).SerializeAsString();
-      const auto site = repo.FindOrCreateSite({"lab", map, 1.0, 0, 0, 10, 10}, 1);
+      const auto site = repo.FindOrCreateSite({site_name, map, 1.0, 0, 0, 10, 10}, 1);
       std::vector<int64_t> out;
       for (int i = 0; i < n; ++i) {
-        const auto robot = repo.FindOrCreateRobot("r" + std::to_string(i), 1);
-        out.push_back(*repo.CreateSession(site->id, *robot, 1, "hello"));
+        const auto robot = repo.FindOrCreateRobot(site_name + "-r" + std::to_string(i), 1);
+        out.push_back(*repo.CreateSession(site->id, *robot, 1, ::sonomap::testing::TestHello().SerializeAsString()));
       }
       ids.set_value(out);
     });
@@ -242,6 +257,115 @@ TEST_F(MapFeedTest, ARebuildFromTheStoredFramesGivesTheSameMap) {
   // Session 1 walks along y = 1.5: cell (0, 1) has its frames 1 and 2, cell (1, 1) frames 3 to 5.
   EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{0, 1}.Pack()) + "=2\n"), std::string::npos);
   EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{1, 1}.Pack()) + "=3\n"), std::string::npos);
+}
+
+
+// Each site maps on a lane of its own: a site whose frames are costly (or
+// flood in) falls behind alone, and another site's session still closes at
+// once (before, one feed thread served every site in commit order, and a
+// robot's SessionClosed waited for every other site's backlog).
+TEST_F(MapFeedTest, OneSitesCostlyFramesDoNotDelayAnotherSite) {
+  auto feed = MapFeed::Start(Open("db"), HitCounting());
+  ASSERT_TRUE(feed.ok()) << feed.message();
+  FrameWriter writer(Open("db"));
+  writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+  IngestService ingest(writer, feed->get());
+  const auto slow = MakeSessions(writer, 1, "slow");
+  const auto lab = MakeSessions(writer, 1, "lab");
+  SubmitAll(writer, slow, 1, 300);  // 300 x 20 ms: six seconds of mapping, at the least
+  SubmitAll(writer, lab, 1, 10);
+  Close(ingest, lab[0]);
+  // The lab's session is mapped and stored while the slow site is still behind.
+  bool slow_behind = false, lab_behind = true;
+  for (const auto& site : (*feed)->site_stats()) {
+    if (site.site == "slow") slow_behind = site.behind;
+    if (site.site == "lab") lab_behind = site.behind;
+  }
+  EXPECT_TRUE(slow_behind);
+  EXPECT_FALSE(lab_behind);
+  EXPECT_NE(Dump("db").find("f2.10 end2 \n"), std::string::npos);
+  writer.Stop();
+  (*feed)->Stop(/*flush=*/false);
+}
+
+// A frame stored before a rule existed (here: a NaN band, written past the
+// server's checks) is not mapped: counted as an engine error, logged once
+// per session. A site whose engines took such frames in (as a server before
+// the rule did) is repaired by a rebuild.
+TEST_F(MapFeedTest, StoredFramesThatBreakTheRulesAreNotMappedAndARebuildRepairsTheSite) {
+  const std::string reference = Reference();
+  {
+    auto feed = MapFeed::Start(Open("db"), HitCounting());
+    FrameWriter writer(Open("db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    IngestService ingest(writer, feed->get());
+    const auto sessions = MakeSessions(writer, 2);
+    SubmitAll(writer, sessions, 1, 40);
+    // Session 1's frames 41 and 42, with a NaN band: not part of the reference.
+    for (int64_t seq : {41, 42}) {
+      v1::Frame f = ::sonomap::testing::TestFrame(static_cast<uint64_t>(seq));
+      f.mutable_audio_scans(0)->set_band_min_hz(std::nan(""));
+      std::promise<void> stored;
+      ASSERT_TRUE(writer.Submit({sessions[0], seq, f.time_unix_ns(), 0, f.SerializeAsString()},
+                                [&](const Status&, FrameWriter::Outcome) { stored.set_value(); }));
+      stored.get_future().get();
+    }
+    for (int64_t s : sessions) Close(ingest, s);
+    EXPECT_EQ((*feed)->stats().engine_errors, 2u);
+    writer.Stop();
+    (*feed)->Stop();
+  }
+  std::string dump = Dump("db");
+  EXPECT_EQ(dump.find("f1.41"), std::string::npos) << dump;
+  // As an older server would have left it: the engine's state holds the bad frames.
+  {
+    auto db = Open("db");
+    ASSERT_TRUE(db->Exec("UPDATE engine_state SET state = state || 'f1.41 f1.42 '").ok());
+  }
+  auto feed = MapFeed::Start(Open("db"), HitCounting());
+  ASSERT_TRUE(feed.ok());
+  std::promise<Status> rebuilt;
+  (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
+  const Status s = rebuilt.get_future().get();
+  EXPECT_TRUE(s.ok()) << s.message();
+  (*feed)->Stop();
+  dump = Dump("db");
+  EXPECT_EQ(dump.find("f1.41"), std::string::npos) << dump;
+  // The rest as the undisturbed run, but for the two frames' commit ids.
+  EXPECT_NE(dump.find("heard hits s1 @"), std::string::npos);
+}
+
+// Stop cancels a rebuild in progress within a frame's time: the server's
+// shutdown is not held by a long rebuild. The site is mapped again from its
+// frames at the next start.
+TEST_F(MapFeedTest, StopCancelsARebuildAndTheNextStartMapsTheSiteAgain) {
+  {
+    auto feed = MapFeed::Start(Open("db"), HitCounting());
+    FrameWriter writer(Open("db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    IngestService ingest(writer, feed->get());
+    const auto slow = MakeSessions(writer, 1, "slow");
+    SubmitAll(writer, slow, 1, 100);
+    Close(ingest, slow[0]);
+    writer.Stop();
+    std::promise<Status> rebuilt;
+    std::promise<void> started;
+    bool once = false;
+    (*feed)->Rebuild({1, std::nullopt, [&](double) { if (!once) { once = true; started.set_value(); } },
+                      [&](const Status& s) { rebuilt.set_value(s); }});
+    started.get_future().get();
+    (*feed)->Stop();  // 100 frames would take two seconds and more
+    const Status s = rebuilt.get_future().get();
+    EXPECT_EQ(s.message(), "cancelled: the server is stopping");
+  }
+  auto feed = MapFeed::Start(Open("db"), HitCounting());
+  ASSERT_TRUE(feed.ok());
+  std::promise<void> mapped;
+  (*feed)->WhenApplied((*feed)->stats().committed, [&] { mapped.set_value(); });
+  mapped.get_future().get();
+  (*feed)->Stop();
+  const std::string dump = Dump("db");
+  EXPECT_NE(dump.find("f1.100 end1 \n"), std::string::npos) << dump;
 }
 
 }  // namespace

@@ -259,7 +259,7 @@ TEST(IntensityEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
   site.parameters = R"({"intensity": {"sector": 8}})";
   EXPECT_NE(IntensityEngine::Create(site).message().find("sector"), std::string::npos);
   site.parameters = R"({"intensity": {"d_max_m": 0.1}})";
-  EXPECT_EQ(IntensityEngine::Create(site).message(), "intensity.d_max_m: expected a distance in (d_min_m, 1000], got 0.1");
+  EXPECT_EQ(IntensityEngine::Create(site).message(), "intensity.d_max_m: expected a distance in (d_min_m, 100], got 0.1");
   site.parameters = R"({"intensity": {"method": "music"}})";
   EXPECT_EQ(IntensityEngine::Create(site).message(),
             "intensity.method: expected srp or srp_phat (MUSIC has no power to map), got music");

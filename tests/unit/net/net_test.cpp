@@ -162,6 +162,9 @@ TEST(StaticFilesTest, NothingOutsideTheRootIsReachable) {
     }
   }
   EXPECT_EQ(ResolveStaticTarget(root, "/sub").path, "/sub/");
+  // Never "//sub/": a browser reads a Location starting "//" as another host.
+  EXPECT_EQ(ResolveStaticTarget(root, "//sub").path, "/sub/");
+  EXPECT_EQ(ResolveStaticTarget(root, "///sub").path, "/sub/");
   fs::remove_all(base);
 }
 

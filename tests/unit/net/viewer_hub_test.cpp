@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <future>
 #include <map>
@@ -148,7 +149,7 @@ class ViewerHubTest : public ::testing::Test {
     writer_->Post([&](storage::Repository& repo) {
       const OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
       const auto site = repo.FindOrCreateSite({"lab", ToProto(grid).SerializeAsString(), 1.0, 0, 0, 10, 10}, 1);
-      session.set_value(*repo.CreateSession(site->id, *repo.FindOrCreateRobot("r0", 1), 1, "hello"));
+      session.set_value(*repo.CreateSession(site->id, *repo.FindOrCreateRobot("r0", 1), 1, ::sonomap::testing::TestHello().SerializeAsString()));
     });
     session_ = session.get_future().get();
   }
@@ -177,6 +178,10 @@ class ViewerHubTest : public ::testing::Test {
                                   [p](const Status&, ingest::FrameWriter::Outcome) { p->set_value(); }));
     }
     for (auto& d : done) d.get();
+    // And mapped: a snapshot reads the map as its site's lane has applied it.
+    std::promise<void> mapped;
+    feed_->WhenApplied(feed_->stats().committed, [&] { mapped.set_value(); });
+    mapped.get_future().wait();
   }
   static float At(const std::vector<float>& grid, int x, int y) { return grid[static_cast<size_t>(y * 10 + x)]; }
 
@@ -276,6 +281,41 @@ TEST_F(ViewerHubTest, RefusalsNameWhatWasWrong) {
   EXPECT_EQ(hub_->stats().viewers, 0u);
 }
 
+// A viewer that subscribed before its site existed is told so once, then
+// gets the site's snapshot when its first frames are mapped, without
+// subscribing again.
+TEST_F(ViewerHubTest, AViewerWaitingForItsSiteGetsItWhenItAppears) {
+  auto viewer = std::make_shared<RecordingSink>();
+  hub_->Subscribe(viewer, "later", "", "");
+  ASSERT_TRUE(viewer->WaitFor([&] { return !viewer->events.empty(); }));
+  {
+    std::lock_guard<std::mutex> lock(viewer->mutex);
+    ASSERT_TRUE(viewer->events[0].has_status());
+    EXPECT_EQ(viewer->events[0].status().message(), "site \"later\": no such site");
+  }
+  std::promise<int64_t> session;
+  writer_->Post([&](storage::Repository& repo) {
+    const OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
+    const auto site = repo.FindOrCreateSite({"later", ToProto(grid).SerializeAsString(), 1.0, 0, 0, 10, 10}, 1);
+    session.set_value(*repo.CreateSession(site->id, *repo.FindOrCreateRobot("r9", 1), 1,
+                                          ::sonomap::testing::TestHello().SerializeAsString()));
+  });
+  session_ = session.get_future().get();
+  // Frames until the snapshot comes (the hub tries again at most once a second).
+  int64_t seq = 1;
+  const auto has_snapshot = [&] {
+    return std::any_of(viewer->events.begin(), viewer->events.end(), [](const auto& e) { return e.has_snapshot(); });
+  };
+  for (; seq <= 50; ++seq) {
+    Frames(seq, seq, 1.5);
+    std::unique_lock<std::mutex> lock(viewer->mutex);
+    if (viewer->changed.wait_for(lock, std::chrono::milliseconds(200), has_snapshot)) break;
+  }
+  EXPECT_LE(seq, 50);
+  std::lock_guard<std::mutex> lock(viewer->mutex);
+  EXPECT_EQ(std::count_if(viewer->events.begin(), viewer->events.end(), [](const auto& e) { return e.has_status(); }), 1);
+}
+
 // A slow viewer's pending deltas merge into one: the latest value of each cell.
 TEST(ViewerSessionTest, PendingDeltasMergeLatestValueWins) {
   auto patch = [](uint64_t version, std::vector<uint32_t> indices, std::vector<float> values, double received) {
@@ -318,6 +358,30 @@ TEST(LoginSessionsTest, RandomIdsThatExpireAndEnd) {
   // Expired ones make room for new ones.
   expired.Create({Role::kViewer, ""});
   EXPECT_NE(expired.Create({Role::kViewer, ""}), "");
+}
+
+// Viewers cannot take the slots kept for admins.
+TEST(LoginSessionsTest, ATenthOfTheSlotsIsKeptForAdmins) {
+  LoginSessions logins(3600, 20);
+  int viewers = 0;
+  while (!logins.Create({Role::kViewer, ""}).empty()) ++viewers;
+  EXPECT_EQ(viewers, 18);
+  EXPECT_FALSE(logins.Create({Role::kAdmin, ""}).empty());
+  EXPECT_FALSE(logins.Create({Role::kAdmin, ""}).empty());
+  EXPECT_TRUE(logins.Create({Role::kAdmin, ""}).empty());  // now full
+}
+
+TEST(SignInThrottleTest, TenWrongThenWaitARightOneClears) {
+  SignInThrottle throttle;
+  for (int i = 0; i < SignInThrottle::kFreeFailures; ++i) {
+    EXPECT_EQ(throttle.WaitSeconds("10.0.0.1"), 0);
+    throttle.Failed("10.0.0.1");
+  }
+  EXPECT_GT(throttle.WaitSeconds("10.0.0.1"), 0);
+  EXPECT_LE(throttle.WaitSeconds("10.0.0.1"), 60);
+  EXPECT_EQ(throttle.WaitSeconds("10.0.0.2"), 0);  // per address
+  throttle.Succeeded("10.0.0.1");
+  EXPECT_EQ(throttle.WaitSeconds("10.0.0.1"), 0);
 }
 
 TEST(LoginSessionsTest, CookieHeaderValues) {

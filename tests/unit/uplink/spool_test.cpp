@@ -2,6 +2,7 @@
 // kept, and a corrupt or foreign spool refused with a line naming the file.
 
 #include "robot_agent/uplink/spool.h"
+#include "robot_agent/uplink/uplink.h"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
@@ -72,6 +73,20 @@ TEST_F(SpoolTest, NotADatabaseIsRefusedByName) {
   auto spool = Spool::Open(Path());
   ASSERT_FALSE(spool.ok());
   EXPECT_NE(spool.message().find(Path()), std::string::npos) << spool.message();
+}
+
+// An IPv6 server is written in brackets and resolved without them.
+TEST(ServerUrlTest, HostsPortsAndIpv6) {
+  auto o = ParseServerUrl("ws://[::1]:8080");
+  ASSERT_TRUE(o.ok()) << o.message();
+  EXPECT_EQ(o->host, "::1");
+  EXPECT_EQ(o->port, 8080);
+  o = ParseServerUrl("wss://robots.example:443/ws/agent");
+  ASSERT_TRUE(o.ok()) << o.message();
+  EXPECT_EQ(o->host, "robots.example");
+  EXPECT_TRUE(o->tls);
+  EXPECT_FALSE(ParseServerUrl("ws://[::1:8080").ok());
+  EXPECT_FALSE(ParseServerUrl("ws://:8080").ok());
 }
 
 }  // namespace
