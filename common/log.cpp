@@ -57,13 +57,42 @@ std::string FormatLogLine(const LogOptions& options, LogLevel level, std::string
                                                     {"msg", message}});
 }
 
+bool LogRateLimit::Admit(std::string_view event, int64_t unix_ms, int64_t& suppressed) {
+  suppressed = 0;
+  auto it = windows_.find(event);
+  if (it == windows_.end()) it = windows_.emplace(std::string(event), Window{unix_ms, 0, 0}).first;
+  Window& w = it->second;
+  if (unix_ms - w.start_ms >= 1000) {
+    suppressed = w.dropped;
+    w = {unix_ms, 0, 0};
+  }
+  if (++w.lines > kLinesPerSecond) {
+    ++w.dropped;
+    return false;
+  }
+  return true;
+}
+
 void Log(LogLevel level, std::string_view event, const std::string& message) {
   const int64_t now_ms = std::chrono::duration_cast<std::chrono::milliseconds>(
                              std::chrono::system_clock::now().time_since_epoch()).count();
   std::lock_guard<std::mutex> lock(Mutex());
   const LogOptions& options = Options();
   if (static_cast<int>(level) > static_cast<int>(options.level)) return;
-  std::string line = FormatLogLine(options, level, event, message, now_ms);
+  static LogRateLimit limit;  // under Mutex()
+  int64_t suppressed = 0;
+  const bool admitted = limit.Admit(event, now_ms, suppressed);
+  std::string line;
+  if (suppressed > 0)
+    line = FormatLogLine(options, LogLevel::kWarn, "log_suppressed",
+                         std::to_string(suppressed) + " more \"" + std::string(event) + "\" lines were not written (at most " +
+                             std::to_string(LogRateLimit::kLinesPerSecond) + " a second)",
+                         now_ms) + '\n';
+  if (!admitted) {
+    if (!line.empty()) std::fwrite(line.data(), 1, line.size(), stderr);
+    return;
+  }
+  line += FormatLogLine(options, level, event, message, now_ms);
   line += '\n';
   std::fwrite(line.data(), 1, line.size(), stderr);
   std::fflush(stderr);

@@ -608,7 +608,9 @@ int RunFrames(const CliArgs& args) {
     }
   }
   if (damage.empty() && !ended) damage = *path + ": no EndSession after frame " + std::to_string(last_seq) + " (cut short?)";
-  if (!csv) {
+  if (!csv && frames == 0) {
+    std::printf("%s: no frames (%s)%s\n", path->c_str(), description.c_str(), damage.empty() ? "" : " (read up to the damage)");
+  } else if (!csv) {
     const size_t scans_per_frame = std::max<size_t>(1, static_cast<size_t>(std::count(methods.begin(), methods.end(), ',')) + 1);
     std::printf("%s: %llu frames (%s), t = %.2f .. %.2f s, scans %s of %zu azimuths, %zu laser scans per frame, "
                 "%.1f peaks per scan%s\n",

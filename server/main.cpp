@@ -307,6 +307,10 @@ int main(int argc, char** argv) {
 
   if (const auto web = args->Get("web")) {
     if (!std::filesystem::is_directory(*web)) return Fail(from("web") + "--web: \"" + *web + "\" is not a directory", 2);
+    // Its URL is printed for people to open: without an index.html it would answer 404.
+    std::error_code index_ec;
+    if (!std::filesystem::is_regular_file(std::filesystem::path(*web) / "index.html", index_ec))
+      return Fail(from("web") + "--web: \"" + *web + "\" has no index.html (build the viewer: it lands in build/web)", 2);
     options.web_root = std::filesystem::canonical(*web).string();
   } else {
     // The viewer built with the server (build/web beside build/bin), when there is one.

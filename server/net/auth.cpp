@@ -1,6 +1,7 @@
 #include "server/net/auth.h"
 
 #include <algorithm>
+#include <filesystem>
 
 #include <sys/random.h>
 
@@ -23,6 +24,8 @@ bool ConstantTimeEqual(const std::string& a, const std::string& b) {
 }  // namespace
 
 Result<Auth> Auth::Load(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) return Status::Error(path + ": is a folder; expected the auth file (TOKEN ROLE [ROBOT] lines)");
   std::ifstream in(path);
   if (!in) return Status::Error(path + ": cannot open");
   Auth auth;

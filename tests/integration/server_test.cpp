@@ -1,6 +1,7 @@
 // sonomap-server as a process: real socket, real HTTP, real SQLite file.
 
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include "tests/builders.h"
 
@@ -363,6 +364,37 @@ TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
   Process trailing = Process::Start({SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:18081abc"});
   EXPECT_EQ(trailing.Wait(), 2);
   EXPECT_EQ(trailing.text, "sonomap-server: --listen: expected HOST:PORT with a port in [0, 65535], got \"127.0.0.1:18081abc\"\n");
+
+  // A refused start leaves nothing behind: a taken port makes no database, and no lock file stays.
+  Process holder = Process::Start({SONOMAP_SERVER, "--db", Path("h.db"), "--listen", "127.0.0.1:0"});
+  ASSERT_TRUE(holder.WaitFor("listening on http://127.0.0.1:")) << holder.text;
+  ASSERT_TRUE(holder.WaitFor("\n"));
+  Process taken = Process::Start({SONOMAP_SERVER, "--db", Path("t.db"), "--listen", "127.0.0.1:" + std::to_string(Port(holder))});
+  EXPECT_EQ(taken.Wait(), 1) << taken.text;
+  EXPECT_FALSE(fs::exists(Path("t.db")));
+  EXPECT_FALSE(fs::exists(Path("t.db.lock")));
+  // Another program's SQLite file is refused unchanged (not switched to WAL).
+  {
+    sqlite3* other = nullptr;
+    ASSERT_EQ(sqlite3_open(Path("other.db").c_str(), &other), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(other, "CREATE TABLE notes (text TEXT)", nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(other);
+  }
+  const std::string before = [&] { std::ifstream in(Path("other.db"), std::ios::binary); return std::string(std::istreambuf_iterator<char>(in), {}); }();
+  Process foreign = Process::Start({SONOMAP_SERVER, "--db", Path("other.db"), "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(foreign.Wait(), 1);
+  EXPECT_NE(foreign.text.find("not a Sonomap database"), std::string::npos) << foreign.text;
+  const std::string after = [&] { std::ifstream in(Path("other.db"), std::ios::binary); return std::string(std::istreambuf_iterator<char>(in), {}); }();
+  EXPECT_TRUE(before == after) << "the file was changed";
+  EXPECT_FALSE(fs::exists(Path("other.db.lock")));
+  // --web without a viewer in it, --auth on a folder: one line each.
+  fs::create_directories(dir_ / "empty-web");
+  Process web = Process::Start({SONOMAP_SERVER, "--db", Path("w.db"), "--listen", "127.0.0.1:0", "--web", Path("empty-web")});
+  EXPECT_EQ(web.Wait(), 2);
+  EXPECT_NE(web.text.find("has no index.html"), std::string::npos) << web.text;
+  Process auth_folder = Process::Start({SONOMAP_SERVER, "--db", Path("w.db"), "--listen", "127.0.0.1:0", "--auth", dir_.string()});
+  EXPECT_EQ(auth_folder.Wait(), 2);
+  EXPECT_NE(auth_folder.text.find("is a folder; expected the auth file"), std::string::npos) << auth_folder.text;
 }
 
 namespace v1 = sonomap::v1;

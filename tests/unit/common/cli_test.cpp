@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/log.h"
 #include "common/output_file.h"
 #include "tests/test_dir.h"
 
@@ -68,6 +69,20 @@ TEST(OutputFileTest, SpecialFilesAndOneFileTwiceAreRefused) {
   EXPECT_EQ(CheckDistinctOutputs({{"--out", (dir / "x.png").string()}, {"--plot", (dir / "./x.png").string()}}).ok(), false);
   EXPECT_TRUE(CheckDistinctOutputs({{"--out", file}, {"--plot", (dir / "c.png").string()}, {"--spool", ""}}).ok());
   std::filesystem::remove_all(dir);
+}
+
+// A flood of one event is cut to 20 lines a second; what was dropped is said
+// with the next line of a later second; other events are not held back.
+TEST(LogTest, OneEventFloodIsCutAndCounted) {
+  LogRateLimit limit;
+  int64_t suppressed = -1;
+  int written = 0;
+  for (int i = 0; i < 2000; ++i) written += limit.Admit("bad_hello", 1000 + i / 2, suppressed) ? 1 : 0;  // 2000 in 1 s
+  EXPECT_EQ(written, LogRateLimit::kLinesPerSecond);
+  EXPECT_TRUE(limit.Admit("storage_error", 1500, suppressed));
+  EXPECT_EQ(suppressed, 0);
+  EXPECT_TRUE(limit.Admit("bad_hello", 2100, suppressed));
+  EXPECT_EQ(suppressed, 2000 - LogRateLimit::kLinesPerSecond);
 }
 
 // Integers are parsed strictly: no trailing characters, and a stated range
