@@ -10,6 +10,7 @@
 #include <cmath>
 #include <future>
 #include <map>
+#include <sstream>
 #include <chrono>
 #include <thread>
 
@@ -172,6 +173,16 @@ class MapFeedTest : public ::testing::Test {
       out += "seen " + seen->Text(0) + " s" + std::to_string(seen->Int(1)) + " " + std::to_string(seen->Int(2)) + "\n";
     return out;
   }
+  // Rebuilds site `site_id` of database `name` with a feed of its own.
+  Status RebuildSite(const std::string& name, int64_t site_id) {
+    auto feed = MapFeed::Start(Open(name), HitCounting());
+    if (!feed.ok()) return feed.status();
+    std::promise<Status> rebuilt;
+    (*feed)->Rebuild(site_id, [&](const Status& s) { rebuilt.set_value(s); });
+    const Status s = rebuilt.get_future().get();
+    (*feed)->Stop();
+    return s;
+  }
   // The undisturbed run: two sessions of 40 frames each, both closed.
   std::string Reference() {
     auto feed = MapFeed::Start(Open("ref.db"), HitCounting());
@@ -246,13 +257,8 @@ TEST_F(MapFeedTest, AfterTheFeedDiesTheStoredFramesBringTheMapBackBitForBit) {
 
 TEST_F(MapFeedTest, ARebuildFromTheStoredFramesGivesTheSameMap) {
   const std::string reference = Reference();
-  auto feed = MapFeed::Start(Open("ref.db"), HitCounting());
-  ASSERT_TRUE(feed.ok());
-  std::promise<Status> rebuilt;
-  (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
-  const Status s = rebuilt.get_future().get();
+  const Status s = RebuildSite("ref.db", 1);
   EXPECT_TRUE(s.ok()) << s.message();
-  (*feed)->Stop();
   EXPECT_EQ(Dump("ref.db"), reference);
   // Session 1 walks along y = 1.5: cell (0, 1) has its frames 1 and 2, cell (1, 1) frames 3 to 5.
   EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{0, 1}.Pack()) + "=2\n"), std::string::npos);
@@ -322,17 +328,20 @@ TEST_F(MapFeedTest, StoredFramesThatBreakTheRulesAreNotMappedAndARebuildRepairsT
     auto db = Open("db");
     ASSERT_TRUE(db->Exec("UPDATE engine_state SET state = state || 'f1.41 f1.42 '").ok());
   }
-  auto feed = MapFeed::Start(Open("db"), HitCounting());
-  ASSERT_TRUE(feed.ok());
-  std::promise<Status> rebuilt;
-  (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
-  const Status s = rebuilt.get_future().get();
+  const Status s = RebuildSite("db", 1);
   EXPECT_TRUE(s.ok()) << s.message();
-  (*feed)->Stop();
   dump = Dump("db");
   EXPECT_EQ(dump.find("f1.41"), std::string::npos) << dump;
-  // The rest as the undisturbed run, but for the two frames' commit ids.
-  EXPECT_NE(dump.find("heard hits s1 @"), std::string::npos);
+  // Every cell as in the undisturbed run (the watermarks differ by the two frames' commit ids).
+  const auto cells = [](const std::string& text) {
+    std::string out;
+    std::istringstream lines(text);
+    for (std::string line; std::getline(lines, line);)
+      if (line.rfind("hits ", 0) == 0 && line.find(" @") == std::string::npos) out += line + "\n";
+    return out;
+  };
+  EXPECT_FALSE(cells(reference).empty());
+  EXPECT_EQ(cells(dump), cells(reference));
 }
 
 // Stop cancels a rebuild in progress within a frame's time: the server's
