@@ -237,6 +237,8 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
   // Recordings before processing.speed_of_sound kept it at the top level.
   sensor::ProcessingOptions defaults;
   defaults.speed_of_sound = r.Number(m, "", "speed_of_sound", defaults.speed_of_sound);
+  r.Check(defaults.speed_of_sound >= 100 && defaults.speed_of_sound <= 2000, "speed_of_sound", "a speed in [100, 2000] m/s",
+          defaults.speed_of_sound);
   if (!r.error())
     setup.processing = sensor::ReadProcessingOptions(r, r.Field(m, "", "processing", false), "processing", setup.array, defaults);
   // Older recordings list the fixed file names; they must be the fixed ones.

@@ -153,7 +153,9 @@ void ReadSources(Reader& r, const Reader::Object* root, Scenario& s) {
     if (o && !InBounds(s, src.position)) r.Fail(path + ".position", "outside world.bounds");
     src.height = r.Number(o, path, "height", 0.5);
     r.Check(src.height >= 0, path + ".height", "a height >= 0", src.height);
-    src.orientation = DegToRad(r.Number(o, path, "orientation_deg", 0.0));
+    const double orientation_deg = r.Number(o, path, "orientation_deg", 0.0);
+    r.Check(std::abs(orientation_deg) <= 360, path + ".orientation_deg", "degrees in [-360, 360]", orientation_deg);
+    src.orientation = DegToRad(orientation_deg);
     src.directivity = ReadDirectivity(r, r.Field(o, path, "directivity", false), path + ".directivity");
     src.signal = ReadSignal(r, r.Field(o, path, "signal", true), path + ".signal");
     src.level_db = r.Number(o, path, "level_db");
