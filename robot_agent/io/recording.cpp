@@ -499,6 +499,10 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
     Status status;
     if (!ReadLine(f, line) || line.rfind("t,r0", 0) != 0)
       status = Status::Error(name + ": line 1: expected the header t,r0,r1,...");
+    else if (const auto names = static_cast<size_t>(std::count(line.begin(), line.end(), ',')) + 1;
+             names != static_cast<size_t>(l.rays) + 1)
+      status = Status::Error(name + ": line 1: the header has " + std::to_string(names) + " names; expected t and " +
+                             std::to_string(l.rays) + " ranges (meta.json's rays)");
     for (size_t line_no = 2; status.ok() && ReadLine(f, line); ++line_no) {
       const std::string where = name + ": line " + std::to_string(line_no);
       Status row = ParseRow(line, values, static_cast<size_t>(l.rays) + 1, nullptr);
@@ -507,6 +511,10 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
       } else if (!(values[0] > last_t)) {
         status = Status::Error(where + ": t = " + std::to_string(values[0]) +
                                " is not after the previous row's (timestamps must increase)");
+      } else if (values[0] > r->duration_s() + 1.0) {
+        // Seconds since the start, as audio.wav's: a sweep past its end is of another clock (ms?).
+        status = Status::Error(where + ": t = " + NumberText(values[0]) + " s is past the audio's end (" +
+                               NumberText(r->duration_s()) + " s); times are seconds since the recording's start");
       } else if (const auto bad = std::find_if(values.begin() + 1, values.end(),
                                                [&](double v) { return !(v >= 0 && (v <= l.max_range || std::isinf(v))); });
                  bad != values.end()) {
@@ -518,6 +526,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
       }
     }
     std::fclose(f);
+    if (status.ok() && count == 0) status = Status::Error(name + ": no sweeps (a header only); a laser meta.json declares has sweeps");
     if (!status.ok()) return fail(status.message());
     r->laser_counts_.push_back(count);
     FILE* reopened = std::fopen((root / name).c_str(), "r");

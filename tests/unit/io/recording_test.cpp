@@ -133,8 +133,18 @@ TEST_F(RecordingTest, MalformedRowsAreNamed) {
   EXPECT_NE(OpenError().find("ground_truth.csv: line 2: column y: expected a number, got \"abc\""), std::string::npos)
       << OpenError();
   Record();
-  Write("laser_front.csv", "t,r0\n0.0,1.0\n");
+  std::string header = "t";
+  for (int i = 0; i < 1080; ++i) header += ",r" + std::to_string(i);
+  Write("laser_front.csv", header + "\n0.0,1.0\n");
   EXPECT_NE(OpenError().find("laser_front.csv: line 2: expected 1081 columns, got 2"), std::string::npos) << OpenError();
+  Record();
+  Write("laser_front.csv", "t,r0\n0.0,1.0\n");
+  EXPECT_NE(OpenError().find("laser_front.csv: line 1: the header has 2 names; expected t and 1080 ranges (meta.json's rays)"),
+            std::string::npos)
+      << OpenError();
+  Record();
+  Write("laser_front.csv", header + "\n");
+  EXPECT_NE(OpenError().find("laser_front.csv: no sweeps (a header only)"), std::string::npos) << OpenError();
   Record();
   Write("meta.json", "{\"format\": \"something-else\"}");
   EXPECT_NE(OpenError().find("meta.json: format: expected \"sonomap-recording/1\""), std::string::npos);
