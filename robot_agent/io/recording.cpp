@@ -194,7 +194,9 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
                                              std::numeric_limits<int64_t>::max() / 2));
   if (r.Field(m, "", "seed", false))
     setup.seed = static_cast<uint64_t>(r.Integer(m, "", "seed", 0, 0, std::numeric_limits<int64_t>::max()));
-  if (const auto* sp = r.Field(m, "", "start_pose", false)) {
+  // Required: localisation starts from it, and a guess of (0, 0, 0) puts a
+  // replay metres off without a word.
+  if (const auto* sp = r.Field(m, "", "start_pose", true)) {
     const auto pose = r.Numbers(sp, "start_pose", 3);
     setup.start_pose = {pose[0], pose[1], DegToRad(pose[2])};
   }
