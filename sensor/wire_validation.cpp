@@ -13,6 +13,10 @@ namespace {
 
 Status Bad(const std::string& field, const std::string& what) { return Status::Error(field + ": " + what); }
 
+// `value` is what the Hello declared (`declared`), to within rounding: 1e-6
+// relative, or absolute for magnitudes under 1. NaN is never near.
+bool Near(double value, double declared) { return std::abs(value - declared) <= 1e-6 * std::max(1.0, std::abs(declared)); }
+
 // Coordinates beyond this (metres) are not a building's.
 constexpr double kMaxCoordinate = 1e6;
 
@@ -84,7 +88,6 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
   const double fs = shape.array.sample_rate_hz;
   const double bin_hz = fs / shape.processing.WindowSamples(fs);
   const double band_min = shape.processing.BinMin(fs) * bin_hz, band_max = shape.processing.BinMax(fs) * bin_hz;
-  const auto same_hz = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max(1.0, std::abs(b)); };
   for (int k = 0; k < f.audio_scans_size(); ++k) {
     const auto& a = f.audio_scans(k);
     const std::string scan = at + ": audio_scans[" + std::to_string(k) + "]";
@@ -95,7 +98,7 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
     if (!(a.unit() == v1::SCAN_POWER_UNIT_DIMENSIONLESS || (pa2 && a.method() == v1::DOA_METHOD_SRP)))
       return Bad(scan + ".unit", "expected " + std::string(a.method() == v1::DOA_METHOD_SRP ? "MEAN_SQUARE_PA2 or " : "") +
                                      "DIMENSIONLESS for " + v1::DoaMethod_Name(a.method()) + ", got " + v1::ScanPowerUnit_Name(a.unit()));
-    if (!same_hz(a.band_min_hz(), band_min) || !same_hz(a.band_max_hz(), band_max))
+    if (!Near(a.band_min_hz(), band_min) || !Near(a.band_max_hz(), band_max))
       return Bad(scan + ".band_hz", "expected [" + Num(band_min) + ", " + Num(band_max) +
                                         "] (the bins of the Hello's band, window and rate), got [" + Num(a.band_min_hz()) + ", " +
                                         Num(a.band_max_hz()) + "]");
@@ -138,17 +141,16 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
     // A sweep is of the laser the Hello declared: where it is mounted, its
     // angles and its range (what the engines trace it with).
     const sensor::LaserMounting& mounting = shape.lasers[k];
-    const auto near = [](double a, double b) { return std::abs(a - b) <= 1e-6 * std::max(1.0, std::abs(b)); };
-    if (!near(l.mounting().x(), mounting.pose.x) || !near(l.mounting().y(), mounting.pose.y) ||
-        !near(l.mounting().theta(), mounting.pose.theta))
+    if (!Near(l.mounting().x(), mounting.pose.x) || !Near(l.mounting().y(), mounting.pose.y) ||
+        !Near(l.mounting().theta(), mounting.pose.theta))
       return Bad(field + ".mounting", "expected the Hello's (" + Num(mounting.pose.x) + ", " + Num(mounting.pose.y) + ", " +
                                           Num(mounting.pose.theta) + "), got (" + Num(l.mounting().x()) + ", " +
                                           Num(l.mounting().y()) + ", " + Num(l.mounting().theta()) + ")");
-    if (!near(l.angle_min(), mounting.RayAngle(0)) || (mounting.rays > 1 && !near(l.angle_increment(), mounting.AngleIncrement())))
+    if (!Near(l.angle_min(), mounting.RayAngle(0)) || (mounting.rays > 1 && !Near(l.angle_increment(), mounting.AngleIncrement())))
       return Bad(field + ".angles", "expected angle_min " + Num(mounting.RayAngle(0)) + " and angle_increment " +
                                         Num(mounting.AngleIncrement()) + " (the Hello's), got " + Num(l.angle_min()) + " and " +
                                         Num(l.angle_increment()));
-    if (!near(l.range_max(), mounting.max_range))
+    if (!Near(l.range_max(), mounting.max_range))
       return Bad(field + ".range_max", "expected the Hello's " + Num(mounting.max_range) + ", got " + Num(l.range_max()));
     // A sweep is matched to the frame by time: within a minute of it.
     if (l.time_unix_ns() < f.time_unix_ns() - 60'000'000'000 || l.time_unix_ns() > f.time_unix_ns() + 60'000'000'000)

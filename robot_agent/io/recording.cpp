@@ -115,11 +115,12 @@ Result<std::vector<sensor::TimedPose>> ReadPoseCsv(const fs::path& path, bool re
                              std::to_string(last_t) + " (timestamps must increase)");
     } else if (std::abs(v[0]) > 1e7) {
       status = Status::Error(where + ": t = " + std::to_string(v[0]) + " s is out of range (at most 1e7 s from the start)");
-    } else if (!out.empty() && std::hypot(v[1] - out.back().pose.x, v[2] - out.back().pose.y) > kMaxRobotSpeed * (v[0] - last_t) + 0.5) {
+    } else if (const double moved = out.empty() ? 0.0 : std::hypot(v[1] - out.back().pose.x, v[2] - out.back().pose.y);
+               moved > kMaxRobotSpeed * (v[0] - last_t) + 0.5) {
       // Faster than any robot indoors (with half a metre for a
       // localisation's correction): a unit error or a reset, not motion.
-      status = Status::Error(where + ": the pose moves " + NumberText(std::hypot(v[1] - out.back().pose.x, v[2] - out.back().pose.y)) +
-                             " m in " + NumberText(v[0] - last_t) + " s (at most " + NumberText(kMaxRobotSpeed) + " m/s)");
+      status = Status::Error(where + ": the pose moves " + NumberText(moved) + " m in " + NumberText(v[0] - last_t) +
+                             " s (at most " + NumberText(kMaxRobotSpeed) + " m/s)");
     } else {
       last_t = v[0];
       out.push_back({start + FromSeconds(v[0]), {v[1], v[2], v[3]}});

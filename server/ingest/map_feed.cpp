@@ -170,17 +170,10 @@ void MapFeed::RunQueries(Lane& lane) {
   }
 }
 
-int64_t MapFeed::AppliedEverywhere() const {
+int64_t MapFeed::Everywhere(int64_t Lane::*position) const {
   int64_t at = discovered_;
   for (const auto& [id, lane] : lanes_)
-    if (!lane->loaded || lane->applied < lane->target) at = std::min(at, lane->loaded ? lane->applied : 0);
-  return at;
-}
-
-int64_t MapFeed::StoredEverywhere() const {
-  int64_t at = discovered_;
-  for (const auto& [id, lane] : lanes_)
-    if (!lane->loaded || lane->stored < lane->target) at = std::min(at, lane->loaded ? lane->stored : 0);
+    if (!lane->loaded || (*lane).*position < lane->target) at = std::min(at, lane->loaded ? (*lane).*position : 0);
   return at;
 }
 
@@ -196,8 +189,8 @@ MapFeedStats MapFeed::stats() const {
   std::lock_guard<std::mutex> lock(mutex_);
   MapFeedStats s;
   s.committed = committed_;
-  s.applied = AppliedEverywhere();
-  s.stored = StoredEverywhere();
+  s.applied = Everywhere(&Lane::applied);
+  s.stored = Everywhere(&Lane::stored);
   for (const auto& [id, lane] : lanes_) {
     s.frames_applied += lane->frames_applied;
     s.sessions_ended += lane->sessions_ended;
@@ -611,7 +604,7 @@ void MapFeed::AnswerWaiters() {
   std::vector<std::function<void()>> ready;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    const int64_t everywhere = StoredEverywhere();
+    const int64_t everywhere = Everywhere(&Lane::stored);
     auto it = std::stable_partition(waiters_.begin(), waiters_.end(), [&](const Waiter& w) {
       return !(w.site_id == 0 ? everywhere >= w.commit_id : StoredOn(w.site_id, w.commit_id));
     });

@@ -205,9 +205,9 @@ class MapFeed {
   Status Store(Lane& lane);
   void DoRebuild(Lane& lane, const RebuildRequest& request);
   void RunQueries(Lane& lane);
-  // Everything up to here is applied (stored) on every site, or on one (under mutex_).
-  int64_t AppliedEverywhere() const;
-  int64_t StoredEverywhere() const;
+  // Everything up to here is applied (&Lane::applied) or stored
+  // (&Lane::stored) on every site (under mutex_).
+  int64_t Everywhere(int64_t Lane::*position) const;
   bool StoredOn(int64_t site_id, int64_t commit_id) const;
   void AnswerWaiters();
   void Loop();

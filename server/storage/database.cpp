@@ -72,11 +72,7 @@ Status Database::Migrate(const std::vector<Migration>& migrations) {
     if (!row.ok()) return row.status();
     schema_version_ = static_cast<int>(current->Int(0));
   }
-  const int known = migrations.empty() ? 0 : migrations.back().version;
-  if (schema_version_ > known)
-    return Status::Error(path() + ": the database has schema version " + std::to_string(schema_version_) +
-                         ", newer than this server's " + std::to_string(known) + "; use a newer sonomap-server");
-  for (const Migration& m : migrations) {
+  for (const Migration& m : migrations) {  // a newer schema was refused by CheckOurs
     if (m.version <= schema_version_) continue;
     SONOMAP_RETURN_IF_ERROR(Exec("BEGIN IMMEDIATE"));
     Status s = Exec(m.sql);
