@@ -281,11 +281,13 @@ TEST_F(MapFeedTest, OneSitesCostlyFramesDoNotDelayAnotherSite) {
   SubmitAll(writer, slow, 1, 300);  // 300 x 20 ms: six seconds of mapping, at the least
   SubmitAll(writer, lab, 1, 10);
   Close(ingest, lab[0]);
-  // The lab's session is mapped and stored while the slow site is still behind.
+  // The lab's session is mapped and stored while the slow site is still
+  // behind. By id (slow is site 1, lab site 2): a lane learns its site's
+  // name on its own thread, which on a loaded machine may not have run yet.
   bool slow_behind = false, lab_behind = true;
   for (const auto& site : (*feed)->site_stats()) {
-    if (site.site == "slow") slow_behind = site.behind;
-    if (site.site == "lab") lab_behind = site.behind;
+    if (site.site_id == 1) slow_behind = site.behind;
+    if (site.site_id == 2) lab_behind = site.behind;
   }
   EXPECT_TRUE(slow_behind);
   EXPECT_FALSE(lab_behind);
