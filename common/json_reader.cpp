@@ -4,6 +4,9 @@
 #include <iomanip>
 #include <set>
 #include <sstream>
+#include <vector>
+
+#include <boost/json/basic_parser_impl.hpp>
 
 namespace sonomap {
 
@@ -149,12 +152,88 @@ std::vector<Eigen::Vector2d> JsonReader::Points(const Value* v, const std::strin
   return out;
 }
 
+namespace {
+
+// A JSON object with a key twice parses (the last one wins), so a typo'd
+// copy of a field would silently replace the first. This handler of
+// Boost.JSON's SAX parser tracks the keys of every open object and stops
+// at the first repeat, with its path ("robot.array.fs", "lasers[1].name").
+class DuplicateKeyFinder {
+ public:
+  static constexpr std::size_t max_object_size = std::size_t(-1);
+  static constexpr std::size_t max_array_size = std::size_t(-1);
+  static constexpr std::size_t max_key_size = std::size_t(-1);
+  static constexpr std::size_t max_string_size = std::size_t(-1);
+
+  const std::string& duplicate() const { return duplicate_; }
+
+  bool on_document_begin(boost::system::error_code&) { return true; }
+  bool on_document_end(boost::system::error_code&) { return true; }
+  bool on_object_begin(boost::system::error_code&) { return Open(true); }
+  bool on_object_end(std::size_t, boost::system::error_code&) { return Close(); }
+  bool on_array_begin(boost::system::error_code&) { return Open(false); }
+  bool on_array_end(std::size_t, boost::system::error_code&) { return Close(); }
+  bool on_key_part(std::string_view s, std::size_t, boost::system::error_code&) { return key_.append(s), true; }
+  bool on_key(std::string_view s, std::size_t, boost::system::error_code& ec) {
+    key_.append(s);
+    Level& top = levels_.back();
+    if (!top.keys.insert(key_).second) {
+      duplicate_ = JsonReader::Join(Path(), key_);
+      ec = boost::system::errc::make_error_code(boost::system::errc::invalid_argument);
+      return false;
+    }
+    top.key = std::move(key_);
+    key_.clear();
+    return true;
+  }
+  bool on_string_part(std::string_view, std::size_t, boost::system::error_code&) { return true; }
+  bool on_string(std::string_view, std::size_t, boost::system::error_code&) { return Done(); }
+  bool on_number_part(std::string_view, boost::system::error_code&) { return true; }
+  bool on_int64(std::int64_t, std::string_view, boost::system::error_code&) { return Done(); }
+  bool on_uint64(std::uint64_t, std::string_view, boost::system::error_code&) { return Done(); }
+  bool on_double(double, std::string_view, boost::system::error_code&) { return Done(); }
+  bool on_bool(bool, boost::system::error_code&) { return Done(); }
+  bool on_null(boost::system::error_code&) { return Done(); }
+  bool on_comment_part(std::string_view, boost::system::error_code&) { return true; }
+  bool on_comment(std::string_view, boost::system::error_code&) { return true; }
+
+ private:
+  struct Level {
+    bool object;
+    std::set<std::string> keys;  // an object's keys so far
+    std::string key;             // the object's current key
+    size_t index = 0;            // an array's current element
+  };
+  bool Open(bool object) { return levels_.push_back({object, {}, {}, 0}), true; }
+  bool Close() { return levels_.pop_back(), Done(); }
+  bool Done() {
+    if (!levels_.empty() && !levels_.back().object) ++levels_.back().index;
+    return true;
+  }
+  // The path of the innermost open object, e.g. "lasers[1]".
+  std::string Path() const {
+    std::string path;
+    for (size_t i = 0; i + 1 < levels_.size(); ++i)
+      path = levels_[i].object ? JsonReader::Join(path, levels_[i].key) : JsonReader::Index(path, levels_[i].index);
+    return path;
+  }
+  std::vector<Level> levels_;
+  std::string key_;
+  std::string duplicate_;
+};
+
+}  // namespace
+
 Result<json::value> ParseJson(const std::string& text) {
   boost::system::error_code ec;
   json::parse_options options;
   options.allow_comments = false;
   json::value v = json::parse(text, ec, {}, options);
   if (ec) return Status::Error("not valid JSON: " + ec.message());
+  json::basic_parser<DuplicateKeyFinder> keys(options);
+  keys.write_some(false, text.data(), text.size(), ec);
+  if (!keys.handler().duplicate().empty())
+    return Status::Error("not valid JSON: the key " + keys.handler().duplicate() + " is given twice");
   return v;
 }
 

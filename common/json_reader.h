@@ -79,7 +79,8 @@ class JsonReader {
   std::optional<std::string> error_;
 };
 
-// Parses JSON text (no comments); the error says where it is not JSON.
+// Parses JSON text (no comments, no key twice in one object); the error
+// says where it is not JSON, or which key is repeated.
 Result<boost::json::value> ParseJson(const std::string& text);
 
 }  // namespace sonomap

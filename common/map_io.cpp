@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -87,6 +88,8 @@ Result<std::vector<double>> ParseNumberList(const std::string& key, const std::s
 }
 
 }  // namespace
+
+void SilenceOpenCvLogging() { cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT); }
 
 Result<OccupancyGrid> LoadMap(const std::string& yaml_path) {
   std::ifstream file(yaml_path);

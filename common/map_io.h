@@ -18,6 +18,11 @@
 
 namespace sonomap {
 
+// OpenCV prints its own warnings to stderr (e.g. "[ WARN:0@0.2] ... imwrite_"),
+// inside our one-line errors: every program that draws or reads images
+// calls this once at start-up, and our callers report the failure instead.
+void SilenceOpenCvLogging();
+
 // Loads `yaml_path`; the image path is relative to the YAML's folder unless
 // absolute. Errors name the file and the key.
 Result<OccupancyGrid> LoadMap(const std::string& yaml_path);

@@ -2,6 +2,8 @@
 
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 
 namespace sonomap {
@@ -60,6 +62,12 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
       return Status::Error(what + ": " + target + " would overwrite the input " + input);
   }
   std::error_code ec;
+  // Every output is first written beside its target: say so now, naming the
+  // folder, rather than after the work with the temporary name.
+  const fs::path folder = fs::path(target).parent_path().empty() ? fs::path(".") : fs::path(target).parent_path();
+  if (fs::is_directory(folder, ec) && access(folder.c_str(), W_OK | X_OK) != 0)
+    return Status::Error(what + ": " + target + ": cannot write in the folder " + folder.string() + ": " +
+                         std::strerror(errno));
   if (fs::is_directory(out, ec)) {
     if (!fs::exists(out / "meta.json", ec)) {
       if (!fs::is_empty(out, ec))

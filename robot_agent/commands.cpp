@@ -520,6 +520,11 @@ int RunSimulate(const CliArgs& args) {
   if (!status.ok()) return Fail("simulate", status.message());
   auto source = sim::OpenSimulation(*scenario, options);
   if (!source.ok()) return Fail("simulate", source.message());
+  // A scenario may hold one microphone (a world to record); directions need two.
+  if (const size_t mics = (*source)->setup().array.microphones.size(); mics < 2)
+    return Fail("simulate", *scenario + ": robot.array: " + std::to_string(mics) +
+                                " microphone: direction finding needs 2 to " + std::to_string(sensor::kMaxMicrophones) +
+                                " (record can simulate one)");
   return BuildFrames("simulate", **source, args, {*scenario});
 }
 

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "common/cpu_check.h"
+#include "common/map_io.h"
 #include "common/version.h"
 #include "robot_agent/commands.h"
 
@@ -29,6 +30,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "sonomap-agent: %s\n", cpu.c_str());
     return 1;
   }
+  sonomap::SilenceOpenCvLogging();
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 || std::strcmp(argv[1], "-h") == 0 ||
       std::strcmp(argv[1], "help") == 0) {
     PrintUsage();

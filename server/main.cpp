@@ -23,6 +23,7 @@
 #include "common/cli.h"
 #include "common/cpu_check.h"
 #include "common/log.h"
+#include "common/map_io.h"
 #include "common/version.h"
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
@@ -147,6 +148,7 @@ class NewDatabaseCleanup {
 
 int main(int argc, char** argv) {
   if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) return Fail(cpu);
+  sonomap::SilenceOpenCvLogging();
   auto args = sonomap::CliArgs::Parse(argc, argv, 1, kOptions);
   if (!args.ok()) return Fail(args.message(), 2);
   if (args->Has("help")) {

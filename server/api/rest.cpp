@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <ctime>
 
+#include "common/json_reader.h"
 #include "common/names.h"
 #include "common/pose2.h"
 #include "common/version.h"
@@ -801,9 +802,10 @@ RestResponse RestApi::Rebuild(const RestRequest& request, const Captures& captur
   if (!maps_.rebuild) return Error(404, "this server keeps no maps");
   std::optional<std::string> parameters;
   if (!request.body.empty()) {
-    boost::system::error_code ec;
-    const json::value body = json::parse(request.body, ec);
-    if (ec || !body.is_object()) return Error(400, "body: expected a JSON object such as {\"parameters\": {\"intensity\": {...}}}");
+    auto parsed = ParseJson(request.body);  // a key twice would be lost in the serialisation below
+    if (!parsed.ok()) return Error(400, "body: " + parsed.message());
+    const json::value& body = *parsed;
+    if (!body.is_object()) return Error(400, "body: expected a JSON object such as {\"parameters\": {\"intensity\": {...}}}");
     for (const auto& [key, value] : body.as_object())
       if (key != "parameters") return Error(400, "body: unknown key \"" + std::string(key) + "\" (parameters)");
     if (const auto* p = body.as_object().if_contains("parameters")) {

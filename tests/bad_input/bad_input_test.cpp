@@ -173,6 +173,13 @@ class BadInputTest : public ::testing::TestWithParam<Case> {
       for (const auto& [path, value] : meta->as_object()) At(doc, std::string(path)) = value;
       WriteFile(rec / "meta.json", json::serialize(doc));
     }
+    if (const auto* r = change.if_contains("meta_text")) {  // a textual change, for what a JSON value cannot hold
+      std::string text = ReadFile(rec / "meta.json");
+      const std::string from(r->as_array()[0].as_string()), to(r->as_array()[1].as_string());
+      ASSERT_NE(text.find(from), std::string::npos) << from;
+      text.replace(text.find(from), from.size(), to);
+      WriteFile(rec / "meta.json", text);
+    }
     if (const auto* t = change.if_contains("truncate"))
       fs::resize_file(rec / std::string(t->as_array()[0].as_string()), static_cast<uintmax_t>(t->as_array()[1].to_number<int64_t>()));
     if (change.if_contains("empty_wav")) {
