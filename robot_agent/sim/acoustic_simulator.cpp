@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 
 namespace sonomap::sim {
 
@@ -14,6 +16,31 @@ AcousticSimulator::AcousticSimulator(const Scenario& scenario, const World& worl
 
 Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scenario& scenario, const World& world,
                                                                     uint64_t seed, size_t block_samples) {
+  // The image model's cost: its memory grows with the images, and each
+  // block checks every image's path against every wall segment. Both grow
+  // as segments^order, so a detailed floor plan at a high order would never
+  // finish (20,000 segments at order 2: 4e8 images). The bounds keep a run
+  // under about 100 MB of images and 10 CPU seconds per simulated second.
+  const size_t walls = world.acoustic_walls().size();
+  const double images = ImageSourceModel::CountUpperBound(scenario, walls);
+  const double checks_per_s = images * static_cast<double>(walls) * scenario.robot.array.sample_rate_hz /
+                              static_cast<double>(std::max<size_t>(block_samples, 1));
+  const auto too_complex = [&](const std::string& what) {
+    char buf[320];
+    std::snprintf(buf, sizeof buf,
+                  "acoustics.reflection_order: %d with %zu wall segments and %zu sources gives up to %.3g image sources%s; "
+                  "use fewer wall segments (one per straight run) or a lower reflection_order",
+                  scenario.acoustics.reflection_order, walls, scenario.sources.size(), images, what.c_str());
+    return Status::Error(buf);
+  };
+  if (images > kMaxImageSources)
+    return too_complex(" (at most " + std::to_string(static_cast<long long>(kMaxImageSources)) + ")");
+  if (checks_per_s > kMaxPathChecksPerSecond) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, ", %.3g path checks per simulated second (at most %.3g)", checks_per_s,
+                  kMaxPathChecksPerSecond);
+    return too_complex(buf);
+  }
   std::unique_ptr<AcousticSimulator> sim(new AcousticSimulator(scenario, world, block_samples));
   // Seeds: one stream per role, so adding a microphone does not change the sources.
   for (size_t i = 0; i < scenario.sources.size(); ++i) {

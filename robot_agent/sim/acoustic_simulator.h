@@ -41,6 +41,14 @@ inline double DbSplToPascal(double level_db) { return 20e-6 * std::pow(10.0, lev
 
 class AcousticSimulator {
  public:
+  // The bounds on a world's image model that Create enforces: images in
+  // all (about 400 bytes each with their paths) and image-wall checks per
+  // simulated second (about 1.6e9 per CPU second on one core of 2024, so
+  // the bound is about 10 CPU seconds per simulated second).
+  static constexpr double kMaxImageSources = 250000;
+  static constexpr double kMaxPathChecksPerSecond = 1.6e10;
+
+  // Refuses (naming the order and the counts) a world over those bounds.
   // `scenario` and `world` must outlive the simulator.
   static Result<std::unique_ptr<AcousticSimulator>> Create(const Scenario& scenario, const World& world,
                                                           uint64_t seed, size_t block_samples);

@@ -40,6 +40,20 @@ double CrossCentre(const AcousticWall& wall, const Eigen::Vector2d& p, const Eig
 
 }  // namespace
 
+double ImageSourceModel::CountUpperBound(const Scenario& scenario, size_t wall_count) {
+  const int order = scenario.acoustics.reflection_order;
+  const double w = static_cast<double>(wall_count);
+  double total = 0, planar = 1;  // planar: wall images of order k per source
+  for (int k = 0; k <= order; ++k) {
+    if (k == 1) planar = w;
+    if (k > 1) planar *= std::max(w - 1, 0.0);
+    // Floor/ceiling images of order j: 1 at j = 0, then 2 of each order.
+    const double z_images = scenario.acoustics.floor_ceiling ? 1.0 + 2.0 * (order - k) : 1.0;
+    total += planar * z_images;
+  }
+  return total * static_cast<double>(scenario.sources.size());
+}
+
 ImageSourceModel::ImageSourceModel(const Scenario& scenario, const World& world)
     : scenario_(scenario), walls_(world.acoustic_walls()) {
   const int max_order = scenario.acoustics.reflection_order;

@@ -34,6 +34,14 @@ class ImageSourceModel {
  public:
   ImageSourceModel(const Scenario& scenario, const World& world);
 
+  // How many images the model of `scenario` with `wall_count` wall
+  // segments can hold: per source, W (W - 1)^(k - 1) wall images of order
+  // k, each with the floor/ceiling series up to the remaining order. An
+  // upper bound (images inside a wall are skipped), computed without
+  // building anything, so that a world too complex to simulate is refused
+  // before memory runs out: the count grows as W^order.
+  static double CountUpperBound(const Scenario& scenario, size_t wall_count);
+
   const std::vector<ImageSource>& images() const { return images_; }
 
   // The path gain of `image` at a receiver at `receiver` (horizontal) and

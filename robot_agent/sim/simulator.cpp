@@ -31,7 +31,8 @@ Result<std::unique_ptr<Simulator>> Simulator::Create(Scenario scenario, const Si
                          " s limit" + (options.force ? "" : "; pass --force to run it anyway"));
   sim->world_ = std::make_unique<World>(sim->scenario_);
   auto acoustics = AcousticSimulator::Create(sim->scenario_, *sim->world_, sim->seed_, sim->block_samples_);
-  if (!acoustics.ok()) return acoustics.status();
+  if (!acoustics.ok())
+    return sim->scenario_.file_path.empty() ? acoustics.status() : acoustics.status().WithContext(sim->scenario_.file_path);
   sim->acoustics_ = std::move(acoustics).value();
   return sim;
 }

@@ -73,20 +73,89 @@ World::World(const Scenario& scenario) {
     // d along the axis, w across it.
     obstacles_.push_back(MakeRectangle(s.position, axis, s.body->y() / 2, s.body->x() / 2, std::nullopt));
   }
+  BuildObstacleIndex();
   BuildPriorMap(scenario);
 }
 
-double World::CastLaser(const Eigen::Vector2d& from, double angle, double max_range, double laser_height) const {
-  const Eigen::Vector2d d(std::cos(angle), std::sin(angle));
-  const Eigen::Vector2d end = from + max_range * d;
-  const Eigen::Vector2d lo = from.cwiseMin(end), hi = from.cwiseMax(end);
-  double best = std::numeric_limits<double>::infinity();
+void World::BuildObstacleIndex() {
+  if (obstacles_.empty()) return;
+  Eigen::Vector2d lo = obstacles_[0].box_min, hi = obstacles_[0].box_max;
   for (const Obstacle& o : obstacles_) {
-    if (!SeenBy(o, laser_height)) continue;
-    if ((o.box_max.array() < lo.array()).any() || (o.box_min.array() > hi.array()).any()) continue;
-    for (int i = 0; i < 4; ++i) best = std::min(best, RaySegment(from, d, o.corners[i], o.corners[(i + 1) % 4]));
+    lo = lo.cwiseMin(o.box_min);
+    hi = hi.cwiseMax(o.box_max);
   }
-  return best <= max_range ? best : std::numeric_limits<double>::infinity();
+  // At most 2^16 cells (a few per obstacle in a detailed plan), none under 10 cm.
+  const Eigen::Vector2d size = (hi - lo).cwiseMax(1e-6);
+  index_cell_m_ = std::max(0.1, std::sqrt(size.x() * size.y() / 65536.0));
+  index_nx_ = std::clamp(static_cast<int>(std::ceil(size.x() / index_cell_m_)), 1, 4096);
+  index_ny_ = std::clamp(static_cast<int>(std::ceil(size.y() / index_cell_m_)), 1, 4096);
+  index_cell_m_ = std::max(size.x() / index_nx_, size.y() / index_ny_) * (1 + 1e-9);
+  index_origin_ = lo;
+  index_cells_.assign(static_cast<size_t>(index_nx_) * static_cast<size_t>(index_ny_), {});
+  const auto cell_of = [&](double v, double origin, int n) {
+    return std::clamp(static_cast<int>(std::floor((v - origin) / index_cell_m_)), 0, n - 1);
+  };
+  for (size_t i = 0; i < obstacles_.size(); ++i) {
+    const Obstacle& o = obstacles_[i];
+    for (int y = cell_of(o.box_min.y(), lo.y(), index_ny_); y <= cell_of(o.box_max.y(), lo.y(), index_ny_); ++y)
+      for (int x = cell_of(o.box_min.x(), lo.x(), index_nx_); x <= cell_of(o.box_max.x(), lo.x(), index_nx_); ++x)
+        index_cells_[static_cast<size_t>(y) * static_cast<size_t>(index_nx_) + static_cast<size_t>(x)].push_back(
+            static_cast<uint32_t>(i));
+  }
+}
+
+double World::CastLaser(const Eigen::Vector2d& from, double angle, double max_range, double laser_height) const {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  if (index_cells_.empty()) return kInf;
+  const Eigen::Vector2d d(std::cos(angle), std::sin(angle));
+  // The part of the ray inside the index's box (slabs).
+  const Eigen::Vector2d box_hi = index_origin_ + index_cell_m_ * Eigen::Vector2d(index_nx_, index_ny_);
+  double t_in = 0, t_out = max_range;
+  for (int k = 0; k < 2; ++k) {
+    if (std::abs(d[k]) < 1e-15) {
+      if (from[k] < index_origin_[k] || from[k] > box_hi[k]) return kInf;
+      continue;
+    }
+    double t0 = (index_origin_[k] - from[k]) / d[k], t1 = (box_hi[k] - from[k]) / d[k];
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+  }
+  if (t_in > t_out) return kInf;
+  // Walk the cells in the ray's order (Amanatides & Woo): a hit at range t
+  // lies in the cell the ray is in at t, so once every cell the ray enters
+  // before the best hit has been tested, nothing nearer is left.
+  const Eigen::Vector2d start = from + t_in * d;
+  int cell[2], step[2];
+  double t_next[2], t_delta[2];
+  const int n[2] = {index_nx_, index_ny_};
+  for (int k = 0; k < 2; ++k) {
+    cell[k] = std::clamp(static_cast<int>(std::floor((start[k] - index_origin_[k]) / index_cell_m_)), 0, n[k] - 1);
+    step[k] = d[k] > 0 ? 1 : -1;
+    if (std::abs(d[k]) < 1e-15) {
+      t_next[k] = t_delta[k] = kInf;
+    } else {
+      const double boundary = index_origin_[k] + index_cell_m_ * (cell[k] + (d[k] > 0 ? 1 : 0));
+      t_next[k] = (boundary - from[k]) / d[k];
+      t_delta[k] = index_cell_m_ / std::abs(d[k]);
+    }
+  }
+  double best = kInf;
+  while (true) {
+    for (const uint32_t i : index_cells_[static_cast<size_t>(cell[1]) * static_cast<size_t>(index_nx_) +
+                                         static_cast<size_t>(cell[0])]) {
+      const Obstacle& o = obstacles_[i];
+      if (!SeenBy(o, laser_height)) continue;
+      for (int c = 0; c < 4; ++c) best = std::min(best, RaySegment(from, d, o.corners[c], o.corners[(c + 1) % 4]));
+    }
+    const int k = t_next[0] < t_next[1] ? 0 : 1;
+    const double leave = t_next[k];
+    if (best <= leave || leave > t_out) break;
+    cell[k] += step[k];
+    if (cell[k] < 0 || cell[k] >= n[k]) break;
+    t_next[k] += t_delta[k];
+  }
+  return best <= max_range ? best : kInf;
 }
 
 void World::BuildPriorMap(const Scenario& scenario) {

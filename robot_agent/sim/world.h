@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <vector>
 
@@ -51,8 +52,17 @@ class World {
 
  private:
   void BuildPriorMap(const Scenario& scenario);
+  void BuildObstacleIndex();
 
   std::vector<Obstacle> obstacles_;
+  // A uniform grid over the obstacles' bounding boxes: each cell lists the
+  // obstacles whose box overlaps it, and a laser ray walks the cells it
+  // crosses in order, so its cost follows what lies along it, not how many
+  // segments the world has (a 20,000-segment wall made every ray test all).
+  Eigen::Vector2d index_origin_ = Eigen::Vector2d::Zero();
+  double index_cell_m_ = 1;
+  int index_nx_ = 0, index_ny_ = 0;
+  std::vector<std::vector<uint32_t>> index_cells_;  // row-major, y outer
   std::vector<AcousticWall> acoustic_walls_;
   OccupancyGrid prior_map_;
 };

@@ -3,16 +3,19 @@
 // faster than real time on one core. Each benchmark simulates `kSeconds` of
 // the run and reports `x_realtime` = simulated seconds / CPU seconds. The
 // variants take one part away at a time to show what dominates, as ratios
-// within one run: no lasers, reflection order 0 and 1, no floor/ceiling.
+// within one run: no lasers, reflection order 0 and 1, no floor/ceiling;
+// and one laser sweep beside a wall of 10 or 20,000 segments.
 //
 //   build/bin/sonomap-bench-sim [--benchmark_filter=...]
 
 #include <benchmark/benchmark.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <string>
 
 #include "robot_agent/sim/simulator.h"
+#include "robot_agent/sim/world.h"
 
 namespace {
 
@@ -68,10 +71,32 @@ void BM_Corridor3srcNoFloorCeiling(benchmark::State& state) {
   Simulate(state, s);
 }
 
+// One laser sweep (1080 rays) from the corridor's start, with one more wall
+// of N short segments along the corridor: the rays walk the obstacle index,
+// so their cost follows what lies along them, not the segment count (before
+// the index, each ray tested every obstacle: 20,000 segments ran the
+// simulation at 0.2x real time).
+void BM_LaserSweepWallSegments(benchmark::State& state) {
+  Scenario s = Corridor();
+  sonomap::sim::Wall wavy;
+  const auto n = static_cast<int>(state.range(0));
+  for (int i = 0; i <= n; ++i)
+    wavy.points.emplace_back(1.0 + 10.0 * i / n, 2.6 + 0.02 * std::sin(i * 0.01));
+  wavy.thickness = 0.05;
+  s.walls.push_back(wavy);
+  const sonomap::sim::World world(s);
+  const Eigen::Vector2d from = s.robot.start.translation();
+  for (auto _ : state)
+    for (int r = 0; r < 1080; ++r)
+      benchmark::DoNotOptimize(world.CastLaser(from, -M_PI + 2 * M_PI * r / 1080, 30, 0.3));
+  state.counters["rays_per_s"] = benchmark::Counter(1080.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+
 BENCHMARK(BM_Corridor3srcFull)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 BENCHMARK(BM_Corridor3srcNoLasers)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Corridor3srcOrder)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Corridor3srcNoFloorCeiling)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_LaserSweepWallSegments)->Arg(10)->Arg(20000)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

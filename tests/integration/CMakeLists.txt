@@ -17,3 +17,6 @@ sonomap_integration_test(server_integration_test SOURCES server_test.cpp
 sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_proto sonomap_beast)
 # The bad-input table: tests/bad_input/cases.json, one test per case.
 sonomap_integration_test(bad_input_test SOURCES ../bad_input/bad_input_test.cpp LIBS sonomap_agent_io Boost::json)
+# A new case is a new test: editing the table rebuilds the test, which
+# lists its cases again (gtest_discover_tests runs after each build).
+set_property(SOURCE ../bad_input/bad_input_test.cpp APPEND PROPERTY OBJECT_DEPENDS ${PROJECT_SOURCE_DIR}/tests/bad_input/cases.json)

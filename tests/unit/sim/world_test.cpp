@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+#include <random>
+
 #include "tests/unit/sim/sim_test_util.h"
 
 namespace sonomap::sim {
@@ -70,6 +74,66 @@ TEST(WorldTest, PriorMapIsFreeInsideOccupiedOnWallsUnknownOutside) {
     ASSERT_TRUE(hit) << deg;
     EXPECT_NEAR(hit->range, world.CastLaser({1.0, 1.0}, a, 30, 0.3), 0.05 * 1.5) << deg;
   }
+}
+
+// The same 4 m x 3 m room with each wall split into 1000 collinear
+// segments: a laser ray walks the obstacle index's cells, so the ranges
+// must be the faces' exact distances from inside, from outside the room
+// and from outside every obstacle's box, in every direction.
+TEST(WorldTest, LaserRangesHoldWithThousandsOfSegments) {
+  json::object o = testing::FreeField();
+  o["world"].as_object()["bounds"] = json::parse("[[-1, -1], [5, 4]]");
+  json::array points;
+  const double corners[5][2] = {{0, 0}, {4, 0}, {4, 3}, {0, 3}, {0, 0}};
+  for (int side = 0; side < 4; ++side)
+    for (int i = 0; i < 1000; ++i) {
+      const double f = i / 1000.0;
+      points.push_back(json::array{corners[side][0] + f * (corners[side + 1][0] - corners[side][0]),
+                                   corners[side][1] + f * (corners[side + 1][1] - corners[side][1])});
+    }
+  o["world"].as_object()["walls"] = json::array{json::object{{"points", points}, {"closed", true}, {"thickness", 0.1}}};
+  o["sources"].as_array()[0].as_object()["position"] = json::array{2, 1.5};
+  o["robot"].as_object()["start"] = json::array{1, 1, 0};
+  o["robot"].as_object()["path"] = json::parse("[[1, 1]]");
+  const World world(testing::Parse(o));
+  // From p along d: the nearest of the faces' lines x, y = +-0.05, 3.95 | 2.95, 4.05 | 3.05
+  // that the ray meets within the wall's extent.
+  const auto expected = [](const Eigen::Vector2d& p, double angle) {
+    const Eigen::Vector2d d(std::cos(angle), std::sin(angle));
+    double best = std::numeric_limits<double>::infinity();
+    const auto in_band = [](double v, double lo, double hi) { return v >= lo - 1e-12 && v <= hi + 1e-12; };
+    for (const double x : {-0.05, 0.05, 3.95, 4.05})
+      if (std::abs(d.x()) > 1e-12) {
+        const double t = (x - p.x()) / d.x();
+        if (t >= 0 && in_band(p.y() + t * d.y(), -0.05, 3.05)) best = std::min(best, t);
+      }
+    for (const double y : {-0.05, 0.05, 2.95, 3.05})
+      if (std::abs(d.y()) > 1e-12) {
+        const double t = (y - p.y()) / d.y();
+        if (t >= 0 && in_band(p.x() + t * d.x(), -0.05, 4.05)) best = std::min(best, t);
+      }
+    return best;
+  };
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> angle(-kPi, kPi), x(0.2, 3.8), y(0.2, 2.8), far(-20, 20);
+  int rays = 0;
+  for (int i = 0; i < 3000; ++i) {
+    Eigen::Vector2d p = i % 3 == 0 ? Eigen::Vector2d(x(rng), y(rng))
+                        : i % 3 == 1 ? Eigen::Vector2d(far(rng), far(rng))  // outside, often beyond every box
+                                     : Eigen::Vector2d(x(rng), -0.5);       // just outside a wall
+    if (p.x() > -0.06 && p.x() < 4.06 && p.y() > -0.06 && p.y() < 3.06 &&
+        !(p.x() > 0.06 && p.x() < 3.94 && p.y() > 0.06 && p.y() < 2.94))
+      continue;  // inside a wall
+    const double a = angle(rng), want = expected(p, a);
+    const double got = world.CastLaser(p, a, 60, 0.3);
+    if (std::isinf(want)) {
+      EXPECT_TRUE(std::isinf(got)) << p.transpose() << " at " << a;
+    } else {
+      EXPECT_NEAR(got, want, 1e-9) << p.transpose() << " at " << a;
+    }
+    ++rays;
+  }
+  EXPECT_GT(rays, 2500);
 }
 
 TEST(WorldTest, TransparentWallsAreNotAcoustic) {
