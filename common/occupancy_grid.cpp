@@ -1,5 +1,7 @@
 #include "common/occupancy_grid.h"
 
+#include <algorithm>
+
 #include <cassert>
 #include <cmath>
 #include <limits>
@@ -61,6 +63,35 @@ std::optional<RayHit> OccupancyGrid::CastRay(const Eigen::Vector2d& from, double
     if (t_entry > t_limit || !Contains(cell)) return std::nullopt;
     if (blocks(cell)) return RayHit{cell, t_entry * resolution_};
   }
+}
+
+double OccupiedAgreement(const OccupancyGrid& map, const OccupancyGrid& other, double tolerance_m,
+                         const OccupancyGrid* within, size_t max_samples) {
+  size_t occupied = 0;
+  for (const Cell c : map.cells()) occupied += c == Cell::kOccupied;
+  if (occupied == 0) return 1.0;
+  const size_t stride = std::max<size_t>(1, occupied / std::max<size_t>(max_samples, 1));
+  const int reach = static_cast<int>(std::ceil(tolerance_m / other.resolution()));
+  size_t seen = 0, sampled = 0, agreed = 0;
+  for (int y = 0; y < map.height(); ++y)
+    for (int x = 0; x < map.width(); ++x) {
+      if (map.at({x, y}) != Cell::kOccupied || seen++ % stride != 0) continue;
+      const Eigen::Vector2d p = map.CellCenter({x, y});
+      if (within) {
+        const CellIndex w = within->WorldToCell(p);
+        if (!within->Contains(w) || within->at(w) == Cell::kUnknown) continue;
+      }
+      ++sampled;
+      const CellIndex centre = other.WorldToCell(p);
+      bool near = false;
+      for (int dy = -reach; dy <= reach && !near; ++dy)
+        for (int dx = -reach; dx <= reach && !near; ++dx) {
+          const CellIndex c{centre.x + dx, centre.y + dy};
+          near = other.IsOccupied(c) && (other.CellCenter(c) - p).norm() <= tolerance_m + other.resolution() / 2;
+        }
+      agreed += near;
+    }
+  return sampled ? static_cast<double>(agreed) / static_cast<double>(sampled) : 1.0;
 }
 
 }  // namespace sonomap

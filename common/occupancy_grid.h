@@ -72,4 +72,12 @@ class OccupancyGrid {
   std::vector<Cell> cells_;
 };
 
+// How much of `map`'s walls `other` has too: the fraction of `map`'s
+// occupied cells (a sample of at most `max_samples`, evenly strided) that
+// lie within `tolerance_m` of an occupied cell of `other`, both in the
+// world frame. With `within`, only the cells that are known (free or
+// occupied) in `within` count. 1 when no cell counts.
+double OccupiedAgreement(const OccupancyGrid& map, const OccupancyGrid& other, double tolerance_m,
+                         const OccupancyGrid* within = nullptr, size_t max_samples = 20000);
+
 }  // namespace sonomap

@@ -410,6 +410,29 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   if (const auto map = args.Get("map")) {
     auto loaded = LoadMap(*map);
     if (!loaded.ok()) return Fail(command, "--map: " + loaded.message());
+    // A map of another world (or in another frame) leaves the robot lost
+    // from its first step. A simulation or a recording carries its own
+    // map, and the two must agree both ways: this world's walls are in
+    // --map, and --map's walls where this world is known are this world's
+    // (a site's map may hold more rooms than one session drives), within
+    // two cells. A map of the same site in the same frame agrees on nearly
+    // every wall, less what was moved; another world shares walls only where
+    // they happen to coincide (two rooms drawn from one corner share two of
+    // four sides, about half): 70% each way is the bound between them.
+    if (const OccupancyGrid& own = source.setup().map; own.width() > 0) {
+      const double tolerance_m = 2 * std::max(loaded->resolution(), own.resolution());
+      const double walls_in_map = OccupiedAgreement(own, *loaded, tolerance_m);
+      const double map_walls_here = OccupiedAgreement(*loaded, own, tolerance_m, &own);
+      if (std::min(walls_in_map, map_walls_here) < 0.7) {
+        char buf[200];
+        std::snprintf(buf, sizeof buf,
+                      "%.0f%% of its walls lie within %.2f m of --map's, and %.0f%% of --map's walls where it is known "
+                      "within %.2f m of its own",
+                      100 * walls_in_map, tolerance_m, 100 * map_walls_here, tolerance_m);
+        return Fail(command, "--map: " + *map + " is not a map of this world (" + inputs.at(0) + "): " + buf +
+                                 " (expected 70% each way, as a map of the same site in the same frame has)");
+      }
+    }
     setup.map = std::move(loaded).value();
   }
   frames::FrameBuilderOptions options;

@@ -133,7 +133,7 @@ class BadInputTest : public ::testing::TestWithParam<Case> {
   void TearDown() override { fs::remove_all(dir_); }
   std::string Expand(std::string s) const {
     for (const auto& [key, value] : {std::pair{"{scenario}", scenario_}, {"{rec}", rec_}, {"{frames}", frames_},
-                                     {"{dir}", dir_.string()}})
+                                     {"{dir}", dir_.string()}, {"{base_rec}", Fixtures::Get().recording.string()}})
       for (size_t at; (at = s.find(key)) != std::string::npos;) s.replace(at, std::strlen(key), value);
     return s;
   }

@@ -96,5 +96,33 @@ TEST(OccupancyGridTest, DiagonalRayThroughCorners) {
   EXPECT_NEAR(hit->range, 4.5 * std::sqrt(2.0), 1e-9);
 }
 
+// Two maps of one room agree both ways; the same room shifted by 0.5 m (a
+// map in another frame), or a room of another shape, does not.
+TEST(OccupiedAgreementTest, SameWallsAgreeShiftedOrOtherWallsDoNot) {
+  const auto room = [](double x0, double y0, double w, double h) {
+    OccupancyGrid g(200, 200, 0.05, {-2, -2}, Cell::kUnknown);
+    for (int y = 0; y < g.height(); ++y)
+      for (int x = 0; x < g.width(); ++x) {
+        const Eigen::Vector2d p = g.CellCenter({x, y});
+        const bool inside = p.x() > x0 && p.x() < x0 + w && p.y() > y0 && p.y() < y0 + h;
+        const bool wall = inside && (p.x() < x0 + 0.1 || p.x() > x0 + w - 0.1 || p.y() < y0 + 0.1 || p.y() > y0 + h - 0.1);
+        if (inside) g.set({x, y}, wall ? Cell::kOccupied : Cell::kFree);
+      }
+    return g;
+  };
+  const OccupancyGrid a = room(0, 0, 6, 5), same = room(0, 0, 6, 5), shifted = room(0.5, 0.5, 6, 5), smaller = room(0, 0, 4, 3);
+  EXPECT_DOUBLE_EQ(OccupiedAgreement(a, same, 0.1), 1.0);
+  EXPECT_LT(OccupiedAgreement(a, shifted, 0.1), 0.25);
+  // The smaller room's walls: two sides lie on a's, two cross a's free space.
+  EXPECT_GT(OccupiedAgreement(smaller, a, 0.1), 0.4);
+  EXPECT_LT(OccupiedAgreement(smaller, a, 0.1), 0.6);
+  // Where a is known, a's walls are found in the smaller room only on the shared sides.
+  EXPECT_LT(OccupiedAgreement(a, smaller, 0.1, &a), 0.6);
+  // Only cells known in `within` count: none of a's walls are where an empty map is known.
+  const OccupancyGrid empty(10, 10, 0.05, {50, 50}, Cell::kUnknown);
+  EXPECT_DOUBLE_EQ(OccupiedAgreement(a, smaller, 0.1, &empty), 1.0);
+  EXPECT_DOUBLE_EQ(OccupiedAgreement(empty, a, 0.1), 1.0);  // no walls at all
+}
+
 }  // namespace
 }  // namespace sonomap
