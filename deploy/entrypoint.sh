@@ -2,7 +2,7 @@
 # The container's entry point. `sonomap-entrypoint` (no arguments, or
 # options only) runs the server on 0.0.0.0:8080, its database and, when no
 # auth file is mounted, a generated admin token on the volume:
-#   /etc/sonomap/auth            a mounted token file (TOKEN ROLE [ROBOT] lines), used as it is
+#   /etc/sonomap/auth            a mounted token file (TOKEN ROLE [ROBOT] [sites=...] lines), used as it is
 #   /var/lib/sonomap/auth        else the generated one, made on first start and printed once
 #   /var/lib/sonomap/sonomap.db  the database
 #   /etc/sonomap/tls/tls.crt     a mounted certificate chain and its key (tls.key): TLS only

@@ -38,7 +38,7 @@ namespace {
 const std::vector<sonomap::CliOption> kOptions = {
     {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
     {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
-    {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT]` lines; required unless listening on loopback", ""},
+    {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT] [sites=NAME,...]` lines; required unless listening on loopback", ""},
     {"tls-cert", "FILE", "serve TLS only (https://, wss://) with this PEM certificate chain, the leaf first", ""},
     {"tls-key", "FILE", "the PEM private key of --tls-cert", ""},
     {"insecure", "", "allow --auth without TLS on a non-loopback address (when a proxy in front terminates TLS)", ""},

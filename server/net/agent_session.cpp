@@ -154,6 +154,10 @@ void AgentSession::OnHello(const v1::Hello& hello) {
     return Fail(v1::Error::CODE_UNAUTHENTICATED, who ? "this token may not speak for robot \"" + hello.robot_id() + "\""
                                                      : "token refused");
   }
+  if (who->role == Role::kAgent && !who->MayWriteSite(hello.site())) {
+    ++shared_.metrics.auth_failures;
+    return Fail(v1::Error::CODE_UNAUTHENTICATED, "this token may not write site \"" + hello.site() + "\"");
+  }
   state_ = State::kOpening;
   hello_deadline_.cancel();
   auto self = shared_from_this();

@@ -8,6 +8,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "common/names.h"
+
 namespace sonomap::net {
 namespace {
 
@@ -39,22 +41,33 @@ Result<Auth> Auth::Load(const std::string& path) {
         break;
       }
     std::istringstream words(line);
-    std::string token, role, robot, extra;
-    words >> token >> role >> robot >> extra;
+    std::string token, role, robot, scope, extra;
+    words >> token >> role >> robot >> scope >> extra;
     if (token.empty()) continue;
     const std::string where = path + ": line " + std::to_string(n);
-    if (!extra.empty()) return Status::Error(where + ": expected TOKEN ROLE [ROBOT_ID], got more: \"" + extra + "\"");
+    if (!extra.empty())
+      return Status::Error(where + ": expected TOKEN ROLE [ROBOT_ID] [sites=NAME,...], got more: \"" + extra + "\"");
     for (const auto& e : auth.entries_)
       if (e.token == token) return Status::Error(where + ": this token is already given on an earlier line");
     if (token.size() < 16) return Status::Error(where + ": a token needs at least 16 characters");
     Principal p;
     if (role == "agent") {
-      if (robot.empty()) return Status::Error(where + ": an agent token needs its robot id");
-      p = {Role::kAgent, robot};
-    } else if (role == "viewer") {
-      p = {Role::kViewer, ""};
-    } else if (role == "admin") {
-      p = {Role::kAdmin, ""};
+      if (robot.empty() || robot.rfind("sites=", 0) == 0) return Status::Error(where + ": an agent token needs its robot id");
+      p = {Role::kAgent, robot, {}};
+      if (!scope.empty()) {
+        if (scope.rfind("sites=", 0) != 0)
+          return Status::Error(where + ": expected sites=NAME,... after the robot id, got \"" + scope + "\"");
+        std::istringstream list(scope.substr(6));
+        for (std::string site; std::getline(list, site, ',');) {
+          if (!IsValidName(site))
+            return Status::Error(where + ": sites: expected names of " + std::string(kNameRule) + ", got \"" + site + "\"");
+          p.sites.push_back(site);
+        }
+        if (p.sites.empty()) return Status::Error(where + ": sites=: expected at least one site name");
+      }
+    } else if (role == "viewer" || role == "admin") {
+      if (!robot.empty()) return Status::Error(where + ": a " + role + " token takes no robot id or sites, got \"" + robot + "\"");
+      p = {role == "viewer" ? Role::kViewer : Role::kAdmin, "", {}};
     } else {
       return Status::Error(where + ": role: expected agent, viewer or admin, got \"" + role + "\"");
     }

@@ -1,9 +1,11 @@
 #pragma once
-// Tokens and roles (--auth FILE). One token a line: `TOKEN ROLE [ROBOT_ID]`,
-// ROLE agent (then ROBOT_ID is required: the robot the token speaks for),
-// viewer or admin; blank lines and lines starting with # are ignored.
-// Tokens are compared in constant time.
+// Tokens and roles (--auth FILE). One token a line: `TOKEN ROLE [ROBOT_ID]
+// [sites=NAME,NAME...]`, ROLE agent (then ROBOT_ID is required: the robot
+// the token speaks for; `sites=` limits the sites it may create and write,
+// else any), viewer or admin; blank lines and lines starting with # are
+// ignored. Tokens are compared in constant time.
 
+#include <algorithm>
 #include <chrono>
 #include <map>
 #include <mutex>
@@ -19,7 +21,11 @@ enum class Role { kAgent, kViewer, kAdmin };
 
 struct Principal {
   Role role;
-  std::string robot_id;  // agents only
+  std::string robot_id;            // agents only
+  std::vector<std::string> sites = {};  // agents only: the sites it may write; empty = any
+  bool MayWriteSite(const std::string& site) const {
+    return sites.empty() || std::find(sites.begin(), sites.end(), site) != sites.end();
+  }
 };
 
 class Auth {

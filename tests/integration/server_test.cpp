@@ -666,7 +666,8 @@ v1::Error ErrorFor(uint16_t port, const std::string& first, const std::string& s
 }
 
 TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
-  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nadmin-token-0123456789 admin\n";
+  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nadmin-token-0123456789 admin\n"
+                                  "hall-token-0123456789 agent r1 sites=hall\n";
   Process server = StartServer({"--auth", Path("auth")});
   const uint16_t port = Port(server);
   const std::string hello = HelloMessage("r1", 0, 0, "agent-token-0123456789").SerializeAsString();
@@ -682,6 +683,9 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
   EXPECT_EQ(e.code(), v1::Error::CODE_UNAUTHENTICATED);
   e = ErrorFor(port, HelloMessage("r9", 0, 0, "agent-token-0123456789").SerializeAsString());
   EXPECT_EQ(e.message(), "this token may not speak for robot \"r9\"");
+  e = ErrorFor(port, HelloMessage("r1", 0, 0, "hall-token-0123456789").SerializeAsString());  // site "lab"
+  EXPECT_EQ(e.code(), v1::Error::CODE_UNAUTHENTICATED);
+  EXPECT_EQ(e.message(), "this token may not write site \"lab\"");
   v1::AgentMessage bad_frame = FrameMessage(1);
   bad_frame.mutable_frame()->mutable_audio_scans(0)->mutable_powers()->RemoveLast();
   e = ErrorFor(port, hello, bad_frame.SerializeAsString());
@@ -715,7 +719,7 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   EXPECT_NE(metrics.find("sonomap_bad_messages_total 4\n"), std::string::npos) << metrics;
-  EXPECT_NE(metrics.find("sonomap_auth_failures_total 2\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_auth_failures_total 3\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
   // Every refused Hello is counted by its reason.
   EXPECT_NE(metrics.find("sonomap_sessions_refused_total{reason=\"map_mismatch\"} 1\n"), std::string::npos) << metrics;

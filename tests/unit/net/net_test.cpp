@@ -59,10 +59,31 @@ TEST_F(AuthTest, BadLinesNameTheLine) {
   EXPECT_EQ(Error("short agent r1\n"), "line 1: a token needs at least 16 characters");
   EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent\n"), "line 1: an agent token needs its robot id");
   EXPECT_EQ(Error("3f9a1c0e7b2d4a6f king\n"), "line 1: role: expected agent, viewer or admin, got \"king\"");
-  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 r2\n"), "line 1: expected TOKEN ROLE [ROBOT_ID], got more: \"r2\"");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 r2\n"), "line 1: expected sites=NAME,... after the robot id, got \"r2\"");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 sites=a r2\n"),
+            "line 1: expected TOKEN ROLE [ROBOT_ID] [sites=NAME,...], got more: \"r2\"");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent sites=a\n"), "line 1: an agent token needs its robot id");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 sites=\n"), "line 1: sites=: expected at least one site name");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 sites=a,,b\n").substr(0, 40), "line 1: sites: expected names of 1-64 ch");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f agent r1 sites=a,../b\n").substr(0, 40), "line 1: sites: expected names of 1-64 ch");
+  EXPECT_EQ(Error("3f9a1c0e7b2d4a6f viewer r1\n"), "line 1: a viewer token takes no robot id or sites, got \"r1\"");
   EXPECT_EQ(Error("3f9a1c0e7b2d4a6f viewer\n3f9a1c0e7b2d4a6f admin\n"),
             "line 2: this token is already given on an earlier line");
   EXPECT_EQ(Error("# nothing\n"), "no tokens");
+}
+
+TEST_F(AuthTest, AgentTokensMayBeScopedToSites) {
+  auto auth = Load("3f9a1c0e7b2d4a6f agent r1 sites=hall,lab-2\n"
+                   "b81c44e0a9f3d2c1 agent r2\n");
+  ASSERT_TRUE(auth.ok()) << auth.message();
+  const auto scoped = auth->Check("3f9a1c0e7b2d4a6f");
+  ASSERT_TRUE(scoped);
+  EXPECT_EQ(scoped->sites, (std::vector<std::string>{"hall", "lab-2"}));
+  EXPECT_TRUE(scoped->MayWriteSite("hall"));
+  EXPECT_TRUE(scoped->MayWriteSite("lab-2"));
+  EXPECT_FALSE(scoped->MayWriteSite("lab"));
+  EXPECT_FALSE(scoped->MayWriteSite(""));
+  EXPECT_TRUE(auth->Check("b81c44e0a9f3d2c1")->MayWriteSite("anything"));  // no sites=: any
 }
 
 TEST(OpenAuthTest, WithoutAFileEveryoneIsAdmin) {
