@@ -50,6 +50,7 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
     {"max-connections-per-address", "N", "open connections from one client address", "64"},
     {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
+    {"message-timeout", "S", "seconds an agent may take over one message once its first byte has arrived (a trickled message holds a connection and memory)", "60"},
     {"http-timeout", "S", "seconds a client may take to send a request's headers and body, or stay idle between requests "
                           "(also the TLS handshake's bound)", "30"},
     {"message-memory", "N", "bytes of agent messages being received at once, all connections together; a message that "
@@ -280,6 +281,9 @@ int main(int argc, char** argv) {
   auto hello_timeout = args->GetInt("hello-timeout", 10, 1, 3600);
   if (!hello_timeout.ok()) return Fail(from("hello-timeout") + hello_timeout.message(), 2);
   options.hello_timeout_s = static_cast<int>(*hello_timeout);
+  auto message_timeout = args->GetInt("message-timeout", 60, 1, 3600);
+  if (!message_timeout.ok()) return Fail(from("message-timeout") + message_timeout.message(), 2);
+  options.message_timeout_s = static_cast<int>(*message_timeout);
   auto http_timeout = args->GetInt("http-timeout", 30, 1, 3600);
   if (!http_timeout.ok()) return Fail(from("http-timeout") + http_timeout.message(), 2);
   options.timeout_s = static_cast<int>(*http_timeout);

@@ -36,6 +36,8 @@ std::string Metrics::Prometheus() const {
   counter("sonomap_sessions_abandoned_total", "Sessions closed by the server after the idle timeout.", sessions_abandoned);
   counter("sonomap_accept_pauses_total", "Accepts paused for lack of file descriptors.", accept_pauses);
   counter("sonomap_hello_timeouts_total", "Agent connections closed for sending no Hello in time.", hello_timeouts);
+  counter("sonomap_message_timeouts_total", "Agent connections closed for taking over --message-timeout to send one message.",
+          message_timeouts);
   counter("sonomap_tls_handshake_failures_total", "Connections that did not complete a TLS handshake (with --tls-cert).",
           tls_handshake_failures);
   counter("sonomap_message_memory_refusals_total",

@@ -20,9 +20,10 @@ class Metrics {
   std::array<std::atomic<uint64_t>, 9> sessions_refused{};
   std::atomic<uint64_t> slow_agents_dropped{0};
   // Connections closed at accept (over a cap), accept pauses (out of
-  // descriptors), agents closed for sending no Hello in time.
-  std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0}, tls_handshake_failures{0},
-      message_memory_refusals{0};
+  // descriptors), agents closed for sending no Hello in time or for taking
+  // too long over one message.
+  std::atomic<uint64_t> connections_refused{0}, accept_pauses{0}, hello_timeouts{0}, message_timeouts{0},
+      tls_handshake_failures{0}, message_memory_refusals{0};
   // The viewer channel: open viewers, messages written, times pending layer
   // deltas were merged into one (a viewer behind), viewers closed as too slow,
   // sign-ins.

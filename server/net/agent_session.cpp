@@ -34,7 +34,8 @@ size_t FrameLimit(const sensor::SessionShape& shape) {
 AgentSession::AgentSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot,
                            std::optional<Principal> upgrade_principal)
     : ws_(std::move(stream)), shared_(shared), slot_(std::move(slot)), upgrade_principal_(std::move(upgrade_principal)),
-      hello_deadline_(ws_.get_executor()) {
+      hello_deadline_(ws_.get_executor()),
+      message_deadline_(ws_.get_executor()) {
   ++shared_.metrics.connections;
 }
 
@@ -103,7 +104,21 @@ void AgentSession::Read() {
 
 void AgentSession::OnReadSome(beast::error_code ec, size_t bytes) {
   buffer_.commit(bytes);
+  if (!ec && bytes > 0 && !message_begun_ && !ws_.is_message_done()) {
+    message_begun_ = true;
+    message_deadline_.expires_after(std::chrono::seconds(shared_.options.message_timeout_s));
+    message_deadline_.async_wait([weak = weak_from_this()](beast::error_code ec) {
+      auto self = weak.lock();
+      if (ec || !self || !self->message_begun_ || self->state_ == State::kClosed) return;
+      ++self->shared_.metrics.message_timeouts;
+      self->state_ = State::kClosed;  // the session itself stays open for a resume
+      beast::error_code ignored;
+      beast::get_lowest_layer(self->ws_).socket().close(ignored);
+    });
+  }
   if (!ec && !ws_.is_message_done()) return Read();
+  message_begun_ = false;
+  message_deadline_.cancel();
   // What is charged becomes what the message holds, given back once it is handled.
   shared_.message_memory.Give(charged_);
   charged_ = 0;

@@ -70,6 +70,11 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   std::optional<Principal> upgrade_principal_;
   boost::asio::steady_timer hello_deadline_;
+  // Armed at a message's first byte, cancelled when it is whole: a message
+  // trickled in a byte at a time holds a slot and message memory, and
+  // Beast's idle timeout restarts with every byte.
+  boost::asio::steady_timer message_deadline_;
+  bool message_begun_ = false;
   std::atomic<int64_t> session_id_{0};  // once open; read by other sessions' Supersede
   boost::beast::flat_buffer buffer_;
   size_t charged_ = 0;  // of shared_.message_memory, for the message being read

@@ -32,6 +32,7 @@ struct ServerOptions {
   // least message_limit, so that one map can always pass.
   size_t message_memory = 256 * 1024 * 1024;
   int hello_timeout_s = 10;  // from the upgrade to a Hello, whatever arrives meanwhile
+  int message_timeout_s = 60;  // from an agent message's first byte to its last
   double session_idle_timeout_s = 86400;     // silent this long (no connection): abandoned; 0 = never
   size_t max_connections = 1024;             // open sockets in all
   size_t max_connections_per_address = 64;   // from one client address

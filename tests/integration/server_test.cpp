@@ -446,6 +446,12 @@ class TestAgent {
       if (m->has_session_closed()) return m;
     return std::nullopt;
   }
+  // Part of a message (its end still to come); false once the connection is gone.
+  bool SendPart(const std::string& bytes) {
+    beast::error_code ec;
+    ws_.write_some(false, boost::asio::buffer(bytes), ec);
+    return !ec;
+  }
   websocket::close_reason CloseReason() const { return ws_.reason(); }
   void Drop() {
     beast::error_code ec;
@@ -761,6 +767,48 @@ TEST_F(AgentProtocolTest, AHostileAgentCannotBreakOrStallAnotherSite) {
   const std::string metrics = Get(port, "/metrics").body;
   EXPECT_NE(metrics.find("sonomap_map_site_behind{site=\"room\"} 0\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 3\n"), std::string::npos) << metrics;
+}
+
+// A frame trickled in after the Welcome, a few bytes every 200 ms, never
+// finished: the connection is cut at --message-timeout from its first
+// byte (each byte restarts Beast's idle timer, so that alone never would),
+// and the session stays open: the agent resumes and ends it.
+TEST_F(AgentProtocolTest, AMessageTrickledAfterTheWelcomeIsCut) {
+  Process server = StartServer({"--message-timeout", "2"});
+  const uint16_t port = Port(server);
+  uint64_t session = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("r1"));
+    const auto welcome = agent.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome());
+    session = welcome->welcome().session_id();
+    agent.Send(FrameMessage(1));
+    ASSERT_TRUE(agent.AwaitAck(1));
+    const std::string frame = FrameMessage(2).SerializeAsString();
+    const auto start = std::chrono::steady_clock::now();
+    double cut_after_s = -1;
+    for (size_t at = 0;; at = (at + 4) % frame.size()) {  // bounded by the clock below
+      const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (!agent.SendPart(frame.substr(at, 4))) {
+        cut_after_s = elapsed;
+        break;
+      }
+      if (elapsed > 30) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    // Cut after the timeout (the server's side may take one more write to be seen here).
+    EXPECT_GE(cut_after_s, 1.9);
+    EXPECT_LT(cut_after_s, 15.0) << "the trickled message was never cut";
+  }
+  TestAgent again(port);
+  again.Send(HelloMessage("r1", session));
+  const auto welcome = again.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome());
+  EXPECT_EQ(welcome->welcome().session_id(), session);
+  EXPECT_EQ(welcome->welcome().last_durable_seq(), 1u);  // frame 1 kept, nothing of the trickle
+  const std::string metrics = Get(port, "/metrics").body;
+  EXPECT_NE(metrics.find("sonomap_message_timeouts_total 1\n"), std::string::npos) << metrics;
 }
 
 // What an attacker tried against the running server: oversized messages
