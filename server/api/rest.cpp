@@ -126,6 +126,24 @@ std::optional<int64_t> ParseId(const std::string& text) {
 }
 
 // Refuses a query key outside `allowed` (named in the message).
+// bbox=x0,y0,x1,y1 (site metres) into `box`; everywhere when absent.
+bool ParseBbox(const std::map<std::string, std::string>& query, std::array<double, 4>& box) {
+  box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+         std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+  if (!query.count("bbox")) return true;
+  const std::string& text = query.at("bbox");
+  size_t k = 0, start = 0;
+  for (; k < 4; ++k) {
+    const size_t comma = k < 3 ? text.find(',', start) : text.size();
+    if (comma == std::string::npos || !ParseNumber(text.substr(start, comma - start), box[k])) break;
+    start = comma + 1;
+  }
+  return k == 4 && box[0] <= box[2] && box[1] <= box[3];
+}
+std::string BboxError(const std::map<std::string, std::string>& query) {
+  return "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + query.at("bbox") + "\"";
+}
+
 std::optional<std::string> UnknownKey(const std::map<std::string, std::string>& query, std::initializer_list<const char*> allowed) {
   for (const auto& [key, value] : query) {
     bool ok = false;
@@ -355,19 +373,8 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
   double min_level = -std::numeric_limits<double>::infinity();
   if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
-  std::array<double, 4> box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
-                               std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-  if (query.count("bbox")) {
-    const std::string& text = query.at("bbox");
-    size_t k = 0, start = 0;
-    for (; k < 4; ++k) {
-      const size_t comma = k < 3 ? text.find(',', start) : text.size();
-      if (comma == std::string::npos || !ParseNumber(text.substr(start, comma - start), box[k])) break;
-      start = comma + 1;
-    }
-    if (k < 4 || box[0] > box[2] || box[1] > box[3])
-      return Error(400, "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + text + "\"");
-  }
+  std::array<double, 4> box;
+  if (!ParseBbox(query, box)) return Error(400, BboxError(query));
   std::optional<int64_t> session;
   if (query.count("session")) {
     session = ParseId(query.at("session"));
@@ -579,10 +586,31 @@ RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::stri
 }
 
 RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"sector", "format"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"sector", "format", "bbox"})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
+  // The cells whose centres lie in bbox: columns x0..x1, rows y0..y1.
+  std::array<double, 4> box;
+  if (!ParseBbox(query, box)) return Error(400, BboxError(query));
+  const auto first_cell = [&](double v, double origin, int64_t n) {
+    return std::clamp<double>(std::ceil((v - origin) / site.resolution - 0.5), 0, static_cast<double>(n));
+  };
+  const auto last_cell = [&](double v, double origin, int64_t n) {
+    return std::clamp<double>(std::floor((v - origin) / site.resolution - 0.5), -1, static_cast<double>(n - 1));
+  };
+  const auto x0 = static_cast<int64_t>(first_cell(box[0], site.origin_x, site.width));
+  const auto x1 = static_cast<int64_t>(last_cell(box[2], site.origin_x, site.width));
+  const auto y0 = static_cast<int64_t>(first_cell(box[1], site.origin_y, site.height));
+  const auto y1 = static_cast<int64_t>(last_cell(box[3], site.origin_y, site.height));
+  const int64_t width = std::max<int64_t>(0, x1 - x0 + 1), height = std::max<int64_t>(0, y1 - y0 + 1);
+  char extent[160];
+  std::snprintf(extent, sizeof extent, "the map spans x %.3f..%.3f, y %.3f..%.3f m", site.origin_x,
+                site.origin_x + site.width * site.resolution, site.origin_y, site.origin_y + site.height * site.resolution);
+  if (width == 0 || height == 0) return Error(400, "bbox: holds no cell of the map (" + std::string(extent) + ")");
+  if (static_cast<size_t>(width * height) > max_layer_cells_)
+    return Error(413, "the answer would hold " + std::to_string(width * height) + " cells (at most " +
+                          std::to_string(max_layer_cells_) + "): ask for a part with bbox=x0,y0,x1,y1 (" + extent + ")");
   std::string format = query.count("format") ? query.at("format") : "";
   if (format.empty()) format = request.accept.find("application/x-protobuf") != std::string::npos ? "protobuf" : "json";
   if (format != "json" && format != "protobuf")
@@ -592,33 +620,44 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
   if (auto r = ReadLayer(site, captures.at("layer"), query.count("sector") ? query.at("sector") : "", layer, sector);
       r.status != 200)
     return r;
+  std::vector<float> part;
+  if (width == site.width && height == site.height) {
+    part = std::move(layer.values);
+  } else {
+    part.reserve(static_cast<size_t>(width * height));
+    for (int64_t y = y0; y <= y1; ++y)
+      part.insert(part.end(), layer.values.begin() + y * site.width + x0, layer.values.begin() + y * site.width + x1 + 1);
+  }
+  const double origin_x = site.origin_x + static_cast<double>(x0) * site.resolution;
+  const double origin_y = site.origin_y + static_cast<double>(y0) * site.resolution;
   if (format == "protobuf") {
     v1::MapLayer proto;
     proto.set_site(site.name);
     proto.set_engine(captures.at("layer"));
     proto.set_layer(sector);
     proto.set_resolution(site.resolution);
-    proto.mutable_origin()->set_x(site.origin_x);
-    proto.mutable_origin()->set_y(site.origin_y);
-    proto.set_width(static_cast<uint32_t>(site.width));
-    proto.set_height(static_cast<uint32_t>(site.height));
-    proto.mutable_values()->Add(layer.values.begin(), layer.values.end());
+    proto.mutable_origin()->set_x(origin_x);
+    proto.mutable_origin()->set_y(origin_y);
+    proto.set_width(static_cast<uint32_t>(width));
+    proto.set_height(static_cast<uint32_t>(height));
+    proto.mutable_values()->Add(part.begin(), part.end());
     proto.set_unit(layer.unit);
     proto.set_description(layer.description);
     return {200, "application/x-protobuf", proto.SerializeAsString(), ""};
   }
   json::array values;
-  values.reserve(layer.values.size());
-  for (float v : layer.values) values.push_back(std::isfinite(v) ? json::value(v) : json::value(nullptr));
+  values.reserve(part.size());
+  for (float v : part) values.push_back(std::isfinite(v) ? json::value(v) : json::value(nullptr));
   return Json(200, json::object{{"site", site.name},
                                 {"engine", captures.at("layer")},
                                 {"layer", sector},
                                 {"description", layer.description},
                                 {"unit", layer.unit},
                                 {"resolution", site.resolution},
-                                {"origin", json::array{site.origin_x, site.origin_y}},
-                                {"width", site.width},
-                                {"height", site.height},
+                                {"origin", json::array{origin_x, origin_y}},
+                                {"width", width},
+                                {"height", height},
+                                {"offset_cells", json::array{x0, y0}},
                                 {"values", std::move(values)}});
 }
 

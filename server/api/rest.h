@@ -69,6 +69,10 @@ class RestApi {
   // is fine, else its last error (for operators: health is 503 then).
   void SetStorageCheck(std::function<std::string()> check) { storage_check_ = std::move(check); }
   void SetMapBackend(MapBackend backend) { maps_ = std::move(backend); }
+  // The most cells one layer answer holds (JSON or protobuf); a larger one
+  // is refused (413) with the map's extent, to ask for a part with bbox=.
+  static constexpr size_t kMaxLayerCells = 1 << 20;
+  void SetMaxLayerCells(size_t cells) { max_layer_cells_ = cells; }
 
   static const std::vector<Route>& Routes();
   // The routes the HTTP session answers itself (they set cookies:
@@ -132,6 +136,7 @@ class RestApi {
                          std::string& resolved);
 
   std::function<std::string()> storage_check_;
+  size_t max_layer_cells_ = kMaxLayerCells;
   MapBackend maps_;
   std::shared_ptr<Jobs> jobs_ = std::make_shared<Jobs>();
   std::mutex mutex_;  // db_

@@ -87,6 +87,7 @@ void ViewerSession::SendEvent(std::shared_ptr<const std::string> message, bool i
       self->sources_.reset();
       self->robots_.reset();
     }
+    if (is_snapshot) self->queued_snapshot_ = message.get();
     self->events_.push_back(std::move(message));
     if (self->events_.size() > self->shared_.options.viewer_queue_messages)
       return self->TooSlow(std::to_string(self->events_.size()) + " messages waiting");
@@ -150,7 +151,8 @@ LayerPatch ViewerSession::Merge(const std::vector<std::shared_ptr<const LayerPat
 
 size_t ViewerSession::QueuedBytes() const {
   size_t bytes = patch_cells_ * 8;
-  for (const auto& e : events_) bytes += e->size();
+  for (const auto& e : events_)
+    if (e.get() != queued_snapshot_) bytes += e->size();
   if (sources_) bytes += sources_->size();
   if (robots_) bytes += robots_->size();
   return bytes;
@@ -163,6 +165,7 @@ void ViewerSession::WriteNext() {
   if (!events_.empty()) {
     writing_ = std::move(events_.front());
     events_.pop_front();
+    if (writing_.get() == queued_snapshot_) queued_snapshot_ = nullptr;
   } else if (!patches_.empty()) {
     const LayerPatch merged = patches_.size() == 1 ? *patches_.front() : Merge(patches_);
     if (patches_.size() > 1) ++shared_.metrics.viewer_patches_coalesced;
@@ -205,6 +208,7 @@ void ViewerSession::TooSlow(const std::string& why) {
   const std::string message = "this viewer is too slow to keep up (" + why + "); closing";
   // What it missed no longer matters; the status goes next if the socket still moves.
   events_.clear();
+  queued_snapshot_ = nullptr;
   patches_.clear();
   patch_cells_ = 0;
   sources_.reset();

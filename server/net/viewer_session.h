@@ -67,6 +67,11 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
 
   // On the strand.
   std::deque<std::shared_ptr<const std::string>> events_;
+  // The latest snapshot while it waits in events_: not counted against
+  // --viewer-queue-bytes (a site's snapshot is bounded by --max-map-cells,
+  // and may be larger; a viewer that does not read it is cut by the write
+  // watchdog).
+  const std::string* queued_snapshot_ = nullptr;
   std::vector<std::shared_ptr<const LayerPatch>> patches_;
   size_t patch_cells_ = 0;
   std::shared_ptr<const std::string> sources_, robots_;

@@ -1125,6 +1125,29 @@ class TestViewer {
   websocket::stream<beast::tcp_stream> ws_;
 };
 
+// A site's snapshot larger than --viewer-queue-bytes (the map alone is
+// 160 kB here): the viewer gets it, since a snapshot is bounded by
+// --max-map-cells and not by the queue, which is for what falls behind.
+TEST_F(AgentProtocolTest, ASnapshotLargerThanTheViewerQueueIsSent) {
+  Process server = StartServer({"--viewer-queue-bytes", "65536"});
+  const uint16_t port = Port(server);
+  TestAgent agent(port);
+  v1::AgentMessage hello = HelloMessage("r1");
+  auto& map = *hello.mutable_hello()->mutable_prior_map();
+  map.set_width(400);
+  map.set_height(400);
+  map.set_cells(std::string(400 * 400, '\0'));
+  agent.Send(hello);
+  const auto welcome = agent.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  TestViewer viewer(port);
+  viewer.Subscribe("lab");
+  const auto snapshot = viewer.Receive();
+  ASSERT_TRUE(snapshot && snapshot->has_snapshot()) << (snapshot ? snapshot->DebugString() : "closed");
+  EXPECT_EQ(snapshot->snapshot().prior_map().width(), 400u);
+  EXPECT_NE(Get(port, "/metrics").body.find("sonomap_slow_viewers_closed_total 0\n"), std::string::npos);
+}
+
 // The live channel over a real socket: a snapshot of the site, the robot's
 // poses as its frames are committed, a bad request answered and closed; and
 // a viewer that does not read is told and closed, while the agent's frames

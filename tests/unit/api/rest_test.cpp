@@ -298,6 +298,38 @@ TEST_F(RestMapsTest, LayersAsJsonProtobufAndPng) {
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?format=xml").status, 400);
 }
 
+// The map is 40 x 30 cells of 0.1 m from (-1, -1): a bbox answers the cells
+// whose centres lie in it, with the part's origin; an answer over the cap is
+// refused with the map's extent.
+TEST_F(RestMapsTest, LayersByBboxAndTheirSizeCap) {
+  const auto part = json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=0,0,0.5,0.2").body);
+  EXPECT_EQ(part.at("width"), 5);   // centres -0.95 + 0.1 k: 0.05 .. 0.45
+  EXPECT_EQ(part.at("height"), 2);  // 0.05, 0.15
+  EXPECT_EQ(part.at("values").as_array().size(), 10u);
+  EXPECT_NEAR(part.at("origin").at(0).as_double(), 0.0, 1e-9);
+  EXPECT_NEAR(part.at("origin").at(1).as_double(), 0.0, 1e-9);
+  EXPECT_EQ(part.at("offset_cells"), (json::array{10, 10}));
+  // A box past the map's edges is cut to it; one outside it holds nothing.
+  const auto all = json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=-100,-100,100,100").body);
+  EXPECT_EQ(all.at("width"), 40);
+  EXPECT_EQ(all.at("height"), 30);
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=50,50,60,60").body).at("error"),
+            "bbox: holds no cell of the map (the map spans x -1.000..3.000, y -1.000..2.000 m)");
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=1,1,0,0").status, 400);
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=nan,0,1,1").status, 400);
+  v1::MapLayer layer;
+  ASSERT_TRUE(layer.ParseFromString(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=0,0,0.5,0.2&format=protobuf").body));
+  EXPECT_EQ(layer.width(), 5u);
+  EXPECT_EQ(layer.values_size(), 10);
+  rest_->SetMaxLayerCells(100);
+  const RestResponse big = Do("GET", "/api/v1/sites/lab/layers/intensity");
+  EXPECT_EQ(big.status, 413);
+  EXPECT_EQ(json::parse(big.body).at("error"),
+            "the answer would hold 1200 cells (at most 100): ask for a part with bbox=x0,y0,x1,y1 "
+            "(the map spans x -1.000..3.000, y -1.000..2.000 m)");
+  EXPECT_EQ(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=0,0,0.5,0.2").status, 200);
+}
+
 TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
   const auto sources = json::parse(Do("GET", "/api/v1/sites/lab/sources?method=raytrace").body).as_array();
   ASSERT_EQ(sources.size(), 1u);
