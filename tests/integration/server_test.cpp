@@ -858,20 +858,37 @@ TEST_F(AgentProtocolTest, UnauthenticatedClientsCannotHoldTheServer) {
     ASSERT_EQ(held.size(), 6u);
     EXPECT_THROW(TestAgent extra(port), boost::system::system_error);
   }
+  // The server frees the slots above when it reads their ends, a moment
+  // later (on a loaded machine, a while): until then a new connection is
+  // over the cap, closed at accept, and reset here. Ask again until admitted.
+  const auto admitted = [](const auto& request) {
+    for (int attempt = 0;; ++attempt) {
+      try {
+        return request();
+      } catch (const boost::system::system_error&) {
+        if (attempt == 100) throw;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    }
+  };
   // Cross-site: a browser's upgrade or write from another origin is refused.
-  EXPECT_EQ(Request(port, http::verb::get, "/ws/agent",
-                    {{http::field::upgrade, "websocket"}, {http::field::connection, "upgrade"},
-                     {http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ=="}, {http::field::sec_websocket_version, "13"},
-                     {http::field::origin, "http://evil.example"}})
-                .status,
+  EXPECT_EQ(admitted([&] {
+              return Request(port, http::verb::get, "/ws/agent",
+                             {{http::field::upgrade, "websocket"}, {http::field::connection, "upgrade"},
+                              {http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ=="},
+                              {http::field::sec_websocket_version, "13"}, {http::field::origin, "http://evil.example"}});
+            }).status,
             403);
-  EXPECT_EQ(Request(port, http::verb::post, "/api/v1/sites", {{http::field::origin, "http://evil.example"},
-                                                                {http::field::authorization, "Bearer admin-token-0123456789"}})
-                .status,
+  EXPECT_EQ(admitted([&] {
+              return Request(port, http::verb::post, "/api/v1/sites",
+                             {{http::field::origin, "http://evil.example"}, {http::field::authorization, "Bearer admin-token-0123456789"}});
+            }).status,
             403);
-  EXPECT_EQ(Request(port, http::verb::get, "/api/v1/health", {{http::field::authorization, "BEARER admin-token-0123456789"}}).status,
+  EXPECT_EQ(admitted([&] {
+              return Request(port, http::verb::get, "/api/v1/health", {{http::field::authorization, "BEARER admin-token-0123456789"}});
+            }).status,
             200);
-  const std::string metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+  const std::string metrics = admitted([&] { return Get(port, "/metrics", "admin-token-0123456789"); }).body;
   EXPECT_NE(metrics.find("sonomap_hello_timeouts_total "), std::string::npos) << metrics;
   EXPECT_EQ(metrics.find("sonomap_hello_timeouts_total 0\n"), std::string::npos) << metrics;
   EXPECT_EQ(metrics.find("sonomap_connections_refused_total 0\n"), std::string::npos) << metrics;
