@@ -10,11 +10,20 @@ namespace sonomap {
 namespace fs = std::filesystem;
 namespace {
 
-// Absolute and normalised, with symlinks resolved as far as the path exists.
+// Absolute and normalised, with symlinks resolved as far as the path
+// exists, and a link to a file not yet there followed to where it points
+// (weakly_canonical stops at a dangling link: a link to the spool, given as
+// --out, would not be seen as the spool).
 fs::path Resolved(const std::string& p) {
   std::error_code ec;
-  fs::path r = fs::weakly_canonical(fs::absolute(p, ec), ec);
-  return ec ? fs::absolute(p).lexically_normal() : r;
+  fs::path path = fs::absolute(p, ec);
+  for (int hops = 0; hops < 40 && fs::is_symlink(fs::symlink_status(path, ec)); ++hops) {
+    const fs::path target = fs::read_symlink(path, ec);
+    if (ec) break;
+    path = target.is_absolute() ? target : path.parent_path() / target;
+  }
+  fs::path r = fs::weakly_canonical(path, ec);
+  return ec ? path.lexically_normal() : r;
 }
 
 bool Within(const fs::path& inner, const fs::path& outer) {
@@ -58,7 +67,9 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
     std::error_code ec;
     const bool in_is_dir = fs::is_directory(in, ec);
     // A new file inside an input folder is fine; replacing what it holds is not.
-    if (out == in || Within(in, out) || (in_is_dir && Within(out, in) && fs::exists(out, ec)))
+    // One file under two names (a hard link) is the same input too.
+    const bool same_file = fs::exists(target, ec) && fs::exists(input, ec) && fs::equivalent(target, input, ec);
+    if (out == in || same_file || Within(in, out) || (in_is_dir && Within(out, in) && fs::exists(out, ec)))
       return Status::Error(what + ": " + target + " would overwrite the input " + input);
   }
   std::error_code ec;

@@ -68,6 +68,14 @@ TEST(OutputFileTest, SpecialFilesAndOneFileTwiceAreRefused) {
             "--plot: " + link + " is the same file as --out " + file + "; give each output its own path");
   EXPECT_EQ(CheckDistinctOutputs({{"--out", (dir / "x.png").string()}, {"--plot", (dir / "./x.png").string()}}).ok(), false);
   EXPECT_TRUE(CheckDistinctOutputs({{"--out", file}, {"--plot", (dir / "c.png").string()}, {"--spool", ""}}).ok());
+  // An input under another name (a hard link) is still the input.
+  const std::string hard = (dir / "hard.frames").string();
+  std::filesystem::create_hard_link(file, hard);
+  EXPECT_EQ(CheckOutputFile("--out", hard, {file}).message(), "--out: " + hard + " would overwrite the input " + file);
+  // A link to a file that does not exist yet (the spool, made later), by a relative target.
+  const std::string spool = (dir / "sp.db").string(), dangling = (dir / "out.frames").string();
+  std::filesystem::create_symlink("sp.db", dangling);
+  EXPECT_FALSE(CheckDistinctOutputs({{"--out", dangling}, {"--spool", spool}}).ok());
   std::filesystem::remove_all(dir);
 }
 
