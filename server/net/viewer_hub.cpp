@@ -126,7 +126,7 @@ void ViewerHub::SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level,
   v1::ViewerMessage m;
   m.mutable_status()->set_level(static_cast<v1::ServerStatus::Level>(level));
   m.mutable_status()->set_message(message);
-  viewer->SendEvent(Serialized(m), false);
+  viewer->SendEvent(Serialized(m), ViewerSink::Event::kOther);
 }
 
 bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why) {
@@ -265,11 +265,23 @@ void ViewerHub::HandleRequest(const Request& request) {
   cells.set_engine(engine);
   cells.set_layer(layer);
   cells.set_layer_version(state->second.version);
-  for (size_t i = 0; i < state->second.last.size(); ++i)
-    if (!std::isnan(state->second.last[i])) {
-      cells.add_indices(static_cast<uint32_t>(i));
-      cells.add_values(state->second.last[i]);
+  // The first snapshot_tile_cells observed cells in the snapshot, the rest in tiles after it.
+  std::vector<v1::ViewerMessage> tiles;
+  for (size_t i = 0; i < state->second.last.size(); ++i) {
+    if (std::isnan(state->second.last[i])) continue;
+    v1::LayerDelta* into = &cells;
+    if (static_cast<size_t>(cells.indices_size()) >= options_.snapshot_tile_cells) {
+      if (tiles.empty() || static_cast<size_t>(tiles.back().layer_delta().indices_size()) >= options_.snapshot_tile_cells) {
+        auto& tile = *tiles.emplace_back().mutable_layer_delta();
+        tile.set_engine(engine);
+        tile.set_layer(layer);
+        tile.set_layer_version(state->second.version);
+      }
+      into = tiles.back().mutable_layer_delta();
     }
+    into->add_indices(static_cast<uint32_t>(i));
+    into->add_values(state->second.last[i]);
+  }
   grid.set_unit(state->second.unit);
   grid.set_description(state->second.description);
   for (size_t i = 0; i < names.size(); ++i) {
@@ -282,7 +294,8 @@ void ViewerHub::HandleRequest(const Request& request) {
   snapshot.set_layer_version(state->second.version);
   snapshot.set_note(offer->note);
   viewers_[request.raw] = {sink, site_id, engine, layer};
-  sink->SendEvent(Serialized(message), true);
+  sink->SendEvent(Serialized(message), ViewerSink::Event::kSnapshot);
+  for (const auto& tile : tiles) sink->SendEvent(Serialized(tile), ViewerSink::Event::kSnapshotTile);
   std::lock_guard<std::mutex> lock(mutex_);
   ++stats_.snapshots;
   stats_.viewers = viewers_.size();
@@ -356,7 +369,7 @@ void ViewerHub::ApplyItems(std::vector<ingest::MapFeed::AppliedItem> items) {
       const auto message = Serialized(*event);
       for (const auto& [raw, viewer] : viewers_)
         if (viewer.site_id == item.site_id)
-          if (auto sink = viewer.sink.lock()) sink->SendEvent(message, false);
+          if (auto sink = viewer.sink.lock()) sink->SendEvent(message, ViewerSink::Event::kOther);
     }
   }
 }

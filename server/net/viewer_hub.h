@@ -50,8 +50,12 @@ class ViewerSink {
  public:
   virtual ~ViewerSink() = default;
   // In order, never dropped: snapshots, session events, status. A snapshot
-  // replaces whatever deltas and latest states are still pending.
-  virtual void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) = 0;
+  // replaces whatever deltas and latest states are still pending; the
+  // tiles of its layer (LayerDelta messages, ViewerHubOptions::snapshot_tile_cells)
+  // follow it. A snapshot and its tiles are bounded by --max-map-cells, not
+  // by the viewer's queue, which is for what falls behind.
+  enum class Event { kOther, kSnapshot, kSnapshotTile };
+  virtual void SendEvent(std::shared_ptr<const std::string> message, Event kind) = 0;
   // Coalesced with the patches still pending (later values win).
   virtual void SendPatch(std::shared_ptr<const LayerPatch> patch) = 0;
   // Latest wins: a newer message of the same kind replaces a pending one.
@@ -65,6 +69,9 @@ struct ViewerHubOptions {
   size_t trajectory_points = 2000;                // kept per robot (thinned to every 5 cm)
   std::vector<std::string> engines;               // what may be watched; empty: mapping::EngineNames()
   std::string default_engine = "intensity";       // a Subscribe with engine ""
+  // The layer cells a snapshot carries itself; the rest follow it in tiles
+  // of as many (about 0.5 MB each), so that no one message grows with the site.
+  size_t snapshot_tile_cells = 65536;
 };
 
 struct ViewerHubStats {

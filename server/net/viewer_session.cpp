@@ -61,7 +61,7 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
     v1::ViewerMessage m;
     m.mutable_status()->set_level(v1::ServerStatus::CLOSING);
     m.mutable_status()->set_message("expected a binary sonomap.v1.ViewerRequest with a subscribe");
-    events_.push_back(std::make_shared<const std::string>(m.SerializeAsString()));
+    events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
     if (!writing_) WriteNext();
     return CloseWith(websocket::close_code::policy_error, "expected a ViewerRequest with a subscribe");
   }
@@ -69,7 +69,7 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
     v1::ViewerMessage m;
     m.mutable_status()->set_level(v1::ServerStatus::WARNING);
     m.mutable_status()->set_message("this server keeps no maps");
-    events_.push_back(std::make_shared<const std::string>(m.SerializeAsString()));
+    events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
     if (!writing_) WriteNext();
   } else {
     const auto& s = request.subscribe();
@@ -78,19 +78,20 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
   Read();
 }
 
-void ViewerSession::SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) {
-  asio::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message), is_snapshot]() mutable {
+void ViewerSession::SendEvent(std::shared_ptr<const std::string> message, Event kind) {
+  asio::post(ws_.get_executor(), [self = shared_from_this(), message = std::move(message), kind]() mutable {
     if (self->closing_) return;
-    if (is_snapshot) {  // it holds everything pending; what was queued for the old subscription is moot
+    if (kind == Event::kSnapshot) {  // it holds everything pending; what was queued for the old subscription is moot
       self->patches_.clear();
       self->patch_cells_ = 0;
       self->sources_.reset();
       self->robots_.reset();
     }
-    if (is_snapshot) self->queued_snapshot_ = message.get();
-    self->events_.push_back(std::move(message));
-    if (self->events_.size() > self->shared_.options.viewer_queue_messages)
-      return self->TooSlow(std::to_string(self->events_.size()) + " messages waiting");
+    const bool counted = kind == Event::kOther;
+    self->events_.push_back({std::move(message), counted});
+    self->counted_events_ += counted;
+    if (self->counted_events_ > self->shared_.options.viewer_queue_messages)
+      return self->TooSlow(std::to_string(self->counted_events_) + " messages waiting");
     if (self->QueuedBytes() > self->shared_.options.viewer_queue_bytes)
       return self->TooSlow(std::to_string(self->QueuedBytes()) + " bytes waiting");
     if (!self->writing_) self->WriteNext();
@@ -152,7 +153,7 @@ LayerPatch ViewerSession::Merge(const std::vector<std::shared_ptr<const LayerPat
 size_t ViewerSession::QueuedBytes() const {
   size_t bytes = patch_cells_ * 8;
   for (const auto& e : events_)
-    if (e.get() != queued_snapshot_) bytes += e->size();
+    if (e.counted) bytes += e.message->size();
   if (sources_) bytes += sources_->size();
   if (robots_) bytes += robots_->size();
   return bytes;
@@ -163,9 +164,9 @@ void ViewerSession::WriteNext() {
   // Events first (a snapshot must precede the deltas on it), then the layer,
   // then sources and robots.
   if (!events_.empty()) {
-    writing_ = std::move(events_.front());
+    writing_ = std::move(events_.front().message);
+    counted_events_ -= events_.front().counted;
     events_.pop_front();
-    if (writing_.get() == queued_snapshot_) queued_snapshot_ = nullptr;
   } else if (!patches_.empty()) {
     const LayerPatch merged = patches_.size() == 1 ? *patches_.front() : Merge(patches_);
     if (patches_.size() > 1) ++shared_.metrics.viewer_patches_coalesced;
@@ -208,7 +209,7 @@ void ViewerSession::TooSlow(const std::string& why) {
   const std::string message = "this viewer is too slow to keep up (" + why + "); closing";
   // What it missed no longer matters; the status goes next if the socket still moves.
   events_.clear();
-  queued_snapshot_ = nullptr;
+  counted_events_ = 0;
   patches_.clear();
   patch_cells_ = 0;
   sources_.reset();
@@ -216,7 +217,7 @@ void ViewerSession::TooSlow(const std::string& why) {
   v1::ViewerMessage m;
   m.mutable_status()->set_level(v1::ServerStatus::CLOSING);
   m.mutable_status()->set_message(message);
-  events_.push_back(std::make_shared<const std::string>(m.SerializeAsString()));
+  events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
   if (!writing_) WriteNext();
   CloseWith(websocket::close_code::try_again_later, "too slow");
 }

@@ -37,7 +37,7 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
   void Run(boost::beast::http::request<boost::beast::http::string_body> request);
 
   // ViewerSink, from the hub's thread.
-  void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) override;
+  void SendEvent(std::shared_ptr<const std::string> message, Event kind) override;
   void SendPatch(std::shared_ptr<const LayerPatch> patch) override;
   void SendLatest(Latest kind, std::shared_ptr<const std::string> message) override;
 
@@ -66,12 +66,15 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
   std::string close_reason_;
 
   // On the strand.
-  std::deque<std::shared_ptr<const std::string>> events_;
-  // The latest snapshot while it waits in events_: not counted against
-  // --viewer-queue-bytes (a site's snapshot is bounded by --max-map-cells,
-  // and may be larger; a viewer that does not read it is cut by the write
-  // watchdog).
-  const std::string* queued_snapshot_ = nullptr;
+  // Each with whether it counts against the queue's bounds: a snapshot and
+  // its tiles do not (they are bounded by --max-map-cells, and may be
+  // larger; a viewer that does not read them is cut by the write watchdog).
+  struct Queued {
+    std::shared_ptr<const std::string> message;
+    bool counted;
+  };
+  std::deque<Queued> events_;
+  size_t counted_events_ = 0;
   std::vector<std::shared_ptr<const LayerPatch>> patches_;
   size_t patch_cells_ = 0;
   std::shared_ptr<const std::string> sources_, robots_;

@@ -87,10 +87,11 @@ class CountEngine : public mapping::MappingEngine {
 // What the hub sent, parsed; waits are bounded.
 class RecordingSink : public ViewerSink {
  public:
-  void SendEvent(std::shared_ptr<const std::string> message, bool is_snapshot) override {
+  void SendEvent(std::shared_ptr<const std::string> message, Event kind) override {
     v1::ViewerMessage m;
     EXPECT_TRUE(m.ParseFromString(*message));
-    EXPECT_EQ(is_snapshot, m.has_snapshot());
+    EXPECT_EQ(kind == Event::kSnapshot, m.has_snapshot());
+    EXPECT_EQ(kind == Event::kSnapshotTile, m.has_layer_delta());
     Keep([&] { events.push_back(m); });
   }
   void SendPatch(std::shared_ptr<const LayerPatch> patch) override {
@@ -263,6 +264,40 @@ TEST_F(ViewerHubTest, SnapshotThenOnlyTheChangedCells) {
   Frames(8, 8, 7.5);
   for (int i = 0; i < 200 && hub_->stats().viewers != 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_EQ(hub_->stats().viewers, 0u);
+}
+
+// A layer with more observed cells than a snapshot carries: the rest come
+// in tiles right after it, in order, each at most the tile size, together
+// every cell once.
+TEST_F(ViewerHubTest, ABigLayerComesInTilesAfterItsSnapshot) {
+  Frames(1, 2, 1.5);
+  Frames(3, 5, 4.5);
+  Frames(6, 6, 7.5);  // three cells: (1, 2) twice, (4, 2) three times, (7, 2) once
+  ViewerHubOptions options;
+  options.engines = {"count"};
+  options.default_engine = "count";
+  options.snapshot_tile_cells = 1;
+  ViewerHub tiled(Open(), *feed_, options);
+  auto viewer = std::make_shared<RecordingSink>();
+  tiled.Subscribe(viewer, "lab", "", "");
+  ASSERT_TRUE(viewer->WaitFor([&] { return viewer->events.size() >= 3; }));
+  std::lock_guard<std::mutex> lock(viewer->mutex);
+  ASSERT_EQ(viewer->events.size(), 3u);
+  ASSERT_TRUE(viewer->events[0].has_snapshot());
+  const auto& snapshot = viewer->events[0].snapshot();
+  std::map<uint32_t, float> cells;
+  ASSERT_EQ(snapshot.layer_cells().indices_size(), 1);
+  cells[snapshot.layer_cells().indices(0)] = snapshot.layer_cells().values(0);
+  for (size_t i = 1; i < 3; ++i) {
+    ASSERT_TRUE(viewer->events[i].has_layer_delta());
+    const auto& tile = viewer->events[i].layer_delta();
+    EXPECT_EQ(tile.engine(), "count");
+    EXPECT_EQ(tile.layer_version(), snapshot.layer_version());
+    ASSERT_EQ(tile.indices_size(), 1);
+    EXPECT_TRUE(cells.emplace(tile.indices(0), tile.values(0)).second);  // once each
+  }
+  EXPECT_EQ(cells, (std::map<uint32_t, float>{{21, 2.0f}, {24, 3.0f}, {27, 1.0f}}));
+  tiled.Stop();
 }
 
 TEST_F(ViewerHubTest, RefusalsNameWhatWasWrong) {
