@@ -61,7 +61,7 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
     v1::ViewerMessage m;
     m.mutable_status()->set_level(v1::ServerStatus::CLOSING);
     m.mutable_status()->set_message("expected a binary sonomap.v1.ViewerRequest with a subscribe");
-    events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
+    Push(std::make_shared<const std::string>(m.SerializeAsString()), Event::kOther);
     if (!writing_) WriteNext();
     return CloseWith(websocket::close_code::policy_error, "expected a ViewerRequest with a subscribe");
   }
@@ -69,7 +69,7 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
     v1::ViewerMessage m;
     m.mutable_status()->set_level(v1::ServerStatus::WARNING);
     m.mutable_status()->set_message("this server keeps no maps");
-    events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
+    Push(std::make_shared<const std::string>(m.SerializeAsString()), Event::kOther);
     if (!writing_) WriteNext();
   } else {
     const auto& s = request.subscribe();
@@ -87,9 +87,7 @@ void ViewerSession::SendEvent(std::shared_ptr<const std::string> message, Event 
       self->sources_.reset();
       self->robots_.reset();
     }
-    const bool counted = kind == Event::kOther;
-    self->events_.push_back({std::move(message), counted});
-    self->counted_events_ += counted;
+    self->Push(std::move(message), kind);
     if (self->counted_events_ > self->shared_.options.viewer_queue_messages)
       return self->TooSlow(std::to_string(self->counted_events_) + " messages waiting");
     if (self->QueuedBytes() > self->shared_.options.viewer_queue_bytes)
@@ -150,10 +148,17 @@ LayerPatch ViewerSession::Merge(const std::vector<std::shared_ptr<const LayerPat
   return out;
 }
 
+void ViewerSession::Push(std::shared_ptr<const std::string> message, Event kind) {
+  if (kind == Event::kSnapshot)
+    std::erase_if(events_, [](const Queued& q) { return q.kind != Event::kOther; });
+  counted_events_ += kind == Event::kOther;
+  events_.push_back({std::move(message), kind});
+}
+
 size_t ViewerSession::QueuedBytes() const {
   size_t bytes = patch_cells_ * 8;
   for (const auto& e : events_)
-    if (e.counted) bytes += e.message->size();
+    if (e.kind == Event::kOther) bytes += e.message->size();
   if (sources_) bytes += sources_->size();
   if (robots_) bytes += robots_->size();
   return bytes;
@@ -165,7 +170,7 @@ void ViewerSession::WriteNext() {
   // then sources and robots.
   if (!events_.empty()) {
     writing_ = std::move(events_.front().message);
-    counted_events_ -= events_.front().counted;
+    counted_events_ -= events_.front().kind == Event::kOther;
     events_.pop_front();
   } else if (!patches_.empty()) {
     const LayerPatch merged = patches_.size() == 1 ? *patches_.front() : Merge(patches_);
@@ -217,7 +222,7 @@ void ViewerSession::TooSlow(const std::string& why) {
   v1::ViewerMessage m;
   m.mutable_status()->set_level(v1::ServerStatus::CLOSING);
   m.mutable_status()->set_message(message);
-  events_.push_back({std::make_shared<const std::string>(m.SerializeAsString()), false});  // one status: not counted
+  Push(std::make_shared<const std::string>(m.SerializeAsString()), Event::kOther);
   if (!writing_) WriteNext();
   CloseWith(websocket::close_code::try_again_later, "too slow");
 }

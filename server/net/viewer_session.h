@@ -69,12 +69,15 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
   // Each with whether it counts against the queue's bounds: a snapshot and
   // its tiles do not (they are bounded by --max-map-cells, and may be
   // larger; a viewer that does not read them is cut by the write watchdog).
+  // A new snapshot drops the one still waiting, with its tiles: at most one
+  // is queued, however often a viewer subscribes without reading.
   struct Queued {
     std::shared_ptr<const std::string> message;
-    bool counted;
+    Event kind;
   };
+  void Push(std::shared_ptr<const std::string> message, Event kind);
   std::deque<Queued> events_;
-  size_t counted_events_ = 0;
+  size_t counted_events_ = 0;  // of kind kOther
   std::vector<std::shared_ptr<const LayerPatch>> patches_;
   size_t patch_cells_ = 0;
   std::shared_ptr<const std::string> sources_, robots_;
