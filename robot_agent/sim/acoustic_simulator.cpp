@@ -28,9 +28,10 @@ Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scena
   const auto too_complex = [&](const std::string& what) {
     char buf[320];
     std::snprintf(buf, sizeof buf,
-                  "acoustics.reflection_order: %d with %zu wall segments and %zu sources gives up to %.3g image sources%s; "
+                  "acoustics.reflection_order: %d with %zu wall segments and %zu source%s gives up to %.3g image sources%s; "
                   "use fewer wall segments (one per straight run) or a lower reflection_order",
-                  scenario.acoustics.reflection_order, walls, scenario.sources.size(), images, what.c_str());
+                  scenario.acoustics.reflection_order, walls, scenario.sources.size(), scenario.sources.size() == 1 ? "" : "s",
+                  images, what.c_str());
     return Status::Error(buf);
   };
   if (images > kMaxImageSources)
