@@ -26,6 +26,12 @@ fs::path Resolved(const std::string& p) {
   return ec ? path.lexically_normal() : r;
 }
 
+// One file under two names (a hard link, or links resolved to one).
+bool SameInode(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  return fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec);
+}
+
 bool Within(const fs::path& inner, const fs::path& outer) {
   auto i = inner.begin();
   for (auto o = outer.begin(); o != outer.end(); ++o, ++i) {
@@ -67,9 +73,7 @@ Status CheckOutputPath(const std::string& what, const std::string& target, const
     std::error_code ec;
     const bool in_is_dir = fs::is_directory(in, ec);
     // A new file inside an input folder is fine; replacing what it holds is not.
-    // One file under two names (a hard link) is the same input too.
-    const bool same_file = fs::exists(target, ec) && fs::exists(input, ec) && fs::equivalent(target, input, ec);
-    if (out == in || same_file || Within(in, out) || (in_is_dir && Within(out, in) && fs::exists(out, ec)))
+    if (out == in || SameInode(target, input) || Within(in, out) || (in_is_dir && Within(out, in) && fs::exists(out, ec)))
       return Status::Error(what + ": " + target + " would overwrite the input " + input);
   }
   std::error_code ec;
@@ -109,9 +113,7 @@ Status CheckDistinctOutputs(const std::vector<std::pair<std::string, std::string
       const auto& [flag_a, a] = outputs[j];
       const auto& [flag_b, b] = outputs[i];
       if (a.empty() || b.empty()) continue;
-      std::error_code ec;
-      const bool same = Resolved(a) == Resolved(b) || (fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec));
-      if (same)
+      if (Resolved(a) == Resolved(b) || SameInode(a, b))
         return Status::Error(flag_b + ": " + b + " is the same file as " + flag_a + " " + a +
                              (flag_a == flag_b ? " (two outputs of one name)" : "") + "; give each output its own path");
     }

@@ -17,17 +17,16 @@
 namespace sonomap::io {
 namespace {
 
-// Why a file did not open: "missing" only when it is not there.
-std::string OpenProblem(const std::filesystem::path& path, int error) {
-  std::error_code ec;
-  if (!std::filesystem::exists(path, ec)) return "missing";
-  if (std::filesystem::is_directory(path, ec)) return "is a folder; expected a file";
-  return std::string("cannot read: ") + std::strerror(error);
-}
-
-
 namespace fs = std::filesystem;
 namespace json = boost::json;
+
+// Why a file did not open: "missing" only when it is not there.
+std::string OpenProblem(const fs::path& path, int error) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return "missing";
+  if (fs::is_directory(path, ec)) return "is a folder; expected a file";
+  return std::string("cannot read: ") + std::strerror(error);
+}
 
 std::string LaserFile(const std::string& name) { return "laser_" + name + ".csv"; }
 

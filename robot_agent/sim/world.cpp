@@ -92,16 +92,18 @@ void World::BuildObstacleIndex() {
   index_cell_m_ = std::max(size.x() / index_nx_, size.y() / index_ny_) * (1 + 1e-9);
   index_origin_ = lo;
   index_cells_.assign(static_cast<size_t>(index_nx_) * static_cast<size_t>(index_ny_), {});
-  const auto cell_of = [&](double v, double origin, int n) {
-    return std::clamp(static_cast<int>(std::floor((v - origin) / index_cell_m_)), 0, n - 1);
-  };
   for (size_t i = 0; i < obstacles_.size(); ++i) {
     const Obstacle& o = obstacles_[i];
-    for (int y = cell_of(o.box_min.y(), lo.y(), index_ny_); y <= cell_of(o.box_max.y(), lo.y(), index_ny_); ++y)
-      for (int x = cell_of(o.box_min.x(), lo.x(), index_nx_); x <= cell_of(o.box_max.x(), lo.x(), index_nx_); ++x)
+    for (int y = IndexCell(o.box_min, 1); y <= IndexCell(o.box_max, 1); ++y)
+      for (int x = IndexCell(o.box_min, 0); x <= IndexCell(o.box_max, 0); ++x)
         index_cells_[static_cast<size_t>(y) * static_cast<size_t>(index_nx_) + static_cast<size_t>(x)].push_back(
             static_cast<uint32_t>(i));
   }
+}
+
+int World::IndexCell(const Eigen::Vector2d& p, int axis) const {
+  const int n = axis == 0 ? index_nx_ : index_ny_;
+  return std::clamp(static_cast<int>(std::floor((p[axis] - index_origin_[axis]) / index_cell_m_)), 0, n - 1);
 }
 
 double World::CastLaser(const Eigen::Vector2d& from, double angle, double max_range, double laser_height) const {
@@ -130,7 +132,7 @@ double World::CastLaser(const Eigen::Vector2d& from, double angle, double max_ra
   double t_next[2], t_delta[2];
   const int n[2] = {index_nx_, index_ny_};
   for (int k = 0; k < 2; ++k) {
-    cell[k] = std::clamp(static_cast<int>(std::floor((start[k] - index_origin_[k]) / index_cell_m_)), 0, n[k] - 1);
+    cell[k] = IndexCell(start, k);
     step[k] = d[k] > 0 ? 1 : -1;
     if (std::abs(d[k]) < 1e-15) {
       t_next[k] = t_delta[k] = kInf;

@@ -53,6 +53,7 @@ class World {
  private:
   void BuildPriorMap(const Scenario& scenario);
   void BuildObstacleIndex();
+  int IndexCell(const Eigen::Vector2d& p, int axis) const;  // the index's column (axis 0) or row of p, clamped
 
   std::vector<Obstacle> obstacles_;
   // A uniform grid over the obstacles' bounding boxes: each cell lists the

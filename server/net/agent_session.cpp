@@ -64,9 +64,7 @@ void AgentSession::Run(http::request<http::string_body> request) {
     auto self = weak.lock();
     if (ec || !self || self->state_ != State::kAwaitHello) return;
     ++self->shared_.metrics.hello_timeouts;
-    self->state_ = State::kClosed;
-    beast::error_code ignored;
-    beast::get_lowest_layer(self->ws_).socket().close(ignored);
+    self->Cut();
   });
   ws_.async_accept(request, beast::bind_front_handler(&AgentSession::OnAccept, shared_from_this()));
 }
@@ -111,9 +109,7 @@ void AgentSession::OnReadSome(beast::error_code ec, size_t bytes) {
       auto self = weak.lock();
       if (ec || !self || !self->message_begun_ || self->state_ == State::kClosed) return;
       ++self->shared_.metrics.message_timeouts;
-      self->state_ = State::kClosed;  // the session itself stays open for a resume
-      beast::error_code ignored;
-      beast::get_lowest_layer(self->ws_).socket().close(ignored);
+      self->Cut();  // the session itself stays open for a resume
     });
   }
   if (!ec && !ws_.is_message_done()) return Read();
@@ -333,6 +329,12 @@ void AgentSession::QueueAck() {
   Enqueue(nullptr);
 }
 
+void AgentSession::Cut() {
+  state_ = State::kClosed;
+  beast::error_code ignored;
+  beast::get_lowest_layer(ws_).socket().close(ignored);
+}
+
 void AgentSession::SendMessage(const v1::ServerMessage& m) {
   Enqueue(std::make_shared<const std::string>(m.SerializeAsString()));
 }
@@ -341,10 +343,7 @@ void AgentSession::Enqueue(std::shared_ptr<const std::string> message) {
   if (queue_.size() >= shared_.options.write_queue_limit) {
     // A consumer this slow would hold unbounded memory: drop it.
     ++shared_.metrics.slow_agents_dropped;
-    beast::error_code ec;
-    beast::get_lowest_layer(ws_).socket().close(ec);
-    state_ = State::kClosed;
-    return;
+    return Cut();
   }
   queue_.push_back(std::move(message));
   if (queue_.size() == 1) WriteFront();

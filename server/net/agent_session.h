@@ -46,6 +46,9 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
 
   void OnAccept(boost::beast::error_code ec);
   void Read();
+  // Closes the socket without a word (a deadline passed, or the peer cannot
+  // keep up); the session stays open for a resume.
+  void Cut();
   void OnReadSome(boost::beast::error_code ec, size_t bytes);
   void OnRead(boost::beast::error_code ec);
   void OnHello(const v1::Hello& hello);

@@ -1142,6 +1142,16 @@ class TestViewer {
   websocket::stream<beast::tcp_stream> ws_;
 };
 
+// A Hello whose site map is 20 m x 20 m at 5 cm: snapshots of 160 kB and more.
+v1::AgentMessage HelloWithLargeMap(const std::string& robot) {
+  v1::AgentMessage hello = HelloMessage(robot);
+  auto& map = *hello.mutable_hello()->mutable_prior_map();
+  map.set_width(400);
+  map.set_height(400);
+  map.set_cells(std::string(400 * 400, '\0'));
+  return hello;
+}
+
 // A site's snapshot larger than --viewer-queue-bytes (the map alone is
 // 160 kB here): the viewer gets it, since a snapshot is bounded by
 // --max-map-cells and not by the queue, which is for what falls behind.
@@ -1149,12 +1159,7 @@ TEST_F(AgentProtocolTest, ASnapshotLargerThanTheViewerQueueIsSent) {
   Process server = StartServer({"--viewer-queue-bytes", "65536"});
   const uint16_t port = Port(server);
   TestAgent agent(port);
-  v1::AgentMessage hello = HelloMessage("r1");
-  auto& map = *hello.mutable_hello()->mutable_prior_map();
-  map.set_width(400);
-  map.set_height(400);
-  map.set_cells(std::string(400 * 400, '\0'));
-  agent.Send(hello);
+  agent.Send(HelloWithLargeMap("r1"));
   const auto welcome = agent.Receive();
   ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
   TestViewer viewer(port);
@@ -1173,12 +1178,7 @@ TEST_F(AgentProtocolTest, ViewerChannelAndASlowViewer) {
   Process server = StartServer({"--viewer-slow-timeout", "1", "--viewer-queue-bytes", "1000000"});
   const uint16_t port = Port(server);
   TestAgent agent(port);
-  v1::AgentMessage hello = HelloMessage("r1");
-  auto& map = *hello.mutable_hello()->mutable_prior_map();  // 20 m x 20 m at 5 cm: snapshots of 160 kB and more
-  map.set_width(400);
-  map.set_height(400);
-  map.set_cells(std::string(400 * 400, '\0'));
-  agent.Send(hello);
+  agent.Send(HelloWithLargeMap("r1"));
   const auto welcome = agent.Receive();
   ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
 
