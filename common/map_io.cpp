@@ -131,7 +131,9 @@ Result<OccupancyGrid> LoadMap(const std::string& yaml_path) {
 
   fs::path image_path = kv["image"];
   if (image_path.is_relative()) image_path = fs::path(yaml_path).parent_path() / image_path;
-  if (!fs::exists(image_path)) return fail("image: file not found: " + image_path.string());
+  std::error_code ec;  // a name too long for the file system is bad input too, not an exception
+  if (!fs::exists(image_path, ec))
+    return fail("image: " + (ec ? "cannot open " + image_path.string() + ": " + ec.message() : "file not found: " + image_path.string()));
   const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_GRAYSCALE);
   if (image.empty()) return fail("image: cannot read " + image_path.string());
 

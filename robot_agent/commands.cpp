@@ -96,8 +96,10 @@ sim::SimulatorOptions SimOptions(const CliArgs& args, Status& status) {
 
 void PrintSummary(const std::string& out, const RecordSummary& s) {
   uintmax_t bytes = 0;
-  for (const auto& e : fs::directory_iterator(out))
-    if (e.is_regular_file()) bytes += e.file_size();
+  std::error_code ec;  // the summary is best effort: a file that cannot be listed counts 0
+  for (fs::directory_iterator it(out, ec), end; !ec && it != end; it.increment(ec))
+    if (std::error_code file_ec; it->is_regular_file(file_ec))
+      if (const uintmax_t size = it->file_size(file_ec); !file_ec) bytes += size;
   std::printf("wrote %s: %.1f s of audio, %zu channels at %.0f Hz, %zu laser sweeps, %.1f MB\n", out.c_str(),
               s.simulated_s, s.channels, s.fs, s.sweeps, static_cast<double>(bytes) / 1e6);
   std::printf("simulated %.1f s in %.1f s (%.1fx real time); odometry drift at the end %.3f m\n", s.simulated_s,

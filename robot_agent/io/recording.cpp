@@ -442,7 +442,10 @@ Status RecordingWriter::CloseFiles() {
 
 Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string& dir) {
   const fs::path root(dir);
-  if (!fs::is_directory(root)) return Status::Error(dir + ": not a directory");
+  std::error_code ec;  // every file-system query with an error code: a bad name is an error, not an exception
+  if (!fs::is_directory(root, ec))
+    return Status::Error(dir + ": not a directory" +
+                         (ec && ec != std::errc::no_such_file_or_directory ? " (" + ec.message() + ")" : ""));
   std::unique_ptr<RecordingReader> r(new RecordingReader());
   const auto fail = [&](const std::string& message) { return Status::Error(dir + ": " + message); };
 
@@ -456,8 +459,8 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
 
   // audio.wav
   const std::string wav_path = (root / "audio.wav").string();
-  if (!fs::exists(wav_path)) return fail("audio.wav: missing");
-  if (fs::is_directory(wav_path)) return fail("audio.wav: is a folder; expected a WAV file");
+  if (!fs::exists(wav_path, ec)) return fail("audio.wav: missing");
+  if (fs::is_directory(wav_path, ec)) return fail("audio.wav: is a folder; expected a WAV file");
   SF_INFO info{};
   r->wav_ = sf_open(wav_path.c_str(), SFM_READ, &info);
   if (!r->wav_) return fail(std::string("audio.wav: cannot read: ") + sf_strerror(nullptr));

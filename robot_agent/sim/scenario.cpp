@@ -455,7 +455,8 @@ Result<Scenario> LoadScenario(const std::string& path) {
   if (!file) return Status::Error(path + ": cannot open");
   std::stringstream text;
   text << file.rdbuf();
-  auto s = ParseScenario(text.str(), std::filesystem::absolute(path).string());
+  const std::filesystem::path absolute = std::filesystem::absolute(path, ec);
+  auto s = ParseScenario(text.str(), ec ? path : absolute.string());
   if (!s.ok()) return s.status().WithContext(path);
   return s;
 }

@@ -104,5 +104,15 @@ TEST_F(MapIoTest, MissingImageIsAClearError) {
   EXPECT_FALSE(LoadMap(Path("absent.yaml")).ok());
 }
 
+// A name longer than the file system allows (ENAMETOOLONG) is an error, not an
+// exception: the recording fuzzer found the throwing fs::exists here.
+TEST_F(MapIoTest, ImageNameTooLongIsAClearError) {
+  Write("long.yaml", "image: " + std::string(300, 'a') + ".pgm\nresolution: 0.05\norigin: [0, 0, 0]\n");
+  const auto r = LoadMap(Path("long.yaml"));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.message().find("image: cannot open"), std::string::npos) << r.message();
+  EXPECT_NE(r.message().find("File name too long"), std::string::npos) << r.message();
+}
+
 }  // namespace
 }  // namespace sonomap
