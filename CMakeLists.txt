@@ -84,6 +84,8 @@ configure_file(common/version.h.in ${PROJECT_BINARY_DIR}/generated/common/versio
 add_subdirectory(proto)
 add_subdirectory(common)
 add_subdirectory(sensor)
+add_subdirectory(wire)
+add_subdirectory(mapping)
 add_subdirectory(robot_agent)
 add_subdirectory(server)
 option(SONOMAP_WEB "Build the browser viewer (web/; needs npm) and run its tests" ON)

@@ -1,8 +1,8 @@
-# sonomap_common: geometry, time, occupancy grid, map I/O, proto conversions.
+# sonomap_common: geometry, time, occupancy grid, map I/O, JSON reading, status,
+# output files, logging. No protobuf (the wire form of these types is in wire/).
 add_library(sonomap_common STATIC
   occupancy_grid.cpp
   map_io.cpp
-  proto_conversions.cpp
   cli.cpp
   sha256.cpp
   json_reader.cpp
@@ -13,7 +13,7 @@ add_library(sonomap_common STATIC
 sonomap_expose(sonomap_common common)
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(sonomap_common
-  PUBLIC Eigen3::Eigen sonomap_proto Boost::json
+  PUBLIC Eigen3::Eigen Boost::json
   PRIVATE OpenCV::core OpenCV::imgcodecs OpenCV::imgproc)
 
 # The one translation unit that compiles Boost.Asio and Boost.Beast, linked by

@@ -7,7 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common/pose2.h"
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
 
 namespace sonomap::agent {
 

@@ -2,7 +2,7 @@
 // The agent's audio processing parameters: the one type for them, read from
 // a scenario's or a recording's `processing` block (ReadProcessingOptions),
 // from the command line, or from a Hello (FromProto in
-// sensor/proto_conversions.h), and validated in one place (Validate).
+// wire/sensor_conversions.h), and validated in one place (Validate).
 //
 // Frames: azimuths are in the robot frame (x forward, y left), azimuth 0 =
 // +x, counter-clockwise, evenly spaced from 0. Units SI unless a name says.

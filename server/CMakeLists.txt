@@ -5,7 +5,6 @@
 #   net/       sonomap_net       Beast listener and HTTP sessions, auth
 # The agent WebSocket endpoint comes with the rest of the Ingest issue,
 # mapping/ with the mapping engines.
-add_subdirectory(mapping)
 add_subdirectory(storage)
 add_subdirectory(ingest)
 add_subdirectory(api)

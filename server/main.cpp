@@ -28,7 +28,7 @@
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
-#include "server/mapping/engines.h"
+#include "mapping/engines.h"
 #include "common/beast/tls_context.h"
 #include "server/net/server.h"
 #include "server/net/viewer_hub.h"

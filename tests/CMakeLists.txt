@@ -19,7 +19,7 @@ sonomap_test(common_test
   LIBS sonomap_common)
 sonomap_test(proto_test
   SOURCES unit/proto/proto_roundtrip_test.cpp
-  LIBS sonomap_common sonomap_proto)
+  LIBS sonomap_wire)
 
 add_subdirectory(unit/sim)
 sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "proto/sonomap/v1/agent.pb.h"
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
 
 namespace sonomap::testing {
 

@@ -3,9 +3,9 @@
 #include <chrono>
 #include <cmath>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "common/version.h"
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
 
 namespace sonomap::frames {
 namespace {

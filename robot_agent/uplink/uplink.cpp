@@ -20,7 +20,7 @@
 
 #include "common/beast/maybe_tls_stream.h"
 #include "common/beast/tls_context.h"
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
 
 namespace sonomap::uplink {
 namespace {

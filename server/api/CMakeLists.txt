@@ -9,4 +9,4 @@ add_custom_command(
   COMMENT "Embedding openapi.json")
 add_library(sonomap_api STATIC rest.cpp metrics.cpp zip.cpp ${openapi})
 sonomap_expose(sonomap_api server/api)
-target_link_libraries(sonomap_api PUBLIC sonomap_storage sonomap_mapping sonomap_proto PRIVATE Boost::json)
+target_link_libraries(sonomap_api PUBLIC sonomap_storage sonomap_mapping sonomap_wire PRIVATE Boost::json)

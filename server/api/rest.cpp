@@ -18,9 +18,10 @@
 #include "common/map_io.h"
 #include "proto/sonomap/v1/map.pb.h"
 #include "server/api/zip.h"
-#include "server/mapping/engines.h"
-#include "server/mapping/map_source_json.h"
-#include "server/mapping/source_changes.h"
+#include "mapping/engines.h"
+#include "mapping/layer_render.h"
+#include "mapping/map_source_json.h"
+#include "mapping/source_changes.h"
 #include "server/storage/repository.h"
 
 extern const char* const kOpenApiJson;
@@ -183,36 +184,14 @@ bool Match(const std::vector<std::string>& path, const char* pattern, std::map<s
   return true;
 }
 
-json::object SourceJson(const mapping::MapSource& source, const std::string& method, int rank,
-                        std::pair<int64_t, int64_t> sessions) {
-  json::object o = mapping::SourceToJson(source);
-  json::object out{{"id", method + "-" + std::to_string(rank)}, {"method", method}};
-  for (auto& [k, v] : o) out[k] = v;
-  out["first_session"] = sessions.first ? json::value(sessions.first) : json::value(nullptr);
-  out["last_session"] = sessions.second ? json::value(sessions.second) : json::value(nullptr);
-  return out;
-}
-
 // The query's method (the engine it names), intensity when none.
 std::string MethodOf(const std::map<std::string, std::string>& query) {
   const auto it = query.find("method");
   return it == query.end() ? "intensity" : it->second;
 }
 
-bool IsEngine(const std::string& name) {
-  const auto& engines = mapping::EngineNames();
-  return std::find(engines.begin(), engines.end(), name) != engines.end();
-}
+bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nullptr; }
 
-// "intensity, raytrace, ..." for messages.
-std::string EngineList() {
-  std::string list;
-  for (const auto& n : mapping::EngineNames()) list += (list.empty() ? "" : ", ") + n;
-  return list;
-}
-
-// Two sources are the same one across sessions when this near (metres).
-constexpr double kSameSourceM = 0.5;
 
 }  // namespace
 
@@ -369,7 +348,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
                                      std::vector<mapping::MapSource>& out,
                                      std::vector<std::pair<int64_t, int64_t>>& sessions) {
   method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected one of " + EngineList() + ", got \"" + method + "\"");
+  if (!IsEngine(method)) return Error(400, "method: expected one of " + mapping::EngineNameList() + ", got \"" + method + "\"");
   double min_level = -std::numeric_limits<double>::infinity();
   if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
@@ -381,7 +360,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
     if (!session) return Error(400, "session: expected a positive integer, got \"" + query.at("session") + "\"");
   }
   // Every ended session's sources: the one asked for, and who saw what.
-  std::vector<std::pair<int64_t, std::vector<mapping::MapSource>>> snapshots;
+  mapping::SessionSourceLists snapshots;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     storage::Repository repo(*db_);
@@ -418,17 +397,8 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
   for (const auto& s : all) {
     if (s.level_db && *s.level_db < min_level) continue;
     if (s.x < box[0] || s.x > box[2] || s.y < box[1] || s.y > box[3]) continue;
-    std::pair<int64_t, int64_t> seen{0, 0};
-    for (const auto& [id, list] : snapshots) {
-      if (id > up_to) break;
-      const bool has = std::any_of(list.begin(), list.end(),
-                                   [&](const auto& o) { return std::hypot(o.x - s.x, o.y - s.y) <= kSameSourceM; });
-      if (!has) continue;
-      if (!seen.first) seen.first = id;
-      seen.second = id;
-    }
     out.push_back(s);
-    sessions.push_back(seen);
+    sessions.push_back(mapping::SessionsThatHeard(s, snapshots, up_to));
   }
   return {200, "", "", ""};
 }
@@ -443,7 +413,7 @@ RestResponse RestApi::SourceObjects(const Captures& captures, const Query& query
   std::vector<mapping::MapSource> sources;
   std::vector<std::pair<int64_t, int64_t>> sessions;
   if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
-  for (size_t i = 0; i < sources.size(); ++i) out.push_back(SourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
+  for (size_t i = 0; i < sources.size(); ++i) out.push_back(mapping::ListedSourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
   return {200, "", "", ""};
 }
 
@@ -484,7 +454,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
   const std::string method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected one of " + EngineList() + ", got \"" + method + "\"");
+  if (!IsEngine(method)) return Error(400, "method: expected one of " + mapping::EngineNameList() + ", got \"" + method + "\"");
   std::optional<int64_t> ids[2];
   const char* keys[2] = {"from_session", "to_session"};
   for (int k = 0; k < 2; ++k) {
@@ -557,7 +527,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
 
 RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
                                 mapping::LayerGrid& out, std::string& resolved) {
-  if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: " + EngineList() + ")");
+  if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: " + mapping::EngineNameList() + ")");
   if (!maps_.query) return Error(404, "this server keeps no maps");
   // The feed thread fills it; a late answer lands in the shared holder.
   struct Holder {
@@ -668,7 +638,7 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
   const storage::SiteRecord& site = *found.site;
   const std::string engine = captures.at("layer");
   const std::string rays_shown = query.count("rays") ? query.at("rays") : "none";
-  if (rays_shown != "none" && rays_shown != "accepted" && rays_shown != "rejected" && rays_shown != "all")
+  if (!mapping::IsRaysShown(rays_shown))
     return Error(400, "rays: expected none, accepted, rejected or all, got \"" + rays_shown + "\"");
   std::string sector;
   mapping::LayerGrid layer;
@@ -688,77 +658,19 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
       last_session = "session " + std::to_string(sessions->back().id) + " (" + sessions->back().robot + ", " +
                      sessions->back().status + ")";
   }
-  MapLayer colours;
-  colours.values = std::move(layer.values);
-  colours.unit = layer.unit;
-  const bool decibels = layer.unit.rfind("dB", 0) == 0;
-  double high = -std::numeric_limits<double>::infinity();
-  for (float v : colours.values)
-    if (std::isfinite(v)) high = std::max(high, static_cast<double>(v));
-  if (decibels) {
-    colours.high = std::isfinite(high) ? std::ceil(high) : 0.0;
-    colours.low = colours.high - 30.0;  // the loud part: 30 dB below the loudest cell
-  } else if (layer.unit == "probability") {
-    colours.low = 0, colours.high = 1;
-  } else {  // counts
-    colours.low = 0, colours.high = std::isfinite(high) ? std::max(1.0, high) : 1.0;
-  }
-  std::vector<MapMarker> markers;
   const auto published = maps_.sources ? maps_.sources(site.id, engine) : std::nullopt;
-  int rank = 0;
-  for (const auto& s : published ? published->sources : std::vector<mapping::MapSource>{}) {
-    char label[64];
-    if (s.level_db) std::snprintf(label, sizeof label, "%d: %.0f dB", ++rank, *s.level_db);
-    else std::snprintf(label, sizeof label, "%d: p %.2f%s", ++rank, s.probability.value_or(0), s.on_wall.value_or(true) ? "" : " off-wall");
-    MapMarker m(label, {s.x, s.y});
-    m.direction = s.direction;
-    double top = -std::numeric_limits<double>::infinity();
-    for (const auto& t : s.sectors) {
-      m.rose.push_back({t.from, t.to, t.count ? std::optional<double>(t.level_db) : std::nullopt});
-      if (t.count) top = std::max(top, t.level_db);
-    }
-    m.rose_top_db = std::isfinite(top) ? top : 0;
-    m.rose_floor_db = m.rose_top_db - 15;
-    markers.push_back(std::move(m));
-  }
-  // The rays asked for, coloured by why they were rejected; at most 3000
-  // (evenly taken, said in the legend), or the picture is only rays.
-  std::vector<MapSegment> segments;
-  std::vector<std::pair<std::string, std::array<uint8_t, 3>>> legend;
+  auto rays = std::make_shared<std::vector<mapping::MapRay>>();
   if (rays_shown != "none") {
-    auto rays = std::make_shared<std::vector<mapping::MapRay>>();
     auto mutex = std::make_shared<std::mutex>();
     const bool answered = maps_.query && maps_.query(site.id, engine, [rays, mutex](const mapping::MappingEngine* e) {
       std::lock_guard<std::mutex> lock(*mutex);
       if (e) *rays = e->Rays(std::nullopt);
     });
     if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
-    std::lock_guard<std::mutex> lock(*mutex);
-    static const std::vector<std::pair<std::string, std::array<uint8_t, 3>>> kColours = {
-        {"accepted", {40, 170, 60}},         {"wall_occlusion", {240, 140, 0}}, {"near_wall", {200, 200, 0}},
-        {"reflection", {220, 40, 200}},      {"off_wall_source", {0, 190, 230}}, {"occluded_source", {40, 80, 240}}};
-    std::vector<const mapping::MapRay*> shown;
-    for (const auto& r : *rays) {
-      const bool accepted = r.rejection == "accepted";
-      if (rays_shown == "all" || (rays_shown == "accepted") == accepted) shown.push_back(&r);
-    }
-    const size_t step = std::max<size_t>(1, (shown.size() + 2999) / 3000);
-    std::map<std::string, size_t> counts;
-    for (size_t i = 0; i < shown.size(); ++i) {
-      const auto& r = *shown[i];
-      ++counts[r.rejection];
-      if (i % step) continue;
-      const auto colour = std::find_if(kColours.begin(), kColours.end(), [&](const auto& c) { return c.first == r.rejection; });
-      const double length = r.hit_range_m.value_or(3.0);
-      segments.push_back({{r.x, r.y}, {r.x + length * std::cos(r.azimuth), r.y + length * std::sin(r.azimuth)},
-                          colour == kColours.end() ? std::array<uint8_t, 3>{0, 0, 0} : colour->second});
-    }
-    for (const auto& [name, rgb] : kColours)
-      if (counts.count(name)) legend.push_back({name + " " + std::to_string(counts[name]), rgb});
-    if (step > 1) legend.push_back({"(1 in " + std::to_string(step) + " drawn)", {0, 0, 0}});
+    std::lock_guard<std::mutex> lock(*mutex);  // a late answer has finished writing
   }
-  const std::string title = site.name + " - " + layer.description + (last_session.empty() ? "" : " - after " + last_session);
-  auto png = RenderMapPng(*grid, title, &colours, {}, markers, segments, legend);
+  auto png = mapping::RenderLayerPng(*grid, site.name, std::move(layer), published ? published->sources : std::vector<mapping::MapSource>{},
+                                     *rays, rays_shown, last_session);
   if (!png.ok()) return Error(500, "cannot render the map: " + png.message());
   return {200, "image/png", std::move(png).value(), ""};
 }

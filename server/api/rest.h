@@ -20,7 +20,7 @@
 
 #include "common/status.h"
 #include "server/api/metrics.h"
-#include "server/mapping/mapping_engine.h"
+#include "mapping/mapping_engine.h"
 #include "server/storage/database.h"
 #include "server/storage/repository.h"
 

@@ -11,7 +11,7 @@
 #include "proto/sonomap/v1/agent.pb.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
-#include "sensor/wire_validation.h"
+#include "wire/validation.h"
 
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>

@@ -10,8 +10,8 @@
 
 #include "common/time.h"
 #include "proto/sonomap/v1/agent.pb.h"
-#include "sensor/proto_conversions.h"
-#include "server/mapping/map_source_json.h"
+#include "wire/sensor_conversions.h"
+#include "mapping/map_source_json.h"
 
 namespace sonomap::ingest {
 namespace {

@@ -41,8 +41,8 @@
 #include <vector>
 
 #include "common/status.h"
-#include "sensor/wire_validation.h"
-#include "server/mapping/mapping_engine.h"
+#include "wire/validation.h"
+#include "mapping/mapping_engine.h"
 #include "server/storage/database.h"
 #include "server/storage/repository.h"
 

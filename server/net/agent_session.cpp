@@ -25,7 +25,7 @@ namespace {
 size_t FrameLimit(const sensor::SessionShape& shape) {
   size_t bytes = 64 * 1024;
   for (uint32_t rays : shape.laser_rays) bytes += 5 * size_t{rays} + 256;
-  bytes += shape.methods.size() * (5 * size_t{shape.azimuths} + 64 * 32 + 64);
+  bytes += shape.processing.methods.size() * (5 * size_t{shape.azimuths} + 64 * 32 + 64);
   return bytes;
 }
 

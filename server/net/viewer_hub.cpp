@@ -5,7 +5,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "server/mapping/engines.h"
+#include "mapping/engines.h"
 #include "server/storage/repository.h"
 #include "sonomap/v1/viewer.pb.h"
 

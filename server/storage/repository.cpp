@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "common/sha256.h"
 #include "common/time.h"
 

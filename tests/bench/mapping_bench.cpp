@@ -14,9 +14,9 @@
 
 #include <cmath>
 
-#include "server/mapping/intensity_engine.h"
-#include "server/mapping/raytrace_engine.h"
-#include "server/mapping/triangulation_engine.h"
+#include "mapping/intensity_engine.h"
+#include "mapping/raytrace_engine.h"
+#include "mapping/triangulation_engine.h"
 
 namespace sonomap::mapping {
 namespace {

@@ -20,7 +20,7 @@ function(sonomap_fuzz name)
   set_tests_properties(fuzz.${name} PROPERTIES LABELS fuzz TIMEOUT 900)
 endfunction()
 
-sonomap_fuzz(fuzz_frame LIBS sonomap_sensor sonomap_proto SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/frame)
+sonomap_fuzz(fuzz_frame LIBS sonomap_wire SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/frame)
 sonomap_fuzz(fuzz_rest LIBS sonomap_api sonomap_storage sonomap_common SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/rest)
 sonomap_fuzz(fuzz_scenario LIBS sonomap_sim SEEDS ${PROJECT_SOURCE_DIR}/robot_agent/scenarios)
 sonomap_fuzz(fuzz_recording LIBS sonomap_agent_io sonomap_sim SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/recording)

@@ -9,7 +9,7 @@
 
 #include "proto/sonomap/v1/agent.pb.h"
 #include "sensor/frame.h"
-#include "sensor/wire_validation.h"
+#include "wire/validation.h"
 #include "tests/builders.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -9,7 +9,7 @@
 #include <string>
 #include <unistd.h>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "server/api/rest.h"
 #include "server/storage/repository.h"
 

@@ -13,8 +13,8 @@ endfunction()
 
 sonomap_integration_test(agent_integration_test SOURCES agent_test.cpp LIBS sonomap_agent_io)
 sonomap_integration_test(server_integration_test SOURCES server_test.cpp
-  LIBS sonomap_storage sonomap_sensor sonomap_proto sonomap_beast Boost::json)
-sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_proto sonomap_beast)
+  LIBS sonomap_storage sonomap_wire sonomap_beast Boost::json)
+sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_wire sonomap_beast)
 # The bad-input table: tests/bad_input/cases.json, one test per case.
 sonomap_integration_test(bad_input_test SOURCES ../bad_input/bad_input_test.cpp LIBS sonomap_agent_io Boost::json)
 # A new case is a new test: editing the table rebuilds the test, which

@@ -12,3 +12,11 @@ endfunction()
 
 sonomap_forbidden_include(doa_cannot_include_storage doa_includes_storage.cpp sonomap_doa "server/storage/database.h")
 sonomap_forbidden_include(io_cannot_include_sim io_includes_sim.cpp sonomap_agent_io "robot_agent/sim/simulator.h")
+# The engines run offline and in the server: no storage, no networking, no
+# generated protobuf (system headers such as Boost.Beast's cannot be hidden this
+# way; the engines link neither sonomap_beast nor sonomap_proto).
+sonomap_forbidden_include(mapping_cannot_include_proto mapping_includes_proto.cpp sonomap_mapping "proto/sonomap/v1/agent.pb.h")
+sonomap_forbidden_include(mapping_cannot_include_wire mapping_includes_wire.cpp sonomap_mapping "wire/validation.h")
+sonomap_forbidden_include(mapping_cannot_include_storage mapping_includes_storage.cpp sonomap_mapping "server/storage/database.h")
+sonomap_forbidden_include(mapping_cannot_include_networking mapping_includes_networking.cpp sonomap_mapping "server/net/server.h")
+sonomap_forbidden_include(sensor_cannot_include_proto sensor_includes_proto.cpp sonomap_sensor "proto/sonomap/v1/sensors.pb.h")

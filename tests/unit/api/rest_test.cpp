@@ -9,12 +9,12 @@
 
 #include <set>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "proto/sonomap/v1/map.pb.h"
 #include "server/api/zip.h"
-#include "server/mapping/intensity_engine.h"
-#include "server/mapping/raytrace_engine.h"
-#include "server/mapping/map_source_json.h"
+#include "mapping/intensity_engine.h"
+#include "mapping/raytrace_engine.h"
+#include "mapping/map_source_json.h"
 #include "server/storage/repository.h"
 #include "tests/test_dir.h"
 

@@ -5,7 +5,7 @@
 #include "robot_agent/frames/frame_builder.h"
 
 #include "robot_agent/sim/simulated_source.h"
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
 
 #include <gtest/gtest.h>
 

@@ -12,7 +12,7 @@
 #include <thread>
 
 #include "server/ingest/frame_writer.h"
-#include "sensor/wire_validation.h"
+#include "wire/validation.h"
 
 namespace sonomap::ingest {
 namespace {

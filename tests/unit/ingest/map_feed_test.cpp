@@ -14,7 +14,7 @@
 #include <chrono>
 #include <thread>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/ingest_service.h"
 #include "tests/builders.h"

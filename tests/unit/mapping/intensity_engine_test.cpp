@@ -3,7 +3,7 @@
 // the wall, SRP scans that follow the 1/r² law and a beam pattern, and a
 // 360° laser that sees the wall.
 
-#include "server/mapping/intensity_engine.h"
+#include "mapping/intensity_engine.h"
 
 #include <gtest/gtest.h>
 

@@ -7,9 +7,9 @@
 #include <cmath>
 
 #include "common/pose2.h"
-#include "server/mapping/raytrace_engine.h"
-#include "server/mapping/source_clustering.h"
-#include "server/mapping/triangulation_engine.h"
+#include "mapping/raytrace_engine.h"
+#include "mapping/source_clustering.h"
+#include "mapping/triangulation_engine.h"
 
 namespace sonomap::mapping {
 namespace {

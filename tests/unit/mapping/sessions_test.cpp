@@ -6,9 +6,9 @@
 #include <cmath>
 
 #include "common/pose2.h"
-#include "server/mapping/array_response.h"
-#include "server/mapping/map_source_json.h"
-#include "server/mapping/source_changes.h"
+#include "mapping/array_response.h"
+#include "mapping/map_source_json.h"
+#include "mapping/source_changes.h"
 
 namespace sonomap::mapping {
 namespace {

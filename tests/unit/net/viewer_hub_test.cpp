@@ -15,7 +15,7 @@
 #include <map>
 #include <mutex>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/ingest_service.h"
 #include "server/net/viewer_session.h"

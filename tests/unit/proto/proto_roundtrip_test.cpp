@@ -2,7 +2,7 @@
 
 #include <random>
 
-#include "common/proto_conversions.h"
+#include "wire/map_conversions.h"
 #include "proto/sonomap/v1/agent.pb.h"
 
 namespace sonomap {

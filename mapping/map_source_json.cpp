@@ -1,0 +1,111 @@
+#include "mapping/map_source_json.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/pose2.h"
+
+namespace sonomap::mapping {
+namespace json = boost::json;
+
+namespace {
+json::value Optional(const std::optional<double>& v) { return v ? json::value(*v) : json::value(nullptr); }
+
+Result<double> Number(const json::object& o, const char* key, const std::string& where) {
+  const auto* v = o.if_contains(key);
+  if (!v || !v->is_number()) return Status::Error(where + "." + key + ": expected a number");
+  return v->to_number<double>();
+}
+}  // namespace
+
+json::object SourceToJson(const MapSource& source) {
+  json::array sectors;
+  for (const auto& t : source.sectors)
+    sectors.push_back(json::object{{"from_deg", RadToDeg(t.from)},
+                                   {"to_deg", RadToDeg(t.to)},
+                                   {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
+                                   {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
+                                   {"count", t.count}});
+  json::object out{{"x", source.x},
+                   {"y", source.y},
+                   {"level_db", Optional(source.level_db)},
+                   {"direction_deg", source.direction ? json::value(RadToDeg(*source.direction)) : json::value(nullptr)},
+                   {"sectors", std::move(sectors)},
+                   {"confidence", source.confidence}};
+  // The probability engines' fields, present only where an engine gives them.
+  if (source.probability) out["probability"] = *source.probability;
+  if (source.cluster_size) out["cluster_size"] = *source.cluster_size;
+  if (source.on_wall) out["on_wall"] = *source.on_wall;
+  return out;
+}
+
+std::string SourcesToJson(const std::vector<MapSource>& sources) {
+  json::array a;
+  for (const auto& s : sources) a.push_back(SourceToJson(s));
+  return json::serialize(a);
+}
+
+Result<std::vector<MapSource>> SourcesFromJson(std::string_view text) {
+  boost::system::error_code ec;
+  const json::value parsed = json::parse(text, ec);
+  if (ec || !parsed.is_array()) return Status::Error("sources: expected a JSON array");
+  std::vector<MapSource> out;
+  for (size_t i = 0; i < parsed.as_array().size(); ++i) {
+    const std::string where = "sources[" + std::to_string(i) + "]";
+    const auto* o = parsed.as_array()[i].if_object();
+    if (!o) return Status::Error(where + ": expected an object");
+    MapSource s;
+    auto x = Number(*o, "x", where), y = Number(*o, "y", where), c = Number(*o, "confidence", where);
+    if (!x.ok()) return x.status();
+    if (!y.ok()) return y.status();
+    if (!c.ok()) return c.status();
+    s.x = *x;
+    s.y = *y;
+    s.confidence = *c;
+    if (const auto* v = o->if_contains("level_db"); v && v->is_number()) s.level_db = v->to_number<double>();
+    if (const auto* v = o->if_contains("direction_deg"); v && v->is_number()) s.direction = DegToRad(v->to_number<double>());
+    if (const auto* v = o->if_contains("probability"); v && v->is_number()) s.probability = v->to_number<double>();
+    if (const auto* v = o->if_contains("cluster_size"); v && v->is_number()) s.cluster_size = v->to_number<uint32_t>();
+    if (const auto* v = o->if_contains("on_wall"); v && v->is_bool()) s.on_wall = v->as_bool();
+    const auto* sectors = o->if_contains("sectors");
+    if (sectors && sectors->is_array())
+      for (const auto& tv : sectors->as_array()) {
+        const auto* t = tv.if_object();
+        if (!t) return Status::Error(where + ".sectors: expected objects");
+        auto from = Number(*t, "from_deg", where), to = Number(*t, "to_deg", where), count = Number(*t, "count", where);
+        if (!from.ok()) return from.status();
+        if (!to.ok()) return to.status();
+        if (!count.ok()) return count.status();
+        MapSource::Sector sector{DegToRad(*from), DegToRad(*to), 0, 0, static_cast<uint32_t>(*count)};
+        if (const auto* v = t->if_contains("level_db"); v && v->is_number()) sector.level_db = v->to_number<double>();
+        if (const auto* v = t->if_contains("variance"); v && v->is_number()) sector.variance_db2 = v->to_number<double>();
+        s.sectors.push_back(sector);
+      }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+std::pair<int64_t, int64_t> SessionsThatHeard(const MapSource& source, const SessionSourceLists& sessions, int64_t up_to) {
+  std::pair<int64_t, int64_t> heard{0, 0};
+  for (const auto& [id, list] : sessions) {
+    if (id > up_to) break;
+    const bool has = std::any_of(list.begin(), list.end(),
+                                 [&](const auto& o) { return std::hypot(o.x - source.x, o.y - source.y) <= kSameSourceM; });
+    if (!has) continue;
+    if (!heard.first) heard.first = id;
+    heard.second = id;
+  }
+  return heard;
+}
+
+boost::json::object ListedSourceJson(const MapSource& source, const std::string& method, int rank,
+                                     std::pair<int64_t, int64_t> sessions) {
+  boost::json::object out{{"id", method + "-" + std::to_string(rank)}, {"method", method}};
+  for (auto& [k, v] : SourceToJson(source)) out[k] = v;
+  out["first_session"] = sessions.first ? boost::json::value(sessions.first) : boost::json::value(nullptr);
+  out["last_session"] = sessions.second ? boost::json::value(sessions.second) : boost::json::value(nullptr);
+  return out;
+}
+
+}  // namespace sonomap::mapping

@@ -1,0 +1,51 @@
+#pragma once
+// A site mapped in memory, without a server: the engines of engines.h over
+// one or more sessions' frames, in order, as the server's feed gives them
+// (server/ingest/map_feed.h), and the answers REST would give for them. For
+// `sonomap-agent sources` and for scoring engines on generated worlds.
+// Pure, like the engines: no I/O, no threads.
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/status.h"
+#include "mapping/map_source_json.h"
+#include "mapping/mapping_engine.h"
+
+namespace sonomap::mapping {
+
+class OfflineSite {
+ public:
+  // The site's engines, all or those named in `engines` (each must be one of
+  // EngineNames()); the site's parameters are checked first.
+  static Result<std::unique_ptr<OfflineSite>> Create(SiteContext site, const std::vector<std::string>& engines = {});
+
+  // One frame to every engine, after the frames before it. An engine that
+  // cannot use it leaves its map as it was; Errors counts such frames (and
+  // session ends).
+  void AddFrame(const FrameOrigin& origin, const sensor::Frame& frame);
+  // The session has ended: each engine's sources as the session heard them
+  // are kept (REST's first_session and last_session come from them).
+  void EndSession(int64_t session_id);
+
+  const SiteContext& context() const { return site_; }
+  const std::vector<std::unique_ptr<MappingEngine>>& engines() const { return engines_; }
+  const MappingEngine* Find(const std::string& engine) const;
+  uint64_t Errors(const std::string& engine) const;
+
+  // GET /api/v1/sites/{site}/sources?method=ENGINE as REST lists them: every
+  // source of the map now, strongest first, with the sessions that heard it.
+  std::vector<boost::json::object> ListedSources(const std::string& engine) const;
+
+ private:
+  explicit OfflineSite(SiteContext site) : site_(std::move(site)) {}
+  SiteContext site_;
+  std::vector<std::unique_ptr<MappingEngine>> engines_;
+  std::map<std::string, SessionSourceLists> session_sources_;  // by engine
+  std::map<std::string, uint64_t> errors_;               // by engine
+};
+
+}  // namespace sonomap::mapping

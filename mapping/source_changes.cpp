@@ -1,0 +1,58 @@
+#include "mapping/source_changes.h"
+
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+
+#include "common/status.h"
+
+namespace sonomap::mapping {
+
+Status ChangeThresholds::Validate() const {
+  const auto bad = [](const char* key, double v) {
+    return Status::Error(std::string(key) + ": expected a finite number >= 0, got " + NumberText(v));
+  };
+  for (const auto& [key, v] : {std::pair{"match_radius_m", match_radius_m}, std::pair{"moved_m", moved_m},
+                               std::pair{"level_db", level_db}})
+    if (!(v >= 0 && std::isfinite(v))) return bad(key, v);
+  return OkStatus();
+}
+
+std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
+                                         const std::function<bool(double x, double y)>& observed_by_to,
+                                         const ChangeThresholds& thresholds) {
+  std::vector<std::tuple<double, size_t, size_t>> pairs;
+  for (size_t i = 0; i < from.size(); ++i)
+    for (size_t j = 0; j < to.size(); ++j) {
+      const double d = std::hypot(from[i].x - to[j].x, from[i].y - to[j].y);
+      if (d <= thresholds.match_radius_m) pairs.emplace_back(d, i, j);
+    }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<std::optional<size_t>> match_of_from(from.size());
+  std::vector<bool> to_used(to.size(), false);
+  for (const auto& [d, i, j] : pairs) {
+    if (match_of_from[i] || to_used[j]) continue;
+    match_of_from[i] = j;
+    to_used[j] = true;
+  }
+  std::vector<SourceChange> out;
+  for (size_t i = 0; i < from.size(); ++i) {
+    if (!match_of_from[i]) continue;
+    const MapSource& a = from[i];
+    const MapSource& b = to[*match_of_from[i]];
+    SourceChange c{"unchanged", a, b, std::hypot(a.x - b.x, a.y - b.y), std::nullopt};
+    if (a.level_db && b.level_db) c.level_change_db = *b.level_db - *a.level_db;
+    if (*c.distance_m > thresholds.moved_m) c.kind = "moved";
+    else if (c.level_change_db && std::abs(*c.level_change_db) > thresholds.level_db) c.kind = "level_changed";
+    out.push_back(std::move(c));
+  }
+  for (size_t i = 0; i < from.size(); ++i)
+    if (!match_of_from[i])
+      out.push_back({observed_by_to(from[i].x, from[i].y) ? "disappeared" : "unobserved", from[i], std::nullopt,
+                     std::nullopt, std::nullopt});
+  for (size_t j = 0; j < to.size(); ++j)
+    if (!to_used[j]) out.push_back({"appeared", std::nullopt, to[j], std::nullopt, std::nullopt});
+  return out;
+}
+
+}  // namespace sonomap::mapping

@@ -1,0 +1,40 @@
+#pragma once
+// ToProto/FromProto for the sensor types (Cartographer style, beside them).
+// FromProto of the parts of a Hello validates them (they come from the wire);
+// FromProto of a Frame converts only: the server validates a frame against
+// its session first (wire/validation.h).
+
+#include "common/status.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "proto/sonomap/v1/sensors.pb.h"
+#include "sensor/array_geometry.h"
+#include "sensor/audio_scan.h"
+#include "sensor/frame.h"
+#include "sensor/laser.h"
+#include "sensor/processing_options.h"
+
+namespace sonomap::sensor {
+
+v1::DoaMethod ToProto(DoaMethod m);
+Result<DoaMethod> FromProto(v1::DoaMethod m);
+
+v1::ArrayGeometry ToProto(const ArrayGeometry& array);
+Result<ArrayGeometry> FromProto(const v1::ArrayGeometry& proto);
+
+v1::ProcessingParameters ToProto(const ProcessingOptions& options);
+// Validated against the array (errors name hello.processing.FIELD).
+Result<ProcessingOptions> FromProto(const v1::ProcessingParameters& proto, const ArrayGeometry& array);
+
+v1::LaserMounting ToProto(const LaserMounting& mounting);
+Result<LaserMounting> FromProto(const v1::LaserMounting& proto);
+
+v1::AudioScan ToProto(const AudioScan& scan);
+AudioScan FromProto(const v1::AudioScan& proto);
+
+v1::LaserScan ToProto(const LaserScan& scan);
+LaserScan FromProto(const v1::LaserScan& proto);
+
+v1::Frame ToProto(const Frame& frame);
+Frame FromProto(const v1::Frame& proto);
+
+}  // namespace sonomap::sensor
