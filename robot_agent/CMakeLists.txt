@@ -6,6 +6,7 @@
 #   sensors/        sonomap_sensors       the SensorSource seam: simulator, recording, live driver
 #   frames/         sonomap_frames        the frame pipeline: DoA + pose + lasers -> v1::Frame
 #   uplink/         sonomap_uplink        spool + WebSocket client to sonomap-server
+# and the engines of mapping/ (sonomap_mapping) for `sources`, offline.
 add_subdirectory(sim)
 add_subdirectory(io)
 add_subdirectory(doa)
@@ -14,8 +15,8 @@ add_subdirectory(sensors)
 add_subdirectory(frames)
 add_subdirectory(uplink)
 
-add_executable(sonomap-agent main.cpp commands.cpp outputs.cpp)
+add_executable(sonomap-agent main.cpp commands.cpp commands/sources.cpp outputs.cpp)
 sonomap_expose(sonomap-agent robot_agent)  # the program links every folder of the agent
 target_compile_definitions(sonomap-agent PRIVATE SONOMAP_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios")
-target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames sonomap_uplink
+target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames sonomap_uplink sonomap_mapping
   OpenCV::core OpenCV::imgproc OpenCV::imgcodecs)

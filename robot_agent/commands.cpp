@@ -16,6 +16,7 @@
 #include "robot_agent/doa/doa_pipeline.h"
 #include "robot_agent/frames/agent_loop.h"
 #include "robot_agent/frames/frame_builder.h"
+#include "robot_agent/commands/sources.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/io/recording.h"
 #include "robot_agent/io/recording_source.h"
@@ -25,8 +26,8 @@
 #include "robot_agent/sim/simulated_source.h"
 #include "robot_agent/sim/world.h"
 #include "robot_agent/uplink/uplink.h"
-#include "sensor/proto_conversions.h"
-#include "sensor/wire_validation.h"
+#include "wire/sensor_conversions.h"
+#include "wire/validation.h"
 
 namespace sonomap::agent {
 namespace {
@@ -565,79 +566,36 @@ int RunFrames(const CliArgs& args) {
   std::optional<std::string> path = args.Get("file");
   if (!path && !args.positional().empty()) path = args.positional()[0];
   if (!path) return Usage("frames", "a frames file is required: frames FILE or --file FILE (see --help)");
-  auto reader = io::FrameFileReader::Open(*path);
-  if (!reader.ok()) return Fail("frames", reader.message());
+  auto session = io::FrameFileSession::Open(*path);
+  if (!session.ok()) return Fail("frames", session.message());
   const bool csv = args.Has("csv");
   const bool allow_truncated = args.Has("allow-truncated");
   if (csv) std::printf("%s\n", FramesCsvHeader());
-  v1::AgentMessage m;
-  uint64_t frames = 0, last_seq = 0;
-  int64_t first_ns = 0, last_ns = 0, start_ns = 0;
-  std::string description, methods;
+  v1::Frame f;
+  uint64_t frames = 0;
+  int64_t first_ns = 0, last_ns = 0;
+  std::string methods;
   size_t lasers = 0, azimuths = 0;
   double sum_peaks = 0;
-  bool hello = false, ended = false;
   std::string damage;  // why the file is not a whole session
-  sensor::SessionShape shape;  // every frame is checked as the server would
-  int64_t last_time = std::numeric_limits<int64_t>::min();
-  const auto at = [&] {
-    return *path + ": message " + std::to_string((*reader)->index()) + " at byte " + std::to_string((*reader)->offset());
-  };
-  while (damage.empty()) {
-    auto more = (*reader)->Next(m);
-    if (!more.ok()) {
-      damage = more.message();
-      break;
+  while (true) {  // every frame is checked as the server would
+    auto more = (*session)->Next(f);
+    if (!more.ok()) damage = more.message();
+    if (!more.ok() || !*more) break;
+    if (frames++ == 0) first_ns = f.time_unix_ns();
+    last_ns = f.time_unix_ns();
+    lasers = static_cast<size_t>(f.lasers_size());
+    methods.clear();
+    for (const auto& scan : f.audio_scans()) {
+      const auto method = sensor::FromProto(scan.method());
+      methods += (methods.empty() ? "" : ",") + std::string(method.ok() ? sensor::MethodName(*method) : "unknown");
+      azimuths = static_cast<size_t>(scan.powers_size());
+      sum_peaks += scan.peaks_size();
     }
-    if (!*more) break;
-    if (ended) {
-      damage = at() + ": a message after the EndSession";
-    } else if (m.has_hello()) {
-      if (hello) damage = at() + ": a second Hello";
-      hello = true;
-      start_ns = m.hello().started_at_unix_ns();
-      description = m.hello().source_description();
-      v1::Hello named = m.hello();
-      if (named.site().empty()) named.set_site("file");  // a frames file has no site or robot yet
-      if (named.robot_id().empty()) named.set_robot_id("file");
-      auto checked = sensor::ValidateHello(named);
-      if (!checked.ok()) damage = at() + ": " + checked.message();
-      else shape = *checked;
-    } else if (!hello) {
-      damage = at() + ": expected the Hello first";
-    } else if (m.has_end_session()) {
-      ended = true;
-      if (m.end_session().last_seq() != last_seq)
-        damage = at() + ": the EndSession says last_seq " + std::to_string(m.end_session().last_seq()) +
-                 " after frame " + std::to_string(last_seq);
-    } else if (!m.has_frame()) {
-      damage = at() + ": neither a Hello, a Frame nor an EndSession";
-    } else {
-      const auto& f = m.frame();
-      if (f.seq() != last_seq + 1) {
-        damage = at() + ": frame seq " + std::to_string(f.seq()) + " after " + std::to_string(last_seq);
-        break;
-      }
-      if (const Status s = sensor::ValidateFrame(f, shape, last_time); !s.ok()) {
-        damage = at() + ": " + s.message();
-        break;
-      }
-      last_time = f.time_unix_ns();
-      last_seq = f.seq();
-      if (frames++ == 0) first_ns = f.time_unix_ns();
-      last_ns = f.time_unix_ns();
-      lasers = static_cast<size_t>(f.lasers_size());
-      methods.clear();
-      for (const auto& scan : f.audio_scans()) {
-        const auto method = sensor::FromProto(scan.method());
-        methods += (methods.empty() ? "" : ",") + std::string(method.ok() ? sensor::MethodName(*method) : "unknown");
-        azimuths = static_cast<size_t>(scan.powers_size());
-        sum_peaks += scan.peaks_size();
-      }
-      if (csv) PrintFramesCsv(f, start_ns);
-    }
+    if (csv) PrintFramesCsv(f, (*session)->hello().started_at_unix_ns());
   }
-  if (damage.empty() && !ended) damage = *path + ": no EndSession after frame " + std::to_string(last_seq) + " (cut short?)";
+  const int64_t start_ns = (*session)->hello().started_at_unix_ns();
+  const std::string description = (*session)->hello().source_description();
   if (!csv && frames == 0) {
     std::printf("%s: no frames (%s)%s\n", path->c_str(), description.c_str(), damage.empty() ? "" : " (read up to the damage)");
   } else if (!csv) {
@@ -724,6 +682,8 @@ const std::vector<Command>& Commands() {
         {"plot", "FILE.png", "azimuth-time plot (fixed size, one dB scale, true bearings when known)", ""},
         {"quiet", "", "no progress output", ""}},
        RunDoa},
+      {"sources", "map frames files offline with the server's engines: every engine's sources and map picture",
+       "FILE... --out DIR [options]", kSourcesOptions, RunSources, 1000},
       {"inspect", "check a recording directory in full (every file, every sample) and summarise it", "--recording DIR",
        {{"recording", "DIR", "recording directory", ""}, {"quiet", "", "no progress output", ""}},
        RunInspect},

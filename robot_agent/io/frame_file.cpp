@@ -4,8 +4,10 @@
 #include <google/protobuf/util/delimited_message_util.h>
 
 #include <cstring>
+#include <limits>
 
-#include "sensor/proto_conversions.h"
+#include "wire/sensor_conversions.h"
+#include "wire/validation.h"
 
 namespace sonomap::io {
 
@@ -81,6 +83,60 @@ Result<bool> FrameFileReader::Next(v1::AgentMessage& message) {
   offset_ = offset;
   ++index_;
   return true;
+}
+
+Result<std::unique_ptr<FrameFileSession>> FrameFileSession::Open(const std::string& path) {
+  auto reader = FrameFileReader::Open(path);
+  if (!reader.ok()) return reader.status();
+  std::unique_ptr<FrameFileSession> session(new FrameFileSession());
+  session->reader_ = std::move(reader).value();
+  session->last_time_ = std::numeric_limits<int64_t>::min();
+  return session;
+}
+
+std::string FrameFileSession::At() const {
+  return reader_->path() + ": message " + std::to_string(reader_->index()) + " at byte " + std::to_string(reader_->offset());
+}
+
+Result<bool> FrameFileSession::Next(v1::Frame& frame) {
+  while (true) {
+    auto more = reader_->Next(message_);
+    if (!more.ok()) return more.status();
+    if (!*more) {
+      if (ended_) return false;
+      return Status::Error(reader_->path() + ": no EndSession after frame " + std::to_string(last_seq_) + " (cut short?)");
+    }
+    if (ended_) return Status::Error(At() + ": a message after the EndSession");
+    if (message_.has_hello()) {
+      if (has_hello_) return Status::Error(At() + ": a second Hello");
+      hello_ = message_.hello();
+      has_hello_ = true;
+      v1::Hello named = hello_;
+      if (named.site().empty()) named.set_site("file");
+      if (named.robot_id().empty()) named.set_robot_id("file");
+      auto checked = sensor::ValidateHello(named);
+      if (!checked.ok()) return Status::Error(At() + ": " + checked.message());
+      shape_ = std::move(checked).value();
+      continue;
+    }
+    if (!has_hello_) return Status::Error(At() + ": expected the Hello first");
+    if (message_.has_end_session()) {
+      ended_ = true;
+      if (message_.end_session().last_seq() != last_seq_)
+        return Status::Error(At() + ": the EndSession says last_seq " + std::to_string(message_.end_session().last_seq()) +
+                             " after frame " + std::to_string(last_seq_));
+      continue;  // what follows must be the end of the file
+    }
+    if (!message_.has_frame()) return Status::Error(At() + ": neither a Hello, a Frame nor an EndSession");
+    const v1::Frame& f = message_.frame();
+    if (f.seq() != last_seq_ + 1)
+      return Status::Error(At() + ": frame seq " + std::to_string(f.seq()) + " after " + std::to_string(last_seq_));
+    if (const Status s = sensor::ValidateFrame(f, shape_, last_time_); !s.ok()) return Status::Error(At() + ": " + s.message());
+    last_time_ = f.time_unix_ns();
+    last_seq_ = f.seq();
+    frame = f;
+    return true;
+  }
 }
 
 }  // namespace sonomap::io

@@ -12,6 +12,7 @@
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "robot_agent/sensors/frame_sink.h"
+#include "sensor/session_shape.h"
 
 namespace google::protobuf::io {
 class IstreamInputStream;
@@ -68,6 +69,37 @@ class FrameFileReader {
   std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
   size_t index_ = 0;
   int64_t offset_ = 0;
+};
+
+// A frames file read as the server takes a session: the Hello first, checked
+// (wire/validation.h; a file has no site or robot yet, so empty ones read as
+// "file"), then the frames in seq order, each checked against the session,
+// then the EndSession with the last seq. Every damage is an error that names
+// the message's index and byte offset; the frames before it were good.
+class FrameFileSession {
+ public:
+  static Result<std::unique_ptr<FrameFileSession>> Open(const std::string& path);
+  // The Hello and the session's shape: known after the first Next, or once
+  // has_hello().
+  bool has_hello() const { return has_hello_; }
+  const v1::Hello& hello() const { return hello_; }
+  const sensor::SessionShape& shape() const { return shape_; }
+  // The next frame, checked: true with it; false after the EndSession. A
+  // message out of order, a bad frame or a file that ends before its
+  // EndSession is an error.
+  Result<bool> Next(v1::Frame& frame);
+  uint64_t last_seq() const { return last_seq_; }
+
+ private:
+  FrameFileSession() = default;
+  std::string At() const;
+  std::unique_ptr<FrameFileReader> reader_;
+  v1::AgentMessage message_;
+  v1::Hello hello_;
+  sensor::SessionShape shape_;
+  bool has_hello_ = false, ended_ = false;
+  uint64_t last_seq_ = 0;
+  int64_t last_time_ = 0;
 };
 
 }  // namespace sonomap::io

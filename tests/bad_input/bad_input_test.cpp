@@ -141,6 +141,8 @@ class BadInputTest : public ::testing::TestWithParam<Case> {
     const Fixtures& base = Fixtures::Get();
     const std::string fixture(spec.at("fixture").as_string());
     const json::object* change = spec.if_contains("change") ? &spec.at("change").as_object() : nullptr;
+    if (const auto* files = spec.if_contains("write"))
+      for (const auto& [name, text] : files->as_object()) WriteFile(dir_ / std::string(name), std::string(text.as_string()));
     scenario_ = (dir_ / "scenario.json").string();
     std::string text = ReadFile(base.scenario);
     if (fixture == "scenario" && change && change->if_contains("set")) {

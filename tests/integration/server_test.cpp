@@ -1103,6 +1103,59 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
 }
 
 
+// Issue 21, part 1: `sonomap-agent sources` runs the server's engines on the
+// frames files of two sessions and writes what REST answers for them, byte
+// for byte: every engine's source list (with the sessions that heard each)
+// and its map picture. The frames go to the server and to the files at once.
+TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  std::vector<std::string> files;
+  for (const char* seed : {"1", "2"}) {
+    files.push_back(Path(std::string("session") + seed + ".frames"));
+    Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
+                                    "--duration", "8", "--seed", seed, "--out", files.back(), "--server",
+                                    "ws://127.0.0.1:" + std::to_string(port), "--site", "room", "--robot", "r1", "--spool",
+                                    Path("spool.db")});
+    ASSERT_EQ(agent.Wait(), 0) << agent.text;
+  }
+  // The feed maps after the agents end: wait (bounded) until it has caught
+  // up with both sessions' ends.
+  bool caught_up = false;
+  for (int i = 0; i < 600 && !caught_up; ++i) {
+    const std::string sessions = Get(port, "/api/v1/sites/room/sessions").body;
+    const std::string metrics = Get(port, "/metrics").body;
+    caught_up = metrics.find("sonomap_map_site_behind{site=\"room\"} 0\n") != std::string::npos &&
+                sessions.find("\"open\"") == std::string::npos && sessions.find("\"id\":2") != std::string::npos;
+    if (!caught_up) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_TRUE(caught_up) << Get(port, "/api/v1/sites/room/sessions").body;
+
+  std::vector<std::string> words = {SONOMAP_AGENT, "sources"};
+  words.insert(words.end(), files.begin(), files.end());
+  for (const char* w : {"--out", "", "--site", "room", "--robot", "r1", "--quiet"}) words.push_back(w);
+  words[words.size() - 6] = Path("offline");
+  Process offline = Process::Start(words);
+  ASSERT_EQ(offline.Wait(), 0) << offline.text;
+  const auto read = [&](const std::string& name) {
+    std::ifstream in(Path("offline/" + name), std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  size_t sources = 0;
+  for (const char* method : {"intensity", "raytrace", "raytrace_plain", "triangulation"}) {
+    const Reply rest = Get(port, std::string("/api/v1/sites/room/sources?method=") + method);
+    ASSERT_EQ(rest.status, 200) << method << ": " << rest.body;
+    EXPECT_EQ(read(std::string(method) + ".sources.json"), rest.body) << method;
+    sources += json::parse(rest.body).as_array().size();
+    const Reply png = Get(port, std::string("/api/v1/sites/room/layers/") + method + ".png");
+    ASSERT_EQ(png.status, 200) << method;
+    EXPECT_TRUE(read(std::string(method) + ".png") == png.body) << method << ": the pictures differ";
+  }
+  EXPECT_GT(sources, 0u);  // the comparison is of lists that hold something
+  EXPECT_NE(read("intensity.sources.json").find("\"first_session\":1"), std::string::npos) << read("intensity.sources.json");
+}
+
+
 // A viewer on /ws/viewer, blocking calls; `receive_buffer` shrinks its
 // socket's buffer (a slow reader's backlog then stays on the server).
 class TestViewer {
