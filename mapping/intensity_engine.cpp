@@ -192,6 +192,12 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, float obse
   ++s.count;
   s.last_session = session;
   ++cell.updates;
+  auto open = std::find_if(cell.open_sessions.begin(), cell.open_sessions.end(), [&](const auto& e) { return e.first == session; });
+  if (open == cell.open_sessions.end()) {
+    open_session_cells_[session].push_back(key);
+    open = cell.open_sessions.insert(cell.open_sessions.end(), {session, 0});
+  }
+  cell.best_session_updates = std::max(cell.best_session_updates, ++open->second);
   changed.Touch(key);
 }
 
@@ -382,8 +388,17 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
   return OkStatus();
 }
 
-Status IntensityEngine::EndSession(int64_t session_id, ChangeSet&) {
+Status IntensityEngine::EndSession(int64_t session_id, ChangeSet& changed) {
   session_responses_.erase(session_id);
+  // Its counts are folded into each cell's best; the entries go.
+  if (const auto it = open_session_cells_.find(session_id); it != open_session_cells_.end()) {
+    for (const CellKey& key : it->second) {
+      auto& open = cells_[key].open_sessions;
+      open.erase(std::remove_if(open.begin(), open.end(), [&](const auto& e) { return e.first == session_id; }), open.end());
+      changed.Touch(key);
+    }
+    open_session_cells_.erase(it);
+  }
   return OkStatus();
 }
 
@@ -415,7 +430,7 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return "";
   std::string out;
-  out.reserve(4 + 24 * it->second.sectors.size());
+  out.reserve(20 + 24 * it->second.sectors.size());
   PutU32(out, it->second.updates);
   for (const SectorEstimate& s : it->second.sectors) {
     PutF32(out, s.level_db);
@@ -424,32 +439,70 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
     PutF32(out, s.observed_from_rad);
     out.append(reinterpret_cast<const char*>(&s.last_session), 8);
   }
+  // After the records, so that the layouts before it still tell apart by size.
+  PutU32(out, it->second.best_session_updates);
+  PutU32(out, static_cast<uint32_t>(it->second.open_sessions.size()));
+  for (const auto& [session, count] : it->second.open_sessions) {
+    out.append(reinterpret_cast<const char*>(&session), 8);
+    PutU32(out, count);
+  }
   return out;
 }
 
 Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
-  // 24 bytes a sector. Maps stored before sectors kept where they were
+  // 24 bytes a sector, then the best session's count and the open sessions'
+  // (8 + 12 each). Maps stored before sessions were counted (their best
+  // session taken as all updates), before sectors kept where they were
   // observed from (20 bytes: taken as the sector's middle) or their last
-  // session (12 bytes) still load; a rebuild recomputes both.
+  // session (12 bytes) still load; a rebuild recomputes them.
   const auto t_count = static_cast<size_t>(params_.sectors);
-  size_t stride = 0;
+  const size_t records = 4 + 24 * t_count;
+  size_t stride = 0, open_count = 0;
+  bool session_counts = false;
+  if (bytes.size() >= records + 8) {
+    open_count = GetU32(bytes.data() + records + 4);
+    session_counts = open_count <= 1024 && bytes.size() == records + 8 + 12 * open_count;
+    if (session_counts) stride = 24;
+  }
   for (const size_t candidate : {24, 20, 12})
     if (bytes.size() == 4 + candidate * t_count) stride = candidate;
   if (stride == 0)
     return Status::Error("intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): " +
-                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(4 + 24 * t_count) +
-                         " (the site's sector count changed?)");
+                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(records + 8) +
+                         " and 12 per open session (the site's sector count changed?)");
   const auto middle = static_cast<float>(kPi / params_.sectors);
   Cell cell;
   cell.updates = GetU32(bytes.data());
+  cell.best_session_updates = cell.updates;
+  if (session_counts) {
+    const char* p = bytes.data() + records;
+    cell.best_session_updates = GetU32(p);
+    for (size_t i = 0; i < open_count; ++i) {
+      int64_t session = 0;
+      std::memcpy(&session, p + 8 + 12 * i, 8);
+      cell.open_sessions.emplace_back(session, GetU32(p + 16 + 12 * i));
+    }
+  }
   cell.sectors.resize(t_count);
   for (size_t t = 0; t < t_count; ++t) {
     const char* p = bytes.data() + 4 + stride * t;
     cell.sectors[t] = {GetF32(p), GetF32(p + 4), GetU32(p + 8), stride == 24 ? GetF32(p + 12) : middle, 0};
     if (stride >= 20) std::memcpy(&cell.sectors[t].last_session, p + (stride == 24 ? 16 : 12), 8);
   }
+  // Loaded again over itself: the open sessions' lists must not hold it twice.
+  if (const auto previous = cells_.find(key); previous != cells_.end())
+    for (const auto& [session, count] : previous->second.open_sessions) {
+      auto& list = open_session_cells_[session];
+      list.erase(std::remove(list.begin(), list.end(), key), list.end());
+    }
+  for (const auto& [session, count] : cell.open_sessions) open_session_cells_[session].push_back(key);
   cells_[key] = std::move(cell);
   return OkStatus();
+}
+
+uint32_t IntensityEngine::Evidence(CellKey key) const {
+  const auto it = cells_.find(key);
+  return it == cells_.end() ? 0 : it->second.best_session_updates;
 }
 
 std::vector<std::string> IntensityEngine::LayerNames() const {
@@ -478,7 +531,7 @@ Result<LayerGrid> IntensityEngine::Layer(const std::string& name) const {
   const double re_1m = 20.0 * std::log10(params_.rho0_m);
   for (const auto& [key, cell] : cells_) {
     if (key.x < 0 || key.y < 0 || key.x >= width_ || key.y >= height_) continue;  // beyond the prior map
-    if (cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    if (cell.best_session_updates <= static_cast<uint32_t>(params_.min_updates)) continue;
     std::optional<double> level;
     if (sector < 0) level = MaxLevel(key);
     else if (cell.sectors[static_cast<size_t>(sector)].count > 0) level = cell.sectors[static_cast<size_t>(sector)].level_db;
@@ -522,7 +575,7 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
   const auto usable = [&](const SectorEstimate& e) { return e.count > 0 && (!session || e.last_session == *session); };
   const bool per_cell = !params_.min_updates_over_extent;
   for (const auto& [key, cell] : cells_) {
-    if (per_cell && cell.updates <= static_cast<uint32_t>(params_.min_updates)) continue;
+    if (per_cell && cell.best_session_updates <= static_cast<uint32_t>(params_.min_updates)) continue;
     if (const auto level = MaxLevel(key, session)) candidates.push_back({key, *level});
   }
   // Strongest first; ties by key, so the result does not depend on the hash map's order.
@@ -569,7 +622,7 @@ std::vector<IntensitySource> IntensityEngine::Sources(std::optional<int64_t> ses
         const double w = static_cast<double>(it->second.updates) * std::pow(10.0, (*level - c.level) / 10.0);
         weighted += w * CellCentre(key);
         weight_sum += w;
-        updates += it->second.updates;
+        updates += it->second.best_session_updates;
         for (size_t t = 0; t < pools.size(); ++t) {
           const SectorEstimate& e = it->second.sectors[t];
           if (!usable(e)) continue;

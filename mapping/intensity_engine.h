@@ -88,6 +88,13 @@
 //    On corridor-3src (six seeds) these choices take the direction error
 //    from 16° mean (27° at worst) to 5° (10° at worst); the positions do
 //    not move.
+//  - K_min holds against one session's updates of a cell, not the sum over
+//    sessions: a cell is a candidate once some session on its own updated
+//    it more than K_min times. Summed, the reflections a wall returns pass
+//    K_min once a few sessions have each passed it (two runs of one
+//    corridor put seven 27-33 dB "sources" on its outer walls, none of
+//    which either run found alone); a later session that passes a source
+//    briefly still hears it (its sectors, below).
 //  - What one session heard (SessionSources): the same search over the
 //    sectors that session's frames updated last. With q = 10 dB² added
 //    before every update a sector's estimate forgets within a few
@@ -95,9 +102,10 @@
 //    session's own; the site's map keeps every sector's latest estimate,
 //    whoever made it.
 //
-// Memory: an observed cell holds its update count and T (level, variance,
-// count, observed-from angle, last session) records: 4 + 24 T bytes stored
-// (148 B at T = 6), and in memory about 240 B with the hash map's node and
+// Memory: an observed cell holds its update counts (all, and the best one
+// session's), the open sessions' counts and T (level, variance, count,
+// observed-from angle, last session) records: 12 + 24 T bytes stored
+// (156 B at T = 6) and 12 more per open session that updated it, and in memory about 240 B with the hash map's node and
 // the vector of 24-byte records (sonomap-bench-mapping measures it);
 // unobserved cells cost nothing.
 
@@ -222,10 +230,20 @@ class IntensityEngine : public MappingEngine {
   Result<LayerGrid> Layer(const std::string& name) const override;
   // The max-over-sectors level of a cell, if observed (by `session`, when given).
   std::optional<double> MaxLevel(CellKey key, std::optional<int64_t> session = std::nullopt) const;
+  // The updates of a cell that K_min is held against: the most any one
+  // session made (open sessions so far); 0 for an unobserved cell.
+  uint32_t Evidence(CellKey key) const;
 
  private:
   struct Cell {
-    uint32_t updates = 0;
+    uint32_t updates = 0;  // by every session
+    // K_min is a session's evidence, not the site's: a wall cell that two
+    // sessions hit 60 times each from reflections is not a source, though
+    // 120 > K_min. The most updates any one session made, and the counts of
+    // the sessions still open that updated the cell (usually one; several
+    // robots at once each have theirs).
+    uint32_t best_session_updates = 0;
+    std::vector<std::pair<int64_t, uint32_t>> open_sessions;
     std::vector<SectorEstimate> sectors;
   };
   IntensityEngine(IntensityParameters params, const OccupancyGrid& grid);
@@ -264,6 +282,9 @@ class IntensityEngine : public MappingEngine {
   // built once, however many sessions and lasers interleave. A function of
   // the sessions' Hellos, so not part of the engine's state.
   std::map<int64_t, std::vector<CachedResponse>> session_responses_;
+  // The cells each open session has updated (their Cell::open_sessions
+  // entries go at its end); rebuilt from the cells when they are loaded.
+  std::unordered_map<int64_t, std::vector<CellKey>> open_session_cells_;
   std::vector<uint8_t> near_peak_;
   std::vector<uint32_t> marked_prefix_;
   std::vector<double> peak_azimuths_;

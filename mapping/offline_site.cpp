@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "mapping/engines.h"
+#include "mapping/source_changes.h"
 
 namespace sonomap::mapping {
 
@@ -20,9 +21,14 @@ Result<std::unique_ptr<OfflineSite>> OfflineSite::Create(SiteContext site, const
 }
 
 void OfflineSite::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame) {
+  const int block = SeenBlockCells(site_.prior_map.resolution());
   for (auto& engine : engines_) {
     ChangeSet changed;
     if (!engine->AddFrame(origin, frame, changed).ok()) ++errors_[engine->name()];
+    ChangeSet seen;  // as the feed does: what the frame let the robot observe, whatever the engine made of it
+    engine->SeenCells(origin, frame, seen);
+    auto& blocks = seen_blocks_[engine->name()][origin.session_id];
+    for (const auto& key : seen.keys()) blocks.insert(SeenBlock(key, block).Pack());
   }
 }
 
@@ -30,7 +36,14 @@ void OfflineSite::EndSession(int64_t session_id) {
   for (auto& engine : engines_) {
     ChangeSet changed;
     if (!engine->EndSession(session_id, changed).ok()) ++errors_[engine->name()];
-    session_sources_[engine->name()].emplace_back(session_id, engine->SessionSources(session_id));
+    // Kept in their stored form, as the feed keeps them (JSON, directions in
+    // degrees), so that they read back exactly as REST reads them.
+    auto stored = SourcesFromJson(SourcesToJson(engine->SessionSources(session_id)));
+    if (!stored.ok()) {
+      ++errors_[engine->name()];
+      continue;
+    }
+    session_sources_[engine->name()].emplace_back(session_id, std::move(stored).value());
   }
 }
 
@@ -45,17 +58,50 @@ uint64_t OfflineSite::Errors(const std::string& engine) const {
   return it == errors_.end() ? 0 : it->second;
 }
 
-std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& engine) const {
+std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& engine, std::optional<int64_t> session) const {
   std::vector<boost::json::object> out;
   const MappingEngine* e = Find(engine);
   if (!e) return out;
   const auto it = session_sources_.find(engine);
   static const SessionSourceLists kNone;
   const SessionSourceLists& sessions = it == session_sources_.end() ? kNone : it->second;
+  std::vector<MapSource> listed;
+  if (!session) {
+    listed = e->MapSources();
+  } else {
+    const auto at = std::find_if(sessions.begin(), sessions.end(), [&](const auto& s) { return s.first == *session; });
+    if (at == sessions.end()) return out;
+    listed = at->second;
+  }
   int rank = 0;
-  for (const auto& s : e->MapSources())
-    out.push_back(ListedSourceJson(s, engine, ++rank, SessionsThatHeard(s, sessions, std::numeric_limits<int64_t>::max())));
+  for (const auto& s : listed)
+    out.push_back(ListedSourceJson(s, engine, ++rank,
+                                   SessionsThatHeard(s, sessions, session.value_or(std::numeric_limits<int64_t>::max()))));
   return out;
+}
+
+Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int64_t from_session, int64_t to_session) const {
+  const auto lists = session_sources_.find(engine);
+  if (lists == session_sources_.end()) return Status::Error("engine \"" + engine + "\": not run here");
+  const std::vector<MapSource>* ends[2] = {nullptr, nullptr};
+  const int64_t ids[2] = {from_session, to_session};
+  for (int k = 0; k < 2; ++k) {
+    for (const auto& [id, sources] : lists->second)
+      if (id == ids[k]) ends[k] = &sources;
+    if (!ends[k]) return Status::Error("session " + std::to_string(ids[k]) + " has not ended here");
+  }
+  std::vector<int64_t> seen[2];  // each session's blocks, sorted
+  for (int k = 0; k < 2; ++k)
+    if (const auto by_engine = seen_blocks_.find(engine); by_engine != seen_blocks_.end())
+      if (const auto blocks = by_engine->second.find(ids[k]); blocks != by_engine->second.end())
+        seen[k].assign(blocks->second.begin(), blocks->second.end());
+  const OccupancyGrid& grid = site_.prior_map;
+  const ChangeThresholds thresholds;
+  const auto changes =
+      CompareSources(*ends[0], *ends[1], ObservedIn(seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
+                     ObservedIn(seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);
+  return ChangesJson(site_.site, engine, from_session, to_session, thresholds,
+                     SeenBlockCells(grid.resolution()) * grid.resolution(), changes);
 }
 
 }  // namespace sonomap::mapping

@@ -7,6 +7,8 @@
 
 #include <cstdint>
 #include <map>
+#include <optional>
+#include <set>
 #include <memory>
 #include <string>
 #include <vector>
@@ -37,8 +39,13 @@ class OfflineSite {
   uint64_t Errors(const std::string& engine) const;
 
   // GET /api/v1/sites/{site}/sources?method=ENGINE as REST lists them: every
-  // source of the map now, strongest first, with the sessions that heard it.
-  std::vector<boost::json::object> ListedSources(const std::string& engine) const;
+  // source of the map now (or, with `session`, as that session heard them at
+  // its end), strongest first, with the sessions up to it that heard each.
+  std::vector<boost::json::object> ListedSources(const std::string& engine,
+                                                 std::optional<int64_t> session = std::nullopt) const;
+  // GET /api/v1/sites/{site}/changes?method=ENGINE&from_session=A&to_session=B
+  // with the default thresholds; an error when a session has not ended here.
+  Result<boost::json::object> Changes(const std::string& engine, int64_t from_session, int64_t to_session) const;
 
  private:
   explicit OfflineSite(SiteContext site) : site_(std::move(site)) {}
@@ -46,6 +53,8 @@ class OfflineSite {
   std::vector<std::unique_ptr<MappingEngine>> engines_;
   std::map<std::string, SessionSourceLists> session_sources_;  // by engine
   std::map<std::string, uint64_t> errors_;               // by engine
+  // The blocks each session observed (SeenCells, by SeenBlock), by engine.
+  std::map<std::string, std::map<int64_t, std::set<int64_t>>> seen_blocks_;
 };
 
 }  // namespace sonomap::mapping

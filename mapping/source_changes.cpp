@@ -5,6 +5,8 @@
 #include <tuple>
 
 #include "common/status.h"
+#include "mapping/cell_key.h"
+#include "mapping/map_source_json.h"
 
 namespace sonomap::mapping {
 
@@ -19,6 +21,7 @@ Status ChangeThresholds::Validate() const {
 }
 
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
+                                         const std::function<bool(double x, double y)>& observed_by_from,
                                          const std::function<bool(double x, double y)>& observed_by_to,
                                          const ChangeThresholds& thresholds) {
   std::vector<std::tuple<double, size_t, size_t>> pairs;
@@ -51,8 +54,46 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
       out.push_back({observed_by_to(from[i].x, from[i].y) ? "disappeared" : "unobserved", from[i], std::nullopt,
                      std::nullopt, std::nullopt});
   for (size_t j = 0; j < to.size(); ++j)
-    if (!to_used[j]) out.push_back({"appeared", std::nullopt, to[j], std::nullopt, std::nullopt});
+    if (!to_used[j])
+      out.push_back({observed_by_from(to[j].x, to[j].y) ? "appeared" : "unobserved", std::nullopt, to[j], std::nullopt,
+                     std::nullopt});
   return out;
+}
+
+std::function<bool(double x, double y)> ObservedIn(const std::vector<int64_t>& seen_blocks, double origin_x,
+                                                   double origin_y, double resolution) {
+  const int block = SeenBlockCells(resolution);
+  return [&seen_blocks, origin_x, origin_y, resolution, block](double x, double y) {
+    const CellKey cell{static_cast<int32_t>(std::floor((x - origin_x) / resolution)),
+                       static_cast<int32_t>(std::floor((y - origin_y) / resolution))};
+    const CellKey b = SeenBlock(cell, block);
+    for (int32_t dx = -1; dx <= 1; ++dx)
+      for (int32_t dy = -1; dy <= 1; ++dy)
+        if (std::binary_search(seen_blocks.begin(), seen_blocks.end(), CellKey{b.x + dx, b.y + dy}.Pack())) return true;
+    return false;
+  };
+}
+
+boost::json::object ChangesJson(const std::string& site, const std::string& method, int64_t from_session,
+                                int64_t to_session, const ChangeThresholds& thresholds, double observed_block_m,
+                                const std::vector<SourceChange>& changes) {
+  namespace json = boost::json;
+  json::array a;
+  for (const auto& c : changes)
+    a.push_back(json::object{{"kind", c.kind},
+                             {"from", c.from ? json::value(SourceToJson(*c.from)) : json::value(nullptr)},
+                             {"to", c.to ? json::value(SourceToJson(*c.to)) : json::value(nullptr)},
+                             {"distance_m", c.distance_m ? json::value(*c.distance_m) : json::value(nullptr)},
+                             {"level_change_db", c.level_change_db ? json::value(*c.level_change_db) : json::value(nullptr)}});
+  return json::object{{"site", site},
+                      {"method", method},
+                      {"from_session", from_session},
+                      {"to_session", to_session},
+                      {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
+                                                  {"moved_m", thresholds.moved_m},
+                                                  {"level_db", thresholds.level_db},
+                                                  {"observed_block_m", observed_block_m}}},
+                      {"changes", std::move(a)}};
 }
 
 }  // namespace sonomap::mapping

@@ -7,13 +7,18 @@
 //  - a source of A without a match: "disappeared" when B observed its place
 //    (`observed_by_to`: the caller's test, e.g. B's seen blocks), else
 //    "unobserved" (B cannot tell);
-//  - a source of B without a match: "appeared".
-// Pure; the caller says what B observed.
+//  - a source of B without a match: "appeared" when A observed its place
+//    (`observed_by_from`), else "unobserved" (A cannot tell: the place is
+//    new to the site, or A passed it out of earshot).
+// So neither kind is reported where only one session looked. Pure; the
+// caller says what each session observed.
 
 #include <functional>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include <boost/json.hpp>
 
 #include "mapping/mapping_engine.h"
 
@@ -34,7 +39,21 @@ struct SourceChange {
 
 // Changes in the order: matched pairs by A's rank, then A's unmatched, then B's.
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
+                                         const std::function<bool(double x, double y)>& observed_by_from,
                                          const std::function<bool(double x, double y)>& observed_by_to,
                                          const ChangeThresholds& thresholds);
+
+// "Observed by a session": it saw the block of the point or one next to it
+// (blocks of SeenBlockCells, about 0.25 m). `seen_blocks`: the session's
+// packed block keys (CellKey::Pack of SeenBlock), sorted; the grid's origin
+// and cell size place the point.
+std::function<bool(double x, double y)> ObservedIn(const std::vector<int64_t>& seen_blocks, double origin_x,
+                                                   double origin_y, double resolution);
+
+// REST's answer to /sites/{site}/changes: the site, method, sessions,
+// thresholds (with the observed block's size, metres) and the changes.
+boost::json::object ChangesJson(const std::string& site, const std::string& method, int64_t from_session,
+                                int64_t to_session, const ChangeThresholds& thresholds, double observed_block_m,
+                                const std::vector<SourceChange>& changes);
 
 }  // namespace sonomap::mapping

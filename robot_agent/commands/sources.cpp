@@ -59,8 +59,8 @@ Status WriteFile(const std::string& path, const std::string& bytes) {
 }  // namespace
 
 const std::vector<CliOption> kSourcesOptions = {
-    {"out", "DIR", "folder for ENGINE.sources.json (REST's source list) and ENGINE.png (its map) per engine; "
-                   "files of those names are replaced", ""},
+    {"out", "DIR", "folder for ENGINE.sources.json (REST's source list) and ENGINE.png (its map) per engine, and with "
+                   "several files ENGINE.session-N.sources.json and ENGINE.changes-M-N.json; files of those names are replaced", ""},
     {"engines", "LIST", "engines to run, comma-separated (intensity, raytrace, raytrace_plain, triangulation)", "all"},
     {"params", "FILE.json", "the site's engine parameters, as POST /api/v1/sites/SITE/rebuild takes them in \"parameters\"", "{}: defaults"},
     {"map", "FILE.yaml", "the site's prior map (ROS map_server YAML), when the first Hello carries none", "the first Hello's"},
@@ -77,12 +77,23 @@ int RunSources(const CliArgs& args) {
   std::vector<std::string> inputs = files;
   for (const char* flag : {"params", "map"})
     if (const auto v = args.Get(flag)) inputs.push_back(*v);
-  if (const Status s = CheckOutputPath("--out", *out, inputs); !s.ok()) return Fail(s.message());
   std::vector<std::string> engines;
   if (const auto list = args.Get("engines")) {
     auto parsed = EngineList(*list);
     if (!parsed.ok()) return Usage(parsed.message());
     engines = std::move(parsed).value();
+  }
+  // The folder may exist (a run again replaces its files); each file written
+  // must not be an input, a device or a recording.
+  {
+    std::error_code ec;
+    if (fs::exists(*out, ec) && !fs::is_directory(*out, ec)) return Fail("--out " + *out + ": exists and is not a folder");
+    for (const auto& name : engines.empty() ? mapping::EngineNames() : engines)
+      for (const char* suffix : {".sources.json", ".png"})
+        if (const Status s = CheckOutputPath("--out", (fs::path(*out) / (name + suffix)).string(), inputs); !s.ok())
+          return Fail(s.message());
+    fs::create_directories(*out, ec);  // before the work, so that it is not lost to a folder that cannot be made
+    if (ec) return Fail("--out " + *out + ": cannot create: " + ec.message());
   }
   mapping::SiteContext site;
   site.site_id = 1;
@@ -150,9 +161,6 @@ int RunSources(const CliArgs& args) {
   }
   progress.Finish(sensor_s);
 
-  std::error_code ec;
-  fs::create_directories(*out, ec);
-  if (ec) return Fail("--out " + *out + ": cannot create: " + ec.message());
   std::printf("mapped %llu frames of %zu session%s on site %s\n", static_cast<unsigned long long>(frames), files.size(),
               files.size() == 1 ? "" : "s", offline->context().site.c_str());
   for (const auto& engine : offline->engines()) {
@@ -173,6 +181,20 @@ int RunSources(const CliArgs& args) {
       if (!png.ok()) return Fail(name + ": cannot render the map: " + png.message());
       picture = (fs::path(*out) / (name + ".png")).string();
       if (const Status s = WriteFile(picture, *png); !s.ok()) return Fail(s.message());
+    }
+    // Several sessions: each one's sources at its end (REST's ?session=N),
+    // and what changed from each to the next (REST's changes).
+    for (size_t k = 1; files.size() > 1 && k <= files.size(); ++k) {
+      const auto heard = offline->ListedSources(name, static_cast<int64_t>(k));
+      const std::string path = (fs::path(*out) / (name + ".session-" + std::to_string(k) + ".sources.json")).string();
+      if (const Status s = WriteFile(path, boost::json::serialize(boost::json::array(heard.begin(), heard.end())) + "\n"); !s.ok())
+        return Fail(s.message());
+      if (k == 1) continue;
+      auto changes = offline->Changes(name, static_cast<int64_t>(k - 1), static_cast<int64_t>(k));
+      if (!changes.ok()) return Fail(name + ": " + changes.message());
+      const std::string changes_path =
+          (fs::path(*out) / (name + ".changes-" + std::to_string(k - 1) + "-" + std::to_string(k) + ".json")).string();
+      if (const Status s = WriteFile(changes_path, boost::json::serialize(*changes) + "\n"); !s.ok()) return Fail(s.message());
     }
     std::string note = engine->Note();
     if (const uint64_t errors = offline->Errors(name))

@@ -468,7 +468,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   if (query.count("moved_m") && (!ParseNumber(query.at("moved_m"), thresholds.moved_m) || thresholds.moved_m < 0))
     return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
   std::vector<mapping::MapSource> lists[2];
-  std::vector<int64_t> observed;
+  std::vector<int64_t> observed[2];  // each session's seen blocks
   {
     std::lock_guard<std::mutex> lock(mutex_);
     storage::Repository repo(*db_);
@@ -490,39 +490,18 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
       if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(*ids[k]), parsed.status());
       lists[k] = std::move(parsed).value();
     }
-    auto cells = repo.SeenCells(site.id, method, *ids[1]);
-    if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[1]), cells.status());
-    observed = std::move(cells).value();
+    for (int k = 0; k < 2; ++k) {
+      auto cells = repo.SeenCells(site.id, method, *ids[k]);
+      if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[k]), cells.status());
+      observed[k] = std::move(cells).value();
+    }
   }
-  // "Observed by B": B saw the block of the point or one next to it (blocks
-  // of about 0.25 m, mapping::SeenBlock).
   const int block = mapping::SeenBlockCells(site.resolution);
-  const auto observed_by_to = [&](double x, double y) {
-    const mapping::CellKey cell{static_cast<int32_t>(std::floor((x - site.origin_x) / site.resolution)),
-                                static_cast<int32_t>(std::floor((y - site.origin_y) / site.resolution))};
-    const mapping::CellKey b = mapping::SeenBlock(cell, block);
-    for (int32_t dx = -1; dx <= 1; ++dx)
-      for (int32_t dy = -1; dy <= 1; ++dy)
-        if (std::binary_search(observed.begin(), observed.end(), mapping::CellKey{b.x + dx, b.y + dy}.Pack())) return true;
-    return false;
-  };
-  const auto changes = mapping::CompareSources(lists[0], lists[1], observed_by_to, thresholds);
-  json::array a;
-  for (const auto& c : changes)
-    a.push_back(json::object{{"kind", c.kind},
-                             {"from", c.from ? json::value(mapping::SourceToJson(*c.from)) : json::value(nullptr)},
-                             {"to", c.to ? json::value(mapping::SourceToJson(*c.to)) : json::value(nullptr)},
-                             {"distance_m", c.distance_m ? json::value(*c.distance_m) : json::value(nullptr)},
-                             {"level_change_db", c.level_change_db ? json::value(*c.level_change_db) : json::value(nullptr)}});
-  return Json(200, json::object{{"site", site.name},
-                                {"method", method},
-                                {"from_session", *ids[0]},
-                                {"to_session", *ids[1]},
-                                {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
-                                                            {"moved_m", thresholds.moved_m},
-                                                            {"level_db", thresholds.level_db},
-                                                            {"observed_block_m", block * site.resolution}}},
-                                {"changes", std::move(a)}});
+  const auto changes = mapping::CompareSources(lists[0], lists[1],
+                                               mapping::ObservedIn(observed[0], site.origin_x, site.origin_y, site.resolution),
+                                               mapping::ObservedIn(observed[1], site.origin_x, site.origin_y, site.resolution),
+                                               thresholds);
+  return Json(200, mapping::ChangesJson(site.name, method, *ids[0], *ids[1], thresholds, block * site.resolution, changes));
 }
 
 RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,

@@ -1105,8 +1105,8 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
 
 // Issue 21, part 1: `sonomap-agent sources` runs the server's engines on the
 // frames files of two sessions and writes what REST answers for them, byte
-// for byte: every engine's source list (with the sessions that heard each)
-// and its map picture. The frames go to the server and to the files at once.
+// for byte: every engine's source list (with the sessions that heard each),
+// each session's, the changes from one to the other and the map picture. The frames go to the server and to the files at once.
 TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
   Process server = StartServer();
   const uint16_t port = Port(server);
@@ -1147,6 +1147,14 @@ TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
     ASSERT_EQ(rest.status, 200) << method << ": " << rest.body;
     EXPECT_EQ(read(std::string(method) + ".sources.json"), rest.body) << method;
     sources += json::parse(rest.body).as_array().size();
+    for (const char* session : {"1", "2"}) {
+      const Reply heard = Get(port, std::string("/api/v1/sites/room/sources?method=") + method + "&session=" + session);
+      ASSERT_EQ(heard.status, 200) << method << ": " << heard.body;
+      EXPECT_EQ(read(std::string(method) + ".session-" + session + ".sources.json"), heard.body) << method << " " << session;
+    }
+    const Reply changes = Get(port, std::string("/api/v1/sites/room/changes?method=") + method + "&from_session=1&to_session=2");
+    ASSERT_EQ(changes.status, 200) << method << ": " << changes.body;
+    EXPECT_EQ(read(std::string(method) + ".changes-1-2.json"), changes.body) << method;
     const Reply png = Get(port, std::string("/api/v1/sites/room/layers/") + method + ".png");
     ASSERT_EQ(png.status, 200) << method;
     EXPECT_TRUE(read(std::string(method) + ".png") == png.body) << method << ": the pictures differ";

@@ -146,7 +146,72 @@ TEST(IntensityEngineTest, ReplayIsBitForBitAndCellsRoundTrip) {
   std::string expected = a->CellBytes(key);
   const float middle = static_cast<float>(kPi / 6);
   for (int t = 0; t < 6; ++t) expected.replace(4 + 24 * t + 12, 4, reinterpret_cast<const char*>(&middle), 4);
+  // Nor did it count sessions: its best session is taken as all its updates,
+  // and no session is open on it (a's session 1 still is).
+  ASSERT_EQ(expected.size(), 4 + 24 * 6 + 8 + 12u);
+  expected = expected.substr(0, 4 + 24 * 6) + expected.substr(0, 4) + std::string(4, '\0');
   EXPECT_EQ(old->CellBytes(key), expected);
+}
+
+// K_min holds against one session's updates of a cell: two sessions that
+// each update a cell fewer than K_min times make no source there, in the
+// site's map or in either session's, though together they pass K_min; a
+// session that passes it alone does.
+TEST(IntensityEngineTest, MinUpdatesCountsOneSessionsEvidence) {
+  // One pass along the wall: the source's cell and how often it was updated.
+  auto one = Engine();
+  Drive(*one);
+  ASSERT_FALSE(one->Sources().empty());
+  // The most updates one pass gave any cell within 0.3 m of the source (the
+  // grid's cell (80, 90) holds it).
+  CellKey key{0, 0};
+  uint32_t pass = 0;
+  for (int dx = -6; dx <= 6; ++dx)
+    for (int dy = -6; dy <= 6; ++dy)
+      if (const uint32_t n = one->Evidence({80 + dx, 90 + dy}); n > pass) pass = n, key = {80 + dx, 90 + dy};
+  ASSERT_GT(pass, 10u);
+  const auto near_source = [](const std::vector<IntensitySource>& sources) {
+    return std::any_of(sources.begin(), sources.end(),
+                       [](const IntensitySource& s) { return (Eigen::Vector2d(s.x, s.y) - kSource).norm() < 0.2; });
+  };
+  // K_min = one pass: two sessions of one pass each pass it together only.
+  auto engine = Engine("{\"intensity\": {\"min_updates\": " + std::to_string(pass) + "}}");
+  ChangeSet changed;
+  uint64_t seq = 0;
+  const auto session = [&](int64_t id, int passes) {
+    for (int p = 0; p < passes; ++p)
+      for (int i = 0; i <= 100; ++i)
+        ASSERT_TRUE(engine->AddFrame({id, "r1", nullptr}, FrameAt(++seq, -1.0 + 0.02 * i), changed).ok());
+    ASSERT_TRUE(engine->EndSession(id, changed).ok());
+  };
+  session(1, 1);
+  session(2, 1);
+  EXPECT_EQ(engine->Evidence(key), pass);  // not 2 * pass
+  EXPECT_FALSE(near_source(engine->Sources())) << "the sum of two sessions' updates is no one's evidence";
+  EXPECT_FALSE(near_source(engine->Sources(1)));
+  EXPECT_FALSE(near_source(engine->Sources(2)));
+  // A session of two passes has the evidence on its own; then a session
+  // that passes once hears the source too (its sectors), as one that does
+  // not come near it does not.
+  session(3, 2);
+  EXPECT_EQ(engine->Evidence(key), 2 * pass);
+  EXPECT_TRUE(near_source(engine->Sources()));
+  EXPECT_TRUE(near_source(engine->Sources(3)));
+  EXPECT_FALSE(near_source(engine->Sources(2)));
+  session(4, 1);
+  EXPECT_TRUE(near_source(engine->Sources(4)));
+  // The counts survive storage, open sessions' too: a cell stored mid-session
+  // and loaded into a new engine goes on counting that session.
+  auto restored = Engine("{\"intensity\": {\"min_updates\": " + std::to_string(pass) + "}}");
+  ASSERT_TRUE(engine->AddFrame({5, "r1", nullptr}, FrameAt(++seq, 0.5), changed).ok());
+  const std::string stored = engine->CellBytes(key);
+  ASSERT_TRUE(restored->LoadCell(key, stored).ok());
+  EXPECT_EQ(restored->CellBytes(key), stored);
+  EXPECT_EQ(restored->Evidence(key), 2 * pass);
+  ChangeSet ended;
+  ASSERT_TRUE(restored->EndSession(5, ended).ok());
+  EXPECT_EQ(ended.keys().size(), 1u);  // the cell's open entry went
+  EXPECT_LT(restored->CellBytes(key).size(), stored.size());
 }
 
 TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {

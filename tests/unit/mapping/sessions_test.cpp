@@ -23,12 +23,16 @@ MapSource At(double x, double y, double level) {
 
 TEST(SourceChangesTest, EachKindFromKnownSnapshots) {
   const std::vector<MapSource> a = {At(0, 0, 50), At(4, 0, 50), At(8, 0, 50), At(12, 0, 50), At(20, 0, 50)};
-  const std::vector<MapSource> b = {At(0.05, 0, 51), At(4.5, 0, 50), At(8, 0, 56), At(30, 0, 45)};
+  std::vector<MapSource> b = {At(0.05, 0, 51), At(4.5, 0, 50), At(8, 0, 56), At(30, 0, 45)};
   // B observed everything near x < 16: the source at 12 is gone from there,
   // the one at 20 was not looked at.
   const auto observed = [](double x, double) { return x < 16; };
-  const auto changes = CompareSources(a, b, observed, ChangeThresholds{});
-  ASSERT_EQ(changes.size(), 6u);
+  // A observed everything but x > 25: the source at 30 (new in B) could have
+  // been there unheard, so it has not "appeared"; the one at 22 has.
+  const auto observed_by_a = [](double x, double) { return x < 25; };
+  b.push_back(At(22, 0, 47));
+  const auto changes = CompareSources(a, b, observed_by_a, observed, ChangeThresholds{});
+  ASSERT_EQ(changes.size(), 7u);
   EXPECT_EQ(changes[0].kind, "unchanged");
   EXPECT_NEAR(*changes[0].distance_m, 0.05, 1e-12);
   EXPECT_NEAR(*changes[0].level_change_db, 1.0, 1e-12);
@@ -38,15 +42,19 @@ TEST(SourceChangesTest, EachKindFromKnownSnapshots) {
   EXPECT_EQ(changes[3].kind, "disappeared");
   EXPECT_EQ(changes[3].from->x, 12);
   EXPECT_EQ(changes[4].kind, "unobserved");
-  EXPECT_EQ(changes[5].kind, "appeared");
+  EXPECT_EQ(changes[5].kind, "unobserved");
   EXPECT_EQ(changes[5].to->x, 30);
+  EXPECT_FALSE(changes[5].from.has_value());
+  EXPECT_EQ(changes[6].kind, "appeared");
+  EXPECT_EQ(changes[6].to->x, 22);
 }
 
 TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
   // 0.9 and 0.2 are both within the 1 m radius of the source at 0; the
   // nearer one is its match, the other has appeared.
-  const auto changes = CompareSources({At(0, 0, 50)}, {At(0.9, 0, 50), At(0.2, 0, 50)},
-                                      [](double, double) { return true; }, ChangeThresholds{});
+  const auto everywhere = [](double, double) { return true; };
+  const auto changes = CompareSources({At(0, 0, 50)}, {At(0.9, 0, 50), At(0.2, 0, 50)}, everywhere, everywhere,
+                                      ChangeThresholds{});
   ASSERT_EQ(changes.size(), 2u);
   EXPECT_EQ(changes[0].kind, "unchanged");
   EXPECT_EQ(changes[0].to->x, 0.2);
