@@ -17,6 +17,7 @@
 #include "robot_agent/frames/agent_loop.h"
 #include "robot_agent/frames/frame_builder.h"
 #include "robot_agent/commands/sources.h"
+#include "robot_agent/commands/world.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/io/recording.h"
 #include "robot_agent/io/recording_source.h"
@@ -682,6 +683,8 @@ const std::vector<Command>& Commands() {
         {"plot", "FILE.png", "azimuth-time plot (fixed size, one dB scale, true bearings when known)", ""},
         {"quiet", "", "no progress output", ""}},
        RunDoa},
+      {"world", "draw a scenario at random from a stated distribution of sites (rooms, L-shapes, corridors, joined rooms)",
+       "--seed N --out FILE.json [--class NAME]", kWorldOptions, RunWorld},
       {"sources", "map frames files offline with the server's engines: every engine's sources and map picture",
        "FILE... --out DIR [options]", kSourcesOptions, RunSources, 1000},
       {"inspect", "check a recording directory in full (every file, every sample) and summarise it", "--recording DIR",

@@ -3,7 +3,7 @@
 # {"wav": ...} source signals.
 add_library(sonomap_sim STATIC
   scenario.cpp world.cpp signals.cpp image_sources.cpp acoustic_simulator.cpp motion.cpp simulator.cpp
-  simulated_source.cpp)
+  simulated_source.cpp world_generator.cpp)
 sonomap_expose(sonomap_sim robot_agent/sim)
 target_link_libraries(sonomap_sim
   PUBLIC sonomap_common sonomap_sensor sonomap_sensors Eigen3::Eigen

@@ -1,0 +1,78 @@
+#include "robot_agent/sim/world_generator.h"
+
+#include <gtest/gtest.h>
+
+#include <boost/json.hpp>
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "robot_agent/sim/scenario.h"
+
+namespace sonomap::sim {
+namespace {
+
+namespace json = boost::json;
+
+// Every draw is a valid scenario (the validator: drivable, collision-free,
+// each field in range), the same seed gives the same world, and the draws
+// cover what the distribution states: every class, every array kind, 1 to
+// 6 sources at least 1.2 m apart, sources that switch, a band below the
+// array's spatial aliasing.
+TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
+  std::map<std::string, int> classes, arrays;
+  std::set<size_t> source_counts;
+  int switching = 0, unseen_bodies = 0;
+  for (uint64_t seed = 0; seed < 200; ++seed) {
+    auto text = GenerateWorld(seed);
+    ASSERT_TRUE(text.ok()) << "seed " << seed << ": " << text.message();
+    auto again = GenerateWorld(seed);
+    ASSERT_TRUE(again.ok());
+    EXPECT_EQ(*text, *again) << "seed " << seed;
+    auto scenario = ParseScenario(*text);
+    ASSERT_TRUE(scenario.ok()) << "seed " << seed << ": " << scenario.message();
+    const json::object w = json::parse(*text).as_object();
+    const std::string name(w.at("name").as_string());
+    classes[name.substr(10, name.rfind('-') - 10)]++;
+    arrays[std::string(w.at("robot").at("array").at("type").as_string()) +
+           (w.at("robot").at("array").as_object().contains("mics") ? "" : std::to_string(scenario->robot.array.microphones.size()))]++;
+    source_counts.insert(scenario->sources.size());
+    for (size_t i = 0; i < scenario->sources.size(); ++i) {
+      const auto& a = scenario->sources[i];
+      if (a.active.size() != 1 || a.active[0].start_s != 0 || a.active[0].end_s) ++switching;
+      if (!a.body) ++unseen_bodies;
+      for (size_t j = i + 1; j < scenario->sources.size(); ++j)
+        EXPECT_GE((a.position - scenario->sources[j].position).norm(), 1.2) << "seed " << seed;
+    }
+    // The band stays below 90 % of c / (2 d), d the closest microphone pitch.
+    const auto& mics = scenario->robot.array.microphones;
+    double closest = 1e9;
+    for (size_t i = 0; i < mics.size(); ++i)
+      for (size_t j = i + 1; j < mics.size(); ++j) closest = std::min(closest, (mics[i] - mics[j]).norm());
+    const double band_max = w.at("processing").at("band_hz").as_array()[1].to_number<double>();
+    EXPECT_LE(band_max, 0.9 * 343.0 / (2 * closest) + 1e-6) << "seed " << seed;
+  }
+  for (const auto& c : WorldClasses()) EXPECT_GT(classes[c], 20) << c;
+  EXPECT_GT(arrays["circular"], 20);
+  EXPECT_GT(arrays["positions16"], 20);  // the 4 x 4 grid
+  int linear = 0;
+  for (int m = 4; m <= 8; ++m) linear += arrays["positions" + std::to_string(m)];
+  EXPECT_GT(linear, 20);
+  EXPECT_EQ(source_counts.size(), 6u);
+  EXPECT_GT(switching, 20);
+  EXPECT_GT(unseen_bodies, 20);
+}
+
+TEST(WorldGeneratorTest, AClassCanBeChosenAndAnUnknownOneIsNamed) {
+  for (const auto& c : WorldClasses()) {
+    auto text = GenerateWorld(7, c);
+    ASSERT_TRUE(text.ok()) << c << ": " << text.message();
+    EXPECT_NE(text->find("\"generated-" + c + "-7\""), std::string::npos);
+  }
+  auto bad = GenerateWorld(7, "castle");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.message(), "--class: expected room, l_shape, corridor or rooms, got \"castle\"");
+}
+
+}  // namespace
+}  // namespace sonomap::sim
