@@ -145,7 +145,7 @@ void ReadSources(Reader& r, const Reader::Object* root, Scenario& s) {
     const std::string path = Reader::Index("sources", i);
     const Reader::Object* o = r.ObjectAt(&(*sources)[i], path,
         {"id", "position", "height", "orientation_deg", "directivity", "signal", "level_db",
-         "ref_distance", "body", "active"});
+         "ref_distance", "body", "active", "audible"});
     Source src;
     src.id = r.String(o, path, "id", "S" + std::to_string(i + 1));
     if (!ids.insert(src.id).second) r.Fail(path + ".id", "duplicate id \"" + src.id + "\"");
@@ -167,6 +167,8 @@ void ReadSources(Reader& r, const Reader::Object* root, Scenario& s) {
       src.body = r.Point(body, path + ".body");
       if (!(src.body->array() > 0).all()) r.Fail(path + ".body", "expected a positive [w, d]");
     }
+    if (const Reader::Value* audible = r.Field(o, path, "audible", false); audible && !audible->is_null())
+      src.audible = r.Bool(o, path, "audible", true);
     const Reader::Value* active = r.Field(o, path, "active", false);
     if (!active) src.active = {ActiveInterval{}};
     if (const Reader::Array* a = r.ArrayAt(active, path + ".active")) {

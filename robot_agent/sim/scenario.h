@@ -70,6 +70,9 @@ struct Source {
   double ref_distance = 1.0;  // metres
   std::optional<Eigen::Vector2d> body;  // [w, d], d along the axis; none = laser-invisible
   std::vector<ActiveInterval> active;
+  // Ground truth for scoring only (FORMAT.md, "Generated worlds"): whether
+  // the path comes where the source can be heard; none when not given.
+  std::optional<bool> audible;
   bool ActiveAt(double t_s) const;
 };
 

@@ -193,6 +193,58 @@ json::object Array(Draw& draw, double& min_pitch) {
   return {{"type", "positions"}, {"positions", positions}, {"height", height}, {"fs", fs}};
 }
 
+bool Crosses(Point a, Point b, Point c, Point d) {
+  const auto side = [](Point p, Point q, Point r) { return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]); };
+  const double d1 = side(c, d, a), d2 = side(c, d, b), d3 = side(a, b, c), d4 = side(a, b, d);
+  return ((d1 > 0) != (d2 > 0)) && ((d3 > 0) != (d4 > 0));
+}
+
+// The pattern's gain in pressure, as the simulator's Directivity::Gain.
+double PatternGain(const std::string& pattern, double angle) {
+  const double c = std::cos(angle);
+  if (pattern == "cardioid") return 0.5 * (1 + c);
+  if (pattern == "supercardioid") return std::abs(0.366 + 0.634 * c);
+  return 1.0;
+}
+
+}  // namespace
+
+std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources, const std::vector<std::array<Point, 2>>& walls,
+                                 const std::vector<Point>& path, double array_height, size_t microphones,
+                                 double absorption_area_m2, double background_db, double self_noise_db) {
+  double diffuse = std::pow(10.0, background_db / 10) + std::pow(10.0, self_noise_db / 10);
+  for (const auto& s : sources) {
+    const double power_level = s.level_1m + 10 * std::log10(4 * kPi) - s.directivity_index_db;  // L_w re 1 pW
+    diffuse += std::pow(10.0, (power_level + 10 * std::log10(4 / absorption_area_m2)) / 10);
+  }
+  // What the direct sound must reach: 3 dB over the diffuse field, less the array's gain.
+  const double needed_db = 10 * std::log10(diffuse) + 3.0 - 10 * std::log10(static_cast<double>(microphones));
+  std::vector<bool> out;
+  for (const auto& s : sources) {
+    double run_m = 0, best_m = 0;
+    for (size_t leg = 0; leg + 1 < path.size(); ++leg) {
+      const double length = Distance(path[leg], path[leg + 1]);
+      const int steps = std::max(1, static_cast<int>(length / 0.1));
+      for (int k = 0; k < steps; ++k) {
+        const double t = static_cast<double>(k) / steps;
+        const Point p{path[leg][0] + t * (path[leg + 1][0] - path[leg][0]), path[leg][1] + t * (path[leg + 1][1] - path[leg][1])};
+        bool sight = true;
+        for (const auto& w : walls)
+          if (Crosses(s.at, p, w[0], w[1])) sight = false;
+        const double r = std::max(0.1, std::hypot(Distance(s.at, p), s.height - array_height));
+        const double gain = PatternGain(s.directivity, std::atan2(p[1] - s.at[1], p[0] - s.at[0]) - s.orientation);
+        const double direct_db = s.level_1m + 20 * std::log10(std::max(1e-3, gain)) - 20 * std::log10(r);
+        run_m = sight && direct_db >= needed_db ? run_m + length / steps : 0;
+        best_m = std::max(best_m, run_m);
+      }
+    }
+    out.push_back(best_m >= 1.0);
+  }
+  return out;
+}
+
+namespace {
+
 Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw& draw) {
   Plan plan = MakePlan(world_class, draw);
   double xmax = 0, ymax = 0;
@@ -237,6 +289,7 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
 
   // Sources.
   json::array sources;
+  std::vector<HeardSource> heard;
   std::vector<Point> placed;
   const int count = draw.Integer(1, 6);
   const std::vector<std::string> placements = {"wall", "wall", "corner", "free", "desk"};
@@ -284,6 +337,9 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
                           {"ref_distance", 0.05},
                           {"body", body ? json::value(P(*body)) : json::value(nullptr)},
                           {"active", active}};
+      const std::string pattern(source.at("directivity").as_string());
+      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing,
+                       pattern == "cardioid" ? 4.8 : pattern == "supercardioid" ? 5.7 : 0.0, pattern});
       sources.push_back(std::move(source));
       break;
     }
@@ -346,6 +402,28 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
                                   {"frames_per_scan", 10},
                                   {"band_hz", json::array{band_min, band_max}},
                                   {"azimuths", 360}}}};
+  // The label, from the walls (and boxes) and the path as drawn.
+  std::vector<std::array<Point, 2>> segments;
+  for (const auto& wall : walls) {
+    const auto& points = wall.at("points").as_array();
+    const bool closed = wall.at("closed").as_bool();
+    for (size_t i = 0; i + (closed ? 0 : 1) < points.size(); ++i) {
+      const auto& a = points[i].as_array();
+      const auto& b = points[(i + 1) % points.size()].as_array();
+      segments.push_back({Point{a[0].to_number<double>(), a[1].to_number<double>()},
+                          Point{b[0].to_number<double>(), b[1].to_number<double>()}});
+    }
+  }
+  std::vector<Point> driven{start};
+  for (int l = 0; l < loops; ++l)
+    for (const auto& w : waypoints) driven.push_back({w.as_array()[0].to_number<double>(), w.as_array()[1].to_number<double>()});
+  const size_t microphones = array.contains("mics") ? static_cast<size_t>(array.at("mics").to_number<int64_t>())
+                                                    : array.at("positions").as_array().size();
+  const auto audible = AudibleSources(heard, segments, driven, array.at("height").to_number<double>(), microphones, absorption * surface,
+                               scenario.at("acoustics").at("background_noise_db").to_number<double>(),
+                               scenario.at("robot").at("self_noise_db").to_number<double>());
+  auto& listed = scenario.at("sources").as_array();
+  for (size_t i = 0; i < listed.size(); ++i) listed[i].as_object()["audible"] = static_cast<bool>(audible[i]);
   std::string text = json::serialize(scenario);
   auto parsed = ParseScenario(text);  // the validator: drivable, collision-free, every field in range
   if (!parsed.ok()) return parsed.status();

@@ -27,6 +27,7 @@
 //    out and back, or only part of it.
 // Pure: no I/O (the caller writes the JSON).
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -44,5 +45,27 @@ const std::vector<std::string>& WorldClasses();
 // was found in the attempts allowed (a defect of the generator, not of the
 // seed).
 Result<std::string> GenerateWorld(uint64_t seed, const std::string& world_class = "");
+
+// The audible label of generated worlds (FORMAT.md, "Generated worlds"): a
+// source is audible when, along at least 1 m of the path, the robot has a
+// line of sight to it (no wall segment between) and its direct sound at the
+// array, raised by the array's gain against a diffuse field (10 log10 M for
+// M microphones: delay-and-sum's bound), stands 3 dB (a scan peak's least
+// prominence) above the diffuse field there: every source's reverberant
+// level (Sabine: L_w + 10 log10(4 / A), L_w = L(1 m) + 11 dB - the pattern's
+// directivity index) with the background and the robot's own noise. Levels
+// are broadband: the band's share is alike for direct and diffuse sound.
+struct HeardSource {
+  std::array<double, 2> at;       // world, metres
+  double height;                  // metres above the floor
+  double level_1m;                // dB SPL on axis at 1 m
+  double orientation;             // main axis, world radians
+  double directivity_index_db;    // omni 0, cardioid 4.8, supercardioid 5.7
+  std::string directivity;        // omni, cardioid, supercardioid
+};
+std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources,
+                                 const std::vector<std::array<std::array<double, 2>, 2>>& walls,
+                                 const std::vector<std::array<double, 2>>& path, double array_height, size_t microphones,
+                                 double absorption_area_m2, double background_db, double self_noise_db);
 
 }  // namespace sonomap::sim

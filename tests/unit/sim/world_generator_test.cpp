@@ -22,7 +22,7 @@ namespace json = boost::json;
 TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
   std::map<std::string, int> classes, arrays;
   std::set<size_t> source_counts;
-  int switching = 0, unseen_bodies = 0;
+  int switching = 0, unseen_bodies = 0, audible = 0, sources = 0;
   for (uint64_t seed = 0; seed < 200; ++seed) {
     auto text = GenerateWorld(seed);
     ASSERT_TRUE(text.ok()) << "seed " << seed << ": " << text.message();
@@ -41,6 +41,9 @@ TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
       const auto& a = scenario->sources[i];
       if (a.active.size() != 1 || a.active[0].start_s != 0 || a.active[0].end_s) ++switching;
       if (!a.body) ++unseen_bodies;
+      ASSERT_TRUE(a.audible.has_value()) << "seed " << seed << ": every source carries its label";
+      audible += *a.audible;
+      ++sources;
       for (size_t j = i + 1; j < scenario->sources.size(); ++j)
         EXPECT_GE((a.position - scenario->sources[j].position).norm(), 1.2) << "seed " << seed;
     }
@@ -61,6 +64,30 @@ TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
   EXPECT_EQ(source_counts.size(), 6u);
   EXPECT_GT(switching, 20);
   EXPECT_GT(unseen_bodies, 20);
+  // The label separates: neither every source nor none is audible.
+  EXPECT_GT(audible, sources / 5);
+  EXPECT_LT(audible, sources * 4 / 5);
+}
+
+// The label follows the physics: a source 1.5 m from a straight path is
+// heard; 40 dB quieter, or behind a wall, it is not; in a room ten times as
+// reverberant (a tenth of the absorption area) it is lost in the diffuse
+// field; a 16-microphone array hears what one microphone cannot.
+TEST(WorldGeneratorTest, TheAudibleLabelFollowsLevelLineOfSightAndReverberation) {
+  const std::vector<std::array<double, 2>> path = {{0, 0}, {6, 0}};
+  HeardSource source{{3, 1.5}, 0.5, 75, 0, 0, "omni"};
+  const auto heard = [&](const HeardSource& s, const std::vector<std::array<std::array<double, 2>, 2>>& walls, double area,
+                         size_t mics) -> bool { return AudibleSources({s}, walls, path, 0.5, mics, area, 40, 40)[0]; };
+  EXPECT_TRUE(heard(source, {}, 50, 16));
+  HeardSource quiet = source;
+  quiet.level_1m = 35;
+  EXPECT_FALSE(heard(quiet, {}, 50, 16));
+  EXPECT_FALSE(heard(source, {{{{-1, 0.75}, {7, 0.75}}}}, 50, 16));  // a wall between path and source
+  EXPECT_FALSE(heard(source, {}, 0.5, 16));
+  // Direct 75 - 20 log10(1.5) = 71.5 dB against a diffuse 75 + 11 + 10 log10(4 / 20) = 79 dB
+  // plus the 3 dB margin: 10.5 dB short, which 16 microphones (12 dB) make up and one does not.
+  EXPECT_TRUE(heard(source, {}, 20, 16));
+  EXPECT_FALSE(heard(source, {}, 20, 1));
 }
 
 TEST(WorldGeneratorTest, AClassCanBeChosenAndAnUnknownOneIsNamed) {
