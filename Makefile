@@ -65,10 +65,12 @@ bench: build
 	node tests/browser/viewer_test.mjs --build $(BUILD)
 
 # The accuracy and performance report (report/accuracy.md, .json, renders):
-# every shipped world, every method, three seeds, then the benchmarks. Minutes;
+# every shipped world, every method, three seeds; every engine on 40 worlds
+# drawn at random (report/generated.md); then the benchmarks. Minutes;
 # not part of `make test`, which runs a fast subset against the issues' bars.
 report: build
 	/usr/bin/python3 tests/accuracy/run_accuracy.py --build $(BUILD) --scenarios all --seeds 3 --out report
+	/usr/bin/python3 tests/accuracy/generated.py --build $(BUILD) --worlds 40 --out report
 	/usr/bin/python3 tests/accuracy/performance.py --build $(BUILD) --out report
 
 clean:

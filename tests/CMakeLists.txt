@@ -68,7 +68,12 @@ if(SONOMAP_PYTHON3)
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/run_accuracy.py --build ${PROJECT_BINARY_DIR}
                      --scenarios room7x4-mixed,corridor-reflective --methods raytrace,raytrace_plain,triangulation
                      --seeds 1 --check --out ${PROJECT_BINARY_DIR}/report-quick-rays)
-    set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars
+    # Every engine on 8 worlds drawn at random (seeds drawn and printed):
+    # the pipeline must hold on any world; the table goes to the log.
+    add_test(NAME accuracy.generated
+             COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/generated.py --build ${PROJECT_BINARY_DIR}
+                     --worlds 8 --jobs 1 --out ${PROJECT_BINARY_DIR}/report-generated)
+    set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars accuracy.generated
                          PROPERTIES LABELS integration TIMEOUT 900)
   endif()
 endif()

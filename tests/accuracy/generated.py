@@ -1,0 +1,163 @@
+#!/usr/bin/env python3
+"""Every engine scored on worlds drawn at random (sonomap-agent world, the
+distribution of robot_agent/scenarios/FORMAT.md, "Generated worlds"), not on
+the shipped ones. For each world: draw it, simulate its whole session into a
+frames file, map it offline with the server's engines (sonomap-agent sources,
+REST's answers byte for byte), score each engine against the audible true
+sources (scoring.py's rule: greedy nearest within 1 m). The first seed is
+drawn at run time and printed, so any run can be repeated with --first-seed.
+
+Reported per engine, over all worlds and per floor-plan class: recall over
+audible sources, precision (detections matched to any true source, audible
+or not, over all detections),
+position error (median, p90) of the audible ones found, level error (median |dB|) and direction error
+(median, where the source's front sector was observed). Standard library only.
+
+  tests/accuracy/generated.py --build build --worlds 8                 # make test's sample
+  tests/accuracy/generated.py --build build --worlds 40 --out report   # make report's
+  tests/accuracy/generated.py --build build --worlds 3 --first-seed 1234567
+
+It fails (exit 1) when a world cannot be drawn, simulated or mapped, or an
+engine's answer is not a list of sources: the pipeline must hold on any
+world. The issue's accuracy bars are not checked here yet: the engines do
+not meet them (the table says by how much).
+"""
+
+import argparse
+import concurrent.futures
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import scoring  # noqa: E402
+
+ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation"]
+
+
+def run(cmd):
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(" ".join(cmd) + " exited " + str(done.returncode) + ": " + (done.stderr or done.stdout).strip())
+    return done.stdout
+
+
+def one_world(agent, seed, tmp):
+    world = os.path.join(tmp, "world-%d.json" % seed)
+    frames = os.path.join(tmp, "world-%d.frames" % seed)
+    out = os.path.join(tmp, "world-%d" % seed)
+    run([agent, "world", "--seed", str(seed), "--out", world])
+    run([agent, "simulate", "--quiet", "--scenario", world, "--out", frames])
+    run([agent, "sources", frames, "--out", out, "--quiet"])
+    with open(world) as f:
+        scenario = json.load(f)
+    truth = [s for s in scenario["sources"] if s.get("audible")]
+    result = {"seed": seed, "name": scenario["name"], "class": scenario["name"].split("-")[1],
+              "sources": len(scenario["sources"]), "audible": len(truth), "engines": {}}
+    for engine in ENGINES:
+        with open(os.path.join(out, engine + ".sources.json")) as f:
+            detections = json.load(f)
+        if not isinstance(detections, list) or any("x" not in d or "y" not in d for d in detections):
+            raise RuntimeError("seed %d: %s's answer is not a list of sources" % (seed, engine))
+        # Precision counts a detection of any true source as right (an
+        # inaudible one heard after all is not a false source).
+        everyone = scoring.score_run(detections, scenario["sources"])["detected"]
+        result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=everyone)
+    return result
+
+
+def percentile(values, q):
+    values = sorted(values)
+    if not values:
+        return None
+    return values[min(len(values) - 1, int(math.ceil(q * len(values))) - 1)]
+
+
+def summarise(results, engine):
+    truth = sum(r["audible"] for r in results)
+    found = sum(r["engines"][engine]["detected"] for r in results)
+    reported = sum(r["engines"][engine]["reported"] for r in results)
+    right = sum(r["engines"][engine]["right"] for r in results)
+    rows = [s for r in results for s in r["engines"][engine]["sources"] if s["detected"]]
+    errors = [s["error_m"] for s in rows]
+    levels = [abs(s["level_error_db"]) for s in rows if "level_error_db" in s]
+    directions = [s["direction_error_deg"] for s in rows if "direction_error_deg" in s and s.get("front_observed")]
+    return {
+        "audible": truth, "found": found, "reported": reported,
+        "recall": found / truth if truth else None,
+        "precision": right / reported if reported else None,
+        "median_error_m": percentile(errors, 0.5), "p90_error_m": percentile(errors, 0.9),
+        "median_level_error_db": percentile(levels, 0.5),
+        "median_direction_error_deg": percentile(directions, 0.5), "directions": len(directions),
+    }
+
+
+def fmt(v, pattern):
+    return "-" if v is None else pattern % v
+
+
+def table(results):
+    lines = ["| engine | class | worlds | recall (audible) | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) |",
+             "|---|---|---|---|---|---|---|---|"]
+    classes = sorted({r["class"] for r in results})
+    for engine in ENGINES:
+        for cls in ["all"] + classes:
+            chosen = [r for r in results if cls == "all" or r["class"] == cls]
+            s = summarise(chosen, engine)
+            lines.append("| %s | %s | %d | %s (%d/%d) | %s (%d reported) | %s / %s | %s | %s (%d) |" % (
+                engine, cls, len(chosen), fmt(s["recall"], "%.2f"), s["found"], s["audible"],
+                fmt(s["precision"], "%.2f"), s["reported"], fmt(s["median_error_m"], "%.2f"), fmt(s["p90_error_m"], "%.2f"),
+                fmt(s["median_level_error_db"], "%.1f"), fmt(s["median_direction_error_deg"], "%.0f"), s["directions"]))
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--build", default="build")
+    parser.add_argument("--worlds", type=int, default=8)
+    parser.add_argument("--first-seed", type=int, help="the first world's seed (default: drawn now, and printed)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    parser.add_argument("--out", help="folder for generated.md and generated.json")
+    args = parser.parse_args()
+    agent = os.path.join(args.build, "bin", "sonomap-agent")
+    first = args.first_seed if args.first_seed is not None else random.SystemRandom().randrange(0, 10**9)
+    seeds = list(range(first, first + args.worlds))
+    print("generated worlds: seeds %d..%d (repeat with --first-seed %d --worlds %d)" % (seeds[0], seeds[-1], first, args.worlds),
+          flush=True)
+    failures = []
+    results = []
+    with tempfile.TemporaryDirectory(prefix="sonomap-generated-") as tmp:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            futures = {pool.submit(one_world, agent, seed, tmp): seed for seed in seeds}
+            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                seed = futures[future]
+                try:
+                    r = future.result()
+                    results.append(r)
+                    print("[%d/%d] seed %d: %s, %d sources (%d audible): %s" % (
+                        done, len(seeds), seed, r["name"], r["sources"], r["audible"],
+                        ", ".join("%s %d/%d" % (e, r["engines"][e]["detected"], r["audible"]) for e in ENGINES)), flush=True)
+                except Exception as e:  # noqa: BLE001 -- reported, then the run fails
+                    failures.append("seed %d: %s" % (seed, e))
+                    print("[%d/%d] seed %d: FAILED: %s" % (done, len(seeds), seed, e), flush=True)
+    results.sort(key=lambda r: r["seed"])
+    text = table(results) if results else "(no world ran)"
+    print(text)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "generated.md"), "w") as f:
+            f.write("# Engines on generated worlds\n\nSeeds %d..%d (`tests/accuracy/generated.py --first-seed %d --worlds %d`).\n\n%s\n"
+                    % (seeds[0], seeds[-1], first, args.worlds, text))
+        with open(os.path.join(args.out, "generated.json"), "w") as f:
+            json.dump({"first_seed": first, "worlds": results, "summary": {e: summarise(results, e) for e in ENGINES}}, f, indent=1)
+    for failure in failures:
+        print("FAILED " + failure, file=sys.stderr)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
