@@ -60,6 +60,26 @@ for name, path in (("intensity-max.png", "intensity.png?sector=max"), ("intensit
         f.write(get(f"/api/v1/sites/corridor/layers/{path}"))
     print(f"demo: wrote {out}/{name} (GET /api/v1/sites/corridor/layers/{path})")
 PY
+
+# The same frames mapped offline, without the server (the same engines, REST's answers byte for
+# byte), and a world nobody tuned for: drawn at random, simulated, mapped by every engine.
+"$BUILD"/bin/sonomap-agent sources "$OUT/frames.sonomap" --out "$OUT/offline" --site corridor --robot demo-robot --quiet |
+  sed 's/^/demo: offline: /'
+"$BUILD"/bin/sonomap-agent world --seed 7 --out "$OUT/world-7.json" | sed 's/^/demo: /'
+"$BUILD"/bin/sonomap-agent simulate --quiet --scenario "$OUT/world-7.json" --out "$OUT/world-7.frames" | head -1 | sed 's/^/demo: /'
+"$BUILD"/bin/sonomap-agent sources "$OUT/world-7.frames" --out "$OUT/world-7" --quiet | sed 's/^/demo: world 7: /'
+/usr/bin/python3 - "$OUT" <<'PY'
+import json, math, sys
+out = sys.argv[1]
+world = json.load(open(f"{out}/world-7.json"))
+print(f"demo: world 7 ({world['description']}); its audible sources and what each engine found within 0.5 m:")
+for s in world["sources"]:
+    found = [e for e in ("intensity", "raytrace", "raytrace_plain", "triangulation")
+             if any(math.hypot(d["x"] - s["position"][0], d["y"] - s["position"][1]) <= 0.5
+                    for d in json.load(open(f"{out}/world-7/{e}.sources.json")))]
+    print(f"  {s['id']:<4} ({s['position'][0]:5.2f}, {s['position'][1]:5.2f})  audible: {'yes' if s['audible'] else 'no '}"
+          f"  found by: {', '.join(found) or 'none'}")
+PY
 if [[ -n $viewer && ${CI:-} != true ]]; then
   echo "demo: the viewer stays at $viewer; Ctrl-C stops the server"
   trap 'kill -TERM "$server" 2>/dev/null || true' INT TERM
