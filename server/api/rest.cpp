@@ -192,7 +192,6 @@ std::string MethodOf(const std::map<std::string, std::string>& query) {
 
 bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nullptr; }
 
-
 }  // namespace
 
 const std::vector<Route>& RestApi::TransportRoutes() {
