@@ -4,14 +4,9 @@
 #include <cmath>
 #include <mutex>
 
+#include "common/fftw_planner.h"
+
 namespace sonomap::doa {
-namespace {
-// FFTW's planner is not thread-safe; executing a plan is.
-std::mutex& PlannerMutex() {
-  static std::mutex m;
-  return m;
-}
-}  // namespace
 
 Stft::Stft(const DoaOptions& options)
     : q_(static_cast<int>(options.array.microphones.size())),
@@ -27,7 +22,7 @@ Stft::Stft(const DoaOptions& options)
     window_[static_cast<size_t>(i)] = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * i / n_));
     window_energy_ += double{window_[static_cast<size_t>(i)]} * window_[static_cast<size_t>(i)];
   }
-  std::lock_guard<std::mutex> lock(PlannerMutex());
+  std::lock_guard<std::mutex> lock(FftwPlannerMutex());
   fft_in_ = fftwf_alloc_real(static_cast<size_t>(n_));
   fft_out_ = fftwf_alloc_complex(static_cast<size_t>(n_ / 2 + 1));
   // FFTW_ESTIMATE: the same plan, hence the same numbers, on every run.
@@ -35,7 +30,7 @@ Stft::Stft(const DoaOptions& options)
 }
 
 Stft::~Stft() {
-  std::lock_guard<std::mutex> lock(PlannerMutex());
+  std::lock_guard<std::mutex> lock(FftwPlannerMutex());
   fftwf_destroy_plan(plan_);
   fftwf_free(fft_in_);
   fftwf_free(fft_out_);

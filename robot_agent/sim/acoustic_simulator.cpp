@@ -43,9 +43,24 @@ Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scena
     return too_complex(buf);
   }
   std::unique_ptr<AcousticSimulator> sim(new AcousticSimulator(scenario, world, block_samples));
+  const double max_delay = sim->model_.max_path_length() / scenario.acoustics.speed_of_sound * sim->fs_;
+  if (scenario.acoustics.late_reverberation) {
+    const auto room = EstimateRoom(scenario, world);
+    if (room && room->mean_absorption() < 1) {
+      sim->tail_ = std::make_unique<LateReverberation>(*room, sim->mics_, sim->fs_, scenario.acoustics.speed_of_sound,
+                                                       scenario.acoustics.reflection_order, seed);
+      for (const Source& source : scenario.sources)
+        sim->tail_gain_.push_back(LateReverberation::SourceGain(source.ref_distance, source.directivity));
+    }
+  }
+  // Start the sources before t = 0 by the longest path (or the tail), so
+  // the field is already stationary when the recording starts.
+  const double lead_in = std::max(max_delay, sim->tail_ ? static_cast<double>(sim->tail_->response_samples()) : 0.0);
+  sim->first_sample_ = -static_cast<int64_t>(lead_in) - 4;
   // Seeds: one stream per role, so adding a microphone does not change the sources.
   for (size_t i = 0; i < scenario.sources.size(); ++i) {
-    auto signal = SourceSignal::Create(scenario.sources[i].signal, sim->fs_, seed * 1000 + 1 + i, scenario.file_path);
+    auto signal = SourceSignal::Create(scenario.sources[i].signal, sim->fs_, seed * 1000 + 1 + i, scenario.file_path,
+                                       sim->first_sample_);
     if (!signal.ok()) return signal.status().WithContext("sources[" + std::to_string(i) + "]");
     sim->signals_.push_back(std::move(signal).value());
     sim->source_pascal_.push_back(DbSplToPascal(scenario.sources[i].level_db));
@@ -57,19 +72,18 @@ Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scena
   sim->background_pascal_ = DbSplToPascal(scenario.acoustics.background_noise_db);
   sim->self_noise_pascal_ = scenario.robot.self_noise_db > 0 ? DbSplToPascal(scenario.robot.self_noise_db) : 0.0;
 
-  // The delay lines hold the longest path plus a block and the interpolator's reach.
-  const double max_delay = sim->model_.max_path_length() / scenario.acoustics.speed_of_sound * sim->fs_;
+  // The delay lines hold the longest path plus a block and the interpolator's
+  // reach, and the tail's partition the signals run ahead of the output by.
+  const size_t ahead = sim->tail_ ? LateReverberation::kPartition : 0;
   size_t size = 1;
-  while (size < static_cast<size_t>(max_delay) + 2 * block_samples + 16) size <<= 1;
+  while (size < static_cast<size_t>(max_delay) + 2 * block_samples + ahead + 16) size <<= 1;
   sim->line_mask_ = size - 1;
   sim->lines_.resize(scenario.sources.size());
   for (auto& phases : sim->lines_)
     for (auto& line : phases) line.assign(2 * size, 0.0f);
   sim->history_.assign(scenario.sources.size(), std::vector<float>(kTapsPerPhase - 1, 0.0f));
   sim->DesignUpsampler();
-  // Start the sources max_delay before t = 0, so the field is already
-  // stationary (every reflection arrived) when the recording starts.
-  sim->filled_up_to_ = -static_cast<int64_t>(max_delay) - 4;
+  sim->filled_up_to_ = sim->first_sample_;
   // Prime the upsampler: the signal runs kDelay samples ahead of the lines.
   for (size_t s = 0; s < sim->signals_.size(); ++s) {
     std::vector<float> lead((kTapsPerPhase - 1) / 2);
@@ -118,11 +132,24 @@ void AcousticSimulator::FillSignals(int64_t up_to_sample) {
   // delay in base samples, so x must run D samples ahead of the lines.
   const size_t count = static_cast<size_t>(up_to_sample - filled_up_to_);
   std::vector<float> chunk(count);
+  if (tail_) tail_input_.assign(count, 0.0f);
   for (size_t s = 0; s < signals_.size(); ++s) {
     signals_[s].Generate(chunk.data(), count);
     const float scale = static_cast<float>(source_pascal_[s]);
     std::vector<float>& x = history_[s];  // x[0] is base sample filled_up_to_ + kDelay - (kTapsPerPhase - 1)
     for (float v : chunk) x.push_back(v * scale);
+    if (tail_) {
+      // The tail's input is what the source emits at each line sample (the
+      // signal runs kDelay samples ahead of the lines): it keeps decaying
+      // after a switch-off. Before t = 0 the world is as it is at 0.
+      const Source& source = scenario_.sources[s];
+      const float gain = static_cast<float>(tail_gain_[s]);
+      const float* emitted = x.data() + (kTapsPerPhase - 1) / 2;
+      for (size_t i = 0; i < count; ++i) {
+        const double t = std::max(0.0, static_cast<double>(filled_up_to_ + static_cast<int64_t>(i)) / fs_);
+        if (source.ActiveAt(t)) tail_input_[i] += gain * emitted[i];
+      }
+    }
     for (size_t i = 0; i < count; ++i) {
       const size_t p = static_cast<size_t>(filled_up_to_ + static_cast<int64_t>(i)) & line_mask_;
       const float* window = x.data() + i;  // kTapsPerPhase samples, oldest first
@@ -135,6 +162,7 @@ void AcousticSimulator::FillSignals(int64_t up_to_sample) {
     }
     x.erase(x.begin(), x.end() - (kTapsPerPhase - 1));
   }
+  if (tail_) tail_->Feed(tail_input_.data(), count);
   filled_up_to_ = up_to_sample;
 }
 
@@ -177,7 +205,15 @@ void AcousticSimulator::RenderBlock(const Pose2& start, const Pose2& end, double
     have_start_ = true;
   }
   EvaluatePaths(end, n0 + static_cast<int64_t>(n), delays_end_, gains_end_);
-  FillSignals(n0 + static_cast<int64_t>(n) + 4);
+  int64_t fill_to = n0 + static_cast<int64_t>(n) + 4;
+  if (tail_) {
+    // The tail is made a whole partition at a time: feed up to the end of
+    // the partition that holds this block's last sample.
+    const int64_t partition = static_cast<int64_t>(LateReverberation::kPartition);
+    const int64_t needed = n0 + static_cast<int64_t>(n) - first_sample_;
+    fill_to = std::max(fill_to, first_sample_ + (needed + partition - 1) / partition * partition);
+  }
+  FillSignals(fill_to);
 
   const auto& images = model_.images();
   const float inv_n = 1.0f / static_cast<float>(n);
@@ -229,6 +265,11 @@ void AcousticSimulator::RenderBlock(const Pose2& start, const Pose2& end, double
   }
   for (size_t m = 0; m < q; ++m)
     for (size_t j = 0; j < n; ++j) out[j * q + m] = planar_[m * n + j];
+  if (tail_) {
+    const int64_t behind = n0 - (first_sample_ + tail_->samples_taken());  // the lead-in, once
+    if (behind > 0) tail_->Take(nullptr, static_cast<size_t>(behind));
+    tail_->Take(out, n);
+  }
 
   // Noise.
   const double nominal_speed = scenario_.robot.speed;

@@ -16,6 +16,11 @@
 // moves); above that it rolls off like an anti-aliasing filter.
 // Sound passes around nothing: no diffraction, no transmission through walls,
 // source bodies do not reflect.
+// Beyond the images' order, a closed room (floor_ceiling given) adds the
+// statistical late tail of late_reverberation.h, decaying with the room's
+// Eyring T60 (acoustics.late_reverberation: false leaves it out). Every
+// source starts long enough before t = 0 (its longest path, or the tail's
+// length) that the field is stationary when the recording starts.
 //
 // Noise: a diffuse background field at background_noise_db, spatially
 // uncorrelated across the microphones, and the robot's self-noise (also
@@ -31,6 +36,7 @@
 #include "common/pose2.h"
 #include "common/status.h"
 #include "robot_agent/sim/image_sources.h"
+#include "robot_agent/sim/late_reverberation.h"
 #include "robot_agent/sim/scenario.h"
 #include "robot_agent/sim/signals.h"
 #include "robot_agent/sim/world.h"
@@ -57,6 +63,8 @@ class AcousticSimulator {
   size_t channels() const { return mics_.size(); }
   double fs() const { return fs_; }
   const ImageSourceModel& model() const { return model_; }
+  // The late tail, or null (an open-topped world, or late_reverberation off).
+  const LateReverberation* late_reverberation() const { return tail_.get(); }
 
   // Renders the next block: the array moves from `start` to `end` (robot
   // poses at the block's first sample and one past its last) at speeds
@@ -94,6 +102,11 @@ class AcousticSimulator {
   std::array<std::array<float, kTapsPerPhase>, kOversample> upsampler_{};
   size_t line_mask_ = 0;
   int64_t filled_up_to_ = 0;  // the upsampled lines exist for base samples < this
+
+  int64_t first_sample_ = 0;  // where the sources start (negative: before t = 0)
+  std::unique_ptr<LateReverberation> tail_;
+  std::vector<double> tail_gain_;  // per source: LateReverberation::SourceGain
+  std::vector<float> tail_input_;  // scratch
 
   std::vector<ColouredNoise> background_, self_noise_;
   double background_pascal_ = 0, self_noise_pascal_ = 0;

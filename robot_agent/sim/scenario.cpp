@@ -71,7 +71,8 @@ void ReadWorld(Reader& r, const Reader::Object* root, Scenario& s) {
 
 void ReadAcoustics(Reader& r, const Reader::Object* root, Scenario& s) {
   const Reader::Object* o = r.ObjectAt(r.Field(root, "", "acoustics", false), "acoustics",
-      {"speed_of_sound", "reflection_order", "floor_ceiling", "background_noise_db", "background_noise"});
+      {"speed_of_sound", "reflection_order", "floor_ceiling", "background_noise_db", "background_noise",
+       "late_reverberation"});
   Acoustics& a = s.acoustics;
   a.speed_of_sound = r.Number(o, "acoustics", "speed_of_sound", 343.0);
   r.Check(a.speed_of_sound >= 100 && a.speed_of_sound <= 2000, "acoustics.speed_of_sound",
@@ -100,6 +101,7 @@ void ReadAcoustics(Reader& r, const Reader::Object* root, Scenario& s) {
                               "acoustics.background_noise",
                               {{"pink", NoiseColour::kPink}, {"white", NoiseColour::kWhite},
                                {"brown", NoiseColour::kBrown}});
+  a.late_reverberation = r.Bool(o, "acoustics", "late_reverberation", true);
 }
 
 Directivity ReadDirectivity(Reader& r, const Reader::Value* v, const std::string& path) {
@@ -129,7 +131,7 @@ Signal ReadSignal(Reader& r, const Reader::Value* v, const std::string& path) {
                       {{"white", Signal::Kind::kWhite}, {"pink", Signal::Kind::kPink},
                        {"brown", Signal::Kind::kBrown}, {"air_conditioner", Signal::Kind::kAirConditioner},
                        {"computer_fan", Signal::Kind::kComputerFan}, {"server_rack", Signal::Kind::kServerRack},
-                       {"speech_like", Signal::Kind::kSpeechLike}});
+                       {"speech_like", Signal::Kind::kSpeechLike}, {"impulse", Signal::Kind::kImpulse}});
     return sig;
   }
   const Reader::Object* o = r.ObjectAt(v, path, {"wav"});
@@ -388,6 +390,16 @@ void ReadProcessing(Reader& r, const Reader::Object* root, Scenario& s) {
 }
 
 }  // namespace
+
+double Directivity::IndexDb() const {
+  constexpr int kSteps = 720;
+  double mean_square = 0;
+  for (int i = 0; i < kSteps; ++i) {
+    const double g = Gain(kTwoPi * (i + 0.5) / kSteps);
+    mean_square += g * g / kSteps;
+  }
+  return -10 * std::log10(mean_square);
+}
 
 double Directivity::Gain(double angle_from_axis) const {
   const double c = std::cos(angle_from_axis);

@@ -44,12 +44,16 @@ struct Directivity {
   Kind kind = Kind::kOmni;
   std::vector<double> pattern;  // kPattern: gains at evenly spaced angles from 0
   double Gain(double angle_from_axis) const;
+  // The directivity index, dB: -10 log10 of the squared gain's mean over
+  // all directions (the gain depends on the horizontal angle only, so the
+  // sphere's mean is the circle's): omni 0, cardioid 4.26, supercardioid 4.78.
+  double IndexDb() const;
 };
 
 enum class NoiseColour { kWhite, kPink, kBrown };
 
 struct Signal {
-  enum class Kind { kWhite, kPink, kBrown, kAirConditioner, kComputerFan, kServerRack, kSpeechLike, kWav };
+  enum class Kind { kWhite, kPink, kBrown, kAirConditioner, kComputerFan, kServerRack, kSpeechLike, kImpulse, kWav };
   Kind kind = Kind::kWhite;
   std::string wav_path;  // kWav: absolute, or relative to the scenario file
 };
@@ -88,6 +92,9 @@ struct Acoustics {
   std::optional<FloorCeiling> floor_ceiling;
   double background_noise_db = 30.0;  // dB SPL; -inf = none (null in the file)
   NoiseColour background_noise = NoiseColour::kPink;
+  // The statistical tail beyond reflection_order (late_reverberation.h);
+  // it needs floor_ceiling (a closed room).
+  bool late_reverberation = true;
 };
 
 struct OdometryNoise {

@@ -84,8 +84,9 @@ SourceSignal::SourceSignal(Signal::Kind kind, double fs, uint64_t seed)
       brown_(NoiseColour::kBrown, seed * 4 + 3) {}
 
 Result<SourceSignal> SourceSignal::Create(const Signal& spec, double fs, uint64_t seed,
-                                          const std::string& scenario_path) {
+                                          const std::string& scenario_path, int64_t first_sample) {
   SourceSignal s(spec.kind, fs, seed);
+  s.next_sample_ = first_sample;
   std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ull);
   const auto jitter = [&] { return 0.95 + 0.1 * static_cast<double>(rng() >> 11) / 9007199254740992.0; };
   // Adds tones at base_hz * k (nominal), sharing `power` as given by `shares`.
@@ -128,6 +129,7 @@ Result<SourceSignal> SourceSignal::Create(const Signal& spec, double fs, uint64_
       s.am_depth_ = 0.9;
       s.am_norm_ = 1.0 / std::sqrt(1.0 + s.am_depth_ * s.am_depth_ / 2.0);
       break;
+    case K::kImpulse: break;
     case K::kWav: {
       std::filesystem::path path = spec.wav_path;
       if (path.is_relative() && !scenario_path.empty())
@@ -161,6 +163,12 @@ Result<SourceSignal> SourceSignal::Create(const Signal& spec, double fs, uint64_
 void SourceSignal::Generate(float* out, size_t n) {
   // The phasors' magnitudes drift by rounding; renormalise once a block.
   for (Tone& t : tones_) t.phasor /= std::abs(t.phasor);
+  const int64_t first = next_sample_;
+  next_sample_ += static_cast<int64_t>(n);
+  if (kind_ == Signal::Kind::kImpulse) {
+    for (size_t i = 0; i < n; ++i) out[i] = first + static_cast<int64_t>(i) == 0 ? 1.0f : 0.0f;
+    return;
+  }
   if (kind_ == Signal::Kind::kWav) {
     for (size_t i = 0; i < n; ++i) {
       out[i] = wav_[wav_pos_];

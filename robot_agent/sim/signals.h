@@ -49,11 +49,13 @@ class ColouredNoise {
 
 // One source's signal at unit RMS. Tonal components are phase-continuous
 // sines; their frequencies are drawn near the nominal ones (±5 %) from the
-// seed, so two sources of the same kind do not share exact tones.
+// seed, so two sources of the same kind do not share exact tones. The one
+// exception, `impulse`, is a single 1 at sample 0 (the room's impulse
+// response, for measuring it): Generate's first sample is `first_sample`.
 class SourceSignal {
  public:
   static Result<SourceSignal> Create(const Signal& spec, double fs, uint64_t seed,
-                                     const std::string& scenario_path);
+                                     const std::string& scenario_path, int64_t first_sample = 0);
   void Generate(float* out, size_t n);
 
  private:
@@ -73,6 +75,7 @@ class SourceSignal {
   double am_phase_ = 0, am_increment_ = 0, am_depth_ = 0, am_norm_ = 1;
   std::vector<float> wav_;  // kWav: the file's first channel, normalised
   size_t wav_pos_ = 0;
+  int64_t next_sample_ = 0;  // the index of Generate's next sample
 };
 
 }  // namespace sonomap::sim

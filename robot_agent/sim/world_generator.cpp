@@ -250,10 +250,11 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
   double xmax = 0, ymax = 0;
   for (const Point& p : plan.outer) xmax = std::max(xmax, p[0]), ymax = std::max(ymax, p[1]);
 
-  // Acoustics: one absorption everywhere, from a drawn RT60 (Sabine).
+  // Acoustics: one absorption everywhere, from a drawn RT60 (Eyring's
+  // formula, which the simulator's late tail decays by).
   const double rt60 = draw.Uniform(0.2, 1.5), ceiling = draw.Uniform(2.5, 4.0);
   const double volume = plan.floor_area * ceiling, surface = 2 * plan.floor_area + plan.wall_length * ceiling;
-  const double absorption = std::clamp(0.161 * volume / (rt60 * surface), 0.02, 0.95);
+  const double absorption = std::clamp(1 - std::exp(-0.161 * volume / (rt60 * surface)), 0.02, 0.95);
 
   json::array walls;
   for (const auto& wall : plan.walls) {
@@ -338,8 +339,11 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
                           {"body", body ? json::value(P(*body)) : json::value(nullptr)},
                           {"active", active}};
       const std::string pattern(source.at("directivity").as_string());
-      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing,
-                       pattern == "cardioid" ? 4.8 : pattern == "supercardioid" ? 5.7 : 0.0, pattern});
+      Directivity directivity;
+      directivity.kind = pattern == "cardioid"        ? Directivity::Kind::kCardioid
+                         : pattern == "supercardioid" ? Directivity::Kind::kSupercardioid
+                                                      : Directivity::Kind::kOmni;
+      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing, directivity.IndexDb(), pattern});
       sources.push_back(std::move(source));
       break;
     }
@@ -377,7 +381,7 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
       {"name", "generated-" + world_class + "-" + std::to_string(seed)},
       {"description", "Drawn by sonomap-agent world --seed " + std::to_string(seed) + " --class " + world_class + ": " +
                           std::to_string(sources.size()) + " sources, RT60 " + std::to_string(rt60).substr(0, 4) +
-                          " s (Sabine), path " + path_style},
+                          " s (Eyring), path " + path_style},
       {"seed", static_cast<int64_t>(seed % 1000000007)},
       {"world", json::object{{"resolution", 0.05},
                              {"bounds", json::array{json::array{-0.5, -0.5}, json::array{xmax + 0.5, ymax + 0.5}}},
@@ -419,7 +423,9 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
     for (const auto& w : waypoints) driven.push_back({w.as_array()[0].to_number<double>(), w.as_array()[1].to_number<double>()});
   const size_t microphones = array.contains("mics") ? static_cast<size_t>(array.at("mics").to_number<int64_t>())
                                                     : array.at("positions").as_array().size();
-  const auto audible = AudibleSources(heard, segments, driven, array.at("height").to_number<double>(), microphones, absorption * surface,
+  // The room constant's Eyring form, S (-ln(1 - a)) / (1 - a): the late tail's steady level.
+  const double equivalent_area = surface * -std::log1p(-absorption) / (1 - absorption);
+  const auto audible = AudibleSources(heard, segments, driven, array.at("height").to_number<double>(), microphones, equivalent_area,
                                scenario.at("acoustics").at("background_noise_db").to_number<double>(),
                                scenario.at("robot").at("self_noise_db").to_number<double>());
   auto& listed = scenario.at("sources").as_array();

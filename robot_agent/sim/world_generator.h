@@ -9,7 +9,7 @@
 //    rectangle of 6-20 m with one corner quadrant cut away), `corridor`
 //    (a ring corridor 1.6-3 m wide around a closed block, outside 8-20 m),
 //    `rooms` (two rooms of 4-10 m side by side, joined by a 1.2 m door);
-//  - absorption from a drawn RT60 in [0.2, 1.5] s by Sabine's formula over
+//  - absorption from a drawn RT60 in [0.2, 1.5] s by Eyring's formula over
 //    walls, floor and a ceiling of 2.5-4 m;
 //  - 1-6 sources at least 1.2 m apart: against a wall (0-0.5 m off it,
 //    facing into the room within ±45°), in a corner, free-standing, or on a
@@ -52,15 +52,17 @@ Result<std::string> GenerateWorld(uint64_t seed, const std::string& world_class 
 // array, raised by the array's gain against a diffuse field (10 log10 M for
 // M microphones: delay-and-sum's bound), stands 3 dB (a scan peak's least
 // prominence) above the diffuse field there: every source's reverberant
-// level (Sabine: L_w + 10 log10(4 / A), L_w = L(1 m) + 11 dB - the pattern's
-// directivity index) with the background and the robot's own noise. Levels
-// are broadband: the band's share is alike for direct and diffuse sound.
+// level (L_w + 10 log10(4 / A), L_w = L(1 m) + 11 dB - the pattern's
+// directivity index, A = S (-ln(1 - a)) / (1 - a), the room constant's
+// Eyring form the simulator's late tail has; Sabine's S a for small a) with
+// the background and the robot's own noise. Levels are broadband: the
+// band's share is alike for direct and diffuse sound.
 struct HeardSource {
   std::array<double, 2> at;       // world, metres
   double height;                  // metres above the floor
   double level_1m;                // dB SPL on axis at 1 m
   double orientation;             // main axis, world radians
-  double directivity_index_db;    // omni 0, cardioid 4.8, supercardioid 5.7
+  double directivity_index_db;    // Directivity::IndexDb
   std::string directivity;        // omni, cardioid, supercardioid
 };
 std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources,

@@ -308,17 +308,19 @@ TEST(PeaksTest, RulesFollowTheScansOwnRange) {
 }
 
 TEST(DoaTest, MusicFindsTheSourceInAReverberantRoom) {
-  // A hard-walled 6 m x 5 m room (absorption 0.03, ceiling and floor, image
-  // sources to order 4), one source 32 degrees to the left of a still robot.
-  // The echoes flatten MUSIC's pseudo-spectrum to a fraction of a dB; the
-  // peak rules are relative to each scan's range, so the source is found.
+  // A reverberant 6 m x 5 m room (absorption 0.1 everywhere: Eyring's T60
+  // 1.1 s, the images to order 2 and the late tail), one source 32 degrees
+  // to the left of a still robot, 1.5 m away: about 9 dB under the
+  // reverberant field, 3 dB over it with the array's gain. The diffuse
+  // field flattens MUSIC's pseudo-spectrum to about 1 dB; the peak rules are
+  // relative to each scan's range, so the source is found.
   const double a = DegToRad(32);
   auto scenario = sim::ParseScenario(R"({
     "format": "sonomap-scenario/1", "name": "reverb", "seed": 5, "duration_s": 1.5,
     "world": {"resolution": 0.05, "bounds": [[0, 0], [6, 5]],
-              "walls": [{"points": [[0, 0], [6, 0], [6, 5], [0, 5]], "closed": true, "absorption": 0.03}]},
-    "acoustics": {"reflection_order": 4, "floor_ceiling": [0.03, 2.8, 0.03], "background_noise_db": 20},
-    "sources": [{"position": [)" + std::to_string(2 + 2.5 * std::cos(a)) + ", " + std::to_string(1.5 + 2.5 * std::sin(a)) + R"(],
+              "walls": [{"points": [[0, 0], [6, 0], [6, 5], [0, 5]], "closed": true, "absorption": 0.1}]},
+    "acoustics": {"reflection_order": 2, "floor_ceiling": [0.1, 2.8, 0.1], "background_noise_db": 20},
+    "sources": [{"position": [)" + std::to_string(2 + 1.5 * std::cos(a)) + ", " + std::to_string(1.5 + 1.5 * std::sin(a)) + R"(],
                  "height": 0.9, "signal": "pink", "level_db": 75, "ref_distance": 1}],
     "robot": {"start": [2, 1.5, 0], "speed": 0.5, "path": [[2, 1.5]],
               "array": {"type": "circular", "mics": 16, "diameter": 0.31, "height": 0.9, "fs": 48000}}

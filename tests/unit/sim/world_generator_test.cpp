@@ -65,6 +65,7 @@ TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
   EXPECT_GT(switching, 20);
   EXPECT_GT(unseen_bodies, 20);
   // The label separates: neither every source nor none is audible.
+  std::printf("%d of %d sources audible\n", audible, sources);
   EXPECT_GT(audible, sources / 5);
   EXPECT_LT(audible, sources * 4 / 5);
 }
