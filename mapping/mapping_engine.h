@@ -55,6 +55,12 @@ struct MapSource {
   std::optional<double> probability;
   std::optional<uint32_t> cluster_size;
   std::optional<bool> on_wall;
+  // The fused sources' (source_fusion.h): the position's uncertainty
+  // (metres), "on_wall", "free_standing" or "unseen", and the engines that
+  // found the source; empty elsewhere.
+  std::optional<double> uncertainty_m;
+  std::string placement;
+  std::vector<std::string> engines;
 };
 
 // An audio ray as the ray engines keep it (REST's rays, the viewer).

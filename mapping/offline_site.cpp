@@ -5,6 +5,7 @@
 
 #include "mapping/engines.h"
 #include "mapping/source_changes.h"
+#include "mapping/source_fusion.h"
 
 namespace sonomap::mapping {
 
@@ -45,6 +46,25 @@ void OfflineSite::EndSession(int64_t session_id) {
     }
     session_sources_[engine->name()].emplace_back(session_id, std::move(stored).value());
   }
+  // The fused answer of the session: its engines' lists fused; it observed
+  // what any of its engines observed.
+  std::vector<EngineSources> lists;
+  for (const auto& [engine, sessions] : session_sources_)
+    if (engine != kFusedMethod && !sessions.empty() && sessions.back().first == session_id)
+      lists.push_back({engine, sessions.back().second});
+  auto fused = SourcesFromJson(SourcesToJson(FuseSources(lists, site_.prior_map)));
+  if (fused.ok()) session_sources_[kFusedMethod].emplace_back(session_id, std::move(fused).value());
+  auto& union_blocks = seen_blocks_[kFusedMethod][session_id];
+  for (const auto& [engine, sessions] : seen_blocks_)
+    if (engine != kFusedMethod)
+      if (const auto blocks = sessions.find(session_id); blocks != sessions.end())
+        union_blocks.insert(blocks->second.begin(), blocks->second.end());
+}
+
+std::vector<MapSource> OfflineSite::FusedSources() const {
+  std::vector<EngineSources> lists;
+  for (const auto& e : engines_) lists.push_back({e->name(), e->MapSources()});
+  return FuseSources(lists, site_.prior_map);
 }
 
 const MappingEngine* OfflineSite::Find(const std::string& engine) const {
@@ -61,13 +81,14 @@ uint64_t OfflineSite::Errors(const std::string& engine) const {
 std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& engine, std::optional<int64_t> session) const {
   std::vector<boost::json::object> out;
   const MappingEngine* e = Find(engine);
-  if (!e) return out;
+  const bool fused = engine == kFusedMethod;
+  if (!e && !fused) return out;
   const auto it = session_sources_.find(engine);
   static const SessionSourceLists kNone;
   const SessionSourceLists& sessions = it == session_sources_.end() ? kNone : it->second;
   std::vector<MapSource> listed;
   if (!session) {
-    listed = e->MapSources();
+    listed = fused ? FusedSources() : e->MapSources();
   } else {
     const auto at = std::find_if(sessions.begin(), sessions.end(), [&](const auto& s) { return s.first == *session; });
     if (at == sessions.end()) return out;

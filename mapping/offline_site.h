@@ -37,10 +37,13 @@ class OfflineSite {
   const std::vector<std::unique_ptr<MappingEngine>>& engines() const { return engines_; }
   const MappingEngine* Find(const std::string& engine) const;
   uint64_t Errors(const std::string& engine) const;
+  // Every engine's sources now, fused (source_fusion.h).
+  std::vector<MapSource> FusedSources() const;
 
   // GET /api/v1/sites/{site}/sources?method=ENGINE as REST lists them: every
   // source of the map now (or, with `session`, as that session heard them at
   // its end), strongest first, with the sessions up to it that heard each.
+  // ENGINE may be "fused" (source_fusion.h): the engines' answers as one.
   std::vector<boost::json::object> ListedSources(const std::string& engine,
                                                  std::optional<int64_t> session = std::nullopt) const;
   // GET /api/v1/sites/{site}/changes?method=ENGINE&from_session=A&to_session=B

@@ -14,6 +14,7 @@
 #include "mapping/engines.h"
 #include "mapping/layer_render.h"
 #include "mapping/offline_site.h"
+#include "mapping/source_fusion.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/progress.h"
 #include "wire/map_conversions.h"
@@ -60,7 +61,8 @@ Status WriteFile(const std::string& path, const std::string& bytes) {
 
 const std::vector<CliOption> kSourcesOptions = {
     {"out", "DIR", "folder for ENGINE.sources.json (REST's source list) and ENGINE.png (its map) per engine, and with "
-                   "several files ENGINE.session-N.sources.json and ENGINE.changes-M-N.json; files of those names are replaced", ""},
+                   "several files ENGINE.session-N.sources.json and ENGINE.changes-M-N.json; of several engines, the same for "
+                   "fused (their answers as one); files of those names are replaced", ""},
     {"engines", "LIST", "engines to run, comma-separated (intensity, raytrace, raytrace_plain, triangulation)", "all"},
     {"params", "FILE.json", "the site's engine parameters, as POST /api/v1/sites/SITE/rebuild takes them in \"parameters\"", "{}: defaults"},
     {"map", "FILE.yaml", "the site's prior map (ROS map_server YAML), when the first Hello carries none", "the first Hello's"},
@@ -163,15 +165,19 @@ int RunSources(const CliArgs& args) {
 
   std::printf("mapped %llu frames of %zu session%s on site %s\n", static_cast<unsigned long long>(frames), files.size(),
               files.size() == 1 ? "" : "s", offline->context().site.c_str());
-  for (const auto& engine : offline->engines()) {
-    const std::string name = engine->name();
+  // Every engine's answer, then (of several engines) the fused one.
+  std::vector<std::string> methods;
+  for (const auto& engine : offline->engines()) methods.push_back(engine->name());
+  if (methods.size() > 1) methods.push_back(mapping::kFusedMethod);
+  for (const std::string& name : methods) {
+    const mapping::MappingEngine* engine = offline->Find(name);
     const auto listed = offline->ListedSources(name);
     const std::string json_path = (fs::path(*out) / (name + ".sources.json")).string();
     // Byte for byte REST's answer: the list, serialized, and a newline.
     if (const Status s = WriteFile(json_path, boost::json::serialize(boost::json::array(listed.begin(), listed.end())) + "\n");
         !s.ok())
       return Fail(s.message());
-    const auto names = engine->LayerNames();
+    const auto names = engine ? engine->LayerNames() : std::vector<std::string>{};
     std::string picture = "no layers";
     if (!names.empty()) {
       auto layer = engine->Layer(names.front());
@@ -196,7 +202,7 @@ int RunSources(const CliArgs& args) {
           (fs::path(*out) / (name + ".changes-" + std::to_string(k - 1) + "-" + std::to_string(k) + ".json")).string();
       if (const Status s = WriteFile(changes_path, boost::json::serialize(*changes) + "\n"); !s.ok()) return Fail(s.message());
     }
-    std::string note = engine->Note();
+    std::string note = engine ? engine->Note() : "";
     if (const uint64_t errors = offline->Errors(name))
       note += (note.empty() ? "" : "; ") + std::to_string(errors) + " frames it could not use";
     std::printf("  %-15s %2zu source%s  %s, %s%s\n", name.c_str(), listed.size(), listed.size() == 1 ? " " : "s",

@@ -36,7 +36,8 @@ import tempfile
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import scoring  # noqa: E402
 
-ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation"]
+ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation", "fused"]
+CONFIDENCE_BINS = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0001]
 
 
 def run(cmd):
@@ -65,8 +66,13 @@ def one_world(agent, seed, tmp):
             raise RuntimeError("seed %d: %s's answer is not a list of sources" % (seed, engine))
         # Precision counts a detection of any true source as right (an
         # inaudible one heard after all is not a false source).
-        everyone = scoring.score_run(detections, scenario["sources"])["detected"]
-        result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=everyone)
+        everyone = scoring.match(detections, scenario["sources"])
+        result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=len(everyone))
+        if engine == "fused":
+            # Each fused source: its confidence, its support, and whether it is right.
+            hit = {i for i, _, _ in everyone}
+            result["fused"] = [{"confidence": d["confidence"], "engines": d.get("engines", []), "right": i in hit}
+                               for i, d in enumerate(detections)]
     return result
 
 
@@ -115,6 +121,26 @@ def table(results):
     return "\n".join(lines)
 
 
+def reliability(results):
+    """Fused sources by confidence: how many, and how many were right. A
+    calibrated confidence c is right about c of the time."""
+    rows = [f for r in results for f in r.get("fused", [])]
+    lines = ["| confidence | fused sources | right | right share |", "|---|---|---|---|"]
+    for lo, hi in zip(CONFIDENCE_BINS, CONFIDENCE_BINS[1:]):
+        chosen = [f for f in rows if lo <= f["confidence"] < hi]
+        right = sum(f["right"] for f in chosen)
+        lines.append("| %.1f-%.1f | %d | %d | %s |" % (lo, min(hi, 1.0), len(chosen), right,
+                                                       fmt(right / len(chosen) if chosen else None, "%.2f")))
+    lines += ["", "| support (engines) | fused sources | right | right share |", "|---|---|---|---|"]
+    supports = {}
+    for f in rows:
+        supports.setdefault("+".join(f["engines"]), []).append(f["right"])
+    for key in sorted(supports, key=lambda k: (-len(supports[k]), k)):
+        hits = supports[key]
+        lines.append("| %s | %d | %d | %.2f |" % (key, len(hits), sum(hits), sum(hits) / len(hits)))
+    return "\n".join(lines)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--build", default="build")
@@ -145,7 +171,7 @@ def main():
                     failures.append("seed %d: %s" % (seed, e))
                     print("[%d/%d] seed %d: FAILED: %s" % (done, len(seeds), seed, e), flush=True)
     results.sort(key=lambda r: r["seed"])
-    text = table(results) if results else "(no world ran)"
+    text = table(results) + "\n\n" + reliability(results) if results else "(no world ran)"
     print(text)
     if args.out:
         os.makedirs(args.out, exist_ok=True)

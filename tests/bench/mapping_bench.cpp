@@ -6,7 +6,8 @@
 // world: a 10 m x 8 m room of 5 cm cells, the robot driving a loop 1.5 m
 // inside its walls, two 270° lasers (front and back) that see the walls,
 // an SRP scan with a source and a floor, and its DoA peaks as the agent
-// gives them (one strong, three weak).
+// gives them (one strong, three weak). And fusion (issue 21: a site of 50
+// sources, four engines' lists, in at most 10 ms).
 
 #include <benchmark/benchmark.h>
 
@@ -16,6 +17,7 @@
 
 #include "mapping/intensity_engine.h"
 #include "mapping/raytrace_engine.h"
+#include "mapping/source_fusion.h"
 #include "mapping/triangulation_engine.h"
 
 namespace sonomap::mapping {
@@ -253,5 +255,54 @@ void BM_ArrayResponseTable(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_ArrayResponseTable)->Arg(4)->Arg(16)->Arg(64)->Arg(256)->Unit(benchmark::kMillisecond);
+
+namespace sonomap::mapping {
+namespace {
+
+// Fusion of a 50-source site: four engines, each finding 40 of the 50
+// (scattered by 0.1-0.3 m), with 10 false sources each, on a 30 m x 20 m
+// plant's map (walls around, 50 machine bodies).
+void BM_FuseFiftySources(benchmark::State& state) {
+  OccupancyGrid map(600, 400, 0.05, {0, 0}, Cell::kFree);
+  for (int x = 0; x < 600; ++x) map.set({x, 0}, Cell::kOccupied), map.set({x, 399}, Cell::kOccupied);
+  for (int y = 0; y < 400; ++y) map.set({0, y}, Cell::kOccupied), map.set({599, y}, Cell::kOccupied);
+  std::vector<Eigen::Vector2d> truth;
+  for (int k = 0; k < 50; ++k) {
+    const Eigen::Vector2d at(2.5 + 2.8 * (k % 10), 2.5 + 3.6 * (k / 10));
+    truth.push_back(at);
+    const CellIndex c = map.WorldToCell(at);
+    for (int dy = -6; dy <= 6; ++dy)
+      for (int dx = -6; dx <= 6; ++dx) map.set({c.x + dx, c.y + dy}, Cell::kOccupied);
+  }
+  std::vector<EngineSources> lists;
+  int draw = 1;
+  const auto jitter = [&] { return 0.1 + 0.2 * ((draw = draw * 1103515245 + 12345) >> 8 & 1023) / 1023.0; };
+  for (const char* engine : {"intensity", "raytrace", "raytrace_plain", "triangulation"}) {
+    EngineSources e{engine, {}};
+    for (int k = 0; k < 50; ++k) {
+      if ((k + e.engine.size()) % 5 == 0) continue;  // each engine misses 10
+      MapSource s;
+      s.x = truth[k].x() + jitter(), s.y = truth[k].y() - jitter(), s.confidence = jitter(), s.level_db = 60;
+      e.sources.push_back(s);
+    }
+    for (int k = 0; k < 10; ++k) {
+      MapSource s;
+      s.x = 1 + 2.7 * k, s.y = 18.5, s.confidence = 0.1;
+      e.sources.push_back(s);
+    }
+    lists.push_back(std::move(e));
+  }
+  size_t fused = 0;
+  for (auto _ : state) {
+    auto out = FuseSources(lists, map);
+    fused = out.size();
+    benchmark::DoNotOptimize(out);
+  }
+  state.counters["fused"] = static_cast<double>(fused);
+}
+BENCHMARK(BM_FuseFiftySources)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace sonomap::mapping
 
 BENCHMARK_MAIN();

@@ -1,0 +1,74 @@
+#pragma once
+// One answer per site: the engines' sources fused into one list (method
+// "fused"). Pure: a function of the engines' lists and the prior map.
+//
+// What each engine can and cannot know (the two papers):
+//  - intensity (paper 1) measures level and directivity, but puts sound
+//    only on cells the lasers see: a source in free space in front of a
+//    wall is reported on the wall behind it;
+//  - the ray engines (paper 2: raytrace, raytrace_plain; and triangulation)
+//    intersect directions of arrival, so they place a source anywhere, in
+//    free space too, but measure no level.
+// So fusion, per source:
+//  1. candidates of different engines within kJoinM of each other are one
+//     source (each engine gives at most one candidate to it);
+//  2. an intensity candidate on a wall joins a ray-engine source in free
+//     space in front of it (within kBehindM, the cells between them free
+//     in the prior map: the lasers see nothing the sound could come from
+//     in between) — the sound it put on the wall is that source's;
+//  3. the position is the ray engines' (confidence-weighted mean) where
+//     they place the source in free space more than kOnWallM from anything
+//     the lasers see, and the intensity maximum's where it stands on
+//     something the lasers see (a wall or a machine's body: there the
+//     intensity map is sharpest, and its directivity belongs to it);
+//     otherwise the confidence-weighted mean of all;
+//  4. level and directivity are the intensity candidate's, where there is
+//     one; uncertainty is the members' RMS distance from the position, at
+//     least the prior map's cell;
+//  5. placement: "on_wall" within kOnWallM of a long occupied structure,
+//     "free_standing" within kOnWallM of a compact one (a body the lasers
+//     see, at most kCompactM across), "unseen" in free space (a source on
+//     a stand or a desk, above or below the lasers' plane);
+//  6. confidence is the measured precision of the source's support (which
+//     engines found it) on generated worlds: SupportConfidence, with the
+//     sample it was measured on. A source one engine alone reports is
+//     listed, with the low confidence it has earned.
+// Sources are listed by confidence, then level.
+
+#include <string>
+#include <vector>
+
+#include "common/occupancy_grid.h"
+#include "mapping/mapping_engine.h"
+
+namespace sonomap::mapping {
+
+inline constexpr const char* kFusedMethod = "fused";
+
+// Candidates this close are one source, metres: the engines' own cluster
+// scale (map_source_json.h, kSameSourceM).
+inline constexpr double kJoinM = 0.5;
+// How far behind a free-space source its sound can land on a wall in the
+// intensity map: the intensity engine spreads a scan over the cells its
+// beam meets, and a beam 15 degrees wide (a 16-microphone array's at 2 kHz)
+// a few metres away covers a metre.
+inline constexpr double kBehindM = 1.5;
+// A source this close to an occupied cell stands on it: a machine's
+// acoustic centre lies inside its body, up to half its depth.
+inline constexpr double kOnWallM = 0.3;
+// An occupied structure at most this wide is an object (a machine's body,
+// furniture), not a wall.
+inline constexpr double kCompactM = 2.0;
+
+// An engine's sources, by engine name (engines.h).
+struct EngineSources {
+  std::string engine;
+  std::vector<MapSource> sources;
+};
+
+std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map);
+
+// The confidence of a fused source supported by `engines` (sorted names).
+double SupportConfidence(const std::vector<std::string>& engines);
+
+}  // namespace sonomap::mapping

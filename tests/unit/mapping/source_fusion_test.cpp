@@ -1,0 +1,87 @@
+// Fusion's rules (source_fusion.h) on small maps: candidates of engines
+// that agree are one source; an intensity maximum on a wall behind a source
+// the ray engines place in free space is that source's, unless a wall
+// stands between; placement follows what the lasers see.
+
+#include "mapping/source_fusion.h"
+
+#include <gtest/gtest.h>
+
+namespace sonomap::mapping {
+namespace {
+
+// A 6 m x 4 m room at 0.05 m: walls (occupied) one cell thick around free
+// floor, a 0.5 m box (a machine's body) at (4.5, 2.5).
+OccupancyGrid Room() {
+  OccupancyGrid map(120, 80, 0.05, {0, 0}, Cell::kFree);
+  for (int x = 0; x < 120; ++x) map.set({x, 0}, Cell::kOccupied), map.set({x, 79}, Cell::kOccupied);
+  for (int y = 0; y < 80; ++y) map.set({0, y}, Cell::kOccupied), map.set({119, y}, Cell::kOccupied);
+  for (int x = 85; x < 95; ++x)
+    for (int y = 45; y < 55; ++y) map.set({x, y}, Cell::kOccupied);
+  return map;
+}
+
+MapSource At(double x, double y, double confidence, std::optional<double> level = std::nullopt) {
+  MapSource s;
+  s.x = x, s.y = y, s.confidence = confidence, s.level_db = level;
+  return s;
+}
+
+TEST(SourceFusionTest, EnginesThatAgreeAreOneSourceAtTheIntensityMaximumOnAWall) {
+  const auto fused = FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 70)}},
+                                  {"triangulation", {At(2.1, 0.3, 0.8)}},
+                                  {"raytrace_plain", {At(1.9, 0.25, 0.7)}}},
+                                 Room());
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_DOUBLE_EQ(fused[0].x, 2.0);
+  EXPECT_DOUBLE_EQ(fused[0].y, 0.08);
+  EXPECT_EQ(fused[0].level_db, 70);
+  EXPECT_EQ(fused[0].placement, "on_wall");
+  EXPECT_EQ(fused[0].engines, (std::vector<std::string>{"intensity", "raytrace_plain", "triangulation"}));
+  EXPECT_GT(*fused[0].uncertainty_m, 0.1);
+  EXPECT_LT(*fused[0].uncertainty_m, 0.3);
+}
+
+TEST(SourceFusionTest, SoundOnTheWallBehindAFreeStandingSourceIsThatSources) {
+  // Rays meet at (2, 1.2), in free space; intensity put the sound on the wall 1.1 m behind.
+  const auto fused = FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 65)}}, {"triangulation", {At(2.0, 1.2, 0.8)}}}, Room());
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_DOUBLE_EQ(fused[0].x, 2.0);
+  EXPECT_DOUBLE_EQ(fused[0].y, 1.2);
+  EXPECT_EQ(fused[0].level_db, 65);
+  EXPECT_EQ(fused[0].placement, "unseen");
+  EXPECT_EQ(fused[0].engines, (std::vector<std::string>{"intensity", "triangulation"}));
+}
+
+TEST(SourceFusionTest, AWallBetweenKeepsThemApart) {
+  OccupancyGrid map = Room();
+  for (int x = 30; x < 50; ++x) map.set({x, 12}, Cell::kOccupied);  // a wall at y = 0.6 under the free source
+  const auto fused = FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 65)}}, {"triangulation", {At(2.0, 1.2, 0.8)}}}, map);
+  EXPECT_EQ(fused.size(), 2u);
+  // Too far behind (over kBehindM) keeps them apart too.
+  EXPECT_EQ(FuseSources({{"intensity", {At(2.0, 0.08, 0.9)}}, {"triangulation", {At(2.0, 2.0, 0.8)}}}, Room()).size(), 2u);
+}
+
+TEST(SourceFusionTest, APlacementOnABodyIsFreeStanding) {
+  const auto fused = FuseSources({{"intensity", {At(4.5, 2.3, 0.9, 60)}}, {"raytrace", {At(4.45, 2.35, 0.6)}}}, Room());
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_EQ(fused[0].placement, "free_standing");
+  EXPECT_FALSE(*fused[0].on_wall);
+}
+
+TEST(SourceFusionTest, EachEngineGivesOneCandidatePerSourceAndMoreSupportRanksFirst) {
+  // Two triangulation candidates 0.3 m apart are two sources; the one the
+  // intensity engine backs ranks first.
+  const auto fused = FuseSources({{"triangulation", {At(2.0, 2.0, 0.9), At(2.3, 2.0, 0.5)}}, {"intensity", {At(2.3, 2.05, 0.4, 50)}}},
+                                 Room());
+  ASSERT_EQ(fused.size(), 2u);
+  EXPECT_EQ(fused[0].engines.size(), 2u);
+  EXPECT_NEAR(fused[0].x, 2.3, 1e-9);
+  EXPECT_EQ(fused[1].engines, (std::vector<std::string>{"triangulation"}));
+  EXPECT_GE(fused[0].confidence, fused[1].confidence);
+}
+
+TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
+
+}  // namespace
+}  // namespace sonomap::mapping
