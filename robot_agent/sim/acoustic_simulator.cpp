@@ -47,6 +47,17 @@ Result<std::unique_ptr<AcousticSimulator>> AcousticSimulator::Create(const Scena
   if (scenario.acoustics.late_reverberation) {
     const auto room = EstimateRoom(scenario, world);
     if (room && room->mean_absorption() < 1) {
+      const size_t taps = LateReverberation::ResponseTaps(*room, sim->fs_, scenario.acoustics.speed_of_sound,
+                                                          scenario.acoustics.reflection_order);
+      const double bytes = LateReverberation::BytesNeeded(taps, sim->mics_.size());
+      if (bytes > kMaxTailBytes) {
+        char buf[360];
+        std::snprintf(buf, sizeof buf,
+                      "acoustics.late_reverberation: the tail of this room (Eyring T60 %.2f s, %zu taps at %.0f Hz) for %zu "
+                      "microphones needs %.0f MB (at most %.0f); use fewer microphones, a lower fs, or late_reverberation false",
+                      room->Rt60Eyring(), taps, sim->fs_, sim->mics_.size(), bytes / 1e6, kMaxTailBytes / 1e6);
+        return Status::Error(buf);
+      }
       sim->tail_ = std::make_unique<LateReverberation>(*room, sim->mics_, sim->fs_, scenario.acoustics.speed_of_sound,
                                                        scenario.acoustics.reflection_order, seed);
       for (const Source& source : scenario.sources)

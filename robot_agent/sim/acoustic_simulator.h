@@ -53,6 +53,8 @@ class AcousticSimulator {
   // the bound is about 10 CPU seconds per simulated second).
   static constexpr double kMaxImageSources = 250000;
   static constexpr double kMaxPathChecksPerSecond = 1.6e10;
+  // The late tail's memory (microphones times its length, LateReverberation::BytesNeeded).
+  static constexpr double kMaxTailBytes = 1024.0 * 1024 * 1024;
 
   // Refuses (naming the order and the counts) a world over those bounds.
   // `scenario` and `world` must outlive the simulator.

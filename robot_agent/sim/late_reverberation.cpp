@@ -66,6 +66,14 @@ double LateReverberation::SourceGain(double ref_distance, const Directivity& dir
   return std::sqrt(4 * kPi * ref_distance * ref_distance * std::pow(10.0, -directivity.IndexDb() / 10));
 }
 
+size_t LateReverberation::ResponseTaps(const RoomAcoustics& room, double fs, double speed_of_sound, int image_order) {
+  const double a = std::clamp(room.mean_absorption(), 0.0, 1.0);
+  const double decay_rate = a < 1 ? -speed_of_sound * room.surface_m2 * std::log1p(-a) / (4 * room.volume_m3) : 0;
+  const double reflection_rate = speed_of_sound / room.mean_free_path_m();
+  const double cut_s = std::min(4.0, decay_rate > 0 ? std::log(1e7) / decay_rate + (image_order + 1) / reflection_rate : 4.0);
+  return static_cast<size_t>(std::ceil(cut_s * fs));
+}
+
 LateReverberation::LateReverberation(const RoomAcoustics& room, const std::vector<Eigen::Vector3d>& microphones,
                                      double fs, double speed_of_sound, int image_order, uint64_t seed)
     : mics_(microphones.size()) {
@@ -74,8 +82,7 @@ LateReverberation::LateReverberation(const RoomAcoustics& room, const std::vecto
   rt60_s_ = decay_rate > 0 ? std::log(1e6) / decay_rate : std::numeric_limits<double>::infinity();
   const double reflection_rate = c / room.mean_free_path_m();  // reflections per second along a path
   const double density = c * (1 - a) / room.volume_m3;          // e(t) / (rho c W) at t = 0, 1 / (m² s)
-  const double cut_s = std::min(4.0, decay_rate > 0 ? std::log(1e7) / decay_rate + (image_order + 1) / reflection_rate : 4.0);
-  const size_t taps = static_cast<size_t>(std::ceil(cut_s * fs));
+  const size_t taps = ResponseTaps(room, fs, c, image_order);
 
   // Each direction's noise, shaped by sqrt(e(t) / (fs D)), its spectrum
   // delayed per microphone by the plane wave's arrival there, summed.

@@ -83,6 +83,12 @@ class LateReverberation {
   // responses carry the rest of e(t).
   static double SourceGain(double ref_distance, const Directivity& directivity);
 
+  // The response's length for these inputs, and the bytes the tail holds
+  // while it is built and run (about 24 per microphone and tap): for
+  // bounding a world before anything is allocated.
+  static size_t ResponseTaps(const RoomAcoustics& room, double fs, double speed_of_sound, int image_order);
+  static double BytesNeeded(size_t taps, size_t microphones) { return 24.0 * static_cast<double>(taps) * static_cast<double>(microphones); }
+
   size_t response_samples() const { return response_samples_; }
   double rt60_s() const { return rt60_s_; }
 

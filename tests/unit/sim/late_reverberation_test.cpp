@@ -131,6 +131,20 @@ TEST(LateReverberationTest, SteadyLevelIsDirectPlusTheRoomConstantsReverberantFi
   EXPECT_NEAR(measured, expected, 1.5);
 }
 
+TEST(LateReverberationTest, ATailTooLargeToHoldIsRefusedNamingTheKey) {
+  // 256 microphones at 384 kHz in a room of T60 1.5 s: about 4 GB.
+  auto o = Room(AbsorptionForEyring(1.5), "white", 0.1);
+  o["robot"].as_object()["array"] = testing::json::parse(R"({"type": "circular", "mics": 256, "diameter": 0.3, "height": 1.0, "fs": 384000})");
+  const Scenario scenario = Parse(o);
+  const World world(scenario);
+  auto sim = AcousticSimulator::Create(scenario, world, 1, 480);
+  ASSERT_FALSE(sim.ok());
+  EXPECT_NE(sim.message().find("acoustics.late_reverberation"), std::string::npos) << sim.message();
+  o["acoustics"].as_object()["late_reverberation"] = false;
+  const Scenario dry = Parse(o);
+  EXPECT_TRUE(AcousticSimulator::Create(dry, World(dry), 1, 480).ok());
+}
+
 TEST(LateReverberationTest, TailIsCoherentLikeADiffuseField) {
   // Coherence of two microphones d apart in a diffuse field: sin(kd) / (kd).
   const double d = 0.1, fs = 48000, c = 343;
