@@ -70,7 +70,7 @@ bench: build
 # not part of `make test`, which runs a fast subset against the issues' bars.
 report: build
 	/usr/bin/python3 tests/accuracy/run_accuracy.py --build $(BUILD) --scenarios all --seeds 3 --out report
-	/usr/bin/python3 tests/accuracy/generated.py --build $(BUILD) --worlds 40 --out report
+	/usr/bin/python3 tests/accuracy/generated.py --build $(BUILD) --worlds 40 --pairs 40 --out report
 	/usr/bin/python3 tests/accuracy/performance.py --build $(BUILD) --out report
 
 clean:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `make demo`: the whole system on its defaults, on this machine. A server on
 # a free loopback port with a fresh database, the agent driving the simulated
-# corridor and streaming its frames to it; then the sources of the intensity
+# corridor and streaming its frames to it; then the site's fused sources, those of the intensity
 # map and of the three-layered ray tracing over REST, their renders written
 # beside. The browser viewer (web/, built into $BUILD/web) is served by the
 # same server: its URL is printed first, and the server stays up for it
@@ -39,8 +39,16 @@ def get(path):
 sessions = json.loads(get("/api/v1/sites/corridor/sessions"))
 for s in sessions:
     print(f"demo: session {s['id']} of {s['robot']}: {s['status']}, {s['frame_count']} frames")
+# The site's one answer: every engine's sources fused.
+sources = json.loads(get("/api/v1/sites/corridor/sources"))
+print(f"demo: {len(sources)} sources, the engines fused (GET /api/v1/sites/corridor/sources), most confident first:")
+print("  id          x (m)   y (m)   +- (m)  confidence  placement      level   found by")
+for s in sources:
+    level = "-" if s["level_db"] is None else f"{s['level_db']:.1f}"
+    print(f"  {s['id']:<10} {s['x']:6.2f}  {s['y']:6.2f}   {s['uncertainty_m']:5.2f}   {s['confidence']:6.2f}      "
+          f"{s['placement']:<13} {level:>6}   {', '.join(s['engines'])}")
 sources = json.loads(get("/api/v1/sites/corridor/sources?method=intensity"))
-print(f"demo: {len(sources)} sources (GET /api/v1/sites/corridor/sources), strongest first:")
+print(f"demo: intensity: {len(sources)} sources (GET /api/v1/sites/corridor/sources?method=intensity), strongest first:")
 print("  id            x (m)   y (m)   level (dB re 1 m)   faces (deg)   sectors seen")
 for s in sources:
     seen = sum(1 for t in s["sectors"] if t["count"])
@@ -74,7 +82,7 @@ out = sys.argv[1]
 world = json.load(open(f"{out}/world-7.json"))
 print(f"demo: world 7 ({world['description']}); its audible sources and what each engine found within 0.5 m:")
 for s in world["sources"]:
-    found = [e for e in ("intensity", "raytrace", "raytrace_plain", "triangulation")
+    found = [e for e in ("intensity", "raytrace", "raytrace_plain", "triangulation", "fused")
              if any(math.hypot(d["x"] - s["position"][0], d["y"] - s["position"][1]) <= 0.5
                     for d in json.load(open(f"{out}/world-7/{e}.sources.json")))]
     print(f"  {s['id']:<4} ({s['position'][0]:5.2f}, {s['position'][1]:5.2f})  audible: {'yes' if s['audible'] else 'no '}"

@@ -130,8 +130,12 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
   std::vector<Candidate> candidates;
   for (const auto& e : by_engine)
     for (const auto& s : e.sources) candidates.push_back({&s, e.engine});
-  std::stable_sort(candidates.begin(), candidates.end(),
-                   [](const Candidate& a, const Candidate& b) { return a.source->confidence > b.source->confidence; });
+  // Strongest first; ties by engine name, then each engine's own order, so
+  // that the answer does not depend on the order the lists come in.
+  std::stable_sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
+    if (a.source->confidence != b.source->confidence) return a.source->confidence > b.source->confidence;
+    return a.engine < b.engine;
+  });
 
   // 1. One source per cluster of candidates, one candidate per engine.
   std::vector<Group> groups;

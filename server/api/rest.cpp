@@ -21,6 +21,7 @@
 #include "mapping/engines.h"
 #include "mapping/layer_render.h"
 #include "mapping/map_source_json.h"
+#include "mapping/source_fusion.h"
 #include "mapping/source_changes.h"
 #include "server/storage/repository.h"
 
@@ -184,13 +185,16 @@ bool Match(const std::vector<std::string>& path, const char* pattern, std::map<s
   return true;
 }
 
-// The query's method (the engine it names), intensity when none.
+// The query's method (an engine, or the engines' answers fused), fused
+// when none: the site's one answer (mapping/source_fusion.h).
 std::string MethodOf(const std::map<std::string, std::string>& query) {
   const auto it = query.find("method");
-  return it == query.end() ? "intensity" : it->second;
+  return it == query.end() ? mapping::kFusedMethod : it->second;
 }
 
 bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nullptr; }
+bool IsMethod(const std::string& name) { return name == mapping::kFusedMethod || IsEngine(name); }
+std::string MethodList() { return std::string(mapping::kFusedMethod) + ", " + mapping::EngineNameList(); }
 
 }  // namespace
 
@@ -347,7 +351,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
                                      std::vector<mapping::MapSource>& out,
                                      std::vector<std::pair<int64_t, int64_t>>& sessions) {
   method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected one of " + mapping::EngineNameList() + ", got \"" + method + "\"");
+  if (!IsMethod(method)) return Error(400, "method: expected one of " + MethodList() + ", got \"" + method + "\"");
   double min_level = -std::numeric_limits<double>::infinity();
   if (query.count("min_level_db") && !ParseNumber(query.at("min_level_db"), min_level))
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
@@ -453,7 +457,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
   const std::string method = MethodOf(query);
-  if (!IsEngine(method)) return Error(400, "method: expected one of " + mapping::EngineNameList() + ", got \"" + method + "\"");
+  if (!IsMethod(method)) return Error(400, "method: expected one of " + MethodList() + ", got \"" + method + "\"");
   std::optional<int64_t> ids[2];
   const char* keys[2] = {"from_session", "to_session"};
   for (int k = 0; k < 2; ++k) {
@@ -489,10 +493,17 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
       if (!parsed.ok()) return StorageError("the sources of session " + std::to_string(*ids[k]), parsed.status());
       lists[k] = std::move(parsed).value();
     }
+    // What a session observed; for the fused answer, what any of its engines did.
+    const std::vector<std::string> observers =
+        method == mapping::kFusedMethod ? mapping::EngineNames() : std::vector<std::string>{method};
     for (int k = 0; k < 2; ++k) {
-      auto cells = repo.SeenCells(site.id, method, *ids[k]);
-      if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[k]), cells.status());
-      observed[k] = std::move(cells).value();
+      for (const auto& engine : observers) {
+        auto cells = repo.SeenCells(site.id, engine, *ids[k]);
+        if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[k]), cells.status());
+        observed[k].insert(observed[k].end(), cells->begin(), cells->end());
+      }
+      std::sort(observed[k].begin(), observed[k].end());
+      observed[k].erase(std::unique(observed[k].begin(), observed[k].end()), observed[k].end());
     }
   }
   const int block = mapping::SeenBlockCells(site.resolution);

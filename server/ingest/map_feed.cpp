@@ -12,6 +12,7 @@
 #include "proto/sonomap/v1/agent.pb.h"
 #include "wire/sensor_conversions.h"
 #include "mapping/map_source_json.h"
+#include "mapping/source_fusion.h"
 
 namespace sonomap::ingest {
 namespace {
@@ -360,6 +361,19 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
     }
     if (listener && !changed.empty()) applied.changed_engines.push_back(engine.name());
   }
+  if (item.end) {
+    // The fused answer of the session, from its engines' lists as stored
+    // (as OfflineSite makes it), when every engine gave one now (a restart
+    // that skips engines past this item stored it already).
+    std::vector<mapping::EngineSources> lists;
+    for (const auto& snapshot : lane.snapshots)
+      if (snapshot.session_id == item.session_id && snapshot.commit_id == item.commit_id && snapshot.engine < lane.engines.size())
+        if (auto parsed = mapping::SourcesFromJson(snapshot.sources_json); parsed.ok())
+          lists.push_back({lane.engines[snapshot.engine]->name(), std::move(parsed).value()});
+    if (!lane.engines.empty() && lists.size() == lane.engines.size())
+      lane.snapshots.push_back({lane.engines.size(), item.session_id, item.commit_id,
+                                mapping::SourcesToJson(mapping::FuseSources(lists, lane.context.prior_map))});
+  }
   if (listener) {
     applied.site_id = item.site_id;
     applied.session_id = item.session_id;
@@ -421,6 +435,14 @@ Status MapFeed::Store(Lane& lane) {
         return saved;
       }
     }
+    for (const auto& snapshot : lane.snapshots)  // the fused answers (ApplyToSite)
+      if (snapshot.engine == lane.engines.size())
+        if (Status saved = repository.SaveSessionSources(id, mapping::kFusedMethod, snapshot.session_id, snapshot.commit_id,
+                                                         snapshot.sources_json);
+            !saved.ok()) {
+          repository.Rollback();
+          return saved;
+        }
     SONOMAP_RETURN_IF_ERROR(repository.Commit());
     // What is durable is what REST shows: the sources of every engine.
     lane.touched = false;
@@ -428,7 +450,12 @@ Status MapFeed::Store(Lane& lane) {
     for (auto& d : lane.session_seen) d.clear();
     lane.snapshots.clear();
     std::vector<std::pair<std::string, mapping::MapSnapshot>> fresh;
-    for (const auto& engine : lane.engines) fresh.push_back({engine->name(), {engine->MapSources(), engine->Note()}});
+    std::vector<mapping::EngineSources> lists;
+    for (const auto& engine : lane.engines) {
+      fresh.push_back({engine->name(), {engine->MapSources(), engine->Note()}});
+      lists.push_back({engine->name(), fresh.back().second.sources});
+    }
+    if (!lane.engines.empty()) fresh.push_back({mapping::kFusedMethod, {mapping::FuseSources(lists, lane.context.prior_map), ""}});
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto& [engine, sources] : fresh) published_[{id, engine}] = std::move(sources);
   }

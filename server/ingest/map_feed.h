@@ -128,8 +128,9 @@ class MapFeed {
   using ItemListener = std::function<void(const AppliedItem&)>;
   void SetItemListener(ItemListener listener);
 
-  // The sources of a site's engine as of the last store (what is durable),
-  // from any thread; nullopt when the site has no such engine yet.
+  // The sources of a site's engine (or "fused": theirs as one,
+  // mapping/source_fusion.h) as of the last store (what is durable), from
+  // any thread; nullopt when the site has no such engine yet.
   std::optional<mapping::MapSnapshot> Sources(int64_t site_id, const std::string& engine) const;
 
   // Runs `fn` on the site's lane with its engine of that name (null when
@@ -167,7 +168,7 @@ class MapFeed {
     std::vector<std::map<int64_t, mapping::ChangeSet>> session_seen;
     std::vector<std::map<int64_t, std::unordered_set<int64_t>>> seen_written;
     struct Snapshot {
-      size_t engine;
+      size_t engine;  // engines.size(): the fused answer
       int64_t session_id, commit_id;
       std::string sources_json;
     };

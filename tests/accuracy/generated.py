@@ -76,6 +76,42 @@ def one_world(agent, seed, tmp):
     return result
 
 
+def one_pair(agent, seed, tmp):
+    """Two sessions of one generated world, every source on throughout the
+    first; one audible source (drawn from the seed) gone in the second. The
+    fused changes from the first to the second must say it disappeared, and
+    nothing appeared."""
+    world = os.path.join(tmp, "pair-%d.json" % seed)
+    run([agent, "world", "--seed", str(seed), "--out", world])
+    with open(world) as f:
+        scenario = json.load(f)
+    audible = [i for i, s in enumerate(scenario["sources"]) if s.get("audible")]
+    if not audible:
+        return {"seed": seed, "pair": None}
+    for s in scenario["sources"]:
+        s["active"] = [[0, None]]
+    gone = random.Random(seed).choice(audible)
+    before, after = dict(scenario), dict(scenario)
+    after["sources"] = [s for i, s in enumerate(scenario["sources"]) if i != gone]
+    files = []
+    for name, body, sim_seed in (("a", before, 1), ("b", after, 2)):
+        path = os.path.join(tmp, "pair-%d-%s.json" % (seed, name))
+        with open(path, "w") as f:
+            json.dump(body, f)
+        files.append(os.path.join(tmp, "pair-%d-%s.frames" % (seed, name)))
+        run([agent, "simulate", "--quiet", "--scenario", path, "--seed", str(sim_seed), "--out", files[-1]])
+    out = os.path.join(tmp, "pair-%d" % seed)
+    run([agent, "sources"] + files + ["--out", out, "--quiet"])
+    with open(os.path.join(out, "fused.changes-1-2.json")) as f:
+        changes = json.load(f)["changes"]
+    where = scenario["sources"][gone]["position"]
+    near = lambda c: math.hypot(c["x"] - where[0], c["y"] - where[1]) <= scoring.MATCH_RADIUS_M  # noqa: E731
+    kinds = [c["kind"] for c in changes if near(c["to"] or c["from"])]
+    return {"seed": seed, "pair": {"gone": scenario["sources"][gone]["id"], "reported_gone": "disappeared" in kinds,
+                                   "appeared": sum(c["kind"] == "appeared" for c in changes),
+                                   "kinds": sorted(set(c["kind"] for c in changes))}}
+
+
 def percentile(values, q):
     values = sorted(values)
     if not values:
@@ -148,6 +184,8 @@ def main():
     parser.add_argument("--first-seed", type=int, help="the first world's seed (default: drawn now, and printed)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
     parser.add_argument("--out", help="folder for generated.md and generated.json")
+    parser.add_argument("--pairs", type=int, default=0,
+                        help="also this many two-session pairs (one source switched off between), scored on the fused changes")
     args = parser.parse_args()
     agent = os.path.join(args.build, "bin", "sonomap-agent")
     first = args.first_seed if args.first_seed is not None else random.SystemRandom().randrange(0, 10**9)
@@ -172,6 +210,26 @@ def main():
                     print("[%d/%d] seed %d: FAILED: %s" % (done, len(seeds), seed, e), flush=True)
     results.sort(key=lambda r: r["seed"])
     text = table(results) + "\n\n" + reliability(results) if results else "(no world ran)"
+    pairs = []
+    if args.pairs:
+        with tempfile.TemporaryDirectory(prefix="sonomap-pairs-") as tmp:
+            with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                futures = {pool.submit(one_pair, agent, seed, tmp): seed for seed in seeds[:args.pairs]}
+                for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                    seed = futures[future]
+                    try:
+                        r = future.result()
+                        if r["pair"]:
+                            pairs.append(r)
+                        print("[pair %d/%d] seed %d: %s" % (done, args.pairs, seed, r["pair"]), flush=True)
+                    except Exception as e:  # noqa: BLE001 -- reported, then the run fails
+                        failures.append("pair seed %d: %s" % (seed, e))
+                        print("[pair %d/%d] seed %d: FAILED: %s" % (done, args.pairs, seed, e), flush=True)
+        right = [p for p in pairs if p["pair"]["reported_gone"] and p["pair"]["appeared"] == 0]
+        text += ("\n\nTwo sessions, one source switched off between (fused changes): %d pairs; the source reported "
+                 "disappeared in %d, something appeared in %d; both right in %d (%s)." % (
+                     len(pairs), sum(p["pair"]["reported_gone"] for p in pairs), sum(p["pair"]["appeared"] > 0 for p in pairs),
+                     len(right), fmt(len(right) / len(pairs) if pairs else None, "%.2f")))
     print(text)
     if args.out:
         os.makedirs(args.out, exist_ok=True)
@@ -179,7 +237,8 @@ def main():
             f.write("# Engines on generated worlds\n\nSeeds %d..%d (`tests/accuracy/generated.py --first-seed %d --worlds %d`).\n\n%s\n"
                     % (seeds[0], seeds[-1], first, args.worlds, text))
         with open(os.path.join(args.out, "generated.json"), "w") as f:
-            json.dump({"first_seed": first, "worlds": results, "summary": {e: summarise(results, e) for e in ENGINES}}, f, indent=1)
+            json.dump({"first_seed": first, "worlds": results, "pairs": pairs,
+                       "summary": {e: summarise(results, e) for e in ENGINES}}, f, indent=1)
     for failure in failures:
         print("FAILED " + failure, file=sys.stderr)
     return 1 if failures else 0

@@ -1142,7 +1142,7 @@ TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
     return std::string(std::istreambuf_iterator<char>(in), {});
   };
   size_t sources = 0;
-  for (const char* method : {"intensity", "raytrace", "raytrace_plain", "triangulation"}) {
+  for (const char* method : {"intensity", "raytrace", "raytrace_plain", "triangulation", "fused"}) {
     const Reply rest = Get(port, std::string("/api/v1/sites/room/sources?method=") + method);
     ASSERT_EQ(rest.status, 200) << method << ": " << rest.body;
     EXPECT_EQ(read(std::string(method) + ".sources.json"), rest.body) << method;
@@ -1155,12 +1155,16 @@ TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
     const Reply changes = Get(port, std::string("/api/v1/sites/room/changes?method=") + method + "&from_session=1&to_session=2");
     ASSERT_EQ(changes.status, 200) << method << ": " << changes.body;
     EXPECT_EQ(read(std::string(method) + ".changes-1-2.json"), changes.body) << method;
+    if (std::string(method) == "fused") continue;  // no layer of its own
     const Reply png = Get(port, std::string("/api/v1/sites/room/layers/") + method + ".png");
     ASSERT_EQ(png.status, 200) << method;
     EXPECT_TRUE(read(std::string(method) + ".png") == png.body) << method << ": the pictures differ";
   }
   EXPECT_GT(sources, 0u);  // the comparison is of lists that hold something
   EXPECT_NE(read("intensity.sources.json").find("\"first_session\":1"), std::string::npos) << read("intensity.sources.json");
+  // No method: the fused answer.
+  EXPECT_EQ(Get(port, "/api/v1/sites/room/sources").body, read("fused.sources.json"));
+  EXPECT_NE(read("fused.sources.json").find("\"placement\":"), std::string::npos) << read("fused.sources.json");
 }
 
 

@@ -239,17 +239,20 @@ class RestMapsTest : public ::testing::Test {
 };
 
 TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
-  const auto live = json::parse(Do("GET", "/api/v1/sites/lab/sources").body).as_array();
+  const auto live = json::parse(Do("GET", "/api/v1/sites/lab/sources?method=intensity").body).as_array();
   ASSERT_EQ(live.size(), 1u);
   EXPECT_EQ(live[0].at("id"), "intensity-1");
+  // Without a method: the fused answer (what the feed published for it).
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources").body).at(0).at("id"), "fused-1");
   EXPECT_EQ(live[0].at("first_session"), sessions_[0]);
   EXPECT_EQ(live[0].at("last_session"), sessions_[1]);
-  const auto first = json::parse(Do("GET", "/api/v1/sites/lab/sources?session=" + std::to_string(sessions_[0])).body).as_array();
+  const auto first =
+      json::parse(Do("GET", "/api/v1/sites/lab/sources?method=intensity&session=" + std::to_string(sessions_[0])).body).as_array();
   ASSERT_EQ(first.size(), 2u);
   EXPECT_EQ(first[1].at("last_session"), sessions_[0]);  // (2, 1) was not heard again
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/sources?session=999").status, 404);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/sources?session=abc").status, 400);
-  const RestResponse geo = Do("GET", "/api/v1/sites/lab/sources.geojson");
+  const RestResponse geo = Do("GET", "/api/v1/sites/lab/sources.geojson?method=intensity");
   EXPECT_EQ(geo.content_type, "application/geo+json");
   const auto collection = json::parse(geo.body);
   EXPECT_EQ(collection.at("type"), "FeatureCollection");
@@ -259,16 +262,17 @@ TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
 
 TEST_F(RestMapsTest, ChangesBetweenTwoSessions) {
   const std::string a = std::to_string(sessions_[0]), b = std::to_string(sessions_[1]);
-  const auto changes = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b).body);
+  const auto changes = json::parse(Do("GET", "/api/v1/sites/lab/changes?method=intensity&from_session=" + a + "&to_session=" + b).body);
   const auto& list = changes.at("changes").as_array();
   ASSERT_EQ(list.size(), 2u);
   EXPECT_EQ(list[0].at("kind"), "unchanged");  // +2 dB is under the 3 dB default
   EXPECT_EQ(list[1].at("kind"), "disappeared");
   EXPECT_EQ(list[1].at("from").at("y").as_double(), 1.0);
-  const auto strict = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&level_db=1").body);
+  const auto strict =
+      json::parse(Do("GET", "/api/v1/sites/lab/changes?method=intensity&from_session=" + a + "&to_session=" + b + "&level_db=1").body);
   EXPECT_EQ(strict.at("changes").at(0).at("kind"), "level_changed");
   // Backwards, B's world is A's: what A did not hear again appeared... and nothing A saw is missing.
-  const auto back = json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + b + "&to_session=" + a).body);
+  const auto back = json::parse(Do("GET", "/api/v1/sites/lab/changes?method=intensity&from_session=" + b + "&to_session=" + a).body);
   EXPECT_EQ(back.at("changes").at(1).at("kind"), "appeared");
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a).body).at("error"),
             "to_session: required (a session id of site lab)");
@@ -339,7 +343,7 @@ TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
   EXPECT_EQ(sources[0].at("on_wall"), true);
   EXPECT_TRUE(sources[0].at("level_db").is_null());
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources?method=music").body).at("error"),
-            "method: expected one of intensity, raytrace, raytrace_plain, triangulation, got \"music\"");
+            "method: expected one of fused, intensity, raytrace, raytrace_plain, triangulation, got \"music\"");
   // The probability layer, its first without a name.
   const auto layer = json::parse(Do("GET", "/api/v1/sites/lab/layers/raytrace").body);
   EXPECT_EQ(layer.at("layer"), "probability");
