@@ -78,14 +78,26 @@ try {
     check(exit && exit.code === 0, `${a.name} streamed its loop and exited 0${exit && exit.code === 0 ? "" : `: ${a.text.slice(-500)}`}`);
   }
 
-  // Sources in the list where REST has them (once the feed has stored the ends).
+  // Sources in the list where REST has them (once the feed has stored the ends):
+  // first the site's one answer (the engines fused, REST's default), then the
+  // shown map's engine alone.
   let rest = [];
-  const matched = await waitFor("the list to match REST", async () => {
-    rest = await getJson(server, `/api/v1/sites/${site}/sources?method=intensity`);
+  const listMatches = (path) => async () => {
+    rest = await getJson(server, path);
     const rows = await page.evaluate(() => [...document.querySelectorAll("#sources tbody tr")].map((r) => [Number(r.dataset.x), Number(r.dataset.y)]));
     return rest.length > 0 && rows.length === rest.length && rows.every(([x, y], i) => Math.abs(x - rest[i].x) < 0.01 && Math.abs(y - rest[i].y) < 0.01);
-  }, 15000).catch((e) => String(e));
-  check(matched === true, `the sources in the list are REST's, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
+  };
+  let matched = await waitFor("the list to match REST's fused answer", listMatches(`/api/v1/sites/${site}/sources`), 15000).catch((e) => String(e));
+  check(matched === true, `the sources in the list are REST's fused answer, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
+  check((await page.locator("#sources-title").textContent()).includes("fused"), "the list says it is the fused answer");
+  await page.locator("#sources tbody tr").first().click();
+  await waitFor("the fused details", () => page.locator("#details").isVisible(), 5000);
+  const facts = await page.locator("#details-facts").textContent();
+  check(facts.includes("found by") && facts.includes("confidence") && facts.includes("placement"),
+        `a fused source's details say which engines found it, its confidence and placement (${facts.slice(0, 160)})`);
+  await page.selectOption("#source-method", "engine");
+  matched = await waitFor("the list to match REST", listMatches(`/api/v1/sites/${site}/sources?method=intensity`), 15000).catch((e) => String(e));
+  check(matched === true, `the map's engine alone: the sources in the list are REST's, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
 
   await page.locator("#sources tbody tr").first().click();
   await waitFor("the details", () => page.locator("#details").isVisible(), 5000);

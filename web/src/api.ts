@@ -34,6 +34,9 @@ export interface RestSource {
   confidence: number;
   probability?: number;
   on_wall?: boolean;
+  uncertainty_m?: number;
+  placement?: string;
+  engines?: string[];
   first_session?: number | null;
   last_session?: number | null;
 }

@@ -85,6 +85,31 @@ let layer = "";
 let unit = "";
 let model: LayerModel | null = null;
 let liveSources: ViewerSource[] = [];
+// Whose sources the list shows: the engines fused (REST's default, polled
+// when the live engine's list changes) or the shown map's engine alone.
+let sourceChoice: "fused" | "engine" = "fused";
+let fusedLive: RestSource[] = [];
+function sourceMethod(): string {
+  return sourceChoice === "fused" ? "fused" : engine;
+}
+let fusedRequest = 0;
+let fusedTimer: number | undefined;
+function refreshFused(): void {
+  if (fusedTimer !== undefined || !site) return;
+  // At most once a second: the feed publishes at each store.
+  fusedTimer = window.setTimeout(() => {
+    fusedTimer = undefined;
+    const request = ++fusedRequest;
+    api
+      .sources(site, "fused")
+      .then((all) => {
+        if (request !== fusedRequest) return;
+        fusedLive = all;
+        if (mode.kind === "live" && sourceChoice === "fused") drawSources();
+      })
+      .catch((e) => showStatus(String(e)));
+  }, 1000);
+}
 type Mode = { kind: "live" } | { kind: "session"; id: number; sources: RestSource[] } | { kind: "changes"; from: number; to: number; changes: Change[] };
 let mode: Mode = { kind: "live" };
 let selected: { x: number; y: number } | null = null;
@@ -142,6 +167,7 @@ function onMessage(m: ViewerMessage): void {
       case "sources":
         if (m.kind.value.engine !== engine) return;
         liveSources = m.kind.value.sources;
+        refreshFused();
         if (mode.kind === "live") drawSources();
         return;
       case "robots":
@@ -197,6 +223,7 @@ function onSnapshot(s: Snapshot): void {
   );
   writeHash();
   liveSources = s.sources?.sources ?? [];
+  refreshFused();
   for (const r of robots.values()) {
     r.marker.remove();
     r.path.remove();
@@ -286,6 +313,11 @@ interface Shown {
   onWall?: boolean;
   sectors: RoseSector[];
   label: string; // a change's kind, in the changes view
+  // The fused answer's.
+  confidence?: number;
+  uncertaintyM?: number;
+  placement?: string;
+  engines?: string[];
 }
 
 function fromLive(s: ViewerSource): Shown {
@@ -311,11 +343,15 @@ function fromRest(s: RestSource, label = ""): Shown {
     onWall: s.on_wall,
     sectors: (s.sectors ?? []).map((q) => ({ fromRad: rad(q.from_deg), toRad: rad(q.to_deg), levelDb: q.level_db ?? NaN, count: q.count })),
     label,
+    confidence: s.engines ? s.confidence : undefined,
+    uncertaintyM: s.uncertainty_m,
+    placement: s.placement,
+    engines: s.engines,
   };
 }
 
 function shownSources(): Shown[] {
-  if (mode.kind === "live") return liveSources.map(fromLive);
+  if (mode.kind === "live") return sourceChoice === "fused" ? fusedLive.map((s) => fromRest(s)) : liveSources.map(fromLive);
   if (mode.kind === "session") return mode.sources.map((s) => fromRest(s));
   return mode.changes.filter((c) => c.to || c.from).map((c) => fromRest((c.to ?? c.from)!, c.kind));
 }
@@ -368,13 +404,14 @@ function drawSources(): void {
     row.dataset.x = s.x.toFixed(3);
     row.dataset.y = s.y.toFixed(3);
     if (isSelected(s)) row.className = "selected";
-    const level = s.levelDb !== undefined ? formatLevel(s.levelDb) : s.probability !== undefined ? `p ${s.probability.toFixed(2)}` : "–";
+    const level =
+      s.levelDb !== undefined ? formatLevel(s.levelDb) : s.confidence !== undefined ? `c ${s.confidence.toFixed(2)}` : s.probability !== undefined ? `p ${s.probability.toFixed(2)}` : "–";
     const cells = [s.label ? `${i + 1} ${s.label}` : `${i + 1}`, `${s.x.toFixed(2)}, ${s.y.toFixed(2)}`, level, formatAngle(s.directionRad)];
     row.replaceChildren(...cells.map((t) => Object.assign(document.createElement("td"), { textContent: t })));
     row.addEventListener("click", () => select(s, i));
     body.append(row);
   });
-  const title = mode.kind === "live" ? `Sources (${engine}, live)` : mode.kind === "session" ? `Sources at the end of session ${mode.id}` : `Changes, session ${mode.from} → ${mode.to}`;
+  const title = mode.kind === "live" ? `Sources (${sourceMethod()}, live)` : mode.kind === "session" ? `Sources at the end of session ${mode.id}` : `Changes, session ${mode.from} → ${mode.to}`;
   $("sources-title").textContent = title;
   $("sources-mode").textContent = list.length ? "" : mode.kind === "live" ? "none yet" : "none";
   $<HTMLButtonElement>("live").hidden = mode.kind === "live";
@@ -401,8 +438,12 @@ function showDetails(s: Shown, i: number): void {
     ["level re 1 m", formatLevel(s.levelDb)],
     ["faces", formatAngle(s.directionRad)],
   ];
+  if (s.confidence !== undefined) facts.push(["confidence", s.confidence.toFixed(2)]);
+  if (s.uncertaintyM !== undefined) facts.push(["uncertainty", `${s.uncertaintyM.toFixed(2)} m`]);
+  if (s.placement) facts.push(["placement", s.placement.replace("_", " ")]);
+  if (s.engines) facts.push(["found by", s.engines.join(", ")]);
   if (s.probability !== undefined) facts.push(["probability", s.probability.toFixed(2)]);
-  if (s.onWall !== undefined) facts.push(["on a wall", s.onWall ? "yes" : "no"]);
+  if (s.onWall !== undefined && !s.placement) facts.push(["on a wall", s.onWall ? "yes" : "no"]);
   facts.push(["sessions seen", "…"]);
   const dl = $("details-facts");
   dl.replaceChildren(...facts.flatMap(([k, v]) => [Object.assign(document.createElement("dt"), { textContent: k }), Object.assign(document.createElement("dd"), { textContent: v })]));
@@ -416,14 +457,14 @@ function showDetails(s: Shown, i: number): void {
     }),
   );
   const session = mode.kind === "session" ? mode.id : undefined;
-  const url = api.sourcesUrl(site, engine, session);
+  const url = api.sourcesUrl(site, sourceMethod(), session);
   const link = $<HTMLAnchorElement>("details-link");
   link.href = url;
   link.textContent = `REST: ${url}`;
   // The sessions that heard it: REST keeps them with each source.
   const request = ++detailsRequest;
   api
-    .sources(site, engine, session)
+    .sources(site, sourceMethod(), session)
     .then((all) => {
       if (request !== detailsRequest) return;
       const match = all.find((r) => Math.hypot(r.x - s.x, r.y - s.y) < 0.3);
@@ -519,7 +560,7 @@ function drawSessions(): void {
 
 async function showSession(id: number): Promise<void> {
   try {
-    mode = { kind: "session", id, sources: await api.sources(site, engine, id) };
+    mode = { kind: "session", id, sources: await api.sources(site, sourceMethod(), id) };
     drawSources();
   } catch (e) {
     showStatus(String(e));
@@ -532,7 +573,7 @@ $("compare").addEventListener("click", async () => {
   const to = Number($<HTMLSelectElement>("to-session").value);
   if (!from || !to) return showStatus("two ended sessions are needed to compare");
   try {
-    mode = { kind: "changes", from, to, changes: (await api.changes(site, engine, from, to)).changes };
+    mode = { kind: "changes", from, to, changes: (await api.changes(site, sourceMethod(), from, to)).changes };
     drawSources();
   } catch (e) {
     showStatus(String(e));
@@ -542,11 +583,21 @@ $("live").addEventListener("click", () => {
   mode = { kind: "live" };
   drawSources();
 });
+$<HTMLSelectElement>("source-method").addEventListener("change", (e) => {
+  sourceChoice = (e.target as HTMLSelectElement).value === "engine" ? "engine" : "fused";
+  mode = { kind: "live" };
+  selected = null;
+  $("details").hidden = true;
+  if (sourceChoice === "fused") refreshFused();
+  drawSources();
+});
 
 // ---- controls, sign-in, start -------------------------------------------
 
 siteSelect.addEventListener("change", () => {
   site = siteSelect.value;
+  fusedLive = [];
+  ++fusedRequest;
   layer = "";
   mode = { kind: "live" };
   selected = null;
