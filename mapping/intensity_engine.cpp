@@ -696,8 +696,7 @@ std::optional<double> IntensityEngine::MainDirection(const std::vector<SectorEst
   // mean with the one that was. Each sector's level stands at the angle it
   // was observed from, not at its middle: a sector seen only near one edge
   // reads that edge's level, and placing it at the middle would bend the
-  // direction towards it (corridor-3src: 16° mean error at the middles, 6°
-  // at the observed angles).
+  // direction towards it by up to half a sector.
   const int t_count = params_.sectors;
   const double width = kTwoPi / t_count;
   int best = -1;

@@ -33,17 +33,21 @@
 //    `peak_prominence_db` (1 dB) above the lower minimum within 45° on
 //    either side. Not the agent's list, whose rules are relative to the
 //    strongest peak: a source twice as far away is 6 dB down and would never
-//    be mapped. Not more than 1 dB either: in room7x4-onwall-2src's
-//    reverberant room the sources stand only 1.5-2 dB above their
-//    surroundings in a 72-azimuth scan (at 2 dB one of the two is lost), and
-//    the weak reflections 1 dB lets through map 10 dB below the sources. A
+//    be mapped. 1 dB is five times the scan's own noise: an SRP scan
+//    averages |beam|² over its STFT bins and frames, so in a diffuse field
+//    its power at each azimuth scatters by 1/sqrt(N), N the independent
+//    (bin, window) pairs (the default processing: 101 bins of 1-5 kHz, ten
+//    25 ms windows at a 10 ms hop, about five independent: N ≈ 500, 0.2 dB).
+//    A peak that prominent is a direction sound comes from, not the
+//    estimate's scatter; more would lose the weak sources of reverberant
+//    rooms, where the diffuse field fills the scan to within a dB or two of
+//    their peaks, and the weak reflections it lets through map well below
+//    the sources. A
 //    small array's main lobe is wide (0.31 m at 1 kHz: some 60°), so the
 //    azimuths just beside a source's body pass it and hit the surfaces
 //    behind it at two or three times the range, where (ρ/ρ0)² adds 6-10 dB:
-//    the map's maximum moves behind the source. On room-1src (the scans
-//    span 2-4 dB over a 45 dB diffuse field) mapping every azimuth puts the
-//    strongest cell 3 m from the source on the walls behind it; mapping the
-//    peaks puts it 0.13 m from it. 0 restores the paper's rule.
+//    the map's maximum moves behind the source, the more so the more the
+//    diffuse field fills the scan. 0 restores the paper's rule.
 //  - J_n is the excess over the scan's median power (`subtract_scan_floor`):
 //    what reaches the array from every direction (diffuse noise,
 //    reverberation, sidelobes) does not fall off with ρ, and (ρ/ρ0)² would
@@ -54,15 +58,14 @@
 //    point source at the hit point (`correct_array_response`,
 //    array_response.h): near a source below the array the horizontal far-
 //    field steering reads several dB low, which would bend every profile
-//    towards the sectors seen from afar. On corridor-3src this takes the
-//    direction error of S2 from 70° to 18°.
+//    towards the sectors seen from afar.
 //  - Sources: local maxima of max_t P over cells with more than K_min
 //    updates, by non-maximum suppression within `source_separation_m`,
 //    strongest first. A source is then its extent, the observed cells within
 //    `source_extent_m` of the maximum: its position is their centroid
 //    weighted by updates × linear level (where the hits concentrate, not the
-//    one cell whose last observation was loudest: 0.085 m instead of 0.14 m
-//    mean error on corridor-3src), and its sector profile pools theirs
+//    one cell whose last observation was loudest, which one late reading
+//    decides), and its sector profile pools theirs
 //    since each cell is hit from the robot positions whose DoA ray reaches
 //    it and so shows one side only. Per sector the profile is the mean
 //    level of the extent's cells weighted by their filters' information
@@ -85,9 +88,6 @@
 //    was made. The prior's variance is scaled by r(ρ)/r at the first
 //    update, so it weighs as much against a far first observation as
 //    Table I's does against one at ρ0 (with r constant: the paper's filter).
-//    On corridor-3src (six seeds) these choices take the direction error
-//    from 16° mean (27° at worst) to 5° (10° at worst); the positions do
-//    not move.
 //  - K_min holds against one session's updates of a cell, not the sum over
 //    sessions: a cell is a candidate once some session on its own updated
 //    it more than K_min times. Summed, the reflections a wall returns pass
@@ -153,10 +153,9 @@ struct IntensityParameters {
   double peak_prominence_db = 1.0;
   // K_min counts the updates of a source's whole extent (true) instead of
   // its maximum's cell (false, the paper's). True finds sources passed only
-  // briefly (room7x4-onwall-3src's C: 1078 updates over its extent, under
-  // 100 in any one cell) but lets single noisy cells through (on
-  // corridor-3src 123 detections beyond the three sources, one of them among
-  // the top three): off by default.
+  // briefly (their updates spread over the extent, few in any one cell) but
+  // lets a single noisy cell's neighbours carry it through: off by default,
+  // as the paper.
   bool min_updates_over_extent = false;
   // A source's sector profile from its extent's cells (see the header).
   SectorProfile sector_profile = SectorProfile::kInverseVariance;

@@ -117,7 +117,8 @@ Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int6
       if (const auto blocks = by_engine->second.find(ids[k]); blocks != by_engine->second.end())
         seen[k].assign(blocks->second.begin(), blocks->second.end());
   const OccupancyGrid& grid = site_.prior_map;
-  const ChangeThresholds thresholds;
+  ChangeThresholds thresholds;
+  if (engine == kFusedMethod) thresholds.min_confidence = kFusedChangeConfidence;
   const auto changes =
       CompareSources(*ends[0], *ends[1], ObservedIn(seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
                      ObservedIn(seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);

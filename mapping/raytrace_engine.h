@@ -60,9 +60,7 @@
 // (`position_weight` likelihood), not by the k-means weights L̄: with α_s
 // calibrated, every cell near a source reads nearly 1, and the L̄-weighted
 // mean is the middle of the saturated patch, which the cone's spread along
-// the wall and the box's faces skew; L peaks where the rays agree. Over
-// paper 2's worlds (seed 0) this takes the RMS error from 0.04-0.06 m to
-// 0.02-0.05 m (raytrace_plain's from 0.03-0.14 to 0.004-0.11). Off-wall sources (raytrace)
+// the wall and the box's faces skew; L peaks where the rays agree. Off-wall sources (raytrace)
 // follow, at their triangulated position, with probability
 // 1 − exp(−points / min_points) (as L̄, each min_points intersections
 // counting one).

@@ -17,6 +17,8 @@ Status ChangeThresholds::Validate() const {
   for (const auto& [key, v] : {std::pair{"match_radius_m", match_radius_m}, std::pair{"moved_m", moved_m},
                                std::pair{"level_db", level_db}})
     if (!(v >= 0 && std::isfinite(v))) return bad(key, v);
+  if (!(min_confidence >= 0 && min_confidence <= 1))
+    return Status::Error("min_confidence: expected a number in [0, 1], got " + NumberText(min_confidence));
   return OkStatus();
 }
 
@@ -49,13 +51,16 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
     else if (c.level_change_db && std::abs(*c.level_change_db) > thresholds.level_db) c.kind = "level_changed";
     out.push_back(std::move(c));
   }
+  const auto unmatched = [&](const MapSource& s, const char* kind, bool observed) {
+    return s.confidence < thresholds.min_confidence ? "uncertain" : observed ? kind : "unobserved";
+  };
   for (size_t i = 0; i < from.size(); ++i)
     if (!match_of_from[i])
-      out.push_back({observed_by_to(from[i].x, from[i].y) ? "disappeared" : "unobserved", from[i], std::nullopt,
+      out.push_back({unmatched(from[i], "disappeared", observed_by_to(from[i].x, from[i].y)), from[i], std::nullopt,
                      std::nullopt, std::nullopt});
   for (size_t j = 0; j < to.size(); ++j)
     if (!to_used[j])
-      out.push_back({observed_by_from(to[j].x, to[j].y) ? "appeared" : "unobserved", std::nullopt, to[j], std::nullopt,
+      out.push_back({unmatched(to[j], "appeared", observed_by_from(to[j].x, to[j].y)), std::nullopt, to[j], std::nullopt,
                      std::nullopt});
   return out;
 }
@@ -92,6 +97,7 @@ boost::json::object ChangesJson(const std::string& site, const std::string& meth
                       {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
                                                   {"moved_m", thresholds.moved_m},
                                                   {"level_db", thresholds.level_db},
+                                                  {"min_confidence", thresholds.min_confidence},
                                                   {"observed_block_m", observed_block_m}}},
                       {"changes", std::move(a)}};
 }

@@ -10,8 +10,14 @@
 //  - a source of B without a match: "appeared" when A observed its place
 //    (`observed_by_from`), else "unobserved" (A cannot tell: the place is
 //    new to the site, or A passed it out of earshot).
-// So neither kind is reported where only one session looked. Pure; the
-// caller says what each session observed.
+// So neither kind is reported where only one session looked.
+//  - an unmatched source whose confidence is under `min_confidence` is
+//    "uncertain" instead of appeared or disappeared: a calibrated confidence
+//    under 0.5 (the fused answer's, source_fusion.h) says it is more likely
+//    false than there, and its coming and going between sessions is that
+//    doubt, not a change (REST asks 0.5 of the fused answer, 0 of an engine's,
+//    whose confidence is not calibrated).
+// Pure; the caller says what each session observed.
 
 #include <functional>
 #include <optional>
@@ -28,11 +34,12 @@ struct ChangeThresholds {
   double match_radius_m = 1.0;
   double moved_m = 0.3;
   double level_db = 3.0;
+  double min_confidence = 0.0;  // in [0, 1]
   Status Validate() const;
 };
 
 struct SourceChange {
-  std::string kind;  // appeared | disappeared | unobserved | moved | level_changed | unchanged
+  std::string kind;  // appeared | disappeared | unobserved | uncertain | moved | level_changed | unchanged
   std::optional<MapSource> from, to;
   std::optional<double> distance_m, level_change_db;  // for matched pairs (level: to − from)
 };

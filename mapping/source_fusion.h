@@ -44,6 +44,10 @@
 namespace sonomap::mapping {
 
 inline constexpr const char* kFusedMethod = "fused";
+// Changes between sessions call a fused source that comes or goes
+// "uncertain" under this confidence (source_changes.h): more likely false
+// than there.
+inline constexpr double kFusedChangeConfidence = 0.5;
 
 // Candidates this close are one source, metres: the engines' own cluster
 // scale (map_source_json.h, kSameSourceM).

@@ -130,8 +130,12 @@ LateReverberation::LateReverberation(const RoomAcoustics& room, const std::vecto
         std::complex<double> phase = 1;
         std::complex<float>* out = accumulated.data() + m * bins;
         for (size_t b = 0; b < bins; ++b) {
-          out[b] += spectrum[b] * std::complex<float>(phase);
-          phase *= step;
+          // By hand: std::complex's operator* checks for NaNs (__mulsc3).
+          const float pr = static_cast<float>(phase.real()), pi = static_cast<float>(phase.imag());
+          const float sr = spectrum[b].real(), si = spectrum[b].imag();
+          out[b] += std::complex<float>(sr * pr - si * pi, sr * pi + si * pr);
+          phase = std::complex<double>(phase.real() * step.real() - phase.imag() * step.imag(),
+                                       phase.real() * step.imag() + phase.imag() * step.real());
           if ((b & 1023) == 1023) phase /= std::abs(phase);
         }
       }

@@ -452,7 +452,8 @@ RestResponse RestApi::SourcesGeoJson(const RestRequest&, const Captures& capture
 }
 
 RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"method", "from_session", "to_session", "level_db", "moved_m"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"method", "from_session", "to_session", "level_db", "moved_m", "min_confidence"}))
+    return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   const storage::SiteRecord& site = *found.site;
@@ -470,6 +471,11 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
     return Error(400, "level_db: expected a number >= 0, got \"" + query.at("level_db") + "\"");
   if (query.count("moved_m") && (!ParseNumber(query.at("moved_m"), thresholds.moved_m) || thresholds.moved_m < 0))
     return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
+  if (method == mapping::kFusedMethod) thresholds.min_confidence = mapping::kFusedChangeConfidence;
+  if (query.count("min_confidence") &&
+      (!ParseNumber(query.at("min_confidence"), thresholds.min_confidence) || !(thresholds.min_confidence >= 0) ||
+       !(thresholds.min_confidence <= 1)))
+    return Error(400, "min_confidence: expected a number in [0, 1], got \"" + query.at("min_confidence") + "\"");
   std::vector<mapping::MapSource> lists[2];
   std::vector<int64_t> observed[2];  // each session's seen blocks
   {

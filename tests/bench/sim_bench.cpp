@@ -3,7 +3,9 @@
 // faster than real time on one core. Each benchmark simulates `kSeconds` of
 // the run and reports `x_realtime` = simulated seconds / CPU seconds. The
 // variants take one part away at a time to show what dominates, as ratios
-// within one run: no lasers, reflection order 0 and 1, no floor/ceiling;
+// within one run: no lasers, reflection order 0 and 1, no floor/ceiling,
+// no late tail (acoustics.late_reverberation: one response per microphone,
+// as long as the corridor's reverberation, convolved in 2048-sample blocks);
 // and one laser sweep beside a wall of 10 or 20,000 segments.
 //
 //   build/bin/sonomap-bench-sim [--benchmark_filter=...]
@@ -71,6 +73,13 @@ void BM_Corridor3srcNoFloorCeiling(benchmark::State& state) {
   Simulate(state, s);
 }
 
+void BM_Corridor3srcNoLateTail(benchmark::State& state) {
+  Scenario s = Corridor();
+  s.robot.lasers.clear();
+  s.acoustics.late_reverberation = false;
+  Simulate(state, s);
+}
+
 // One laser sweep (1080 rays) from the corridor's start, with one more wall
 // of N short segments along the corridor: the rays walk the obstacle index,
 // so their cost follows what lies along them, not the segment count (before
@@ -96,6 +105,7 @@ BENCHMARK(BM_Corridor3srcFull)->Unit(benchmark::kMillisecond)->UseRealTime()->Mi
 BENCHMARK(BM_Corridor3srcNoLasers)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Corridor3srcOrder)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_Corridor3srcNoFloorCeiling)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_Corridor3srcNoLateTail)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_LaserSweepWallSegments)->Arg(10)->Arg(20000)->Unit(benchmark::kMicrosecond);
 
 }  // namespace

@@ -370,6 +370,7 @@ const kindColour: Record<string, string> = {
   level_changed: "#6a1b9a",
   unchanged: "#455a64",
   unobserved: "#9e9e9e",
+  uncertain: "#bdbdbd",
 };
 
 function sourceIcon(s: Shown, isSelected: boolean, loudestDb: number | undefined): L.DivIcon {

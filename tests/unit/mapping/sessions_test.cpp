@@ -64,6 +64,31 @@ TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
   EXPECT_EQ(bad.Validate().message(), "level_db: expected a finite number >= 0, got -1");
 }
 
+TEST(SourceChangesTest, DoubtfulSourcesThatComeAndGoAreUncertain) {
+  // A weak candidate in each session, where the other had none: with a
+  // minimum confidence they are uncertain, not appeared or disappeared; a
+  // confident one still disappears, and a weak one matched stays matched.
+  const auto everywhere = [](double, double) { return true; };
+  auto weak = [](double x, double conf) {
+    MapSource s = At(x, 0, 40);
+    s.confidence = conf;
+    return s;
+  };
+  ChangeThresholds t;
+  t.min_confidence = 0.5;
+  const auto changes = CompareSources({weak(0, 0.9), weak(5, 0.2), weak(9, 0.3)}, {weak(9.1, 0.9), weak(14, 0.1)}, everywhere,
+                                      everywhere, t);
+  ASSERT_EQ(changes.size(), 4u);
+  EXPECT_EQ(changes[0].kind, "unchanged");  // 9 and 9.1: matched, whatever their confidence
+  EXPECT_EQ(changes[1].kind, "disappeared");
+  EXPECT_EQ(changes[1].from->x, 0);
+  EXPECT_EQ(changes[2].kind, "uncertain");
+  EXPECT_EQ(changes[3].kind, "uncertain");
+  EXPECT_EQ(changes[3].to->x, 14);
+  t.min_confidence = 1.5;
+  EXPECT_EQ(t.Validate().message(), "min_confidence: expected a number in [0, 1], got 1.5");
+}
+
 TEST(MapSourceJsonTest, RoundTripsAndRefusesBadInput) {
   MapSource s = At(1.5, -2.25, 61.5);
   s.direction = DegToRad(30);
