@@ -26,11 +26,18 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
                                          const std::function<bool(double x, double y)>& observed_by_from,
                                          const std::function<bool(double x, double y)>& observed_by_to,
                                          const ChangeThresholds& thresholds) {
+  const auto confident = [&](const MapSource& s) { return s.confidence >= thresholds.min_confidence; };
+  // A doubtful source of `list` within the match radius of `s`.
+  const auto doubtful_near = [&](const std::vector<MapSource>& list, const MapSource& s) {
+    return std::any_of(list.begin(), list.end(), [&](const MapSource& o) {
+      return !confident(o) && std::hypot(o.x - s.x, o.y - s.y) <= thresholds.match_radius_m;
+    });
+  };
   std::vector<std::tuple<double, size_t, size_t>> pairs;
   for (size_t i = 0; i < from.size(); ++i)
     for (size_t j = 0; j < to.size(); ++j) {
       const double d = std::hypot(from[i].x - to[j].x, from[i].y - to[j].y);
-      if (d <= thresholds.match_radius_m) pairs.emplace_back(d, i, j);
+      if (d <= thresholds.match_radius_m && confident(from[i]) && confident(to[j])) pairs.emplace_back(d, i, j);
     }
   std::sort(pairs.begin(), pairs.end());
   std::vector<std::optional<size_t>> match_of_from(from.size());
@@ -51,17 +58,18 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
     else if (c.level_change_db && std::abs(*c.level_change_db) > thresholds.level_db) c.kind = "level_changed";
     out.push_back(std::move(c));
   }
-  const auto unmatched = [&](const MapSource& s, const char* kind, bool observed) {
-    return s.confidence < thresholds.min_confidence ? "uncertain" : observed ? kind : "unobserved";
-  };
   for (size_t i = 0; i < from.size(); ++i)
-    if (!match_of_from[i])
-      out.push_back({unmatched(from[i], "disappeared", observed_by_to(from[i].x, from[i].y)), from[i], std::nullopt,
-                     std::nullopt, std::nullopt});
+    if (!match_of_from[i] && confident(from[i]))
+      out.push_back({doubtful_near(to, from[i])                ? "uncertain"
+                     : observed_by_to(from[i].x, from[i].y) ? "disappeared"
+                                                            : "unobserved",
+                     from[i], std::nullopt, std::nullopt, std::nullopt});
   for (size_t j = 0; j < to.size(); ++j)
-    if (!to_used[j])
-      out.push_back({unmatched(to[j], "appeared", observed_by_from(to[j].x, to[j].y)), std::nullopt, to[j], std::nullopt,
-                     std::nullopt});
+    if (!to_used[j] && confident(to[j]))
+      out.push_back({doubtful_near(from, to[j])              ? "uncertain"
+                     : observed_by_from(to[j].x, to[j].y) ? "appeared"
+                                                          : "unobserved",
+                     std::nullopt, to[j], std::nullopt, std::nullopt});
   return out;
 }
 

@@ -11,12 +11,15 @@
 //    (`observed_by_from`), else "unobserved" (A cannot tell: the place is
 //    new to the site, or A passed it out of earshot).
 // So neither kind is reported where only one session looked.
-//  - an unmatched source whose confidence is under `min_confidence` is
-//    "uncertain" instead of appeared or disappeared: a calibrated confidence
-//    under 0.5 (the fused answer's, source_fusion.h) says it is more likely
-//    false than there, and its coming and going between sessions is that
-//    doubt, not a change (REST asks 0.5 of the fused answer, 0 of an engine's,
-//    whose confidence is not calibrated).
+//  - with `min_confidence`, only the sources each session is confident of
+//    (confidence at least that) are matched and can appear or disappear: a
+//    calibrated confidence under 0.5 (the fused answer's, source_fusion.h)
+//    says a source is more likely false than there, and its coming and
+//    going between sessions is that doubt, not a change. Such a doubtful
+//    source is not listed, but it makes a confident one of the other session
+//    within the match radius "uncertain" instead of appeared or disappeared:
+//    that session heard something there. REST asks 0.5 of the fused answer
+//    and 0 (every source) of an engine's, whose confidence is not calibrated.
 // Pure; the caller says what each session observed.
 
 #include <functional>

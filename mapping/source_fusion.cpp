@@ -104,19 +104,28 @@ bool FreeBetween(const OccupancyGrid& map, double fx, double fy, double tx, doub
 }  // namespace
 
 double SupportConfidence(const std::vector<std::string>& engines) {
-  // Measured on 24 generated worlds (tests/accuracy/generated.py
-  // --first-seed 500000 --worlds 24: 124 fused sources, 33 audible true
-  // ones): the share of fused sources of each support that matched a true
-  // source, (right + 1) / (n + 2). A support seen at least 10 times has its
-  // own entry; the others are pooled by how many engines agree (three and
-  // four pooled: 17 of 17 right).
+  // Measured on 84 generated worlds (tests/accuracy/generated.py
+  // --first-seed 500000 --worlds 24, and --first-seed 600000 --worlds 60:
+  // 441 fused sources): the share of fused sources of each support that
+  // matched a true source, (right + 1) / (n + 2). A support seen at least
+  // 10 times has its own entry; the others are pooled by how many engines
+  // agree (three and four pooled: 65 of 69 right).
   struct Entry {
     const char* support;
     int right, n;
   };
   static constexpr Entry kBySupport[] = {
-      {"raytrace_plain", 8, 67}, {"raytrace+triangulation", 9, 16}, {"intensity+raytrace_plain", 8, 11}};
-  static constexpr Entry kByCount[] = {{"1", 10, 74}, {"2", 22, 33}, {"3", 17, 17}, {"4", 17, 17}};
+      {"raytrace_plain", 44, 241},
+      {"raytrace+triangulation", 31, 54},
+      {"intensity+raytrace+raytrace_plain+triangulation", 27, 30},
+      {"intensity+raytrace_plain", 17, 30},
+      {"intensity+raytrace_plain+triangulation", 21, 21},
+      {"intensity", 5, 20},
+      {"raytrace+raytrace_plain+triangulation", 16, 17},
+      {"raytrace_plain+triangulation", 12, 13},
+      {"triangulation", 4, 11},
+  };
+  static constexpr Entry kByCount[] = {{"1", 53, 273}, {"2", 62, 99}, {"3", 65, 69}, {"4", 65, 69}};
   std::string key;
   for (const auto& e : engines) key += (key.empty() ? "" : "+") + e;
   for (const Entry& e : kBySupport)

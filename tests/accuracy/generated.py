@@ -7,14 +7,19 @@ REST's answers byte for byte), score each engine against the audible true
 sources (scoring.py's rule: greedy nearest within 1 m). The first seed is
 drawn at run time and printed, so any run can be repeated with --first-seed.
 
-Reported per engine, over all worlds and per floor-plan class: recall over
-audible sources, precision (detections matched to any true source, audible
-or not, over all detections),
-position error (median, p90) of the audible ones found, level error (median |dB|) and direction error
-(median, where the source's front sector was observed). Standard library only.
+Reported per engine and for the fused answer (mapping/source_fusion.h),
+over all worlds and per floor-plan class: recall over audible sources,
+precision (detections matched to any true source, audible or not, over all
+detections), position error (median, p90) of the audible ones found, level
+error (median |dB|) and direction error (median, where the source's front
+sector was observed); the fused sources' reliability (how often a source of
+each confidence, and of each support, is right); and with --pairs N, N
+two-session pairs of one world (every source on in the first, one audible
+source gone in the second): whether the fused changes say it disappeared,
+and whether anything appeared. Standard library only.
 
   tests/accuracy/generated.py --build build --worlds 8                 # make test's sample
-  tests/accuracy/generated.py --build build --worlds 40 --out report   # make report's
+  tests/accuracy/generated.py --build build --worlds 40 --pairs 40 --out report   # make report's
   tests/accuracy/generated.py --build build --worlds 3 --first-seed 1234567
 
 It fails (exit 1) when a world cannot be drawn, simulated or mapped, or an

@@ -64,27 +64,30 @@ TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
   EXPECT_EQ(bad.Validate().message(), "level_db: expected a finite number >= 0, got -1");
 }
 
-TEST(SourceChangesTest, DoubtfulSourcesThatComeAndGoAreUncertain) {
-  // A weak candidate in each session, where the other had none: with a
-  // minimum confidence they are uncertain, not appeared or disappeared; a
-  // confident one still disappears, and a weak one matched stays matched.
+TEST(SourceChangesTest, OnlyConfidentSourcesChangeAndDoubtfulOnesMakeThemUncertain) {
+  // With a minimum confidence: the confident source at 0 has gone; the one
+  // at 9 has come where session A heard something doubtful (uncertain); the
+  // confident pair at 20 is unchanged; doubtful ones alone (5, 14) are no
+  // change at all.
   const auto everywhere = [](double, double) { return true; };
-  auto weak = [](double x, double conf) {
+  auto with = [](double x, double conf) {
     MapSource s = At(x, 0, 40);
     s.confidence = conf;
     return s;
   };
   ChangeThresholds t;
   t.min_confidence = 0.5;
-  const auto changes = CompareSources({weak(0, 0.9), weak(5, 0.2), weak(9, 0.3)}, {weak(9.1, 0.9), weak(14, 0.1)}, everywhere,
-                                      everywhere, t);
-  ASSERT_EQ(changes.size(), 4u);
-  EXPECT_EQ(changes[0].kind, "unchanged");  // 9 and 9.1: matched, whatever their confidence
+  const auto changes = CompareSources({with(0, 0.9), with(5, 0.2), with(9, 0.3), with(20, 0.7)},
+                                      {with(9.1, 0.9), with(14, 0.1), with(20.1, 0.6)}, everywhere, everywhere, t);
+  ASSERT_EQ(changes.size(), 3u);
+  EXPECT_EQ(changes[0].kind, "unchanged");
+  EXPECT_EQ(changes[0].from->x, 20);
   EXPECT_EQ(changes[1].kind, "disappeared");
   EXPECT_EQ(changes[1].from->x, 0);
   EXPECT_EQ(changes[2].kind, "uncertain");
-  EXPECT_EQ(changes[3].kind, "uncertain");
-  EXPECT_EQ(changes[3].to->x, 14);
+  EXPECT_EQ(changes[2].to->x, 9.1);
+  // Without one, every source takes part, as before.
+  EXPECT_EQ(CompareSources({with(0, 0.9), with(5, 0.2)}, {with(14, 0.1)}, everywhere, everywhere, ChangeThresholds{}).size(), 3u);
   t.min_confidence = 1.5;
   EXPECT_EQ(t.Validate().message(), "min_confidence: expected a number in [0, 1], got 1.5");
 }
