@@ -27,11 +27,14 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
                                          const std::function<bool(double x, double y)>& observed_by_to,
                                          const ChangeThresholds& thresholds) {
   const auto confident = [&](const MapSource& s) { return s.confidence >= thresholds.min_confidence; };
-  // A doubtful source of `list` within the match radius of `s`.
+  // Whether `s` of one session is a change in the other, `list`: the
+  // probability c (1 - d) reaches min_confidence (the header).
   const auto doubtful_near = [&](const std::vector<MapSource>& list, const MapSource& s) {
-    return std::any_of(list.begin(), list.end(), [&](const MapSource& o) {
-      return !confident(o) && std::hypot(o.x - s.x, o.y - s.y) <= thresholds.match_radius_m;
-    });
+    if (thresholds.min_confidence <= 0) return false;
+    double doubt = 0;
+    for (const MapSource& o : list)
+      if (!confident(o) && std::hypot(o.x - s.x, o.y - s.y) <= thresholds.match_radius_m) doubt = std::max(doubt, o.confidence);
+    return std::clamp(s.confidence, 0.0, 1.0) * (1 - std::clamp(doubt, 0.0, 1.0)) < thresholds.min_confidence;
   };
   std::vector<std::tuple<double, size_t, size_t>> pairs;
   for (size_t i = 0; i < from.size(); ++i)

@@ -16,10 +16,14 @@
 //    calibrated confidence under 0.5 (the fused answer's, source_fusion.h)
 //    says a source is more likely false than there, and its coming and
 //    going between sessions is that doubt, not a change. Such a doubtful
-//    source is not listed, but it makes a confident one of the other session
-//    within the match radius "uncertain" instead of appeared or disappeared:
-//    that session heard something there. REST asks 0.5 of the fused answer
-//    and 0 (every source) of an engine's, whose confidence is not calibrated.
+//    source is not listed, but it weighs against a change of the other
+//    session's within the match radius: with confidences as probabilities,
+//    a confident source c of one session is new (or gone) in the other with
+//    probability c (1 - d), d the highest confidence of the other's doubtful
+//    sources near it (0 when none). Under `min_confidence` that is
+//    "uncertain" instead of appeared or disappeared. REST asks 0.5 of the
+//    fused answer and 0 (every source, no doubt) of an engine's, whose
+//    confidence is not calibrated.
 // Pure; the caller says what each session observed.
 
 #include <functional>

@@ -66,9 +66,10 @@ TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
 
 TEST(SourceChangesTest, OnlyConfidentSourcesChangeAndDoubtfulOnesMakeThemUncertain) {
   // With a minimum confidence: the confident source at 0 has gone; the one
-  // at 9 has come where session A heard something doubtful (uncertain); the
-  // confident pair at 20 is unchanged; doubtful ones alone (5, 14) are no
-  // change at all.
+  // at 9.1 has come where session A heard something doubtful (0.9 x 0.7 =
+  // 0.63: it has appeared), the one at 30 where A's doubt was greater
+  // (0.6 x 0.6 = 0.36: uncertain); the confident pair at 20 is unchanged;
+  // doubtful ones alone (5, 14) are no change at all.
   const auto everywhere = [](double, double) { return true; };
   auto with = [](double x, double conf) {
     MapSource s = At(x, 0, 40);
@@ -77,15 +78,17 @@ TEST(SourceChangesTest, OnlyConfidentSourcesChangeAndDoubtfulOnesMakeThemUncerta
   };
   ChangeThresholds t;
   t.min_confidence = 0.5;
-  const auto changes = CompareSources({with(0, 0.9), with(5, 0.2), with(9, 0.3), with(20, 0.7)},
-                                      {with(9.1, 0.9), with(14, 0.1), with(20.1, 0.6)}, everywhere, everywhere, t);
-  ASSERT_EQ(changes.size(), 3u);
+  const auto changes = CompareSources({with(0, 0.9), with(5, 0.2), with(9, 0.3), with(20, 0.7), with(30, 0.4)},
+                                      {with(9.1, 0.9), with(14, 0.1), with(20.1, 0.6), with(30.2, 0.6)}, everywhere, everywhere, t);
+  ASSERT_EQ(changes.size(), 4u);
   EXPECT_EQ(changes[0].kind, "unchanged");
   EXPECT_EQ(changes[0].from->x, 20);
   EXPECT_EQ(changes[1].kind, "disappeared");
   EXPECT_EQ(changes[1].from->x, 0);
-  EXPECT_EQ(changes[2].kind, "uncertain");
+  EXPECT_EQ(changes[2].kind, "appeared");
   EXPECT_EQ(changes[2].to->x, 9.1);
+  EXPECT_EQ(changes[3].kind, "uncertain");
+  EXPECT_EQ(changes[3].to->x, 30.2);
   // Without one, every source takes part, as before.
   EXPECT_EQ(CompareSources({with(0, 0.9), with(5, 0.2)}, {with(14, 0.1)}, everywhere, everywhere, ChangeThresholds{}).size(), 3u);
   t.min_confidence = 1.5;
