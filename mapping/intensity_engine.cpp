@@ -552,16 +552,26 @@ std::optional<double> IntensityEngine::MaxLevel(CellKey key, std::optional<int64
 }
 
 void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, ChangeSet& seen) const {
+  // The open floor too, a change block apart along rays a block apart at
+  // d_max: a source standing there in the open would have been heard.
+  const double block_m = SeenBlockCells(resolution_) * resolution_;
+  const double ray_step = block_m / params_.d_max_m;
   for (const sensor::LaserScan& laser : frame.lasers) {
     const Pose2 mounting = frame.pose * laser.mounting;  // the laser in the world
+    double last_open = -std::numeric_limits<double>::infinity();
     for (size_t i = 0; i < laser.ranges.size(); ++i) {
       const double r = laser.ranges[i];
-      if (!std::isfinite(r)) continue;
       const double a = mounting.theta + laser.angle_min + laser.angle_increment * static_cast<double>(i);
-      const Eigen::Vector2d hit = mounting.translation() + r * Eigen::Vector2d(std::cos(a), std::sin(a));
-      const double rho = (hit - frame.pose.translation()).norm();
-      if (rho < params_.d_min_m || rho > params_.d_max_m) continue;
-      seen.Touch(KeyOf(hit));
+      const Eigen::Vector2d direction(std::cos(a), std::sin(a));
+      if (std::isfinite(r)) {
+        const Eigen::Vector2d hit = mounting.translation() + r * direction;
+        const double rho = (hit - frame.pose.translation()).norm();
+        if (rho >= params_.d_min_m && rho <= params_.d_max_m) seen.Touch(KeyOf(hit));
+      }
+      if (a - last_open < ray_step) continue;
+      last_open = a;
+      const double reach = std::min(std::isfinite(r) ? r : params_.d_max_m, params_.d_max_m);  // no return: open to d_max
+      for (double s = params_.d_min_m; s < reach; s += block_m) seen.Touch(KeyOf(mounting.translation() + s * direction));
     }
   }
 }

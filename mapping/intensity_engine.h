@@ -218,8 +218,10 @@ class IntensityEngine : public MappingEngine {
   std::vector<IntensitySource> Sources(std::optional<int64_t> session = std::nullopt) const;
   std::vector<MapSource> MapSources() const override;
   std::vector<MapSource> SessionSources(int64_t session_id) const override;
-  // The laser's hits within [d_min, d_max] of the robot: the surfaces it
-  // would have heard from.
+  // The laser's hits within [d_min, d_max] of the robot (the surfaces it
+  // would have heard from), and the open floor the rays crossed within
+  // d_max (a source standing there would have been heard too), sampled a
+  // change block (cell_key.h, SeenBlock) apart.
   void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const override;
   const IntensityParameters& parameters() const { return params_; }
   size_t observed_cells() const { return cells_.size(); }

@@ -194,25 +194,25 @@ def main():
     args = parser.parse_args()
     agent = os.path.join(args.build, "bin", "sonomap-agent")
     first = args.first_seed if args.first_seed is not None else random.SystemRandom().randrange(0, 10**9)
-    seeds = list(range(first, first + args.worlds))
-    print("generated worlds: seeds %d..%d (repeat with --first-seed %d --worlds %d)" % (seeds[0], seeds[-1], first, args.worlds),
-          flush=True)
+    seeds = list(range(first, first + max(args.worlds, args.pairs)))  # the pairs' worlds are the first ones
+    print("generated worlds: seeds %d..%d (repeat with --first-seed %d --worlds %d --pairs %d)" % (
+        seeds[0], seeds[-1], first, args.worlds, args.pairs), flush=True)
     failures = []
     results = []
     with tempfile.TemporaryDirectory(prefix="sonomap-generated-") as tmp:
         with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            futures = {pool.submit(one_world, agent, seed, tmp): seed for seed in seeds}
+            futures = {pool.submit(one_world, agent, seed, tmp): seed for seed in seeds[:args.worlds]}
             for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
                 seed = futures[future]
                 try:
                     r = future.result()
                     results.append(r)
                     print("[%d/%d] seed %d: %s, %d sources (%d audible): %s" % (
-                        done, len(seeds), seed, r["name"], r["sources"], r["audible"],
+                        done, args.worlds, seed, r["name"], r["sources"], r["audible"],
                         ", ".join("%s %d/%d" % (e, r["engines"][e]["detected"], r["audible"]) for e in ENGINES)), flush=True)
                 except Exception as e:  # noqa: BLE001 -- reported, then the run fails
                     failures.append("seed %d: %s" % (seed, e))
-                    print("[%d/%d] seed %d: FAILED: %s" % (done, len(seeds), seed, e), flush=True)
+                    print("[%d/%d] seed %d: FAILED: %s" % (done, args.worlds, seed, e), flush=True)
     results.sort(key=lambda r: r["seed"])
     text = table(results) + "\n\n" + reliability(results) if results else "(no world ran)"
     pairs = []

@@ -374,15 +374,20 @@ TEST(IntensityEngineTest, ASessionsSourcesAndWhatItSaw) {
   }
   EXPECT_TRUE(engine->SessionSources(2).empty());
   EXPECT_FALSE(engine->MapSources().empty());  // the site's map keeps what was last heard
-  // What a frame saw: the wall within [d_min, d_max] of the robot, its cells only.
+  // What a frame saw: the wall within [d_min, d_max] of the robot, and the
+  // open floor in front of it, nothing behind it or beyond d_max.
   ChangeSet seen;
   engine->SeenCells({1, "r1", nullptr}, FrameAt(1, 0), seen);
   ASSERT_FALSE(seen.empty());
+  int wall = 0, open = 0;
   for (const CellKey& key : seen.keys()) {
-    EXPECT_TRUE(key.x == 79 || key.x == 80) << key.x;  // the wall's face, x = 3 (a float range lands either side)
-    const double y = -4.0 + 0.05 * (key.y + 0.5);
-    EXPECT_LE(std::hypot(3.0, y), 6.0 + 0.05);
+    EXPECT_LE(key.x, 80) << key.x;  // the wall's face is at x = 3 (a float range lands either side)
+    (key.x >= 79 ? wall : open) += 1;
+    const double x = -1.0 + 0.05 * (key.x + 0.5), y = -4.0 + 0.05 * (key.y + 0.5);
+    EXPECT_LE(std::hypot(x, y), 6.0 + 0.1);
   }
+  EXPECT_GT(wall, 0);
+  EXPECT_GT(open, 0);
 }
 
 TEST(IntensityEngineTest, LayersOnThePriorMapsCells) {
