@@ -71,18 +71,25 @@ class SessionsTest(unittest.TestCase):
             harness.run_agent(BUILD, server, harness.scenario_path("corridor-2src"), "plant", "r1", self.path("s2"),
                               extra=["--map", site_map])
             first, second = self.session_ids(server, "plant")
-            answer = server.get_json(f"/api/v1/sites/plant/changes?from_session={first}&to_session={second}")
+            # Paper 1's engine on paper 1's corridor. (The fused answer's
+            # confidence, measured on generated worlds where the intensity
+            # engine alone is right a quarter of the time, calls these
+            # intensity-only sources doubtful, so its changes hold none of
+            # them; it must not invent any either.)
+            fused = server.get_json(f"/api/v1/sites/plant/changes?from_session={first}&to_session={second}")
+            self.assertFalse([c for c in fused["changes"] if c["kind"] == "appeared"], fused)
+            answer = server.get_json(f"/api/v1/sites/plant/changes?method=intensity&from_session={first}&to_session={second}")
             kinds = changes_by_truth(answer["changes"], scenario("corridor-3src")["sources"])
             self.assertEqual(kinds, {"S1": "unchanged", "S2": "disappeared", "S3": "unchanged"}, answer)
             # What each session heard: the three sources, then S1 and S3 and
             # nothing where S2 was; the live map keeps S2 as last heard in the
             # first session.
             truth = {t["id"]: t["position"] for t in scenario("corridor-3src")["sources"]}
-            heard = [server.get_json(f"/api/v1/sites/plant/sources?session={s}") for s in (first, second)]
+            heard = [server.get_json(f"/api/v1/sites/plant/sources?method=intensity&session={s}") for s in (first, second)]
             self.assertEqual([sorted(k for k, p in truth.items() if any(near(x, p) for x in h[:3])) for h in heard],
                              [["S1", "S2", "S3"], ["S1", "S3"]], heard)
             self.assertFalse(any(near(x, truth["S2"], 1.0) for x in heard[1]), heard[1])
-            live = server.get_json("/api/v1/sites/plant/sources")
+            live = server.get_json("/api/v1/sites/plant/sources?method=intensity")
             s2 = [s for s in live if near(s, truth["S2"])]
             self.assertEqual([(s["first_session"], s["last_session"]) for s in s2], [(first, first)])
             # The renders and the grids of the same map.
