@@ -182,6 +182,26 @@ def reliability(results):
     return "\n".join(lines)
 
 
+def run_all(job, agent, seeds, jobs, label, failures, describe):
+    """job(agent, seed, folder) for every seed, `jobs` at a time, each result
+    printed as it ends (describe(result)); a failure is printed and added to
+    `failures`. The results, by seed."""
+    results = []
+    with tempfile.TemporaryDirectory(prefix="sonomap-generated-") as tmp:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(job, agent, seed, tmp): seed for seed in seeds}
+            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                seed = futures[future]
+                try:
+                    r = future.result()
+                    results.append(r)
+                    print("[%s%d/%d] seed %d: %s" % (label, done, len(seeds), seed, describe(r)), flush=True)
+                except Exception as e:  # noqa: BLE001 -- reported, then the run fails
+                    failures.append("%sseed %d: %s" % (label, seed, e))
+                    print("[%s%d/%d] seed %d: FAILED: %s" % (label, done, len(seeds), seed, e), flush=True)
+    return sorted(results, key=lambda r: r["seed"])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--build", default="build")
@@ -198,38 +218,14 @@ def main():
     print("generated worlds: seeds %d..%d (repeat with --first-seed %d --worlds %d --pairs %d)" % (
         seeds[0], seeds[-1], first, args.worlds, args.pairs), flush=True)
     failures = []
-    results = []
-    with tempfile.TemporaryDirectory(prefix="sonomap-generated-") as tmp:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            futures = {pool.submit(one_world, agent, seed, tmp): seed for seed in seeds[:args.worlds]}
-            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                seed = futures[future]
-                try:
-                    r = future.result()
-                    results.append(r)
-                    print("[%d/%d] seed %d: %s, %d sources (%d audible): %s" % (
-                        done, args.worlds, seed, r["name"], r["sources"], r["audible"],
-                        ", ".join("%s %d/%d" % (e, r["engines"][e]["detected"], r["audible"]) for e in ENGINES)), flush=True)
-                except Exception as e:  # noqa: BLE001 -- reported, then the run fails
-                    failures.append("seed %d: %s" % (seed, e))
-                    print("[%d/%d] seed %d: FAILED: %s" % (done, args.worlds, seed, e), flush=True)
-    results.sort(key=lambda r: r["seed"])
+    results = run_all(one_world, agent, seeds[:args.worlds], args.jobs, "", failures, lambda r: "%s, %d sources (%d audible): %s" % (
+        r["name"], r["sources"], r["audible"],
+        ", ".join("%s %d/%d" % (e, r["engines"][e]["detected"], r["audible"]) for e in ENGINES)))
     text = table(results) + "\n\n" + reliability(results) if results else "(no world ran)"
     pairs = []
     if args.pairs:
-        with tempfile.TemporaryDirectory(prefix="sonomap-pairs-") as tmp:
-            with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-                futures = {pool.submit(one_pair, agent, seed, tmp): seed for seed in seeds[:args.pairs]}
-                for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                    seed = futures[future]
-                    try:
-                        r = future.result()
-                        if r["pair"]:
-                            pairs.append(r)
-                        print("[pair %d/%d] seed %d: %s" % (done, args.pairs, seed, r["pair"]), flush=True)
-                    except Exception as e:  # noqa: BLE001 -- reported, then the run fails
-                        failures.append("pair seed %d: %s" % (seed, e))
-                        print("[pair %d/%d] seed %d: FAILED: %s" % (done, args.pairs, seed, e), flush=True)
+        pairs = [r for r in run_all(one_pair, agent, seeds[:args.pairs], args.jobs, "pair ", failures, lambda r: str(r["pair"]))
+                 if r["pair"]]
         right = [p for p in pairs if p["pair"]["reported_gone"] and p["pair"]["appeared"] == 0]
         text += ("\n\nTwo sessions, one source switched off between (fused changes): %d pairs; the source reported "
                  "disappeared in %d, something appeared in %d; both right in %d (%s)." % (
