@@ -21,6 +21,11 @@ double RoomAcoustics::Rt60Eyring() const {
   return 0.161 * volume_m3 / (-surface_m2 * std::log(1 - a));
 }
 
+double RoomAcoustics::DecayRate(double speed_of_sound) const {
+  const double a = std::clamp(mean_absorption(), 0.0, 1.0);
+  return a < 1 ? -speed_of_sound * surface_m2 * std::log1p(-a) / (4 * volume_m3) : 0;
+}
+
 std::optional<RoomAcoustics> EstimateRoom(const Scenario& scenario, const World& world) {
   if (!scenario.acoustics.floor_ceiling) return std::nullopt;
   const FloorCeiling& fc = *scenario.acoustics.floor_ceiling;
@@ -67,8 +72,7 @@ double LateReverberation::SourceGain(double ref_distance, const Directivity& dir
 }
 
 size_t LateReverberation::ResponseTaps(const RoomAcoustics& room, double fs, double speed_of_sound, int image_order) {
-  const double a = std::clamp(room.mean_absorption(), 0.0, 1.0);
-  const double decay_rate = a < 1 ? -speed_of_sound * room.surface_m2 * std::log1p(-a) / (4 * room.volume_m3) : 0;
+  const double decay_rate = room.DecayRate(speed_of_sound);
   const double reflection_rate = speed_of_sound / room.mean_free_path_m();
   const double cut_s = std::min(4.0, decay_rate > 0 ? std::log(1e7) / decay_rate + (image_order + 1) / reflection_rate : 4.0);
   return static_cast<size_t>(std::ceil(cut_s * fs));
@@ -78,7 +82,7 @@ LateReverberation::LateReverberation(const RoomAcoustics& room, const std::vecto
                                      double fs, double speed_of_sound, int image_order, uint64_t seed)
     : mics_(microphones.size()) {
   const double c = speed_of_sound, a = std::clamp(room.mean_absorption(), 0.0, 1.0);
-  const double decay_rate = a < 1 ? -c * room.surface_m2 * std::log1p(-a) / (4 * room.volume_m3) : 0;  // 1 / tau
+  const double decay_rate = room.DecayRate(c);  // 1 / tau
   rt60_s_ = decay_rate > 0 ? std::log(1e6) / decay_rate : std::numeric_limits<double>::infinity();
   const double reflection_rate = c / room.mean_free_path_m();  // reflections per second along a path
   const double density = c * (1 - a) / room.volume_m3;          // e(t) / (rho c W) at t = 0, 1 / (m² s)

@@ -56,6 +56,9 @@ struct RoomAcoustics {
   double mean_free_path_m() const { return 4 * volume_m3 / surface_m2; }
   double Rt60Sabine() const { return 0.161 * volume_m3 / absorption_area_m2; }
   double Rt60Eyring() const;  // +0 when nothing reflects
+  // Eyring's decay rate of the energy, 1 / tau = -c S ln(1 - a) / (4 V), 1/s;
+  // 0 when nothing absorbs.
+  double DecayRate(double speed_of_sound) const;
 };
 
 // None when the world has no floor and ceiling (an open-topped world has no
