@@ -41,8 +41,14 @@ import tempfile
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import scoring  # noqa: E402
 
-ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation", "fused"]
+ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation", "fused", "fused_candidates"]
+# Each row's list in `sonomap-agent sources --out`: fused is the site's answer
+# (the sources of confidence kFusedConfidence and more), fused_candidates
+# every fused source, the doubtful too (REST's ?min_confidence=0).
+FILES = {e: e + ".sources.json" for e in ENGINES}
+FILES["fused_candidates"] = "fused.candidates.json"
 CONFIDENCE_BINS = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0001]
+NEAR_WALL_M = 0.5  # the "within 0.5 m of a wall": the three-layer engine's own bar
 
 
 def run(cmd):
@@ -65,7 +71,7 @@ def one_world(agent, seed, tmp):
     result = {"seed": seed, "name": scenario["name"], "class": scenario["name"].split("-")[1],
               "sources": len(scenario["sources"]), "audible": len(truth), "engines": {}}
     for engine in ENGINES:
-        with open(os.path.join(out, engine + ".sources.json")) as f:
+        with open(os.path.join(out, FILES[engine])) as f:
             detections = json.load(f)
         if not isinstance(detections, list) or any("x" not in d or "y" not in d for d in detections):
             raise RuntimeError("seed %d: %s's answer is not a list of sources" % (seed, engine))
@@ -73,7 +79,9 @@ def one_world(agent, seed, tmp):
         # inaudible one heard after all is not a false source).
         everyone = scoring.match(detections, scenario["sources"])
         result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=len(everyone))
-        if engine == "fused":
+        for row, t in zip(result["engines"][engine]["sources"], truth):
+            row["near_wall"] = scoring.wall_distance_m(scenario, t["position"]) <= NEAR_WALL_M
+        if engine == "fused_candidates":
             # Each fused source: its confidence, its support, and whether it is right.
             hit = {i for i, _, _ in everyone}
             result["fused"] = [{"confidence": d["confidence"], "engines": d.get("engines", []), "right": i in hit}
@@ -129,6 +137,7 @@ def summarise(results, engine):
     found = sum(r["engines"][engine]["detected"] for r in results)
     reported = sum(r["engines"][engine]["reported"] for r in results)
     right = sum(r["engines"][engine]["right"] for r in results)
+    near = [s for r in results for s in r["engines"][engine]["sources"] if s.get("near_wall")]
     rows = [s for r in results for s in r["engines"][engine]["sources"] if s["detected"]]
     errors = [s["error_m"] for s in rows]
     levels = [abs(s["level_error_db"]) for s in rows if "level_error_db" in s]
@@ -136,6 +145,8 @@ def summarise(results, engine):
     return {
         "audible": truth, "found": found, "reported": reported,
         "recall": found / truth if truth else None,
+        "near_wall": len(near), "near_wall_found": sum(s["detected"] for s in near),
+        "near_wall_recall": sum(s["detected"] for s in near) / len(near) if near else None,
         "precision": right / reported if reported else None,
         "median_error_m": percentile(errors, 0.5), "p90_error_m": percentile(errors, 0.9),
         "median_level_error_db": percentile(levels, 0.5),
@@ -148,15 +159,16 @@ def fmt(v, pattern):
 
 
 def table(results):
-    lines = ["| engine | class | worlds | recall (audible) | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| engine | class | worlds | recall (audible) | within %.1f m of a wall | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) |" % NEAR_WALL_M,
+             "|---|---|---|---|---|---|---|---|---|"]
     classes = sorted({r["class"] for r in results})
     for engine in ENGINES:
         for cls in ["all"] + classes:
             chosen = [r for r in results if cls == "all" or r["class"] == cls]
             s = summarise(chosen, engine)
-            lines.append("| %s | %s | %d | %s (%d/%d) | %s (%d reported) | %s / %s | %s | %s (%d) |" % (
+            lines.append("| %s | %s | %d | %s (%d/%d) | %s (%d/%d) | %s (%d reported) | %s / %s | %s | %s (%d) |" % (
                 engine, cls, len(chosen), fmt(s["recall"], "%.2f"), s["found"], s["audible"],
+                fmt(s["near_wall_recall"], "%.2f"), s["near_wall_found"], s["near_wall"],
                 fmt(s["precision"], "%.2f"), s["reported"], fmt(s["median_error_m"], "%.2f"), fmt(s["p90_error_m"], "%.2f"),
                 fmt(s["median_level_error_db"], "%.1f"), fmt(s["median_direction_error_deg"], "%.0f"), s["directions"]))
     return "\n".join(lines)

@@ -42,6 +42,27 @@ def sector_observed(detection, direction_deg):
     return None
 
 
+def segment_distance(p, a, b):
+    """The distance from point p to the segment a-b (2-D)."""
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    length2 = ax * ax + ay * ay
+    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / length2))
+    return math.hypot(p[0] - a[0] - t * ax, p[1] - a[1] - t * ay)
+
+
+def wall_distance_m(scenario, position):
+    """The distance from a point to the nearest wall's surface (its centre
+    line less half its thickness), over every wall of the world, boxes
+    included; infinity in a world without walls."""
+    best = math.inf
+    for wall in scenario.get("world", {}).get("walls", []):
+        points = wall["points"]
+        pairs = list(zip(points, points[1:])) + ([(points[-1], points[0])] if wall.get("closed") else [])
+        for a, b in pairs:
+            best = min(best, max(0.0, segment_distance(position, a, b) - 0.5 * wall.get("thickness", 0.0)))
+    return best
+
+
 def match(detections, truth):
     """Greedy matching: list of (detection index, truth index, distance)."""
     pairs = sorted((math.hypot(d["x"] - t["position"][0], d["y"] - t["position"][1]), i, j)
