@@ -5,6 +5,8 @@
 #include <cstring>
 #include <numeric>
 
+#include <Eigen/Eigenvalues>
+
 #include "common/json_reader.h"
 #include "common/pose2.h"
 #include "mapping/byte_io.h"
@@ -160,9 +162,12 @@ RayRejection RaytraceEngine::LayerOne(size_t index) const {
     while (parent[i] != i) i = parent[i] = parent[parent[i]];
     return i;
   };
-  // Linked: 8-neighbours, or the hits of neighbouring sub-rays with occupied
+  // Linked: 8-neighbours; the hits of neighbouring sub-rays with occupied
   // cells all the way between them (at a grazing angle the sub-rays' hits
-  // on one wall lie cells apart).
+  // on one wall lie cells apart); or the hits of neighbouring sub-rays less
+  // than Δ_min apart in range (a machine's body and the wall close behind
+  // it: a source there is on one or the other, closer than the map tells
+  // sources apart, and nothing it could hide lies between).
   for (size_t i = 0; i < n; ++i)
     for (size_t j = i + 1; j < n; ++j)
       if (std::abs(cone.cells[i].key.x - cone.cells[j].key.x) <= 1 && std::abs(cone.cells[i].key.y - cone.cells[j].key.y) <= 1)
@@ -175,7 +180,9 @@ RayRejection RaytraceEngine::LayerOne(size_t index) const {
       continue;
     }
     if (previous >= 0 && previous != c && find(static_cast<size_t>(previous)) != find(static_cast<size_t>(c)) &&
-        tracer_.OccupiedBetween(cone.cells[static_cast<size_t>(previous)].key, cone.cells[static_cast<size_t>(c)].key))
+        (std::abs(cone.subray_range[static_cast<size_t>(s)] - cone.subray_range[static_cast<size_t>(s) - 1]) <
+             params_.delta_min_m ||
+         tracer_.OccupiedBetween(cone.cells[static_cast<size_t>(previous)].key, cone.cells[static_cast<size_t>(c)].key)))
       parent[find(static_cast<size_t>(previous))] = find(static_cast<size_t>(c));
     previous = c;
   }
@@ -183,14 +190,26 @@ RayRejection RaytraceEngine::LayerOne(size_t index) const {
   for (size_t i = 0; i < n; ++i) subrays[find(i)] += cone.cells[i].subrays;
   const int widest = *std::max_element(subrays.begin(), subrays.end());
   if (static_cast<double>(widest) / cone.subray_count < params_.epsilon1) return RayRejection::kWallOcclusion;
-  // CASE 2: the spread of the cone's cells.
+  // CASE 2: how far the cone's cells spread beyond the footprint the cone
+  // itself must have. A wall across the ray at range r holds the cone on
+  // r·tan δψ either side: a spread (standard deviation) of r·tan δψ / √3.
+  // The paper's ε2 is for a robot a wall's width from the wall, where that
+  // is nothing; taken as it is, it rejects every ray at a wall facing the
+  // robot from beyond 1.5 m. Measured beyond the footprint, it rejects what
+  // the paper meant: a cone running along a wall beside the robot (at 2 m,
+  // any wall seen at more than about 55° of incidence).
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
   for (const ConeCell& c : cone.cells) mean += c.centre;
   mean /= static_cast<double>(n);
   double variance = 0;
   for (const ConeCell& c : cone.cells) variance += (c.centre - mean).squaredNorm();
   variance /= static_cast<double>(n);
-  if (std::sqrt(variance) > params_.epsilon2_m) return RayRejection::kNearWall;
+  double range_sum = 0;
+  int ranged = 0;
+  for (const double r : cone.subray_range)
+    if (std::isfinite(r)) range_sum += r, ++ranged;
+  const double footprint = ranged ? range_sum / ranged * std::tan(DegToRad(params_.delta_psi_deg)) / std::sqrt(3.0) : 0;
+  if (std::sqrt(variance) - footprint > params_.epsilon2_m) return RayRejection::kNearWall;
   // CASE 3: the part of the cone not explained as the image of a louder ray
   // of this scan in the surface it hits.
   const double delta = DegToRad(params_.delta_psi_deg);
@@ -364,8 +383,40 @@ double RaytraceEngine::Alpha(const std::unordered_map<CellKey, RayCell, CellKeyH
   return top > 0 ? -std::log(1.0 - params_.calibrated_top_probability) / top : params_.alpha_s;
 }
 
+bool RaytraceEngine::OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id) const {
+  // The accepted rays that reach the cluster: aimed within δψ of it, and
+  // not stopped by a wall more than Δ_min before it.
+  const double delta = DegToRad(params_.delta_psi_deg);
+  Eigen::Matrix2d a = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d b = Eigen::Vector2d::Zero();
+  size_t count = 0;
+  for (const AudioRay& ray : log_.rays()) {
+    if (ray.rejection != RayRejection::kAccepted || (session_id && ray.session_id != *session_id)) continue;
+    const double range = (centre - ray.origin()).norm();
+    if (range > params_.r_max_m + params_.delta_min_m || ray.hit_range < range - params_.delta_min_m ||
+        !PointsAt(ray, centre, delta))
+      continue;
+    const Eigen::Vector2d u = ray.Direction();
+    const Eigen::Matrix2d across = Eigen::Matrix2d::Identity() - u * u.transpose();
+    a += across;
+    b += across * ray.origin();
+    ++count;
+  }
+  if (count < static_cast<size_t>(params_.triangulation.min_points)) return false;
+  // Directions spread at least min_crossing_deg: the smaller eigenvalue of
+  // mean(I − u uᵀ) is sin²(γ/2) for two rays γ apart.
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(a / static_cast<double>(count));
+  const double half = 0.5 * DegToRad(params_.triangulation.min_crossing_deg);
+  if (eigen.eigenvalues()(0) < std::sin(half) * std::sin(half)) return false;
+  // Their least-squares meeting point (paper 2's triangulation, of these
+  // rays alone) on the cluster: an image behind the wall draws rays that
+  // meet behind it.
+  return (a.ldlt().solve(b) - centre).norm() <= params_.delta_min_m;
+}
+
 std::vector<MapSource> RaytraceEngine::Cluster(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells,
-                                               bool with_off_wall, bool all_clusters) const {
+                                               bool with_off_wall, bool all_clusters,
+                                               std::optional<int64_t> session_id) const {
   std::vector<std::pair<CellKey, double>> hot;
   const double alpha = Alpha(cells);
   for (const auto& [key, cell] : cells) {
@@ -393,6 +444,10 @@ std::vector<MapSource> RaytraceEngine::Cluster(const std::unordered_map<CellKey,
       }
       if (best < clusters.size()) confirmed[best] = 1;
     }
+  if (kind_ == Kind::kThreeLayer && !all_clusters)
+    for (size_t i = 0; i < clusters.size(); ++i)
+      if (!confirmed[i] && clusters[i].max_weight >= params_.source_probability)
+        confirmed[i] = OwnRaysMeetAt(clusters[i].centre, session_id) ? 1 : 0;
   // With position_weight likelihood, a source stands at the mean of its
   // cluster's cells weighted by L (the accumulated likelihood), not L̄.
   std::vector<Eigen::Vector2d> placed(clusters.size());
@@ -446,7 +501,7 @@ std::vector<MapSource> RaytraceEngine::SessionSources(int64_t session_id) const 
   std::unordered_map<CellKey, RayCell, CellKeyHash> cells;
   for (const AudioRay& ray : log_.rays())
     if (ray.session_id == session_id && ray.rejection == RayRejection::kAccepted) AccumulateInto(ray, cells);
-  return Cluster(cells, kind_ == Kind::kThreeLayer);
+  return Cluster(cells, kind_ == Kind::kThreeLayer, false, session_id);
 }
 
 std::vector<MapRay> RaytraceEngine::Rays(std::optional<int64_t> session_id) const { return log_.ToMapRays(session_id); }

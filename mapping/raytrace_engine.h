@@ -16,10 +16,15 @@
 //
 // The three layers (raytrace only), each rejection kept with the ray:
 //  1. Every frame: CASE 1 (wall occlusion): G(f)'s cells split into
-//     8-connected sets; the ray is rejected when no set takes ε1 of the
-//     cone's sub-rays (a cone that ends on nothing within r_max covers
-//     nothing). CASE 2 (near a wall): rejected when
-//     sqrt(var X + var Y) over G(f)'s cells exceeds ε2. CASE 3
+//     connected sets (8-neighbours, or neighbouring sub-rays' hits on one
+//     surface or less than Δ_min apart in range: a machine and the wall
+//     just behind it are one obstruction); the ray is rejected when no set
+//     takes ε1 of the cone's sub-rays (a cone that ends on nothing within
+//     r_max covers nothing). CASE 2 (near a wall): rejected when
+//     sqrt(var X + var Y) over G(f)'s cells exceeds ε2 beyond the spread
+//     the cone must have at its range r, r·tan δψ / √3 (a wall across the
+//     ray): the paper's rule for a cone running along a wall, which taken
+//     alone rejects every ray at a wall source from beyond 1.5 m. CASE 3
 //     (reflection, the image model; NOTES.md leaves the rule to us): each
 //     sub-ray's hit is mirrored about the surface there (its normal from
 //     the occupied cells around it) and traced on to its first occupied
@@ -52,10 +57,18 @@
 // L̄ ≥ `cell_probability`, weights L̄, at most N_max clusters Δ_min apart; a
 // cluster whose most probable cell reaches `source_probability` is a
 // source, at its weighted centre, on the wall. With the layers, only a
-// cluster that an on-wall triangulated source (layer 2's last run) lies
-// within Δ_min of: layer 2 takes the sources from triangulation, ray
-// tracing places the on-wall ones (paper 2, Sect. II-B.2), and what no
-// triangulation confirms is the stray hits of reflections and DoA errors.
+// cluster that triangulation confirms (paper 2, Sect. II-B.2: layer 2 takes
+// the sources from triangulation, ray tracing places the on-wall ones; what
+// nothing triangulates is the stray hits of reflections and DoA errors):
+// an on-wall triangulated source of layer 2's last run lies within Δ_min
+// of it, or its own rays triangulate it. Layer 2's clusters need rays
+// within inlier_deg (5°) of one point, which the wide DoA errors of a
+// small array or a wall's reflections deny most wall sources; the rays
+// that reach a cluster (accepted, aimed within δψ of its centre, not
+// stopped by a wall Δ_min before it), at least min_points of them from
+// directions at least min_crossing_deg apart, confirm it when their
+// least-squares point lies within Δ_min of it (an image behind the wall
+// draws rays that meet behind it).
 // A source stands at the mean of its cluster's cells weighted by L
 // (`position_weight` likelihood), not by the k-means weights L̄: with α_s
 // calibrated, every cell near a source reads nearly 1, and the L̄-weighted
@@ -173,7 +186,11 @@ class RaytraceEngine : public MappingEngine {
   void LayerTwo(ChangeSet& changed);
   // `all_clusters`: also those below source_probability.
   std::vector<MapSource> Cluster(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells, bool with_off_wall,
-                                 bool all_clusters = false) const;
+                                 bool all_clusters = false, std::optional<int64_t> session_id = std::nullopt) const;
+  // Whether the accepted rays (of one session, or all) that reach a
+  // cluster's centre come from directions at least min_crossing_deg apart
+  // and meet, by least squares, within Δ_min of it.
+  bool OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id) const;
   // α_s for these cells (calibrate_alpha).
   double Alpha(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells) const;
 

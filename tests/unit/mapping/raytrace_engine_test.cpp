@@ -150,6 +150,67 @@ TEST(RaytraceEngineTest, LayerOneRejectsAnEmptyConeAGrazingConeAndAReflection) {
   }
 }
 
+// The paper's ε2 taken alone rejects a wall across the ray from beyond
+// 1.5 m (the cone's own footprint spreads more); CASE 2 measures the spread
+// beyond that footprint. A machine's body with the wall close behind it is
+// one obstruction for CASE 1, not an occlusion.
+TEST(RaytraceEngineTest, LayerOneAcceptsAWallAcrossTheRayFromAfarAndAMachineAgainstAWall) {
+  {
+    auto engine = Engine(Site(Room(3.2, 3)));
+    ChangeSet changed;
+    // 2.65 m to the right wall, seen face on: a footprint of 0.94 m.
+    ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(1, {0.5, 1.5, 0.0}, {{{3.17, 1.5}, 12}}), changed).ok());
+    ASSERT_EQ(engine->rays().size(), 1u);
+    EXPECT_EQ(engine->rays()[0].rejection, RayRejection::kAccepted) << RejectionName(engine->rays()[0].rejection);
+  }
+  {
+    // A 0.2 m × 0.4 m machine 0.2 m in front of the right wall, 2.1 m ahead:
+    // the cone takes the machine's face and the wall on both sides of it.
+    const std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> box = {
+        {{3.6, 1.3}, {3.8, 1.3}}, {{3.8, 1.3}, {3.8, 1.7}}, {{3.8, 1.7}, {3.6, 1.7}}, {{3.6, 1.7}, {3.6, 1.3}}};
+    auto engine = Engine(Site(Room(4, 3, box)));
+    ChangeSet changed;
+    ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(1, {1.5, 1.5, 0.0}, {{{3.6, 1.5}, 12}}), changed).ok());
+    ASSERT_EQ(engine->rays().size(), 1u);
+    EXPECT_EQ(engine->rays()[0].rejection, RayRejection::kAccepted) << RejectionName(engine->rays()[0].rejection);
+  }
+}
+
+// Layer 2's clusters need rays within 5° of one point; with a DoA error of
+// ±7° (a small array) none forms, and the wall source's cluster is confirmed
+// by its own rays, which come from directions well apart and meet on it.
+// From one place alone they do not triangulate: no source.
+TEST(RaytraceEngineTest, AWallSourceItsOwnRaysTriangulateIsConfirmedAndOneViewpointIsNot) {
+  const Eigen::Vector2d source(2.0, 3.0 - 0.03);
+  const auto aimed = [&](const Pose2& p, int i) {  // the bearing off by ±7°, alternately
+    const double off = DegToRad(i % 2 ? 7.0 : -7.0);
+    const Eigen::Vector2d d = source - p.translation();
+    return Eigen::Vector2d(p.x + std::cos(off) * d.x() - std::sin(off) * d.y(), p.y + std::sin(off) * d.x() + std::cos(off) * d.y());
+  };
+  {
+    auto engine = Engine(Site(Room(4, 3)));
+    ChangeSet changed;
+    int i = 0;
+    for (const Pose2& p : Line({0.8, 1.8}, {3.2, 1.8}, 60))
+      ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(static_cast<uint64_t>(++i), p, {{aimed(p, i), 12}}), changed).ok());
+    ASSERT_TRUE(engine->EndSession(1, changed).ok());
+    const auto sources = engine->MapSources();
+    ASSERT_FALSE(sources.empty());
+    EXPECT_LT(Nearest(sources, source), 0.25);
+    EXPECT_TRUE(*sources.front().on_wall);
+  }
+  {
+    auto engine = Engine(Site(Room(4, 3)));
+    ChangeSet changed;
+    for (int i = 1; i <= 60; ++i) {
+      const Pose2 p{2.0, 1.5, 0.0};
+      ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(static_cast<uint64_t>(i), p, {{aimed(p, i), 12}}), changed).ok());
+    }
+    ASSERT_TRUE(engine->EndSession(1, changed).ok());
+    EXPECT_TRUE(engine->MapSources().empty()) << engine->MapSources().front().x << ", " << engine->MapSources().front().y;
+  }
+}
+
 TEST(RaytraceEngineTest, LayerTwoFindsAnOffWallSourceAndRejectsItsRays) {
   // A source on a stand the laser does not see, in the middle of a 3 × 1.6 m
   // room; the robot circles it at 0.5 m, so the walls behind it are near
