@@ -78,7 +78,8 @@ uint64_t OfflineSite::Errors(const std::string& engine) const {
   return it == errors_.end() ? 0 : it->second;
 }
 
-std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& engine, std::optional<int64_t> session) const {
+std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& engine, std::optional<int64_t> session,
+                                                            std::optional<double> min_confidence) const {
   std::vector<boost::json::object> out;
   const MappingEngine* e = Find(engine);
   const bool fused = engine == kFusedMethod;
@@ -94,10 +95,12 @@ std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& e
     if (at == sessions.end()) return out;
     listed = at->second;
   }
+  const double floor = min_confidence.value_or(fused ? kFusedConfidence : 0.0);
   int rank = 0;
   for (const auto& s : listed)
-    out.push_back(ListedSourceJson(s, engine, ++rank,
-                                   SessionsThatHeard(s, sessions, session.value_or(std::numeric_limits<int64_t>::max()))));
+    if (s.confidence >= floor)
+      out.push_back(ListedSourceJson(s, engine, ++rank,
+                                     SessionsThatHeard(s, sessions, session.value_or(std::numeric_limits<int64_t>::max()))));
   return out;
 }
 
@@ -118,7 +121,7 @@ Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int6
         seen[k].assign(blocks->second.begin(), blocks->second.end());
   const OccupancyGrid& grid = site_.prior_map;
   ChangeThresholds thresholds;
-  if (engine == kFusedMethod) thresholds.min_confidence = kFusedChangeConfidence;
+  if (engine == kFusedMethod) thresholds.min_confidence = kFusedConfidence;
   const auto changes =
       CompareSources(*ends[0], *ends[1], ObservedIn(seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
                      ObservedIn(seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);

@@ -44,8 +44,11 @@ class OfflineSite {
   // source of the map now (or, with `session`, as that session heard them at
   // its end), strongest first, with the sessions up to it that heard each.
   // ENGINE may be "fused" (source_fusion.h): the engines' answers as one.
+  // Sources under `min_confidence` are left out; by default, as REST's,
+  // kFusedConfidence for fused and 0 for an engine.
   std::vector<boost::json::object> ListedSources(const std::string& engine,
-                                                 std::optional<int64_t> session = std::nullopt) const;
+                                                 std::optional<int64_t> session = std::nullopt,
+                                                 std::optional<double> min_confidence = std::nullopt) const;
   // GET /api/v1/sites/{site}/changes?method=ENGINE&from_session=A&to_session=B
   // with the default thresholds; an error when a session has not ended here.
   Result<boost::json::object> Changes(const std::string& engine, int64_t from_session, int64_t to_session) const;

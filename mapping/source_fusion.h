@@ -32,7 +32,8 @@
 //  6. confidence is the measured precision of the source's support (which
 //     engines found it) on generated worlds: SupportConfidence, with the
 //     sample it was measured on. A source one engine alone reports is
-//     listed, with the low confidence it has earned.
+//     kept, with the low confidence it has earned (kFusedConfidence says
+//     who lists it).
 // Sources are listed by confidence, then level.
 
 #include <string>
@@ -44,10 +45,12 @@
 namespace sonomap::mapping {
 
 inline constexpr const char* kFusedMethod = "fused";
-// Changes between sessions call a fused source that comes or goes
-// "uncertain" under this confidence (source_changes.h): more likely false
-// than there.
-inline constexpr double kFusedChangeConfidence = 0.5;
+// A fused source under this confidence is more likely false than there:
+// the site's answer (REST's and the viewer's list, GeoJSON, the offline
+// fused.sources.json) leaves it out unless asked for (`min_confidence`),
+// and changes between sessions call it "uncertain" when it comes or goes
+// (source_changes.h). It stays in the fused list itself: changes weigh it.
+inline constexpr double kFusedConfidence = 0.5;
 
 // Candidates this close are one source, metres: the engines' own cluster
 // scale (map_source_json.h, kSameSourceM).

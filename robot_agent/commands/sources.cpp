@@ -62,7 +62,8 @@ Status WriteFile(const std::string& path, const std::string& bytes) {
 const std::vector<CliOption> kSourcesOptions = {
     {"out", "DIR", "folder for ENGINE.sources.json (REST's source list) and ENGINE.png (its map) per engine, and with "
                    "several files ENGINE.session-N.sources.json and ENGINE.changes-M-N.json; of several engines, the same for "
-                   "fused (their answers as one); files of those names are replaced", ""},
+                   "fused (their answers as one: the sources more likely right than not), and fused.candidates.json (every "
+                   "fused source, the doubtful too: REST's ?min_confidence=0); files of those names are replaced", ""},
     {"engines", "LIST", "engines to run, comma-separated (intensity, raytrace, raytrace_plain, triangulation)", "all"},
     {"params", "FILE.json", "the site's engine parameters, as POST /api/v1/sites/SITE/rebuild takes them in \"parameters\"", "{}: defaults"},
     {"map", "FILE.yaml", "the site's prior map (ROS map_server YAML), when the first Hello carries none", "the first Hello's"},
@@ -177,6 +178,13 @@ int RunSources(const CliArgs& args) {
     if (const Status s = WriteFile(json_path, boost::json::serialize(boost::json::array(listed.begin(), listed.end())) + "\n");
         !s.ok())
       return Fail(s.message());
+    if (name == mapping::kFusedMethod) {  // and every candidate, the doubtful too (REST's ?min_confidence=0)
+      const auto all = offline->ListedSources(name, std::nullopt, 0.0);
+      if (const Status s = WriteFile((fs::path(*out) / (name + ".candidates.json")).string(),
+                                     boost::json::serialize(boost::json::array(all.begin(), all.end())) + "\n");
+          !s.ok())
+        return Fail(s.message());
+    }
     const auto names = engine ? engine->LayerNames() : std::vector<std::string>{};
     std::string picture = "no layers";
     if (!names.empty()) {

@@ -196,6 +196,18 @@ bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nul
 bool IsMethod(const std::string& name) { return name == mapping::kFusedMethod || IsEngine(name); }
 std::string MethodList() { return std::string(mapping::kFusedMethod) + ", " + mapping::EngineNameList(); }
 
+// `min_confidence` of /sources and /changes: by default kFusedConfidence for
+// the fused answer (its confidence is calibrated), 0 for an engine (its
+// confidence is its own score, not a probability of being right).
+std::optional<std::string> ParseMinConfidence(const std::map<std::string, std::string>& query, const std::string& method,
+                                              double& min_confidence) {
+  min_confidence = method == mapping::kFusedMethod ? mapping::kFusedConfidence : 0.0;
+  const auto it = query.find("min_confidence");
+  if (it != query.end() && (!ParseNumber(it->second, min_confidence) || !(min_confidence >= 0) || !(min_confidence <= 1)))
+    return "min_confidence: expected a number in [0, 1], got \"" + it->second + "\"";
+  return std::nullopt;
+}
+
 }  // namespace
 
 const std::vector<Route>& RestApi::TransportRoutes() {
@@ -357,6 +369,8 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
     return Error(400, "min_level_db: expected a number, got \"" + query.at("min_level_db") + "\"");
   std::array<double, 4> box;
   if (!ParseBbox(query, box)) return Error(400, BboxError(query));
+  double min_confidence = 0;
+  if (auto bad = ParseMinConfidence(query, method, min_confidence)) return Error(400, *bad);
   std::optional<int64_t> session;
   if (query.count("session")) {
     session = ParseId(query.at("session"));
@@ -399,6 +413,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
   }
   for (const auto& s : all) {
     if (s.level_db && *s.level_db < min_level) continue;
+    if (s.confidence < min_confidence) continue;
     if (s.x < box[0] || s.x > box[2] || s.y < box[1] || s.y > box[3]) continue;
     out.push_back(s);
     sessions.push_back(mapping::SessionsThatHeard(s, snapshots, up_to));
@@ -408,7 +423,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
 
 RestResponse RestApi::SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
                                     std::vector<boost::json::object>& out) {
-  if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox", "min_confidence"})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   site_name = found.site->name;
@@ -471,11 +486,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
     return Error(400, "level_db: expected a number >= 0, got \"" + query.at("level_db") + "\"");
   if (query.count("moved_m") && (!ParseNumber(query.at("moved_m"), thresholds.moved_m) || thresholds.moved_m < 0))
     return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
-  if (method == mapping::kFusedMethod) thresholds.min_confidence = mapping::kFusedChangeConfidence;
-  if (query.count("min_confidence") &&
-      (!ParseNumber(query.at("min_confidence"), thresholds.min_confidence) || !(thresholds.min_confidence >= 0) ||
-       !(thresholds.min_confidence <= 1)))
-    return Error(400, "min_confidence: expected a number in [0, 1], got \"" + query.at("min_confidence") + "\"");
+  if (auto bad = ParseMinConfidence(query, method, thresholds.min_confidence)) return Error(400, *bad);
   std::vector<mapping::MapSource> lists[2];
   std::vector<int64_t> observed[2];  // each session's seen blocks
   {

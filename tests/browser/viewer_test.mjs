@@ -82,14 +82,21 @@ try {
   // first the site's one answer (the engines fused, REST's default), then the
   // shown map's engine alone.
   let rest = [];
-  const listMatches = (path) => async () => {
+  const listMatches = (path, allowEmpty = false) => async () => {
     rest = await getJson(server, path);
     const rows = await page.evaluate(() => [...document.querySelectorAll("#sources tbody tr")].map((r) => [Number(r.dataset.x), Number(r.dataset.y)]));
-    return rest.length > 0 && rows.length === rest.length && rows.every(([x, y], i) => Math.abs(x - rest[i].x) < 0.01 && Math.abs(y - rest[i].y) < 0.01);
+    return (allowEmpty || rest.length > 0) && rows.length === rest.length && rows.every(([x, y], i) => Math.abs(x - rest[i].x) < 0.01 && Math.abs(y - rest[i].y) < 0.01);
   };
-  let matched = await waitFor("the list to match REST's fused answer", listMatches(`/api/v1/sites/${site}/sources`), 15000).catch((e) => String(e));
+  // The answer lists the sources more likely right than not (it may hold
+  // none on a short run); "doubtful too" lists every fused source.
+  let matched = await waitFor("the list to match REST's fused answer", listMatches(`/api/v1/sites/${site}/sources`, true), 15000).catch((e) => String(e));
   check(matched === true, `the sources in the list are REST's fused answer, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
+  const confident = rest.length;
   check((await page.locator("#sources-title").textContent()).includes("fused"), "the list says it is the fused answer");
+  await page.locator("#source-doubtful").check();
+  matched = await waitFor("the list to match every fused source", listMatches(`/api/v1/sites/${site}/sources?min_confidence=0`), 15000).catch((e) => String(e));
+  check(matched === true && rest.length >= confident,
+        `"doubtful too": the list is every fused source, REST's min_confidence=0, in its order (${rest.length}, of which ${confident} confident)`);
   await page.locator("#sources tbody tr").first().click();
   await waitFor("the fused details", () => page.locator("#details").isVisible(), 5000);
   const facts = await page.locator("#details-facts").textContent();

@@ -1164,7 +1164,8 @@ TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
   EXPECT_NE(read("intensity.sources.json").find("\"first_session\":1"), std::string::npos) << read("intensity.sources.json");
   // No method: the fused answer.
   EXPECT_EQ(Get(port, "/api/v1/sites/room/sources").body, read("fused.sources.json"));
-  EXPECT_NE(read("fused.sources.json").find("\"placement\":"), std::string::npos) << read("fused.sources.json");
+  EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?min_confidence=0").body, read("fused.candidates.json"));
+  EXPECT_NE(read("fused.candidates.json").find("\"placement\":"), std::string::npos) << read("fused.candidates.json");
 }
 
 

@@ -92,9 +92,13 @@ export const api = {
   logout: () => fetch("/api/v1/logout", { method: "POST", credentials: "same-origin" }),
   sites: () => getJson<Site[]>("/api/v1/sites"),
   sessions: (name: string) => getJson<Session[]>(`${site(name)}/sessions`),
-  sourcesUrl: (name: string, method: string, session?: number) =>
-    `${site(name)}/sources?method=${encodeURIComponent(method)}${session ? `&session=${session}` : ""}`,
-  sources: (name: string, method: string, session?: number) => getJson<RestSource[]>(api.sourcesUrl(name, method, session)),
+  // `minConfidence`: REST's min_confidence (by default 0.5 for fused, whose
+  // doubtful sources it leaves out, and 0 for an engine).
+  sourcesUrl: (name: string, method: string, session?: number, minConfidence?: number) =>
+    `${site(name)}/sources?method=${encodeURIComponent(method)}${session ? `&session=${session}` : ""}` +
+    (minConfidence === undefined ? "" : `&min_confidence=${minConfidence}`),
+  sources: (name: string, method: string, session?: number, minConfidence?: number) =>
+    getJson<RestSource[]>(api.sourcesUrl(name, method, session, minConfidence)),
   changes: (name: string, method: string, from: number, to: number) =>
     getJson<{ changes: Change[] }>(`${site(name)}/changes?method=${encodeURIComponent(method)}&from_session=${from}&to_session=${to}`),
 };

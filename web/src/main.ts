@@ -92,6 +92,12 @@ let fusedLive: RestSource[] = [];
 function sourceMethod(): string {
   return sourceChoice === "fused" ? "fused" : engine;
 }
+// The fused answer lists the sources more likely right than not; "doubtful
+// too" asks REST for every fused source (min_confidence=0).
+let showDoubtful = false;
+function minConfidence(): number | undefined {
+  return sourceChoice === "fused" && showDoubtful ? 0 : undefined;
+}
 let fusedRequest = 0;
 let fusedTimer: number | undefined;
 function refreshFused(): void {
@@ -101,7 +107,7 @@ function refreshFused(): void {
     fusedTimer = undefined;
     const request = ++fusedRequest;
     api
-      .sources(site, "fused")
+      .sources(site, "fused", undefined, minConfidence())
       .then((all) => {
         if (request !== fusedRequest) return;
         fusedLive = all;
@@ -458,14 +464,14 @@ function showDetails(s: Shown, i: number): void {
     }),
   );
   const session = mode.kind === "session" ? mode.id : undefined;
-  const url = api.sourcesUrl(site, sourceMethod(), session);
+  const url = api.sourcesUrl(site, sourceMethod(), session, minConfidence());
   const link = $<HTMLAnchorElement>("details-link");
   link.href = url;
   link.textContent = `REST: ${url}`;
   // The sessions that heard it: REST keeps them with each source.
   const request = ++detailsRequest;
   api
-    .sources(site, sourceMethod(), session)
+    .sources(site, sourceMethod(), session, minConfidence())
     .then((all) => {
       if (request !== detailsRequest) return;
       const match = all.find((r) => Math.hypot(r.x - s.x, r.y - s.y) < 0.3);
@@ -561,7 +567,7 @@ function drawSessions(): void {
 
 async function showSession(id: number): Promise<void> {
   try {
-    mode = { kind: "session", id, sources: await api.sources(site, sourceMethod(), id) };
+    mode = { kind: "session", id, sources: await api.sources(site, sourceMethod(), id, minConfidence()) };
     drawSources();
   } catch (e) {
     showStatus(String(e));
@@ -589,8 +595,16 @@ $<HTMLSelectElement>("source-method").addEventListener("change", (e) => {
   mode = { kind: "live" };
   selected = null;
   $("details").hidden = true;
+  $("source-doubtful-label").hidden = sourceChoice !== "fused";
   if (sourceChoice === "fused") refreshFused();
   drawSources();
+});
+$<HTMLInputElement>("source-doubtful").addEventListener("change", (e) => {
+  showDoubtful = (e.target as HTMLInputElement).checked;
+  mode = { kind: "live" };
+  selected = null;
+  $("details").hidden = true;
+  refreshFused();
 });
 
 // ---- controls, sign-in, start -------------------------------------------

@@ -207,6 +207,12 @@ class RestMapsTest : public ::testing::Test {
     backend.sources = [this](int64_t, const std::string& engine) {
       mapping::MapSource ray;
       ray.x = 2.0, ray.probability = 0.97, ray.cluster_size = 12, ray.on_wall = true, ray.confidence = 0.97;
+      if (engine == "fused") {  // one source it is sure of, one it doubts
+        mapping::MapSource sure = live_, doubtful = live_;
+        sure.confidence = 0.9;
+        doubtful.x = 3.0, doubtful.confidence = 0.2;
+        return std::optional<mapping::MapSnapshot>(mapping::MapSnapshot{{sure, doubtful}, ""});
+      }
       return std::optional<mapping::MapSnapshot>(mapping::MapSnapshot{{engine == "raytrace" ? ray : live_}, ""});
     };
     backend.query = [this](int64_t, const std::string& engine, std::function<void(const mapping::MappingEngine*)> fn) {
@@ -242,8 +248,21 @@ TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
   const auto live = json::parse(Do("GET", "/api/v1/sites/lab/sources?method=intensity").body).as_array();
   ASSERT_EQ(live.size(), 1u);
   EXPECT_EQ(live[0].at("id"), "intensity-1");
-  // Without a method: the fused answer (what the feed published for it).
-  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources").body).at(0).at("id"), "fused-1");
+  // Without a method: the fused answer (what the feed published for it),
+  // the sources more likely right than not; with min_confidence=0 the
+  // doubtful too; an engine's list is not cut by its own confidence.
+  const auto fused = json::parse(Do("GET", "/api/v1/sites/lab/sources").body).as_array();
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_EQ(fused.at(0).at("id"), "fused-1");
+  EXPECT_EQ(fused.at(0).at("confidence").as_double(), 0.9);
+  const auto candidates = json::parse(Do("GET", "/api/v1/sites/lab/sources?min_confidence=0").body).as_array();
+  ASSERT_EQ(candidates.size(), 2u);
+  EXPECT_EQ(candidates.at(1).at("confidence").as_double(), 0.2);
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources?min_confidence=0.1&method=raytrace").body).as_array().size(), 1u);
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources.geojson?min_confidence=0").body).at("features").as_array().size(), 2u);
+  const RestResponse bad = Do("GET", "/api/v1/sites/lab/sources?min_confidence=2");
+  EXPECT_EQ(bad.status, 400);
+  EXPECT_EQ(json::parse(bad.body).at("error"), "min_confidence: expected a number in [0, 1], got \"2\"");
   EXPECT_EQ(live[0].at("first_session"), sessions_[0]);
   EXPECT_EQ(live[0].at("last_session"), sessions_[1]);
   const auto first =
