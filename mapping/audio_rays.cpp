@@ -158,6 +158,7 @@ void RayPicking::Read(JsonReader& r, const boost::json::object* o, const std::st
   crowded_radius_m = r.Number(o, path, "crowded_radius_m", crowded_radius_m);
   crowded_share = r.Number(o, path, "crowded_share", crowded_share);
   max_rays = static_cast<int>(r.Integer(o, path, "max_rays", max_rays, 1, 64));
+  floor_sigmas = r.Number(o, path, "floor_sigmas", floor_sigmas);
   if (!r.error()) {
     auto m = sensor::ParseMethod(name);
     if (!m.ok()) r.Fail(path + ".method", m.message());
@@ -177,6 +178,7 @@ Status RayPicking::Validate(const std::string& path) const {
   if (!(crowded_radius_m > 0 && crowded_radius_m <= 10))
     return bad("crowded_radius_m", "a distance in (0, 10] m", crowded_radius_m);
   if (!(crowded_share >= 0 && crowded_share <= 1)) return bad("crowded_share", "a share in [0, 1]", crowded_share);
+  if (!(floor_sigmas >= 0 && floor_sigmas <= 100)) return bad("floor_sigmas", "a number in [0, 100]", floor_sigmas);
   return OkStatus();
 }
 
@@ -226,7 +228,19 @@ void RayTracer::PickRays(const sensor::Frame& frame, int64_t session_id, const R
   std::nth_element(median_scratch_.begin(), middle, median_scratch_.end());
   const double median = std::max(static_cast<double>(*middle), 1e-30);
   const Eigen::Vector2d at = frame.pose.translation();
-  const double threshold = Crowded(at, picking) ? picking.threshold_high_db : picking.threshold_low_db;
+  double threshold = Crowded(at, picking) ? picking.threshold_high_db : picking.threshold_low_db;
+  if (picking.floor_sigmas > 0) {
+    // The scan's own floor: σ from the median absolute deviation of its
+    // levels about the median (1.4826 MAD, robust to the peaks themselves).
+    const double median_db = 10.0 * std::log10(median);
+    median_scratch_.resize(scan->powers.size());
+    for (size_t i = 0; i < scan->powers.size(); ++i)
+      median_scratch_[i] = static_cast<float>(
+          std::abs(10.0 * std::log10(std::max(static_cast<double>(scan->powers[i]), 1e-30)) - median_db));
+    const auto mid = median_scratch_.begin() + static_cast<long>(median_scratch_.size() / 2);
+    std::nth_element(median_scratch_.begin(), mid, median_scratch_.end());
+    threshold = std::min(threshold, picking.floor_sigmas * 1.4826 * static_cast<double>(*mid));
+  }
   for (const size_t k : peaks_.Find(scan->powers, picking.prominence_db)) {
     const double strength = 10.0 * std::log10(std::max(static_cast<double>(scan->powers[k]), 1e-30) / median);
     if (strength < threshold) continue;

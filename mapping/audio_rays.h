@@ -9,8 +9,9 @@
 // side (scan_peaks.h) and `threshold_db` above the scan's median: T_l, or
 // T_h when the robot is near large obstacles (more than `crowded_share` of
 // the prior map's cells within `crowded_radius_m` are occupied), where the
-// paper saw reverberation raise the whole spectrum. At most `max_rays` per
-// frame, the strongest.
+// paper saw reverberation raise the whole spectrum; or, when lower,
+// `floor_sigmas` standard deviations of the scan's own floor. At most
+// `max_rays` per frame, the strongest.
 //
 // The cone of a ray, G(f), is traced on the site's prior map: sub-rays a
 // cell apart at r_max across ψ_w ± δψ, each ending at its first occupied
@@ -73,17 +74,26 @@ struct AudioRay {
 struct RayPicking {
   sensor::DoaMethod method = sensor::DoaMethod::kMusic;
   double prominence_db = 1.0;
-  // T_l and T_h over the scan's median (paper 2 gives no values). MUSIC's
-  // peaks stand 10 dB and more over the median with the 6-microphone 9 cm
-  // array in the 7 m × 4 m room, but only 3-4 dB with the 16-microphone
-  // 0.31 m array in paper 1's corridors, where these defaults cast few rays
-  // (1.5 and 3 dB cast more there, and let a false source through in 1 of
-  // paper 2's 40 runs): set them per site for such an array.
+  // T_l and T_h over the scan's median (paper 2 gives no values): fixed
+  // levels, right where MUSIC's peaks stand 10 dB and more over the median
+  // (a small array in a dry room), too high where a large array's or a
+  // reverberant room's stand 2-4 dB; there floor_sigmas below sets the
+  // threshold from the scan itself.
   double threshold_low_db = 3.0;
   double threshold_high_db = 6.0;
   double crowded_radius_m = 1.0;
   double crowded_share = 0.15;
   int max_rays = 5;
+  // Relative to the scan's own diffuse floor: a peak also stands out when
+  // it clears `floor_sigmas` standard deviations of the scan's levels about
+  // their median (σ = 1.4826 × the median absolute deviation in dB, which
+  // the peaks barely move), when that is lower than T_l or T_h. A 3σ rule,
+  // as a detector sets its threshold from the noise it measures: in a
+  // reverberant room or with a large array the scan is flat, its scatter a
+  // few tenths of a dB, and a weak source's peak stands 1.5-2 dB over the
+  // median, under any fixed T_l; in an anechoic scan with deep sidelobes
+  // the scatter is large and T_l holds. 0: T_l and T_h alone (the paper).
+  double floor_sigmas = 3.0;
 
   // Reads the keys below from `o` (the engine's object at `path`), keeping
   // the defaults for absent ones.
@@ -91,7 +101,7 @@ struct RayPicking {
   Status Validate(const std::string& path) const;
   static constexpr std::initializer_list<const char*> kKeys = {
       "method", "prominence_db", "threshold_low_db", "threshold_high_db", "crowded_radius_m", "crowded_share",
-      "max_rays"};
+      "max_rays", "floor_sigmas"};
 };
 
 // An engine's rays, in the order they were cast, stored in record blocks of

@@ -330,6 +330,37 @@ TEST(RaytraceEngineTest, ReplayIsBitForBitAndARestartMidSessionChangesNothing) {
   EXPECT_FALSE(engine->LoadState("short").ok());
 }
 
+// A peak 1.5 dB over the median, under T_l (3 dB): a ray when the scan's
+// floor is flat (a scatter of 0.1 dB: 3σ is 0.45 dB), none when the floor
+// scatters by 1 dB (3σ is over T_l), none with floor_sigmas 0 (the paper's
+// fixed thresholds alone).
+TEST(RaytraceEngineTest, APeakCountsAgainstItsScansOwnFloor) {
+  const OccupancyGrid grid = Room(4, 3);
+  RayTracer tracer(&grid);
+  const auto scan_with = [](double scatter_db) {
+    sensor::Frame f = FrameAt(1, {2.0, 1.5, 0.0}, {});
+    auto& powers = f.audio_scans[0].powers;
+    for (size_t k = 0; k < powers.size(); ++k)  // a deterministic ripple of ±scatter_db
+      powers[k] = static_cast<float>(std::pow(10.0, scatter_db * std::sin(2.7 * static_cast<double>(k)) / 10));
+    for (int d = -2; d <= 2; ++d)  // a peak at 90°, 1.5 dB at its top
+      powers[static_cast<size_t>(18 + d)] = static_cast<float>(std::pow(10.0, (1.5 - 0.3 * d * d) / 10));
+    return f;
+  };
+  RayPicking picking;
+  std::vector<AudioRay> rays;
+  tracer.PickRays(scan_with(0.1), 1, picking, 3.0, rays, nullptr);
+  ASSERT_EQ(rays.size(), 1u);
+  EXPECT_NEAR(rays[0].azimuth, kPi / 2, 1e-3);
+  EXPECT_NEAR(rays[0].strength_db, 1.5, 0.15);
+  tracer.PickRays(scan_with(1.0), 1, picking, 3.0, rays, nullptr);
+  EXPECT_TRUE(rays.empty());
+  picking.floor_sigmas = 0;
+  tracer.PickRays(scan_with(0.1), 1, picking, 3.0, rays, nullptr);
+  EXPECT_TRUE(rays.empty());
+  picking.floor_sigmas = -1;
+  EXPECT_EQ(picking.Validate("raytrace").message(), "raytrace.floor_sigmas: expected a number in [0, 100], got -1");
+}
+
 TEST(RaytraceEngineTest, ParametersComeFromTheSiteAndNameWhatIsWrong) {
   auto engine = Engine(Site(Room(4, 3), R"({"raytrace": {"r_max_m": 2.5, "threshold_low_db": 2}})"));
   EXPECT_EQ(engine->parameters().r_max_m, 2.5);
