@@ -302,7 +302,11 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
       Point at{0, 0};
       double facing = draw.Uniform(-kPi, kPi);
       std::optional<Point> body;
-      if (placement != "desk" && !(placement == "free" && draw.Chance(0.3))) body = Point{draw.Uniform(0.15, 0.5), draw.Uniform(0.15, 0.5)};
+      // No body: on a desk, a third of the free-standing (on a stand the
+      // lasers do not see) and half of those against a wall (mounted on it:
+      // a vent, a loudspeaker, a wall unit; the other half are machines).
+      if (placement != "desk" && !(placement == "free" && draw.Chance(0.3)) && !(placement == "wall" && draw.Chance(0.5)))
+        body = Point{draw.Uniform(0.15, 0.5), draw.Uniform(0.15, 0.5)};
       const double half_depth = body ? (*body)[1] / 2 : 0.05;
       if (placement == "wall") {
         const auto& edge = draw.Pick(plan.edges);
