@@ -102,36 +102,71 @@ bool FreeBetween(const OccupancyGrid& map, double fx, double fy, double tx, doub
 
 }  // namespace
 
-double SupportConfidence(const std::vector<std::string>& engines) {
-  // Measured on 84 generated worlds (tests/accuracy/generated.py
-  // --first-seed 500000 --worlds 24, and --first-seed 600000 --worlds 60:
-  // 441 fused sources): the share of fused sources of each support that
-  // matched a true source, (right + 1) / (n + 2). A support seen at least
-  // 10 times has its own entry; the others are pooled by how many engines
-  // agree (three and four pooled: 65 of 69 right).
-  struct Entry {
+double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement) {
+  // Measured by tests/accuracy/calibrate.py on the 522 fused sources of 84
+  // generated worlds (generated.py --first-seed 600000 --worlds 60, and
+  // --first-seed 500000 --worlds 24): the share of each support and
+  // placement that matched a true source, (right + 1) / (n + 2). A pair
+  // seen at least 10 times has its own entry; the others are pooled by how
+  // many engines agree (three and four pooled) and placement, then by the
+  // count alone. Placement matters because a long wall is a mirror: the
+  // image of a source in it draws rays that land on the wall, so a
+  // candidate on a long wall that a ray engine alone finds is most often a
+  // reflection, while one on a compact body is most often its machine.
+  struct BySupport {
     const char* support;
+    const char* placement;
     int right, n;
   };
-  static constexpr Entry kBySupport[] = {
-      {"raytrace_plain", 44, 241},
-      {"raytrace+triangulation", 31, 54},
-      {"intensity+raytrace+raytrace_plain+triangulation", 27, 30},
-      {"intensity+raytrace_plain", 17, 30},
-      {"intensity+raytrace_plain+triangulation", 21, 21},
-      {"intensity", 5, 20},
-      {"raytrace+raytrace_plain+triangulation", 16, 17},
-      {"raytrace_plain+triangulation", 12, 13},
-      {"triangulation", 4, 11},
+  struct ByAgreement {
+    int engines;
+    const char* placement;
+    int right, n;
   };
-  static constexpr Entry kByCount[] = {{"1", 53, 273}, {"2", 62, 99}, {"3", 65, 69}, {"4", 65, 69}};
+  static constexpr BySupport kBySupport[] = {
+      {"raytrace_plain", "on_wall", 5, 147},
+      {"raytrace+triangulation", "unseen", 16, 44},
+      {"raytrace_plain", "unseen", 3, 34},
+      {"raytrace", "on_wall", 1, 32},
+      {"raytrace+raytrace_plain", "on_wall", 6, 32},
+      {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 30, 30},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 23, 24},
+      {"raytrace+raytrace_plain+triangulation", "on_wall", 20, 23},
+      {"triangulation", "unseen", 7, 19},
+      {"raytrace_plain", "free_standing", 12, 18},
+      {"intensity+raytrace_plain", "on_wall", 3, 16},
+      {"raytrace+raytrace_plain+triangulation", "free_standing", 12, 12},
+      {"intensity+raytrace_plain+triangulation", "free_standing", 10, 10},
+      {"raytrace+raytrace_plain", "free_standing", 10, 10},
+  };
+  static constexpr ByAgreement kByAgreement[] = {
+      {1, "free_standing", 15, 24},
+      {1, "on_wall", 10, 193},
+      {1, "unseen", 10, 59},
+      {2, "free_standing", 15, 15},
+      {2, "on_wall", 17, 63},
+      {2, "unseen", 20, 51},
+      {3, "free_standing", 54, 54},
+      {3, "on_wall", 51, 60},
+      {3, "unseen", 3, 3},
+  };
+  static constexpr ByAgreement kByCount[] = {
+      {1, "", 35, 276},
+      {2, "", 52, 129},
+      {3, "", 108, 117},
+  };
+  const auto ratio = [](int right, int n) { return (right + 1.0) / (n + 2.0); };
   std::string key;
   for (const auto& e : engines) key += (key.empty() ? "" : "+") + e;
-  for (const Entry& e : kBySupport)
-    if (key == e.support) return (e.right + 1.0) / (e.n + 2.0);
+  for (const BySupport& e : kBySupport)
+    if (key == e.support && placement == e.placement) return ratio(e.right, e.n);
   if (engines.empty()) return 0;
-  const Entry& pooled = kByCount[std::min<size_t>(engines.size(), 4) - 1];
-  return (pooled.right + 1.0) / (pooled.n + 2.0);
+  const int agree = static_cast<int>(std::min<size_t>(engines.size(), 3));
+  for (const ByAgreement& e : kByAgreement)
+    if (e.engines == agree && placement == e.placement && e.n >= 10) return ratio(e.right, e.n);
+  for (const ByAgreement& e : kByCount)
+    if (e.engines == agree) return ratio(e.right, e.n);
+  return 0;
 }
 
 std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map) {
@@ -216,7 +251,7 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     // 6. Support and confidence.
     for (const auto& c : g.members) f.engines.push_back(c.engine);
     std::sort(f.engines.begin(), f.engines.end());
-    f.confidence = SupportConfidence(f.engines);
+    f.confidence = SupportConfidence(f.engines, f.placement);
     out.push_back(std::move(f));
   }
   std::stable_sort(out.begin(), out.end(), [](const MapSource& a, const MapSource& b) {

@@ -30,8 +30,8 @@
 //     see, at most kCompactM across), "unseen" in free space (a source on
 //     a stand or a desk, above or below the lasers' plane);
 //  6. confidence is the measured precision of the source's support (which
-//     engines found it) on generated worlds: SupportConfidence, with the
-//     sample it was measured on. A source one engine alone reports is
+//     engines found it) and placement on generated worlds:
+//     SupportConfidence, with the sample it was measured on. A source one engine alone reports is
 //     kept, with the low confidence it has earned (kFusedConfidence says
 //     who lists it).
 // Sources are listed by confidence, then level.
@@ -75,7 +75,8 @@ struct EngineSources {
 
 std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map);
 
-// The confidence of a fused source supported by `engines` (sorted names).
-double SupportConfidence(const std::vector<std::string>& engines);
+// The confidence of a fused source supported by `engines` (sorted names)
+// with `placement` ("on_wall", "free_standing", "unseen").
+double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement);
 
 }  // namespace sonomap::mapping

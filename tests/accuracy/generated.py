@@ -7,13 +7,16 @@ REST's answers byte for byte), score each engine against the audible true
 sources (scoring.py's rule: greedy nearest within 1 m). The first seed is
 drawn at run time and printed, so any run can be repeated with --first-seed.
 
-Reported per engine and for the fused answer (mapping/source_fusion.h),
-over all worlds and per floor-plan class: recall over audible sources,
-precision (detections matched to any true source, audible or not, over all
-detections), position error (median, p90) of the audible ones found, level
-error (median |dB|) and direction error (median, where the source's front
-sector was observed); the fused sources' reliability (how often a source of
-each confidence, and of each support, is right); and with --pairs N, N
+Reported per engine, for the fused answer (mapping/source_fusion.h: the
+sources of confidence 0.5 and more) and for every fused candidate, over all
+worlds and per floor-plan class: recall over audible sources (and over
+those within 0.5 m of a wall), precision (detections matched to any true
+source, audible or not, over all detections), position error (median, p90)
+of the audible ones found, level error (median |dB|) and direction error
+(median, and the share within 30 degrees, where the source's front sector
+was observed); the fused candidates' reliability (how often a source of
+each confidence, and of each support, is right; calibrate.py measures the
+table from these rows); and with --pairs N, N
 two-session pairs of one world (every source on in the first, one audible
 source gone in the second): whether the fused changes say it disappeared,
 and whether anything appeared. Standard library only.
@@ -84,7 +87,8 @@ def one_world(agent, seed, tmp):
         if engine == "fused_candidates":
             # Each fused source: its confidence, its support, and whether it is right.
             hit = {i for i, _, _ in everyone}
-            result["fused"] = [{"confidence": d["confidence"], "engines": d.get("engines", []), "right": i in hit}
+            result["fused"] = [{"confidence": d["confidence"], "engines": d.get("engines", []), "placement": d.get("placement"),
+                                "right": i in hit}
                                for i, d in enumerate(detections)]
     return result
 
@@ -151,6 +155,7 @@ def summarise(results, engine):
         "median_error_m": percentile(errors, 0.5), "p90_error_m": percentile(errors, 0.9),
         "median_level_error_db": percentile(levels, 0.5),
         "median_direction_error_deg": percentile(directions, 0.5), "directions": len(directions),
+        "direction_within_30": sum(d <= 30 for d in directions) / len(directions) if directions else None,
     }
 
 
@@ -159,18 +164,19 @@ def fmt(v, pattern):
 
 
 def table(results):
-    lines = ["| engine | class | worlds | recall (audible) | within %.1f m of a wall | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) |" % NEAR_WALL_M,
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| engine | class | worlds | recall (audible) | within %.1f m of a wall | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) | direction within 30° |" % NEAR_WALL_M,
+             "|---|---|---|---|---|---|---|---|---|---|"]
     classes = sorted({r["class"] for r in results})
     for engine in ENGINES:
         for cls in ["all"] + classes:
             chosen = [r for r in results if cls == "all" or r["class"] == cls]
             s = summarise(chosen, engine)
-            lines.append("| %s | %s | %d | %s (%d/%d) | %s (%d/%d) | %s (%d reported) | %s / %s | %s | %s (%d) |" % (
+            lines.append("| %s | %s | %d | %s (%d/%d) | %s (%d/%d) | %s (%d reported) | %s / %s | %s | %s (%d) | %s |" % (
                 engine, cls, len(chosen), fmt(s["recall"], "%.2f"), s["found"], s["audible"],
                 fmt(s["near_wall_recall"], "%.2f"), s["near_wall_found"], s["near_wall"],
                 fmt(s["precision"], "%.2f"), s["reported"], fmt(s["median_error_m"], "%.2f"), fmt(s["p90_error_m"], "%.2f"),
-                fmt(s["median_level_error_db"], "%.1f"), fmt(s["median_direction_error_deg"], "%.0f"), s["directions"]))
+                fmt(s["median_level_error_db"], "%.1f"), fmt(s["median_direction_error_deg"], "%.0f"), s["directions"],
+                fmt(s["direction_within_30"], "%.2f")))
     return "\n".join(lines)
 
 

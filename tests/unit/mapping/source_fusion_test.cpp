@@ -81,6 +81,23 @@ TEST(SourceFusionTest, EachEngineGivesOneCandidatePerSourceAndMoreSupportRanksFi
   EXPECT_GE(fused[0].confidence, fused[1].confidence);
 }
 
+// The table's shape, whatever its sample: more engines agreeing earn more
+// confidence, and a ray engine alone on a long wall (where reflections
+// land) earns less than on a compact body; every value is a probability.
+TEST(SourceFusionTest, ConfidenceGrowsWithSupportAndDoubtsARayEngineAloneOnAWall) {
+  const std::vector<std::string> all = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
+  for (const char* placement : {"on_wall", "free_standing", "unseen"}) {
+    const double one = SupportConfidence({"raytrace_plain"}, placement), four = SupportConfidence(all, placement);
+    EXPECT_GT(four, one) << placement;
+    EXPECT_GT(one, 0) << placement;
+    EXPECT_LT(four, 1) << placement;
+  }
+  EXPECT_LT(SupportConfidence({"raytrace_plain"}, "on_wall"), SupportConfidence({"raytrace_plain"}, "free_standing"));
+  EXPECT_LT(SupportConfidence({"raytrace_plain"}, "on_wall"), kFusedConfidence);
+  EXPECT_GE(SupportConfidence(all, "on_wall"), kFusedConfidence);
+  EXPECT_EQ(SupportConfidence({}, "on_wall"), 0);
+}
+
 TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
 
 }  // namespace
