@@ -40,10 +40,16 @@ sessions = json.loads(get("/api/v1/sites/corridor/sessions"))
 for s in sessions:
     print(f"demo: session {s['id']} of {s['robot']}: {s['status']}, {s['frame_count']} frames")
 # The site's one answer: every engine's sources fused.
-sources = json.loads(get("/api/v1/sites/corridor/sources"))
-print(f"demo: {len(sources)} sources, the engines fused (GET /api/v1/sites/corridor/sources), most confident first:")
+# It lists the sources more likely right than not; min_confidence=0 adds the
+# doubtful ones, printed after them.
+sources = json.loads(get("/api/v1/sites/corridor/sources?min_confidence=0"))
+confident = len(json.loads(get("/api/v1/sites/corridor/sources")))
+print(f"demo: {confident} sources, the engines fused (GET /api/v1/sites/corridor/sources), most confident first; "
+      f"then {len(sources) - confident} doubtful ones (?min_confidence=0):")
 print("  id          x (m)   y (m)   +- (m)  confidence  placement      level   found by")
-for s in sources:
+for k, s in enumerate(sources):
+    if k == confident:
+        print("  -- doubtful: under confidence 0.5, more likely false than there --")
     level = "-" if s["level_db"] is None else f"{s['level_db']:.1f}"
     print(f"  {s['id']:<10} {s['x']:6.2f}  {s['y']:6.2f}   {s['uncertainty_m']:5.2f}   {s['confidence']:6.2f}      "
           f"{s['placement']:<13} {level:>6}   {', '.join(s['engines'])}")

@@ -64,8 +64,11 @@ struct TriangulationParameters {
   bool refine_by_rays = true;
   // A source is heard in at least this share of the scans cast from within
   // max_range_m of it (those with an inlier ray among all such scans): a
-  // source sounds on, where stray crossings catch a ray now and then.
-  double min_heard_share = 0.1;
+  // source sounds on, where stray crossings catch a ray now and then. On
+  // generated worlds (84, tests/accuracy/calibrate.py's sample) the
+  // triangulated candidates heard in 10-20 % of such scans matched a true
+  // source 21 % of the time, those heard in 20-30 % 76 %, in more 62-95 %.
+  double min_heard_share = 0.2;
   // A ray is an inlier of a source when it aims within inlier_deg of it;
   // once the source is found, the rays within removal_deg (δψ, the DoA's
   // error) are its own and leave the pool.

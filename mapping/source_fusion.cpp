@@ -103,7 +103,7 @@ bool FreeBetween(const OccupancyGrid& map, double fx, double fy, double tx, doub
 }  // namespace
 
 double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement) {
-  // Measured by tests/accuracy/calibrate.py on the 522 fused sources of 84
+  // Measured by tests/accuracy/calibrate.py on the 493 fused sources of 84
   // generated worlds (generated.py --first-seed 600000 --worlds 60, and
   // --first-seed 500000 --worlds 24): the share of each support and
   // placement that matched a true source, (right + 1) / (n + 2). A pair
@@ -124,36 +124,37 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
     int right, n;
   };
   static constexpr BySupport kBySupport[] = {
-      {"raytrace_plain", "on_wall", 5, 147},
-      {"raytrace+triangulation", "unseen", 16, 44},
+      {"raytrace_plain", "on_wall", 6, 150},
+      {"raytrace+raytrace_plain", "on_wall", 7, 36},
+      {"raytrace", "on_wall", 2, 34},
       {"raytrace_plain", "unseen", 3, 34},
-      {"raytrace", "on_wall", 1, 32},
-      {"raytrace+raytrace_plain", "on_wall", 6, 32},
       {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 30, 30},
-      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 23, 24},
-      {"raytrace+raytrace_plain+triangulation", "on_wall", 20, 23},
-      {"triangulation", "unseen", 7, 19},
-      {"raytrace_plain", "free_standing", 12, 18},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 22, 23},
+      {"raytrace+raytrace_plain+triangulation", "on_wall", 18, 19},
+      {"raytrace_plain", "free_standing", 13, 19},
+      {"raytrace+triangulation", "unseen", 13, 18},
+      {"triangulation", "unseen", 7, 17},
       {"intensity+raytrace_plain", "on_wall", 3, 16},
       {"raytrace+raytrace_plain+triangulation", "free_standing", 12, 12},
+      {"intensity", "on_wall", 1, 10},
       {"intensity+raytrace_plain+triangulation", "free_standing", 10, 10},
       {"raytrace+raytrace_plain", "free_standing", 10, 10},
   };
   static constexpr ByAgreement kByAgreement[] = {
-      {1, "free_standing", 15, 24},
-      {1, "on_wall", 10, 193},
-      {1, "unseen", 10, 59},
-      {2, "free_standing", 15, 15},
-      {2, "on_wall", 17, 63},
-      {2, "unseen", 20, 51},
+      {1, "free_standing", 16, 24},
+      {1, "on_wall", 13, 199},
+      {1, "unseen", 10, 57},
+      {2, "free_standing", 14, 14},
+      {2, "on_wall", 18, 63},
+      {2, "unseen", 16, 24},
       {3, "free_standing", 54, 54},
-      {3, "on_wall", 51, 60},
+      {3, "on_wall", 48, 55},
       {3, "unseen", 3, 3},
   };
   static constexpr ByAgreement kByCount[] = {
-      {1, "", 35, 276},
-      {2, "", 52, 129},
-      {3, "", 108, 117},
+      {1, "", 39, 280},
+      {2, "", 48, 101},
+      {3, "", 105, 112},
   };
   const auto ratio = [](int right, int n) { return (right + 1.0) / (n + 2.0); };
   std::string key;
