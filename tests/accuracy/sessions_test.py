@@ -135,7 +135,8 @@ class SessionsTest(unittest.TestCase):
             self.assertEqual(sorted(s["robot"] for s in sessions), ["r1", "r2"])
             # Paper 1's engine on its corridor: the map both robots made. (The
             # fused answer lists only the sources it is confident of, and on
-            # this corridor the ray engines miss S2: it is doubtful there.)
+            # this corridor S2 is doubtful: intensity finds it on a wall, the
+            # ray engines seldom.)
             truth = scenario("corridor-3src")["sources"]
             live = server.get_json("/api/v1/sites/plant/sources?method=intensity")
             for t in truth:
