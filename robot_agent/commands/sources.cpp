@@ -178,8 +178,10 @@ int RunSources(const CliArgs& args) {
     if (const Status s = WriteFile(json_path, boost::json::serialize(boost::json::array(listed.begin(), listed.end())) + "\n");
         !s.ok())
       return Fail(s.message());
+    size_t doubtful = 0;
     if (name == mapping::kFusedMethod) {  // and every candidate, the doubtful too (REST's ?min_confidence=0)
       const auto all = offline->ListedSources(name, std::nullopt, 0.0);
+      doubtful = all.size() - listed.size();
       if (const Status s = WriteFile((fs::path(*out) / (name + ".candidates.json")).string(),
                                      boost::json::serialize(boost::json::array(all.begin(), all.end())) + "\n");
           !s.ok())
@@ -211,6 +213,7 @@ int RunSources(const CliArgs& args) {
       if (const Status s = WriteFile(changes_path, boost::json::serialize(*changes) + "\n"); !s.ok()) return Fail(s.message());
     }
     std::string note = engine ? engine->Note() : "";
+    if (doubtful) note += std::to_string(doubtful) + " doubtful beside them: " + name + ".candidates.json";
     if (const uint64_t errors = offline->Errors(name))
       note += (note.empty() ? "" : "; ") + std::to_string(errors) + " frames it could not use";
     std::printf("  %-15s %2zu source%s  %s, %s%s\n", name.c_str(), listed.size(), listed.size() == 1 ? " " : "s",
