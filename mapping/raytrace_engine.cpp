@@ -383,15 +383,16 @@ double RaytraceEngine::Alpha(const std::unordered_map<CellKey, RayCell, CellKeyH
   return top > 0 ? -std::log(1.0 - params_.calibrated_top_probability) / top : params_.alpha_s;
 }
 
-bool RaytraceEngine::OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id) const {
-  // The accepted rays that reach the cluster: aimed within δψ of it, and
+bool RaytraceEngine::OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id,
+                                   RayRejection kind) const {
+  // The rays (of `kind`) that reach the point: aimed within δψ of it, and
   // not stopped by a wall more than Δ_min before it.
   const double delta = DegToRad(params_.delta_psi_deg);
   Eigen::Matrix2d a = Eigen::Matrix2d::Zero();
   Eigen::Vector2d b = Eigen::Vector2d::Zero();
   size_t count = 0;
   for (const AudioRay& ray : log_.rays()) {
-    if (ray.rejection != RayRejection::kAccepted || (session_id && ray.session_id != *session_id)) continue;
+    if (ray.rejection != kind || (session_id && ray.session_id != *session_id)) continue;
     const double range = (centre - ray.origin()).norm();
     if (range > params_.r_max_m + params_.delta_min_m || ray.hit_range < range - params_.delta_min_m ||
         !PointsAt(ray, centre, delta))
@@ -447,7 +448,7 @@ std::vector<MapSource> RaytraceEngine::Cluster(const std::unordered_map<CellKey,
   if (kind_ == Kind::kThreeLayer && !all_clusters)
     for (size_t i = 0; i < clusters.size(); ++i)
       if (!confirmed[i] && clusters[i].max_weight >= params_.source_probability)
-        confirmed[i] = OwnRaysMeetAt(clusters[i].centre, session_id) ? 1 : 0;
+        confirmed[i] = OwnRaysMeetAt(clusters[i].centre, session_id, RayRejection::kAccepted) ? 1 : 0;
   // With position_weight likelihood, a source stands at the mean of its
   // cluster's cells weighted by L (the accumulated likelihood), not L̄.
   std::vector<Eigen::Vector2d> placed(clusters.size());
@@ -482,6 +483,10 @@ std::vector<MapSource> RaytraceEngine::Cluster(const std::unordered_map<CellKey,
   }
   if (with_off_wall)
     for (const OffWallSource& o : off_wall_) {
+      // A session's list: only the off-wall sources its own rays (those
+      // layer 2 took for them) triangulate; a ray aimed past one at a wall
+      // behind it is also taken, but such rays meet at the wall.
+      if (session_id && !OwnRaysMeetAt(o.position, session_id, RayRejection::kOffWallSource)) continue;
       MapSource s;
       s.x = o.position.x();
       s.y = o.position.y();

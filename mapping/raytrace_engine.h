@@ -150,7 +150,8 @@ class RaytraceEngine : public MappingEngine {
   std::string StateBytes() const override;
   Status LoadState(std::string_view bytes) override;
   std::vector<MapSource> MapSources() const override;
-  // From that session's accepted rays alone.
+  // From that session's accepted rays alone, with the off-wall sources its
+  // own rays triangulate (OwnRaysMeetAt).
   std::vector<MapSource> SessionSources(int64_t session_id) const override;
   std::vector<MapRay> Rays(std::optional<int64_t> session_id) const override;
   std::string Note() const override;
@@ -187,10 +188,10 @@ class RaytraceEngine : public MappingEngine {
   // `all_clusters`: also those below source_probability.
   std::vector<MapSource> Cluster(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells, bool with_off_wall,
                                  bool all_clusters = false, std::optional<int64_t> session_id = std::nullopt) const;
-  // Whether the accepted rays (of one session, or all) that reach a
-  // cluster's centre come from directions at least min_crossing_deg apart
-  // and meet, by least squares, within Δ_min of it.
-  bool OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id) const;
+  // Whether the rays of `kind` (of one session, or all) that reach a point
+  // come from directions at least min_crossing_deg apart and meet, by least
+  // squares, within Δ_min of it.
+  bool OwnRaysMeetAt(const Eigen::Vector2d& centre, std::optional<int64_t> session_id, RayRejection kind) const;
   // α_s for these cells (calibrate_alpha).
   double Alpha(const std::unordered_map<CellKey, RayCell, CellKeyHash>& cells) const;
 

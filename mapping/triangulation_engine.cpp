@@ -86,9 +86,20 @@ Status TriangulationEngine::EndSession(int64_t session_id, ChangeSet&) {
   return OkStatus();
 }
 
-std::vector<MapSource> TriangulationEngine::MapSources() const {
+std::vector<MapSource> TriangulationEngine::MapSources() const { return ToMapSources(sources_); }
+
+std::vector<MapSource> TriangulationEngine::SessionSources(int64_t session_id) const {
+  std::vector<AudioRay> rays;
+  for (const AudioRay& r : log_.rays())
+    if (r.session_id == session_id) rays.push_back(r);
+  Triangulator alone(params_.triangulation, grid_.resolution(), grid_.origin());
+  alone.Rebuild(rays);
+  return ToMapSources(alone.Clusters(rays));
+}
+
+std::vector<MapSource> TriangulationEngine::ToMapSources(const std::vector<TriangulatedSource>& clusters) const {
   std::vector<MapSource> out;
-  for (const TriangulatedSource& c : sources_) {
+  for (const TriangulatedSource& c : clusters) {
     MapSource s;
     s.x = c.position.x();
     s.y = c.position.y();

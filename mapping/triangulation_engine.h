@@ -56,6 +56,9 @@ class TriangulationEngine : public MappingEngine {
   std::string StateBytes() const override;
   Status LoadState(std::string_view bytes) override;
   std::vector<MapSource> MapSources() const override;
+  // Triangulated from that session's rays alone (its points made again):
+  // a source the site's other sessions heard is not this one's.
+  std::vector<MapSource> SessionSources(int64_t session_id) const override;
   std::vector<MapRay> Rays(std::optional<int64_t> session_id) const override;
   std::string Note() const override;
   // "points": intersection points per cell.
@@ -67,6 +70,7 @@ class TriangulationEngine : public MappingEngine {
 
  private:
   TriangulationEngine(TriangulationEngineParameters params, const OccupancyGrid& grid);
+  std::vector<MapSource> ToMapSources(const std::vector<TriangulatedSource>& clusters) const;
 
   TriangulationEngineParameters params_;
   OccupancyGrid grid_;

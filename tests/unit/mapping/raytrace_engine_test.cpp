@@ -237,6 +237,37 @@ TEST(RaytraceEngineTest, LayerTwoFindsAnOffWallSourceAndRejectsItsRays) {
   EXPECT_GT(Nearest(plain->MapSources(), source), 0.5);
 }
 
+// What a session heard is its own: a free-standing source heard in
+// session 1 and gone in session 2 (the robot circles the same place, its
+// scans carry only the wall source) is not in session 2's list of the
+// three-layer engine or of triangulation, though the site's map keeps it.
+TEST(RaytraceEngineTest, ASessionsSourcesAreWhatItHeardNotTheSitesOthers) {
+  const Eigen::Vector2d stand(1.5, 0.8), wall(1.5, 1.6 - 0.03);
+  auto engine = Engine(Site(Room(3, 1.6)));
+  auto made = TriangulationEngine::Create(Site(Room(3, 1.6)));
+  ASSERT_TRUE(made.ok()) << made.message();
+  auto triangulation = std::move(made).value();
+  ChangeSet changed;
+  for (int64_t session : {1, 2}) {
+    for (int i = 0; i < 120; ++i) {
+      const double a = kTwoPi * i / 120;
+      const Pose2 pose{stand.x() + 0.7 * std::cos(a), stand.y() + 0.6 * std::sin(a), a};
+      std::vector<std::pair<Eigen::Vector2d, double>> heard = {{wall, 9}};
+      if (session == 1) heard.push_back({stand, 12});
+      const auto frame = FrameAt(static_cast<uint64_t>(i + 1), pose, heard);
+      ASSERT_TRUE(engine->AddFrame({session, "r1", nullptr}, frame, changed).ok());
+      ASSERT_TRUE(triangulation->AddFrame({session, "r1", nullptr}, frame, changed).ok());
+    }
+    ASSERT_TRUE(engine->EndSession(session, changed).ok());
+    ASSERT_TRUE(triangulation->EndSession(session, changed).ok());
+  }
+  EXPECT_LT(Nearest(engine->SessionSources(1), stand), 0.1);
+  EXPECT_LT(Nearest(triangulation->SessionSources(1), stand), 0.1);
+  EXPECT_GT(Nearest(engine->SessionSources(2), stand), 0.5);
+  EXPECT_GT(Nearest(triangulation->SessionSources(2), stand), 0.5);
+  EXPECT_LT(Nearest(triangulation->MapSources(), stand), 0.1);  // the site's map keeps it
+}
+
 TEST(RaytraceEngineTest, LayerThreeRejectsRaysStoppedByALowWallInFrontOfASource) {
   // A source on the right wall; a low wall (the laser sees it, sound passes
   // over it) stands between the source and the lower half of the room.
