@@ -95,7 +95,7 @@ std::vector<boost::json::object> OfflineSite::ListedSources(const std::string& e
     if (at == sessions.end()) return out;
     listed = at->second;
   }
-  const double floor = min_confidence.value_or(fused ? kFusedConfidence : 0.0);
+  const double floor = min_confidence.value_or(DefaultMinConfidence(engine));
   int rank = 0;
   for (const auto& s : listed)
     if (s.confidence >= floor)
@@ -121,7 +121,7 @@ Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int6
         seen[k].assign(blocks->second.begin(), blocks->second.end());
   const OccupancyGrid& grid = site_.prior_map;
   ChangeThresholds thresholds;
-  if (engine == kFusedMethod) thresholds.min_confidence = kFusedConfidence;
+  thresholds.min_confidence = DefaultMinConfidence(engine);
   const auto changes =
       CompareSources(*ends[0], *ends[1], ObservedIn(seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
                      ObservedIn(seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);

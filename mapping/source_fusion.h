@@ -51,6 +51,12 @@ inline constexpr const char* kFusedMethod = "fused";
 // and changes between sessions call it "uncertain" when it comes or goes
 // (source_changes.h). It stays in the fused list itself: changes weigh it.
 inline constexpr double kFusedConfidence = 0.5;
+// The default `min_confidence` of a method's lists and changes:
+// kFusedConfidence for fused (its confidence is calibrated), 0 for an engine
+// (its confidence is its own score, not a probability of being right).
+inline double DefaultMinConfidence(const std::string& method) {
+  return method == kFusedMethod ? kFusedConfidence : 0.0;
+}
 
 // Candidates this close are one source, metres: the engines' own cluster
 // scale (map_source_json.h, kSameSourceM).

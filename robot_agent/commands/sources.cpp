@@ -213,9 +213,9 @@ int RunSources(const CliArgs& args) {
       if (const Status s = WriteFile(changes_path, boost::json::serialize(*changes) + "\n"); !s.ok()) return Fail(s.message());
     }
     std::string note = engine ? engine->Note() : "";
-    if (doubtful) note += std::to_string(doubtful) + " doubtful beside them: " + name + ".candidates.json";
-    if (const uint64_t errors = offline->Errors(name))
-      note += (note.empty() ? "" : "; ") + std::to_string(errors) + " frames it could not use";
+    const auto add = [&note](const std::string& more) { note += (note.empty() ? "" : "; ") + more; };
+    if (doubtful) add(std::to_string(doubtful) + " doubtful beside them: " + name + ".candidates.json");
+    if (const uint64_t errors = offline->Errors(name)) add(std::to_string(errors) + " frames it could not use");
     std::printf("  %-15s %2zu source%s  %s, %s%s\n", name.c_str(), listed.size(), listed.size() == 1 ? " " : "s",
                 json_path.c_str(), picture.c_str(), note.empty() ? "" : ("  (" + note + ")").c_str());
   }

@@ -196,12 +196,11 @@ bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nul
 bool IsMethod(const std::string& name) { return name == mapping::kFusedMethod || IsEngine(name); }
 std::string MethodList() { return std::string(mapping::kFusedMethod) + ", " + mapping::EngineNameList(); }
 
-// `min_confidence` of /sources and /changes: by default kFusedConfidence for
-// the fused answer (its confidence is calibrated), 0 for an engine (its
-// confidence is its own score, not a probability of being right).
+// `min_confidence` of /sources and /changes, by default the method's
+// (mapping::DefaultMinConfidence).
 std::optional<std::string> ParseMinConfidence(const std::map<std::string, std::string>& query, const std::string& method,
                                               double& min_confidence) {
-  min_confidence = method == mapping::kFusedMethod ? mapping::kFusedConfidence : 0.0;
+  min_confidence = mapping::DefaultMinConfidence(method);
   const auto it = query.find("min_confidence");
   if (it != query.end() && (!ParseNumber(it->second, min_confidence) || !(min_confidence >= 0) || !(min_confidence <= 1)))
     return "min_confidence: expected a number in [0, 1], got \"" + it->second + "\"";

@@ -17,9 +17,13 @@ measured on). Standard library only.
 import argparse
 import collections
 import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from generated import CONFIDENCE_BINS  # noqa: E402 -- the reliability table's bins
 
 MIN_N = 10
-BINS = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0001]
 
 
 def rows_of(paths):
@@ -59,7 +63,7 @@ def confidence(tables, row):
 
 def reliability(tables, rows, label):
     print("%s: %d fused sources" % (label, len(rows)))
-    for lo, hi in zip(BINS, BINS[1:]):
+    for lo, hi in zip(CONFIDENCE_BINS, CONFIDENCE_BINS[1:]):
         chosen = [r for r in rows if lo <= confidence(tables, r) < hi]
         if chosen:
             print("  confidence %.1f-%.1f: %3d, right %.2f" % (lo, min(hi, 1), len(chosen), sum(r["right"] for r in chosen) / len(chosen)))

@@ -73,6 +73,7 @@ def one_world(agent, seed, tmp):
     truth = [s for s in scenario["sources"] if s.get("audible")]
     result = {"seed": seed, "name": scenario["name"], "class": scenario["name"].split("-")[1],
               "sources": len(scenario["sources"]), "audible": len(truth), "engines": {}}
+    near_wall = [scoring.wall_distance_m(scenario, t["position"]) <= NEAR_WALL_M for t in truth]
     for engine in ENGINES:
         with open(os.path.join(out, FILES[engine])) as f:
             detections = json.load(f)
@@ -82,8 +83,8 @@ def one_world(agent, seed, tmp):
         # inaudible one heard after all is not a false source).
         everyone = scoring.match(detections, scenario["sources"])
         result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=len(everyone))
-        for row, t in zip(result["engines"][engine]["sources"], truth):
-            row["near_wall"] = scoring.wall_distance_m(scenario, t["position"]) <= NEAR_WALL_M
+        for row, near in zip(result["engines"][engine]["sources"], near_wall):
+            row["near_wall"] = near
         if engine == "fused_candidates":
             # Each fused source: its confidence, its support, and whether it is right.
             hit = {i for i, _, _ in everyone}

@@ -590,21 +590,23 @@ $("live").addEventListener("click", () => {
   mode = { kind: "live" };
   drawSources();
 });
-$<HTMLSelectElement>("source-method").addEventListener("change", (e) => {
-  sourceChoice = (e.target as HTMLSelectElement).value === "engine" ? "engine" : "fused";
+// Another list of sources: back to live, nothing selected, the fused
+// answer fetched again when it is the one shown.
+function sourcesChosen(): void {
   mode = { kind: "live" };
   selected = null;
   $("details").hidden = true;
   $("source-doubtful-label").hidden = sourceChoice !== "fused";
   if (sourceChoice === "fused") refreshFused();
   drawSources();
+}
+$<HTMLSelectElement>("source-method").addEventListener("change", (e) => {
+  sourceChoice = (e.target as HTMLSelectElement).value === "engine" ? "engine" : "fused";
+  sourcesChosen();
 });
 $<HTMLInputElement>("source-doubtful").addEventListener("change", (e) => {
   showDoubtful = (e.target as HTMLInputElement).checked;
-  mode = { kind: "live" };
-  selected = null;
-  $("details").hidden = true;
-  refreshFused();
+  sourcesChosen();
 });
 
 // ---- controls, sign-in, start -------------------------------------------
