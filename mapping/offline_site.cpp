@@ -50,8 +50,10 @@ void OfflineSite::EndSession(int64_t session_id) {
   // what any of its engines observed.
   std::vector<EngineSources> lists;
   for (const auto& [engine, sessions] : session_sources_)
-    if (engine != kFusedMethod && !sessions.empty() && sessions.back().first == session_id)
-      lists.push_back({engine, sessions.back().second});
+    if (engine != kFusedMethod && !sessions.empty() && sessions.back().first == session_id) {
+      const MappingEngine* e = Find(engine);
+      lists.push_back({engine, sessions.back().second, e == nullptr || e->Note().empty()});
+    }
   auto fused = SourcesFromJson(SourcesToJson(FuseSources(lists, site_.prior_map)));
   if (fused.ok()) session_sources_[kFusedMethod].emplace_back(session_id, std::move(fused).value());
   auto& union_blocks = seen_blocks_[kFusedMethod][session_id];
@@ -63,7 +65,7 @@ void OfflineSite::EndSession(int64_t session_id) {
 
 std::vector<MapSource> OfflineSite::FusedSources() const {
   std::vector<EngineSources> lists;
-  for (const auto& e : engines_) lists.push_back({e->name(), e->MapSources()});
+  for (const auto& e : engines_) lists.push_back({e->name(), e->MapSources(), e->Note().empty()});
   return FuseSources(lists, site_.prior_map);
 }
 

@@ -2,7 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <bit>
+#include <iterator>
+#include <optional>
 #include <queue>
+#include <string_view>
+#include <utility>
 
 namespace sonomap::mapping {
 namespace {
@@ -102,78 +107,122 @@ bool FreeBetween(const OccupancyGrid& map, double fx, double fy, double tx, doub
 
 }  // namespace
 
-double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement) {
-  // Measured by tests/accuracy/calibrate.py on the 493 fused sources of 84
-  // generated worlds (generated.py --first-seed 600000 --worlds 60, and
-  // --first-seed 500000 --worlds 24): the share of each support and
-  // placement that matched a true source, (right + 1) / (n + 2). A pair
-  // seen at least 10 times has its own entry; the others are pooled by how
-  // many engines agree (three and four pooled) and placement, then by the
-  // count alone. Placement matters because a long wall is a mirror: the
-  // image of a source in it draws rays that land on the wall, so a
-  // candidate on a long wall that a ray engine alone finds is most often a
-  // reflection, while one on a compact body is most often its machine.
-  struct BySupport {
+double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement,
+                         const std::vector<std::string>& had_input) {
+  // Measured by tests/accuracy/calibrate.py on the 534 fused candidates of
+  // 90 generated worlds (seeds 600000-600059 and 900000-900029; generated.py
+  // --out's fused candidates): each support (which engines found the
+  // source) and placement, and how many of its fused sources matched a true
+  // source. Placement matters because a long wall is a mirror: the image of
+  // a source in it draws rays that land on the wall, so a candidate on a
+  // long wall that a ray engine alone finds is most often a reflection,
+  // while one on a compact body is most often its machine.
+  struct Measured {
     const char* support;
     const char* placement;
     int right, n;
   };
-  struct ByAgreement {
-    int engines;
-    const char* placement;
-    int right, n;
-  };
-  static constexpr BySupport kBySupport[] = {
-      {"raytrace_plain", "on_wall", 6, 150},
-      {"raytrace+raytrace_plain", "on_wall", 7, 36},
-      {"raytrace", "on_wall", 2, 34},
-      {"raytrace_plain", "unseen", 3, 34},
+  static constexpr Measured kMeasured[] = {
+      {"raytrace_plain", "on_wall", 7, 158},
+      {"raytrace_plain", "unseen", 2, 41},
+      {"raytrace+raytrace_plain", "on_wall", 11, 35},
       {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 30, 30},
-      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 22, 23},
+      {"raytrace", "on_wall", 2, 30},
+      {"raytrace_plain", "free_standing", 18, 25},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 23, 23},
+      {"raytrace+triangulation", "unseen", 15, 21},
       {"raytrace+raytrace_plain+triangulation", "on_wall", 18, 19},
-      {"raytrace_plain", "free_standing", 13, 19},
-      {"raytrace+triangulation", "unseen", 13, 18},
-      {"triangulation", "unseen", 7, 17},
-      {"intensity+raytrace_plain", "on_wall", 3, 16},
-      {"raytrace+raytrace_plain+triangulation", "free_standing", 12, 12},
-      {"intensity", "on_wall", 1, 10},
-      {"intensity+raytrace_plain+triangulation", "free_standing", 10, 10},
-      {"raytrace+raytrace_plain", "free_standing", 10, 10},
+      {"triangulation", "unseen", 6, 19},
+      {"raytrace", "unseen", 1, 16},
+      {"intensity+raytrace_plain+triangulation", "free_standing", 14, 14},
+      {"raytrace+raytrace_plain+triangulation", "free_standing", 14, 14},
+      {"intensity+raytrace_plain", "on_wall", 2, 13},
+      {"intensity", "on_wall", 1, 12},
+      {"intensity+raytrace+raytrace_plain", "on_wall", 2, 8},
+      {"raytrace+raytrace_plain", "free_standing", 8, 8},
+      {"triangulation", "on_wall", 6, 6},
+      {"intensity+raytrace_plain+triangulation", "on_wall", 4, 5},
+      {"raytrace_plain+triangulation", "on_wall", 4, 5},
+      {"intensity", "free_standing", 2, 4},
+      {"intensity+raytrace_plain", "free_standing", 2, 3},
+      {"raytrace+raytrace_plain+triangulation", "unseen", 3, 3},
+      {"triangulation", "free_standing", 2, 3},
+      {"intensity+raytrace", "on_wall", 1, 2},
+      {"intensity+raytrace+raytrace_plain", "free_standing", 2, 2},
+      {"intensity+raytrace+triangulation", "on_wall", 2, 2},
+      {"intensity+triangulation", "on_wall", 1, 2},
+      {"intensity+triangulation", "unseen", 2, 2},
+      {"raytrace+triangulation", "on_wall", 2, 2},
+      {"raytrace_plain+triangulation", "free_standing", 2, 2},
+      {"intensity+raytrace", "unseen", 0, 1},
+      {"intensity+raytrace+triangulation", "free_standing", 1, 1},
+      {"intensity+raytrace+triangulation", "unseen", 1, 1},
+      {"intensity+triangulation", "free_standing", 1, 1},
+      {"raytrace+raytrace_plain", "unseen", 0, 1},
   };
-  static constexpr ByAgreement kByAgreement[] = {
-      {1, "free_standing", 16, 24},
-      {1, "on_wall", 13, 199},
-      {1, "unseen", 10, 57},
-      {2, "free_standing", 14, 14},
-      {2, "on_wall", 18, 63},
-      {2, "unseen", 16, 24},
-      {3, "free_standing", 54, 54},
-      {3, "on_wall", 48, 55},
-      {3, "unseen", 3, 3},
+  // The four engines the table was measured with, as bits.
+  static constexpr const char* kMeasuredEngines[] = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
+  const auto bit = [](std::string_view name) {
+    for (unsigned i = 0; i < std::size(kMeasuredEngines); ++i)
+      if (name == kMeasuredEngines[i]) return 1u << i;
+    return 0u;
   };
-  static constexpr ByAgreement kByCount[] = {
-      {1, "", 39, 280},
-      {2, "", 48, 101},
-      {3, "", 105, 112},
+  const auto mask_of_support = [&](std::string_view support) {
+    unsigned mask = 0;
+    for (size_t from = 0; from <= support.size();) {
+      const size_t plus = std::min(support.find('+', from), support.size());
+      mask |= bit(support.substr(from, plus - from));
+      from = plus + 1;
+    }
+    return mask;
   };
-  const auto ratio = [](int right, int n) { return (right + 1.0) / (n + 2.0); };
-  std::string key;
-  for (const auto& e : engines) key += (key.empty() ? "" : "+") + e;
-  for (const BySupport& e : kBySupport)
-    if (key == e.support && placement == e.placement) return ratio(e.right, e.n);
-  if (engines.empty()) return 0;
-  const int agree = static_cast<int>(std::min<size_t>(engines.size(), 3));
-  for (const ByAgreement& e : kByAgreement)
-    if (e.engines == agree && placement == e.placement && e.n >= 10) return ratio(e.right, e.n);
-  for (const ByAgreement& e : kByCount)
-    if (e.engines == agree) return ratio(e.right, e.n);
-  return 0;
+  // Each measured support as bits, parsed once.
+  static const std::vector<unsigned> kMeasuredMasks = [&] {
+    std::vector<unsigned> masks;
+    for (const Measured& m : kMeasured) masks.push_back(mask_of_support(m.support));
+    return masks;
+  }();
+  unsigned heard = 0;
+  if (had_input.empty()) heard = (1u << std::size(kMeasuredEngines)) - 1;
+  for (const auto& e : had_input) heard |= bit(e);
+  unsigned key = 0;
+  for (const auto& e : engines) key |= bit(e) & heard;
+  if (key == 0) return 0;
+  // A measured source's support as it would have been with only the
+  // engines that had input here: what the silent engines would have added
+  // is unknown, so every support that reduces to this one counts.
+  const auto agree = [](unsigned mask) { return std::min(std::popcount(mask), 3); };  // three and four pooled
+  // The measured sources a test picks: how many were right, of how many.
+  const auto counted = [&](auto&& same) {
+    std::pair<int, int> right_of_n{0, 0};
+    for (size_t i = 0; i < std::size(kMeasured); ++i) {
+      const unsigned reduced = kMeasuredMasks[i] & heard;
+      if (reduced != 0 && same(reduced, std::string_view(kMeasured[i].placement)))
+        right_of_n.first += kMeasured[i].right, right_of_n.second += kMeasured[i].n;
+    }
+    return right_of_n;
+  };
+  const auto ratio = [](std::pair<int, int> c) { return (c.first + 1.0) / (c.second + 2.0); };
+  // This support and placement when seen at least kMinSamples times; else
+  // as many engines agreeing with this placement; else as many alone.
+  constexpr int kMinSamples = 10;
+  if (const auto c = counted([&](unsigned m, std::string_view p) { return m == key && p == placement; });
+      c.second >= kMinSamples)
+    return ratio(c);
+  if (const auto c = counted([&](unsigned m, std::string_view p) { return agree(m) == agree(key) && p == placement; });
+      c.second >= kMinSamples)
+    return ratio(c);
+  const auto c = counted([&](unsigned m, std::string_view) { return agree(m) == agree(key); });
+  return c.second > 0 ? ratio(c) : 0;
 }
 
 std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map) {
   std::vector<Candidate> candidates;
-  for (const auto& e : by_engine)
+  std::vector<std::string> had_input;
+  for (const auto& e : by_engine) {
     for (const auto& s : e.sources) candidates.push_back({&s, e.engine});
+    if (e.had_input) had_input.push_back(e.engine);
+  }
   // Strongest first; ties by engine name, then each engine's own order, so
   // that the answer does not depend on the order the lists come in.
   std::stable_sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
@@ -252,7 +301,7 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     // 6. Support and confidence.
     for (const auto& c : g.members) f.engines.push_back(c.engine);
     std::sort(f.engines.begin(), f.engines.end());
-    f.confidence = SupportConfidence(f.engines, f.placement);
+    f.confidence = SupportConfidence(f.engines, f.placement, had_input);
     out.push_back(std::move(f));
   }
   std::stable_sort(out.begin(), out.end(), [](const MapSource& a, const MapSource& b) {

@@ -30,8 +30,9 @@
 //     see, at most kCompactM across), "unseen" in free space (a source on
 //     a stand or a desk, above or below the lasers' plane);
 //  6. confidence is the measured precision of the source's support (which
-//     engines found it) and placement on generated worlds:
-//     SupportConfidence, with the sample it was measured on. A source one engine alone reports is
+//     engines found it, of those that had input) and placement on
+//     generated worlds: SupportConfidence, with the sample it was measured
+//     on. A source one engine alone reports is
 //     kept, with the low confidence it has earned (kFusedConfidence says
 //     who lists it).
 // Sources are listed by confidence, then level.
@@ -77,12 +78,22 @@ inline constexpr double kCompactM = 2.0;
 struct EngineSources {
   std::string engine;
   std::vector<MapSource> sources;
+  // False when the engine had nothing to read (its Note(): e.g. frames
+  // without the scan it reads). Its silence is then no evidence against a
+  // source, and the confidences are those measured with it left out.
+  bool had_input = true;
 };
 
 std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map);
 
-// The confidence of a fused source supported by `engines` (sorted names)
-// with `placement` ("on_wall", "free_standing", "unseen").
-double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement);
+// The confidence of a fused source supported by `engines` (names) with
+// `placement` ("on_wall", "free_standing", "unseen"), when the engines in
+// `had_input` had input (empty: all four). The table was measured with all
+// four engines running; with fewer, a measured source counts with its
+// support reduced to those that had input, as it would have been found
+// (a source intensity alone found where no ray engine could hear is as
+// likely right as any intensity found, not as one the ray engines missed).
+double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement,
+                         const std::vector<std::string>& had_input = {});
 
 }  // namespace sonomap::mapping

@@ -369,7 +369,8 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
     for (const auto& snapshot : lane.snapshots)
       if (snapshot.session_id == item.session_id && snapshot.commit_id == item.commit_id && snapshot.engine < lane.engines.size())
         if (auto parsed = mapping::SourcesFromJson(snapshot.sources_json); parsed.ok())
-          lists.push_back({lane.engines[snapshot.engine]->name(), std::move(parsed).value()});
+          lists.push_back({lane.engines[snapshot.engine]->name(), std::move(parsed).value(),
+                           lane.engines[snapshot.engine]->Note().empty()});
     if (!lane.engines.empty() && lists.size() == lane.engines.size())
       lane.snapshots.push_back({lane.engines.size(), item.session_id, item.commit_id,
                                 mapping::SourcesToJson(mapping::FuseSources(lists, lane.context.prior_map))});
@@ -453,7 +454,7 @@ Status MapFeed::Store(Lane& lane) {
     std::vector<mapping::EngineSources> lists;
     for (const auto& engine : lane.engines) {
       fresh.push_back({engine->name(), {engine->MapSources(), engine->Note()}});
-      lists.push_back({engine->name(), fresh.back().second.sources});
+      lists.push_back({engine->name(), fresh.back().second.sources, fresh.back().second.note.empty()});
     }
     if (!lane.engines.empty()) fresh.push_back({mapping::kFusedMethod, {mapping::FuseSources(lists, lane.context.prior_map), ""}});
     std::lock_guard<std::mutex> lock(mutex_);

@@ -1102,6 +1102,34 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
   EXPECT_EQ(Get(port, "/api/v1/sites/room/sources?colour=red").status, 400);
 }
 
+// A site whose frames carry only the SRP scan: the ray engines have no
+// input (each says so), and the intensity engine's sources are the fused
+// answer's, with the confidence of what intensity finds, not of what every
+// ray engine missed (before: the on-wall source B, 0.14, was left out).
+TEST_F(AgentProtocolTest, AFusedAnswerFromTheOneEngineWithInput) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  Process agent =
+      Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room7x4-onwall-2src.json",
+                      "--methods", "srp", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "onwall",
+                      "--robot", "r1", "--spool", Path("spool.db")});
+  ASSERT_EQ(agent.Wait(), 0) << agent.text;
+  EXPECT_EQ(Get(port, "/api/v1/sites/onwall/sources?method=raytrace").status, 404);  // "no raytrace map: ..."
+  for (const std::string query : {"", "?session=1"}) {
+    const Reply reply = Get(port, "/api/v1/sites/onwall/sources" + query);
+    ASSERT_EQ(reply.status, 200) << reply.body;
+    const json::array sources = json::parse(reply.body).as_array();
+    // The scenario's two machines: A free-standing at (6.85, 2.0), B on the wall at (2.0, 3.85).
+    for (const auto& [x, y] : {std::pair{6.85, 2.0}, std::pair{2.0, 3.85}}) {
+      const auto near = std::find_if(sources.begin(), sources.end(), [&](const json::value& v) {
+        return std::hypot(v.at("x").to_number<double>() - x, v.at("y").to_number<double>() - y) <= 0.5;
+      });
+      ASSERT_NE(near, sources.end()) << "no fused source near (" << x << ", " << y << ")" << query << ": " << reply.body;
+      EXPECT_EQ(near->at("engines"), json::array{"intensity"});
+    }
+  }
+}
+
 
 // Issue 21, part 1: `sonomap-agent sources` runs the server's engines on the
 // frames files of two sessions and writes what REST answers for them, byte

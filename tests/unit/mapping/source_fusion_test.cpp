@@ -98,6 +98,39 @@ TEST(SourceFusionTest, ConfidenceGrowsWithSupportAndDoubtsARayEngineAloneOnAWall
   EXPECT_EQ(SupportConfidence({}, "on_wall"), 0);
 }
 
+// A site whose frames carry only the SRP scan has the intensity engine and
+// no ray engine: a source intensity alone found there is as likely right as
+// any source intensity found on the generated worlds, not as one that every
+// ray engine missed (which is most often a reflection).
+TEST(SourceFusionTest, AnEngineWithoutInputIsNoEvidenceAgainstASource) {
+  const std::vector<std::string> all = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
+  for (const char* placement : {"on_wall", "free_standing", "unseen"}) {
+    EXPECT_EQ(SupportConfidence({"intensity"}, placement, all), SupportConfidence({"intensity"}, placement)) << placement;
+    EXPECT_GT(SupportConfidence({"intensity"}, placement, {"intensity"}), SupportConfidence({"intensity"}, placement))
+        << placement;
+    // With every engine silent but intensity, a source's other support is unknown, not absent.
+    EXPECT_EQ(SupportConfidence({"intensity", "triangulation"}, placement, {"intensity"}),
+              SupportConfidence({"intensity"}, placement, {"intensity"}))
+        << placement;
+  }
+  EXPECT_GE(SupportConfidence({"intensity"}, "on_wall", {"intensity"}), kFusedConfidence);
+  EXPECT_EQ(SupportConfidence({"raytrace"}, "on_wall", {"intensity"}), 0);
+
+  // The same candidate, with the ray engines running and silent, or without input.
+  const auto alone = [](bool rays_had_input) {
+    return FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 70)}},
+                        {"raytrace", {}, rays_had_input},
+                        {"raytrace_plain", {}, rays_had_input},
+                        {"triangulation", {}, rays_had_input}},
+                       Room());
+  };
+  ASSERT_EQ(alone(true).size(), 1u);
+  ASSERT_EQ(alone(false).size(), 1u);
+  EXPECT_EQ(alone(true)[0].confidence, SupportConfidence({"intensity"}, alone(true)[0].placement));
+  EXPECT_EQ(alone(false)[0].confidence, SupportConfidence({"intensity"}, alone(false)[0].placement, {"intensity"}));
+  EXPECT_GT(alone(false)[0].confidence, alone(true)[0].confidence);
+}
+
 TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
 
 }  // namespace
