@@ -76,14 +76,48 @@ json::object SessionJson(const storage::SessionRecord& s, bool detail) {
   return o;
 }
 
-// Splits "/a/b/c?q" into {"a", "b", "c"}; percent-escapes are refused.
-std::vector<std::string> Segments(const std::string& target) {
+// RFC 3986 percent-decoding of one path segment or query component into
+// `out`; false on a malformed escape ("%", "%4", "%G1") or one that decodes
+// to a control character. In a query '+' is a space, as HTML forms and
+// URLSearchParams write it (application/x-www-form-urlencoded).
+bool PercentDecode(std::string_view text, bool plus_is_space, std::string& out) {
+  out.clear();
+  const auto hex = [](char c) {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+  };
+  for (size_t i = 0; i < text.size(); ++i) {
+    if (text[i] == '+' && plus_is_space) {
+      out += ' ';
+    } else if (text[i] != '%') {
+      out += text[i];
+    } else {
+      if (i + 2 >= text.size()) return false;
+      const int hi = hex(text[i + 1]), lo = hex(text[i + 2]);
+      if (hi < 0 || lo < 0) return false;
+      const char c = static_cast<char>(hi * 16 + lo);
+      if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return false;
+      out += c;
+      i += 2;
+    }
+  }
+  return true;
+}
+
+// Splits "/a/b/c?q" into {"a", "b", "c"}, each segment percent-decoded
+// (an escaped "/" stays inside its segment); nullopt on a bad escape.
+std::optional<std::vector<std::string>> Segments(const std::string& target) {
   std::vector<std::string> out;
   const std::string path = target.substr(0, target.find('?'));
   size_t i = 1;
   while (i <= path.size()) {
     const size_t j = path.find('/', i);
-    out.push_back(path.substr(i, j == std::string::npos ? std::string::npos : j - i));
+    std::string segment;
+    if (!PercentDecode(std::string_view(path).substr(i, j == std::string::npos ? std::string::npos : j - i), false, segment))
+      return std::nullopt;
+    out.push_back(std::move(segment));
     if (j == std::string::npos) break;
     i = j + 1;
   }
@@ -91,9 +125,10 @@ std::vector<std::string> Segments(const std::string& target) {
   return out;
 }
 
-// "a=1&b=2" of a target's query; `twice` gets a key given twice (which of
-// the two would count is a guess: the request is refused).
-std::map<std::string, std::string> ParseQuery(const std::string& target, std::string& twice) {
+// "a=1&b=2" of a target's query, keys and values percent-decoded; `twice`
+// gets a key given twice (which of the two would count is a guess: the
+// request is refused), `bad` a pair with a malformed escape.
+std::map<std::string, std::string> ParseQuery(const std::string& target, std::string& twice, std::string& bad) {
   std::map<std::string, std::string> out;
   const auto q = target.find('?');
   if (q == std::string::npos) return out;
@@ -104,9 +139,14 @@ std::map<std::string, std::string> ParseQuery(const std::string& target, std::st
     const std::string pair = rest.substr(i, j - i);
     const auto eq = pair.find('=');
     if (!pair.empty()) {
-      const std::string key = pair.substr(0, eq);
-      if (out.count(key) && twice.empty()) twice = key;
-      out[key] = eq == std::string::npos ? "" : pair.substr(eq + 1);
+      std::string key, value;
+      if (!PercentDecode(std::string_view(pair).substr(0, eq), true, key) ||
+          !PercentDecode(eq == std::string::npos ? std::string_view() : std::string_view(pair).substr(eq + 1), true, value)) {
+        if (bad.empty()) bad = pair;
+      } else {
+        if (out.count(key) && twice.empty()) twice = key;
+        out[key] = std::move(value);
+      }
     }
     i = j + 1;
   }
@@ -162,7 +202,7 @@ std::optional<std::string> UnknownKey(const std::map<std::string, std::string>& 
 // Matches a path against a route pattern; "{name}" takes one segment,
 // "{name}.png" one segment ending in .png (without it).
 bool Match(const std::vector<std::string>& path, const char* pattern, std::map<std::string, std::string>& captures) {
-  const auto want = Segments(pattern);
+  const auto want = *Segments(pattern);  // patterns hold no escapes
   if (want.size() != path.size()) return false;
   captures.clear();
   for (size_t i = 0; i < want.size(); ++i) {
@@ -251,16 +291,20 @@ RestResponse RestApi::StorageError(const std::string& what, const Status& status
 
 RestResponse RestApi::Handle(const RestRequest& request) {
   const std::string& target = request.target;
-  if (target.find("..") != std::string::npos || target.find('%') != std::string::npos)
-    return Error(400, "bad request target");
+  if (target.find("..") != std::string::npos) return Error(400, "bad request target");
   static const std::vector<Handler> handlers = {
       &RestApi::Health,        &RestApi::OpenApi,  &RestApi::ListSites, &RestApi::GetSite,
       &RestApi::ListSessions,  &RestApi::Sources,  &RestApi::SourcesGeoJson, &RestApi::Changes,
       &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::Rays,     &RestApi::ExportRos, &RestApi::Rebuild,
       &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
-  const auto path = Segments(target);
-  std::string twice;
-  const auto query = ParseQuery(target, twice);
+  const auto segments = Segments(target);
+  if (!segments) return Error(400, "bad request target: a malformed percent-escape in the path");
+  const std::vector<std::string>& path = *segments;
+  for (const auto& segment : path)
+    if (segment.find("..") != std::string::npos) return Error(400, "bad request target");
+  std::string twice, bad;
+  const auto query = ParseQuery(target, twice, bad);
+  if (!bad.empty()) return Error(400, "query: \"" + bad + "\": a malformed percent-escape");
   if (!twice.empty()) return Error(400, "query: \"" + twice + "\" given twice; give it once");
   Captures captures;
   std::string allowed;

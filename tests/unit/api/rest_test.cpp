@@ -81,6 +81,25 @@ TEST_F(RestTest, ErrorsAreJsonWithTheRightStatus) {
   EXPECT_EQ(rest_->Handle("POST", "/api/v1/sites").status, 405);
 }
 
+// Targets as clients write them: URLSearchParams encodes bbox's commas as
+// %2C and a space as '+'; an escaped name reads as the name. A malformed
+// escape, or one that spells "..", is refused with the reason.
+TEST_F(RestTest, PercentEscapedTargetsReadAsTheirCharacters) {
+  EXPECT_EQ(Get("/api/v1/sites/%6Cab").at("name"), "lab");
+  const RestResponse plain = rest_->Handle("GET", "/api/v1/sites/lab/sources?method=intensity&bbox=0,0,1,1");
+  const RestResponse escaped = rest_->Handle("GET", "/api/v1/sites/lab/sources?method=%69ntensity&bbox=0%2C0%2C1%2C1");
+  EXPECT_EQ(escaped.status, plain.status);
+  EXPECT_EQ(escaped.body, plain.body);
+  EXPECT_EQ(Get("/api/v1/sites/lab/sources?bbox=0%2C0", 400).at("error"), Get("/api/v1/sites/lab/sources?bbox=0,0", 400).at("error"));
+  EXPECT_NE(Get("/api/v1/sites/lab/sources?method=in+tensity", 400).at("error").as_string().find("got \"in tensity\""),
+            std::string::npos);
+  for (const char* bad : {"/api/v1/sites/%", "/api/v1/sites/la%4", "/api/v1/sites/la%G1", "/api/v1/sites/lab%00"})
+    EXPECT_EQ(Get(bad, 400).at("error"), "bad request target: a malformed percent-escape in the path") << bad;
+  EXPECT_EQ(Get("/api/v1/sites/lab/sources?bbox=%ZZ", 400).at("error"), "query: \"bbox=%ZZ\": a malformed percent-escape");
+  EXPECT_EQ(Get("/api/v1/sites/%2E%2E/x", 400).at("error"), "bad request target");
+  EXPECT_EQ(Get("/api/v1/sites/lab%2Fsessions", 400).at("error").as_string().find("site: expected"), 0u);
+}
+
 TEST_F(RestTest, MetricsInThePrometheusFormat) {
   ++metrics_.frames_stored;
   ++metrics_.sessions_refused[4];
