@@ -298,13 +298,15 @@ RestResponse RestApi::Handle(const RestRequest& request) {
       &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::Rays,     &RestApi::ExportRos, &RestApi::Rebuild,
       &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
   const auto segments = Segments(target);
-  if (!segments) return Error(400, "bad request target: a malformed percent-escape in the path");
+  if (!segments)
+    return Error(400, "bad request target: a malformed percent-escape, or one of a control character, in the path");
   const std::vector<std::string>& path = *segments;
   for (const auto& segment : path)
     if (segment.find("..") != std::string::npos) return Error(400, "bad request target");
   std::string twice, bad;
   const auto query = ParseQuery(target, twice, bad);
-  if (!bad.empty()) return Error(400, "query: \"" + bad + "\": a malformed percent-escape");
+  if (!bad.empty())
+    return Error(400, "query: \"" + bad + "\": a malformed percent-escape, or one of a control character");
   if (!twice.empty()) return Error(400, "query: \"" + twice + "\" given twice; give it once");
   Captures captures;
   std::string allowed;

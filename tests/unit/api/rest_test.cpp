@@ -94,8 +94,11 @@ TEST_F(RestTest, PercentEscapedTargetsReadAsTheirCharacters) {
   EXPECT_NE(Get("/api/v1/sites/lab/sources?method=in+tensity", 400).at("error").as_string().find("got \"in tensity\""),
             std::string::npos);
   for (const char* bad : {"/api/v1/sites/%", "/api/v1/sites/la%4", "/api/v1/sites/la%G1", "/api/v1/sites/lab%00"})
-    EXPECT_EQ(Get(bad, 400).at("error"), "bad request target: a malformed percent-escape in the path") << bad;
-  EXPECT_EQ(Get("/api/v1/sites/lab/sources?bbox=%ZZ", 400).at("error"), "query: \"bbox=%ZZ\": a malformed percent-escape");
+    EXPECT_EQ(Get(bad, 400).at("error"),
+              "bad request target: a malformed percent-escape, or one of a control character, in the path")
+        << bad;
+  EXPECT_EQ(Get("/api/v1/sites/lab/sources?bbox=%ZZ", 400).at("error"),
+            "query: \"bbox=%ZZ\": a malformed percent-escape, or one of a control character");
   EXPECT_EQ(Get("/api/v1/sites/%2E%2E/x", 400).at("error"), "bad request target");
   EXPECT_EQ(Get("/api/v1/sites/lab%2Fsessions", 400).at("error").as_string().find("site: expected"), 0u);
 }
