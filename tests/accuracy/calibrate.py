@@ -23,10 +23,10 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from generated import CONFIDENCE_BINS  # noqa: E402 -- the reliability table's bins
+from generated import CONFIDENCE_BINS, ENGINES as SCORED  # noqa: E402 -- the reliability table's bins, the rows scored
 
 MIN_N = 10
-ENGINES = ["intensity", "raytrace", "raytrace_plain", "triangulation"]
+ENGINES = [e for e in SCORED if not e.startswith("fused")]  # the engines a fused source's support names
 
 
 def rows_of(paths):
@@ -48,8 +48,9 @@ def fit(rows):
     """{(support, placement): [right, n]} over every support seen."""
     counts = collections.defaultdict(lambda: [0, 0])
     for r in rows:
-        counts[(support(r["engines"]), r["placement"])][0] += r["right"]
-        counts[(support(r["engines"]), r["placement"])][1] += 1
+        count = counts[(support(r["engines"]), r["placement"])]
+        count[0] += r["right"]
+        count[1] += 1
     return counts
 
 

@@ -124,11 +124,12 @@ TEST(SourceFusionTest, AnEngineWithoutInputIsNoEvidenceAgainstASource) {
                         {"triangulation", {}, rays_had_input}},
                        Room());
   };
-  ASSERT_EQ(alone(true).size(), 1u);
-  ASSERT_EQ(alone(false).size(), 1u);
-  EXPECT_EQ(alone(true)[0].confidence, SupportConfidence({"intensity"}, alone(true)[0].placement));
-  EXPECT_EQ(alone(false)[0].confidence, SupportConfidence({"intensity"}, alone(false)[0].placement, {"intensity"}));
-  EXPECT_GT(alone(false)[0].confidence, alone(true)[0].confidence);
+  const auto silent = alone(true), without_input = alone(false);
+  ASSERT_EQ(silent.size(), 1u);
+  ASSERT_EQ(without_input.size(), 1u);
+  EXPECT_EQ(silent[0].confidence, SupportConfidence({"intensity"}, silent[0].placement));
+  EXPECT_EQ(without_input[0].confidence, SupportConfidence({"intensity"}, without_input[0].placement, {"intensity"}));
+  EXPECT_GT(without_input[0].confidence, silent[0].confidence);
 }
 
 TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
