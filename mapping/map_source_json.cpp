@@ -36,6 +36,8 @@ json::object SourceToJson(const MapSource& source) {
   if (source.probability) out["probability"] = *source.probability;
   if (source.cluster_size) out["cluster_size"] = *source.cluster_size;
   if (source.on_wall) out["on_wall"] = *source.on_wall;
+  if (source.rays) out["rays"] = *source.rays;
+  if (source.heard_share) out["heard_share"] = *source.heard_share;
   // The fused sources' fields.
   if (source.uncertainty_m) out["uncertainty_m"] = *source.uncertainty_m;
   if (!source.placement.empty()) out["placement"] = source.placement;
@@ -75,6 +77,8 @@ Result<std::vector<MapSource>> SourcesFromJson(std::string_view text) {
     if (const auto* v = o->if_contains("probability"); v && v->is_number()) s.probability = v->to_number<double>();
     if (const auto* v = o->if_contains("cluster_size"); v && v->is_number()) s.cluster_size = v->to_number<uint32_t>();
     if (const auto* v = o->if_contains("on_wall"); v && v->is_bool()) s.on_wall = v->as_bool();
+    if (const auto* v = o->if_contains("rays"); v && v->is_number()) s.rays = v->to_number<uint32_t>();
+    if (const auto* v = o->if_contains("heard_share"); v && v->is_number()) s.heard_share = v->to_number<double>();
     if (const auto* v = o->if_contains("uncertainty_m"); v && v->is_number()) s.uncertainty_m = v->to_number<double>();
     if (const auto* v = o->if_contains("placement"); v && v->is_string()) s.placement = std::string(v->as_string());
     if (const auto* v = o->if_contains("engines"); v && v->is_array())

@@ -55,6 +55,11 @@ struct MapSource {
   std::optional<double> probability;
   std::optional<uint32_t> cluster_size;
   std::optional<bool> on_wall;
+  // Triangulation's evidence (source_clustering.h, TriangulatedSource): the
+  // rays aimed at the source, and the share of the scans cast within range
+  // of it that heard it.
+  std::optional<uint32_t> rays;
+  std::optional<double> heard_share;
   // The fused sources' (source_fusion.h): the position's uncertainty
   // (metres), "on_wall", "free_standing" or "unseen", and the engines that
   // found the source; empty elsewhere.

@@ -1,6 +1,7 @@
 #include "mapping/source_fusion.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <bit>
 #include <iterator>
@@ -13,6 +14,7 @@ namespace sonomap::mapping {
 namespace {
 
 bool IsIntensity(const std::string& engine) { return engine == "intensity"; }
+constexpr std::string_view kTriangulation = "triangulation";
 
 struct Candidate {
   const MapSource* source;
@@ -25,11 +27,12 @@ struct Group {
   bool Has(const std::string& engine) const {
     return std::any_of(members.begin(), members.end(), [&](const Candidate& c) { return c.engine == engine; });
   }
-  const Candidate* Intensity() const {
+  const Candidate* Of(std::string_view engine) const {
     for (const auto& c : members)
-      if (IsIntensity(c.engine)) return &c;
+      if (c.engine == engine) return &c;
     return nullptr;
   }
+  const Candidate* Intensity() const { return Of("intensity"); }
   bool HasRays() const {
     return std::any_of(members.begin(), members.end(), [](const Candidate& c) { return !IsIntensity(c.engine); });
   }
@@ -105,12 +108,15 @@ bool FreeBetween(const OccupancyGrid& map, double fx, double fy, double tx, doub
   return true;
 }
 
+// The four engines the confidence was measured with (as bits, their index).
+constexpr const char* kMeasuredEngines[] = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
+
 }  // namespace
 
 double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement,
                          const std::vector<std::string>& had_input) {
-  // Measured by tests/accuracy/calibrate.py on the 534 fused candidates of
-  // 90 generated worlds (seeds 600000-600059 and 900000-900029; generated.py
+  // Measured by tests/accuracy/calibrate.py on the 595 fused candidates of
+  // 100 generated worlds (seeds 600000-600059 and 900000-900039; generated.py
   // --out's fused candidates): each support (which engines found the
   // source) and placement, and how many of its fused sources matched a true
   // source. Placement matters because a long wall is a mirror: the image of
@@ -123,45 +129,46 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
     int right, n;
   };
   static constexpr Measured kMeasured[] = {
-      {"raytrace_plain", "on_wall", 7, 158},
-      {"raytrace_plain", "unseen", 2, 41},
-      {"raytrace+raytrace_plain", "on_wall", 11, 35},
-      {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 30, 30},
-      {"raytrace", "on_wall", 2, 30},
-      {"raytrace_plain", "free_standing", 18, 25},
-      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 23, 23},
-      {"raytrace+triangulation", "unseen", 15, 21},
-      {"raytrace+raytrace_plain+triangulation", "on_wall", 18, 19},
-      {"triangulation", "unseen", 6, 19},
+      {"raytrace_plain", "on_wall", 8, 177},
+      {"raytrace_plain", "unseen", 2, 42},
+      {"raytrace+raytrace_plain", "on_wall", 11, 39},
+      {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 33, 33},
+      {"raytrace", "on_wall", 2, 32},
+      {"raytrace_plain", "free_standing", 19, 31},
+      {"raytrace+triangulation", "unseen", 20, 26},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 24, 24},
+      {"triangulation", "unseen", 7, 22},
+      {"raytrace+raytrace_plain+triangulation", "on_wall", 17, 18},
+      {"intensity+raytrace_plain+triangulation", "free_standing", 16, 17},
       {"raytrace", "unseen", 1, 16},
-      {"intensity+raytrace_plain+triangulation", "free_standing", 14, 14},
+      {"intensity+raytrace_plain", "on_wall", 1, 15},
+      {"intensity", "on_wall", 1, 14},
       {"raytrace+raytrace_plain+triangulation", "free_standing", 14, 14},
-      {"intensity+raytrace_plain", "on_wall", 2, 13},
-      {"intensity", "on_wall", 1, 12},
-      {"intensity+raytrace+raytrace_plain", "on_wall", 2, 8},
-      {"raytrace+raytrace_plain", "free_standing", 8, 8},
+      {"intensity+raytrace+raytrace_plain", "on_wall", 2, 9},
+      {"raytrace+raytrace_plain", "free_standing", 9, 9},
+      {"raytrace+raytrace_plain+triangulation", "unseen", 6, 7},
       {"triangulation", "on_wall", 6, 6},
-      {"intensity+raytrace_plain+triangulation", "on_wall", 4, 5},
-      {"raytrace_plain+triangulation", "on_wall", 4, 5},
       {"intensity", "free_standing", 2, 4},
+      {"intensity+raytrace+raytrace_plain+triangulation", "unseen", 4, 4},
+      {"triangulation", "free_standing", 3, 4},
       {"intensity+raytrace_plain", "free_standing", 2, 3},
-      {"raytrace+raytrace_plain+triangulation", "unseen", 3, 3},
-      {"triangulation", "free_standing", 2, 3},
+      {"intensity+raytrace_plain+triangulation", "on_wall", 3, 3},
+      {"raytrace_plain+triangulation", "on_wall", 1, 3},
+      {"raytrace_plain+triangulation", "unseen", 3, 3},
       {"intensity+raytrace", "on_wall", 1, 2},
       {"intensity+raytrace+raytrace_plain", "free_standing", 2, 2},
       {"intensity+raytrace+triangulation", "on_wall", 2, 2},
-      {"intensity+triangulation", "on_wall", 1, 2},
+      {"intensity+raytrace_plain+triangulation", "unseen", 2, 2},
+      {"intensity+triangulation", "on_wall", 2, 2},
       {"intensity+triangulation", "unseen", 2, 2},
-      {"raytrace+triangulation", "on_wall", 2, 2},
       {"raytrace_plain+triangulation", "free_standing", 2, 2},
       {"intensity+raytrace", "unseen", 0, 1},
       {"intensity+raytrace+triangulation", "free_standing", 1, 1},
       {"intensity+raytrace+triangulation", "unseen", 1, 1},
       {"intensity+triangulation", "free_standing", 1, 1},
       {"raytrace+raytrace_plain", "unseen", 0, 1},
+      {"raytrace+triangulation", "on_wall", 1, 1},
   };
-  // The four engines the table was measured with, as bits.
-  static constexpr const char* kMeasuredEngines[] = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
   const auto bit = [](std::string_view name) {
     for (unsigned i = 0; i < std::size(kMeasuredEngines); ++i)
       if (name == kMeasuredEngines[i]) return 1u << i;
@@ -214,6 +221,47 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
     return ratio(c);
   const auto c = counted([&](unsigned m, std::string_view) { return agree(m) == agree(key); });
   return c.second > 0 ? ratio(c) : 0;
+}
+
+std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused) {
+  const auto has = [&](std::string_view e) { return std::find(fused.engines.begin(), fused.engines.end(), e) != fused.engines.end(); };
+  const bool intensity = has("intensity"), triangulation = has(kTriangulation), on_wall = fused.placement == "on_wall";
+  const double points = triangulation && fused.cluster_size ? std::max<double>(1, *fused.cluster_size) : 1;
+  return {1.0,
+          intensity ? 1.0 : 0.0,
+          has("raytrace") ? 1.0 : 0.0,
+          has("raytrace_plain") ? 1.0 : 0.0,
+          triangulation ? 1.0 : 0.0,
+          on_wall ? 1.0 : 0.0,
+          fused.placement == "unseen" ? 1.0 : 0.0,
+          triangulation ? std::log10(points) - 3 : 0.0,
+          triangulation ? fused.heard_share.value_or(0) - 0.5 : 0.0,
+          intensity && on_wall ? 1.0 : 0.0,
+          !intensity && !triangulation && on_wall ? 1.0 : 0.0};
+}
+
+double EvidenceConfidence(const MapSource& fused) {
+  // Fitted by tests/accuracy/calibrate.py (a logistic regression of
+  // whether a fused source matched a true source, L2 penalty 1 on all but
+  // the intercept) on the 595 fused candidates of 100 generated worlds
+  // (seeds 600000-600059 and 900000-900039), in the order of
+  // EvidenceTerms. What they say: triangulation's support weighs most, and
+  // more the more its rays cross (points) and the more of the scans in
+  // range heard it; on a long wall, the ray-tracing engines alone are most
+  // often a mirror image.
+  static constexpr std::array<double, kEvidenceTerms> kWeights = {
+      -0.64, 0.24, 1.52, 0.81, 2.84, -1.39, -2.70, 2.16, 0.64, -0.75, -1.57,
+  };
+  const auto terms = EvidenceTerms(fused);
+  double z = 0;
+  for (size_t i = 0; i < kEvidenceTerms; ++i) z += kWeights[i] * terms[i];
+  return 1 / (1 + std::exp(-z));
+}
+
+bool EveryMeasuredEngine(const std::vector<std::string>& had_input) {
+  for (const char* e : kMeasuredEngines)
+    if (std::find(had_input.begin(), had_input.end(), e) == had_input.end()) return false;
+  return true;
 }
 
 std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, const OccupancyGrid& prior_map) {
@@ -275,8 +323,11 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     Centre(g, true);
     const bool rays_in_free_space = g.HasRays() && in_free_space(g.x, g.y);
     MapSource f;
+    const Candidate* triangulation = g.Of(kTriangulation);
     if (rays_in_free_space) {
       f.x = g.x, f.y = g.y;
+    } else if (triangulation) {
+      f.x = triangulation->source->x, f.y = triangulation->source->y;
     } else if (intensity) {
       f.x = intensity->source->x, f.y = intensity->source->y;
     } else {
@@ -298,10 +349,15 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     else
       f.placement = "unseen";
     f.on_wall = f.placement == "on_wall";
-    // 6. Support and confidence.
+    // 6. Support, evidence and confidence.
     for (const auto& c : g.members) f.engines.push_back(c.engine);
     std::sort(f.engines.begin(), f.engines.end());
-    f.confidence = SupportConfidence(f.engines, f.placement, had_input);
+    if (triangulation) {
+      f.cluster_size = triangulation->source->cluster_size;
+      f.rays = triangulation->source->rays;
+      f.heard_share = triangulation->source->heard_share;
+    }
+    f.confidence = EveryMeasuredEngine(had_input) ? EvidenceConfidence(f) : SupportConfidence(f.engines, f.placement, had_input);
     out.push_back(std::move(f));
   }
   std::stable_sort(out.begin(), out.end(), [](const MapSource& a, const MapSource& b) {

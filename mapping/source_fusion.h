@@ -18,10 +18,11 @@
 //     in between) — the sound it put on the wall is that source's;
 //  3. the position is the ray engines' (confidence-weighted mean) where
 //     they place the source in free space more than kOnWallM from anything
-//     the lasers see, and the intensity maximum's where it stands on
-//     something the lasers see (a wall or a machine's body: there the
-//     intensity map is sharpest, and its directivity belongs to it);
-//     otherwise the confidence-weighted mean of all;
+//     the lasers see; where it stands on something the lasers see (a wall
+//     or a machine's body), triangulation's where it found the source (the
+//     least-squares crossing of the rays aimed at it, which no cell of the
+//     laser map quantises), else the intensity maximum's (the intensity
+//     map is sharpest there); otherwise the confidence-weighted mean of all;
 //  4. level and directivity are the intensity candidate's, where there is
 //     one; uncertainty is the members' RMS distance from the position, at
 //     least the prior map's cell;
@@ -29,14 +30,24 @@
 //     "free_standing" within kOnWallM of a compact one (a body the lasers
 //     see, at most kCompactM across), "unseen" in free space (a source on
 //     a stand or a desk, above or below the lasers' plane);
-//  6. confidence is the measured precision of the source's support (which
-//     engines found it, of those that had input) and placement on
-//     generated worlds: SupportConfidence, with the sample it was measured
-//     on. A source one engine alone reports is
-//     kept, with the low confidence it has earned (kFusedConfidence says
-//     who lists it).
+//  6. confidence is the probability that the source is right, measured on
+//     generated worlds. With all four engines running (each had input),
+//     EvidenceConfidence: a logistic model of which engines found it, its
+//     placement, and how strongly triangulation found it (its intersection
+//     points, and the share of the scans within range of it that heard it:
+//     a reflection draws rays from few places). Where an engine had no
+//     input, SupportConfidence: the measured precision of the source's
+//     support reduced to the engines that had input, and placement. A
+//     source one engine alone reports is kept, with the low confidence it
+//     has earned (kFusedConfidence says who lists it). A fused source
+//     carries its triangulation member's evidence (cluster_size: its
+//     points; rays; heard_share) so that the answer shows what it rests on.
+//     The model is fitted, and the table counted, by
+//     tests/accuracy/calibrate.py from generated.py's fused candidates.
 // Sources are listed by confidence, then level.
 
+#include <array>
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -95,5 +106,20 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
 // likely right as any intensity found, not as one the ray engines missed).
 double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement,
                          const std::vector<std::string>& had_input = {});
+
+// The evidence model's terms for a fused source (its engines, placement and
+// triangulation evidence filled in), in the order of its weights:
+// intercept; intensity, raytrace, raytrace_plain, triangulation in the
+// support; on a wall; unseen; triangulation's log10(points) − 3 and
+// heard share − 0.5 (0 without triangulation); intensity on a wall; on a
+// wall with neither intensity nor triangulation (the ray-tracing engines
+// alone, where mirror images land). calibrate.py computes the same terms.
+inline constexpr size_t kEvidenceTerms = 11;
+std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused);
+// The probability that a fused source is right when all four engines had
+// input, in (0, 1).
+double EvidenceConfidence(const MapSource& fused);
+// Whether `had_input` names all four engines the confidence was measured with.
+bool EveryMeasuredEngine(const std::vector<std::string>& had_input);
 
 }  // namespace sonomap::mapping

@@ -105,6 +105,8 @@ std::vector<MapSource> TriangulationEngine::ToMapSources(const std::vector<Trian
     s.y = c.position.y();
     s.probability = 1.0 - std::exp(-static_cast<double>(c.points) / params_.triangulation.min_points);
     s.cluster_size = c.points;
+    s.rays = c.rays;
+    s.heard_share = c.heard_share;
     s.on_wall = tracer_.DistanceToOccupied(c.position) <= params_.epsilon_r_m;
     s.confidence = *s.probability;
     out.push_back(std::move(s));

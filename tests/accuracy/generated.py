@@ -86,10 +86,10 @@ def one_world(agent, seed, tmp):
         for row, near in zip(result["engines"][engine]["sources"], near_wall):
             row["near_wall"] = near
         if engine == "fused_candidates":
-            # Each fused source: its confidence, its support, and whether it is right.
+            # Each fused source: its confidence, its support and evidence, and whether it is right.
             hit = {i for i, _, _ in everyone}
             result["fused"] = [{"confidence": d["confidence"], "engines": d.get("engines", []), "placement": d.get("placement"),
-                                "right": i in hit}
+                                "cluster_size": d.get("cluster_size"), "heard_share": d.get("heard_share"), "right": i in hit}
                                for i, d in enumerate(detections)]
     return result
 

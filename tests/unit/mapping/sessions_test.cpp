@@ -100,6 +100,7 @@ TEST(MapSourceJsonTest, RoundTripsAndRefusesBadInput) {
   s.direction = DegToRad(30);
   s.confidence = 0.5;
   s.sectors = {{0, DegToRad(60), 60.0, 0.05, 12}, {DegToRad(60), DegToRad(120), 0, 0, 0}};
+  s.cluster_size = 2400, s.rays = 180, s.heard_share = 0.625;  // triangulation's evidence, which the fused confidence reads
   auto back = SourcesFromJson(SourcesToJson({s}));
   ASSERT_TRUE(back.ok()) << back.message();
   ASSERT_EQ(back->size(), 1u);
@@ -108,6 +109,9 @@ TEST(MapSourceJsonTest, RoundTripsAndRefusesBadInput) {
   EXPECT_EQ(r.y, -2.25);
   EXPECT_EQ(*r.level_db, 61.5);
   EXPECT_NEAR(*r.direction, DegToRad(30), 1e-12);
+  EXPECT_EQ(r.cluster_size, 2400u);
+  EXPECT_EQ(r.rays, 180u);
+  EXPECT_EQ(r.heard_share, 0.625);
   ASSERT_EQ(r.sectors.size(), 2u);
   EXPECT_EQ(r.sectors[0].count, 12u);
   EXPECT_EQ(r.sectors[1].count, 0u);  // never observed: null level in the JSON

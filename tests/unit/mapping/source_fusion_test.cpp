@@ -27,19 +27,34 @@ MapSource At(double x, double y, double confidence, std::optional<double> level 
   return s;
 }
 
-TEST(SourceFusionTest, EnginesThatAgreeAreOneSourceAtTheIntensityMaximumOnAWall) {
+// Near a wall, triangulation's crossing of the rays places the source where
+// it found it, the intensity maximum otherwise; level and directivity are
+// intensity's either way.
+TEST(SourceFusionTest, EnginesThatAgreeAreOneSourceOnAWallAtTriangulationsCrossingElseTheIntensityMaximum) {
+  MapSource crossing = At(2.1, 0.2, 0.8);
+  crossing.cluster_size = 2400, crossing.rays = 180, crossing.heard_share = 0.7;
   const auto fused = FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 70)}},
-                                  {"triangulation", {At(2.1, 0.3, 0.8)}},
+                                  {"triangulation", {crossing}},
                                   {"raytrace_plain", {At(1.9, 0.25, 0.7)}}},
                                  Room());
   ASSERT_EQ(fused.size(), 1u);
-  EXPECT_DOUBLE_EQ(fused[0].x, 2.0);
-  EXPECT_DOUBLE_EQ(fused[0].y, 0.08);
+  EXPECT_DOUBLE_EQ(fused[0].x, 2.1);
+  EXPECT_DOUBLE_EQ(fused[0].y, 0.2);
   EXPECT_EQ(fused[0].level_db, 70);
   EXPECT_EQ(fused[0].placement, "on_wall");
   EXPECT_EQ(fused[0].engines, (std::vector<std::string>{"intensity", "raytrace_plain", "triangulation"}));
   EXPECT_GT(*fused[0].uncertainty_m, 0.1);
   EXPECT_LT(*fused[0].uncertainty_m, 0.3);
+  // What it rests on: its triangulation member's evidence.
+  EXPECT_EQ(fused[0].cluster_size, 2400u);
+  EXPECT_EQ(fused[0].rays, 180u);
+  EXPECT_EQ(fused[0].heard_share, 0.7);
+
+  const auto without = FuseSources({{"intensity", {At(2.0, 0.08, 0.9, 70)}}, {"raytrace_plain", {At(1.9, 0.25, 0.7)}}}, Room());
+  ASSERT_EQ(without.size(), 1u);
+  EXPECT_DOUBLE_EQ(without[0].x, 2.0);
+  EXPECT_DOUBLE_EQ(without[0].y, 0.08);
+  EXPECT_FALSE(without[0].cluster_size);
 }
 
 TEST(SourceFusionTest, SoundOnTheWallBehindAFreeStandingSourceIsThatSources) {
@@ -127,9 +142,41 @@ TEST(SourceFusionTest, AnEngineWithoutInputIsNoEvidenceAgainstASource) {
   const auto silent = alone(true), without_input = alone(false);
   ASSERT_EQ(silent.size(), 1u);
   ASSERT_EQ(without_input.size(), 1u);
-  EXPECT_EQ(silent[0].confidence, SupportConfidence({"intensity"}, silent[0].placement));
+  EXPECT_EQ(silent[0].confidence, EvidenceConfidence(silent[0]));  // all four ran: the evidence model
   EXPECT_EQ(without_input[0].confidence, SupportConfidence({"intensity"}, without_input[0].placement, {"intensity"}));
   EXPECT_GT(without_input[0].confidence, silent[0].confidence);
+}
+
+// The evidence model's shape, whatever its sample: a source triangulation
+// found is likelier right the more its rays cross and the more of the
+// scans in range of it heard it (a reflection draws rays from few places);
+// a strong crossing alone is listed, a weak one on a wall or in free space
+// is not; the ray-tracing
+// engines alone on a long wall (where mirror images land) are doubted.
+TEST(SourceFusionTest, TriangulationsEvidenceWeighsInTheConfidence) {
+  const auto source = [](uint32_t points, double heard_share, const char* placement) {
+    MapSource s;
+    s.engines = {"triangulation"}, s.placement = placement, s.cluster_size = points, s.heard_share = heard_share;
+    return s;
+  };
+  for (const char* placement : {"on_wall", "free_standing", "unseen"}) {
+    EXPECT_LT(EvidenceConfidence(source(300, 0.5, placement)), EvidenceConfidence(source(3000, 0.5, placement))) << placement;
+    EXPECT_LT(EvidenceConfidence(source(1000, 0.3, placement)), EvidenceConfidence(source(1000, 0.8, placement))) << placement;
+    EXPECT_GE(EvidenceConfidence(source(5000, 0.8, placement)), kFusedConfidence) << placement;
+  }
+  // A weak crossing on a wall or in free space (where a machine's body would
+  // be seen) is not listed.
+  for (const char* placement : {"on_wall", "unseen"})
+    EXPECT_LT(EvidenceConfidence(source(200, 0.25, placement)), kFusedConfidence) << placement;
+  MapSource mirror;
+  mirror.engines = {"raytrace", "raytrace_plain"}, mirror.placement = "on_wall";
+  EXPECT_LT(EvidenceConfidence(mirror), kFusedConfidence);
+  mirror.placement = "free_standing";
+  EXPECT_GE(EvidenceConfidence(mirror), kFusedConfidence);
+  // Every engine agreeing is listed wherever it stands.
+  MapSource all = source(1000, 0.5, "on_wall");
+  all.engines = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
+  EXPECT_GE(EvidenceConfidence(all), kFusedConfidence);
 }
 
 TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
