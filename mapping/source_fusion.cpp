@@ -334,6 +334,15 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
       Centre(g, false);
       f.x = g.x, f.y = g.y;
     }
+    // Rays that meet beyond what the lasers see (neither free nor on
+    // something occupied: behind a wall, or past the map) meet at a mirror
+    // image: a source the robot hears directly is in its line of sight, and
+    // so are the free cells in front of it (the rule layer 2 of the
+    // ray-tracing engine keeps for its off-wall sources).
+    if (!NearestOccupied(prior_map, f.x, f.y, kOnWallM)) {
+      const CellIndex at = prior_map.WorldToCell({f.x, f.y});
+      if (!prior_map.Contains(at) || prior_map.at(at) != Cell::kFree) continue;
+    }
     // 4. Level, directivity, uncertainty.
     if (intensity) {
       f.level_db = intensity->source->level_db;

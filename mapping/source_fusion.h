@@ -16,6 +16,10 @@
 //     space in front of it (within kBehindM, the cells between them free
 //     in the prior map: the lasers see nothing the sound could come from
 //     in between) — the sound it put on the wall is that source's;
+//     Rays that meet beyond what the lasers see (neither on a free cell nor
+//     within kOnWallM of an occupied one: behind a wall, or past the map)
+//     meet at a mirror image, and make no source (the rule the ray-tracing
+//     engine's layer 2 keeps for its off-wall sources);
 //  3. the position is the ray engines' (confidence-weighted mean) where
 //     they place the source in free space more than kOnWallM from anything
 //     the lasers see; where it stands on something the lasers see (a wall

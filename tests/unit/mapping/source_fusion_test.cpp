@@ -179,6 +179,20 @@ TEST(SourceFusionTest, TriangulationsEvidenceWeighsInTheConfidence) {
   EXPECT_GE(EvidenceConfidence(all), kFusedConfidence);
 }
 
+// Rays that meet behind a wall, where the lasers saw no free space, meet at
+// a mirror image of a source in the room: no source there.
+TEST(SourceFusionTest, RaysThatMeetBeyondWhatTheLasersSeeAreAnImage) {
+  OccupancyGrid map(160, 80, 0.05, {0, 0}, Cell::kUnknown);
+  const OccupancyGrid room = Room();
+  for (int y = 0; y < 80; ++y)
+    for (int x = 0; x < 120; ++x) map.set({x, y}, room.at({x, y}));
+  MapSource image = At(7.0, 2.0, 0.9), inside = At(5.0, 2.0, 0.9);
+  image.cluster_size = inside.cluster_size = 3000, image.heard_share = inside.heard_share = 0.9;
+  const auto fused = FuseSources({{"triangulation", {image, inside}}}, map);
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_DOUBLE_EQ(fused[0].x, 5.0);
+}
+
 TEST(SourceFusionTest, NoCandidatesNoSources) { EXPECT_TRUE(FuseSources({{"intensity", {}}}, Room()).empty()); }
 
 }  // namespace
