@@ -129,45 +129,45 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
     int right, n;
   };
   static constexpr Measured kMeasured[] = {
-      {"raytrace_plain", "on_wall", 8, 177},
-      {"raytrace_plain", "unseen", 2, 42},
-      {"raytrace+raytrace_plain", "on_wall", 11, 39},
+      {"raytrace_plain", "on_wall", 8, 175},
+      {"raytrace_plain", "unseen", 2, 41},
+      {"raytrace+raytrace_plain", "on_wall", 8, 35},
+      {"triangulation", "unseen", 9, 34},
       {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 33, 33},
-      {"raytrace", "on_wall", 2, 32},
-      {"raytrace_plain", "free_standing", 19, 31},
-      {"raytrace+triangulation", "unseen", 20, 26},
-      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 24, 24},
-      {"triangulation", "unseen", 7, 22},
-      {"raytrace+raytrace_plain+triangulation", "on_wall", 17, 18},
+      {"raytrace", "on_wall", 1, 31},
+      {"raytrace_plain", "free_standing", 18, 30},
+      {"raytrace+triangulation", "unseen", 20, 27},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 25, 25},
+      {"raytrace+raytrace_plain+triangulation", "on_wall", 20, 21},
       {"intensity+raytrace_plain+triangulation", "free_standing", 16, 17},
-      {"raytrace", "unseen", 1, 16},
       {"intensity+raytrace_plain", "on_wall", 1, 15},
-      {"intensity", "on_wall", 1, 14},
+      {"raytrace", "unseen", 1, 15},
       {"raytrace+raytrace_plain+triangulation", "free_standing", 14, 14},
+      {"intensity", "on_wall", 0, 13},
       {"intensity+raytrace+raytrace_plain", "on_wall", 2, 9},
       {"raytrace+raytrace_plain", "free_standing", 9, 9},
       {"raytrace+raytrace_plain+triangulation", "unseen", 6, 7},
-      {"triangulation", "on_wall", 6, 6},
+      {"triangulation", "on_wall", 6, 7},
       {"intensity", "free_standing", 2, 4},
       {"intensity+raytrace+raytrace_plain+triangulation", "unseen", 4, 4},
+      {"raytrace_plain+triangulation", "on_wall", 1, 4},
       {"triangulation", "free_standing", 3, 4},
       {"intensity+raytrace_plain", "free_standing", 2, 3},
       {"intensity+raytrace_plain+triangulation", "on_wall", 3, 3},
-      {"raytrace_plain+triangulation", "on_wall", 1, 3},
+      {"intensity+triangulation", "unseen", 3, 3},
+      {"raytrace_plain+triangulation", "free_standing", 3, 3},
       {"raytrace_plain+triangulation", "unseen", 3, 3},
-      {"intensity+raytrace", "on_wall", 1, 2},
       {"intensity+raytrace+raytrace_plain", "free_standing", 2, 2},
       {"intensity+raytrace+triangulation", "on_wall", 2, 2},
       {"intensity+raytrace_plain+triangulation", "unseen", 2, 2},
       {"intensity+triangulation", "on_wall", 2, 2},
-      {"intensity+triangulation", "unseen", 2, 2},
-      {"raytrace_plain+triangulation", "free_standing", 2, 2},
+      {"raytrace+triangulation", "on_wall", 2, 2},
+      {"intensity+raytrace", "on_wall", 0, 1},
       {"intensity+raytrace", "unseen", 0, 1},
       {"intensity+raytrace+triangulation", "free_standing", 1, 1},
       {"intensity+raytrace+triangulation", "unseen", 1, 1},
       {"intensity+triangulation", "free_standing", 1, 1},
       {"raytrace+raytrace_plain", "unseen", 0, 1},
-      {"raytrace+triangulation", "on_wall", 1, 1},
   };
   const auto bit = [](std::string_view name) {
     for (unsigned i = 0; i < std::size(kMeasuredEngines); ++i)
@@ -243,14 +243,14 @@ std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused) {
 double EvidenceConfidence(const MapSource& fused) {
   // Fitted by tests/accuracy/calibrate.py (a logistic regression of
   // whether a fused source matched a true source, L2 penalty 1 on all but
-  // the intercept) on the 595 fused candidates of 100 generated worlds
+  // the intercept) on the 605 fused candidates of 100 generated worlds
   // (seeds 600000-600059 and 900000-900039), in the order of
   // EvidenceTerms. What they say: triangulation's support weighs most, and
   // more the more its rays cross (points) and the more of the scans in
   // range heard it; on a long wall, the ray-tracing engines alone are most
   // often a mirror image.
   static constexpr std::array<double, kEvidenceTerms> kWeights = {
-      -0.64, 0.24, 1.52, 0.81, 2.84, -1.39, -2.70, 2.16, 0.64, -0.75, -1.57,
+      -0.83, 0.39, 1.44, 0.95, 2.98, -1.50, -2.56, 1.62, 1.62, -0.93, -1.51,
   };
   const auto terms = EvidenceTerms(fused);
   double z = 0;

@@ -37,7 +37,23 @@ namespace sonomap::mapping {
 struct TriangulationEngineParameters {
   RayPicking picking;
   double r_max_m = 3.0;          // for the rays' hit points (REST's rays)
-  TriangulationParameters triangulation;
+  // As source_clustering.h's but min_heard_share 0.1: this engine's sources
+  // feed the fused confidence, which weighs the share (source_fusion.h), so
+  // it cuts only what is seldom right. Each scan's peaks are shared among
+  // the sources in range: a real source among four or five of like level
+  // is heard in a fifth of the scans or less. On 100 generated worlds
+  // (seeds 600000-600059, 900000-900039) the sources heard in 10-15 % of
+  // the scans in range matched a true source 3 of 19 times, in 15-20 % 6
+  // of 16, in 20-30 % 14 of 22, in more 161 of 176; at 0.1 rather than 0.2
+  // the fused answer found 145 rather than 142 of 169 audible sources, at
+  // the same precision (0.90; fitted on one half, checked on the other).
+  // The three-layer engine's layer 2 keeps 0.2: its off-wall sources at 0.1
+  // cost it precision (0.70 to 0.64 on the first 60) for no recall.
+  TriangulationParameters triangulation = [] {
+    TriangulationParameters p;
+    p.min_heard_share = 0.1;
+    return p;
+  }();
   double epsilon_r_m = 0.5;      // on-wall within this of an occupied cell
   int cluster_every_frames = 50; // the sources found again every 5 s of frames (and at each session's end)
 
