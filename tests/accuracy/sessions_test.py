@@ -133,10 +133,9 @@ class SessionsTest(unittest.TestCase):
                 harness.finish_agent(a)
             sessions = server.get_json("/api/v1/sites/plant/sessions")
             self.assertEqual(sorted(s["robot"] for s in sessions), ["r1", "r2"])
-            # Paper 1's engine on its corridor: the map both robots made. (The
-            # fused answer lists only the sources it is confident of, and on
-            # this corridor S2 is doubtful: intensity finds it on a wall, the
-            # ray engines seldom.)
+            # Paper 1's engine on its corridor: the map both robots made. The
+            # fused answer lists only the sources it is confident of, each of
+            # them a true one (an image behind the end wall is none).
             truth = scenario("corridor-3src")["sources"]
             live = server.get_json("/api/v1/sites/plant/sources?method=intensity")
             for t in truth:
