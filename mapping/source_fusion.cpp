@@ -226,7 +226,9 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
 std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused) {
   const auto has = [&](std::string_view e) { return std::find(fused.engines.begin(), fused.engines.end(), e) != fused.engines.end(); };
   const bool intensity = has("intensity"), triangulation = has(kTriangulation), on_wall = fused.placement == "on_wall";
-  const double points = triangulation && fused.cluster_size ? std::max<double>(1, *fused.cluster_size) : 1;
+  // Evidence a list does not carry (a session's list stored before it did)
+  // counts as the sample's middle: neither for nor against.
+  const bool points = triangulation && fused.cluster_size, heard = triangulation && fused.heard_share;
   return {1.0,
           intensity ? 1.0 : 0.0,
           has("raytrace") ? 1.0 : 0.0,
@@ -234,8 +236,8 @@ std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused) {
           triangulation ? 1.0 : 0.0,
           on_wall ? 1.0 : 0.0,
           fused.placement == "unseen" ? 1.0 : 0.0,
-          triangulation ? std::log10(points) - 3 : 0.0,
-          triangulation ? fused.heard_share.value_or(0) - 0.5 : 0.0,
+          points ? std::log10(std::max<double>(1, *fused.cluster_size)) - 3 : 0.0,
+          heard ? *fused.heard_share - 0.5 : 0.0,
           intensity && on_wall ? 1.0 : 0.0,
           !intensity && !triangulation && on_wall ? 1.0 : 0.0};
 }

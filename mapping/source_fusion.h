@@ -115,7 +115,8 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
 // triangulation evidence filled in), in the order of its weights:
 // intercept; intensity, raytrace, raytrace_plain, triangulation in the
 // support; on a wall; unseen; triangulation's log10(points) − 3 and
-// heard share − 0.5 (0 without triangulation); intensity on a wall; on a
+// heard share − 0.5 (0 without triangulation, or where the source does not
+// carry them: a list stored before they were); intensity on a wall; on a
 // wall with neither intensity nor triangulation (the ray-tracing engines
 // alone, where mirror images land). calibrate.py computes the same terms.
 inline constexpr size_t kEvidenceTerms = 11;

@@ -84,11 +84,11 @@ def terms(row):
     """EvidenceTerms (source_fusion.h), in its order."""
     has = lambda e: e in row["engines"]  # noqa: E731
     on_wall, triangulation, intensity = row["placement"] == "on_wall", has("triangulation"), has("intensity")
-    points = max(1, row.get("cluster_size") or 1) if triangulation else 1
+    points, heard = row.get("cluster_size"), row.get("heard_share")
     return [1.0, float(intensity), float(has("raytrace")), float(has("raytrace_plain")), float(triangulation),
             float(on_wall), float(row["placement"] == "unseen"),
-            math.log10(points) - 3 if triangulation else 0.0,
-            (row.get("heard_share") or 0) - 0.5 if triangulation else 0.0,
+            math.log10(max(1, points)) - 3 if triangulation and points is not None else 0.0,
+            heard - 0.5 if triangulation and heard is not None else 0.0,
             float(intensity and on_wall), float(not intensity and not triangulation and on_wall)]
 
 

@@ -173,6 +173,11 @@ TEST(SourceFusionTest, TriangulationsEvidenceWeighsInTheConfidence) {
   EXPECT_LT(EvidenceConfidence(mirror), kFusedConfidence);
   mirror.placement = "free_standing";
   EXPECT_GE(EvidenceConfidence(mirror), kFusedConfidence);
+  // Evidence a source does not carry (a list stored before it did) is
+  // neither for nor against it.
+  MapSource unknown = source(1000, 0.5, "unseen");
+  unknown.cluster_size.reset(), unknown.heard_share.reset();
+  EXPECT_DOUBLE_EQ(EvidenceConfidence(unknown), EvidenceConfidence(source(1000, 0.5, "unseen")));
   // Every engine agreeing is listed wherever it stands.
   MapSource all = source(1000, 0.5, "on_wall");
   all.engines = {"intensity", "raytrace", "raytrace_plain", "triangulation"};
