@@ -16,7 +16,7 @@
 //     space in front of it (within kBehindM, the cells between them free
 //     in the prior map: the lasers see nothing the sound could come from
 //     in between) — the sound it put on the wall is that source's;
-//     Rays that meet beyond what the lasers see (neither on a free cell nor
+//     rays that meet beyond what the lasers see (neither on a free cell nor
 //     within kOnWallM of an occupied one: behind a wall, or past the map)
 //     meet at a mirror image, and make no source (the rule the ray-tracing
 //     engine's layer 2 keeps for its off-wall sources);
