@@ -157,8 +157,8 @@ def reliability(confidence_of, rows, label):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("files", nargs="+", help="generated.json files to measure the table on")
-    parser.add_argument("--check", nargs="*", default=[], help="generated.json files to check it on")
+    parser.add_argument("files", nargs="+", help="generated.json files to fit the weights and count the table on")
+    parser.add_argument("--check", nargs="*", default=[], help="generated.json files to check them on")
     args = parser.parse_args()
     rows, worlds = rows_of(args.files)
     counts, weights = fit(rows), fit_evidence(rows)
