@@ -318,6 +318,7 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
   }
 
   std::vector<MapSource> out;
+  const bool every_engine_had_input = EveryMeasuredEngine(had_input);
   for (auto& g : groups) {
     if (g.members.empty()) continue;
     const Candidate* intensity = g.Intensity();
@@ -336,12 +337,14 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
       Centre(g, false);
       f.x = g.x, f.y = g.y;
     }
-    // Rays that meet beyond what the lasers see (neither free nor on
-    // something occupied: behind a wall, or past the map) meet at a mirror
-    // image: a source the robot hears directly is in its line of sight, and
-    // so are the free cells in front of it (the rule layer 2 of the
-    // ray-tracing engine keeps for its off-wall sources).
-    if (!NearestOccupied(prior_map, f.x, f.y, kOnWallM)) {
+    // What the source stands on, if anything (placement, step 5). Rays that
+    // meet beyond what the lasers see (neither free nor on something
+    // occupied: behind a wall, or past the map) meet at a mirror image: a
+    // source the robot hears directly is in its line of sight, and so are
+    // the free cells in front of it (the rule layer 2 of the ray-tracing
+    // engine keeps for its off-wall sources).
+    const std::optional<CellIndex> stands_on = NearestOccupied(prior_map, f.x, f.y, kOnWallM);
+    if (!stands_on) {
       const CellIndex at = prior_map.WorldToCell({f.x, f.y});
       if (!prior_map.Contains(at) || prior_map.at(at) != Cell::kFree) continue;
     }
@@ -355,8 +358,8 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     for (const auto& c : g.members) spread += std::pow(c.source->x - f.x, 2) + std::pow(c.source->y - f.y, 2);
     f.uncertainty_m = std::max(prior_map.resolution(), std::sqrt(spread / static_cast<double>(g.members.size())));
     // 5. Placement.
-    if (const auto cell = NearestOccupied(prior_map, f.x, f.y, kOnWallM))
-      f.placement = IsCompact(prior_map, *cell) ? "free_standing" : "on_wall";
+    if (stands_on)
+      f.placement = IsCompact(prior_map, *stands_on) ? "free_standing" : "on_wall";
     else
       f.placement = "unseen";
     f.on_wall = f.placement == "on_wall";
@@ -368,7 +371,7 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
       f.rays = triangulation->source->rays;
       f.heard_share = triangulation->source->heard_share;
     }
-    f.confidence = EveryMeasuredEngine(had_input) ? EvidenceConfidence(f) : SupportConfidence(f.engines, f.placement, had_input);
+    f.confidence = every_engine_had_input ? EvidenceConfidence(f) : SupportConfidence(f.engines, f.placement, had_input);
     out.push_back(std::move(f));
   }
   std::stable_sort(out.begin(), out.end(), [](const MapSource& a, const MapSource& b) {

@@ -92,9 +92,12 @@ def terms(row):
             float(intensity and on_wall), float(not intensity and not triangulation and on_wall)]
 
 
-def logistic(weights, row):
-    z = sum(w * t for w, t in zip(weights, terms(row)))
+def sigmoid(z):
     return 1 / (1 + math.exp(-max(-30.0, min(30.0, z))))
+
+
+def logistic(weights, row):
+    return sigmoid(sum(w * t for w, t in zip(weights, terms(row))))
 
 
 def fit_evidence(rows, l2=L2, iterations=30):
@@ -108,7 +111,7 @@ def fit_evidence(rows, l2=L2, iterations=30):
         grad = [l2 * w[i] * (i > 0) for i in range(k)]
         hess = [[l2 * (i == j and i > 0) for j in range(k)] for i in range(k)]
         for x, y in zip(xs, ys):
-            p = 1 / (1 + math.exp(-max(-30.0, min(30.0, sum(a * b for a, b in zip(w, x))))))
+            p = sigmoid(sum(a * b for a, b in zip(w, x)))
             for i in range(k):
                 grad[i] += (p - y) * x[i]
                 for j in range(k):
