@@ -7,6 +7,9 @@
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <limits>
+#include <map>
+#include <unordered_map>
 #include <unordered_set>
 #include <vector>
 
@@ -73,6 +76,34 @@ inline int SeenBlockCells(double resolution) { return std::max(1, static_cast<in
 inline CellKey SeenBlock(CellKey cell, int block_cells) {
   const auto down = [&](int32_t v) { return static_cast<int32_t>(v >= 0 ? v / block_cells : -((-v - 1) / block_cells) - 1); };
   return {down(cell.x), down(cell.y)};
+}
+
+// What the robot observed, by cell: the least level a source there would
+// have needed for the robot to hear it (dB SPL re 1 m, towards the robot;
+// MappingEngine::SeenCells says how). A place observed several times keeps
+// its least level, the most sensitive look. kHeardAnything: a look that
+// cannot tell a level (a frame without a calibrated scan, or a row stored
+// before levels were): any source there would count as heard.
+inline constexpr float kHeardAnything = -std::numeric_limits<float>::infinity();
+
+class SeenLevels {
+ public:
+  void Observe(CellKey key, float least_level_db) {
+    const auto [it, added] = levels_.try_emplace(key, least_level_db);
+    if (!added && least_level_db < it->second) it->second = least_level_db;
+  }
+  const std::unordered_map<CellKey, float, CellKeyHash>& levels() const { return levels_; }
+  bool empty() const { return levels_.empty(); }
+
+ private:
+  std::unordered_map<CellKey, float, CellKeyHash> levels_;
+};
+
+// A session's seen blocks: packed SeenBlock key -> its least level (above).
+using SeenBlocks = std::map<int64_t, float>;
+inline void ObserveBlock(SeenBlocks& blocks, int64_t packed_block, float least_level_db) {
+  const auto [it, added] = blocks.try_emplace(packed_block, least_level_db);
+  if (!added && least_level_db < it->second) it->second = least_level_db;
 }
 
 }  // namespace sonomap::mapping

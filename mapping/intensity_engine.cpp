@@ -551,7 +551,20 @@ std::optional<double> IntensityEngine::MaxLevel(CellKey key, std::optional<int64
   return best;
 }
 
-void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, ChangeSet& seen) const {
+void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, SeenLevels& seen) const {
+  const sensor::AudioScan* scan = frame.Scan(params_.method);
+  const bool levels = scan && scan->calibrated && !scan->powers.empty();
+  const Eigen::Vector2d robot = frame.pose.translation();
+  const double step = levels ? kTwoPi / static_cast<double>(scan->powers.size()) : 0.0;
+  const auto observe = [&](const Eigen::Vector2d& point) {
+    if (!levels) return seen.Observe(KeyOf(point), kHeardAnything);
+    const Eigen::Vector2d d = point - robot;
+    const double bearing = WrapAnglePositive(std::atan2(d.y(), d.x()) - frame.pose.theta - scan->azimuth_start);
+    const size_t k = static_cast<size_t>(std::lround(bearing / step)) % scan->powers.size();
+    const double spreading = std::max(d.squaredNorm(), params_.d_min_m * params_.d_min_m);  // (ρ / 1 m)²
+    const double heard_pa2 = spreading * std::max(static_cast<double>(scan->powers[k]), kMinPowerPa2);
+    seen.Observe(KeyOf(point), static_cast<float>(10.0 * std::log10(heard_pa2 / kReferencePressureSquared)));
+  };
   // The open floor too, a change block apart along rays a block apart at
   // d_max: a source standing there in the open would have been heard.
   const double block_m = SeenBlockCells(resolution_) * resolution_;
@@ -565,13 +578,13 @@ void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, 
       const Eigen::Vector2d direction(std::cos(a), std::sin(a));
       if (std::isfinite(r)) {
         const Eigen::Vector2d hit = mounting.translation() + r * direction;
-        const double rho = (hit - frame.pose.translation()).norm();
-        if (rho >= params_.d_min_m && rho <= params_.d_max_m) seen.Touch(KeyOf(hit));
+        const double rho = (hit - robot).norm();
+        if (rho >= params_.d_min_m && rho <= params_.d_max_m) observe(hit);
       }
       if (a - last_open < ray_step) continue;
       last_open = a;
       const double reach = std::min(std::isfinite(r) ? r : params_.d_max_m, params_.d_max_m);  // no return: open to d_max
-      for (double s = params_.d_min_m; s < reach; s += block_m) seen.Touch(KeyOf(mounting.translation() + s * direction));
+      for (double s = params_.d_min_m; s < reach; s += block_m) observe(mounting.translation() + s * direction);
     }
   }
 }

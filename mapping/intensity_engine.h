@@ -221,8 +221,14 @@ class IntensityEngine : public MappingEngine {
   // The laser's hits within [d_min, d_max] of the robot (the surfaces it
   // would have heard from), and the open floor the rays crossed within
   // d_max (a source standing there would have been heard too), sampled a
-  // change block (cell_key.h, SeenBlock) apart.
-  void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const override;
+  // change block (cell_key.h, SeenBlock) apart. Each at the least level a
+  // source there would have needed to be heard: its direct sound at the
+  // array, (1 m / ρ)² of its level re 1 m, as strong as all the scan
+  // already holds from that azimuth (the 3 dB a scan peak needs, the
+  // audible rule of robot_agent/scenarios/FORMAT.md). So the diffuse field
+  // and a louder source in the same direction both raise it; without a
+  // calibrated scan, kHeardAnything.
+  void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, SeenLevels& seen) const override;
   const IntensityParameters& parameters() const { return params_; }
   size_t observed_cells() const { return cells_.size(); }
   // "max" (max over observed sectors) and "1".."T" (sector t, counter-

@@ -99,9 +99,12 @@ class MappingEngine {
   // map as it was (the engine may count it, for Note()).
   virtual Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) = 0;
   // The cells this frame let the robot observe: where it would have heard
-  // a source had there been one (for change detection: a source that is
-  // gone from where a session looked has disappeared). Adds to `seen`.
-  virtual void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& seen) const {
+  // a source had there been one, and how loud it would have had to be
+  // (cell_key.h, SeenLevels), for change detection: a source that is gone
+  // from where a session looked has disappeared, and one a louder source
+  // masked when a session looked is not new when the next hears it. Adds
+  // to `seen`.
+  virtual void SeenCells(const FrameOrigin& origin, const sensor::Frame& frame, SeenLevels& seen) const {
     (void)origin, (void)frame, (void)seen;
   }
   // The session has ended (after its last frame).

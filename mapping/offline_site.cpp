@@ -26,10 +26,10 @@ void OfflineSite::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame
   for (auto& engine : engines_) {
     ChangeSet changed;
     if (!engine->AddFrame(origin, frame, changed).ok()) ++errors_[engine->name()];
-    ChangeSet seen;  // as the feed does: what the frame let the robot observe, whatever the engine made of it
+    SeenLevels seen;  // as the feed does: what the frame let the robot observe, whatever the engine made of it
     engine->SeenCells(origin, frame, seen);
     auto& blocks = seen_blocks_[engine->name()][origin.session_id];
-    for (const auto& key : seen.keys()) blocks.insert(SeenBlock(key, block).Pack());
+    for (const auto& [key, level] : seen.levels()) ObserveBlock(blocks, SeenBlock(key, block).Pack(), level);
   }
 }
 
@@ -60,7 +60,7 @@ void OfflineSite::EndSession(int64_t session_id) {
   for (const auto& [engine, sessions] : seen_blocks_)
     if (engine != kFusedMethod)
       if (const auto blocks = sessions.find(session_id); blocks != sessions.end())
-        union_blocks.insert(blocks->second.begin(), blocks->second.end());
+        for (const auto& [block, level] : blocks->second) ObserveBlock(union_blocks, block, level);
 }
 
 std::vector<MapSource> OfflineSite::FusedSources() const {
@@ -116,17 +116,17 @@ Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int6
       if (id == ids[k]) ends[k] = &sources;
     if (!ends[k]) return Status::Error("session " + std::to_string(ids[k]) + " has not ended here");
   }
-  std::vector<int64_t> seen[2];  // each session's blocks, sorted
+  static const SeenBlocks kNone;
+  const SeenBlocks* seen[2] = {&kNone, &kNone};  // each session's blocks
   for (int k = 0; k < 2; ++k)
     if (const auto by_engine = seen_blocks_.find(engine); by_engine != seen_blocks_.end())
-      if (const auto blocks = by_engine->second.find(ids[k]); blocks != by_engine->second.end())
-        seen[k].assign(blocks->second.begin(), blocks->second.end());
+      if (const auto blocks = by_engine->second.find(ids[k]); blocks != by_engine->second.end()) seen[k] = &blocks->second;
   const OccupancyGrid& grid = site_.prior_map;
   ChangeThresholds thresholds;
   thresholds.min_confidence = DefaultMinConfidence(engine);
   const auto changes =
-      CompareSources(*ends[0], *ends[1], ObservedIn(seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
-                     ObservedIn(seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);
+      CompareSources(*ends[0], *ends[1], LeastLevelIn(*seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
+                     LeastLevelIn(*seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);
   return ChangesJson(site_.site, engine, from_session, to_session, thresholds,
                      SeenBlockCells(grid.resolution()) * grid.resolution(), changes);
 }

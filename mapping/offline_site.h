@@ -8,7 +8,6 @@
 #include <cstdint>
 #include <map>
 #include <optional>
-#include <set>
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,8 +58,9 @@ class OfflineSite {
   std::vector<std::unique_ptr<MappingEngine>> engines_;
   std::map<std::string, SessionSourceLists> session_sources_;  // by engine
   std::map<std::string, uint64_t> errors_;               // by engine
-  // The blocks each session observed (SeenCells, by SeenBlock), by engine.
-  std::map<std::string, std::map<int64_t, std::set<int64_t>>> seen_blocks_;
+  // The blocks each session observed (SeenCells, by SeenBlock) with their
+  // least audible levels, by engine.
+  std::map<std::string, std::map<int64_t, SeenBlocks>> seen_blocks_;
 };
 
 }  // namespace sonomap::mapping

@@ -23,8 +23,7 @@ Status ChangeThresholds::Validate() const {
 }
 
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
-                                         const std::function<bool(double x, double y)>& observed_by_from,
-                                         const std::function<bool(double x, double y)>& observed_by_to,
+                                         const LeastLevelAt& seen_by_from, const LeastLevelAt& seen_by_to,
                                          const ChangeThresholds& thresholds) {
   const auto confident = [&](const MapSource& s) { return s.confidence >= thresholds.min_confidence; };
   // Whether `s` of one session is a change in the other, `list`: the
@@ -55,38 +54,54 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
     if (!match_of_from[i]) continue;
     const MapSource& a = from[i];
     const MapSource& b = to[*match_of_from[i]];
-    SourceChange c{"unchanged", a, b, std::hypot(a.x - b.x, a.y - b.y), std::nullopt};
+    SourceChange c{"unchanged", a, b, std::hypot(a.x - b.x, a.y - b.y), std::nullopt, std::nullopt, std::nullopt};
     if (a.level_db && b.level_db) c.level_change_db = *b.level_db - *a.level_db;
     if (*c.distance_m > thresholds.moved_m) c.kind = "moved";
     else if (c.level_change_db && std::abs(*c.level_change_db) > thresholds.level_db) c.kind = "level_changed";
     out.push_back(std::move(c));
   }
+  // A source of one session unmatched in the other: `gone_kind` when the
+  // other would have heard it (the header).
+  const auto unmatched = [&](const MapSource& s, const LeastLevelAt& own, const LeastLevelAt& other,
+                             const std::vector<MapSource>& other_list, const char* gone_kind) {
+    SourceChange c{"unobserved", std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt};
+    const auto finite = [](std::optional<double> v) { return v && std::isfinite(*v) ? v : std::nullopt; };
+    const std::optional<double> other_level = other(s.x, s.y);
+    c.place_level_db = finite(own(s.x, s.y));
+    c.other_place_level_db = finite(other_level);
+    if (doubtful_near(other_list, s)) {
+      c.kind = "uncertain";
+    } else if (other_level) {
+      const std::optional<double> level = c.place_level_db ? c.place_level_db : s.level_db;
+      if (!level || !c.other_place_level_db || *level > *c.other_place_level_db + thresholds.level_db) c.kind = gone_kind;
+    }
+    return c;
+  };
   for (size_t i = 0; i < from.size(); ++i)
-    if (!match_of_from[i] && confident(from[i]))
-      out.push_back({doubtful_near(to, from[i])                ? "uncertain"
-                     : observed_by_to(from[i].x, from[i].y) ? "disappeared"
-                                                            : "unobserved",
-                     from[i], std::nullopt, std::nullopt, std::nullopt});
+    if (!match_of_from[i] && confident(from[i])) {
+      out.push_back(unmatched(from[i], seen_by_from, seen_by_to, to, "disappeared"));
+      out.back().from = from[i];
+    }
   for (size_t j = 0; j < to.size(); ++j)
-    if (!to_used[j] && confident(to[j]))
-      out.push_back({doubtful_near(from, to[j])              ? "uncertain"
-                     : observed_by_from(to[j].x, to[j].y) ? "appeared"
-                                                          : "unobserved",
-                     std::nullopt, to[j], std::nullopt, std::nullopt});
+    if (!to_used[j] && confident(to[j])) {
+      out.push_back(unmatched(to[j], seen_by_to, seen_by_from, from, "appeared"));
+      out.back().to = to[j];
+    }
   return out;
 }
 
-std::function<bool(double x, double y)> ObservedIn(const std::vector<int64_t>& seen_blocks, double origin_x,
-                                                   double origin_y, double resolution) {
+LeastLevelAt LeastLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution) {
   const int block = SeenBlockCells(resolution);
-  return [&seen_blocks, origin_x, origin_y, resolution, block](double x, double y) {
+  return [&seen_blocks, origin_x, origin_y, resolution, block](double x, double y) -> std::optional<double> {
     const CellKey cell{static_cast<int32_t>(std::floor((x - origin_x) / resolution)),
                        static_cast<int32_t>(std::floor((y - origin_y) / resolution))};
     const CellKey b = SeenBlock(cell, block);
+    std::optional<double> least;
     for (int32_t dx = -1; dx <= 1; ++dx)
       for (int32_t dy = -1; dy <= 1; ++dy)
-        if (std::binary_search(seen_blocks.begin(), seen_blocks.end(), CellKey{b.x + dx, b.y + dy}.Pack())) return true;
-    return false;
+        if (const auto it = seen_blocks.find(CellKey{b.x + dx, b.y + dy}.Pack()); it != seen_blocks.end())
+          least = std::max<double>(least.value_or(it->second), it->second);
+    return least;
   };
 }
 
@@ -100,7 +115,10 @@ boost::json::object ChangesJson(const std::string& site, const std::string& meth
                              {"from", c.from ? json::value(SourceToJson(*c.from)) : json::value(nullptr)},
                              {"to", c.to ? json::value(SourceToJson(*c.to)) : json::value(nullptr)},
                              {"distance_m", c.distance_m ? json::value(*c.distance_m) : json::value(nullptr)},
-                             {"level_change_db", c.level_change_db ? json::value(*c.level_change_db) : json::value(nullptr)}});
+                             {"level_change_db", c.level_change_db ? json::value(*c.level_change_db) : json::value(nullptr)},
+                             {"place_level_db", c.place_level_db ? json::value(*c.place_level_db) : json::value(nullptr)},
+                             {"other_place_level_db",
+                              c.other_place_level_db ? json::value(*c.other_place_level_db) : json::value(nullptr)}});
   return json::object{{"site", site},
                       {"method", method},
                       {"from_session", from_session},

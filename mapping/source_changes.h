@@ -4,12 +4,24 @@
 // source of B within `match_radius_m` (greedy, nearest pairs first).
 //  - matched: "moved" when farther apart than `moved_m`, "level_changed"
 //    when the levels differ by more than `level_db` (dB), else "unchanged";
-//  - a source of A without a match: "disappeared" when B observed its place
-//    (`observed_by_to`: the caller's test, e.g. B's seen blocks), else
-//    "unobserved" (B cannot tell);
-//  - a source of B without a match: "appeared" when A observed its place
-//    (`observed_by_from`), else "unobserved" (A cannot tell: the place is
-//    new to the site, or A passed it out of earshot).
+//  - a source of A without a match: "disappeared" when B would have heard
+//    it (below), else "unobserved" (B cannot tell);
+//  - a source of B without a match: "appeared" when A would have heard it,
+//    else "unobserved" (A cannot tell: the place is new to the site, A
+//    passed it out of earshot, or a louder sound A heard from there would
+//    have drowned it).
+// "Would have heard": the other session observed the place (`seen_by_to`,
+// `seen_by_from`: the caller's lookups, e.g. LeastLevelIn of each
+// session's seen blocks), and the place sounded louder, by more than
+// `level_db`, in the session that has the source than in the other. A
+// place's level is a session's least audible level there (cell_key.h,
+// SeenLevels): what its scans held from the place's direction, back to 1 m
+// from it, at its most sensitive look. So a source that a louder one
+// drowned in A (whose place sounded as loud in A, the drowning sound's
+// share) is not new in B when that louder one is gone, and a source gone in
+// B left its place quieter there. Where a session's place level is not
+// known (scans without a calibrated level, kHeardAnything) the source's
+// `level_db` stands for it; where neither is, any look counts.
 // So neither kind is reported where only one session looked.
 //  - with `min_confidence`, only the sources each session is confident of
 //    (confidence at least that) are matched and can appear or disappear: a
@@ -49,20 +61,28 @@ struct SourceChange {
   std::string kind;  // appeared | disappeared | unobserved | uncertain | moved | level_changed | unchanged
   std::optional<MapSource> from, to;
   std::optional<double> distance_m, level_change_db;  // for matched pairs (level: to − from)
+  // For an unmatched source: its place's level in its own session and in
+  // the other (dB re 1 m; the header), where known.
+  std::optional<double> place_level_db, other_place_level_db;
 };
+
+// A session's least audible level at a point (dB re 1 m; kHeardAnything:
+// any level), or nothing when it did not observe the point.
+using LeastLevelAt = std::function<std::optional<double>(double x, double y)>;
 
 // Changes in the order: matched pairs by A's rank, then A's unmatched, then B's.
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
-                                         const std::function<bool(double x, double y)>& observed_by_from,
-                                         const std::function<bool(double x, double y)>& observed_by_to,
+                                         const LeastLevelAt& seen_by_from, const LeastLevelAt& seen_by_to,
                                          const ChangeThresholds& thresholds);
 
-// "Observed by a session": it saw the block of the point or one next to it
-// (blocks of SeenBlockCells, about 0.25 m). `seen_blocks`: the session's
-// packed block keys (CellKey::Pack of SeenBlock), sorted; the grid's origin
-// and cell size place the point.
-std::function<bool(double x, double y)> ObservedIn(const std::vector<int64_t>& seen_blocks, double origin_x,
-                                                   double origin_y, double resolution);
+// A session's place level at a point: the highest least audible level of
+// the block of the point and the blocks next to it that it saw (blocks of
+// SeenBlockCells, about 0.25 m: a source's position is about that
+// uncertain, and the highest errs towards "cannot tell" for appeared and
+// disappeared alike), nothing when it saw none. `seen_blocks` (kept by
+// reference): the session's blocks; the grid's origin and cell size place
+// the point.
+LeastLevelAt LeastLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution);
 
 // REST's answer to /sites/{site}/changes: the site, method, sessions,
 // thresholds (with the observed block's size, metres) and the changes.

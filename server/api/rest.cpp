@@ -533,7 +533,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
     return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
   if (auto bad = ParseMinConfidence(query, method, thresholds.min_confidence)) return Error(400, *bad);
   std::vector<mapping::MapSource> lists[2];
-  std::vector<int64_t> observed[2];  // each session's seen blocks
+  mapping::SeenBlocks observed[2];  // each session's seen blocks and their least levels
   {
     std::lock_guard<std::mutex> lock(mutex_);
     storage::Repository repo(*db_);
@@ -562,16 +562,16 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
       for (const auto& engine : observers) {
         auto cells = repo.SeenCells(site.id, engine, *ids[k]);
         if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[k]), cells.status());
-        observed[k].insert(observed[k].end(), cells->begin(), cells->end());
+        for (const auto& cell : *cells)
+          mapping::ObserveBlock(observed[k], cell.cell,
+                                cell.least_level_db ? static_cast<float>(*cell.least_level_db) : mapping::kHeardAnything);
       }
-      std::sort(observed[k].begin(), observed[k].end());
-      observed[k].erase(std::unique(observed[k].begin(), observed[k].end()), observed[k].end());
     }
   }
   const int block = mapping::SeenBlockCells(site.resolution);
   const auto changes = mapping::CompareSources(lists[0], lists[1],
-                                               mapping::ObservedIn(observed[0], site.origin_x, site.origin_y, site.resolution),
-                                               mapping::ObservedIn(observed[1], site.origin_x, site.origin_y, site.resolution),
+                                               mapping::LeastLevelIn(observed[0], site.origin_x, site.origin_y, site.resolution),
+                                               mapping::LeastLevelIn(observed[1], site.origin_x, site.origin_y, site.resolution),
                                                thresholds);
   return Json(200, mapping::ChangesJson(site.name, method, *ids[0], *ids[1], thresholds, block * site.resolution, changes));
 }

@@ -5,6 +5,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 
@@ -348,15 +349,15 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       // What the session heard, kept at its end.
       lane.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
     } else if (frame_decoded) {
-      mapping::ChangeSet seen;
+      mapping::SeenLevels seen;
       engine.SeenCells(origin, frame, seen);
-      // In blocks, each written once per session (seen_written).
+      // In blocks, each written again only when its level falls (seen_written).
       const int block = mapping::SeenBlockCells(lane.context.prior_map.resolution());
       auto& written = lane.seen_written[e][item.session_id];
       auto& pending = lane.session_seen[e][item.session_id];
-      for (const auto& key : seen.keys()) {
-        const mapping::CellKey b = mapping::SeenBlock(key, block);
-        if (!written.count(b.Pack())) pending.Touch(b);
+      for (const auto& [key, level] : seen.levels()) {
+        const int64_t b = mapping::SeenBlock(key, block).Pack();
+        if (const auto w = written.find(b); w == written.end() || level < w->second) mapping::ObserveBlock(pending, b, level);
       }
     }
     if (listener && !changed.empty()) applied.changed_engines.push_back(engine.name());
@@ -419,14 +420,18 @@ Status MapFeed::Store(Lane& lane) {
       cells.reserve(lane.dirty[e].size());
       for (const auto& key : lane.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
       Status saved = repository.SaveEngine(id, engine.name(), lane.watermarks[e], engine.StateBytes(), cells);
-      for (const auto& [session, keys] : lane.session_seen[e]) {
+      for (const auto& [session, blocks] : lane.session_seen[e]) {
         if (!saved.ok()) break;
-        std::vector<int64_t> packed;
-        packed.reserve(keys.size());
-        for (const auto& key : keys.keys()) packed.push_back(key.Pack());
-        saved = repository.AddSeenCells(id, engine.name(), session, packed);
+        std::vector<storage::Repository::SeenCell> rows;
+        rows.reserve(blocks.size());
+        for (const auto& [block, level] : blocks)
+          rows.push_back({block, std::isfinite(level) ? std::optional<double>(level) : std::nullopt});
+        saved = repository.AddSeenCells(id, engine.name(), session, rows);
         if (const auto w = lane.seen_written[e].find(session); saved.ok() && w != lane.seen_written[e].end())
-          w->second.insert(packed.begin(), packed.end());
+          for (const auto& [block, level] : blocks) {
+            const auto [it, added] = w->second.try_emplace(block, level);
+            if (!added) it->second = std::min(it->second, level);
+          }
       }
       for (const auto& snapshot : lane.snapshots)
         if (saved.ok() && snapshot.engine == e)

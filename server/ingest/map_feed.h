@@ -37,6 +37,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <unordered_map>
 #include <unordered_set>
 #include <vector>
 
@@ -164,9 +165,10 @@ class MapFeed {
     std::vector<int64_t> watermarks;          // per engine, as stored or applied
     std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
     // Per engine: the blocks (mapping::SeenBlock) each session saw since the
-    // last store, and those already written (a cache: rows are idempotent).
-    std::vector<std::map<int64_t, mapping::ChangeSet>> session_seen;
-    std::vector<std::map<int64_t, std::unordered_set<int64_t>>> seen_written;
+    // last store with their least levels, and the levels already written (a
+    // cache: a row only ever takes a lesser level).
+    std::vector<std::map<int64_t, mapping::SeenBlocks>> session_seen;
+    std::vector<std::map<int64_t, std::unordered_map<int64_t, float>>> seen_written;
     struct Snapshot {
       size_t engine;  // engines.size(): the fused answer
       int64_t session_id, commit_id;

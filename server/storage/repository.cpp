@@ -1,6 +1,7 @@
 #include "server/storage/repository.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "wire/map_conversions.h"
 #include "common/sha256.h"
@@ -385,23 +386,33 @@ Status Repository::DeleteEngines(int64_t site_id) {
 }
 
 Status Repository::AddSeenCells(int64_t site_id, const std::string& engine, int64_t session_id,
-                                const std::vector<int64_t>& cells) {
-  auto st = db_.Prepare("INSERT OR IGNORE INTO session_seen_cells (site_id, engine, session_id, cell) VALUES (?, ?, ?, ?)");
+                                const std::vector<SeenCell>& cells) {
+  // min() of SQL is NULL when either is: a look that heard anything stays so.
+  auto st = db_.Prepare(
+      "INSERT INTO session_seen_cells (site_id, engine, session_id, cell, least_level_db) VALUES (?, ?, ?, ?, ?) "
+      "ON CONFLICT (site_id, engine, session_id, cell) DO UPDATE SET least_level_db = min(least_level_db, "
+      "excluded.least_level_db)");
   if (!st.ok()) return st.status();
-  for (int64_t cell : cells) {
-    st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, cell);
+  for (const SeenCell& cell : cells) {
+    st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id).Bind(4, cell.cell);
+    if (cell.least_level_db && std::isfinite(*cell.least_level_db)) st->Bind(5, *cell.least_level_db);
+    else st->BindNull(5);
     if (auto done = st->Step(); !done.ok()) return done.status();
     st->Reset();
   }
   return OkStatus();
 }
 
-Result<std::vector<int64_t>> Repository::SeenCells(int64_t site_id, const std::string& engine, int64_t session_id) {
+Result<std::vector<Repository::SeenCell>> Repository::SeenCells(int64_t site_id, const std::string& engine,
+                                                                int64_t session_id) {
   auto st = db_.Prepare(
-      "SELECT cell FROM session_seen_cells WHERE site_id = ? AND engine = ? AND session_id = ? ORDER BY cell");
+      "SELECT cell, least_level_db FROM session_seen_cells WHERE site_id = ? AND engine = ? AND session_id = ? "
+      "ORDER BY cell");
   if (!st.ok()) return st.status();
   st->Bind(1, site_id).Bind(2, engine).Bind(3, session_id);
-  return ReadRows<int64_t>(*st, [](const Statement& row) { return row.Int(0); });
+  return ReadRows<SeenCell>(*st, [](const Statement& row) {
+    return SeenCell{row.Int(0), row.IsNull(1) ? std::nullopt : std::optional<double>(row.Double(1))};
+  });
 }
 
 Status Repository::SaveSessionSources(int64_t site_id, const std::string& engine, int64_t session_id, int64_t commit_id,

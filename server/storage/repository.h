@@ -124,10 +124,16 @@ class Repository {
                     const std::vector<std::pair<int64_t, std::string>>& cells);
   // Every engine's cells, state and session records of the site (a rebuild).
   Status DeleteEngines(int64_t site_id);
-  // The cells each session saw (migrations/0004_session_maps.sql); adding
-  // a cell already there keeps it once. SeenCells is sorted.
-  Status AddSeenCells(int64_t site_id, const std::string& engine, int64_t session_id, const std::vector<int64_t>& cells);
-  Result<std::vector<int64_t>> SeenCells(int64_t site_id, const std::string& engine, int64_t session_id);
+  // The cells each session saw (migrations/0004_session_maps.sql) with the
+  // least level a source there needed to be heard (dB re 1 m; nothing: any
+  // source, migrations/0005_seen_levels.sql); adding a cell already there
+  // keeps it once, at the lesser level. SeenCells is sorted by cell.
+  struct SeenCell {
+    int64_t cell = 0;
+    std::optional<double> least_level_db;
+  };
+  Status AddSeenCells(int64_t site_id, const std::string& engine, int64_t session_id, const std::vector<SeenCell>& cells);
+  Result<std::vector<SeenCell>> SeenCells(int64_t site_id, const std::string& engine, int64_t session_id);
   Status SaveSessionSources(int64_t site_id, const std::string& engine, int64_t session_id, int64_t commit_id,
                             const std::string& sources_json);
   // (session id, sources JSON) of every ended session of the site, by session id.

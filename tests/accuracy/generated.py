@@ -19,7 +19,9 @@ each confidence, and of each support, is right; calibrate.py measures the
 table from these rows); and with --pairs N, N
 two-session pairs of one world (every source on in the first, one audible
 source gone in the second): whether the fused changes say it disappeared,
-and whether anything appeared. Standard library only.
+and whether anything appeared; and the same two sessions the other way
+round (the source switched on): whether it appeared, and whether anything
+disappeared. Standard library only.
 
   tests/accuracy/generated.py --build build --worlds 8                 # make test's sample
   tests/accuracy/generated.py --build build --worlds 40 --pairs 40 --out report   # make report's
@@ -98,7 +100,8 @@ def one_pair(agent, seed, tmp):
     """Two sessions of one generated world, every source on throughout the
     first; one audible source (drawn from the seed) gone in the second. The
     fused changes from the first to the second must say it disappeared, and
-    nothing appeared."""
+    nothing appeared; from the second to the first, that it appeared, and
+    nothing disappeared."""
     world = os.path.join(tmp, "pair-%d.json" % seed)
     run([agent, "world", "--seed", str(seed), "--out", world])
     with open(world) as f:
@@ -118,16 +121,24 @@ def one_pair(agent, seed, tmp):
             json.dump(body, f)
         files.append(os.path.join(tmp, "pair-%d-%s.frames" % (seed, name)))
         run([agent, "simulate", "--quiet", "--scenario", path, "--seed", str(sim_seed), "--out", files[-1]])
-    out = os.path.join(tmp, "pair-%d" % seed)
-    run([agent, "sources"] + files + ["--out", out, "--quiet"])
-    with open(os.path.join(out, "fused.changes-1-2.json")) as f:
-        changes = json.load(f)["changes"]
     where = scenario["sources"][gone]["position"]
     near = lambda c: math.hypot(c["x"] - where[0], c["y"] - where[1]) <= scoring.MATCH_RADIUS_M  # noqa: E731
+
+    def changes_of(frames, name):
+        out = os.path.join(tmp, "pair-%d-%s" % (seed, name))
+        run([agent, "sources"] + frames + ["--out", out, "--quiet"])
+        with open(os.path.join(out, "fused.changes-1-2.json")) as f:
+            return json.load(f)["changes"]
+
+    changes = changes_of(files, "off")
     kinds = [c["kind"] for c in changes if near(c["to"] or c["from"])]
+    switched_on = changes_of(files[::-1], "on")  # the second session first: the source comes on
+    kinds_on = [c["kind"] for c in switched_on if near(c["to"] or c["from"])]
     return {"seed": seed, "pair": {"gone": scenario["sources"][gone]["id"], "reported_gone": "disappeared" in kinds,
                                    "appeared": sum(c["kind"] == "appeared" for c in changes),
-                                   "kinds": sorted(set(c["kind"] for c in changes))}}
+                                   "kinds": sorted(set(c["kind"] for c in changes)),
+                                   "reported_on": "appeared" in kinds_on,
+                                   "disappeared_when_on": sum(c["kind"] == "disappeared" for c in switched_on)}}
 
 
 def percentile(values, q):
@@ -250,6 +261,11 @@ def main():
                  "disappeared in %d, something appeared in %d; both right in %d (%s)." % (
                      len(pairs), sum(p["pair"]["reported_gone"] for p in pairs), sum(p["pair"]["appeared"] > 0 for p in pairs),
                      len(right), fmt(len(right) / len(pairs) if pairs else None, "%.2f")))
+        right_on = [p for p in pairs if p["pair"]["reported_on"] and p["pair"]["disappeared_when_on"] == 0]
+        text += (" The other way round (the source switched on): it appeared in %d, something disappeared in %d; "
+                 "both right in %d (%s)." % (
+                     sum(p["pair"]["reported_on"] for p in pairs), sum(p["pair"]["disappeared_when_on"] > 0 for p in pairs),
+                     len(right_on), fmt(len(right_on) / len(pairs) if pairs else None, "%.2f")))
     print(text)
     if args.out:
         os.makedirs(args.out, exist_ok=True)

@@ -198,9 +198,9 @@ class RestMapsTest : public ::testing::Test {
     a2.level_db = 52;
     ASSERT_TRUE(repo.SaveSessionSources(site_id_, "intensity", sessions_[0], 10, mapping::SourcesToJson({a, b})).ok());
     ASSERT_TRUE(repo.SaveSessionSources(site_id_, "intensity", sessions_[1], 20, mapping::SourcesToJson({a2})).ok());
-    std::vector<int64_t> seen;  // blocks of 0.25 m: at 0.1 m cells, 3 cells (0.3 m)
+    std::vector<storage::Repository::SeenCell> seen;  // blocks of 0.25 m: at 0.1 m cells, 3 cells (0.3 m)
     for (int x = 8; x <= 11; ++x)
-      for (int y = 0; y < 10; ++y) seen.push_back(mapping::CellKey{x, y}.Pack());
+      for (int y = 0; y < 10; ++y) seen.push_back({mapping::CellKey{x, y}.Pack(), std::nullopt});  // any level heard
     ASSERT_TRUE(repo.AddSeenCells(site_id_, "intensity", sessions_[1], seen).ok());
     auto reader = storage::Database::Open((dir_ / "db").string());
     ASSERT_TRUE(reader.ok());

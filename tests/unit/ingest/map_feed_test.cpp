@@ -54,9 +54,10 @@ class HitCountEngine : public mapping::MappingEngine {
   // What a frame saw: its robot's cell; what a session heard: one "source"
   // whose x is the session and y the frames it had (so the stored
   // snapshots show any loss or doubling).
-  void SeenCells(const mapping::FrameOrigin&, const sensor::Frame& frame, mapping::ChangeSet& seen) const override {
-    seen.Touch({static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
-                static_cast<int32_t>(std::floor(frame.pose.y / resolution_))});
+  void SeenCells(const mapping::FrameOrigin&, const sensor::Frame& frame, mapping::SeenLevels& seen) const override {
+    seen.Observe({static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
+                  static_cast<int32_t>(std::floor(frame.pose.y / resolution_))},
+                 mapping::kHeardAnything);
   }
   std::vector<mapping::MapSource> SessionSources(int64_t session_id) const override {
     mapping::MapSource s;

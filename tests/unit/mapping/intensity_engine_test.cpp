@@ -376,11 +376,11 @@ TEST(IntensityEngineTest, ASessionsSourcesAndWhatItSaw) {
   EXPECT_FALSE(engine->MapSources().empty());  // the site's map keeps what was last heard
   // What a frame saw: the wall within [d_min, d_max] of the robot, and the
   // open floor in front of it, nothing behind it or beyond d_max.
-  ChangeSet seen;
+  SeenLevels seen;
   engine->SeenCells({1, "r1", nullptr}, FrameAt(1, 0), seen);
   ASSERT_FALSE(seen.empty());
   int wall = 0, open = 0;
-  for (const CellKey& key : seen.keys()) {
+  for (const auto& [key, level] : seen.levels()) {
     EXPECT_LE(key.x, 80) << key.x;  // the wall's face is at x = 3 (a float range lands either side)
     (key.x >= 79 ? wall : open) += 1;
     const double x = -1.0 + 0.05 * (key.x + 0.5), y = -4.0 + 0.05 * (key.y + 0.5);
@@ -388,6 +388,37 @@ TEST(IntensityEngineTest, ASessionsSourcesAndWhatItSaw) {
   }
   EXPECT_GT(wall, 0);
   EXPECT_GT(open, 0);
+}
+
+// A place's least audible level is what the scan held from its direction,
+// back to 1 m from it: at the source's own place its level re 1 m, beside
+// the beam the floor's, and without a calibrated scan any level.
+TEST(IntensityEngineTest, SeenCellsSayHowLoudASourceThereWouldHaveHadToBe) {
+  auto engine = Engine();
+  SeenLevels seen;
+  engine->SeenCells({1, "r1", nullptr}, FrameAt(1, 0), seen);
+  const auto centre = [](const CellKey& key) { return Eigen::Vector2d(-1.0 + 0.05 * (key.x + 0.5), -4.0 + 0.05 * (key.y + 0.5)); };
+  const auto floor_level = [](double rho) { return 10 * std::log10(rho * rho * 1e-9 / (20e-6 * 20e-6)); };
+  int at_source = 0, beside = 0;
+  for (const auto& [key, level] : seen.levels()) {
+    const Eigen::Vector2d place = centre(key);
+    const double off_beam = std::abs(WrapAngle(std::atan2(place.y(), place.x()) - std::atan2(kSource.y(), kSource.x())));
+    if ((place - kSource).norm() < 0.05) {
+      EXPECT_NEAR(level, kLevelAt1m, 0.5);
+      ++at_source;
+    } else if (off_beam > DegToRad(60) && place.norm() > 1.5) {  // a cell's half-diagonal is 0.2 dB of its range
+      EXPECT_NEAR(level, floor_level(place.norm()), 0.25);
+      ++beside;
+    }
+  }
+  EXPECT_GT(at_source, 0);
+  EXPECT_GT(beside, 10);
+  sensor::Frame unheard = FrameAt(2, 0);
+  unheard.audio_scans.clear();
+  SeenLevels any;
+  engine->SeenCells({1, "r1", nullptr}, unheard, any);
+  ASSERT_FALSE(any.empty());
+  for (const auto& [key, level] : any.levels()) EXPECT_EQ(level, kHeardAnything);
 }
 
 TEST(IntensityEngineTest, LayersOnThePriorMapsCells) {

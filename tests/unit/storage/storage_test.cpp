@@ -149,6 +149,43 @@ TEST_F(StorageTest, FramesAreStoredOnceAndSurviveReopening) {
   EXPECT_FALSE(repo.CloseSession(12345, 1).ok());
 }
 
+// A seen block keeps its least level over every write (the feed writes a
+// block again when a look is more sensitive); a look that could not tell a
+// level (NULL, as rows stored before levels were) stays one; and a database
+// of schema 4, whose rows have no level, reads them so after its upgrade.
+TEST_F(StorageTest, SeenCellsKeepTheirLeastLevel) {
+  std::vector<Migration> v4(EmbeddedMigrations().begin(), EmbeddedMigrations().begin() + 4);
+  ASSERT_EQ(v4.back().name, "0004_session_maps.sql");
+  int64_t site_id = 0, session = 0;
+  {
+    auto db = OpenOrDie(v4);
+    Repository repo(*db);
+    auto site = repo.FindOrCreateSite(Site("lab", "map-bytes"), 1);
+    ASSERT_TRUE(site.ok()) << site.message();
+    auto robot = repo.FindOrCreateRobot("r1", 1);
+    ASSERT_TRUE(robot.ok());
+    auto s = repo.CreateSession(site->id, *robot, 100, "hello");
+    ASSERT_TRUE(s.ok()) << s.message();
+    site_id = site->id, session = *s;
+    ASSERT_TRUE(db->Exec("INSERT INTO session_seen_cells VALUES (" + std::to_string(site_id) + ", 'intensity', " +
+                         std::to_string(session) + ", 9)")
+                    .ok());
+  }
+  auto db = OpenOrDie();
+  Repository repo(*db);
+  ASSERT_TRUE(repo.AddSeenCells(site_id, "intensity", session, {{1, 50.0}, {2, 40.0}, {3, std::nullopt}}).ok());
+  ASSERT_TRUE(repo.AddSeenCells(site_id, "intensity", session, {{1, 45.0}, {2, 44.0}, {3, 30.0}, {9, 20.0}}).ok());
+  const auto cells = repo.SeenCells(site_id, "intensity", session);
+  ASSERT_TRUE(cells.ok()) << cells.message();
+  ASSERT_EQ(cells->size(), 4u);
+  EXPECT_EQ((*cells)[0].cell, 1);
+  EXPECT_EQ((*cells)[0].least_level_db, 45.0);
+  EXPECT_EQ((*cells)[1].least_level_db, 40.0);
+  EXPECT_FALSE((*cells)[2].least_level_db.has_value());
+  EXPECT_EQ((*cells)[3].cell, 9);
+  EXPECT_FALSE((*cells)[3].least_level_db.has_value());
+}
+
 TEST_F(StorageTest, ASiteKeepsItsMap) {
   auto db = OpenOrDie();
   Repository repo(*db);
