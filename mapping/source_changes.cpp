@@ -15,7 +15,7 @@ Status ChangeThresholds::Validate() const {
     return Status::Error(std::string(key) + ": expected a finite number >= 0, got " + NumberText(v));
   };
   for (const auto& [key, v] : {std::pair{"match_radius_m", match_radius_m}, std::pair{"moved_m", moved_m},
-                               std::pair{"level_db", level_db}})
+                               std::pair{"level_db", level_db}, std::pair{"place_db", place_db}})
     if (!(v >= 0 && std::isfinite(v))) return bad(key, v);
   if (!(min_confidence >= 0 && min_confidence <= 1))
     return Status::Error("min_confidence: expected a number in [0, 1], got " + NumberText(min_confidence));
@@ -73,7 +73,7 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
       c.kind = "uncertain";
     } else if (other_level) {
       const std::optional<double> level = c.place_level_db ? c.place_level_db : s.level_db;
-      if (!level || !c.other_place_level_db || *level > *c.other_place_level_db + thresholds.level_db) c.kind = gone_kind;
+      if (!level || !c.other_place_level_db || *level > *c.other_place_level_db + thresholds.place_db) c.kind = gone_kind;
     }
     return c;
   };
@@ -126,6 +126,7 @@ boost::json::object ChangesJson(const std::string& site, const std::string& meth
                       {"thresholds", json::object{{"match_radius_m", thresholds.match_radius_m},
                                                   {"moved_m", thresholds.moved_m},
                                                   {"level_db", thresholds.level_db},
+                                                  {"place_db", thresholds.place_db},
                                                   {"min_confidence", thresholds.min_confidence},
                                                   {"observed_block_m", observed_block_m}}},
                       {"changes", std::move(a)}};

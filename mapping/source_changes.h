@@ -13,7 +13,7 @@
 // "Would have heard": the other session observed the place (`seen_by_to`,
 // `seen_by_from`: the caller's lookups, e.g. LeastLevelIn of each
 // session's seen blocks), and the place sounded louder, by more than
-// `level_db`, in the session that has the source than in the other. A
+// `place_db`, in the session that has the source than in the other. A
 // place's level is a session's least audible level there (cell_key.h,
 // SeenLevels): what its scans held from the place's direction, back to 1 m
 // from it, at its most sensitive look. So a source that a louder one
@@ -53,6 +53,12 @@ struct ChangeThresholds {
   double match_radius_m = 1.0;
   double moved_m = 0.3;
   double level_db = 3.0;
+  // How much quieter a place must have sounded in the other session for a
+  // source's absence there to be a change (dB; the header): five times an
+  // SRP scan's own scatter, about 0.2 dB (the intensity engine's peak
+  // prominence, intensity_engine.h), so that a place heard alike twice
+  // is not called changed.
+  double place_db = 1.0;
   double min_confidence = 0.0;  // in [0, 1]
   Status Validate() const;
 };

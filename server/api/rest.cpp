@@ -512,7 +512,7 @@ RestResponse RestApi::SourcesGeoJson(const RestRequest&, const Captures& capture
 }
 
 RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"method", "from_session", "to_session", "level_db", "moved_m", "min_confidence"}))
+  if (auto bad = UnknownKey(query, {"method", "from_session", "to_session", "level_db", "place_db", "moved_m", "min_confidence"}))
     return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
@@ -529,6 +529,8 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
   mapping::ChangeThresholds thresholds;
   if (query.count("level_db") && (!ParseNumber(query.at("level_db"), thresholds.level_db) || thresholds.level_db < 0))
     return Error(400, "level_db: expected a number >= 0, got \"" + query.at("level_db") + "\"");
+  if (query.count("place_db") && (!ParseNumber(query.at("place_db"), thresholds.place_db) || thresholds.place_db < 0))
+    return Error(400, "place_db: expected a number >= 0, got \"" + query.at("place_db") + "\"");
   if (query.count("moved_m") && (!ParseNumber(query.at("moved_m"), thresholds.moved_m) || thresholds.moved_m < 0))
     return Error(400, "moved_m: expected a number >= 0, got \"" + query.at("moved_m") + "\"");
   if (auto bad = ParseMinConfidence(query, method, thresholds.min_confidence)) return Error(400, *bad);

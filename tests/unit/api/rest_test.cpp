@@ -319,6 +319,13 @@ TEST_F(RestMapsTest, ChangesBetweenTwoSessions) {
             "to_session: required (a session id of site lab)");
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=77").status, 404);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&level_db=-1").status, 400);
+  // B's seen cells were stored without levels (as before migration 0005):
+  // any source would have been heard there, and no place level is claimed.
+  EXPECT_EQ(changes.at("thresholds").at("place_db").as_double(), 1.0);
+  EXPECT_TRUE(list[1].at("other_place_level_db").is_null());
+  EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&place_db=x").body)
+                .at("error"),
+            "place_db: expected a number >= 0, got \"x\"");
 }
 
 TEST_F(RestMapsTest, LayersAsJsonProtobufAndPng) {

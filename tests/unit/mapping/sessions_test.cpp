@@ -99,27 +99,27 @@ TEST(SourceChangesTest, OnlyConfidentSourcesChangeAndDoubtfulOnesMakeThemUncerta
 
 // A place's level decides: a source B hears where A heard as loud a sound
 // (a louder source, since gone, drowned it) has not appeared; one where A's
-// place sounded quieter by more than level_db has. Likewise for a source of
+// place sounded quieter by more than place_db has. Likewise for a source of
 // A whose place B heard no quieter. Without a place level in its own
 // session, the source's level stands for it.
 TEST(SourceChangesTest, APlaceThatSoundedAsLoudBeforeHasNoNewSource) {
   // A's place levels: 60 dB everywhere (a loud source, since gone); B's: 40
-  // dB but at its sources' places, 62 dB at x = 5 (a source A could not
+  // dB but at its sources' places, 60.5 dB at x = 5 (a source A could not
   // have told from what it heard there) and 70 dB at x = 10 (one A would
-  // have heard), and at A's source at x = 0, where B is 59 dB.
+  // have heard), and at A's source at x = 0, where B is 59.5 dB.
   const LeastLevelAt a_heard = [](double, double) { return std::optional<double>(60); };
   const LeastLevelAt b_heard = [](double x, double) {
-    if (std::abs(x - 5) < 0.5) return std::optional<double>(62);
+    if (std::abs(x - 5) < 0.5) return std::optional<double>(60.5);
     if (std::abs(x - 10) < 0.5) return std::optional<double>(70);
-    if (std::abs(x) < 0.5) return std::optional<double>(59);
+    if (std::abs(x) < 0.5) return std::optional<double>(59.5);
     return std::optional<double>(40);
   };
   auto changes = CompareSources({At(0, 0, 80)}, {At(5, 0, 75), At(10, 0, 75)}, a_heard, b_heard, ChangeThresholds{});
   ASSERT_EQ(changes.size(), 3u);
-  EXPECT_EQ(changes[0].kind, "unobserved");  // A's place 60 dB, B's 59: B may have missed it
+  EXPECT_EQ(changes[0].kind, "unobserved");  // A's place 60 dB, B's 59.5: B may have missed it
   EXPECT_EQ(*changes[0].place_level_db, 60);
-  EXPECT_EQ(*changes[0].other_place_level_db, 59);
-  EXPECT_EQ(changes[1].kind, "unobserved");  // 62 dB against A's 60: not 3 dB louder
+  EXPECT_EQ(*changes[0].other_place_level_db, 59.5);
+  EXPECT_EQ(changes[1].kind, "unobserved");  // 60.5 dB against A's 60: not place_db (1 dB) louder
   EXPECT_EQ(changes[2].kind, "appeared");    // 70 against 60
   EXPECT_EQ(*changes[2].place_level_db, 70);
   EXPECT_EQ(*changes[2].other_place_level_db, 60);
@@ -134,6 +134,9 @@ TEST(SourceChangesTest, APlaceThatSoundedAsLoudBeforeHasNoNewSource) {
   ASSERT_EQ(changes.size(), 1u);
   EXPECT_EQ(changes[0].kind, "appeared");
   EXPECT_FALSE(changes[0].place_level_db.has_value());
+  ChangeThresholds bad;
+  bad.place_db = -1;
+  EXPECT_EQ(bad.Validate().message(), "place_db: expected a finite number >= 0, got -1");
   // The seen blocks' lookup: the highest level of the blocks around the point.
   SeenBlocks blocks;
   ObserveBlock(blocks, CellKey{0, 0}.Pack(), 50);
