@@ -555,15 +555,21 @@ void IntensityEngine::SeenCells(const FrameOrigin&, const sensor::Frame& frame, 
   const sensor::AudioScan* scan = frame.Scan(params_.method);
   const bool levels = scan && scan->calibrated && !scan->powers.empty();
   const Eigen::Vector2d robot = frame.pose.translation();
-  const double step = levels ? kTwoPi / static_cast<double>(scan->powers.size()) : 0.0;
+  const size_t n = levels ? scan->powers.size() : 0;
+  const double step = levels ? kTwoPi / static_cast<double>(n) : 0.0;
+  // What each azimuth holds, dB re (20 µPa)²: one logarithm per azimuth, not per place.
+  std::vector<float> azimuth_db(n);
+  for (size_t k = 0; k < n; ++k)
+    azimuth_db[k] = static_cast<float>(
+        10.0 * std::log10(std::max(static_cast<double>(scan->powers[k]), kMinPowerPa2) / kReferencePressureSquared));
   const auto observe = [&](const Eigen::Vector2d& point) {
     if (!levels) return seen.Observe(KeyOf(point), kHeardAnything);
     const Eigen::Vector2d d = point - robot;
-    const double bearing = WrapAnglePositive(std::atan2(d.y(), d.x()) - frame.pose.theta - scan->azimuth_start);
-    const size_t k = static_cast<size_t>(std::lround(bearing / step)) % scan->powers.size();
+    double bearing = FastAtan2(d.y(), d.x()) - frame.pose.theta - scan->azimuth_start;
+    bearing -= kTwoPi * std::floor(bearing / kTwoPi);
+    const size_t k = static_cast<size_t>(bearing / step + 0.5) % n;
     const double spreading = std::max(d.squaredNorm(), params_.d_min_m * params_.d_min_m);  // (ρ / 1 m)²
-    const double heard_pa2 = spreading * std::max(static_cast<double>(scan->powers[k]), kMinPowerPa2);
-    seen.Observe(KeyOf(point), static_cast<float>(10.0 * std::log10(heard_pa2 / kReferencePressureSquared)));
+    seen.Observe(KeyOf(point), azimuth_db[k] + static_cast<float>(10.0 * std::log10(spreading)));
   };
   // The open floor too, a change block apart along rays a block apart at
   // d_max: a source standing there in the open would have been heard.

@@ -125,8 +125,26 @@ void BM_IntensityFramePeaks(benchmark::State& state) { Run(state, "{}"); }
 void BM_IntensityFrameEveryAzimuth(benchmark::State& state) {
   Run(state, R"({"intensity": {"peak_halfwidth_steps": 0}})");
 }
+// What the same frames let the robot observe, with each place's least
+// audible level (the feed calls it beside AddFrame for every frame).
+void BM_IntensitySeenCells(benchmark::State& state) {
+  SiteContext site;
+  site.prior_map = OccupancyGrid(200, 160, 0.05, {0, 0}, Cell::kFree);
+  auto engine = std::move(IntensityEngine::Create(site)).value();
+  const auto frames = Frames(500);
+  const FrameOrigin origin{1, "r1", Shape()};
+  size_t i = 0;
+  double places = 0;
+  for (auto _ : state) {
+    SeenLevels seen;
+    engine->SeenCells(origin, frames[i++ % frames.size()], seen);
+    places += static_cast<double>(seen.levels().size());
+  }
+  state.counters["places_per_frame"] = places / static_cast<double>(std::max<size_t>(i, 1));
+}
 BENCHMARK(BM_IntensityFramePeaks)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_IntensityFrameEveryAzimuth)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_IntensitySeenCells)->Unit(benchmark::kMicrosecond);
 
 // Sources over a map of every wall cell (every azimuth mapped), and the
 // heap the map takes per observed cell (glibc's count of bytes in use; run
