@@ -13,8 +13,9 @@ worlds and per floor-plan class: recall over audible sources (and over
 those within 0.5 m of a wall), precision (detections matched to any true
 source, audible or not, over all detections), position error (median, p90)
 of the audible ones found, level error (median |dB|) and direction error
-(median, and the share within 30 degrees, where the source's front sector
-was observed); the fused candidates' reliability (how often a source of
+(median, and the share within 30 degrees, of the directional sources
+whose front sector was observed: an omni source has no main radiation
+direction, whatever its orientation_deg says); the fused candidates' reliability (how often a source of
 each confidence, and of each support, is right; calibrate.py measures the
 table from these rows); and with --pairs N, N
 two-session pairs of one world (every source on in the first, one audible
@@ -76,6 +77,7 @@ def one_world(agent, seed, tmp):
     result = {"seed": seed, "name": scenario["name"], "class": scenario["name"].split("-")[1],
               "sources": len(scenario["sources"]), "audible": len(truth), "engines": {}}
     near_wall = [scoring.wall_distance_m(scenario, t["position"]) <= NEAR_WALL_M for t in truth]
+    directional = [scoring.has_main_direction(t) for t in truth]
     for engine in ENGINES:
         with open(os.path.join(out, FILES[engine])) as f:
             detections = json.load(f)
@@ -85,8 +87,9 @@ def one_world(agent, seed, tmp):
         # inaudible one heard after all is not a false source).
         everyone = scoring.match(detections, scenario["sources"])
         result["engines"][engine] = dict(scoring.score_run(detections, truth), reported=len(detections), right=len(everyone))
-        for row, near in zip(result["engines"][engine]["sources"], near_wall):
+        for row, near, axis in zip(result["engines"][engine]["sources"], near_wall, directional):
             row["near_wall"] = near
+            row["directional"] = axis
         if engine == "fused_candidates":
             # Each fused source: its confidence, its support and evidence, and whether it is right.
             hit = {i for i, _, _ in everyone}
@@ -157,7 +160,10 @@ def summarise(results, engine):
     rows = [s for r in results for s in r["engines"][engine]["sources"] if s["detected"]]
     errors = [s["error_m"] for s in rows]
     levels = [abs(s["level_error_db"]) for s in rows if "level_error_db" in s]
-    directions = [s["direction_error_deg"] for s in rows if "direction_error_deg" in s and s.get("front_observed")]
+    # An omni source has no main radiation direction to find (its
+    # orientation_deg changes nothing it radiates): only the others count.
+    directions = [s["direction_error_deg"] for s in rows
+                  if "direction_error_deg" in s and s.get("front_observed") and s.get("directional", True)]
     return {
         "audible": truth, "found": found, "reported": reported,
         "recall": found / truth if truth else None,
@@ -176,7 +182,7 @@ def fmt(v, pattern):
 
 
 def table(results):
-    lines = ["| engine | class | worlds | recall (audible) | within %.1f m of a wall | precision | position median / p90 (m) | level error median (dB) | direction median (front seen) | direction within 30° |" % NEAR_WALL_M,
+    lines = ["| engine | class | worlds | recall (audible) | within %.1f m of a wall | precision | position median / p90 (m) | level error median (dB) | direction median (directional, front seen) | direction within 30° |" % NEAR_WALL_M,
              "|---|---|---|---|---|---|---|---|---|---|"]
     classes = sorted({r["class"] for r in results})
     for engine in ENGINES:

@@ -63,6 +63,17 @@ def wall_distance_m(scenario, position):
     return best
 
 
+def has_main_direction(source):
+    """Whether a true source radiates more one way than another, so that
+    its orientation_deg is a direction to find (FORMAT.md: omni, cardioid,
+    supercardioid or a pattern of gains; a missing directivity is omni)."""
+    directivity = source.get("directivity", "omni")
+    if isinstance(directivity, str):
+        return directivity != "omni"
+    gains = directivity.get("pattern") or []
+    return bool(gains) and max(gains) > min(gains)
+
+
 def match(detections, truth):
     """Greedy matching: list of (detection index, truth index, distance)."""
     pairs = sorted((math.hypot(d["x"] - t["position"][0], d["y"] - t["position"][1]), i, j)

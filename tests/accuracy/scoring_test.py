@@ -75,6 +75,13 @@ class ScoringTest(unittest.TestCase):
         self.assertFalse(scoring.sector_observed({"sectors": sectors}, 90))
         self.assertIsNone(scoring.sector_observed({"sectors": []}, 90))
 
+    def test_only_a_directional_source_has_a_direction_to_find(self):
+        self.assertFalse(scoring.has_main_direction({}))
+        self.assertFalse(scoring.has_main_direction({"directivity": "omni"}))
+        self.assertTrue(scoring.has_main_direction({"directivity": "cardioid"}))
+        self.assertTrue(scoring.has_main_direction({"directivity": {"pattern": [1.0, 0.5, 0.2]}}))
+        self.assertFalse(scoring.has_main_direction({"directivity": {"pattern": [0.7, 0.7]}}))
+
     def test_active_sources_follow_the_intervals(self):
         scenario = {"sources": [{"active": [[0, None]]}, {"active": [[50, 60]]}, {"active": [[5, 8]]}]}
         self.assertEqual(len(scoring.active_sources(scenario, 40)), 2)
