@@ -1,7 +1,7 @@
 cmake_minimum_required(VERSION 3.25)
 project(sonomap VERSION 0.1.0 LANGUAGES CXX)
 
-# Layout and dependency rules: README.md ("Layout") and ../shared/DESIGN.md.
+# Layout and dependency rules: README.md ("Layout").
 # Each folder is one library target; a target links only what its row of the
 # layout table allows, so a forbidden include fails to build.
 
@@ -13,7 +13,8 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithAsserts CACHE STRING "Build type" FORCE)
 endif()
 # Release speed with assert() kept on: the default build for tests and demos.
-set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "" FORCE)
+# A cache default, not forced: -DCMAKE_CXX_FLAGS_RELWITHASSERTS=... of a user stays.
+set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "Flags of the RelWithAsserts build type")
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 add_compile_options(-Wall -Wextra -Werror)

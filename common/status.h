@@ -1,7 +1,7 @@
 #pragma once
-// Returned errors for bad input (DESIGN.md, "Errors"): a function that can be
-// handed bad data returns Status or Result<T>; the message names the field and
-// the value ("sources[2].level_db: expected a number, got \"loud\"").
+// Returned errors for bad input: a function that can be handed bad data
+// returns Status or Result<T>; the message names the field and the value
+// ("sources[2].level_db: expected a number, got \"loud\"").
 // Programmer errors are assert()s, not Statuses.
 
 #include <cassert>

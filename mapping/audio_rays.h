@@ -1,6 +1,7 @@
 #pragma once
-// Audio rays (paper 2, Sect. II-A; NOTES.md "Paper 2"): what the ray-tracing
-// and triangulation engines share. Pure: no I/O, no threads, no clock.
+// Audio rays (paper 2, three-layered selective audio ray tracing, Sect.
+// II-A): what the ray-tracing and triangulation engines share. Pure: no
+// I/O, no threads, no clock.
 //
 // A frame's rays are the prominent peaks of one of its scans (the site's
 // `method`, MUSIC by default), each cast from the robot's centre at world
@@ -15,8 +16,8 @@
 //
 // The cone of a ray, G(f), is traced on the site's prior map: sub-rays a
 // cell apart at r_max across ψ_w ± δψ, each ending at its first occupied
-// cell within r_max (NOTES.md's choice: the occupied cells the robot can
-// see, not those behind a wall).
+// cell within r_max (a choice the paper leaves open: the occupied cells
+// the robot can see, not those behind a wall).
 
 #include <cstdint>
 #include <limits>

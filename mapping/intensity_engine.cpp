@@ -178,7 +178,7 @@ void IntensityEngine::Update(CellKey key, int sector, float level_db, float obse
                         {static_cast<float>(params_.initial_level_db), static_cast<float>(params_.initial_variance_db2), 0,
                          0, 0});
   SectorEstimate& s = cell.sectors[static_cast<size_t>(sector)];
-  // Predict, then update (NOTES.md): σ ← σ + q; K = σ/(σ + r); P ← P + K(z − P); σ ← (1 − K)σ.
+  // Predict, then update (paper 1's scalar Kalman filter): σ ← σ + q; K = σ/(σ + r); P ← P + K(z − P); σ ← (1 − K)σ.
   // The prior is as uncertain against the first observation as Table I's is
   // against one made at ρ0: scaled by r / r0, so that a range-scaled r does
   // not let P(α, 0) outweigh a far first observation.

@@ -1,6 +1,6 @@
 #pragma once
-// Radiated sound intensity maps with directivity (paper 1; NOTES.md,
-// "Paper 1"), as a mapping engine. Pure: no I/O, no threads, no clock.
+// Radiated sound intensity maps with directivity (paper 1), as a mapping
+// engine. Pure: no I/O, no threads, no clock.
 //
 // For each frame, from its calibrated SRP scan J_n (Pa², the band's mean
 // square pressure at the array, robot_agent/doa/doa_pipeline.h):
@@ -17,7 +17,7 @@
 //     within δ of it. (With the session's array geometry, z is refined: see
 //     `correct_array_response` below.)
 //
-// Choices NOTES.md leaves open, made here (each configurable):
+// Choices the paper leaves open, made here (each configurable):
 //  - Units: the filter runs on levels, L = 10 log10(z / (20 µPa)²) dB SPL at
 //    ρ0, so P(α,0) = 20, σ(α,0) = 10, q = 10 and r = 0.05 of Table I read as
 //    dB and dB². A level is also reported re 1 m: L − 20 log10(1 m / ρ0).

@@ -1,6 +1,6 @@
 #pragma once
-// Audio ray tracing (paper 2; NOTES.md "Paper 2") as two mapping engines on
-// one implementation. Pure: no I/O, no threads, no clock.
+// Audio ray tracing (paper 2, three-layered selective audio ray tracing) as
+// two mapping engines on one implementation. Pure: no I/O, no threads, no clock.
 //
 //  - "raytrace": three-layered selective audio ray tracing.
 //  - "raytrace_plain": the conventional ray tracing it is compared with
@@ -25,7 +25,7 @@
 //     the cone must have at its range r, r·tan δψ / √3 (a wall across the
 //     ray): the paper's rule for a cone running along a wall, which taken
 //     alone rejects every ray at a wall source from beyond 1.5 m. CASE 3
-//     (reflection, the image model; NOTES.md leaves the rule to us): each
+//     (reflection, the image model; the paper leaves the rule to us): each
 //     sub-ray's hit is mirrored about the surface there (its normal from
 //     the occupied cells around it) and traced on to its first occupied
 //     cell Q. The sub-ray is explained as a reflection when Q is in the
