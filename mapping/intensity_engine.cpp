@@ -15,6 +15,10 @@ namespace {
 constexpr double kReferencePressureSquared = 20e-6 * 20e-6;  // (20 µPa)², Pa²
 constexpr double kMinPowerPa2 = 1e-20;                       // below any real scan: keeps log10 finite
 
+// A stored cell's header: "CINS" (little-endian) and the format version.
+constexpr uint32_t kCellMagic = 0x534E4943;
+constexpr uint32_t kCellVersion = 1;
+
 void PutU32(std::string& out, uint32_t v) { out.append(reinterpret_cast<const char*>(&v), 4); }
 void PutF32(std::string& out, float v) { out.append(reinterpret_cast<const char*>(&v), 4); }
 uint32_t GetU32(const char* p) {
@@ -430,7 +434,9 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
   const auto it = cells_.find(key);
   if (it == cells_.end()) return "";
   std::string out;
-  out.reserve(20 + 24 * it->second.sectors.size());
+  out.reserve(28 + 24 * it->second.sectors.size());
+  PutU32(out, kCellMagic);
+  PutU32(out, kCellVersion << 16 | static_cast<uint32_t>(it->second.sectors.size()));
   PutU32(out, it->second.updates);
   for (const SectorEstimate& s : it->second.sectors) {
     PutF32(out, s.level_db);
@@ -439,7 +445,6 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
     PutF32(out, s.observed_from_rad);
     out.append(reinterpret_cast<const char*>(&s.last_session), 8);
   }
-  // After the records, so that the layouts before it still tell apart by size.
   PutU32(out, it->second.best_session_updates);
   PutU32(out, static_cast<uint32_t>(it->second.open_sessions.size()));
   for (const auto& [session, count] : it->second.open_sessions) {
@@ -450,12 +455,33 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
 }
 
 Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
+  const auto t_count = static_cast<size_t>(params_.sectors);
+  const auto where = [&] { return "intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): "; };
+  if (bytes.size() >= 8 && GetU32(bytes.data()) == kCellMagic) {
+    // The header (CellBytes); the body is the last unversioned layout's.
+    const uint32_t word = GetU32(bytes.data() + 4);
+    const uint32_t version = word >> 16, sectors = word & 0xffff;
+    if (version != kCellVersion)
+      return Status::Error(where() + "format version " + std::to_string(version) + ", this server reads " +
+                           std::to_string(kCellVersion) + " (stored by a newer server?)");
+    if (sectors != t_count)
+      return Status::Error(where() + "stored with " + std::to_string(sectors) + " sectors, the site's engine has " +
+                           std::to_string(t_count) + " (intensity.sectors changed: rebuild the site)");
+    const size_t body = 4 + 24 * t_count + 8;
+    const uint32_t open = bytes.size() >= 8 + body ? GetU32(bytes.data() + 8 + body - 4) : 0;
+    if (bytes.size() < 8 + body || bytes.size() != 8 + body + 12 * static_cast<size_t>(open))
+      return Status::Error(where() + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(8 + body) +
+                           " and 12 per open session");
+    bytes.remove_prefix(8);
+  }
+  // The unversioned layouts, stored before the header, told apart by size:
   // 24 bytes a sector, then the best session's count and the open sessions'
   // (8 + 12 each). Maps stored before sessions were counted (their best
   // session taken as all updates), before sectors kept where they were
   // observed from (20 bytes: taken as the sector's middle) or their last
-  // session (12 bytes) still load; a rebuild recomputes them.
-  const auto t_count = static_cast<size_t>(params_.sectors);
+  // session (12 bytes) still load; a rebuild recomputes them. (An
+  // unversioned cell cannot begin with kCellMagic: that would be its
+  // update count, some 1.4e9.)
   const size_t records = 4 + 24 * t_count;
   size_t stride = 0, open_count = 0;
   bool session_counts = false;
@@ -467,8 +493,7 @@ Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
   for (const size_t candidate : {24, 20, 12})
     if (bytes.size() == 4 + candidate * t_count) stride = candidate;
   if (stride == 0)
-    return Status::Error("intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): " +
-                         std::to_string(bytes.size()) + " bytes, expected " + std::to_string(records + 8) +
+    return Status::Error(where() + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(records + 8) +
                          " and 12 per open session (the site's sector count changed?)");
   const auto middle = static_cast<float>(kPi / params_.sectors);
   Cell cell;

@@ -206,6 +206,11 @@ class IntensityEngine : public MappingEngine {
   std::string name() const override { return "intensity"; }
   Status AddFrame(const FrameOrigin& origin, const sensor::Frame& frame, ChangeSet& changed) override;
   Status EndSession(int64_t session_id, ChangeSet& changed) override;
+  // A cell's stored form: a header (kCellMagic, the format version and
+  // the sector count T, so that a cell of another layout or sector count is
+  // refused by name, not read wrongly), the updates, T sector records, the
+  // best session's updates and the open sessions'. LoadCell also reads the
+  // unversioned layouts stored before the header, told apart by size.
   std::string CellBytes(CellKey key) const override;
   Status LoadCell(CellKey key, std::string_view bytes) override;
   // The state: how many frames were mapped and how many had no usable scan.

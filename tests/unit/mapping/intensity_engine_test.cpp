@@ -134,23 +134,50 @@ TEST(IntensityEngineTest, ReplayIsBitForBitAndCellsRoundTrip) {
   }
   EXPECT_FALSE(restored->LoadCell({0, 0}, "short").ok());
   // A cell stored before sectors kept where they were seen from (20 bytes a
-  // sector) still loads, seen from each sector's middle.
+  // sector), and before the header, still loads, seen from each sector's
+  // middle.
   const CellKey key = sa.front().cell;
-  std::string old_bytes = a->CellBytes(key).substr(0, 4);
+  const std::string stored = a->CellBytes(key);
+  const std::string header = stored.substr(0, 8), body = stored.substr(8);
+  std::string old_bytes = body.substr(0, 4);
   for (int t = 0; t < 6; ++t) {
-    const std::string sector = a->CellBytes(key).substr(4 + 24 * t, 24);
+    const std::string sector = body.substr(4 + 24 * t, 24);
     old_bytes += sector.substr(0, 12) + sector.substr(16, 8);
   }
   auto old = Engine();
   ASSERT_TRUE(old->LoadCell(key, old_bytes).ok());
-  std::string expected = a->CellBytes(key);
+  std::string expected = body;
   const float middle = static_cast<float>(kPi / 6);
   for (int t = 0; t < 6; ++t) expected.replace(4 + 24 * t + 12, 4, reinterpret_cast<const char*>(&middle), 4);
   // Nor did it count sessions: its best session is taken as all its updates,
   // and no session is open on it (a's session 1 still is).
   ASSERT_EQ(expected.size(), 4 + 24 * 6 + 8 + 12u);
-  expected = expected.substr(0, 4 + 24 * 6) + expected.substr(0, 4) + std::string(4, '\0');
+  expected = header + expected.substr(0, 4 + 24 * 6) + expected.substr(0, 4) + std::string(4, '\0');
   EXPECT_EQ(old->CellBytes(key), expected);
+  // The last unversioned layout (the body alone) loads as the cell itself.
+  auto unversioned = Engine();
+  ASSERT_TRUE(unversioned->LoadCell(key, body).ok());
+  EXPECT_EQ(unversioned->CellBytes(key), stored);
+}
+
+// The header names what a cell is: a site whose sector count changed, or a
+// cell of a newer format, is refused with the reason, where a cell told
+// apart by its size alone could be read as another layout.
+TEST(IntensityEngineTest, AStoredCellSaysItsFormatAndSectors) {
+  auto a = Engine();
+  Drive(*a);
+  const CellKey key = a->Sources().front().cell;
+  const std::string stored = a->CellBytes(key);
+  ASSERT_EQ(stored.substr(0, 4), "CINS");
+  auto twelve = Engine(R"({"intensity": {"sectors": 12}})");
+  const Status refused = twelve->LoadCell(key, stored);
+  EXPECT_NE(refused.message().find("stored with 6 sectors, the site's engine has 12"), std::string::npos)
+      << refused.message();
+  std::string newer = stored;
+  newer[6] = 2;  // the version's low byte
+  EXPECT_NE(Engine()->LoadCell(key, newer).message().find("format version 2, this server reads 1"), std::string::npos);
+  EXPECT_NE(Engine()->LoadCell(key, stored.substr(0, stored.size() - 1)).message().find("bytes, expected"),
+            std::string::npos);
 }
 
 // K_min holds against one session's updates of a cell: two sessions that
