@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <tuple>
+#include <utility>
 
 #include "common/sha256.h"
 #include "server/storage/repository.h"
@@ -31,6 +33,23 @@ class StorageTest : public ::testing::Test {
 };
 
 NewSite Site(const std::string& name, const std::string& map) { return {name, map, 0.05, -1, -1, 10, 20}; }
+
+// A site "lab", a robot "r1" and a session of it: {site id, session id}, or
+// {0, 0} with the test failed.
+std::pair<int64_t, int64_t> LabSession(Repository& repo) {
+  auto site = repo.FindOrCreateSite(Site("lab", "map-bytes"), 1);
+  auto robot = repo.FindOrCreateRobot("r1", 1);
+  if (!site.ok() || !robot.ok()) {
+    ADD_FAILURE() << site.message() << robot.message();
+    return {0, 0};
+  }
+  auto session = repo.CreateSession(site->id, *robot, 100, "hello");
+  if (!session.ok()) {
+    ADD_FAILURE() << session.message();
+    return {0, 0};
+  }
+  return {site->id, *session};
+}
 
 // A version-1 database with frames and a closed session upgrades: every
 // frame gets a commit_id in arrival order and the session's end comes after
@@ -112,13 +131,8 @@ TEST_F(StorageTest, FramesAreStoredOnceAndSurviveReopening) {
   {
     auto db = OpenOrDie();
     Repository repo(*db);
-    auto site = repo.FindOrCreateSite(Site("lab", "map-bytes"), 1);
-    ASSERT_TRUE(site.ok()) << site.message();
-    auto robot = repo.FindOrCreateRobot("r1", 1);
-    ASSERT_TRUE(robot.ok());
-    auto s = repo.CreateSession(site->id, *robot, 100, "hello");
-    ASSERT_TRUE(s.ok()) << s.message();
-    session = *s;
+    session = LabSession(repo).second;
+    ASSERT_NE(session, 0);
     std::vector<FrameRow> batch;
     for (int64_t seq = 1; seq <= 50; ++seq) batch.push_back({session, seq, seq * 100'000'000, 5, "frame"});
     EXPECT_EQ(*repo.InsertFrames(batch), 50);
@@ -160,13 +174,8 @@ TEST_F(StorageTest, SeenCellsKeepTheirLeastLevel) {
   {
     auto db = OpenOrDie(v4);
     Repository repo(*db);
-    auto site = repo.FindOrCreateSite(Site("lab", "map-bytes"), 1);
-    ASSERT_TRUE(site.ok()) << site.message();
-    auto robot = repo.FindOrCreateRobot("r1", 1);
-    ASSERT_TRUE(robot.ok());
-    auto s = repo.CreateSession(site->id, *robot, 100, "hello");
-    ASSERT_TRUE(s.ok()) << s.message();
-    site_id = site->id, session = *s;
+    std::tie(site_id, session) = LabSession(repo);
+    ASSERT_NE(session, 0);
     ASSERT_TRUE(db->Exec("INSERT INTO session_seen_cells VALUES (" + std::to_string(site_id) + ", 'intensity', " +
                          std::to_string(session) + ", 9)")
                     .ok());
