@@ -457,8 +457,13 @@ std::string IntensityEngine::CellBytes(CellKey key) const {
 Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
   const auto t_count = static_cast<size_t>(params_.sectors);
   const auto where = [&] { return "intensity cell (" + std::to_string(key.x) + ", " + std::to_string(key.y) + "): "; };
+  // After the updates: T records of `stride` bytes; with session counts,
+  // the best session's updates and the open sessions' (8 + 12 each).
+  const size_t records = 4 + 24 * t_count;
+  size_t stride = 0, open_count = 0;
+  bool session_counts = false;
   if (bytes.size() >= 8 && GetU32(bytes.data()) == kCellMagic) {
-    // The header (CellBytes); the body is the last unversioned layout's.
+    // The header (CellBytes), then the body of 24-byte records with counts.
     const uint32_t word = GetU32(bytes.data() + 4);
     const uint32_t version = word >> 16, sectors = word & 0xffff;
     if (version != kCellVersion)
@@ -467,34 +472,31 @@ Status IntensityEngine::LoadCell(CellKey key, std::string_view bytes) {
     if (sectors != t_count)
       return Status::Error(where() + "stored with " + std::to_string(sectors) + " sectors, the site's engine has " +
                            std::to_string(t_count) + " (intensity.sectors changed: rebuild the site)");
-    const size_t body = 4 + 24 * t_count + 8;
-    const uint32_t open = bytes.size() >= 8 + body ? GetU32(bytes.data() + 8 + body - 4) : 0;
-    if (bytes.size() < 8 + body || bytes.size() != 8 + body + 12 * static_cast<size_t>(open))
-      return Status::Error(where() + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(8 + body) +
-                           " and 12 per open session");
     bytes.remove_prefix(8);
+    open_count = bytes.size() >= records + 8 ? GetU32(bytes.data() + records + 4) : 0;
+    if (bytes.size() < records + 8 || bytes.size() != records + 8 + 12 * open_count)
+      return Status::Error(where() + std::to_string(bytes.size() + 8) + " bytes, expected " +
+                           std::to_string(8 + records + 8) + " and 12 per open session");
+    stride = 24, session_counts = true;
+  } else {
+    // The unversioned layouts, stored before the header, told apart by
+    // size. Maps stored before sessions were counted (their best session
+    // taken as all updates), before sectors kept where they were observed
+    // from (20 bytes: taken as the sector's middle) or their last session
+    // (12 bytes) still load; a rebuild recomputes them. (An unversioned
+    // cell cannot begin with kCellMagic: that would be its update count,
+    // some 1.4e9.)
+    if (bytes.size() >= records + 8) {
+      open_count = GetU32(bytes.data() + records + 4);
+      session_counts = open_count <= 1024 && bytes.size() == records + 8 + 12 * open_count;
+      if (session_counts) stride = 24;
+    }
+    for (const size_t candidate : {24, 20, 12})
+      if (bytes.size() == 4 + candidate * t_count) stride = candidate;
+    if (stride == 0)
+      return Status::Error(where() + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(records + 8) +
+                           " and 12 per open session (the site's sector count changed?)");
   }
-  // The unversioned layouts, stored before the header, told apart by size:
-  // 24 bytes a sector, then the best session's count and the open sessions'
-  // (8 + 12 each). Maps stored before sessions were counted (their best
-  // session taken as all updates), before sectors kept where they were
-  // observed from (20 bytes: taken as the sector's middle) or their last
-  // session (12 bytes) still load; a rebuild recomputes them. (An
-  // unversioned cell cannot begin with kCellMagic: that would be its
-  // update count, some 1.4e9.)
-  const size_t records = 4 + 24 * t_count;
-  size_t stride = 0, open_count = 0;
-  bool session_counts = false;
-  if (bytes.size() >= records + 8) {
-    open_count = GetU32(bytes.data() + records + 4);
-    session_counts = open_count <= 1024 && bytes.size() == records + 8 + 12 * open_count;
-    if (session_counts) stride = 24;
-  }
-  for (const size_t candidate : {24, 20, 12})
-    if (bytes.size() == 4 + candidate * t_count) stride = candidate;
-  if (stride == 0)
-    return Status::Error(where() + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(records + 8) +
-                         " and 12 per open session (the site's sector count changed?)");
   const auto middle = static_cast<float>(kPi / params_.sectors);
   Cell cell;
   cell.updates = GetU32(bytes.data());
