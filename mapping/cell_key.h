@@ -86,12 +86,16 @@ inline CellKey SeenBlock(CellKey cell, int block_cells) {
 // before levels were): any source there would count as heard.
 inline constexpr float kHeardAnything = -std::numeric_limits<float>::infinity();
 
+// levels[key] becomes the lesser of what it held and `least_level_db`.
+template <typename LevelMap, typename Key>
+void KeepLeast(LevelMap& levels, const Key& key, float least_level_db) {
+  const auto [it, added] = levels.try_emplace(key, least_level_db);
+  if (!added && least_level_db < it->second) it->second = least_level_db;
+}
+
 class SeenLevels {
  public:
-  void Observe(CellKey key, float least_level_db) {
-    const auto [it, added] = levels_.try_emplace(key, least_level_db);
-    if (!added && least_level_db < it->second) it->second = least_level_db;
-  }
+  void Observe(CellKey key, float least_level_db) { KeepLeast(levels_, key, least_level_db); }
   const std::unordered_map<CellKey, float, CellKeyHash>& levels() const { return levels_; }
   bool empty() const { return levels_.empty(); }
 
@@ -99,11 +103,8 @@ class SeenLevels {
   std::unordered_map<CellKey, float, CellKeyHash> levels_;
 };
 
-// A session's seen blocks: packed SeenBlock key -> its least level (above).
+// A session's seen blocks: packed SeenBlock key -> its least level (above),
+// kept with KeepLeast.
 using SeenBlocks = std::map<int64_t, float>;
-inline void ObserveBlock(SeenBlocks& blocks, int64_t packed_block, float least_level_db) {
-  const auto [it, added] = blocks.try_emplace(packed_block, least_level_db);
-  if (!added && least_level_db < it->second) it->second = least_level_db;
-}
 
 }  // namespace sonomap::mapping

@@ -29,7 +29,7 @@ void OfflineSite::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame
     SeenLevels seen;  // as the feed does: what the frame let the robot observe, whatever the engine made of it
     engine->SeenCells(origin, frame, seen);
     auto& blocks = seen_blocks_[engine->name()][origin.session_id];
-    for (const auto& [key, level] : seen.levels()) ObserveBlock(blocks, SeenBlock(key, block).Pack(), level);
+    for (const auto& [key, level] : seen.levels()) KeepLeast(blocks, SeenBlock(key, block).Pack(), level);
   }
 }
 
@@ -60,7 +60,7 @@ void OfflineSite::EndSession(int64_t session_id) {
   for (const auto& [engine, sessions] : seen_blocks_)
     if (engine != kFusedMethod)
       if (const auto blocks = sessions.find(session_id); blocks != sessions.end())
-        for (const auto& [block, level] : blocks->second) ObserveBlock(union_blocks, block, level);
+        for (const auto& [block, level] : blocks->second) KeepLeast(union_blocks, block, level);
 }
 
 std::vector<MapSource> OfflineSite::FusedSources() const {
@@ -125,8 +125,8 @@ Result<boost::json::object> OfflineSite::Changes(const std::string& engine, int6
   ChangeThresholds thresholds;
   thresholds.min_confidence = DefaultMinConfidence(engine);
   const auto changes =
-      CompareSources(*ends[0], *ends[1], LeastLevelIn(*seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
-                     LeastLevelIn(*seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);
+      CompareSources(*ends[0], *ends[1], PlaceLevelIn(*seen[0], grid.origin().x(), grid.origin().y(), grid.resolution()),
+                     PlaceLevelIn(*seen[1], grid.origin().x(), grid.origin().y(), grid.resolution()), thresholds);
   return ChangesJson(site_.site, engine, from_session, to_session, thresholds,
                      SeenBlockCells(grid.resolution()) * grid.resolution(), changes);
 }

@@ -23,7 +23,7 @@ Status ChangeThresholds::Validate() const {
 }
 
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
-                                         const LeastLevelAt& seen_by_from, const LeastLevelAt& seen_by_to,
+                                         const PlaceLevelAt& seen_by_from, const PlaceLevelAt& seen_by_to,
                                          const ChangeThresholds& thresholds) {
   const auto confident = [&](const MapSource& s) { return s.confidence >= thresholds.min_confidence; };
   // Whether `s` of one session is a change in the other, `list`: the
@@ -62,7 +62,7 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
   }
   // A source of one session unmatched in the other: `gone_kind` when the
   // other would have heard it (the header).
-  const auto unmatched = [&](const MapSource& s, const LeastLevelAt& own, const LeastLevelAt& other,
+  const auto unmatched = [&](const MapSource& s, const PlaceLevelAt& own, const PlaceLevelAt& other,
                              const std::vector<MapSource>& other_list, const char* gone_kind) {
     SourceChange c{"unobserved", std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt, std::nullopt};
     const auto finite = [](std::optional<double> v) { return v && std::isfinite(*v) ? v : std::nullopt; };
@@ -90,7 +90,7 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
   return out;
 }
 
-LeastLevelAt LeastLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution) {
+PlaceLevelAt PlaceLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution) {
   const int block = SeenBlockCells(resolution);
   return [&seen_blocks, origin_x, origin_y, resolution, block](double x, double y) -> std::optional<double> {
     const CellKey cell{static_cast<int32_t>(std::floor((x - origin_x) / resolution)),

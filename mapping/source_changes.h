@@ -11,7 +11,7 @@
 //    passed it out of earshot, or a louder sound A heard from there would
 //    have drowned it).
 // "Would have heard": the other session observed the place (`seen_by_to`,
-// `seen_by_from`: the caller's lookups, e.g. LeastLevelIn of each
+// `seen_by_from`: the caller's lookups, e.g. PlaceLevelIn of each
 // session's seen blocks), and the place sounded louder, by more than
 // `place_db`, in the session that has the source than in the other. A
 // place's level is a session's least audible level there (cell_key.h,
@@ -72,13 +72,13 @@ struct SourceChange {
   std::optional<double> place_level_db, other_place_level_db;
 };
 
-// A session's least audible level at a point (dB re 1 m; kHeardAnything:
-// any level), or nothing when it did not observe the point.
-using LeastLevelAt = std::function<std::optional<double>(double x, double y)>;
+// A session's place level at a point (dB re 1 m; kHeardAnything: any
+// level), or nothing when it did not observe the point.
+using PlaceLevelAt = std::function<std::optional<double>(double x, double y)>;
 
 // Changes in the order: matched pairs by A's rank, then A's unmatched, then B's.
 std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, const std::vector<MapSource>& to,
-                                         const LeastLevelAt& seen_by_from, const LeastLevelAt& seen_by_to,
+                                         const PlaceLevelAt& seen_by_from, const PlaceLevelAt& seen_by_to,
                                          const ChangeThresholds& thresholds);
 
 // A session's place level at a point: the highest least audible level of
@@ -88,7 +88,7 @@ std::vector<SourceChange> CompareSources(const std::vector<MapSource>& from, con
 // disappeared alike), nothing when it saw none. `seen_blocks` (kept by
 // reference): the session's blocks; the grid's origin and cell size place
 // the point.
-LeastLevelAt LeastLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution);
+PlaceLevelAt PlaceLevelIn(const SeenBlocks& seen_blocks, double origin_x, double origin_y, double resolution);
 
 // REST's answer to /sites/{site}/changes: the site, method, sessions,
 // thresholds (with the observed block's size, metres) and the changes.

@@ -565,15 +565,15 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
         auto cells = repo.SeenCells(site.id, engine, *ids[k]);
         if (!cells.ok()) return StorageError("the cells of session " + std::to_string(*ids[k]), cells.status());
         for (const auto& cell : *cells)
-          mapping::ObserveBlock(observed[k], cell.cell,
+          mapping::KeepLeast(observed[k], cell.cell,
                                 cell.least_level_db ? static_cast<float>(*cell.least_level_db) : mapping::kHeardAnything);
       }
     }
   }
   const int block = mapping::SeenBlockCells(site.resolution);
   const auto changes = mapping::CompareSources(lists[0], lists[1],
-                                               mapping::LeastLevelIn(observed[0], site.origin_x, site.origin_y, site.resolution),
-                                               mapping::LeastLevelIn(observed[1], site.origin_x, site.origin_y, site.resolution),
+                                               mapping::PlaceLevelIn(observed[0], site.origin_x, site.origin_y, site.resolution),
+                                               mapping::PlaceLevelIn(observed[1], site.origin_x, site.origin_y, site.resolution),
                                                thresholds);
   return Json(200, mapping::ChangesJson(site.name, method, *ids[0], *ids[1], thresholds, block * site.resolution, changes));
 }

@@ -357,7 +357,7 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       auto& pending = lane.session_seen[e][item.session_id];
       for (const auto& [key, level] : seen.levels()) {
         const int64_t b = mapping::SeenBlock(key, block).Pack();
-        if (const auto w = written.find(b); w == written.end() || level < w->second) mapping::ObserveBlock(pending, b, level);
+        if (const auto w = written.find(b); w == written.end() || level < w->second) mapping::KeepLeast(pending, b, level);
       }
     }
     if (listener && !changed.empty()) applied.changed_engines.push_back(engine.name());
@@ -428,10 +428,7 @@ Status MapFeed::Store(Lane& lane) {
           rows.push_back({block, std::isfinite(level) ? std::optional<double>(level) : std::nullopt});
         saved = repository.AddSeenCells(id, engine.name(), session, rows);
         if (const auto w = lane.seen_written[e].find(session); saved.ok() && w != lane.seen_written[e].end())
-          for (const auto& [block, level] : blocks) {
-            const auto [it, added] = w->second.try_emplace(block, level);
-            if (!added) it->second = std::min(it->second, level);
-          }
+          for (const auto& [block, level] : blocks) mapping::KeepLeast(w->second, block, level);
       }
       for (const auto& snapshot : lane.snapshots)
         if (saved.ok() && snapshot.engine == e)

@@ -26,10 +26,10 @@ TEST(SourceChangesTest, EachKindFromKnownSnapshots) {
   std::vector<MapSource> b = {At(0.05, 0, 51), At(4.5, 0, 50), At(8, 0, 56), At(30, 0, 45)};
   // B observed everything near x < 16: the source at 12 is gone from there,
   // the one at 20 was not looked at.
-  const LeastLevelAt observed = [](double x, double) { return x < 16 ? std::optional<double>(kHeardAnything) : std::nullopt; };
+  const PlaceLevelAt observed = [](double x, double) { return x < 16 ? std::optional<double>(kHeardAnything) : std::nullopt; };
   // A observed everything but x > 25: the source at 30 (new in B) could have
   // been there unheard, so it has not "appeared"; the one at 22 has.
-  const LeastLevelAt observed_by_a = [](double x, double) {
+  const PlaceLevelAt observed_by_a = [](double x, double) {
     return x < 25 ? std::optional<double>(kHeardAnything) : std::nullopt;
   };
   b.push_back(At(22, 0, 47));
@@ -54,7 +54,7 @@ TEST(SourceChangesTest, EachKindFromKnownSnapshots) {
 TEST(SourceChangesTest, TheNearestPairsMatchFirst) {
   // 0.9 and 0.2 are both within the 1 m radius of the source at 0; the
   // nearer one is its match, the other has appeared.
-  const LeastLevelAt everywhere = [](double, double) { return std::optional<double>(kHeardAnything); };
+  const PlaceLevelAt everywhere = [](double, double) { return std::optional<double>(kHeardAnything); };
   const auto changes = CompareSources({At(0, 0, 50)}, {At(0.9, 0, 50), At(0.2, 0, 50)}, everywhere, everywhere,
                                       ChangeThresholds{});
   ASSERT_EQ(changes.size(), 2u);
@@ -72,7 +72,7 @@ TEST(SourceChangesTest, OnlyConfidentSourcesChangeAndDoubtfulOnesMakeThemUncerta
   // 0.63: it has appeared), the one at 30 where A's doubt was greater
   // (0.6 x 0.6 = 0.36: uncertain); the confident pair at 20 is unchanged;
   // doubtful ones alone (5, 14) are no change at all.
-  const LeastLevelAt everywhere = [](double, double) { return std::optional<double>(kHeardAnything); };
+  const PlaceLevelAt everywhere = [](double, double) { return std::optional<double>(kHeardAnything); };
   auto with = [](double x, double conf) {
     MapSource s = At(x, 0, 40);
     s.confidence = conf;
@@ -107,8 +107,8 @@ TEST(SourceChangesTest, APlaceThatSoundedAsLoudBeforeHasNoNewSource) {
   // dB but at its sources' places, 60.5 dB at x = 5 (a source A could not
   // have told from what it heard there) and 70 dB at x = 10 (one A would
   // have heard), and at A's source at x = 0, where B is 59.5 dB.
-  const LeastLevelAt a_heard = [](double, double) { return std::optional<double>(60); };
-  const LeastLevelAt b_heard = [](double x, double) {
+  const PlaceLevelAt a_heard = [](double, double) { return std::optional<double>(60); };
+  const PlaceLevelAt b_heard = [](double x, double) {
     if (std::abs(x - 5) < 0.5) return std::optional<double>(60.5);
     if (std::abs(x - 10) < 0.5) return std::optional<double>(70);
     if (std::abs(x) < 0.5) return std::optional<double>(59.5);
@@ -124,12 +124,12 @@ TEST(SourceChangesTest, APlaceThatSoundedAsLoudBeforeHasNoNewSource) {
   EXPECT_EQ(*changes[2].place_level_db, 70);
   EXPECT_EQ(*changes[2].other_place_level_db, 60);
   // B quieter where A's source stood: gone.
-  const LeastLevelAt b_quiet = [](double, double) { return std::optional<double>(40); };
+  const PlaceLevelAt b_quiet = [](double, double) { return std::optional<double>(40); };
   changes = CompareSources({At(0, 0, 80)}, {}, a_heard, b_quiet, ChangeThresholds{});
   ASSERT_EQ(changes.size(), 1u);
   EXPECT_EQ(changes[0].kind, "disappeared");
   // No place level of its own: the source's level (75 dB) against A's 60.
-  const LeastLevelAt unknown = [](double, double) { return std::optional<double>(kHeardAnything); };
+  const PlaceLevelAt unknown = [](double, double) { return std::optional<double>(kHeardAnything); };
   changes = CompareSources({}, {At(5, 0, 75)}, a_heard, unknown, ChangeThresholds{});
   ASSERT_EQ(changes.size(), 1u);
   EXPECT_EQ(changes[0].kind, "appeared");
@@ -139,10 +139,10 @@ TEST(SourceChangesTest, APlaceThatSoundedAsLoudBeforeHasNoNewSource) {
   EXPECT_EQ(bad.Validate().message(), "place_db: expected a finite number >= 0, got -1");
   // The seen blocks' lookup: the highest level of the blocks around the point.
   SeenBlocks blocks;
-  ObserveBlock(blocks, CellKey{0, 0}.Pack(), 50);
-  ObserveBlock(blocks, CellKey{0, 0}.Pack(), 45);  // the more sensitive look stays
-  ObserveBlock(blocks, CellKey{1, 0}.Pack(), 55);
-  const LeastLevelAt lookup = LeastLevelIn(blocks, 0, 0, 0.25);
+  KeepLeast(blocks, CellKey{0, 0}.Pack(), 50);
+  KeepLeast(blocks, CellKey{0, 0}.Pack(), 45);  // the more sensitive look stays
+  KeepLeast(blocks, CellKey{1, 0}.Pack(), 55);
+  const PlaceLevelAt lookup = PlaceLevelIn(blocks, 0, 0, 0.25);
   EXPECT_EQ(*lookup(0.1, 0.1), 55);
   EXPECT_EQ(*lookup(-0.1, 0.1), 45);  // block -1 has only block 0 beside it
   EXPECT_FALSE(lookup(3, 3).has_value());
