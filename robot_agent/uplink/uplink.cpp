@@ -248,6 +248,12 @@ class Uplink::Impl : public Connection::Owner {
       stopped_ = true;
       timer_.cancel();
       if (connection_) connection_->Close();
+      // Beast leaves the websocket's idle timer pending after its socket is
+      // closed (it is cancelled only by its own expiry), which kept run()
+      // going, and the agent from exiting, for kLinkTimeout after every
+      // session. Nothing still queued matters now: the handlers left are
+      // destroyed with io_ and release what they hold.
+      io_.stop();
     });
     if (thread_.joinable()) thread_.join();
   }
