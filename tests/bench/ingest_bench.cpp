@@ -507,8 +507,22 @@ int main(int argc, char** argv) {
       stop_viewers.async_wait([&](beast::error_code) {
         for (auto& v : watching) v->Stop();
       });
-      // Run past the end to collect the last acks, bounded.
-      std::thread runner([&] { io.run_for(std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds + 3))); });
+      // Run past the end (the viewers stop at end + 2 s), then on until every
+      // frame sent is acknowledged: a loaded server acknowledges late, which
+      // is not a loss. Bounded: 10 s in which nothing more is acknowledged
+      // ends the wait, and what is still unacknowledged then counts as lost.
+      std::thread runner([&] {
+        io.run_until(end + std::chrono::seconds(3));
+        auto progress_at = Clock::now();
+        uint64_t acked_then = shared.acked;
+        while (!io.stopped() && shared.acked < shared.sent && Clock::now() - progress_at < std::chrono::seconds(10)) {
+          io.run_for(std::chrono::milliseconds(100));
+          if (shared.acked != acked_then) {
+            acked_then = shared.acked;
+            progress_at = Clock::now();
+          }
+        }
+      });
       runner.join();
       if (server) {
         peak_kb = server->PeakKb();

@@ -9,7 +9,7 @@ import { createServer } from "node:http";
 import { request } from "node:http";
 import { writeFileSync } from "node:fs";
 import { join } from "node:path";
-import { args, check, failed, launch, root, startAgent, startServer, tempDir, waitFor, watchConsole } from "./harness.mjs";
+import { args, check, failed, launch, patientMs, root, startAgent, startServer, tempDir, waitFor, watchConsole } from "./harness.mjs";
 
 const opts = args();
 const dir = tempDir("auth");
@@ -66,7 +66,7 @@ try {
   const seen = watchConsole(page);
   seen.expect = /401|403|Unauthorized|Forbidden/; // what the test asks for and is refused on purpose
   await page.goto(`${server.url}/#site=${site}`);
-  await waitFor("the sign-in form", () => page.locator("#signin").isVisible(), 10000);
+  await waitFor("the sign-in form", () => page.locator("#signin").isVisible(), patientMs);
   check(true, "no token: the page shows its sign-in form");
   const restStatus = await page.evaluate(async () => (await fetch("/api/v1/sites")).status);
   check(restStatus === 401, `no token: REST answers 401 (${restStatus})`);
@@ -74,16 +74,16 @@ try {
 
   await page.fill("#token", "not-a-token-0123456789");
   await page.click("#signin-form button");
-  await waitFor("the refusal", async () => (await page.locator("#signin-error").textContent()).length > 0, 5000);
+  await waitFor("the refusal", async () => (await page.locator("#signin-error").textContent()).length > 0, patientMs);
   check((await page.locator("#signin-error").textContent()).includes("token refused") && (await page.locator("#signin").isVisible()), "a wrong token is refused and the form stays");
   await page.fill("#token", tokens.agent);
   await page.click("#signin-form button");
-  await waitFor("the agent refusal", async () => (await page.locator("#signin-error").textContent()).includes("agent"), 5000);
+  await waitFor("the agent refusal", async () => (await page.locator("#signin-error").textContent()).includes("agent"), patientMs);
   check(true, "an agent token cannot sign in to the viewer");
 
   await page.fill("#token", tokens.viewer);
   await page.click("#signin-form button");
-  await waitFor("the snapshot", () => page.evaluate(() => window.__sonomap.snapshots >= 1), 10000);
+  await waitFor("the snapshot", () => page.evaluate(() => window.__sonomap.snapshots >= 1), patientMs);
   check(!(await page.locator("#signin").isVisible()), "a viewer token: the form closes and the maps arrive over /ws/viewer");
   const cookies = await context.cookies(server.url);
   const session = cookies.find((c) => c.name === "sonomap_session");
@@ -105,13 +105,13 @@ try {
   check((await upgrade({ Authorization: `Bearer ${tokens.viewer}` })) === 101, "a bearer token needs no Origin (programs, not browsers)");
   const other = await context.newPage();
   await other.goto(evilUrl);
-  const result = await waitFor("the other page's attempt", () => other.evaluate(() => window.result), 5000);
+  const result = await waitFor("the other page's attempt", () => other.evaluate(() => window.result), patientMs);
   check(result === "refused", `a page of another origin cannot open the channel with the signed-in browser's cookie (${result})`);
   await other.close();
 
   await page.click("#logout");
   await page.waitForLoadState();
-  await waitFor("the sign-in form again", () => page.locator("#signin").isVisible(), 10000);
+  await waitFor("the sign-in form again", () => page.locator("#signin").isVisible(), patientMs);
   const after = await page.evaluate(async () => (await fetch("/api/v1/sites")).status);
   check(after === 401, `signing out ends the session (REST: ${after})`);
   check((await upgrade({ Cookie: cookie, Origin: server.url })) === 401, "and the old cookie no longer opens the channel");

@@ -29,6 +29,12 @@ export function args() {
 
 export const tempDir = (name) => mkdtempSync(join(tmpdir(), `sonomap-${name}-`));
 
+// The bound of a wait for something the page or the server will do. A wait
+// ends as soon as its condition holds, so the bound costs nothing when all
+// is well; it is wide for a machine loaded by another build, where the CI
+// has run these steps five times slower than an idle machine.
+export const patientMs = 90000;
+
 export async function waitFor(what, fn, timeoutMs = 30000, everyMs = 100) {
   const until = Date.now() + timeoutMs;
   let last;

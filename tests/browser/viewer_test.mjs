@@ -10,7 +10,7 @@
 // (make bench runs it too, for its table of figures).
 import { writeFileSync } from "node:fs";
 import { join } from "node:path";
-import { args, check, failed, getJson, launch, percentile, scenarioFor, startAgent, startServer, tempDir, waitFor, watchConsole } from "./harness.mjs";
+import { args, check, failed, getJson, launch, patientMs, percentile, scenarioFor, startAgent, startServer, tempDir, waitFor, watchConsole } from "./harness.mjs";
 
 const opts = args();
 const dir = tempDir("viewer");
@@ -32,12 +32,12 @@ const browser = await launch();
 try {
   const [first, ...others] = robots;
   agents.push(startAgent(opts.build, { scenario: scenarioFor(dir, world, ...first), server, site, robot: first[0], dir }));
-  await waitFor("the site", async () => (await getJson(server, "/api/v1/sites")).some((s) => s.name === site), 30000);
+  await waitFor("the site", async () => (await getJson(server, "/api/v1/sites")).some((s) => s.name === site), patientMs);
 
   const page = await browser.newPage({ viewport: { width: 1400, height: 900 } });
   const consoleSeen = watchConsole(page);
   await page.goto(`${server.url}/#site=${site}`);
-  await waitFor("the first snapshot", () => page.evaluate(() => window.__sonomap.snapshots >= 1), 15000);
+  await waitFor("the first snapshot", () => page.evaluate(() => window.__sonomap.snapshots >= 1), patientMs);
   check(await page.locator("#connection.live").count() === 1, "the connection indicator says live");
   const geometry = await page.evaluate(() => {
     const [prior, layer] = document.querySelectorAll("canvas.leaflet-image-layer");
@@ -56,7 +56,7 @@ try {
       return { painted, hash };
     });
   const before = await heat();
-  await waitFor("three live robots", () => page.evaluate(() => [...document.querySelectorAll("#robots li")].filter((li) => li.textContent.includes("live")).length === 3), 30000);
+  await waitFor("three live robots", () => page.evaluate(() => [...document.querySelectorAll("#robots li")].filter((li) => li.textContent.includes("live")).length === 3), patientMs);
   await page.waitForTimeout(8000);
   const after = await heat();
   check(after.painted > before.painted && after.hash !== before.hash, `the heatmap's pixels change as frames arrive (${before.painted} -> ${after.painted} cells painted)`);
@@ -73,7 +73,7 @@ try {
 
   for (const a of agents) {
     let timer;
-    const exit = await Promise.race([a.done, new Promise((r) => (timer = setTimeout(() => r(null), 120000)))]);
+    const exit = await Promise.race([a.done, new Promise((r) => (timer = setTimeout(() => r(null), 300000)))]);
     clearTimeout(timer);
     check(exit && exit.code === 0, `${a.name} streamed its loop and exited 0${exit && exit.code === 0 ? "" : `: ${a.text.slice(-500)}`}`);
   }
@@ -89,25 +89,25 @@ try {
   };
   // The answer lists the sources more likely right than not (it may hold
   // none on a short run); "doubtful too" lists every fused source.
-  let matched = await waitFor("the list to match REST's fused answer", listMatches(`/api/v1/sites/${site}/sources`, true), 15000).catch((e) => String(e));
+  let matched = await waitFor("the list to match REST's fused answer", listMatches(`/api/v1/sites/${site}/sources`, true), patientMs).catch((e) => String(e));
   check(matched === true, `the sources in the list are REST's fused answer, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
   const confident = rest.length;
   check((await page.locator("#sources-title").textContent()).includes("fused"), "the list says it is the fused answer");
   await page.locator("#source-doubtful").check();
-  matched = await waitFor("the list to match every fused source", listMatches(`/api/v1/sites/${site}/sources?min_confidence=0`), 15000).catch((e) => String(e));
+  matched = await waitFor("the list to match every fused source", listMatches(`/api/v1/sites/${site}/sources?min_confidence=0`), patientMs).catch((e) => String(e));
   check(matched === true && rest.length >= confident,
         `"doubtful too": the list is every fused source, REST's min_confidence=0, in its order (${rest.length}, of which ${confident} confident)`);
   await page.locator("#sources tbody tr").first().click();
-  await waitFor("the fused details", () => page.locator("#details").isVisible(), 5000);
+  await waitFor("the fused details", () => page.locator("#details").isVisible(), patientMs);
   const facts = await page.locator("#details-facts").textContent();
   check(facts.includes("found by") && facts.includes("confidence") && facts.includes("placement"),
         `a fused source's details say which engines found it, its confidence and placement (${facts.slice(0, 160)})`);
   await page.selectOption("#source-method", "engine");
-  matched = await waitFor("the list to match REST", listMatches(`/api/v1/sites/${site}/sources?method=intensity`), 15000).catch((e) => String(e));
+  matched = await waitFor("the list to match REST", listMatches(`/api/v1/sites/${site}/sources?method=intensity`), patientMs).catch((e) => String(e));
   check(matched === true, `the map's engine alone: the sources in the list are REST's, in its order (${rest.length}: ${rest.map((s) => `(${s.x.toFixed(2)}, ${s.y.toFixed(2)})`).join(" ")})`);
 
   await page.locator("#sources tbody tr").first().click();
-  await waitFor("the details", () => page.locator("#details").isVisible(), 5000);
+  await waitFor("the details", () => page.locator("#details").isVisible(), patientMs);
   const sectors = await page.locator("#details-rose path.sector").count();
   check(sectors === rest[0].sectors.length && sectors > 0, `clicking a source shows its rose with its ${rest[0].sectors.length} sectors (${sectors})`);
   const unobserved = rest[0].sectors.filter((s) => s.count === 0).length;
@@ -117,7 +117,7 @@ try {
   const seen = await waitFor("sessions seen", async () => {
     const t = await page.locator("#details-facts dd").last().textContent();
     return t !== "…" && t;
-  }, 5000);
+  }, patientMs);
   check(/^\d+( to \d+)?$/.test(seen), `the details say which sessions heard it (${seen})`);
   await page.locator(".source-icon").first().click();
   check(await page.locator("#details").isVisible(), "a marker on the map opens the details too");
@@ -125,7 +125,7 @@ try {
   // Another engine's layer.
   const snapshots = await page.evaluate(() => window.__sonomap.snapshots);
   await page.selectOption("#layer", "raytrace/probability");
-  await waitFor("the raytrace snapshot", () => page.evaluate((n) => window.__sonomap.snapshots > n, snapshots), 10000);
+  await waitFor("the raytrace snapshot", () => page.evaluate((n) => window.__sonomap.snapshots > n, snapshots), patientMs);
   check((await page.locator("#legend").getAttribute("title")) === "probability", "switching to the ray tracer's layer shows a probability legend");
   check((await page.locator("#sources-title").textContent()).includes("raytrace"), "and the ray tracer's sources");
 
@@ -133,14 +133,14 @@ try {
   const sessionRows = await page.locator("#sessions tbody tr").count();
   check(sessionRows === 3, `the session list has the three sessions (${sessionRows})`);
   await page.selectOption("#layer", "intensity/max");
-  await waitFor("the intensity snapshot", () => page.evaluate((n) => window.__sonomap.snapshots > n + 1, snapshots), 10000);
+  await waitFor("the intensity snapshot", () => page.evaluate((n) => window.__sonomap.snapshots > n + 1, snapshots), patientMs);
   await page.locator("#sessions tbody tr").first().locator("button").click();
-  await waitFor("a session's sources", async () => (await page.locator("#sources-title").textContent()).includes("end of session"), 5000);
+  await waitFor("a session's sources", async () => (await page.locator("#sources-title").textContent()).includes("end of session"), patientMs);
   const firstSession = (await getJson(server, `/api/v1/sites/${site}/sessions`))[0].id;
   const sessionSources = await getJson(server, `/api/v1/sites/${site}/sources?method=intensity&session=${firstSession}`);
   check((await page.locator("#sources tbody tr").count()) === sessionSources.length, `one session's sources are shown (${sessionSources.length})`);
   await page.locator("#compare").click();
-  await waitFor("changes", async () => (await page.locator("#sources-title").textContent()).startsWith("Changes"), 5000);
+  await waitFor("changes", async () => (await page.locator("#sources-title").textContent()).startsWith("Changes"), patientMs);
   const title = await page.locator("#sources-title").textContent();
   check(/Changes, session \d+ → \d+/.test(title), `comparing two sessions lists the changes (${title}: ${await page.locator("#sources tbody tr").count()} rows)`);
   await page.screenshot({ path: join(opts.out, "viewer-changes.png") });
@@ -150,7 +150,7 @@ try {
   const second = await browser.newPage({ viewport: { width: 1400, height: 900 } });
   const secondConsole = watchConsole(second);
   await second.goto(`${server.url}/#site=${site}`);
-  await waitFor("the second page's first paint", () => second.evaluate(() => window.__sonomap.loadMs !== null), 15000);
+  await waitFor("the second page's first paint", () => second.evaluate(() => window.__sonomap.loadMs !== null), patientMs);
   figures.initial_load_ms = await second.evaluate(() => window.__sonomap.loadMs);
   check(secondConsole.errors.length === 0, `a fresh page logs no errors (${secondConsole.errors.join("; ")})`);
   await second.close();
@@ -160,10 +160,10 @@ try {
   const port = server.port;
   const before_restart = await page.evaluate(() => window.__sonomap.snapshots);
   await server.stop();
-  await waitFor("offline", async () => (await page.locator("#connection.offline").count()) === 1, 10000);
+  await waitFor("offline", async () => (await page.locator("#connection.offline").count()) === 1, patientMs);
   check(true, `the indicator shows the server gone (${await page.locator("#connection").textContent()})`);
   server = await startServer(opts.build, { db, port });
-  await waitFor("back", () => page.evaluate((n) => window.__sonomap.snapshots > n, before_restart), 20000);
+  await waitFor("back", () => page.evaluate((n) => window.__sonomap.snapshots > n, before_restart), patientMs);
   check(await page.locator("#connection.live").count() === 1, "after the restart it reconnects by itself and gets a new snapshot");
   consoleSeen.expect = null;
   await page.waitForTimeout(500);
