@@ -68,12 +68,12 @@ if(SONOMAP_PYTHON3)
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/run_accuracy.py --build ${PROJECT_BINARY_DIR}
                      --scenarios room7x4-mixed,corridor-reflective --methods raytrace,raytrace_plain,triangulation
                      --seeds 1 --check --out ${PROJECT_BINARY_DIR}/report-quick-rays)
-    # Every engine on 6 worlds drawn at random (seeds drawn and printed):
+    # Every engine on 8 worlds drawn at random (seeds drawn and printed):
     # the pipeline must hold on any world; the table goes to the log. (The
     # sweep that measures accuracy is make report's: 40 worlds and 40 pairs.)
     add_test(NAME accuracy.generated
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/generated.py --build ${PROJECT_BINARY_DIR}
-                     --worlds 6 --jobs 1 --out ${PROJECT_BINARY_DIR}/report-generated)
+                     --worlds 8 --jobs 1 --out ${PROJECT_BINARY_DIR}/report-generated)
     # About 100-150 s each on an idle 2-core machine; a CI run has taken five
     # to six times that, beside another build.
     set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars accuracy.generated

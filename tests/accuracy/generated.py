@@ -24,7 +24,7 @@ and whether anything appeared; and the same two sessions the other way
 round (the source switched on): whether it appeared, and whether anything
 disappeared. Standard library only.
 
-  tests/accuracy/generated.py --build build --worlds 6                 # make test's sample
+  tests/accuracy/generated.py --build build --worlds 8                 # make test's sample
   tests/accuracy/generated.py --build build --worlds 40 --pairs 40 --out report   # make report's
   tests/accuracy/generated.py --build build --worlds 3 --first-seed 1234567
 
