@@ -255,25 +255,34 @@ const std::vector<Route>& RestApi::TransportRoutes() {
   return routes;
 }
 
-const std::vector<Route>& RestApi::Routes() {
-  static const std::vector<Route> routes = {
-      {"GET", "/api/v1/health"},
-      {"GET", "/api/v1/openapi.json"},
-      {"GET", "/api/v1/sites"},
-      {"GET", "/api/v1/sites/{site}"},
-      {"GET", "/api/v1/sites/{site}/sessions"},
-      {"GET", "/api/v1/sites/{site}/sources"},
-      {"GET", "/api/v1/sites/{site}/sources.geojson"},
-      {"GET", "/api/v1/sites/{site}/changes"},
-      {"GET", "/api/v1/sites/{site}/layers/{layer}.png"},
-      {"GET", "/api/v1/sites/{site}/layers/{layer}"},
-      {"GET", "/api/v1/sites/{site}/rays"},
-      {"GET", "/api/v1/sites/{site}/export/ros"},
-      {"POST", "/api/v1/sites/{site}/rebuild"},
-      {"GET", "/api/v1/jobs/{id}"},
-      {"GET", "/api/v1/sessions/{id}"},
-      {"GET", "/metrics"},
+const std::vector<RestApi::Endpoint>& RestApi::Endpoints() {
+  static const std::vector<Endpoint> endpoints = {
+      {{"GET", "/api/v1/health"}, &RestApi::Health},
+      {{"GET", "/api/v1/openapi.json"}, &RestApi::OpenApi},
+      {{"GET", "/api/v1/sites"}, &RestApi::ListSites},
+      {{"GET", "/api/v1/sites/{site}"}, &RestApi::GetSite},
+      {{"GET", "/api/v1/sites/{site}/sessions"}, &RestApi::ListSessions},
+      {{"GET", "/api/v1/sites/{site}/sources"}, &RestApi::Sources},
+      {{"GET", "/api/v1/sites/{site}/sources.geojson"}, &RestApi::SourcesGeoJson},
+      {{"GET", "/api/v1/sites/{site}/changes"}, &RestApi::Changes},
+      {{"GET", "/api/v1/sites/{site}/layers/{layer}.png"}, &RestApi::LayerPng},
+      {{"GET", "/api/v1/sites/{site}/layers/{layer}"}, &RestApi::LayerRaw},
+      {{"GET", "/api/v1/sites/{site}/rays"}, &RestApi::Rays},
+      {{"GET", "/api/v1/sites/{site}/export/ros"}, &RestApi::ExportRos},
+      {{"POST", "/api/v1/sites/{site}/rebuild", /*admin_only=*/true}, &RestApi::Rebuild},
+      {{"GET", "/api/v1/jobs/{id}"}, &RestApi::GetJob},
+      {{"GET", "/api/v1/sessions/{id}"}, &RestApi::GetSession},
+      {{"GET", "/metrics"}, &RestApi::Prometheus},
   };
+  return endpoints;
+}
+
+const std::vector<Route>& RestApi::Routes() {
+  static const std::vector<Route> routes = [] {
+    std::vector<Route> out;
+    for (const Endpoint& e : Endpoints()) out.push_back(e.route);
+    return out;
+  }();
   return routes;
 }
 
@@ -292,11 +301,6 @@ RestResponse RestApi::StorageError(const std::string& what, const Status& status
 RestResponse RestApi::Handle(const RestRequest& request) {
   const std::string& target = request.target;
   if (target.find("..") != std::string::npos) return Error(400, "bad request target");
-  static const std::vector<Handler> handlers = {
-      &RestApi::Health,        &RestApi::OpenApi,  &RestApi::ListSites, &RestApi::GetSite,
-      &RestApi::ListSessions,  &RestApi::Sources,  &RestApi::SourcesGeoJson, &RestApi::Changes,
-      &RestApi::LayerPng,      &RestApi::LayerRaw, &RestApi::Rays,     &RestApi::ExportRos, &RestApi::Rebuild,
-      &RestApi::GetJob,        &RestApi::GetSession, &RestApi::Prometheus};
   const auto segments = Segments(target);
   if (!segments)
     return Error(400, "bad request target: a malformed percent-escape, or one of a control character, in the path");
@@ -310,15 +314,17 @@ RestResponse RestApi::Handle(const RestRequest& request) {
   if (!twice.empty()) return Error(400, "query: \"" + twice + "\" given twice; give it once");
   Captures captures;
   std::string allowed;
-  for (size_t i = 0; i < Routes().size(); ++i) {
-    if (!Match(path, Routes()[i].pattern, captures)) continue;
-    if (request.method != Routes()[i].method) {
-      allowed += (allowed.empty() ? "" : ", ") + std::string(Routes()[i].method);
+  for (const auto& [route, handler] : Endpoints()) {
+    if (!Match(path, route.pattern, captures)) continue;
+    if (request.method != route.method) {
+      allowed += (allowed.empty() ? "" : ", ") + std::string(route.method);
       continue;
     }
+    if (route.admin_only && !request.admin)
+      return Error(403, std::string(route.method) + " " + route.pattern + " needs an admin token");
     if (const auto site = captures.find("site"); site != captures.end() && !IsValidName(site->second))
       return Error(400, std::string("site: expected ") + kNameRule + ", got \"" + site->second + "\"");
-    return (this->*handlers[i])(request, captures, query);
+    return (this->*handler)(request, captures, query);
   }
   if (!allowed.empty()) return Error(405, "only " + allowed + " on " + target.substr(0, target.find('?')));
   return Error(404, "no such resource: " + target);
@@ -427,12 +433,7 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
     std::lock_guard<std::mutex> lock(mutex_);
     storage::Repository repo(*db_);
     if (session) {
-      auto record = repo.GetSession(*session);
-      if (!record.ok()) return StorageError("session " + std::to_string(*session), record.status());
-      if (!*record || (*record)->site != site.name)
-        return Error(404, "session: no session " + std::to_string(*session) + " on site \"" + site.name + "\"");
-      if ((*record)->status == "open")
-        return Error(409, "session " + std::to_string(*session) + " has not ended: its sources are taken at its end");
+      if (auto refused = CheckEndedSession(repo, site, "session", *session)) return *refused;
     }
     auto rows = repo.SessionSources(site.id, method);
     if (!rows.ok()) return StorageError("the session sources of " + site.name, rows.status());
@@ -542,13 +543,7 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
     auto rows = repo.SessionSources(site.id, method);
     if (!rows.ok()) return StorageError("the session sources of " + site.name, rows.status());
     for (int k = 0; k < 2; ++k) {
-      auto record = repo.GetSession(*ids[k]);
-      if (!record.ok()) return StorageError("session " + std::to_string(*ids[k]), record.status());
-      if (!*record || (*record)->site != site.name)
-        return Error(404, std::string(keys[k]) + ": no session " + std::to_string(*ids[k]) + " on site \"" + site.name + "\"");
-      if ((*record)->status == "open")
-        return Error(409, std::string(keys[k]) + ": session " + std::to_string(*ids[k]) +
-                              " has not ended: its sources are taken at its end");
+      if (auto refused = CheckEndedSession(repo, site, keys[k], *ids[k])) return *refused;
       const auto it = std::find_if(rows->begin(), rows->end(), [&](const auto& r) { return r.first == *ids[k]; });
       if (it == rows->end())
         return Error(404, std::string(keys[k]) + ": session " + std::to_string(*ids[k]) + ": no " + method +
@@ -576,6 +571,17 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
                                                mapping::PlaceLevelIn(observed[1], site.origin_x, site.origin_y, site.resolution),
                                                thresholds);
   return Json(200, mapping::ChangesJson(site.name, method, *ids[0], *ids[1], thresholds, block * site.resolution, changes));
+}
+
+std::optional<RestResponse> RestApi::CheckEndedSession(storage::Repository& repo, const storage::SiteRecord& site,
+                                                       const std::string& field, int64_t id) {
+  auto record = repo.GetSession(id);
+  if (!record.ok()) return StorageError("session " + std::to_string(id), record.status());
+  if (!*record || (*record)->site != site.name)
+    return Error(404, field + ": no session " + std::to_string(id) + " on site \"" + site.name + "\"");
+  if ((*record)->status == "open")
+    return Error(409, field + ": session " + std::to_string(id) + " has not ended: its sources are taken at its end");
+  return std::nullopt;
 }
 
 RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
@@ -800,7 +806,6 @@ RestResponse RestApi::ExportRos(const RestRequest&, const Captures& captures, co
 
 RestResponse RestApi::Rebuild(const RestRequest& request, const Captures& captures, const Query& query) {
   if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
-  if (!request.admin) return Error(403, "a rebuild needs an admin token");
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
   if (!maps_.rebuild) return Error(404, "this server keeps no maps");

@@ -56,6 +56,7 @@ struct MapBackend {
 struct Route {
   const char* method;
   const char* pattern;  // "/api/v1/sites/{site}/sources"
+  bool admin_only = false;  // changes things: refused (403) without an admin token
 };
 
 class RestApi {
@@ -96,6 +97,12 @@ class RestApi {
   using Captures = std::map<std::string, std::string>;
   using Query = std::map<std::string, std::string>;
   using Handler = RestResponse (RestApi::*)(const RestRequest&, const Captures&, const Query&);
+  // The one route table: Routes() and Handle() both read it.
+  struct Endpoint {
+    Route route;
+    Handler handler;
+  };
+  static const std::vector<Endpoint>& Endpoints();
 
   RestResponse StorageError(const std::string& what, const Status& status);
   RestResponse Health(const RestRequest&, const Captures&, const Query&);
@@ -121,6 +128,11 @@ class RestApi {
     RestResponse error;
   };
   SiteOrError FindSite(const std::string& name);
+  // Nothing when session `id` is one of the site's and has ended; else the
+  // response to give, naming the query's `field` (404: not the site's; 409:
+  // still open, and a session's sources are taken at its end).
+  std::optional<RestResponse> CheckEndedSession(storage::Repository& repo, const storage::SiteRecord& site,
+                                                const std::string& field, int64_t id);
   // The sources a query asks for (live, or at a session's end), filtered;
   // `sessions` gets each one's (first, last) session (0: none). A response
   // with a status other than 200 is the one to give instead.

@@ -157,6 +157,13 @@ TEST(OpenApiTest, DocumentsExactlyTheRoutes) {
   for (const Route& r : RestApi::Routes()) routed.insert({r.pattern, r.method});
   for (const Route& r : RestApi::TransportRoutes()) routed.insert({r.pattern, r.method});
   EXPECT_EQ(documented, routed);
+  // A route only an admin may call says so with its 403.
+  for (const Route& r : RestApi::Routes()) {
+    std::string verb(r.method);
+    for (auto& c : verb) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    const auto& responses = doc.at("paths").at(r.pattern).at(verb).at("responses").as_object();
+    EXPECT_EQ(responses.contains("403"), r.admin_only) << r.method << " " << r.pattern;
+  }
 }
 
 TEST(ZipTest, StoredFilesWithTheirCrc) {
@@ -435,7 +442,9 @@ TEST_F(RestMapsTest, RosExportRebuildAndJobs) {
   EXPECT_NE(zip.body.find("lab.yaml"), std::string::npos);
   EXPECT_NE(zip.body.find("P5\n40 30\n255\n"), std::string::npos);
   EXPECT_NE(zip.content_disposition.find("lab-map.zip"), std::string::npos);
-  EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", "", false).status, 403);
+  const RestResponse refused = Do("POST", "/api/v1/sites/lab/rebuild", "", false);
+  EXPECT_EQ(refused.status, 403);
+  EXPECT_EQ(json::parse(refused.body).at("error"), "POST /api/v1/sites/{site}/rebuild needs an admin token");
   EXPECT_EQ(json::parse(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"intensity": {"sectors": 0}}})").body).at("error"),
             "intensity.sectors: expected an integer in [1, 72], got 0");
   EXPECT_EQ(Do("POST", "/api/v1/sites/lab/rebuild", R"({"parameters": {"music": {}}})").status, 400);
