@@ -47,6 +47,9 @@ sonomap_test(localization_test SOURCES unit/localization/particle_filter_test.cp
 # build only: under the sanitizers the simulated agents take many minutes.
 find_program(SONOMAP_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(SONOMAP_PYTHON3)
+  # Every code folder's README names its headers and says what it may include.
+  add_test(NAME layout.readmes COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/layout/readmes_test.py ${PROJECT_SOURCE_DIR})
+  set_tests_properties(layout.readmes PROPERTIES LABELS "layout")
   # Every route and endpoint by credential, traversal, SQL metacharacters,
   # oversized requests (tests/security/); under the sanitizers too.
   add_test(NAME security.matrix COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/security/security_test.py --build ${PROJECT_BINARY_DIR})
