@@ -161,8 +161,8 @@ void MapFeed::RunQueries(Lane& lane) {
   }
   for (auto& q : queries) {
     const mapping::MappingEngine* engine = nullptr;
-    for (const auto& e : lane.engines)
-      if (e->name() == q.engine) engine = e.get();
+    for (const auto& slot : lane.engines)
+      if (slot.engine->name() == q.engine) engine = slot.engine.get();
     try {
       q.fn(engine);
     } catch (const std::exception& ex) {
@@ -262,25 +262,24 @@ Status MapFeed::LoadSite(Lane& lane, bool fresh) {
   lane.engines.clear();
   lane.context = {site_id, name, std::move(grid).value(), *parameters};
   auto engines = options_.factory ? options_.factory(lane.context) : std::vector<std::unique_ptr<mapping::MappingEngine>>{};
-  const size_t n = engines.size();
-  lane.dirty.assign(n, {});
-  lane.session_seen.assign(n, {});
-  lane.seen_written.assign(n, {});
+  std::vector<EngineSlot> slots(engines.size());
   lane.snapshots.clear();
-  lane.watermarks.assign(n, 0);
-  for (size_t e = 0; e < n && !fresh; ++e) {
-    auto& engine = *engines[e];
+  for (size_t e = 0; e < engines.size(); ++e) {
+    slots[e].engine = std::move(engines[e]);
+    if (fresh) continue;
+    auto& engine = *slots[e].engine;
     auto record = repository.LoadEngine(site_id, engine.name());
     if (!record.ok()) return record.status();
     if (!*record) continue;
     SONOMAP_RETURN_IF_ERROR(engine.LoadState((*record)->state).WithContext("engine " + engine.name()));
     for (const auto& [key, bytes] : (*record)->cells)
       SONOMAP_RETURN_IF_ERROR(engine.LoadCell(mapping::CellKey::Unpack(key), bytes).WithContext("engine " + engine.name()));
-    lane.watermarks[e] = (*record)->watermark;
+    slots[e].watermark = (*record)->watermark;
   }
-  lane.engines = std::move(engines);
+  lane.engines = std::move(slots);
   std::lock_guard<std::mutex> lock(mutex_);
-  for (const auto& engine : lane.engines) published_[{site_id, engine->name()}] = {engine->MapSources(), engine->Note()};
+  for (const auto& slot : lane.engines)
+    published_[{site_id, slot.engine->name()}] = {slot.engine->MapSources(), slot.engine->Note()};
   return OkStatus();
 }
 
@@ -332,8 +331,9 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
   lane.touched = true;
   const double cpu_start = ThreadCpuSeconds();
   for (size_t e = 0; e < lane.engines.size(); ++e) {
-    if (skip_applied && item.commit_id <= lane.watermarks[e]) continue;  // applied before the restart
-    auto& engine = *lane.engines[e];
+    EngineSlot& slot = lane.engines[e];
+    if (skip_applied && item.commit_id <= slot.watermark) continue;  // applied before the restart
+    auto& engine = *slot.engine;
     mapping::ChangeSet changed;
     Status status;
     try {
@@ -343,8 +343,8 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       status = Status::Error(std::string("exception: ") + ex.what());
     }
     if (!status.ok()) ++errors;
-    lane.watermarks[e] = item.commit_id;
-    lane.dirty[e].Merge(changed);
+    slot.watermark = item.commit_id;
+    slot.dirty.Merge(changed);
     if (item.end) {
       // What the session heard, kept at its end.
       lane.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
@@ -353,8 +353,8 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       engine.SeenCells(origin, frame, seen);
       // In blocks, each written again only when its level falls (seen_written).
       const int block = mapping::SeenBlockCells(lane.context.prior_map.resolution());
-      auto& written = lane.seen_written[e][item.session_id];
-      auto& pending = lane.session_seen[e][item.session_id];
+      auto& written = slot.seen_written[item.session_id];
+      auto& pending = slot.session_seen[item.session_id];
       for (const auto& [key, level] : seen.levels()) {
         const int64_t b = mapping::SeenBlock(key, block).Pack();
         if (const auto w = written.find(b); w == written.end() || level < w->second) mapping::KeepLeast(pending, b, level);
@@ -370,8 +370,8 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
     for (const auto& snapshot : lane.snapshots)
       if (snapshot.session_id == item.session_id && snapshot.commit_id == item.commit_id && snapshot.engine < lane.engines.size())
         if (auto parsed = mapping::SourcesFromJson(snapshot.sources_json); parsed.ok())
-          lists.push_back({lane.engines[snapshot.engine]->name(), std::move(parsed).value(),
-                           lane.engines[snapshot.engine]->Note().empty()});
+          lists.push_back({lane.engines[snapshot.engine].engine->name(), std::move(parsed).value(),
+                           lane.engines[snapshot.engine].engine->Note().empty()});
     if (!lane.engines.empty() && lists.size() == lane.engines.size())
       lane.snapshots.push_back({lane.engines.size(), item.session_id, item.commit_id,
                                 mapping::SourcesToJson(mapping::FuseSources(lists, lane.context.prior_map))});
@@ -396,7 +396,7 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
     // Hello again).
     lane.shapes.erase(item.session_id);
     lane.refused_sessions.erase(item.session_id);
-    for (auto& written : lane.seen_written) written.erase(item.session_id);
+    for (auto& slot : lane.engines) slot.seen_written.erase(item.session_id);
   }
   const double cpu = ThreadCpuSeconds() - cpu_start;
   std::lock_guard<std::mutex> lock(mutex_);
@@ -415,19 +415,20 @@ Status MapFeed::Store(Lane& lane) {
     const int64_t id = lane.site_id;
     SONOMAP_RETURN_IF_ERROR(repository.Begin());
     for (size_t e = 0; e < lane.engines.size(); ++e) {
-      const auto& engine = *lane.engines[e];
+      EngineSlot& slot = lane.engines[e];
+      const auto& engine = *slot.engine;
       std::vector<std::pair<int64_t, std::string>> cells;
-      cells.reserve(lane.dirty[e].size());
-      for (const auto& key : lane.dirty[e].keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
-      Status saved = repository.SaveEngine(id, engine.name(), lane.watermarks[e], engine.StateBytes(), cells);
-      for (const auto& [session, blocks] : lane.session_seen[e]) {
+      cells.reserve(slot.dirty.size());
+      for (const auto& key : slot.dirty.keys()) cells.emplace_back(key.Pack(), engine.CellBytes(key));
+      Status saved = repository.SaveEngine(id, engine.name(), slot.watermark, engine.StateBytes(), cells);
+      for (const auto& [session, blocks] : slot.session_seen) {
         if (!saved.ok()) break;
         std::vector<storage::Repository::SeenCell> rows;
         rows.reserve(blocks.size());
         for (const auto& [block, level] : blocks)
           rows.push_back({block, std::isfinite(level) ? std::optional<double>(level) : std::nullopt});
         saved = repository.AddSeenCells(id, engine.name(), session, rows);
-        if (const auto w = lane.seen_written[e].find(session); saved.ok() && w != lane.seen_written[e].end())
+        if (const auto w = slot.seen_written.find(session); saved.ok() && w != slot.seen_written.end())
           for (const auto& [block, level] : blocks) mapping::KeepLeast(w->second, block, level);
       }
       for (const auto& snapshot : lane.snapshots)
@@ -449,14 +450,16 @@ Status MapFeed::Store(Lane& lane) {
     SONOMAP_RETURN_IF_ERROR(repository.Commit());
     // What is durable is what REST shows: the sources of every engine.
     lane.touched = false;
-    for (auto& d : lane.dirty) d.Clear();
-    for (auto& d : lane.session_seen) d.clear();
+    for (auto& slot : lane.engines) {
+      slot.dirty.Clear();
+      slot.session_seen.clear();
+    }
     lane.snapshots.clear();
     std::vector<std::pair<std::string, mapping::MapSnapshot>> fresh;
     std::vector<mapping::EngineSources> lists;
-    for (const auto& engine : lane.engines) {
-      fresh.push_back({engine->name(), {engine->MapSources(), engine->Note()}});
-      lists.push_back({engine->name(), fresh.back().second.sources, fresh.back().second.note.empty()});
+    for (const auto& slot : lane.engines) {
+      fresh.push_back({slot.engine->name(), {slot.engine->MapSources(), slot.engine->Note()}});
+      lists.push_back({slot.engine->name(), fresh.back().second.sources, fresh.back().second.note.empty()});
     }
     if (!lane.engines.empty()) fresh.push_back({mapping::kFusedMethod, {mapping::FuseSources(lists, lane.context.prior_map), ""}});
     std::lock_guard<std::mutex> lock(mutex_);
@@ -527,7 +530,7 @@ void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {
   lane.rebuilding_now = false;
   if (status.ok()) {
     lane.touched = true;
-    for (auto& w : lane.watermarks) w = until;
+    for (auto& slot : lane.engines) slot.watermark = until;
     status = Store(lane);
   } else if (cancel_rebuilds_) {
     // Half rebuilt: nothing of it is stored. The site's stored engines are
@@ -553,7 +556,7 @@ void MapFeed::LaneLoop(Lane& lane) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     int64_t from = lane.engines.empty() ? 0 : kEverything;
-    for (size_t e = 0; e < lane.engines.size(); ++e) from = std::min(from, lane.watermarks[e]);
+    for (const auto& slot : lane.engines) from = std::min(from, slot.watermark);
     lane.applied = lane.stored = from;
     lane.loaded = true;
     waiters_changed_ = true;

@@ -156,19 +156,23 @@ class MapFeed {
   };
   // A site's engines and what they have applied. Its thread alone touches
   // the engines, the connection and the fields above `// under mutex_`.
+  // One engine of a site and what the lane keeps for it between stores.
+  struct EngineSlot {
+    std::unique_ptr<mapping::MappingEngine> engine;
+    int64_t watermark = 0;      // the last commit_id applied, as stored or since
+    mapping::ChangeSet dirty;   // the cells changed since the last store
+    // The blocks (mapping::SeenBlock) each session saw since the last store,
+    // with their least levels; and the levels already written (a cache: a
+    // row only ever takes a lesser level).
+    std::map<int64_t, mapping::SeenBlocks> session_seen;
+    std::map<int64_t, std::unordered_map<int64_t, float>> seen_written;
+  };
   struct Lane {
     int64_t site_id = 0;
     std::unique_ptr<storage::Database> db;
     std::unique_ptr<storage::Repository> repository;
     mapping::SiteContext context;
-    std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
-    std::vector<int64_t> watermarks;          // per engine, as stored or applied
-    std::vector<mapping::ChangeSet> dirty;    // per engine, since the last store
-    // Per engine: the blocks (mapping::SeenBlock) each session saw since the
-    // last store with their least levels, and the levels already written (a
-    // cache: a row only ever takes a lesser level).
-    std::vector<std::map<int64_t, mapping::SeenBlocks>> session_seen;
-    std::vector<std::map<int64_t, std::unordered_map<int64_t, float>>> seen_written;
+    std::vector<EngineSlot> engines;          // the site's engines, in the factory's order
     struct Snapshot {
       size_t engine;  // engines.size(): the fused answer
       int64_t session_id, commit_id;
