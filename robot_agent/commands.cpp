@@ -63,7 +63,10 @@ Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& o
   Progress progress("recording " + setup.name, setup.expected_duration_s, quiet);
   sensors::SensorChunk chunk;
   std::optional<Pose2> last_truth, last_odometry;
-  while (source.Next(chunk)) {
+  while (true) {
+    auto more = source.Next(chunk);
+    if (!more.ok()) return more.status();
+    if (!*more) break;
     SONOMAP_RETURN_IF_ERROR((*writer)->Write(chunk));
     summary.sweeps += chunk.sweeps.size();
     if (!chunk.ground_truth.empty()) last_truth = chunk.ground_truth.back().pose;
@@ -186,7 +189,11 @@ int RunInspect(const CliArgs& args) {
   int64_t frames = 0;
   float peak = 0;
   Progress progress("inspect audio", r.duration_s(), args.Has("quiet"));
-  while (const size_t got = r.ReadAudio(chunk.data(), 4096)) {
+  while (true) {
+    auto read = r.ReadAudio(chunk.data(), 4096);
+    if (!read.ok()) return Fail("inspect", *dir + ": " + read.message());
+    const size_t got = *read;
+    if (got == 0) break;
     for (size_t i = 0; i < got * q; ++i) {
       const float v = chunk[i];
       if (!std::isfinite(v)) {
@@ -321,7 +328,9 @@ int RunDoa(const CliArgs& args) {
   };
   double done_s = 0;
   while (true) {
-    const size_t got = (*reader)->ReadAudio(chunk.data(), 4096);
+    auto read = (*reader)->ReadAudio(chunk.data(), 4096);
+    if (!read.ok()) return Fail("doa", *dir + ": " + read.message());
+    const size_t got = *read;
     if (got == 0) break;
     const auto t0 = std::chrono::steady_clock::now();
     (*pipeline)->Push(chunk.data(), got, scans);

@@ -21,7 +21,10 @@ Result<AgentLoopSummary> RunAgentLoop(sensors::SensorSource& source, FrameBuilde
     frames.clear();
     return OkStatus();
   };
-  while (source.Next(chunk)) {
+  while (true) {
+    auto more = source.Next(chunk);
+    if (!more.ok()) return more.status();
+    if (!*more) break;
     if (options.realtime)
       std::this_thread::sleep_until(wall_start + std::chrono::nanoseconds((chunk.start - setup.start_time).count()));
     builder.Push(chunk, frames);

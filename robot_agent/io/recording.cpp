@@ -546,6 +546,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
     if (!reopened) return fail(name + ": cannot reopen");
     ReadLine(reopened, line);  // header
     r->laser_files_.push_back(reopened);
+    r->laser_rows_read_.push_back(0);
   }
 
   // The prior map.
@@ -560,18 +561,39 @@ RecordingReader::~RecordingReader() {
   for (FILE* f : laser_files_) std::fclose(f);
 }
 
-size_t RecordingReader::ReadAudio(float* out, size_t frames) {
-  return static_cast<size_t>(sf_readf_float(wav_, out, static_cast<sf_count_t>(frames)));
+Result<size_t> RecordingReader::ReadAudio(float* out, size_t frames) {
+  const auto got = static_cast<size_t>(sf_readf_float(wav_, out, static_cast<sf_count_t>(frames)));
+  audio_read_ += static_cast<int64_t>(got);
+  if (got < frames && audio_read_ < audio_frames_) {
+    // libsndfile says "No Error." for a file that simply ends early.
+    const std::string why = sf_error(wav_) != SF_ERR_NO_ERROR ? std::string(" (") + sf_strerror(wav_) + ")" : "";
+    return Status::Error("audio.wav: ends at frame " + std::to_string(audio_read_) + " of the " + std::to_string(audio_frames_) +
+                         " its header declared" + why + ": changed or cut short since it was checked");
+  }
+  return got;
 }
 
-bool RecordingReader::ReadLaser(size_t laser, Time& time, std::vector<float>& ranges) {
-  if (!ReadLine(laser_files_.at(laser), line_)) return false;
-  // Rows were validated on Open; a file changed since reads as ended.
+Result<bool> RecordingReader::ReadLaser(size_t laser, Time& time, std::vector<float>& ranges) {
+  // Rows were validated on Open: one that no longer parses, or a file that
+  // ends before the sweeps counted then, was changed since.
+  const std::string file = LaserFile(setup_.lasers[laser].name);
+  size_t& row = laser_rows_read_.at(laser);
+  if (!ReadLine(laser_files_.at(laser), line_)) {
+    if (row < laser_counts_[laser])
+      return Status::Error(file + ": ends after " + std::to_string(row) + " of its " + std::to_string(laser_counts_[laser]) +
+                           " sweeps: changed or cut short since it was checked");
+    return false;
+  }
+  ++row;
+  const auto changed = [&] {
+    return Status::Error(file + ": line " + std::to_string(row + 1) + ": no longer a row of t and " +
+                         std::to_string(setup_.lasers[laser].rays) + " ranges: changed since it was checked");
+  };
   const auto comma = line_.find(',');
-  if (comma == std::string::npos) return false;
+  if (comma == std::string::npos) return changed();
   double t_s = 0;
-  if (std::from_chars(line_.data(), line_.data() + comma, t_s).ec != std::errc()) return false;
-  if (!ParseRow(line_.substr(comma + 1), ranges, static_cast<size_t>(setup_.lasers[laser].rays), nullptr).ok()) return false;
+  if (std::from_chars(line_.data(), line_.data() + comma, t_s).ec != std::errc()) return changed();
+  if (!ParseRow(line_.substr(comma + 1), ranges, static_cast<size_t>(setup_.lasers[laser].rays), nullptr).ok()) return changed();
   time = setup_.start_time + FromSeconds(t_s);
   return true;
 }

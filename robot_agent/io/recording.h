@@ -89,15 +89,17 @@ class RecordingReader {
   const std::vector<sensor::TimedPose>& ground_truth() const { return ground_truth_; }  // may be empty
   // Sweeps per laser (counted when the recording was checked).
   size_t laser_scan_count(size_t laser) const { return laser_counts_[laser]; }
-  // Streams the next sweep of `laser`; false at its end.
-  bool ReadLaser(size_t laser, Time& time, std::vector<float>& ranges);
+  // Streams the next sweep of `laser`: true, false at its end, or an error
+  // when its file no longer reads as it did when checked.
+  Result<bool> ReadLaser(size_t laser, Time& time, std::vector<float>& ranges);
   int64_t audio_frames() const { return audio_frames_; }
   size_t channels() const { return setup_.array.channels(); }
   double duration_s() const { return static_cast<double>(audio_frames_) / setup_.array.sample_rate_hz; }
 
   // Reads up to `frames` frames of audio into `out` (frames * channels);
-  // returns how many were read (0 at the end).
-  size_t ReadAudio(float* out, size_t frames);
+  // returns how many were read (0 at the end), or an error when audio.wav
+  // ends before the frames its header declared (cut short since checked).
+  Result<size_t> ReadAudio(float* out, size_t frames);
 
  private:
   RecordingReader() = default;
@@ -105,7 +107,9 @@ class RecordingReader {
   std::vector<sensor::TimedPose> odometry_, ground_truth_;
   std::vector<size_t> laser_counts_;
   std::vector<FILE*> laser_files_;
+  std::vector<size_t> laser_rows_read_;  // per laser, for the errors
   std::string line_;
+  int64_t audio_read_ = 0;              // frames read so far
   SNDFILE* wav_ = nullptr;
   int64_t audio_frames_ = 0;
 };

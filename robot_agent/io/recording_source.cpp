@@ -17,13 +17,15 @@ class RecordingSource : public sensors::SensorSource {
     has_pending_.assign(lasers, false);
   }
   const sensors::SensorSetup& setup() const override { return reader_->setup(); }
-  bool Next(sensors::SensorChunk& chunk) override {
+  Result<bool> Next(sensors::SensorChunk& chunk) override {
     chunk.Clear();
     const auto& setup = reader_->setup();
     const size_t q = setup.array.channels();
     const double fs = setup.array.sample_rate_hz;
     chunk.audio.resize(chunk_samples_ * q);
-    const size_t got = reader_->ReadAudio(chunk.audio.data(), chunk_samples_);
+    auto read = reader_->ReadAudio(chunk.audio.data(), chunk_samples_);
+    if (!read.ok()) return read.status();
+    const size_t got = *read;
     if (got == 0) return false;
     chunk.audio.resize(got * q);
     chunk.samples = got;
@@ -40,7 +42,9 @@ class RecordingSource : public sensors::SensorSource {
     for (size_t l = 0; l < pending_.size(); ++l) {
       while (true) {
         if (!has_pending_[l]) {
-          if (!reader_->ReadLaser(l, pending_[l].time, pending_[l].ranges)) break;
+          auto more = reader_->ReadLaser(l, pending_[l].time, pending_[l].ranges);
+          if (!more.ok()) return more.status();
+          if (!*more) break;
           pending_[l].laser = static_cast<int>(l);
           has_pending_[l] = true;
         }

@@ -67,8 +67,10 @@ class SensorSource {
  public:
   virtual ~SensorSource() = default;
   virtual const SensorSetup& setup() const = 0;
-  // Fills the next chunk; false at the end of the data.
-  virtual bool Next(SensorChunk& chunk) = 0;
+  // Fills the next chunk: true, or false at the end of the data, or the
+  // error that ended it early (a file changed or cut short since it was
+  // opened, a device gone), which names what and where.
+  virtual Result<bool> Next(SensorChunk& chunk) = 0;
 };
 
 }  // namespace sonomap::sensors

@@ -20,7 +20,7 @@ class SimulatedSource : public sensors::SensorSource {
     for (const auto& src : s.sources) setup_.truth_sources.push_back({src.id, src.position});
   }
   const sensors::SensorSetup& setup() const override { return setup_; }
-  bool Next(sensors::SensorChunk& chunk) override {
+  Result<bool> Next(sensors::SensorChunk& chunk) override {
     chunk.Clear();
     if (!sim_->Next(block_)) return false;
     const auto at = [&](double t_s) { return setup_.start_time + FromSeconds(t_s); };

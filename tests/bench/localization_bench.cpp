@@ -53,7 +53,7 @@ frames::LocalisationStats Score(const std::string& name, bool offset_start) {
   }
   sensors::SensorChunk chunk;
   std::vector<sensor::Frame> out;
-  while ((*source)->Next(chunk)) {
+  while ((*source)->Next(chunk).value()) {  // a simulation cannot end early
     (*builder)->Push(chunk, out);
     out.clear();
   }
@@ -90,7 +90,7 @@ const Recorded& CorridorSecond() {
     auto source = sim::OpenSimulation(ScenarioPath("corridor-3src"), o);
     r.setup = (*source)->setup();
     sensors::SensorChunk chunk;
-    while ((*source)->Next(chunk)) r.chunks.push_back(chunk);
+    while ((*source)->Next(chunk).value()) r.chunks.push_back(chunk);
     return r;
   }();
   return recorded;

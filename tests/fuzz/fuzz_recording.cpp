@@ -34,8 +34,12 @@ const fs::path& Original() {
     auto writer = sonomap::io::RecordingWriter::Create((base / "original").string(), (*source)->setup());
     if (!writer.ok()) __builtin_trap();
     sonomap::sensors::SensorChunk chunk;
-    while ((*source)->Next(chunk))
+    while (true) {
+      auto more = (*source)->Next(chunk);
+      if (!more.ok()) __builtin_trap();
+      if (!*more) break;
       if (!(*writer)->Write(chunk).ok()) __builtin_trap();
+    }
     if (!(*writer)->Close().ok()) __builtin_trap();
     return base;
   }();

@@ -30,7 +30,8 @@ PipelineRun BuildAll(const std::string& scenario, double seconds, bool audio, Fr
   run.hello = (*builder)->MakeHello();
   sensors::SensorChunk chunk;
   std::vector<sensor::Frame> frames;
-  while ((*source)->Next(chunk)) (*builder)->Push(chunk, frames);
+  // A simulation cannot end early (Result::value asserts that it did not).
+  while ((*source)->Next(chunk).value()) (*builder)->Push(chunk, frames);
   (*builder)->Finish(frames);
   for (const auto& f : frames) run.frames.push_back(sensor::ToProto(f));
   run.stats = (*builder)->stats();

@@ -5,9 +5,11 @@
 #include "tests/test_dir.h"
 
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <sstream>
 
+#include "robot_agent/io/recording_source.h"
 #include "robot_agent/sim/simulated_source.h"
 
 namespace sonomap::io {
@@ -33,7 +35,10 @@ class RecordingTest : public ::testing::Test {
     auto writer = RecordingWriter::Create(dir_.string(), (*source)->setup(), /*replace_existing=*/true);
     ASSERT_TRUE(writer.ok()) << writer.message();
     sensors::SensorChunk chunk;
-    while ((*source)->Next(chunk)) {
+    while (true) {
+      auto more = (*source)->Next(chunk);
+      ASSERT_TRUE(more.ok()) << more.message();
+      if (!*more) break;
       ASSERT_TRUE((*writer)->Write(chunk).ok());
       if (audio) audio->insert(audio->end(), chunk.audio.begin(), chunk.audio.end());
       if (truth) truth->insert(truth->end(), chunk.ground_truth.begin(), chunk.ground_truth.end());
@@ -70,7 +75,9 @@ TEST_F(RecordingTest, RoundTrip) {
   EXPECT_EQ(r.audio_frames(), 8000);
   EXPECT_EQ(r.setup().start_time, start_time_);
   std::vector<float> back(audio.size());
-  EXPECT_EQ((*reader)->ReadAudio(back.data(), 8000), 8000u);
+  auto read = (*reader)->ReadAudio(back.data(), 8000);
+  ASSERT_TRUE(read.ok()) << read.message();
+  EXPECT_EQ(*read, 8000u);
   EXPECT_EQ(back, audio);  // float32 WAV: bit for bit
   ASSERT_EQ(r.ground_truth().size(), truth.size());
   EXPECT_EQ(r.ground_truth().back().pose.x, truth.back().pose.x);  // shortest round-trip text
@@ -78,7 +85,8 @@ TEST_F(RecordingTest, RoundTrip) {
   EXPECT_EQ(r.laser_scan_count(0), 20u);  // 40 Hz for 0.5 s
   Time t;
   std::vector<float> ranges;
-  ASSERT_TRUE((*reader)->ReadLaser(0, t, ranges));
+  auto sweep = (*reader)->ReadLaser(0, t, ranges);
+  ASSERT_TRUE(sweep.ok() && *sweep);
   EXPECT_EQ(ranges.size(), 1080u);
   EXPECT_EQ(r.setup().map.width(), 160);
   // The scenario says "method": "music": music first, then the other default.
@@ -148,6 +156,36 @@ TEST_F(RecordingTest, MalformedRowsAreNamed) {
   Record();
   Write("meta.json", "{\"format\": \"something-else\"}");
   EXPECT_NE(OpenError().find("meta.json: format: expected \"sonomap-recording/1\""), std::string::npos);
+}
+
+// A recording checked on open and then cut short (a copy still running, a
+// full disk) ends the replay with an error that names the file, instead of
+// reading as a shorter session.
+TEST_F(RecordingTest, AFileCutShortAfterItWasCheckedIsAnError) {
+  const auto replay_error = [&](const std::function<void()>& damage) -> std::string {
+    auto source = OpenRecording(dir_.string());
+    if (!source.ok()) return "open: " + source.message();
+    damage();
+    sensors::SensorChunk chunk;
+    while (true) {
+      auto more = (*source)->Next(chunk);
+      if (!more.ok()) return more.message();
+      if (!*more) return "";
+    }
+  };
+  Record();
+  const auto wav_bytes = fs::file_size(dir_ / "audio.wav");
+  std::string error = replay_error([&] { fs::resize_file(dir_ / "audio.wav", wav_bytes / 2); });
+  EXPECT_NE(error.find("audio.wav: ends at frame "), std::string::npos) << error;
+  EXPECT_NE(error.find(" of the 8000 its header declared"), std::string::npos) << error;
+  Record();
+  const std::string laser = Read("laser_front.csv");
+  error = replay_error([&] { Write("laser_front.csv", laser.substr(0, laser.find('\n', laser.size() / 2) + 1)); });
+  EXPECT_NE(error.find("laser_front.csv: ends after "), std::string::npos) << error;
+  EXPECT_NE(error.find(" of its 20 sweeps"), std::string::npos) << error;
+  Record();
+  error = replay_error([] {});
+  EXPECT_EQ(error, "");  // undamaged, it replays to its end
 }
 
 // meta.json is read with the scenarios' field-path reader: a wrong type, an
