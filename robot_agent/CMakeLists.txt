@@ -3,7 +3,7 @@
 #   io/    sonomap_agent_io   recording directories
 #   doa/            sonomap_doa           STFT, SRP, SRP-PHAT, MUSIC, peaks (pure math)
 #   localization/   sonomap_localization  particle filter on the prior map
-#   sensors/        sonomap_sensors       the SensorSource seam: simulator, recording, live driver
+#   seams/          sonomap_seams         the SensorSource and FrameSink seams (sources: simulator, recording, live driver)
 #   frames/         sonomap_frames        the frame pipeline: DoA + pose + lasers -> v1::Frame
 #   uplink/         sonomap_uplink        spool + WebSocket client to sonomap-server
 # and the engines of mapping/ (sonomap_mapping) for `sources`, offline.
@@ -11,7 +11,7 @@ add_subdirectory(sim)
 add_subdirectory(io)
 add_subdirectory(doa)
 add_subdirectory(localization)
-add_subdirectory(sensors)
+add_subdirectory(seams)
 add_subdirectory(frames)
 add_subdirectory(uplink)
 

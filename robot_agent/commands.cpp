@@ -53,7 +53,7 @@ struct RecordSummary {
 };
 
 // Writes any sensor source (a simulation, a live driver) into a recording directory.
-Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& out_dir, bool replace, bool quiet) {
+Result<RecordSummary> Record(seams::SensorSource& source, const std::string& out_dir, bool replace, bool quiet) {
   const auto& setup = source.setup();
   auto writer = io::RecordingWriter::Create(out_dir, setup, replace);
   if (!writer.ok()) return writer.status();
@@ -61,7 +61,7 @@ Result<RecordSummary> Record(sensors::SensorSource& source, const std::string& o
   summary.channels = setup.array.channels();
   summary.fs = setup.array.sample_rate_hz;
   Progress progress("recording " + setup.name, setup.expected_duration_s, quiet);
-  sensors::SensorChunk chunk;
+  seams::SensorChunk chunk;
   std::optional<Pose2> last_truth, last_odometry;
   while (true) {
     auto more = source.Next(chunk);
@@ -310,7 +310,7 @@ int RunDoa(const CliArgs& args) {
     return out;
   };
   std::vector<float> chunk(4096 * q);
-  std::vector<doa::AudioScan> scans;
+  std::vector<doa::PipelineScan> scans;
   size_t total_scans = 0;
   double cpu_s = 0;
   Progress progress("doa " + std::string(sensor::MethodName(options.method)), (*reader)->duration_s(), args.Has("quiet"));
@@ -414,12 +414,12 @@ Result<std::string> AgentToken(const CliArgs& args) {
 
 // Runs the frame pipeline over a sensor source into the sinks the flags ask
 // for; the summary goes to stdout.
-int BuildFrames(const char* command, sensors::SensorSource& source, const CliArgs& args,
+int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs& args,
                 const std::vector<std::string>& inputs) {
   // The robot localises on --map when given (a site's map, exported from
   // the server), else on the source's own prior map; it is also the map its
   // Hello sends.
-  sensors::SensorSetup setup = source.setup();
+  seams::SensorSetup setup = source.setup();
   if (const auto map = args.Get("map")) {
     auto loaded = LoadMap(*map);
     if (!loaded.ok()) return Fail(command, "--map: " + loaded.message());
@@ -457,7 +457,7 @@ int BuildFrames(const char* command, sensors::SensorSource& source, const CliArg
   auto builder = frames::FrameBuilder::Create(setup, options);
   if (!builder.ok()) return Fail(command, builder.message());
 
-  std::vector<sensors::FrameSink*> sinks;
+  std::vector<seams::FrameSink*> sinks;
   std::unique_ptr<io::FrameFileSink> file;
   if (const auto out = args.Get("out")) {
     if (const Status s = CheckOutputFile("--out", *out, inputs); !s.ok()) return Fail(command, s.message());

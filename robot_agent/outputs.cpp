@@ -16,14 +16,14 @@ double ScanDb(bool calibrated, double power) {
   return 10.0 * std::log10(std::max(power, 1e-30) / ref);
 }
 
-void WriteDoaCsvHeader(FILE* csv, const doa::AudioScan& first_scan) {
+void WriteDoaCsvHeader(FILE* csv, const doa::PipelineScan& first_scan) {
   std::fprintf(csv, "t_s,peaks_deg,peaks_db");
   for (size_t i = 0; i < first_scan.powers.size(); ++i)
     std::fprintf(csv, ",db_az_%.1f", RadToDeg(WrapAngle(kTwoPi * static_cast<double>(i) / static_cast<double>(first_scan.powers.size()))));
   std::fprintf(csv, "\n");
 }
 
-void WriteDoaCsvRow(FILE* csv, const doa::AudioScan& scan, double fs) {
+void WriteDoaCsvRow(FILE* csv, const doa::PipelineScan& scan, double fs) {
   std::string peaks_deg, peaks_db;
   for (const auto& p : scan.peaks) {
     char buf[64];
@@ -59,7 +59,7 @@ DoaPlot::DoaPlot(std::string title, double duration_s, bool calibrated)
     : title_(std::move(title)), duration_s_(std::max(duration_s, 1e-3)), calibrated_(calibrated),
       db_(static_cast<size_t>(kRows) * kColumns, kNoScan), truth_(kRows) {}
 
-void DoaPlot::Add(double t_s, const doa::AudioScan& scan, const std::vector<double>& truth_bearings) {
+void DoaPlot::Add(double t_s, const doa::PipelineScan& scan, const std::vector<double>& truth_bearings) {
   if (scan.powers.empty()) return;
   const int row = std::clamp(static_cast<int>(t_s / duration_s_ * kRows), 0, kRows - 1);
   float* out = &db_[static_cast<size_t>(row) * kColumns];

@@ -22,8 +22,8 @@ double ScanDb(bool calibrated, double power);
 // named for it, e.g. `db_az_90.0`: the scan's value in dB (dB SPL re 20 uPa
 // for calibrated SRP, else dB of the dimensionless value) at that azimuth
 // in degrees, robot frame (0 = ahead, counter-clockwise positive).
-void WriteDoaCsvHeader(FILE* csv, const doa::AudioScan& first_scan);
-void WriteDoaCsvRow(FILE* csv, const doa::AudioScan& scan, double fs);
+void WriteDoaCsvHeader(FILE* csv, const doa::PipelineScan& first_scan);
+void WriteDoaCsvRow(FILE* csv, const doa::PipelineScan& scan, double fs);
 
 // `doa --plot`: an azimuth-time image of fixed size whatever the length:
 // time is binned (the maximum of the scans in a bin per azimuth, which keeps
@@ -35,7 +35,7 @@ class DoaPlot {
   static constexpr int kRows = 540, kColumns = 720;
   DoaPlot(std::string title, double duration_s, bool calibrated);
   // `t_s`: seconds from the start; `truth_bearings`: robot-frame radians.
-  void Add(double t_s, const doa::AudioScan& scan, const std::vector<double>& truth_bearings);
+  void Add(double t_s, const doa::PipelineScan& scan, const std::vector<double>& truth_bearings);
   Status Write(const std::string& path) const;
 
  private:

@@ -53,7 +53,7 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
   }
 }
 
-void DoaPipeline::Push(const float* interleaved, size_t frames, std::vector<AudioScan>& scans) {
+void DoaPipeline::Push(const float* interleaved, size_t frames, std::vector<PipelineScan>& scans) {
   stft_.Push(interleaved, frames, [&](const SpectraMatrix& spectra, int64_t first_sample) {
     OnFrame(spectra, first_sample);
     if (frames_in_scan_ == frames_per_scan_) {
@@ -63,7 +63,7 @@ void DoaPipeline::Push(const float* interleaved, size_t frames, std::vector<Audi
   });
 }
 
-void DoaPipeline::Flush(std::vector<AudioScan>& scans) {
+void DoaPipeline::Flush(std::vector<PipelineScan>& scans) {
   if (scans_in_batch_ > 0) ComputeBatch(scans);
 }
 
@@ -117,12 +117,12 @@ void DoaPipeline::OnFrame(const SpectraMatrix& spectra, int64_t first_sample) {
   diagonal_[s] += diag;
 }
 
-void DoaPipeline::ComputeBatch(std::vector<AudioScan>& scans) {
+void DoaPipeline::ComputeBatch(std::vector<PipelineScan>& scans) {
   const int count = scans_in_batch_;
   scans_in_batch_ = 0;
-  std::vector<AudioScan> batch(static_cast<size_t>(count));
+  std::vector<PipelineScan> batch(static_cast<size_t>(count));
   for (int s = 0; s < count; ++s) {
-    AudioScan& scan = batch[static_cast<size_t>(s)];
+    PipelineScan& scan = batch[static_cast<size_t>(s)];
     scan.method = options_.method;
     scan.first_sample = first_sample_[static_cast<size_t>(s)];
     scan.end_sample = end_sample_[static_cast<size_t>(s)];
@@ -141,7 +141,7 @@ void DoaPipeline::ComputeBatch(std::vector<AudioScan>& scans) {
                              ? 2.0 / (options_.window_samples() * stft_.window_energy()) / frames_per_scan_ / q2
                              : 1.0 / (static_cast<double>(frames_per_scan_) * q2 * bins_);
     for (int s = 0; s < count; ++s) {
-      AudioScan& scan = batch[static_cast<size_t>(s)];
+      PipelineScan& scan = batch[static_cast<size_t>(s)];
       scan.calibrated = options_.method == Method::kSrp;
       steering_.Combine(half_a_, half_b_, s, diagonal_[static_cast<size_t>(s)], [&](int i, double v) {
         scan.powers[static_cast<size_t>(i)] = static_cast<float>(std::max(0.0, scale * v));
@@ -183,7 +183,7 @@ int EstimateSources(const std::vector<double>& descending, int snapshots, int ma
 
 }  // namespace
 
-void DoaPipeline::ComputeMusic(int count, std::vector<AudioScan>& batch) {
+void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
   // The signal subspace of R = X X^H / L (X: Q x L snapshots) per bin. With
   // fewer snapshots than microphones it comes from the L x L Gram matrix
   // X^H X (same nonzero eigenvalues; eigenvectors u = X v / sqrt(lambda)),

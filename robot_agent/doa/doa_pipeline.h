@@ -34,7 +34,10 @@
 
 namespace sonomap::doa {
 
-struct AudioScan {
+// One scan as the pipeline makes it, placed by its samples. The frame
+// builder stamps it with its time and unit into a sensor::AudioScan, the
+// type every other part of Sonomap reads (the two names keep them apart).
+struct PipelineScan {
   Method method = Method::kSrp;
   bool calibrated = false;       // true: powers in Pa^2 (SRP); false: dimensionless
   int64_t first_sample = 0;      // first sample of the scan's first frame
@@ -52,9 +55,9 @@ class DoaPipeline {
                                                      const PeakOptions& peaks = {});
 
   // Feeds interleaved audio (frames x Q); appends the scans completed.
-  void Push(const float* interleaved, size_t frames, std::vector<AudioScan>& scans);
+  void Push(const float* interleaved, size_t frames, std::vector<PipelineScan>& scans);
   // Computes the scans still waiting in a partial batch.
-  void Flush(std::vector<AudioScan>& scans);
+  void Flush(std::vector<PipelineScan>& scans);
 
   const DoaOptions& options() const { return options_; }
   const SteeringTable& steering() const { return steering_; }
@@ -63,8 +66,8 @@ class DoaPipeline {
   using ColMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
   DoaPipeline(const DoaOptions& options, int batch, const PeakOptions& peaks);
   void OnFrame(const SpectraMatrix& spectra, int64_t first_sample);
-  void ComputeBatch(std::vector<AudioScan>& scans);
-  void ComputeMusic(int count, std::vector<AudioScan>& batch);
+  void ComputeBatch(std::vector<PipelineScan>& scans);
+  void ComputeMusic(int count, std::vector<PipelineScan>& batch);
 
   const DoaOptions options_;
   const int batch_;

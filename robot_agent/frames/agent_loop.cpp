@@ -5,18 +5,18 @@
 
 namespace sonomap::frames {
 
-Result<AgentLoopSummary> RunAgentLoop(sensors::SensorSource& source, FrameBuilder& builder,
-                                      const std::vector<sensors::FrameSink*>& sinks, const AgentLoopOptions& options) {
+Result<AgentLoopSummary> RunAgentLoop(seams::SensorSource& source, FrameBuilder& builder,
+                                      const std::vector<seams::FrameSink*>& sinks, const AgentLoopOptions& options) {
   const auto& setup = source.setup();
   const auto wall_start = std::chrono::steady_clock::now();
   AgentLoopSummary summary;
-  sensors::SensorChunk chunk;
+  seams::SensorChunk chunk;
   std::vector<sensor::Frame> frames;
   const auto write = [&]() -> Status {
     for (const auto& f : frames) {
       ++summary.frames;
       summary.last_seq = f.seq;
-      for (sensors::FrameSink* sink : sinks) SONOMAP_RETURN_IF_ERROR(sink->Write(f));
+      for (seams::FrameSink* sink : sinks) SONOMAP_RETURN_IF_ERROR(sink->Write(f));
     }
     frames.clear();
     return OkStatus();
@@ -35,7 +35,7 @@ Result<AgentLoopSummary> RunAgentLoop(sensors::SensorSource& source, FrameBuilde
   }
   builder.Finish(frames);
   SONOMAP_RETURN_IF_ERROR(write());
-  for (sensors::FrameSink* sink : sinks) SONOMAP_RETURN_IF_ERROR(sink->Finish(summary.last_seq));
+  for (seams::FrameSink* sink : sinks) SONOMAP_RETURN_IF_ERROR(sink->Finish(summary.last_seq));
   return summary;
 }
 

@@ -7,8 +7,8 @@
 
 #include "common/status.h"
 #include "robot_agent/frames/frame_builder.h"
-#include "robot_agent/sensors/frame_sink.h"
-#include "robot_agent/sensors/sensor_source.h"
+#include "robot_agent/seams/frame_sink.h"
+#include "robot_agent/seams/sensor_source.h"
 
 namespace sonomap::frames {
 
@@ -25,7 +25,7 @@ struct AgentLoopSummary {
 
 // Runs until the source ends, then finishes every sink. The first error of a
 // sink stops the loop and is returned.
-Result<AgentLoopSummary> RunAgentLoop(sensors::SensorSource& source, FrameBuilder& builder,
-                                      const std::vector<sensors::FrameSink*>& sinks, const AgentLoopOptions& options = {});
+Result<AgentLoopSummary> RunAgentLoop(seams::SensorSource& source, FrameBuilder& builder,
+                                      const std::vector<seams::FrameSink*>& sinks, const AgentLoopOptions& options = {});
 
 }  // namespace sonomap::frames

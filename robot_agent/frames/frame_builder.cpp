@@ -16,7 +16,7 @@ double Since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-Result<std::unique_ptr<FrameBuilder>> FrameBuilder::Create(const sensors::SensorSetup& setup,
+Result<std::unique_ptr<FrameBuilder>> FrameBuilder::Create(const seams::SensorSetup& setup,
                                                            const FrameBuilderOptions& options) {
   const sensor::ProcessingOptions processing = options.processing.value_or(setup.processing);
   SONOMAP_RETURN_IF_ERROR(setup.array.Validate().WithContext("array"));
@@ -39,7 +39,7 @@ Result<std::unique_ptr<FrameBuilder>> FrameBuilder::Create(const sensors::Sensor
   return std::unique_ptr<FrameBuilder>(new FrameBuilder(setup, stored, std::move(pipelines), std::move(filter)));
 }
 
-FrameBuilder::FrameBuilder(const sensors::SensorSetup& setup, const FrameBuilderOptions& options,
+FrameBuilder::FrameBuilder(const seams::SensorSetup& setup, const FrameBuilderOptions& options,
                            std::vector<std::unique_ptr<doa::DoaPipeline>> doa,
                            std::optional<localization::ParticleFilter> filter)
     : setup_(setup),
@@ -76,11 +76,11 @@ std::optional<Pose2> FrameBuilder::Interpolated(const std::deque<sensor::TimedPo
                      static_cast<double>((t - a.time).count()) / static_cast<double>((b.time - a.time).count()));
 }
 
-Time FrameBuilder::ScanTime(const doa::AudioScan& scan) const {
+Time FrameBuilder::ScanTime(const doa::PipelineScan& scan) const {
   return setup_.start_time + FromSeconds(scan.centre_sample() / setup_.array.sample_rate_hz);
 }
 
-void FrameBuilder::Push(const sensors::SensorChunk& chunk, std::vector<sensor::Frame>& frames) {
+void FrameBuilder::Push(const seams::SensorChunk& chunk, std::vector<sensor::Frame>& frames) {
   for (const auto& p : chunk.odometry) odometry_.push_back(p);
   if (!odometry_first_ && !odometry_.empty()) odometry_first_ = odometry_.front().pose;
   for (const auto& p : chunk.ground_truth) truth_.push_back(p);
@@ -167,7 +167,7 @@ void FrameBuilder::EmitReady(bool flush, std::vector<sensor::Frame>& frames) {
 }
 
 sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
-  const doa::AudioScan& first = pending_scans_.front()[scan_index];
+  const doa::PipelineScan& first = pending_scans_.front()[scan_index];
   const Time t = ScanTime(first);
   const Pose2 odom_t = Interpolated(odometry_, t).value_or(Pose2{});
   // Dead reckoning: the start pose moved by the odometry since its first sample.
@@ -188,7 +188,7 @@ sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
   const double fs = setup_.array.sample_rate_hz;
   const double bin_hz = fs / processing_.WindowSamples(fs);
   for (size_t m = 0; m < doa_.size(); ++m) {
-    const doa::AudioScan& scan = pending_scans_[m][scan_index];
+    const doa::PipelineScan& scan = pending_scans_[m][scan_index];
     sensor::AudioScan a;
     a.method = scan.method;
     a.calibrated = scan.calibrated;
@@ -203,8 +203,8 @@ sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
   }
 
   for (size_t l = 0; l < recent_sweeps_.size(); ++l) {
-    const sensors::SensorChunk::Sweep* nearest = nullptr;
-    const auto distance = [&](const sensors::SensorChunk::Sweep& s) { return s.time > t ? s.time - t : t - s.time; };
+    const seams::SensorChunk::Sweep* nearest = nullptr;
+    const auto distance = [&](const seams::SensorChunk::Sweep& s) { return s.time > t ? s.time - t : t - s.time; };
     for (const auto& s : recent_sweeps_[l])
       if (!nearest || distance(s) < distance(*nearest)) nearest = &s;
     if (!nearest) continue;

@@ -26,7 +26,7 @@
 #include "proto/sonomap/v1/agent.pb.h"
 #include "robot_agent/doa/doa_pipeline.h"
 #include "robot_agent/localization/particle_filter.h"
-#include "robot_agent/sensors/sensor_source.h"
+#include "robot_agent/seams/sensor_source.h"
 #include "sensor/frame.h"
 
 namespace sonomap::frames {
@@ -56,14 +56,14 @@ struct LocalisationStats {
 
 class FrameBuilder {
  public:
-  static Result<std::unique_ptr<FrameBuilder>> Create(const sensors::SensorSetup& setup,
+  static Result<std::unique_ptr<FrameBuilder>> Create(const seams::SensorSetup& setup,
                                                       const FrameBuilderOptions& options);
 
   // The session's Hello (no robot id, token or site: the uplink adds them).
   v1::Hello MakeHello() const;
   const sensor::ProcessingOptions& processing() const { return processing_; }
 
-  void Push(const sensors::SensorChunk& chunk, std::vector<sensor::Frame>& frames);
+  void Push(const seams::SensorChunk& chunk, std::vector<sensor::Frame>& frames);
   // Emits the frames still waiting at the end of the data.
   void Finish(std::vector<sensor::Frame>& frames);
 
@@ -74,7 +74,7 @@ class FrameBuilder {
   double localization_cpu_s() const { return localization_cpu_s_; }
 
  private:
-  FrameBuilder(const sensors::SensorSetup& setup, const FrameBuilderOptions& options,
+  FrameBuilder(const seams::SensorSetup& setup, const FrameBuilderOptions& options,
                std::vector<std::unique_ptr<doa::DoaPipeline>> doa, std::optional<localization::ParticleFilter> filter);
   struct Estimate {
     Time time;
@@ -82,28 +82,28 @@ class FrameBuilder {
     Pose2 odometry;  // the odometry pose at `time`
   };
   static std::optional<Pose2> Interpolated(const std::deque<sensor::TimedPose>& poses, Time t);
-  Time ScanTime(const doa::AudioScan& scan) const;
+  Time ScanTime(const doa::PipelineScan& scan) const;
   void ProcessSweeps(bool flush);
   void EmitReady(bool flush, std::vector<sensor::Frame>& frames);
   sensor::Frame MakeFrame(size_t scan_index);
 
-  const sensors::SensorSetup& setup_;
+  const seams::SensorSetup& setup_;
   const FrameBuilderOptions options_;
   const sensor::ProcessingOptions processing_;
   std::vector<std::unique_ptr<doa::DoaPipeline>> doa_;  // one per method
   std::optional<localization::ParticleFilter> filter_;
 
   std::deque<sensor::TimedPose> odometry_, truth_;
-  std::deque<sensors::SensorChunk::Sweep> pending_sweeps_;              // not yet given to the filter
-  std::vector<std::deque<sensors::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames
+  std::deque<seams::SensorChunk::Sweep> pending_sweeps_;              // not yet given to the filter
+  std::vector<std::deque<seams::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames
   std::deque<Estimate> estimates_;
   std::optional<Pose2> filter_odometry_;  // odometry pose the filter was last moved to
   std::optional<Pose2> odometry_first_;   // the session's first odometry pose (dead reckoning origin)
   std::optional<Time> last_sweep_;
   // Per method, the scans not yet in a frame (the same count for every
   // method: they are computed over the same samples).
-  std::vector<std::deque<doa::AudioScan>> pending_scans_;
-  std::vector<doa::AudioScan> scans_scratch_;
+  std::vector<std::deque<doa::PipelineScan>> pending_scans_;
+  std::vector<doa::PipelineScan> scans_scratch_;
   uint64_t seq_ = 0;
   LocalisationStats stats_;
   std::vector<double> doa_cpu_s_;

@@ -2,4 +2,4 @@
 # map) and the recording as a SensorSource; frames files. Never the simulator.
 add_library(sonomap_agent_io STATIC recording.cpp recording_source.cpp frame_file.cpp)
 sonomap_expose(sonomap_agent_io robot_agent/io)
-target_link_libraries(sonomap_agent_io PUBLIC sonomap_common sonomap_sensor sonomap_sensors sonomap_wire PkgConfig::SNDFILE)
+target_link_libraries(sonomap_agent_io PUBLIC sonomap_common sonomap_sensor sonomap_seams sonomap_wire PkgConfig::SNDFILE)

@@ -11,7 +11,7 @@
 #include "common/output_file.h"
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
-#include "robot_agent/sensors/frame_sink.h"
+#include "robot_agent/seams/frame_sink.h"
 #include "sensor/session_shape.h"
 
 namespace google::protobuf::io {
@@ -38,7 +38,7 @@ class FrameFileWriter {
 
 // A frames file as a frame sink: the Hello first, then every frame, and the
 // EndSession on Finish.
-class FrameFileSink : public sensors::FrameSink {
+class FrameFileSink : public seams::FrameSink {
  public:
   static Result<std::unique_ptr<FrameFileSink>> Create(const std::string& path, const v1::Hello& hello);
   Status Write(const sensor::Frame& frame) override;

@@ -167,7 +167,7 @@ json::array ToJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 // meta.json: the setup of the recording, read with the field-path reader
 // (every error names the field and the value).
-Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
+Status ReadMeta(const std::string& text, seams::SensorSetup& setup) {
   auto parsed = ParseJson(text);
   if (!parsed.ok()) return parsed.status();
   JsonReader r;
@@ -238,7 +238,7 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
     for (size_t i = 0; i < truth->size() && !r.error(); ++i) {
       const std::string path = JsonReader::Index("truth_sources", i);
       const auto* o = r.ObjectAt(&(*truth)[i], path, {"id", "position"});
-      sensors::TruthSource t;
+      seams::TruthSource t;
       t.id = r.String(o, path, "id");
       t.position = r.Point(r.Field(o, path, "position", true), path + ".position");
       setup.truth_sources.push_back(t);
@@ -263,7 +263,7 @@ Status ReadMeta(const std::string& text, sensors::SensorSetup& setup) {
 }  // namespace
 
 Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::string& target,
-                                                                 const sensors::SensorSetup& setup,
+                                                                 const seams::SensorSetup& setup,
                                                                  bool replace_existing) {
   SONOMAP_RETURN_IF_ERROR(CheckOutputPath("--out", target, {}, replace_existing));
   std::unique_ptr<RecordingWriter> w(new RecordingWriter(target));
@@ -407,7 +407,7 @@ Status RecordingWriter::WriteLaser(size_t laser, Time time, const std::vector<fl
   return OkStatus();
 }
 
-Status RecordingWriter::Write(const sensors::SensorChunk& chunk) {
+Status RecordingWriter::Write(const seams::SensorChunk& chunk) {
   SONOMAP_RETURN_IF_ERROR(WriteAudio(chunk.audio.data(), chunk.samples));
   for (const auto& p : chunk.ground_truth) SONOMAP_RETURN_IF_ERROR(WriteGroundTruth(p));
   for (const auto& p : chunk.odometry) SONOMAP_RETURN_IF_ERROR(WriteOdometry(p));
@@ -455,7 +455,7 @@ Result<std::unique_ptr<RecordingReader>> RecordingReader::Open(const std::string
   std::stringstream text;
   text << meta_file.rdbuf();
   if (const Status s = ReadMeta(text.str(), r->setup_); !s.ok()) return fail("meta.json: " + s.message());
-  sensors::SensorSetup& rm = r->setup_;
+  seams::SensorSetup& rm = r->setup_;
 
   // audio.wav
   const std::string wav_path = (root / "audio.wav").string();

@@ -29,7 +29,7 @@
 #include "common/pose2.h"
 #include "common/status.h"
 #include "common/time.h"
-#include "robot_agent/sensors/sensor_source.h"
+#include "robot_agent/seams/sensor_source.h"
 #include "sensor/timed_pose.h"
 
 namespace sonomap::io {
@@ -44,7 +44,7 @@ class RecordingWriter {
   // that fails or is killed never leaves a valid-looking recording. An
   // existing recording at `dir` is refused unless `replace_existing`; any
   // other non-empty folder always is.
-  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const sensors::SensorSetup& setup,
+  static Result<std::unique_ptr<RecordingWriter>> Create(const std::string& dir, const seams::SensorSetup& setup,
                                                          bool replace_existing = false);
   ~RecordingWriter();
 
@@ -53,7 +53,7 @@ class RecordingWriter {
   Status WriteGroundTruth(const sensor::TimedPose& p);
   Status WriteLaser(size_t laser, Time time, const std::vector<float>& ranges);
   // A whole chunk of a SensorSource.
-  Status Write(const sensors::SensorChunk& chunk);
+  Status Write(const seams::SensorChunk& chunk);
   // Flushes and closes every file and moves the recording into place; it is
   // complete only after this. Without it the partial folder is removed.
   Status Close();
@@ -72,7 +72,7 @@ class RecordingWriter {
   std::vector<Eigen::Vector2d> trajectory_;  // true (else odometry) positions, for map.png
   bool trajectory_from_truth_ = false;
   OccupancyGrid map_;
-  std::vector<sensors::TruthSource> truth_sources_;
+  std::vector<seams::TruthSource> truth_sources_;
 };
 
 // Opens and checks a recording: meta.json's fields, the WAV's channel count
@@ -84,7 +84,7 @@ class RecordingReader {
   ~RecordingReader();
 
   // Everything meta.json and map.yaml say (expected_duration_s: the audio's).
-  const sensors::SensorSetup& setup() const { return setup_; }
+  const seams::SensorSetup& setup() const { return setup_; }
   const std::vector<sensor::TimedPose>& odometry() const { return odometry_; }
   const std::vector<sensor::TimedPose>& ground_truth() const { return ground_truth_; }  // may be empty
   // Sweeps per laser (counted when the recording was checked).
@@ -103,7 +103,7 @@ class RecordingReader {
 
  private:
   RecordingReader() = default;
-  sensors::SensorSetup setup_;
+  seams::SensorSetup setup_;
   std::vector<sensor::TimedPose> odometry_, ground_truth_;
   std::vector<size_t> laser_counts_;
   std::vector<FILE*> laser_files_;

@@ -7,7 +7,7 @@
 namespace sonomap::io {
 namespace {
 
-class RecordingSource : public sensors::SensorSource {
+class RecordingSource : public seams::SensorSource {
  public:
   explicit RecordingSource(std::unique_ptr<RecordingReader> reader) : reader_(std::move(reader)) {
     const size_t lasers = reader_->setup().lasers.size();
@@ -16,8 +16,8 @@ class RecordingSource : public sensors::SensorSource {
     pending_.resize(lasers);
     has_pending_.assign(lasers, false);
   }
-  const sensors::SensorSetup& setup() const override { return reader_->setup(); }
-  Result<bool> Next(sensors::SensorChunk& chunk) override {
+  const seams::SensorSetup& setup() const override { return reader_->setup(); }
+  Result<bool> Next(seams::SensorChunk& chunk) override {
     chunk.Clear();
     const auto& setup = reader_->setup();
     const size_t q = setup.array.channels();
@@ -61,16 +61,16 @@ class RecordingSource : public sensors::SensorSource {
   size_t chunk_samples_ = 480;
   int64_t samples_ = 0;
   size_t odom_next_ = 0, truth_next_ = 0;
-  std::vector<sensors::SensorChunk::Sweep> pending_;
+  std::vector<seams::SensorChunk::Sweep> pending_;
   std::vector<bool> has_pending_;
 };
 
 }  // namespace
 
-Result<std::unique_ptr<sensors::SensorSource>> OpenRecording(const std::string& dir) {
+Result<std::unique_ptr<seams::SensorSource>> OpenRecording(const std::string& dir) {
   auto reader = RecordingReader::Open(dir);
   if (!reader.ok()) return reader.status();
-  return std::unique_ptr<sensors::SensorSource>(new RecordingSource(std::move(reader).value()));
+  return std::unique_ptr<seams::SensorSource>(new RecordingSource(std::move(reader).value()));
 }
 
 }  // namespace sonomap::io

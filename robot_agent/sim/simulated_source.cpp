@@ -3,7 +3,7 @@
 namespace sonomap::sim {
 namespace {
 
-class SimulatedSource : public sensors::SensorSource {
+class SimulatedSource : public seams::SensorSource {
  public:
   explicit SimulatedSource(std::unique_ptr<Simulator> sim) : sim_(std::move(sim)) {
     const auto& s = sim_->scenario();
@@ -19,8 +19,8 @@ class SimulatedSource : public sensors::SensorSource {
     setup_.expected_duration_s = sim_->ExpectedDuration();
     for (const auto& src : s.sources) setup_.truth_sources.push_back({src.id, src.position});
   }
-  const sensors::SensorSetup& setup() const override { return setup_; }
-  Result<bool> Next(sensors::SensorChunk& chunk) override {
+  const seams::SensorSetup& setup() const override { return setup_; }
+  Result<bool> Next(seams::SensorChunk& chunk) override {
     chunk.Clear();
     if (!sim_->Next(block_)) return false;
     const auto at = [&](double t_s) { return setup_.start_time + FromSeconds(t_s); };
@@ -35,19 +35,19 @@ class SimulatedSource : public sensors::SensorSource {
 
  private:
   std::unique_ptr<Simulator> sim_;
-  sensors::SensorSetup setup_;
+  seams::SensorSetup setup_;
   SimBlock block_;
 };
 
 }  // namespace
 
-Result<std::unique_ptr<sensors::SensorSource>> OpenSimulation(const std::string& scenario_path,
+Result<std::unique_ptr<seams::SensorSource>> OpenSimulation(const std::string& scenario_path,
                                                               const SimulatorOptions& options) {
   auto scenario = LoadScenario(scenario_path);
   if (!scenario.ok()) return scenario.status();
   auto simulator = Simulator::Create(std::move(scenario).value(), options);
   if (!simulator.ok()) return simulator.status();
-  return std::unique_ptr<sensors::SensorSource>(new SimulatedSource(std::move(simulator).value()));
+  return std::unique_ptr<seams::SensorSource>(new SimulatedSource(std::move(simulator).value()));
 }
 
 }  // namespace sonomap::sim

@@ -20,7 +20,7 @@
 
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
-#include "robot_agent/sensors/frame_sink.h"
+#include "robot_agent/seams/frame_sink.h"
 #include "robot_agent/uplink/spool.h"
 
 namespace sonomap::uplink {
@@ -72,7 +72,7 @@ class Uplink {
 
 // The uplink as a frame sink: Write fails once the uplink has (so a run
 // stops early); Finish waits for SessionClosed; stats() then holds the summary.
-class UplinkSink : public sensors::FrameSink {
+class UplinkSink : public seams::FrameSink {
  public:
   explicit UplinkSink(std::unique_ptr<Uplink> uplink) : uplink_(std::move(uplink)) {}
   Status Write(const sensor::Frame& frame) override;

@@ -67,7 +67,7 @@ void Run(benchmark::State& state, Method method, int mics, int azimuths, int bat
     return;
   }
   const auto audio = Noise(48000, mics);
-  std::vector<AudioScan> scans;
+  std::vector<PipelineScan> scans;
   for (auto _ : state) {
     (*pipeline)->Push(audio.data(), 48000, scans);
     benchmark::DoNotOptimize(scans.data());

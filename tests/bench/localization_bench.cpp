@@ -51,7 +51,7 @@ frames::LocalisationStats Score(const std::string& name, bool offset_start) {
     std::fprintf(stderr, "%s\n", builder.message().c_str());
     std::exit(1);
   }
-  sensors::SensorChunk chunk;
+  seams::SensorChunk chunk;
   std::vector<sensor::Frame> out;
   while ((*source)->Next(chunk).value()) {  // a simulation cannot end early
     (*builder)->Push(chunk, out);
@@ -77,8 +77,8 @@ void PrintAccuracyTable() {
 
 // One second of corridor data, captured once from the simulator.
 struct Recorded {
-  std::vector<sensors::SensorChunk> chunks;
-  sensors::SensorSetup setup;
+  std::vector<seams::SensorChunk> chunks;
+  seams::SensorSetup setup;
 };
 
 const Recorded& CorridorSecond() {
@@ -89,7 +89,7 @@ const Recorded& CorridorSecond() {
     o.duration_s = 1.0;
     auto source = sim::OpenSimulation(ScenarioPath("corridor-3src"), o);
     r.setup = (*source)->setup();
-    sensors::SensorChunk chunk;
+    seams::SensorChunk chunk;
     while ((*source)->Next(chunk).value()) r.chunks.push_back(chunk);
     return r;
   }();

@@ -33,7 +33,7 @@ const fs::path& Original() {
     if (!source.ok()) __builtin_trap();
     auto writer = sonomap::io::RecordingWriter::Create((base / "original").string(), (*source)->setup());
     if (!writer.ok()) __builtin_trap();
-    sonomap::sensors::SensorChunk chunk;
+    sonomap::seams::SensorChunk chunk;
     while (true) {
       auto more = (*source)->Next(chunk);
       if (!more.ok()) __builtin_trap();

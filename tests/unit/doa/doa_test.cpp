@@ -78,10 +78,10 @@ std::vector<float> PlaneWaves(const DoaOptions& o, const std::vector<std::pair<d
   return audio;
 }
 
-std::vector<AudioScan> Process(const DoaOptions& o, const std::vector<float>& audio, int batch = 1) {
+std::vector<PipelineScan> Process(const DoaOptions& o, const std::vector<float>& audio, int batch = 1) {
   auto pipeline = DoaPipeline::Create(o, batch);
   EXPECT_TRUE(pipeline.ok()) << pipeline.message();
-  std::vector<AudioScan> scans;
+  std::vector<PipelineScan> scans;
   (*pipeline)->Push(audio.data(), audio.size() / o.array.microphones.size(), scans);
   (*pipeline)->Flush(scans);
   return scans;

@@ -28,7 +28,7 @@ PipelineRun BuildAll(const std::string& scenario, double seconds, bool audio, Fr
   EXPECT_TRUE(builder.ok()) << builder.message();
   PipelineRun run;
   run.hello = (*builder)->MakeHello();
-  sensors::SensorChunk chunk;
+  seams::SensorChunk chunk;
   std::vector<sensor::Frame> frames;
   // A simulation cannot end early (Result::value asserts that it did not).
   while ((*source)->Next(chunk).value()) (*builder)->Push(chunk, frames);

@@ -34,7 +34,7 @@ class RecordingTest : public ::testing::Test {
     start_time_ = (*source)->setup().start_time;
     auto writer = RecordingWriter::Create(dir_.string(), (*source)->setup(), /*replace_existing=*/true);
     ASSERT_TRUE(writer.ok()) << writer.message();
-    sensors::SensorChunk chunk;
+    seams::SensorChunk chunk;
     while (true) {
       auto more = (*source)->Next(chunk);
       ASSERT_TRUE(more.ok()) << more.message();
@@ -166,7 +166,7 @@ TEST_F(RecordingTest, AFileCutShortAfterItWasCheckedIsAnError) {
     auto source = OpenRecording(dir_.string());
     if (!source.ok()) return "open: " + source.message();
     damage();
-    sensors::SensorChunk chunk;
+    seams::SensorChunk chunk;
     while (true) {
       auto more = (*source)->Next(chunk);
       if (!more.ok()) return more.message();

@@ -25,7 +25,7 @@
 #include "sensor/processing_options.h"
 #include "sensor/timed_pose.h"
 
-namespace sonomap::sensors {
+namespace sonomap::seams {
 
 // Where a source really is (simulations, surveyed sites): for plots and
 // scoring only, never for the processing.
@@ -73,4 +73,4 @@ class SensorSource {
   virtual Result<bool> Next(SensorChunk& chunk) = 0;
 };
 
-}  // namespace sonomap::sensors
+}  // namespace sonomap::seams

@@ -1,6 +1,6 @@
-#include "robot_agent/sensors/sensor_source.h"
+#include "robot_agent/seams/sensor_source.h"
 
-namespace sonomap::sensors {
+namespace sonomap::seams {
 
 void SensorChunk::Clear() {
   audio.clear();
@@ -10,4 +10,4 @@ void SensorChunk::Clear() {
   samples = 0;
 }
 
-}  // namespace sonomap::sensors
+}  // namespace sonomap::seams

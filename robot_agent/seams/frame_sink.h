@@ -10,7 +10,7 @@
 #include "common/status.h"
 #include "sensor/frame.h"
 
-namespace sonomap::sensors {
+namespace sonomap::seams {
 
 class FrameSink {
  public:
@@ -21,4 +21,4 @@ class FrameSink {
   virtual Status Finish(uint64_t last_seq) = 0;
 };
 
-}  // namespace sonomap::sensors
+}  // namespace sonomap::seams
