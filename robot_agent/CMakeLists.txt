@@ -15,7 +15,8 @@ add_subdirectory(seams)
 add_subdirectory(frames)
 add_subdirectory(uplink)
 
-add_executable(sonomap-agent main.cpp commands.cpp commands/sources.cpp commands/world.cpp outputs.cpp)
+add_executable(sonomap-agent main.cpp commands.cpp commands/command_common.cpp commands/agent_run.cpp commands/doa.cpp
+  commands/frames.cpp commands/inspect.cpp commands/map.cpp commands/record.cpp commands/sources.cpp commands/world.cpp outputs.cpp)
 sonomap_expose(sonomap-agent robot_agent)  # the program links every folder of the agent
 target_compile_definitions(sonomap-agent PRIVATE SONOMAP_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios")
 target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames sonomap_uplink sonomap_mapping
