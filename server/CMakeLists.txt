@@ -2,14 +2,15 @@
 #   storage/   sonomap_storage   SQLite repository, migrations (embedded from migrations/)
 #   ingest/    sonomap_ingest    validation of agent messages, the writer thread (group commit)
 #   api/       sonomap_api       REST handlers and metrics (transport-free)
-#   net/       sonomap_net       Beast listener and HTTP sessions, auth
-# The agent WebSocket endpoint comes with the rest of the Ingest issue,
-# mapping/ with the mapping engines.
+#   live/      sonomap_live      the viewers' publisher (ViewerHub), transport-free
+#   net/       sonomap_net       Beast listener, HTTP, agent and viewer sessions, auth
+# The engines are mapping/ (sonomap_mapping), shared with the agent's tools.
 add_subdirectory(storage)
 add_subdirectory(ingest)
 add_subdirectory(api)
+add_subdirectory(live)
 add_subdirectory(net)
 
 add_executable(sonomap-server main.cpp)
 sonomap_expose(sonomap-server server)  # the program links every folder of the server
-target_link_libraries(sonomap-server PRIVATE sonomap_common sonomap_net sonomap_ingest sonomap_api)
+target_link_libraries(sonomap-server PRIVATE sonomap_common sonomap_net sonomap_live sonomap_ingest sonomap_api)

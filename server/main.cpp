@@ -31,7 +31,7 @@
 #include "mapping/engines.h"
 #include "common/beast/tls_context.h"
 #include "server/net/server.h"
-#include "server/net/viewer_hub.h"
+#include "server/live/viewer_hub.h"
 
 namespace {
 
@@ -440,7 +440,7 @@ int main(int argc, char** argv) {
 
   // The viewer channel's publisher: told of every applied item, it reads the
   // engines between the feed's items on its own thread.
-  sonomap::net::ViewerHub viewer_hub(std::move(viewer_db).value(), **feed);
+  sonomap::live::ViewerHub viewer_hub(std::move(viewer_db).value(), **feed);
   (*feed)->SetItemListener([&viewer_hub](const sonomap::ingest::MapFeed::AppliedItem& item) { viewer_hub.OnItem(item); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());

@@ -37,7 +37,8 @@ sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/ma
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)
 sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)
-sonomap_test(net_test SOURCES unit/net/net_test.cpp unit/net/viewer_hub_test.cpp LIBS sonomap_net)
+sonomap_test(net_test SOURCES unit/net/net_test.cpp unit/net/viewer_session_test.cpp LIBS sonomap_net)
+sonomap_test(live_test SOURCES unit/live/viewer_hub_test.cpp LIBS sonomap_live)
 sonomap_test(api_test SOURCES unit/api/rest_test.cpp LIBS sonomap_api Boost::json)
 sonomap_test(localization_test SOURCES unit/localization/particle_filter_test.cpp LIBS sonomap_localization)
 

@@ -11,12 +11,6 @@
 
 namespace sonomap::net {
 
-namespace asio = boost::asio;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
-
 namespace {
 
 // The most a Frame of this shape can take on the wire: every laser's ranges

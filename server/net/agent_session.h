@@ -21,6 +21,7 @@
 
 #include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
+#include "server/net/aliases.h"
 
 namespace sonomap::net {
 
@@ -33,7 +34,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   ~AgentSession();
 
   // Accepts the upgrade `request` and starts reading; joins the registry.
-  void Run(boost::beast::http::request<boost::beast::http::string_body> request);
+  void Run(beast::http::request<beast::http::string_body> request);
   // Queues a message from any thread (posted to the strand).
   void Send(std::shared_ptr<const std::string> message);
   // Closes this connection (from any thread) because another one resumed
@@ -44,13 +45,13 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
  private:
   enum class State { kAwaitHello, kOpening, kOpen, kClosing, kClosed };
 
-  void OnAccept(boost::beast::error_code ec);
+  void OnAccept(beast::error_code ec);
   void Read();
   // Closes the socket without a word (a deadline passed, or the peer cannot
   // keep up); the session stays open for a resume.
   void Cut();
-  void OnReadSome(boost::beast::error_code ec, size_t bytes);
-  void OnRead(boost::beast::error_code ec);
+  void OnReadSome(beast::error_code ec, size_t bytes);
+  void OnRead(beast::error_code ec);
   void OnHello(const v1::Hello& hello);
   void OnOpened(const std::optional<ingest::OpenedSession>& opened, const std::optional<ingest::SessionError>& error);
   void OnFrame(v1::Frame frame);
@@ -65,21 +66,21 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   void SendMessage(const v1::ServerMessage& m);
   void Enqueue(std::shared_ptr<const std::string> message);
   void WriteFront();
-  void OnWrite(boost::beast::error_code ec, size_t bytes);
-  void CloseIfDrained(boost::beast::websocket::close_code code, const std::string& reason);
+  void OnWrite(beast::error_code ec, size_t bytes);
+  void CloseIfDrained(beast::websocket::close_code code, const std::string& reason);
 
-  boost::beast::websocket::stream<MaybeTlsStream> ws_;
+  beast::websocket::stream<MaybeTlsStream> ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   std::optional<Principal> upgrade_principal_;
-  boost::asio::steady_timer hello_deadline_;
+  asio::steady_timer hello_deadline_;
   // Armed at a message's first byte, cancelled when it is whole: a message
   // trickled in a byte at a time holds a slot and message memory, and
   // Beast's idle timeout restarts with every byte.
-  boost::asio::steady_timer message_deadline_;
+  asio::steady_timer message_deadline_;
   bool message_begun_ = false;
   std::atomic<int64_t> session_id_{0};  // once open; read by other sessions' Supersede
-  boost::beast::flat_buffer buffer_;
+  beast::flat_buffer buffer_;
   size_t charged_ = 0;  // of shared_.message_memory, for the message being read
   std::deque<std::shared_ptr<const std::string>> queue_;
   State state_ = State::kAwaitHello;
@@ -87,7 +88,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   int64_t highest_seq_ = 0, acked_ = 0;
   int64_t last_time_ = std::numeric_limits<int64_t>::min();
   bool ack_queued_ = false, close_after_writes_ = false, closing_ = false;
-  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  beast::websocket::close_code close_code_ = beast::websocket::close_code::normal;
   std::string close_reason_;
 };
 

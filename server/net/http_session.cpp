@@ -14,12 +14,6 @@
 
 namespace sonomap::net {
 
-namespace asio = boost::asio;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
-
 HttpSession::HttpSession(tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
     : stream_(std::move(socket), shared.tls), shared_(shared), slot_(std::move(slot)) {
   ++shared_.metrics.connections;

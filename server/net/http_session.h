@@ -15,35 +15,36 @@
 
 #include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
+#include "server/net/aliases.h"
 
 namespace sonomap::net {
 
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
-  HttpSession(boost::asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
+  HttpSession(asio::ip::tcp::socket socket, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
   ~HttpSession();
   void Start();
 
  private:
-  using Request = boost::beast::http::request<boost::beast::http::string_body>;
-  using StringResponse = boost::beast::http::response<boost::beast::http::string_body>;
-  void OnHandshake(boost::beast::error_code ec);
+  using Request = beast::http::request<beast::http::string_body>;
+  using StringResponse = beast::http::response<beast::http::string_body>;
+  void OnHandshake(beast::error_code ec);
   void Read();
-  void OnRead(boost::beast::error_code ec, size_t bytes);
+  void OnRead(beast::error_code ec, size_t bytes);
   void SignIn(const std::string& path, const std::optional<Principal>& who, const std::string& cookie);
   // A static file under --web; "/" is index.html.
-  void ServeFile(boost::beast::http::verb method, const std::string& target);
+  void ServeFile(beast::http::verb method, const std::string& target);
   StringResponse Reply(int status, std::string body, const std::string& type);
   StringResponse JsonError(int status, const std::string& message);
   void Respond(StringResponse res);
-  void OnWrite(bool keep_alive, boost::beast::error_code ec, size_t bytes);
+  void OnWrite(bool keep_alive, beast::error_code ec, size_t bytes);
   void Close();
 
   MaybeTlsStream stream_;
-  boost::beast::flat_buffer buffer_;
-  std::optional<boost::beast::http::request_parser<boost::beast::http::string_body>> parser_;
+  beast::flat_buffer buffer_;
+  std::optional<beast::http::request_parser<beast::http::string_body>> parser_;
   std::shared_ptr<StringResponse> response_;
-  std::shared_ptr<boost::beast::http::response<boost::beast::http::file_body>> file_response_;
+  std::shared_ptr<beast::http::response<beast::http::file_body>> file_response_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;  // handed on to an AgentSession on upgrade
 };

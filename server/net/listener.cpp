@@ -13,10 +13,6 @@
 
 namespace sonomap::net {
 
-namespace asio = boost::asio;
-namespace beast = boost::beast;
-using tcp = asio::ip::tcp;
-
 Listener::Listener(asio::io_context& io, SharedState& shared)
     : io_(io), pause_(io), shared_(shared), acceptor_(asio::make_strand(io)) {}
 

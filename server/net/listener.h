@@ -10,12 +10,13 @@
 
 #include "common/status.h"
 #include "server/net/shared_state.h"
+#include "server/net/aliases.h"
 
 namespace sonomap::net {
 
 class Listener : public std::enable_shared_from_this<Listener> {
  public:
-  Listener(boost::asio::io_context& io, SharedState& shared);
+  Listener(asio::io_context& io, SharedState& shared);
   // Binds host:port of the options; the port bound (for port 0).
   Result<uint16_t> Bind();
   void Accept();
@@ -23,12 +24,12 @@ class Listener : public std::enable_shared_from_this<Listener> {
   void Close();
 
  private:
-  void OnAccept(boost::beast::error_code ec, boost::asio::ip::tcp::socket socket);
-  boost::asio::io_context& io_;
-  boost::asio::steady_timer pause_;  // out of descriptors: wait before accepting again
+  void OnAccept(beast::error_code ec, asio::ip::tcp::socket socket);
+  asio::io_context& io_;
+  asio::steady_timer pause_;  // out of descriptors: wait before accepting again
   bool out_of_descriptors_ = false;   // said once per episode
   SharedState& shared_;
-  boost::asio::ip::tcp::acceptor acceptor_;
+  asio::ip::tcp::acceptor acceptor_;
 };
 
 }  // namespace sonomap::net

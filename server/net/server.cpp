@@ -13,8 +13,6 @@
 
 namespace sonomap::net {
 
-namespace asio = boost::asio;
-
 bool IsLoopback(const std::string& host) {
   if (host == "localhost") return true;
   boost::system::error_code ec;

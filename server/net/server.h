@@ -16,6 +16,7 @@
 
 #include "common/status.h"
 #include "server/net/shared_state.h"
+#include "server/net/aliases.h"
 
 namespace sonomap::net {
 
@@ -28,7 +29,7 @@ class Server {
  public:
   // `tls` (net/tls_context.h): every connection speaks TLS; null: plain TCP.
   Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metrics& metrics, ingest::IngestService& ingest,
-         std::unique_ptr<boost::asio::ssl::context> tls = nullptr);
+         std::unique_ptr<asio::ssl::context> tls = nullptr);
   ~Server();
   // Binds the listening socket; the port actually bound (for port 0).
   Result<uint16_t> Bind();
@@ -43,11 +44,11 @@ class Server {
   // Declared before io_, so destroyed after it: handlers still pending when
   // the loop stops are destroyed with io_, and the sessions they hold read
   // the shared state in their destructors.
-  std::unique_ptr<boost::asio::ssl::context> tls_;
+  std::unique_ptr<asio::ssl::context> tls_;
   std::unique_ptr<SharedState> shared_;
-  boost::asio::io_context io_;
+  asio::io_context io_;
   std::shared_ptr<Listener> listener_;
-  boost::asio::steady_timer sweeper_;  // closes idle sessions (options.session_idle_timeout_s)
+  asio::steady_timer sweeper_;  // closes idle sessions (options.session_idle_timeout_s)
   void ScheduleSweep();
 };
 

@@ -12,6 +12,11 @@
 #include "server/net/auth.h"
 #include "server/net/connection_limits.h"
 #include "server/net/session_registry.h"
+#include "server/net/aliases.h"
+
+namespace sonomap::live {
+class ViewerHub;
+}  // namespace sonomap::live
 
 namespace sonomap::net {
 
@@ -46,7 +51,6 @@ struct ServerOptions {
 };
 
 class AgentSession;
-class ViewerHub;
 
 struct SharedState {
   const ServerOptions& options;
@@ -55,8 +59,8 @@ struct SharedState {
   api::Metrics& metrics;
   ingest::IngestService& ingest;
   SessionRegistry<AgentSession> agents;
-  boost::asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
-  ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
+  asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
+  live::ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
   LoginSessions logins{options.login_ttl_s};
   SignInThrottle sign_in_throttle;
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};

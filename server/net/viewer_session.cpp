@@ -9,12 +9,6 @@
 
 namespace sonomap::net {
 
-namespace asio = boost::asio;
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
-
 ViewerSession::ViewerSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot)
     : ws_(std::move(stream)), shared_(shared), slot_(std::move(slot)), watchdog_(ws_.get_executor()), close_timer_(ws_.get_executor()) {
   ++shared_.metrics.connections;
@@ -96,14 +90,14 @@ void ViewerSession::SendEvent(std::shared_ptr<const std::string> message, Event 
   });
 }
 
-void ViewerSession::SendPatch(std::shared_ptr<const LayerPatch> patch) {
+void ViewerSession::SendPatch(std::shared_ptr<const live::LayerPatch> patch) {
   asio::post(ws_.get_executor(), [self = shared_from_this(), patch = std::move(patch)]() mutable {
     if (self->closing_) return;
     self->patch_cells_ += patch->indices.size();
     self->patches_.push_back(std::move(patch));
     // What waits is at most about one grid: merged as soon as it would be more.
     if (self->patches_.size() > 1 && self->patch_cells_ > self->patches_.back()->indices.size() * 2 + 4096) {
-      auto merged = std::make_shared<const LayerPatch>(Merge(self->patches_));
+      auto merged = std::make_shared<const live::LayerPatch>(Merge(self->patches_));
       self->patches_.assign(1, merged);
       self->patch_cells_ = merged->indices.size();
       ++self->shared_.metrics.viewer_patches_coalesced;
@@ -122,8 +116,8 @@ void ViewerSession::SendLatest(Latest kind, std::shared_ptr<const std::string> m
   });
 }
 
-LayerPatch ViewerSession::Merge(const std::vector<std::shared_ptr<const LayerPatch>>& patches) {
-  LayerPatch out;
+live::LayerPatch ViewerSession::Merge(const std::vector<std::shared_ptr<const live::LayerPatch>>& patches) {
+  live::LayerPatch out;
   if (patches.empty()) return out;
   out.engine = patches.back()->engine;
   out.layer = patches.back()->layer;
@@ -173,7 +167,7 @@ void ViewerSession::WriteNext() {
     counted_events_ -= events_.front().kind == Event::kOther;
     events_.pop_front();
   } else if (!patches_.empty()) {
-    const LayerPatch merged = patches_.size() == 1 ? *patches_.front() : Merge(patches_);
+    const live::LayerPatch merged = patches_.size() == 1 ? *patches_.front() : Merge(patches_);
     if (patches_.size() > 1) ++shared_.metrics.viewer_patches_coalesced;
     patches_.clear();
     patch_cells_ = 0;

@@ -25,44 +25,45 @@
 
 #include "common/beast/maybe_tls_stream.h"
 #include "server/net/shared_state.h"
-#include "server/net/viewer_hub.h"
+#include "server/live/viewer_hub.h"
+#include "server/net/aliases.h"
 
 namespace sonomap::net {
 
-class ViewerSession : public ViewerSink, public std::enable_shared_from_this<ViewerSession> {
+class ViewerSession : public live::ViewerSink, public std::enable_shared_from_this<ViewerSession> {
  public:
   ViewerSession(MaybeTlsStream stream, SharedState& shared, std::unique_ptr<ConnectionLimits::Slot> slot);
   ~ViewerSession() override;
   // Accepts the upgrade `request` and starts reading.
-  void Run(boost::beast::http::request<boost::beast::http::string_body> request);
+  void Run(beast::http::request<beast::http::string_body> request);
 
   // ViewerSink, from the hub's thread.
   void SendEvent(std::shared_ptr<const std::string> message, Event kind) override;
-  void SendPatch(std::shared_ptr<const LayerPatch> patch) override;
+  void SendPatch(std::shared_ptr<const live::LayerPatch> patch) override;
   void SendLatest(Latest kind, std::shared_ptr<const std::string> message) override;
 
   // Merges patches in order into one (later values win), indices ascending.
-  static LayerPatch Merge(const std::vector<std::shared_ptr<const LayerPatch>>& patches);
+  static live::LayerPatch Merge(const std::vector<std::shared_ptr<const live::LayerPatch>>& patches);
 
  private:
-  void OnAccept(boost::beast::error_code ec);
+  void OnAccept(beast::error_code ec);
   void Read();
-  void OnRead(boost::beast::error_code ec, size_t bytes);
+  void OnRead(beast::error_code ec, size_t bytes);
   void WriteNext();
-  void OnWrite(boost::beast::error_code ec, size_t bytes);
+  void OnWrite(beast::error_code ec, size_t bytes);
   size_t QueuedBytes() const;
   // Says why, then closes: the status goes first when it can, the reason in the close frame anyway.
   void TooSlow(const std::string& why);
-  void CloseWith(boost::beast::websocket::close_code code, const std::string& reason);
+  void CloseWith(beast::websocket::close_code code, const std::string& reason);
   void DrainThenClose(int polls_left);
   void WatchSlowness();
 
-  boost::beast::websocket::stream<MaybeTlsStream> ws_;
+  beast::websocket::stream<MaybeTlsStream> ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
-  boost::beast::flat_buffer buffer_;
-  boost::asio::steady_timer watchdog_, close_timer_;
-  boost::beast::websocket::close_code close_code_ = boost::beast::websocket::close_code::normal;
+  beast::flat_buffer buffer_;
+  asio::steady_timer watchdog_, close_timer_;
+  beast::websocket::close_code close_code_ = beast::websocket::close_code::normal;
   std::string close_reason_;
 
   // On the strand.
@@ -78,7 +79,7 @@ class ViewerSession : public ViewerSink, public std::enable_shared_from_this<Vie
   void Push(std::shared_ptr<const std::string> message, Event kind);
   std::deque<Queued> events_;
   size_t counted_events_ = 0;  // of kind kOther
-  std::vector<std::shared_ptr<const LayerPatch>> patches_;
+  std::vector<std::shared_ptr<const live::LayerPatch>> patches_;
   size_t patch_cells_ = 0;
   std::shared_ptr<const std::string> sources_, robots_;
   std::shared_ptr<const std::string> writing_;  // the message being written; null when idle

@@ -61,12 +61,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto reader = sonomap::io::RecordingReader::Open(work.string());
   if (!reader.ok()) return 0;
   std::vector<float> audio(256 * (*reader)->channels());
-  while ((*reader)->ReadAudio(audio.data(), 256) > 0) {
+  // Every read either gives data, ends, or returns an error: never a crash.
+  while (true) {
+    auto got = (*reader)->ReadAudio(audio.data(), 256);
+    if (!got.ok() || *got == 0) break;
   }
   std::vector<float> ranges;
   sonomap::Time time;
   for (size_t laser = 0; laser < (*reader)->setup().lasers.size(); ++laser)
-    while ((*reader)->ReadLaser(laser, time, ranges)) {
+    while (true) {
+      auto more = (*reader)->ReadLaser(laser, time, ranges);
+      if (!more.ok() || !*more) break;
     }
   return 0;
 }

@@ -1,4 +1,4 @@
-#include "server/net/viewer_hub.h"
+#include "server/live/viewer_hub.h"
 
 #include <algorithm>
 #include <bit>
@@ -9,7 +9,7 @@
 #include "server/storage/repository.h"
 #include "sonomap/v1/viewer.pb.h"
 
-namespace sonomap::net {
+namespace sonomap::live {
 
 namespace {
 
@@ -450,4 +450,4 @@ void ViewerHub::Flush() {
   stats_.viewers = viewers_.size();
 }
 
-}  // namespace sonomap::net
+}  // namespace sonomap::live

@@ -34,7 +34,7 @@
 #include "server/ingest/map_feed.h"
 #include "server/storage/database.h"
 
-namespace sonomap::net {
+namespace sonomap::live {
 
 // The changed cells of one layer, shared by every viewer of it.
 struct LayerPatch {
@@ -170,4 +170,4 @@ class ViewerHub {
   std::thread thread_;
 };
 
-}  // namespace sonomap::net
+}  // namespace sonomap::live
