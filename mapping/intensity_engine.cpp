@@ -1,3 +1,7 @@
+// Paper 1's intensity engine in one file (about 800 lines): the cells'
+// per-sector Kalman filters, the marking of each frame's rays, the source
+// extraction and the stored cell format all read the same cell layout and
+// parameters, and split apart each part would need the engine's private state.
 #include "mapping/intensity_engine.h"
 
 #include <algorithm>

@@ -1,3 +1,6 @@
+// Paper 2's three-layer ray tracing and the conventional ray tracing it is
+// compared with, in one file (about 600 lines): one class with two modes,
+// over the same rays, cones and clusters.
 #include "mapping/raytrace_engine.h"
 
 #include <algorithm>

@@ -1,3 +1,6 @@
+// The recording format's writer and reader in one file (about 600 lines):
+// they must agree on every file of the format (robot_agent/README.md,
+// "Recording format"), and the reader's checks name what the writer wrote.
 #include "robot_agent/io/recording.h"
 
 #include <algorithm>

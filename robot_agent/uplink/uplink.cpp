@@ -1,3 +1,6 @@
+// The uplink in one file (about 500 lines): the Beast connection and the
+// store-and-forward state that owns it run on one thread, and the
+// connection reports to that state alone.
 #include "robot_agent/uplink/uplink.h"
 
 #include <boost/asio/connect.hpp>

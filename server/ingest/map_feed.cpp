@@ -1,3 +1,7 @@
+// The mapping feed in one file (about 700 lines): the dispatcher and the
+// site lanes share one mutex and the lanes' state, and the order of a lane's
+// steps (apply, store, answer the waiters, rebuild) is the feed's contract
+// (map_feed.h), which reads best in one place.
 #include "server/ingest/map_feed.h"
 
 #include "common/log.h"
