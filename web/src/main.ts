@@ -7,13 +7,13 @@
 import "leaflet/dist/leaflet.css";
 import "./style.css";
 import * as L from "leaflet";
-import { interpolateViridis } from "d3-scale-chromatic";
 import { api, HttpError, type RestSource, type Session, type Change } from "./api.js";
 import { canvasOverlay } from "./canvasOverlay.js";
 import { LiveChannel, type ChannelState } from "./channel.js";
 import { formatAngle, formatLevel, formatTime, formatValue, markerSize, deg } from "./format.js";
 import { LayerModel, paintOccupancy, type ColourScale } from "./layerModel.js";
-import { roseSvg, type RoseSector } from "./rose.js";
+import { roseSvg } from "./rose.js";
+import { colour, fromLive, fromRest, kindColour, sectorColourOn, type Shown } from "./shown.js";
 import type { RobotPose, Snapshot, ViewerMessage, ViewerSource } from "./gen/sonomap/v1/viewer_pb.js";
 
 // What the browser tests read: how the live view is doing.
@@ -38,15 +38,6 @@ const layerSelect = $<HTMLSelectElement>("layer");
 const connection = $<HTMLSpanElement>("connection");
 const statusLine = $<HTMLSpanElement>("status");
 
-// ---- colour -------------------------------------------------------------
-
-function rgbOf(css: string): [number, number, number] {
-  const hex = /^#([0-9a-f]{2})([0-9a-f]{2})([0-9a-f]{2})$/i.exec(css);
-  if (hex) return [parseInt(hex[1], 16), parseInt(hex[2], 16), parseInt(hex[3], 16)];
-  const m = /rgb\((\d+),\s*(\d+),\s*(\d+)\)/.exec(css);
-  return m ? [Number(m[1]), Number(m[2]), Number(m[3])] : [0, 0, 0];
-}
-const colour = (t: number) => rgbOf(interpolateViridis(t));
 
 // ---- the map ------------------------------------------------------------
 
@@ -310,51 +301,8 @@ function drawLegend(scale: ColourScale | null): void {
 
 // ---- sources ------------------------------------------------------------
 
-interface Shown {
-  x: number;
-  y: number;
-  levelDb?: number;
-  directionRad?: number;
-  probability?: number;
-  onWall?: boolean;
-  sectors: RoseSector[];
-  label: string; // a change's kind, in the changes view
-  // The fused answer's.
-  confidence?: number;
-  uncertaintyM?: number;
-  placement?: string;
-  engines?: string[];
-}
+const sectorColour = (levelDb: number) => sectorColourOn(currentScale, levelDb);
 
-function fromLive(s: ViewerSource): Shown {
-  return {
-    x: s.x,
-    y: s.y,
-    levelDb: s.levelDb,
-    directionRad: s.directionRad,
-    probability: s.probability,
-    onWall: s.onWall,
-    sectors: s.sectors.map((q) => ({ fromRad: q.fromRad, toRad: q.toRad, levelDb: q.levelDb, count: q.count })),
-    label: "",
-  };
-}
-function fromRest(s: RestSource, label = ""): Shown {
-  const rad = (d: number) => (d * Math.PI) / 180;
-  return {
-    x: s.x,
-    y: s.y,
-    levelDb: s.level_db ?? undefined,
-    directionRad: s.direction_deg == null ? undefined : rad(s.direction_deg),
-    probability: s.probability,
-    onWall: s.on_wall,
-    sectors: (s.sectors ?? []).map((q) => ({ fromRad: rad(q.from_deg), toRad: rad(q.to_deg), levelDb: q.level_db ?? NaN, count: q.count })),
-    label,
-    confidence: s.engines ? s.confidence : undefined,
-    uncertaintyM: s.uncertainty_m,
-    placement: s.placement,
-    engines: s.engines,
-  };
-}
 
 function shownSources(): Shown[] {
   if (mode.kind === "live") return sourceChoice === "fused" ? fusedLive.map((s) => fromRest(s)) : liveSources.map(fromLive);
@@ -362,22 +310,7 @@ function shownSources(): Shown[] {
   return mode.changes.filter((c) => c.to || c.from).map((c) => fromRest((c.to ?? c.from)!, c.kind));
 }
 
-function sectorColour(levelDb: number): string {
-  if (!currentScale || currentScale.unit === "probability") return "#e53935";
-  const t = Math.min(1, Math.max(0, (levelDb - currentScale.min) / (currentScale.max - currentScale.min)));
-  const [r, g, b] = colour(t);
-  return `rgb(${r},${g},${b})`;
-}
 
-const kindColour: Record<string, string> = {
-  appeared: "#2e7d32",
-  disappeared: "#c62828",
-  moved: "#ef6c00",
-  level_changed: "#6a1b9a",
-  unchanged: "#455a64",
-  unobserved: "#9e9e9e",
-  uncertain: "#bdbdbd",
-};
 
 function sourceIcon(s: Shown, isSelected: boolean, loudestDb: number | undefined): L.DivIcon {
   const size = markerSize(s.levelDb, s.probability, loudestDb);
