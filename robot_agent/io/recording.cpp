@@ -579,17 +579,17 @@ Result<size_t> RecordingReader::ReadAudio(float* out, size_t frames) {
 Result<bool> RecordingReader::ReadLaser(size_t laser, Time& time, std::vector<float>& ranges) {
   // Rows were validated on Open: one that no longer parses, or a file that
   // ends before the sweeps counted then, was changed since.
-  const std::string file = LaserFile(setup_.lasers[laser].name);
+  const auto file = [&] { return LaserFile(setup_.lasers[laser].name); };
   size_t& row = laser_rows_read_.at(laser);
   if (!ReadLine(laser_files_.at(laser), line_)) {
     if (row < laser_counts_[laser])
-      return Status::Error(file + ": ends after " + std::to_string(row) + " of its " + std::to_string(laser_counts_[laser]) +
+      return Status::Error(file() + ": ends after " + std::to_string(row) + " of its " + std::to_string(laser_counts_[laser]) +
                            " sweeps: changed or cut short since it was checked");
     return false;
   }
   ++row;
   const auto changed = [&] {
-    return Status::Error(file + ": line " + std::to_string(row + 1) + ": no longer a row of t and " +
+    return Status::Error(file() + ": line " + std::to_string(row + 1) + ": no longer a row of t and " +
                          std::to_string(setup_.lasers[laser].rays) + " ranges: changed since it was checked");
   };
   const auto comma = line_.find(',');

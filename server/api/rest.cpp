@@ -7,10 +7,9 @@
 #include "common/names.h"
 #include "common/version.h"
 #include "mapping/engines.h"
+#include "server/api/rest_util.h"
 
 extern const char* const kOpenApiJson;
-
-#include "server/api/rest_util.h"
 
 namespace sonomap::api {
 
@@ -122,6 +121,5 @@ RestResponse RestApi::OpenApi(const RestRequest&, const Captures&, const Query&)
 RestResponse RestApi::Prometheus(const RestRequest&, const Captures&, const Query&) {
   return {200, "text/plain; version=0.0.4", metrics_.Prometheus(), ""};
 }
-
 
 }  // namespace sonomap::api

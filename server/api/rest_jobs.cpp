@@ -7,7 +7,6 @@
 #include "common/map_io.h"
 #include "mapping/engines.h"
 #include "server/api/zip.h"
-
 #include "server/api/rest_util.h"
 
 namespace sonomap::api {
@@ -81,6 +80,5 @@ RestResponse RestApi::GetJob(const RestRequest&, const Captures& captures, const
   return Json(200, json::object{{"id", j.id}, {"kind", "rebuild"}, {"site", j.site}, {"state", j.state},
                                 {"progress", j.progress}, {"message", j.message}});
 }
-
 
 }  // namespace sonomap::api

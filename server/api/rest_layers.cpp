@@ -10,7 +10,6 @@
 #include "mapping/engines.h"
 #include "mapping/layer_render.h"
 #include "proto/sonomap/v1/map.pb.h"
-
 #include "server/api/rest_util.h"
 
 namespace sonomap::api {
@@ -219,6 +218,5 @@ RestResponse RestApi::Rays(const RestRequest&, const Captures& captures, const Q
                                 {"counts", std::move(counts)},
                                 {"rays", std::move(rays)}});
 }
-
 
 }  // namespace sonomap::api

@@ -4,7 +4,6 @@
 #include <mutex>
 
 #include "common/names.h"
-
 #include "server/api/rest_util.h"
 
 namespace sonomap::api {
@@ -61,7 +60,6 @@ RestResponse RestApi::GetSession(const RestRequest&, const Captures& captures, c
   return Json(200, SessionJson(**session, true));
 }
 
-
 std::optional<RestResponse> RestApi::CheckEndedSession(storage::Repository& repo, const storage::SiteRecord& site,
                                                        const std::string& field, int64_t id) {
   auto record = repo.GetSession(id);
@@ -72,6 +70,5 @@ std::optional<RestResponse> RestApi::CheckEndedSession(storage::Repository& repo
     return Error(409, field + ": session " + std::to_string(id) + " has not ended: its sources are taken at its end");
   return std::nullopt;
 }
-
 
 }  // namespace sonomap::api

@@ -1,4 +1,5 @@
-// Sources (each engine's and the fused answer, as JSON and GeoJSON) and the changes between two sessions.
+// Sources (each engine's and the fused answer, as JSON and GeoJSON) and the
+// changes between two sessions.
 #include "server/api/rest.h"
 
 #include <algorithm>
@@ -10,7 +11,6 @@
 #include "mapping/map_source_json.h"
 #include "mapping/source_changes.h"
 #include "mapping/source_fusion.h"
-
 #include "server/api/rest_util.h"
 
 namespace sonomap::api {
@@ -177,6 +177,5 @@ RestResponse RestApi::Changes(const RestRequest&, const Captures& captures, cons
                                                thresholds);
   return Json(200, mapping::ChangesJson(site.name, method, *ids[0], *ids[1], thresholds, block * site.resolution, changes));
 }
-
 
 }  // namespace sonomap::api
