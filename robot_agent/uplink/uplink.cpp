@@ -23,6 +23,7 @@
 
 #include "common/beast/maybe_tls_stream.h"
 #include "common/beast/tls_context.h"
+#include "common/beast/write_queue.h"
 #include "wire/sensor_conversions.h"
 
 namespace sonomap::uplink {
@@ -96,10 +97,10 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
   void Send(std::string bytes) {
     if (closed_) return;
-    outbox_.push_back(std::move(bytes));
-    if (connected_ && !writing_) WriteFront();
+    outbox_.Push(std::move(bytes));
+    if (connected_ && outbox_.StartWrite()) WriteFront();
   }
-  bool idle() const { return outbox_.empty() && !writing_; }
+  bool idle() const { return outbox_.idle(); }
   // Ends the connection; nothing of it reaches the owner afterwards.
   void Close() {
     if (closed_) return;
@@ -192,7 +193,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     connected_ = true;
     owner_.OnConnected(*this);
     if (!closed_) Read();
-    if (!closed_ && !outbox_.empty() && !writing_) WriteFront();
+    if (!closed_ && outbox_.StartWrite()) WriteFront();
   }
   void Read() { ws_.async_read(in_, beast::bind_front_handler(&Connection::OnRead, shared_from_this())); }
   void OnRead(beast::error_code ec, size_t) {
@@ -206,15 +207,16 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (!closed_) Read();
   }
   void WriteFront() {
-    writing_ = true;
     ws_.async_write(asio::buffer(outbox_.front()), beast::bind_front_handler(&Connection::OnWrite, shared_from_this()));
   }
   void OnWrite(beast::error_code ec, size_t) {
-    writing_ = false;
-    if (closed_) return;
-    if (ec) return Lost(ec.message());
-    outbox_.pop_front();
-    if (!outbox_.empty()) return WriteFront();
+    if (closed_ || ec) {
+      outbox_.Abandon();  // what was not written is resent from the spool
+      if (closed_) return;
+      return Lost(ec.message());
+    }
+    outbox_.Written();
+    if (outbox_.StartWrite()) return WriteFront();
     owner_.OnWritten(*this);
   }
   void Lost(const std::string& reason) {
@@ -230,8 +232,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
   websocket::response_type upgrade_response_;
   Owner& owner_;
   beast::flat_buffer in_;
-  std::deque<std::string> outbox_;
-  bool connected_ = false, writing_ = false, closed_ = false;
+  net::WriteQueue<std::string> outbox_;
+  bool connected_ = false, closed_ = false;
 };
 
 class Uplink::Impl : public Connection::Owner {

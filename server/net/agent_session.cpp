@@ -339,8 +339,8 @@ void AgentSession::Enqueue(std::shared_ptr<const std::string> message) {
     ++shared_.metrics.slow_agents_dropped;
     return Cut();
   }
-  queue_.push_back(std::move(message));
-  if (queue_.size() == 1) WriteFront();
+  queue_.Push(std::move(message));
+  if (queue_.StartWrite()) WriteFront();
 }
 
 void AgentSession::WriteFront() {
@@ -354,16 +354,16 @@ void AgentSession::WriteFront() {
 }
 
 void AgentSession::OnWrite(beast::error_code ec, size_t) {
-  if (ec) return;
-  queue_.pop_front();
-  if (!queue_.empty()) return WriteFront();
+  if (ec) return;  // the connection is gone: nothing more is written (the write stays in flight)
+  queue_.Written();
+  if (queue_.StartWrite()) return WriteFront();
   if (close_after_writes_) CloseIfDrained(close_code_, close_reason_);
 }
 
 void AgentSession::CloseIfDrained(websocket::close_code code, const std::string& reason) {
   close_code_ = code;
   close_reason_ = reason;
-  if (!queue_.empty() || closing_) return;
+  if (!queue_.idle() || closing_) return;
   closing_ = true;
   ws_.async_close(websocket::close_reason(code, reason), [self = shared_from_this()](beast::error_code) {});
 }

@@ -20,6 +20,7 @@
 #include <string>
 
 #include "common/beast/maybe_tls_stream.h"
+#include "common/beast/write_queue.h"
 #include "server/net/shared_state.h"
 #include "server/net/aliases.h"
 
@@ -82,7 +83,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   std::atomic<int64_t> session_id_{0};  // once open; read by other sessions' Supersede
   beast::flat_buffer buffer_;
   size_t charged_ = 0;  // of shared_.message_memory, for the message being read
-  std::deque<std::shared_ptr<const std::string>> queue_;
+  WriteQueue<std::shared_ptr<const std::string>> queue_;  // null: the Ack, filled in when written
   State state_ = State::kAwaitHello;
   ingest::OpenedSession session_;
   int64_t highest_seq_ = 0, acked_ = 0;

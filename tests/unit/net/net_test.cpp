@@ -6,6 +6,7 @@
 #include <fstream>
 #include <thread>
 
+#include "common/beast/write_queue.h"
 #include "server/net/auth.h"
 #include "server/net/session_registry.h"
 #include "server/net/static_files.h"
@@ -29,6 +30,35 @@ class AuthTest : public ::testing::Test {
   }
   std::filesystem::path dir_;
 };
+
+
+// One write in flight, in order; a connection still being set up (the
+// caller not starting) holds what is pushed; a failed write stops writing.
+TEST(WriteQueueTest, OneWriteInFlightInOrder) {
+  WriteQueue<std::string> q;
+  EXPECT_TRUE(q.idle());
+  EXPECT_FALSE(q.StartWrite());  // nothing waits
+  q.Push("a");
+  q.Push("b");
+  EXPECT_EQ(q.size(), 2u);
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "a");
+  q.Push("c");
+  EXPECT_FALSE(q.StartWrite());  // "a" is in flight
+  q.Written();
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "b");
+  q.Abandon();  // the write failed
+  EXPECT_FALSE(q.writing());
+  EXPECT_EQ(q.size(), 2u);  // b and c stay
+  ASSERT_TRUE(q.StartWrite());
+  q.Written();
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "c");
+  EXPECT_FALSE(q.idle());
+  q.Written();
+  EXPECT_TRUE(q.idle());
+}
 
 TEST_F(AuthTest, RolesRobotsAndComments) {
   auto auth = Load("# robots\n"
