@@ -134,18 +134,18 @@ class RestApi {
   std::optional<RestResponse> CheckEndedSession(storage::Repository& repo, const storage::SiteRecord& site,
                                                 const std::string& field, int64_t id);
   // The sources a query asks for (live, or at a session's end), filtered;
-  // `sessions` gets each one's (first, last) session (0: none). A response
-  // with a status other than 200 is the one to give instead.
-  RestResponse CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
-                              std::vector<mapping::MapSource>& out, std::vector<std::pair<int64_t, int64_t>>& sessions);
+  // `sessions` gets each one's (first, last) session (0: none). Nothing, or
+  // the response to give instead.
+  std::optional<RestResponse> CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
+                                             std::vector<mapping::MapSource>& out,
+                                             std::vector<std::pair<int64_t, int64_t>>& sessions);
   // The sources of a sources or sources.geojson request as REST's JSON
-  // objects, or the response to give instead (status other than 200).
-  RestResponse SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
-                             std::vector<boost::json::object>& out);
-  // The engine's layer, or the response to give instead.
-  RestResponse ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
-                         mapping::LayerGrid& out,
-                         std::string& resolved);
+  // objects in `out`; nothing, or the response to give instead.
+  std::optional<RestResponse> SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
+                                            std::vector<boost::json::object>& out);
+  // The engine's layer in `out`; nothing, or the response to give instead.
+  std::optional<RestResponse> ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
+                                        mapping::LayerGrid& out, std::string& resolved);
 
   std::function<std::string()> storage_check_;
   size_t max_layer_cells_ = kMaxLayerCells;

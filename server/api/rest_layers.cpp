@@ -14,8 +14,9 @@
 
 namespace sonomap::api {
 
-RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine, const std::string& sector,
-                                mapping::LayerGrid& out, std::string& resolved) {
+std::optional<RestResponse> RestApi::ReadLayer(const storage::SiteRecord& site, const std::string& engine,
+                                               const std::string& sector, mapping::LayerGrid& out,
+                                               std::string& resolved) {
   if (!IsEngine(engine)) return Error(404, "no layer \"" + engine + "\" (layers: " + mapping::EngineNameList() + ")");
   if (!maps_.query) return Error(404, "this server keeps no maps");
   // The feed thread fills it; a late answer lands in the shared holder.
@@ -41,7 +42,7 @@ RestResponse RestApi::ReadLayer(const storage::SiteRecord& site, const std::stri
   if (!holder->layer->ok()) return Error(400, holder->layer->message());
   out = std::move(*holder->layer).value();
   resolved = holder->name;
-  return {200, "", "", ""};
+  return std::nullopt;
 }
 
 RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captures, const Query& query) {
@@ -76,9 +77,8 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
     return Error(400, "format: expected json or protobuf, got \"" + format + "\"");
   std::string sector;
   mapping::LayerGrid layer;
-  if (auto r = ReadLayer(site, captures.at("layer"), query.count("sector") ? query.at("sector") : "", layer, sector);
-      r.status != 200)
-    return r;
+  if (auto refused = ReadLayer(site, captures.at("layer"), query.count("sector") ? query.at("sector") : "", layer, sector))
+    return *refused;
   std::vector<float> part;
   if (width == site.width && height == site.height) {
     part = std::move(layer.values);
@@ -131,8 +131,8 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
     return Error(400, "rays: expected none, accepted, rejected or all, got \"" + rays_shown + "\"");
   std::string sector;
   mapping::LayerGrid layer;
-  if (auto r = ReadLayer(site, engine, query.count("sector") ? query.at("sector") : "", layer, sector); r.status != 200)
-    return r;
+  if (auto refused = ReadLayer(site, engine, query.count("sector") ? query.at("sector") : "", layer, sector))
+    return *refused;
   std::optional<OccupancyGrid> grid;
   std::string last_session;
   {

@@ -15,9 +15,9 @@
 
 namespace sonomap::api {
 
-RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Query& query, std::string& method,
-                                     std::vector<mapping::MapSource>& out,
-                                     std::vector<std::pair<int64_t, int64_t>>& sessions) {
+std::optional<RestResponse> RestApi::CollectSources(const storage::SiteRecord& site, const Query& query,
+                                                    std::string& method, std::vector<mapping::MapSource>& out,
+                                                    std::vector<std::pair<int64_t, int64_t>>& sessions) {
   method = MethodOf(query);
   if (!IsMethod(method)) return Error(400, "method: expected one of " + MethodList() + ", got \"" + method + "\"");
   double min_level = -std::numeric_limits<double>::infinity();
@@ -69,11 +69,11 @@ RestResponse RestApi::CollectSources(const storage::SiteRecord& site, const Quer
     out.push_back(s);
     sessions.push_back(mapping::SessionsThatHeard(s, snapshots, up_to));
   }
-  return {200, "", "", ""};
+  return std::nullopt;
 }
 
-RestResponse RestApi::SourceObjects(const Captures& captures, const Query& query, std::string& site_name,
-                                    std::vector<boost::json::object>& out) {
+std::optional<RestResponse> RestApi::SourceObjects(const Captures& captures, const Query& query,
+                                                   std::string& site_name, std::vector<boost::json::object>& out) {
   if (auto bad = UnknownKey(query, {"method", "session", "min_level_db", "bbox", "min_confidence"})) return Error(400, *bad);
   auto found = FindSite(captures.at("site"));
   if (!found.site) return found.error;
@@ -81,22 +81,22 @@ RestResponse RestApi::SourceObjects(const Captures& captures, const Query& query
   std::string method;
   std::vector<mapping::MapSource> sources;
   std::vector<std::pair<int64_t, int64_t>> sessions;
-  if (auto r = CollectSources(*found.site, query, method, sources, sessions); r.status != 200) return r;
+  if (auto refused = CollectSources(*found.site, query, method, sources, sessions)) return refused;
   for (size_t i = 0; i < sources.size(); ++i) out.push_back(mapping::ListedSourceJson(sources[i], method, static_cast<int>(i + 1), sessions[i]));
-  return {200, "", "", ""};
+  return std::nullopt;
 }
 
 RestResponse RestApi::Sources(const RestRequest&, const Captures& captures, const Query& query) {
   std::string site;
   std::vector<json::object> sources;
-  if (auto r = SourceObjects(captures, query, site, sources); r.status != 200) return r;
+  if (auto refused = SourceObjects(captures, query, site, sources)) return *refused;
   return Json(200, json::array(sources.begin(), sources.end()));
 }
 
 RestResponse RestApi::SourcesGeoJson(const RestRequest&, const Captures& captures, const Query& query) {
   std::string site;
   std::vector<json::object> sources;
-  if (auto r = SourceObjects(captures, query, site, sources); r.status != 200) return r;
+  if (auto refused = SourceObjects(captures, query, site, sources)) return *refused;
   json::array features;
   for (json::object& properties : sources) {
     const json::array coordinates{properties.at("x"), properties.at("y")};
