@@ -78,10 +78,12 @@ if(SONOMAP_PYTHON3)
     add_test(NAME accuracy.generated
              COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/generated.py --build ${PROJECT_BINARY_DIR}
                      --worlds 8 --jobs 1 --out ${PROJECT_BINARY_DIR}/report-generated)
-    # About 100-150 s each on an idle 2-core machine; a CI run has taken five
-    # to six times that, beside another build.
-    set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars accuracy.generated
+    # About 100-230 s each on an idle 2-core machine; a CI run has taken five
+    # to six times that, beside another build. The generated worlds' sessions
+    # are of random length: 175-490 s here for 8 of them.
+    set_tests_properties(accuracy.sessions accuracy.intensity_bars accuracy.raytrace_bars
                          PROPERTIES LABELS integration TIMEOUT 1500)
+    set_tests_properties(accuracy.generated PROPERTIES LABELS integration TIMEOUT 2400)
   endif()
 endif()
 
