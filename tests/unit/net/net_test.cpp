@@ -31,35 +31,6 @@ class AuthTest : public ::testing::Test {
   std::filesystem::path dir_;
 };
 
-
-// One write in flight, in order; a connection still being set up (the
-// caller not starting) holds what is pushed; a failed write stops writing.
-TEST(WriteQueueTest, OneWriteInFlightInOrder) {
-  WriteQueue<std::string> q;
-  EXPECT_TRUE(q.idle());
-  EXPECT_FALSE(q.StartWrite());  // nothing waits
-  q.Push("a");
-  q.Push("b");
-  EXPECT_EQ(q.size(), 2u);
-  ASSERT_TRUE(q.StartWrite());
-  EXPECT_EQ(q.front(), "a");
-  q.Push("c");
-  EXPECT_FALSE(q.StartWrite());  // "a" is in flight
-  q.Written();
-  ASSERT_TRUE(q.StartWrite());
-  EXPECT_EQ(q.front(), "b");
-  q.Abandon();  // the write failed
-  EXPECT_FALSE(q.writing());
-  EXPECT_EQ(q.size(), 2u);  // b and c stay
-  ASSERT_TRUE(q.StartWrite());
-  q.Written();
-  ASSERT_TRUE(q.StartWrite());
-  EXPECT_EQ(q.front(), "c");
-  EXPECT_FALSE(q.idle());
-  q.Written();
-  EXPECT_TRUE(q.idle());
-}
-
 TEST_F(AuthTest, RolesRobotsAndComments) {
   auto auth = Load("# robots\n"
                    "3f9a1c0e7b2d4a6f agent robot-7   # may only speak for robot-7\n"
@@ -217,6 +188,34 @@ TEST(StaticFilesTest, NothingOutsideTheRootIsReachable) {
   EXPECT_EQ(ResolveStaticTarget(root, "//sub").path, "/sub/");
   EXPECT_EQ(ResolveStaticTarget(root, "///sub").path, "/sub/");
   fs::remove_all(base);
+}
+
+// One write in flight, in order; a connection still being set up (the
+// caller not starting) holds what is pushed; a failed write stops writing.
+TEST(WriteQueueTest, OneWriteInFlightInOrder) {
+  WriteQueue<std::string> q;
+  EXPECT_TRUE(q.idle());
+  EXPECT_FALSE(q.StartWrite());  // nothing waits
+  q.Push("a");
+  q.Push("b");
+  EXPECT_EQ(q.size(), 2u);
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "a");
+  q.Push("c");
+  EXPECT_FALSE(q.StartWrite());  // "a" is in flight
+  q.Written();
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "b");
+  q.Abandon();  // the write failed
+  EXPECT_FALSE(q.writing());
+  EXPECT_EQ(q.size(), 2u);  // b and c stay
+  ASSERT_TRUE(q.StartWrite());
+  q.Written();
+  ASSERT_TRUE(q.StartWrite());
+  EXPECT_EQ(q.front(), "c");
+  EXPECT_FALSE(q.idle());
+  q.Written();
+  EXPECT_TRUE(q.idle());
 }
 
 }  // namespace
