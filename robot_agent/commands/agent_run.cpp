@@ -21,6 +21,7 @@
 #include "robot_agent/uplink/uplink.h"
 
 namespace sonomap::agent {
+
 namespace fs = std::filesystem;
 
 namespace {

@@ -12,6 +12,7 @@
 #include "robot_agent/progress.h"
 
 namespace sonomap::agent {
+
 int RunDoa(const CliArgs& args) {
   const auto dir = args.Get("recording");
   if (!dir) return Usage("doa", "--recording DIR is required (see --help)");

@@ -10,6 +10,7 @@
 #include "wire/sensor_conversions.h"
 
 namespace sonomap::agent {
+
 int RunFrames(const CliArgs& args) {
   std::optional<std::string> path = args.Get("file");
   if (!path && !args.positional().empty()) path = args.positional()[0];

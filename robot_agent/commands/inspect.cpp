@@ -8,6 +8,7 @@
 #include "robot_agent/progress.h"
 
 namespace sonomap::agent {
+
 int RunInspect(const CliArgs& args) {
   const auto dir = args.Get("recording");
   if (!dir) return Usage("inspect", "--recording DIR is required (see --help)");

@@ -10,6 +10,7 @@
 #include "robot_agent/sim/world.h"
 
 namespace sonomap::agent {
+
 namespace fs = std::filesystem;
 
 int RunMap(const CliArgs& args) {

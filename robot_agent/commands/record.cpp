@@ -12,6 +12,7 @@
 #include "robot_agent/sim/simulated_source.h"
 
 namespace sonomap::agent {
+
 namespace fs = std::filesystem;
 
 namespace {

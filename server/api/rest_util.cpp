@@ -14,7 +14,6 @@ namespace sonomap::api {
 RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n", ""}; }
 RestResponse Error(int status, const std::string& message) { return Json(status, json::object{{"error", message}}); }
 
-// RFC 3339, UTC, milliseconds (rounded down, also before 1970).
 std::string Rfc3339(int64_t unix_ns) {
   int64_t seconds = unix_ns / 1'000'000'000, rest_ns = unix_ns % 1'000'000'000;
   if (rest_ns < 0) {
@@ -55,10 +54,6 @@ json::object SessionJson(const storage::SessionRecord& s, bool detail) {
   return o;
 }
 
-// RFC 3986 percent-decoding of one path segment or query component into
-// `out`; false on a malformed escape ("%", "%4", "%G1") or one that decodes
-// to a control character. In a query '+' is a space, as HTML forms and
-// URLSearchParams write it (application/x-www-form-urlencoded).
 bool PercentDecode(std::string_view text, bool plus_is_space, std::string& out) {
   out.clear();
   const auto hex = [](char c) {
@@ -85,8 +80,6 @@ bool PercentDecode(std::string_view text, bool plus_is_space, std::string& out) 
   return true;
 }
 
-// Splits "/a/b/c?q" into {"a", "b", "c"}, each segment percent-decoded
-// (an escaped "/" stays inside its segment); nullopt on a bad escape.
 std::optional<std::vector<std::string>> Segments(const std::string& target) {
   std::vector<std::string> out;
   const std::string path = target.substr(0, target.find('?'));
@@ -104,9 +97,6 @@ std::optional<std::vector<std::string>> Segments(const std::string& target) {
   return out;
 }
 
-// "a=1&b=2" of a target's query, keys and values percent-decoded; `twice`
-// gets a key given twice (which of the two would count is a guess: the
-// request is refused), `bad` a pair with a malformed escape.
 std::map<std::string, std::string> ParseQuery(const std::string& target, std::string& twice, std::string& bad) {
   std::map<std::string, std::string> out;
   const auto q = target.find('?');
@@ -138,7 +128,6 @@ bool ParseNumber(const std::string& text, double& out) {
 }
 
 
-// A positive integer id, strictly.
 std::optional<int64_t> ParseId(const std::string& text) {
   int64_t id = 0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), id);
@@ -146,7 +135,6 @@ std::optional<int64_t> ParseId(const std::string& text) {
   return id;
 }
 
-// bbox=x0,y0,x1,y1 (site metres) into `box`; everywhere when absent.
 bool ParseBbox(const std::map<std::string, std::string>& query, std::array<double, 4>& box) {
   box = {-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
          std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
@@ -164,7 +152,6 @@ std::string BboxError(const std::map<std::string, std::string>& query) {
   return "bbox: expected x0,y0,x1,y1 with x0 <= x1 and y0 <= y1, got \"" + query.at("bbox") + "\"";
 }
 
-// Refuses a query key outside `allowed` (named in the message).
 std::optional<std::string> UnknownKey(const std::map<std::string, std::string>& query, std::initializer_list<const char*> allowed) {
   for (const auto& [key, value] : query) {
     bool ok = false;
@@ -178,8 +165,6 @@ std::optional<std::string> UnknownKey(const std::map<std::string, std::string>& 
   return std::nullopt;
 }
 
-// Matches a path against a route pattern; "{name}" takes one segment,
-// "{name}.png" one segment ending in .png (without it).
 bool Match(const std::vector<std::string>& path, const char* pattern, std::map<std::string, std::string>& captures) {
   const auto want = *Segments(pattern);  // patterns hold no escapes
   if (want.size() != path.size()) return false;
@@ -204,8 +189,6 @@ bool Match(const std::vector<std::string>& path, const char* pattern, std::map<s
   return true;
 }
 
-// The query's method (an engine, or the engines' answers fused), fused
-// when none: the site's one answer (mapping/source_fusion.h).
 std::string MethodOf(const std::map<std::string, std::string>& query) {
   const auto it = query.find("method");
   return it == query.end() ? mapping::kFusedMethod : it->second;
@@ -215,8 +198,6 @@ bool IsEngine(const std::string& name) { return mapping::FindEngine(name) != nul
 bool IsMethod(const std::string& name) { return name == mapping::kFusedMethod || IsEngine(name); }
 std::string MethodList() { return std::string(mapping::kFusedMethod) + ", " + mapping::EngineNameList(); }
 
-// `min_confidence` of /sources and /changes, by default the method's
-// (mapping::DefaultMinConfidence).
 std::optional<std::string> ParseMinConfidence(const std::map<std::string, std::string>& query, const std::string& method,
                                               double& min_confidence) {
   min_confidence = mapping::DefaultMinConfidence(method);

@@ -30,15 +30,17 @@ std::string Rfc3339(int64_t unix_ns);
 json::object SiteJson(const storage::SiteRecord& s);
 json::object SessionJson(const storage::SessionRecord& s, bool detail);
 
-// Percent-decodes `text` into `out`; false on a malformed escape ("%",
-// "%4", "%G1") or one that decodes to a control character. In a query '+'
-// is a space (application/x-www-form-urlencoded).
+// RFC 3986 percent-decoding of one path segment or query component into
+// `out`; false on a malformed escape ("%", "%4", "%G1") or one that decodes
+// to a control character. In a query '+' is a space, as HTML forms and
+// URLSearchParams write it (application/x-www-form-urlencoded).
 bool PercentDecode(std::string_view text, bool plus_is_space, std::string& out);
 // Splits "/a/b/c?q" into {"a", "b", "c"}, each segment percent-decoded
 // (an escaped "/" stays inside its segment); nullopt on a bad escape.
 std::optional<std::vector<std::string>> Segments(const std::string& target);
 // "a=1&b=2" of a target's query, keys and values percent-decoded; `twice`
-// gets a key given twice, `bad` a pair with a malformed escape.
+// gets a key given twice (which of the two would count is a guess: the
+// request is refused), `bad` a pair with a malformed escape.
 std::map<std::string, std::string> ParseQuery(const std::string& target, std::string& twice, std::string& bad);
 // Matches a path against a route pattern; "{name}" takes one segment,
 // "{name}.png" one segment ending in .png (without it).
