@@ -13,6 +13,10 @@ namespace sonomap::live {
 
 namespace {
 
+// What a viewer is told when the feed has not reached its query in time
+// (a rebuild, or a backlog on a loaded machine); it waits and is retried.
+constexpr char kFeedBusy[] = "the mapping feed is busy (a rebuild, or behind); you are subscribed once it answers";
+
 void ToProto(const mapping::MapSource& s, v1::ViewerSource& out) {
   out.set_x(s.x);
   out.set_y(s.y);
@@ -101,8 +105,20 @@ void ViewerHub::Loop() {
     }
     const bool mapped = !items.empty();
     ApplyItems(std::move(items));
-    for (const auto& r : requests) HandleRequest(r);
-    if (mapped && !waiting_.empty() && std::chrono::steady_clock::now() >= next_retry_) {
+    // Once the feed is found busy, the other new viewers wait for the retry
+    // instead of each waiting query_timeout here while deltas stand still.
+    bool feed_answers = true;
+    for (const auto& r : requests) {
+      if (feed_answers || r.unsubscribe) {
+        feed_answers = HandleRequest(r) && feed_answers;
+      } else {
+        Forget(r.raw);
+        waiting_[r.raw] = r;
+        if (auto sink = r.viewer.lock()) SendStatus(sink, v1::ServerStatus::WARNING, kFeedBusy);
+      }
+    }
+    if (!feed_answers) feed_was_busy_ = true;
+    if ((mapped || feed_was_busy_) && !waiting_.empty() && std::chrono::steady_clock::now() >= next_retry_) {
       next_retry_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
       std::vector<Request> again;
       for (auto it = waiting_.begin(); it != waiting_.end();)
@@ -113,7 +129,12 @@ void ViewerHub::Loop() {
           again.back().retry = true;
           ++it;
         }
-      for (const auto& r : again) HandleRequest(r);
+      feed_was_busy_ = false;
+      for (const auto& r : again)
+        if (!HandleRequest(r)) {
+          feed_was_busy_ = true;
+          break;  // the rest wait for the next retry
+        }
     }
     if (std::chrono::steady_clock::now() >= next_flush) {
       Flush();
@@ -129,7 +150,8 @@ void ViewerHub::SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level,
   viewer->SendEvent(Serialized(m), ViewerSink::Event::kOther);
 }
 
-bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why) {
+ViewerHub::LayerRead ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state,
+                                          std::string& why) {
   struct Read {
     bool found = false;
     std::string why;
@@ -161,29 +183,22 @@ bool ViewerHub::ReadLayer(const LayerKey& key, std::vector<float>& values, Layer
   if (!answered) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.query_timeouts;
-    why = "the mapping feed is busy (a rebuild?); try again";
-    return false;
+    why = kFeedBusy;
+    return LayerRead::kBusy;
   }
   if (!read->found) {
     why = read->why;
-    return false;
+    return LayerRead::kMissing;
   }
   values = std::move(read->values);
   state.sources = std::move(read->sources);
   state.unit = std::move(read->unit);
   state.description = std::move(read->description);
-  return true;
+  return LayerRead::kRead;
 }
 
-void ViewerHub::HandleRequest(const Request& request) {
-  waiting_.erase(request.raw);
-  // Not yet there: the viewer is told once, and subscribed when it is.
-  const auto not_yet = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
-    waiting_[request.raw] = request;
-    if (!request.retry) SendStatus(sink, v1::ServerStatus::WARNING, message);
-  };
-  // Whatever the viewer watched before, it watches no longer.
-  if (const auto old = viewers_.find(request.raw); old != viewers_.end()) {
+void ViewerHub::Forget(const ViewerSink* viewer) {
+  if (const auto old = viewers_.find(viewer); old != viewers_.end()) {
     const LayerKey key{old->second.site_id, old->second.engine, old->second.layer};
     viewers_.erase(old);
     const bool still_watched = std::any_of(viewers_.begin(), viewers_.end(), [&](const auto& v) {
@@ -191,30 +206,45 @@ void ViewerHub::HandleRequest(const Request& request) {
     });
     if (!still_watched) layers_.erase(key);
   }
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stats_.viewers = viewers_.size();
-  }
-  if (request.unsubscribe) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  stats_.viewers = viewers_.size();
+}
+
+bool ViewerHub::HandleRequest(const Request& request) {
+  waiting_.erase(request.raw);
+  // Refused: the viewer is told why. Not yet there: the viewer is told once,
+  // and subscribed when it is. The feed busy: the same, and the caller hears
+  // it (false) so as not to wait on the feed again for every other viewer.
+  const auto refuse = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
+    SendStatus(sink, v1::ServerStatus::WARNING, message);
+    return true;
+  };
+  const auto not_yet = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
+    waiting_[request.raw] = request;
+    if (!request.retry) SendStatus(sink, v1::ServerStatus::WARNING, message);
+    return message != kFeedBusy;
+  };
+  Forget(request.raw);
+  if (request.unsubscribe) return true;
   const auto sink = request.viewer.lock();
-  if (!sink) return;
+  if (!sink) return true;
 
   storage::Repository repository(*db_);
   auto site = repository.FindSite(request.site);
-  if (!site.ok()) return SendStatus(sink, v1::ServerStatus::WARNING, "site \"" + request.site + "\": " + site.message());
+  if (!site.ok()) return refuse(sink, "site \"" + request.site + "\": " + site.message());
   if (!*site) return not_yet(sink, "site \"" + request.site + "\": no such site");
   const int64_t site_id = (*site)->id;
   auto map_bytes = repository.SiteMap(site_id);
   v1::ViewerMessage message;
   auto& snapshot = *message.mutable_snapshot();
   if (!map_bytes.ok() || !snapshot.mutable_prior_map()->ParseFromString(*map_bytes))
-    return SendStatus(sink, v1::ServerStatus::WARNING, "site \"" + request.site + "\": its prior map cannot be read");
+    return refuse(sink, "site \"" + request.site + "\": its prior map cannot be read");
   const std::string engine = request.engine.empty() ? options_.default_engine : request.engine;
   const auto& names = engine_names_;
   if (std::find(names.begin(), names.end(), engine) == names.end()) {
     std::string list;
     for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
-    return SendStatus(sink, v1::ServerStatus::WARNING, "engine \"" + engine + "\": expected one of " + list);
+    return refuse(sink, "engine \"" + engine + "\": expected one of " + list);
   }
   // What each engine offers, and the subscribed engine's note.
   struct Offer {
@@ -229,8 +259,11 @@ void ViewerHub::HandleRequest(const Request& request) {
           if (!e) return;
           offer->layers[i] = e->LayerNames();
           if (wanted) offer->note = e->Note();
-        }, options_.query_timeout))
-      return SendStatus(sink, v1::ServerStatus::WARNING, "the mapping feed is busy (a rebuild?); try again");
+        }, options_.query_timeout)) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++stats_.query_timeouts;
+      return not_yet(sink, kFeedBusy);
+    }
   }
   const auto& layers = offer->layers[std::find(names.begin(), names.end(), engine) - names.begin()];
   if (layers.empty()) return not_yet(sink, "site \"" + request.site + "\": no " + engine + " map yet");
@@ -238,7 +271,7 @@ void ViewerHub::HandleRequest(const Request& request) {
   if (std::find(layers.begin(), layers.end(), layer) == layers.end()) {
     std::string list;
     for (const auto& n : layers) list += (list.empty() ? "" : ", ") + n;
-    return SendStatus(sink, v1::ServerStatus::WARNING, "layer \"" + layer + "\": engine " + engine + " has " + list);
+    return refuse(sink, "layer \"" + layer + "\": engine " + engine + " has " + list);
   }
 
   const LayerKey key{site_id, engine, layer};
@@ -246,8 +279,10 @@ void ViewerHub::HandleRequest(const Request& request) {
   if (state == layers_.end()) {
     LayerState fresh;
     std::string why;
-    if (!ReadLayer(key, fresh.last, fresh, why))
-      return SendStatus(sink, v1::ServerStatus::WARNING, engine + " layer " + layer + ": " + why);
+    const LayerRead read = ReadLayer(key, fresh.last, fresh, why);
+    if (read == LayerRead::kBusy) return not_yet(sink, why);
+    if (read == LayerRead::kMissing)
+      return refuse(sink, engine + " layer " + layer + ": " + why);
     fresh.version = 1;
     state = layers_.emplace(key, std::move(fresh)).first;
   }
@@ -299,6 +334,7 @@ void ViewerHub::HandleRequest(const Request& request) {
   std::lock_guard<std::mutex> lock(mutex_);
   ++stats_.snapshots;
   stats_.viewers = viewers_.size();
+  return true;
 }
 
 std::string ViewerHub::RobotsMessage(const Site& site, bool with_trajectories) const {
@@ -396,7 +432,7 @@ void ViewerHub::Flush() {
       std::vector<float> values;
       const std::string previous_sources = state.sources;  // ReadLayer leaves state alone when it fails
       std::string why;
-      if (ReadLayer(key, values, state, why)) {
+      if (ReadLayer(key, values, state, why) == LayerRead::kRead) {
         auto patch = std::make_shared<LayerPatch>();
         patch->engine = engine;
         patch->layer = std::get<2>(key);

@@ -136,13 +136,17 @@ class ViewerHub {
   using LayerKey = std::tuple<int64_t, std::string, std::string>;
 
   void Loop();
-  void HandleRequest(const Request& request);
+  // False when the feed did not answer in time: the viewer then waits, told
+  // once, and is subscribed on a later retry.
+  bool HandleRequest(const Request& request);
+  void Forget(const ViewerSink* viewer);  // whatever it watched, it watches no longer
   void ApplyItems(std::vector<ingest::MapFeed::AppliedItem> items);
   void Flush();
   // The layer (values, unit, description) and sources of `key` as the
   // engine has them now, into `state`'s fields but `last` (into `values`);
   // false when the feed did not answer or there is no such layer (message in `why`).
-  bool ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why);
+  enum class LayerRead { kRead, kBusy, kMissing };  // kBusy: the feed did not answer in time
+  LayerRead ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why);
   std::string RobotsMessage(const Site& site, bool with_trajectories) const;
   void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message);
 
@@ -167,6 +171,9 @@ class ViewerHub {
   // mapped) until it does, so they see it without subscribing again.
   std::map<const ViewerSink*, Request> waiting_;
   std::chrono::steady_clock::time_point next_retry_{};
+  // A viewer waits because the feed was busy: retried each second even with
+  // no new items (a rebuild maps none), until the feed answers.
+  bool feed_was_busy_ = false;
   std::thread thread_;
 };
 

@@ -13,7 +13,8 @@
 // one, with --token (an admin's: it streams as every robot), and --viewers N
 // browsers' worth of /ws/viewer subscriptions to the robots' site, whose lag
 // (a delta's arrival minus the server's receipt of its newest frame; one
-// machine's clock) is reported.
+// machine's clock) is reported; they watch on past the end while deltas
+// still come, and what the server told them (a status) is printed.
 
 #include "tests/builders.h"
 #include <signal.h>
@@ -63,6 +64,7 @@ struct Shared {
   Clock::time_point first_send = Clock::time_point::max(), last_ack{};
   std::vector<double> latencies_ms, viewer_lag_ms;
   uint64_t acked = 0, sent = 0, errors = 0, viewer_deltas = 0, viewer_errors = 0;
+  std::map<std::string, int> viewer_statuses;  // what the server told the viewers, and how often
   size_t wire_bytes = 0;
 };
 
@@ -305,6 +307,7 @@ class Viewer : public std::enable_shared_from_this<Viewer> {
         ++self->shared_.viewer_deltas;
       }
       if (m.has_status() && m.status().level() == v1::ServerStatus::CLOSING) ++self->shared_.viewer_errors;
+      if (m.has_status()) ++self->shared_.viewer_statuses[m.status().message()];
       self->Read();
     });
   }
@@ -502,25 +505,31 @@ int main(int argc, char** argv) {
           watching.back()->Start();
         }
       });
-      asio::steady_timer stop_viewers(io);
-      stop_viewers.expires_at(end + std::chrono::seconds(2));
-      stop_viewers.async_wait([&](beast::error_code) {
-        for (auto& v : watching) v->Stop();
-      });
-      // Run past the end (the viewers stop at end + 2 s), then on until every
-      // frame sent is acknowledged: a loaded server acknowledges late, which
-      // is not a loss. Bounded: 10 s in which nothing more is acknowledged
-      // ends the wait, and what is still unacknowledged then counts as lost.
+      // Run past the end, then on until every frame sent is acknowledged: a
+      // loaded server acknowledges late, which is not a loss. Bounded: 10 s
+      // in which nothing more is acknowledged ends the wait, and what is
+      // still unacknowledged then counts as lost. The viewers watch on while
+      // deltas still come (a loaded server's map feed lags; its lag is what
+      // they measure), also until 10 s bring none, and at most 300 s.
       std::thread runner([&] {
-        io.run_until(end + std::chrono::seconds(3));
-        auto progress_at = Clock::now();
-        uint64_t acked_then = shared.acked;
-        while (!io.stopped() && shared.acked < shared.sent && Clock::now() - progress_at < std::chrono::seconds(10)) {
-          io.run_for(std::chrono::milliseconds(100));
-          if (shared.acked != acked_then) {
-            acked_then = shared.acked;
-            progress_at = Clock::now();
+        io.run_until(end + std::chrono::seconds(2));
+        const auto run_while_progress = [&](const uint64_t& counter, auto more_to_come, Clock::time_point deadline) {
+          auto progress_at = Clock::now();
+          uint64_t then = counter;
+          while (!io.stopped() && more_to_come() && Clock::now() < deadline &&
+                 Clock::now() - progress_at < std::chrono::seconds(10)) {
+            io.run_for(std::chrono::milliseconds(100));
+            if (counter != then) {
+              then = counter;
+              progress_at = Clock::now();
+            }
           }
+        };
+        run_while_progress(shared.acked, [&] { return shared.acked < shared.sent; }, Clock::time_point::max());
+        if (viewers > 0) {
+          run_while_progress(shared.viewer_deltas, [] { return true; }, end + std::chrono::seconds(300));
+          for (auto& v : watching) v->Stop();
+          io.run_for(std::chrono::milliseconds(200));
         }
       });
       runner.join();
@@ -561,6 +570,8 @@ int main(int argc, char** argv) {
                   Percentile(shared.viewer_lag_ms, 0.5), Percentile(shared.viewer_lag_ms, 0.99),
                   static_cast<unsigned long long>(shared.viewer_errors));
     std::printf("\n");
+    for (const auto& [message, times] : shared.viewer_statuses)
+      std::printf("  the viewers were told %d time(s): %s\n", times, message.c_str());
     std::fflush(stdout);
   }
   if (!external)

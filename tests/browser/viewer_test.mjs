@@ -57,18 +57,29 @@ try {
     });
   const before = await heat();
   await waitFor("three live robots", () => page.evaluate(() => [...document.querySelectorAll("#robots li")].filter((li) => li.textContent.includes("live")).length === 3), patientMs);
-  await page.waitForTimeout(8000);
-  const after = await heat();
+  const robotMarkers = await waitFor("three robot markers", async () => {
+    const n = await page.locator(".robot-icon").count();
+    return n === 3 && n;
+  }, patientMs).catch(() => page.locator(".robot-icon").count());
+  check(robotMarkers === 3, `each robot has its marker with heading (${robotMarkers})`);
+  // How soon the pixels change depends on the machine's load, not on the
+  // viewer: wait for it, within the one wide bound.
+  const after = await waitFor("the heatmap's pixels to change", async () => {
+    const now = await heat();
+    return now.painted > before.painted && now.hash !== before.hash && now;
+  }, patientMs).catch(() => heat());
   check(after.painted > before.painted && after.hash !== before.hash, `the heatmap's pixels change as frames arrive (${before.painted} -> ${after.painted} cells painted)`);
-  // Ingest-to-pixels latency, while the three robots stream.
+  // Ingest-to-pixels latency, while the three robots stream: at least 12 s,
+  // and on until ten deltas have arrived (a loaded machine sends fewer).
   const latencyStart = await page.evaluate(() => window.__sonomap.latenciesMs.length);
+  const windowStart = Date.now();
   await page.waitForTimeout(12000);
+  await waitFor("ten deltas", () => page.evaluate((k) => window.__sonomap.latenciesMs.length >= k + 10, latencyStart), patientMs).catch(() => null);
+  const windowS = Math.round((Date.now() - windowStart) / 1000);
   const live = await page.evaluate(() => window.__sonomap);
   const latencies = live.latenciesMs.slice(latencyStart);
   figures.latency_three_robots_ms = { deltas: latencies.length, p50: percentile(latencies, 50), p95: percentile(latencies, 95), max: Math.max(...latencies) };
-  check(latencies.length > 0, `deltas reach the page with three robots (${latencies.length} in 12 s)`);
-  const robotMarkers = await page.locator(".robot-icon").count();
-  check(robotMarkers === 3, `each robot has its marker with heading (${robotMarkers})`);
+  check(latencies.length > 0, `deltas reach the page with three robots (${latencies.length} in ${windowS} s)`);
   await page.screenshot({ path: join(opts.out, "viewer-live.png") });
 
   for (const a of agents) {

@@ -60,7 +60,7 @@ def main():
         wait("the server's health", lambda: fleet_test.healthy(port), 60)
         out = podman("run", "--name", load, "--network", net, "--entrypoint", "/usr/local/bin/sonomap-bench-ingest",
                      fleet_test.IMAGE, "--server", "server:8080", "--token", ADMIN, "--viewers", str(args.viewers),
-                     str(args.seconds), str(args.robots), timeout=args.seconds + 300)
+                     str(args.seconds), str(args.robots), timeout=args.seconds + 420)
         print(out, flush=True)
         lines = [line.split() for line in out.splitlines() if line.strip()]
         header = next(words for words in lines if words[:1] == ["robots"])

@@ -10,10 +10,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <future>
 #include <map>
 #include <mutex>
+#include <thread>
 
 #include "wire/map_conversions.h"
 #include "server/ingest/frame_writer.h"
@@ -31,9 +33,18 @@ namespace fs = std::filesystem;
 // is the busiest cell.
 class CountEngine : public mapping::MappingEngine {
  public:
-  explicit CountEngine(const OccupancyGrid& grid) : width_(grid.width()), height_(grid.height()), resolution_(grid.resolution()) {}
+  // While hold->closed, AddFrame waits (hold->waiting says so): the feed is
+  // busy, as a loaded machine's or a rebuilding one's is.
+  struct Hold {
+    std::atomic<bool> closed{false}, waiting{false};
+  };
+  CountEngine(const OccupancyGrid& grid, std::shared_ptr<Hold> hold)
+      : width_(grid.width()), height_(grid.height()), resolution_(grid.resolution()), hold_(std::move(hold)) {}
   std::string name() const override { return "count"; }
   Status AddFrame(const mapping::FrameOrigin&, const sensor::Frame& frame, mapping::ChangeSet& changed) override {
+    hold_->waiting = hold_->closed.load();
+    while (hold_->closed) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    hold_->waiting = false;
     const mapping::CellKey key{static_cast<int32_t>(std::floor(frame.pose.x / resolution_)),
                                static_cast<int32_t>(std::floor(frame.pose.y / resolution_))};
     ++hits_[key.Pack()];
@@ -81,6 +92,7 @@ class CountEngine : public mapping::MappingEngine {
   int width_, height_;
   double resolution_;
   std::map<int64_t, int64_t> hits_;
+  std::shared_ptr<Hold> hold_;
 };
 
 // What the hub sent, parsed; waits are bounded.
@@ -127,9 +139,9 @@ class ViewerHubTest : public ::testing::Test {
   void SetUp() override {
     dir_ = ::sonomap::testing::FreshTestDir("viewer-hub");
     ingest::MapFeedOptions options;
-    options.factory = [](const mapping::SiteContext& site) {
+    options.factory = [hold = hold_](const mapping::SiteContext& site) {
       std::vector<std::unique_ptr<mapping::MappingEngine>> engines;
-      engines.push_back(std::make_unique<CountEngine>(site.prior_map));
+      engines.push_back(std::make_unique<CountEngine>(site.prior_map, hold));
       return engines;
     };
     auto feed = ingest::MapFeed::Start(Open(), options);
@@ -154,6 +166,7 @@ class ViewerHubTest : public ::testing::Test {
     session_ = session.get_future().get();
   }
   void TearDown() override {
+    hold_->closed = false;
     writer_->Stop();
     feed_->Stop();
     feed_->SetItemListener(nullptr);
@@ -186,6 +199,7 @@ class ViewerHubTest : public ::testing::Test {
   static float At(const std::vector<float>& grid, int x, int y) { return grid[static_cast<size_t>(y * 10 + x)]; }
 
   fs::path dir_;
+  std::shared_ptr<CountEngine::Hold> hold_ = std::make_shared<CountEngine::Hold>();
   std::unique_ptr<ingest::MapFeed> feed_;
   std::unique_ptr<ingest::FrameWriter> writer_;
   std::unique_ptr<ingest::IngestService> ingest_;
@@ -348,6 +362,54 @@ TEST_F(ViewerHubTest, AViewerWaitingForItsSiteGetsItWhenItAppears) {
   EXPECT_LE(seq, 50);
   std::lock_guard<std::mutex> lock(viewer->mutex);
   EXPECT_EQ(std::count_if(viewer->events.begin(), viewer->events.end(), [](const auto& e) { return e.has_status(); }), 1);
+}
+
+// Viewers that subscribe while the feed is busy (it cannot reach their
+// queries in time) are told so, once each, and get their snapshots when the
+// feed answers, without subscribing again: a loaded server's viewers are
+// late, never dropped.
+TEST_F(ViewerHubTest, ViewersWhoFindTheFeedBusyGetTheirSnapshotsWhenItAnswers) {
+  Frames(1, 1, 1.5);
+  ViewerHubOptions options;
+  options.engines = {"count"};
+  options.default_engine = "count";
+  options.query_timeout = std::chrono::milliseconds(100);
+  ViewerHub hub(Open(), *feed_, options);
+  // The feed busy with a frame it cannot finish.
+  hold_->closed = true;
+  v1::Frame f = ::sonomap::testing::TestFrame(2);
+  f.mutable_pose()->mutable_pose()->set_x(4.5);
+  f.mutable_pose()->mutable_pose()->set_y(2.5);
+  ASSERT_TRUE(writer_->Submit({session_, 2, f.time_unix_ns(), 1'700'000'000'000'000'002, f.SerializeAsString()},
+                              [](const Status&, ingest::FrameWriter::Outcome) {}));
+  for (int i = 0; i < 1000 && !hold_->waiting; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_TRUE(hold_->waiting);
+  std::vector<std::shared_ptr<RecordingSink>> viewers;
+  for (int i = 0; i < 3; ++i) {
+    viewers.push_back(std::make_shared<RecordingSink>());
+    hub.Subscribe(viewers.back(), "lab", "", "");
+  }
+  for (auto& v : viewers) {
+    ASSERT_TRUE(v->WaitFor([&] { return !v->events.empty(); }));
+    std::lock_guard<std::mutex> lock(v->mutex);
+    ASSERT_TRUE(v->events[0].has_status()) << v->events[0].DebugString();
+    EXPECT_EQ(v->events[0].status().level(), v1::ServerStatus::WARNING);
+    EXPECT_NE(v->events[0].status().message().find("busy"), std::string::npos) << v->events[0].status().message();
+  }
+  EXPECT_GE(hub.stats().query_timeouts, 1u);
+  hold_->closed = false;
+  for (auto& v : viewers) {
+    ASSERT_TRUE(v->WaitFor([&] {
+      return std::any_of(v->events.begin(), v->events.end(), [](const auto& e) { return e.has_snapshot(); });
+    }));
+    std::lock_guard<std::mutex> lock(v->mutex);
+    EXPECT_EQ(std::count_if(v->events.begin(), v->events.end(), [](const auto& e) { return e.has_status(); }), 1);
+    const auto& snapshot = std::find_if(v->events.begin(), v->events.end(), [](const auto& e) { return e.has_snapshot(); })->snapshot();
+    EXPECT_EQ(snapshot.layer_cells().indices_size(), 2);  // both frames' cells: the one it was busy with is in
+  }
+  for (int i = 0; i < 200 && hub.stats().viewers != 3; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(hub.stats().viewers, 3u);  // counted just after the last snapshot is sent
+  hub.Stop();
 }
 
 }  // namespace
