@@ -1,5 +1,5 @@
 # sonomap_common: geometry, time, occupancy grid, map I/O, JSON reading, status,
-# output files, logging. No protobuf (the wire form of these types is in wire/).
+# output files, logging, settings. No protobuf (the wire form of these types is in wire/).
 add_library(sonomap_common STATIC
   occupancy_grid.cpp
   map_io.cpp
@@ -10,6 +10,7 @@ add_library(sonomap_common STATIC
   status.cpp
   output_file.cpp
   log.cpp
+  settings.cpp
 )
 sonomap_expose(sonomap_common common)
 target_include_directories(sonomap_common PUBLIC ${PROJECT_BINARY_DIR}/generated)

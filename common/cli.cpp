@@ -6,7 +6,7 @@
 
 namespace sonomap {
 
-Result<CliArgs> CliArgs::Parse(int argc, char** argv, int first, const std::vector<CliOption>& options, bool later_wins) {
+Result<CliArgs> CliArgs::Parse(int argc, char** argv, int first, const std::vector<CliOption>& options) {
   CliArgs args;
   for (int i = first; i < argc; ++i) {
     std::string arg = argv[i];
@@ -33,7 +33,7 @@ Result<CliArgs> CliArgs::Parse(int argc, char** argv, int first, const std::vect
       value = argv[++i];
     }
     // Given twice, one of the two would be ignored without a word.
-    if (const auto seen = args.values_.find(name); !later_wins && seen != args.values_.end())
+    if (const auto seen = args.values_.find(name); seen != args.values_.end())
       return Status::Error("--" + name + " given twice (\"" + seen->second + "\" and \"" + *value + "\"); give it once");
     args.values_[name] = *value;
   }

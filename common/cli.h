@@ -24,10 +24,8 @@ class CliArgs {
  public:
   // Parses argv[first..argc) against `options`. Positional arguments are
   // kept. An option given twice is an error (one of the two would be
-  // ignored), unless `later_wins`: for settings merged from layers (a
-  // config file, the environment, then the command line).
-  static Result<CliArgs> Parse(int argc, char** argv, int first, const std::vector<CliOption>& options,
-                               bool later_wins = false);
+  // ignored). Settings layered from a file and the environment: common/settings.h.
+  static Result<CliArgs> Parse(int argc, char** argv, int first, const std::vector<CliOption>& options);
 
   bool Has(const std::string& name) const { return values_.count(name) > 0; }
   std::optional<std::string> Get(const std::string& name) const;

@@ -11,6 +11,6 @@ add_subdirectory(api)
 add_subdirectory(live)
 add_subdirectory(net)
 
-add_executable(sonomap-server main.cpp)
+add_executable(sonomap-server main.cpp server_settings.cpp)
 sonomap_expose(sonomap-server server)  # the program links every folder of the server
 target_link_libraries(sonomap-server PRIVATE sonomap_common sonomap_net sonomap_live sonomap_ingest sonomap_api)

@@ -20,7 +20,7 @@
 #include <map>
 #include <string>
 
-#include "common/cli.h"
+#include "common/settings.h"
 #include "common/cpu_check.h"
 #include "common/log.h"
 #include "common/map_io.h"
@@ -32,48 +32,9 @@
 #include "common/beast/tls_context.h"
 #include "server/net/server.h"
 #include "server/live/viewer_hub.h"
+#include "server/server_settings.h"
 
 namespace {
-
-const std::vector<sonomap::CliOption> kOptions = {
-    {"db", "PATH", "SQLite database file (created and migrated as needed)", "./sonomap.db"},
-    {"listen", "HOST:PORT", "address to listen on (port 0 picks a free port)", "127.0.0.1:8080"},
-    {"auth", "FILE", "token file: `TOKEN ROLE [ROBOT] [sites=NAME,...]` lines; required unless listening on loopback", ""},
-    {"tls-cert", "FILE", "serve TLS only (https://, wss://) with this PEM certificate chain, the leaf first", ""},
-    {"tls-key", "FILE", "the PEM private key of --tls-cert", ""},
-    {"insecure", "", "allow --auth without TLS on a non-loopback address (when a proxy in front terminates TLS)", ""},
-    {"web", "DIR", "serve the files of DIR (the browser viewer) at /; default: the built viewer beside the binary (../web)", ""},
-    {"config", "FILE", "settings as `name: value` lines, the same names as these options (also $SONOMAP_CONFIG); "
-                       "SONOMAP_<NAME> variables override it, flags override both", ""},
-    {"threads", "N", "I/O threads", "2"},
-    {"synchronous", "MODE", "SQLite durability: normal (survives crashes) or full (survives power loss)", "normal"},
-    {"max-connections", "N", "open connections in all; more are closed at accept", "1024"},
-    {"max-connections-per-address", "N", "open connections from one client address", "64"},
-    {"hello-timeout", "S", "seconds an agent connection may take to send its Hello", "10"},
-    {"message-timeout", "S", "seconds an agent may take over one message once its first byte has arrived (a trickled message holds a connection and memory)", "60"},
-    {"http-timeout", "S", "seconds a client may take to send a request's headers and body, or stay idle between requests "
-                          "(also the TLS handshake's bound)", "30"},
-    {"message-memory", "N", "bytes of agent messages being received at once, all connections together; a message that "
-                            "would pass it is refused (retried); at least the largest Hello (map) expected", "268435456"},
-    {"max-map-cells", "N", "the largest prior map a new site may bring, in cells (layers, renders and the viewer's snapshot "
-                           "grow with it); 4194304 is a 100 m square at 5 cm", "4194304"},
-    {"session-idle-timeout", "S", "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
-     "86400"},
-    {"viewer-slow-timeout", "S", "close a viewer as too slow when one write to it takes over S seconds", "20"},
-    {"viewer-queue-bytes", "N", "close a viewer as too slow when this much waits for it (layer deltas merged first)", "16777216"},
-    {"log-format", "FORMAT", "text (one line per event, for people) or json (one object per line, for collectors)", "text"},
-    {"log-level", "LEVEL", "error, warn, info or debug: events below it are not logged", "info"},
-    {"help", "", "print this help and exit", ""},
-    {"version", "", "print the version and exit", ""},
-};
-
-void PrintUsage() {
-  std::printf(
-      "usage: sonomap-server [options]\n\n"
-      "Ingests the frame streams of a fleet of robots, keeps persistent sound maps in\n"
-      "SQLite and serves them over REST and WebSockets.\n\noptions:\n%s",
-      sonomap::FormatOptions(kOptions).c_str());
-}
 
 int Fail(const std::string& message, int code = 1) {
   std::fprintf(stderr, "sonomap-server: %s\n", message.c_str());
@@ -150,114 +111,35 @@ class NewDatabaseCleanup {
 int main(int argc, char** argv) {
   if (const std::string cpu = sonomap::CpuMismatch(); !cpu.empty()) return Fail(cpu);
   sonomap::SilenceOpenCvLogging();
-  auto args = sonomap::CliArgs::Parse(argc, argv, 1, kOptions);
-  if (!args.ok()) return Fail(args.message(), 2);
-  if (args->Has("help")) {
-    PrintUsage();
+  sonomap::server::ServerSettings settings;
+  const auto table = sonomap::server::ServerSettingsTable(settings);
+  auto loaded = sonomap::LoadSettings(table, argc, argv, sonomap::server::kEnvPrefix);
+  if (!loaded.ok()) return Fail(loaded.message(), 2);
+  if (loaded->Command("help")) {
+    std::printf(
+        "usage: sonomap-server [options]\n\n"
+        "Ingests the frame streams of a fleet of robots, keeps persistent sound maps in\n"
+        "SQLite and serves them over REST and WebSockets.\n\noptions:\n%s",
+        sonomap::SettingsHelp(table).c_str());
     return 0;
   }
-  if (args->Has("version")) {
+  if (loaded->Command("settings-table")) {
+    std::printf("%s", sonomap::SettingsMarkdown(table, sonomap::server::kEnvPrefix).c_str());
+    return 0;
+  }
+  if (loaded->Command("version")) {
     std::printf("sonomap-server %s\n", sonomap::kVersion);
     return 0;
   }
-  if (!args->positional().empty()) return Fail("unexpected argument \"" + args->positional()[0] + "\" (see --help)", 2);
-  // Settings come from three places, the later winning: the --config file
-  // (or $SONOMAP_CONFIG), environment variables SONOMAP_<NAME> (the option's
-  // name in capitals, '-' as '_': SONOMAP_DB, SONOMAP_VIEWER_SLOW_TIMEOUT),
-  // and the command line. A bad value names where it came from.
-  std::map<std::string, int> config_line;
-  std::map<std::string, std::string> env_var;
-  std::string config_file;
-  const auto env_name = [](const std::string& option) {
-    std::string v = "SONOMAP_";
-    for (char c : option) v += c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-    return v;
-  };
-  const auto from = [&](const std::string& name) {
-    for (int i = 1; i < argc; ++i) {
-      const std::string w = argv[i];
-      if (w == "--" + name || w.rfind("--" + name + "=", 0) == 0) return std::string();
-    }
-    if (const auto e = env_var.find(name); e != env_var.end()) return e->second + ": ";
-    const auto it = config_line.find(name);
-    if (it == config_line.end()) return std::string();
-    return "--config " + config_file + ": line " + std::to_string(it->second) + ": ";
-  };
-  std::vector<std::string> words = {"sonomap-server"};
-  // A switch (an option without a value, --insecure) is set by true or false.
-  const auto add_setting = [&words](const std::string& name, const std::string& value) -> sonomap::Status {
-    const auto option = std::find_if(kOptions.begin(), kOptions.end(), [&](const auto& o) { return o.name == name; });
-    if (option == kOptions.end() || !option->value_name.empty()) {
-      words.push_back("--" + name);
-      words.push_back(value);
-      return sonomap::OkStatus();
-    }
-    if (value == "true" || value == "1" || value == "yes") words.push_back("--" + name);
-    else if (value != "false" && value != "0" && value != "no")
-      return sonomap::Status::Error(name + ": expected true or false, got \"" + value + "\"");
-    return sonomap::OkStatus();
-  };
-  std::optional<std::string> config = args->Get("config");
-  if (!config)
-    if (const char* e = std::getenv("SONOMAP_CONFIG"); e && *e) config = e;
-  if (config) {
-    config_file = *config;
-    std::error_code fs_error;
-    if (!std::filesystem::is_regular_file(*config, fs_error)) return Fail("--config: " + *config + ": not a file", 2);
-    std::ifstream in(*config);
-    if (!in) return Fail("--config: " + *config + ": cannot open", 2);
-    std::string line;
-    for (int n = 1; std::getline(in, line); ++n) {
-      const auto hash = line.find('#');
-      if (hash != std::string::npos) line.resize(hash);
-      const auto colon = line.find(':');
-      const auto trim = [](std::string v) {
-        const auto b = v.find_first_not_of(" \t\r"), e = v.find_last_not_of(" \t\r");
-        return b == std::string::npos ? std::string() : v.substr(b, e - b + 1);
-      };
-      if (trim(line).empty()) continue;
-      const std::string at = "--config: " + *config + ": line " + std::to_string(n) + ": ";
-      if (line.find('\0') != std::string::npos) return Fail(at + "not a text file", 2);
-      if (colon == std::string::npos) return Fail(at + "expected `name: value`", 2);
-      const std::string name = trim(line.substr(0, colon));
-      std::string value = trim(line.substr(colon + 1));
-      // `db: "q.db"` is q.db, as in YAML: the quotes are not part of it.
-      if (value.size() >= 2 && (value.front() == '"' || value.front() == '\'') && value.back() == value.front())
-        value = value.substr(1, value.size() - 2);
-      if (name == "config" || name == "help" || name == "version") return Fail(at + "\"" + name + "\" cannot be set here", 2);
-      if (std::none_of(kOptions.begin(), kOptions.end(), [&](const auto& o) { return o.name == name; }))
-        return Fail(at + "unknown setting \"" + name + "\" (the names are those of --help)", 2);
-      if (config_line.count(name)) return Fail(at + "\"" + name + "\" is set twice", 2);
-      config_line[name] = n;
-      if (auto added = add_setting(name, value); !added.ok()) return Fail(at + added.message(), 2);
-    }
-  }
-  for (const auto& option : kOptions) {
-    if (option.name == "config" || option.name == "help" || option.name == "version") continue;
-    const std::string var = env_name(option.name);
-    if (const char* value = std::getenv(var.c_str()); value && *value) {
-      env_var[option.name] = var;
-      if (auto added = add_setting(option.name, value); !added.ok()) return Fail(var + ": " + added.message(), 2);
-    }
-  }
-  if (words.size() > 1) {
-    for (int i = 1; i < argc; ++i) words.push_back(argv[i]);
-    std::vector<char*> merged;
-    for (auto& w : words) merged.push_back(w.data());
-    auto reparsed = sonomap::CliArgs::Parse(static_cast<int>(merged.size()), merged.data(), 1, kOptions, /*later_wins=*/true);
-    if (!reparsed.ok()) return Fail((config ? "--config " + *config + " or SONOMAP_*: " : "SONOMAP_*: ") + reparsed.message(), 2);
-    args = std::move(reparsed);
-  }
-
-  const std::string log_format = args->GetOr("log-format", "text");
-  if (log_format != "text" && log_format != "json")
-    return Fail(from("log-format") + "--log-format: expected text or json, got \"" + log_format + "\"", 2);
-  auto log_level = sonomap::ParseLogLevel(args->GetOr("log-level", "info"));
+  if (!loaded->positional.empty()) return Fail("unexpected argument \"" + loaded->positional[0] + "\" (see --help)", 2);
+  // Errors found after loading name where the value came from, as loading's do.
+  const auto from = [&](const std::string& name) { return loaded->origins.Of(name); };
+  auto log_level = sonomap::ParseLogLevel(settings.log_level);
   if (!log_level.ok()) return Fail(from("log-level") + log_level.message(), 2);
-  sonomap::ConfigureLog({"sonomap-server", log_format == "json", *log_level});
+  sonomap::ConfigureLog({"sonomap-server", settings.log_format == "json", *log_level});
 
-  sonomap::net::ServerOptions options;
-  const std::string listen = args->GetOr("listen", "127.0.0.1:8080");
+  sonomap::net::ServerOptions options = settings.options;
+  const std::string& listen = settings.listen;
   const auto colon = listen.rfind(':');
   unsigned port = 0;
   const char* port_end = listen.data() + listen.size();
@@ -269,49 +151,8 @@ int main(int argc, char** argv) {
   if (options.host.size() > 2 && options.host.front() == '[' && options.host.back() == ']')
     options.host = options.host.substr(1, options.host.size() - 2);
   options.port = static_cast<uint16_t>(port);
-  auto threads = args->GetInt("threads", 2, 1, 256);
-  if (!threads.ok()) return Fail(from("threads") + threads.message(), 2);
-  options.threads = static_cast<int>(*threads);
-  auto max_connections = args->GetInt("max-connections", 1024, 1, 1000000);
-  if (!max_connections.ok()) return Fail(from("max-connections") + max_connections.message(), 2);
-  options.max_connections = static_cast<size_t>(*max_connections);
-  auto per_address = args->GetInt("max-connections-per-address", 64, 1, 1000000);
-  if (!per_address.ok()) return Fail(from("max-connections-per-address") + per_address.message(), 2);
-  options.max_connections_per_address = static_cast<size_t>(*per_address);
-  auto hello_timeout = args->GetInt("hello-timeout", 10, 1, 3600);
-  if (!hello_timeout.ok()) return Fail(from("hello-timeout") + hello_timeout.message(), 2);
-  options.hello_timeout_s = static_cast<int>(*hello_timeout);
-  auto message_timeout = args->GetInt("message-timeout", 60, 1, 3600);
-  if (!message_timeout.ok()) return Fail(from("message-timeout") + message_timeout.message(), 2);
-  options.message_timeout_s = static_cast<int>(*message_timeout);
-  auto http_timeout = args->GetInt("http-timeout", 30, 1, 3600);
-  if (!http_timeout.ok()) return Fail(from("http-timeout") + http_timeout.message(), 2);
-  options.timeout_s = static_cast<int>(*http_timeout);
-  auto message_memory = args->GetInt("message-memory", 256 << 20, 1 << 20, int64_t{1} << 40);
-  if (!message_memory.ok()) return Fail(from("message-memory") + message_memory.message(), 2);
-  options.message_memory = static_cast<size_t>(*message_memory);
-  auto max_map_cells = args->GetInt("max-map-cells", sonomap::ingest::IngestService::kDefaultMaxMapCells, 1, int64_t{1} << 28);
-  if (!max_map_cells.ok()) return Fail(from("max-map-cells") + max_map_cells.message(), 2);
-  auto idle = args->GetDouble("session-idle-timeout", 86400);
-  if (!idle.ok()) return Fail(from("session-idle-timeout") + idle.message(), 2);
-  if (!(*idle >= 0 && *idle <= 1e8))
-    return Fail(from("session-idle-timeout") + "--session-idle-timeout: expected seconds in [0, 1e8], got " +
-                    *args->Get("session-idle-timeout"), 2);
-  options.session_idle_timeout_s = *idle;
-  auto viewer_slow = args->GetDouble("viewer-slow-timeout", 20);
-  if (!viewer_slow.ok()) return Fail(from("viewer-slow-timeout") + viewer_slow.message(), 2);
-  if (!(*viewer_slow >= 0.1 && *viewer_slow <= 3600))
-    return Fail(from("viewer-slow-timeout") + "--viewer-slow-timeout: expected seconds in [0.1, 3600], got " +
-                    *args->Get("viewer-slow-timeout"), 2);
-  options.viewer_slow_timeout_s = *viewer_slow;
-  auto viewer_bytes = args->GetInt("viewer-queue-bytes", 16 << 20, 65536, int64_t{1} << 32);
-  if (!viewer_bytes.ok()) return Fail(from("viewer-queue-bytes") + viewer_bytes.message(), 2);
-  options.viewer_queue_bytes = static_cast<size_t>(*viewer_bytes);
-  const std::string sync = args->GetOr("synchronous", "normal");
-  if (sync != "normal" && sync != "full")
-    return Fail(from("synchronous") + "--synchronous: expected normal or full, got \"" + sync + "\"", 2);
 
-  if (const auto web = args->Get("web")) {
+  if (const auto& web = settings.web) {
     if (!std::filesystem::is_directory(*web)) return Fail(from("web") + "--web: \"" + *web + "\" is not a directory", 2);
     // Its URL is printed for people to open: without an index.html it would answer 404.
     std::error_code index_ec;
@@ -326,7 +167,7 @@ int main(int argc, char** argv) {
     if (!ec && std::filesystem::is_regular_file(built / "index.html", ec)) options.web_root = std::filesystem::canonical(built, ec).string();
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
-  if (const auto path = args->Get("auth")) {
+  if (const auto& path = settings.auth) {
     auto loaded = sonomap::net::Auth::Load(*path);
     if (!loaded.ok()) return Fail(from("auth") + "--auth: " + loaded.message(), 2);
     auth = std::move(loaded).value();
@@ -339,22 +180,22 @@ int main(int argc, char** argv) {
   // Tokens and sign-in cookies cross the network only inside TLS, unless
   // the operator says a proxy in front of the server encrypts them.
   std::unique_ptr<boost::asio::ssl::context> tls;
-  const auto tls_cert = args->Get("tls-cert");
-  const auto tls_key = args->Get("tls-key");
+  const auto& tls_cert = settings.tls_cert;
+  const auto& tls_key = settings.tls_key;
   if (tls_cert || tls_key) {
     if (!tls_cert) return Fail(from("tls-key") + "--tls-key needs --tls-cert", 2);
     if (!tls_key) return Fail(from("tls-cert") + "--tls-cert needs --tls-key", 2);
     auto context = sonomap::net::ServerTlsContext(*tls_cert, *tls_key);
     if (!context.ok()) return Fail(from("tls-cert") + context.message(), 2);
     tls = std::move(context).value();
-  } else if (auth.enabled() && !sonomap::net::IsLoopback(options.host) && !args->Has("insecure")) {
+  } else if (auth.enabled() && !sonomap::net::IsLoopback(options.host) && !settings.insecure) {
     return Fail("refusing --auth on " + options.host +
                     " without TLS: tokens and sign-in cookies would cross the network in the clear; give --tls-cert "
                     "and --tls-key, or --insecure when a proxy in front of the server terminates TLS",
                 2);
   }
 
-  const std::string db_path = args->GetOr("db", "./sonomap.db");
+  const std::string& db_path = settings.db;
   // SQLite takes "" (and ":memory:") for a database that is gone on exit.
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
     return Fail(from("db") + "--db: expected the path of a database file, got \"" + db_path + "\"", 2);
@@ -364,7 +205,7 @@ int main(int argc, char** argv) {
   if (const sonomap::Status taken = lock.Take(db_path); !taken.ok()) return Fail(taken.message());
   NewDatabaseCleanup cleanup(db_path);  // declared before the connections: they close first
   sonomap::storage::DatabaseOptions db_options;
-  db_options.synchronous_full = sync == "full";
+  db_options.synchronous_full = settings.synchronous == "full";
   auto writer_db = sonomap::storage::Database::Open(db_path, db_options);
   if (!writer_db.ok()) return Fail(writer_db.message());
   auto reader_db = sonomap::storage::Database::Open(db_path, db_options);
@@ -444,7 +285,7 @@ int main(int argc, char** argv) {
   (*feed)->SetItemListener([&viewer_hub](const sonomap::ingest::MapFeed::AppliedItem& item) { viewer_hub.OnItem(item); });
 
   sonomap::ingest::IngestService ingest(writer, feed->get());
-  ingest.set_max_map_cells(static_cast<uint64_t>(*max_map_cells));
+  ingest.set_max_map_cells(static_cast<uint64_t>(settings.max_map_cells));
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest, std::move(tls));
   server.shared().viewer_hub = &viewer_hub;
   auto bound = server.Bind();
@@ -454,7 +295,7 @@ int main(int argc, char** argv) {
   const char* scheme = server.shared().tls ? "https" : "http";
   std::printf("listening on %s://%s%s%s:%u\n", scheme, v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound);
   // The readiness line on stdout stays plain whatever the log format (scripts wait for it); collectors get an event.
-  if (log_format == "json")
+  if (settings.log_format == "json")
     sonomap::LogInfo("listening", "listening on " + options.host + ":" + std::to_string(*bound) + (server.shared().auth.enabled() ? ", with --auth" : ""));
   if (!options.web_root.empty())
     std::printf("viewer: %s://%s%s%s:%u/ (from %s)\n", scheme, v6 ? "[" : "", options.host.c_str(), v6 ? "]" : "", *bound,

@@ -21,6 +21,7 @@
 #include <limits>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <thread>
 
@@ -275,6 +276,20 @@ TEST_F(ServerTest, SignInGivesACookieUntilSignOut) {
   EXPECT_EQ(throttled.result_int(), 429u) << throttled.body();
   EXPECT_FALSE(std::string(throttled[http::field::retry_after]).empty());
   EXPECT_NE(throttled.body().find("too many wrong sign-ins from this address"), std::string::npos) << throttled.body();
+}
+
+// server/README.md's table of settings is the one the server prints from
+// its settings table (--settings-table): flags, variables, file keys and
+// defaults cannot drift from the code.
+TEST_F(ServerTest, TheReadmesSettingsTableIsTheServersOwn) {
+  Process table = Process::Start({SONOMAP_SERVER, "--settings-table"});
+  ASSERT_EQ(table.Wait(), 0) << table.text;
+  ASSERT_NE(table.text.find("| `--threads N` | `SONOMAP_THREADS` | `threads:` | 2 |"), std::string::npos) << table.text;
+  std::ifstream in("server/README.md");  // tests run from the repository's root
+  ASSERT_TRUE(in) << "server/README.md";
+  const std::string readme((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(readme.find(table.text), std::string::npos)
+      << "server/README.md's settings table differs from `sonomap-server --settings-table`:\n" << table.text;
 }
 
 // Settings come from the --config file, then SONOMAP_* variables, then
