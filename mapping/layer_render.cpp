@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "common/map_io.h"
+#include "mapping/colour_policy.h"
 
 namespace sonomap::mapping {
 
@@ -24,18 +25,9 @@ Result<std::string> RenderLayerPng(const OccupancyGrid& grid, const std::string&
   MapLayer colours;
   colours.values = std::move(layer.values);
   colours.unit = layer.unit;
-  const bool decibels = layer.unit.rfind("dB", 0) == 0;
-  double high = -std::numeric_limits<double>::infinity();
-  for (float v : colours.values)
-    if (std::isfinite(v)) high = std::max(high, static_cast<double>(v));
-  if (decibels) {
-    colours.high = std::isfinite(high) ? std::ceil(high) : 0.0;
-    colours.low = colours.high - 30.0;  // the loud part: 30 dB below the loudest cell
-  } else if (layer.unit == "probability") {
-    colours.low = 0, colours.high = 1;
-  } else {  // counts
-    colours.low = 0, colours.high = std::isfinite(high) ? std::max(1.0, high) : 1.0;
-  }
+  const ColourRange range = LayerColourRange(layer.unit, colours.values);
+  colours.low = range.low;
+  colours.high = range.high;
   std::vector<MapMarker> markers;
   int rank = 0;
   for (const auto& s : sources) {
@@ -50,7 +42,7 @@ Result<std::string> RenderLayerPng(const OccupancyGrid& grid, const std::string&
       if (t.count) top = std::max(top, t.level_db);
     }
     m.rose_top_db = std::isfinite(top) ? top : 0;
-    m.rose_floor_db = m.rose_top_db - 15;
+    m.rose_floor_db = m.rose_top_db - kRoseRangeDb;
     markers.push_back(std::move(m));
   }
   // The rays asked for, coloured by why they were rejected; at most 3000

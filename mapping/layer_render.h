@@ -1,11 +1,11 @@
 #pragma once
 // How an engine's layer is drawn as a picture: REST's
 // /sites/{site}/layers/{engine}.png and `sonomap-agent sources` use this one
-// function, so the same map gives the same bytes either way. The colour scale
-// follows the layer's unit: dB layers show the loudest 30 dB (the cells a
-// listener would point at), probabilities 0..1, counts 0..max. Each source is
-// a numbered marker with its level (or probability) and, where the engine
-// measured sectors, a directivity rose over its top 15 dB.
+// function, so the same map gives the same bytes either way. The colours
+// follow colour_policy.h, as the viewer's do: dB layers show the loudest
+// 30 dB, probabilities 0..1, counts 0..max. Each source is a numbered marker
+// with its level (or probability) and, where the engine measured sectors, a
+// directivity rose over its top 15 dB.
 
 #include <string>
 #include <vector>

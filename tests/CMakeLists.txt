@@ -34,7 +34,8 @@ sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap
 add_subdirectory(integration)
 sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_storage)
 sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/mapping/sessions_test.cpp
-             unit/mapping/raytrace_engine_test.cpp unit/mapping/source_fusion_test.cpp LIBS sonomap_mapping)
+             unit/mapping/raytrace_engine_test.cpp unit/mapping/source_fusion_test.cpp
+             unit/mapping/colour_policy_test.cpp LIBS sonomap_mapping)
 sonomap_test(ingest_test SOURCES unit/ingest/ingest_test.cpp unit/ingest/map_feed_test.cpp LIBS sonomap_ingest)
 add_subdirectory(layout)
 sonomap_test(uplink_test SOURCES unit/uplink/spool_test.cpp LIBS sonomap_uplink)

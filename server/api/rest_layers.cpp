@@ -7,6 +7,7 @@
 #include <limits>
 #include <mutex>
 
+#include "mapping/colour_policy.h"
 #include "mapping/engines.h"
 #include "mapping/layer_render.h"
 #include "proto/sonomap/v1/map.pb.h"
@@ -102,6 +103,8 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
     proto.mutable_values()->Add(part.begin(), part.end());
     proto.set_unit(layer.unit);
     proto.set_description(layer.description);
+    proto.set_colour_range_db(mapping::LayerColourRangeDb(layer.unit));
+    proto.set_rose_range_db(mapping::kRoseRangeDb);
     return {200, "application/x-protobuf", proto.SerializeAsString(), ""};
   }
   json::array values;
@@ -112,6 +115,8 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
                                 {"layer", sector},
                                 {"description", layer.description},
                                 {"unit", layer.unit},
+                                {"colour_range_db", mapping::LayerColourRangeDb(layer.unit)},
+                                {"rose_range_db", mapping::kRoseRangeDb},
                                 {"resolution", site.resolution},
                                 {"origin", json::array{origin_x, origin_y}},
                                 {"width", width},

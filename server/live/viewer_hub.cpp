@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "mapping/colour_policy.h"
 #include "mapping/engines.h"
 #include "server/storage/repository.h"
 #include "sonomap/v1/viewer.pb.h"
@@ -319,6 +320,8 @@ bool ViewerHub::HandleRequest(const Request& request) {
   }
   grid.set_unit(state->second.unit);
   grid.set_description(state->second.description);
+  grid.set_colour_range_db(mapping::LayerColourRangeDb(state->second.unit));
+  grid.set_rose_range_db(mapping::kRoseRangeDb);
   for (size_t i = 0; i < names.size(); ++i) {
     auto* e = snapshot.add_engines();
     e->set_engine(names[i]);

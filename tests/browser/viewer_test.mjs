@@ -69,6 +69,9 @@ try {
     return now.painted > before.painted && now.hash !== before.hash && now;
   }, patientMs).catch(() => heat());
   check(after.painted > before.painted && after.hash !== before.hash, `the heatmap's pixels change as frames arrive (${before.painted} -> ${after.painted} cells painted)`);
+  // The legend spans the server's colour policy: the loudest 30 dB.
+  const ticks = (await page.locator("#legend .ticks span").allTextContents()).map((t) => parseFloat(t));
+  check(ticks.length === 3 && Math.abs(ticks[2] - ticks[0] - 30) < 0.01, `the legend spans the loudest 30 dB, as the PNG renders do (${ticks.join(", ")})`);
   // Ingest-to-pixels latency, while the three robots stream: at least 12 s,
   // and on until ten deltas have arrived (a loaded machine sends fewer).
   const latencyStart = await page.evaluate(() => window.__sonomap.latenciesMs.length);

@@ -50,10 +50,20 @@ export class LayerModel {
     return min <= max ? { min, max } : null;
   }
 
-  scale(unit: string): ColourScale | null {
+  // The colour scale, as the server's PNG renders colour (the policy comes
+  // with each layer, MapLayer.colour_range_db): a dB layer spans its loudest
+  // value, rounded up to a whole dB, down rangeDb (quieter cells take the
+  // foot); a probability [0, 1]; another unit (counts) [0, max(1, largest)].
+  // rangeDb 0 on a dB layer: the values' whole range.
+  scale(unit: string, rangeDb = 0): ColourScale | null {
     if (unit === "probability") return { min: 0, max: 1, unit, fixed: true };
     const r = this.range();
     if (!r) return null;
+    if (!unit.startsWith("dB")) return { min: 0, max: Math.max(1, r.max), unit, fixed: false };
+    if (rangeDb > 0) {
+      const top = Math.ceil(r.max);
+      return { min: top - rangeDb, max: top, unit, fixed: false };
+    }
     // A flat map still gets a visible bar: 1 unit wide around its value.
     return r.max - r.min < 1e-6 ? { min: r.min - 0.5, max: r.max + 0.5, unit, fixed: false } : { ...r, unit, fixed: false };
   }

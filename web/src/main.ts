@@ -12,7 +12,7 @@ import { canvasOverlay } from "./canvasOverlay.js";
 import { LiveChannel, type ChannelState } from "./channel.js";
 import { formatAngle, formatLevel, formatTime, formatValue, markerSize, deg } from "./format.js";
 import { LayerModel, paintOccupancy, type ColourScale } from "./layerModel.js";
-import { roseSvg } from "./rose.js";
+import { kRoseRangeDb, roseSvg } from "./rose.js";
 import { colour, fromLive, fromRest, kindColour, sectorColourOn, type Shown } from "./shown.js";
 import type { RobotPose, Snapshot, ViewerMessage, ViewerSource } from "./gen/sonomap/v1/viewer_pb.js";
 
@@ -74,6 +74,9 @@ let site = "";
 let engine = "intensity";
 let layer = "";
 let unit = "";
+// The server's colour policy for the shown layer (MapLayer's).
+let colourRangeDb = 0;
+let roseRangeDb = kRoseRangeDb;
 let model: LayerModel | null = null;
 let liveSources: ViewerSource[] = [];
 // Whose sources the list shows: the engines fused (REST's default, polled
@@ -208,6 +211,8 @@ function onSnapshot(s: Snapshot): void {
   engine = l.engine;
   layer = l.layer;
   unit = l.unit;
+  colourRangeDb = l.colourRangeDb;
+  roseRangeDb = l.roseRangeDb > 0 ? l.roseRangeDb : kRoseRangeDb;
   model = new LayerModel(l.width, l.height, new Float32Array(l.width * l.height).fill(NaN));
   if (s.layerCells) model.applyDelta(s.layerCells.indices, s.layerCells.values);
   mark("model");
@@ -257,7 +262,7 @@ function schedulePaint(): void {
 let currentScale: ColourScale | null = null;
 function paint(): void {
   if (!model) return;
-  currentScale = model.scale(unit);
+  currentScale = model.scale(unit, colourRangeDb);
   const pixels = model.paint(currentScale, colour);
   layerCanvas.getContext("2d")!.putImageData(new ImageData(pixels, model.width, model.height), 0, 0);
   stats.paints++;
@@ -316,7 +321,7 @@ function sourceIcon(s: Shown, isSelected: boolean, loudestDb: number | undefined
   const size = markerSize(s.levelDb, s.probability, loudestDb);
   let html: string;
   if (s.sectors.length) {
-    html = roseSvg(s.sectors, size, { directionRad: s.directionRad, colour: sectorColour });
+    html = roseSvg(s.sectors, size, { directionRad: s.directionRad, colour: sectorColour, rangeDb: roseRangeDb });
   } else {
     const fill = s.label ? kindColour[s.label] ?? "#e53935" : "#e53935";
     html = `<svg xmlns="http://www.w3.org/2000/svg" width="${size}" height="${size}"><circle cx="${size / 2}" cy="${size / 2}" r="${size / 2 - 1}" fill="${fill}" fill-opacity="0.8" stroke="#000" stroke-width="${s.onWall ? 2 : 1}"/></svg>`;
@@ -372,7 +377,7 @@ let detailsRequest = 0;
 function showDetails(s: Shown, i: number): void {
   $("details").hidden = false;
   $("details-name").textContent = `${i + 1}${s.label ? ` (${s.label})` : ""}`;
-  $("details-rose").innerHTML = s.sectors.length ? roseSvg(s.sectors, 160, { directionRad: s.directionRad, colour: sectorColour }) : "";
+  $("details-rose").innerHTML = s.sectors.length ? roseSvg(s.sectors, 160, { directionRad: s.directionRad, colour: sectorColour, rangeDb: roseRangeDb }) : "";
   const facts: [string, string][] = [
     ["position", `x ${s.x.toFixed(2)} m, y ${s.y.toFixed(2)} m`],
     ["level re 1 m", formatLevel(s.levelDb)],

@@ -15,10 +15,13 @@ export interface RoseWedge {
   observed: boolean;
   levelDb: number;
 }
+// The server's policy (MapLayer.rose_range_db, mapping/colour_policy.h), for
+// a rose drawn before any layer has said it.
+export const kRoseRangeDb = 15;
 
 // Wedges in a square of `size` px; the loudest observed sector reaches the
 // rim, one `rangeDb` below it (or quieter) the inner ring at 25 %.
-export function roseWedges(sectors: RoseSector[], size: number, rangeDb = 20): RoseWedge[] {
+export function roseWedges(sectors: RoseSector[], size: number, rangeDb = kRoseRangeDb): RoseWedge[] {
   const c = size / 2;
   const rim = size / 2 - 1;
   const observed = sectors.filter((s) => s.count > 0 && Number.isFinite(s.levelDb));
@@ -45,9 +48,9 @@ export function roseWedges(sectors: RoseSector[], size: number, rangeDb = 20): R
 export function roseSvg(
   sectors: RoseSector[],
   size: number,
-  opts: { directionRad?: number; colour?: (levelDb: number) => string } = {},
+  opts: { directionRad?: number; colour?: (levelDb: number) => string; rangeDb?: number } = {},
 ): string {
-  const wedges = roseWedges(sectors, size);
+  const wedges = roseWedges(sectors, size, opts.rangeDb);
   const c = size / 2;
   const parts = [`<svg xmlns="http://www.w3.org/2000/svg" width="${size}" height="${size}" viewBox="0 0 ${size} ${size}" class="rose">`];
   parts.push(`<circle cx="${c}" cy="${c}" r="${c - 1}" fill="rgba(255,255,255,0.55)" stroke="#555" stroke-width="0.7"/>`);

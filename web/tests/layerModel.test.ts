@@ -37,6 +37,19 @@ describe("LayerModel", () => {
     const flat = new LayerModel(1, 2, [60, 60]);
     expect(flat.scale("dB re 1 m")).toMatchObject({ min: 59.5, max: 60.5 });
   });
+
+  it("colours as the server's PNG renders do, with the layer's colour_range_db", () => {
+    const m = new LayerModel(1, 3, [20.2, 51.5, 64.3]);
+    // The loudest cell rounded up to a whole dB, and 30 dB below it.
+    expect(m.scale("dB re 1 m", 30)).toMatchObject({ min: 35, max: 65 });
+    const px = m.paint(m.scale("dB re 1 m", 30), (t) => [t * 255, 0, 0]);
+    expect(px[8]).toBe(0); // 20.2 dB (y = 0, the bottom row): below the foot, drawn at it
+    expect(px[0]).toBe(Math.round(((64.3 - 35) / 30) * 255)); // the top row: y = 2
+    // Counts from 0 to the largest, at least 1.
+    expect(m.scale("frames")?.min).toBe(0);
+    expect(m.scale("frames")?.max).toBeCloseTo(64.3, 4);
+    expect(new LayerModel(1, 1, [0.5]).scale("frames")).toMatchObject({ min: 0, max: 1 });
+  });
 });
 
 describe("paintOccupancy", () => {

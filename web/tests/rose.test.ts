@@ -6,12 +6,20 @@ const six = (levels: (number | null)[]) =>
 
 describe("rose", () => {
   it("gives the loudest sector the rim and greys the unobserved ones", () => {
-    const w = roseWedges(six([70, 60, null, 50, null, 70]), 100);
+    const w = roseWedges(six([70, 60, null, 50, null, 70]), 100, 20);
     expect(w.map((x) => x.observed)).toEqual([true, true, false, true, false, true]);
     const radius = (path: string) => Number(/A([\d.]+),/.exec(path)![1]);
     expect(radius(w[0].path)).toBeCloseTo(49);
     expect(radius(w[1].path)).toBeCloseTo(49 * (0.25 + 0.75 * 0.5)); // 10 dB down of 20
     expect(radius(w[3].path)).toBeCloseTo(49 * 0.25); // 20 dB down: the inner ring
+  });
+
+  it("spans the server's policy, 15 dB, unless a layer says otherwise", () => {
+    const radius = (path: string) => Number(/A([\d.]+),/.exec(path)![1]);
+    const w = roseWedges(six([70, 62.5, null, 55, null, 70]), 100);
+    expect(radius(w[1].path)).toBeCloseTo(49 * (0.25 + 0.75 * 0.5)); // 7.5 dB down of 15
+    expect(radius(w[3].path)).toBeCloseTo(49 * 0.25);
+    expect(roseSvg(six([70, 62.5, null, 55, null, 70]), 100, { rangeDb: 30 })).not.toEqual(roseSvg(six([70, 62.5, null, 55, null, 70]), 100));
   });
 
   it("draws world angles counterclockwise from +x with y up", () => {

@@ -17,6 +17,7 @@
 #include <mutex>
 #include <thread>
 
+#include "mapping/colour_policy.h"
 #include "wire/map_conversions.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/ingest_service.h"
@@ -218,6 +219,8 @@ TEST_F(ViewerHubTest, SnapshotThenOnlyTheChangedCells) {
   EXPECT_EQ(snapshot.layer().engine(), "count");
   EXPECT_EQ(snapshot.layer().layer(), "count");  // the engine's first
   EXPECT_EQ(snapshot.layer().unit(), "frames");
+  EXPECT_EQ(snapshot.layer().colour_range_db(), 0);  // the colour policy: counts from 0 (mapping/colour_policy.h)
+  EXPECT_EQ(snapshot.layer().rose_range_db(), mapping::kRoseRangeDb);
   EXPECT_EQ(snapshot.layer().width(), 10u);
   ASSERT_EQ(snapshot.engines_size(), 1);
   EXPECT_EQ(snapshot.engines(0).layers(0), "count");
