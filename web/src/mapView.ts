@@ -1,0 +1,118 @@
+// The map: the site's occupancy grid and the shown layer as canvases on a
+// Leaflet map in site metres (CRS.Simple: y up), its legend, and the layers
+// the sources and robots are drawn on. Painting is batched to one per
+// animation frame; each paint records the deltas' ingest-to-pixels latency.
+import * as L from "leaflet";
+import { canvasOverlay } from "./canvasOverlay.js";
+import { $ } from "./dom.js";
+import { formatValue } from "./format.js";
+import { paintOccupancy, type ColourScale } from "./layerModel.js";
+import { colour, sectorColourOn } from "./shown.js";
+import { view } from "./state.js";
+import { stats } from "./testHooks.js";
+import type { OccupancyGridMap } from "./gen/sonomap/v1/map_pb.js";
+
+export const map = L.map("map", { crs: L.CRS.Simple, minZoom: -2, maxZoom: 8, zoomSnap: 0.25, attributionControl: false });
+map.setView([0, 0], 3);
+const priorCanvas = document.createElement("canvas");
+const layerCanvas = document.createElement("canvas");
+let priorOverlay: L.ImageOverlay | null = null;
+let layerOverlay: L.ImageOverlay | null = null;
+export const sourceLayer = L.layerGroup().addTo(map);
+export const robotLayer = L.layerGroup().addTo(map);
+L.control.scale({ imperial: false, metric: true }).addTo(map);
+
+let fittedSite = "";
+
+// The site's grid: canvases of its size on its bounds, the prior map
+// painted; the view fitted to it the first time the site is shown.
+export function showGrid(site: string, prior: OccupancyGridMap): void {
+  const g = { ox: prior.origin?.x ?? 0, oy: prior.origin?.y ?? 0, resolution: prior.resolution, width: prior.width, height: prior.height };
+  priorCanvas.width = layerCanvas.width = g.width;
+  priorCanvas.height = layerCanvas.height = g.height;
+  priorCanvas.getContext("2d")!.putImageData(new ImageData(paintOccupancy(g.width, g.height, prior.cells), g.width, g.height), 0, 0);
+  // CRS.Simple: lat is y, lng is x, both in site metres.
+  const bounds: L.LatLngBoundsLiteral = [
+    [g.oy, g.ox],
+    [g.oy + g.height * g.resolution, g.ox + g.width * g.resolution],
+  ];
+  priorOverlay?.remove();
+  layerOverlay?.remove();
+  priorOverlay = canvasOverlay(priorCanvas, bounds, { zIndex: 1 }).addTo(map);
+  layerOverlay = canvasOverlay(layerCanvas, bounds, { zIndex: 2 }).addTo(map);
+  if (fittedSite !== site) {
+    map.fitBounds(bounds);
+    fittedSite = site;
+  }
+}
+
+// The scale of the last paint; a rose sector's colour on it.
+let currentScale: ColourScale | null = null;
+export const sectorColour = (levelDb: number) => sectorColourOn(currentScale, levelDb);
+
+export function paint(): void {
+  const model = view.model;
+  if (!model) return;
+  currentScale = model.scale(view.unit, view.colourRangeDb);
+  const pixels = model.paint(currentScale, colour);
+  layerCanvas.getContext("2d")!.putImageData(new ImageData(pixels, model.width, model.height), 0, 0);
+  stats.paints++;
+  drawLegend(currentScale);
+}
+
+// A delta applied: painted at the next animation frame, with the others
+// that came before it; `receivedUnixMs` is its newest frame's ingest time.
+const pendingLatencies: number[] = [];
+let paintQueued = false;
+export function schedulePaint(receivedUnixMs: number): void {
+  pendingLatencies.push(receivedUnixMs);
+  if (paintQueued) return;
+  paintQueued = true;
+  requestAnimationFrame(() => {
+    paintQueued = false;
+    paint();
+    const now = Date.now();
+    for (const received of pendingLatencies) if (received > 0) stats.latenciesMs.push(now - received);
+    pendingLatencies.length = 0;
+    if (stats.latenciesMs.length > 10000) stats.latenciesMs.splice(0, 5000);
+  });
+}
+// A new snapshot: the deltas before it are not its latency.
+export function forgetPendingLatencies(): void {
+  pendingLatencies.length = 0;
+}
+
+function drawLegend(scale: ColourScale | null): void {
+  const box = $("legend");
+  if (!scale) {
+    box.textContent = "nothing mapped yet";
+    return;
+  }
+  let bar = box.querySelector("canvas");
+  if (!bar) {
+    box.textContent = "";
+    bar = document.createElement("canvas");
+    bar.width = 256;
+    bar.height = 1;
+    const ctx = bar.getContext("2d")!;
+    for (let i = 0; i < 256; ++i) {
+      const [r, g, b] = colour(i / 255);
+      ctx.fillStyle = `rgb(${r},${g},${b})`;
+      ctx.fillRect(i, 0, 1, 1);
+    }
+    const ticks = document.createElement("div");
+    ticks.className = "ticks";
+    box.append(bar, ticks);
+  }
+  const ticks = box.querySelector(".ticks")!;
+  const mid = (scale.min + scale.max) / 2;
+  const u = scale.unit === "probability" ? "" : ` ${scale.unit}`;
+  ticks.replaceChildren(
+    ...[scale.min, mid, scale.max].map((v, i) => {
+      const span = document.createElement("span");
+      span.textContent = formatValue(v, scale.unit) + (i === 2 ? u : "");
+      return span;
+    }),
+  );
+  box.title = scale.unit === "probability" ? "probability" : scale.unit;
+}
