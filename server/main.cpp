@@ -1,38 +1,29 @@
 // sonomap-server: ingests the agents' frame streams on /ws/agent, keeps them
 // in SQLite, maps them (paper 1's intensity engine, paper 2's ray tracing and
 // its baselines) and serves the REST API, /metrics, the browser viewer and
-// its live channel /ws/viewer.
+// its live channel /ws/viewer. This file is the wiring: the settings
+// (server_settings.h) to the parts, in the order they start and stop.
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <cctype>
-#include <cerrno>
-#include <cstdlib>
 #include <charconv>
 #include <cstdio>
-#include <cstring>
-#include <algorithm>
 #include <filesystem>
-#include <fstream>
-#include <map>
 #include <string>
 
-#include "common/settings.h"
+#include "common/beast/tls_context.h"
 #include "common/cpu_check.h"
 #include "common/log.h"
 #include "common/map_io.h"
+#include "common/settings.h"
 #include "common/version.h"
+#include "mapping/engines.h"
 #include "server/api/rest.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
-#include "mapping/engines.h"
-#include "common/beast/tls_context.h"
-#include "server/net/server.h"
+#include "server/ingest/map_feed_metrics.h"
 #include "server/live/viewer_hub.h"
+#include "server/net/server.h"
 #include "server/server_settings.h"
+#include "server/storage/database_lock.h"
 
 namespace {
 
@@ -40,71 +31,6 @@ int Fail(const std::string& message, int code = 1) {
   std::fprintf(stderr, "sonomap-server: %s\n", message.c_str());
   return code;
 }
-
-// One server per database: PATH.lock, held with flock for the process's
-// life and removed when it ends, however it ends but a kill (a stale file
-// is harmless: the lock dies with its process). The file is re-checked
-// after locking, so that a server that locked a file another just removed
-// does not believe it holds the lock.
-class DatabaseLock {
- public:
-  ~DatabaseLock() {
-    if (fd_ < 0) return;
-    if (held_) ::unlink(path_.c_str());  // while still locked: nobody else holds this inode
-    ::close(fd_);
-  }
-  sonomap::Status Take(const std::string& db_path) {
-    path_ = db_path + ".lock";
-    for (int attempt = 0; attempt < 10; ++attempt) {
-      fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-      if (fd_ < 0) return sonomap::Status::Error("--db: cannot create the lock file " + path_ + ": " + std::strerror(errno));
-      if (flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-        ::close(fd_);
-        fd_ = -1;
-        return sonomap::Status::Error("--db: " + db_path + " is in use by another sonomap-server (it holds " + path_ + ")");
-      }
-      struct stat locked {}, named {};
-      if (fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &named) == 0 && locked.st_ino == named.st_ino &&
-          locked.st_dev == named.st_dev) {
-        held_ = true;
-        const std::string pid = std::to_string(getpid()) + "\n";
-        if (ftruncate(fd_, 0) != 0 || write(fd_, pid.data(), pid.size()) < 0) {
-          // the pid is for people only; the lock is what counts
-        }
-        return sonomap::OkStatus();
-      }
-      ::close(fd_);  // removed by its last holder meanwhile: take the new one
-      fd_ = -1;
-    }
-    return sonomap::Status::Error("--db: cannot take the lock file " + path_ + " (it keeps being replaced)");
-  }
-
- private:
-  std::string path_;
-  int fd_ = -1;
-  bool held_ = false;
-};
-
-// A database file this start created is removed again when the server does
-// not come up (a taken port, a bad certificate): a refused start leaves
-// nothing behind. Dismissed once the server listens.
-class NewDatabaseCleanup {
- public:
-  explicit NewDatabaseCleanup(std::string db_path) : path_(std::move(db_path)) {
-    std::error_code ec;
-    created_ = !std::filesystem::exists(path_, ec);
-  }
-  ~NewDatabaseCleanup() {
-    if (!created_ || dismissed_) return;
-    std::error_code ec;
-    for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(path_ + suffix, ec);
-  }
-  void Dismiss() { dismissed_ = true; }
-
- private:
-  std::string path_;
-  bool created_ = false, dismissed_ = false;
-};
 
 }  // namespace
 
@@ -201,9 +127,9 @@ int main(int argc, char** argv) {
     return Fail(from("db") + "--db: expected the path of a database file, got \"" + db_path + "\"", 2);
   // One server per database: a second one would interleave commit ids and
   // race the first one's writer.
-  DatabaseLock lock;
+  sonomap::storage::DatabaseLock lock;
   if (const sonomap::Status taken = lock.Take(db_path); !taken.ok()) return Fail(taken.message());
-  NewDatabaseCleanup cleanup(db_path);  // declared before the connections: they close first
+  sonomap::storage::NewDatabaseCleanup cleanup(db_path);  // declared before the connections: they close first
   sonomap::storage::DatabaseOptions db_options;
   db_options.synchronous_full = settings.synchronous == "full";
   auto writer_db = sonomap::storage::Database::Open(db_path, db_options);
@@ -230,41 +156,7 @@ int main(int argc, char** argv) {
   sonomap::ingest::FrameWriter writer(std::move(writer_db).value());
   writer.SetCommitListener([f = feed->get()](int64_t commit) { f->Notify(commit); });
   sonomap::api::Metrics metrics;
-  metrics.extra = [f = feed->get()] {
-    const auto s = f->stats();
-    char text[768];
-    std::snprintf(text, sizeof text,
-                  "# HELP sonomap_map_lag_items Committed frames and session ends not yet applied by the mapping engines.\n"
-                  "# TYPE sonomap_map_lag_items gauge\nsonomap_map_lag_items %lld\n"
-                  "# HELP sonomap_map_frames_applied_total Frames applied by the mapping feed.\n"
-                  "# TYPE sonomap_map_frames_applied_total counter\nsonomap_map_frames_applied_total %llu\n"
-                  "# HELP sonomap_map_engine_errors_total Frames an engine could not use (skipped).\n"
-                  "# TYPE sonomap_map_engine_errors_total counter\nsonomap_map_engine_errors_total %llu\n"
-                  "# HELP sonomap_map_engine_cpu_seconds_total CPU time spent in the mapping engines.\n"
-                  "# TYPE sonomap_map_engine_cpu_seconds_total counter\nsonomap_map_engine_cpu_seconds_total %.6f\n",
-                  static_cast<long long>(s.lag()), static_cast<unsigned long long>(s.frames_applied),
-                  static_cast<unsigned long long>(s.engine_errors), s.engine_cpu_s);
-    // Per site (each maps on a lane of its own): how far behind, and what it costs.
-    std::string out = text;
-    const auto sites = f->site_stats();
-    if (!sites.empty())
-      out += "# HELP sonomap_map_site_lag_seconds While a site's mapping is behind: the age of the newest frame it applied.\n"
-             "# TYPE sonomap_map_site_lag_seconds gauge\n"
-             "# HELP sonomap_map_site_behind 1 while a site has committed items its mapping has not applied.\n"
-             "# TYPE sonomap_map_site_behind gauge\n"
-             "# HELP sonomap_map_site_engine_cpu_seconds_total CPU time spent in a site's mapping engines.\n"
-             "# TYPE sonomap_map_site_engine_cpu_seconds_total counter\n";
-    for (const auto& site : sites) {
-      char line[512];
-      // Site names are [A-Za-z0-9._-] (common/names.h): nothing to escape in a label.
-      std::snprintf(line, sizeof line,
-                    "sonomap_map_site_lag_seconds{site=\"%s\"} %.3f\nsonomap_map_site_behind{site=\"%s\"} %d\n"
-                    "sonomap_map_site_engine_cpu_seconds_total{site=\"%s\"} %.6f\n",
-                    site.site.c_str(), site.lag_s, site.site.c_str(), site.behind ? 1 : 0, site.site.c_str(), site.engine_cpu_s);
-      out += line;
-    }
-    return out;
-  };
+  metrics.extra = [f = feed->get()] { return sonomap::ingest::MapFeedPrometheus(f->stats(), f->site_stats()); };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
   sonomap::api::MapBackend maps;

@@ -8,6 +8,6 @@ add_custom_command(
           -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_migrations.cmake
   DEPENDS ${SONOMAP_MIGRATION_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_migrations.cmake
   COMMENT "Embedding migrations/")
-add_library(sonomap_storage STATIC database.cpp repository.cpp ${embedded})
+add_library(sonomap_storage STATIC database.cpp repository.cpp database_lock.cpp ${embedded})
 sonomap_expose(sonomap_storage server/storage)
 target_link_libraries(sonomap_storage PUBLIC sonomap_common sonomap_wire sonomap_sqlite)
