@@ -13,8 +13,8 @@
 // one, with --token (an admin's: it streams as every robot), and --viewers N
 // browsers' worth of /ws/viewer subscriptions to the robots' site, whose lag
 // (a delta's arrival minus the server's receipt of its newest frame; one
-// machine's clock) is reported; they watch on past the end while deltas
-// still come, and what the server told them (a status) is printed.
+// machine's clock) is reported; they watch on past the end until the feed
+// has caught up, and what the server told them (a status) is printed.
 
 #include "tests/builders.h"
 #include <signal.h>
@@ -65,6 +65,8 @@ struct Shared {
   std::vector<double> latencies_ms, viewer_lag_ms;
   uint64_t acked = 0, sent = 0, errors = 0, viewer_deltas = 0, viewer_errors = 0;
   std::map<std::string, int> viewer_statuses;  // what the server told the viewers, and how often
+  double last_send_unix_ms = 0;    // when the last frame was sent (system clock)
+  double viewer_newest_ms = 0;     // the newest frame any delta carried, as the server received it
   size_t wire_bytes = 0;
 };
 
@@ -227,6 +229,8 @@ class Robot : public std::enable_shared_from_this<Robot> {
     in_flight_[seq] = Clock::now();
     shared_.first_send = std::min(shared_.first_send, in_flight_[seq]);
     ++shared_.sent;
+    shared_.last_send_unix_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
     if (frames_.size() == 1) WriteFront();
     next_ += std::chrono::milliseconds(100);
     timer_.expires_at(next_);
@@ -304,6 +308,7 @@ class Viewer : public std::enable_shared_from_this<Viewer> {
         const double now_ms =
             std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
         self->shared_.viewer_lag_ms.push_back(now_ms - m.layer_delta().newest_received_unix_ms());
+        self->shared_.viewer_newest_ms = std::max(self->shared_.viewer_newest_ms, m.layer_delta().newest_received_unix_ms());
         ++self->shared_.viewer_deltas;
       }
       if (m.has_status() && m.status().level() == v1::ServerStatus::CLOSING) ++self->shared_.viewer_errors;
@@ -508,29 +513,37 @@ int main(int argc, char** argv) {
       // Run past the end, then on until every frame sent is acknowledged: a
       // loaded server acknowledges late, which is not a loss. Bounded: 10 s
       // in which nothing more is acknowledged ends the wait, and what is
-      // still unacknowledged then counts as lost. The viewers watch on while
-      // deltas still come (a loaded server's map feed lags; its lag is what
-      // they measure), also until 10 s bring none, and at most 300 s.
+      // still unacknowledged then counts as lost.
       std::thread runner([&] {
         io.run_until(end + std::chrono::seconds(2));
-        const auto run_while_progress = [&](const uint64_t& counter, auto more_to_come, Clock::time_point deadline) {
-          auto progress_at = Clock::now();
-          uint64_t then = counter;
-          while (!io.stopped() && more_to_come() && Clock::now() < deadline &&
-                 Clock::now() - progress_at < std::chrono::seconds(10)) {
-            io.run_for(std::chrono::milliseconds(100));
-            if (counter != then) {
-              then = counter;
-              progress_at = Clock::now();
-            }
+        auto progress_at = Clock::now();
+        uint64_t acked_then = shared.acked;
+        while (!io.stopped() && shared.acked < shared.sent && Clock::now() - progress_at < std::chrono::seconds(10)) {
+          io.run_for(std::chrono::milliseconds(100));
+          if (shared.acked != acked_then) {
+            acked_then = shared.acked;
+            progress_at = Clock::now();
           }
-        };
-        run_while_progress(shared.acked, [&] { return shared.acked < shared.sent; }, Clock::time_point::max());
-        if (viewers > 0) {
-          run_while_progress(shared.viewer_deltas, [] { return true; }, end + std::chrono::seconds(300));
-          for (auto& v : watching) v->Stop();
-          io.run_for(std::chrono::milliseconds(200));
         }
+        if (viewers == 0) return;
+        // The viewers watch until the map feed has caught up (a loaded
+        // server's feed lags, and that lag is what they measure): a delta
+        // carrying a frame received after the last one was sent; or, once
+        // deltas have come, 20 s without one (the last frames may change no
+        // cell); at most 300 s past the end. The first delta may come late.
+        progress_at = Clock::now();
+        uint64_t deltas_then = shared.viewer_deltas;
+        while (!io.stopped() && shared.viewer_newest_ms < shared.last_send_unix_ms &&
+               Clock::now() < end + std::chrono::seconds(300) &&
+               !(shared.viewer_deltas > 0 && Clock::now() - progress_at > std::chrono::seconds(20))) {
+          io.run_for(std::chrono::milliseconds(100));
+          if (shared.viewer_deltas != deltas_then) {
+            deltas_then = shared.viewer_deltas;
+            progress_at = Clock::now();
+          }
+        }
+        for (auto& v : watching) v->Stop();
+        io.run_for(std::chrono::milliseconds(200));
       });
       runner.join();
       if (server) {
