@@ -142,11 +142,19 @@ Result<LoadedSettings> LoadSettings(const std::vector<Setting>& table, int argc,
   const auto find = [&](const std::string& name) {
     return std::find_if(table.begin(), table.end(), [&](const Setting& s) { return s.name == name; });
   };
-  const auto apply = [&](const Setting& s, const std::string& text, const std::string& origin) -> Status {
-    if (const Status applied = s.apply(text); !applied.ok()) return Status::Error(origin + "--" + s.name + ": " + applied.message());
-    loaded.origins.Set(s.name, origin);
-    return OkStatus();
+  // Each setting's winning value and where it came from: a later layer
+  // replaces an earlier one's, which is then never read (a flag mends a bad
+  // variable), so only the winners are checked and applied, at the end.
+  std::map<std::string, std::pair<std::string, std::string>> chosen;
+  const auto choose = [&](const Setting& s, std::string text, std::string origin) {
+    chosen[s.name] = {std::move(text), std::move(origin)};
   };
+
+  // A command (--help, --version) answers from the table alone: a bad value
+  // in the file or the environment must not hide the help that explains it.
+  for (const auto& s : table)
+    if (s.kind == Setting::Kind::kCommand && s.name != config_setting && args->Has(s.name)) loaded.commands.push_back(s.name);
+  if (!loaded.commands.empty()) return loaded;
 
   // 1. The file.
   if (!config_setting.empty()) {
@@ -183,24 +191,26 @@ Result<LoadedSettings> LoadSettings(const std::vector<Setting>& table, int argc,
       if (setting == table.end()) return Status::Error(at + "unknown setting " + Quoted(name) + " (the names are those of --help)");
       if (setting->kind == Setting::Kind::kCommand) return Status::Error(at + Quoted(name) + " cannot be set here");
       if (!seen.insert(name).second) return Status::Error(at + Quoted(name) + " is set twice");
-      if (Status applied = apply(*setting, value, origin); !applied.ok()) return applied;
+      choose(*setting, value, origin);
     }
   }
   // 2. The environment.
   for (const auto& s : table) {
     if (s.kind == Setting::Kind::kCommand) continue;
     const std::string variable = SettingVariable(env_prefix, s.name);
-    if (const char* value = std::getenv(variable.c_str()); value && *value)
-      if (Status applied = apply(s, value, variable + ": "); !applied.ok()) return applied;
+    if (const char* value = std::getenv(variable.c_str()); value && *value) choose(s, value, variable + ": ");
   }
   // 3. The command line.
+  // (the config file was read above; other commands returned early)
+  for (const auto& s : table)
+    if (s.kind != Setting::Kind::kCommand && args->Has(s.name))
+      choose(s, s.kind == Setting::Kind::kSwitch ? "true" : *args->Get(s.name), "");
   for (const auto& s : table) {
-    if (!args->Has(s.name)) continue;
-    if (s.kind == Setting::Kind::kCommand) {
-      loaded.commands.push_back(s.name);
-    } else if (Status applied = apply(s, s.kind == Setting::Kind::kSwitch ? "true" : *args->Get(s.name), ""); !applied.ok()) {
-      return applied;
-    }
+    const auto it = chosen.find(s.name);
+    if (it == chosen.end()) continue;
+    const auto& [text, origin] = it->second;
+    if (const Status applied = s.apply(text); !applied.ok()) return Status::Error(origin + "--" + s.name + ": " + applied.message());
+    loaded.origins.Set(s.name, origin);
   }
   return loaded;
 }

@@ -7,7 +7,8 @@
 // it is the bound field's value when the table is built.
 //
 // The layers, the later winning: the --config file (or $PREFIX_CONFIG),
-// then the environment, then the command line. A bad value's error names
+// then the environment, then the command line; only the winning value is
+// read, so a flag mends a bad variable. A bad value's error names
 // where it came from and the value: "SONOMAP_THREADS: --threads: expected
 // an integer in [1, 256], got \"0\"", "--config FILE: line 3: ...".
 
@@ -82,7 +83,9 @@ struct LoadedSettings {
 
 // Applies the layers to the table's fields. `config_setting` names the
 // kCommand setting that names the file ("config"), its variable being
-// PREFIX_CONFIG; empty: no file.
+// PREFIX_CONFIG; empty: no file. When another command is given (--help,
+// --version), it is returned alone and no layer is applied: the help shows
+// even when a value in the file or the environment is bad.
 Result<LoadedSettings> LoadSettings(const std::vector<Setting>& table, int argc, char** argv,
                                     const std::string& env_prefix, const std::string& config_setting = "config");
 

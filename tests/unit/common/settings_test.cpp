@@ -96,10 +96,21 @@ TEST_F(SettingsTest, FileThenEnvironmentThenFlags) {
   Fields g;
   setenv((std::string(kPrefix) + "_CONFIG").c_str(), path.c_str(), 1);
   unsetenv((std::string(kPrefix) + "_THREADS").c_str());
-  const auto again = Load(g, {"--help"});
+  const auto again = Load(g, {});
   ASSERT_TRUE(again.ok()) << again.message();
   EXPECT_EQ(g.threads, 4);
-  EXPECT_TRUE(again->Command("help"));
+  // --help answers from the table alone, even beside a bad value.
+  Fields h;
+  setenv((std::string(kPrefix) + "_THREADS").c_str(), "lots", 1);
+  const auto help = Load(h, {"--help"});
+  ASSERT_TRUE(help.ok()) << help.message();
+  EXPECT_TRUE(help->Command("help"));
+  EXPECT_EQ(h.threads, 2);
+  // Only the winning value is read: a flag mends a bad variable.
+  Fields m;
+  const auto mended = Load(m, {"--threads", "3"});
+  ASSERT_TRUE(mended.ok()) << mended.message();
+  EXPECT_EQ(m.threads, 3);
 }
 
 TEST_F(SettingsTest, ErrorsNameWhereTheValueCameFromAndTheValue) {
