@@ -94,9 +94,9 @@ int main(int argc, char** argv) {
   }
   sonomap::net::Auth auth = sonomap::net::Auth::Open();
   if (const auto& path = settings.auth) {
-    auto loaded = sonomap::net::Auth::Load(*path);
-    if (!loaded.ok()) return Fail(from("auth") + "--auth: " + loaded.message(), 2);
-    auth = std::move(loaded).value();
+    auto tokens = sonomap::net::Auth::Load(*path);
+    if (!tokens.ok()) return Fail(from("auth") + "--auth: " + tokens.message(), 2);
+    auth = std::move(tokens).value();
   } else if (!sonomap::net::IsLoopback(options.host)) {
     return Fail("refusing to listen on " + options.host +
                     " without --auth FILE: unauthenticated clients are accepted on loopback only",
