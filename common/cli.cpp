@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <limits>
 #include <cmath>
 
 namespace sonomap {
@@ -50,31 +51,46 @@ std::string CliArgs::GetOr(const std::string& name, const std::string& fallback)
   return Get(name).value_or(fallback);
 }
 
+Result<double> ParseNumber(const std::string& text) {
+  double out = 0;
+  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), out);
+  if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(out))
+    return Status::Error("expected a number, got \"" + text + "\"");
+  return out;
+}
+
+Result<long long> ParseInteger(const std::string& text) {
+  long long out = 0;
+  const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), out);
+  if (ec != std::errc() || ptr != text.data() + text.size()) return Status::Error("expected an integer, got \"" + text + "\"");
+  return out;
+}
+
+Result<long long> ParseInteger(const std::string& text, long long min, long long max) {
+  auto v = ParseInteger(text);
+  if (!v.ok() || (*v >= min && *v <= max)) return v;
+  return Status::Error("expected an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "], got \"" + text +
+                       "\"");
+}
+
 Result<double> CliArgs::GetDouble(const std::string& name, double fallback) const {
   const auto v = Get(name);
   if (!v) return fallback;
-  double out = 0;
-  const auto [ptr, ec] = std::from_chars(v->data(), v->data() + v->size(), out);
-  if (ec != std::errc() || ptr != v->data() + v->size() || !std::isfinite(out))
-    return Status::Error("--" + name + ": expected a number, got \"" + *v + "\"");
+  auto out = ParseNumber(*v);
+  if (!out.ok()) return Status::Error("--" + name + ": " + out.message());
   return out;
 }
 
 Result<long long> CliArgs::GetInt(const std::string& name, long long fallback) const {
-  const auto v = Get(name);
-  if (!v) return fallback;
-  long long out = 0;
-  const auto [ptr, ec] = std::from_chars(v->data(), v->data() + v->size(), out);
-  if (ec != std::errc() || ptr != v->data() + v->size())
-    return Status::Error("--" + name + ": expected an integer, got \"" + *v + "\"");
-  return out;
+  return GetInt(name, fallback, std::numeric_limits<long long>::min(), std::numeric_limits<long long>::max());
 }
 
 Result<long long> CliArgs::GetInt(const std::string& name, long long fallback, long long min, long long max) const {
-  auto v = GetInt(name, fallback);
-  if (!v.ok() || !Has(name) || (*v >= min && *v <= max)) return v;
-  return Status::Error("--" + name + ": expected an integer in [" + std::to_string(min) + ", " + std::to_string(max) +
-                       "], got \"" + *Get(name) + "\"");
+  const auto v = Get(name);
+  if (!v) return fallback;
+  auto out = ParseInteger(*v, min, max);
+  if (!out.ok()) return Status::Error("--" + name + ": " + out.message());
+  return out;
 }
 
 std::string FormatOptions(const std::vector<CliOption>& options) {

@@ -42,6 +42,13 @@ class CliArgs {
   std::vector<std::string> positional_;
 };
 
+// A whole string as a number: finite, nothing before or after it. The
+// error says what was expected and what came ("expected an integer in
+// [1, 256], got \"0\""); callers prefix where it came from.
+Result<double> ParseNumber(const std::string& text);
+Result<long long> ParseInteger(const std::string& text);
+Result<long long> ParseInteger(const std::string& text, long long min, long long max);
+
 // "  --name VALUE   help (default: x)" lines, aligned.
 std::string FormatOptions(const std::vector<CliOption>& options);
 

@@ -2,8 +2,6 @@
 
 #include <algorithm>
 #include <cctype>
-#include <charconv>
-#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -61,13 +59,9 @@ Setting IntegerSetting(std::string name, std::string value_name, std::string hel
                        long long max, std::function<void(long long)> store) {
   Setting s{std::move(name), std::move(value_name), Setting::Kind::kInteger, std::move(help), std::to_string(current), false, {}};
   s.apply = [min, max, store = std::move(store)](const std::string& text) {
-    long long v = 0;
-    const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-    if (ec != std::errc() || ptr != text.data() + text.size()) return Status::Error("expected an integer, got " + Quoted(text));
-    if (v < min || v > max)
-      return Status::Error("expected an integer in [" + std::to_string(min) + ", " + std::to_string(max) + "], got " +
-                           Quoted(text));
-    store(v);
+    auto v = ParseInteger(text, min, max);
+    if (!v.ok()) return v.status();
+    store(*v);
     return OkStatus();
   };
   return s;
@@ -76,13 +70,11 @@ Setting IntegerSetting(std::string name, std::string value_name, std::string hel
 Setting NumberSetting(std::string name, std::string value_name, std::string help, double* field, double min, double max) {
   Setting s{std::move(name), std::move(value_name), Setting::Kind::kNumber, std::move(help), Number(*field), false, {}};
   s.apply = [field, min, max](const std::string& text) {
-    double v = 0;
-    const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-    if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v))
-      return Status::Error("expected a number, got " + Quoted(text));
-    if (!(v >= min && v <= max))
+    auto v = ParseNumber(text);
+    if (!v.ok()) return v.status();
+    if (!(*v >= min && *v <= max))
       return Status::Error("expected a number in [" + Number(min) + ", " + Number(max) + "], got " + Quoted(text));
-    *field = v;
+    *field = *v;
     return OkStatus();
   };
   return s;

@@ -109,15 +109,7 @@ void ViewerHub::Loop() {
     // Once the feed is found busy, the other new viewers wait for the retry
     // instead of each waiting query_timeout here while deltas stand still.
     bool feed_answers = true;
-    for (const auto& r : requests) {
-      if (feed_answers || r.unsubscribe) {
-        feed_answers = HandleRequest(r) && feed_answers;
-      } else {
-        Forget(r.raw);
-        waiting_[r.raw] = r;
-        if (auto sink = r.viewer.lock()) SendStatus(sink, v1::ServerStatus::WARNING, kFeedBusy);
-      }
-    }
+    for (const auto& r : requests) feed_answers = HandleRequest(r, !feed_answers) && feed_answers;
     if (!feed_answers) feed_was_busy_ = true;
     if ((mapped || feed_was_busy_) && !waiting_.empty() && std::chrono::steady_clock::now() >= next_retry_) {
       next_retry_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
@@ -184,7 +176,6 @@ ViewerHub::LayerRead ViewerHub::ReadLayer(const LayerKey& key, std::vector<float
   if (!answered) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++stats_.query_timeouts;
-    why = kFeedBusy;
     return LayerRead::kBusy;
   }
   if (!read->found) {
@@ -211,7 +202,7 @@ void ViewerHub::Forget(const ViewerSink* viewer) {
   stats_.viewers = viewers_.size();
 }
 
-bool ViewerHub::HandleRequest(const Request& request) {
+bool ViewerHub::HandleRequest(const Request& request, bool feed_known_busy) {
   waiting_.erase(request.raw);
   // Refused: the viewer is told why. Not yet there: the viewer is told once,
   // and subscribed when it is. The feed busy: the same, and the caller hears
@@ -223,12 +214,17 @@ bool ViewerHub::HandleRequest(const Request& request) {
   const auto not_yet = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
     waiting_[request.raw] = request;
     if (!request.retry) SendStatus(sink, v1::ServerStatus::WARNING, message);
-    return message != kFeedBusy;
+    return true;
+  };
+  const auto busy = [&](const std::shared_ptr<ViewerSink>& sink) {
+    not_yet(sink, kFeedBusy);
+    return false;
   };
   Forget(request.raw);
   if (request.unsubscribe) return true;
   const auto sink = request.viewer.lock();
   if (!sink) return true;
+  if (feed_known_busy) return busy(sink);
 
   storage::Repository repository(*db_);
   auto site = repository.FindSite(request.site);
@@ -263,7 +259,7 @@ bool ViewerHub::HandleRequest(const Request& request) {
         }, options_.query_timeout)) {
       std::lock_guard<std::mutex> lock(mutex_);
       ++stats_.query_timeouts;
-      return not_yet(sink, kFeedBusy);
+      return busy(sink);
     }
   }
   const auto& layers = offer->layers[std::find(names.begin(), names.end(), engine) - names.begin()];
@@ -281,7 +277,7 @@ bool ViewerHub::HandleRequest(const Request& request) {
     LayerState fresh;
     std::string why;
     const LayerRead read = ReadLayer(key, fresh.last, fresh, why);
-    if (read == LayerRead::kBusy) return not_yet(sink, why);
+    if (read == LayerRead::kBusy) return busy(sink);
     if (read == LayerRead::kMissing)
       return refuse(sink, engine + " layer " + layer + ": " + why);
     fresh.version = 1;

@@ -137,15 +137,17 @@ class ViewerHub {
 
   void Loop();
   // False when the feed did not answer in time: the viewer then waits, told
-  // once, and is subscribed on a later retry.
-  bool HandleRequest(const Request& request);
+  // once, and is subscribed on a later retry. `feed_known_busy`: an earlier
+  // request of this round found it so; this one waits without asking it.
+  bool HandleRequest(const Request& request, bool feed_known_busy = false);
   void Forget(const ViewerSink* viewer);  // whatever it watched, it watches no longer
   void ApplyItems(std::vector<ingest::MapFeed::AppliedItem> items);
   void Flush();
   // The layer (values, unit, description) and sources of `key` as the
   // engine has them now, into `state`'s fields but `last` (into `values`);
   // false when the feed did not answer or there is no such layer (message in `why`).
-  enum class LayerRead { kRead, kBusy, kMissing };  // kBusy: the feed did not answer in time
+  // kBusy: the feed did not answer in time; kMissing: `why` says what is missing.
+  enum class LayerRead { kRead, kBusy, kMissing };
   LayerRead ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why);
   std::string RobotsMessage(const Site& site, bool with_trajectories) const;
   void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message);
