@@ -20,7 +20,7 @@ target_link_libraries(sonomap_common
 
 # The one translation unit that compiles Boost.Asio and Boost.Beast, linked by
 # the networking folders only (robot_agent/uplink, server/net).
-add_library(sonomap_beast STATIC beast/beast_src.cpp beast/tls_context.cpp)
+add_library(sonomap_beast STATIC beast/beast_src.cpp beast/tls_context.cpp beast/web_socket.cpp beast/maybe_tls_stream.cpp)
 sonomap_expose(sonomap_beast common/beast)
 target_compile_definitions(sonomap_beast PUBLIC BOOST_BEAST_SEPARATE_COMPILATION BOOST_ASIO_SEPARATE_COMPILATION)
 target_link_libraries(sonomap_beast PUBLIC Boost::boost Threads::Threads OpenSSL::SSL OpenSSL::Crypto sonomap_common)

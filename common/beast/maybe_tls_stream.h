@@ -8,6 +8,9 @@
 // beast::get_lowest_layer() reaches the tcp_stream under either, for
 // timeouts and the socket's options.
 
+#include <array>
+#include <boost/asio/any_completion_handler.hpp>
+#include <boost/asio/buffer.hpp>
 #include <boost/asio/ssl/context.hpp>
 #include <boost/beast/core/tcp_stream.hpp>
 #include <boost/beast/ssl/ssl_stream.hpp>
@@ -49,19 +52,30 @@ class MaybeTlsStream {
   boost::beast::tcp_stream& next_layer() noexcept { return tls_ ? tls_->next_layer() : *plain_; }
   const boost::beast::tcp_stream& next_layer() const noexcept { return tls_ ? tls_->next_layer() : *plain_; }
 
+  // Any buffer sequence and handler: both are erased here, and the reads and
+  // writes of TLS and of plain TCP are compiled once, in maybe_tls_stream.cpp,
+  // rather than for every operation of every protocol above (the WebSocket
+  // and HTTP operations each start their own). A read fills the sequence's
+  // first non-empty buffer; a write sends at most its first kMaxWriteBuffers
+  // buffers. Both are allowed of read_some and write_some, and the composed
+  // operations above loop until they have what they need. Handlers run on
+  // this stream's executor.
   template <class MutableBufferSequence, class ReadHandler>
   void async_read_some(const MutableBufferSequence& buffers, ReadHandler&& handler) {
-    if (tls_)
-      tls_->async_read_some(buffers, std::forward<ReadHandler>(handler));
-    else
-      plain_->async_read_some(buffers, std::forward<ReadHandler>(handler));
+    boost::asio::mutable_buffer first;
+    for (auto it = boost::asio::buffer_sequence_begin(buffers); it != boost::asio::buffer_sequence_end(buffers); ++it) {
+      first = *it;
+      if (first.size() > 0) break;
+    }
+    ReadSome(first, Handler(std::forward<ReadHandler>(handler)));
   }
   template <class ConstBufferSequence, class WriteHandler>
   void async_write_some(const ConstBufferSequence& buffers, WriteHandler&& handler) {
-    if (tls_)
-      tls_->async_write_some(buffers, std::forward<WriteHandler>(handler));
-    else
-      plain_->async_write_some(buffers, std::forward<WriteHandler>(handler));
+    ConstBuffers some;
+    for (auto it = boost::asio::buffer_sequence_begin(buffers);
+         it != boost::asio::buffer_sequence_end(buffers) && some.count < some.buffers.size(); ++it)
+      some.buffers[some.count++] = *it;
+    WriteSome(some, Handler(std::forward<WriteHandler>(handler)));
   }
 
   // The WebSocket close's last step (Beast finds these by ADL): TLS sends its
@@ -83,6 +97,17 @@ class MaybeTlsStream {
   }
 
  private:
+  using Handler = boost::asio::any_completion_handler<void(boost::beast::error_code, std::size_t)>;
+  static constexpr std::size_t kMaxWriteBuffers = 16;
+  struct ConstBuffers {
+    std::array<boost::asio::const_buffer, kMaxWriteBuffers> buffers;
+    std::size_t count = 0;
+    const boost::asio::const_buffer* begin() const { return buffers.data(); }
+    const boost::asio::const_buffer* end() const { return buffers.data() + count; }
+  };
+  void ReadSome(boost::asio::mutable_buffer buffer, Handler handler);
+  void WriteSome(const ConstBuffers& buffers, Handler handler);
+
   std::unique_ptr<TlsStream> tls_;
   std::optional<boost::beast::tcp_stream> plain_;
 };

@@ -10,7 +10,6 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/bind_handler.hpp>
 #include <boost/beast/core.hpp>
-#include <boost/beast/websocket.hpp>
 #include <charconv>
 #include <openssl/x509.h>
 #include <openssl/x509_vfy.h>
@@ -21,7 +20,7 @@
 #include <optional>
 #include <random>
 
-#include "common/beast/maybe_tls_stream.h"
+#include "common/beast/web_socket.h"
 #include "common/beast/tls_context.h"
 #include "common/beast/write_queue.h"
 #include "wire/sensor_conversions.h"
@@ -225,7 +224,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   tcp::resolver resolver_;
-  websocket::stream<net::MaybeTlsStream> ws_;
+  net::WebSocket ws_;
   std::string verify_error_;  // why the server's certificate was refused, if it was
   const UplinkOptions& options_;
   const std::string token_;

@@ -8,8 +8,8 @@
 
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
+#include <boost/beast/http/message.hpp>
+#include <boost/beast/http/string_body.hpp>
 #include <atomic>
 #include <boost/asio/steady_timer.hpp>
 #include <chrono>
@@ -19,7 +19,7 @@
 #include <optional>
 #include <string>
 
-#include "common/beast/maybe_tls_stream.h"
+#include "common/beast/web_socket.h"
 #include "common/beast/write_queue.h"
 #include "server/net/shared_state.h"
 #include "server/net/aliases.h"
@@ -70,7 +70,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   void OnWrite(beast::error_code ec, size_t bytes);
   void CloseIfDrained(beast::websocket::close_code code, const std::string& reason);
 
-  beast::websocket::stream<MaybeTlsStream> ws_;
+  WebSocket ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   std::optional<Principal> upgrade_principal_;

@@ -15,15 +15,15 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/websocket.hpp>
+#include <boost/beast/http/message.hpp>
+#include <boost/beast/http/string_body.hpp>
 #include <chrono>
 #include <deque>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "common/beast/maybe_tls_stream.h"
+#include "common/beast/web_socket.h"
 #include "server/net/shared_state.h"
 #include "server/live/viewer_hub.h"
 #include "server/net/aliases.h"
@@ -58,7 +58,7 @@ class ViewerSession : public live::ViewerSink, public std::enable_shared_from_th
   void DrainThenClose(int polls_left);
   void WatchSlowness();
 
-  beast::websocket::stream<MaybeTlsStream> ws_;
+  WebSocket ws_;
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   beast::flat_buffer buffer_;
