@@ -54,7 +54,10 @@ test-fuzz: build-fuzz
 fuzz: build-fuzz
 	cd $(FUZZ_BUILD) && SONOMAP_FUZZ_SECONDS=$(FUZZ_SECONDS) ctest --output-on-failure -L fuzz -j $(JOBS) --timeout 100000
 
-test: test-release test-asan test-fuzz
+# All three builds and their tests, the sanitizer and fuzz builds beside the
+# release tests (tests/run-all.sh says why and how).
+test: deps
+	bash tests/run-all.sh $(BUILD) $(ASAN_BUILD) $(FUZZ_BUILD) $(JOBS) $(CTEST_ARGS)
 
 bench: build
 	$(BUILD)/bin/sonomap-bench-sim
