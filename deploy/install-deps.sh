@@ -18,6 +18,7 @@ packages=(
   libssl-dev openssl
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
+  libasound2-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   # the fuzz targets (libFuzzer is in clang's runtime)
   clang libclang-rt-14-dev

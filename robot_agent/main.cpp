@@ -15,7 +15,7 @@ namespace {
 void PrintUsage() {
   std::printf(
       "usage: sonomap-agent COMMAND [options]\n\n"
-      "Captures audio and laser data (a simulated world or a recording),\n"
+      "Captures audio and laser data (a simulated world, a recording or a live ALSA microphone array),\n"
       "computes direction-of-arrival audio scans and the robot's pose, and streams\n"
       "them to a Sonomap server.\n\ncommands:\n");
   for (const auto& c : sonomap::agent::Commands()) std::printf("  %-10s %s\n", c.name.c_str(), c.summary.c_str());

@@ -1,6 +1,8 @@
 #include "robot_agent/commands/agent_run.h"
 
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -11,6 +13,9 @@
 #include "common/names.h"
 #include "common/output_file.h"
 #include "common/time.h"
+#include "robot_agent/capture/alsa_device.h"
+#include "robot_agent/capture/array_file.h"
+#include "robot_agent/capture/live_source.h"
 #include "robot_agent/commands/command_common.h"
 #include "robot_agent/frames/agent_loop.h"
 #include "robot_agent/frames/frame_builder.h"
@@ -237,6 +242,81 @@ int RunReplay(const CliArgs& args) {
   auto source = io::OpenRecording(*dir);
   if (!source.ok()) return Fail("replay", source.message());
   return BuildFrames("replay", **source, args, {*dir});
+}
+
+namespace {
+
+std::atomic<bool> live_stop{false};
+extern "C" void StopLive(int) { live_stop.store(true); }
+
+// "X,Y,YAW_DEG" -> a pose (metres, metres, degrees).
+Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text) {
+  double v[3];
+  size_t at = 0;
+  for (int i = 0; i < 3; ++i) {
+    const size_t comma = i < 2 ? text.find(',', at) : text.size();
+    if (comma == std::string::npos) break;
+    auto number = ParseNumber(text.substr(at, comma - at));
+    if (!number.ok() || !std::isfinite(*number)) break;
+    v[i] = *number;
+    at = comma + 1;
+    if (i == 2) return Pose2{v[0], v[1], DegToRad(v[2])};
+  }
+  return Status::Error("--" + flag + ": expected X,Y,YAW_DEG (metres, metres, degrees), got \"" + text + "\"");
+}
+
+}  // namespace
+
+int RunLive(const CliArgs& args) {
+  const auto audio = args.Get("audio");
+  const auto array_path = args.Get("array");
+  if (!audio || !array_path) return Usage("live", "--audio alsa:DEVICE and --array FILE are required (see --help)");
+  // Every session carries its site's map (the frames file's and the server's rule).
+  if (!args.Has("map"))
+    return Usage("live", "--map FILE.yaml is required: the map the array stands in (a site's, from GET "
+                         "/api/v1/sites/SITE/export/ros; or sonomap-agent map --scenario FILE)");
+  if (audio->rfind("alsa:", 0) != 0 || audio->size() == 5)
+    return Fail("live", "--audio: expected alsa:DEVICE (an ALSA PCM name, e.g. alsa:hw:1 or alsa:default), got \"" + *audio + "\"");
+  const std::string device = audio->substr(5);
+  auto array = capture::LoadArrayFile(*array_path);
+  if (!array.ok()) return Fail("live", "--array: " + array.message());
+  capture::LiveOptions options;
+  options.device_label = *audio;
+  options.array = array->array;
+  options.full_scale_pa = array->full_scale_pa;
+  options.processing = array->processing;
+  options.device_channels = array->device_channels;
+  options.channel_map = array->channel_map;
+  if (const auto pose = args.Get("pose")) {
+    auto parsed = ParsePoseFlag("pose", *pose);
+    if (!parsed.ok()) return Fail("live", parsed.message());
+    options.pose = *parsed;
+  }
+  auto duration = args.GetDouble("duration", 0);
+  if (!duration.ok()) return Fail("live", duration.message());
+  if (!(*duration >= 0 && *duration <= 1e7))
+    return Fail("live", "--duration: expected seconds in [0, 1e7], got " + *args.Get("duration"));
+  options.duration_s = *duration;
+  options.stop = &live_stop;
+  std::signal(SIGINT, StopLive);
+  std::signal(SIGTERM, StopLive);
+  const int channels = static_cast<int>(options.array.channels());
+  const int device_channels = array->device_channels;
+  const int rate = static_cast<int>(std::lround(options.array.sample_rate_hz));
+  auto source = capture::LiveSource::Open(
+      options, [device, device_channels, rate] { return capture::OpenAlsaCapture(device, device_channels, rate); });
+  if (!source.ok()) return Fail("live", source.message());
+  std::printf("live: %s, array %s (%d microphones at %d Hz); %s\n", audio->c_str(), array->name.c_str(), channels, rate,
+              *duration > 0 ? ("for " + args.Get("duration").value() + " s").c_str() : "until interrupted (Ctrl-C)");
+  std::fflush(stdout);
+  const int rc = BuildFrames("live", **source, args, {*array_path});
+  const auto& stats = (*source)->stats();
+  std::printf("capture: %llu overruns, %llu disconnects, %llu gaps (%.3f s of audio lost); clock %s\n",
+              static_cast<unsigned long long>(stats.overruns), static_cast<unsigned long long>(stats.disconnects),
+              static_cast<unsigned long long>(stats.gaps), stats.lost_s,
+              stats.real_time ? ("drift " + std::to_string(stats.drift_ppm) + " ppm against the system clock").c_str()
+                              : "not real time: samples timed by their count");
+  return rc;
 }
 
 int RunDemo(const CliArgs& args) {

@@ -1,6 +1,6 @@
 #pragma once
-// `sonomap-agent simulate`, `replay` and `demo`: the frame pipeline over a
-// sensor source (a simulation, a recording), into a frames file and/or the
+// `sonomap-agent simulate`, `replay`, `live` and `demo`: the frame pipeline over a
+// sensor source (a simulation, a recording, a live array), into a frames file and/or the
 // uplink to a server.
 
 #include "common/cli.h"
@@ -12,5 +12,6 @@ extern const std::vector<CliOption> kFrameOptions;
 int RunReplay(const CliArgs& args);
 int RunDemo(const CliArgs& args);
 int RunSimulate(const CliArgs& args);
+int RunLive(const CliArgs& args);
 
 }  // namespace sonomap::agent

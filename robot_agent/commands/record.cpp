@@ -23,7 +23,7 @@ struct RecordSummary {
   double fs = 0;
 };
 
-// Writes any sensor source (a simulation, a live driver) into a recording directory.
+// Writes any sensor source (a simulation, a recording, live capture) into a recording directory.
 Result<RecordSummary> Record(seams::SensorSource& source, const std::string& out_dir, bool replace, bool quiet) {
   const auto& setup = source.setup();
   auto writer = io::RecordingWriter::Create(out_dir, setup, replace);

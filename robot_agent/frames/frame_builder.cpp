@@ -76,11 +76,34 @@ std::optional<Pose2> FrameBuilder::Interpolated(const std::deque<sensor::TimedPo
                      static_cast<double>((t - a.time).count()) / static_cast<double>((b.time - a.time).count()));
 }
 
-Time FrameBuilder::ScanTime(const doa::PipelineScan& scan) const {
-  return setup_.start_time + FromSeconds(scan.centre_sample() / setup_.array.sample_rate_hz);
+Time FrameBuilder::SampleTime(double sample) const {
+  Duration offset{0};
+  for (auto it = anchors_.rbegin(); it != anchors_.rend(); ++it)
+    if (static_cast<double>(it->sample) <= sample) {
+      offset = it->offset;
+      break;
+    }
+  return setup_.start_time + FromSeconds(sample / setup_.array.sample_rate_hz) + offset;
+}
+
+Time FrameBuilder::ScanTime(const doa::PipelineScan& scan) const { return SampleTime(scan.centre_sample()); }
+
+bool FrameBuilder::StraddlesGap(const doa::PipelineScan& scan) const {
+  for (const auto& a : anchors_)
+    if (a.gap && static_cast<int64_t>(a.sample) > scan.first_sample && static_cast<int64_t>(a.sample) < scan.end_sample)
+      return true;
+  return false;
 }
 
 void FrameBuilder::Push(const seams::SensorChunk& chunk, std::vector<sensor::Frame>& frames) {
+  // The chunk's clock against the sample count. Changes under a microsecond
+  // are the rounding of a file's or a simulation's own times, not a clock.
+  const Duration offset = chunk.start - (setup_.start_time + FromSeconds(static_cast<double>(samples_pushed_) /
+                                                                          setup_.array.sample_rate_hz));
+  const Duration current = anchors_.empty() ? Duration{0} : anchors_.back().offset;
+  if (chunk.gap_before || std::chrono::abs(offset - current) >= std::chrono::microseconds(1))
+    anchors_.push_back({samples_pushed_, offset, chunk.gap_before});
+  samples_pushed_ += chunk.samples;
   for (const auto& p : chunk.odometry) odometry_.push_back(p);
   if (!odometry_first_ && !odometry_.empty()) odometry_first_ = odometry_.front().pose;
   for (const auto& p : chunk.ground_truth) truth_.push_back(p);
@@ -153,7 +176,10 @@ void FrameBuilder::EmitReady(bool flush, std::vector<sensor::Frame>& frames) {
   while (ready()) {
     const Time t = ScanTime(pending_scans_.front().front());
     if (!flush && filter_ && (!last_sweep_ || *last_sweep_ < t)) break;
-    frames.push_back(MakeFrame(0));
+    if (StraddlesGap(pending_scans_.front().front()))
+      ++gap_scans_;
+    else
+      frames.push_back(MakeFrame(0));
     for (auto& q : pending_scans_) q.pop_front();
   }
   // Forget what no waiting scan can need (they are in time order).
@@ -164,6 +190,11 @@ void FrameBuilder::EmitReady(bool flush, std::vector<sensor::Frame>& frames) {
   while (odometry_.size() > 2 && odometry_[1].time < horizon) odometry_.pop_front();
   while (truth_.size() > 2 && truth_[1].time < horizon) truth_.pop_front();
   while (estimates_.size() > 2 && estimates_[1].time < horizon) estimates_.pop_front();
+  // The anchors a waiting scan can still need: the last at or before its first sample, and every later one.
+  if (!pending_scans_.empty() && !pending_scans_.front().empty()) {
+    const int64_t first = pending_scans_.front().front().first_sample;
+    while (anchors_.size() > 1 && static_cast<int64_t>(anchors_[1].sample) <= first) anchors_.pop_front();
+  }
 }
 
 sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
@@ -197,8 +228,8 @@ sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
     a.azimuth_start = 0.0;
     a.powers = scan.powers;
     a.peaks = scan.peaks;
-    a.window_start = setup_.start_time + FromSeconds(static_cast<double>(scan.first_sample) / fs);
-    a.window_end = setup_.start_time + FromSeconds(static_cast<double>(scan.end_sample - 1) / fs);
+    a.window_start = SampleTime(static_cast<double>(scan.first_sample));
+    a.window_end = SampleTime(static_cast<double>(scan.end_sample - 1));
     f.audio_scans.push_back(std::move(a));
   }
 

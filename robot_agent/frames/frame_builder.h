@@ -16,6 +16,13 @@
 // emitted once the filter has processed a sweep at or after its time.
 //
 // With no lasers the pose is dead reckoning from the start pose.
+//
+// Audio time. A sample's time is its count at the array's rate from the
+// setup's start time, moved by the offset of the chunk it came in (its
+// `start` against that count): zero for files and simulations, the device
+// clock's drift for live capture. A scan whose samples straddle a gap (a
+// chunk with gap_before) mixes audio from both sides and is dropped, so
+// the frames' time line shows the gap (gap_scans() counts them).
 
 #include <deque>
 #include <memory>
@@ -72,6 +79,8 @@ class FrameBuilder {
   // and in localisation.
   const std::vector<double>& doa_cpu_s() const { return doa_cpu_s_; }
   double localization_cpu_s() const { return localization_cpu_s_; }
+  // Scans dropped because their samples straddle a gap in the audio.
+  uint64_t gap_scans() const { return gap_scans_; }
 
  private:
   FrameBuilder(const seams::SensorSetup& setup, const FrameBuilderOptions& options,
@@ -93,6 +102,17 @@ class FrameBuilder {
   std::vector<std::unique_ptr<doa::DoaPipeline>> doa_;  // one per method
   std::optional<localization::ParticleFilter> filter_;
 
+  // Sample index -> time: from `sample` on, times are the count's plus `offset`.
+  struct ClockAnchor {
+    uint64_t sample = 0;
+    Duration offset{0};
+    bool gap = false;  // samples were lost just before `sample`
+  };
+  Time SampleTime(double sample) const;
+  bool StraddlesGap(const doa::PipelineScan& scan) const;
+  uint64_t samples_pushed_ = 0;
+  std::deque<ClockAnchor> anchors_;
+  uint64_t gap_scans_ = 0;
   std::deque<sensor::TimedPose> odometry_, truth_;
   std::deque<seams::SensorChunk::Sweep> pending_sweeps_;              // not yet given to the filter
   std::vector<std::deque<seams::SensorChunk::Sweep>> recent_sweeps_;  // per laser, for frames

@@ -2,9 +2,9 @@
 // Where the agent's sensor data comes from, behind one small interface:
 //   the simulator     robot_agent/sim/simulated_source.h
 //   a recording       robot_agent/io/recording_source.h
-//   a live driver     implements SensorSource for real hardware (README "Live
-//                     drivers") and delivers the same chunks as they arrive.
-// This folder depends on none of them: a recording or a live driver never
+//   a live array      robot_agent/capture/live_source.h (ALSA), delivering
+//                     the same chunks as they arrive (README "On a real robot").
+// This folder depends on none of them: a recording or live capture never
 // links the simulator.
 //
 // A chunk is a stretch of time (about 10 ms): the audio samples of that
@@ -49,7 +49,14 @@ struct SensorSetup {
 };
 
 struct SensorChunk {
-  Time start;                // time of the first audio sample
+  // Time of the first audio sample. A file's or a simulation's is its sample
+  // count at the nominal rate; a live device's is its own clock's, so it
+  // may drift from the count, and jump after samples were lost.
+  Time start;
+  // Samples were lost just before this chunk (a capture overrun, a device
+  // that went and came back): its audio does not continue the previous
+  // chunk's, and `start` says where it resumes.
+  bool gap_before = false;
   size_t samples = 0;        // audio frames in the chunk
   std::vector<float> audio;  // samples x microphones, interleaved, Pa
   std::vector<sensor::TimedPose> odometry;

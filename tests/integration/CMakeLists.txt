@@ -12,6 +12,7 @@ function(sonomap_integration_test name)
 endfunction()
 
 sonomap_integration_test(agent_integration_test SOURCES agent_test.cpp LIBS sonomap_agent_io)
+sonomap_integration_test(live_capture_test SOURCES live_capture_test.cpp LIBS sonomap_agent_io)
 sonomap_integration_test(server_integration_test SOURCES server_test.cpp
   LIBS sonomap_storage sonomap_wire sonomap_beast Boost::json)
 sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_wire sonomap_beast)
