@@ -65,6 +65,7 @@ bench: build
 	$(BUILD)/bin/sonomap-bench-localization
 	$(BUILD)/bin/sonomap-bench-mapping
 	$(BUILD)/bin/sonomap-bench-ingest
+	/usr/bin/python3 tests/bench/live_bench.py --build $(BUILD)
 	node tests/browser/viewer_test.mjs --build $(BUILD)
 
 # The accuracy and performance report (report/accuracy.md, .json, renders):

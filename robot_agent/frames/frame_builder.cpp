@@ -1,5 +1,7 @@
 #include "robot_agent/frames/frame_builder.h"
 
+#include <time.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -10,9 +12,15 @@
 namespace sonomap::frames {
 namespace {
 
-double Since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+// This thread's CPU seconds (the DoA and the filter run on the caller's
+// thread): what the summary's "CPU" says, also on a loaded machine, where
+// the wall clock would count the time other processes had the core.
+double ThreadCpuS() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
+double Since(double t0) { return ThreadCpuS() - t0; }
 
 }  // namespace
 
@@ -108,7 +116,7 @@ void FrameBuilder::Push(const seams::SensorChunk& chunk, std::vector<sensor::Fra
   if (!odometry_first_ && !odometry_.empty()) odometry_first_ = odometry_.front().pose;
   for (const auto& p : chunk.ground_truth) truth_.push_back(p);
   for (size_t m = 0; m < doa_.size(); ++m) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const double t0 = ThreadCpuS();
     scans_scratch_.clear();
     doa_[m]->Push(chunk.audio.data(), chunk.samples, scans_scratch_);
     doa_cpu_s_[m] += Since(t0);
@@ -139,7 +147,7 @@ void FrameBuilder::ProcessSweeps(bool flush) {
     pending_sweeps_.clear();
     return;
   }
-  const auto t0 = std::chrono::steady_clock::now();
+  const double t0 = ThreadCpuS();
   while (!pending_sweeps_.empty() && !odometry_.empty()) {
     const Time t = pending_sweeps_.front().time;
     // The odometry must reach the sweep's time (interpolation, not extrapolation).
