@@ -7,6 +7,10 @@
 
 #include "common/status.h"
 
+namespace sonomap {
+class JsonReader;
+}
+
 namespace sonomap::sensor {
 
 inline constexpr int kMaxMicrophones = 256;
@@ -33,5 +37,10 @@ struct ArrayGeometry {
   // microphone): finite, distinct, within kMaxArrayRadius of their centroid.
   Status ValidateLayout(const std::string& prefix = "") const;
 };
+
+// Reads a `microphones` list ([[x, y, z], ...], metres) at `path` into
+// `array.microphones`: at most kMaxMicrophones, three numbers each. Errors go
+// to `reader` and name the entry (recordings' meta.json, array files).
+void ReadMicrophones(JsonReader& reader, const void* json_value, const std::string& path, ArrayGeometry& array);
 
 }  // namespace sonomap::sensor

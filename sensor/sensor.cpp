@@ -1,9 +1,22 @@
 #include <cmath>
 
+#include "common/json_reader.h"
 #include "sensor/array_geometry.h"
 #include "sensor/laser.h"
 
 namespace sonomap::sensor {
+
+void ReadMicrophones(JsonReader& r, const void* json_value, const std::string& path, ArrayGeometry& array) {
+  const auto* mics = r.ArrayAt(static_cast<const JsonReader::Value*>(json_value), path);
+  if (!mics) return;
+  if (mics->size() > static_cast<size_t>(kMaxMicrophones))
+    r.Fail(path, "expected at most " + std::to_string(kMaxMicrophones) + " microphones");
+  for (size_t i = 0; i < mics->size() && !r.error(); ++i) {
+    const auto v = r.Numbers(&(*mics)[i], JsonReader::Index(path, i), 3);
+    array.microphones.emplace_back(v[0], v[1], v[2]);
+  }
+}
+
 Status ArrayGeometry::Validate(const std::string& prefix) const {
   if (microphones.size() < 2 || microphones.size() > static_cast<size_t>(kMaxMicrophones))
     return Status::Error(prefix + "microphones: expected 2 to " + std::to_string(kMaxMicrophones) + ", got " +

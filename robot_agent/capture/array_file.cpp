@@ -35,14 +35,7 @@ Result<ArrayFile> LoadArrayFile(const std::string& path) {
   file.full_scale_pa = r.Number(o, "", "full_scale_pa");
   r.Check(file.full_scale_pa > 0 && file.full_scale_pa < 1e6, "full_scale_pa",
           "the sound pressure of a full-scale sample, in (0, 1e6) Pa", file.full_scale_pa);
-  if (const auto* mics = r.ArrayAt(r.Field(o, "", "microphones", true), "microphones")) {
-    if (mics->size() > static_cast<size_t>(sensor::kMaxMicrophones))
-      r.Fail("microphones", "expected at most " + std::to_string(sensor::kMaxMicrophones) + " microphones");
-    for (size_t i = 0; i < mics->size() && !r.error(); ++i) {
-      const auto v = r.Numbers(&(*mics)[i], JsonReader::Index("microphones", i), 3);
-      file.array.microphones.emplace_back(v[0], v[1], v[2]);
-    }
-  }
+  if (const auto* mics = r.Field(o, "", "microphones", true)) sensor::ReadMicrophones(r, mics, "microphones", file.array);
   if (!r.error()) r.Fail(file.array.Validate());
   const size_t mics = file.array.channels();
   file.device_channels = static_cast<int>(

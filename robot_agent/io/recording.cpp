@@ -186,14 +186,7 @@ Status ReadMeta(const std::string& text, seams::SensorSetup& setup) {
   setup.array.sample_rate_hz = r.Number(m, "", "fs");
   r.Check(setup.array.sample_rate_hz >= 1000 && setup.array.sample_rate_hz <= 384000, "fs",
           "a sampling rate in [1000, 384000] Hz", setup.array.sample_rate_hz);
-  if (const auto* mics = r.ArrayAt(r.Field(m, "", "microphones", true), "microphones")) {
-    if (mics->size() > static_cast<size_t>(sensor::kMaxMicrophones))
-      r.Fail("microphones", "expected at most " + std::to_string(sensor::kMaxMicrophones) + " microphones");
-    for (size_t i = 0; i < mics->size() && !r.error(); ++i) {
-      const auto v = r.Numbers(&(*mics)[i], JsonReader::Index("microphones", i), 3);
-      setup.array.microphones.emplace_back(v[0], v[1], v[2]);
-    }
-  }
+  if (const auto* mics = r.Field(m, "", "microphones", true)) sensor::ReadMicrophones(r, mics, "microphones", setup.array);
   const long long channels = r.Integer(m, "", "channels", static_cast<long long>(setup.array.channels()), 1, sensor::kMaxMicrophones);
   if (!r.error() && static_cast<size_t>(channels) != setup.array.channels())
     r.Fail("channels", std::to_string(channels) + " channels but " + std::to_string(setup.array.channels()) +

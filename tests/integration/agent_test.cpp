@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/read_frames.h"
 #include "tests/run_command.h"
 #include "tests/test_dir.h"
 
@@ -18,22 +19,9 @@ namespace {
 namespace fs = std::filesystem;
 
 using Output = sonomap::testing::CommandOutput;
+using sonomap::testing::ReadFrames;
 
 Output Agent(const std::string& args) { return sonomap::testing::RunCommand(std::string(SONOMAP_AGENT) + " " + args); }
-
-std::vector<sonomap::v1::AgentMessage> ReadFrames(const std::string& path) {
-  auto reader = sonomap::io::FrameFileReader::Open(path);
-  EXPECT_TRUE(reader.ok()) << reader.message();
-  std::vector<sonomap::v1::AgentMessage> out;
-  sonomap::v1::AgentMessage m;
-  while (true) {
-    auto more = (*reader)->Next(m);
-    EXPECT_TRUE(more.ok()) << more.message();
-    if (!more.ok() || !*more) break;
-    out.push_back(m);
-  }
-  return out;
-}
 
 class AgentTest : public ::testing::Test {
  protected:

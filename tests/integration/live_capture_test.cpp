@@ -15,30 +15,17 @@
 
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/io/recording.h"
+#include "tests/read_frames.h"
 #include "tests/run_command.h"
 #include "tests/test_dir.h"
 
 namespace {
 
 namespace fs = std::filesystem;
+using sonomap::testing::ReadFrames;
 using sonomap::testing::RunCommand;
 
 constexpr double kFullScalePa = 20;
-
-std::vector<sonomap::v1::AgentMessage> ReadFrames(const std::string& path) {
-  auto reader = sonomap::io::FrameFileReader::Open(path);
-  EXPECT_TRUE(reader.ok()) << reader.message();
-  std::vector<sonomap::v1::AgentMessage> out;
-  if (!reader.ok()) return out;
-  sonomap::v1::AgentMessage m;
-  while (true) {
-    auto more = (*reader)->Next(m);
-    EXPECT_TRUE(more.ok()) << more.message();
-    if (!more.ok() || !*more) break;
-    out.push_back(m);
-  }
-  return out;
-}
 
 class LiveCaptureTest : public ::testing::Test {
  protected:
