@@ -13,8 +13,13 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithAsserts CACHE STRING "Build type" FORCE)
 endif()
 # Release speed with assert() kept on: the default build for tests and demos.
-# A cache default, not forced: -DCMAKE_CXX_FLAGS_RELWITHASSERTS=... of a user stays.
-set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "Flags of the RelWithAsserts build type")
+# A user's -DCMAKE_CXX_FLAGS_RELWITHASSERTS=... stays; an empty value does
+# not, since project() makes the entry, empty, for the build type it is
+# given, and a plain cache default then never applies: every fresh build
+# (CI's) was -O0.
+if(NOT CMAKE_CXX_FLAGS_RELWITHASSERTS)
+  set(CMAKE_CXX_FLAGS_RELWITHASSERTS "-O2 -g1" CACHE STRING "Flags of the RelWithAsserts build type" FORCE)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 add_compile_options(-Wall -Wextra -Werror)

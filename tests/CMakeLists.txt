@@ -121,3 +121,18 @@ endif()
 if(SONOMAP_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# What each long test costs (seconds alone on 2 cores, 2026-12-24), so that
+# ctest -j starts them first on a clean clone too, as it does once it has
+# measured them (Testing/Temporary/CTestCostData.txt): otherwise CI's run
+# ends with the serial container tests alone on the machine.
+foreach(cost IN ITEMS accuracy.generated:210 accuracy.sessions:85 containers.fleet:85 containers.deploy:60
+                      containers.load:55 browser.viewer:35 accuracy.intensity_bars:25 containers.disk_full:15
+                      security.matrix:15 accuracy.raytrace_bars:10 security.tls:6)
+  string(REPLACE ":" ";" pair ${cost})
+  list(GET pair 0 name)
+  list(GET pair 1 seconds)
+  if(TEST ${name})
+    set_tests_properties(${name} PROPERTIES COST ${seconds})
+  endif()
+endforeach()

@@ -20,3 +20,12 @@ sonomap_forbidden_include(mapping_cannot_include_wire mapping_includes_wire.cpp 
 sonomap_forbidden_include(mapping_cannot_include_storage mapping_includes_storage.cpp sonomap_mapping "server/storage/database.h")
 sonomap_forbidden_include(mapping_cannot_include_networking mapping_includes_networking.cpp sonomap_mapping "server/net/server.h")
 sonomap_forbidden_include(sensor_cannot_include_proto sensor_includes_proto.cpp sonomap_sensor "proto/sonomap/v1/sensors.pb.h")
+
+# The default build is optimised: every compile of a RelWithAsserts tree has
+# an -O level (a fresh configure once left the type's flags empty, and CI's
+# "release" tests ran at -O0, up to 190 times slower).
+if(CMAKE_BUILD_TYPE STREQUAL "RelWithAsserts")
+  add_test(NAME layout.release_is_optimised
+    COMMAND ${CMAKE_COMMAND} -DCOMMANDS=${CMAKE_BINARY_DIR}/compile_commands.json -P ${CMAKE_CURRENT_SOURCE_DIR}/optimised_test.cmake)
+  set_tests_properties(layout.release_is_optimised PROPERTIES LABELS "layout")
+endif()
