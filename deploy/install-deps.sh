@@ -19,19 +19,23 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
   libasound2-dev
+  libbz2-dev liblz4-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   # the fuzz targets (libFuzzer is in clang's runtime)
   clang libclang-rt-14-dev
   # the demo's and the accuracy runner's scripts (standard library only)
   python3
+  # the bag import's tests write real bags with ROS 1's own Python tooling
+  # (beside Boost 1.81: robot_agent/README.md, "ROS")
+  python3-rosbag python3-roslz4 python3-sensor-msgs python3-geometry-msgs python3-std-msgs python3-tf2-msgs ros-nav-msgs
   # the viewer's browser tests (driven by playwright-core, never a downloaded browser)
   chromium
 )
 if [[ ${1:-} == --no-browser ]]; then
-  # An image that only builds: no browser for the viewer's tests, no fuzzing toolchain.
+  # An image that only builds: no browser for the viewer's tests, no fuzzing toolchain, no ROS tooling.
   keep=()
   for p in "${packages[@]}"; do
-    case $p in chromium | clang | libclang-rt-14-dev) ;; *) keep+=("$p") ;; esac
+    case $p in chromium | clang | libclang-rt-14-dev | python3-ros* | python3-*-msgs | ros-*) ;; *) keep+=("$p") ;; esac
   done
   packages=("${keep[@]}")
 fi

@@ -4,6 +4,7 @@
 #include "robot_agent/commands/command_common.h"
 #include "robot_agent/commands/doa.h"
 #include "robot_agent/commands/frames.h"
+#include "robot_agent/commands/import.h"
 #include "robot_agent/commands/inspect.h"
 #include "robot_agent/commands/map.h"
 #include "robot_agent/commands/record.h"
@@ -62,6 +63,24 @@ const std::vector<Command>& Commands() {
        "--seed N --out FILE.json [--class NAME]", kWorldOptions, RunWorld},
       {"sources", "map frames files offline with the server's engines: every engine's sources and map picture",
        "FILE... --out DIR [options]", kSourcesOptions, RunSources, 1000},
+      {"import", "convert a ROS 1 bag (lasers, odometry, audio_common audio) to a recording directory",
+       "--bag FILE --out DIR --array FILE --start-pose X,Y,YAW_DEG [options]",
+       {{"bag", "FILE", "ROS 1 bag (format 2.0; plain, bz2 or lz4 chunks)", ""},
+        {"out", "DIR", "recording directory to write", ""},
+        {"array", "FILE", "the array that made the bag's audio (sonomap-array/1, robot_agent/arrays/)", ""},
+        {"start-pose", "X,Y,YAW_DEG", "where the run started on the map (metres, degrees)", ""},
+        {"map", "FILE.yaml", "the site's prior map (ROS map_server YAML)", "the bag's nav_msgs/OccupancyGrid"},
+        {"scan", "TOPIC,...", "sensor_msgs/LaserScan topics", "every LaserScan topic"},
+        {"odom", "TOPIC", "nav_msgs/Odometry topic", "the only one, else /tf odom -> base_link"},
+        {"audio", "TOPIC", "audio_common_msgs/AudioData or AudioDataStamped topic", "the only one"},
+        {"audio-info", "TOPIC", "audio_common_msgs/AudioInfo topic", "the only one"},
+        {"audio-format", "F", "S16LE, S32LE or F32LE, for a bag without AudioInfo", "AudioInfo's"},
+        {"base-frame", "FRAME", "the robot's TF frame (lasers are mounted on it)", "base_link"},
+        {"odom-frame", "FRAME", "the odometry's TF frame, for odometry from /tf", "odom"},
+        {"name", "LABEL", "the recording's label", "the bag's file name"},
+        {"force", "", "replace an existing recording at --out", ""},
+        {"quiet", "", "no progress output", ""}},
+       RunImport},
       {"inspect", "check a recording directory in full (every file, every sample) and summarise it", "--recording DIR",
        {{"recording", "DIR", "recording directory", ""}, {"quiet", "", "no progress output", ""}},
        RunInspect},

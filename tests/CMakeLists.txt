@@ -32,6 +32,7 @@ endif()
 sonomap_test(doa_test SOURCES unit/doa/doa_test.cpp LIBS sonomap_doa sonomap_sim)
 sonomap_test(frames_test SOURCES unit/frames/frame_builder_test.cpp LIBS sonomap_frames sonomap_sim)
 sonomap_test(capture_test SOURCES unit/capture/capture_test.cpp LIBS sonomap_capture sonomap_frames sonomap_sim)
+sonomap_test(bag_test SOURCES unit/bag/ros_message_test.cpp LIBS sonomap_bag)
 add_subdirectory(integration)
 sonomap_test(storage_test SOURCES unit/storage/storage_test.cpp LIBS sonomap_storage)
 sonomap_test(mapping_test SOURCES unit/mapping/intensity_engine_test.cpp unit/mapping/sessions_test.cpp

@@ -249,22 +249,6 @@ namespace {
 std::atomic<bool> live_stop{false};
 extern "C" void StopLive(int) { live_stop.store(true); }
 
-// "X,Y,YAW_DEG" -> a pose (metres, metres, degrees).
-Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text) {
-  double v[3];
-  size_t at = 0;
-  for (int i = 0; i < 3; ++i) {
-    const size_t comma = i < 2 ? text.find(',', at) : text.size();
-    if (comma == std::string::npos) break;
-    auto number = ParseNumber(text.substr(at, comma - at));
-    if (!number.ok() || !std::isfinite(*number)) break;
-    v[i] = *number;
-    at = comma + 1;
-    if (i == 2) return Pose2{v[0], v[1], DegToRad(v[2])};
-  }
-  return Status::Error("--" + flag + ": expected X,Y,YAW_DEG (metres, metres, degrees), got \"" + text + "\"");
-}
-
 }  // namespace
 
 int RunLive(const CliArgs& args) {

@@ -1,6 +1,7 @@
 #include "robot_agent/commands/command_common.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 
@@ -14,6 +15,22 @@ int Fail(const char* command, const std::string& message) {
 int Usage(const char* command, const std::string& message) {
   std::fprintf(stderr, "sonomap-agent %s: %s\n", command, message.c_str());
   return 2;
+}
+
+// "X,Y,YAW_DEG" -> a pose (metres, metres, degrees).
+Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text) {
+  double v[3];
+  size_t at = 0;
+  for (int i = 0; i < 3; ++i) {
+    const size_t comma = i < 2 ? text.find(',', at) : text.size();
+    if (comma == std::string::npos) break;
+    auto number = ParseNumber(text.substr(at, comma - at));
+    if (!number.ok() || !std::isfinite(*number)) break;
+    v[i] = *number;
+    at = comma + 1;
+    if (i == 2) return Pose2{v[0], v[1], DegToRad(v[2])};
+  }
+  return Status::Error("--" + flag + ": expected X,Y,YAW_DEG (metres, metres, degrees), got \"" + text + "\"");
 }
 
 std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b) {

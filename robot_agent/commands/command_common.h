@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "common/cli.h"
+#include "common/pose2.h"
 #include "common/status.h"
 #include "robot_agent/sim/simulator.h"
 #include "sensor/array_geometry.h"
@@ -17,6 +18,9 @@ namespace sonomap::agent {
 // Each prints "sonomap-agent COMMAND: MESSAGE" on stderr.
 int Fail(const char* command, const std::string& message);
 int Usage(const char* command, const std::string& message);
+
+// "X,Y,YAW_DEG" (metres, metres, degrees) -> a pose; the error names --flag.
+Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text);
 
 // a, then the options of b that a does not already have (by name).
 std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b);

@@ -26,3 +26,4 @@ sonomap_fuzz(fuzz_scenario LIBS sonomap_sim SEEDS ${PROJECT_SOURCE_DIR}/robot_ag
 sonomap_fuzz(fuzz_recording LIBS sonomap_agent_io sonomap_sim SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/recording)
 target_compile_definitions(fuzz_recording PRIVATE SONOMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 sonomap_fuzz(fuzz_frames_file LIBS sonomap_agent_io SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/frames_file)
+sonomap_fuzz(fuzz_bag LIBS sonomap_bag SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/bag)

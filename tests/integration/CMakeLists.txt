@@ -13,6 +13,7 @@ endfunction()
 
 sonomap_integration_test(agent_integration_test SOURCES agent_test.cpp LIBS sonomap_agent_io)
 sonomap_integration_test(live_capture_test SOURCES live_capture_test.cpp LIBS sonomap_agent_io)
+sonomap_integration_test(bag_import_test SOURCES bag_import_test.cpp LIBS sonomap_agent_io Boost::json)
 sonomap_integration_test(server_integration_test SOURCES server_test.cpp
   LIBS sonomap_storage sonomap_wire sonomap_beast Boost::json)
 sonomap_integration_test(uplink_integration_test SOURCES uplink_test.cpp LIBS sonomap_storage sonomap_wire sonomap_beast)
