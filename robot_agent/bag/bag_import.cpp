@@ -1,9 +1,7 @@
 #include "robot_agent/bag/bag_import.h"
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -13,6 +11,7 @@
 #include "common/time.h"
 #include "robot_agent/bag/bag_file.h"
 #include "robot_agent/bag/ros_message.h"
+#include "robot_agent/bag/ros_sensors.h"
 #include "robot_agent/io/recording.h"
 #include "robot_agent/seams/sensor_source.h"
 
@@ -20,128 +19,13 @@ namespace sonomap::bag {
 
 namespace {
 
-constexpr const char* kLaserScan = "sensor_msgs/LaserScan";
-constexpr const char* kOdometry = "nav_msgs/Odometry";
-constexpr const char* kOccupancyGrid = "nav_msgs/OccupancyGrid";
-constexpr const char* kAudioData = "audio_common_msgs/AudioData";
-constexpr const char* kAudioStamped = "audio_common_msgs/AudioDataStamped";
-constexpr const char* kAudioInfo = "audio_common_msgs/AudioInfo";
-bool IsTf(const std::string& type) { return type == "tf2_msgs/TFMessage" || type == "tf/tfMessage"; }
-
-// tf1 wrote frame ids with a leading slash; tf2 without.
-std::string Frame(std::string id) {
-  while (!id.empty() && id.front() == '/') id.erase(0, 1);
-  return id;
-}
-
-double Yaw(const Eigen::Quaterniond& q) {
-  return std::atan2(2 * (q.w() * q.z() + q.x() * q.y()), 1 - 2 * (q.y() * q.y() + q.z() * q.z()));
-}
-
-// Every field the importer reads is looked up by name: a message whose
-// definition lacks one is "another type than expected", named.
-class Fields {
- public:
-  Fields(const RosValue& v, std::string where) : v_(v), where_(std::move(where)) {}
-  bool ok() const { return error_.empty(); }
-  const std::string& error() const { return error_; }
-  double Number(std::string_view path) {
-    const RosValue* f = Get(path, RosValue::Kind::kNumber);
-    return f ? f->number : 0.0;
-  }
-  int64_t Stamp(std::string_view path) {
-    const RosValue* f = Get(path, RosValue::Kind::kTime);
-    return f ? f->Nanoseconds() : 0;
-  }
-  std::string Text(std::string_view path) {
-    const RosValue* f = Get(path, RosValue::Kind::kString);
-    return f ? f->text : std::string();
-  }
-  const RosValue* Array(std::string_view path) { return Get(path, RosValue::Kind::kPrimitiveArray); }
-  const RosValue* Items(std::string_view path) { return Get(path, RosValue::Kind::kArray); }
-  Eigen::Quaterniond Quaternion(const std::string& path) {
-    return Eigen::Quaterniond(Number(path + ".w"), Number(path + ".x"), Number(path + ".y"), Number(path + ".z"));
-  }
-  Eigen::Vector3d Vector(const std::string& path) {
-    return {Number(path + ".x"), Number(path + ".y"), Number(path + ".z")};
-  }
-
- private:
-  const RosValue* Get(std::string_view path, RosValue::Kind kind) {
-    const RosValue* f = v_.Find(path);
-    if ((!f || f->kind != kind) && error_.empty()) error_ = where_ + ": has no field " + std::string(path) + " of the expected type";
-    return f && f->kind == kind ? f : nullptr;
-  }
-  const RosValue& v_;
-  std::string where_;
-  std::string error_;
-};
-
-// A stamp as ROS prints it: seconds since the epoch, to the nanosecond.
-std::string StampText(int64_t ns) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%lld.%09lld s", static_cast<long long>(ns / 1000000000), static_cast<long long>(ns % 1000000000));
-  return buf;
-}
-
-std::string Where(const std::string& topic, size_t index) {
-  return "topic " + topic + ": message " + std::to_string(index);
-}
-
-// "/front/scan" -> "front_scan": a laser's name in the recording.
-std::string LaserName(const std::string& topic) {
-  std::string name;
-  for (const char c : topic) {
-    const char l = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    if ((l >= 'a' && l <= 'z') || (l >= '0' && l <= '9') || l == '-') name += l;
-    else if (!name.empty() && name.back() != '_') name += '_';
-  }
-  while (!name.empty() && name.back() == '_') name.pop_back();
-  return name.empty() ? "laser" : name;
-}
-
-struct SampleFormat {
-  std::string name;
-  size_t bytes = 0;
-};
-std::optional<SampleFormat> FormatNamed(const std::string& name) {
-  if (name == "S16LE") return SampleFormat{name, 2};
-  if (name == "S32LE") return SampleFormat{name, 4};
-  if (name == "F32LE") return SampleFormat{name, 4};
-  return std::nullopt;
-}
-
-void ToFloat(const SampleFormat& f, const uint8_t* in, size_t samples, float* out) {
-  if (f.name == "F32LE") {
-    std::memcpy(out, in, samples * 4);
-  } else if (f.name == "S32LE") {
-    for (size_t i = 0; i < samples; ++i) {
-      int32_t v;
-      std::memcpy(&v, in + 4 * i, 4);
-      out[i] = static_cast<float>(static_cast<double>(v) / 2147483648.0);
-    }
-  } else {
-    for (size_t i = 0; i < samples; ++i) {
-      int16_t v;
-      std::memcpy(&v, in + 2 * i, 2);
-      out[i] = static_cast<float>(v) / 32768.0f;
-    }
-  }
-}
-
-struct Transform {
-  std::string parent;
-  Eigen::Isometry3d child_to_parent = Eigen::Isometry3d::Identity();
-};
-
 struct ScanTopic {
-  std::string topic, frame;
+  std::string topic;
   size_t count = 0;
-  int64_t first_ns = 0, last_ns = 0;
-  int rays = 0;
-  double angle_min = 0, increment = 0, range_max = 0;
-  bool reversed = false;  // rays stored against the recording's counter-clockwise order
-  int laser = -1;         // index in the setup's lasers
+  int64_t last_ns = 0;
+  std::optional<RosScan> first;  // its layout (ranges not kept); range_max the largest seen
+  std::optional<LaserLayout> layout;
+  int laser = -1;  // index in the setup's lasers
 };
 
 struct AudioMessage {
@@ -152,7 +36,7 @@ struct AudioMessage {
 // Which connections are which: topics found by type when not named.
 struct Topics {
   std::set<std::string> scans;
-  std::string odom, audio, audio_info, map, tf_static, tf;
+  std::string odom, audio, audio_info, map;
   bool odom_from_tf = false;
 };
 
@@ -197,63 +81,46 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
 
   // The topics.
   Topics topics;
-  {
-    std::set<std::string> scan_types;
+  if (o.scan_topics.empty()) {
     for (const auto& c : bag.connections())
-      if (c.type == kLaserScan) scan_types.insert(c.topic);
-    if (o.scan_topics.empty()) {
-      topics.scans = scan_types;
-    } else {
-      for (const auto& t : o.scan_topics) {
-        auto picked = PickTopic(bag, t, "--scan", {kLaserScan}, true, "");
-        if (!picked.ok()) return fail(picked.message());
-        topics.scans.insert(*picked);
-      }
+      if (c.type == kLaserScanType) topics.scans.insert(c.topic);
+  } else {
+    for (const auto& t : o.scan_topics) {
+      auto picked = PickTopic(bag, t, "--scan", {kLaserScanType}, true, "");
+      if (!picked.ok()) return fail(picked.message());
+      topics.scans.insert(*picked);
     }
-    if (topics.scans.empty())
-      return fail("no laser: the bag has no sensor_msgs/LaserScan topic (localisation needs one)");
-    auto odom = PickTopic(bag, o.odom_topic, "--odom", {kOdometry}, false, "");
-    if (!odom.ok()) return fail(odom.message());
-    topics.odom = *odom;
-    auto audio = PickTopic(bag, o.audio_topic, "--audio", {kAudioData, kAudioStamped}, true,
-                           "no audio: the bag has no audio_common_msgs/AudioData or AudioDataStamped topic");
-    if (!audio.ok()) return fail(audio.message());
-    topics.audio = *audio;
-    auto info = PickTopic(bag, o.audio_info_topic, "--audio-info", {kAudioInfo}, false, "");
-    if (!info.ok()) return fail(info.message());
-    topics.audio_info = *info;
-    if (!o.map) {
-      auto map = PickTopic(bag, "", "--map", {kOccupancyGrid}, true,
-                           "no map: the bag has no nav_msgs/OccupancyGrid topic; give the site's with --map FILE.yaml");
-      if (!map.ok()) return fail(map.message());
-      topics.map = *map;
-    }
-    for (const auto& c : bag.connections())
-      if (IsTf(c.type)) (c.topic == "/tf_static" ? topics.tf_static : topics.tf) = c.topic;
-    topics.odom_from_tf = topics.odom.empty();
-    if (topics.odom_from_tf && topics.tf.empty())
-      return fail("no odometry: the bag has no nav_msgs/Odometry topic and no /tf (for " + o.odom_frame + " -> " +
-                  o.base_frame + "); name one with --odom");
   }
+  if (topics.scans.empty()) return fail("no laser: the bag has no sensor_msgs/LaserScan topic (localisation needs one)");
+  auto odom = PickTopic(bag, o.odom_topic, "--odom", {kOdometryType}, false, "");
+  if (!odom.ok()) return fail(odom.message());
+  topics.odom = *odom;
+  auto audio_topic = PickTopic(bag, o.audio_topic, "--audio", {kAudioDataType, kAudioStampedType}, true,
+                               "no audio: the bag has no audio_common_msgs/AudioData or AudioDataStamped topic");
+  if (!audio_topic.ok()) return fail(audio_topic.message());
+  topics.audio = *audio_topic;
+  auto info_topic = PickTopic(bag, o.audio_info_topic, "--audio-info", {kAudioInfoType}, false, "");
+  if (!info_topic.ok()) return fail(info_topic.message());
+  topics.audio_info = *info_topic;
+  if (!o.map) {
+    auto map = PickTopic(bag, "", "--map", {kOccupancyGridType}, true,
+                         "no map: the bag has no nav_msgs/OccupancyGrid topic; give the site's with --map FILE.yaml");
+    if (!map.ok()) return fail(map.message());
+    topics.map = *map;
+  }
+  topics.odom_from_tf = topics.odom.empty();
+  bool has_tf = false;
+  for (const auto& c : bag.connections()) has_tf |= IsTfType(c.type) && c.topic == "/tf";
+  if (topics.odom_from_tf && !has_tf)
+    return fail("no odometry: the bag has no nav_msgs/Odometry topic and no /tf (for " + FrameId(o.odom_frame) + " -> " +
+                FrameId(o.base_frame) + "); name one with --odom");
+  const std::string odom_frame = FrameId(o.odom_frame), base_frame = FrameId(o.base_frame);
 
-  // Each connection's schema, parsed once.
-  std::map<uint32_t, MessageSchema> schemas;
-  for (const auto& c : bag.connections()) {
-    const bool wanted = topics.scans.count(c.topic) || c.topic == topics.odom || c.topic == topics.audio ||
-                        c.topic == topics.audio_info || c.topic == topics.map || IsTf(c.type);
-    if (!wanted) continue;
-    auto schema = MessageSchema::Parse(c.type, c.definition);
-    if (!schema.ok()) return fail("topic " + c.topic + ": " + schema.message());
-    schemas.emplace(c.id, std::move(schema).value());
-  }
-  std::map<std::string, size_t> index_on_topic;  // messages seen so far, per topic
-  auto decode = [&](const BagMessage& m, RosValue& out, std::string& where) -> Status {
-    where = Where(m.connection->topic, ++index_on_topic[m.connection->topic]);
-    auto v = schemas.at(m.connection->id).Decode(m.data);
-    if (!v.ok()) return fail(where + ": " + v.message());
-    out = std::move(v).value();
-    return OkStatus();
-  };
+  MessageDecoder decoder;
+  for (const auto& c : bag.connections())
+    if (topics.scans.count(c.topic) || c.topic == topics.odom || c.topic == topics.audio || c.topic == topics.audio_info ||
+        c.topic == topics.map || IsTfType(c.type))
+      if (Status s = decoder.Add(c); !s.ok()) return fail(s.message());
 
   BagImportSummary summary;
   summary.audio_topic = topics.audio;
@@ -261,122 +128,89 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   auto report = [&](double pass, uint64_t at) {
     if (o.progress) o.progress(0.5 * pass + 0.5 * static_cast<double>(at) / static_cast<double>(bag_bytes));
   };
+  auto going_back = [&](const std::string& where, int64_t stamp, int64_t previous) {
+    return fail(where + ": stamped " + StampText(stamp) + ", not after the previous message's " + StampText(previous) +
+                " (timestamps going back)");
+  };
 
   // Pass 1: everything but the bulk (audio samples, laser ranges): the
-  // transforms, the odometry, the audio's format and clock, the lasers' layout.
-  std::map<std::string, Transform> static_tf;  // by child frame
-  std::vector<sensor::TimedPose> odometry_raw;  // stamps as recorded (ns since the epoch)
-  std::vector<int64_t> odometry_ns;
+  // mounts, the odometry, the audio's format and clock, the lasers' layout.
+  TransformTree mounts;
+  std::vector<RosPose> odometry;  // stamps as recorded
   std::map<std::string, ScanTopic> scans;
   for (const auto& t : topics.scans) scans[t].topic = t;
   std::vector<AudioMessage> audio;
-  std::optional<RosValue> audio_info, map_message;
+  std::optional<RosAudioInfo> audio_info;
+  std::optional<OccupancyGrid> bag_map;
   std::string audio_info_where;
   size_t skipped = 0;
-  int64_t last_audio_ns = std::numeric_limits<int64_t>::min();
   Status pass1 = bag.ForEach(
       [&](const BagMessage& m) -> Status {
         const auto& c = *m.connection;
-        if (!schemas.count(c.id)) {
+        if (!decoder.Has(c.id)) {
           ++skipped;
           return OkStatus();
         }
-        RosValue v;
         std::string where;
-        SONOMAP_RETURN_IF_ERROR(decode(m, v, where));
-        Fields f(v, where);
-        if (IsTf(c.type)) {
-          const RosValue* list = f.Items("transforms");
-          if (!list) return fail(f.error());
-          for (size_t i = 0; i < list->items.size(); ++i) {
-            Fields t(list->items[i], where + ": transforms[" + std::to_string(i) + "]");
-            const std::string parent = Frame(t.Text("header.frame_id")), child = Frame(t.Text("child_frame_id"));
-            const int64_t stamp = t.Stamp("header.stamp");
-            Eigen::Isometry3d x = Eigen::Isometry3d::Identity();
-            x.translate(t.Vector("transform.translation"));
-            x.rotate(t.Quaternion("transform.rotation").normalized());
-            if (!t.ok()) return fail(t.error());
-            if (topics.odom_from_tf && c.topic == topics.tf && parent == Frame(o.odom_frame) && child == Frame(o.base_frame)) {
-              if (!odometry_ns.empty() && stamp <= odometry_ns.back())
-                return fail(where + ": " + parent + " -> " + child + " stamped " + StampText(stamp) +
-                            ", not after the previous one's " + StampText(odometry_ns.back()) + " (timestamps going back)");
-              odometry_ns.push_back(stamp);
-              odometry_raw.push_back({Time{}, Pose2{x.translation().x(), x.translation().y(), Yaw(Eigen::Quaterniond(x.rotation()))}});
-            } else if (!static_tf.count(child) && !(parent == Frame(o.odom_frame) && child == Frame(o.base_frame))) {
-              // /tf_static first; a transform only ever sent on /tf is taken as mounted where it first was.
-              if (c.topic == topics.tf_static || !static_tf.count(child)) static_tf[child] = {parent, x};
+        auto v = decoder.Decode(m, where);
+        if (!v.ok()) return fail(v.message());
+        if (IsTfType(c.type)) {
+          auto transforms = ReadTransforms(*v, where);
+          if (!transforms.ok()) return fail(transforms.message());
+          for (const auto& t : *transforms) {
+            if (t.parent == odom_frame && t.child == base_frame) {
+              if (!topics.odom_from_tf || c.topic != "/tf") continue;
+              if (!odometry.empty() && t.stamp_ns <= odometry.back().stamp_ns)
+                return going_back(where, t.stamp_ns, odometry.back().stamp_ns);
+              odometry.push_back({t.stamp_ns, Pose2{t.child_to_parent.translation().x(), t.child_to_parent.translation().y(),
+                                                    std::atan2(t.child_to_parent.rotation()(1, 0), t.child_to_parent.rotation()(0, 0))}});
+            } else {
+              mounts.Add(t, c.topic == "/tf_static");
             }
           }
         } else if (c.topic == topics.odom) {
-          const int64_t stamp = f.Stamp("header.stamp");
-          const Eigen::Vector3d p = f.Vector("pose.pose.position");
-          const Eigen::Quaterniond q = f.Quaternion("pose.pose.orientation");
-          if (!f.ok()) return fail(f.error());
-          if (stamp == 0) return fail(where + ": header.stamp is 0 (not stamped)");
-          if (!odometry_ns.empty() && stamp <= odometry_ns.back())
-            return fail(where + ": stamped " + StampText(stamp) + ", not after the previous message's " +
-                        StampText(odometry_ns.back()) + " (timestamps going back)");
-          if (!p.allFinite() || !q.coeffs().allFinite() || q.norm() < 1e-6)
-            return fail(where + ": pose.pose is not a finite position and orientation");
-          odometry_ns.push_back(stamp);
-          odometry_raw.push_back({Time{}, Pose2{p.x(), p.y(), Yaw(q.normalized())}});
+          auto pose = ReadOdometry(*v, where);
+          if (!pose.ok()) return fail(pose.message());
+          if (!odometry.empty() && pose->stamp_ns <= odometry.back().stamp_ns)
+            return going_back(where, pose->stamp_ns, odometry.back().stamp_ns);
+          odometry.push_back(*pose);
         } else if (scans.count(c.topic)) {
           ScanTopic& s = scans[c.topic];
-          const int64_t stamp = f.Stamp("header.stamp");
-          const std::string frame = Frame(f.Text("header.frame_id"));
-          const double angle_min = f.Number("angle_min"), increment = f.Number("angle_increment");
-          const double range_max = f.Number("range_max");
-          const RosValue* ranges = f.Array("ranges");
-          if (!f.ok()) return fail(f.error());
-          if (ranges->element != RosPrimitive::kFloat32) return fail(where + ": ranges is not float32[]");
-          if (stamp == 0) return fail(where + ": header.stamp is 0 (not stamped)");
-          if (s.count > 0 && stamp <= s.last_ns)
-            return fail(where + ": stamped " + StampText(stamp) + ", not after the previous message's " +
-                        StampText(s.last_ns) + " (timestamps going back)");
-          const int rays = static_cast<int>(ranges->count);
-          if (s.count == 0) {
-            if (rays < 2 || rays > sensor::kMaxLaserRays)
-              return fail(where + ": " + std::to_string(rays) + " ranges (expected 2 to " + std::to_string(sensor::kMaxLaserRays) + ")");
-            if (!(std::isfinite(angle_min) && std::isfinite(increment) && increment != 0 &&
-                  std::abs(increment) * (rays - 1) <= kTwoPi + 1e-6))
-              return fail(where + ": angle_increment " + NumberText(increment) + " over " + std::to_string(rays) +
-                          " rays is not a field of view up to 360 degrees");
-            if (!(range_max > 0 && range_max <= sensor::kMaxLaserRange))
-              return fail(where + ": range_max " + NumberText(range_max) + " (expected (0, 1000] m)");
-            s.first_ns = stamp, s.frame = frame, s.rays = rays, s.angle_min = angle_min, s.increment = increment;
-            s.range_max = range_max;
-          } else if (rays != s.rays || frame != s.frame || std::abs(angle_min - s.angle_min) > 1e-6 ||
-                     std::abs(increment - s.increment) > 1e-9) {
-            return fail(where + ": " + std::to_string(rays) + " rays from " + NumberText(angle_min) + " rad in frame \"" +
-                        frame + "\", message 1 had " + std::to_string(s.rays) + " from " + NumberText(s.angle_min) +
-                        " rad in \"" + s.frame + "\" (a laser's layout must not change)");
+          auto scan = ReadScan(*v, where);
+          if (!scan.ok()) return fail(scan.message());
+          if (s.count > 0 && scan->stamp_ns <= s.last_ns) return going_back(where, scan->stamp_ns, s.last_ns);
+          if (!s.first) {
+            s.first = *scan;
+            s.first->ranges = nullptr;
+          } else if (scan->rays != s.first->rays || scan->frame != s.first->frame ||
+                     std::abs(scan->angle_min - s.first->angle_min) > 1e-6 ||
+                     std::abs(scan->increment - s.first->increment) > 1e-9) {
+            return fail(where + ": " + std::to_string(scan->rays) + " rays from " + NumberText(scan->angle_min) +
+                        " rad in frame \"" + scan->frame + "\", message 1 had " + std::to_string(s.first->rays) + " from " +
+                        NumberText(s.first->angle_min) + " rad in \"" + s.first->frame + "\" (a laser's layout must not change)");
           }
-          s.range_max = std::max(s.range_max, std::min(range_max, sensor::kMaxLaserRange));
-          s.last_ns = stamp;
+          s.first->range_max = std::max(s.first->range_max, std::min(scan->range_max, sensor::kMaxLaserRange));
+          s.last_ns = scan->stamp_ns;
           ++s.count;
         } else if (c.topic == topics.audio) {
-          const RosValue* data = f.Array(c.type == kAudioStamped ? "audio.data" : "data");
-          const int64_t stamp = c.type == kAudioStamped ? f.Stamp("header.stamp") : m.receipt_ns;
-          if (!f.ok()) return fail(f.error());
-          if (data->element != RosPrimitive::kUint8 && data->element != RosPrimitive::kInt8)
-            return fail(where + ": data is not uint8[]");
-          if (stamp <= last_audio_ns)
-            return fail(where + ": stamped " + StampText(stamp) + ", not after the previous message's " +
-                        StampText(last_audio_ns) + " (timestamps going back)");
-          last_audio_ns = stamp;
-          audio.push_back({stamp, data->count});
+          auto a = ReadAudio(*v, c.type, m.receipt_ns, where);
+          if (!a.ok()) return fail(a.message());
+          if (!audio.empty() && a->stamp_ns <= audio.back().stamp_ns) return going_back(where, a->stamp_ns, audio.back().stamp_ns);
+          audio.push_back({a->stamp_ns, a->data.size()});
         } else if (c.topic == topics.audio_info) {
-          if (audio_info) {
-            Fields a(*audio_info, where);
-            const bool same = a.Number("channels") == f.Number("channels") && a.Number("sample_rate") == f.Number("sample_rate") &&
-                              a.Text("sample_format") == f.Text("sample_format");
-            if (!same) return fail(where + ": the audio's format changed since " + audio_info_where);
-          } else {
-            audio_info = v;
+          auto info = ReadAudioInfo(*v, where);
+          if (!info.ok()) return fail(info.message());
+          if (!audio_info) {
+            audio_info = *info;
             audio_info_where = where;
+          } else if (info->channels != audio_info->channels || info->sample_rate_hz != audio_info->sample_rate_hz ||
+                     info->sample_format != audio_info->sample_format) {
+            return fail(where + ": the audio's format changed since " + audio_info_where);
           }
         } else if (c.topic == topics.map) {
-          map_message = std::move(v);
+          auto grid = ReadMap(*v, where);
+          if (!grid.ok()) return fail(grid.message());
+          bag_map = std::move(grid).value();
         }
         return OkStatus();
       },
@@ -384,31 +218,10 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   if (!pass1.ok()) return pass1;
   summary.messages_skipped = skipped;
 
-  // The audio's format: AudioInfo's, checked against the array file.
+  // The audio: its format, then its clock.
   const double fs = o.array.sample_rate_hz;
-  std::string format_name = o.audio_format;
-  if (audio_info) {
-    Fields a(*audio_info, audio_info_where);
-    const int channels = static_cast<int>(a.Number("channels"));
-    const double rate = a.Number("sample_rate");
-    const std::string sample_format = a.Text("sample_format"), coding = a.Text("coding_format");
-    if (!a.ok()) return fail(a.error());
-    if (!coding.empty() && coding != "wave" && coding != "raw" && coding != "pcm")
-      return fail(audio_info_where + ": coding_format \"" + coding + "\": only uncompressed audio (wave) can be imported");
-    if (channels != o.device_channels)
-      return fail(audio_info_where + ": the audio has " + std::to_string(channels) + " channels, the array file needs " +
-                  std::to_string(o.device_channels));
-    if (std::abs(rate - fs) > 1e-6)
-      return fail(audio_info_where + ": the audio is sampled at " + NumberText(rate) + " Hz, the array file at " + NumberText(fs));
-    if (!format_name.empty() && format_name != sample_format)
-      return fail(audio_info_where + ": sample_format \"" + sample_format + "\", --audio-format says \"" + format_name + "\"");
-    format_name = sample_format;
-  } else if (format_name.empty()) {
-    return fail("topic " + topics.audio + ": the bag has no audio_common_msgs/AudioInfo to say the samples' format; give "
-                "--audio-format S16LE, S32LE or F32LE");
-  }
-  const auto format = FormatNamed(format_name);
-  if (!format) return fail("sample_format \"" + format_name + "\": expected S16LE, S32LE or F32LE");
+  auto format = ChooseAudioFormat(audio_info, audio_info_where, o.audio_format, o.device_channels, fs, topics.audio);
+  if (!format.ok()) return fail(format.message());
   summary.audio_format = format->name;
   const size_t frame_bytes = format->bytes * static_cast<size_t>(o.device_channels);
   if (audio.empty()) return fail("topic " + topics.audio + ": no messages");
@@ -431,7 +244,7 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   // the nominal rate serves here. A recording holds no gap.
   const bool stamped = bag.connections().end() !=
                        std::find_if(bag.connections().begin(), bag.connections().end(),
-                                    [&](const auto& c) { return c.topic == topics.audio && c.type == kAudioStamped; });
+                                    [&](const auto& c) { return c.topic == topics.audio && c.type == kAudioStampedType; });
   // First the rate over the whole bag: another channel count than the
   // array's, or another rate, is far from 1 %, and says so before any gap.
   const double stamped_s = static_cast<double>(audio.back().stamp_ns - audio.front().stamp_ns) * 1e-9;
@@ -505,78 +318,34 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
     setup.map = *o.map;
     summary.map_source = "--map";
   } else {
-    if (!map_message) return fail("topic " + topics.map + ": no messages");
-    Fields m(*map_message, "topic " + topics.map);
-    const int width = static_cast<int>(m.Number("info.width")), height = static_cast<int>(m.Number("info.height"));
-    const double resolution = m.Number("info.resolution");
-    const Eigen::Vector3d origin = m.Vector("info.origin.position");
-    const Eigen::Quaterniond q = m.Quaternion("info.origin.orientation");
-    const RosValue* data = m.Array("data");
-    if (!m.ok()) return fail(m.error());
-    if (!(width > 0 && height > 0 && static_cast<int64_t>(width) * height <= 100000000 && resolution > 0 && resolution < 100))
-      return fail("topic " + topics.map + ": a map of " + std::to_string(width) + " x " + std::to_string(height) + " cells at " +
-                  NumberText(resolution) + " m");
-    if (data->count != static_cast<size_t>(width) * static_cast<size_t>(height))
-      return fail("topic " + topics.map + ": " + std::to_string(data->count) + " cells of data for " + std::to_string(width) +
-                  " x " + std::to_string(height));
-    if (std::abs(Yaw(q.normalized())) > 1e-6) return fail("topic " + topics.map + ": a rotated map origin is not supported");
-    OccupancyGrid grid(width, height, resolution, {origin.x(), origin.y()});
-    // map_server's thresholds: occupied from 0.65, free up to 0.196.
-    for (int y = 0; y < height; ++y)
-      for (int x = 0; x < width; ++x) {
-        const int v = static_cast<int8_t>(data->raw[static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)]);
-        grid.set({x, y}, v < 0 ? Cell::kUnknown : v >= 65 ? Cell::kOccupied : v <= 19 ? Cell::kFree : Cell::kUnknown);
-      }
-    setup.map = std::move(grid);
+    if (!bag_map) return fail("topic " + topics.map + ": no messages");
+    setup.map = std::move(*bag_map);
     summary.map_source = topics.map;
   }
   for (auto& [topic, s] : scans) {
     if (s.count == 0) return fail("topic " + topic + ": no messages");
-    // The mounting: base frame -> the scan's frame, through /tf_static.
-    Eigen::Isometry3d mount = Eigen::Isometry3d::Identity();
-    std::string frame = s.frame;
-    for (int hops = 0; frame != Frame(o.base_frame); ++hops) {
-      auto it = static_tf.find(frame);
-      if (it == static_tf.end() || hops > 64)
-        return fail("topic " + topic + ": no transform from " + Frame(o.base_frame) + " to its frame \"" + s.frame +
-                    "\" in /tf_static" + (frame != s.frame ? " (the chain stops at \"" + frame + "\")" : std::string()) +
-                    "; the robot's frame is --base-frame");
-      mount = it->second.child_to_parent * mount;
-      frame = it->second.parent;
-    }
-    const Eigen::Vector3d up = mount.rotation() * Eigen::Vector3d::UnitZ();
-    if (std::abs(up.z()) < std::cos(DegToRad(10)))
-      return fail("topic " + topic + ": the laser is mounted " + NumberText(std::round(RadToDeg(std::acos(std::abs(up.z()))))) +
-                  " degrees from level; a 2-D map needs a level scan");
-    const Eigen::Vector3d forward = mount.rotation() * Eigen::Vector3d::UnitX();
-    const double yaw = std::atan2(forward.y(), forward.x());
-    const double flip = up.z() > 0 ? 1.0 : -1.0;  // upside down: its angles turn the other way
-    const double step = flip * s.increment;       // per ray, counter-clockwise in the robot frame
-    s.reversed = step < 0;
-    sensor::LaserMounting l;
-    l.name = LaserName(topic);
+    auto mount = mounts.Mount(base_frame, s.first->frame);
+    if (!mount.ok()) return fail("topic " + topic + ": " + mount.message());
+    std::string name = LaserName(topic);
     for (const auto& other : setup.lasers)
-      if (other.name == l.name) l.name += "_" + std::to_string(setup.lasers.size());
-    l.rays = s.rays;
-    l.fov = std::abs(step) * (s.rays - 1);
-    l.pose = {mount.translation().x(), mount.translation().y(),
-              WrapAngle(yaw + flip * s.angle_min + step * (s.rays - 1) / 2)};
-    l.height = mount.translation().z();
-    l.max_range = s.range_max;
-    l.range_noise_std = 0;  // not known from a bag; only the simulator uses it
-    l.rate_hz = s.count > 1 ? static_cast<double>(s.count - 1) / (static_cast<double>(s.last_ns - s.first_ns) * 1e-9) : 1.0;
-    if (Status v = l.Validate("topic " + topic + ": "); !v.ok()) return fail(v.message());
+      if (other.name == name) name += "_" + std::to_string(setup.lasers.size());
+    auto layout = MountLaser(name, *s.first, *mount, "topic " + topic);
+    if (!layout.ok()) return fail(layout.message());
+    layout->mounting.rate_hz =
+        s.count > 1 ? static_cast<double>(s.count - 1) / (static_cast<double>(s.last_ns - s.first->stamp_ns) * 1e-9) : 1.0;
+    if (Status v = layout->mounting.Validate("topic " + topic + ": "); !v.ok()) return fail(v.message());
     s.laser = static_cast<int>(setup.lasers.size());
-    setup.lasers.push_back(l);
-    summary.lasers.push_back({topic, l.name, s.count, s.rays, l.rate_hz});
+    setup.lasers.push_back(layout->mounting);
+    summary.lasers.push_back({topic, name, s.count, s.first->rays, layout->mounting.rate_hz});
+    s.layout = std::move(layout).value();
   }
 
   // The odometry must cover the audio (the recording's rule, to 0.5 s).
-  summary.odometry_source = topics.odom_from_tf ? "/tf " + Frame(o.odom_frame) + " -> " + Frame(o.base_frame) : topics.odom;
-  if (odometry_ns.empty())
+  summary.odometry_source = topics.odom_from_tf ? "/tf " + odom_frame + " -> " + base_frame : topics.odom;
+  if (odometry.empty())
     return fail("no odometry: " + summary.odometry_source + " has no poses");
-  const double odom_first = static_cast<double>(odometry_ns.front() - start_ns) * 1e-9;
-  const double odom_last = static_cast<double>(odometry_ns.back() - start_ns) * 1e-9;
+  const double odom_first = static_cast<double>(odometry.front().stamp_ns - start_ns) * 1e-9;
+  const double odom_last = static_cast<double>(odometry.back().stamp_ns - start_ns) * 1e-9;
   if (odom_first > 0.5 || odom_last < audio_s - 0.5)
     return fail("the odometry (" + summary.odometry_source + ") runs from " + NumberText(odom_first) + " s to " +
                 NumberText(odom_last) + " s of the audio, which lasts " + NumberText(audio_s) + " s: it must cover it to 0.5 s");
@@ -585,65 +354,44 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   if (!writer.ok()) return writer.status();
   // The odometry in the map frame at the start pose (the recording's
   // convention; only its motion is used).
-  const Pose2 odom_to_map = o.start_pose * odometry_raw.front().pose.Inverse();
-  for (size_t i = 0; i < odometry_raw.size(); ++i) {
+  const Pose2 odom_to_map = o.start_pose * odometry.front().pose.Inverse();
+  for (size_t i = 0; i < odometry.size(); ++i) {
     // Before the audio only the last pose is needed, to interpolate from.
-    if (i + 1 < odometry_raw.size() && on_audio_clock(odometry_ns[i + 1]) <= setup.start_time) continue;
-    const Time t = on_audio_clock(odometry_ns[i]);
-    SONOMAP_RETURN_IF_ERROR((*writer)->WriteOdometry({t, odom_to_map * odometry_raw[i].pose}));
+    if (i + 1 < odometry.size() && on_audio_clock(odometry[i + 1].stamp_ns) <= setup.start_time) continue;
+    SONOMAP_RETURN_IF_ERROR((*writer)->WriteOdometry({on_audio_clock(odometry[i].stamp_ns), odom_to_map * odometry[i].pose}));
     ++summary.odometry_poses;
   }
 
   // Pass 2: the audio and the sweeps.
-  index_on_topic.clear();
-  std::vector<float> device, mics;
-  std::vector<int> channel_map = o.channel_map;
-  if (channel_map.empty())
-    for (size_t i = 0; i < o.array.channels(); ++i) channel_map.push_back(static_cast<int>(i));
-  const size_t q = o.array.channels();
+  decoder.Restart();
+  std::vector<float> mics, ranges;
   const Time end_time = setup.start_time + FromSeconds(audio_s);
   size_t audio_index = 0;
-  std::vector<float> ranges;
   Status pass2 = bag.ForEach(
       [&](const BagMessage& m) -> Status {
         const auto& c = *m.connection;
         const bool is_audio = c.topic == topics.audio;
-        auto scan = scans.find(c.topic);
-        if (!is_audio && scan == scans.end()) return OkStatus();
-        RosValue v;
+        auto scan_topic = scans.find(c.topic);
+        if (!decoder.Has(c.id)) return OkStatus();
         std::string where;
-        SONOMAP_RETURN_IF_ERROR(decode(m, v, where));
-        Fields f(v, where);
+        auto v = decoder.Decode(m, where);  // every decoded topic, so that the counts stay the message indices
+        if (!v.ok()) return fail(v.message());
         if (is_audio) {
-          const RosValue* data = f.Array(c.type == kAudioStamped ? "audio.data" : "data");
-          if (!f.ok()) return fail(f.error());
-          if (audio_index >= audio.size() || data->count != audio[audio_index].bytes)
+          auto a = ReadAudio(*v, c.type, m.receipt_ns, where);
+          if (!a.ok()) return fail(a.message());
+          if (audio_index >= audio.size() || a->data.size() != audio[audio_index].bytes)
             return fail(where + ": changed since the bag was first read");
           ++audio_index;
-          const size_t frames = data->count / frame_bytes;
-          device.resize(frames * static_cast<size_t>(o.device_channels));
-          ToFloat(*format, data->raw.data(), device.size(), device.data());
-          mics.resize(frames * q);
-          for (size_t n = 0; n < frames; ++n)
-            for (size_t i = 0; i < q; ++i)
-              mics[n * q + i] = static_cast<float>(o.full_scale_pa) *
-                                device[n * static_cast<size_t>(o.device_channels) + static_cast<size_t>(channel_map[i])];
-          return (*writer)->WriteAudio(mics.data(), frames);
+          ToPascals(*format, a->data, o.device_channels, o.channel_map, o.array.channels(), o.full_scale_pa, mics);
+          return (*writer)->WriteAudio(mics.data(), mics.size() / o.array.channels());
         }
-        const ScanTopic& s = scan->second;
-        const Time t = on_audio_clock(f.Stamp("header.stamp"));
-        const double range_min = f.Number("range_min");
-        const RosValue* values = f.Array("ranges");
-        if (!f.ok()) return fail(f.error());
+        if (scan_topic == scans.end()) return OkStatus();
+        const ScanTopic& s = scan_topic->second;
+        auto scan = ReadScan(*v, where);
+        if (!scan.ok()) return fail(scan.message());
+        const Time t = on_audio_clock(scan->stamp_ns);
         if (t < setup.start_time || t > end_time) return OkStatus();  // outside the audio: no frame uses it
-        ranges.resize(static_cast<size_t>(s.rays));
-        for (int i = 0; i < s.rays; ++i) {
-          float r;
-          std::memcpy(&r, values->raw.data() + 4 * static_cast<size_t>(i), 4);
-          // REP 117: outside [range_min, range_max] is no measurement.
-          if (!(std::isfinite(r) && r >= range_min && r <= s.range_max)) r = std::numeric_limits<float>::infinity();
-          ranges[static_cast<size_t>(s.reversed ? s.rays - 1 - i : i)] = r;
-        }
+        ToRanges(*s.layout, *scan, ranges);
         return (*writer)->WriteLaser(static_cast<size_t>(s.laser), t, ranges);
       },
       [&](uint64_t at) { report(1, at); });

@@ -208,7 +208,7 @@ TEST_F(BagImportTest, ABadBagIsOneClearLineAndNothingIsWritten) {
       {"8 channels, no AudioInfo", "--channels 8 --no-info", map + " --audio-format F32LE",
        ": topic /audio: its stamps span 2.987 s for 1.493 s of samples at 48000 Hz in 16 channels: not the array file's "
        "rate or channel count (to 1 %)"},
-      {"no format", "--no-info", map, ": topic /audio: the bag has no audio_common_msgs/AudioInfo to say the samples' format"},
+      {"no format", "--no-info", map, ": topic /audio: no audio_common_msgs/AudioInfo says the samples' format; give --audio-format"},
       {"lost audio", "--drop-audio 40", map, ": topic /audio: message 40: stamped 21.3 ms later than its samples follow message 39's: audio was lost there"},
       {"a topic that is not there", "", map + " --scan /front", ": --scan /front: the bag has no such topic"},
       {"a topic of another type", "", map + " --odom /scan_front", ": --odom /scan_front: is a sensor_msgs/LaserScan topic"},
