@@ -25,8 +25,10 @@ packages=(
   clang libclang-rt-14-dev
   # the demo's and the accuracy runner's scripts (standard library only)
   python3
-  # the bag import's tests write real bags with ROS 1's own Python tooling
-  # (beside Boost 1.81: robot_agent/README.md, "ROS")
+  # ROS 1: the node (ros/sonomap_ros, rospy) and its test's roscore; the bag
+  # import's tests write real bags with ROS's own Python tooling (all beside
+  # Boost 1.81: robot_agent/README.md, "ROS")
+  ros-core python3-rospy python3-visualization-msgs
   python3-rosbag python3-roslz4 python3-sensor-msgs python3-geometry-msgs python3-std-msgs python3-tf2-msgs ros-nav-msgs
   # the viewer's browser tests (driven by playwright-core, never a downloaded browser)
   chromium

@@ -3,7 +3,7 @@
 #   io/    sonomap_agent_io   recording directories
 #   doa/            sonomap_doa           STFT, SRP, SRP-PHAT, MUSIC, peaks (pure math)
 #   localization/   sonomap_localization  particle filter on the prior map
-#   seams/          sonomap_seams         the SensorSource and FrameSink seams (sources: simulator, recording, live driver)
+#   seams/          sonomap_seams         the SensorSource and FrameSink seams (sources: simulator, recording, live ALSA, the ROS stream)
 #   frames/         sonomap_frames        the frame pipeline: DoA + pose + lasers -> v1::Frame
 #   uplink/         sonomap_uplink        spool + WebSocket client to sonomap-server
 #   capture/        sonomap_capture       live audio (ALSA) as a SensorSource

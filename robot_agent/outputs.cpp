@@ -170,7 +170,7 @@ Status DoaPlot::Write(const std::string& path) const {
 
 const char* FramesCsvHeader() { return "seq,t,x,y,theta_deg,method,peaks_deg"; }
 
-void PrintFramesCsv(const v1::Frame& f, int64_t start_unix_ns) {
+void PrintFramesCsv(FILE* out, const v1::Frame& f, int64_t start_unix_ns) {
   for (const auto& scan : f.audio_scans()) {
     std::string peaks;
     for (const auto& p : scan.peaks()) {
@@ -179,10 +179,28 @@ void PrintFramesCsv(const v1::Frame& f, int64_t start_unix_ns) {
       peaks += buf;
     }
     const auto method = sensor::FromProto(scan.method());
-    std::printf("%llu,%.4f,%.4f,%.4f,%.3f,%s,%s\n", static_cast<unsigned long long>(f.seq()),
+    std::fprintf(out, "%llu,%.4f,%.4f,%.4f,%.3f,%s,%s\n", static_cast<unsigned long long>(f.seq()),
                 static_cast<double>(f.time_unix_ns() - start_unix_ns) * 1e-9, f.pose().pose().x(), f.pose().pose().y(),
                 RadToDeg(f.pose().pose().theta()), method.ok() ? sensor::MethodName(*method) : "unknown", peaks.c_str());
   }
+}
+
+FramesCsvSink::FramesCsvSink(FILE* out) : out_(out) { std::fprintf(out_, "%s\n", FramesCsvHeader()); }
+FramesCsvSink::~FramesCsvSink() {
+  if (out_) std::fclose(out_);
+}
+
+Status FramesCsvSink::Write(const sensor::Frame& frame) {
+  PrintFramesCsv(out_, sensor::ToProto(frame), 0);
+  // A reader that went away (the node stopped) is not the run's end: the
+  // other sinks still take the frames.
+  std::fflush(out_);
+  return OkStatus();
+}
+
+Status FramesCsvSink::Finish(uint64_t) {
+  std::fflush(out_);
+  return OkStatus();
 }
 
 }  // namespace sonomap::agent

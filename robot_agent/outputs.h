@@ -9,6 +9,7 @@
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "robot_agent/doa/doa_pipeline.h"
+#include "robot_agent/seams/frame_sink.h"
 
 namespace sonomap::agent {
 
@@ -46,8 +47,23 @@ class DoaPlot {
   std::vector<std::vector<double>> truth_;  // per row
 };
 
-// `frames --csv`: the header, and one line per frame and audio scan.
+// `frames --csv`: the header, and one line per frame and audio scan (t in
+// seconds since start_unix_ns).
 const char* FramesCsvHeader();
-void PrintFramesCsv(const v1::Frame& frame, int64_t start_unix_ns);
+void PrintFramesCsv(FILE* out, const v1::Frame& frame, int64_t start_unix_ns);
+
+// `ros --csv-out`: those lines for each frame as it is made, t in seconds
+// since the Unix epoch, flushed at once: what the ROS node publishes
+// (ros/sonomap_ros). Owns `out`.
+class FramesCsvSink : public seams::FrameSink {
+ public:
+  explicit FramesCsvSink(FILE* out);
+  ~FramesCsvSink() override;
+  Status Write(const sensor::Frame& frame) override;
+  Status Finish(uint64_t last_seq) override;
+
+ private:
+  FILE* out_;
+};
 
 }  // namespace sonomap::agent

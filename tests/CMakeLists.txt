@@ -62,6 +62,12 @@ if(SONOMAP_PYTHON3)
   # TLS on loopback with a certificate made for the run (tests/security/tls_test.py).
   add_test(NAME security.tls COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/security/tls_test.py --build ${PROJECT_BINARY_DIR})
   set_tests_properties(security.tls PROPERTIES LABELS integration TIMEOUT 600)
+  # The ROS node (ros/sonomap_ros) on a real roscore, launched by its launch
+  # file, fed a recording's messages at their rates, streaming to a real
+  # server (tests/ros/ros_node_test.py); under the sanitizers too.
+  add_test(NAME ros.node COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/ros/ros_node_test.py ${PROJECT_BINARY_DIR}
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties(ros.node PROPERTIES LABELS integration TIMEOUT 600)
   add_test(NAME accuracy.scoring COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/accuracy/scoring_test.py)
   if(NOT SONOMAP_SANITIZE)
     add_test(NAME accuracy.sessions

@@ -28,49 +28,9 @@ uint32_t LoadU32(const uint8_t* p) {
   return v;
 }
 
-// A record's header: name=value fields, the values binary.
-struct Header {
-  std::vector<std::pair<std::string_view, std::string_view>> fields;
-  std::optional<std::string_view> Get(std::string_view name) const {
-    for (const auto& [n, v] : fields)
-      if (n == name) return v;
-    return std::nullopt;
-  }
-  std::optional<uint64_t> Number(std::string_view name, size_t bytes) const {
-    const auto v = Get(name);
-    if (!v || v->size() != bytes) return std::nullopt;
-    uint64_t n = 0;
-    std::memcpy(&n, v->data(), bytes);  // little-endian, as this machine
-    return n;
-  }
-  std::optional<int64_t> TimeNs(std::string_view name) const {
-    const auto v = Get(name);
-    if (!v || v->size() != 8) return std::nullopt;
-    const auto* p = reinterpret_cast<const uint8_t*>(v->data());
-    return static_cast<int64_t>(LoadU32(p)) * 1000000000 + LoadU32(p + 4);
-  }
-};
-
-bool ParseHeader(std::span<const uint8_t> bytes, Header& out) {
-  out.fields.clear();
-  size_t at = 0;
-  while (at < bytes.size()) {
-    if (bytes.size() - at < 4) return false;
-    const uint32_t n = LoadU32(bytes.data() + at);
-    at += 4;
-    if (n > bytes.size() - at) return false;
-    const std::string_view field(reinterpret_cast<const char*>(bytes.data() + at), n);
-    at += n;
-    const size_t eq = field.find('=');
-    if (eq == std::string_view::npos) return false;
-    out.fields.push_back({field.substr(0, eq), field.substr(eq + 1)});
-  }
-  return true;
-}
-
 // One record in memory: [header_len][header][data_len][data] at `at`.
 struct Record {
-  Header header;
+  RecordHeader header;
   std::span<const uint8_t> data;
   uint8_t op = 0;
 };
@@ -81,7 +41,7 @@ bool ParseRecord(std::span<const uint8_t> bytes, size_t& at, Record& out) {
   if (bytes.size() - at < 4) return false;
   const uint32_t header_len = LoadU32(bytes.data() + at);
   if (header_len > bytes.size() - at - 4) return false;
-  if (!ParseHeader(bytes.subspan(at + 4, header_len), out.header)) return false;
+  if (!ParseRecordHeader(bytes.subspan(at + 4, header_len), out.header)) return false;
   size_t p = at + 4 + header_len;
   if (bytes.size() - p < 4) return false;
   const uint32_t data_len = LoadU32(bytes.data() + p);
@@ -98,6 +58,56 @@ bool ParseRecord(std::span<const uint8_t> bytes, size_t& at, Record& out) {
 std::string At(uint64_t offset) { return "byte " + std::to_string(offset); }
 
 }  // namespace
+
+std::optional<std::string_view> RecordHeader::Get(std::string_view name) const {
+  for (const auto& [n, v] : fields)
+    if (n == name) return v;
+  return std::nullopt;
+}
+
+std::optional<uint64_t> RecordHeader::Number(std::string_view name, size_t bytes) const {
+  const auto v = Get(name);
+  if (!v || v->size() != bytes || bytes > 8) return std::nullopt;
+  uint64_t n = 0;
+  std::memcpy(&n, v->data(), bytes);  // little-endian, as this machine
+  return n;
+}
+
+std::optional<int64_t> RecordHeader::TimeNs(std::string_view name) const {
+  const auto v = Get(name);
+  if (!v || v->size() != 8) return std::nullopt;
+  const auto* p = reinterpret_cast<const uint8_t*>(v->data());
+  return static_cast<int64_t>(LoadU32(p)) * 1000000000 + LoadU32(p + 4);
+}
+
+bool ParseRecordHeader(std::span<const uint8_t> bytes, RecordHeader& out) {
+  out.fields.clear();
+  size_t at = 0;
+  while (at < bytes.size()) {
+    if (bytes.size() - at < 4) return false;
+    const uint32_t n = LoadU32(bytes.data() + at);
+    at += 4;
+    if (n > bytes.size() - at) return false;
+    const std::string_view field(reinterpret_cast<const char*>(bytes.data() + at), n);
+    at += n;
+    const size_t eq = field.find('=');
+    if (eq == std::string_view::npos) return false;
+    out.fields.push_back({field.substr(0, eq), field.substr(eq + 1)});
+  }
+  return true;
+}
+
+bool ParseConnection(uint32_t id, std::span<const uint8_t> data, BagConnection& out) {
+  RecordHeader fields;
+  if (!ParseRecordHeader(data, fields) || !fields.Get("topic") || !fields.Get("type") || !fields.Get("message_definition"))
+    return false;
+  out.id = id;
+  out.topic = std::string(*fields.Get("topic"));
+  out.type = std::string(*fields.Get("type"));
+  out.md5sum = std::string(fields.Get("md5sum").value_or(""));
+  out.definition = std::string(*fields.Get("message_definition"));
+  return true;
+}
 
 BagFile::~BagFile() {
   if (file_) std::fclose(file_);
@@ -174,17 +184,9 @@ Result<std::unique_ptr<BagFile>> BagFile::Open(const std::string& path) {
     auto r = ReadFileRecord(bag->file_, bag->file_bytes_, at, buffer, p, "connection " + std::to_string(i) + " of the index");
     if (!r.ok()) return r.status();
     const auto id = r->header.Number("conn", 4);
-    const auto topic = r->header.Get("topic");
-    Header fields;
-    if (r->op != kConnection || !id || !topic || !ParseHeader(r->data, fields) || !fields.Get("type") ||
-        !fields.Get("message_definition"))
-      return Status::Error(p + ": index record at " + At(at) + ": expected a connection (conn, topic, type, message_definition)");
     BagConnection c;
-    c.id = static_cast<uint32_t>(*id);
-    c.topic = std::string(*topic);
-    c.type = std::string(*fields.Get("type"));
-    c.md5sum = std::string(fields.Get("md5sum").value_or(""));
-    c.definition = std::string(*fields.Get("message_definition"));
+    if (r->op != kConnection || !id || !ParseConnection(static_cast<uint32_t>(*id), r->data, c))
+      return Status::Error(p + ": index record at " + At(at) + ": expected a connection (conn, topic, type, message_definition)");
     for (const auto& other : bag->connections_)
       if (other.id == c.id) return Status::Error(p + ": index record at " + At(at) + ": connection " + std::to_string(c.id) + " twice");
     bag->connections_.push_back(std::move(c));

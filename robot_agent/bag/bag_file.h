@@ -16,8 +16,10 @@
 #include <cstdio>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "common/status.h"
@@ -29,6 +31,20 @@ struct BagConnection {
   std::string topic, type, md5sum, definition;  // definition: the type's full text
   uint64_t messages = 0;                        // from the index
 };
+
+// A record's header as bags lay it out (and the ROS stream, ros_stream.h):
+// name=value fields, the values binary, little-endian.
+struct RecordHeader {
+  std::vector<std::pair<std::string_view, std::string_view>> fields;  // views into the parsed bytes
+  std::optional<std::string_view> Get(std::string_view name) const;
+  std::optional<uint64_t> Number(std::string_view name, size_t bytes) const;  // a field of exactly `bytes`
+  std::optional<int64_t> TimeNs(std::string_view name) const;                 // secs, nsecs: ns since the epoch
+};
+// False when a field's length runs past the bytes or a field has no '='.
+bool ParseRecordHeader(std::span<const uint8_t> bytes, RecordHeader& out);
+// A connection record's data (topic, type, md5sum, message_definition);
+// false when topic, type or the definition is missing.
+bool ParseConnection(uint32_t id, std::span<const uint8_t> data, struct BagConnection& out);
 
 struct BagMessage {
   const BagConnection* connection = nullptr;

@@ -2,7 +2,9 @@
 
 #include <atomic>
 #include <chrono>
+#include <cerrno>
 #include <csignal>
+#include <cstring>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -13,6 +15,7 @@
 #include "common/names.h"
 #include "common/output_file.h"
 #include "common/time.h"
+#include "robot_agent/bag/ros_stream.h"
 #include "robot_agent/capture/alsa_device.h"
 #include "robot_agent/capture/array_file.h"
 #include "robot_agent/capture/live_source.h"
@@ -21,6 +24,7 @@
 #include "robot_agent/frames/frame_builder.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/io/recording_source.h"
+#include "robot_agent/outputs.h"
 #include "robot_agent/progress.h"
 #include "robot_agent/sim/simulated_source.h"
 #include "robot_agent/uplink/uplink.h"
@@ -61,7 +65,8 @@ Result<std::string> AgentToken(const CliArgs& args) {
 // for; the summary goes to stdout. `frames_out`, when given, is the frames
 // file instead of --out's (the demo's --out is its folder).
 int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs& args,
-                const std::vector<std::string>& inputs, std::optional<std::string> frames_out = std::nullopt) {
+                const std::vector<std::string>& inputs, std::optional<std::string> frames_out = std::nullopt,
+                seams::FrameSink* extra_sink = nullptr) {
   if (!frames_out) frames_out = args.Get("out");
   // The robot localises on --map when given (a site's map, exported from
   // the server), else on the source's own prior map; it is also the map its
@@ -105,6 +110,7 @@ int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs&
   if (!builder.ok()) return Fail(command, builder.message());
 
   std::vector<seams::FrameSink*> sinks;
+  if (extra_sink) sinks.push_back(extra_sink);
   std::unique_ptr<io::FrameFileSink> file;
   if (const auto& out = frames_out) {
     if (const Status s = CheckOutputFile("--out", *out, inputs); !s.ok()) return Fail(command, s.message());
@@ -300,6 +306,72 @@ int RunLive(const CliArgs& args) {
               static_cast<unsigned long long>(stats.gaps), stats.lost_s,
               stats.real_time ? ("drift " + std::to_string(stats.drift_ppm) + " ppm against the system clock").c_str()
                               : "not real time: samples timed by their count");
+  return rc;
+}
+
+int RunRos(const CliArgs& args) {
+  const auto array_path = args.Get("array");
+  const auto map = args.Get("map");
+  const auto start_pose = args.Get("start-pose");
+  const auto scans = args.Get("scan");
+  if (!array_path || !map || !start_pose || !scans)
+    return Usage("ros", "--array FILE, --map FILE.yaml, --start-pose X,Y,YAW_DEG and --scan TOPIC,... are required (see --help); "
+                        "the ROS node (ros/sonomap_ros) passes them");
+  auto array = capture::LoadArrayFile(*array_path);
+  if (!array.ok()) return Fail("ros", "--array: " + array.message());
+  auto pose = ParsePoseFlag("start-pose", *start_pose);
+  if (!pose.ok()) return Fail("ros", pose.message());
+  auto grid = LoadMap(*map);
+  if (!grid.ok()) return Fail("ros", "--map: " + grid.message());
+  bag::RosStreamOptions o;
+  o.name = args.GetOr("name", "ros");
+  o.array = array->array;
+  o.full_scale_pa = array->full_scale_pa;
+  o.device_channels = array->device_channels;
+  o.channel_map = array->channel_map;
+  o.processing = array->processing;
+  o.start_pose = *pose;
+  o.map = std::move(grid).value();
+  for (size_t at = 0; at <= scans->size();) {
+    const size_t comma = std::min(scans->find(',', at), scans->size());
+    if (comma > at) o.scan_topics.push_back(scans->substr(at, comma - at));
+    at = comma + 1;
+  }
+  o.odom_topic = args.GetOr("odom", "");
+  o.audio_topic = args.GetOr("audio", "/audio");
+  o.audio_info_topic = args.GetOr("audio-info", args.Has("audio-format") ? "" : "/audio_info");
+  o.audio_format = args.GetOr("audio-format", "");
+  o.base_frame = args.GetOr("base-frame", "base_link");
+  o.odom_frame = args.GetOr("odom-frame", "odom");
+  const std::string input = args.GetOr("input", "-");
+  FILE* in = input == "-" ? stdin : std::fopen(input.c_str(), "rb");
+  if (!in) return Fail("ros", "--input: " + input + ": cannot open: " + std::strerror(errno));
+  o.input = in;
+  o.label = input == "-" ? "stdin" : input;
+  // The CSV lines go to a pipe the node reads; a node that went away must
+  // not end the run (the frames still go to --out and the server).
+  std::signal(SIGPIPE, SIG_IGN);
+  std::unique_ptr<FramesCsvSink> csv;
+  if (const auto csv_out = args.Get("csv-out")) {
+    FILE* f = std::fopen(csv_out->c_str(), "w");
+    if (!f) return Fail("ros", "--csv-out: " + *csv_out + ": cannot open: " + std::strerror(errno));
+    csv = std::make_unique<FramesCsvSink>(f);
+  }
+  std::printf("ros: waiting for the setup on %s (%s; audio %s)\n", o.label.c_str(), scans->c_str(), o.audio_topic.c_str());
+  std::fflush(stdout);
+  auto source = bag::RosStreamSource::Open(o);
+  if (!source.ok()) return Fail("ros", source.message());
+  std::printf("ros: %zu lasers, %zu microphones at %.0f Hz; running\n", (*source)->setup().lasers.size(),
+              o.array.channels(), o.array.sample_rate_hz);
+  std::fflush(stdout);
+  const int rc = BuildFrames("ros", **source, args, {*array_path, *map}, std::nullopt, csv.get());
+  const auto& st = (*source)->stats();
+  std::printf("stream: %llu messages (%llu audio, %llu sweeps, %llu poses), %llu dropped, %llu gaps (%.3f s of audio lost); "
+              "clock drift %.1f ppm\n",
+              static_cast<unsigned long long>(st.messages), static_cast<unsigned long long>(st.audio_messages),
+              static_cast<unsigned long long>(st.sweeps), static_cast<unsigned long long>(st.odometry),
+              static_cast<unsigned long long>(st.dropped), static_cast<unsigned long long>(st.gaps), st.lost_s, st.drift_ppm);
+  if (in != stdin) std::fclose(in);
   return rc;
 }
 

@@ -13,5 +13,6 @@ int RunReplay(const CliArgs& args);
 int RunDemo(const CliArgs& args);
 int RunSimulate(const CliArgs& args);
 int RunLive(const CliArgs& args);
+int RunRos(const CliArgs& args);
 
 }  // namespace sonomap::agent

@@ -41,7 +41,7 @@ int RunFrames(const CliArgs& args) {
       azimuths = static_cast<size_t>(scan.powers_size());
       sum_peaks += scan.peaks_size();
     }
-    if (csv) PrintFramesCsv(f, (*session)->hello().started_at_unix_ns());
+    if (csv) PrintFramesCsv(stdout, f, (*session)->hello().started_at_unix_ns());
   }
   const int64_t start_ns = (*session)->hello().started_at_unix_ns();
   const std::string description = (*session)->hello().source_description();

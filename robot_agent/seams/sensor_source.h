@@ -3,7 +3,8 @@
 //   the simulator     robot_agent/sim/simulated_source.h
 //   a recording       robot_agent/io/recording_source.h
 //   a live array      robot_agent/capture/live_source.h (ALSA), delivering
-//                     the same chunks as they arrive (README "On a real robot").
+//                     the same chunks as they arrive (README "On a real robot")
+//   a ROS robot       robot_agent/bag/ros_stream.h: the ROS node's messages
 // This folder depends on none of them: a recording or live capture never
 // links the simulator.
 //

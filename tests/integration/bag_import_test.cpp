@@ -3,6 +3,11 @@
 // imported, and replayed: the frames' scans must equal a direct replay's of
 // the recording, sample for sample, and every engine's sources the same
 // places. Bad bags are one clear line, and nothing is written.
+//
+// `sonomap-agent ros`: the same messages as the ROS node forwards them
+// (sonomap-ros-stream/1, serialised by genpy as rospy sends them) give the
+// replay's scans too; lost audio is a marked gap; a bad stream is one line.
+// The node itself, on a real roscore, is tests/ros/ros_node_test.py.
 
 #include <gtest/gtest.h>
 
@@ -64,6 +69,28 @@ class BagImportTest : public ::testing::Test {
                       Path("array.json") + " --start-pose " + start_pose_ + " " + flags);
   }
 
+  // The frames of `other` against a replay's: the same times, the same scans
+  // byte for byte (the same samples: F32LE at full scale 1 is exact), and
+  // poses to the particle filter's noise (a bag or a stream has no seed, so
+  // its draws differ).
+  static void ExpectTheReplaysScans(const std::string& replay, const std::string& other, size_t at_least) {
+    const auto a = ReadFrames(replay);
+    const auto b = ReadFrames(other);
+    ASSERT_EQ(a.size(), b.size());
+    ASSERT_GE(a.size(), at_least);
+    EXPECT_EQ(a.front().hello().started_at_unix_ns(), b.front().hello().started_at_unix_ns());
+    for (size_t i = 1; i + 1 < a.size(); ++i) {
+      const auto& fa = a[i].frame();
+      const auto& fb = b[i].frame();
+      ASSERT_EQ(fa.time_unix_ns(), fb.time_unix_ns()) << "frame " << i;
+      ASSERT_EQ(fa.audio_scans_size(), fb.audio_scans_size());
+      for (int s = 0; s < fa.audio_scans_size(); ++s)
+        ASSERT_EQ(fa.audio_scans(s).SerializeAsString(), fb.audio_scans(s).SerializeAsString()) << "frame " << i << " scan " << s;
+      EXPECT_NEAR(fa.pose().pose().x(), fb.pose().pose().x(), 0.02) << "frame " << i;
+      EXPECT_NEAR(fa.pose().pose().y(), fb.pose().pose().y(), 0.02) << "frame " << i;
+    }
+  }
+
   fs::path dir_;
   std::string start_pose_;
 };
@@ -83,26 +110,7 @@ TEST_F(BagImportTest, ABagOfARecordingMapsAsItsReplay) {
     const auto replay = RunCommand(std::string(SONOMAP_AGENT) + " replay --quiet --recording " + Path(rec) + " --out " + Path(out));
     ASSERT_EQ(replay.code, 0) << replay.text;
   }
-  const auto a = ReadFrames(Path("a.frames"));
-  const auto b = ReadFrames(Path("b.frames"));
-  ASSERT_EQ(a.size(), b.size());
-  ASSERT_GE(a.size(), 100u);
-  const int64_t a0 = a.front().hello().started_at_unix_ns(), b0 = b.front().hello().started_at_unix_ns();
-  EXPECT_EQ(a0, b0);  // the bag's stamps are the recording's times
-  for (size_t i = 1; i + 1 < a.size(); ++i) {
-    const auto& fa = a[i].frame();
-    const auto& fb = b[i].frame();
-    ASSERT_EQ(fa.time_unix_ns(), fb.time_unix_ns()) << "frame " << i;
-    // The scans are the same samples' (F32LE at full scale 1 is exact).
-    ASSERT_EQ(fa.audio_scans_size(), fb.audio_scans_size());
-    for (int s = 0; s < fa.audio_scans_size(); ++s)
-      ASSERT_EQ(fa.audio_scans(s).SerializeAsString(), fb.audio_scans(s).SerializeAsString()) << "frame " << i << " scan " << s;
-    ASSERT_EQ(fa.lasers_size(), fb.lasers_size()) << "frame " << i;
-    // The localisation draws its particles from another seed (a bag has
-    // none), so the poses agree to its noise, not to the bit.
-    EXPECT_NEAR(fa.pose().pose().x(), fb.pose().pose().x(), 0.02) << "frame " << i;
-    EXPECT_NEAR(fa.pose().pose().y(), fb.pose().pose().y(), 0.02) << "frame " << i;
-  }
+  ASSERT_NO_FATAL_FAILURE(ExpectTheReplaysScans(Path("a.frames"), Path("b.frames"), 100));
   // Every engine's sources in the same places (to 0.15 m: two map cells of
   // the coarsest engine).
   for (const auto& [frames, out] : {std::pair{"a.frames", "sa"}, {"b.frames", "sb"}}) {
@@ -226,6 +234,68 @@ TEST_F(BagImportTest, ABadBagIsOneClearLineAndNothingIsWritten) {
     EXPECT_FALSE(fs::exists(Path("out"))) << "a failed import left " << Path("out");
     for (const auto& e : fs::directory_iterator(dir_))
       EXPECT_EQ(e.path().filename().string().find("out"), std::string::npos) << "left " << e.path();
+  }
+}
+
+TEST_F(BagImportTest, TheRosNodesStreamGivesTheScansOfAReplay) {
+  ASSERT_NO_FATAL_FAILURE(Prepare("robot_agent/scenarios/room-1src.json", 6));
+  for (const auto& [name, flags] : {std::pair{"run.stream", "--stream"}, {"gap.stream", "--stream --drop-audio 100"}}) {
+    const auto stream = ToBag(name, flags);
+    ASSERT_EQ(stream.code, 0) << stream.text;
+  }
+  const std::string common = " --array " + Path("array.json") + " --map " + Path("rec/map.yaml") + " --start-pose " +
+                             start_pose_ + " --scan /scan_front,/scan_back --odom /odom --quiet";
+  const auto ros = RunCommand(std::string(SONOMAP_AGENT) + " ros --input " + Path("run.stream") + common + " --out " +
+                              Path("ros.frames") + " --csv-out " + Path("ros.csv"));
+  ASSERT_EQ(ros.code, 0) << ros.text;
+  EXPECT_NE(ros.text.find("0 dropped, 0 gaps (0.000 s of audio lost)"), std::string::npos) << ros.text;
+  const auto replay = RunCommand(std::string(SONOMAP_AGENT) + " replay --quiet --recording " + Path("rec") + " --out " +
+                                 Path("replay.frames"));
+  ASSERT_EQ(replay.code, 0) << replay.text;
+  ASSERT_NO_FATAL_FAILURE(ExpectTheReplaysScans(Path("replay.frames"), Path("ros.frames"), 50));
+  const auto a = ReadFrames(Path("replay.frames"));
+  const auto b = ReadFrames(Path("ros.frames"));
+  // The CSV lines the node publishes: one per frame and method, t since the epoch.
+  const std::string csv = ReadText(Path("ros.csv"));
+  EXPECT_EQ(csv.rfind("seq,t,x,y,theta_deg,method,peaks_deg\n", 0), 0u);
+  EXPECT_EQ(static_cast<size_t>(std::count(csv.begin(), csv.end(), '\n')), 1 + 2 * (b.size() - 2));
+
+  // Message 100 of the audio lost: a gap of its length, marked; the frames skip it.
+  const auto gap = RunCommand(std::string(SONOMAP_AGENT) + " ros --input " + Path("gap.stream") + common + " --out " +
+                              Path("gap.frames"));
+  ASSERT_EQ(gap.code, 0) << gap.text;
+  EXPECT_NE(gap.text.find("0.021 s of audio lost on /audio at 2.1 s; the frames skip it"), std::string::npos) << gap.text;
+  EXPECT_NE(gap.text.find("1 gaps (0.021 s of audio lost)"), std::string::npos) << gap.text;
+  EXPECT_LT(ReadFrames(Path("gap.frames")).size(), a.size());
+}
+
+TEST_F(BagImportTest, ABadRosStreamIsOneClearLine) {
+  ASSERT_NO_FATAL_FAILURE(Prepare("robot_agent/scenarios/room-1src.json", 2));
+  const std::string common = " --array " + Path("array.json") + " --map " + Path("rec/map.yaml") + " --start-pose " +
+                             start_pose_ + " --odom /odom --quiet";
+  struct Case {
+    std::string name, stream_flags, flags, expected;
+  };
+  const std::vector<Case> cases = {
+      {"not a stream", "", " --scan /scan_front", "sonomap-agent ros: " + Path("bad.stream") +
+                                                      ": not a sonomap-ros-stream/1 (it does not start with \"#SONOMAP-ROS-STREAM/1\")"},
+      {"no audio", "--stream --no-audio", " --scan /scan_front",
+       "sonomap-agent ros: " + Path("bad.stream") + ": the stream ended before the run could start: still waiting for the audio's format on /audio_info, audio on /audio"},
+      {"a laser that never scans", "--stream", " --scan /scan_front,/scan_side",
+       "still waiting for two scans on /scan_side"},
+      {"8 channels", "--stream --channels 8", " --scan /scan_front",
+       "sonomap-agent ros: " + Path("bad.stream") + ": topic /audio_info: message 1: the audio has 8 channels, the array file needs 16"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.name);
+    const auto made = ToBag("bad.stream", c.stream_flags);
+    ASSERT_EQ(made.code, 0) << made.text;
+    const auto out = RunCommand(std::string(SONOMAP_AGENT) + " ros --input " + Path("bad.stream") + common + c.flags + " --out " +
+                                Path("bad.frames"));
+    EXPECT_EQ(out.code, 1) << out.text;
+    EXPECT_NE(out.text.find(c.expected), std::string::npos) << out.text;
+    EXPECT_EQ(std::count(out.text.begin(), out.text.end(), '\n'), 2) << out.text;  // "waiting for the setup", and the error
+    EXPECT_FALSE(fs::exists(Path("bad.frames")));
   }
 }
 

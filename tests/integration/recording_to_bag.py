@@ -18,7 +18,7 @@ as rospy does for a topic it has no package for.
   recording_to_bag.py REC OUT.bag [--format F32LE|S16LE] [--full-scale PA]
       [--compression none|bz2|lz4] [--odom-tf] [--flip-laser] [--channels N]
       [--stamps-back] [--drop-audio K] [--no-audio] [--no-info] [--unindexed]
-      [--cut FRACTION] [--map-topic]
+      [--cut FRACTION] [--map-topic] [--offset-ns N] [--stream]
 
 Every sample, range and pose is written exactly as the recording holds it
 (F32LE at --full-scale 1 is exact); --flip-laser mounts the first laser upside
@@ -32,6 +32,7 @@ import json
 import math
 import os
 import struct
+import sys
 
 import genpy
 import genpy.dynamic
@@ -105,7 +106,7 @@ def stamp(start_ns, t_s):
     return rospy.Time(ns // 1000000000, ns % 1000000000)
 
 
-def main():
+def arguments(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("recording")
     p.add_argument("out")
@@ -122,10 +123,15 @@ def main():
     p.add_argument("--map-topic", action="store_true", help="the prior map as /map (nav_msgs/OccupancyGrid)")
     p.add_argument("--unindexed", action="store_true", help="as rosbag record leaves a bag it did not close")
     p.add_argument("--cut", type=float, default=0.0, help="keep only this fraction of the file")
-    a = p.parse_args()
+    p.add_argument("--offset-ns", type=int, default=0, help="add this to every stamp (to publish it now)")
+    p.add_argument("--stream", action="store_true", help="write what the ROS node forwards (sonomap-ros-stream/1), not a bag")
+    return p.parse_args(argv)
 
+
+def recording_messages(a):
+    """(receipt time, topic, message) of the recording, in time order."""
     meta = json.load(open(os.path.join(a.recording, "meta.json")))
-    start_ns = meta["start_time_unix_ns"]
+    start_ns = meta["start_time_unix_ns"] + a.offset_ns
     channels, rate, samples = read_wav_float(os.path.join(a.recording, "audio.wav"))
     assert channels == meta["channels"] and rate == meta["fs"]
     Odometry = odometry_class()
@@ -243,6 +249,28 @@ def main():
         messages.append((stamp(start_ns, 0), "/map", grid))
 
     messages.sort(key=lambda m: m[0])
+    return messages
+
+
+def write_stream(messages, out):
+    """The messages as the ROS node forwards them (sonomap-ros-stream/1)."""
+    import io
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.realpath(__file__)), "..", "..", "ros", "sonomap_ros", "src"))
+    from sonomap_ros.stream import StreamWriter
+    with open(out, "wb") as f:
+        w = StreamWriter(f)
+        for t, topic, msg in messages:
+            buf = io.BytesIO()
+            msg.serialize(buf)
+            w.write(topic, msg._type, msg._full_text, msg._md5sum, t.to_nsec(), buf.getvalue())
+
+
+def main():
+    a = arguments()
+    messages = recording_messages(a)
+    if a.stream:
+        write_stream(messages, a.out)
+        return
     with rosbag.Bag(a.out, "w", compression=a.compression) as bag:
         for t, topic, msg in messages:
             bag.write(topic, msg, t)
