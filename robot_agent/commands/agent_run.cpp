@@ -1,5 +1,6 @@
 #include "robot_agent/commands/agent_run.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cerrno>
@@ -175,6 +176,14 @@ int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs&
                 static_cast<unsigned long long>(stats.sent), static_cast<unsigned long long>(stats.acked),
                 static_cast<unsigned long long>(stats.retransmitted), static_cast<unsigned long long>(stats.reconnects),
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count());
+    // Live sensors are timed by the system clock: how long a frame took from
+    // its last sample to the server's acknowledgement.
+    if (auto latency = stats.capture_to_ack_s; !latency.empty() && (std::string(command) == "live" || std::string(command) == "ros")) {
+      std::sort(latency.begin(), latency.end());
+      auto at = [&](double q) { return 1e3 * latency[static_cast<size_t>(q * static_cast<double>(latency.size() - 1))]; };
+      std::printf("capture to acknowledgement: median %.0f ms, p99 %.0f ms, max %.0f ms over %zu frames\n", at(0.5), at(0.99),
+                  at(1.0), latency.size());
+    }
   }
   const auto& b = **builder;
   double doa_cpu = 0;

@@ -10,6 +10,7 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core/bind_handler.hpp>
 #include <boost/beast/core.hpp>
+#include <algorithm>
 #include <charconv>
 #include <openssl/x509.h>
 #include <openssl/x509_vfy.h>
@@ -21,6 +22,7 @@
 #include <random>
 
 #include "common/beast/web_socket.h"
+#include "common/time.h"
 #include "common/beast/tls_context.h"
 #include "common/beast/write_queue.h"
 #include "wire/sensor_conversions.h"
@@ -269,6 +271,9 @@ class Uplink::Impl : public Connection::Owner {
         ++stats_.skipped;
         return;
       }
+      int64_t last_sample_ns = 0;
+      for (const auto& scan : frame.audio_scans()) last_sample_ns = std::max(last_sample_ns, scan.window_end_unix_ns());
+      if (last_sample_ns > 0) captured_.emplace_back(seq, last_sample_ns);
       if (Status s = spool_->Append(seq, frame.SerializeAsString()); !s.ok()) return Fatal("spool: " + s.message());
       Pump();
     });
@@ -362,6 +367,11 @@ class Uplink::Impl : public Connection::Owner {
 
   void OnAck(uint64_t up_to) {
     if (up_to <= acked_) return;
+    const int64_t now_ns = ToUnixNanos(UnixClock::now());
+    while (!captured_.empty() && captured_.front().first <= up_to) {
+      stats_.capture_to_ack_s.push_back(static_cast<double>(now_ns - captured_.front().second) * 1e-9);
+      captured_.pop_front();
+    }
     stats_.acked += up_to - acked_;
     acked_ = up_to;
     attempts_ = 0;  // progress: the next failure starts the backoff afresh
@@ -453,6 +463,7 @@ class Uplink::Impl : public Connection::Owner {
   std::thread thread_;
   std::promise<std::string> done_;
   UplinkStats stats_;
+  std::deque<std::pair<uint64_t, int64_t>> captured_;  // (seq, its last sample's time, ns) until acknowledged
   uint64_t acked_ = 0, next_ = 1, highest_sent_ = 0, last_seq_ = 0;
   int attempts_ = 0;
   std::optional<std::chrono::steady_clock::time_point> unreachable_since_;  // reset by a Welcome

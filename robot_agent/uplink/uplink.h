@@ -16,6 +16,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 #include <thread>
 
 #include "common/status.h"
@@ -46,6 +47,11 @@ Result<UplinkOptions> ParseServerUrl(const std::string& url);
 struct UplinkStats {
   uint64_t sent = 0, acked = 0, retransmitted = 0, reconnects = 0, skipped = 0;
   uint64_t session_id = 0, frame_count = 0;  // from SessionClosed
+  // Per acknowledged frame: the system clock at its acknowledgement less the
+  // time of its last audio sample, seconds. The latency from capture to the
+  // server when the sensors are timed by the system clock (live, ros); for a
+  // recording or a simulation it says only how old its times are.
+  std::vector<double> capture_to_ack_s;
 };
 
 class Uplink {

@@ -6,8 +6,11 @@ No sound card here: ALSA's file plugin plays a simulated recording's samples
 into the capture stream (as tests/integration/live_capture_test.cpp does), so
 the figures are the agent's own work (capture, DoA with SRP and MUSIC, frames)
 without a device's waits. The file plugin is not paced, so the latency from
-capture to the server's acknowledgement cannot be measured this way: on a
-real card it is the scan (0.115 s of audio) plus the uplink's round trip.
+capture to the server's acknowledgement is measured on a paced source
+instead: the ROS node on a real roscore, fed a recording's messages at their
+rates, each audio block published once its last sample is in, streaming to
+a real server (tests/ros/ros_node_test.py): from a frame's last sample to
+the server's acknowledgement of it.
 
 Usage: live_bench.py [--build DIR] [--seconds S] [--runs N]
 """
@@ -103,6 +106,12 @@ def main():
           "and under 0.25 s of CPU per second of audio, a quarter of one core)")
     for name, _, _, doa in rows:
         print(f"  {name}: {doa}")
+    ros = subprocess.run(["/usr/bin/python3", os.path.join(REPO, "tests/ros/ros_node_test.py"), args.build],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO)
+    latency = next((l for l in ros.stdout.splitlines() if l.startswith("capture to acknowledgement")), None)
+    if ros.returncode != 0 or latency is None:
+        sys.exit("live_bench: the ROS run failed:\n" + ros.stdout[-3000:])
+    print(f"paced (the ROS node, 12 s at real time, to a server on loopback): {latency}")
     return 0
 
 

@@ -10,7 +10,10 @@ messages, stamped from now), streaming to a real sonomap-server. Checks:
   of the recording: as many, each within 0.25 m (two cells of the coarsest
   engine's map), since the audio is the same samples and only the particle
   filter's draws differ;
-- the server closed the node's session with its frames.
+- the server closed the node's session with its frames;
+- the agent reports its frames' latency from capture (the stamp of their
+  last sample) to the server's acknowledgement, which must be positive (the
+  bench, tests/bench/live_bench.py, prints it).
 
   tests/ros/ros_node_test.py BUILD_DIR   (from the repository's root)
 """
@@ -131,11 +134,11 @@ def main():
         rospy.Subscriber("/sonomap/doa", MarkerArray, count("doa"))
         rospy.Subscriber("/sonomap/sources", MarkerArray, count("sources"))
 
-        # The recording's messages, stamped from two seconds from now.
-        start_at = time.time() + 2.0
-        offset_ns = int(start_at * 1e9) - meta["start_time_unix_ns"]
-        messages = recording_to_bag.recording_messages(
-            recording_to_bag.arguments([rec, "unused.bag", "--offset-ns", str(offset_ns)]))
+        def stamped_from(start_at):
+            offset_ns = int(start_at * 1e9) - meta["start_time_unix_ns"]
+            return recording_to_bag.recording_messages(
+                recording_to_bag.arguments([rec, "unused.bag", "--offset-ns", str(offset_ns)]))
+        messages = stamped_from(time.time())
         publishers = {}
         for _, topic, msg in messages:
             if topic not in publishers:
@@ -146,10 +149,21 @@ def main():
         if launch.poll() is not None:
             node_log.seek(0)
             raise SystemExit("FAIL: the node stopped:\n" + node_log.read())
+        # The recording's messages stamped as if captured from start_at on,
+        # published then at their rates, as the robot's drivers would: the
+        # stamps are the system clock's, as on a robot.
+        start_at = time.time() + 5.0
+        messages = stamped_from(start_at)
+        if time.time() > start_at:
+            raise SystemExit("FAIL: the messages took more than 5 s to make")
+        # A driver publishes a sweep or an audio block once it has it all:
+        # the audio at its last sample (its stamp is its first's).
+        frame_bytes = 4 * meta["channels"]
+        timed = sorted(((t.to_sec() + (len(m.audio.data) / frame_bytes / meta["fs"] if topic == "/audio" else 0.0), topic, m)
+                        for t, topic, m in messages), key=lambda x: x[0])
         first = messages[0][0].to_sec()
-        start_at = time.time() + 0.5
-        for t, topic, msg in messages:  # at their rates, as the robot's drivers would
-            delay = start_at + (t.to_sec() - first) - time.time()
+        for t, topic, msg in timed:
+            delay = start_at + (t - first) - time.time()
             if delay > 0:
                 time.sleep(delay)
             publishers[topic].publish(msg)
@@ -165,6 +179,9 @@ def main():
         problems = []
         if got["pose"] < 50 or got["doa"] < 50:
             problems.append("the node published %d poses and %d DoA marker arrays (expected 50 or more each)" % (got["pose"], got["doa"]))
+        latency = [line for line in node_text.splitlines() if line.startswith("capture to acknowledgement: median ")]
+        if not latency or latency[0].split()[4].startswith("-"):
+            problems.append("no capture-to-acknowledgement latency, or a negative one: %s" % latency)
         if "stream: " not in node_text or " 0 dropped, 0 gaps" not in node_text:
             problems.append("the agent's stream summary is missing, or reports messages dropped or gaps")
         replay = sources_of(agent, os.path.join(tmp, "replay.frames"), os.path.join(tmp, "sources-replay"))
