@@ -43,7 +43,7 @@ const std::vector<Command>& Commands() {
              {"start-pose", "X,Y,YAW_DEG", "where the robot starts on the map (metres, degrees)", ""},
              {"scan", "TOPIC,...", "sensor_msgs/LaserScan topics", ""},
              {"odom", "TOPIC", "nav_msgs/Odometry topic", "none: /tf odom -> base_link"},
-             {"audio", "TOPIC", "audio_common_msgs/AudioData or AudioDataStamped topic", "/audio"},
+             {"audio", "TOPIC|alsa:DEVICE", "audio_common_msgs/AudioData or AudioDataStamped topic; or alsa:DEVICE, the array on this machine (the stream then gives the lasers and odometry)", "/audio"},
              {"audio-info", "TOPIC", "audio_common_msgs/AudioInfo topic", "/audio_info"},
              {"audio-format", "F", "S16LE, S32LE or F32LE, for audio without AudioInfo", "AudioInfo's"},
              {"base-frame", "FRAME", "the robot's TF frame", "base_link"},

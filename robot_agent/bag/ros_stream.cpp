@@ -1,6 +1,10 @@
 #include "robot_agent/bag/ros_stream.h"
 
+#include <poll.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 
@@ -35,15 +39,16 @@ void RosStreamSource::Log(const std::string& line) const {
 Result<std::unique_ptr<RosStreamSource>> RosStreamSource::Open(RosStreamOptions options) {
   if (!options.input) return Status::Error("no input");
   if (options.scan_topics.empty()) return Status::Error("--scan: at least one laser topic");
-  if (options.audio_topic.empty()) return Status::Error("--audio: the audio topic");
-  if (options.audio_info_topic.empty() && options.audio_format.empty())
+  if (options.open_audio) options.audio_topic = options.audio_info_topic = "";  // not from the stream
+  else if (options.audio_topic.empty()) return Status::Error("--audio: the audio topic");
+  if (!options.open_audio && options.audio_info_topic.empty() && options.audio_format.empty())
     return Status::Error("--audio-info TOPIC or --audio-format F: the audio's sample format comes from one of them");
   std::unique_ptr<RosStreamSource> s(new RosStreamSource(std::move(options)));
   const RosStreamOptions& o = s->options_;
   const std::string magic(kRosStreamMagic);
   std::string head(magic.size(), '\0');
-  const size_t got = std::fread(head.data(), 1, head.size(), o.input);
-  if (got != magic.size() || head != magic)
+  auto got = s->ReadExact(reinterpret_cast<uint8_t*>(head.data()), head.size());
+  if (!got.ok() || !*got || head != magic)
     return Status::Error(o.label + ": not a sonomap-ros-stream/1 (it does not start with \"#SONOMAP-ROS-STREAM/1\"): "
                          "the ROS node (ros/sonomap_ros) writes it");
   s->setup_.name = o.name;
@@ -53,13 +58,13 @@ Result<std::unique_ptr<RosStreamSource>> RosStreamSource::Open(RosStreamOptions 
   s->setup_.map = o.map;
   s->setup_.start_pose = o.start_pose;
   for (const auto& t : o.scan_topics) s->first_scan_[t] = std::nullopt;
-  if (o.audio_info_topic.empty()) {
+  if (o.audio_info_topic.empty() && !o.open_audio) {
     auto format = ChooseAudioFormat(std::nullopt, "", o.audio_format, o.device_channels, o.array.sample_rate_hz, o.audio_topic);
     if (!format.ok()) return format.status();
     s->format_ = *format;
   }
   BagMessage m;
-  while (!s->SetupKnown() || s->audio_.empty()) {
+  while (!s->SetupKnown() || (!o.open_audio && s->audio_.empty())) {
     auto more = s->ReadMessage(m);
     if (!more.ok()) return more.status();
     if (!*more) return Status::Error(o.label + ": the stream ended before the run could start: still waiting for " + s->Missing());
@@ -70,15 +75,73 @@ Result<std::unique_ptr<RosStreamSource>> RosStreamSource::Open(RosStreamOptions 
     s->laser_index_[t] = static_cast<int>(s->setup_.lasers.size());
     s->setup_.lasers.push_back(s->layouts_.at(t).mounting);
   }
-  s->setup_.start_time = FromUnixNanos(s->audio_.front().stamp_ns);
+  if (o.open_audio) {
+    auto audio = o.open_audio();
+    if (!audio.ok()) return audio.status();
+    s->audio_source_ = std::move(audio).value();
+    s->setup_.start_time = s->audio_source_->setup().start_time;
+  } else {
+    s->setup_.start_time = FromUnixNanos(s->audio_.front().stamp_ns);
+  }
   // Odometry from before the start: the last pose is enough to interpolate from.
   auto& odometry = s->pending_.odometry;
   while (odometry.size() > 1 && odometry[1].time <= s->setup_.start_time) odometry.erase(odometry.begin());
   s->started_ = true;
+  if (s->audio_source_) s->reader_ = std::thread([raw = s.get()] { raw->ReadStream(); });
   return s;
 }
 
-bool RosStreamSource::SetupKnown() const { return format_.has_value() && layouts_.size() == options_.scan_topics.size(); }
+RosStreamSource::~RosStreamSource() {
+  stop_.store(true);
+  if (reader_.joinable()) reader_.join();
+}
+
+RosStreamStats RosStreamSource::stats() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return stats_;
+}
+
+void RosStreamSource::ReadStream() {
+  BagMessage m;
+  Status status;
+  for (;;) {
+    auto more = ReadMessage(m);  // the record buffer is this thread's alone now
+    if (!more.ok()) status = more.status();
+    if (!more.ok() || !*more) break;
+    std::lock_guard<std::mutex> lock(mutex_);
+    status = Take(m);
+    if (!status.ok()) break;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  stream_ended_ = true;
+  stream_error_ = status;
+}
+
+Result<bool> RosStreamSource::ReadExact(uint8_t* out, size_t n) {
+  const int fd = fileno(options_.input);
+  size_t done = 0;
+  while (done < n) {
+    pollfd p{fd, POLLIN, 0};
+    const int ready = ::poll(&p, 1, 100);  // a tenth of a second: a stop is heard that fast
+    if (stop_.load()) return Status::Error(options_.label + ": stopped");
+    if (options_.stop && options_.stop->load()) return false;  // as if the stream had ended here
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) continue;
+    const ssize_t got = ::read(fd, out + done, n - done);
+    if (got < 0 && errno == EINTR) continue;
+    if (got < 0) return Status::Error(options_.label + ": " + std::strerror(errno));
+    if (got == 0) {
+      if (done == 0) return false;
+      return Status::Error(options_.label + ": the stream ends inside a record");
+    }
+    done += static_cast<size_t>(got);
+  }
+  return true;
+}
+
+bool RosStreamSource::SetupKnown() const {
+  return (format_.has_value() || options_.open_audio) && layouts_.size() == options_.scan_topics.size();
+}
 
 std::string RosStreamSource::Missing() const {
   std::string missing;
@@ -91,27 +154,35 @@ std::string RosStreamSource::Missing() const {
     else
       add("the mount of " + t + "'s frame (" + FrameId(options_.base_frame) + " -> " + first->frame + " on /tf_static)");
   }
-  if (!format_) add("the audio's format on " + options_.audio_info_topic);
-  if (audio_.empty()) add("audio on " + options_.audio_topic);
+  if (!options_.open_audio && !format_) add("the audio's format on " + options_.audio_info_topic);
+  if (!options_.open_audio && audio_.empty()) add("audio on " + options_.audio_topic);
   return missing;
 }
 
 Result<bool> RosStreamSource::ReadMessage(BagMessage& message) {
   for (;;) {
     uint8_t word[4];
-    const size_t got = std::fread(word, 1, 4, options_.input);
-    if (got == 0 && std::feof(options_.input)) return false;
-    auto cut = [&] { return Status::Error(options_.label + ": the stream ends inside a record"); };
-    if (got != 4) return cut();
+    auto got = ReadExact(word, 4);
+    if (!got.ok()) return got.status();
+    if (!*got) return false;
+    auto cut = [&]() -> Result<bool> {
+      if (options_.stop && options_.stop->load()) return false;  // stopped inside a record: the end
+      return Status::Error(options_.label + ": the stream ends inside a record");
+    };
     const uint32_t header_len = LoadU32(word);
     if (header_len > kMaxRecordBytes) return Status::Error(options_.label + ": a record header of " + std::to_string(header_len) + " bytes");
     record_.resize(header_len);
-    if (std::fread(record_.data(), 1, header_len, options_.input) != header_len || std::fread(word, 1, 4, options_.input) != 4)
-      return cut();
+    auto header_read = ReadExact(record_.data(), header_len);
+    if (!header_read.ok()) return header_read.status();
+    auto length_read = ReadExact(word, 4);
+    if (!length_read.ok()) return length_read.status();
+    if (!*header_read || !*length_read) return cut();
     const uint32_t data_len = LoadU32(word);
     if (data_len > kMaxRecordBytes) return Status::Error(options_.label + ": a record of " + std::to_string(data_len) + " bytes");
     record_.resize(size_t{header_len} + data_len);
-    if (std::fread(record_.data() + header_len, 1, data_len, options_.input) != data_len) return cut();
+    auto data_read = ReadExact(record_.data() + header_len, data_len);
+    if (!data_read.ok()) return data_read.status();
+    if (!*data_read && data_len > 0) return cut();
     const std::span<const uint8_t> data(record_.data() + header_len, data_len);
     RecordHeader header;
     const bool parsed = ParseRecordHeader(std::span(record_.data(), header_len), header);
@@ -180,6 +251,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
         pending_.odometry.push_back(
             {FromUnixNanos(t.stamp_ns), Pose2{x.translation().x(), x.translation().y(), std::atan2(x.rotation()(1, 0), x.rotation()(0, 0))}});
         ++stats_.odometry;
+        last_sensor_ns_ = std::max(last_sensor_ns_, t.stamp_ns);
         early_odometry();
       } else {
         mounts_.Add(t, c.topic == "/tf_static");
@@ -190,6 +262,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
     if (!pose.ok() || stamped_back(pose->stamp_ns)) return OkStatus();
     pending_.odometry.push_back({FromUnixNanos(pose->stamp_ns), pose->pose});
     ++stats_.odometry;
+    last_sensor_ns_ = std::max(last_sensor_ns_, pose->stamp_ns);
     early_odometry();
   } else if (first_scan_.count(c.topic)) {
     auto scan = ReadScan(*v, where);
@@ -218,6 +291,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
     ToRanges(layout->second, *scan, ranges_);
     pending_.sweeps.push_back({laser_index_.at(c.topic), FromUnixNanos(scan->stamp_ns), ranges_});
     ++stats_.sweeps;
+    last_sensor_ns_ = std::max(last_sensor_ns_, scan->stamp_ns);
   } else if (c.topic == options_.audio_info_topic) {
     auto info = ReadAudioInfo(*v, where);
     if (!info.ok()) return info.status().WithContext(options_.label);
@@ -292,6 +366,22 @@ Status RosStreamSource::TakeAudio(const RosAudio& audio, const std::string& wher
 }
 
 Result<bool> RosStreamSource::Next(seams::SensorChunk& chunk) {
+  if (audio_source_) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (stream_ended_ && !stream_error_.ok()) return stream_error_;
+    }
+    auto more = audio_source_->Next(chunk);
+    if (!more.ok() || !*more) return more;
+    std::lock_guard<std::mutex> lock(mutex_);
+    // The stream ended and the audio has passed its last sensor time:
+    // nothing more to pair with, the run ends.
+    if (stream_ended_ && ToUnixNanos(chunk.start) > last_sensor_ns_) return false;
+    for (auto& p : pending_.odometry) chunk.odometry.push_back(std::move(p));
+    for (auto& s : pending_.sweeps) chunk.sweeps.push_back(std::move(s));
+    pending_.Clear();
+    return true;
+  }
   const size_t q = options_.array.channels();
   const double fs = options_.array.sample_rate_hz;
   const auto chunk_samples = static_cast<size_t>(std::max(1.0, std::round(0.01 * fs)));

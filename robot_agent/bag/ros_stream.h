@@ -23,14 +23,17 @@
 // Messages stamped before the previous one on their topic are dropped and
 // counted; so is a laser sweep whose layout changed.
 
+#include <atomic>
 #include <cstdio>
 #include <deque>
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "common/occupancy_grid.h"
@@ -46,7 +49,7 @@ namespace sonomap::bag {
 inline constexpr const char* kRosStreamMagic = "#SONOMAP-ROS-STREAM/1\n";
 
 struct RosStreamOptions {
-  FILE* input = nullptr;  // not owned; read to its end
+  FILE* input = nullptr;  // not owned; read to its end (through its file descriptor)
   std::string label = "stdin";
   std::string name = "ros";
   std::vector<std::string> scan_topics;  // at least one
@@ -62,6 +65,15 @@ struct RosStreamOptions {
   Pose2 start_pose;
   OccupancyGrid map;
   std::function<void(const std::string&)> log;  // default: stderr
+  // The audio from elsewhere (the array on the agent's own ALSA device,
+  // capture/live_source.h), opened once the lasers are known: the stream
+  // then gives the lasers and odometry only, read on a thread of their own,
+  // and the run ends when the stream does. Its times must be the system
+  // clock's, as ROS stamps are. The run ends once the stream has and the
+  // audio is past its last sweep or pose.
+  std::function<Result<std::unique_ptr<seams::SensorSource>>()> open_audio;
+  // Set (by SIGINT or SIGTERM) to end the run as the end of the stream does.
+  const std::atomic<bool>* stop = nullptr;
 };
 
 struct RosStreamStats {
@@ -76,12 +88,19 @@ class RosStreamSource : public seams::SensorSource {
   // Reads until the setup is known; an error when the stream ends first or
   // is not a stream, naming what was still missing.
   static Result<std::unique_ptr<RosStreamSource>> Open(RosStreamOptions options);
+  ~RosStreamSource() override;
   const seams::SensorSetup& setup() const override { return setup_; }
   Result<bool> Next(seams::SensorChunk& chunk) override;
-  const RosStreamStats& stats() const { return stats_; }
+  // Read after the run (with open_audio, the stream's thread has ended by then).
+  RosStreamStats stats() const;
+  const seams::SensorSource* audio_source() const { return audio_source_.get(); }
 
  private:
   explicit RosStreamSource(RosStreamOptions options);
+  // Reads exactly n bytes: false at the end of the stream before any; an
+  // error when it ends inside them. Gives up when stop_ is set.
+  Result<bool> ReadExact(uint8_t* out, size_t n);
+  void ReadStream();  // the stream's thread, with open_audio
   // The next record: a message (true), or the end of the stream (false).
   Result<bool> ReadMessage(BagMessage& message);
   // Decodes one message into the pending chunk's lists (lasers, odometry) or
@@ -129,6 +148,15 @@ class RosStreamSource : public seams::SensorSource {
   seams::SensorChunk pending_;  // odometry and sweeps since the last chunk
   std::vector<float> ranges_;
   RosStreamStats stats_;
+  // With open_audio: the audio's own source, and the stream on a thread
+  // (mutex_ guards pending_, stats_ and the end).
+  std::unique_ptr<seams::SensorSource> audio_source_;
+  std::thread reader_;
+  mutable std::mutex mutex_;
+  std::atomic<bool> stop_{false};
+  bool stream_ended_ = false;
+  Status stream_error_;
+  int64_t last_sensor_ns_ = 0;  // the latest sweep or pose taken
 };
 
 }  // namespace sonomap::bag

@@ -348,6 +348,28 @@ int RunRos(const CliArgs& args) {
   }
   o.odom_topic = args.GetOr("odom", "");
   o.audio_topic = args.GetOr("audio", "/audio");
+  // --audio alsa:DEVICE: the array on this machine's sound card, the
+  // lasers and odometry from the stream.
+  if (o.audio_topic.rfind("alsa:", 0) == 0) {
+    if (o.audio_topic.size() == 5) return Fail("ros", "--audio: expected a topic or alsa:DEVICE, got \"alsa:\"");
+    const std::string device = o.audio_topic.substr(5), label = o.audio_topic;
+    capture::LiveOptions live;
+    live.device_label = label;
+    live.array = array->array;
+    live.full_scale_pa = array->full_scale_pa;
+    live.processing = array->processing;
+    live.device_channels = array->device_channels;
+    live.channel_map = array->channel_map;
+    live.pose = *pose;
+    live.map = o.map;
+    live.stop = &live_stop;
+    const int channels = array->device_channels, rate = static_cast<int>(std::lround(array->array.sample_rate_hz));
+    o.open_audio = [live, device, channels, rate]() -> Result<std::unique_ptr<seams::SensorSource>> {
+      auto source = capture::LiveSource::Open(live, [device, channels, rate] { return capture::OpenAlsaCapture(device, channels, rate); });
+      if (!source.ok()) return source.status();
+      return std::unique_ptr<seams::SensorSource>(std::move(source).value());
+    };
+  }
   o.audio_info_topic = args.GetOr("audio-info", args.Has("audio-format") ? "" : "/audio_info");
   o.audio_format = args.GetOr("audio-format", "");
   o.base_frame = args.GetOr("base-frame", "base_link");
@@ -360,6 +382,10 @@ int RunRos(const CliArgs& args) {
   // The CSV lines go to a pipe the node reads; a node that went away must
   // not end the run (the frames still go to --out and the server).
   std::signal(SIGPIPE, SIG_IGN);
+  // Ctrl-C or SIGTERM ends the run as the end of the stream does.
+  o.stop = &live_stop;
+  std::signal(SIGINT, StopLive);
+  std::signal(SIGTERM, StopLive);
   std::unique_ptr<FramesCsvSink> csv;
   if (const auto csv_out = args.Get("csv-out")) {
     FILE* f = std::fopen(csv_out->c_str(), "w");
@@ -374,7 +400,13 @@ int RunRos(const CliArgs& args) {
               o.array.channels(), o.array.sample_rate_hz);
   std::fflush(stdout);
   const int rc = BuildFrames("ros", **source, args, {*array_path, *map}, std::nullopt, csv.get());
-  const auto& st = (*source)->stats();
+  if (const auto* audio = dynamic_cast<const capture::LiveSource*>((*source)->audio_source())) {
+    const auto& stats = audio->stats();
+    std::printf("capture: %llu overruns, %llu disconnects, %llu gaps (%.3f s of audio lost); clock drift %.1f ppm\n",
+                static_cast<unsigned long long>(stats.overruns), static_cast<unsigned long long>(stats.disconnects),
+                static_cast<unsigned long long>(stats.gaps), stats.lost_s, stats.drift_ppm);
+  }
+  const auto st = (*source)->stats();
   std::printf("stream: %llu messages (%llu audio, %llu sweeps, %llu poses), %llu dropped, %llu gaps (%.3f s of audio lost); "
               "clock drift %.1f ppm\n",
               static_cast<unsigned long long>(st.messages), static_cast<unsigned long long>(st.audio_messages),

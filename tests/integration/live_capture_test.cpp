@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "common/time.h"
 #include "robot_agent/io/frame_file.h"
 #include "robot_agent/io/recording.h"
 #include "tests/read_frames.h"
@@ -121,6 +123,53 @@ TEST_F(LiveCaptureTest, AlsaCaptureGivesTheScansOfAReplaySampleForSample) {
       for (int k = 0; k < sa.peaks_size(); ++k) EXPECT_NEAR(sa.peaks(k).azimuth(), sb.peaks(k).azimuth(), 1e-3);
     }
   }
+}
+
+// `ros --audio alsa:DEVICE`: the array on this machine's sound card, the
+// lasers and odometry from the ROS node's stream (here written from the
+// recording, stamped from now, as the node would forward them). The audio
+// scans are the replay's; the frames carry the stream's sweeps.
+TEST_F(LiveCaptureTest, AlsaAudioWithTheRosStreamsLasersAndOdometry) {
+  ASSERT_NO_FATAL_FAILURE(Prepare("robot_agent/scenarios/room-1src.json", 3));
+  auto reader = sonomap::io::RecordingReader::Open(Path("rec"));
+  ASSERT_TRUE(reader.ok()) << reader.message();
+  const int64_t offset_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                std::chrono::system_clock::now().time_since_epoch()).count() -
+                            sonomap::ToUnixNanos((*reader)->setup().start_time);
+  const auto stream = RunCommand("/usr/bin/python3 tests/integration/recording_to_bag.py " + Path("rec") + " " +
+                                 Path("lasers.stream") + " --stream --no-audio --offset-ns " + std::to_string(offset_ns));
+  ASSERT_EQ(stream.code, 0) << stream.text;
+  const auto ros = RunCommand(Agent("ros --quiet --audio alsa:sonomap_test --input " + Path("lasers.stream") + " --array " +
+                                    Path("array.json") + " --map " + Path("rec/map.yaml") + " --start-pose " + start_pose_ +
+                                    " --scan /scan_front,/scan_back --odom /odom --out " + Path("ros.frames")));
+  ASSERT_EQ(ros.code, 0) << ros.text;
+  EXPECT_NE(ros.text.find("capture: 0 overruns, 0 disconnects, 0 gaps"), std::string::npos) << ros.text;
+  const auto replay = RunCommand(std::string(SONOMAP_AGENT) + " replay --quiet --recording " + Path("rec") + " --out " +
+                                 Path("replay.frames"));
+  ASSERT_EQ(replay.code, 0) << replay.text;
+  const auto a = ReadFrames(Path("ros.frames"));
+  const auto b = ReadFrames(Path("replay.frames"));
+  ASSERT_GE(a.size(), 20u);
+  ASSERT_LE(a.size(), b.size());  // the run ends with the stream: no later than the audio
+  EXPECT_EQ(a.front().hello().lasers_size(), 2);
+  const int64_t a0 = a.front().hello().started_at_unix_ns(), b0 = b.front().hello().started_at_unix_ns();
+  size_t with_lasers = 0;
+  for (size_t i = 1; i + 1 < a.size(); ++i) {
+    if (!a[i].has_frame()) continue;
+    const auto& fa = a[i].frame();
+    const auto& fb = b[i].frame();
+    ASSERT_EQ(fa.time_unix_ns() - a0, fb.time_unix_ns() - b0) << "frame " << i;
+    if (fa.lasers_size() > 0) ++with_lasers;
+    ASSERT_EQ(fa.audio_scans_size(), fb.audio_scans_size());
+    for (int s = 0; s < fa.audio_scans_size(); ++s) {
+      const auto& sa = fa.audio_scans(s);
+      const auto& sb = fb.audio_scans(s);
+      ASSERT_EQ(sa.powers_size(), sb.powers_size());
+      for (int k = 0; k < sa.powers_size(); ++k)
+        ASSERT_NEAR(sa.powers(k), sb.powers(k), 1e-4 * std::abs(sb.powers(k)) + 1e-12) << "frame " << i << " scan " << s;
+    }
+  }
+  EXPECT_GE(with_lasers, (a.size() - 2) / 2) << "frames with the stream's sweeps";
 }
 
 TEST_F(LiveCaptureTest, ADeviceThatDoesNotFitTheArrayIsOneClearLine) {

@@ -11,6 +11,7 @@
   <arg name="audio_topic" default="audio"/>
   <arg name="audio_info_topic" default="audio_info"/>
   <arg name="audio_format" default="" doc="S16LE, S32LE or F32LE when there is no AudioInfo"/>
+  <arg name="audio_device" default="" doc="alsa:DEVICE: the array on this machine, captured by the agent (no audio topic)"/>
   <arg name="base_frame" default="base_link"/>
   <arg name="odom_frame" default="odom"/>
   <arg name="map_frame" default="map"/>
@@ -33,6 +34,7 @@
     <param name="audio_topic" value="$(arg audio_topic)"/>
     <param name="audio_info_topic" value="$(arg audio_info_topic)"/>
     <param name="audio_format" value="$(arg audio_format)"/>
+    <param name="audio_device" value="$(arg audio_device)"/>
     <param name="base_frame" value="$(arg base_frame)"/>
     <param name="odom_frame" value="$(arg odom_frame)"/>
     <param name="map_frame" value="$(arg map_frame)"/>
