@@ -209,13 +209,13 @@ Result<bool> RosStreamSource::ReadMessage(BagMessage& message) {
     message.connection = &c->second;
     message.receipt_ns = *time;
     message.data = data;
-    ++stats_.messages;
     return true;
   }
 }
 
 Status RosStreamSource::Take(const BagMessage& m) {
   const BagConnection& c = *m.connection;
+  ++stats_.messages;
   if (!decoder_.Has(c.id)) return OkStatus();
   std::string where;
   auto v = decoder_.Decode(m, where);

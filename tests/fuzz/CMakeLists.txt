@@ -27,3 +27,4 @@ sonomap_fuzz(fuzz_recording LIBS sonomap_agent_io sonomap_sim SEEDS ${CMAKE_CURR
 target_compile_definitions(fuzz_recording PRIVATE SONOMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 sonomap_fuzz(fuzz_frames_file LIBS sonomap_agent_io SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/frames_file)
 sonomap_fuzz(fuzz_bag LIBS sonomap_bag SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/bag)
+sonomap_fuzz(fuzz_ros_stream LIBS sonomap_bag SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/corpus/ros_stream)
