@@ -116,8 +116,11 @@ Result<std::unique_ptr<CaptureDevice>> OpenAlsaCapture(const std::string& device
   unsigned cmin = 0, cmax = 0, rmin = 0, rmax = 0;
   snd_pcm_hw_params_get_channels_min(hw, &cmin);
   snd_pcm_hw_params_get_channels_max(hw, &cmax);
-  snd_pcm_hw_params_get_rate_min(hw, &rmin, nullptr);
-  snd_pcm_hw_params_get_rate_max(hw, &rmax, nullptr);
+  int rmin_dir = 0, rmax_dir = 0;  // an open bound: the rate is just above (below) it
+  snd_pcm_hw_params_get_rate_min(hw, &rmin, &rmin_dir);
+  snd_pcm_hw_params_get_rate_max(hw, &rmax, &rmax_dir);
+  if (rmin_dir > 0) ++rmin;
+  if (rmax_dir < 0 && rmax > rmin) --rmax;
   if (snd_pcm_hw_params_test_channels(pcm, hw, static_cast<unsigned>(channels)) < 0)
     return fail("the array file asks for " + std::to_string(channels) + " channels, and the device offers " +
                 (cmin == cmax ? std::to_string(cmin) : std::to_string(cmin) + " to " + std::to_string(cmax)) +

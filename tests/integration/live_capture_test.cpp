@@ -40,7 +40,8 @@ class LiveCaptureTest : public ::testing::Test {
 
   // A recording, its samples at full scale as raw float, its array as an
   // array file, and ALSA PCMs that capture them: sonomap_test with every
-  // channel, sonomap_two with two.
+  // channel, sonomap_two with two, sonomap_16k at 16 kHz only (ALSA's plug
+  // over null at a fixed rate, with resampling off).
   void Prepare(const std::string& scenario, double seconds) {
     const auto rec = RunCommand(std::string(SONOMAP_AGENT) + " record --quiet --seed 3 --duration " + std::to_string(seconds) +
                                 " --scenario " + scenario + " --out " + Path("rec"));
@@ -75,7 +76,8 @@ class LiveCaptureTest : public ::testing::Test {
          << "pcm.sonomap_test { type file slave.pcm \"null\" file \"/dev/null\" infile \"" << Path("in.raw")
          << "\" format \"raw\" }\n"
          << "pcm.sonomap_two { type multi slaves.a.pcm \"null\" slaves.a.channels 2\n"
-         << "  bindings.0 { slave a channel 0 } bindings.1 { slave a channel 1 } }\n";
+         << "  bindings.0 { slave a channel 0 } bindings.1 { slave a channel 1 } }\n"
+         << "pcm.sonomap_16k { type plug slave { pcm \"null\" rate 16000 } }\n";
   }
 
   fs::path dir_;
@@ -180,6 +182,12 @@ TEST_F(LiveCaptureTest, ADeviceThatDoesNotFitTheArrayIsOneClearLine) {
   EXPECT_EQ(out.text, "sonomap-agent live: alsa: sonomap_two: the array file asks for " + std::to_string(channels_) +
                           " channels, and the device offers 2 channels (is --array the right file, or the device the "
                           "array's?)\n");
+  // A device at another rate: refused, not resampled (a resampler's delay and
+  // filter would shift the channels' phases the DoA reads).
+  out = RunCommand(Agent("live --quiet --audio alsa:sonomap_16k" + common));
+  EXPECT_EQ(out.code, 1);
+  EXPECT_EQ(out.text, "sonomap-agent live: alsa: sonomap_16k: the array is sampled at 48000 Hz, and the device offers 16000 Hz "
+                      "without resampling\n");
   out = RunCommand(Agent("live --quiet --audio alsa:no_such_pcm" + common));
   EXPECT_EQ(out.code, 1);
   EXPECT_EQ(out.text, "sonomap-agent live: alsa: no_such_pcm: cannot open it for capture: No such file or directory\n");
