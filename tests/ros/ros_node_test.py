@@ -6,10 +6,10 @@ messages, stamped from now), streaming to a real sonomap-server. Checks:
 
 - the node publishes the pose, the DoA peaks and (from the server's REST)
   the site's sources as markers;
-- every engine's sources from the node's frames are those of a direct replay
-  of the recording: as many, each within 0.25 m (two cells of the coarsest
-  engine's map), since the audio is the same samples and only the particle
-  filter's draws differ;
+- every engine's sources from the node's frames, and the site's on the
+  server (REST), are those of a direct replay of the recording: as many,
+  each within 0.25 m (two cells of the coarsest engine's map), since the
+  audio is the same samples and only the particle filter's draws differ;
 - the server closed the node's session with its frames;
 - the agent reports its frames' latency from capture (the stamp of their
   last sample) to the server's acknowledgement, which must be positive (the
@@ -199,6 +199,16 @@ def main():
                     problems.append("%s: %s is %.2f m from the replay's" % (engine, a["id"], d))
         if compared < 3:
             problems.append("only %d sources compared" % compared)
+        # The site's map on the server, as REST answers it, against the replay's.
+        for engine, expected in replay.items():
+            site = json.loads(urllib.request.urlopen(http + "/api/v1/sites/room/sources?method=" + engine, timeout=60).read())
+            if len(site) != len(expected):
+                problems.append("REST %s: %d sources on the site, %d from the replay" % (engine, len(site), len(expected)))
+                continue
+            for a, b in zip(site, expected):
+                d = ((a["x"] - b["x"]) ** 2 + (a["y"] - b["y"]) ** 2) ** 0.5
+                if d > 0.25:
+                    problems.append("REST %s: %s is %.2f m from the replay's" % (engine, a["id"], d))
         sessions = json.loads(urllib.request.urlopen(http + "/api/v1/sites/room/sessions", timeout=30).read())
         if not sessions or sessions[0].get("status") != "closed" or not sessions[0].get("frame_count"):
             problems.append("the server's session: %s" % json.dumps(sessions)[:400])
