@@ -46,7 +46,7 @@ test-asan: build-asan
 build-fuzz: deps
 	CC=clang CXX=clang++ cmake -S . -B $(FUZZ_BUILD) $(GENERATOR) -DCMAKE_BUILD_TYPE=RelWithAsserts -DSONOMAP_FUZZ=ON \
 	  -DSONOMAP_WEB=OFF
-	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_frame fuzz_rest fuzz_scenario fuzz_recording fuzz_frames_file
+	cmake --build $(FUZZ_BUILD) -j $(JOBS) --target fuzz_all
 
 test-fuzz: build-fuzz
 	cd $(FUZZ_BUILD) && ctest --output-on-failure -L fuzz -j $(JOBS)

@@ -1,12 +1,16 @@
 # Fuzz targets (libFuzzer, Debian's clang): a separate build configured with
 # clang and -DSONOMAP_FUZZ=ON (make test-fuzz, make fuzz). Each runs for a
 # bounded time from its seeds, and replays the inputs kept in regressions/.
+# fuzz_all builds every target (make build-fuzz), so a new one needs no list
+# elsewhere.
+add_custom_target(fuzz_all)
 function(sonomap_fuzz name)
   cmake_parse_arguments(F "" "" "LIBS;SEEDS" ${ARGN})
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE ${F_LIBS})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+  add_dependencies(fuzz_all ${name})
   set(corpus ${CMAKE_CURRENT_BINARY_DIR}/corpus-${name})
   file(MAKE_DIRECTORY ${corpus})
   set(regressions ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
