@@ -237,14 +237,6 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   }
   if (total_frames == 0) return fail("topic " + topics.audio + ": no samples");
 
-  // Lost audio: a message stamped later than its samples' place after the
-  // one before it, by more than half a message (one lost message is a whole
-  // one) and the stamps' jitter: 2 ms for a driver's stamps, 100 ms for the
-  // times rosbag received unstamped messages. Drift is ppm of a message:
-  // the nominal rate serves here. A recording holds no gap.
-  const bool stamped = bag.connections().end() !=
-                       std::find_if(bag.connections().begin(), bag.connections().end(),
-                                    [&](const auto& c) { return c.topic == topics.audio && c.type == kAudioStampedType; });
   // First the rate over the whole bag: another channel count than the
   // array's, or another rate, is far from 1 %, and says so before any gap.
   const double stamped_s = static_cast<double>(audio.back().stamp_ns - audio.front().stamp_ns) * 1e-9;
@@ -256,6 +248,14 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
                   o.device_channels);
     return fail(buf);
   }
+  // Lost audio: a message stamped later than its samples' place after the
+  // one before it, by more than half a message (one lost message is a whole
+  // one) and the stamps' jitter: 2 ms for a driver's stamps, 100 ms for the
+  // times rosbag received unstamped messages. Drift is ppm of a message:
+  // the nominal rate serves here. A recording holds no gap.
+  const bool stamped = bag.connections().end() !=
+                       std::find_if(bag.connections().begin(), bag.connections().end(),
+                                    [&](const auto& c) { return c.topic == topics.audio && c.type == kAudioStampedType; });
   for (size_t i = 1; i < audio.size(); ++i) {
     const double between = static_cast<double>(audio[i].stamp_ns - audio[i - 1].stamp_ns) * 1e-9;
     const double counted = static_cast<double>(first_sample[i] - first_sample[i - 1]) / fs;
