@@ -31,6 +31,7 @@ struct ScanTopic {
 struct AudioMessage {
   int64_t stamp_ns = 0;
   size_t bytes = 0;
+  bool stamped = true;  // RosAudio::stamped
 };
 
 // Which connections are which: topics found by type when not named.
@@ -162,8 +163,7 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
               if (!topics.odom_from_tf || c.topic != "/tf") continue;
               if (!odometry.empty() && t.stamp_ns <= odometry.back().stamp_ns)
                 return going_back(where, t.stamp_ns, odometry.back().stamp_ns);
-              odometry.push_back({t.stamp_ns, Pose2{t.child_to_parent.translation().x(), t.child_to_parent.translation().y(),
-                                                    std::atan2(t.child_to_parent.rotation()(1, 0), t.child_to_parent.rotation()(0, 0))}});
+              odometry.push_back({t.stamp_ns, PlanarPose(t.child_to_parent)});
             } else {
               mounts.Add(t, c.topic == "/tf_static");
             }
@@ -182,12 +182,8 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
           if (!s.first) {
             s.first = *scan;
             s.first->ranges = nullptr;
-          } else if (scan->rays != s.first->rays || scan->frame != s.first->frame ||
-                     std::abs(scan->angle_min - s.first->angle_min) > 1e-6 ||
-                     std::abs(scan->increment - s.first->increment) > 1e-9) {
-            return fail(where + ": " + std::to_string(scan->rays) + " rays from " + NumberText(scan->angle_min) +
-                        " rad in frame \"" + scan->frame + "\", message 1 had " + std::to_string(s.first->rays) + " from " +
-                        NumberText(s.first->angle_min) + " rad in \"" + s.first->frame + "\" (a laser's layout must not change)");
+          } else if (Status same = CheckSameLayout(*s.first, *scan, where); !same.ok()) {
+            return fail(same.message());
           }
           s.first->range_max = std::max(s.first->range_max, std::min(scan->range_max, sensor::kMaxLaserRange));
           s.last_ns = scan->stamp_ns;
@@ -196,15 +192,14 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
           auto a = ReadAudio(*v, c.type, m.receipt_ns, where);
           if (!a.ok()) return fail(a.message());
           if (!audio.empty() && a->stamp_ns <= audio.back().stamp_ns) return going_back(where, a->stamp_ns, audio.back().stamp_ns);
-          audio.push_back({a->stamp_ns, a->data.size()});
+          audio.push_back({a->stamp_ns, a->data.size(), a->stamped});
         } else if (c.topic == topics.audio_info) {
           auto info = ReadAudioInfo(*v, where);
           if (!info.ok()) return fail(info.message());
           if (!audio_info) {
             audio_info = *info;
             audio_info_where = where;
-          } else if (info->channels != audio_info->channels || info->sample_rate_hz != audio_info->sample_rate_hz ||
-                     info->sample_format != audio_info->sample_format) {
+          } else if (!info->SameFormat(*audio_info)) {
             return fail(where + ": the audio's format changed since " + audio_info_where);
           }
         } else if (c.topic == topics.map) {
@@ -253,13 +248,10 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   // one) and the stamps' jitter: 2 ms for a driver's stamps, 100 ms for the
   // times rosbag received unstamped messages. Drift is ppm of a message:
   // the nominal rate serves here. A recording holds no gap.
-  const bool stamped = bag.connections().end() !=
-                       std::find_if(bag.connections().begin(), bag.connections().end(),
-                                    [&](const auto& c) { return c.topic == topics.audio && c.type == kAudioStampedType; });
   for (size_t i = 1; i < audio.size(); ++i) {
     const double between = static_cast<double>(audio[i].stamp_ns - audio[i - 1].stamp_ns) * 1e-9;
     const double counted = static_cast<double>(first_sample[i] - first_sample[i - 1]) / fs;
-    if (between - counted > 0.5 * counted + (stamped ? 0.002 : 0.1))
+    if (between - counted > 0.5 * counted + (audio[i].stamped ? 0.002 : 0.1))
       return fail(Where(topics.audio, i + 1) + ": stamped " + NumberText(std::round(10 * 1e3 * (between - counted)) / 10) +
                   " ms later than its "
                   "samples follow message " + std::to_string(i) + "'s: audio was lost there (a recording holds continuous "

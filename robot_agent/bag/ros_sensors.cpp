@@ -106,6 +106,10 @@ Result<std::vector<RosTransform>> ReadTransforms(const RosValue& message, const 
   return out;
 }
 
+Pose2 PlanarPose(const Eigen::Isometry3d& x) {
+  return {x.translation().x(), x.translation().y(), std::atan2(x.rotation()(1, 0), x.rotation()(0, 0))};
+}
+
 void TransformTree::Add(const RosTransform& t, bool from_static) {
   auto it = by_child_.find(t.child);
   if (it == by_child_.end() || (from_static && !it->second.from_static))
@@ -193,8 +197,7 @@ Result<LaserLayout> MountLaser(const std::string& name, const RosScan& s, const 
   return layout;
 }
 
-Status CheckSameLayout(const LaserLayout& layout, const RosScan& s, const std::string& where) {
-  const RosScan& f = layout.first;
+Status CheckSameLayout(const RosScan& f, const RosScan& s, const std::string& where) {
   if (s.rays != f.rays || s.frame != f.frame || std::abs(s.angle_min - f.angle_min) > 1e-6 ||
       std::abs(s.increment - f.increment) > 1e-9)
     return Status::Error(where + ": " + std::to_string(s.rays) + " rays from " + NumberText(s.angle_min) + " rad in frame \"" +
@@ -232,6 +235,7 @@ Result<RosAudio> ReadAudio(const RosValue& message, const std::string& type, int
   const RosValue* data = f.Array(stamped ? "audio.data" : "data");
   RosAudio out;
   out.stamp_ns = stamped ? f.Stamp("header.stamp") : receipt_ns;
+  out.stamped = stamped;
   if (!f.ok()) return f.status();
   if (data->element != RosPrimitive::kUint8 && data->element != RosPrimitive::kInt8)
     return Status::Error(where + ": data is not uint8[]");

@@ -69,6 +69,9 @@ struct RosTransform {
 };
 Result<std::vector<RosTransform>> ReadTransforms(const RosValue& message, const std::string& where);
 
+// A transform seen from above: x, y and the yaw about z (odometry from /tf).
+Pose2 PlanarPose(const Eigen::Isometry3d& transform);
+
 // The mounts of the robot's sensors: transforms that do not move.
 class TransformTree {
  public:
@@ -113,7 +116,8 @@ struct LaserLayout {
 // (more than 10 degrees) is refused.
 Result<LaserLayout> MountLaser(const std::string& name, const RosScan& first, const Eigen::Isometry3d& base_to_laser,
                                const std::string& where);
-Status CheckSameLayout(const LaserLayout& layout, const RosScan& scan, const std::string& where);
+// `scan` keeps the layout of the laser's `first` scan (rays, frame, angles).
+Status CheckSameLayout(const RosScan& first, const RosScan& scan, const std::string& where);
 // The scan's ranges in the layout's order; outside [range_min, range_max]
 // (REP 117) is no return, +inf.
 void ToRanges(const LaserLayout& layout, const RosScan& scan, std::vector<float>& out);
@@ -122,6 +126,7 @@ std::string LaserName(const std::string& topic);
 
 struct RosAudio {
   int64_t stamp_ns = 0;  // its first sample's (AudioDataStamped), else when it was received
+  bool stamped = true;   // false: stamp_ns is the receipt time, jittered by the transport
   std::span<const uint8_t> data;
 };
 Result<RosAudio> ReadAudio(const RosValue& message, const std::string& type, int64_t receipt_ns, const std::string& where);
@@ -130,6 +135,10 @@ struct RosAudioInfo {
   int channels = 0;
   double sample_rate_hz = 0;
   std::string sample_format, coding_format;
+  // The same samples' format (channels, rate, sample format).
+  bool SameFormat(const RosAudioInfo& other) const {
+    return channels == other.channels && sample_rate_hz == other.sample_rate_hz && sample_format == other.sample_format;
+  }
 };
 Result<RosAudioInfo> ReadAudioInfo(const RosValue& message, const std::string& where);
 

@@ -247,9 +247,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
     for (const auto& t : *transforms) {
       if (t.parent == odom_frame && t.child == base_frame) {
         if (!options_.odom_topic.empty() || c.topic != "/tf" || stamped_back(t.stamp_ns)) continue;
-        const auto& x = t.child_to_parent;
-        pending_.odometry.push_back(
-            {FromUnixNanos(t.stamp_ns), Pose2{x.translation().x(), x.translation().y(), std::atan2(x.rotation()(1, 0), x.rotation()(0, 0))}});
+        pending_.odometry.push_back({FromUnixNanos(t.stamp_ns), PlanarPose(t.child_to_parent)});
         ++stats_.odometry;
         last_sensor_ns_ = std::max(last_sensor_ns_, t.stamp_ns);
         early_odometry();
@@ -282,7 +280,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
       }
       return OkStatus();
     }
-    if (Status same = CheckSameLayout(layout->second, *scan, where); !same.ok()) {
+    if (Status same = CheckSameLayout(layout->second.first, *scan, where); !same.ok()) {
       ++stats_.dropped;
       Log(options_.label + ": " + same.message() + "; dropped");
       return OkStatus();
@@ -303,10 +301,9 @@ Status RosStreamSource::Take(const BagMessage& m) {
       if (!format.ok()) return format.status().WithContext(options_.label);
       format_ = *format;
       for (const auto& early : unread_audio_)
-        SONOMAP_RETURN_IF_ERROR(TakeAudio({early.stamp_ns, early.data}, early.where));
+        SONOMAP_RETURN_IF_ERROR(TakeAudio({early.stamp_ns, early.stamped, early.data}, early.where));
       unread_audio_.clear();
-    } else if (info->channels != audio_info_->channels || info->sample_rate_hz != audio_info_->sample_rate_hz ||
-               info->sample_format != audio_info_->sample_format) {
+    } else if (!info->SameFormat(*audio_info_)) {
       return Status::Error(options_.label + ": " + where + ": the audio's format changed since " + audio_info_where_);
     }
   } else if (c.topic == options_.audio_topic) {
@@ -314,7 +311,7 @@ Status RosStreamSource::Take(const BagMessage& m) {
     if (!audio.ok()) return audio.status().WithContext(options_.label);
     if (stamped_back(audio->stamp_ns)) return OkStatus();
     if (!format_) {  // kept as it came until its format is known
-      unread_audio_.push_back({audio->stamp_ns, std::vector<uint8_t>(audio->data.begin(), audio->data.end()), where});
+      unread_audio_.push_back({audio->stamp_ns, audio->stamped, std::vector<uint8_t>(audio->data.begin(), audio->data.end()), where});
       if (unread_audio_.size() > 1000) unread_audio_.pop_front();
       return OkStatus();
     }
@@ -345,9 +342,7 @@ Status RosStreamSource::TakeAudio(const RosAudio& audio, const std::string& wher
                          format_->name + " frames: another channel count than the array file's?");
   AudioBlock block;
   block.stamp_ns = audio.stamp_ns;
-  block.stamped = connections_.size() > 0 && std::any_of(connections_.begin(), connections_.end(), [&](const auto& c) {
-                    return c.second.topic == options_.audio_topic && c.second.type == kAudioStampedType;
-                  });
+  block.stamped = audio.stamped;
   ToPascals(*format_, audio.data, options_.device_channels, options_.channel_map, options_.array.channels(),
             options_.full_scale_pa, block.pascals);
   if (block.pascals.empty()) return OkStatus();

@@ -138,6 +138,7 @@ class RosStreamSource : public seams::SensorSource {
   // Audio that came before its format (AudioInfo) did.
   struct UnreadAudio {
     int64_t stamp_ns = 0;
+    bool stamped = true;
     std::vector<uint8_t> data;
     std::string where;
   };
