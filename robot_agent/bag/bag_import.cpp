@@ -214,18 +214,18 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   summary.messages_skipped = skipped;
 
   // The audio: its format, then its clock.
-  const double fs = o.array.sample_rate_hz;
-  auto format = ChooseAudioFormat(audio_info, audio_info_where, o.audio_format, o.device_channels, fs, topics.audio);
+  const double fs = o.array_file.array.sample_rate_hz;
+  auto format = ChooseAudioFormat(audio_info, audio_info_where, o.audio_format, o.array_file.device_channels, fs, topics.audio);
   if (!format.ok()) return fail(format.message());
   summary.audio_format = format->name;
-  const size_t frame_bytes = format->bytes * static_cast<size_t>(o.device_channels);
+  const size_t frame_bytes = format->bytes * static_cast<size_t>(o.array_file.device_channels);
   if (audio.empty()) return fail("topic " + topics.audio + ": no messages");
   std::vector<int64_t> first_sample(audio.size());  // per message
   int64_t total_frames = 0;
   for (size_t i = 0; i < audio.size(); ++i) {
     if (audio[i].bytes % frame_bytes != 0)
       return fail(Where(topics.audio, i + 1) + ": " + std::to_string(audio[i].bytes) + " bytes is not a whole number of " +
-                  std::to_string(o.device_channels) + "-channel " + format->name + " frames (" + std::to_string(frame_bytes) +
+                  std::to_string(o.array_file.device_channels) + "-channel " + format->name + " frames (" + std::to_string(frame_bytes) +
                   " bytes each): another channel count than the array file's?");
     first_sample[i] = total_frames;
     total_frames += static_cast<int64_t>(audio[i].bytes / frame_bytes);
@@ -240,7 +240,7 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
     char buf[300];
     std::snprintf(buf, sizeof buf, "topic %s: its stamps span %.3f s for %.3f s of samples at %.0f Hz in %d channels: "
                   "not the array file's rate or channel count (to 1 %%)", topics.audio.c_str(), stamped_s, counted_s, fs,
-                  o.device_channels);
+                  o.array_file.device_channels);
     return fail(buf);
   }
   // Lost audio: a message stamped later than its samples' place after the
@@ -301,8 +301,8 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
   seams::SensorSetup setup;
   setup.name = o.name.empty() ? std::filesystem::path(bag_path).stem().string() : o.name;
   setup.description = "import " + std::filesystem::path(bag_path).filename().string();
-  setup.array = o.array;
-  setup.processing = o.processing;
+  setup.array = o.array_file.array;
+  setup.processing = o.array_file.processing;
   setup.start_pose = o.start_pose;
   setup.start_time = FromUnixNanos(start_ns);
   setup.expected_duration_s = audio_s;
@@ -374,8 +374,8 @@ Result<BagImportSummary> ImportBag(const BagImportOptions& o) {
           if (audio_index >= audio.size() || a->data.size() != audio[audio_index].bytes)
             return fail(where + ": changed since the bag was first read");
           ++audio_index;
-          ToPascals(*format, a->data, o.device_channels, o.channel_map, o.array.channels(), o.full_scale_pa, mics);
-          return (*writer)->WriteAudio(mics.data(), mics.size() / o.array.channels());
+          ToPascals(*format, a->data, o.array_file.device_channels, o.array_file.channel_map, o.array_file.array.channels(), o.array_file.full_scale_pa, mics);
+          return (*writer)->WriteAudio(mics.data(), mics.size() / o.array_file.array.channels());
         }
         if (scan_topic == scans.end()) return OkStatus();
         const ScanTopic& s = scan_topic->second;

@@ -34,8 +34,7 @@
 #include "common/occupancy_grid.h"
 #include "common/pose2.h"
 #include "common/status.h"
-#include "sensor/array_geometry.h"
-#include "sensor/processing_options.h"
+#include "robot_agent/capture/array_file.h"
 
 namespace sonomap::bag {
 
@@ -51,12 +50,10 @@ struct BagImportOptions {
   std::string base_frame = "base_link";
   std::string odom_frame = "odom";  // for odometry from /tf
 
-  // The array: a bag does not say where its microphones are.
-  sensor::ArrayGeometry array;
-  double full_scale_pa = 0;
-  int device_channels = 0;        // channels per audio frame in the bag
-  std::vector<int> channel_map;   // microphone i is channel channel_map[i]; empty = i
-  sensor::ProcessingOptions processing;
+  // The array (a bag does not say where its microphones are): positions,
+  // rate, full scale, the bag's channels per frame (device_channels) and
+  // which is which (channel_map), the DoA defaults.
+  capture::ArrayFile array_file;
   // "S16LE", "S32LE" or "F32LE": used when the bag has no AudioInfo, and
   // checked against it when it has.
   std::string audio_format;

@@ -27,7 +27,7 @@ uint32_t LoadU32(const uint8_t* p) {
 }  // namespace
 
 RosStreamSource::RosStreamSource(RosStreamOptions options)
-    : options_(std::move(options)), clock_(options_.array.sample_rate_hz) {}
+    : options_(std::move(options)), clock_(options_.array_file.array.sample_rate_hz) {}
 
 void RosStreamSource::Log(const std::string& line) const {
   if (options_.log)
@@ -53,13 +53,13 @@ Result<std::unique_ptr<RosStreamSource>> RosStreamSource::Open(RosStreamOptions 
                          "the ROS node (ros/sonomap_ros) writes it");
   s->setup_.name = o.name;
   s->setup_.description = "ros " + o.name;
-  s->setup_.array = o.array;
-  s->setup_.processing = o.processing;
+  s->setup_.array = o.array_file.array;
+  s->setup_.processing = o.array_file.processing;
   s->setup_.map = o.map;
   s->setup_.start_pose = o.start_pose;
   for (const auto& t : o.scan_topics) s->first_scan_[t] = std::nullopt;
   if (o.audio_info_topic.empty() && !o.open_audio) {
-    auto format = ChooseAudioFormat(std::nullopt, "", o.audio_format, o.device_channels, o.array.sample_rate_hz, o.audio_topic);
+    auto format = ChooseAudioFormat(std::nullopt, "", o.audio_format, o.array_file.device_channels, o.array_file.array.sample_rate_hz, o.audio_topic);
     if (!format.ok()) return format.status();
     s->format_ = *format;
   }
@@ -296,8 +296,8 @@ Status RosStreamSource::Take(const BagMessage& m) {
     if (!audio_info_) {
       audio_info_ = *info;
       audio_info_where_ = where;
-      auto format = ChooseAudioFormat(audio_info_, where, options_.audio_format, options_.device_channels,
-                                      options_.array.sample_rate_hz, options_.audio_topic);
+      auto format = ChooseAudioFormat(audio_info_, where, options_.audio_format, options_.array_file.device_channels,
+                                      options_.array_file.array.sample_rate_hz, options_.audio_topic);
       if (!format.ok()) return format.status().WithContext(options_.label);
       format_ = *format;
       for (const auto& early : unread_audio_)
@@ -335,25 +335,25 @@ Status RosStreamSource::Take(const BagMessage& m) {
 }
 
 Status RosStreamSource::TakeAudio(const RosAudio& audio, const std::string& where) {
-  const size_t frame_bytes = format_->bytes * static_cast<size_t>(options_.device_channels);
+  const size_t frame_bytes = format_->bytes * static_cast<size_t>(options_.array_file.device_channels);
   if (audio.data.size() % frame_bytes != 0)
     return Status::Error(options_.label + ": " + where + ": " + std::to_string(audio.data.size()) +
-                         " bytes is not a whole number of " + std::to_string(options_.device_channels) + "-channel " +
+                         " bytes is not a whole number of " + std::to_string(options_.array_file.device_channels) + "-channel " +
                          format_->name + " frames: another channel count than the array file's?");
   AudioBlock block;
   block.stamp_ns = audio.stamp_ns;
   block.stamped = audio.stamped;
-  ToPascals(*format_, audio.data, options_.device_channels, options_.channel_map, options_.array.channels(),
-            options_.full_scale_pa, block.pascals);
+  ToPascals(*format_, audio.data, options_.array_file.device_channels, options_.array_file.channel_map, options_.array_file.array.channels(),
+            options_.array_file.full_scale_pa, block.pascals);
   if (block.pascals.empty()) return OkStatus();
   ++stats_.audio_messages;
   audio_.push_back(std::move(block));
   if (!started_) {
-    const double fs = options_.array.sample_rate_hz;
+    const double fs = options_.array_file.array.sample_rate_hz;
     double queued = 0;
-    for (const auto& b : audio_) queued += static_cast<double>(b.pascals.size() / options_.array.channels()) / fs;
+    for (const auto& b : audio_) queued += static_cast<double>(b.pascals.size() / options_.array_file.array.channels()) / fs;
     while (queued > kMaxQueuedAudioS && audio_.size() > 1) {
-      queued -= static_cast<double>(audio_.front().pascals.size() / options_.array.channels()) / fs;
+      queued -= static_cast<double>(audio_.front().pascals.size() / options_.array_file.array.channels()) / fs;
       audio_.pop_front();
     }
   }
@@ -377,8 +377,8 @@ Result<bool> RosStreamSource::Next(seams::SensorChunk& chunk) {
     pending_.Clear();
     return true;
   }
-  const size_t q = options_.array.channels();
-  const double fs = options_.array.sample_rate_hz;
+  const size_t q = options_.array_file.array.channels();
+  const double fs = options_.array_file.array.sample_rate_hz;
   const auto chunk_samples = static_cast<size_t>(std::max(1.0, std::round(0.01 * fs)));
   BagMessage m;
   while (audio_.empty()) {

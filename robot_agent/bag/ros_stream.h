@@ -41,6 +41,7 @@
 #include "common/status.h"
 #include "robot_agent/bag/bag_file.h"
 #include "robot_agent/bag/ros_sensors.h"
+#include "robot_agent/capture/array_file.h"
 #include "robot_agent/capture/sample_clock.h"
 #include "robot_agent/seams/sensor_source.h"
 
@@ -56,11 +57,7 @@ struct RosStreamOptions {
   std::string odom_topic;                // empty: /tf odom_frame -> base_frame
   std::string audio_topic, audio_info_topic;
   std::string base_frame = "base_link", odom_frame = "odom";
-  sensor::ArrayGeometry array;
-  double full_scale_pa = 0;
-  int device_channels = 0;
-  std::vector<int> channel_map;
-  sensor::ProcessingOptions processing;
+  capture::ArrayFile array_file;  // the array: positions, rate, full scale, channels, DoA defaults
   std::string audio_format;  // when no AudioInfo comes
   Pose2 start_pose;
   OccupancyGrid map;

@@ -264,6 +264,27 @@ namespace {
 std::atomic<bool> live_stop{false};
 extern "C" void StopLive(int) { live_stop.store(true); }
 
+// Capture of an array file's ALSA device ("alsa:DEVICE"): its channels,
+// rate, channel map, full scale and DoA defaults; stopped by SIGINT and
+// SIGTERM (live_stop).
+capture::LiveOptions AlsaCaptureOptions(const capture::ArrayFile& array, const std::string& audio) {
+  capture::LiveOptions options;
+  options.device_label = audio;
+  options.array = array.array;
+  options.full_scale_pa = array.full_scale_pa;
+  options.processing = array.processing;
+  options.device_channels = array.device_channels;
+  options.channel_map = array.channel_map;
+  options.stop = &live_stop;
+  return options;
+}
+
+// Opens that device for exactly the array file's channels and rate.
+capture::CaptureOpener AlsaOpener(const capture::ArrayFile& array, const std::string& audio) {
+  const int channels = array.device_channels, rate = static_cast<int>(std::lround(array.array.sample_rate_hz));
+  return [device = audio.substr(5), channels, rate] { return capture::OpenAlsaCapture(device, channels, rate); };
+}
+
 }  // namespace
 
 int RunLive(const CliArgs& args) {
@@ -276,16 +297,9 @@ int RunLive(const CliArgs& args) {
                          "/api/v1/sites/SITE/export/ros; or sonomap-agent map --scenario FILE)");
   if (audio->rfind("alsa:", 0) != 0 || audio->size() == 5)
     return Fail("live", "--audio: expected alsa:DEVICE (an ALSA PCM name, e.g. alsa:hw:1 or alsa:default), got \"" + *audio + "\"");
-  const std::string device = audio->substr(5);
   auto array = capture::LoadArrayFile(*array_path);
   if (!array.ok()) return Fail("live", "--array: " + array.message());
-  capture::LiveOptions options;
-  options.device_label = *audio;
-  options.array = array->array;
-  options.full_scale_pa = array->full_scale_pa;
-  options.processing = array->processing;
-  options.device_channels = array->device_channels;
-  options.channel_map = array->channel_map;
+  capture::LiveOptions options = AlsaCaptureOptions(*array, *audio);
   if (const auto pose = args.Get("pose")) {
     auto parsed = ParsePoseFlag("pose", *pose);
     if (!parsed.ok()) return Fail("live", parsed.message());
@@ -296,14 +310,11 @@ int RunLive(const CliArgs& args) {
   if (!(*duration >= 0 && *duration <= 1e7))
     return Fail("live", "--duration: expected seconds in [0, 1e7], got " + *args.Get("duration"));
   options.duration_s = *duration;
-  options.stop = &live_stop;
   std::signal(SIGINT, StopLive);
   std::signal(SIGTERM, StopLive);
   const int channels = static_cast<int>(options.array.channels());
-  const int device_channels = array->device_channels;
   const int rate = static_cast<int>(std::lround(options.array.sample_rate_hz));
-  auto source = capture::LiveSource::Open(
-      options, [device, device_channels, rate] { return capture::OpenAlsaCapture(device, device_channels, rate); });
+  auto source = capture::LiveSource::Open(options, AlsaOpener(*array, *audio));
   if (!source.ok()) return Fail("live", source.message());
   std::printf("live: %s, array %s (%d microphones at %d Hz); %s\n", audio->c_str(), array->name.c_str(), channels, rate,
               *duration > 0 ? ("for " + args.Get("duration").value() + " s").c_str() : "until interrupted (Ctrl-C)");
@@ -334,38 +345,21 @@ int RunRos(const CliArgs& args) {
   if (!grid.ok()) return Fail("ros", "--map: " + grid.message());
   bag::RosStreamOptions o;
   o.name = args.GetOr("name", "ros");
-  o.array = array->array;
-  o.full_scale_pa = array->full_scale_pa;
-  o.device_channels = array->device_channels;
-  o.channel_map = array->channel_map;
-  o.processing = array->processing;
+  o.array_file = *array;
   o.start_pose = *pose;
   o.map = std::move(grid).value();
-  for (size_t at = 0; at <= scans->size();) {
-    const size_t comma = std::min(scans->find(',', at), scans->size());
-    if (comma > at) o.scan_topics.push_back(scans->substr(at, comma - at));
-    at = comma + 1;
-  }
+  o.scan_topics = SplitCommas(*scans);
   o.odom_topic = args.GetOr("odom", "");
   o.audio_topic = args.GetOr("audio", "/audio");
   // --audio alsa:DEVICE: the array on this machine's sound card, the
   // lasers and odometry from the stream.
   if (o.audio_topic.rfind("alsa:", 0) == 0) {
     if (o.audio_topic.size() == 5) return Fail("ros", "--audio: expected a topic or alsa:DEVICE, got \"alsa:\"");
-    const std::string device = o.audio_topic.substr(5), label = o.audio_topic;
-    capture::LiveOptions live;
-    live.device_label = label;
-    live.array = array->array;
-    live.full_scale_pa = array->full_scale_pa;
-    live.processing = array->processing;
-    live.device_channels = array->device_channels;
-    live.channel_map = array->channel_map;
+    capture::LiveOptions live = AlsaCaptureOptions(*array, o.audio_topic);
     live.pose = *pose;
     live.map = o.map;
-    live.stop = &live_stop;
-    const int channels = array->device_channels, rate = static_cast<int>(std::lround(array->array.sample_rate_hz));
-    o.open_audio = [live, device, channels, rate]() -> Result<std::unique_ptr<seams::SensorSource>> {
-      auto source = capture::LiveSource::Open(live, [device, channels, rate] { return capture::OpenAlsaCapture(device, channels, rate); });
+    o.open_audio = [live, open = AlsaOpener(*array, o.audio_topic)]() -> Result<std::unique_ptr<seams::SensorSource>> {
+      auto source = capture::LiveSource::Open(live, open);
       if (!source.ok()) return source.status();
       return std::unique_ptr<seams::SensorSource>(std::move(source).value());
     };
@@ -397,7 +391,7 @@ int RunRos(const CliArgs& args) {
   auto source = bag::RosStreamSource::Open(o);
   if (!source.ok()) return Fail("ros", source.message());
   std::printf("ros: %zu lasers, %zu microphones at %.0f Hz; running\n", (*source)->setup().lasers.size(),
-              o.array.channels(), o.array.sample_rate_hz);
+              o.array_file.array.channels(), o.array_file.array.sample_rate_hz);
   std::fflush(stdout);
   const int rc = BuildFrames("ros", **source, args, {*array_path, *map}, std::nullopt, csv.get());
   if (const auto* audio = dynamic_cast<const capture::LiveSource*>((*source)->audio_source())) {

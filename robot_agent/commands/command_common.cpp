@@ -33,6 +33,17 @@ Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text) {
   return Status::Error("--" + flag + ": expected X,Y,YAW_DEG (metres, metres, degrees), got \"" + text + "\"");
 }
 
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> out;
+  size_t at = 0;
+  while (at <= text.size()) {
+    const size_t comma = std::min(text.find(',', at), text.size());
+    if (comma > at) out.push_back(text.substr(at, comma - at));
+    at = comma + 1;
+  }
+  return out;
+}
+
 std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b) {
   for (const auto& option : b)
     if (std::none_of(a.begin(), a.end(), [&](const CliOption& o) { return o.name == option.name; }))

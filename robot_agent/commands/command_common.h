@@ -22,6 +22,9 @@ int Usage(const char* command, const std::string& message);
 // "X,Y,YAW_DEG" (metres, metres, degrees) -> a pose; the error names --flag.
 Result<Pose2> ParsePoseFlag(const std::string& flag, const std::string& text);
 
+// "a,b,,c" -> {"a", "b", "c"}: a flag's list (--scan TOPIC,...).
+std::vector<std::string> SplitCommas(const std::string& text);
+
 // a, then the options of b that a does not already have (by name).
 std::vector<CliOption> With(std::vector<CliOption> a, const std::vector<CliOption>& b);
 

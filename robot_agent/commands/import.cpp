@@ -10,21 +10,6 @@
 
 namespace sonomap::agent {
 
-namespace {
-
-std::vector<std::string> SplitCommas(const std::string& text) {
-  std::vector<std::string> out;
-  size_t at = 0;
-  while (at <= text.size()) {
-    const size_t comma = std::min(text.find(',', at), text.size());
-    if (comma > at) out.push_back(text.substr(at, comma - at));
-    at = comma + 1;
-  }
-  return out;
-}
-
-}  // namespace
-
 int RunImport(const CliArgs& args) {
   const auto bag = args.Get("bag");
   const auto out = args.Get("out");
@@ -45,11 +30,7 @@ int RunImport(const CliArgs& args) {
   o.start_pose = *pose;
   auto array = capture::LoadArrayFile(*array_path);
   if (!array.ok()) return Fail("import", "--array: " + array.message());
-  o.array = array->array;
-  o.full_scale_pa = array->full_scale_pa;
-  o.device_channels = array->device_channels;
-  o.channel_map = array->channel_map;
-  o.processing = array->processing;
+  o.array_file = std::move(array).value();
   if (const auto scans = args.Get("scan")) o.scan_topics = SplitCommas(*scans);
   o.odom_topic = args.GetOr("odom", "");
   o.audio_topic = args.GetOr("audio", "");
@@ -76,8 +57,8 @@ int RunImport(const CliArgs& args) {
   const auto& s = *summary;
   std::printf("wrote %s: %.1f s of audio from %s (%zu messages, %s, %zu channels of %d), clock drift %+.1f ppm "
               "(stamps %.2f ms RMS about it)\n",
-              out->c_str(), s.audio_s, s.audio_topic.c_str(), s.audio_messages, s.audio_format.c_str(), o.array.channels(),
-              o.device_channels, s.clock_drift_ppm, s.clock_residual_ms);
+              out->c_str(), s.audio_s, s.audio_topic.c_str(), s.audio_messages, s.audio_format.c_str(),
+              o.array_file.array.channels(), o.array_file.device_channels, s.clock_drift_ppm, s.clock_residual_ms);
   std::printf("  odometry: %zu poses from %s; map: %s\n", s.odometry_poses, s.odometry_source.c_str(), s.map_source.c_str());
   for (const auto& l : s.lasers)
     std::printf("  laser %s: %zu sweeps of %d rays at %.1f Hz from %s\n", l.name.c_str(), l.sweeps, l.rays, l.rate_hz,

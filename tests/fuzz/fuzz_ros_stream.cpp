@@ -30,10 +30,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   o.odom_topic = "/odom";
   o.audio_topic = "/audio";
   o.audio_info_topic = "/audio_info";
-  o.array.sample_rate_hz = 48000;
-  o.array.microphones = {{0.05, 0, 0}, {-0.05, 0, 0}};
-  o.full_scale_pa = 1;
-  o.device_channels = 2;
+  o.array_file.array.sample_rate_hz = 48000;
+  o.array_file.array.microphones = {{0.05, 0, 0}, {-0.05, 0, 0}};
+  o.array_file.full_scale_pa = 1;
+  o.array_file.device_channels = 2;
   o.map = sonomap::OccupancyGrid(20, 20, 0.1, {-1, -1}, sonomap::Cell::kFree);
   o.log = [](const std::string&) {};
   auto source = sonomap::bag::RosStreamSource::Open(o);
