@@ -7,6 +7,7 @@ add_library(sonomap_common STATIC
   sha256.cpp
   fftw_planner.cpp
   json_reader.cpp
+  json_text.cpp
   status.cpp
   output_file.cpp
   log.cpp

@@ -6,6 +6,8 @@
 #include <ctime>
 #include <mutex>
 
+#include "common/json_text.h"
+
 namespace sonomap {
 namespace {
 
@@ -50,7 +52,7 @@ std::string FormatLogLine(const LogOptions& options, LogLevel level, std::string
   std::snprintf(ts, sizeof ts, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", utc.tm_year + 1900, utc.tm_mon + 1, utc.tm_mday,
                 utc.tm_hour, utc.tm_min, utc.tm_sec, static_cast<int>(unix_ms % 1000));
   // Through the JSON writer: a message quoting client input cannot break the line or add keys.
-  return boost::json::serialize(boost::json::object{{"ts", ts},
+  return JsonText(boost::json::object{{"ts", ts},
                                                     {"level", LevelName(level)},
                                                     {"program", options.program},
                                                     {"event", event},

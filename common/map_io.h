@@ -59,7 +59,8 @@ Status SaveMapPng(const OccupancyGrid& grid, const std::string& png_path,
 struct MapLayer {
   std::vector<float> values;
   double low = 0, high = 1;
-  std::string unit;
+  std::string unit;  // under the colour bar, a line per ", "-separated part
+  std::string note;  // when not empty, a line under the title (why the map shows little)
 };
 // A line to draw over the map (an audio ray), in a colour (8-bit RGB).
 struct MapSegment {

@@ -46,6 +46,24 @@ void Distance1d(const std::vector<double>& f, std::vector<double>& d, std::vecto
 
 }  // namespace
 
+std::string RayLog::Summary() const {
+  if (rays_.empty()) return "no rays cast (no scan had a peak over the threshold)";
+  size_t counts[kRayRejections] = {};
+  for (const AudioRay& r : rays_) ++counts[static_cast<size_t>(r.rejection)];
+  std::string why;
+  for (int k = 1; k < kRayRejections; ++k) {
+    if (!counts[k]) continue;
+    std::string name = RejectionName(static_cast<RayRejection>(k));
+    std::replace(name.begin(), name.end(), '_', ' ');
+    why += (why.empty() ? "" : ", ") + name + " " + std::to_string(counts[k]);
+  }
+  const size_t accepted = counts[0], rejected = rays_.size() - accepted;
+  std::string out = std::to_string(rays_.size()) + " rays, ";
+  if (!accepted) return out + "all rejected (" + why + ")";
+  out += std::to_string(accepted) + " accepted";
+  return rejected ? out + ", " + std::to_string(rejected) + " rejected (" + why + ")" : out;
+}
+
 const char* RejectionName(RayRejection rejection) {
   switch (rejection) {
     case RayRejection::kAccepted: return "accepted";

@@ -120,6 +120,10 @@ class RayLog {
   Status LoadBlock(CellKey key, std::string_view bytes);
   // The rays (of one session, or all) as REST and the viewer take them.
   std::vector<MapRay> ToMapRays(std::optional<int64_t> session_id) const;
+  // What became of the rays, for people: "92 rays, all rejected (near wall
+  // 41, wall occlusion 51)", "92 rays, 12 accepted, 80 rejected (...)", or
+  // "no rays cast (no scan had a peak over the threshold)".
+  std::string Summary() const;
 
  private:
   std::vector<AudioRay> rays_;

@@ -259,6 +259,10 @@ Status IntensityEngine::AddFrame(const FrameOrigin& origin, const sensor::Frame&
     return Status::Error("frame " + std::to_string(frame.seq) + ": " + missing_scan_ + " (the intensity map needs it)");
   }
   ++frames_mapped_;
+  const LevelBand band{scan->band_min_hz, scan->band_max_hz};
+  if (!band_) band_ = band;
+  else if (band_->min_hz != band.min_hz || band_->max_hz != band.max_hz)
+    band_ = LevelBand{std::min(band_->min_hz, band.min_hz), std::max(band_->max_hz, band.max_hz), true};
   const size_t n = scan->powers.size();
   if (n == 0) return OkStatus();
   const double step = kTwoPi / static_cast<double>(n);
@@ -410,20 +414,43 @@ Status IntensityEngine::EndSession(int64_t session_id, ChangeSet& changed) {
   return OkStatus();
 }
 
+// The state's layout since the levels' band is kept: kStateMagic, the two
+// counters (8 bytes each), the band (two doubles, a byte: 0 none, 1 one
+// band, 2 mixed), then what the last refused frame lacked. Before it: the
+// two counters and that text. An older state cannot begin with the magic:
+// its first 8 bytes are frames_mapped_, and "SMI2" as its low half would be
+// a count of 8.4e8 frames (2.7 robot-years at 10 Hz on one site).
+constexpr char kStateMagic[4] = {'S', 'M', 'I', '2'};
+
 std::string IntensityEngine::StateBytes() const {
-  std::string out;
+  std::string out(kStateMagic, 4);
   out.append(reinterpret_cast<const char*>(&frames_mapped_), 8);
   out.append(reinterpret_cast<const char*>(&frames_without_scan_), 8);
+  const double band[2] = {band_ ? band_->min_hz : 0.0, band_ ? band_->max_hz : 0.0};
+  out.append(reinterpret_cast<const char*>(band), 16);
+  out += static_cast<char>(!band_ ? 0 : band_->mixed ? 2 : 1);
   out += missing_scan_;
   return out;
 }
 
 Status IntensityEngine::LoadState(std::string_view bytes) {
   if (bytes.empty()) return OkStatus();  // stored before the counters were
-  if (bytes.size() < 16) return Status::Error("intensity state: " + std::to_string(bytes.size()) + " bytes, expected 16 or more");
-  std::memcpy(&frames_mapped_, bytes.data(), 8);
-  std::memcpy(&frames_without_scan_, bytes.data() + 8, 8);
-  missing_scan_ = std::string(bytes.substr(16));
+  const bool v2 = bytes.size() >= 4 && std::memcmp(bytes.data(), kStateMagic, 4) == 0;
+  const size_t fixed = v2 ? 4 + 16 + 16 + 1 : 16;
+  if (bytes.size() < fixed)
+    return Status::Error("intensity state: " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(fixed) + " or more");
+  const char* at = bytes.data() + (v2 ? 4 : 0);
+  std::memcpy(&frames_mapped_, at, 8);
+  std::memcpy(&frames_without_scan_, at + 8, 8);
+  band_.reset();
+  if (v2) {
+    double band[2];
+    std::memcpy(band, at + 16, 16);
+    const auto kind = static_cast<uint8_t>(at[32]);
+    if (kind > 2) return Status::Error("intensity state: band kind " + std::to_string(kind) + ", expected 0, 1 or 2");
+    if (kind) band_ = LevelBand{band[0], band[1], kind == 2};
+  }
+  missing_scan_ = std::string(bytes.substr(fixed));
   return OkStatus();
 }
 
@@ -432,6 +459,14 @@ std::string IntensityEngine::Note() const {
   return "no intensity map: none of the site's " + std::to_string(frames_without_scan_) + " frames has a calibrated " +
          sensor::MethodName(params_.method) + " scan (the last had " + missing_scan_ +
          "); stream with --methods srp (or srp,music)";
+}
+
+std::string IntensityEngine::EmptyReason() const {
+  if (!frames_mapped_ || !MapSources().empty()) return "";
+  if (cells_.empty())
+    return "intensity: no source: " + std::to_string(frames_mapped_) + " frames, and no scan's sound fell on a surface the lasers saw";
+  return "intensity: no source: " + std::to_string(cells_.size()) + " cells heard in " + std::to_string(frames_mapped_) +
+         " frames, none more than K_min = " + std::to_string(params_.min_updates) + " times in one session";
 }
 
 std::string IntensityEngine::CellBytes(CellKey key) const {
@@ -552,7 +587,7 @@ Result<LayerGrid> IntensityEngine::Layer(const std::string& name) const {
     sector = t - 1;
   }
   LayerGrid layer;
-  layer.unit = "dB re 1 m";
+  layer.unit = LevelUnit(band_);
   const double width_deg = 360.0 / params_.sectors;
   char text[128];
   if (sector < 0) std::snprintf(text, sizeof text, "intensity, max over %d sectors", params_.sectors);
@@ -807,6 +842,7 @@ std::vector<MapSource> IntensityEngine::ToMapSources(const std::vector<Intensity
     m.x = s.x;
     m.y = s.y;
     m.level_db = s.level_db_re_1m;
+    m.level_band = band_;
     m.direction = s.direction;
     uint32_t observed = 0;
     for (size_t t = 0; t < s.sectors.size(); ++t) {

@@ -217,6 +217,7 @@ class IntensityEngine : public MappingEngine {
   std::string StateBytes() const override;
   Status LoadState(std::string_view bytes) override;
   std::string Note() const override;
+  std::string EmptyReason() const override;
 
   // Strongest first; with `session`, from the sectors that session updated
   // last only (with K ≈ 1, Table I's gain, those hold its own observations).
@@ -278,6 +279,7 @@ class IntensityEngine : public MappingEngine {
   std::unordered_map<CellKey, Cell, CellKeyHash> cells_;
   uint64_t frames_mapped_ = 0, frames_without_scan_ = 0;
   std::string missing_scan_;  // what the last refused frame lacked
+  std::optional<LevelBand> band_;  // of the frames mapped (the levels' band)
   // Per-frame scratch, kept to avoid allocating: the nearest ray per azimuth.
   std::vector<double> best_gap_, best_range_;
   std::vector<uint8_t> best_laser_;  // index into the frame's lasers

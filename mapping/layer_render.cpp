@@ -19,12 +19,14 @@ bool IsRaysShown(const std::string& rays_shown) {
 
 Result<std::string> RenderLayerPng(const OccupancyGrid& grid, const std::string& site, LayerGrid layer,
                                    const std::vector<MapSource>& sources, const std::vector<MapRay>& rays,
-                                   const std::string& rays_shown, const std::string& last_session) {
+                                   const std::string& rays_shown, const std::string& last_session,
+                                   const std::string& empty_reason) {
   if (!IsRaysShown(rays_shown))
     return Status::Error("rays: expected none, accepted, rejected or all, got \"" + rays_shown + "\"");
   MapLayer colours;
   colours.values = std::move(layer.values);
   colours.unit = layer.unit;
+  colours.note = empty_reason;
   const ColourRange range = LayerColourRange(layer.unit, colours.values);
   colours.low = range.low;
   colours.high = range.high;
@@ -51,8 +53,10 @@ Result<std::string> RenderLayerPng(const OccupancyGrid& grid, const std::string&
   std::vector<std::pair<std::string, std::array<uint8_t, 3>>> legend;
   if (rays_shown != "none") {
     static const std::vector<std::pair<std::string, std::array<uint8_t, 3>>> kColours = {
-        {"accepted", {40, 170, 60}},         {"wall_occlusion", {240, 140, 0}}, {"near_wall", {200, 200, 0}},
-        {"reflection", {220, 40, 200}},      {"off_wall_source", {0, 190, 230}}, {"occluded_source", {40, 80, 240}}};
+        // None of them a hue of the colour map under them (viridis: violet,
+        // blue, teal, green, yellow).
+        {"accepted", {20, 20, 20}},          {"wall_occlusion", {240, 120, 0}}, {"near_wall", {225, 25, 25}},
+        {"reflection", {220, 40, 200}},      {"off_wall_source", {140, 80, 40}}, {"occluded_source", {255, 150, 200}}};
     std::vector<const MapRay*> shown;
     for (const auto& r : rays) {
       const bool accepted = r.rejection == "accepted";

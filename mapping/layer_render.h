@@ -23,9 +23,12 @@ bool IsRaysShown(const std::string& rays_shown);
 // layers on its cells, `sources` the engine's sources (strongest first),
 // `rays` its rays (read only when rays_shown is not "none"; at most 3000 are
 // drawn, evenly taken, as the legend says). The title names the site, the
-// layer and, when not empty, `last_session` ("session 3 (r1, ended)").
+// layer and, when not empty, `last_session` ("session 3 (r1, ended)");
+// `empty_reason` (MappingEngine::EmptyReason), when not empty, is a line
+// under it.
 Result<std::string> RenderLayerPng(const OccupancyGrid& grid, const std::string& site, LayerGrid layer,
                                    const std::vector<MapSource>& sources, const std::vector<MapRay>& rays,
-                                   const std::string& rays_shown, const std::string& last_session);
+                                   const std::string& rays_shown, const std::string& last_session,
+                                   const std::string& empty_reason = "");
 
 }  // namespace sonomap::mapping

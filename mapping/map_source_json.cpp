@@ -3,13 +3,26 @@
 #include <algorithm>
 #include <cmath>
 
+#include "common/json_text.h"
 #include "common/pose2.h"
 
 namespace sonomap::mapping {
 namespace json = boost::json;
 
 namespace {
-json::value Optional(const std::optional<double>& v) { return v ? json::value(*v) : json::value(nullptr); }
+// Numbers rounded for people, to what they resolve: positions to the
+// millimetre, levels to 0.01 dB, angles to 0.1 degree, probabilities and
+// shares to 1e-4 (a cell of the finest map is 1 cm, a level's error is tenths
+// of a dB, a sector's width some tens of degrees).
+// Divided by a power of ten, not multiplied by a step: the nearest double to
+// the decimal, which JsonText writes in its few digits ("0.99", not
+// "0.9900000000000001").
+double Rounded(double v, double per_unit) { return std::round(v * per_unit) / per_unit; }
+json::value Metres(double v) { return JsonMetres(v); }
+json::value Decibels(double v) { return JsonDecibels(v); }
+json::value Share(double v) { return Rounded(v, 1e4); }
+double Degrees(double rad) { return JsonDegrees(rad); }
+json::value OptionalDb(const std::optional<double>& v) { return v ? Decibels(*v) : json::value(nullptr); }
 
 Result<double> Number(const json::object& o, const char* key, const std::string& where) {
   const auto* v = o.if_contains(key);
@@ -18,28 +31,48 @@ Result<double> Number(const json::object& o, const char* key, const std::string&
 }
 }  // namespace
 
+double JsonMetres(double m) { return Rounded(m, 1e3); }
+double JsonDecibels(double db) { return Rounded(db, 1e2); }
+
+double JsonDegrees(double rad) {
+  const double deg = Rounded(std::fmod(std::fmod(RadToDeg(rad), 360.0) + 360.0, 360.0), 10);
+  return deg >= 360.0 ? 0.0 : deg;
+}
+
 json::object SourceToJson(const MapSource& source) {
   json::array sectors;
-  for (const auto& t : source.sectors)
-    sectors.push_back(json::object{{"from_deg", RadToDeg(t.from)},
-                                   {"to_deg", RadToDeg(t.to)},
-                                   {"level_db", t.count ? json::value(t.level_db) : json::value(nullptr)},
-                                   {"variance", t.count ? json::value(t.variance_db2) : json::value(nullptr)},
+  for (const auto& t : source.sectors) {
+    // A sector runs from its start, in [0, 360), to start + width: the last
+    // of six ends at 360, not at 0.
+    const double from = Degrees(t.from);
+    sectors.push_back(json::object{{"from_deg", from},
+                                   {"to_deg", Rounded(from + RadToDeg(t.to - t.from), 10)},
+                                   {"level_db", t.count ? Decibels(t.level_db) : json::value(nullptr)},
+                                   {"variance", t.count ? Rounded(t.variance_db2, 1e4) : json::value(nullptr)},
                                    {"count", t.count}});
-  json::object out{{"x", source.x},
-                   {"y", source.y},
-                   {"level_db", Optional(source.level_db)},
-                   {"direction_deg", source.direction ? json::value(RadToDeg(*source.direction)) : json::value(nullptr)},
+  }
+  json::object out{{"x", Metres(source.x)},
+                   {"y", Metres(source.y)},
+                   {"level_db", OptionalDb(source.level_db)},
+                   {"direction_deg", source.direction ? json::value(Degrees(*source.direction)) : json::value(nullptr)},
                    {"sectors", std::move(sectors)},
-                   {"confidence", source.confidence}};
+                   {"confidence", Share(source.confidence)}};
+  // What a level means: dB SPL re 1 m in the band the scans integrated.
+  if (source.level_db) {
+    out["level_unit"] = LevelUnit(source.level_band);
+    if (source.level_band)
+      out["level_band"] = json::object{{"min_hz", Rounded(source.level_band->min_hz, 10)},
+                                       {"max_hz", Rounded(source.level_band->max_hz, 10)},
+                                       {"mixed", source.level_band->mixed}};
+  }
   // The probability engines' fields, present only where an engine gives them.
-  if (source.probability) out["probability"] = *source.probability;
+  if (source.probability) out["probability"] = Share(*source.probability);
   if (source.cluster_size) out["cluster_size"] = *source.cluster_size;
   if (source.on_wall) out["on_wall"] = *source.on_wall;
   if (source.rays) out["rays"] = *source.rays;
-  if (source.heard_share) out["heard_share"] = *source.heard_share;
+  if (source.heard_share) out["heard_share"] = Share(*source.heard_share);
   // The fused sources' fields.
-  if (source.uncertainty_m) out["uncertainty_m"] = *source.uncertainty_m;
+  if (source.uncertainty_m) out["uncertainty_m"] = Metres(*source.uncertainty_m);
   if (!source.placement.empty()) out["placement"] = source.placement;
   if (!source.engines.empty()) {
     json::array engines;
@@ -52,7 +85,7 @@ json::object SourceToJson(const MapSource& source) {
 std::string SourcesToJson(const std::vector<MapSource>& sources) {
   json::array a;
   for (const auto& s : sources) a.push_back(SourceToJson(s));
-  return json::serialize(a);
+  return JsonText(a);
 }
 
 Result<std::vector<MapSource>> SourcesFromJson(std::string_view text) {
@@ -74,6 +107,14 @@ Result<std::vector<MapSource>> SourcesFromJson(std::string_view text) {
     s.confidence = *c;
     if (const auto* v = o->if_contains("level_db"); v && v->is_number()) s.level_db = v->to_number<double>();
     if (const auto* v = o->if_contains("direction_deg"); v && v->is_number()) s.direction = DegToRad(v->to_number<double>());
+    if (const auto* v = o->if_contains("level_band"); v && v->is_object()) {
+      const auto& band = v->as_object();
+      auto low = Number(band, "min_hz", where + ".level_band"), high = Number(band, "max_hz", where + ".level_band");
+      if (!low.ok()) return low.status();
+      if (!high.ok()) return high.status();
+      const auto* mixed = band.if_contains("mixed");
+      s.level_band = LevelBand{*low, *high, mixed && mixed->is_bool() && mixed->as_bool()};
+    }
     if (const auto* v = o->if_contains("probability"); v && v->is_number()) s.probability = v->to_number<double>();
     if (const auto* v = o->if_contains("cluster_size"); v && v->is_number()) s.cluster_size = v->to_number<uint32_t>();
     if (const auto* v = o->if_contains("on_wall"); v && v->is_bool()) s.on_wall = v->as_bool();

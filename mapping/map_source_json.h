@@ -1,12 +1,16 @@
 #pragma once
 // MapSource as JSON: the form REST answers with and the feed stores per
-// session (session_sources). Angles in degrees, world frame, counterclockwise
-// from +x; levels in dB re 1 m; a sector never observed has count 0 and null
-// level and variance.
+// session (session_sources). Angles in degrees in [0, 360), world frame,
+// counterclockwise from +x (a sector ends at its start plus its width, up
+// to 360); levels in dB SPL re 1 m in the band `level_band` names
+// (`level_unit` says it for people); a sector never observed has count 0
+// and null level and variance. Numbers are rounded to what they resolve:
+// metres to 1 mm, dB to 0.01, degrees to 0.1, probabilities to 1e-4.
 //
 //   {"x": 5.05, "y": 0.19, "level_db": 52.1, "direction_deg": 88.0,
 //    "sectors": [{"from_deg": 0, "to_deg": 60, "level_db": 50.3, "variance": 0.05, "count": 918}, ...],
-//    "confidence": 1.0}
+//    "confidence": 1.0, "level_unit": "dB SPL re 1 m, 1-5 kHz",
+//    "level_band": {"min_hz": 1000, "max_hz": 5000, "mixed": false}}
 
 #include <cstdint>
 #include <string>
@@ -20,6 +24,14 @@
 #include "mapping/mapping_engine.h"
 
 namespace sonomap::mapping {
+
+// The one angle convention of everything Sonomap answers (REST, the viewer,
+// the frames CSV, the DoA plot): degrees in [0, 360), counterclockwise from
+// +x, to 0.1 degree.
+double JsonDegrees(double rad);
+// Metres to the millimetre, dB to 0.01 dB: what they resolve.
+double JsonMetres(double m);
+double JsonDecibels(double db);
 
 boost::json::object SourceToJson(const MapSource& source);
 std::string SourcesToJson(const std::vector<MapSource>& sources);

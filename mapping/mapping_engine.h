@@ -37,10 +37,25 @@ struct FrameOrigin {
   std::shared_ptr<const sensor::SessionShape> shape;
 };
 
+// The frequency band a level was measured in: the STFT bins the scans
+// integrated (sensor::AudioScan's band_min_hz..band_max_hz). A level in dB
+// SPL is only comparable with one of the same band; `mixed` when the frames
+// behind it had different bands (then min..max is their union).
+struct LevelBand {
+  double min_hz = 0, max_hz = 0;
+  bool mixed = false;
+  bool operator==(const LevelBand&) const = default;
+};
+// How a level in `band` is labelled for people: "dB SPL re 1 m, 1-5 kHz"
+// (the band's union and "mixed bands" when the frames' differ; without a
+// band, "dB SPL re 1 m").
+std::string LevelUnit(const std::optional<LevelBand>& band);
+
 // A source as any engine reports it (REST, the viewer, the report).
 struct MapSource {
   double x = 0, y = 0;                  // world, metres
   std::optional<double> level_db;       // radiated level re 1 m, dB SPL (engines that measure it)
+  std::optional<LevelBand> level_band;  // the band level_db was measured in
   std::optional<double> direction;      // main radiation direction, world radians
   struct Sector {
     double from = 0, to = 0;            // world radians
@@ -84,7 +99,7 @@ struct MapRay {
 // NaN where the map holds nothing.
 struct LayerGrid {
   std::vector<float> values;
-  std::string unit;         // "dB re 1 m", "probability", ...
+  std::string unit;         // "dB SPL re 1 m, 1-5 kHz" (LevelUnit), "probability", "points"
   std::string description;  // for titles and legends
 };
 
@@ -134,6 +149,10 @@ class MappingEngine {
   // Why the map is empty when its input cannot make one ("" otherwise),
   // e.g. frames without the scan the engine reads.
   virtual std::string Note() const { return ""; }
+  // Why the engine found no source although it had input (the PNG renders
+  // and the viewer say it), e.g. "raytrace: 92 rays, all rejected (near
+  // wall 41, wall occlusion 51)"; "" when it has sources or no input.
+  virtual std::string EmptyReason() const { return ""; }
 
   // The map as layers on the cells of the site's prior map (same origin,
   // resolution and size), by name; an unknown name is an error that lists

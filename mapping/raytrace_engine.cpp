@@ -534,6 +534,11 @@ std::string RaytraceEngine::Note() const {
          " or set " + name() + ".method to a method the frames carry";
 }
 
+std::string RaytraceEngine::EmptyReason() const {
+  if (!frames_traced_ || !MapSources().empty()) return "";
+  return name() + ": no source: " + log_.Summary();
+}
+
 Result<LayerGrid> RaytraceEngine::Layer(const std::string& name) const {
   if (name != "probability")
     return Status::Error("layer \"" + name + "\": " + this->name() + " has one layer, probability");

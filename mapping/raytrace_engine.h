@@ -155,6 +155,7 @@ class RaytraceEngine : public MappingEngine {
   std::vector<MapSource> SessionSources(int64_t session_id) const override;
   std::vector<MapRay> Rays(std::optional<int64_t> session_id) const override;
   std::string Note() const override;
+  std::string EmptyReason() const override;
   // "probability": L̄ on the prior map's cells.
   std::vector<std::string> LayerNames() const override { return {"probability"}; }
   Result<LayerGrid> Layer(const std::string& name) const override;

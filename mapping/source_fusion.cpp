@@ -351,6 +351,7 @@ std::vector<MapSource> FuseSources(const std::vector<EngineSources>& by_engine, 
     // 4. Level, directivity, uncertainty.
     if (intensity) {
       f.level_db = intensity->source->level_db;
+      f.level_band = intensity->source->level_band;
       f.direction = intensity->source->direction;
       f.sectors = intensity->source->sectors;
     }

@@ -125,6 +125,11 @@ std::string TriangulationEngine::Note() const {
          "); set triangulation.method to a method the frames carry";
 }
 
+std::string TriangulationEngine::EmptyReason() const {
+  if (!frames_traced_ || !MapSources().empty()) return "";
+  return "triangulation: no source: " + log_.Summary() + "; no cluster of their crossings was heard from enough places";
+}
+
 Result<LayerGrid> TriangulationEngine::Layer(const std::string& name) const {
   if (name != "points") return Status::Error("layer \"" + name + "\": triangulation has one layer, points");
   LayerGrid layer;

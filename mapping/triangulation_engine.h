@@ -77,6 +77,7 @@ class TriangulationEngine : public MappingEngine {
   std::vector<MapSource> SessionSources(int64_t session_id) const override;
   std::vector<MapRay> Rays(std::optional<int64_t> session_id) const override;
   std::string Note() const override;
+  std::string EmptyReason() const override;
   // "points": intersection points per cell.
   std::vector<std::string> LayerNames() const override { return {"points"}; }
   Result<LayerGrid> Layer(const std::string& name) const override;

@@ -40,9 +40,11 @@ void WriteDoaCsvRow(FILE* csv, const doa::PipelineScan& scan, double fs) {
 namespace {
 constexpr float kNoScan = -std::numeric_limits<float>::infinity();
 
-// Pixel column of a robot-frame azimuth: -180 deg at the left, +180 at the right.
+// Pixel column of a robot-frame azimuth: 0 deg (ahead) at the left, 360 at
+// the right, counterclockwise, as every angle Sonomap shows (REST, the
+// viewer, the frames CSV).
 int ColumnOf(double azimuth) {
-  const double u = (WrapAngle(azimuth) + kPi) / kTwoPi;
+  const double u = WrapAnglePositive(azimuth) / kTwoPi;
   return std::clamp(static_cast<int>(u * DoaPlot::kColumns), 0, DoaPlot::kColumns - 1);
 }
 
@@ -67,7 +69,7 @@ void DoaPlot::Add(double t_s, const doa::PipelineScan& scan, const std::vector<d
   // are fewer azimuths than columns).
   const double step = kTwoPi / static_cast<double>(scan.powers.size());
   for (int x = 0; x < kColumns; ++x) {
-    const double azimuth = -kPi + kTwoPi * (x + 0.5) / kColumns;
+    const double azimuth = kTwoPi * (x + 0.5) / kColumns;
     const long n = static_cast<long>(scan.powers.size());
     const long i = ((std::lround(azimuth / step) % n) + n) % n;
     out[x] = std::max(out[x], static_cast<float>(ScanDb(scan.calibrated, scan.powers[static_cast<size_t>(i)])));
@@ -105,13 +107,15 @@ Status DoaPlot::Write(const std::string& path) const {
     for (int x = 0; x < kColumns; ++x)
       grey.at<uint8_t>(y, x) = static_cast<uint8_t>(std::clamp((row[x] - lo) / span, 0.0f, 1.0f) * 255.0f);
   }
-  cv::applyColorMap(grey, colour, cv::COLORMAP_INFERNO);
+  cv::applyColorMap(grey, colour, cv::COLORMAP_VIRIDIS);  // the maps' colour map (mapping/colour_policy.h)
   colour.copyTo(canvas(cv::Rect(kLeft, kTop, kColumns, kRows)));
 
-  const cv::Scalar black(0, 0, 0), truth_colour(255, 255, 0);
-  for (int y = 0; y < kRows; ++y)
+  // The true bearings as a dotted line (every fourth row), so that the
+  // estimate under them still shows.
+  const cv::Scalar black(0, 0, 0), truth_colour(60, 60, 255);
+  for (int y = 0; y < kRows; y += 4)
     for (double bearing : truth_[static_cast<size_t>(source_row[static_cast<size_t>(y)])])
-      cv::circle(canvas, {kLeft + ColumnOf(bearing), kTop + y}, 1, truth_colour, cv::FILLED);
+      cv::rectangle(canvas, cv::Rect(kLeft + ColumnOf(bearing), kTop + y, 1, 2), truth_colour, cv::FILLED);
   cv::rectangle(canvas, cv::Rect(kLeft - 1, kTop - 1, kColumns + 2, kRows + 2), black);
   const auto text = [&](const std::string& s, cv::Point at, double scale = 0.45) {
     cv::putText(canvas, s, at, cv::FONT_HERSHEY_SIMPLEX, scale, black, 1, cv::LINE_AA);
@@ -122,12 +126,12 @@ Status DoaPlot::Write(const std::string& path) const {
     text(s, {x - size.width / 2, y}, scale);
   };
   centred(title_, width / 2, 30, 0.6);
-  for (int deg = -180; deg <= 180; deg += 45) {
-    const int x = kLeft + static_cast<int>((deg + 180) / 360.0 * kColumns);
+  for (int deg = 0; deg <= 360; deg += 45) {
+    const int x = kLeft + static_cast<int>(deg / 360.0 * kColumns);
     cv::line(canvas, {x, kTop + kRows}, {x, kTop + kRows + 5}, black);
     centred(std::to_string(deg), x, kTop + kRows + 20);
   }
-  centred("azimuth in the robot frame (deg, 0 = ahead, + = left)", kLeft + kColumns / 2 - 80, kTop + kRows + 45);
+  centred("azimuth in the robot frame (deg counterclockwise: 0 ahead, 90 left)", kLeft + kColumns / 2 - 80, kTop + kRows + 45);
   const double t_step = NiceStep(duration_s_, 8);
   for (double t = 0; t <= duration_s_ + 1e-9; t += t_step) {
     const int y = kTop + static_cast<int>(t / duration_s_ * kRows);
@@ -144,7 +148,7 @@ Status DoaPlot::Write(const std::string& path) const {
   const int bar_x = kLeft + kColumns + 20, bar_w = 20;
   for (int y = 0; y < kRows; ++y) {
     cv::Mat one(1, 1, CV_8UC1, cv::Scalar(255 - y * 255 / (kRows - 1))), c;
-    cv::applyColorMap(one, c, cv::COLORMAP_INFERNO);
+    cv::applyColorMap(one, c, cv::COLORMAP_VIRIDIS);
     const cv::Vec3b px = c.at<cv::Vec3b>(0, 0);
     cv::line(canvas, {bar_x, kTop + y}, {bar_x + bar_w, kTop + y}, cv::Scalar(px[0], px[1], px[2]));
   }
@@ -157,9 +161,13 @@ Status DoaPlot::Write(const std::string& path) const {
     std::snprintf(buf, sizeof buf, db_step < 1 ? "%.1f" : "%.0f", v);
     text(buf, {bar_x + bar_w + 7, y + 5});
   }
-  text(calibrated_ ? "dB SPL" : "dB", {bar_x - 4, kTop - 10});
+  // A calibrated SRP scan is sound pressure at the array; MUSIC's
+  // pseudo-spectrum (and an uncalibrated SRP) has no physical unit: its dB
+  // are relative, and only its shape (peaks over the floor) means anything.
+  text(calibrated_ ? "dB SPL" : "dB (relative)", {bar_x - 4, kTop - 10});
+  if (!calibrated_) text("no unit: peaks", {bar_x - 4, kTop + kRows + 20}, 0.38), text("over the floor", {bar_x - 4, kTop + kRows + 34}, 0.38);
   if (std::any_of(truth_.begin(), truth_.end(), [](const auto& t) { return !t.empty(); }))
-    text("cyan: true bearings", {kLeft + kColumns - 160, kTop + kRows + 45});
+    text("red dots: true bearings", {kLeft + kColumns - 190, kTop + kRows + 45});
   try {
     if (!cv::imwrite(path, canvas)) return Status::Error("cannot write " + path);
   } catch (const cv::Exception& e) {

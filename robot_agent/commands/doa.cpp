@@ -112,7 +112,7 @@ int RunDoa(const CliArgs& args) {
   if (csv_output) std::printf("wrote %s: one row per scan, dB per azimuth (columns db_az_DEG)\n", args.Get("out")->c_str());
   if (plot)
     std::printf("wrote %s: azimuth-time plot, %d x %d bins%s\n", args.Get("plot")->c_str(), DoaPlot::kColumns,
-                DoaPlot::kRows, truth_sources.empty() || truth_poses.empty() ? "" : ", true bearings in cyan");
+                DoaPlot::kRows, truth_sources.empty() || truth_poses.empty() ? "" : ", true bearings as red dots");
   return 0;
 }
 

@@ -9,6 +9,7 @@
 
 #include <boost/json.hpp>
 
+#include "common/json_text.h"
 #include "common/map_io.h"
 #include "common/output_file.h"
 #include "mapping/engines.h"
@@ -175,7 +176,7 @@ int RunSources(const CliArgs& args) {
     const auto listed = offline->ListedSources(name);
     const std::string json_path = (fs::path(*out) / (name + ".sources.json")).string();
     // Byte for byte REST's answer: the list, serialized, and a newline.
-    if (const Status s = WriteFile(json_path, boost::json::serialize(boost::json::array(listed.begin(), listed.end())) + "\n");
+    if (const Status s = WriteFile(json_path, JsonText(boost::json::array(listed.begin(), listed.end())) + "\n");
         !s.ok())
       return Fail(s.message());
     size_t doubtful = 0;
@@ -183,17 +184,18 @@ int RunSources(const CliArgs& args) {
       const auto all = offline->ListedSources(name, std::nullopt, 0.0);
       doubtful = all.size() - listed.size();
       if (const Status s = WriteFile((fs::path(*out) / (name + ".candidates.json")).string(),
-                                     boost::json::serialize(boost::json::array(all.begin(), all.end())) + "\n");
+                                     JsonText(boost::json::array(all.begin(), all.end())) + "\n");
           !s.ok())
         return Fail(s.message());
     }
     const auto names = engine ? engine->LayerNames() : std::vector<std::string>{};
-    std::string picture = "no layers";
-    if (!names.empty()) {
+    // An engine without input draws no picture (REST's PNG answers 404 with its note).
+    std::string picture = names.empty() ? "no layers" : "no picture";
+    if (!names.empty() && engine->Note().empty()) {
       auto layer = engine->Layer(names.front());
       if (!layer.ok()) return Fail(name + ": " + layer.message());
       auto png = mapping::RenderLayerPng(offline->context().prior_map, offline->context().site, std::move(layer).value(),
-                                         engine->MapSources(), {}, "none", last_session);
+                                         engine->MapSources(), {}, "none", last_session, engine->EmptyReason());
       if (!png.ok()) return Fail(name + ": cannot render the map: " + png.message());
       picture = (fs::path(*out) / (name + ".png")).string();
       if (const Status s = WriteFile(picture, *png); !s.ok()) return Fail(s.message());
@@ -203,16 +205,17 @@ int RunSources(const CliArgs& args) {
     for (size_t k = 1; files.size() > 1 && k <= files.size(); ++k) {
       const auto heard = offline->ListedSources(name, static_cast<int64_t>(k));
       const std::string path = (fs::path(*out) / (name + ".session-" + std::to_string(k) + ".sources.json")).string();
-      if (const Status s = WriteFile(path, boost::json::serialize(boost::json::array(heard.begin(), heard.end())) + "\n"); !s.ok())
+      if (const Status s = WriteFile(path, JsonText(boost::json::array(heard.begin(), heard.end())) + "\n"); !s.ok())
         return Fail(s.message());
       if (k == 1) continue;
       auto changes = offline->Changes(name, static_cast<int64_t>(k - 1), static_cast<int64_t>(k));
       if (!changes.ok()) return Fail(name + ": " + changes.message());
       const std::string changes_path =
           (fs::path(*out) / (name + ".changes-" + std::to_string(k - 1) + "-" + std::to_string(k) + ".json")).string();
-      if (const Status s = WriteFile(changes_path, boost::json::serialize(*changes) + "\n"); !s.ok()) return Fail(s.message());
+      if (const Status s = WriteFile(changes_path, JsonText(*changes) + "\n"); !s.ok()) return Fail(s.message());
     }
     std::string note = engine ? engine->Note() : "";
+    if (engine && note.empty()) note = engine->EmptyReason();
     const auto add = [&note](const std::string& more) { note += (note.empty() ? "" : "; ") + more; };
     if (doubtful) add(std::to_string(doubtful) + " doubtful beside them: " + name + ".candidates.json");
     if (const uint64_t errors = offline->Errors(name)) add(std::to_string(errors) + " frames it could not use");

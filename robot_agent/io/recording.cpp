@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "common/json_reader.h"
+#include "common/json_text.h"
 #include "common/map_io.h"
 
 namespace sonomap::io {
@@ -313,7 +314,7 @@ Result<std::unique_ptr<RecordingWriter>> RecordingWriter::Create(const std::stri
   }
   {
     std::ofstream out(fs::path(dir) / "meta.json");
-    out << json::serialize(m) << "\n";
+    out << JsonText(m) << "\n";
     if (!out) return Status::Error(target + "/meta.json: cannot write");
   }
   SONOMAP_RETURN_IF_ERROR(SaveMap(setup.map, (fs::path(dir) / "map.yaml").string()));

@@ -6,6 +6,7 @@
 
 #include <boost/json.hpp>
 
+#include "common/json_text.h"
 #include "robot_agent/sim/scenario.h"
 
 namespace sonomap::sim {
@@ -434,7 +435,7 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
                                scenario.at("robot").at("self_noise_db").to_number<double>());
   auto& listed = scenario.at("sources").as_array();
   for (size_t i = 0; i < listed.size(); ++i) listed[i].as_object()["audible"] = static_cast<bool>(audible[i]);
-  std::string text = json::serialize(scenario);
+  std::string text = JsonText(scenario);
   auto parsed = ParseScenario(text);  // the validator: drivable, collision-free, every field in range
   if (!parsed.ok()) return parsed.status();
   return text;

@@ -10,6 +10,7 @@
 #include "mapping/colour_policy.h"
 #include "mapping/engines.h"
 #include "mapping/layer_render.h"
+#include "mapping/map_source_json.h"
 #include "proto/sonomap/v1/map.pb.h"
 #include "server/api/rest_util.h"
 
@@ -153,18 +154,28 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
                      sessions->back().status + ")";
   }
   const auto published = maps_.sources ? maps_.sources(site.id, engine) : std::nullopt;
-  auto rays = std::make_shared<std::vector<mapping::MapRay>>();
-  if (rays_shown != "none") {
-    auto mutex = std::make_shared<std::mutex>();
-    const bool answered = maps_.query && maps_.query(site.id, engine, [rays, mutex](const mapping::MappingEngine* e) {
-      std::lock_guard<std::mutex> lock(*mutex);
-      if (e) *rays = e->Rays(std::nullopt);
+  // An engine without input has no map to draw: answered as /sources answers.
+  if (published && !published->note.empty() && published->sources.empty()) return Error(404, published->note);
+  // The rays asked for, and why there is no source when there is none.
+  struct Asked {
+    std::mutex mutex;
+    std::vector<mapping::MapRay> rays;
+    std::string empty_reason;
+  };
+  auto asked = std::make_shared<Asked>();
+  const bool no_sources = !published || published->sources.empty();
+  if (rays_shown != "none" || no_sources) {
+    const bool answered = maps_.query && maps_.query(site.id, engine, [asked, rays_shown, no_sources](const mapping::MappingEngine* e) {
+      std::lock_guard<std::mutex> lock(asked->mutex);
+      if (!e) return;
+      if (rays_shown != "none") asked->rays = e->Rays(std::nullopt);
+      if (no_sources) asked->empty_reason = e->EmptyReason();
     });
     if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
-    std::lock_guard<std::mutex> lock(*mutex);  // a late answer has finished writing
   }
+  std::lock_guard<std::mutex> lock(asked->mutex);  // a late answer has finished writing
   auto png = mapping::RenderLayerPng(*grid, site.name, std::move(layer), published ? published->sources : std::vector<mapping::MapSource>{},
-                                     *rays, rays_shown, last_session);
+                                     asked->rays, rays_shown, last_session, asked->empty_reason);
   if (!png.ok()) return Error(500, "cannot render the map: " + png.message());
   return {200, "image/png", std::move(png).value(), ""};
 }
@@ -208,11 +219,11 @@ RestResponse RestApi::Rays(const RestRequest&, const Captures& captures, const Q
   for (const auto& r : holder->rays) {
     rays.push_back(json::object{{"session", r.session_id},
                                 {"seq", r.seq},
-                                {"x", r.x},
-                                {"y", r.y},
-                                {"azimuth_deg", RadToDeg(r.azimuth)},
-                                {"strength_db", r.strength_db},
-                                {"hit_range_m", r.hit_range_m ? json::value(*r.hit_range_m) : json::value(nullptr)},
+                                {"x", mapping::JsonMetres(r.x)},
+                                {"y", mapping::JsonMetres(r.y)},
+                                {"azimuth_deg", mapping::JsonDegrees(r.azimuth)},
+                                {"strength_db", mapping::JsonDecibels(r.strength_db)},
+                                {"hit_range_m", r.hit_range_m ? json::value(mapping::JsonMetres(*r.hit_range_m)) : json::value(nullptr)},
                                 {"rejection", r.rejection},
                                 {"layer", r.layer}});
     counts[r.rejection] = (counts.contains(r.rejection) ? counts[r.rejection].as_int64() : 0) + 1;

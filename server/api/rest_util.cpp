@@ -6,12 +6,13 @@
 #include <ctime>
 #include <limits>
 
+#include "common/json_text.h"
 #include "mapping/engines.h"
 #include "mapping/source_fusion.h"
 
 namespace sonomap::api {
 
-RestResponse Json(int status, const json::value& v) { return {status, "application/json", json::serialize(v) + "\n", ""}; }
+RestResponse Json(int status, const json::value& v) { return {status, "application/json", JsonText(v) + "\n", ""}; }
 RestResponse Error(int status, const std::string& message) { return Json(status, json::object{{"error", message}}); }
 
 std::string Rfc3339(int64_t unix_ns) {

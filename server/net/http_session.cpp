@@ -6,6 +6,7 @@
 #include <boost/json.hpp>
 #include <cstring>
 
+#include "common/json_text.h"
 #include "common/version.h"
 #include "server/net/agent_session.h"
 #include "server/net/request_checks.h"
@@ -144,7 +145,7 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
     // Always 200: a signed-out browser is an answer, not an error (nor a red line in its console).
     boost::json::object body{{"auth", shared_.auth.enabled()}, {"signed_in", who.has_value()}};
     if (who) body["role"] = role_name(who->role);
-    return Respond(Reply(200, boost::json::serialize(body) + "\n", "application/json"));
+    return Respond(Reply(200, JsonText(body) + "\n", "application/json"));
   }
   if (req.method() != http::verb::post) return Respond(JsonError(405, "only POST"));
   if (path == "/api/v1/logout") {
@@ -184,7 +185,7 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
   if (id.empty()) return Respond(JsonError(503, "too many signed-in browsers; try again later"));
   ++shared_.metrics.logins;
   StringResponse res = Reply(200,
-                             boost::json::serialize(boost::json::object{{"role", role_name(principal->role)},
+                             JsonText(boost::json::object{{"role", role_name(principal->role)},
                                                                         {"expires_in_s", shared_.logins.ttl_s()}}) + "\n",
                              "application/json");
   // Secure over TLS: the browser never sends it back in the clear.
@@ -228,7 +229,7 @@ void HttpSession::ServeFile(http::verb method, const std::string& target) {
 
 HttpSession::StringResponse HttpSession::JsonError(int status, const std::string& message) {
   // Through the JSON writer: a message quoting the request cannot inject keys.
-  return Reply(status, boost::json::serialize(boost::json::object{{"error", message}}) + "\n", "application/json");
+  return Reply(status, JsonText(boost::json::object{{"error", message}}) + "\n", "application/json");
 }
 
 HttpSession::StringResponse HttpSession::Reply(int status, std::string body, const std::string& type) {

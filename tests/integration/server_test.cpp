@@ -1108,6 +1108,12 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
     EXPECT_EQ(s.at("sectors").as_array().size(), 6u);
     const double level = s.at("level_db").to_number<double>();
     EXPECT_LE(level, previous);  // strongest first
+    // dB SPL re 1 m in the band the scans integrated (the agent's default 1-5 kHz, to its bins).
+    EXPECT_EQ(std::string(s.at("level_unit").as_string()).substr(0, 15), "dB SPL re 1 m, ");
+    EXPECT_NEAR(s.at("level_band").at("min_hz").to_number<double>(), 1000, 50);
+    EXPECT_NEAR(s.at("level_band").at("max_hz").to_number<double>(), 5000, 50);
+    const double direction = s.at("direction_deg").to_number<double>();
+    EXPECT_TRUE(direction >= 0 && direction < 360) << direction;  // one angle convention
     previous = level;
   }
   const Reply far = Get(port, "/api/v1/sites/room/sources?bbox=100,100,101,101");
@@ -1130,6 +1136,11 @@ TEST_F(AgentProtocolTest, AFusedAnswerFromTheOneEngineWithInput) {
                       "--robot", "r1", "--spool", Path("spool.db")});
   ASSERT_EQ(agent.Wait(), 0) << agent.text;
   EXPECT_EQ(Get(port, "/api/v1/sites/onwall/sources?method=raytrace").status, 404);  // "no raytrace map: ..."
+  // Its picture answers as its sources do: no map to draw, and why.
+  const Reply png = Get(port, "/api/v1/sites/onwall/layers/raytrace.png");
+  EXPECT_EQ(png.status, 404);
+  EXPECT_EQ(json::parse(png.body).at("error"), json::parse(Get(port, "/api/v1/sites/onwall/sources?method=raytrace").body).at("error"));
+  EXPECT_EQ(Get(port, "/api/v1/sites/onwall/layers/intensity.png").status, 200);
   for (const std::string query : {"", "?session=1"}) {
     const Reply reply = Get(port, "/api/v1/sites/onwall/sources" + query);
     ASSERT_EQ(reply.status, 200) << reply.body;

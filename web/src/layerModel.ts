@@ -68,14 +68,48 @@ export class LayerModel {
     return r.max - r.min < 1e-6 ? { min: r.min - 0.5, max: r.max + 0.5, unit, fixed: false } : { ...r, unit, fixed: false };
   }
 
+  // Whether few of the cells hold a value (under 1 in 20), as the intensity
+  // map's, which holds only the cells its lasers saw: a line along the walls.
+  sparse(): boolean {
+    let finite = 0;
+    for (let i = 0; i < this.values.length; ++i) if (Number.isFinite(this.values[i])) ++finite;
+    return finite * 20 < this.values.length;
+  }
+
   // RGBA pixels, top row first; empty cells transparent. `colour(t)` maps
-  // t in [0, 1] to [r, g, b].
-  paint(scale: ColourScale | null, colour: (t: number) => [number, number, number], out?: Uint8ClampedArray<ArrayBuffer>): Uint8ClampedArray<ArrayBuffer> {
+  // t in [0, 1] to [r, g, b]. With stampCells > 0 each cell with a value is
+  // painted as a disc of that radius (in cells), quietest first, so that a
+  // sparse layer can be seen at any zoom (the server's PNG does the same).
+  paint(scale: ColourScale | null, colour: (t: number) => [number, number, number], out?: Uint8ClampedArray<ArrayBuffer>, stampCells = 0): Uint8ClampedArray<ArrayBuffer> {
     const pixels = out ?? new Uint8ClampedArray(this.width * this.height * 4);
     pixels.fill(0);
     if (!scale) return pixels;
     const span = scale.max - scale.min;
     const table = colourTable(colour);
+    if (stampCells > 0) {
+      const cells: number[] = [];
+      for (let i = 0; i < this.values.length; ++i) if (Number.isFinite(this.values[i])) cells.push(i);
+      cells.sort((a, b) => this.values[a] - this.values[b]);
+      const r = Math.ceil(stampCells);
+      for (const i of cells) {
+        const cx = i % this.width;
+        const cy = (i - cx) / this.width;
+        const t = Math.min(1, Math.max(0, (this.values[i] - scale.min) / span));
+        const c = Math.round(t * 255) * 3;
+        for (let dy = -r; dy <= r; ++dy)
+          for (let dx = -r; dx <= r; ++dx) {
+            const x = cx + dx;
+            const y = cy + dy;
+            if (x < 0 || y < 0 || x >= this.width || y >= this.height || dx * dx + dy * dy > stampCells * stampCells) continue;
+            const p = ((this.height - 1 - y) * this.width + x) * 4;
+            pixels[p] = table[c];
+            pixels[p + 1] = table[c + 1];
+            pixels[p + 2] = table[c + 2];
+            pixels[p + 3] = 230;
+          }
+      }
+      return pixels;
+    }
     for (let y = 0; y < this.height; ++y) {
       const row = (this.height - 1 - y) * this.width;
       for (let x = 0; x < this.width; ++x) {

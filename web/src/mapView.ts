@@ -28,6 +28,7 @@ let fittedSite = "";
 // painted; the view fitted to it the first time the site is shown.
 export function showGrid(site: string, prior: OccupancyGridMap): void {
   const g = { ox: prior.origin?.x ?? 0, oy: prior.origin?.y ?? 0, resolution: prior.resolution, width: prior.width, height: prior.height };
+  view.resolution = g.resolution;
   priorCanvas.width = layerCanvas.width = g.width;
   priorCanvas.height = layerCanvas.height = g.height;
   priorCanvas.getContext("2d")!.putImageData(new ImageData(paintOccupancy(g.width, g.height, prior.cells), g.width, g.height), 0, 0);
@@ -50,11 +51,22 @@ export function showGrid(site: string, prior: OccupancyGridMap): void {
 let currentScale: ColourScale | null = null;
 export const sectorColour = (levelDb: number) => sectorColourOn(currentScale, levelDb);
 
+// A sparse layer's cells are painted as discs at least kStampPx across on
+// the screen at the current zoom (CRS.Simple: 2^zoom pixels per metre).
+const kStampPx = 7;
+function stampCells(): number {
+  const model = view.model;
+  if (!model || !view.resolution || !model.sparse()) return 0;
+  const cellPx = Math.pow(2, map.getZoom()) * view.resolution;
+  return cellPx >= kStampPx ? 0 : kStampPx / 2 / cellPx;
+}
+map.on("zoomend", () => paint());
+
 export function paint(): void {
   const model = view.model;
   if (!model) return;
   currentScale = model.scale(view.unit, view.colourRangeDb);
-  const pixels = model.paint(currentScale, colour);
+  const pixels = model.paint(currentScale, colour, undefined, stampCells());
   layerCanvas.getContext("2d")!.putImageData(new ImageData(pixels, model.width, model.height), 0, 0);
   stats.paints++;
   drawLegend(currentScale);

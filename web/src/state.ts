@@ -14,6 +14,7 @@ export const view = {
   engine: "intensity",
   layer: "",
   unit: "",
+  resolution: 0, // the site's cells, metres
   // The server's colour policy for the shown layer (MapLayer's).
   colourRangeDb: 0,
   roseRangeDb: kRoseRangeDb,

@@ -61,3 +61,23 @@ describe("paintOccupancy", () => {
     expect(() => paintOccupancy(2, 2, new Uint8Array(3))).toThrow(/expected 4 cells/);
   });
 });
+
+describe("LayerModel stamps", () => {
+  it("paints a sparse layer's cells as discs, the loudest on top", () => {
+    const values = new Float32Array(9 * 9).fill(NaN);
+    values[4 * 9 + 4] = 10; // the centre
+    values[4 * 9 + 5] = 5; // its quieter neighbour
+    const m = new LayerModel(9, 9, values);
+    expect(m.sparse()).toBe(true);
+    const red = (t: number): [number, number, number] => [t * 255, 0, 0];
+    const scale = { min: 0, max: 10, unit: "dB", fixed: false };
+    const plain = m.paint(scale, red);
+    const alpha = (px: Uint8ClampedArray, x: number, y: number) => px[((8 - y) * 9 + x) * 4 + 3];
+    expect(alpha(plain, 4, 6)).toBe(0); // two cells above: empty
+    const stamped = m.paint(scale, red, undefined, 2);
+    expect(alpha(stamped, 4, 6)).toBeGreaterThan(0); // within the disc of radius 2
+    expect(alpha(stamped, 6, 6)).toBe(0); // a corner outside it
+    expect(stamped[((8 - 4) * 9 + 5) * 4]).toBe(255); // the centre's disc covers its quieter neighbour
+    expect(new LayerModel(2, 1, [1, 2]).sparse()).toBe(false);
+  });
+});

@@ -283,10 +283,10 @@ TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
   const auto fused = json::parse(Do("GET", "/api/v1/sites/lab/sources").body).as_array();
   ASSERT_EQ(fused.size(), 1u);
   EXPECT_EQ(fused.at(0).at("id"), "fused-1");
-  EXPECT_EQ(fused.at(0).at("confidence").as_double(), 0.9);
+  EXPECT_EQ(fused.at(0).at("confidence").to_number<double>(), 0.9);
   const auto candidates = json::parse(Do("GET", "/api/v1/sites/lab/sources?min_confidence=0").body).as_array();
   ASSERT_EQ(candidates.size(), 2u);
-  EXPECT_EQ(candidates.at(1).at("confidence").as_double(), 0.2);
+  EXPECT_EQ(candidates.at(1).at("confidence").to_number<double>(), 0.2);
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources?min_confidence=0.1&method=raytrace").body).as_array().size(), 1u);
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/sources.geojson?min_confidence=0").body).at("features").as_array().size(), 2u);
   const RestResponse bad = Do("GET", "/api/v1/sites/lab/sources?min_confidence=2");
@@ -304,7 +304,7 @@ TEST_F(RestMapsTest, SourcesLiveAndPerSessionWithTheSessionsThatHeardThem) {
   EXPECT_EQ(geo.content_type, "application/geo+json");
   const auto collection = json::parse(geo.body);
   EXPECT_EQ(collection.at("type"), "FeatureCollection");
-  EXPECT_EQ(collection.at("features").at(0).at("geometry").at("coordinates").at(1).as_double(), 0.05);
+  EXPECT_EQ(collection.at("features").at(0).at("geometry").at("coordinates").at(1).to_number<double>(), 0.05);
   EXPECT_FALSE(collection.at("features").at(0).at("properties").as_object().contains("x"));
 }
 
@@ -315,7 +315,7 @@ TEST_F(RestMapsTest, ChangesBetweenTwoSessions) {
   ASSERT_EQ(list.size(), 2u);
   EXPECT_EQ(list[0].at("kind"), "unchanged");  // +2 dB is under the 3 dB default
   EXPECT_EQ(list[1].at("kind"), "disappeared");
-  EXPECT_EQ(list[1].at("from").at("y").as_double(), 1.0);
+  EXPECT_EQ(list[1].at("from").at("y").to_number<double>(), 1.0);
   const auto strict =
       json::parse(Do("GET", "/api/v1/sites/lab/changes?method=intensity&from_session=" + a + "&to_session=" + b + "&level_db=1").body);
   EXPECT_EQ(strict.at("changes").at(0).at("kind"), "level_changed");
@@ -328,7 +328,7 @@ TEST_F(RestMapsTest, ChangesBetweenTwoSessions) {
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&level_db=-1").status, 400);
   // B's seen cells were stored without levels (as before migration 0005):
   // any source would have been heard there, and no place level is claimed.
-  EXPECT_EQ(changes.at("thresholds").at("place_db").as_double(), 1.0);
+  EXPECT_EQ(changes.at("thresholds").at("place_db").to_number<double>(), 1.0);
   EXPECT_TRUE(list[1].at("other_place_level_db").is_null());
   EXPECT_EQ(json::parse(Do("GET", "/api/v1/sites/lab/changes?from_session=" + a + "&to_session=" + b + "&place_db=x").body)
                 .at("error"),
@@ -365,8 +365,8 @@ TEST_F(RestMapsTest, LayersByBboxAndTheirSizeCap) {
   EXPECT_EQ(part.at("width"), 5);   // centres -0.95 + 0.1 k: 0.05 .. 0.45
   EXPECT_EQ(part.at("height"), 2);  // 0.05, 0.15
   EXPECT_EQ(part.at("values").as_array().size(), 10u);
-  EXPECT_NEAR(part.at("origin").at(0).as_double(), 0.0, 1e-9);
-  EXPECT_NEAR(part.at("origin").at(1).as_double(), 0.0, 1e-9);
+  EXPECT_NEAR(part.at("origin").at(0).to_number<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(part.at("origin").at(1).to_number<double>(), 0.0, 1e-9);
   EXPECT_EQ(part.at("offset_cells"), (json::array{10, 10}));
   // A box past the map's edges is cut to it; one outside it holds nothing.
   const auto all = json::parse(Do("GET", "/api/v1/sites/lab/layers/intensity?bbox=-100,-100,100,100").body);
@@ -393,7 +393,7 @@ TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
   const auto sources = json::parse(Do("GET", "/api/v1/sites/lab/sources?method=raytrace").body).as_array();
   ASSERT_EQ(sources.size(), 1u);
   EXPECT_EQ(sources[0].at("id"), "raytrace-1");
-  EXPECT_EQ(sources[0].at("probability").as_double(), 0.97);
+  EXPECT_EQ(sources[0].at("probability").to_number<double>(), 0.97);
   EXPECT_EQ(sources[0].at("cluster_size"), 12);
   EXPECT_EQ(sources[0].at("on_wall"), true);
   EXPECT_TRUE(sources[0].at("level_db").is_null());
@@ -411,7 +411,7 @@ TEST_F(RestMapsTest, RayEnginesSourcesLayersAndRays) {
   const auto& first = rays.at("rays").at(0);
   EXPECT_EQ(first.at("seq"), 1);
   EXPECT_EQ(first.at("session"), sessions_[1]);
-  EXPECT_NEAR(first.at("x").as_double(), 0.5, 1e-6);
+  EXPECT_NEAR(first.at("x").to_number<double>(), 0.5, 1e-6);
   uint64_t counted = 0;
   for (const auto& [reason, n] : rays.at("counts").as_object()) counted += n.as_int64();
   EXPECT_EQ(counted, 30u);
@@ -455,7 +455,7 @@ TEST_F(RestMapsTest, RosExportRebuildAndJobs) {
   const std::string url = json::parse(started.body).at("status_url").as_string().c_str();
   const auto job = json::parse(Do("GET", url).body);
   EXPECT_EQ(job.at("state"), "done");
-  EXPECT_EQ(job.at("progress").as_double(), 1.0);
+  EXPECT_EQ(job.at("progress").to_number<double>(), 1.0);
   EXPECT_EQ(Do("GET", "/api/v1/jobs/99").status, 404);
   EXPECT_EQ(Do("GET", "/api/v1/sites/lab/rebuild").status, 405);
 }

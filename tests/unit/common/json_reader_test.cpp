@@ -1,4 +1,5 @@
 #include "common/json_reader.h"
+#include "common/json_text.h"
 
 #include <gtest/gtest.h>
 
@@ -26,6 +27,19 @@ TEST(ParseJsonTest, SyntaxErrorsAndCommentsAreRefused) {
   EXPECT_FALSE(ParseJson(R"({"a": 1,})").ok());
   EXPECT_FALSE(ParseJson("{\"a\": 1 /* c */}").ok());
   EXPECT_FALSE(ParseJson("").ok());
+}
+
+}  // namespace
+}  // namespace sonomap
+
+namespace sonomap {
+namespace {
+
+TEST(JsonTextTest, WritesNumbersInTheirShortestDecimalForm) {
+  const boost::json::value v = boost::json::parse(R"({"a": [0.99, 8.898, 1e-7, 3e21, 12, -4, true, null], "s": "q\"uote"})");
+  // Boost.JSON 1.81 would write 9.9E-1 and 8.898E0.
+  EXPECT_EQ(JsonText(v), R"({"a":[0.99,8.898,1e-07,3e+21,12,-4,true,null],"s":"q\"uote"})");
+  EXPECT_EQ(boost::json::parse(JsonText(v)), v);  // the same numbers read back
 }
 
 }  // namespace

@@ -215,7 +215,7 @@ TEST_F(MapFeedTest, SessionClosedComesAfterTheEnginesAppliedEveryFrame) {
   EXPECT_NE(dump.find("f1.30 end1 \n"), std::string::npos) << dump;
   EXPECT_NE(dump.find("hits @31 "), std::string::npos) << dump;  // 30 frames + the end
   // What the session heard, kept at its end: its 30 frames; and what it saw.
-  EXPECT_NE(dump.find("heard hits s1 @31 [{\"x\":1E0,\"y\":3E1,"), std::string::npos) << dump;
+  EXPECT_NE(dump.find("heard hits s1 @31 [{\"x\":1,\"y\":30,"), std::string::npos) << dump;
   EXPECT_NE(dump.find("seen hits s1 "), std::string::npos) << dump;
   const auto stats = (*feed)->stats();
   EXPECT_EQ(stats.frames_applied, 30u);

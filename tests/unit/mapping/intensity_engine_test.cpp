@@ -44,6 +44,8 @@ sensor::Frame FrameAt(uint64_t seq, double y, std::optional<double> facing = std
   sensor::AudioScan scan;
   scan.method = sensor::DoaMethod::kSrp;
   scan.calibrated = true;
+  scan.band_min_hz = 1000;
+  scan.band_max_hz = 5000;
   const Eigen::Vector2d to_source = kSource - f.pose.translation();
   const double bearing = std::atan2(to_source.y(), to_source.x());
   const double p2_at_1m = 20e-6 * 20e-6 * std::pow(10.0, kLevelAt1m / 10);
@@ -262,6 +264,42 @@ TEST(IntensityEngineTest, NeedsACalibratedSrpScanAndLeavesTheMapAsItWas) {
   EXPECT_EQ(engine->observed_cells(), 0u);
 }
 
+TEST(IntensityEngineTest, KeepsTheLevelsBandAcrossARestartAndSaysWhenBandsDiffer) {
+  auto engine = Engine();
+  Drive(*engine);
+  ASSERT_FALSE(engine->MapSources().empty());
+  EXPECT_EQ(engine->MapSources().front().level_band, (LevelBand{1000, 5000, false}));
+  EXPECT_EQ(engine->EmptyReason(), "");  // it has sources
+  auto restored = Engine();
+  ASSERT_TRUE(restored->LoadState(engine->StateBytes()).ok());
+  EXPECT_EQ(restored->Layer("max")->unit, "dB SPL re 1 m, 1-5 kHz");
+  // A state stored before the band was (two counters and a text) still loads, without a band.
+  std::string old(16, '\0');
+  old[0] = 7;
+  ASSERT_TRUE(restored->LoadState(old).ok());
+  EXPECT_EQ(restored->Layer("max")->unit, "dB SPL re 1 m");
+  // A session in another band: the union, marked.
+  sensor::Frame f = FrameAt(1000, 0);
+  f.audio_scans[0].band_min_hz = 500;
+  f.audio_scans[0].band_max_hz = 4000;
+  ChangeSet changed;
+  ASSERT_TRUE(engine->AddFrame({9, "r9", nullptr}, f, changed).ok());
+  EXPECT_EQ(engine->Layer("max")->unit, "dB SPL re 1 m, 500 Hz-5 kHz, mixed bands");
+  std::string bad = engine->StateBytes();
+  bad[36] = 9;  // the band's kind
+  EXPECT_EQ(restored->LoadState(bad).message(), "intensity state: band kind 9, expected 0, 1 or 2");
+}
+
+TEST(IntensityEngineTest, SaysWhyItFoundNoSource) {
+  auto engine = Engine();
+  ChangeSet changed;
+  ASSERT_TRUE(engine->AddFrame({1, "r1", nullptr}, FrameAt(1, 0), changed).ok());
+  ASSERT_TRUE(engine->MapSources().empty());
+  const std::string reason = engine->EmptyReason();
+  EXPECT_EQ(reason.rfind("intensity: no source: ", 0), 0u) << reason;
+  EXPECT_NE(reason.find(" cells heard in 1 frames, none more than K_min = 100 times in one session"), std::string::npos) << reason;
+}
+
 TEST(IntensityEngineTest, OneRayUpdatesTheCellAndItsFourNeighbours) {
   // δ = one cell (Table I): the cell and its 4-neighbours. A scan of four
   // azimuths (the fewest a session may declare), loud straight ahead, and
@@ -454,7 +492,7 @@ TEST(IntensityEngineTest, LayersOnThePriorMapsCells) {
   auto max = engine->Layer("max");
   ASSERT_TRUE(max.ok()) << max.message();
   ASSERT_EQ(max->values.size(), 100u * 160u);
-  EXPECT_EQ(max->unit, "dB re 1 m");
+  EXPECT_EQ(max->unit, "dB SPL re 1 m, 1-5 kHz");  // the band the scans integrated
   const auto source = engine->Sources().front();
   const float at_source = max->values[static_cast<size_t>(source.cell.y) * 100 + static_cast<size_t>(source.cell.x)];
   EXPECT_NEAR(at_source, source.level_db_re_1m, 1e-4);

@@ -173,6 +173,26 @@ TEST(MapSourceJsonTest, RoundTripsAndRefusesBadInput) {
   EXPECT_EQ(SourcesFromJson("[{\"x\": 1}]").message(), "sources[0].y: expected a number");
 }
 
+TEST(MapSourceJsonTest, OneAngleConventionNumbersRoundedForPeopleAndTheLevelsBand) {
+  MapSource s = At(1.23456789, -0.0004, 59.99999999999999);
+  s.direction = DegToRad(-94);  // REST said -94 where the viewer showed 266
+  s.confidence = 0.123456;
+  s.level_band = LevelBand{1039.0625, 4278.125, false};
+  s.sectors = {{DegToRad(300), DegToRad(360), 58.004, 0.5, 3}};
+  const std::string text = SourcesToJson({s});
+  for (const char* expected : {"\"x\":1.235,", "\"y\":-0,", "\"level_db\":60,", "\"direction_deg\":266,", "\"confidence\":0.1235,",
+                               "\"from_deg\":300,\"to_deg\":360,\"level_db\":58,",
+                               "\"level_unit\":\"dB SPL re 1 m, 1.04-4.28 kHz\"",
+                               "\"level_band\":{\"min_hz\":1039.1,\"max_hz\":4278.1,\"mixed\":false}"})
+    EXPECT_NE(text.find(expected), std::string::npos) << expected << " in " << text;
+  auto back = SourcesFromJson(text);
+  ASSERT_TRUE(back.ok()) << back.message();
+  EXPECT_EQ((*back)[0].level_band, (LevelBand{1039.1, 4278.1, false}));
+  EXPECT_EQ(LevelUnit(std::nullopt), "dB SPL re 1 m");
+  EXPECT_EQ(LevelUnit(LevelBand{300, 800, false}), "dB SPL re 1 m, 300-800 Hz");
+  EXPECT_EQ(LevelUnit(LevelBand{500, 5000, true}), "dB SPL re 1 m, 500 Hz-5 kHz, mixed bands");
+}
+
 sensor::ArrayGeometry Circle(int mics, double diameter, double height) {
   sensor::ArrayGeometry g;
   g.sample_rate_hz = 48000;
