@@ -136,10 +136,11 @@ void ViewerHub::Loop() {
   }
 }
 
-void ViewerHub::SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message) {
+void ViewerHub::SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message, bool refused) {
   v1::ViewerMessage m;
   m.mutable_status()->set_level(static_cast<v1::ServerStatus::Level>(level));
   m.mutable_status()->set_message(message);
+  m.mutable_status()->set_subscription_refused(refused);
   viewer->SendEvent(Serialized(m), ViewerSink::Event::kOther);
 }
 
@@ -208,7 +209,7 @@ bool ViewerHub::HandleRequest(const Request& request, bool feed_known_busy) {
   // and subscribed when it is. The feed busy: the same, and the caller hears
   // it (false) so as not to wait on the feed again for every other viewer.
   const auto refuse = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
-    SendStatus(sink, v1::ServerStatus::WARNING, message);
+    SendStatus(sink, v1::ServerStatus::WARNING, message, true);
     return true;
   };
   const auto not_yet = [&](const std::shared_ptr<ViewerSink>& sink, const std::string& message) {
@@ -255,7 +256,8 @@ bool ViewerHub::HandleRequest(const Request& request, bool feed_known_busy) {
     if (!feed_.Query(site_id, names[i], [offer, i, wanted](const mapping::MappingEngine* e) {
           if (!e) return;
           offer->layers[i] = e->LayerNames();
-          if (wanted) offer->note = e->Note();
+          // Why the map shows nothing: no input, or no source found in it.
+          if (wanted) offer->note = e->Note().empty() ? e->EmptyReason() : e->Note();
         }, options_.query_timeout)) {
       std::lock_guard<std::mutex> lock(mutex_);
       ++stats_.query_timeouts;

@@ -150,7 +150,7 @@ class ViewerHub {
   enum class LayerRead { kRead, kBusy, kMissing };
   LayerRead ReadLayer(const LayerKey& key, std::vector<float>& values, LayerState& state, std::string& why);
   std::string RobotsMessage(const Site& site, bool with_trajectories) const;
-  void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message);
+  void SendStatus(const std::shared_ptr<ViewerSink>& viewer, int level, const std::string& message, bool refused = false);
 
   std::unique_ptr<storage::Database> db_;
   ingest::MapFeed& feed_;

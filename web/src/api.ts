@@ -37,6 +37,7 @@ export interface RestSource {
   uncertainty_m?: number;
   placement?: string;
   engines?: string[];
+  level_unit?: string;
   first_session?: number | null;
   last_session?: number | null;
 }
@@ -99,6 +100,10 @@ export const api = {
     (minConfidence === undefined ? "" : `&min_confidence=${minConfidence}`),
   sources: (name: string, method: string, session?: number, minConfidence?: number) =>
     getJson<RestSource[]>(api.sourcesUrl(name, method, session, minConfidence)),
+  layerPngUrl: (name: string, engine: string, layer: string) =>
+    `${site(name)}/layers/${encodeURIComponent(engine)}.png${engine === "intensity" && layer ? `?sector=${encodeURIComponent(layer)}` : ""}`,
+  geojsonUrl: (name: string, method: string) => `${site(name)}/sources.geojson?method=${encodeURIComponent(method)}`,
+  rosExportUrl: (name: string) => `${site(name)}/export/ros`,
   changes: (name: string, method: string, from: number, to: number) =>
     getJson<{ changes: Change[] }>(`${site(name)}/changes?method=${encodeURIComponent(method)}&from_session=${from}&to_session=${to}`),
 };

@@ -7,8 +7,10 @@ export function formatAngle(rad: number | undefined): string {
   return rad === undefined || !Number.isFinite(rad) ? "–" : `${deg(rad).toFixed(0)}°`;
 }
 
+// A level radiated re 1 m: dB SPL (its band is said once, beside the list
+// or in the details: the level_unit REST gives).
 export function formatLevel(db: number | undefined): string {
-  return db === undefined || !Number.isFinite(db) ? "–" : `${db.toFixed(1)} dB`;
+  return db === undefined || !Number.isFinite(db) ? "–" : `${db.toFixed(1)} dB SPL`;
 }
 
 export function formatValue(v: number, unit: string): string {
@@ -29,8 +31,25 @@ export function markerSize(levelDb: number | undefined, probability: number | un
   return 24;
 }
 
-export function formatTime(iso: string | null | undefined): string {
+// Times with their zone, never the browser's locale alone: the browser's
+// zone or UTC (the header's choice), as 2026-12-15 06:11:20 UTC.
+export type TimeZoneChoice = "local" | "utc";
+export function formatTime(iso: string | null | undefined, zone: TimeZoneChoice = "local"): string {
   if (!iso) return "–";
   const d = new Date(iso);
-  return Number.isNaN(d.getTime()) ? iso : d.toLocaleString();
+  if (Number.isNaN(d.getTime())) return iso;
+  const parts = new Intl.DateTimeFormat("en-GB", {
+    timeZone: zone === "utc" ? "UTC" : undefined,
+    year: "numeric",
+    month: "2-digit",
+    day: "2-digit",
+    hour: "2-digit",
+    minute: "2-digit",
+    second: "2-digit",
+    hourCycle: "h23",
+    timeZoneName: "short",
+  }).formatToParts(d);
+  const part = (type: string) => parts.find((p) => p.type === type)?.value ?? "";
+  const name = zone === "utc" ? "UTC" : part("timeZoneName");
+  return `${part("year")}-${part("month")}-${part("day")} ${part("hour")}:${part("minute")}:${part("second")} ${name}`;
 }

@@ -18,7 +18,7 @@ import { LayerModel } from "./layerModel.js";
 import { forgetPendingLatencies, paint, schedulePaint, showGrid } from "./mapView.js";
 import { clearRobots, drawRobots } from "./robotsView.js";
 import { kRoseRangeDb } from "./rose.js";
-import { refreshSessions } from "./sessionsView.js";
+import { drawSessions, refreshSessions } from "./sessionsView.js";
 import { setUpSignIn } from "./signIn.js";
 import { drawSources, forgetFused, refreshFused, unselect } from "./sourcesView.js";
 import { readHash, view, writeHash } from "./state.js";
@@ -29,6 +29,14 @@ mark("script");
 const siteSelect = $<HTMLSelectElement>("site");
 const layerSelect = $<HTMLSelectElement>("layer");
 const connection = $<HTMLSpanElement>("connection");
+
+// A notice that stays until the user chooses another site or map: what was
+// wrong with a bookmark, and what is shown instead.
+function showNotice(text: string): void {
+  const notice = $<HTMLSpanElement>("notice");
+  notice.textContent = text;
+  notice.hidden = !text;
+}
 
 function setConnection(state: ChannelState, detail: string): void {
   connection.className = `connection ${state}`;
@@ -43,9 +51,11 @@ const channel = new LiveChannel(wsUrl, onMessage, setConnection);
 const signIn = setUpSignIn(() => channel.stop(), () => start());
 
 let subscribed = false;
+let fellBack = false; // the default map asked for once after a refusal
 function subscribe(): void {
   if (!view.site) return;
   subscribed = true;
+  fellBack = false;
   writeHash();
   channel.subscribe({ site: view.site, engine: view.engine, layer: view.layer });
 }
@@ -66,6 +76,8 @@ function onMessage(m: ViewerMessage): void {
       case "sources":
         if (m.kind.value.engine !== view.engine) return;
         view.liveSources = m.kind.value.sources;
+        // Why there was no source is stale once there are some.
+        if (view.liveSources.length) $("note").textContent = view.description;
         refreshFused();
         if (view.mode.kind === "live") drawSources();
         return;
@@ -73,8 +85,20 @@ function onMessage(m: ViewerMessage): void {
         return drawRobots(m.kind.value.robots, false);
       case "session":
         return void refreshSessions();
-      case "status":
-        return showStatus(m.kind.value.message);
+      case "status": {
+        const status = m.kind.value;
+        // A map the site does not have (a bookmark's #map=...): say so and
+        // show the site's default map, once, rather than a dead page.
+        if (status.subscriptionRefused && (view.engine !== "" || view.layer !== "") && !fellBack) {
+          fellBack = true;
+          showNotice(`map "${view.engine}/${view.layer}": ${status.message}; showing the site's default map`);
+          view.engine = "";
+          view.layer = "";
+          channel.subscribe({ site: view.site, engine: "", layer: "" });
+          return;
+        }
+        return showStatus(status.message);
+      }
     }
   } catch (e) {
     stats.errors.push(String(e));
@@ -96,6 +120,7 @@ function onSnapshot(s: Snapshot): void {
   view.model = new LayerModel(l.width, l.height, new Float32Array(l.width * l.height).fill(NaN));
   if (s.layerCells) view.model.applyDelta(s.layerCells.indices, s.layerCells.values);
   mark("model");
+  view.description = l.description;
   $("note").textContent = s.note || l.description;
   // The engines and layers there are to choose from.
   layerSelect.replaceChildren(
@@ -121,6 +146,7 @@ function onSnapshot(s: Snapshot): void {
 // ---- the choosers, the start --------------------------------------------
 
 siteSelect.addEventListener("change", () => {
+  showNotice("");
   view.site = siteSelect.value;
   forgetFused();
   view.layer = "";
@@ -129,6 +155,7 @@ siteSelect.addEventListener("change", () => {
   subscribe();
 });
 layerSelect.addEventListener("change", () => {
+  showNotice("");
   [view.engine, view.layer] = layerSelect.value.split("/", 2);
   if (view.mode.kind !== "live") view.mode = { kind: "live" };
   subscribe();
@@ -144,7 +171,11 @@ async function loadSites(): Promise<void> {
   showStatus("");
   siteSelect.replaceChildren(...sites.map((s) => new Option(s.name, s.name)));
   const wanted = view.site;
-  if (!sites.some((s) => s.name === view.site)) view.site = sites[0].name;
+  if (!sites.some((s) => s.name === view.site)) {
+    // A bookmarked site that is not there: said, with what there is.
+    if (wanted) showNotice(`site "${wanted}" does not exist (the sites: ${sites.map((s) => s.name).join(", ")}); showing "${sites[0].name}"`);
+    view.site = sites[0].name;
+  }
   siteSelect.value = view.site;
   if (view.site !== wanted || !subscribed) subscribe();
 }
@@ -176,6 +207,14 @@ async function start(): Promise<void> {
     showStatus(String(e));
   }
 }
+
+const timeZone = $<HTMLSelectElement>("time-zone");
+timeZone.value = view.timeZone;
+timeZone.addEventListener("change", () => {
+  view.timeZone = timeZone.value === "utc" ? "utc" : "local";
+  localStorage.setItem("sonomap.timeZone", view.timeZone);
+  drawSessions();
+});
 
 window.addEventListener("error", (e) => stats.errors.push(String(e.message)));
 void start();

@@ -22,6 +22,46 @@ export const sourceLayer = L.layerGroup().addTo(map);
 export const robotLayer = L.layerGroup().addTo(map);
 L.control.scale({ imperial: false, metric: true }).addTo(map);
 
+// Under the cursor: x, y in site metres and the shown layer's value there
+// (a sparse layer's nearest value within its disc, as painted).
+const Readout = L.Control.extend({
+  onAdd() {
+    const div = L.DomUtil.create("div", "readout");
+    div.id = "readout";
+    div.textContent = "x –, y – m";
+    return div;
+  },
+});
+new Readout({ position: "bottomright" }).addTo(map);
+let origin = { x: 0, y: 0 };
+map.on("mousemove", (e: L.LeafletMouseEvent) => {
+  const x = e.latlng.lng;
+  const y = e.latlng.lat;
+  const value = valueAt(x, y);
+  const unit = view.unit === "probability" ? "" : ` ${view.unit.split(",")[0]}`;
+  $("readout").textContent = `x ${x.toFixed(2)} m, y ${y.toFixed(2)} m` + (value === null ? "" : ` · ${formatValue(value, view.unit)}${unit}`);
+});
+map.on("mouseout", () => ($("readout").textContent = "x –, y – m"));
+export function valueAt(x: number, y: number): number | null {
+  const model = view.model;
+  if (!model || !view.resolution) return null;
+  const cx = Math.floor((x - origin.x) / view.resolution);
+  const cy = Math.floor((y - origin.y) / view.resolution);
+  const reach = Math.ceil(stampCells());
+  let best: number | null = null;
+  let bestD = Infinity;
+  for (let dy = -reach; dy <= reach; ++dy)
+    for (let dx = -reach; dx <= reach; ++dx) {
+      const gx = cx + dx;
+      const gy = cy + dy;
+      if (gx < 0 || gy < 0 || gx >= model.width || gy >= model.height) continue;
+      const v = model.values[gy * model.width + gx];
+      const d = dx * dx + dy * dy;
+      if (Number.isFinite(v) && d < bestD) (best = v), (bestD = d);
+    }
+  return best;
+}
+
 let fittedSite = "";
 
 // The site's grid: canvases of its size on its bounds, the prior map
@@ -29,6 +69,7 @@ let fittedSite = "";
 export function showGrid(site: string, prior: OccupancyGridMap): void {
   const g = { ox: prior.origin?.x ?? 0, oy: prior.origin?.y ?? 0, resolution: prior.resolution, width: prior.width, height: prior.height };
   view.resolution = g.resolution;
+  origin = { x: g.ox, y: g.oy };
   priorCanvas.width = layerCanvas.width = g.width;
   priorCanvas.height = layerCanvas.height = g.height;
   priorCanvas.getContext("2d")!.putImageData(new ImageData(paintOccupancy(g.width, g.height, prior.cells), g.width, g.height), 0, 0);
@@ -61,6 +102,7 @@ function stampCells(): number {
   return cellPx >= kStampPx ? 0 : kStampPx / 2 / cellPx;
 }
 map.on("zoomend", () => paint());
+stats.mapView = () => ({ x: map.getCenter().lng, y: map.getCenter().lat, zoom: map.getZoom() });
 
 export function paint(): void {
   const model = view.model;

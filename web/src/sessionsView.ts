@@ -23,12 +23,12 @@ export function refreshSessions(): Promise<void> {
   });
 }
 
-function drawSessions(): void {
+export function drawSessions(): void {
   const body = $("sessions").querySelector("tbody")!;
   body.replaceChildren(
     ...view.sessions.map((s) => {
       const row = document.createElement("tr");
-      const cells = [String(s.id), s.robot, formatTime(s.started_at), s.ended_at ? formatTime(s.ended_at) : s.status];
+      const cells = [String(s.id), s.robot, formatTime(s.started_at, view.timeZone), s.ended_at ? formatTime(s.ended_at, view.timeZone) : s.status];
       row.replaceChildren(...cells.map((t) => Object.assign(document.createElement("td"), { textContent: t })));
       const td = document.createElement("td");
       const button = Object.assign(document.createElement("button"), { textContent: "sources", disabled: !s.ended_at });

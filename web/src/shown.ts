@@ -21,6 +21,7 @@ export interface Shown {
   uncertaintyM?: number;
   placement?: string;
   engines?: string[];
+  levelUnit?: string; // REST's level_unit: "dB SPL re 1 m, 1-5 kHz"
 }
 
 // A CSS colour ("#rrggbb" or "rgb(r, g, b)") as its three bytes; black otherwise.
@@ -64,7 +65,63 @@ export function fromRest(s: RestSource, label = ""): Shown {
     uncertaintyM: s.uncertainty_m,
     placement: s.placement,
     engines: s.engines,
+    levelUnit: s.level_unit,
   };
+}
+
+// Whether a source (rank from 1) matches the list's filter: every word of
+// `query` is found in what its row says (its number, change kind,
+// placement, engines, position, level).
+export function matchesFilter(s: Shown, rank: number, query: string): boolean {
+  const words = query.toLowerCase().split(/\s+/).filter(Boolean);
+  if (!words.length) return true;
+  const text = [
+    `#${rank}`,
+    String(rank),
+    s.label,
+    s.placement?.replace("_", " ") ?? "",
+    s.placement ?? "",
+    ...(s.engines ?? []),
+    s.x.toFixed(2),
+    s.y.toFixed(2),
+    s.levelDb !== undefined ? `${s.levelDb.toFixed(1)} dB` : "",
+    s.onWall ? "on wall" : "",
+  ]
+    .join(" ")
+    .toLowerCase();
+  return words.every((w) => text.includes(w));
+}
+
+// The shown sources as CSV (one row each, in the list's order), for the
+// export button: metres, dB SPL re 1 m in level_unit's band, degrees
+// counterclockwise from +x.
+export function sourcesCsv(list: Shown[]): string {
+  const cell = (v: string | number | undefined) => {
+    if (v === undefined || (typeof v === "number" && !Number.isFinite(v))) return "";
+    const text = String(v);
+    return /[",\n]/.test(text) ? `"${text.replace(/"/g, '""')}"` : text;
+  };
+  const round = (v: number | undefined, digits: number) => (v === undefined || !Number.isFinite(v) ? undefined : Number(v.toFixed(digits)));
+  const header = "rank,x_m,y_m,level_db,level_unit,direction_deg,confidence,probability,uncertainty_m,placement,engines,change";
+  const rows = list.map((s, i) =>
+    [
+      i + 1,
+      round(s.x, 3),
+      round(s.y, 3),
+      round(s.levelDb, 2),
+      s.levelDb !== undefined ? s.levelUnit ?? "dB SPL re 1 m" : undefined,
+      s.directionRad === undefined ? undefined : round((((s.directionRad * 180) / Math.PI) % 360 + 360) % 360, 1),
+      round(s.confidence, 4),
+      round(s.probability, 4),
+      round(s.uncertaintyM, 3),
+      s.placement,
+      s.engines?.join(" "),
+      s.label || undefined,
+    ]
+      .map(cell)
+      .join(","),
+  );
+  return [header, ...rows].join("\n") + "\n";
 }
 
 // A rose sector's colour on the layer's scale (clamped to it); red on a

@@ -6,9 +6,10 @@ import * as L from "leaflet";
 import { api } from "./api.js";
 import { $, showStatus } from "./dom.js";
 import { deg, formatAngle, formatLevel, markerSize } from "./format.js";
-import { sectorColour, sourceLayer } from "./mapView.js";
+import { drawKey } from "./keyView.js";
+import { map, sectorColour, sourceLayer } from "./mapView.js";
 import { roseSvg } from "./rose.js";
-import { fromLive, fromRest, kindColour, type Shown } from "./shown.js";
+import { fromLive, fromRest, kindColour, matchesFilter, sourcesCsv, type Shown } from "./shown.js";
 import { minConfidence, sourceMethod, view } from "./state.js";
 
 function shownSources(): Shown[] {
@@ -59,17 +60,40 @@ function isSelected(s: Shown): boolean {
   return view.selected !== null && Math.hypot(view.selected.x - s.x, view.selected.y - s.y) < 0.3;
 }
 
-export function drawSources(): void {
-  const list = shownSources();
+// The CSV export's link, for the list as shown (its object URL is replaced
+// with each list).
+let csvUrl = "";
+function updateExports(list: Shown[]): void {
+  const method = sourceMethod();
+  $<HTMLAnchorElement>("export-png").href = api.layerPngUrl(view.site, view.engine, view.layer);
+  $<HTMLAnchorElement>("export-png").download = `${view.site}-${view.engine}${view.layer ? `-${view.layer}` : ""}.png`;
+  $<HTMLAnchorElement>("export-geojson").href = api.geojsonUrl(view.site, method);
+  $<HTMLAnchorElement>("export-geojson").download = `${view.site}-${method}.geojson`;
+  $<HTMLAnchorElement>("export-ros").href = api.rosExportUrl(view.site);
+  $<HTMLAnchorElement>("export-ros").download = `${view.site}-ros-map.zip`;
+  if (csvUrl) URL.revokeObjectURL(csvUrl);
+  csvUrl = URL.createObjectURL(new Blob([sourcesCsv(list)], { type: "text/csv" }));
+  const csv = $<HTMLAnchorElement>("export-csv");
+  csv.href = csvUrl;
   const mode = view.mode;
+  csv.download = `${view.site}-${method}${mode.kind === "session" ? `-session-${mode.id}` : mode.kind === "changes" ? `-changes-${mode.from}-${mode.to}` : ""}.csv`;
+}
+
+export function drawSources(): void {
+  const all = shownSources();
+  const mode = view.mode;
+  // The filter hides rows and markers, but a source keeps its number.
+  const list = all.filter((s, i) => matchesFilter(s, i + 1, view.filter));
+  const rank = new Map(all.map((s, i) => [s, i + 1] as const));
   const levels = list.map((s) => s.levelDb).filter((l): l is number => l !== undefined && Number.isFinite(l));
   const loudest = levels.length ? Math.max(...levels) : undefined;
   sourceLayer.clearLayers();
   const body = $("sources").querySelector("tbody")!;
   body.replaceChildren();
-  list.forEach((s, i) => {
+  list.forEach((s) => {
+    const i = rank.get(s)! - 1;
     const marker = L.marker([s.y, s.x], { icon: sourceIcon(s, isSelected(s), loudest), title: `source ${i + 1}`, keyboard: true });
-    marker.on("click", () => select(s, i));
+    marker.on("click", () => select(s, i, false));
     marker.addTo(sourceLayer);
     const row = document.createElement("tr");
     row.dataset.x = s.x.toFixed(3);
@@ -79,24 +103,34 @@ export function drawSources(): void {
       s.levelDb !== undefined ? formatLevel(s.levelDb) : s.confidence !== undefined ? `c ${s.confidence.toFixed(2)}` : s.probability !== undefined ? `p ${s.probability.toFixed(2)}` : "–";
     const cells = [s.label ? `${i + 1} ${s.label}` : `${i + 1}`, `${s.x.toFixed(2)}, ${s.y.toFixed(2)}`, level, formatAngle(s.directionRad)];
     row.replaceChildren(...cells.map((t) => Object.assign(document.createElement("td"), { textContent: t })));
-    row.addEventListener("click", () => select(s, i));
+    row.addEventListener("click", () => select(s, i, true));
     body.append(row);
   });
+  // The band every level shown was measured in, said once.
+  const units = [...new Set(list.filter((s) => s.levelDb !== undefined).map((s) => s.levelUnit ?? (view.engine === "intensity" ? view.unit : "dB SPL re 1 m")))];
+  $("level-unit").textContent = units.length ? `levels: ${units.join("; ")}` : "";
+  updateExports(all);
+  drawKey(list);
   const title = mode.kind === "live" ? `Sources (${sourceMethod()}, live)` : mode.kind === "session" ? `Sources at the end of session ${mode.id}` : `Changes, session ${mode.from} → ${mode.to}`;
   $("sources-title").textContent = title;
-  $("sources-mode").textContent = list.length ? "" : mode.kind === "live" ? "none yet" : "none";
+  $("sources-mode").textContent = list.length
+    ? all.length > list.length ? `${list.length} of ${all.length} shown (filter)` : ""
+    : all.length ? `none of the ${all.length} matches the filter` : mode.kind === "live" ? "none yet" : "none";
   $<HTMLButtonElement>("live").hidden = mode.kind === "live";
   if (view.selected) {
-    const still = list.findIndex(isSelected);
-    if (still >= 0) showDetails(list[still], still);
+    const still = list.find(isSelected);
+    if (still) showDetails(still, rank.get(still)! - 1);
     else $("details").hidden = true;
   }
 }
 
-function select(s: Shown, i: number): void {
+// A source chosen in the list is centred and zoomed to (at least 64 px a
+// metre, a 5 cm cell 3 px); one clicked on the map stays where it is.
+function select(s: Shown, i: number, centre: boolean): void {
   view.selected = { x: s.x, y: s.y };
   drawSources();
   showDetails(s, i);
+  if (centre) map.setView([s.y, s.x], Math.min(map.getMaxZoom(), Math.max(map.getZoom(), 6)));
 }
 export function unselect(): void {
   view.selected = null;
@@ -110,8 +144,8 @@ function showDetails(s: Shown, i: number): void {
   $("details-rose").innerHTML = s.sectors.length ? roseSvg(s.sectors, 160, { directionRad: s.directionRad, colour: sectorColour, rangeDb: view.roseRangeDb }) : "";
   const facts: [string, string][] = [
     ["position", `x ${s.x.toFixed(2)} m, y ${s.y.toFixed(2)} m`],
-    ["level re 1 m", formatLevel(s.levelDb)],
-    ["faces", formatAngle(s.directionRad)],
+    ["level", s.levelDb === undefined || !Number.isFinite(s.levelDb) ? "–" : `${s.levelDb.toFixed(1)} ${s.levelUnit ?? view.unit}`],
+    ["faces", s.directionRad === undefined ? "–" : `${formatAngle(s.directionRad)} (its main radiation direction)`],
   ];
   if (s.confidence !== undefined) facts.push(["confidence", s.confidence.toFixed(2)]);
   if (s.uncertaintyM !== undefined) facts.push(["uncertainty", `${s.uncertaintyM.toFixed(2)} m`]);
@@ -126,7 +160,7 @@ function showDetails(s: Shown, i: number): void {
   tbody.replaceChildren(
     ...s.sectors.map((q) => {
       const row = document.createElement("tr");
-      const cells = [`${deg(q.fromRad).toFixed(0)}–${deg(q.toRad).toFixed(0)}°`, q.count ? formatLevel(q.levelDb) : "not observed", String(q.count)];
+      const cells = [`${deg(q.fromRad).toFixed(0)}–${(deg(q.fromRad) + ((q.toRad - q.fromRad) * 180) / Math.PI).toFixed(0)}°`, q.count ? formatLevel(q.levelDb) : "not observed", String(q.count)];
       row.replaceChildren(...cells.map((t) => Object.assign(document.createElement("td"), { textContent: t })));
       return row;
     }),
@@ -161,6 +195,10 @@ function sourcesChosen(): void {
 $<HTMLSelectElement>("source-method").addEventListener("change", (e) => {
   view.sourceChoice = (e.target as HTMLSelectElement).value === "engine" ? "engine" : "fused";
   sourcesChosen();
+});
+$<HTMLInputElement>("source-filter").addEventListener("input", (e) => {
+  view.filter = (e.target as HTMLInputElement).value;
+  drawSources();
 });
 $<HTMLInputElement>("source-doubtful").addEventListener("change", (e) => {
   view.showDoubtful = (e.target as HTMLInputElement).checked;

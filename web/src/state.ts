@@ -2,6 +2,7 @@
 // module reads and sets the same fields), and the URL hash that bookmarks
 // it: #site=hall&map=intensity/max.
 import type { Change, RestSource, Session } from "./api.js";
+import type { TimeZoneChoice } from "./format.js";
 import type { LayerModel } from "./layerModel.js";
 import { kRoseRangeDb } from "./rose.js";
 import type { ViewerSource } from "./gen/sonomap/v1/viewer_pb.js";
@@ -31,6 +32,9 @@ export const view = {
   selected: null as { x: number; y: number } | null,
   sessions: [] as Session[],
   authOn: false,
+  timeZone: (localStorage.getItem("sonomap.timeZone") === "utc" ? "utc" : "local") as TimeZoneChoice,
+  filter: "", // the source list's filter
+  description: "", // the shown layer's
 };
 
 export function sourceMethod(): string {
@@ -43,8 +47,10 @@ export function minConfidence(): number | undefined {
 export function readHash(): void {
   const h = new URLSearchParams(location.hash.slice(1));
   view.site = h.get("site") ?? view.site;
+  // A map that is not ENGINE/LAYER is asked for as the engine; the server
+  // refuses what the site does not have, and the viewer says so.
   const m = h.get("map");
-  if (m && m.includes("/")) [view.engine, view.layer] = m.split("/", 2);
+  if (m) [view.engine, view.layer = ""] = m.split("/", 2);
 }
 export function writeHash(): void {
   const h = new URLSearchParams({ site: view.site, map: `${view.engine}/${view.layer}` });

@@ -8,8 +8,19 @@ export interface ViewerStats {
   loadMs: number | null; // navigation start to the first snapshot's pixels
   marks: Record<string, number>; // when each step of the first load was done, ms since navigation start
   errors: string[];
+  mapView: () => { x: number; y: number; zoom: number }; // the map's centre (site metres) and zoom
 }
-export const stats: ViewerStats = { snapshots: 0, deltas: 0, cellsApplied: 0, paints: 0, latenciesMs: [], loadMs: null, marks: {}, errors: [] };
+export const stats: ViewerStats = {
+  snapshots: 0,
+  deltas: 0,
+  cellsApplied: 0,
+  paints: 0,
+  latenciesMs: [],
+  loadMs: null,
+  marks: {},
+  errors: [],
+  mapView: () => ({ x: NaN, y: NaN, zoom: NaN }),
+};
 // The first time each step of the first load is reached.
 export const mark = (name: string) => (stats.marks[name] ??= performance.now());
 (window as unknown as { __sonomap: ViewerStats }).__sonomap = stats;

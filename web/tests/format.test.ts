@@ -1,13 +1,20 @@
 import { describe, expect, it } from "vitest";
 import { Backoff } from "../src/reconnect.js";
-import { formatAngle, formatLevel, markerSize } from "../src/format.js";
+import { formatAngle, formatLevel, formatTime, markerSize } from "../src/format.js";
 
 describe("format", () => {
   it("writes angles in degrees in [0, 360) and levels with their unit", () => {
     expect(formatAngle(-Math.PI / 2)).toBe("270°");
     expect(formatAngle(undefined)).toBe("–");
-    expect(formatLevel(71.26)).toBe("71.3 dB");
+    expect(formatLevel(71.26)).toBe("71.3 dB SPL");
     expect(formatLevel(NaN)).toBe("–");
+  });
+
+  it("writes times with their zone: UTC, or the browser's with its name", () => {
+    expect(formatTime("2026-12-15T06:11:20Z", "utc")).toBe("2026-12-15 06:11:20 UTC");
+    expect(formatTime("2026-12-15T06:11:20.5Z", "local")).toMatch(/^2026-12-1[45] \d\d:\d\d:20 \S+$/);
+    expect(formatTime(null, "utc")).toBe("–");
+    expect(formatTime("yesterday", "utc")).toBe("yesterday");
   });
 
   it("sizes markers by level among those shown, else by probability, within bounds", () => {

@@ -2,7 +2,7 @@ import { create } from "@bufbuild/protobuf";
 import { describe, expect, it } from "vitest";
 import type { RestSource } from "../src/api.js";
 import { ViewerSourceSchema } from "../src/gen/sonomap/v1/viewer_pb.js";
-import { colour, fromLive, fromRest, rgbOf, sectorColourOn } from "../src/shown.js";
+import { colour, fromLive, fromRest, matchesFilter, rgbOf, sectorColourOn, sourcesCsv } from "../src/shown.js";
 
 const rest = (extra: Partial<RestSource> = {}): RestSource => ({ id: "s1", method: "intensity", x: 2, y: 3, confidence: 0.7, ...extra });
 
@@ -44,5 +44,25 @@ describe("colours", () => {
     expect(sectorColourOn(scale, 95)).toBe(rgb(1));
     expect(sectorColourOn({ min: 0, max: 1, unit: "probability", fixed: true }, 0.5)).toBe("#e53935");
     expect(sectorColourOn(null, 60)).toBe("#e53935");
+  });
+});
+
+describe("the source list's filter and export", () => {
+  const fused = fromRest(rest({ method: "fused", engines: ["intensity", "triangulation"], placement: "on_wall", level_db: 61.234, level_unit: "dB SPL re 1 m, 1-5 kHz", direction_deg: 266 }));
+  const ray = fromRest(rest({ method: "raytrace", x: 7.5, y: 1.25, probability: 0.91 }), "appeared");
+  it("matches every word of the filter against what the row says", () => {
+    expect(matchesFilter(fused, 1, "")).toBe(true);
+    expect(matchesFilter(fused, 1, "on wall")).toBe(true);
+    expect(matchesFilter(fused, 1, "triangulation #1")).toBe(true);
+    expect(matchesFilter(fused, 1, "raytrace")).toBe(false);
+    expect(matchesFilter(ray, 2, "appeared")).toBe(true);
+    expect(matchesFilter(ray, 2, "7.50")).toBe(true);
+    expect(matchesFilter(ray, 2, "#1")).toBe(false);
+  });
+  it("writes the shown sources as CSV with their units, quoted where needed", () => {
+    const lines = sourcesCsv([fused, ray]).trimEnd().split("\n");
+    expect(lines[0]).toBe("rank,x_m,y_m,level_db,level_unit,direction_deg,confidence,probability,uncertainty_m,placement,engines,change");
+    expect(lines[1]).toBe('1,2,3,61.23,"dB SPL re 1 m, 1-5 kHz",266,0.7,,,on_wall,intensity triangulation,');
+    expect(lines[2]).toBe("2,7.5,1.25,,,,,0.91,,,,appeared");
   });
 });
