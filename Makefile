@@ -67,15 +67,19 @@ bench: build
 	$(BUILD)/bin/sonomap-bench-ingest
 	/usr/bin/python3 tests/bench/live_bench.py --build $(BUILD)
 	node tests/browser/viewer_test.mjs --build $(BUILD)
+	node tests/browser/readable_test.mjs --build $(BUILD)
 
 # The accuracy and performance report (report/accuracy.md, .json, renders):
 # every shipped world, every method, three seeds; every engine on 40 worlds
-# drawn at random (report/generated.md); then the benchmarks. Minutes;
+# drawn at random (report/generated.md); then the benchmarks, and the
+# viewer's figures and a screenshot of each view (report/viewer/). Minutes;
 # not part of `make test`, which runs a fast subset against the issues' bars.
 report: build
 	/usr/bin/python3 tests/accuracy/run_accuracy.py --build $(BUILD) --scenarios all --seeds 3 --out report
 	/usr/bin/python3 tests/accuracy/generated.py --build $(BUILD) --worlds 40 --pairs 40 --out report
 	/usr/bin/python3 tests/accuracy/performance.py --build $(BUILD) --out report
+	node tests/browser/viewer_test.mjs --build $(BUILD) --out report/viewer
+	node tests/browser/readable_test.mjs --build $(BUILD) --out report/viewer
 
 clean:
 	rm -rf $(BUILD) $(ASAN_BUILD) $(FUZZ_BUILD)

@@ -36,6 +36,7 @@ const std::vector<RestApi::Endpoint>& RestApi::Endpoints() {
       {{"POST", "/api/v1/sites/{site}/rebuild", /*admin_only=*/true}, &RestApi::Rebuild},
       {{"GET", "/api/v1/jobs/{id}"}, &RestApi::GetJob},
       {{"GET", "/api/v1/sessions/{id}"}, &RestApi::GetSession},
+      {{"GET", "/api/v1/sessions/{id}/timeline"}, &RestApi::Timeline},
       {{"GET", "/metrics"}, &RestApi::Prometheus},
   };
   return endpoints;

@@ -120,6 +120,7 @@ class RestApi {
   RestResponse Rebuild(const RestRequest&, const Captures&, const Query&);
   RestResponse GetJob(const RestRequest&, const Captures&, const Query&);
   RestResponse GetSession(const RestRequest&, const Captures&, const Query&);
+  RestResponse Timeline(const RestRequest&, const Captures&, const Query&);
   RestResponse Prometheus(const RestRequest&, const Captures&, const Query&);
 
   // The site named in the path, or the response to give instead.

@@ -222,7 +222,8 @@ def main():
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated: " + ", ".join(METHODS))
     parser.add_argument("--seeds", type=int, default=3, help="seeds per scenario: the scenario's seed, +1, ... (default 3)")
     parser.add_argument("--jobs", type=int, default=2, help="runs at once (default 2)")
-    parser.add_argument("--out", default=os.path.join(harness.REPO, "report"), help="report folder (default: report)")
+    parser.add_argument("--out", default="accuracy-report",
+                        help="report folder (default: ./accuracy-report; make report writes the committed report/)")
     parser.add_argument("--check", action="store_true", help="exit 1 when a run misses a bar")
     args = parser.parse_args()
     if args.seeds < 1 or args.seeds > 100:
@@ -242,21 +243,32 @@ def main():
         with open(path) as f:
             seed0 = json.load(f).get("seed", 1)
         runs += [(name, seed0 + k) for k in range(args.seeds)]
+    harness.binary(args.build, "sonomap-agent")  # built, or one clear line before anything is written
     os.makedirs(os.path.join(args.out, "renders"), exist_ok=True)
     results = []
+    print(f"{len(runs)} runs of {', '.join(methods)}, {args.jobs} at a time; each simulates its world and streams it "
+          f"to a fresh server (about a minute); writing {args.out}", flush=True)
+    started = time.monotonic()
     with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
         futures = {pool.submit(run_one, args.build, *run, methods): run for run in runs}
-        for n, future in enumerate(concurrent.futures.as_completed(futures), 1):
-            for result, png in future.result():
-                results.append(result)
-                name = f"{result['scenario']}-{result['method']}-seed{result['seed']}.png"
-                if png:
-                    with open(os.path.join(args.out, "renders", name), "wb") as f:
-                        f.write(png)
-                error = result["mean_error_m"]
-                print(f"[{n}/{len(runs)}] {result['scenario']} seed {result['seed']} {result['method']}: "
-                      f"{result['detected']}/{result['true_sources']} detected, {result['false_positives']} false, "
-                      f"mean error {error if error is None else round(error, 3)} m ({result['wall_s']:.0f} s)", flush=True)
+        pending, n = set(futures), 0
+        while pending:
+            # Progress every 20 s while runs are going, not silence for minutes.
+            done, pending = concurrent.futures.wait(pending, timeout=20, return_when=concurrent.futures.FIRST_COMPLETED)
+            if not done:
+                print(f"  ... {n}/{len(runs)} done, {time.monotonic() - started:.0f} s", flush=True)
+            for future in done:
+                n += 1
+                for result, png in future.result():
+                    results.append(result)
+                    name = f"{result['scenario']}-{result['method']}-seed{result['seed']}.png"
+                    if png:
+                        with open(os.path.join(args.out, "renders", name), "wb") as f:
+                            f.write(png)
+                    error = result["mean_error_m"]
+                    print(f"[{n}/{len(runs)}] {result['scenario']} seed {result['seed']} {result['method']}: "
+                          f"{result['detected']}/{result['true_sources']} detected, {result['false_positives']} false, "
+                          f"mean error {error if error is None else round(error, 3)} m ({result['wall_s']:.0f} s)", flush=True)
     order = {(name, seed, m): k for k, (name, seed, m) in
              enumerate((name, seed, m) for name, seed in runs for m in methods)}
     results.sort(key=lambda r: order[(r["scenario"], r["seed"], r["method"])])

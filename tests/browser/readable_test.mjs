@@ -4,7 +4,9 @@
 // band, every mark has a key, the list filters and centres the map on a
 // source, the cursor reads out x, y and the value under it, the exports
 // download, times carry their zone (or UTC), and a bad bookmark says what
-// is wrong and shows what exists. Saves a screenshot of each view.
+// is wrong and shows what exists, a 10-minute session's timeline scrubs
+// frame by frame, and a source's level is plotted by session. Saves a
+// screenshot of each view and prints the scrub's time per step.
 //
 //   node tests/browser/readable_test.mjs [--build build] [--out DIR]
 import { writeFileSync } from "node:fs";
@@ -15,18 +17,21 @@ const opts = args();
 const dir = tempDir("readable");
 const site = "hall";
 const server = await startServer(opts.build, { db: join(dir, "readable.db") });
-const agent = startAgent(opts.build, {
-  scenario: scenarioFor(dir, "tests/browser/hall20.json", "r1", [3, 1.5, 0], [[16, 1.5], [16, 3], [3, 3], [3, 1.5]]),
-  server,
-  site,
-  robot: "r1",
-  dir,
-  realtime: false, // as fast as it can: the test is about the page, not the timing
-});
+// As fast as they can (the test is about the page, not the timing): r1 one
+// loop, r2 twenty (31 s each: a 10-minute session for the timeline).
+const agents = [
+  startAgent(opts.build, { scenario: scenarioFor(dir, "tests/browser/hall20.json", "r1", [3, 1.5, 0], [[16, 1.5], [16, 3], [3, 3], [3, 1.5]]),
+                           server, site, robot: "r1", dir, realtime: false }),
+  startAgent(opts.build, { scenario: scenarioFor(dir, "tests/browser/hall20.json", "r2", [17.3, 4, 90], [[17.3, 15], [16, 15], [16, 4], [17.3, 4]], 20),
+                           server, site, robot: "r2", dir, realtime: false }),
+];
 const browser = await launch();
+const figures = {};
 try {
-  const exit = await agent.done;
-  check(exit.code === 0, `the agent streamed its loop and exited 0${exit.code === 0 ? "" : `: ${agent.text.slice(-500)}`}`);
+  for (const agent of agents) {
+    const exit = await agent.done;
+    check(exit.code === 0, `${agent.name} streamed its loops and exited 0${exit.code === 0 ? "" : `: ${agent.text.slice(-500)}`}`);
+  }
   await waitFor("the session's end", async () => (await getJson(server, `/api/v1/sites/${site}/sessions`)).every((s) => s.ended_at), patientMs);
   const rest = await waitFor("the intensity sources", async () => {
     const list = await getJson(server, `/api/v1/sites/${site}/sources?method=intensity`);
@@ -114,6 +119,42 @@ try {
   const hour = (t) => Number(t.slice(11, 13));
   check(/^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d (CET|CEST|GMT\+[12])$/.test(local) && (hour(local) - hour(utc) + 24) % 24 >= 1,
         `else in the browser's zone, named (${local} in Berlin)`);
+
+  // Look back: the 10-minute session's timeline, scrubbed step by step.
+  const sessions = await getJson(server, `/api/v1/sites/${site}/sessions`);
+  const long = sessions.find((x) => x.robot === "r2");
+  await page.locator("#sessions tbody tr").filter({ hasText: "r2" }).locator("button", { hasText: "timeline" }).click();
+  await waitFor("the timeline", () => page.locator("#timeline").isVisible(), patientMs);
+  const steps = Number(await page.locator("#timeline-slider").getAttribute("max")) + 1;
+  figures.timeline_frames = steps;
+  figures.timeline_duration_s = (await getJson(server, `/api/v1/sessions/${long.id}/timeline?max_frames=2`)).duration_s;
+  check(steps === long.frame_count && figures.timeline_duration_s > 590,
+        `the timeline holds every frame of the ${figures.timeline_duration_s.toFixed(0)} s session (${steps} of ${long.frame_count})`);
+  const scrubbed = await page.evaluate(async (n) => {
+    const slider = document.getElementById("timeline-slider");
+    const before = window.__sonomap.scrubMs.length;
+    for (let k = 0; k < 40; ++k) {
+      slider.value = String(Math.round(((n - 1) * k) / 39));
+      slider.dispatchEvent(new Event("input"));
+      await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
+    }
+    return window.__sonomap.scrubMs.slice(before);
+  }, steps);
+  const sorted = [...scrubbed].sort((a, b) => a - b);
+  figures.scrub_ms = { steps: scrubbed.length, p50: sorted[Math.floor(sorted.length / 2)], p95: sorted[Math.floor(sorted.length * 0.95)], max: sorted[sorted.length - 1] };
+  check(scrubbed.length === 40, `40 steps across the session, each measured from the slider to its frame on screen (p95 ${figures.scrub_ms.p95?.toFixed(1)} ms)`);
+  const told = await page.locator("#timeline-time").textContent();
+  check(/^t = [\d.]+ s of [\d.]+ s, frame \d+/.test(told) && (await page.locator(".leaflet-overlay-pane path").count()) > 1,
+        `each step shows where the robot was, its path and its peaks as rays (${told.slice(0, 90)}...)`);
+  await page.screenshot({ path: join(opts.out, "readable-timeline.png") });
+
+  // A source by session: did it get louder?
+  await page.locator("#sources tbody tr").first().click();
+  await waitFor("the plot by session", async () => (await page.locator("#details-history svg circle").count()) === sessions.length, patientMs)
+    .catch(() => null);
+  const points = await page.locator("#details-history svg circle").count();
+  check(points === sessions.length, `the details plot the source's level in each of the ${sessions.length} sessions (${points} points)`);
+  await page.screenshot({ path: join(opts.out, "readable-history.png") });
   check(consoleSeen.errors.length === 0, `no errors in the console (${consoleSeen.errors.join("; ") || "none"})`);
 
   // Bookmarks that fail loudly.
@@ -123,21 +164,30 @@ try {
   const notice = await lost.locator("#notice").textContent();
   check(notice.includes('site "nosuch" does not exist') && notice.includes(site), `#site=nosuch says so and names the sites (${notice})`);
   check((await lost.locator("#site").inputValue()) === site, "and shows a site that exists");
-  await lost.goto(`${server.url}/#site=${site}&map=bogus`);
-  await lost.reload();
-  await waitFor("the default map", () => lost.evaluate(() => window.__sonomap.snapshots >= 1), patientMs);
-  const bogus = await lost.locator("#notice").textContent();
-  const options = await lost.locator("#layer option").count();
+  await lost.close();
+  // A fresh page (the one before would write its own map into the hash).
+  const bogusPage = await browser.newPage({ viewport: { width: 1400, height: 900 } });
+  await bogusPage.goto(`${server.url}/#site=${site}&map=bogus`);
+  await waitFor("the default map", () => bogusPage.evaluate(() => window.__sonomap.snapshots >= 1), patientMs);
+  const bogus = await bogusPage.locator("#notice").textContent();
+  const options = await bogusPage.locator("#layer option").count();
   check(bogus.includes('map "bogus/"') && bogus.includes("expected one of") && options > 1,
         `#map=bogus says what is wrong and shows the default map, with ${options} maps to choose from (${bogus})`);
-  await lost.screenshot({ path: join(opts.out, "readable-bad-bookmark.png") });
-  await lost.close();
+  await bogusPage.screenshot({ path: join(opts.out, "readable-bad-bookmark.png") });
+  await bogusPage.close();
 } finally {
   await browser.close();
-  await agent.stop();
+  for (const agent of agents) await agent.stop();
   await server.stop();
 }
-console.log(`screenshots: ${opts.out}`);
+writeFileSync(join(opts.out, "readable-figures.json"), JSON.stringify(figures, null, 2) + "\n");
+const s = figures.scrub_ms ?? {};
+console.log(["| measure (a 10-minute session, 20 m x 20 m at 5 cm) | value | target |", "|---|---|---|",
+  `| timeline: frames answered | ${figures.timeline_frames} of ${figures.timeline_duration_s?.toFixed(0)} s | |`,
+  `| timeline scrub, per step: p50 | ${s.p50?.toFixed(1)} ms | |`,
+  `| timeline scrub, per step: p95 (${s.steps} steps) | ${s.p95?.toFixed(1)} ms | ≤ 200 ms |`,
+  `| timeline scrub, per step: max | ${s.max?.toFixed(1)} ms | |`].join("\n"));
+console.log(`screenshots and figures: ${opts.out}`);
 if (failed()) {
   console.log(`${failed()} check(s) failed`);
   process.exit(1);

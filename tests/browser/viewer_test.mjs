@@ -148,7 +148,7 @@ try {
   check(sessionRows === 3, `the session list has the three sessions (${sessionRows})`);
   await page.selectOption("#layer", "intensity/max");
   await waitFor("the intensity snapshot", () => page.evaluate((n) => window.__sonomap.snapshots > n + 1, snapshots), patientMs);
-  await page.locator("#sessions tbody tr").first().locator("button").click();
+  await page.locator("#sessions tbody tr").first().locator("button", { hasText: "sources" }).click();
   await waitFor("a session's sources", async () => (await page.locator("#sources-title").textContent()).includes("end of session"), patientMs);
   const firstSession = (await getJson(server, `/api/v1/sites/${site}/sessions`))[0].id;
   const sessionSources = await getJson(server, `/api/v1/sites/${site}/sources?method=intensity&session=${firstSession}`);
@@ -196,7 +196,7 @@ const table = [
   "| measure (three robots, 20 m x 20 m at 5 cm, loopback) | value | target |",
   "|---|---|---|",
   `| ingest-to-pixels latency, p50 | ${l.p50?.toFixed(0)} ms | |`,
-  `| ingest-to-pixels latency, p95 (${l.deltas} deltas) | ${l.p95?.toFixed(0)} ms | ≤ 300 ms |`,
+  `| ingest-to-pixels latency, p95 (${l.deltas} deltas) | ${l.p95?.toFixed(0)} ms | ≤ 150 ms |`,
   `| ingest-to-pixels latency, max | ${l.max?.toFixed(0)} ms | |`,
   `| initial load of the site, full map | ${figures.initial_load_ms?.toFixed(0)} ms | ≤ 1000 ms |`,
 ];

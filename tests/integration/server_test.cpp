@@ -1090,6 +1090,57 @@ TEST_F(AgentProtocolTest, OutOfDescriptorsTheServerPausesInsteadOfSpinning) {
 // The intensity engine runs live on the frames of a real agent; its sources
 // come back over REST. (Their accuracy is measured by the report; here the
 // wiring and the answer's form.)
+// A session frame by frame for the viewer's timeline: every frame (or
+// every n-th), its time, the robot's pose and its DoA peaks as world rays.
+// room-1src's one source is heard: the strongest peak of a frame points at
+// it from the robot within 10 degrees in more than half the frames (a
+// direction drawn at random would, one time in 18; the rest are the room's
+// reflections).
+TEST_F(AgentProtocolTest, ASessionsTimelineFrameByFrame) {
+  Process server = StartServer();
+  const uint16_t port = Port(server);
+  Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
+                                  "--duration", "8", "--methods", "srp,music", "--server", "ws://127.0.0.1:" + std::to_string(port),
+                                  "--site", "room", "--robot", "r1", "--spool", Path("spool.db")});
+  ASSERT_EQ(agent.Wait(), 0) << agent.text;
+  const Reply reply = Get(port, "/api/v1/sessions/1/timeline?method=music");
+  ASSERT_EQ(reply.status, 200) << reply.body;
+  const json::object timeline = json::parse(reply.body).as_object();
+  const json::array& frames = timeline.at("frames").as_array();
+  const auto session = json::parse(Get(port, "/api/v1/sessions/1").body);
+  EXPECT_EQ(timeline.at("method"), "music");
+  EXPECT_EQ(timeline.at("frame_count"), session.at("frame_count"));
+  ASSERT_EQ(static_cast<int64_t>(frames.size()), session.at("frame_count").to_number<int64_t>());
+  EXPECT_EQ(frames.front().at("t_s").to_number<double>(), 0.0);
+  EXPECT_NEAR(frames.back().at("t_s").to_number<double>(), timeline.at("duration_s").to_number<double>(), 1e-9);
+  EXPECT_GT(timeline.at("duration_s").to_number<double>(), 7.0);
+  std::ifstream file("robot_agent/scenarios/room-1src.json");
+  const json::value scenario = json::parse(std::string(std::istreambuf_iterator<char>(file), {}));
+  const double sx = scenario.at("sources").at(0).at("position").at(0).to_number<double>();
+  const double sy = scenario.at("sources").at(0).at("position").at(1).to_number<double>();
+  int aimed = 0, with_peaks = 0;
+  for (const auto& f : frames) {
+    const auto& peaks = f.at("peaks").as_array();
+    if (peaks.empty()) continue;
+    ++with_peaks;
+    const double azimuth = peaks.at(0).at("azimuth_deg").to_number<double>();
+    ASSERT_TRUE(azimuth >= 0 && azimuth < 360) << azimuth;
+    const double towards = 180 / M_PI * std::atan2(sy - f.at("y").to_number<double>(), sx - f.at("x").to_number<double>());
+    if (std::abs(std::remainder(azimuth - towards, 360.0)) < 10) ++aimed;
+  }
+  EXPECT_GT(with_peaks, static_cast<int>(frames.size()) / 2);
+  EXPECT_GT(aimed, with_peaks / 2) << aimed << " of " << with_peaks << " frames' strongest peaks point at the source";
+  // Every n-th frame when asked for fewer.
+  const auto few = json::parse(Get(port, "/api/v1/sessions/1/timeline?max_frames=10").body);
+  EXPECT_LE(few.at("frames").as_array().size(), 10u);
+  EXPECT_EQ(few.at("every_nth_frame").to_number<int64_t>(), (static_cast<int64_t>(frames.size()) + 9) / 10);
+  EXPECT_EQ(few.at("method"), "srp");  // the session's first method
+  EXPECT_EQ(json::parse(Get(port, "/api/v1/sessions/1/timeline?max_frames=1").body).at("error"),
+            "max_frames: expected an integer in 2..20000, got \"1\"");
+  EXPECT_EQ(std::string(json::parse(Get(port, "/api/v1/sessions/1/timeline?method=loud").body).at("error").as_string()).substr(0, 8), "method: ");
+  EXPECT_EQ(Get(port, "/api/v1/sessions/9/timeline").status, 404);
+}
+
 TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
   Process server = StartServer();
   const uint16_t port = Port(server);

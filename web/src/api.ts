@@ -42,6 +42,24 @@ export interface RestSource {
   last_session?: number | null;
 }
 
+export interface TimelineFrame {
+  seq: number;
+  t_s: number;
+  x: number;
+  y: number;
+  heading_deg: number;
+  peaks: { azimuth_deg: number; over_median_db: number }[];
+}
+export interface Timeline {
+  session: number;
+  robot: string;
+  method: string | null;
+  duration_s: number;
+  frame_count: number;
+  every_nth_frame: number;
+  frames: TimelineFrame[];
+}
+
 export interface Change {
   kind: string;
   from: RestSource | null;
@@ -100,6 +118,7 @@ export const api = {
     (minConfidence === undefined ? "" : `&min_confidence=${minConfidence}`),
   sources: (name: string, method: string, session?: number, minConfidence?: number) =>
     getJson<RestSource[]>(api.sourcesUrl(name, method, session, minConfidence)),
+  timeline: (session: number) => getJson<Timeline>(`/api/v1/sessions/${session}/timeline`),
   layerPngUrl: (name: string, engine: string, layer: string) =>
     `${site(name)}/layers/${encodeURIComponent(engine)}.png${engine === "intensity" && layer ? `?sector=${encodeURIComponent(layer)}` : ""}`,
   geojsonUrl: (name: string, method: string) => `${site(name)}/sources.geojson?method=${encodeURIComponent(method)}`,

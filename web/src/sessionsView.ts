@@ -5,6 +5,7 @@ import { $, showStatus } from "./dom.js";
 import { formatTime } from "./format.js";
 import { drawSources } from "./sourcesView.js";
 import { minConfidence, sourceMethod, view } from "./state.js";
+import { openTimeline } from "./timelineView.js";
 
 let sessionsTimer: number | undefined;
 // Fetched again 200 ms after the last call (session events come in bursts).
@@ -34,7 +35,13 @@ export function drawSessions(): void {
       const button = Object.assign(document.createElement("button"), { textContent: "sources", disabled: !s.ended_at });
       button.title = s.ended_at ? `the sources as the map showed them at the end of session ${s.id}` : "the session has not ended";
       button.addEventListener("click", () => void showSession(s.id));
-      td.append(button);
+      const timeline = Object.assign(document.createElement("button"), { textContent: "timeline", disabled: !s.frame_count });
+      timeline.title = `scrub through session ${s.id}: the robot's path and what it heard, frame by frame`;
+      timeline.addEventListener("click", () => {
+        if (s.ended_at) void showSession(s.id);
+        void openTimeline(s.id);
+      });
+      td.append(button, " ", timeline);
       row.append(td);
       return row;
     }),

@@ -3,9 +3,10 @@
 // two); the selected source's details; and the fused answer, fetched from
 // REST (at most once a second) when the live engine's sources change.
 import * as L from "leaflet";
-import { api } from "./api.js";
+import { api, type RestSource } from "./api.js";
 import { $, showStatus } from "./dom.js";
 import { deg, formatAngle, formatLevel, markerSize } from "./format.js";
+import { historyOf, historySvg } from "./history.js";
 import { drawKey } from "./keyView.js";
 import { map, sectorColour, sourceLayer } from "./mapView.js";
 import { roseSvg } from "./rose.js";
@@ -181,6 +182,38 @@ function showDetails(s: Shown, i: number): void {
       dl.lastElementChild!.textContent = seen;
     })
     .catch((e) => (dl.lastElementChild!.textContent = String(e)));
+  void drawHistory(s, request);
+}
+
+// Each ended session's sources, fetched once per site, method and session
+// (an ended session's list does not change).
+const sessionLists = new Map<string, Promise<RestSource[]>>();
+function sessionSources(method: string, session: number): Promise<RestSource[]> {
+  const key = `${view.site}|${method}|${session}|${minConfidence() ?? ""}`;
+  let list = sessionLists.get(key);
+  if (!list) {
+    list = api.sources(view.site, method, session, minConfidence());
+    list.catch(() => sessionLists.delete(key));
+    sessionLists.set(key, list);
+  }
+  return list;
+}
+
+async function drawHistory(s: Shown, request: number): Promise<void> {
+  const box = $("details-history");
+  const method = sourceMethod();
+  const ended = view.sessions.filter((x) => x.ended_at);
+  box.textContent = ended.length ? "…" : "no ended session yet";
+  if (!ended.length) return;
+  try {
+    const lists = await Promise.all(ended.map(async (x) => ({ session: x.id, sources: await sessionSources(method, x.id) })));
+    if (request !== detailsRequest) return;
+    const points = historyOf(s.x, s.y, lists);
+    const unit = s.levelDb !== undefined ? "dB SPL" : s.confidence !== undefined ? "confidence" : "probability";
+    box.innerHTML = historySvg(points, unit);
+  } catch (e) {
+    box.textContent = String(e);
+  }
 }
 
 // Another list of sources: back to live, nothing selected, the fused

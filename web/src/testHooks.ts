@@ -9,6 +9,7 @@ export interface ViewerStats {
   marks: Record<string, number>; // when each step of the first load was done, ms since navigation start
   errors: string[];
   mapView: () => { x: number; y: number; zoom: number }; // the map's centre (site metres) and zoom
+  scrubMs: number[]; // a timeline step: the slider's input to the animation frame that shows it
 }
 export const stats: ViewerStats = {
   snapshots: 0,
@@ -20,6 +21,7 @@ export const stats: ViewerStats = {
   marks: {},
   errors: [],
   mapView: () => ({ x: NaN, y: NaN, zoom: NaN }),
+  scrubMs: [],
 };
 // The first time each step of the first load is reached.
 export const mark = (name: string) => (stats.marks[name] ??= performance.now());

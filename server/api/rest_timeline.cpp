@@ -1,0 +1,120 @@
+// GET /api/v1/sessions/{id}/timeline: a session frame by frame, for the
+// viewer's timeline (scrubbing through a session): when each frame was, the
+// robot's pose, and the DoA peaks of one method's scans as rays from the
+// robot (world azimuths, each peak's height over its scan's median, as the
+// ray engines weigh them). Read from the stored frames, a page at a time,
+// the lock released between pages.
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "common/pose2.h"
+#include "mapping/map_source_json.h"
+#include "proto/sonomap/v1/agent.pb.h"
+#include "sensor/processing_options.h"
+#include "wire/sensor_conversions.h"
+#include "server/api/rest.h"
+#include "server/api/rest_util.h"
+
+namespace sonomap::api {
+namespace json = boost::json;
+
+namespace {
+constexpr int64_t kPage = 500;
+constexpr int64_t kDefaultMaxFrames = 12000;  // a 20-minute session at 10 Hz, whole
+constexpr int64_t kMostFrames = 20000;
+
+// The scan's median power, the floor a peak stands over.
+double Median(const google::protobuf::RepeatedField<float>& powers) {
+  std::vector<float> sorted(powers.begin(), powers.end());
+  if (sorted.empty()) return 0;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
+  return sorted[sorted.size() / 2];
+}
+}  // namespace
+
+RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"method", "max_frames"})) return Error(400, *bad);
+  const auto id = ParseId(captures.at("id"));
+  if (!id) return Error(400, "session id: expected a positive integer, got \"" + captures.at("id") + "\"");
+  std::optional<sensor::DoaMethod> method;
+  if (query.count("method")) {
+    auto parsed = sensor::ParseMethod(query.at("method"));
+    if (!parsed.ok()) return Error(400, "method: " + parsed.message());
+    method = *parsed;
+  }
+  int64_t max_frames = kDefaultMaxFrames;
+  if (query.count("max_frames")) {
+    const auto n = ParseId(query.at("max_frames"));
+    if (!n || *n < 2 || *n > kMostFrames)
+      return Error(400, "max_frames: expected an integer in 2.." + std::to_string(kMostFrames) + ", got \"" + query.at("max_frames") + "\"");
+    max_frames = *n;
+  }
+  storage::SessionRecord session;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto record = storage::Repository(*db_).GetSession(*id);
+    if (!record.ok()) return StorageError("session " + captures.at("id"), record.status());
+    if (!*record) return Error(404, "no session " + captures.at("id"));
+    session = **record;
+  }
+  // Every k-th frame, so that at most max_frames are answered.
+  const int64_t stride = std::max<int64_t>(1, (session.frame_count + max_frames - 1) / max_frames);
+  json::array frames;
+  int64_t after = 0, seen = 0, first_ns = 0, last_ns = 0;
+  for (;;) {
+    std::vector<storage::FrameRow> page;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto rows = storage::Repository(*db_).Frames(*id, after, kPage);
+      if (!rows.ok()) return StorageError("the frames of session " + captures.at("id"), rows.status());
+      page = std::move(rows).value();
+    }
+    if (page.empty()) break;
+    after = page.back().seq;
+    for (const auto& row : page) {
+      if (!first_ns) first_ns = row.time_unix_ns;
+      last_ns = row.time_unix_ns;
+      if (seen++ % stride) continue;
+      v1::Frame frame;
+      if (!frame.ParseFromString(row.payload)) return Error(500, "session " + captures.at("id") + ": frame " + std::to_string(row.seq) + " cannot be read");
+      const auto& pose = frame.pose().pose();
+      const v1::AudioScan* scan = nullptr;
+      for (const auto& s : frame.audio_scans()) {
+        const auto its = sensor::FromProto(s.method());
+        if (its.ok() && (!method || *its == *method)) {
+          scan = &s;
+          method = *its;  // without one asked for: the session's first
+          break;
+        }
+      }
+      json::array peaks;
+      if (scan) {
+        const double floor = Median(scan->powers());
+        for (const auto& p : scan->peaks()) {
+          const double over = floor > 0 && p.power() > 0 ? 10 * std::log10(p.power() / floor) : 0.0;
+          peaks.push_back(json::object{{"azimuth_deg", mapping::JsonDegrees(pose.theta() + p.azimuth())},
+                                       {"over_median_db", mapping::JsonDecibels(over)}});
+        }
+      }
+      frames.push_back(json::object{{"seq", row.seq},
+                                    {"t_s", mapping::JsonMetres(static_cast<double>(row.time_unix_ns - first_ns) * 1e-9)},
+                                    {"x", mapping::JsonMetres(pose.x())},
+                                    {"y", mapping::JsonMetres(pose.y())},
+                                    {"heading_deg", mapping::JsonDegrees(pose.theta())},
+                                    {"peaks", std::move(peaks)}});
+    }
+  }
+  return Json(200, json::object{{"session", session.id},
+                                {"site", session.site},
+                                {"robot", session.robot},
+                                {"status", session.status},
+                                {"method", method ? json::value(sensor::MethodName(*method)) : json::value(nullptr)},
+                                {"started_at_unix_ns", first_ns},
+                                {"duration_s", mapping::JsonMetres(static_cast<double>(last_ns - first_ns) * 1e-9)},
+                                {"frame_count", seen},
+                                {"every_nth_frame", stride},
+                                {"frames", std::move(frames)}});
+}
+
+}  // namespace sonomap::api

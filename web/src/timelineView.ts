@@ -1,0 +1,85 @@
+// A session's timeline: scrub through it to see where the robot was, its
+// path so far, and what it heard there (the DoA peaks of the frame as rays
+// from the robot, the strongest darkest; the last second's fainter), with
+// the session's sources (at its end: the map's state at earlier times is
+// not kept). From REST's /sessions/{id}/timeline, fetched once; every step
+// is drawn from it in the page.
+import * as L from "leaflet";
+import { api, type Timeline } from "./api.js";
+import { $, showStatus } from "./dom.js";
+import { map } from "./mapView.js";
+import { stats } from "./testHooks.js";
+
+const layer = L.layerGroup();
+const path = L.polyline([], { color: "#6a1b9a", weight: 2, opacity: 0.9, interactive: false });
+const robot = L.circleMarker([0, 0], { radius: 6, color: "#fff", weight: 2, fillColor: "#6a1b9a", fillOpacity: 1, interactive: false });
+const rays = L.layerGroup();
+layer.addLayer(path).addLayer(rays).addLayer(robot);
+let shown: Timeline | null = null;
+const slider = $<HTMLInputElement>("timeline-slider");
+const kRayM = 4; // how far a ray is drawn, metres
+const kRecentS = 1; // the peaks of the last second, fainter
+
+export async function openTimeline(session: number): Promise<void> {
+  try {
+    const t = await api.timeline(session);
+    if (!t.frames.length) return showStatus(`session ${session} has no frames yet`);
+    shown = t;
+    slider.max = String(t.frames.length - 1);
+    slider.value = "0";
+    $("timeline-title").textContent = `Session ${t.session} (${t.robot}), ${t.method ?? "no"} peaks`;
+    $("timeline").hidden = false;
+    layer.addTo(map);
+    draw(0);
+  } catch (e) {
+    showStatus(String(e));
+  }
+}
+
+function closeTimeline(): void {
+  shown = null;
+  layer.remove();
+  $("timeline").hidden = true;
+}
+
+function draw(index: number): void {
+  const t = shown;
+  if (!t) return;
+  const f = t.frames[index];
+  path.setLatLngs(t.frames.slice(0, index + 1).map((p) => [p.y, p.x] as L.LatLngTuple));
+  robot.setLatLng([f.y, f.x]);
+  rays.clearLayers();
+  // The last second's frames, oldest first, so that the frame shown is on top.
+  let first = index;
+  while (first > 0 && f.t_s - t.frames[first - 1].t_s <= kRecentS) --first;
+  for (let i = first; i <= index; ++i) {
+    const g = t.frames[i];
+    const now = i === index;
+    g.peaks.forEach((p, k) => {
+      const a = (p.azimuth_deg * Math.PI) / 180;
+      const line = L.polyline(
+        [
+          [g.y, g.x],
+          [g.y + kRayM * Math.sin(a), g.x + kRayM * Math.cos(a)],
+        ],
+        { color: k === 0 ? "#d81b60" : "#f06292", weight: now ? 2 : 1, opacity: now ? 0.9 : 0.25, interactive: false },
+      );
+      rays.addLayer(line);
+    });
+  }
+  const peaks = f.peaks.map((p) => `${p.azimuth_deg.toFixed(0)}° (${p.over_median_db.toFixed(1)} dB over the scan's median)`).join(", ");
+  $("timeline-time").textContent =
+    `t = ${f.t_s.toFixed(1)} s of ${t.duration_s.toFixed(1)} s, frame ${f.seq}` +
+    (t.every_nth_frame > 1 ? ` (1 frame in ${t.every_nth_frame} shown)` : "") +
+    ` · robot at ${f.x.toFixed(2)}, ${f.y.toFixed(2)} m heading ${f.heading_deg.toFixed(0)}° · peaks: ${peaks || "none"}`;
+}
+
+slider.addEventListener("input", () => {
+  const started = performance.now();
+  draw(Number(slider.value));
+  requestAnimationFrame(() => {
+    stats.scrubMs.push(performance.now() - started);
+    if (stats.scrubMs.length > 1000) stats.scrubMs.splice(0, 500);
+  });
+});
+$("timeline-close").addEventListener("click", closeTimeline);
