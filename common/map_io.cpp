@@ -423,7 +423,7 @@ Result<std::string> RenderMapPng(const OccupancyGrid& grid, const std::string& t
   std::vector<std::pair<std::string, cv::Scalar>> key;
   for (const auto& [name, c] : legend) key.push_back({name, cv::Scalar(c[2], c[1], c[0])});
   if (layer) key.push_back({"wall: grey (no value)", cv::Scalar(110, 110, 110)});
-  if (!sources.empty()) key.push_back({"source: rank, level", marker_colour});
+  if (!sources.empty()) key.push_back({layer ? "source: rank, level" : "source", marker_colour});
   if (any_rose) key.push_back({"rose: level per sector,", cv::Scalar(40, 40, 40)}), key.push_back({"  its top 15 dB", cv::Scalar()});
   if (any_unobserved) key.push_back({"grey arc: sector not heard", cv::Scalar(160, 160, 160)});
   if (any_arrow) key.push_back({"arrow: the way it faces", marker_colour});

@@ -4,6 +4,14 @@
 // the viewer (colour_range_db, rose_range_db), so that a map reads the same
 // in a report and in the browser.
 //
+// - The colour map is viridis everywhere: the PNG renders and the DoA plot
+//   (OpenCV's COLORMAP_VIRIDIS, common/map_io.cpp) and the viewer (d3's
+//   interpolateViridis, web/src/shown.ts). Its foot is dark violet, not the
+//   black of walls (drawn grey under a layer), it reads in grey print and to
+//   colour-blind eyes, and rays drawn over it take hues it does not hold.
+// - A layer holding few cells (under 1 in 20: the intensity map's, along the
+//   walls its lasers saw) is drawn as discs around its cells, so that what
+//   was observed can be seen at any scale.
 // - A dB layer's scale runs from its loudest cell (rounded up to a whole dB)
 //   down kLayerRangeDb; quieter cells take the scale's foot. The cells a
 //   listener would point at are the loud ones: a source's direct sound falls

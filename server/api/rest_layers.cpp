@@ -171,7 +171,8 @@ RestResponse RestApi::LayerPng(const RestRequest&, const Captures& captures, con
       if (rays_shown != "none") asked->rays = e->Rays(std::nullopt);
       if (no_sources) asked->empty_reason = e->EmptyReason();
     });
-    if (!answered) return Error(503, "the maps are busy (a rebuild is running); try again shortly");
+    // Without the rays asked for, a busy feed costs only the reason's line.
+    if (!answered && rays_shown != "none") return Error(503, "the maps are busy (a rebuild is running); try again shortly");
   }
   std::lock_guard<std::mutex> lock(asked->mutex);  // a late answer has finished writing
   auto png = mapping::RenderLayerPng(*grid, site.name, std::move(layer), published ? published->sources : std::vector<mapping::MapSource>{},
