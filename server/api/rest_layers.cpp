@@ -110,7 +110,9 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
   }
   json::array values;
   values.reserve(part.size());
-  for (float v : part) values.push_back(std::isfinite(v) ? json::value(v) : json::value(nullptr));
+  // To 1e-4 (of a dB, a probability, a count): a float printed as a double
+  // would show its binary tail (43.12345504760742).
+  for (float v : part) values.push_back(std::isfinite(v) ? json::value(std::round(static_cast<double>(v) * 1e4) / 1e4) : json::value(nullptr));
   return Json(200, json::object{{"site", site.name},
                                 {"engine", captures.at("layer")},
                                 {"layer", sector},

@@ -32,7 +32,14 @@ try {
     const exit = await agent.done;
     check(exit.code === 0, `${agent.name} streamed its loops and exited 0${exit.code === 0 ? "" : `: ${agent.text.slice(-500)}`}`);
   }
-  await waitFor("the session's end", async () => (await getJson(server, `/api/v1/sites/${site}/sessions`)).every((s) => s.ended_at), patientMs);
+  await waitFor("the sessions' ends", async () => (await getJson(server, `/api/v1/sites/${site}/sessions`)).every((s) => s.ended_at), patientMs);
+  // The mapping feed runs behind the ingest: a session's sources are kept
+  // once the feed has applied its last frame, and then the maps hold it all.
+  const ids = (await getJson(server, `/api/v1/sites/${site}/sessions`)).map((s) => s.id);
+  await waitFor("the maps to hold every frame", async () => {
+    for (const id of ids) if ((await fetch(`${server.url}/api/v1/sites/${site}/sources?method=intensity&session=${id}`)).status !== 200) return false;
+    return true;
+  }, patientMs);
   const rest = await waitFor("the intensity sources", async () => {
     const list = await getJson(server, `/api/v1/sites/${site}/sources?method=intensity`);
     return list.length > 0 && list;
@@ -45,17 +52,31 @@ try {
   await waitFor("the snapshot", () => page.evaluate(() => window.__sonomap.snapshots >= 1 && window.__sonomap.paints >= 1), patientMs);
 
   // What was observed can be seen: the layer's few cells are painted as
-  // discs, many pixels each, not one pixel of a 400 x 400 canvas each.
+  // discs at least 7 px across on the screen. With the whole site in view
+  // (zoom 5: a 5 cm cell is 1.6 px) every observed cell's disc reaches two
+  // cells out each way (7 px across); close up (zoom 8: 12.8 px a cell) each
+  // cell is large enough itself and is painted alone, as REST has it.
   const layer = await getJson(server, `/api/v1/sites/${site}/layers/intensity`);
-  const observed = layer.values.filter((v) => v !== null).length;
-  const painted = await page.evaluate(() => {
-    const canvas = document.querySelectorAll("canvas.leaflet-image-layer")[1];
-    const data = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
-    let n = 0;
-    for (let i = 3; i < data.length; i += 4) if (data[i]) n++;
-    return n;
-  });
-  check(observed > 0 && painted >= 4 * observed, `the intensity layer's ${observed} observed cells are painted large enough to see (${painted} pixels)`);
+  const cells = layer.values.flatMap((v, i) => (v === null ? [] : [i]));
+  const paintedAt = (zoom) =>
+    page.evaluate(([z, cells]) => {
+      window.__sonomap.setView(10, 10, z);
+      const canvas = document.querySelectorAll("canvas.leaflet-image-layer")[1];
+      const { width, height } = canvas;
+      const data = canvas.getContext("2d").getImageData(0, 0, width, height).data;
+      const at = (x, y) => x >= 0 && y >= 0 && x < width && y < height && data[((height - 1 - y) * width + x) * 4 + 3] > 0;
+      let painted = 0, reached = 0;
+      for (let i = 3; i < data.length; i += 4) if (data[i]) painted++;
+      for (const i of cells) {
+        const x = i % width, y = Math.floor(i / width);
+        if ([[2, 0], [-2, 0], [0, 2], [0, -2]].every(([dx, dy]) => at(x + dx, y + dy) || x + dx < 0 || y + dy < 0 || x + dx >= width || y + dy >= height)) reached++;
+      }
+      return { painted, reached };
+    }, [zoom, cells]);
+  const far = await paintedAt(5), near = await paintedAt(8);
+  check(cells.length > 0 && far.reached === cells.length && near.painted === cells.length,
+        `the intensity layer's ${cells.length} observed cells are drawn large enough to see: each a disc two cells out (7 px across) with the site in view (${far.reached} of ${cells.length}, ${far.painted} pixels), each cell alone close up (${near.painted} pixels)`);
+  await paintedAt(5);
 
   // Levels say what they are: dB SPL re 1 m, and the band.
   const unit = (await page.locator("#legend .ticks").textContent()) ?? "";

@@ -83,7 +83,7 @@ export function showGrid(site: string, prior: OccupancyGridMap): void {
   priorOverlay = canvasOverlay(priorCanvas, bounds, { zIndex: 1 }).addTo(map);
   layerOverlay = canvasOverlay(layerCanvas, bounds, { zIndex: 2 }).addTo(map);
   if (fittedSite !== site) {
-    map.fitBounds(bounds);
+    map.fitBounds(bounds, { animate: false }); // the first view: nothing to animate from (and no zoom in flight that would swallow the next setView)
     fittedSite = site;
   }
 }
@@ -103,6 +103,10 @@ function stampCells(): number {
 }
 map.on("zoomend", () => paint());
 stats.mapView = () => ({ x: map.getCenter().lng, y: map.getCenter().lat, zoom: map.getZoom() });
+stats.setView = (x, y, zoom) => {
+  map.setView([y, x], zoom, { animate: false });
+  paint();
+};
 
 export function paint(): void {
   const model = view.model;

@@ -9,6 +9,7 @@ export interface ViewerStats {
   marks: Record<string, number>; // when each step of the first load was done, ms since navigation start
   errors: string[];
   mapView: () => { x: number; y: number; zoom: number }; // the map's centre (site metres) and zoom
+  setView: (x: number, y: number, zoom: number) => void; // there at once (no animation), then painted
   scrubMs: number[]; // a timeline step: the slider's input to the animation frame that shows it
 }
 export const stats: ViewerStats = {
@@ -21,6 +22,7 @@ export const stats: ViewerStats = {
   marks: {},
   errors: [],
   mapView: () => ({ x: NaN, y: NaN, zoom: NaN }),
+  setView: () => undefined,
   scrubMs: [],
 };
 // The first time each step of the first load is reached.
