@@ -8,8 +8,11 @@ if(NOT SONOMAP_NPM OR NOT SONOMAP_PROTOC)
   message(FATAL_ERROR "the viewer needs npm and protoc (deploy/install-deps.sh installs them); "
                       "configure with -DSONOMAP_WEB=OFF to build without it")
 endif()
-file(GLOB_RECURSE web_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.ts ${CMAKE_CURRENT_SOURCE_DIR}/src/*.css)
-list(FILTER web_sources EXCLUDE REGEX "/src/gen/")
+# Not recursive: src/gen/ is the build's own output (scripts/gen-proto.mjs),
+# and a glob that saw it appear would re-run CMake at the next build of the
+# tree (the layout tests' builds, two at once, then raced each other's
+# regeneration and failed).
+file(GLOB web_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.ts ${CMAKE_CURRENT_SOURCE_DIR}/src/*.css)
 set(installed ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/.package-lock.json)
 add_custom_command(OUTPUT ${installed}
   COMMAND ${SONOMAP_NPM} ci --no-audit --no-fund --loglevel=error

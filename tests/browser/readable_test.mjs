@@ -149,6 +149,7 @@ try {
   const steps = Number(await page.locator("#timeline-slider").getAttribute("max")) + 1;
   figures.timeline_frames = steps;
   figures.timeline_duration_s = (await getJson(server, `/api/v1/sessions/${long.id}/timeline?max_frames=2`)).duration_s;
+  figures.timeline_bytes = (await (await fetch(`${server.url}/api/v1/sessions/${long.id}/timeline`)).arrayBuffer()).byteLength;
   check(steps === long.frame_count && figures.timeline_duration_s > 590,
         `the timeline holds every frame of the ${figures.timeline_duration_s.toFixed(0)} s session (${steps} of ${long.frame_count})`);
   const scrubbed = await page.evaluate(async (n) => {
@@ -204,7 +205,7 @@ try {
 writeFileSync(join(opts.out, "readable-figures.json"), JSON.stringify(figures, null, 2) + "\n");
 const s = figures.scrub_ms ?? {};
 console.log(["| measure (a 10-minute session, 20 m x 20 m at 5 cm) | value | target |", "|---|---|---|",
-  `| timeline: frames answered | ${figures.timeline_frames} of ${figures.timeline_duration_s?.toFixed(0)} s | |`,
+  `| timeline: frames answered | ${figures.timeline_frames} of ${figures.timeline_duration_s?.toFixed(0)} s (${(figures.timeline_bytes / 1e6).toFixed(2)} MB of JSON) | |`,
   `| timeline scrub, per step: p50 | ${s.p50?.toFixed(1)} ms | |`,
   `| timeline scrub, per step: p95 (${s.steps} steps) | ${s.p95?.toFixed(1)} ms | ≤ 200 ms |`,
   `| timeline scrub, per step: max | ${s.max?.toFixed(1)} ms | |`].join("\n"));

@@ -6,7 +6,8 @@ function(sonomap_forbidden_include name source library header)
   target_link_libraries(${name} PRIVATE ${library})
   add_test(NAME layout.${name}
     COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target ${name})
-  set_tests_properties(layout.${name} PROPERTIES LABELS "layout"
+  # One build of the tree at a time: two at once may both re-run CMake.
+  set_tests_properties(layout.${name} PROPERTIES LABELS "layout" RESOURCE_LOCK build_tree
     PASS_REGULAR_EXPRESSION "${header}: No such file or directory")
 endfunction()
 
