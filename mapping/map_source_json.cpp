@@ -14,15 +14,8 @@ namespace {
 // millimetre, levels to 0.01 dB, angles to 0.1 degree, probabilities and
 // shares to 1e-4 (a cell of the finest map is 1 cm, a level's error is tenths
 // of a dB, a sector's width some tens of degrees).
-// Divided by a power of ten, not multiplied by a step: the nearest double to
-// the decimal, which JsonText writes in its few digits ("0.99", not
-// "0.9900000000000001").
-double Rounded(double v, double per_unit) { return std::round(v * per_unit) / per_unit; }
-json::value Metres(double v) { return JsonMetres(v); }
-json::value Decibels(double v) { return JsonDecibels(v); }
-json::value Share(double v) { return Rounded(v, 1e4); }
-double Degrees(double rad) { return JsonDegrees(rad); }
-json::value OptionalDb(const std::optional<double>& v) { return v ? Decibels(*v) : json::value(nullptr); }
+json::value Share(double v) { return JsonRounded(v, 1e4); }
+json::value OptionalDb(const std::optional<double>& v) { return v ? json::value(JsonDecibels(*v)) : json::value(nullptr); }
 
 Result<double> Number(const json::object& o, const char* key, const std::string& where) {
   const auto* v = o.if_contains(key);
@@ -31,11 +24,15 @@ Result<double> Number(const json::object& o, const char* key, const std::string&
 }
 }  // namespace
 
-double JsonMetres(double m) { return Rounded(m, 1e3); }
-double JsonDecibels(double db) { return Rounded(db, 1e2); }
+// Divided by a power of ten, not multiplied by a step: the nearest double to
+// the decimal, which JsonText writes in its few digits ("0.99", not
+// "0.9900000000000001").
+double JsonRounded(double v, double per_unit) { return std::round(v * per_unit) / per_unit; }
+double JsonMetres(double m) { return JsonRounded(m, 1e3); }
+double JsonDecibels(double db) { return JsonRounded(db, 1e2); }
 
 double JsonDegrees(double rad) {
-  const double deg = Rounded(std::fmod(std::fmod(RadToDeg(rad), 360.0) + 360.0, 360.0), 10);
+  const double deg = JsonRounded(std::fmod(std::fmod(RadToDeg(rad), 360.0) + 360.0, 360.0), 10);
   return deg >= 360.0 ? 0.0 : deg;
 }
 
@@ -44,25 +41,25 @@ json::object SourceToJson(const MapSource& source) {
   for (const auto& t : source.sectors) {
     // A sector runs from its start, in [0, 360), to start + width: the last
     // of six ends at 360, not at 0.
-    const double from = Degrees(t.from);
+    const double from = JsonDegrees(t.from);
     sectors.push_back(json::object{{"from_deg", from},
-                                   {"to_deg", Rounded(from + RadToDeg(t.to - t.from), 10)},
-                                   {"level_db", t.count ? Decibels(t.level_db) : json::value(nullptr)},
-                                   {"variance", t.count ? Rounded(t.variance_db2, 1e4) : json::value(nullptr)},
+                                   {"to_deg", JsonRounded(from + RadToDeg(t.to - t.from), 10)},
+                                   {"level_db", t.count ? json::value(JsonDecibels(t.level_db)) : json::value(nullptr)},
+                                   {"variance", t.count ? JsonRounded(t.variance_db2, 1e4) : json::value(nullptr)},
                                    {"count", t.count}});
   }
-  json::object out{{"x", Metres(source.x)},
-                   {"y", Metres(source.y)},
+  json::object out{{"x", JsonMetres(source.x)},
+                   {"y", JsonMetres(source.y)},
                    {"level_db", OptionalDb(source.level_db)},
-                   {"direction_deg", source.direction ? json::value(Degrees(*source.direction)) : json::value(nullptr)},
+                   {"direction_deg", source.direction ? json::value(JsonDegrees(*source.direction)) : json::value(nullptr)},
                    {"sectors", std::move(sectors)},
                    {"confidence", Share(source.confidence)}};
   // What a level means: dB SPL re 1 m in the band the scans integrated.
   if (source.level_db) {
     out["level_unit"] = LevelUnit(source.level_band);
     if (source.level_band)
-      out["level_band"] = json::object{{"min_hz", Rounded(source.level_band->min_hz, 10)},
-                                       {"max_hz", Rounded(source.level_band->max_hz, 10)},
+      out["level_band"] = json::object{{"min_hz", JsonRounded(source.level_band->min_hz, 10)},
+                                       {"max_hz", JsonRounded(source.level_band->max_hz, 10)},
                                        {"mixed", source.level_band->mixed}};
   }
   // The probability engines' fields, present only where an engine gives them.
@@ -72,7 +69,7 @@ json::object SourceToJson(const MapSource& source) {
   if (source.rays) out["rays"] = *source.rays;
   if (source.heard_share) out["heard_share"] = Share(*source.heard_share);
   // The fused sources' fields.
-  if (source.uncertainty_m) out["uncertainty_m"] = Metres(*source.uncertainty_m);
+  if (source.uncertainty_m) out["uncertainty_m"] = JsonMetres(*source.uncertainty_m);
   if (!source.placement.empty()) out["placement"] = source.placement;
   if (!source.engines.empty()) {
     json::array engines;

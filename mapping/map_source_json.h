@@ -29,6 +29,8 @@ namespace sonomap::mapping {
 // the frames CSV, the DoA plot): degrees in [0, 360), counterclockwise from
 // +x, to 0.1 degree.
 double JsonDegrees(double rad);
+// `v` to 1 / per_unit (a power of ten): the nearest double to that decimal.
+double JsonRounded(double v, double per_unit);
 // Metres to the millimetre, dB to 0.01 dB: what they resolve.
 double JsonMetres(double m);
 double JsonDecibels(double db);

@@ -112,7 +112,7 @@ RestResponse RestApi::LayerRaw(const RestRequest& request, const Captures& captu
   values.reserve(part.size());
   // To 1e-4 (of a dB, a probability, a count): a float printed as a double
   // would show its binary tail (43.12345504760742).
-  for (float v : part) values.push_back(std::isfinite(v) ? json::value(std::round(static_cast<double>(v) * 1e4) / 1e4) : json::value(nullptr));
+  for (float v : part) values.push_back(std::isfinite(v) ? json::value(mapping::JsonRounded(v, 1e4)) : json::value(nullptr));
   return Json(200, json::object{{"site", site.name},
                                 {"engine", captures.at("layer")},
                                 {"layer", sector},

@@ -98,7 +98,7 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
         }
       }
       frames.push_back(json::object{{"seq", row.seq},
-                                    {"t_s", mapping::JsonMetres(static_cast<double>(row.time_unix_ns - first_ns) * 1e-9)},
+                                    {"t_s", mapping::JsonRounded(static_cast<double>(row.time_unix_ns - first_ns) * 1e-9, 1e3)},
                                     {"x", mapping::JsonMetres(pose.x())},
                                     {"y", mapping::JsonMetres(pose.y())},
                                     {"heading_deg", mapping::JsonDegrees(pose.theta())},
@@ -111,7 +111,7 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
                                 {"status", session.status},
                                 {"method", method ? json::value(sensor::MethodName(*method)) : json::value(nullptr)},
                                 {"started_at_unix_ns", first_ns},
-                                {"duration_s", mapping::JsonMetres(static_cast<double>(last_ns - first_ns) * 1e-9)},
+                                {"duration_s", mapping::JsonRounded(static_cast<double>(last_ns - first_ns) * 1e-9, 1e3)},
                                 {"frame_count", seen},
                                 {"every_nth_frame", stride},
                                 {"frames", std::move(frames)}});
