@@ -47,7 +47,7 @@ export function valueAt(x: number, y: number): number | null {
   if (!model || !view.resolution) return null;
   const cx = Math.floor((x - origin.x) / view.resolution);
   const cy = Math.floor((y - origin.y) / view.resolution);
-  const reach = Math.ceil(stampCells());
+  const reach = Math.ceil(currentStamp); // as last painted: no pass over the cells per mouse move
   let best: number | null = null;
   let bestD = Infinity;
   for (let dy = -reach; dy <= reach; ++dy)
@@ -88,8 +88,9 @@ export function showGrid(site: string, prior: OccupancyGridMap): void {
   }
 }
 
-// The scale of the last paint; a rose sector's colour on it.
+// The scale and disc radius (cells) of the last paint; a rose sector's colour on it.
 let currentScale: ColourScale | null = null;
+let currentStamp = 0;
 export const sectorColour = (levelDb: number) => sectorColourOn(currentScale, levelDb);
 
 // A sparse layer's cells are painted as discs at least kStampPx across on
@@ -112,7 +113,8 @@ export function paint(): void {
   const model = view.model;
   if (!model) return;
   currentScale = model.scale(view.unit, view.colourRangeDb);
-  const pixels = model.paint(currentScale, colour, undefined, stampCells());
+  currentStamp = stampCells();
+  const pixels = model.paint(currentScale, colour, undefined, currentStamp);
   layerCanvas.getContext("2d")!.putImageData(new ImageData(pixels, model.width, model.height), 0, 0);
   stats.paints++;
   drawLegend(currentScale);
