@@ -2,14 +2,18 @@
 // viewer's timeline (scrubbing through a session): when each frame was, the
 // robot's pose, and the DoA peaks of one method's scans as rays from the
 // robot (world azimuths, each peak's height over its scan's median, as the
-// ray engines weigh them). Read from the stored frames, a page at a time,
-// the lock released between pages.
+// ray engines weigh them); and the site's fused sources as the map showed
+// them along the session (the mapping feed keeps them every 30 s of frame
+// time and at each session's end, migrations/0006_source_history.sql),
+// each from the session frame at which it stood. Read from the stored
+// frames, a page at a time, the lock released between pages.
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include "common/pose2.h"
 #include "mapping/map_source_json.h"
+#include "mapping/source_fusion.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "sensor/processing_options.h"
 #include "wire/sensor_conversions.h"
@@ -34,7 +38,9 @@ double Median(const google::protobuf::RepeatedField<float>& powers) {
 }  // namespace
 
 RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"method", "max_frames"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"method", "max_frames", "min_confidence"})) return Error(400, *bad);
+  double min_confidence = 0;
+  if (auto bad = ParseMinConfidence(query, mapping::kFusedMethod, min_confidence)) return Error(400, *bad);
   const auto id = ParseId(captures.at("id"));
   if (!id) return Error(400, "session id: expected a positive integer, got \"" + captures.at("id") + "\"");
   std::optional<sensor::DoaMethod> method;
@@ -62,6 +68,13 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
   const int64_t stride = std::max<int64_t>(1, (session.frame_count + max_frames - 1) / max_frames);
   json::array frames;
   int64_t after = 0, seen = 0, first_ns = 0, last_ns = 0;
+  // Every frame's place in the feed's order, seq and time: where each of
+  // the map's states falls in the session.
+  struct Step {
+    int64_t commit_id, seq;
+    double t_s;
+  };
+  std::vector<Step> steps;
   for (;;) {
     std::vector<storage::FrameRow> page;
     {
@@ -75,6 +88,7 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
     for (const auto& row : page) {
       if (!first_ns) first_ns = row.time_unix_ns;
       last_ns = row.time_unix_ns;
+      steps.push_back({row.commit_id, row.seq, static_cast<double>(row.time_unix_ns - first_ns) * 1e-9});
       if (seen++ % stride) continue;
       v1::Frame frame;
       if (!frame.ParseFromString(row.payload)) return Error(500, "session " + captures.at("id") + ": frame " + std::to_string(row.seq) + " cannot be read");
@@ -98,11 +112,38 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
         }
       }
       frames.push_back(json::object{{"seq", row.seq},
-                                    {"t_s", mapping::JsonRounded(static_cast<double>(row.time_unix_ns - first_ns) * 1e-9, 1e3)},
+                                    {"t_s", mapping::JsonRounded(steps.back().t_s, 1e3)},
                                     {"x", mapping::JsonMetres(pose.x())},
                                     {"y", mapping::JsonMetres(pose.y())},
                                     {"heading_deg", mapping::JsonDegrees(pose.theta())},
                                     {"peaks", std::move(peaks)}});
+    }
+  }
+  // The map's states from the session's first frame to its end (or its
+  // newest frame), the first as it stood when the session began.
+  json::array history;
+  if (!steps.empty()) {
+    std::vector<storage::Repository::SourceHistoryRow> rows;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto read = storage::Repository(*db_).SourceHistory(session.site_id, steps.front().commit_id,
+                                                          session.closed_at_commit.value_or(steps.back().commit_id));
+      if (!read.ok()) return StorageError("the source history of site " + session.site, read.status());
+      rows = std::move(read).value();
+    }
+    for (const auto& row : rows) {
+      auto sources = mapping::SourcesFromJson(row.sources_json);
+      if (!sources.ok()) return StorageError("the source history of site " + session.site, sources.status());
+      // The session's newest frame applied by then (its first, for the state before it).
+      auto at = std::upper_bound(steps.begin(), steps.end(), row.commit_id, [](int64_t c, const Step& s) { return c < s.commit_id; });
+      const Step& step = at == steps.begin() ? steps.front() : *(at - 1);
+      json::array listed;
+      for (const auto& source : *sources)
+        if (source.confidence >= min_confidence)
+          listed.push_back(mapping::ListedSourceJson(source, mapping::kFusedMethod, static_cast<int>(listed.size() + 1), {0, 0}));
+      history.push_back(json::object{{"from_seq", at == steps.begin() ? 0 : step.seq},
+                                     {"t_s", mapping::JsonRounded(at == steps.begin() ? 0.0 : step.t_s, 1e3)},
+                                     {"sources", std::move(listed)}});
     }
   }
   return Json(200, json::object{{"session", session.id},
@@ -114,7 +155,8 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
                                 {"duration_s", mapping::JsonRounded(static_cast<double>(last_ns - first_ns) * 1e-9, 1e3)},
                                 {"frame_count", seen},
                                 {"every_nth_frame", stride},
-                                {"frames", std::move(frames)}});
+                                {"frames", std::move(frames)},
+                                {"sources_history", std::move(history)}});
 }
 
 }  // namespace sonomap::api

@@ -281,6 +281,16 @@ Status MapFeed::LoadSite(Lane& lane, bool fresh) {
     slots[e].watermark = (*record)->watermark;
   }
   lane.engines = std::move(slots);
+  lane.history.clear();
+  lane.history_due_ns = lane.history_stored_commit = 0;
+  if (!fresh) {
+    auto last = repository.LastSourceHistory(site_id);
+    if (!last.ok()) return last.status();
+    if (*last) {
+      lane.history_due_ns = (*last)->next_due_ns;
+      lane.history_stored_commit = (*last)->commit_id;
+    }
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& slot : lane.engines)
     published_[{site_id, slot.engine->name()}] = {slot.engine->MapSources(), slot.engine->Note()};
@@ -380,6 +390,16 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       lane.snapshots.push_back({lane.engines.size(), item.session_id, item.commit_id,
                                 mapping::SourcesToJson(mapping::FuseSources(lists, lane.context.prior_map))});
   }
+  // The site's map at this point of its history (the frames' time crossed
+  // the next multiple of the interval, or a session ended), for the timeline.
+  const int64_t interval_ns = static_cast<int64_t>(options_.source_history_interval_s * 1e9);
+  if (interval_ns > 0 && !lane.engines.empty() && item.commit_id > lane.history_stored_commit) {
+    const int64_t t_ns = frame_decoded ? std::chrono::duration_cast<std::chrono::nanoseconds>(frame.time.time_since_epoch()).count() : 0;
+    if (item.end || (frame_decoded && t_ns >= lane.history_due_ns)) {
+      if (!item.end) lane.history_due_ns = (t_ns / interval_ns + 1) * interval_ns;
+      lane.history.push_back({item.commit_id, lane.history_due_ns, mapping::SourcesToJson(Published(lane).back().second.sources)});
+    }
+  }
   if (listener) {
     applied.site_id = item.site_id;
     applied.session_id = item.session_id;
@@ -451,21 +471,22 @@ Status MapFeed::Store(Lane& lane) {
           repository.Rollback();
           return saved;
         }
+    for (const auto& row : lane.history)
+      if (Status saved = repository.SaveSourceHistory(id, row); !saved.ok()) {
+        repository.Rollback();
+        return saved;
+      }
     SONOMAP_RETURN_IF_ERROR(repository.Commit());
     // What is durable is what REST shows: the sources of every engine.
     lane.touched = false;
+    if (!lane.history.empty()) lane.history_stored_commit = lane.history.back().commit_id;
+    lane.history.clear();
     for (auto& slot : lane.engines) {
       slot.dirty.Clear();
       slot.session_seen.clear();
     }
     lane.snapshots.clear();
-    std::vector<std::pair<std::string, mapping::MapSnapshot>> fresh;
-    std::vector<mapping::EngineSources> lists;
-    for (const auto& slot : lane.engines) {
-      fresh.push_back({slot.engine->name(), {slot.engine->MapSources(), slot.engine->Note()}});
-      lists.push_back({slot.engine->name(), fresh.back().second.sources, fresh.back().second.note.empty()});
-    }
-    if (!lane.engines.empty()) fresh.push_back({mapping::kFusedMethod, {mapping::FuseSources(lists, lane.context.prior_map), ""}});
+    auto fresh = Published(lane);
     std::lock_guard<std::mutex> lock(mutex_);
     for (auto& [engine, sources] : fresh) published_[{id, engine}] = std::move(sources);
   }
@@ -477,6 +498,17 @@ Status MapFeed::Store(Lane& lane) {
   }
   wake_.notify_all();
   return OkStatus();
+}
+
+std::vector<std::pair<std::string, mapping::MapSnapshot>> MapFeed::Published(const Lane& lane) {
+  std::vector<std::pair<std::string, mapping::MapSnapshot>> out;
+  std::vector<mapping::EngineSources> lists;
+  for (const auto& slot : lane.engines) {
+    out.push_back({slot.engine->name(), {slot.engine->MapSources(), slot.engine->Note()}});
+    lists.push_back({slot.engine->name(), out.back().second.sources, out.back().second.note.empty()});
+  }
+  if (!lane.engines.empty()) out.push_back({mapping::kFusedMethod, {mapping::FuseSources(lists, lane.context.prior_map), ""}});
+  return out;
 }
 
 void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {

@@ -53,6 +53,13 @@ struct MapFeedOptions {
   mapping::EngineFactory factory;  // the engines of each site; unset: no maps
   int64_t read_batch = 256;        // items per read
   int64_t persist_every = 512;     // items applied between stores
+  // How often, in the frames' own time, the site's fused sources are kept
+  // for the timeline (storage::Repository::SaveSourceHistory), and at each
+  // session's end; 0: never. By frame time, not the wall clock, so that a
+  // replay or a rebuild keeps the same points. 30 s: a 10-minute session
+  // shows 20 states of the map, and the fusion it costs (every engine's
+  // sources, each time) is under a tenth of the stores' at 10 Hz.
+  double source_history_interval_s = 30;
   // How each lane opens its connection to the feed's database file.
   storage::DatabaseOptions database_options;
 };
@@ -179,6 +186,11 @@ class MapFeed {
       std::string sources_json;
     };
     std::vector<Snapshot> snapshots;          // session ends since the last store
+    // The site's fused sources at points of its history, since the last
+    // store; the next frame time (Unix ns) that takes one, and the item of
+    // the last one stored (a replay takes none up to there).
+    std::vector<storage::Repository::SourceHistoryRow> history;
+    int64_t history_due_ns = 0, history_stored_commit = 0;
     bool touched = false;                     // applied anything since the last store
     std::map<int64_t, std::shared_ptr<const sensor::SessionShape>> shapes;  // by session
     std::unordered_set<int64_t> refused_sessions;  // whose refused frames were logged
@@ -210,6 +222,8 @@ class MapFeed {
   uint64_t ApplyToSite(Lane& lane, const storage::FeedItem& item, bool skip_applied);
   mapping::FrameOrigin OriginOf(Lane& lane, const storage::FeedItem& item);
   Status Store(Lane& lane);
+  // Every engine's sources and note, and theirs fused (the last, kFusedMethod).
+  static std::vector<std::pair<std::string, mapping::MapSnapshot>> Published(const Lane& lane);
   void DoRebuild(Lane& lane, const RebuildRequest& request);
   void RunQueries(Lane& lane);
   // Everything up to here is applied (&Lane::applied) or stored

@@ -14,7 +14,7 @@ constexpr const char* kSessionColumns =
     "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
     "CASE WHEN s.abandoned = 1 AND s.status = 'closed' THEN 'abandoned' ELSE s.status END, "
     "(SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id), "
-    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id), s.site_id "
+    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id), s.site_id, s.closed_at_commit "
     "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id";
 
 SessionRecord ReadSession(const Statement& st) {
@@ -28,6 +28,7 @@ SessionRecord ReadSession(const Statement& st) {
   r.frame_count = st.Int(6);
   r.last_seq = st.Int(7);
   r.site_id = st.Int(8);
+  if (!st.IsNull(9)) r.closed_at_commit = st.Int(9);
   return r;
 }
 
@@ -376,7 +377,8 @@ Status Repository::SaveEngine(int64_t site_id, const std::string& engine, int64_
 
 Status Repository::DeleteEngines(int64_t site_id) {
   for (const char* sql : {"DELETE FROM engine_cells WHERE site_id = ?", "DELETE FROM engine_state WHERE site_id = ?",
-                          "DELETE FROM session_seen_cells WHERE site_id = ?", "DELETE FROM session_sources WHERE site_id = ?"}) {
+                          "DELETE FROM session_seen_cells WHERE site_id = ?", "DELETE FROM session_sources WHERE site_id = ?",
+                          "DELETE FROM site_source_history WHERE site_id = ?"}) {
     auto st = db_.Prepare(sql);
     if (!st.ok()) return st.status();
     st->Bind(1, site_id);
@@ -434,6 +436,37 @@ Result<std::vector<std::pair<int64_t, std::string>>> Repository::SessionSources(
   });
 }
 
+Status Repository::SaveSourceHistory(int64_t site_id, const SourceHistoryRow& row) {
+  auto st = db_.Prepare("INSERT OR REPLACE INTO site_source_history (site_id, commit_id, next_due_ns, sources) VALUES (?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, row.commit_id).Bind(3, row.next_due_ns).Bind(4, row.sources_json);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  return OkStatus();
+}
+
+Result<std::vector<Repository::SourceHistoryRow>> Repository::SourceHistory(int64_t site_id, int64_t first_commit,
+                                                                             int64_t last_commit) {
+  auto st = db_.Prepare(
+      "SELECT commit_id, next_due_ns, sources FROM site_source_history WHERE site_id = ?1 AND commit_id BETWEEN "
+      "(SELECT COALESCE(MAX(commit_id), ?2) FROM site_source_history WHERE site_id = ?1 AND commit_id < ?2) AND ?3 "
+      "ORDER BY commit_id");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, first_commit).Bind(3, last_commit);
+  return ReadRows<SourceHistoryRow>(*st, [](const Statement& row) {
+    return SourceHistoryRow{row.Int(0), row.Int(1), row.Text(2)};
+  });
+}
+
+Result<std::optional<Repository::SourceHistoryRow>> Repository::LastSourceHistory(int64_t site_id) {
+  auto st = db_.Prepare("SELECT commit_id, next_due_ns FROM site_source_history WHERE site_id = ? ORDER BY commit_id DESC LIMIT 1");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id);
+  auto rows = ReadRows<SourceHistoryRow>(*st, [](const Statement& row) { return SourceHistoryRow{row.Int(0), row.Int(1), {}}; });
+  if (!rows.ok()) return rows.status();
+  if (rows->empty()) return std::optional<SourceHistoryRow>();
+  return std::optional<SourceHistoryRow>(rows->front());
+}
+
 Result<std::string> Repository::SessionHello(int64_t session_id) {
   auto st = db_.Prepare("SELECT hello FROM sessions WHERE id = ?");
   if (!st.ok()) return st.status();
@@ -474,12 +507,12 @@ Result<int64_t> Repository::LastSeq(int64_t session_id) {
 
 Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t after_seq, int64_t limit) {
   auto st = db_.Prepare(
-      "SELECT seq, time_unix_ns, received_at_ns, payload FROM frames WHERE session_id = ? AND seq > ? "
+      "SELECT seq, time_unix_ns, received_at_ns, payload, COALESCE(commit_id, 0) FROM frames WHERE session_id = ? AND seq > ? "
       "ORDER BY seq LIMIT ?");
   if (!st.ok()) return st.status();
   st->Bind(1, session_id).Bind(2, after_seq).Bind(3, limit);
   return ReadRows<FrameRow>(*st, [session_id](const Statement& row) {
-    return FrameRow{session_id, row.Int(0), row.Int(1), row.Int(2), row.Blob(3)};
+    return FrameRow{session_id, row.Int(0), row.Int(1), row.Int(2), row.Blob(3), row.Int(4)};
   });
 }
 

@@ -31,6 +31,7 @@ struct SessionRecord {
   int64_t frame_count = 0;  // distinct frames stored
   int64_t last_seq = 0;     // highest stored seq (0: none)
   int64_t site_id = 0;
+  std::optional<int64_t> closed_at_commit;  // its end's place in the feed's order
 };
 
 struct FrameRow {
@@ -138,6 +139,18 @@ class Repository {
                             const std::string& sources_json);
   // (session id, sources JSON) of every ended session of the site, by session id.
   Result<std::vector<std::pair<int64_t, std::string>>> SessionSources(int64_t site_id, const std::string& engine);
+  // The site's fused sources at points of its history
+  // (migrations/0006_source_history.sql).
+  struct SourceHistoryRow {
+    int64_t commit_id = 0, next_due_ns = 0;
+    std::string sources_json;
+  };
+  Status SaveSourceHistory(int64_t site_id, const SourceHistoryRow& row);
+  // The rows from `first_commit` to `last_commit`, and before them the last
+  // one older (the map as it stood at first_commit), by commit_id.
+  Result<std::vector<SourceHistoryRow>> SourceHistory(int64_t site_id, int64_t first_commit, int64_t last_commit);
+  // The newest row (its sources left empty); nullopt before the first.
+  Result<std::optional<SourceHistoryRow>> LastSourceHistory(int64_t site_id);
   // The Hello a session was opened with (without its token).
   Result<std::string> SessionHello(int64_t session_id);
   // The site's engine parameters (a JSON object keyed by engine name).

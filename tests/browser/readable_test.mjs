@@ -5,7 +5,8 @@
 // source, the cursor reads out x, y and the value under it, the exports
 // download, times carry their zone (or UTC), and a bad bookmark says what
 // is wrong and shows what exists, a 10-minute session's timeline scrubs
-// frame by frame, and a source's level is plotted by session. Saves a
+// frame by frame (while a third robot streams) with the site's sources as
+// they stood, and a source's level is plotted by session. Saves a
 // screenshot of each view and prints the scrub's time per step.
 //
 //   node tests/browser/readable_test.mjs [--build build] [--out DIR]
@@ -141,9 +142,15 @@ try {
   check(/^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d (CET|CEST|GMT\+[12])$/.test(local) && (hour(local) - hour(utc) + 24) % 24 >= 1,
         `else in the browser's zone, named (${local} in Berlin)`);
 
-  // Look back: the 10-minute session's timeline, scrubbed step by step.
+  // Look back: the 10-minute session's timeline, scrubbed step by step
+  // while a third robot streams live on the same site (in real time, so
+  // that its frames arrive throughout).
   const sessions = await getJson(server, `/api/v1/sites/${site}/sessions`);
   const long = sessions.find((x) => x.robot === "r2");
+  const live = startAgent(opts.build, { scenario: scenarioFor(dir, "tests/browser/hall20.json", "r3", [10, 10, 0], [[12, 10], [12, 12], [10, 12], [10, 10]], 10),
+                                        server, site, robot: "r3", dir, realtime: true });
+  agents.push(live);
+  await waitFor("r3's frames", async () => (await getJson(server, `/api/v1/sites/${site}/sessions`)).some((x) => x.robot === "r3" && x.frame_count > 20), patientMs);
   await page.locator("#sessions tbody tr").filter({ hasText: "r2" }).locator("button", { hasText: "timeline" }).click();
   await waitFor("the timeline", () => page.locator("#timeline").isVisible(), patientMs);
   const steps = Number(await page.locator("#timeline-slider").getAttribute("max")) + 1;
@@ -165,17 +172,45 @@ try {
   const sorted = [...scrubbed].sort((a, b) => a - b);
   figures.scrub_ms = { steps: scrubbed.length, p50: sorted[Math.floor(sorted.length / 2)], p95: sorted[Math.floor(sorted.length * 0.95)], max: sorted[sorted.length - 1] };
   check(scrubbed.length === 40, `40 steps across the session, each measured from the slider to its frame on screen (p95 ${figures.scrub_ms.p95?.toFixed(1)} ms)`);
+  const streamed = await getJson(server, `/api/v1/sites/${site}/sessions`);
+  check(streamed.some((x) => x.robot === "r3" && x.status === "open") && live.exited === null,
+        `r3 was streaming throughout the scrub (${streamed.find((x) => x.robot === "r3")?.frame_count} frames)`);
   const told = await page.locator("#timeline-time").textContent();
   check(/^t = [\d.]+ s of [\d.]+ s, frame \d+/.test(told) && (await page.locator(".leaflet-overlay-pane path").count()) > 1,
         `each step shows where the robot was, its path and its peaks as rays (${told.slice(0, 90)}...)`);
+  // The sources as the map stood: at the session's start (r1's session
+  // ended before it), along it, and at its end (the site's answer once both
+  // had ended; r3 came after).
+  const history = (await getJson(server, `/api/v1/sessions/${long.id}/timeline?max_frames=2`)).sources_history;
+  figures.timeline_states = history.length;
+  check(history.length >= Math.floor(figures.timeline_duration_s / 30),
+        `the server kept the map's state ${history.length} times along the ${figures.timeline_duration_s.toFixed(0)} s session (every 30 s, and its end)`);
+  const listAt = async (value) => {
+    await page.evaluate((v) => {
+      const slider = document.getElementById("timeline-slider");
+      slider.value = String(v);
+      slider.dispatchEvent(new Event("input"));
+    }, value);
+    return { title: await page.locator("#sources-title").textContent(), rows: await page.locator("#sources tbody tr").count() };
+  };
+  const atStart = await listAt(0), atEnd = await listAt(steps - 1);
+  const counts = history.map((h) => h.sources.length);
+  check(atStart.title.includes(`t = 0 s of session ${long.id}`) && atStart.rows === counts[0] &&
+          atEnd.title.includes(`of session ${long.id}`) && atEnd.rows === counts[counts.length - 1] && new Set(counts).size > 1,
+        `the list shows the sources as they stood: ${atStart.rows} at the start, ${atEnd.rows} at the end (REST's states: ${counts.join(", ")}) — "${atEnd.title}"`);
+  await listAt(Math.round(steps / 3));
   await page.screenshot({ path: join(opts.out, "readable-timeline.png") });
+  await page.locator("#live").click();
+  check(!(await page.locator("#timeline").isVisible()) && (await page.locator("#sources-title").textContent()).includes("live"),
+        "\"live\" closes the timeline and lists the live sources again");
 
-  // A source by session: did it get louder?
+  // A source by session: did it get louder? (Each ended session: r3's is open.)
+  await waitFor("a live source", async () => (await page.locator("#sources tbody tr").count()) > 0, patientMs);
   await page.locator("#sources tbody tr").first().click();
   await waitFor("the plot by session", async () => (await page.locator("#details-history svg circle").count()) === sessions.length, patientMs)
     .catch(() => null);
   const points = await page.locator("#details-history svg circle").count();
-  check(points === sessions.length, `the details plot the source's level in each of the ${sessions.length} sessions (${points} points)`);
+  check(points === sessions.length, `the details plot the source's level in each of the ${sessions.length} ended sessions (${points} points)`);
   await page.screenshot({ path: join(opts.out, "readable-history.png") });
   check(consoleSeen.errors.length === 0, `no errors in the console (${consoleSeen.errors.join("; ") || "none"})`);
 
@@ -204,8 +239,9 @@ try {
 }
 writeFileSync(join(opts.out, "readable-figures.json"), JSON.stringify(figures, null, 2) + "\n");
 const s = figures.scrub_ms ?? {};
-console.log(["| measure (a 10-minute session, 20 m x 20 m at 5 cm) | value | target |", "|---|---|---|",
+console.log(["| measure (a 10-minute session, 20 m x 20 m at 5 cm, a third robot streaming) | value | target |", "|---|---|---|",
   `| timeline: frames answered | ${figures.timeline_frames} of ${figures.timeline_duration_s?.toFixed(0)} s (${(figures.timeline_bytes / 1e6).toFixed(2)} MB of JSON) | |`,
+  `| timeline: states of the map's sources | ${figures.timeline_states} | |`,
   `| timeline scrub, per step: p50 | ${s.p50?.toFixed(1)} ms | |`,
   `| timeline scrub, per step: p95 (${s.steps} steps) | ${s.p95?.toFixed(1)} ms | ≤ 200 ms |`,
   `| timeline scrub, per step: max | ${s.max?.toFixed(1)} ms | |`].join("\n"));

@@ -1092,6 +1092,7 @@ TEST_F(AgentProtocolTest, OutOfDescriptorsTheServerPausesInsteadOfSpinning) {
 // wiring and the answer's form.)
 // A session frame by frame for the viewer's timeline: every frame (or
 // every n-th), its time, the robot's pose and its DoA peaks as world rays.
+// And the site's fused sources as they stood along it.
 // room-1src's one source is heard: the strongest peak of a frame points at
 // it from the robot within 10 degrees in more than half the frames (a
 // direction drawn at random would, one time in 18; the rest are the room's
@@ -1130,6 +1131,20 @@ TEST_F(AgentProtocolTest, ASessionsTimelineFrameByFrame) {
   }
   EXPECT_GT(with_peaks, static_cast<int>(frames.size()) / 2);
   EXPECT_GT(aimed, with_peaks / 2) << aimed << " of " << with_peaks << " frames' strongest peaks point at the source";
+  // The site's fused sources along the session: the map at its first frame
+  // (nothing heard yet) and at its end, which is the site's answer now.
+  const json::array& history = timeline.at("sources_history").as_array();
+  ASSERT_GE(history.size(), 2u) << reply.body.substr(0, 2000);
+  EXPECT_EQ(history.front().at("from_seq"), frames.front().at("seq"));
+  EXPECT_EQ(history.front().at("t_s").to_number<double>(), 0.0);
+  EXPECT_EQ(history.back().at("from_seq"), frames.back().at("seq"));
+  const json::array now = json::parse(Get(port, "/api/v1/sites/room/sources").body).as_array();
+  const json::array& then = history.back().at("sources").as_array();
+  ASSERT_FALSE(now.empty());
+  ASSERT_EQ(then.size(), now.size());
+  for (size_t i = 0; i < now.size(); ++i)
+    for (const char* field : {"id", "x", "y", "confidence", "level_db", "placement"}) EXPECT_EQ(then[i].at(field), now[i].at(field)) << field;
+  EXPECT_LT(history.front().at("sources").as_array().size(), now.size());
   // Every n-th frame when asked for fewer.
   const auto few = json::parse(Get(port, "/api/v1/sessions/1/timeline?max_frames=10").body);
   EXPECT_LE(few.at("frames").as_array().size(), 10u);
@@ -1139,6 +1154,11 @@ TEST_F(AgentProtocolTest, ASessionsTimelineFrameByFrame) {
             "max_frames: expected an integer in 2..20000, got \"1\"");
   EXPECT_EQ(std::string(json::parse(Get(port, "/api/v1/sessions/1/timeline?method=loud").body).at("error").as_string()).substr(0, 8), "method: ");
   EXPECT_EQ(Get(port, "/api/v1/sessions/9/timeline").status, 404);
+  EXPECT_EQ(json::parse(Get(port, "/api/v1/sessions/1/timeline?min_confidence=2").body).at("error"),
+            "min_confidence: expected a number in [0, 1], got \"2\"");
+  // Every fused source, the doubtful too, when asked.
+  const auto all = json::parse(Get(port, "/api/v1/sessions/1/timeline?min_confidence=0").body);
+  EXPECT_GE(all.at("sources_history").as_array().back().at("sources").as_array().size(), now.size());
 }
 
 TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {

@@ -58,6 +58,9 @@ export interface Timeline {
   frame_count: number;
   every_nth_frame: number;
   frames: TimelineFrame[];
+  // The site's fused sources as the map showed them, each from the frame
+  // from_seq on (0: as the map stood when the session began).
+  sources_history: { from_seq: number; t_s: number; sources: RestSource[] }[];
 }
 
 export interface Change {

@@ -23,6 +23,7 @@ import { setUpSignIn } from "./signIn.js";
 import { drawSources, forgetFused, refreshFused, unselect } from "./sourcesView.js";
 import { readHash, view, writeHash } from "./state.js";
 import { mark, stats } from "./testHooks.js";
+import { closeTimeline } from "./timelineView.js";
 import type { Snapshot, ViewerMessage } from "./gen/sonomap/v1/viewer_pb.js";
 
 mark("script");
@@ -150,6 +151,7 @@ siteSelect.addEventListener("change", () => {
   view.site = siteSelect.value;
   forgetFused();
   view.layer = "";
+  closeTimeline(); // another site's session
   view.mode = { kind: "live" };
   unselect();
   subscribe();

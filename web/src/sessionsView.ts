@@ -5,7 +5,7 @@ import { $, showStatus } from "./dom.js";
 import { formatTime } from "./format.js";
 import { drawSources } from "./sourcesView.js";
 import { minConfidence, sourceMethod, view } from "./state.js";
-import { openTimeline } from "./timelineView.js";
+import { closeTimeline, openTimeline } from "./timelineView.js";
 
 let sessionsTimer: number | undefined;
 // Fetched again 200 ms after the last call (session events come in bursts).
@@ -36,11 +36,8 @@ export function drawSessions(): void {
       button.title = s.ended_at ? `the sources as the map showed them at the end of session ${s.id}` : "the session has not ended";
       button.addEventListener("click", () => void showSession(s.id));
       const timeline = Object.assign(document.createElement("button"), { textContent: "timeline", disabled: !s.frame_count });
-      timeline.title = `scrub through session ${s.id}: the robot's path and what it heard, frame by frame`;
-      timeline.addEventListener("click", () => {
-        if (s.ended_at) void showSession(s.id);
-        void openTimeline(s.id);
-      });
+      timeline.title = `scrub through session ${s.id}: the robot's path and what it heard, frame by frame, and the site's sources as they stood`;
+      timeline.addEventListener("click", () => void openTimeline(s.id));
       td.append(button, " ", timeline);
       row.append(td);
       return row;
@@ -79,6 +76,7 @@ $("compare").addEventListener("click", async () => {
   }
 });
 $("live").addEventListener("click", () => {
+  closeTimeline();
   view.mode = { kind: "live" };
   drawSources();
 });

@@ -16,7 +16,7 @@ import { minConfidence, sourceMethod, view } from "./state.js";
 function shownSources(): Shown[] {
   const mode = view.mode;
   if (mode.kind === "live") return view.sourceChoice === "fused" ? view.fusedLive.map((s) => fromRest(s)) : view.liveSources.map(fromLive);
-  if (mode.kind === "session") return mode.sources.map((s) => fromRest(s));
+  if (mode.kind === "session" || mode.kind === "timeline") return mode.sources.map((s) => fromRest(s));
   return mode.changes.filter((c) => c.to || c.from).map((c) => fromRest((c.to ?? c.from)!, c.kind));
 }
 
@@ -77,7 +77,9 @@ function updateExports(list: Shown[]): void {
   const csv = $<HTMLAnchorElement>("export-csv");
   csv.href = csvUrl;
   const mode = view.mode;
-  csv.download = `${view.site}-${method}${mode.kind === "session" ? `-session-${mode.id}` : mode.kind === "changes" ? `-changes-${mode.from}-${mode.to}` : ""}.csv`;
+  const what =
+    mode.kind === "session" ? `-session-${mode.id}` : mode.kind === "timeline" ? `-session-${mode.session}-at-${mode.tS.toFixed(0)}s` : mode.kind === "changes" ? `-changes-${mode.from}-${mode.to}` : "";
+  csv.download = `${view.site}-${mode.kind === "timeline" ? "fused" : method}${what}.csv`;
 }
 
 export function drawSources(): void {
@@ -112,12 +114,23 @@ export function drawSources(): void {
   $("level-unit").textContent = units.length ? `levels: ${units.join("; ")}` : "";
   updateExports(all);
   drawKey(list);
-  const title = mode.kind === "live" ? `Sources (${sourceMethod()}, live)` : mode.kind === "session" ? `Sources at the end of session ${mode.id}` : `Changes, session ${mode.from} → ${mode.to}`;
+  const title =
+    mode.kind === "live"
+      ? `Sources (${sourceMethod()}, live)`
+      : mode.kind === "session"
+        ? `Sources at the end of session ${mode.id}`
+        : mode.kind === "timeline"
+          ? `Sources (fused) as the map stood at t = ${mode.tS.toFixed(0)} s of session ${mode.session}`
+          : `Changes, session ${mode.from} → ${mode.to}`;
   $("sources-title").textContent = title;
   $("sources-mode").textContent = list.length
     ? all.length > list.length ? `${list.length} of ${all.length} shown (filter)` : ""
     : all.length ? `none of the ${all.length} matches the filter` : mode.kind === "live" ? "none yet" : "none";
   $<HTMLButtonElement>("live").hidden = mode.kind === "live";
+  // The server keeps the fused answer along a session, not each engine's.
+  const answer = $<HTMLSelectElement>("source-method");
+  answer.disabled = mode.kind === "timeline";
+  answer.title = answer.disabled ? "along a session the server keeps the fused answer" : "";
   if (view.selected) {
     const still = list.find(isSelected);
     if (still) showDetails(still, rank.get(still)! - 1);
@@ -167,14 +180,15 @@ function showDetails(s: Shown, i: number): void {
     }),
   );
   const session = view.mode.kind === "session" ? view.mode.id : undefined;
-  const url = api.sourcesUrl(view.site, sourceMethod(), session, minConfidence());
+  const method = view.mode.kind === "timeline" ? "fused" : sourceMethod();
+  const url = api.sourcesUrl(view.site, method, session, minConfidence());
   const link = $<HTMLAnchorElement>("details-link");
   link.href = url;
   link.textContent = `REST: ${url}`;
   // The sessions that heard it: REST keeps them with each source.
   const request = ++detailsRequest;
   api
-    .sources(view.site, sourceMethod(), session, minConfidence())
+    .sources(view.site, method, session, minConfidence())
     .then((all) => {
       if (request !== detailsRequest) return;
       const match = all.find((r) => Math.hypot(r.x - s.x, r.y - s.y) < 0.3);
@@ -182,7 +196,7 @@ function showDetails(s: Shown, i: number): void {
       dl.lastElementChild!.textContent = seen;
     })
     .catch((e) => (dl.lastElementChild!.textContent = String(e)));
-  void drawHistory(s, request);
+  void drawHistory(s, request, method);
 }
 
 // Each ended session's sources, fetched once per site, method and session
@@ -199,9 +213,8 @@ function sessionSources(method: string, session: number): Promise<RestSource[]> 
   return list;
 }
 
-async function drawHistory(s: Shown, request: number): Promise<void> {
+async function drawHistory(s: Shown, request: number, method: string): Promise<void> {
   const box = $("details-history");
-  const method = sourceMethod();
   const ended = view.sessions.filter((x) => x.ended_at);
   box.textContent = ended.length ? "…" : "no ended session yet";
   if (!ended.length) return;

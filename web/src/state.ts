@@ -7,8 +7,13 @@ import type { LayerModel } from "./layerModel.js";
 import { kRoseRangeDb } from "./rose.js";
 import type { ViewerSource } from "./gen/sonomap/v1/viewer_pb.js";
 
-// The live map, one ended session's sources, or the changes between two.
-export type Mode = { kind: "live" } | { kind: "session"; id: number; sources: RestSource[] } | { kind: "changes"; from: number; to: number; changes: Change[] };
+// The live map, one ended session's sources, the site's fused sources as
+// they stood at a point of a session's timeline, or the changes between two.
+export type Mode =
+  | { kind: "live" }
+  | { kind: "session"; id: number; sources: RestSource[] }
+  | { kind: "timeline"; session: number; tS: number; sources: RestSource[] }
+  | { kind: "changes"; from: number; to: number; changes: Change[] };
 
 export const view = {
   site: "",

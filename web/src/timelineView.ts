@@ -1,13 +1,16 @@
 // A session's timeline: scrub through it to see where the robot was, its
 // path so far, and what it heard there (the DoA peaks of the frame as rays
 // from the robot, the strongest darkest; the last second's fainter), with
-// the session's sources (at its end: the map's state at earlier times is
-// not kept). From REST's /sessions/{id}/timeline, fetched once; every step
-// is drawn from it in the page.
+// the site's fused sources as the map stood then (the list and the markers:
+// the server keeps them every 30 s of the session and at its end). From
+// REST's /sessions/{id}/timeline, fetched once; every step is drawn from it
+// in the page.
 import * as L from "leaflet";
 import { api, type Timeline } from "./api.js";
 import { $, showStatus } from "./dom.js";
 import { map } from "./mapView.js";
+import { drawSources } from "./sourcesView.js";
+import { view } from "./state.js";
 import { stats } from "./testHooks.js";
 
 const layer = L.layerGroup();
@@ -16,6 +19,7 @@ const robot = L.circleMarker([0, 0], { radius: 6, color: "#fff", weight: 2, fill
 const rays = L.layerGroup();
 layer.addLayer(path).addLayer(rays).addLayer(robot);
 let shown: Timeline | null = null;
+let shownHistory = -1; // the entry of sources_history the list shows
 const slider = $<HTMLInputElement>("timeline-slider");
 const kRayM = 4; // how far a ray is drawn, metres
 const kRecentS = 1; // the peaks of the last second, fainter
@@ -25,6 +29,7 @@ export async function openTimeline(session: number): Promise<void> {
     const t = await api.timeline(session);
     if (!t.frames.length) return showStatus(`session ${session} has no frames yet`);
     shown = t;
+    shownHistory = -1;
     slider.max = String(t.frames.length - 1);
     slider.value = "0";
     $("timeline-title").textContent = `Session ${t.session} (${t.robot}), ${t.method ?? "no"} peaks`;
@@ -36,10 +41,22 @@ export async function openTimeline(session: number): Promise<void> {
   }
 }
 
-function closeTimeline(): void {
+export function closeTimeline(): void {
   shown = null;
   layer.remove();
   $("timeline").hidden = true;
+  if (view.mode.kind === "timeline") {
+    view.mode = { kind: "live" };
+    drawSources();
+  }
+}
+
+// The newest state of the map at frame `seq`: the last entry from it or
+// before (-1 when the server kept none, as for a session mapped before it did).
+function historyAt(t: Timeline, seq: number): number {
+  let k = -1;
+  while (k + 1 < t.sources_history.length && t.sources_history[k + 1].from_seq <= seq) ++k;
+  return k;
 }
 
 function draw(index: number): void {
@@ -67,11 +84,19 @@ function draw(index: number): void {
       rays.addLayer(line);
     });
   }
+  const k = historyAt(t, f.seq);
+  if (k !== shownHistory || view.mode.kind !== "timeline") {
+    shownHistory = k;
+    const h = t.sources_history[k];
+    view.mode = { kind: "timeline", session: t.session, tS: h ? h.t_s : 0, sources: h ? h.sources : [] };
+    drawSources();
+  }
   const peaks = f.peaks.map((p) => `${p.azimuth_deg.toFixed(0)}° (${p.over_median_db.toFixed(1)} dB over the scan's median)`).join(", ");
   $("timeline-time").textContent =
     `t = ${f.t_s.toFixed(1)} s of ${t.duration_s.toFixed(1)} s, frame ${f.seq}` +
     (t.every_nth_frame > 1 ? ` (1 frame in ${t.every_nth_frame} shown)` : "") +
-    ` · robot at ${f.x.toFixed(2)}, ${f.y.toFixed(2)} m heading ${f.heading_deg.toFixed(0)}° · peaks: ${peaks || "none"}`;
+    ` · robot at ${f.x.toFixed(2)}, ${f.y.toFixed(2)} m heading ${f.heading_deg.toFixed(0)}° · peaks: ${peaks || "none"}` +
+    (k < 0 ? " · no state of the map was kept for this part of the session" : "");
 }
 
 slider.addEventListener("input", () => {

@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <boost/json.hpp>
+
 #include <cmath>
 #include <future>
 #include <map>
@@ -66,6 +68,15 @@ class HitCountEngine : public mapping::MappingEngine {
     for (size_t at = log_.find(mark); at != std::string::npos; at = log_.find(mark, at + 1)) s.y += 1;
     return {s};
   }
+  // The map's one "source": at x, a tenth of the frames applied so far (so
+  // the site's source history shows where in the feed's order each state
+  // was taken; the site's free 10 m keep it in the fused answer).
+  std::vector<mapping::MapSource> MapSources() const override {
+    mapping::MapSource s;
+    s.y = 0.5;
+    for (size_t at = log_.find('f'); at != std::string::npos; at = log_.find('f', at + 1)) s.x += 0.1;
+    return {s};
+  }
   std::string StateBytes() const override { return log_; }
   Status LoadState(std::string_view bytes) override {
     log_ = std::string(bytes);
@@ -100,6 +111,7 @@ MapFeedOptions HitCounting() {
   };
   o.read_batch = 16;
   o.persist_every = 8;
+  o.source_history_interval_s = 1;  // every 10 frames (TestFrame: 10 Hz)
   return o;
 }
 
@@ -117,7 +129,7 @@ class MapFeedTest : public ::testing::Test {
   std::vector<int64_t> MakeSessions(FrameWriter& writer, int n, const std::string& site_name = "lab") {
     std::promise<std::vector<int64_t>> ids;
     writer.Post([&](storage::Repository& repo) {
-      OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0));
+      OccupancyGrid grid(10, 10, 1.0, Eigen::Vector2d(0, 0), Cell::kFree);
       const std::string map = ToProto(grid).SerializeAsString();
       const auto site = repo.FindOrCreateSite({site_name, map, 1.0, 0, 0, 10, 10}, 1);
       std::vector<int64_t> out;
@@ -172,6 +184,10 @@ class MapFeedTest : public ::testing::Test {
     auto seen = db->Prepare("SELECT engine, session_id, cell FROM session_seen_cells ORDER BY site_id, engine, session_id, cell");
     while (*seen->Step())
       out += "seen " + seen->Text(0) + " s" + std::to_string(seen->Int(1)) + " " + std::to_string(seen->Int(2)) + "\n";
+    auto history = db->Prepare("SELECT site_id, commit_id, next_due_ns, sources FROM site_source_history ORDER BY site_id, commit_id");
+    while (*history->Step())
+      out += "history " + std::to_string(history->Int(0)) + " @" + std::to_string(history->Int(1)) + " due " +
+             std::to_string(history->Int(2)) + " " + history->Text(3) + "\n";
     return out;
   }
   // Rebuilds site `site_id` of database `name` with a feed of its own.
@@ -266,6 +282,32 @@ TEST_F(MapFeedTest, ARebuildFromTheStoredFramesGivesTheSameMap) {
   EXPECT_NE(reference.find("\nhits " + std::to_string(mapping::CellKey{1, 1}.Pack()) + "=3\n"), std::string::npos);
 }
 
+// The site's sources along its history, for the timeline: one state each
+// time the frames' time reaches the next whole second (the test's interval)
+// and at each session's end, each with the map as it stood after that item
+// (HitCountEngine's source: x = frames applied). The crash and rebuild
+// tests above compare these rows too.
+TEST_F(MapFeedTest, TheSitesSourcesAreKeptAlongItsHistoryByFrameTime) {
+  const std::string reference = Reference();
+  std::vector<std::pair<std::string, double>> rows;  // "@commit", the source's x
+  std::istringstream lines(reference);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind("history 1 ", 0) == 0) {
+      const auto sources = boost::json::parse(line.substr(line.find(" [") + 1)).as_array();
+      ASSERT_EQ(sources.size(), 1u) << line;
+      rows.emplace_back(line.substr(10, line.find(" due ") - 10), sources[0].at("x").to_number<double>());
+    }
+  // Frames at 10 Hz from a whole second, two sessions interleaved: frame k
+  // of session 1 is item 2k - 1. The first frame opens the history; frames
+  // 10, 20, 30, 40 reach the next seconds; the two ends (items 81, 82).
+  const std::vector<std::pair<std::string, int>> expected = {{"@1", 1},   {"@19", 19}, {"@39", 39}, {"@59", 59},
+                                                             {"@79", 79}, {"@81", 80}, {"@82", 80}};
+  ASSERT_EQ(rows.size(), expected.size()) << reference;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i].first, expected[i].first);
+    EXPECT_NEAR(rows[i].second, 0.1 * expected[i].second, 1e-3) << rows[i].first;
+  }
+}
 
 // Each site maps on a lane of its own: a site whose frames are costly (or
 // flood in) falls behind alone, and another site's session still closes at
