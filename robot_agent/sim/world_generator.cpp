@@ -7,6 +7,7 @@
 #include <boost/json.hpp>
 
 #include "common/json_text.h"
+#include "robot_agent/sim/motion.h"
 #include "robot_agent/sim/scenario.h"
 
 namespace sonomap::sim {
@@ -210,34 +211,52 @@ double PatternGain(const std::string& pattern, double angle) {
 
 }  // namespace
 
-std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources, const std::vector<std::array<Point, 2>>& walls,
-                                 const std::vector<Point>& path, double array_height, size_t microphones,
-                                 double absorption_area_m2, double background_db, double self_noise_db) {
-  double diffuse = std::pow(10.0, background_db / 10) + std::pow(10.0, self_noise_db / 10);
-  for (const auto& s : sources) {
-    const double power_level = s.level_1m + 10 * std::log10(4 * kPi) - s.directivity_index_db;  // L_w re 1 pW
-    diffuse += std::pow(10.0, (power_level + 10 * std::log10(4 / absorption_area_m2)) / 10);
+std::vector<TimedPoint> DrivenPath(const Robot& robot, double step_s) {
+  PathFollower follower(robot);
+  std::vector<TimedPoint> out{{{robot.start.x, robot.start.y}, 0.0}};
+  // Bounded: ten times the follower's own conservative estimate.
+  const double until_s = 10 * follower.EstimatedDuration() + 10;
+  for (double t = step_s; !follower.finished() && t <= until_s; t += step_s) {
+    follower.Step(step_s);
+    out.push_back({{follower.pose().x, follower.pose().y}, t});
   }
-  // What the direct sound must reach: 3 dB over the diffuse field, less the array's gain.
-  const double needed_db = 10 * std::log10(diffuse) + 3.0 - 10 * std::log10(static_cast<double>(microphones));
+  return out;
+}
+
+std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources, const std::vector<std::array<Point, 2>>& walls,
+                                 const std::vector<TimedPoint>& path, double array_height, size_t microphones,
+                                 double absorption_area_m2, double background_db, double self_noise_db) {
+  const auto sounds = [](const HeardSource& s, double t) {
+    return std::any_of(s.active.begin(), s.active.end(), [t](const auto& on) { return t >= on[0] && t < on[1]; });
+  };
+  // What the direct sound must reach at time t: 3 dB over the diffuse field
+  // of the sources sounding then, less the array's gain.
+  const double quiet = std::pow(10.0, background_db / 10) + std::pow(10.0, self_noise_db / 10);
+  const auto needed_db = [&](double t) {
+    double diffuse = quiet;
+    for (const auto& s : sources) {
+      if (!sounds(s, t)) continue;
+      const double power_level = s.level_1m + 10 * std::log10(4 * kPi) - s.directivity_index_db;  // L_w re 1 pW
+      diffuse += std::pow(10.0, (power_level + 10 * std::log10(4 / absorption_area_m2)) / 10);
+    }
+    return 10 * std::log10(diffuse) + 3.0 - 10 * std::log10(static_cast<double>(microphones));
+  };
   std::vector<bool> out;
   for (const auto& s : sources) {
     double run_m = 0, best_m = 0;
-    for (size_t leg = 0; leg + 1 < path.size(); ++leg) {
-      const double length = Distance(path[leg], path[leg + 1]);
-      const int steps = std::max(1, static_cast<int>(length / 0.1));
-      for (int k = 0; k < steps; ++k) {
-        const double t = static_cast<double>(k) / steps;
-        const Point p{path[leg][0] + t * (path[leg + 1][0] - path[leg][0]), path[leg][1] + t * (path[leg + 1][1] - path[leg][1])};
-        bool sight = true;
-        for (const auto& w : walls)
-          if (Crosses(s.at, p, w[0], w[1])) sight = false;
+    for (size_t k = 1; k < path.size(); ++k) {
+      const Point& p = path[k].at;
+      const double t = path[k].t_s;
+      bool heard = sounds(s, t);
+      for (size_t w = 0; heard && w < walls.size(); ++w)
+        if (Crosses(s.at, p, walls[w][0], walls[w][1])) heard = false;
+      if (heard) {
         const double r = std::max(0.1, std::hypot(Distance(s.at, p), s.height - array_height));
         const double gain = PatternGain(s.directivity, std::atan2(p[1] - s.at[1], p[0] - s.at[0]) - s.orientation);
-        const double direct_db = s.level_1m + 20 * std::log10(std::max(1e-3, gain)) - 20 * std::log10(r);
-        run_m = sight && direct_db >= needed_db ? run_m + length / steps : 0;
-        best_m = std::max(best_m, run_m);
+        heard = s.level_1m + 20 * std::log10(std::max(1e-3, gain)) - 20 * std::log10(r) >= needed_db(t);
       }
+      run_m = heard ? run_m + Distance(path[k - 1].at, p) : 0;
+      best_m = std::max(best_m, run_m);
     }
     out.push_back(best_m >= 1.0);
   }
@@ -348,7 +367,9 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
       directivity.kind = pattern == "cardioid"        ? Directivity::Kind::kCardioid
                          : pattern == "supercardioid" ? Directivity::Kind::kSupercardioid
                                                       : Directivity::Kind::kOmni;
-      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing, directivity.IndexDb(), pattern});
+      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing, directivity.IndexDb(), pattern,
+                       {{active[0].as_array()[0].to_number<double>(),
+                         active[0].as_array()[1].is_null() ? std::numeric_limits<double>::infinity() : active[0].as_array()[1].to_number<double>()}}});
       sources.push_back(std::move(source));
       break;
     }
@@ -423,9 +444,13 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
                           Point{b[0].to_number<double>(), b[1].to_number<double>()}});
     }
   }
-  std::vector<Point> driven{start};
-  for (int l = 0; l < loops; ++l)
-    for (const auto& w : waypoints) driven.push_back({w.as_array()[0].to_number<double>(), w.as_array()[1].to_number<double>()});
+  // Where the robot is when, as the simulator will drive it.
+  Robot robot;
+  robot.start = {start[0], start[1], heading * kPi / 180};
+  robot.speed = speed;
+  robot.loops = loops;
+  for (const auto& w : waypoints) robot.path.emplace_back(w.as_array()[0].to_number<double>(), w.as_array()[1].to_number<double>());
+  const std::vector<TimedPoint> driven = DrivenPath(robot);
   const size_t microphones = array.contains("mics") ? static_cast<size_t>(array.at("mics").to_number<int64_t>())
                                                     : array.at("positions").as_array().size();
   // The room constant's Eyring form, S (-ln(1 - a)) / (1 - a): the late tail's steady level.

@@ -28,11 +28,13 @@
 // Pure: no I/O (the caller writes the JSON).
 
 #include <array>
+#include <limits>
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "common/status.h"
+#include "robot_agent/sim/scenario.h"
 
 namespace sonomap::sim {
 
@@ -47,16 +49,17 @@ const std::vector<std::string>& WorldClasses();
 Result<std::string> GenerateWorld(uint64_t seed, const std::string& world_class = "");
 
 // The audible label of generated worlds (FORMAT.md, "Generated worlds"): a
-// source is audible when, along at least 1 m of the path, the robot has a
-// line of sight to it (no wall segment between) and its direct sound at the
-// array, raised by the array's gain against a diffuse field (10 log10 M for
-// M microphones: delay-and-sum's bound), stands 3 dB (a scan peak's least
-// prominence) above the diffuse field there: every source's reverberant
-// level (L_w + 10 log10(4 / A), L_w = L(1 m) + 11 dB - the pattern's
-// directivity index, A = S (-ln(1 - a)) / (1 - a), the room constant's
-// Eyring form the simulator's late tail has; Sabine's S a for small a) with
-// the background and the robot's own noise. Levels are broadband: the
-// band's share is alike for direct and diffuse sound.
+// source is audible when, along at least 1 m of the path driven while it
+// sounds, the robot has a line of sight to it (no wall segment between) and
+// its direct sound at the array, raised by the array's gain against a
+// diffuse field (10 log10 M for M microphones: delay-and-sum's bound),
+// stands 3 dB (a scan peak's least prominence) above the diffuse field
+// there: the reverberant level of every source sounding then (L_w +
+// 10 log10(4 / A), L_w = L(1 m) + 11 dB - the pattern's directivity index,
+// A = S (-ln(1 - a)) / (1 - a), the room constant's Eyring form the
+// simulator's late tail has; Sabine's S a for small a) with the background
+// and the robot's own noise. Levels are broadband: the band's share is
+// alike for direct and diffuse sound.
 struct HeardSource {
   std::array<double, 2> at;       // world, metres
   double height;                  // metres above the floor
@@ -64,10 +67,19 @@ struct HeardSource {
   double orientation;             // main axis, world radians
   double directivity_index_db;    // Directivity::IndexDb
   std::string directivity;        // omni, cardioid, supercardioid
+  // When it sounds: [on, off) seconds of the session (off: infinity).
+  std::vector<std::array<double, 2>> active = {{0, std::numeric_limits<double>::infinity()}};
 };
+// Where the robot is when: the path as driven (sim::PathFollower's true
+// motion), sampled in time.
+struct TimedPoint {
+  std::array<double, 2> at;  // world, metres
+  double t_s;                // seconds since the session's start
+};
+std::vector<TimedPoint> DrivenPath(const Robot& robot, double step_s = 0.05);
 std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources,
                                  const std::vector<std::array<std::array<double, 2>, 2>>& walls,
-                                 const std::vector<std::array<double, 2>>& path, double array_height, size_t microphones,
+                                 const std::vector<TimedPoint>& path, double array_height, size_t microphones,
                                  double absorption_area_m2, double background_db, double self_noise_db);
 
 }  // namespace sonomap::sim

@@ -75,7 +75,8 @@ TEST(WorldGeneratorTest, DrawsValidWorldsThatCoverTheDistribution) {
 // reverberant (a tenth of the absorption area) it is lost in the diffuse
 // field; a 16-microphone array hears what one microphone cannot.
 TEST(WorldGeneratorTest, TheAudibleLabelFollowsLevelLineOfSightAndReverberation) {
-  const std::vector<std::array<double, 2>> path = {{0, 0}, {6, 0}};
+  std::vector<TimedPoint> path;  // along x at 1 m/s
+  for (int k = 0; k <= 60; ++k) path.push_back({{0.1 * k, 0}, 0.1 * k});
   HeardSource source{{3, 1.5}, 0.5, 75, 0, 0, "omni"};
   const auto heard = [&](const HeardSource& s, const std::vector<std::array<std::array<double, 2>, 2>>& walls, double area,
                          size_t mics) -> bool { return AudibleSources({s}, walls, path, 0.5, mics, area, 40, 40)[0]; };
@@ -89,6 +90,40 @@ TEST(WorldGeneratorTest, TheAudibleLabelFollowsLevelLineOfSightAndReverberation)
   // plus the 3 dB margin: 10.5 dB short, which 16 microphones (12 dB) make up and one does not.
   EXPECT_TRUE(heard(source, {}, 20, 16));
   EXPECT_FALSE(heard(source, {}, 20, 1));
+  // Only while it sounds: switched off before the robot came within reach
+  // (at 4 s it is 1 m past the source, at 1.5 s still 1.5 m short), or on
+  // only after it had gone, it was never heard; on for the robot's middle
+  // 2 m it was.
+  HeardSource early = source, late = source, during = source;
+  early.active = {{0, 1.5}};
+  late.active = {{5.5, std::numeric_limits<double>::infinity()}};
+  during.active = {{2, 4}};
+  EXPECT_FALSE(heard(early, {}, 50, 16));
+  EXPECT_FALSE(heard(late, {}, 50, 16));
+  EXPECT_TRUE(heard(during, {}, 50, 16));
+  // A louder source elsewhere drowns the quiet one only while it sounds.
+  HeardSource loud{{30, 30}, 0.5, 95, 0, 0, "omni"};
+  EXPECT_TRUE(AudibleSources({source, loud}, {}, path, 0.5, 16, 20, 40, 40)[0] == false);
+  loud.active = {{100, 200}};
+  EXPECT_TRUE(AudibleSources({source, loud}, {}, path, 0.5, 16, 20, 40, 40)[0]);
+}
+
+// The path as the simulator drives it: from the start through each
+// waypoint, in time, at no more than the cruise speed.
+TEST(WorldGeneratorTest, TheDrivenPathFollowsTheWaypointsInTime) {
+  Robot robot;
+  robot.start = {0, 0, 0};
+  robot.speed = 0.5;
+  robot.path = {Eigen::Vector2d(4, 0), Eigen::Vector2d(4, 3)};
+  const auto driven = DrivenPath(robot);
+  ASSERT_GT(driven.size(), 2u);
+  EXPECT_NEAR(driven.back().at[0], 4, 0.1);
+  EXPECT_NEAR(driven.back().at[1], 3, 0.1);
+  // 7 m at 0.5 m/s, a turn and the speed-ups: 14 s and more.
+  EXPECT_GT(driven.back().t_s, 14);
+  EXPECT_LT(driven.back().t_s, 30);
+  for (size_t k = 1; k < driven.size(); ++k)
+    ASSERT_LE(std::hypot(driven[k].at[0] - driven[k - 1].at[0], driven[k].at[1] - driven[k - 1].at[1]), 0.5 * 0.05 + 1e-9);
 }
 
 TEST(WorldGeneratorTest, AClassCanBeChosenAndAnUnknownOneIsNamed) {
