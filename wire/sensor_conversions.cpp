@@ -1,8 +1,81 @@
 #include "wire/sensor_conversions.h"
 
+#include <cmath>
+#include <limits>
+
 #include "wire/map_conversions.h"
 
 namespace sonomap::sensor {
+
+namespace {
+// Values as steps from one code to the next (the first from 0); false, and
+// nothing written, when a value has no code (then the floats go instead).
+template <typename Code>
+bool Steps(const std::vector<float>& values, Code code, google::protobuf::RepeatedField<int32_t>& out) {
+  std::vector<int32_t> codes(values.size());
+  for (size_t i = 0; i < values.size(); ++i) {
+    const auto c = code(values[i]);
+    if (!c) return false;
+    codes[i] = *c;
+  }
+  out.Reserve(static_cast<int>(codes.size()));
+  int64_t previous = 0;
+  for (int32_t c : codes) {
+    const int64_t step = c - previous;
+    if (step < std::numeric_limits<int32_t>::min() || step > std::numeric_limits<int32_t>::max()) {
+      out.Clear();
+      return false;
+    }
+    out.Add(static_cast<int32_t>(step));
+    previous = c;
+  }
+  return true;
+}
+
+std::optional<int32_t> MilliDb(float power) {
+  if (!std::isfinite(power) || power < 0) return std::nullopt;
+  if (power < 1e-30f) return kSilentMilliDb;
+  return static_cast<int32_t>(std::lround(10000 * std::log10(static_cast<double>(power))));
+}
+
+std::optional<int32_t> Millimetres(float range) {
+  if (std::isinf(range) && range > 0) return kNoReturnMm;
+  if (!(range >= 0) || range > 2e6f) return std::nullopt;
+  return static_cast<int32_t>(std::lround(1000 * static_cast<double>(range)));
+}
+
+// The steps summed back into codes, each decoded.
+template <typename Decode>
+std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& steps, Decode decode) {
+  std::vector<float> out;
+  out.reserve(static_cast<size_t>(steps.size()));
+  int64_t code = 0;
+  for (int32_t step : steps) {
+    code += step;
+    out.push_back(decode(code));
+  }
+  return out;
+}
+}  // namespace
+
+std::vector<float> ScanPowers(const v1::AudioScan& scan) {
+  if (scan.power_milli_db_steps_size() == 0) return {scan.powers().begin(), scan.powers().end()};
+  return Summed(scan.power_milli_db_steps(), [](int64_t c) {
+    if (c == kSilentMilliDb) return 0.0f;
+    // A code no agent sends (below silence, or past a float) reads as NaN.
+    if (c < kSilentMilliDb || c > 385000) return std::numeric_limits<float>::quiet_NaN();
+    return static_cast<float>(std::pow(10.0, static_cast<double>(c) / 10000));
+  });
+}
+
+std::vector<float> LaserRanges(const v1::LaserScan& scan) {
+  if (scan.range_mm_steps_size() == 0) return {scan.ranges().begin(), scan.ranges().end()};
+  return Summed(scan.range_mm_steps(), [](int64_t mm) {
+    if (mm == kNoReturnMm) return std::numeric_limits<float>::infinity();
+    if (mm < 0 || mm > 2'000'000'000) return std::numeric_limits<float>::quiet_NaN();
+    return static_cast<float>(static_cast<double>(mm) / 1000);
+  });
+}
 
 v1::DoaMethod ToProto(DoaMethod m) {
   switch (m) {
@@ -121,7 +194,7 @@ v1::AudioScan ToProto(const AudioScan& s) {
   a.set_band_min_hz(s.band_min_hz);
   a.set_band_max_hz(s.band_max_hz);
   a.set_azimuth_start(s.azimuth_start);
-  a.mutable_powers()->Assign(s.powers.begin(), s.powers.end());
+  if (!Steps(s.powers, MilliDb, *a.mutable_power_milli_db_steps())) a.mutable_powers()->Assign(s.powers.begin(), s.powers.end());
   for (const auto& p : s.peaks) {
     auto& peak = *a.add_peaks();
     peak.set_azimuth(p.azimuth);
@@ -140,7 +213,7 @@ AudioScan FromProto(const v1::AudioScan& a) {
   s.band_min_hz = a.band_min_hz();
   s.band_max_hz = a.band_max_hz();
   s.azimuth_start = a.azimuth_start();
-  s.powers.assign(a.powers().begin(), a.powers().end());
+  s.powers = ScanPowers(a);
   for (const auto& p : a.peaks()) s.peaks.push_back({p.azimuth(), p.power(), p.width()});
   s.window_start = FromUnixNanos(a.window_start_unix_ns());
   s.window_end = FromUnixNanos(a.window_end_unix_ns());
@@ -153,7 +226,7 @@ v1::LaserScan ToProto(const LaserScan& s) {
   *l.mutable_mounting() = sonomap::ToProto(s.mounting);
   l.set_angle_min(s.angle_min);
   l.set_angle_increment(s.angle_increment);
-  l.mutable_ranges()->Assign(s.ranges.begin(), s.ranges.end());
+  if (!Steps(s.ranges, Millimetres, *l.mutable_range_mm_steps())) l.mutable_ranges()->Assign(s.ranges.begin(), s.ranges.end());
   l.set_time_unix_ns(ToUnixNanos(s.time));
   l.set_range_max(s.range_max);
   return l;
@@ -167,7 +240,7 @@ LaserScan FromProto(const v1::LaserScan& l) {
   s.angle_increment = l.angle_increment();
   s.range_max = l.range_max();
   s.time = FromUnixNanos(l.time_unix_ns());
-  s.ranges.assign(l.ranges().begin(), l.ranges().end());
+  s.ranges = LaserRanges(l);
   return s;
 }
 

@@ -112,12 +112,16 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
                                                  ", got [" + std::to_string(a.window_start_unix_ns()) + ", " +
                                                  std::to_string(a.window_end_unix_ns()) + "]");
     }
-    if (static_cast<uint32_t>(a.powers_size()) != shape.azimuths)
+    // Either form (sensors.proto), never both.
+    if (a.powers_size() && a.power_milli_db_steps_size())
+      return Bad(scan + ".powers", "expected the floats or the compact power_milli_db_steps, got both");
+    const std::vector<float> powers = ScanPowers(a);
+    if (powers.size() != shape.azimuths)
       return Bad(scan + ".powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
-                                       std::to_string(a.powers_size()));
-    for (int i = 0; i < a.powers_size(); ++i)
-      if (!std::isfinite(a.powers(i)) || a.powers(i) < 0)
-        return Bad(scan + ".powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(a.powers(i)));
+                                       std::to_string(powers.size()));
+    for (size_t i = 0; i < powers.size(); ++i)
+      if (!std::isfinite(powers[i]) || powers[i] < 0)
+        return Bad(scan + ".powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(powers[i]));
     if (!(a.azimuth_start() >= 0 && a.azimuth_start() < 2 * M_PI))
       return Bad(scan + ".azimuth_start", "expected radians in [0, 2 pi), got " + Num(a.azimuth_start()));
     if (a.peaks_size() > static_cast<int>(shape.azimuths))
@@ -156,11 +160,14 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
     if (l.time_unix_ns() < f.time_unix_ns() - 60'000'000'000 || l.time_unix_ns() > f.time_unix_ns() + 60'000'000'000)
       return Bad(field + ".time_unix_ns", "expected within 60 s of the frame's " + std::to_string(f.time_unix_ns()) + ", got " +
                                               std::to_string(l.time_unix_ns()));
-    if (static_cast<uint32_t>(l.ranges_size()) != shape.laser_rays[k])
+    if (l.ranges_size() && l.range_mm_steps_size())
+      return Bad(field + ".ranges", "expected the floats or the compact range_mm_steps, got both");
+    const std::vector<float> ranges = LaserRanges(l);
+    if (ranges.size() != shape.laser_rays[k])
       return Bad(field + ".ranges", "expected " + std::to_string(shape.laser_rays[k]) + " values, got " +
-                                        std::to_string(l.ranges_size()));
-    for (int r = 0; r < l.ranges_size(); ++r) {
-      const float v = l.ranges(r);
+                                        std::to_string(ranges.size()));
+    for (size_t r = 0; r < ranges.size(); ++r) {
+      const float v = ranges[r];
       if (std::isnan(v) || v < 0 || (std::isinf(v) && v < 0))
         return Bad(field + ".ranges[" + std::to_string(r) + "]", "expected a range >= 0 or +inf, got " + Num(v));
     }

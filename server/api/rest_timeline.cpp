@@ -29,8 +29,7 @@ constexpr int64_t kDefaultMaxFrames = 12000;  // a 20-minute session at 10 Hz, w
 constexpr int64_t kMostFrames = 20000;
 
 // The scan's median power, the floor a peak stands over.
-double Median(const google::protobuf::RepeatedField<float>& powers) {
-  std::vector<float> sorted(powers.begin(), powers.end());
+double Median(std::vector<float> sorted) {
   if (sorted.empty()) return 0;
   std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
   return sorted[sorted.size() / 2];
@@ -104,7 +103,7 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
       }
       json::array peaks;
       if (scan) {
-        const double floor = Median(scan->powers());
+        const double floor = Median(sensor::ScanPowers(*scan));
         for (const auto& p : scan->peaks()) {
           const double over = floor > 0 && p.power() > 0 ? 10 * std::log10(p.power() / floor) : 0.0;
           peaks.push_back(json::object{{"azimuth_deg", mapping::JsonDegrees(pose.theta() + p.azimuth())},

@@ -71,6 +71,13 @@ def one_world(agent, seed, tmp):
     run([agent, "world", "--seed", str(seed), "--out", world])
     run([agent, "simulate", "--quiet", "--scenario", world, "--out", frames])
     run([agent, "sources", frames, "--out", out, "--quiet"])
+    return score_world(seed, world, out)
+
+
+def score_world(seed, world, out):
+    """Scores `sonomap-agent sources`' answers in folder `out` against the
+    scenario file `world` (so that stored frames can be mapped and scored
+    again without simulating them again)."""
     with open(world) as f:
         scenario = json.load(f)
     truth = [s for s in scenario["sources"] if s.get("audible")]

@@ -1,6 +1,6 @@
 // Ingest load (the Ingest issue): N synthetic robots, each its own WebSocket
 // connection, send frames of realistic size (a 360-azimuth scan and 2 x 1080
-// laser ranges) at 10 Hz to a real sonomap-server process over loopback for
+// laser ranges, in the compact form agents send) at 10 Hz to a real sonomap-server process over loopback for
 // a fixed time. Reported per N: durable frames/s (acknowledged), ack latency
 // (send -> the Ack covering it) p50/p99/max, bytes per frame on the wire and
 // in the database, the server's peak memory. The loop is bounded in time and
@@ -49,6 +49,7 @@
 #include "common/cli.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/viewer.pb.h"
+#include "wire/sensor_conversions.h"
 
 namespace {
 
@@ -169,6 +170,9 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
       l.add_ranges(static_cast<float>(r + noise(rng)));
     }
   }
+  // As an agent sends it: its scans and sweeps compact (sensors.proto).
+  v1::Frame compact = sonomap::sensor::ToProto(sonomap::sensor::FromProto(f));
+  f = std::move(compact);
   return m.SerializeAsString();
 }
 

@@ -1165,7 +1165,7 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
   Process server = StartServer();
   const uint16_t port = Port(server);
   Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
-                                  "--duration", "8", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room",
+                                  "--duration", "12", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "room",
                                   "--robot", "r1", "--spool", Path("spool.db")});
   ASSERT_EQ(agent.Wait(), 0) << agent.text;
   const Reply reply = Get(port, "/api/v1/sites/room/sources?method=intensity");
@@ -1201,10 +1201,16 @@ TEST_F(AgentProtocolTest, IntensitySourcesOverRest) {
 TEST_F(AgentProtocolTest, AFusedAnswerFromTheOneEngineWithInput) {
   Process server = StartServer();
   const uint16_t port = Port(server);
-  Process agent =
-      Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room7x4-onwall-2src.json",
-                      "--methods", "srp", "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "onwall",
-                      "--robot", "r1", "--spool", Path("spool.db")});
+  // Twice round: once round, B's support is within 1 % of K_min (about 100
+  // updates), where the last millimetre of a range decides whether it is
+  // listed; twice round it has about 200.
+  std::ifstream in("robot_agent/scenarios/room7x4-onwall-2src.json");
+  json::value scenario = json::parse(std::string(std::istreambuf_iterator<char>(in), {}));
+  scenario.at("robot").as_object()["loops"] = 2;
+  std::ofstream(Path("onwall-twice.json")) << json::serialize(scenario);
+  Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", Path("onwall-twice.json"), "--methods", "srp",
+                                  "--server", "ws://127.0.0.1:" + std::to_string(port), "--site", "onwall", "--robot", "r1",
+                                  "--spool", Path("spool.db")});
   ASSERT_EQ(agent.Wait(), 0) << agent.text;
   EXPECT_EQ(Get(port, "/api/v1/sites/onwall/sources?method=raytrace").status, 404);  // "no raytrace map: ..."
   // Its picture answers as its sources do: no map to draw, and why.
@@ -1239,7 +1245,7 @@ TEST_F(AgentProtocolTest, OfflineSourcesEqualRestByteForByte) {
   for (const char* seed : {"1", "2"}) {
     files.push_back(Path(std::string("session") + seed + ".frames"));
     Process agent = Process::Start({SONOMAP_AGENT, "simulate", "--quiet", "--scenario", "robot_agent/scenarios/room-1src.json",
-                                    "--duration", "8", "--seed", seed, "--out", files.back(), "--server",
+                                    "--duration", "12", "--seed", seed, "--out", files.back(), "--server",
                                     "ws://127.0.0.1:" + std::to_string(port), "--site", "room", "--robot", "r1", "--spool",
                                     Path("spool.db")});
     ASSERT_EQ(agent.Wait(), 0) << agent.text;

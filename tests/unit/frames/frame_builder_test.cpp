@@ -58,13 +58,13 @@ TEST(FrameBuilderTest, FramesAtTenHertzWithEverythingAligned) {
     EXPECT_EQ(f.audio_scans(1).method(), v1::DOA_METHOD_SRP);
     EXPECT_EQ(f.audio_scans(1).unit(), v1::SCAN_POWER_UNIT_MEAN_SQUARE_PA2);
     for (const auto& a : f.audio_scans()) {
-      EXPECT_EQ(a.powers_size(), 72);
+      EXPECT_EQ(sensor::ScanPowers(a).size(), 72u);
       EXPECT_LE(a.window_start_unix_ns(), f.time_unix_ns());
       EXPECT_GE(a.window_end_unix_ns(), f.time_unix_ns());
       EXPECT_EQ(a.window_start_unix_ns(), f.audio_scans(0).window_start_unix_ns());
     }
     ASSERT_EQ(f.lasers_size(), 1);
-    EXPECT_EQ(f.lasers(0).ranges_size(), 1080);
+    EXPECT_EQ(sensor::LaserRanges(f.lasers(0)).size(), 1080u);
     EXPECT_LE(std::abs(f.lasers(0).time_unix_ns() - f.time_unix_ns()), 12'500'001);  // nearest sweep at 40 Hz
     EXPECT_EQ(f.pose().covariance_size(), 9);
     EXPECT_TRUE(f.has_true_pose());

@@ -1,8 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include "wire/map_conversions.h"
+#include "wire/sensor_conversions.h"
 #include "proto/sonomap/v1/agent.pb.h"
 
 namespace sonomap {
@@ -71,6 +74,62 @@ TEST(ProtoRoundTripTest, FrameEnvelopeSurvivesTheWire) {
   EXPECT_EQ(back.frame().audio_scans(0).powers_size(), 360);
   EXPECT_TRUE(std::isinf(back.frame().lasers(0).ranges(7)));
   EXPECT_EQ(back.SerializeAsString(), wire);
+}
+
+// Scans and sweeps travel compact (sensors.proto): levels to 0.0005 dB,
+// ranges to 0.5 mm, a power of 0 and a range of +inf exactly, in about a
+// third of the floats' bytes; what the compact form cannot hold (a
+// negative power, a NaN range: invalid, for the server to refuse as
+// before) goes as floats; a frame of either form reads the same.
+TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
+  sensor::AudioScan scan;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> level_db(-90, 10);
+  for (int i = 0; i < 360; ++i) scan.powers.push_back(static_cast<float>(std::pow(10.0, level_db(rng) / 10)));
+  scan.powers[5] = 0;
+  sensor::LaserScan sweep;
+  std::uniform_real_distribution<double> range(0, 30);
+  for (int i = 0; i < 1080; ++i) sweep.ranges.push_back(static_cast<float>(range(rng)));
+  sweep.ranges[9] = std::numeric_limits<float>::infinity();
+  sweep.ranges[10] = 0;
+  const v1::AudioScan scan_proto = sensor::ToProto(scan);
+  const v1::LaserScan sweep_proto = sensor::ToProto(sweep);
+  EXPECT_EQ(scan_proto.powers_size(), 0);
+  EXPECT_EQ(scan_proto.power_milli_db_steps_size(), 360);
+  EXPECT_EQ(sweep_proto.ranges_size(), 0);
+  EXPECT_EQ(sweep_proto.range_mm_steps_size(), 1080);
+  const auto powers = sensor::FromProto(scan_proto).powers;
+  const auto ranges = sensor::FromProto(sweep_proto).ranges;
+  ASSERT_EQ(powers.size(), 360u);
+  ASSERT_EQ(ranges.size(), 1080u);
+  EXPECT_EQ(powers[5], 0.0f);
+  EXPECT_TRUE(std::isinf(ranges[9]) && ranges[9] > 0);
+  EXPECT_EQ(ranges[10], 0.0f);
+  for (size_t i = 0; i < powers.size(); ++i)
+    if (i != 5) {
+      ASSERT_LE(std::abs(10 * std::log10(powers[i] / scan.powers[i])), 0.00051 + 1e-5) << i;  // and the float
+    }
+  for (size_t i = 0; i < ranges.size(); ++i)
+    if (i != 9) {
+      ASSERT_LE(std::abs(ranges[i] - sweep.ranges[i]), 0.00051) << i;
+    }
+  // The floats took 4 bytes a value; the steps of random values take 2 to 3
+  // (of a real scan or sweep, 1 to 2: neighbours differ little).
+  EXPECT_LT(scan_proto.ByteSizeLong(), 360u * 3);
+  EXPECT_LT(sweep_proto.ByteSizeLong(), 1080u * 3 + 64);
+  // Invalid values go as floats, so the server names them as before.
+  scan.powers[7] = -1;
+  sweep.ranges[3] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(sensor::ToProto(scan).powers_size(), 360);
+  EXPECT_EQ(sensor::ToProto(sweep).ranges_size(), 1080);
+  // Steps no agent sends decode to NaN (which validation refuses).
+  v1::LaserScan hostile;
+  hostile.add_range_mm_steps(-5);
+  EXPECT_TRUE(std::isnan(sensor::LaserRanges(hostile)[0]));
+  v1::AudioScan loud;
+  loud.add_power_milli_db_steps(2'000'000'000);
+  loud.add_power_milli_db_steps(2'000'000'000);
+  EXPECT_TRUE(std::isnan(sensor::ScanPowers(loud)[1]));
 }
 
 }  // namespace
