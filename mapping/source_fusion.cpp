@@ -115,10 +115,10 @@ constexpr const char* kMeasuredEngines[] = {"intensity", "raytrace", "raytrace_p
 
 double SupportConfidence(const std::vector<std::string>& engines, const std::string& placement,
                          const std::vector<std::string>& had_input) {
-  // Measured by tests/accuracy/calibrate.py on the 595 fused candidates of
-  // 100 generated worlds (seeds 600000-600059 and 900000-900039; generated.py
-  // --out's fused candidates): each support (which engines found the
-  // source) and placement, and how many of its fused sources matched a true
+  // Measured by tests/accuracy/calibrate.py on the 1204 fused candidates
+  // of 200 generated worlds (seeds 600000-600059, 900000-900039 and
+  // 700000-700099; generated.py --out's fused candidates): each support
+  // (which engines found the source) and placement, and how many of its fused sources matched a true
   // source. Placement matters because a long wall is a mirror: the image of
   // a source in it draws rays that land on the wall, so a candidate on a
   // long wall that a ray engine alone finds is most often a reflection,
@@ -129,45 +129,48 @@ double SupportConfidence(const std::vector<std::string>& engines, const std::str
     int right, n;
   };
   static constexpr Measured kMeasured[] = {
-      {"raytrace_plain", "on_wall", 8, 175},
-      {"raytrace_plain", "unseen", 2, 41},
-      {"raytrace+raytrace_plain", "on_wall", 8, 35},
-      {"triangulation", "unseen", 9, 34},
-      {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 33, 33},
-      {"raytrace", "on_wall", 1, 31},
-      {"raytrace_plain", "free_standing", 18, 30},
-      {"raytrace+triangulation", "unseen", 20, 27},
-      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 25, 25},
-      {"raytrace+raytrace_plain+triangulation", "on_wall", 20, 21},
-      {"intensity+raytrace_plain+triangulation", "free_standing", 16, 17},
-      {"intensity+raytrace_plain", "on_wall", 1, 15},
-      {"raytrace", "unseen", 1, 15},
-      {"raytrace+raytrace_plain+triangulation", "free_standing", 14, 14},
-      {"intensity", "on_wall", 0, 13},
-      {"intensity+raytrace+raytrace_plain", "on_wall", 2, 9},
-      {"raytrace+raytrace_plain", "free_standing", 9, 9},
-      {"raytrace+raytrace_plain+triangulation", "unseen", 6, 7},
-      {"triangulation", "on_wall", 6, 7},
-      {"intensity", "free_standing", 2, 4},
-      {"intensity+raytrace+raytrace_plain+triangulation", "unseen", 4, 4},
-      {"raytrace_plain+triangulation", "on_wall", 1, 4},
-      {"triangulation", "free_standing", 3, 4},
-      {"intensity+raytrace_plain", "free_standing", 2, 3},
+      {"raytrace_plain", "on_wall", 23, 369},
+      {"raytrace_plain", "unseen", 4, 86},
+      {"triangulation", "unseen", 18, 70},
+      {"raytrace_plain", "free_standing", 33, 68},
+      {"raytrace", "on_wall", 4, 66},
+      {"intensity+raytrace+raytrace_plain+triangulation", "free_standing", 64, 64},
+      {"raytrace+triangulation", "unseen", 42, 58},
+      {"raytrace+raytrace_plain", "on_wall", 12, 55},
+      {"intensity+raytrace+raytrace_plain+triangulation", "on_wall", 49, 50},
+      {"raytrace+raytrace_plain+triangulation", "on_wall", 33, 34},
+      {"intensity+raytrace_plain", "on_wall", 3, 31},
+      {"raytrace", "unseen", 1, 31},
+      {"intensity+raytrace_plain+triangulation", "free_standing", 23, 25},
+      {"raytrace+raytrace_plain+triangulation", "free_standing", 23, 23},
+      {"intensity", "on_wall", 0, 21},
+      {"raytrace+raytrace_plain", "free_standing", 18, 20},
+      {"raytrace_plain+triangulation", "free_standing", 12, 12},
+      {"intensity+raytrace+raytrace_plain", "on_wall", 3, 11},
+      {"raytrace+raytrace_plain+triangulation", "unseen", 10, 11},
+      {"intensity+raytrace_plain", "free_standing", 9, 10},
+      {"triangulation", "on_wall", 7, 10},
+      {"raytrace+raytrace_plain", "unseen", 1, 8},
+      {"intensity", "free_standing", 4, 7},
+      {"intensity+raytrace+raytrace_plain+triangulation", "unseen", 7, 7},
+      {"triangulation", "free_standing", 6, 7},
+      {"raytrace_plain+triangulation", "on_wall", 2, 6},
+      {"intensity+raytrace+raytrace_plain", "free_standing", 5, 5},
+      {"intensity+triangulation", "unseen", 3, 5},
+      {"intensity+raytrace+triangulation", "unseen", 2, 4},
+      {"intensity+raytrace+triangulation", "on_wall", 3, 3},
       {"intensity+raytrace_plain+triangulation", "on_wall", 3, 3},
-      {"intensity+triangulation", "unseen", 3, 3},
-      {"raytrace_plain+triangulation", "free_standing", 3, 3},
+      {"intensity+triangulation", "free_standing", 3, 3},
+      {"intensity+triangulation", "on_wall", 2, 3},
+      {"raytrace+triangulation", "on_wall", 3, 3},
       {"raytrace_plain+triangulation", "unseen", 3, 3},
-      {"intensity+raytrace+raytrace_plain", "free_standing", 2, 2},
-      {"intensity+raytrace+triangulation", "on_wall", 2, 2},
+      {"intensity+raytrace", "on_wall", 0, 2},
+      {"intensity+raytrace", "unseen", 0, 2},
+      {"intensity+raytrace+triangulation", "free_standing", 2, 2},
+      {"intensity+raytrace_plain", "unseen", 1, 2},
       {"intensity+raytrace_plain+triangulation", "unseen", 2, 2},
-      {"intensity+triangulation", "on_wall", 2, 2},
-      {"raytrace+triangulation", "on_wall", 2, 2},
-      {"intensity+raytrace", "on_wall", 0, 1},
-      {"intensity+raytrace", "unseen", 0, 1},
-      {"intensity+raytrace+triangulation", "free_standing", 1, 1},
-      {"intensity+raytrace+triangulation", "unseen", 1, 1},
-      {"intensity+triangulation", "free_standing", 1, 1},
-      {"raytrace+raytrace_plain", "unseen", 0, 1},
+      {"raytrace", "free_standing", 1, 1},
+      {"raytrace+triangulation", "free_standing", 1, 1},
   };
   const auto bit = [](std::string_view name) {
     for (unsigned i = 0; i < std::size(kMeasuredEngines); ++i)
@@ -245,14 +248,14 @@ std::array<double, kEvidenceTerms> EvidenceTerms(const MapSource& fused) {
 double EvidenceConfidence(const MapSource& fused) {
   // Fitted by tests/accuracy/calibrate.py (a logistic regression of
   // whether a fused source matched a true source, L2 penalty 1 on all but
-  // the intercept) on the 605 fused candidates of 100 generated worlds
-  // (seeds 600000-600059 and 900000-900039), in the order of
+  // the intercept) on the 1204 fused candidates of 200 generated worlds
+  // (seeds 600000-600059, 900000-900039 and 700000-700099), in the order of
   // EvidenceTerms. What they say: triangulation's support weighs most, and
   // more the more its rays cross (points) and the more of the scans in
   // range heard it; on a long wall, the ray-tracing engines alone are most
   // often a mirror image.
   static constexpr std::array<double, kEvidenceTerms> kWeights = {
-      -0.83, 0.39, 1.44, 0.95, 2.98, -1.50, -2.56, 1.62, 1.62, -0.93, -1.51,
+      -1.00, 0.71, 1.43, 1.02, 3.26, -1.75, -2.69, 1.03, 1.59, -0.97, -1.00,
   };
   const auto terms = EvidenceTerms(fused);
   double z = 0;
