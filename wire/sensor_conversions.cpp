@@ -12,22 +12,17 @@ namespace {
 // nothing written, when a value has no code (then the floats go instead).
 template <typename Code>
 bool Steps(const std::vector<float>& values, Code code, google::protobuf::RepeatedField<int32_t>& out) {
-  std::vector<int32_t> codes(values.size());
-  for (size_t i = 0; i < values.size(); ++i) {
-    const auto c = code(values[i]);
-    if (!c) return false;
-    codes[i] = *c;
-  }
-  out.Reserve(static_cast<int>(codes.size()));
+  out.Reserve(static_cast<int>(values.size()));
   int64_t previous = 0;
-  for (int32_t c : codes) {
-    const int64_t step = c - previous;
-    if (step < std::numeric_limits<int32_t>::min() || step > std::numeric_limits<int32_t>::max()) {
+  for (float v : values) {
+    const auto c = code(v);
+    const int64_t step = c ? *c - previous : 0;
+    if (!c || step < std::numeric_limits<int32_t>::min() || step > std::numeric_limits<int32_t>::max()) {
       out.Clear();
       return false;
     }
     out.Add(static_cast<int32_t>(step));
-    previous = c;
+    previous = *c;
   }
   return true;
 }

@@ -229,31 +229,31 @@ std::vector<bool> AudibleSources(const std::vector<HeardSource>& sources, const 
   const auto sounds = [](const HeardSource& s, double t) {
     return std::any_of(s.active.begin(), s.active.end(), [t](const auto& on) { return t >= on[0] && t < on[1]; });
   };
-  // What the direct sound must reach at time t: 3 dB over the diffuse field
-  // of the sources sounding then, less the array's gain.
+  // What the direct sound must reach at each point of the path: 3 dB over
+  // the diffuse field of the sources sounding then, less the array's gain.
   const double quiet = std::pow(10.0, background_db / 10) + std::pow(10.0, self_noise_db / 10);
-  const auto needed_db = [&](double t) {
+  std::vector<double> needed_db(path.size());
+  for (size_t k = 0; k < path.size(); ++k) {
     double diffuse = quiet;
     for (const auto& s : sources) {
-      if (!sounds(s, t)) continue;
+      if (!sounds(s, path[k].t_s)) continue;
       const double power_level = s.level_1m + 10 * std::log10(4 * kPi) - s.directivity_index_db;  // L_w re 1 pW
       diffuse += std::pow(10.0, (power_level + 10 * std::log10(4 / absorption_area_m2)) / 10);
     }
-    return 10 * std::log10(diffuse) + 3.0 - 10 * std::log10(static_cast<double>(microphones));
-  };
+    needed_db[k] = 10 * std::log10(diffuse) + 3.0 - 10 * std::log10(static_cast<double>(microphones));
+  }
   std::vector<bool> out;
   for (const auto& s : sources) {
     double run_m = 0, best_m = 0;
     for (size_t k = 1; k < path.size(); ++k) {
       const Point& p = path[k].at;
-      const double t = path[k].t_s;
-      bool heard = sounds(s, t);
+      bool heard = sounds(s, path[k].t_s);
       for (size_t w = 0; heard && w < walls.size(); ++w)
         if (Crosses(s.at, p, walls[w][0], walls[w][1])) heard = false;
       if (heard) {
         const double r = std::max(0.1, std::hypot(Distance(s.at, p), s.height - array_height));
         const double gain = PatternGain(s.directivity, std::atan2(p[1] - s.at[1], p[0] - s.at[0]) - s.orientation);
-        heard = s.level_1m + 20 * std::log10(std::max(1e-3, gain)) - 20 * std::log10(r) >= needed_db(t);
+        heard = s.level_1m + 20 * std::log10(std::max(1e-3, gain)) - 20 * std::log10(r) >= needed_db[k];
       }
       run_m = heard ? run_m + Distance(path[k - 1].at, p) : 0;
       best_m = std::max(best_m, run_m);
@@ -349,9 +349,12 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
       if (std::any_of(placed.begin(), placed.end(), [&](Point p) { return Distance(p, at) < 1.2; })) continue;
       placed.push_back(at);
       const double level_1m = draw.Uniform(55, 85);
-      json::array active{json::array{0, nullptr}};
+      // When it sounds: [on, off) seconds of the session (off: infinity, written as null).
+      constexpr double kNever = std::numeric_limits<double>::infinity();
+      std::array<double, 2> on{0, kNever};
       if (draw.Chance(1.0 / 3))  // switched off, or on, half-way through
-        active = json::array{draw.Chance(0.5) ? json::array{0, session_s / 2} : json::array{session_s / 2, nullptr}};
+        on = draw.Chance(0.5) ? std::array<double, 2>{0, session_s / 2} : std::array<double, 2>{session_s / 2, kNever};
+      const json::array active{json::array{on[0], on[1] == kNever ? json::value(nullptr) : json::value(on[1])}};
       json::object source{{"id", "S" + std::to_string(k + 1)},
                           {"position", P(at)},
                           {"height", placement == "desk" ? draw.Uniform(0.75, 1.1) : draw.Uniform(0.2, 1.2)},
@@ -367,9 +370,7 @@ Result<std::string> Attempt(uint64_t seed, const std::string& world_class, Draw&
       directivity.kind = pattern == "cardioid"        ? Directivity::Kind::kCardioid
                          : pattern == "supercardioid" ? Directivity::Kind::kSupercardioid
                                                       : Directivity::Kind::kOmni;
-      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing, directivity.IndexDb(), pattern,
-                       {{active[0].as_array()[0].to_number<double>(),
-                         active[0].as_array()[1].is_null() ? std::numeric_limits<double>::infinity() : active[0].as_array()[1].to_number<double>()}}});
+      heard.push_back({at, source.at("height").to_number<double>(), level_1m, facing, directivity.IndexDb(), pattern, {on}});
       sources.push_back(std::move(source));
       break;
     }

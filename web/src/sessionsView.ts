@@ -76,7 +76,8 @@ $("compare").addEventListener("click", async () => {
   }
 });
 $("live").addEventListener("click", () => {
-  closeTimeline();
+  closeTimeline(); // back to live itself when the timeline was shown
+  if (view.mode.kind === "live") return;
   view.mode = { kind: "live" };
   drawSources();
 });
