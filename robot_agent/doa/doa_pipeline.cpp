@@ -22,15 +22,20 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
       pairs_(mics_ * (mics_ - 1) / 2),
       frames_per_scan_(options.processing.frames_per_scan),
       stft_(options),
-      steering_(options, options.method == Method::kMusic ? SteeringTable::Layout::kBinMajor
-                                                          : SteeringTable::Layout::kPairMajor),
+      harmonics_(options.method == Method::kMusic ? nullptr : HarmonicSteering::Create(options, batch)),
+      steering_(harmonics_ != nullptr ? nullptr
+                                      : std::make_unique<SteeringTable>(options, options.method == Method::kMusic
+                                                                                     ? SteeringTable::Layout::kBinMajor
+                                                                                     : SteeringTable::Layout::kPairMajor)),
       re_(mics_, bins_),
       im_(mics_, bins_),
       diagonal_(static_cast<size_t>(batch), 0.0),
       first_sample_(static_cast<size_t>(batch), 0),
-      end_sample_(static_cast<size_t>(batch), 0),
-      half_a_(steering_.rows(), batch),
-      half_b_(steering_.rows(), batch) {
+      end_sample_(static_cast<size_t>(batch), 0) {
+  if (steering_ != nullptr && options.method != Method::kMusic) {
+    half_a_.resize(steering_->rows(), batch);
+    half_b_.resize(steering_->rows(), batch);
+  }
   if (options.method == Method::kMusic) {
     const auto slots = static_cast<size_t>(batch);
     const auto bins = static_cast<size_t>(bins_);
@@ -44,9 +49,10 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
     music_subspace_.assign(slots, 0);
     music_c_re_.resize(pairs_, batch);
     music_c_im_.resize(pairs_, batch);
-    music_a_.resize(steering_.rows(), batch);
-    music_b_.resize(steering_.rows(), batch);
-    music_den_.assign(static_cast<size_t>(options.processing.azimuths), 0.0);
+    music_a_.resize(steering_->rows(), batch);
+    music_b_.resize(steering_->rows(), batch);
+    music_w_.resize(mics_, mics_);
+    music_den_.assign(static_cast<size_t>(options.processing.azimuths), 0.0f);
     music_sum_.assign(slots, std::vector<double>(static_cast<size_t>(options.processing.azimuths), 0.0));
   } else {
     pair_re_ = pair_im_ = ColMatrixXf::Zero(pairs_ * bins_, batch);
@@ -131,21 +137,29 @@ void DoaPipeline::ComputeBatch(std::vector<PipelineScan>& scans) {
   if (options_.method == Method::kMusic) {
     ComputeMusic(count, batch);
   } else {
-    // All scans of the batch in two products: (rows x P F) * (P F x batch).
-    half_a_.noalias() = steering_.cos_table() * pair_re_;
-    half_b_.noalias() = steering_.sin_table() * pair_im_;
     const double q2 = static_cast<double>(mics_) * mics_;
     // SRP: calibrated to the band's mean-square pressure; PHAT: coherence
     // in [0, 1], 1 for one plane wave.
     const double scale = options_.method == Method::kSrp
                              ? 2.0 / (options_.window_samples() * stft_.window_energy()) / frames_per_scan_ / q2
                              : 1.0 / (static_cast<double>(frames_per_scan_) * q2 * bins_);
+    if (harmonics_ != nullptr) harmonics_->Evaluate(pair_re_, pair_im_, count);
+    else {
+      // All scans of the batch in two products: (rows x P F) * (P F x batch).
+      half_a_.noalias() = steering_->cos_table() * pair_re_;
+      half_b_.noalias() = steering_->sin_table() * pair_im_;
+    }
     for (int s = 0; s < count; ++s) {
       PipelineScan& scan = batch[static_cast<size_t>(s)];
       scan.calibrated = options_.method == Method::kSrp;
-      steering_.Combine(half_a_, half_b_, s, diagonal_[static_cast<size_t>(s)], [&](int i, double v) {
-        scan.powers[static_cast<size_t>(i)] = static_cast<float>(std::max(0.0, scale * v));
-      });
+      const double diagonal = diagonal_[static_cast<size_t>(s)];
+      const auto set = [&](int i, double v) { scan.powers[static_cast<size_t>(i)] = static_cast<float>(std::max(0.0, scale * v)); };
+      if (harmonics_ != nullptr) {
+        const float* pair_power = harmonics_->pair_power(s);
+        for (int i = 0; i < options_.processing.azimuths; ++i) set(i, diagonal + pair_power[i]);
+      } else {
+        steering_->Combine(half_a_, half_b_, s, diagonal, set);
+      }
     }
   }
   for (auto& scan : batch) {
@@ -232,27 +246,37 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
   // structure: trace(P) + table_bin . c(P). One product per bin for the
   // whole batch, so each bin's block of the table is read once.
   const int azimuths = options_.processing.azimuths;
+  const int half = steering_->rows();
+  const bool antipodal = steering_->antipodal();
   for (int k = 0; k < bins_; ++k) {
     for (int s = 0; s < count; ++s) {
       const auto us = music_vectors_[static_cast<size_t>(s)][static_cast<size_t>(k)].leftCols(music_subspace_[static_cast<size_t>(s)]);
+      // One product for every pair: (U_s U_s^H)(b, a) = conj((U_s U_s^H)(a, b)).
+      music_w_.noalias() = us * us.adjoint();
       int p = 0;
       for (int a = 0; a < mics_; ++a)
         for (int b = a + 1; b < mics_; ++b, ++p) {
-          const std::complex<float> v = -us.row(a).dot(us.row(b));  // -(U_s U_s^H)(a, b); dot conjugates its first argument
-          music_c_re_(p, s) = v.real();
-          music_c_im_(p, s) = -v.imag();
+          const std::complex<float> w = music_w_(b, a);  // the pair's coefficient is -conj(P's (a, b))
+          music_c_re_(p, s) = -w.real();
+          music_c_im_(p, s) = w.imag();
         }
     }
-    music_a_.leftCols(count).noalias() = steering_.cos_block(k) * music_c_re_.leftCols(count);
-    music_b_.leftCols(count).noalias() = steering_.sin_block(k) * music_c_im_.leftCols(count);
+    // Coefficient by coefficient (no packing): a GEMM would repack this bin's
+    // block of the table for a product only `count` columns wide.
+    music_a_.leftCols(count).noalias() = steering_->cos_block(k).lazyProduct(music_c_re_.leftCols(count));
+    music_b_.leftCols(count).noalias() = steering_->sin_block(k).lazyProduct(music_c_im_.leftCols(count));
     for (int s = 0; s < count; ++s) {
-      double peak = 0;
-      steering_.Combine(music_a_, music_b_, s, mics_ - music_subspace_[static_cast<size_t>(s)], [&](int i, double v) {
-        music_den_[static_cast<size_t>(i)] = 1.0 / std::max(1e-9, v);
-        peak = std::max(peak, music_den_[static_cast<size_t>(i)]);
-      });
+      // a^H P a = trace(P) + A +- B (steering.h), for theta and theta + pi.
+      const float trace = static_cast<float>(mics_ - music_subspace_[static_cast<size_t>(s)]);
+      const float* a = music_a_.col(s).data();
+      const float* b = music_b_.col(s).data();
+      float* den = music_den_.data();
+      for (int i = 0; i < half; ++i) den[i] = 1.0f / std::max(1e-9f, trace + a[i] + b[i]);
+      if (antipodal)
+        for (int i = 0; i < half; ++i) den[half + i] = 1.0f / std::max(1e-9f, trace + a[i] - b[i]);
+      const double to_peak = 1.0 / *std::max_element(music_den_.begin(), music_den_.end());
       auto& sum = music_sum_[static_cast<size_t>(s)];
-      for (int i = 0; i < azimuths; ++i) sum[static_cast<size_t>(i)] += music_den_[static_cast<size_t>(i)] / peak;
+      for (int i = 0; i < azimuths; ++i) sum[static_cast<size_t>(i)] += den[i] * to_peak;
     }
   }
   for (int s = 0; s < count; ++s)

@@ -18,6 +18,11 @@
 // 1 / (a^H E_n E_n^H a) normalised to a maximum of 1 per bin (NormMUSIC) and
 // averaged over the band (incoherent combination, dimensionless in [0, 1]).
 //
+// SRP's pair sums go through the azimuthal Fourier series of the steering
+// (harmonic_steering.h) when it is cheaper than the table, which it is for
+// any even number of azimuths against a moderate aperture; else, and for
+// MUSIC's per-bin products, through the table (steering.h).
+//
 // Scans are computed `batch` at a time (one matrix-matrix product instead of
 // one matrix-vector product per scan: the steering table is read once per
 // batch). batch = 1 gives each scan as soon as its last frame is in.
@@ -28,6 +33,7 @@
 #include <vector>
 
 #include "robot_agent/doa/doa_options.h"
+#include "robot_agent/doa/harmonic_steering.h"
 #include "robot_agent/doa/peaks.h"
 #include "robot_agent/doa/steering.h"
 #include "robot_agent/doa/stft.h"
@@ -60,7 +66,8 @@ class DoaPipeline {
   void Flush(std::vector<PipelineScan>& scans);
 
   const DoaOptions& options() const { return options_; }
-  const SteeringTable& steering() const { return steering_; }
+  // SRP and SRP-PHAT: the series, or nullptr where the table serves.
+  const HarmonicSteering* harmonics() const { return harmonics_.get(); }
 
  private:
   using ColMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
@@ -74,7 +81,8 @@ class DoaPipeline {
   const PeakOptions peak_options_;
   const int mics_, bins_, pairs_, frames_per_scan_;
   Stft stft_;
-  SteeringTable steering_;
+  std::unique_ptr<HarmonicSteering> harmonics_;  // SRP where it pays
+  std::unique_ptr<SteeringTable> steering_;       // MUSIC, and SRP otherwise
 
   int frames_in_scan_ = 0;
   int scans_in_batch_ = 0;
@@ -98,8 +106,9 @@ class DoaPipeline {
   std::vector<double> music_mean_eigenvalues_;
   std::vector<int> music_subspace_;
   ColMatrixXf music_c_re_, music_c_im_;
-  RowMatrixXf music_a_, music_b_;
-  std::vector<double> music_den_;
+  ColMatrixXf music_a_, music_b_;   // steering rows x batch: a scan's column contiguous
+  Eigen::MatrixXcf music_w_;         // Q x Q: U_s U_s^H of one bin and scan
+  std::vector<float> music_den_;     // azimuths: 1 / (a^H P a) of one bin and scan
   std::vector<std::vector<double>> music_sum_;
   std::vector<int64_t> first_sample_, end_sample_;  // per slot
   RowMatrixXf half_a_, half_b_;  // steering rows x batch: cos . Re c, sin . Im c

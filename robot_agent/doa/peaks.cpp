@@ -9,11 +9,16 @@ std::vector<Peak> FindPeaks(const std::vector<float>& powers, const PeakOptions&
   const int n = static_cast<int>(powers.size());
   std::vector<Peak> peaks;
   if (n < 3) return peaks;
-  std::vector<double> db(static_cast<size_t>(n));
-  for (int i = 0; i < n; ++i) db[static_cast<size_t>(i)] = 10.0 * std::log10(std::max(double{powers[static_cast<size_t>(i)]}, 1e-30));
-  const auto at = [&](int i) { return db[static_cast<size_t>(((i % n) + n) % n)]; };
+  // The scan in dB three times over, so that at(i) for i in [-n, 2n) (every
+  // walk below stays within one turn of [0, n)) needs no modulo.
+  std::vector<double> turns(3 * static_cast<size_t>(n));
+  const auto db = turns.begin() + n;
+  for (int i = 0; i < n; ++i) db[i] = 10.0 * std::log10(std::max(double{powers[static_cast<size_t>(i)]}, 1e-30));
+  std::copy(db, db + n, turns.begin());
+  std::copy(db, db + n, db + n);
+  const auto at = [&](int i) { return db[i]; };
   const double step = 2.0 * M_PI / n;
-  const auto [lowest, highest] = std::minmax_element(db.begin(), db.end());
+  const auto [lowest, highest] = std::minmax_element(db, db + n);
   const double best = *highest, range = best - *lowest;
   if (!(range >= options.min_range_db)) return peaks;
   const double keep_within = std::min(std::abs(options.min_relative_db), options.relative_fraction * range);

@@ -41,11 +41,12 @@ void Stft::Push(const float* interleaved, size_t frames, const FrameCallback& on
   while (done < frames) {
     // Deinterleave a chunk behind what is buffered.
     const int count = static_cast<int>(std::min<size_t>(frames - done, static_cast<size_t>(capacity_ - filled_)));
-    for (int q = 0; q < q_; ++q) {
-      float* channel = buffer_.data() + static_cast<size_t>(q) * static_cast<size_t>(capacity_) + filled_;
-      const float* in = interleaved + done * static_cast<size_t>(q_) + static_cast<size_t>(q);
-      for (int i = 0; i < count; ++i) channel[i] = in[static_cast<size_t>(i) * static_cast<size_t>(q_)];
-    }
+    // Frame by frame: the interleaved input is read once, in order (a pass
+    // per channel read each cache line Q times).
+    const float* in = interleaved + done * static_cast<size_t>(q_);
+    float* channels = buffer_.data() + filled_;
+    for (int i = 0; i < count; ++i, in += q_)
+      for (int q = 0; q < q_; ++q) channels[static_cast<size_t>(q) * static_cast<size_t>(capacity_) + static_cast<size_t>(i)] = in[q];
     filled_ += count;
     done += static_cast<size_t>(count);
     // Every complete frame is contiguous in each channel's buffer.

@@ -42,8 +42,10 @@ std::vector<float> Noise(size_t samples, int channels) {
 }
 
 // Floating-point operations one second of audio needs (a complex multiply-add
-// = 8, a real one = 2; FFT: 2.5 N log2 N per real transform).
-double FlopsPerSecond(const DoaOptions& o) {
+// = 8, a real one = 2; FFT: 2.5 N log2 N per real transform). SRP's scan
+// counts what the pipeline does: the harmonic series' multiply-adds where it
+// uses them (harmonic_steering.h), else the table's.
+double FlopsPerSecond(const DoaOptions& o, const DoaPipeline& pipeline) {
   const double q = static_cast<double>(o.array.microphones.size()), m = q * (q - 1) / 2, f = o.bins();
   const double n = o.window_samples(), frames = o.array.sample_rate_hz / o.hop_samples(), scans = frames / o.processing.frames_per_scan;
   const double stft = frames * q * (2.5 * n * std::log2(n) + n);
@@ -55,7 +57,9 @@ double FlopsPerSecond(const DoaOptions& o) {
     return stft + covariance + eigen + projector + scan;
   }
   const double pairs = frames * f * m * 8;
-  const double scan = scans * o.processing.azimuths * 2 * m * f * 2;
+  const HarmonicSteering* harmonics = pipeline.harmonics();
+  const double scan = harmonics != nullptr ? scans * 2 * harmonics->multiply_adds()
+                                           : scans * o.processing.azimuths * 2 * m * f * 2;
   return stft + pairs + scan;
 }
 
@@ -74,8 +78,20 @@ void Run(benchmark::State& state, Method method, int mics, int azimuths, int bat
     scans.clear();
   }
   state.counters["x_realtime"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
-  state.counters["GFLOPs"] = benchmark::Counter(FlopsPerSecond(o) * 1e-9 * static_cast<double>(state.iterations()),
+  state.counters["GFLOPs"] = benchmark::Counter(FlopsPerSecond(o, **pipeline) * 1e-9 * static_cast<double>(state.iterations()),
                                                 benchmark::Counter::kIsRate);
+  if (const HarmonicSteering* h = (*pipeline)->harmonics()) {
+    // How much the series saves over the table, and up to which harmonic.
+    state.counters["table_over_series"] = h->direct_multiply_adds() / h->multiply_adds();
+    state.counters["harmonics"] = h->highest_harmonic();
+  }
+}
+
+// Making a pipeline: the steering (table or series) is computed once per
+// session and method.
+void BM_Create(benchmark::State& state, Method method) {
+  const DoaOptions o = Options(method, 16, 360);
+  for (auto _ : state) benchmark::DoNotOptimize(DoaPipeline::Create(o, 10).ok());
 }
 
 void BM_Srp(benchmark::State& s) { Run(s, Method::kSrp, 16, 360, static_cast<int>(s.range(0))); }
@@ -123,6 +139,8 @@ BENCHMARK(BM_StftOnly)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Srp)->Arg(1)->Arg(10)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_SrpPhat)->Arg(1)->Arg(10)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Music)->Arg(1)->Arg(10)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Create, srp, Method::kSrp)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_Create, music, Method::kMusic)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Reference, srp, Method::kSrp)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK_CAPTURE(BM_Reference, music, Method::kMusic)->Unit(benchmark::kMillisecond)->Iterations(1);
 BENCHMARK(BM_SrpMics)->Arg(4)->Arg(8)->Arg(16)->Arg(32)->Unit(benchmark::kMillisecond);

@@ -152,17 +152,20 @@ TEST(DoaTest, MatchesThePlainReference) {
   struct Case {
     DoaOptions options;
     Method method;
+    int azimuths;
   };
   std::vector<Case> cases;
-  for (Method m : {Method::kSrp, Method::kSrpPhat, Method::kMusic}) {
-    cases.push_back({Array7(), m});
-    cases.push_back({Array16(), m});
-  }
+  for (Method m : {Method::kSrp, Method::kSrpPhat, Method::kMusic})
+    for (int azimuths : {180, 181}) {
+      cases.push_back({Array7(), m, azimuths});
+      cases.push_back({Array16(), m, azimuths});
+    }
   for (auto& c : cases) {
     DoaOptions o = c.options;
     o.method = c.method;
     o.processing.music_sources = 2;
-    o.processing.azimuths = 180;
+    // Even: SRP through the harmonic series; odd: through the table.
+    o.processing.azimuths = c.azimuths;
     const auto audio = PlaneWaves(o, {{DegToRad(30), 1.0}, {DegToRad(200), 0.5}}, 0.3, 0.25);
     const auto fast = Process(o, audio, 2);
     const auto ref = reference::Scans(o, audio);
@@ -172,9 +175,73 @@ TEST(DoaTest, MatchesThePlainReference) {
       double top = 0, worst = 0;
       for (size_t i = 0; i < ref[s].size(); ++i) top = std::max(top, std::abs(ref[s][i]));
       for (size_t i = 0; i < ref[s].size(); ++i) worst = std::max(worst, std::abs(fast[s].powers[i] - ref[s][i]));
-      EXPECT_LT(worst / top, 1e-4) << MethodName(c.method) << " with " << o.array.microphones.size() << " mics";
+      EXPECT_LT(worst / top, 1e-4) << MethodName(c.method) << " with " << o.array.microphones.size() << " mics, "
+                                   << c.azimuths << " azimuths";
     }
   }
+}
+
+// The harmonic series (harmonic_steering.h) against the table it stands for
+// (steering.h), on random pair cross-spectra, over arrays, bands and grids
+// unlike one another: the error stays at float rounding of the pair terms.
+TEST(DoaTest, SrpSeriesEqualsTheTableOnAnyArray) {
+  struct Case {
+    const char* name;
+    DoaOptions options;
+  };
+  std::vector<Case> cases;
+  cases.push_back({"16 on a 0.155 m circle, 1-5 kHz, 360 azimuths", Array16()});
+  cases.push_back({"7 on 0.045 m, 16 kHz, 0.5-3 kHz", Array7()});
+  DoaOptions grid = Array16();  // a 4 x 4 planar grid of 0.042 m, 44.1 kHz, 0.3-8 kHz, 720 azimuths
+  grid.array.sample_rate_hz = 44100;
+  grid.array.microphones.clear();
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) grid.array.microphones.emplace_back(0.042 * (c - 1.5), 0.042 * (r - 1.5), 0.5);
+  grid.processing.band_min_hz = 300;
+  grid.processing.band_max_hz = 8000;
+  grid.processing.azimuths = 720;
+  cases.push_back({"4 x 4 grid, 44.1 kHz, 0.3-8 kHz, 720 azimuths", grid});
+  DoaOptions line = Array16();  // 8 in a 0.3 m line, 48 kHz, 0.3-8 kHz, 72 azimuths: few rows, many harmonics
+  line.array.microphones.clear();
+  for (int i = 0; i < 8; ++i) line.array.microphones.emplace_back(0.3 * i / 7 - 0.15, 0.01 * i, 0.4);
+  line.processing.band_min_hz = 300;
+  line.processing.band_max_hz = 8000;
+  line.processing.azimuths = 72;
+  cases.push_back({"8 in a 0.3 m line, 0.3-8 kHz, 72 azimuths", line});
+
+  std::mt19937 rng(7);
+  std::normal_distribution<float> gauss(0, 1);
+  int used = 0;
+  for (const auto& c : cases) {
+    const auto series = HarmonicSteering::Create(c.options, 3);
+    if (series == nullptr) continue;  // dearer than the table here: the pipeline keeps the table
+    ++used;
+    EXPECT_LT(series->multiply_adds(), 0.8 * series->direct_multiply_adds()) << c.name;
+    const SteeringTable table(c.options, SteeringTable::Layout::kPairMajor);
+    const int columns = table.pairs() * table.bins(), n = c.options.processing.azimuths;
+    Eigen::MatrixXf re(columns, 3), im(columns, 3);
+    for (int j = 0; j < columns; ++j)
+      for (int s = 0; s < 3; ++s) re(j, s) = gauss(rng), im(j, s) = gauss(rng);
+    series->Evaluate(re, im, 3);
+    const RowMatrixXf a = table.cos_table() * re, b = table.sin_table() * im;
+    for (int s = 0; s < 3; ++s) {
+      // The scale of the pair terms: what a float product of them rounds at.
+      const double terms = 2.0 * (re.col(s).cwiseAbs().sum() + im.col(s).cwiseAbs().sum());
+      double worst = 0;
+      int checked = 0;
+      table.Combine(a, b, s, 0.0, [&](int i, double direct) {
+        worst = std::max(worst, std::abs(direct - series->pair_power(s)[i]));
+        ++checked;
+      });
+      EXPECT_EQ(checked, n) << c.name;
+      EXPECT_LT(worst / terms, 1e-6) << c.name;
+    }
+  }
+  // The series pays at least on the usual arrays (the first three).
+  EXPECT_GE(used, 3);
+  DoaOptions odd = Array16();
+  odd.processing.azimuths = 359;
+  EXPECT_EQ(HarmonicSteering::Create(odd, 1), nullptr) << "odd grids have no far-field parity";
 }
 
 TEST(DoaTest, SimulatedSourceWithinOneDegreeAllAroundEveryMethod) {
