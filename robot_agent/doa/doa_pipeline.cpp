@@ -44,7 +44,9 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
     music_vectors_.assign(slots, std::vector<Eigen::MatrixXcf>(bins, Eigen::MatrixXcf::Zero(mics_, rank)));
     music_covariance_.resize(rank, rank);
     music_projected_.resize(mics_, rank);
-    music_solver_ = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcf>(rank);
+    music_tridiagonal_ = Eigen::Tridiagonalization<Eigen::MatrixXcd>(rank);
+    music_q_.resize(rank, rank);
+    music_eigenvectors_.resize(rank, rank);
     music_mean_eigenvalues_.assign(static_cast<size_t>(mics_), 0.0);
     music_subspace_.assign(slots, 0);
     music_c_re_.resize(pairs_, batch);
@@ -209,15 +211,20 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
     std::fill(music_mean_eigenvalues_.begin(), music_mean_eigenvalues_.end(), 0.0);
     for (int k = 0; k < bins_; ++k) {
       const Eigen::MatrixXcf& x = snapshots_[slot][static_cast<size_t>(k)];
-      if (gram) music_covariance_.noalias() = x.adjoint() * x;
-      else music_covariance_.noalias() = x * x.adjoint();
-      music_solver_.compute(music_covariance_);
+      if (gram) music_covariance_ = (x.adjoint() * x).cast<std::complex<double>>();
+      else music_covariance_ = (x * x.adjoint()).cast<std::complex<double>>();
+      music_tridiagonal_.compute(music_covariance_);
+      music_diagonal_ = music_tridiagonal_.diagonal();
+      music_subdiagonal_ = music_tridiagonal_.subDiagonal();
+      music_solver_.computeFromTridiagonal(music_diagonal_, music_subdiagonal_);
+      music_q_ = music_tridiagonal_.matrixQ();
+      music_eigenvectors_.noalias() = music_q_ * music_solver_.eigenvectors().cast<std::complex<double>>();
       const auto& lambda = music_solver_.eigenvalues();  // ascending
       // Columns in descending order of eigenvalue, written in place.
       Eigen::MatrixXcf& u = music_vectors_[slot][static_cast<size_t>(k)];
-      const auto& v = music_solver_.eigenvectors();
+      const auto& v = music_eigenvectors_;
       if (gram) {
-        music_projected_.noalias() = x * v;
+        music_projected_.noalias() = x * v.cast<std::complex<float>>();
         for (int i = 0; i < rank; ++i) {
           const auto column = music_projected_.col(rank - 1 - i);
           const float norm = column.norm();
@@ -225,11 +232,11 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
           else u.col(i) = column;
         }
       } else {
-        for (int i = 0; i < rank; ++i) u.col(i) = v.col(rank - 1 - i);
+        for (int i = 0; i < rank; ++i) u.col(i) = v.col(rank - 1 - i).cast<std::complex<float>>();
       }
-      const double trace = std::max(1e-30, static_cast<double>(lambda.sum()));
+      const double trace = std::max(1e-30, lambda.sum());
       for (int i = 0; i < rank; ++i)
-        music_mean_eigenvalues_[static_cast<size_t>(i)] += std::max(0.0f, lambda(rank - 1 - i)) / trace / bins_;
+        music_mean_eigenvalues_[static_cast<size_t>(i)] += std::max(0.0, lambda(rank - 1 - i)) / trace / bins_;
     }
     // At most Q - 1 sources, and fewer than the snapshots: beyond that there
     // is no noise subspace to speak of.

@@ -101,8 +101,15 @@ class DoaPipeline {
   // noise projectors (pairs x batch); per slot the band sum of the normalised
   // pseudo-spectrum (azimuths).
   std::vector<std::vector<Eigen::MatrixXcf>> music_vectors_;
-  Eigen::MatrixXcf music_covariance_, music_projected_;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcf> music_solver_;
+  // The eigenproblem in double, in two steps: the Hermitian matrix to a real
+  // tridiagonal one (Householder, Q), whose eigenvectors Z are real; the
+  // matrix's are Q Z. Eigen's one-step solver applies every QL rotation to
+  // the complex Q instead (a tenth of MUSIC's time more).
+  Eigen::MatrixXcd music_covariance_, music_q_, music_eigenvectors_;
+  Eigen::MatrixXcf music_projected_;
+  Eigen::Tridiagonalization<Eigen::MatrixXcd> music_tridiagonal_;
+  Eigen::VectorXd music_diagonal_, music_subdiagonal_;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> music_solver_;
   std::vector<double> music_mean_eigenvalues_;
   std::vector<int> music_subspace_;
   ColMatrixXf music_c_re_, music_c_im_;
