@@ -23,10 +23,13 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
       frames_per_scan_(options.processing.frames_per_scan),
       stft_(options),
       harmonics_(options.method == Method::kMusic ? nullptr : HarmonicSteering::Create(options, batch)),
-      steering_(harmonics_ != nullptr ? nullptr
-                                      : std::make_unique<SteeringTable>(options, options.method == Method::kMusic
-                                                                                     ? SteeringTable::Layout::kBinMajor
-                                                                                     : SteeringTable::Layout::kPairMajor)),
+      bin_harmonics_(options.method == Method::kMusic ? HarmonicSteering::CreatePerBin(options, batch)
+                                                      : std::vector<std::unique_ptr<HarmonicSteering>>{}),
+      steering_(harmonics_ != nullptr || !bin_harmonics_.empty()
+                    ? nullptr
+                    : std::make_unique<SteeringTable>(options, options.method == Method::kMusic
+                                                                   ? SteeringTable::Layout::kBinMajor
+                                                                   : SteeringTable::Layout::kPairMajor)),
       re_(mics_, bins_),
       im_(mics_, bins_),
       diagonal_(static_cast<size_t>(batch), 0.0),
@@ -51,8 +54,10 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
     music_subspace_.assign(slots, 0);
     music_c_re_.resize(pairs_, batch);
     music_c_im_.resize(pairs_, batch);
-    music_a_.resize(steering_->rows(), batch);
-    music_b_.resize(steering_->rows(), batch);
+    if (steering_ != nullptr) {
+      music_a_.resize(steering_->rows(), batch);
+      music_b_.resize(steering_->rows(), batch);
+    }
     music_w_.resize(mics_, mics_);
     music_den_.assign(static_cast<size_t>(options.processing.azimuths), 0.0f);
     music_sum_.assign(slots, std::vector<double>(static_cast<size_t>(options.processing.azimuths), 0.0));
@@ -253,8 +258,6 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
   // structure: trace(P) + table_bin . c(P). One product per bin for the
   // whole batch, so each bin's block of the table is read once.
   const int azimuths = options_.processing.azimuths;
-  const int half = steering_->rows();
-  const bool antipodal = steering_->antipodal();
   for (int k = 0; k < bins_; ++k) {
     for (int s = 0; s < count; ++s) {
       const auto us = music_vectors_[static_cast<size_t>(s)][static_cast<size_t>(k)].leftCols(music_subspace_[static_cast<size_t>(s)]);
@@ -268,19 +271,31 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
           music_c_im_(p, s) = w.imag();
         }
     }
-    // Coefficient by coefficient (no packing): a GEMM would repack this bin's
-    // block of the table for a product only `count` columns wide.
-    music_a_.leftCols(count).noalias() = steering_->cos_block(k).lazyProduct(music_c_re_.leftCols(count));
-    music_b_.leftCols(count).noalias() = steering_->sin_block(k).lazyProduct(music_c_im_.leftCols(count));
+    HarmonicSteering* series = bin_harmonics_.empty() ? nullptr : bin_harmonics_[static_cast<size_t>(k)].get();
+    if (series != nullptr) {
+      series->Evaluate(music_c_re_, music_c_im_, count);
+    } else {
+      // Coefficient by coefficient (no packing): a GEMM would repack this
+      // bin's block of the table for a product only `count` columns wide.
+      music_a_.leftCols(count).noalias() = steering_->cos_block(k).lazyProduct(music_c_re_.leftCols(count));
+      music_b_.leftCols(count).noalias() = steering_->sin_block(k).lazyProduct(music_c_im_.leftCols(count));
+    }
     for (int s = 0; s < count; ++s) {
-      // a^H P a = trace(P) + A +- B (steering.h), for theta and theta + pi.
+      // a^H P a = trace(P) + the pair part (steering.h: A +- B for theta and
+      // theta + pi from the table).
       const float trace = static_cast<float>(mics_ - music_subspace_[static_cast<size_t>(s)]);
-      const float* a = music_a_.col(s).data();
-      const float* b = music_b_.col(s).data();
       float* den = music_den_.data();
-      for (int i = 0; i < half; ++i) den[i] = 1.0f / std::max(1e-9f, trace + a[i] + b[i]);
-      if (antipodal)
-        for (int i = 0; i < half; ++i) den[half + i] = 1.0f / std::max(1e-9f, trace + a[i] - b[i]);
+      if (series != nullptr) {
+        const float* pair = series->pair_power(s);
+        for (int i = 0; i < azimuths; ++i) den[i] = 1.0f / std::max(1e-9f, trace + pair[i]);
+      } else {
+        const int half = steering_->rows();
+        const float* a = music_a_.col(s).data();
+        const float* b = music_b_.col(s).data();
+        for (int i = 0; i < half; ++i) den[i] = 1.0f / std::max(1e-9f, trace + a[i] + b[i]);
+        if (steering_->antipodal())
+          for (int i = 0; i < half; ++i) den[half + i] = 1.0f / std::max(1e-9f, trace + a[i] - b[i]);
+      }
       const double to_peak = 1.0 / *std::max_element(music_den_.begin(), music_den_.end());
       auto& sum = music_sum_[static_cast<size_t>(s)];
       for (int i = 0; i < azimuths; ++i) sum[static_cast<size_t>(i)] += den[i] * to_peak;

@@ -18,10 +18,10 @@
 // 1 / (a^H E_n E_n^H a) normalised to a maximum of 1 per bin (NormMUSIC) and
 // averaged over the band (incoherent combination, dimensionless in [0, 1]).
 //
-// SRP's pair sums go through the azimuthal Fourier series of the steering
-// (harmonic_steering.h) when it is cheaper than the table, which it is for
-// any even number of azimuths against a moderate aperture; else, and for
-// MUSIC's per-bin products, through the table (steering.h).
+// SRP's pair sums and MUSIC's per-bin quadratic forms go through the
+// azimuthal Fourier series of the steering (harmonic_steering.h) when it is
+// cheaper than the table, which it is for any even number of azimuths
+// against a moderate aperture; else through the table (steering.h).
 //
 // Scans are computed `batch` at a time (one matrix-matrix product instead of
 // one matrix-vector product per scan: the steering table is read once per
@@ -68,6 +68,8 @@ class DoaPipeline {
   const DoaOptions& options() const { return options_; }
   // SRP and SRP-PHAT: the series, or nullptr where the table serves.
   const HarmonicSteering* harmonics() const { return harmonics_.get(); }
+  // MUSIC: one series per bin, or none where the table serves.
+  const std::vector<std::unique_ptr<HarmonicSteering>>& bin_harmonics() const { return bin_harmonics_; }
 
  private:
   using ColMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
@@ -81,8 +83,9 @@ class DoaPipeline {
   const PeakOptions peak_options_;
   const int mics_, bins_, pairs_, frames_per_scan_;
   Stft stft_;
-  std::unique_ptr<HarmonicSteering> harmonics_;  // SRP where it pays
-  std::unique_ptr<SteeringTable> steering_;       // MUSIC, and SRP otherwise
+  std::unique_ptr<HarmonicSteering> harmonics_;                   // SRP, where it pays
+  std::vector<std::unique_ptr<HarmonicSteering>> bin_harmonics_;  // MUSIC, one per bin, where it pays
+  std::unique_ptr<SteeringTable> steering_;                       // otherwise
 
   int frames_in_scan_ = 0;
   int scans_in_batch_ = 0;

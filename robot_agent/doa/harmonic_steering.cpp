@@ -27,9 +27,8 @@ HarmonicSteering::~HarmonicSteering() {
   fftwf_free(signal_);
 }
 
-std::unique_ptr<HarmonicSteering> HarmonicSteering::Create(const DoaOptions& options, int batch) {
+std::vector<HarmonicSteering::Series> HarmonicSteering::ColumnSeries(const DoaOptions& options) {
   const int n = options.processing.azimuths;
-  if (n % 2 != 0) return nullptr;
   const int q = static_cast<int>(options.array.microphones.size());
   std::vector<std::pair<int, int>> pairs;
   for (int a = 0; a < q; ++a)
@@ -41,7 +40,7 @@ std::unique_ptr<HarmonicSteering> HarmonicSteering::Create(const DoaOptions& opt
   // Per column, its coefficients of harmonics 0..M_col: C's for even m, S's
   // for odd m. One pair's bins at a time, as a batch of complex FFTs over
   // the azimuths of z = C + jS (double).
-  std::vector<std::vector<std::complex<double>>> coefficients(static_cast<size_t>(columns));
+  std::vector<Series> coefficients(static_cast<size_t>(columns));
   std::vector<std::complex<double>> z(static_cast<size_t>(n) * static_cast<size_t>(bins));
   fftw_plan forward;
   {
@@ -84,16 +83,42 @@ std::unique_ptr<HarmonicSteering> HarmonicSteering::Create(const DoaOptions& opt
       }
     }
   }
-  {
-    std::lock_guard<std::mutex> lock(FftwPlannerMutex());
-    fftw_destroy_plan(forward);
-  }
+  std::lock_guard<std::mutex> lock(FftwPlannerMutex());
+  fftw_destroy_plan(forward);
+  return coefficients;
+}
 
+std::unique_ptr<HarmonicSteering> HarmonicSteering::Create(const DoaOptions& options, int batch) {
+  if (options.processing.azimuths % 2 != 0) return nullptr;
+  const std::vector<Series> series = ColumnSeries(options);
+  std::vector<const Series*> columns;
+  for (const Series& column : series) columns.push_back(&column);
+  return FromSeries(columns, options.processing.azimuths, batch);
+}
+
+std::vector<std::unique_ptr<HarmonicSteering>> HarmonicSteering::CreatePerBin(const DoaOptions& options, int batch) {
+  std::vector<std::unique_ptr<HarmonicSteering>> per_bin;
+  if (options.processing.azimuths % 2 != 0) return per_bin;
+  const std::vector<Series> series = ColumnSeries(options);
+  const int bins = options.bins();
+  const int pairs = static_cast<int>(series.size()) / bins;
+  for (int k = 0; k < bins; ++k) {
+    std::vector<const Series*> columns;
+    for (int p = 0; p < pairs; ++p) columns.push_back(&series[static_cast<size_t>(p * bins + k)]);
+    per_bin.push_back(FromSeries(columns, options.processing.azimuths, batch));
+    if (per_bin.back() == nullptr) return {};
+  }
+  return per_bin;
+}
+
+std::unique_ptr<HarmonicSteering> HarmonicSteering::FromSeries(const std::vector<const Series*>& coefficients, int n,
+                                                               int batch) {
+  const int columns = static_cast<int>(coefficients.size());
   auto steering = std::unique_ptr<HarmonicSteering>(new HarmonicSteering(n, columns));
   HarmonicSteering& h = *steering;
   h.order_.resize(static_cast<size_t>(columns));
   std::iota(h.order_.begin(), h.order_.end(), 0);
-  const auto highest_of = [&](int col) { return static_cast<int>(coefficients[static_cast<size_t>(col)].size()) - 1; };
+  const auto highest_of = [&](int col) { return static_cast<int>(coefficients[static_cast<size_t>(col)]->size()) - 1; };
   std::stable_sort(h.order_.begin(), h.order_.end(), [&](int a, int b) { return highest_of(a) > highest_of(b); });
   h.highest_harmonic_ = highest_of(h.order_.front());
   // needing[m]: how many columns (a prefix of order_) need harmonic m.
@@ -105,7 +130,7 @@ std::unique_ptr<HarmonicSteering> HarmonicSteering::Create(const DoaOptions& opt
   h.even_ = RowMatrixXf::Zero(2 * even, columns);
   h.odd_ = RowMatrixXf::Zero(2 * odd, columns);
   for (int j = 0; j < columns; ++j) {
-    const auto& c = coefficients[static_cast<size_t>(h.order_[static_cast<size_t>(j)])];
+    const Series& c = *coefficients[static_cast<size_t>(h.order_[static_cast<size_t>(j)])];
     for (int m = 0; m < static_cast<int>(c.size()); ++m) {
       RowMatrixXf& table = m % 2 == 0 ? h.even_ : h.odd_;
       const int row = 2 * (m / 2);

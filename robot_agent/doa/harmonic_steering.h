@@ -20,12 +20,18 @@
 // of its energy: the scan equals the direct table's to about 1e-6 of the
 // largest pair term, within float rounding of the products either way.
 //
-// Columns are in the pair-major order of steering.h (p * F + f). Ownership:
+// MUSIC needs the scan of each bin apart (its pseudo-spectrum is 1 / (a^H P
+// a) per bin): one series per bin over its pairs, each scan then an inverse
+// FFT per bin, still several times cheaper than a bin's block of the table.
+//
+// Columns: SRP's in the pair-major order of steering.h (p * F + f), a bin's
+// in pair order. Ownership:
 // the plans and buffers are its own; not thread-safe (one per pipeline).
 
 #include <fftw3.h>
 
 #include <Eigen/Core>
+#include <complex>
 #include <memory>
 #include <vector>
 
@@ -43,6 +49,9 @@ class HarmonicSteering {
   // far-field parity), or harmonics that would cost more than 0.8 of the
   // direct table (few azimuths against a large aperture).
   static std::unique_ptr<HarmonicSteering> Create(const DoaOptions& options, int batch);
+  // MUSIC's per-bin products: one series per bin over its pairs (columns in
+  // pair order), or none when any bin's would not pay.
+  static std::vector<std::unique_ptr<HarmonicSteering>> CreatePerBin(const DoaOptions& options, int batch);
   ~HarmonicSteering();
   HarmonicSteering(const HarmonicSteering&) = delete;
   HarmonicSteering& operator=(const HarmonicSteering&) = delete;
@@ -61,6 +70,10 @@ class HarmonicSteering {
 
  private:
   HarmonicSteering(int azimuths, int columns);
+  using Series = std::vector<std::complex<double>>;  // one column's harmonics 0..M_col
+  // Every column's series, pair-major (p * F + f), for an even grid.
+  static std::vector<Series> ColumnSeries(const DoaOptions& options);
+  static std::unique_ptr<HarmonicSteering> FromSeries(const std::vector<const Series*>& columns, int azimuths, int batch);
   // Rows of harmonics taken together, each with the columns any of them needs.
   struct Block {
     int first_row = 0, rows = 0, columns = 0;

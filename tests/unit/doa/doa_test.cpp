@@ -183,8 +183,9 @@ TEST(DoaTest, MatchesThePlainReference) {
 
 // The harmonic series (harmonic_steering.h) against the table it stands for
 // (steering.h), on random pair cross-spectra, over arrays, bands and grids
-// unlike one another: the error stays at float rounding of the pair terms.
-TEST(DoaTest, SrpSeriesEqualsTheTableOnAnyArray) {
+// unlike one another, SRP's and MUSIC's per bin: the error stays at float
+// rounding of the pair terms.
+TEST(DoaTest, SteeringSeriesEqualsTheTableOnAnyArray) {
   struct Case {
     const char* name;
     DoaOptions options;
@@ -239,6 +240,27 @@ TEST(DoaTest, SrpSeriesEqualsTheTableOnAnyArray) {
   }
   // The series pays at least on the usual arrays (the first three).
   EXPECT_GE(used, 3);
+
+  // MUSIC's: one series per bin, against the bin-major table's blocks.
+  const DoaOptions o = Array16();
+  const auto per_bin = HarmonicSteering::CreatePerBin(o, 2);
+  ASSERT_EQ(static_cast<int>(per_bin.size()), o.bins());
+  const SteeringTable bin_major(o, SteeringTable::Layout::kBinMajor);
+  for (int k : {0, o.bins() / 2, o.bins() - 1}) {
+    Eigen::MatrixXf re(bin_major.pairs(), 2), im(bin_major.pairs(), 2);
+    for (int j = 0; j < bin_major.pairs(); ++j)
+      for (int s = 0; s < 2; ++s) re(j, s) = gauss(rng), im(j, s) = gauss(rng);
+    per_bin[static_cast<size_t>(k)]->Evaluate(re, im, 2);
+    const RowMatrixXf a = bin_major.cos_block(k) * re, b = bin_major.sin_block(k) * im;
+    for (int s = 0; s < 2; ++s) {
+      const double terms = 2.0 * (re.col(s).cwiseAbs().sum() + im.col(s).cwiseAbs().sum());
+      double worst = 0;
+      bin_major.Combine(a, b, s, 0.0, [&](int i, double direct) {
+        worst = std::max(worst, std::abs(direct - per_bin[static_cast<size_t>(k)]->pair_power(s)[i]));
+      });
+      EXPECT_LT(worst / terms, 1e-6) << "bin " << k;
+    }
+  }
   DoaOptions odd = Array16();
   odd.processing.azimuths = 359;
   EXPECT_EQ(HarmonicSteering::Create(odd, 1), nullptr) << "odd grids have no far-field parity";
