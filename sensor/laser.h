@@ -23,6 +23,15 @@ struct LaserMounting {
   double range_noise_std = 0.01;  // metres (the datasheet's; the simulator applies it)
   double rate_hz = 40.0;          // sweeps per second
 
+  // The step its ranges travel in, metres: whole millimetres, the largest
+  // not over 0.49 range_noise_std (at least 1 mm). Rounding has an RMS error
+  // of step / sqrt(12), so it adds at most 1 % to the range noise, and it
+  // drops the digits that are only noise before the uplink compresses a
+  // frame (about 2 bits a ray for a 10 mm laser).
+  double RangeResolution() const;
+  // Ranges rounded to RangeResolution(); +inf (no return) stays.
+  void RoundRanges(std::vector<float>& ranges) const;
+
   // Angle of ray i in the laser frame.
   double RayAngle(int i) const { return -fov / 2 + (rays > 1 ? fov * i / (rays - 1) : 0.0); }
   double AngleIncrement() const { return rays > 1 ? fov / (rays - 1) : 0.0; }

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 
 #include "common/json_reader.h"
@@ -49,6 +50,17 @@ Status ArrayGeometry::ValidateLayout(const std::string& prefix) const {
                              " mm apart)");
   }
   return OkStatus();
+}
+
+double LaserMounting::RangeResolution() const {
+  const double millimetres = std::floor(0.49 * range_noise_std * 1000.0 + 1e-9);
+  return std::max(1.0, millimetres) / 1000.0;
+}
+
+void LaserMounting::RoundRanges(std::vector<float>& ranges) const {
+  const double step = RangeResolution();
+  for (float& r : ranges)
+    if (std::isfinite(r)) r = static_cast<float>(std::round(r / step) * step);
 }
 
 Status LaserMounting::Validate(const std::string& prefix) const {

@@ -34,6 +34,15 @@ const MaybeTlsStream& WebSocket::next_layer() const noexcept { return impl_->ws.
 
 void WebSocket::set_option(const websocket::stream_base::timeout& timeouts) { impl_->ws.set_option(timeouts); }
 void WebSocket::set_option(websocket::stream_base::decorator decorator) { impl_->ws.set_option(std::move(decorator)); }
+void WebSocket::set_option(const websocket::permessage_deflate& deflate) { impl_->ws.set_option(deflate); }
+
+websocket::permessage_deflate AgentLinkCompression() {
+  websocket::permessage_deflate deflate;
+  deflate.client_enable = true;
+  deflate.server_enable = true;
+  deflate.msg_size_threshold = 512;
+  return deflate;
+}
 void WebSocket::read_message_max(std::size_t bytes) { impl_->ws.read_message_max(bytes); }
 void WebSocket::binary(bool binary) { impl_->ws.binary(binary); }
 bool WebSocket::got_binary() const { return impl_->ws.got_binary(); }

@@ -21,6 +21,7 @@
 #include <boost/beast/http/message.hpp>
 #include <boost/beast/http/string_body.hpp>
 #include <boost/beast/websocket/error.hpp>
+#include <boost/beast/websocket/option.hpp>
 #include <boost/beast/websocket/rfc6455.hpp>
 #include <boost/beast/websocket/stream_base.hpp>
 #include <cstddef>
@@ -30,6 +31,16 @@
 #include "common/beast/maybe_tls_stream.h"
 
 namespace sonomap::net {
+
+// The agent link's compression: permessage-deflate (RFC 7692), offered by
+// the agent and accepted by the server, so either end without it still
+// talks plainly to the other. Frames are deflated with the context kept
+// from one to the next (the same walls, the same scan shapes) and their
+// noise digits already dropped (laser ranges to the sensor's resolution,
+// sensor/laser.h): 3.7 KB to about 2.7 KB a frame. Messages under 512 bytes
+// (acks, end of session) go as they are. The size limits hold after
+// inflation (Beast checks read_message_max against the inflated bytes).
+boost::beast::websocket::permessage_deflate AgentLinkCompression();
 
 class WebSocket {
  public:
@@ -48,6 +59,7 @@ class WebSocket {
 
   void set_option(const boost::beast::websocket::stream_base::timeout& timeouts);
   void set_option(boost::beast::websocket::stream_base::decorator decorator);
+  void set_option(const boost::beast::websocket::permessage_deflate& deflate);
   void read_message_max(std::size_t bytes);
   void binary(bool binary);
   bool got_binary() const;

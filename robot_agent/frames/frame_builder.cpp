@@ -250,6 +250,9 @@ sensor::Frame FrameBuilder::MakeFrame(size_t scan_index) {
     const sensor::LaserMounting& laser = setup_.lasers[l];
     f.lasers.push_back({laser.name, laser.pose, laser.RayAngle(0), laser.AngleIncrement(), laser.max_range,
                         nearest->time, nearest->ranges});
+    // To the laser's own resolution (sensor/laser.h): the localisation above
+    // had every digit; the frame keeps what is more than noise.
+    laser.RoundRanges(f.lasers.back().ranges);
   }
 
   if (const auto truth = Interpolated(truth_, t);

@@ -164,6 +164,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     timeouts.idle_timeout = kLinkTimeout;
     timeouts.keep_alive_pings = true;
     ws_.set_option(timeouts);
+    ws_.set_option(net::AgentLinkCompression());
     ws_.binary(true);
     ws_.read_message_max(16 * 1024 * 1024);
     // The token goes on the upgrade as well as in the Hello: a server with

@@ -46,6 +46,7 @@ void AgentSession::Run(http::request<http::string_body> request) {
   beast::error_code ec;
   beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
   ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+  ws_.set_option(AgentLinkCompression());
   // Until a Hello is accepted, only a client that proved itself on the
   // upgrade (or any, with auth off) may send a message as large as a map.
   const bool trusted = upgrade_principal_.has_value() || !shared_.auth.enabled();

@@ -2,8 +2,10 @@
 // connection, send frames of realistic size (a 360-azimuth scan and 2 x 1080
 // laser ranges, in the compact form agents send) at 10 Hz to a real sonomap-server process over loopback for
 // a fixed time. Reported per N: durable frames/s (acknowledged), ack latency
-// (send -> the Ack covering it) p50/p99/max, bytes per frame on the wire and
-// in the database, the server's peak memory. The loop is bounded in time and
+// (send -> the Ack covering it) p50/p99/max, bytes per frame serialized
+// (frame_B), on the wire (wire_B: what the sockets carried, compressed as an
+// agent's link is, WebSocket framing included) and in the database, the
+// server's peak memory. The loop is bounded in time and
 // stops by itself.
 //
 //   build/bin/sonomap-bench-ingest [SECONDS_PER_RUN (default 8)] [N ...]
@@ -16,6 +18,7 @@
 // machine's clock) is reported; they watch on past the end until the feed
 // has caught up, and what the server told them (a status) is printed.
 
+#include "common/beast/web_socket.h"
 #include "tests/builders.h"
 #include <signal.h>
 #include <sys/wait.h>
@@ -51,6 +54,10 @@
 #include "proto/sonomap/v1/viewer.pb.h"
 #include "wire/sensor_conversions.h"
 
+namespace sonomap::bench {
+int64_t SocketBytesAcked(int fd);  // socket_bytes.cpp
+}  // namespace sonomap::bench
+
 namespace {
 
 namespace asio = boost::asio;
@@ -61,6 +68,7 @@ namespace v1 = sonomap::v1;
 using tcp = asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
+
 struct Shared {
   Clock::time_point first_send = Clock::time_point::max(), last_ack{};
   std::vector<double> latencies_ms, viewer_lag_ms;
@@ -68,7 +76,9 @@ struct Shared {
   std::map<std::string, int> viewer_statuses;  // what the server told the viewers, and how often
   double last_send_unix_ms = 0;    // when the last frame was sent (system clock)
   double viewer_newest_ms = 0;     // the newest frame any delta carried, as the server received it
-  size_t wire_bytes = 0;
+  size_t frame_bytes = 0;     // one frame's AgentMessage, serialized
+  uint64_t socket_bytes = 0;  // what the robots' sockets carried to the server (TCP's bytes_acked), all robots
+  uint64_t frames_counted = 0;
 };
 
 // Where the robots and viewers connect, and as whom.
@@ -149,6 +159,8 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
   // The lasers see the walls of a 20 m x 10 m hall ([-5, 15] x [-5, 5]), with
   // 1 cm of noise: the robot drives along y = 0.
   std::normal_distribution<double> noise(0.0, 0.01);
+  sonomap::sensor::LaserMounting resolution;  // rounds as an agent's 1 cm laser does (sensor/laser.h)
+  resolution.range_noise_std = 0.01;
   const double x = 1.0 + 0.01 * static_cast<double>(seq);
   for (const auto& mounting : BaseHello().lasers()) {  // front and back, as the Hello declares them
     auto& l = *f.add_lasers();
@@ -169,6 +181,9 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
       if (dy < -1e-9) r = std::min(r, -5 / dy);
       l.add_ranges(static_cast<float>(r + noise(rng)));
     }
+    std::vector<float> ranges(l.ranges().begin(), l.ranges().end());
+    resolution.RoundRanges(ranges);
+    l.mutable_ranges()->Assign(ranges.begin(), ranges.end());
   }
   // As an agent sends it: its scans and sweeps compact (sensors.proto).
   v1::Frame compact = sonomap::sensor::ToProto(sonomap::sensor::FromProto(f));
@@ -188,6 +203,9 @@ class Robot : public std::enable_shared_from_this<Robot> {
       beast::error_code nodelay_ec;
       beast::get_lowest_layer(self->ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
       self->ws_.binary(true);
+      // Compressed as an agent's link is (common/beast/web_socket.h): the
+      // server inflates every frame, and that is part of what is measured.
+      self->ws_.set_option(sonomap::net::AgentLinkCompression());
       self->ws_.async_handshake(self->target_.host, "/ws/agent", [self](beast::error_code ec2) {
         if (ec2) return self->Error();
         self->hello_ = HelloBytes(self->id_, self->target_.token);
@@ -217,6 +235,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
           self->shared_.last_ack = now;
           it = self->in_flight_.erase(it);
         }
+        self->CountSocketBytes();
       } else if (m.has_error()) {
         std::fprintf(stderr, "robot %d: %s\n", self->id_, m.error().message().c_str());
         return self->Error();
@@ -225,11 +244,22 @@ class Robot : public std::enable_shared_from_this<Robot> {
     });
   }
 
+  // Done and all acknowledged: what went over the socket, deflate and
+  // WebSocket framing included (TCP/IP headers not).
+  void CountSocketBytes() {
+    if (Clock::now() < end_ || !in_flight_.empty() || !frames_.empty() || counted_) return;
+    counted_ = true;
+    const int64_t bytes = sonomap::bench::SocketBytesAcked(beast::get_lowest_layer(ws_).socket().native_handle());
+    if (bytes < 0) return;
+    shared_.socket_bytes += static_cast<uint64_t>(bytes);
+    shared_.frames_counted += seq_;
+  }
+
   void Tick() {
-    if (Clock::now() >= end_) return;  // done sending; acks still read
+    if (Clock::now() >= end_) return CountSocketBytes();  // done sending; acks still read
     const uint64_t seq = ++seq_;
     frames_.push_back(FrameBytes(seq, 1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * 100'000'000, rng_));
-    if (shared_.wire_bytes == 0) shared_.wire_bytes = frames_.back().size();
+    if (shared_.frame_bytes == 0) shared_.frame_bytes = frames_.back().size();
     in_flight_[seq] = Clock::now();
     shared_.first_send = std::min(shared_.first_send, in_flight_[seq]);
     ++shared_.sent;
@@ -265,6 +295,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
   std::deque<std::string> frames_;
   std::map<uint64_t, Clock::time_point> in_flight_;
   uint64_t seq_ = 0;
+  bool counted_ = false;
 };
 
 // One browser's worth of /ws/viewer: subscribes to the robots' site and
@@ -479,15 +510,16 @@ int main(int argc, char** argv) {
     target.host = server_address;
   }
   const bool external = !server_address.empty();
-  std::printf("%6s %10s %10s %12s %9s %9s %9s %11s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
-              "max_ms", "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
+  std::printf("%6s %10s %10s %12s %9s %9s %9s %8s %10s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
+              "max_ms", "frame_B", "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
   if (viewers > 0) std::printf(" %8s %9s %12s %12s %9s", "viewers", "deltas", "lag_p50_ms", "lag_p99_ms", "v_errors");
   std::printf("\n");
   for (int n : counts) {
     const fs::path dir = fs::temp_directory_path() / ("sonomap_bench_ingest_" + std::to_string(getpid()) + "_" + std::to_string(n));
     uint64_t acked = 0, sent = 0, errors = 0;
     double p50 = 0, p99 = 0, worst = 0, rate = 0;
-    size_t wire = 0;
+    size_t frame = 0;
+    double wire = 0;
     long peak_kb = 0;
     double engine_share = 0;
     Shared shared;
@@ -561,7 +593,8 @@ int main(int argc, char** argv) {
       sent = shared.sent;
       acked = shared.acked;
       errors = shared.errors;
-      wire = shared.wire_bytes;
+      frame = shared.frame_bytes;
+      wire = shared.frames_counted ? static_cast<double>(shared.socket_bytes) / static_cast<double>(shared.frames_counted) : 0.0;
       auto& l = shared.latencies_ms;
       p50 = Percentile(l, 0.5);
       p99 = Percentile(l, 0.99);
@@ -579,8 +612,8 @@ int main(int argc, char** argv) {
       std::snprintf(engine_text, sizeof engine_text, "%.1f", 100.0 * engine_share);
       fs::remove_all(dir);
     }
-    std::printf("%6d %10llu %10llu %12.0f %9.1f %9.1f %9.1f %11zu %10s %12s %9s %7llu", n, static_cast<unsigned long long>(sent),
-                static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, wire, db_text, mem_text, engine_text,
+    std::printf("%6d %10llu %10llu %12.0f %9.1f %9.1f %9.1f %8zu %10.0f %10s %12s %9s %7llu", n, static_cast<unsigned long long>(sent),
+                static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, frame, wire, db_text, mem_text, engine_text,
                 static_cast<unsigned long long>(errors));
     if (viewers > 0)
       std::printf(" %8d %9llu %12.1f %12.1f %9llu", viewers, static_cast<unsigned long long>(shared.viewer_deltas),

@@ -25,6 +25,7 @@
 #include <sstream>
 #include <thread>
 
+#include "common/beast/web_socket.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/viewer.pb.h"
 #include "server/storage/repository.h"
@@ -418,17 +419,21 @@ namespace websocket = beast::websocket;
 // A minimal agent for the protocol tests: one WebSocket, blocking calls.
 class TestAgent {
  public:
-  // `authorization`: an Authorization header for the upgrade, if any.
-  explicit TestAgent(uint16_t port, const std::string& authorization = "") : ws_(io_) {
+  // `authorization`: an Authorization header for the upgrade, if any;
+  // `compressed`: offer permessage-deflate as agents do (common/beast/web_socket.h).
+  explicit TestAgent(uint16_t port, const std::string& authorization = "", bool compressed = false) : ws_(io_) {
     beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
     beast::get_lowest_layer(ws_).connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
     beast::get_lowest_layer(ws_).expires_never();
     if (!authorization.empty())
       ws_.set_option(websocket::stream_base::decorator(
           [authorization](websocket::request_type& req) { req.set(http::field::authorization, authorization); }));
-    ws_.handshake("127.0.0.1", "/ws/agent");
+    if (compressed) ws_.set_option(sonomap::net::AgentLinkCompression());
+    ws_.handshake(upgrade_, "127.0.0.1", "/ws/agent");
     ws_.binary(true);
   }
+  // The server's answer to the upgrade.
+  const websocket::response_type& upgrade() const { return upgrade_; }
   void Send(const v1::AgentMessage& m) { ws_.write(boost::asio::buffer(m.SerializeAsString())); }
   void SendRaw(const std::string& bytes) { ws_.write(boost::asio::buffer(bytes)); }
   // For messages the server may refuse while they are still being sent.
@@ -476,6 +481,7 @@ class TestAgent {
  private:
   boost::asio::io_context io_;
   websocket::stream<beast::tcp_stream> ws_;
+  websocket::response_type upgrade_;
 };
 
 v1::AgentMessage HelloMessage(const std::string& robot, uint64_t resume = 0, int map_variant = 0, const std::string& token = "") {
@@ -559,6 +565,45 @@ TEST_F(AgentProtocolTest, OneSessionEndToEnd) {
   EXPECT_NE(metrics.find("sonomap_frames_stored_total 50\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_duplicated_total 11\n"), std::string::npos) << metrics;
   EXPECT_EQ(StoredFrames(Path("p.db")), 50);
+}
+
+// The agent link compresses (permessage-deflate, negotiated on the upgrade):
+// frames deflated by the agent are inflated, stored and acknowledged as any;
+// the size limits hold for the inflated message, so a small compressed
+// message that inflates past them (a "zip bomb") is refused with 1009; an
+// agent that does not offer compression is served as before.
+TEST_F(AgentProtocolTest, TheAgentLinkIsCompressedAndItsLimitsHoldInflated) {
+  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nsecond-token-0123456789 agent r2\n";
+  Process server = StartServer({"--auth", Path("auth")});
+  const uint16_t port = Port(server);
+  {
+    TestAgent agent(port, "", /*compressed=*/true);
+    EXPECT_NE(std::string(agent.upgrade()[http::field::sec_websocket_extensions]).find("permessage-deflate"),
+              std::string::npos);
+    agent.Send(HelloMessage("r1", 0, 0, "agent-token-0123456789"));
+    const auto welcome = agent.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+    for (uint64_t seq = 1; seq <= 20; ++seq) agent.Send(FrameMessage(seq));
+    ASSERT_TRUE(agent.AwaitAck(20));
+  }
+  {
+    // Before a Hello an unauthenticated upgrade may send 256 KiB: 1 MiB of
+    // zeros deflates to about 1 KiB, and is refused once inflated.
+    TestAgent bomb(port, "", /*compressed=*/true);
+    bomb.SendRawIgnoringErrors(std::string(1024 * 1024, '\0'));
+    EXPECT_FALSE(bomb.Receive());
+    EXPECT_EQ(bomb.CloseReason().code, websocket::close_code::too_big);
+  }
+  {
+    TestAgent plain(port);
+    EXPECT_EQ(std::string(plain.upgrade()[http::field::sec_websocket_extensions]), "");
+    plain.Send(HelloMessage("r2", 0, 0, "second-token-0123456789"));
+    const auto welcome = plain.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+    for (uint64_t seq = 1; seq <= 5; ++seq) plain.Send(FrameMessage(seq));
+    ASSERT_TRUE(plain.AwaitAck(5));
+  }
+  EXPECT_EQ(StoredFrames(Path("p.db")), 25);
 }
 
 TEST_F(AgentProtocolTest, ResumesAfterADroppedConnection) {

@@ -132,5 +132,46 @@ TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
   EXPECT_TRUE(std::isnan(sensor::ScanPowers(loud)[1]));
 }
 
+// A laser's ranges travel at its own resolution: whole millimetres up to
+// 0.49 of its noise (the rounding adds at most 1 % to it), 1 mm for an
+// ideal one; +inf stays, and the compact form holds the rounded values
+// exactly.
+TEST(CompactFormTest, LaserRangesAtTheSensorsResolution) {
+  sensor::LaserMounting laser;
+  laser.range_noise_std = 0.01;
+  EXPECT_DOUBLE_EQ(laser.RangeResolution(), 0.004);
+  laser.range_noise_std = 0.03;  // a Hokuyo UTM-30LX's datasheet
+  EXPECT_DOUBLE_EQ(laser.RangeResolution(), 0.014);
+  laser.range_noise_std = 0.0;
+  EXPECT_DOUBLE_EQ(laser.RangeResolution(), 0.001);
+  laser.range_noise_std = 0.001;
+  EXPECT_DOUBLE_EQ(laser.RangeResolution(), 0.001);
+  for (double noise : {0.001, 0.005, 0.01, 0.02, 0.05}) {
+    laser.range_noise_std = noise;
+    const double step = laser.RangeResolution();
+    // The rounding's RMS error against the noise it rides on.
+    EXPECT_LE(std::hypot(noise, step / std::sqrt(12.0)), 1.01 * noise + 0.001 / std::sqrt(12.0)) << noise;
+  }
+
+  laser.range_noise_std = 0.01;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> range(0.05, 30);
+  std::vector<float> ranges;
+  for (int i = 0; i < 1080; ++i) ranges.push_back(static_cast<float>(range(rng)));
+  ranges[4] = std::numeric_limits<float>::infinity();
+  const std::vector<float> raw = ranges;
+  laser.RoundRanges(ranges);
+  EXPECT_TRUE(std::isinf(ranges[4]));
+  sensor::LaserScan sweep;
+  sweep.ranges = ranges;
+  const auto back = sensor::FromProto(sensor::ToProto(sweep)).ranges;
+  for (size_t i = 0; i < ranges.size(); ++i) {
+    if (i == 4) continue;
+    ASSERT_LE(std::abs(ranges[i] - raw[i]), 0.002 + 1e-6) << i;
+    ASSERT_NEAR(std::remainder(ranges[i], 0.004), 0.0, 1e-5) << i;
+    ASSERT_NEAR(back[i], ranges[i], 1e-6) << i;
+  }
+}
+
 }  // namespace
 }  // namespace sonomap
