@@ -19,7 +19,7 @@ packages=(
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev
   libsndfile1-dev
   libasound2-dev
-  libbz2-dev liblz4-dev
+  libbz2-dev liblz4-dev libzstd-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   # the fuzz targets (libFuzzer is in clang's runtime)
   clang libclang-rt-14-dev

@@ -12,6 +12,12 @@ sqlite3* Connection::OpenRaw(const std::string& path, Status& status) {
 
 Status Connection::Configure(Connection& c, const Options& options) {
   sqlite3_busy_timeout(c.db_, options.busy_timeout_ms);
+  // A new database's page size (an existing one keeps its own): frames of
+  // about 3 KB fit a 16 KiB page five at a time, where a 4 KiB page spills
+  // each to an overflow page of its own (a WITHOUT ROWID row keeps at most
+  // about a quarter of a page in place): 6.9 KB stored a frame at 4 KiB,
+  // 3.3 KB at 16 KiB, and no less at 64 KiB (the b-tree's own fill).
+  SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA page_size=16384"));
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_mode=WAL"));
   SONOMAP_RETURN_IF_ERROR(c.Exec(options.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL"));
   return c.Exec("PRAGMA foreign_keys=ON");

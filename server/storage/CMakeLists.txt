@@ -10,4 +10,4 @@ add_custom_command(
   COMMENT "Embedding migrations/")
 add_library(sonomap_storage STATIC database.cpp repository.cpp database_lock.cpp ${embedded})
 sonomap_expose(sonomap_storage server/storage)
-target_link_libraries(sonomap_storage PUBLIC sonomap_common sonomap_wire sonomap_sqlite)
+target_link_libraries(sonomap_storage PUBLIC sonomap_common sonomap_wire sonomap_sqlite PRIVATE PkgConfig::ZSTD)

@@ -1,5 +1,7 @@
 #include "server/storage/repository.h"
 
+#include <zstd.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -9,6 +11,40 @@
 
 namespace sonomap::storage {
 namespace {
+
+// Stored frames' payloads (migration 0007): zstd of the Frame's bytes, one
+// zstd frame each, or, for frames stored before it, the bytes themselves.
+// Level 3 (zstd's default): a compact frame of 3.7 KB stores in about 2.7 KB,
+// at some 10 us to compress and 3 us to read back.
+constexpr int64_t kPayloadRaw = 0;
+constexpr int64_t kPayloadZstd = 1;
+constexpr int kPayloadLevel = 3;
+// A stored frame inflates to at most this (a frame is bounded far below it,
+// server/net/shared_state.h): a corrupt row is an error, not an allocation.
+constexpr size_t kMaxFrameBytes = 64 * 1024 * 1024;
+
+std::string CompressPayload(const std::string& frame) {
+  std::string out(ZSTD_compressBound(frame.size()), '\0');
+  const size_t size = ZSTD_compress(out.data(), out.size(), frame.data(), frame.size(), kPayloadLevel);
+  // Compressing into a buffer of ZSTD_compressBound cannot fail.
+  out.resize(ZSTD_isError(size) ? 0 : size);
+  return out;
+}
+
+Result<std::string> StoredPayload(std::string stored, int64_t codec) {
+  if (codec == kPayloadRaw) return stored;
+  if (codec != kPayloadZstd) return Status::Error("a stored frame has payload_codec " + std::to_string(codec) + ", expected 0 or 1");
+  const unsigned long long size = ZSTD_getFrameContentSize(stored.data(), stored.size());
+  if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN || size > kMaxFrameBytes)
+    return Status::Error("a stored frame's payload is not a whole zstd frame of at most 64 MiB");
+  std::string frame(static_cast<size_t>(size), '\0');
+  const size_t got = ZSTD_decompress(frame.data(), frame.size(), stored.data(), stored.size());
+  if (ZSTD_isError(got) || got != frame.size())
+    return Status::Error(std::string("a stored frame's payload does not decompress: ") +
+                         (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short"));
+  return frame;
+}
+
 
 constexpr const char* kSessionColumns =
     "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
@@ -219,17 +255,17 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
   if (!first.ok()) return first.status();
   SONOMAP_RETURN_IF_ERROR(db_.Exec("BEGIN IMMEDIATE"));
   auto st = db_.Prepare(
-      "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload, commit_id) "
-      "VALUES (?, ?, ?, ?, ?, ?)");
-  auto stored = db_.Prepare("SELECT payload = ? FROM frames WHERE session_id = ? AND seq = ?");
+      "INSERT OR IGNORE INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload, commit_id, payload_codec) "
+      "VALUES (?, ?, ?, ?, ?, ?, ?)");
+  auto stored = db_.Prepare("SELECT payload, payload_codec FROM frames WHERE session_id = ? AND seq = ?");
   if (!st.ok() || !stored.ok()) {
     (void)db_.Exec("ROLLBACK");
     return st.ok() ? stored.status() : st.status();
   }
   int64_t inserted = 0, next = *first;
   for (FrameRow& f : frames) {
-    st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, f.payload);
-    st->Bind(6, next);
+    st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, CompressPayload(f.payload));
+    st->Bind(6, next).Bind(7, kPayloadZstd);
     auto done = st->Step();
     if (!done.ok()) {
       (void)db_.Exec("ROLLBACK");
@@ -240,13 +276,22 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
     inserted += changed;
     FrameOutcome outcome = changed > 0 ? FrameOutcome::kStored : FrameOutcome::kDuplicate;
     if (changed == 0) {  // a resend is harmless only when it is the same frame
-      stored->BindBlob(1, f.payload).Bind(2, f.session_id).Bind(3, f.seq);
+      // Compared as the Frame's bytes: a zstd of another version may
+      // compress the same frame differently.
+      stored->Bind(1, f.session_id).Bind(2, f.seq);
       auto row = stored->Step();
       if (!row.ok()) {
         (void)db_.Exec("ROLLBACK");
         return row.status();
       }
-      if (*row && stored->Int(0) == 0) outcome = FrameOutcome::kConflict;
+      if (*row) {
+        auto earlier = StoredPayload(stored->Blob(0), stored->Int(1));
+        if (!earlier.ok()) {
+          (void)db_.Exec("ROLLBACK");
+          return earlier.status();
+        }
+        if (*earlier != f.payload) outcome = FrameOutcome::kConflict;
+      }
       stored->Reset();
     }
     if (outcomes) outcomes->push_back(outcome);
@@ -279,13 +324,14 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
 
 Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit, std::optional<int64_t> site_id) {
   auto st = db_.Prepare(
-      "SELECT commit_id, site_id, session_id, robot, is_end, seq, payload, received_at_ns FROM ("
+      "SELECT commit_id, site_id, session_id, robot, is_end, seq, payload, received_at_ns, codec FROM ("
       " SELECT f.commit_id AS commit_id, s.site_id AS site_id, f.session_id AS session_id, r.name AS robot,"
-      "        0 AS is_end, f.seq AS seq, f.payload AS payload, f.received_at_ns AS received_at_ns"
+      "        0 AS is_end, f.seq AS seq, f.payload AS payload, f.received_at_ns AS received_at_ns,"
+      "        f.payload_codec AS codec"
       "   FROM frames f JOIN sessions s ON s.id = f.session_id JOIN robots r ON r.id = s.robot_id"
       "  WHERE f.commit_id > ?1 AND (?2 IS NULL OR s.site_id = ?2)"
       " UNION ALL"
-      " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL, 0"
+      " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL, 0, 0"
       "   FROM sessions s JOIN robots r ON r.id = s.robot_id"
       "  WHERE s.closed_at_commit > ?1 AND (?2 IS NULL OR s.site_id = ?2))"
       " ORDER BY commit_id LIMIT ?3");
@@ -294,9 +340,18 @@ Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit
   if (site_id) st->Bind(2, *site_id);
   else st->BindNull(2);
   st->Bind(3, limit);
-  return ReadRows<FeedItem>(*st, [](const Statement& row) {
-    return FeedItem{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), row.Blob(6), row.Int(7)};
+  Status bad;
+  auto items = ReadRows<FeedItem>(*st, [&bad](const Statement& row) {
+    FeedItem item{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), {}, row.Int(7)};
+    if (!item.end) {
+      auto payload = StoredPayload(row.Blob(6), row.Int(8));
+      if (payload.ok()) item.payload = std::move(*payload);
+      else bad = payload.status();
+    }
+    return item;
   });
+  if (!bad.ok()) return bad;
+  return items;
 }
 
 Result<std::vector<std::pair<int64_t, int64_t>>> Repository::SitesWithItemsAfter(int64_t after) {
@@ -507,13 +562,20 @@ Result<int64_t> Repository::LastSeq(int64_t session_id) {
 
 Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t after_seq, int64_t limit) {
   auto st = db_.Prepare(
-      "SELECT seq, time_unix_ns, received_at_ns, payload, COALESCE(commit_id, 0) FROM frames WHERE session_id = ? AND seq > ? "
-      "ORDER BY seq LIMIT ?");
+      "SELECT seq, time_unix_ns, received_at_ns, payload, COALESCE(commit_id, 0), payload_codec FROM frames "
+      "WHERE session_id = ? AND seq > ? ORDER BY seq LIMIT ?");
   if (!st.ok()) return st.status();
   st->Bind(1, session_id).Bind(2, after_seq).Bind(3, limit);
-  return ReadRows<FrameRow>(*st, [session_id](const Statement& row) {
-    return FrameRow{session_id, row.Int(0), row.Int(1), row.Int(2), row.Blob(3), row.Int(4)};
+  Status bad;
+  auto rows = ReadRows<FrameRow>(*st, [session_id, &bad](const Statement& row) {
+    FrameRow frame{session_id, row.Int(0), row.Int(1), row.Int(2), {}, row.Int(4)};
+    auto payload = StoredPayload(row.Blob(3), row.Int(5));
+    if (payload.ok()) frame.payload = std::move(*payload);
+    else bad = payload.status();
+    return frame;
   });
+  if (!bad.ok()) return bad;
+  return rows;
 }
 
 }  // namespace sonomap::storage

@@ -163,6 +163,50 @@ TEST_F(StorageTest, FramesAreStoredOnceAndSurviveReopening) {
   EXPECT_FALSE(repo.CloseSession(12345, 1).ok());
 }
 
+// Frames are stored compressed (migration 0007) and read back as they came,
+// beside rows stored before it (payload_codec 0); a resend is compared as
+// the frame's bytes; a stored payload that does not decompress is an error
+// that names it, not a frame.
+TEST_F(StorageTest, FramesAreStoredCompressedAndReadBackAsTheyCame) {
+  auto db = OpenOrDie();
+  Repository repo(*db);
+  const int64_t session = LabSession(repo).second;
+  ASSERT_NE(session, 0);
+  // A frame-like payload: a smooth scan's bytes repeat, as a real frame's do.
+  std::string payload;
+  for (int i = 0; i < 4000; ++i) payload.push_back(static_cast<char>((i * 7 / 13) % 64));
+  std::vector<FrameRow> batch = {{session, 1, 100, 5, payload}, {session, 2, 200, 5, payload + "x"}};
+  ASSERT_EQ(*repo.InsertFrames(batch), 2);
+  ASSERT_TRUE(db->Exec("INSERT INTO frames (session_id, seq, time_unix_ns, received_at_ns, payload, commit_id) "
+                       "VALUES (" + std::to_string(session) + ", 3, 300, 5, x'0801', 99)").ok());
+  auto st = db->Prepare("SELECT length(payload), payload_codec FROM frames WHERE seq = 1");
+  ASSERT_TRUE(st.ok() && *st->Step());
+  EXPECT_EQ(st->Int(1), 1);
+  EXPECT_LT(st->Int(0), 1000) << "stored compressed";
+  const auto frames = repo.Frames(session, 0);
+  ASSERT_TRUE(frames.ok()) << frames.message();
+  ASSERT_EQ(frames->size(), 3u);
+  EXPECT_EQ((*frames)[0].payload, payload);
+  EXPECT_EQ((*frames)[1].payload, payload + "x");
+  EXPECT_EQ((*frames)[2].payload, std::string("\x08\x01"));
+  const auto feed = repo.FeedAfter(0, 10);
+  ASSERT_TRUE(feed.ok()) << feed.message();
+  ASSERT_EQ(feed->size(), 3u);
+  EXPECT_EQ((*feed)[0].payload, payload);
+
+  std::vector<Repository::FrameOutcome> outcomes;
+  std::vector<FrameRow> again = {{session, 1, 100, 6, payload}, {session, 2, 200, 6, payload}};
+  ASSERT_EQ(*repo.InsertFrames(again, &outcomes), 0);
+  ASSERT_EQ(outcomes.size(), 2u);
+  EXPECT_EQ(outcomes[0], Repository::FrameOutcome::kDuplicate);
+  EXPECT_EQ(outcomes[1], Repository::FrameOutcome::kConflict);
+
+  ASSERT_TRUE(db->Exec("UPDATE frames SET payload = x'28b52ffd00' WHERE seq = 2").ok());
+  const auto broken = repo.Frames(session, 0);
+  ASSERT_FALSE(broken.ok());
+  EXPECT_NE(broken.message().find("stored frame"), std::string::npos) << broken.message();
+}
+
 // A seen block keeps its least level over every write (the feed writes a
 // block again when a look is more sensitive); a look that could not tell a
 // level (NULL, as rows stored before levels were) stays one; and a database
