@@ -41,6 +41,12 @@ websocket::permessage_deflate AgentLinkCompression() {
   deflate.client_enable = true;
   deflate.server_enable = true;
   deflate.msg_size_threshold = 512;
+  // Level 3, the last of zlib's fast strategy: frames are mostly noise-like
+  // bytes, where a longer search finds little (tests/bench/wire_bytes.sh:
+  // room-1src 2.82 KB a frame at 3, 2.79 KB at Beast's default of 8, 2.88 KB
+  // at 1) and costs a robot several times the CPU (the ingest bench's 200
+  // robots, on one machine with the server, sent half their frames at 8).
+  deflate.compLevel = 3;
   return deflate;
 }
 void WebSocket::read_message_max(std::size_t bytes) { impl_->ws.read_message_max(bytes); }

@@ -37,7 +37,7 @@ namespace sonomap::net {
 // talks plainly to the other. Frames are deflated with the context kept
 // from one to the next (the same walls, the same scan shapes) and their
 // noise digits already dropped (laser ranges to the sensor's resolution,
-// sensor/laser.h): 3.7 KB to about 2.7 KB a frame. Messages under 512 bytes
+// sensor/laser.h): 3.7 KB to about 2.8 KB a frame. Messages under 512 bytes
 // (acks, end of session) go as they are. The size limits hold after
 // inflation (Beast checks read_message_max against the inflated bytes).
 boost::beast::websocket::permessage_deflate AgentLinkCompression();

@@ -19,6 +19,8 @@ Status Connection::Configure(Connection& c, const Options& options) {
   // 3.3 KB at 16 KiB, and no less at 64 KiB (the b-tree's own fill).
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA page_size=16384"));
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_mode=WAL"));
+  // Checkpoint at 4 MiB of WAL, as SQLite's default of 1000 pages did at 4 KiB.
+  SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA wal_autocheckpoint=256"));
   SONOMAP_RETURN_IF_ERROR(c.Exec(options.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL"));
   return c.Exec("PRAGMA foreign_keys=ON");
 }

@@ -17,6 +17,10 @@
 // (a delta's arrival minus the server's receipt of its newest frame; one
 // machine's clock) is reported; they watch on past the end until the feed
 // has caught up, and what the server told them (a status) is printed.
+// The robots compress their links as agents do (permessage-deflate); on
+// one machine their deflating takes cores from the server under test, so
+// --plain measures the server without it (the wire column then shows the
+// uncompressed bytes).
 
 #include "common/beast/web_socket.h"
 #include "tests/builders.h"
@@ -86,6 +90,7 @@ struct Target {
   tcp::endpoint endpoint;
   std::string host;   // the Host header
   std::string token;  // empty: a server without --auth
+  bool compressed = true;  // robots offer permessage-deflate, as agents do
 };
 
 // The paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers.
@@ -205,7 +210,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
       self->ws_.binary(true);
       // Compressed as an agent's link is (common/beast/web_socket.h): the
       // server inflates every frame, and that is part of what is measured.
-      self->ws_.set_option(sonomap::net::AgentLinkCompression());
+      if (self->target_.compressed) self->ws_.set_option(sonomap::net::AgentLinkCompression());
       self->ws_.async_handshake(self->target_.host, "/ws/agent", [self](beast::error_code ec2) {
         if (ec2) return self->Error();
         self->hello_ = HelloBytes(self->id_, self->target_.token);
@@ -438,6 +443,7 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"server", "HOST:PORT", "drive this running server instead of starting one", ""},
     {"token", "T", "with --server: the token (an admin's, to stream as every robot)", "none"},
     {"viewers", "N", "with --server: /ws/viewer subscriptions to the robots' site, whose lag is reported", "0"},
+    {"plain", "", "robots do not compress their links: the server's capacity without the clients' deflate on the same cores", ""},
     {"help", "", "print this help and exit", ""},
 };
 
@@ -493,6 +499,7 @@ int main(int argc, char** argv) {
   if (counts.empty()) counts = {1, 10, 50, 200, 400};  // 400: headroom past the target
   Target target;
   target.token = token;
+  target.compressed = !args->Has("plain");
   if (!server_address.empty()) {
     const auto colon = server_address.rfind(':');
     asio::io_context resolve_io;
