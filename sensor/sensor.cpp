@@ -59,8 +59,12 @@ double LaserMounting::RangeResolution() const {
 
 void LaserMounting::RoundRanges(std::vector<float>& ranges) const {
   const double step = RangeResolution();
-  for (float& r : ranges)
-    if (std::isfinite(r)) r = static_cast<float>(std::round(r / step) * step);
+  for (float& r : ranges) {
+    if (!std::isfinite(r)) continue;
+    const double rounded = std::round(r / step) * step;
+    // Never past the laser's own maximum: a return stays a return.
+    r = static_cast<float>(r <= max_range ? std::min(rounded, max_range) : rounded);
+  }
 }
 
 Status LaserMounting::Validate(const std::string& prefix) const {

@@ -11,9 +11,10 @@
 // (interpolated linearly between its samples); the covariance is the
 // filter's at that sweep. Its laser scans are, per laser, the sweep nearest
 // in time, its ranges rounded to the laser's resolution
-// (sensor::LaserMounting::RangeResolution). Sweeps are not de-skewed for the robot's motion during a sweep:
-// the simulator's sweeps are instantaneous, and for a real 40 Hz scanner at
-// 0.8 m/s the skew is at most 2 cm, under half a map cell. A frame is
+// (sensor::LaserMounting::RangeResolution). Sweeps are not de-skewed for
+// the robot's motion during a sweep: the simulator's sweeps are
+// instantaneous, and for a real 40 Hz scanner at 0.8 m/s the skew is at
+// most 2 cm, under half a map cell. A frame is
 // emitted once the filter has processed a sweep at or after its time.
 //
 // With no lasers the pose is dead reckoning from the start pose.

@@ -159,6 +159,13 @@ TEST(CompactFormTest, LaserRangesAtTheSensorsResolution) {
   std::vector<float> ranges;
   for (int i = 0; i < 1080; ++i) ranges.push_back(static_cast<float>(range(rng)));
   ranges[4] = std::numeric_limits<float>::infinity();
+  laser.range_noise_std = 0.03;  // 14 mm steps: 29.999 would round to 30.002, past a 30 m maximum
+  laser.max_range = 30.0;
+  std::vector<float> edge = {29.999f, 30.0f};
+  laser.RoundRanges(edge);
+  EXPECT_EQ(edge[0], 30.0f);
+  EXPECT_EQ(edge[1], 30.0f);
+  laser.range_noise_std = 0.01;
   const std::vector<float> raw = ranges;
   laser.RoundRanges(ranges);
   EXPECT_TRUE(std::isinf(ranges[4]));
