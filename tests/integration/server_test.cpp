@@ -573,7 +573,8 @@ TEST_F(AgentProtocolTest, OneSessionEndToEnd) {
 // message that inflates past them (a "zip bomb") is refused with 1009; an
 // agent that does not offer compression is served as before.
 TEST_F(AgentProtocolTest, TheAgentLinkIsCompressedAndItsLimitsHoldInflated) {
-  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nsecond-token-0123456789 agent r2\n";
+  std::ofstream(Path("auth")) << "agent-token-0123456789 agent r1\nsecond-token-0123456789 agent r2\n"
+                                  "admin-token-0123456789 admin\n";
   Process server = StartServer({"--auth", Path("auth")});
   const uint16_t port = Port(server);
   {
@@ -592,7 +593,18 @@ TEST_F(AgentProtocolTest, TheAgentLinkIsCompressedAndItsLimitsHoldInflated) {
     TestAgent bomb(port, "", /*compressed=*/true);
     bomb.SendRawIgnoringErrors(std::string(1024 * 1024, '\0'));
     EXPECT_FALSE(bomb.Receive());
-    EXPECT_EQ(bomb.CloseReason().code, websocket::close_code::too_big);
+    // 1009, unless the server's close crossed the rest of the client's
+    // write and the connection went down first (seen under ASan): either
+    // way the server counted a message too big.
+    const auto code = bomb.CloseReason().code;
+    EXPECT_TRUE(code == websocket::close_code::too_big || code == 0) << code;
+    std::string metrics;
+    for (int attempt = 0; attempt < 250; ++attempt) {
+      metrics = Get(port, "/metrics", "admin-token-0123456789").body;
+      if (metrics.find("sonomap_bad_messages_total 1\n") != std::string::npos) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    EXPECT_NE(metrics.find("sonomap_bad_messages_total 1\n"), std::string::npos) << metrics;
   }
   {
     TestAgent plain(port);
