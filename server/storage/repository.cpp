@@ -45,6 +45,14 @@ Result<std::string> StoredPayload(std::string stored, int64_t codec) {
   return frame;
 }
 
+// A row's payload into `frame`; the first error is kept in `bad` (for
+// ReadRows' per-row functions, which return the row itself).
+void DecodePayload(std::string stored, int64_t codec, std::string& frame, Status& bad) {
+  auto payload = StoredPayload(std::move(stored), codec);
+  if (payload.ok()) frame = std::move(*payload);
+  else if (bad.ok()) bad = payload.status();
+}
+
 
 constexpr const char* kSessionColumns =
     "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
@@ -343,11 +351,7 @@ Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit
   Status bad;
   auto items = ReadRows<FeedItem>(*st, [&bad](const Statement& row) {
     FeedItem item{row.Int(0), row.Int(1), row.Int(2), row.Text(3), row.Int(4) != 0, row.Int(5), {}, row.Int(7)};
-    if (!item.end) {
-      auto payload = StoredPayload(row.Blob(6), row.Int(8));
-      if (payload.ok()) item.payload = std::move(*payload);
-      else bad = payload.status();
-    }
+    if (!item.end) DecodePayload(row.Blob(6), row.Int(8), item.payload, bad);
     return item;
   });
   if (!bad.ok()) return bad;
@@ -569,9 +573,7 @@ Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t aft
   Status bad;
   auto rows = ReadRows<FrameRow>(*st, [session_id, &bad](const Statement& row) {
     FrameRow frame{session_id, row.Int(0), row.Int(1), row.Int(2), {}, row.Int(4)};
-    auto payload = StoredPayload(row.Blob(3), row.Int(5));
-    if (payload.ok()) frame.payload = std::move(*payload);
-    else bad = payload.status();
+    DecodePayload(row.Blob(3), row.Int(5), frame.payload, bad);
     return frame;
   });
   if (!bad.ok()) return bad;

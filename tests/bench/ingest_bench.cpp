@@ -72,7 +72,6 @@ namespace v1 = sonomap::v1;
 using tcp = asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
-
 struct Shared {
   Clock::time_point first_send = Clock::time_point::max(), last_ack{};
   std::vector<double> latencies_ms, viewer_lag_ms;
@@ -176,6 +175,7 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
     l.set_range_max(mounting.range_max());
     l.set_time_unix_ns(t_ns);
     const double yaw = mounting.pose().theta(), offset = mounting.pose().x();
+    std::vector<float> ranges;
     for (uint32_t i = 0; i < mounting.rays(); ++i) {
       const double a = yaw + mounting.angle_min() + mounting.angle_increment() * i, dx = std::cos(a), dy = std::sin(a),
                    ox = x + offset;
@@ -184,9 +184,9 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
       if (dx < -1e-9) r = std::min(r, (-5 - ox) / dx);
       if (dy > 1e-9) r = std::min(r, 5 / dy);
       if (dy < -1e-9) r = std::min(r, -5 / dy);
-      l.add_ranges(static_cast<float>(r + noise(rng)));
+      ranges.push_back(static_cast<float>(r + noise(rng)));
     }
-    std::vector<float> ranges(l.ranges().begin(), l.ranges().end());
+    resolution.max_range = mounting.range_max();
     resolution.RoundRanges(ranges);
     l.mutable_ranges()->Assign(ranges.begin(), ranges.end());
   }

@@ -71,6 +71,18 @@ Reply Get(uint16_t port, const std::string& target, const std::string& token = "
   return Request(port, verb, target, headers);
 }
 
+// /metrics once it holds `line` (a counter the server may bump a moment
+// after the client saw its effect), or as it stands after 5 s.
+std::string MetricsWhen(uint16_t port, const std::string& line, const std::string& token) {
+  std::string metrics;
+  for (int attempt = 0; attempt < 250; ++attempt) {
+    metrics = Get(port, "/metrics", token).body;
+    if (metrics.find(line) != std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return metrics;
+}
+
 class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -598,12 +610,7 @@ TEST_F(AgentProtocolTest, TheAgentLinkIsCompressedAndItsLimitsHoldInflated) {
     // way the server counted a message too big.
     const auto code = bomb.CloseReason().code;
     EXPECT_TRUE(code == websocket::close_code::too_big || code == 0) << code;
-    std::string metrics;
-    for (int attempt = 0; attempt < 250; ++attempt) {
-      metrics = Get(port, "/metrics", "admin-token-0123456789").body;
-      if (metrics.find("sonomap_bad_messages_total 1\n") != std::string::npos) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
+    const std::string metrics = MetricsWhen(port, "sonomap_bad_messages_total 1\n", "admin-token-0123456789");
     EXPECT_NE(metrics.find("sonomap_bad_messages_total 1\n"), std::string::npos) << metrics;
   }
   {
@@ -790,12 +797,7 @@ TEST_F(AgentProtocolTest, BadInputGetsAClearErrorAndIsCounted) {
 
   // Beast sends the 1009 close before the server's read handler runs and
   // counts it, so the count may lag the client's view by a moment.
-  std::string metrics;
-  for (int attempt = 0; attempt < 250; ++attempt) {
-    metrics = Get(port, "/metrics", "admin-token-0123456789").body;
-    if (metrics.find("sonomap_bad_messages_total 4\n") != std::string::npos) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
+  const std::string metrics = MetricsWhen(port, "sonomap_bad_messages_total 4\n", "admin-token-0123456789");
   EXPECT_NE(metrics.find("sonomap_bad_messages_total 4\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_auth_failures_total 3\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_frames_rejected_total 1\n"), std::string::npos) << metrics;
