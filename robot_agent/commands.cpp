@@ -53,7 +53,7 @@ const std::vector<Command>& Commands() {
             kFrameOptions),
        RunRos},
       {"frames", "summarise a frames file, or print one CSV line per frame and audio scan", "FILE | --file FILE [--csv]",
-       {{"file", "FILE", "frames file (sonomap-frames/2, or /1)", ""},
+       {{"file", "FILE", "frames file (sonomap-frames/3, /2 or /1)", ""},
         {"csv", "", "seq,t,x,y,theta_deg,method,peaks_deg per frame and scan", ""},
         {"allow-truncated", "", "exit 0 on a file cut short or damaged: read the frames before the damage", ""}},
        RunFrames, 1},

@@ -1,5 +1,5 @@
 #pragma once
-// Every message of a frames file (sonomap-frames/2 or /1), for tests that compare
+// Every message of a frames file (sonomap-frames/3, /2 or /1), for tests that compare
 // two: the Hello, the Frames and the EndSession, in order. A read error is a
 // test failure, and the messages before it are returned.
 

@@ -8,21 +8,24 @@
 namespace sonomap::sensor {
 
 namespace {
-// Values as steps from one code to the next (the first from 0); false, and
-// nothing written, when a value has no code (then the floats go instead).
+// Values as differences of their codes, `order` times over (1: steps from
+// one code to the next, the first from 0; 2: each step's change from the
+// step before, the first from 0); false, and nothing written, when a value
+// has no code or a difference passes int32 (then the floats go instead).
 template <typename Code>
-bool Steps(const std::vector<float>& values, Code code, google::protobuf::RepeatedField<int32_t>& out) {
+bool Differences(const std::vector<float>& values, Code code, int order, google::protobuf::RepeatedField<int32_t>& out) {
   out.Reserve(static_cast<int>(values.size()));
-  int64_t previous = 0;
+  int64_t previous_code = 0, previous_step = 0;
   for (float v : values) {
     const auto c = code(v);
-    const int64_t step = c ? *c - previous : 0;
-    if (!c || step < std::numeric_limits<int32_t>::min() || step > std::numeric_limits<int32_t>::max()) {
+    const int64_t step = c ? *c - previous_code : 0;
+    const int64_t difference = order == 1 ? step : step - previous_step;
+    if (!c || difference < std::numeric_limits<int32_t>::min() || difference > std::numeric_limits<int32_t>::max()) {
       out.Clear();
       return false;
     }
-    out.Add(static_cast<int32_t>(step));
-    previous = *c;
+    out.Add(static_cast<int32_t>(difference));
+    previous_code = *c, previous_step = step;
   }
   return true;
 }
@@ -39,13 +42,15 @@ std::optional<int32_t> Millimetres(float range) {
   return static_cast<int32_t>(std::lround(1000 * static_cast<double>(range)));
 }
 
-// The steps summed back into codes, each decoded.
+// The differences summed back into codes, `order` times over (as
+// Differences wrote them), each decoded.
 template <typename Decode>
-std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& steps, Decode decode) {
+std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differences, int order, Decode decode) {
   std::vector<float> out;
-  out.reserve(static_cast<size_t>(steps.size()));
-  int64_t code = 0;
-  for (int32_t step : steps) {
+  out.reserve(static_cast<size_t>(differences.size()));
+  int64_t code = 0, step = 0;
+  for (int32_t difference : differences) {
+    step = order == 1 ? difference : step + difference;
     code += step;
     out.push_back(decode(code));
   }
@@ -54,8 +59,9 @@ std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& steps,
 }  // namespace
 
 std::vector<float> ScanPowers(const v1::AudioScan& scan) {
-  if (scan.power_milli_db_steps_size() == 0) return {scan.powers().begin(), scan.powers().end()};
-  return Summed(scan.power_milli_db_steps(), [](int64_t c) {
+  const bool changes = scan.power_milli_db_step_changes_size() > 0;
+  if (!changes && scan.power_milli_db_steps_size() == 0) return {scan.powers().begin(), scan.powers().end()};
+  return Summed(changes ? scan.power_milli_db_step_changes() : scan.power_milli_db_steps(), changes ? 2 : 1, [](int64_t c) {
     if (c == kSilentMilliDb) return 0.0f;
     // A code no agent sends (below silence, or past a float) reads as NaN.
     if (c < kSilentMilliDb || c > 385000) return std::numeric_limits<float>::quiet_NaN();
@@ -63,9 +69,13 @@ std::vector<float> ScanPowers(const v1::AudioScan& scan) {
   });
 }
 
+size_t ScanPowerCount(const v1::AudioScan& scan) {
+  return static_cast<size_t>(scan.powers_size() + scan.power_milli_db_steps_size() + scan.power_milli_db_step_changes_size());
+}
+
 std::vector<float> LaserRanges(const v1::LaserScan& scan) {
   if (scan.range_mm_steps_size() == 0) return {scan.ranges().begin(), scan.ranges().end()};
-  return Summed(scan.range_mm_steps(), [](int64_t mm) {
+  return Summed(scan.range_mm_steps(), 1, [](int64_t mm) {
     if (mm == kNoReturnMm) return std::numeric_limits<float>::infinity();
     if (mm < 0 || mm > 2'000'000'000) return std::numeric_limits<float>::quiet_NaN();
     return static_cast<float>(static_cast<double>(mm) / 1000);
@@ -189,7 +199,8 @@ v1::AudioScan ToProto(const AudioScan& s) {
   a.set_band_min_hz(s.band_min_hz);
   a.set_band_max_hz(s.band_max_hz);
   a.set_azimuth_start(s.azimuth_start);
-  if (!Steps(s.powers, MilliDb, *a.mutable_power_milli_db_steps())) a.mutable_powers()->Assign(s.powers.begin(), s.powers.end());
+  if (!Differences(s.powers, MilliDb, 2, *a.mutable_power_milli_db_step_changes()))
+    a.mutable_powers()->Assign(s.powers.begin(), s.powers.end());
   for (const auto& p : s.peaks) {
     auto& peak = *a.add_peaks();
     peak.set_azimuth(p.azimuth);
@@ -221,7 +232,7 @@ v1::LaserScan ToProto(const LaserScan& s) {
   *l.mutable_mounting() = sonomap::ToProto(s.mounting);
   l.set_angle_min(s.angle_min);
   l.set_angle_increment(s.angle_increment);
-  if (!Steps(s.ranges, Millimetres, *l.mutable_range_mm_steps())) l.mutable_ranges()->Assign(s.ranges.begin(), s.ranges.end());
+  if (!Differences(s.ranges, Millimetres, 1, *l.mutable_range_mm_steps())) l.mutable_ranges()->Assign(s.ranges.begin(), s.ranges.end());
   l.set_time_unix_ns(ToUnixNanos(s.time));
   l.set_range_max(s.range_max);
   return l;

@@ -29,15 +29,18 @@ v1::LaserMounting ToProto(const LaserMounting& mounting);
 Result<LaserMounting> FromProto(const v1::LaserMounting& proto);
 
 // A scan's powers and a sweep's ranges travel compact (sensors.proto:
-// levels in thousandths of a dB, ranges in millimetres, as steps from one
-// value to the next), to 0.0005 dB and 0.5 mm; values the compact form
+// levels in thousandths of a dB, as each step's change from the step
+// before; ranges in millimetres, as steps from one value to the next), to
+// 0.0005 dB and 0.5 mm; values the compact form
 // cannot hold (negative, not finite: invalid, for the server to refuse)
 // go as floats.
 inline constexpr int32_t kSilentMilliDb = -300000;  // a power under 1e-30, read as 0
 inline constexpr int32_t kNoReturnMm = -1;         // a range of +inf
-// The powers and ranges of either form, decoded (the compact form's steps
+// The powers and ranges of any form, decoded (the compact forms' differences
 // summed; codes no agent sends, NaN).
 std::vector<float> ScanPowers(const v1::AudioScan& scan);
+// How many powers the scan holds, in whichever form, without decoding them.
+size_t ScanPowerCount(const v1::AudioScan& scan);
 std::vector<float> LaserRanges(const v1::LaserScan& scan);
 
 v1::AudioScan ToProto(const AudioScan& scan);

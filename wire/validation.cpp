@@ -112,9 +112,11 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
                                                  ", got [" + std::to_string(a.window_start_unix_ns()) + ", " +
                                                  std::to_string(a.window_end_unix_ns()) + "]");
     }
-    // Either form (sensors.proto), never both.
-    if (a.powers_size() && a.power_milli_db_steps_size())
-      return Bad(scan + ".powers", "expected the floats or the compact power_milli_db_steps, got both");
+    // One form (sensors.proto), never two.
+    if ((a.powers_size() > 0) + (a.power_milli_db_steps_size() > 0) + (a.power_milli_db_step_changes_size() > 0) > 1)
+      return Bad(scan + ".powers", "expected one form of the powers (the floats, power_milli_db_steps or power_milli_db_step_changes), got " +
+                                       std::to_string(a.powers_size()) + ", " + std::to_string(a.power_milli_db_steps_size()) + " and " +
+                                       std::to_string(a.power_milli_db_step_changes_size()) + " values");
     const std::vector<float> powers = ScanPowers(a);
     if (powers.size() != shape.azimuths)
       return Bad(scan + ".powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +

@@ -38,7 +38,7 @@ int RunFrames(const CliArgs& args) {
     for (const auto& scan : f.audio_scans()) {
       const auto method = sensor::FromProto(scan.method());
       methods += (methods.empty() ? "" : ",") + std::string(method.ok() ? sensor::MethodName(*method) : "unknown");
-      azimuths = static_cast<size_t>(std::max(scan.powers_size(), scan.power_milli_db_steps_size()));
+      azimuths = sensor::ScanPowerCount(scan);
       sum_peaks += scan.peaks_size();
     }
     if (csv) PrintFramesCsv(stdout, f, (*session)->hello().started_at_unix_ns());

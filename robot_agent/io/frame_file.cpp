@@ -64,11 +64,13 @@ Result<std::unique_ptr<FrameFileReader>> FrameFileReader::Open(const std::string
   const size_t n = std::strlen(kFrameFileMagic);
   r->in_.read(magic, static_cast<std::streamsize>(n));
   static_assert(std::char_traits<char>::length(kFrameFileMagic) == std::char_traits<char>::length(kFrameFileMagicV1));
+  static_assert(std::char_traits<char>::length(kFrameFileMagic) == std::char_traits<char>::length(kFrameFileMagicV2));
   if (static_cast<size_t>(r->in_.gcount()) != n ||
-      (std::memcmp(magic, kFrameFileMagic, n) != 0 && std::memcmp(magic, kFrameFileMagicV1, n) != 0)) {
+      (std::memcmp(magic, kFrameFileMagic, n) != 0 && std::memcmp(magic, kFrameFileMagicV2, n) != 0 &&
+       std::memcmp(magic, kFrameFileMagicV1, n) != 0)) {
     const bool newer = std::strncmp(magic, "sonomap-frames/", 15) == 0;
-    return Status::Error(path + (newer ? ": a frames file of a version this agent does not read (it reads sonomap-frames/1 and /2)"
-                                       : ": not a frames file (expected it to start with \"sonomap-frames/2\" or \"/1\")"));
+    return Status::Error(path + (newer ? ": a frames file of a version this agent does not read (it reads sonomap-frames/1 to /3)"
+                                       : ": not a frames file (expected it to start with \"sonomap-frames/3\", \"/2\" or \"/1\")"));
   }
   r->stream_ = std::make_unique<google::protobuf::io::IstreamInputStream>(&r->in_);
   return r;

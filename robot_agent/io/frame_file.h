@@ -1,11 +1,13 @@
 #pragma once
 // The frames file: the agent's output when it is not streaming to a server,
-// and the store-and-forward format. The line "sonomap-frames/2\n", then
+// and the store-and-forward format. The line "sonomap-frames/3\n", then
 // length-delimited sonomap.v1.AgentMessage protobufs, exactly the messages
 // of the /ws/agent protocol: one Hello, the Frames in seq order, an EndSession.
 // Version 2 (2026-12-24) holds the frames' scans and sweeps in their compact
-// form (sensors.proto), which agents before it cannot read; version 1 files
-// (floats) are read as before.
+// form (sensors.proto), which agents before it cannot read; version 3
+// (2026-12-25) the scans' levels as the changes of their steps, which
+// agents before it cannot read. Files of versions 1 (floats) and 2 are read
+// as before.
 
 #include <fstream>
 #include <memory>
@@ -23,7 +25,9 @@ class IstreamInputStream;
 
 namespace sonomap::io {
 
-inline constexpr const char* kFrameFileMagic = "sonomap-frames/2\n";
+inline constexpr const char* kFrameFileMagic = "sonomap-frames/3\n";
+// Older versions, still read.
+inline constexpr const char* kFrameFileMagicV2 = "sonomap-frames/2\n";
 inline constexpr const char* kFrameFileMagicV1 = "sonomap-frames/1\n";
 
 // Writes under a partial name; Close renames the file into place, so an

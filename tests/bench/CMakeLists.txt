@@ -12,7 +12,7 @@ target_compile_definitions(sonomap-bench-localization PRIVATE SONOMAP_SOURCE_DIR
 target_link_libraries(sonomap-bench-localization PRIVATE sonomap_frames sonomap_sim benchmark::benchmark)
 
 add_executable(sonomap-bench-ingest ingest_bench.cpp socket_bytes.cpp)
-target_link_libraries(sonomap-bench-ingest PRIVATE sonomap_wire sonomap_beast)
+target_link_libraries(sonomap-bench-ingest PRIVATE sonomap_wire sonomap_beast sonomap_sqlite)
 target_compile_definitions(sonomap-bench-ingest PRIVATE SONOMAP_SERVER="$<TARGET_FILE:sonomap-server>")
 add_dependencies(sonomap-bench-ingest sonomap-server)
 

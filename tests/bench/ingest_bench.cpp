@@ -4,8 +4,10 @@
 // a fixed time. Reported per N: durable frames/s (acknowledged), ack latency
 // (send -> the Ack covering it) p50/p99/max, bytes per frame serialized
 // (frame_B), on the wire (wire_B: what the sockets carried, compressed as an
-// agent's link is, WebSocket framing included) and in the database, the
-// server's peak memory. The loop is bounded in time and
+// agent's link is, WebSocket framing included), stored (frames_B: the pages
+// of the frames table and its index over its rows, SQLite's dbstat) and in
+// the database's files (db_B: every table, and the WAL, over the frames: a
+// short run's WAL and a site's cells weigh in it), the server's peak memory. The loop is bounded in time and
 // stops by itself.
 //
 //   build/bin/sonomap-bench-ingest [SECONDS_PER_RUN (default 8)] [N ...]
@@ -29,6 +31,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -54,6 +57,7 @@
 #include <boost/beast/http.hpp>
 
 #include "common/cli.h"
+#include "common/sqlite/sqlite.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/viewer.pb.h"
 #include "wire/sensor_conversions.h"
@@ -124,8 +128,21 @@ std::string HelloBytes(int robot, const std::string& token) {
   return m.SerializeAsString();
 }
 
+// The pages of the frames table and its indexes over its rows, in the
+// stopped server's database (SQLite's dbstat); 0 when it cannot be read.
+double StoredFrameBytes(const std::string& db_path) {
+  auto db = sonomap::sqlite::Connection::Open(db_path);
+  if (!db.ok()) return 0;
+  auto st = (*db)->Prepare(
+      "SELECT (SELECT SUM(pgsize) FROM dbstat WHERE name IN (SELECT name FROM sqlite_schema WHERE tbl_name = 'frames')),"
+      " (SELECT COUNT(*) FROM frames)");
+  if (!st.ok()) return 0;
+  auto row = st->Step();
+  if (!row.ok() || !*row || st->Int(1) == 0) return 0;
+  return st->Double(0) / static_cast<double>(st->Int(1));
+}
+
 std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
-  std::uniform_real_distribution<float> u(0.5f, 8.0f);
   v1::AgentMessage m;
   auto& f = *m.mutable_frame();
   f.set_seq(seq);
@@ -141,12 +158,28 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
     a.set_band_min_hz(1000);  // the bins of the Hello's band at 48 kHz: 1000 and 5000 Hz exactly
     a.set_band_max_hz(5000);
     if (method != v1::DOA_METHOD_SRP) a.set_unit(v1::SCAN_POWER_UNIT_DIMENSIONLESS);
-    // Two sources' lobes over a floor with a little noise: a scan as the
-    // agent's look, with the few peaks they have.
+    // Two sources' lobes over a floor that varies with azimuth: a scan as
+    // the agent's look, with the few peaks they have. A steered response
+    // holds no azimuthal harmonic much above k r (k at the band's top, r the
+    // array's radius: 14 for 0.15 m at 5 kHz), so the floor's variation is
+    // a random series of those harmonics, smooth as a real scan is (white
+    // noise from one azimuth to the next would be no scan an array gives).
+    constexpr int kHarmonics = 14;
+    static const std::vector<double> kBasis = [] {  // cos(m az), sin(m az) by azimuth, then m
+      std::vector<double> basis;
+      for (int i = 0; i < 360; ++i)
+        for (int m = 1; m <= kHarmonics; ++m)
+          basis.push_back(std::cos(m * 2 * M_PI * i / 360)), basis.push_back(std::sin(m * 2 * M_PI * i / 360));
+      return basis;
+    }();
+    std::normal_distribution<double> coefficient(0.0, 0.02);
+    std::array<double, 2 * kHarmonics> floor_series;
+    for (double& c : floor_series) c = coefficient(rng);
     const double first = 0.01 * static_cast<double>(seq), second = first + 2.0;
     for (int i = 0; i < 360; ++i) {
       const double az = 2 * M_PI * i / 360;
-      double p = 1.0 + 0.05 * u(rng);
+      double p = 1.0;
+      for (int j = 0; j < 2 * kHarmonics; ++j) p += floor_series[j] * kBasis[static_cast<size_t>(i * 2 * kHarmonics + j)];
       for (const double lobe : {first, second}) {
         const double d = std::remainder(az - lobe, 2 * M_PI);
         p += 2.0 * std::exp(-0.5 * d * d / 0.1);
@@ -517,8 +550,8 @@ int main(int argc, char** argv) {
     target.host = server_address;
   }
   const bool external = !server_address.empty();
-  std::printf("%6s %10s %10s %12s %9s %9s %9s %8s %10s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
-              "max_ms", "frame_B", "wire_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
+  std::printf("%6s %10s %10s %12s %9s %9s %9s %8s %10s %11s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
+              "max_ms", "frame_B", "wire_B/fr", "frames_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
   if (viewers > 0) std::printf(" %8s %9s %12s %12s %9s", "viewers", "deltas", "lag_p50_ms", "lag_p99_ms", "v_errors");
   std::printf("\n");
   for (int n : counts) {
@@ -610,8 +643,10 @@ int main(int argc, char** argv) {
       const double span = std::chrono::duration<double>(shared.last_ack - shared.first_send).count();
       rate = span > 0 ? static_cast<double>(acked) / span : 0.0;
     }
-    char db_text[32] = "-", mem_text[32] = "-", engine_text[32] = "-";
+    char db_text[32] = "-", frames_text[32] = "-", mem_text[32] = "-", engine_text[32] = "-";
     if (!external) {
+      if (const double stored = StoredFrameBytes((dir / "load.db").string()); stored > 0)
+        std::snprintf(frames_text, sizeof frames_text, "%.0f", stored);
       uintmax_t db_bytes = 0;
       for (const auto& e : fs::directory_iterator(dir)) db_bytes += e.file_size();
       std::snprintf(db_text, sizeof db_text, "%.0f", acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0);
@@ -619,8 +654,9 @@ int main(int argc, char** argv) {
       std::snprintf(engine_text, sizeof engine_text, "%.1f", 100.0 * engine_share);
       fs::remove_all(dir);
     }
-    std::printf("%6d %10llu %10llu %12.0f %9.1f %9.1f %9.1f %8zu %10.0f %10s %12s %9s %7llu", n, static_cast<unsigned long long>(sent),
-                static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, frame, wire, db_text, mem_text, engine_text,
+    std::printf("%6d %10llu %10llu %12.0f %9.1f %9.1f %9.1f %8zu %10.0f %11s %10s %12s %9s %7llu", n,
+                static_cast<unsigned long long>(sent), static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, frame, wire,
+                frames_text, db_text, mem_text, engine_text,
                 static_cast<unsigned long long>(errors));
     if (viewers > 0)
       std::printf(" %8d %9llu %12.1f %12.1f %9llu", viewers, static_cast<unsigned long long>(shared.viewer_deltas),

@@ -20,6 +20,7 @@
 #include "tests/read_frames.h"
 #include "tests/run_command.h"
 #include "tests/test_dir.h"
+#include "wire/sensor_conversions.h"
 
 namespace {
 
@@ -28,6 +29,17 @@ using sonomap::testing::ReadFrames;
 using sonomap::testing::RunCommand;
 
 constexpr double kFullScalePa = 20;
+
+// Two scans' powers, in whichever form they travel, to 1e-4 of the power
+// (Pa -> full scale -> Pa in float) and one step of the compact form
+// (0.001 dB: 2.3e-4 of the power).
+void ExpectSamePowers(const sonomap::v1::AudioScan& a, const sonomap::v1::AudioScan& b, const std::string& where) {
+  const std::vector<float> pa = sonomap::sensor::ScanPowers(a), pb = sonomap::sensor::ScanPowers(b);
+  ASSERT_EQ(pa.size(), pb.size()) << where;
+  ASSERT_FALSE(pa.empty()) << where;
+  for (size_t k = 0; k < pa.size(); ++k)
+    ASSERT_NEAR(pa[k], pb[k], 3.4e-4 * std::abs(pb[k]) + 1e-12) << where << " azimuth " << k;
+}
 
 class LiveCaptureTest : public ::testing::Test {
  protected:
@@ -117,10 +129,8 @@ TEST_F(LiveCaptureTest, AlsaCaptureGivesTheScansOfAReplaySampleForSample) {
       sb.clear_window_start_unix_ns();
       sb.clear_window_end_unix_ns();
       // Pa -> full scale -> Pa in float rounds the last bit of some samples:
-      // the scans agree to 1e-4 of their power, their peaks to the azimuth.
-      ASSERT_EQ(sa.powers_size(), sb.powers_size());
-      for (int k = 0; k < sa.powers_size(); ++k)
-        ASSERT_NEAR(sa.powers(k), sb.powers(k), 1e-4 * std::abs(sb.powers(k)) + 1e-12) << "frame " << i << " scan " << s << " azimuth " << k;
+      // the scans agree to that rounding, their peaks to the azimuth.
+      ExpectSamePowers(sa, sb, "frame " + std::to_string(i) + " scan " + std::to_string(s));
       ASSERT_EQ(sa.peaks_size(), sb.peaks_size()) << "frame " << i;
       for (int k = 0; k < sa.peaks_size(); ++k) EXPECT_NEAR(sa.peaks(k).azimuth(), sb.peaks(k).azimuth(), 1e-3);
     }
@@ -166,9 +176,7 @@ TEST_F(LiveCaptureTest, AlsaAudioWithTheRosStreamsLasersAndOdometry) {
     for (int s = 0; s < fa.audio_scans_size(); ++s) {
       const auto& sa = fa.audio_scans(s);
       const auto& sb = fb.audio_scans(s);
-      ASSERT_EQ(sa.powers_size(), sb.powers_size());
-      for (int k = 0; k < sa.powers_size(); ++k)
-        ASSERT_NEAR(sa.powers(k), sb.powers(k), 1e-4 * std::abs(sb.powers(k)) + 1e-12) << "frame " << i << " scan " << s;
+      ExpectSamePowers(sa, sb, "frame " + std::to_string(i) + " scan " + std::to_string(s));
     }
   }
   EXPECT_GE(with_lasers, (a.size() - 2) / 2) << "frames with the stream's sweeps";

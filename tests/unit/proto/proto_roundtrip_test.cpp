@@ -95,7 +95,8 @@ TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
   const v1::AudioScan scan_proto = sensor::ToProto(scan);
   const v1::LaserScan sweep_proto = sensor::ToProto(sweep);
   EXPECT_EQ(scan_proto.powers_size(), 0);
-  EXPECT_EQ(scan_proto.power_milli_db_steps_size(), 360);
+  EXPECT_EQ(scan_proto.power_milli_db_steps_size(), 0);
+  EXPECT_EQ(scan_proto.power_milli_db_step_changes_size(), 360);
   EXPECT_EQ(sweep_proto.ranges_size(), 0);
   EXPECT_EQ(sweep_proto.range_mm_steps_size(), 1080);
   const auto powers = sensor::FromProto(scan_proto).powers;
@@ -130,6 +131,34 @@ TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
   loud.add_power_milli_db_steps(2'000'000'000);
   loud.add_power_milli_db_steps(2'000'000'000);
   EXPECT_TRUE(std::isnan(sensor::ScanPowers(loud)[1]));
+  v1::AudioScan louder;
+  louder.add_power_milli_db_step_changes(2'000'000'000);
+  louder.add_power_milli_db_step_changes(0);
+  EXPECT_TRUE(std::isnan(sensor::ScanPowers(louder)[1]));
+}
+
+// A scan of agents of 2026-12-24 (its levels as steps) reads as the same
+// powers as one of today's (as the steps' changes); a smooth scan, as
+// every scan of a band-limited steered response is, takes fewer bytes as
+// changes than as steps.
+TEST(CompactFormTest, ScanLevelsAsStepsOrAsTheirChangesReadTheSame) {
+  sensor::AudioScan scan;
+  for (int i = 0; i < 360; ++i) {
+    const double azimuth = i * M_PI / 180;
+    scan.powers.push_back(static_cast<float>(1e-3 * (1.5 + std::cos(azimuth - 1) + 0.3 * std::cos(5 * azimuth))));
+  }
+  const v1::AudioScan changes = sensor::ToProto(scan);
+  ASSERT_EQ(changes.power_milli_db_step_changes_size(), 360);
+  v1::AudioScan steps = changes;
+  steps.clear_power_milli_db_step_changes();
+  int32_t step = 0;
+  for (int32_t change : changes.power_milli_db_step_changes()) steps.add_power_milli_db_steps(step += change);
+  EXPECT_EQ(sensor::ScanPowers(steps), sensor::ScanPowers(changes));
+  EXPECT_EQ(sensor::ScanPowerCount(steps), 360u);
+  EXPECT_EQ(sensor::ScanPowerCount(changes), 360u);
+  EXPECT_LT(changes.ByteSizeLong() * 4, steps.ByteSizeLong() * 3);  // a quarter fewer bytes, before any compressor
+  const auto powers = sensor::ScanPowers(changes);
+  for (size_t i = 0; i < powers.size(); ++i) ASSERT_LE(std::abs(10 * std::log10(powers[i] / scan.powers[i])), 0.00051 + 1e-5) << i;
 }
 
 // A laser's ranges travel at its own resolution: whole millimetres up to
