@@ -11,6 +11,7 @@
 #include <map>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 namespace sonomap::mapping {
@@ -93,14 +94,52 @@ void KeepLeast(LevelMap& levels, const Key& key, float least_level_db) {
   if (!added && least_level_db < it->second) it->second = least_level_db;
 }
 
+// A frame observes thousands of places, many twice; the feed asks every
+// frame. So the cells are kept flat (each once, in the order first
+// observed) and found through an open-addressing index, both reused from
+// frame to frame after Clear(): after the first frames nothing is
+// allocated (a node-based map allocated and freed a node per cell, a tenth
+// of the server's time at 200 robots).
 class SeenLevels {
  public:
-  void Observe(CellKey key, float least_level_db) { KeepLeast(levels_, key, least_level_db); }
-  const std::unordered_map<CellKey, float, CellKeyHash>& levels() const { return levels_; }
+  void Observe(CellKey key, float least_level_db) {
+    if (2 * (levels_.size() + 1) > index_.size()) Grow();
+    const size_t mask = index_.size() - 1;
+    for (size_t slot = CellKeyHash{}(key) & mask;; slot = (slot + 1) & mask) {
+      const int32_t at = index_[slot];
+      if (at < 0) {
+        index_[slot] = static_cast<int32_t>(levels_.size());
+        levels_.emplace_back(key, least_level_db);
+        return;
+      }
+      auto& [k, level] = levels_[static_cast<size_t>(at)];
+      if (k == key) {
+        if (least_level_db < level) level = least_level_db;
+        return;
+      }
+    }
+  }
+  // Each cell observed, once, with its least level.
+  const std::vector<std::pair<CellKey, float>>& levels() const { return levels_; }
   bool empty() const { return levels_.empty(); }
+  // Forgets every cell, keeping the storage.
+  void Clear() {
+    levels_.clear();
+    std::fill(index_.begin(), index_.end(), -1);
+  }
 
  private:
-  std::unordered_map<CellKey, float, CellKeyHash> levels_;
+  void Grow() {
+    index_.assign(std::max<size_t>(1024, 2 * index_.size()), -1);
+    const size_t mask = index_.size() - 1;
+    for (size_t i = 0; i < levels_.size(); ++i) {
+      size_t slot = CellKeyHash{}(levels_[i].first) & mask;
+      while (index_[slot] >= 0) slot = (slot + 1) & mask;
+      index_[slot] = static_cast<int32_t>(i);
+    }
+  }
+  std::vector<std::pair<CellKey, float>> levels_;
+  std::vector<int32_t> index_;  // a power of two, at most half full: levels_'s index, or -1
 };
 
 // A session's seen blocks: packed SeenBlock key -> its least level (above),

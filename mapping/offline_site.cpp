@@ -26,10 +26,11 @@ void OfflineSite::AddFrame(const FrameOrigin& origin, const sensor::Frame& frame
   for (auto& engine : engines_) {
     ChangeSet changed;
     if (!engine->AddFrame(origin, frame, changed).ok()) ++errors_[engine->name()];
-    SeenLevels seen;  // as the feed does: what the frame let the robot observe, whatever the engine made of it
-    engine->SeenCells(origin, frame, seen);
+    // As the feed does: what the frame let the robot observe, whatever the engine made of it.
+    seen_.Clear();
+    engine->SeenCells(origin, frame, seen_);
     auto& blocks = seen_blocks_[engine->name()][origin.session_id];
-    for (const auto& [key, level] : seen.levels()) KeepLeast(blocks, SeenBlock(key, block).Pack(), level);
+    for (const auto& [key, level] : seen_.levels()) KeepLeast(blocks, SeenBlock(key, block).Pack(), level);
   }
 }
 

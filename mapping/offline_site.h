@@ -61,6 +61,7 @@ class OfflineSite {
   // The blocks each session observed (SeenCells, by SeenBlock) with their
   // least audible levels, by engine.
   std::map<std::string, std::map<int64_t, SeenBlocks>> seen_blocks_;
+  SeenLevels seen_;  // one frame's, reused (cleared) frame to frame
 };
 
 }  // namespace sonomap::mapping

@@ -363,7 +363,8 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       // What the session heard, kept at its end.
       lane.snapshots.push_back({e, item.session_id, item.commit_id, mapping::SourcesToJson(engine.SessionSources(item.session_id))});
     } else if (frame_decoded) {
-      mapping::SeenLevels seen;
+      mapping::SeenLevels& seen = lane.seen;
+      seen.Clear();
       engine.SeenCells(origin, frame, seen);
       // In blocks, each written again only when its level falls (seen_written).
       const int block = mapping::SeenBlockCells(lane.context.prior_map.resolution());

@@ -4,9 +4,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 
 #include "common/pose2.h"
 #include "mapping/array_response.h"
+#include "mapping/cell_key.h"
 #include "mapping/map_source_json.h"
 #include "mapping/source_changes.h"
 
@@ -223,6 +225,30 @@ TEST(ArrayResponseTest, ANearSourceBelowTheArrayReadsLow) {
   // A lower band loses less than a higher one (the phase errors scale with f).
   const ArrayResponse low(Circle(16, 0.31, 0.9), 500, 1000, 343, 0.6, 8);
   EXPECT_GT(low.Response(0.0, 0.85), below.Response(0.0, 0.85));
+}
+
+// Each cell once with its least level, however many times and in whatever
+// order it was observed, past the index's first growth and after Clear.
+TEST(SeenLevelsTest, EachCellOnceWithItsLeastLevelAcrossGrowthAndClear) {
+  SeenLevels seen;
+  for (int round = 0; round < 2; ++round) {
+    std::map<std::pair<int, int>, float> expected;
+    for (int i = 0; i < 5000; ++i) {
+      const CellKey key{(i * 37) % 61 - 30 + round, (i * 11) % 53 - 26};  // 3233 distinct cells, each several times
+      const float level = static_cast<float>((i * 7919) % 1000) / 10.0f;
+      seen.Observe(key, level);
+      auto [it, added] = expected.try_emplace({key.x, key.y}, level);
+      if (!added) it->second = std::min(it->second, level);
+    }
+    ASSERT_EQ(seen.levels().size(), expected.size());
+    for (const auto& [key, level] : seen.levels()) EXPECT_EQ(level, expected.at({key.x, key.y})) << key.x << "," << key.y;
+    seen.Clear();
+    EXPECT_TRUE(seen.empty());
+  }
+  seen.Observe({1, 2}, kHeardAnything);
+  seen.Observe({1, 2}, 40.0f);
+  ASSERT_EQ(seen.levels().size(), 1u);
+  EXPECT_EQ(seen.levels()[0].second, kHeardAnything);
 }
 
 }  // namespace
