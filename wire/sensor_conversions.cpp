@@ -1,5 +1,6 @@
 #include "wire/sensor_conversions.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -48,10 +49,14 @@ template <typename Decode>
 std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differences, int order, Decode decode) {
   std::vector<float> out;
   out.reserve(static_cast<size_t>(differences.size()));
+  // Held within 2^40 (past any code an agent sends, which then reads as
+  // NaN and validation refuses): a message of 10^5 changes of 2^31 would
+  // otherwise run the sums past int64.
+  constexpr int64_t kBound = int64_t{1} << 40;
   int64_t code = 0, step = 0;
   for (int32_t difference : differences) {
-    step = order == 1 ? difference : step + difference;
-    code += step;
+    step = order == 1 ? difference : std::clamp<int64_t>(step + difference, -kBound, kBound);
+    code = std::clamp<int64_t>(code + step, -kBound, kBound);
     out.push_back(decode(code));
   }
   return out;

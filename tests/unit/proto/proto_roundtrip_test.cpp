@@ -135,6 +135,11 @@ TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
   louder.add_power_milli_db_step_changes(2'000'000'000);
   louder.add_power_milli_db_step_changes(0);
   EXPECT_TRUE(std::isnan(sensor::ScanPowers(louder)[1]));
+  // Changes whose sums would pass int64 (UBSan's test) read as NaN too.
+  v1::AudioScan runaway;
+  for (int i = 0; i < 200'000; ++i) runaway.add_power_milli_db_step_changes(2'000'000'000);
+  const auto read = sensor::ScanPowers(runaway);
+  EXPECT_TRUE(std::isnan(read.back()));
 }
 
 // A scan of agents of 2026-12-24 (its levels as steps) reads as the same
