@@ -1,6 +1,6 @@
 // Ingest load (the Ingest issue): N synthetic robots, each its own WebSocket
 // connection, send frames of realistic size (a 360-azimuth scan and 2 x 1080
-// laser ranges, in the compact form agents send) at 10 Hz to a real sonomap-server process over loopback for
+// laser ranges, in the compact form agents send) at 10 Hz (--rate: more) to a real sonomap-server process over loopback for
 // a fixed time. Reported per N: durable frames/s (acknowledged), ack latency
 // (send -> the Ack covering it) p50/p99/max, bytes per frame serialized
 // (frame_B), on the wire (wire_B: what the sockets carried, compressed as an
@@ -94,6 +94,9 @@ struct Target {
   std::string host;   // the Host header
   std::string token;  // empty: a server without --auth
   bool compressed = true;  // robots offer permessage-deflate, as agents do
+  // How often each robot sends a frame (an agent's 10 Hz; --rate offers
+  // more frames than 200 robots at 10 Hz, for the server's capacity).
+  std::chrono::nanoseconds frame_period{100'000'000};
 };
 
 // The paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers.
@@ -296,7 +299,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
   void Tick() {
     if (Clock::now() >= end_) return CountSocketBytes();  // done sending; acks still read
     const uint64_t seq = ++seq_;
-    frames_.push_back(FrameBytes(seq, 1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * 100'000'000, rng_));
+    frames_.push_back(FrameBytes(seq, 1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * target_.frame_period.count(), rng_));
     if (shared_.frame_bytes == 0) shared_.frame_bytes = frames_.back().size();
     in_flight_[seq] = Clock::now();
     shared_.first_send = std::min(shared_.first_send, in_flight_[seq]);
@@ -304,7 +307,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
     shared_.last_send_unix_ms =
         std::chrono::duration<double, std::milli>(std::chrono::system_clock::now().time_since_epoch()).count();
     if (frames_.size() == 1) WriteFront();
-    next_ += std::chrono::milliseconds(100);
+    next_ += std::chrono::duration_cast<Clock::duration>(target_.frame_period);
     timer_.expires_at(next_);
     timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
       if (!ec) self->Tick();
@@ -477,12 +480,13 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"token", "T", "with --server: the token (an admin's, to stream as every robot)", "none"},
     {"viewers", "N", "with --server: /ws/viewer subscriptions to the robots' site, whose lag is reported", "0"},
     {"plain", "", "robots do not compress their links: the server's capacity without the clients' deflate on the same cores", ""},
+    {"rate", "HZ", "frames each robot sends a second (1 to 100): above an agent's 10 Hz, the server's capacity past what 200 robots offer", "10"},
     {"help", "", "print this help and exit", ""},
 };
 
 void PrintHelp() {
   std::printf("usage: sonomap-bench-ingest [options] [SECONDS] [ROBOTS ...]\n\n"
-              "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz for SECONDS\n"
+              "Starts a real sonomap-server on loopback and drives ROBOTS synthetic agents at 10 Hz (--rate) for SECONDS\n"
               "each (default: 8 s; 1 10 50 200 400 robots); prints durable frames/s, ack latency and memory.\n\n"
               "options:\n%s",
               sonomap::FormatOptions(kOptions).c_str());
@@ -512,6 +516,11 @@ int main(int argc, char** argv) {
     return 2;
   }
   const int viewers = static_cast<int>(*viewer_count);
+  auto rate = args->GetInt("rate", 10, 1, 100);
+  if (!rate.ok()) {
+    std::fprintf(stderr, "sonomap-bench-ingest: %s\n", rate.message().c_str());
+    return 2;
+  }
   const std::vector<std::string>& positional = args->positional();
   if (viewers > 0 && server_address.empty()) {
     std::fprintf(stderr, "sonomap-bench-ingest: --viewers needs --server\n");
@@ -533,6 +542,7 @@ int main(int argc, char** argv) {
   Target target;
   target.token = token;
   target.compressed = !args->Has("plain");
+  target.frame_period = std::chrono::nanoseconds(1'000'000'000 / *rate);
   if (!server_address.empty()) {
     const auto colon = server_address.rfind(':');
     asio::io_context resolve_io;
@@ -668,7 +678,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   }
   if (!external)
-    std::printf("targets: >= 2000 durable frames/s at 200 robots; p99 <= 50 ms at 50 robots; engine_%% (the mapping\n"
-                "engines' CPU over the server's, in the same run) < 50\n");
+    std::printf("targets (issue 26): >= 5000 durable frames/s on 2 cores (200 robots offer 2000 at 10 Hz: --rate 25 offers\n"
+                "5000); ack p99 <= 50 ms at 200 robots at 10 Hz; viewer lag p99 <= 300 ms with 20 viewers (--viewers);\n"
+                "frames_B/fr <= 3000; engine_%% (the mapping engines' CPU over the server's, in the same run) < 50\n");
   return 0;
 }
