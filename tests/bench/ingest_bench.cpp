@@ -31,7 +31,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -146,6 +145,7 @@ double StoredFrameBytes(const std::string& db_path) {
 }
 
 std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
+  std::uniform_real_distribution<float> u(0.5f, 8.0f);
   v1::AgentMessage m;
   auto& f = *m.mutable_frame();
   f.set_seq(seq);
@@ -161,28 +161,16 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
     a.set_band_min_hz(1000);  // the bins of the Hello's band at 48 kHz: 1000 and 5000 Hz exactly
     a.set_band_max_hz(5000);
     if (method != v1::DOA_METHOD_SRP) a.set_unit(v1::SCAN_POWER_UNIT_DIMENSIONLESS);
-    // Two sources' lobes over a floor that varies with azimuth: a scan as
-    // the agent's look, with the few peaks they have. A steered response
-    // holds no azimuthal harmonic much above k r (k at the band's top, r the
-    // array's radius: 14 for 0.15 m at 5 kHz), so the floor's variation is
-    // a random series of those harmonics, smooth as a real scan is (white
-    // noise from one azimuth to the next would be no scan an array gives).
-    constexpr int kHarmonics = 14;
-    static const std::vector<double> kBasis = [] {  // cos(m az), sin(m az) by azimuth, then m
-      std::vector<double> basis;
-      for (int i = 0; i < 360; ++i)
-        for (int m = 1; m <= kHarmonics; ++m)
-          basis.push_back(std::cos(m * 2 * M_PI * i / 360)), basis.push_back(std::sin(m * 2 * M_PI * i / 360));
-      return basis;
-    }();
-    std::normal_distribution<double> coefficient(0.0, 0.02);
-    std::array<double, 2 * kHarmonics> floor_series;
-    for (double& c : floor_series) c = coefficient(rng);
+    // Two sources' lobes over a floor with a little noise: a scan as the
+    // agent's look, with the few peaks they have. (The floor's noise is
+    // white from one azimuth to the next, which no array's scan is: its
+    // scans compress worse than an agent's; wire_bytes.sh measures those.
+    // A floor smooth in azimuth instead left the intensity engine no cell
+    // to show in 60 s, and the load test's viewers no delta.)
     const double first = 0.01 * static_cast<double>(seq), second = first + 2.0;
     for (int i = 0; i < 360; ++i) {
       const double az = 2 * M_PI * i / 360;
-      double p = 1.0;
-      for (int j = 0; j < 2 * kHarmonics; ++j) p += floor_series[j] * kBasis[static_cast<size_t>(i * 2 * kHarmonics + j)];
+      double p = 1.0 + 0.05 * u(rng);
       for (const double lobe : {first, second}) {
         const double d = std::remainder(az - lobe, 2 * M_PI);
         p += 2.0 * std::exp(-0.5 * d * d / 0.1);
