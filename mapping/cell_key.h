@@ -122,8 +122,10 @@ class SeenLevels {
   // Each cell observed, once, with its least level.
   const std::vector<std::pair<CellKey, float>>& levels() const { return levels_; }
   bool empty() const { return levels_.empty(); }
-  // Forgets every cell, keeping the storage.
+  // Forgets every cell, keeping the storage (an engine that observes
+  // nothing leaves the index as it was: no sweep of it).
   void Clear() {
+    if (levels_.empty()) return;
     levels_.clear();
     std::fill(index_.begin(), index_.end(), -1);
   }

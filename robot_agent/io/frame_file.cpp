@@ -3,6 +3,7 @@
 #include <google/protobuf/io/zero_copy_stream_impl.h>
 #include <google/protobuf/util/delimited_message_util.h>
 
+#include <algorithm>
 #include <cstring>
 #include <limits>
 
@@ -63,11 +64,13 @@ Result<std::unique_ptr<FrameFileReader>> FrameFileReader::Open(const std::string
   char magic[32] = {};
   const size_t n = std::strlen(kFrameFileMagic);
   r->in_.read(magic, static_cast<std::streamsize>(n));
-  static_assert(std::char_traits<char>::length(kFrameFileMagic) == std::char_traits<char>::length(kFrameFileMagicV1));
-  static_assert(std::char_traits<char>::length(kFrameFileMagic) == std::char_traits<char>::length(kFrameFileMagicV2));
+  // Every version this agent reads; their first lines are all n bytes long.
+  static constexpr const char* kRead[] = {kFrameFileMagic, kFrameFileMagicV2, kFrameFileMagicV1};
+  static_assert(std::all_of(std::begin(kRead), std::end(kRead), [](const char* m) {
+    return std::char_traits<char>::length(m) == std::char_traits<char>::length(kFrameFileMagic);
+  }));
   if (static_cast<size_t>(r->in_.gcount()) != n ||
-      (std::memcmp(magic, kFrameFileMagic, n) != 0 && std::memcmp(magic, kFrameFileMagicV2, n) != 0 &&
-       std::memcmp(magic, kFrameFileMagicV1, n) != 0)) {
+      std::none_of(std::begin(kRead), std::end(kRead), [&](const char* m) { return std::memcmp(magic, m, n) == 0; })) {
     const bool newer = std::strncmp(magic, "sonomap-frames/", 15) == 0;
     return Status::Error(path + (newer ? ": a frames file of a version this agent does not read (it reads sonomap-frames/1 to /3)"
                                        : ": not a frames file (expected it to start with \"sonomap-frames/3\", \"/2\" or \"/1\")"));
