@@ -19,11 +19,11 @@ sonomap_test(common_test
           unit/common/settings_test.cpp
   LIBS sonomap_common)
 sonomap_test(proto_test
-  SOURCES unit/proto/proto_roundtrip_test.cpp
+  SOURCES unit/proto/proto_roundtrip_test.cpp unit/wire/frame_file_test.cpp
   LIBS sonomap_wire)
 
 add_subdirectory(unit/sim)
-sonomap_test(io_test SOURCES unit/io/recording_test.cpp unit/io/frame_file_test.cpp LIBS sonomap_agent_io sonomap_sim)
+sonomap_test(io_test SOURCES unit/io/recording_test.cpp LIBS sonomap_agent_io sonomap_sim)
 # Benchmarks measure the release build; under the sanitizers they would
 # measure the sanitizers, so that build skips them.
 if(NOT SONOMAP_SANITIZE)

@@ -8,13 +8,13 @@
 #include <string>
 #include <vector>
 
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 
 namespace sonomap::testing {
 
 inline std::vector<v1::AgentMessage> ReadFrames(const std::string& path) {
   std::vector<v1::AgentMessage> out;
-  auto reader = io::FrameFileReader::Open(path);
+  auto reader = wire::FrameFileReader::Open(path);
   EXPECT_TRUE(reader.ok()) << reader.message();
   if (!reader.ok()) return out;
   v1::AgentMessage m;

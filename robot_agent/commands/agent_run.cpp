@@ -23,7 +23,7 @@
 #include "robot_agent/commands/command_common.h"
 #include "robot_agent/frames/agent_loop.h"
 #include "robot_agent/frames/frame_builder.h"
-#include "robot_agent/io/frame_file.h"
+#include "robot_agent/io/frame_file_sink.h"
 #include "robot_agent/io/recording_source.h"
 #include "robot_agent/outputs.h"
 #include "robot_agent/progress.h"

@@ -5,7 +5,7 @@
 #include <optional>
 
 #include "robot_agent/commands/command_common.h"
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 #include "robot_agent/outputs.h"
 #include "wire/sensor_conversions.h"
 
@@ -15,7 +15,7 @@ int RunFrames(const CliArgs& args) {
   std::optional<std::string> path = args.Get("file");
   if (!path && !args.positional().empty()) path = args.positional()[0];
   if (!path) return Usage("frames", "a frames file is required: frames FILE or --file FILE (see --help)");
-  auto session = io::FrameFileSession::Open(*path);
+  auto session = wire::FrameFileSession::Open(*path);
   if (!session.ok()) return Fail("frames", session.message());
   const bool csv = args.Has("csv");
   const bool allow_truncated = args.Has("allow-truncated");

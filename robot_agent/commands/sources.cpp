@@ -16,7 +16,7 @@
 #include "mapping/layer_render.h"
 #include "mapping/offline_site.h"
 #include "mapping/source_fusion.h"
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 #include "robot_agent/progress.h"
 #include "wire/map_conversions.h"
 #include "wire/sensor_conversions.h"
@@ -125,7 +125,7 @@ int RunSources(const CliArgs& args) {
   double sensor_s = 0;
   for (size_t i = 0; i < files.size(); ++i) {
     const int64_t session_id = static_cast<int64_t>(i) + 1;
-    auto session = io::FrameFileSession::Open(files[i]);
+    auto session = wire::FrameFileSession::Open(files[i]);
     if (!session.ok()) return Fail(session.message());
     v1::Frame proto;
     std::shared_ptr<const sensor::SessionShape> shape;

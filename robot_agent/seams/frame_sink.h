@@ -1,6 +1,6 @@
 #pragma once
 // Where the agent's frames go (as ODAS's snk_* and Cartographer's
-// points_processor): a frames file (robot_agent/io/frame_file.h), the uplink
+// points_processor): a frames file (robot_agent/io/frame_file_sink.h), the uplink
 // to a server (robot_agent/uplink/uplink.h), or anything else. The agent loop
 // (robot_agent/frames/agent_loop.h) hands every frame to every sink in order,
 // then calls Finish. The other seam of the agent, beside SensorSource.

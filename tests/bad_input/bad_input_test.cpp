@@ -22,7 +22,7 @@
 #include <string>
 #include <vector>
 
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 #include "tests/run_command.h"
 #include "tests/test_dir.h"
 
@@ -238,7 +238,7 @@ class BadInputTest : public ::testing::TestWithParam<Case> {
     if (change.if_contains("drop_last_message")) {
       int64_t last_offset = 0;
       {
-        auto reader = sonomap::io::FrameFileReader::Open(frames_);
+        auto reader = sonomap::wire::FrameFileReader::Open(frames_);
         ASSERT_TRUE(reader.ok());
         sonomap::v1::AgentMessage m;
         while (true) {

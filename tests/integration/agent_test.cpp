@@ -12,7 +12,7 @@
 #include <memory>
 #include <string>
 
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 
 namespace {
 

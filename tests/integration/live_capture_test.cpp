@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "common/time.h"
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 #include "robot_agent/io/recording.h"
 #include "tests/read_frames.h"
 #include "tests/run_command.h"

@@ -1,6 +1,7 @@
 #pragma once
 // The frames file: the agent's output when it is not streaming to a server,
-// and the store-and-forward format. The line "sonomap-frames/3\n", then
+// the store-and-forward format, and the server's archive of a session whose
+// frames outlived the retention (server/README.md, "Retention"). The line "sonomap-frames/3\n", then
 // length-delimited sonomap.v1.AgentMessage protobufs, exactly the messages
 // of the /ws/agent protocol: one Hello, the Frames in seq order, an EndSession.
 // Version 2 (2026-12-24) holds the frames' scans and sweeps in their compact
@@ -16,14 +17,13 @@
 #include "common/output_file.h"
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
-#include "robot_agent/seams/frame_sink.h"
 #include "sensor/session_shape.h"
 
 namespace google::protobuf::io {
 class IstreamInputStream;
 }
 
-namespace sonomap::io {
+namespace sonomap::wire {
 
 inline constexpr const char* kFrameFileMagic = "sonomap-frames/3\n";
 // Older versions, still read.
@@ -42,18 +42,6 @@ class FrameFileWriter {
   explicit FrameFileWriter(const std::string& path) : output_(path) {}
   PendingOutput output_;  // target(): the file's name, for messages
   std::ofstream out_;
-};
-
-// A frames file as a frame sink: the Hello first, then every frame, and the
-// EndSession on Finish.
-class FrameFileSink : public seams::FrameSink {
- public:
-  static Result<std::unique_ptr<FrameFileSink>> Create(const std::string& path, const v1::Hello& hello);
-  Status Write(const sensor::Frame& frame) override;
-  Status Finish(uint64_t last_seq) override;
-
- private:
-  std::unique_ptr<FrameFileWriter> writer_;
 };
 
 class FrameFileReader {
@@ -110,4 +98,4 @@ class FrameFileSession {
   int64_t last_time_ = 0;
 };
 
-}  // namespace sonomap::io
+}  // namespace sonomap::wire

@@ -1,4 +1,4 @@
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 
 #include <google/protobuf/io/zero_copy_stream_impl.h>
 #include <google/protobuf/util/delimited_message_util.h>
@@ -10,7 +10,7 @@
 #include "wire/sensor_conversions.h"
 #include "wire/validation.h"
 
-namespace sonomap::io {
+namespace sonomap::wire {
 
 Result<std::unique_ptr<FrameFileWriter>> FrameFileWriter::Create(const std::string& path) {
   std::unique_ptr<FrameFileWriter> w(new FrameFileWriter(path));
@@ -24,30 +24,6 @@ Status FrameFileWriter::Write(const v1::AgentMessage& message) {
   if (!google::protobuf::util::SerializeDelimitedToOstream(message, &out_) || !out_)
     return Status::Error(output_.target() + ": write failed");
   return OkStatus();
-}
-
-Result<std::unique_ptr<FrameFileSink>> FrameFileSink::Create(const std::string& path, const v1::Hello& hello) {
-  auto writer = FrameFileWriter::Create(path);
-  if (!writer.ok()) return writer.status();
-  v1::AgentMessage m;
-  *m.mutable_hello() = hello;
-  SONOMAP_RETURN_IF_ERROR((*writer)->Write(m));
-  auto sink = std::make_unique<FrameFileSink>();
-  sink->writer_ = std::move(writer).value();
-  return sink;
-}
-
-Status FrameFileSink::Write(const sensor::Frame& frame) {
-  v1::AgentMessage m;
-  *m.mutable_frame() = sensor::ToProto(frame);
-  return writer_->Write(m);
-}
-
-Status FrameFileSink::Finish(uint64_t last_seq) {
-  v1::AgentMessage end;
-  end.mutable_end_session()->set_last_seq(last_seq);
-  SONOMAP_RETURN_IF_ERROR(writer_->Write(end));
-  return writer_->Close();
 }
 
 Status FrameFileWriter::Close() {
@@ -149,4 +125,4 @@ Result<bool> FrameFileSession::Next(v1::Frame& frame) {
   }
 }
 
-}  // namespace sonomap::io
+}  // namespace sonomap::wire

@@ -1,4 +1,4 @@
-#include "robot_agent/io/frame_file.h"
+#include "wire/frame_file.h"
 
 #include <gtest/gtest.h>
 
@@ -10,7 +10,7 @@
 #include "tests/test_dir.h"
 #include "wire/sensor_conversions.h"
 
-namespace sonomap::io {
+namespace sonomap::wire {
 namespace {
 
 namespace fs = std::filesystem;
@@ -66,4 +66,4 @@ TEST(FrameFileTest, EveryVersionIsReadAndALaterOneIsRefusedByItsFirstLine) {
 }
 
 }  // namespace
-}  // namespace sonomap::io
+}  // namespace sonomap::wire
