@@ -1,5 +1,6 @@
 #include "common/sha256.h"
 
+#include <algorithm>
 #include <array>
 #include <cstring>
 
@@ -45,19 +46,38 @@ void Block(std::array<uint32_t, 8>& h, const uint8_t* p) {
 
 }  // namespace
 
-std::string Sha256Hex(std::string_view data) {
-  std::array<uint32_t, 8> h = {0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a,
-                               0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19};
+void Sha256::Update(std::string_view data) {
+  std::array<uint32_t, 8> h;
+  std::memcpy(h.data(), h_, sizeof h_);
   const auto* bytes = reinterpret_cast<const uint8_t*>(data.data());
-  size_t full = data.size() / 64;
-  for (size_t i = 0; i < full; ++i) Block(h, bytes + 64 * i);
+  size_t n = data.size();
+  total_ += n;
+  if (held_ > 0) {
+    const size_t take = std::min(n, 64 - held_);
+    std::memcpy(block_ + held_, bytes, take);
+    held_ += take;
+    bytes += take;
+    n -= take;
+    if (held_ == 64) {
+      Block(h, block_);
+      held_ = 0;
+    }
+  }
+  for (; n >= 64; bytes += 64, n -= 64) Block(h, bytes);
+  std::memcpy(block_ + held_, bytes, n);
+  held_ += n;
+  std::memcpy(h_, h.data(), sizeof h_);
+}
+
+std::string Sha256::FinalHex() {
+  std::array<uint32_t, 8> h;
+  std::memcpy(h.data(), h_, sizeof h_);
   // Padding: 0x80, zeros, then the length in bits, big-endian.
   uint8_t tail[128] = {};
-  const size_t rest = data.size() - 64 * full;
-  std::memcpy(tail, bytes + 64 * full, rest);
-  tail[rest] = 0x80;
-  const size_t tail_len = rest < 56 ? 64 : 128;
-  const uint64_t bits = uint64_t{data.size()} * 8;
+  std::memcpy(tail, block_, held_);
+  tail[held_] = 0x80;
+  const size_t tail_len = held_ < 56 ? 64 : 128;
+  const uint64_t bits = total_ * 8;
   for (int i = 0; i < 8; ++i) tail[tail_len - 1 - i] = static_cast<uint8_t>(bits >> (8 * i));
   Block(h, tail);
   if (tail_len == 128) Block(h, tail + 64);
@@ -66,6 +86,12 @@ std::string Sha256Hex(std::string_view data) {
   for (uint32_t v : h)
     for (int s = 28; s >= 0; s -= 4) out += kHex[(v >> s) & 0xf];
   return out;
+}
+
+std::string Sha256Hex(std::string_view data) {
+  Sha256 sha;
+  sha.Update(data);
+  return sha.FinalHex();
 }
 
 }  // namespace sonomap

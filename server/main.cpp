@@ -7,6 +7,7 @@
 #include <charconv>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <string>
 
 #include "common/beast/tls_context.h"
@@ -17,6 +18,7 @@
 #include "common/version.h"
 #include "mapping/engines.h"
 #include "server/api/rest.h"
+#include "server/ingest/frame_retention.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
 #include "server/ingest/map_feed_metrics.h"
@@ -121,6 +123,15 @@ int main(int argc, char** argv) {
                 2);
   }
 
+  auto keep_s = sonomap::ingest::ParseRetention(settings.frames_retention);
+  if (!keep_s.ok()) return Fail(from("frames-retention") + "--frames-retention: " + keep_s.message(), 2);
+  std::map<std::string, double> site_keep_s;
+  if (const auto& sites = settings.frames_retention_sites) {
+    auto parsed = sonomap::ingest::ParseSiteRetentions(*sites);
+    if (!parsed.ok()) return Fail(from("frames-retention-sites") + "--frames-retention-sites: " + parsed.message(), 2);
+    site_keep_s = std::move(parsed).value();
+  }
+
   const std::string& db_path = settings.db;
   // SQLite takes "" (and ":memory:") for a database that is gone on exit.
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
@@ -143,8 +154,12 @@ int main(int argc, char** argv) {
   // The mapping feed: committed frames to each site's engines, in commit
   // order, catching up from the stored frames first. The engines arrive with
   // their issues; until then the feed orders session ends and nothing else.
+  const std::string archive_dir = settings.archive_dir.value_or(db_path + ".archive");
+  if (std::error_code ec; std::filesystem::exists(archive_dir, ec) && !std::filesystem::is_directory(archive_dir, ec))
+    return Fail(from("archive-dir") + "--archive-dir: \"" + archive_dir + "\" is not a folder");
   sonomap::ingest::MapFeedOptions feed_options;
   feed_options.database_options = db_options;
+  feed_options.archive_dir = archive_dir;
   feed_options.factory = [](const sonomap::mapping::SiteContext& site) {
     std::vector<std::string> problems;
     auto engines = sonomap::mapping::MakeEngines(site, &problems);
@@ -155,8 +170,21 @@ int main(int argc, char** argv) {
   if (!feed.ok()) return Fail("mapping feed: " + feed.message());
   sonomap::ingest::FrameWriter writer(std::move(writer_db).value());
   writer.SetCommitListener([f = feed->get()](int64_t commit) { f->Notify(commit); });
+  // The retention: sessions past it to the archive, once their site's
+  // engines have stored them.
+  sonomap::ingest::FrameRetentionOptions retention_options;
+  retention_options.keep_s = *keep_s;
+  retention_options.site_keep_s = site_keep_s;
+  retention_options.archive_dir = archive_dir;
+  retention_options.check_every_s = settings.retention_check_s;
+  retention_options.database_options = db_options;
+  retention_options.mapped = [f = feed->get()](int64_t site_id, int64_t commit_id) { return f->Stored(site_id, commit_id); };
+  auto retention = sonomap::ingest::FrameRetention::Start(db_path, std::move(retention_options));
+  if (!retention.ok()) return Fail("frames retention: " + retention.message());
   sonomap::api::Metrics metrics;
-  metrics.extra = [f = feed->get()] { return sonomap::ingest::MapFeedPrometheus(f->stats(), f->site_stats()); };
+  metrics.extra = [f = feed->get(), r = retention->get()] {
+    return sonomap::ingest::MapFeedPrometheus(f->stats(), f->site_stats()) + sonomap::ingest::FrameRetentionPrometheus(r->stats());
+  };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
   sonomap::api::MapBackend maps;
@@ -194,6 +222,7 @@ int main(int argc, char** argv) {
                 options.web_root.c_str());
   std::fflush(stdout);
   server.Run();
+  (*retention)->Stop();
   writer.Stop();  // everything queued is committed before the database closes
   (*feed)->Stop();  // and applied by the engines
   (*feed)->SetItemListener(nullptr);

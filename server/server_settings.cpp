@@ -41,6 +41,16 @@ std::vector<Setting> ServerSettingsTable(ServerSettings& s) {
                      "the largest prior map a new site may bring, in cells (layers, renders and the viewer's snapshot grow "
                      "with it); 4194304 is a 100 m square at 5 cm",
                      &s.max_map_cells, 1, 1LL << 28),
+      TextSetting("frames-retention", "DURATION",
+                  "keep a closed session's frames in the database this long after it was last heard from (30d, 12h, 90m, 45s; "
+                  "0 = forever), then archive them to a frames file in --archive-dir and delete them; the maps, sessions and "
+                  "sources stay, and a rebuild reads the archives",
+                  &s.frames_retention),
+      OptionalTextSetting("frames-retention-sites", "SITE=DURATION,...", "per-site retentions, overriding --frames-retention",
+                          &s.frames_retention_sites, "none"),
+      OptionalTextSetting("archive-dir", "DIR", "where archived sessions go, as SITE/session-ID.frames", &s.archive_dir,
+                          "the database's path with .archive appended"),
+      NumberSetting("retention-check", "S", "seconds between the retention's passes", &s.retention_check_s, 1, 86400),
       NumberSetting("session-idle-timeout", "S",
                     "close a session as abandoned after S seconds without a connection (a resume reopens it); 0 = never",
                     &o.session_idle_timeout_s, 0, 1e8),

@@ -23,6 +23,9 @@ struct ServerSettings {
   std::string log_format = "text";
   std::string log_level = "info";
   long long max_map_cells = static_cast<long long>(ingest::IngestService::kDefaultMaxMapCells);
+  std::string frames_retention = "30d";  // ingest::FrameRetentionOptions::keep_s says why
+  std::optional<std::string> frames_retention_sites, archive_dir;
+  double retention_check_s = 600;
   net::ServerOptions options;  // the network's limits and timeouts, bound field by field
 };
 

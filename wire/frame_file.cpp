@@ -3,7 +3,12 @@
 #include <google/protobuf/io/zero_copy_stream_impl.h>
 #include <google/protobuf/util/delimited_message_util.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <filesystem>
 #include <cstring>
 #include <limits>
 
@@ -26,10 +31,26 @@ Status FrameFileWriter::Write(const v1::AgentMessage& message) {
   return OkStatus();
 }
 
-Status FrameFileWriter::Close() {
+namespace {
+Status SyncPath(const std::string& path, const std::string& what) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return Status::Error(what + ": cannot open to sync: " + std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const int error = errno;
+  ::close(fd);
+  if (rc != 0) return Status::Error(what + ": sync failed: " + std::strerror(error));
+  return OkStatus();
+}
+}  // namespace
+
+Status FrameFileWriter::Close(bool durable) {
   out_.close();
   if (!out_) return Status::Error(output_.target() + ": write failed");
-  return output_.Commit();
+  if (durable) SONOMAP_RETURN_IF_ERROR(SyncPath(output_.path(), output_.target()));
+  SONOMAP_RETURN_IF_ERROR(output_.Commit());
+  if (!durable) return OkStatus();
+  const std::string folder = std::filesystem::path(output_.target()).parent_path().string();
+  return SyncPath(folder.empty() ? "." : folder, output_.target() + "'s folder");
 }
 
 Result<std::unique_ptr<FrameFileReader>> FrameFileReader::Open(const std::string& path) {

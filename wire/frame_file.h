@@ -36,7 +36,10 @@ class FrameFileWriter {
  public:
   static Result<std::unique_ptr<FrameFileWriter>> Create(const std::string& path);
   Status Write(const v1::AgentMessage& message);
-  Status Close();
+  // With `durable`, the file and then its folder are synced (fsync) around
+  // the rename, so that once Close returns the file survives a power loss:
+  // what an archive needs before the rows it replaces are deleted.
+  Status Close(bool durable = false);
 
  private:
   explicit FrameFileWriter(const std::string& path) : output_(path) {}

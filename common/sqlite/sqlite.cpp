@@ -18,6 +18,11 @@ Status Connection::Configure(Connection& c, const Options& options) {
   // about a quarter of a page in place): 6.9 KB stored a frame at 4 KiB,
   // 3.3 KB at 16 KiB, and no less at 64 KiB (the b-tree's own fill).
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA page_size=16384"));
+  // A new database gives back the pages its deleted rows leave (the
+  // retention's archived frames) when asked (PRAGMA incremental_vacuum),
+  // a few at a time, without stopping the writer; an existing one keeps its
+  // mode (it changes only with a VACUUM) and reuses the free pages instead.
+  SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA auto_vacuum=INCREMENTAL"));
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_mode=WAL"));
   // Checkpoint at 4 MiB of WAL, as SQLite's default of 1000 pages did at 4 KiB.
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA wal_autocheckpoint=256"));

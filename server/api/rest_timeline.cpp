@@ -18,6 +18,7 @@
 #include "sensor/processing_options.h"
 #include "wire/sensor_conversions.h"
 #include "server/api/rest.h"
+#include "server/storage/session_archive.h"
 #include "server/api/rest_util.h"
 
 namespace sonomap::api {
@@ -63,6 +64,10 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
     if (!*record) return Error(404, "no session " + captures.at("id"));
     session = **record;
   }
+  if (session.archived)
+    return Error(410, "session " + captures.at("id") + ": its frames were archived (older than the retention of site \"" + session.site +
+                          "\"); its record and sources stay, and its frames are in the server's archive as " +
+                          storage::ArchivePath(session.site, session.id) + ", which sonomap-agent frames and sources read");
   // Every k-th frame, so that at most max_frames are answered.
   const int64_t stride = std::max<int64_t>(1, (session.frame_count + max_frames - 1) / max_frames);
   json::array frames;

@@ -46,7 +46,8 @@ json::object SessionJson(const storage::SessionRecord& s, bool detail) {
                  {"started_at", Rfc3339(s.started_at_ns)},
                  {"ended_at", s.ended_at_ns ? json::value(Rfc3339(*s.ended_at_ns)) : json::value(nullptr)},
                  {"status", s.status},
-                 {"frame_count", s.frame_count}};
+                 {"frame_count", s.frame_count},
+                 {"archived", s.archived}};
   if (detail) {
     o["site"] = s.site;
     o["last_seq"] = s.last_seq;

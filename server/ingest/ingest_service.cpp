@@ -94,6 +94,9 @@ void IngestService::Open(const v1::Hello& hello, OpenDone done) {
           return fail(v1::Error::CODE_BAD_MESSAGE, std::string("hello.") + field + ": differs from session " + std::to_string(id) +
                                                        "'s first Hello (a resume continues that session; start a new one)");
       opened.session_id = id;
+      if ((*existing)->archived)
+        return fail(v1::Error::CODE_UNKNOWN_SESSION, "resume_session_id: session " + std::to_string(id) +
+                                                         " was archived (older than its site's retention); start a new session");
       if ((*existing)->status == "abandoned") {
         // The server closed it for silence; the robot is back: reopen it, so
         // that its spooled frames are not lost.

@@ -183,6 +183,15 @@ int64_t MapFeed::Everywhere(int64_t Lane::*position) const {
   return at;
 }
 
+std::string MapFeed::ArchiveDir() const {
+  return options_.archive_dir.empty() ? db_->path() + ".archive" : options_.archive_dir;
+}
+
+bool MapFeed::Stored(int64_t site_id, int64_t commit_id) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return StoredOn(site_id, commit_id);
+}
+
 bool MapFeed::StoredOn(int64_t site_id, int64_t commit_id) const {
   if (discovered_ < commit_id) return false;
   const auto it = lanes_.find(site_id);
@@ -249,6 +258,7 @@ Status MapFeed::LoadSite(Lane& lane, bool fresh) {
     if (!db.ok()) return db.status();
     lane.db = std::move(db).value();
     lane.repository = std::make_unique<storage::Repository>(*lane.db);
+    lane.feed = std::make_unique<storage::SiteFeed>(*lane.repository, ArchiveDir(), site_id);
   }
   storage::Repository& repository = *lane.repository;
   std::string name;
@@ -527,6 +537,17 @@ void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {
   // consistent database; then the site's engines start empty and replay the
   // site's items up to where the lane is.
   Status status = cancel_rebuilds_ ? Status::Error("cancelled: the server is stopping") : Store(lane);
+  // The archived sessions' frames are part of what is replayed: every
+  // archive must be there before the maps are deleted.
+  if (status.ok()) {
+    auto archives = lane.repository->SiteArchives(site_id, 0, false);
+    if (!archives.ok()) status = archives.status();
+    for (size_t a = 0; status.ok() && archives.ok() && a < archives->size(); ++a)
+      if (Status there = storage::CheckSessionArchive((*archives)[a], ArchiveDir()); !there.ok())
+        status = Status::Error("refused, the maps are unchanged: " + std::to_string(archives->size()) +
+                               " archived sessions are part of the site's history, and " + there.message() +
+                               " (restore the archive folder, or give the server its --archive-dir)");
+  }
   int64_t until;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -544,7 +565,7 @@ void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {
   int64_t after = 0;
   lane.rebuilding_now = true;
   while (status.ok()) {
-    auto items = repository.FeedAfter(after, options_.read_batch, site_id);
+    auto items = lane.feed->After(after, options_.read_batch);
     if (!items.ok()) {
       status = items.status();
       break;
@@ -623,7 +644,7 @@ void MapFeed::LaneLoop(Lane& lane) {
       std::lock_guard<std::mutex> lock(mutex_);
       lane.applied = std::max(lane.applied, target);
     } else if (behind) {
-      auto items = lane.repository->FeedAfter(after, options_.read_batch, lane.site_id);
+      auto items = lane.feed->After(after, options_.read_batch);
       if (!items.ok()) {
         LogError("storage_error", "mapping feed: site \"" + lane.name + "\": reading its frames: " + items.message());
         std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -46,6 +46,7 @@
 #include "mapping/mapping_engine.h"
 #include "server/storage/database.h"
 #include "server/storage/repository.h"
+#include "server/storage/session_archive.h"
 
 namespace sonomap::ingest {
 
@@ -62,6 +63,11 @@ struct MapFeedOptions {
   double source_history_interval_s = 30;
   // How each lane opens its connection to the feed's database file.
   storage::DatabaseOptions database_options;
+  // Where the sessions' archives are (frame_retention.h): a lane reads an
+  // archived session's frames from there when it replays that far back (a
+  // rebuild, or an engine new to the site). Empty: the database's path
+  // with ".archive" appended.
+  std::string archive_dir;
 };
 
 struct MapFeedStats {
@@ -105,7 +111,10 @@ class MapFeed {
   void WhenApplied(int64_t commit_id, std::function<void()> done);
   void WhenApplied(int64_t commit_id, int64_t site_id, std::function<void()> done);
   // Recomputes a site's maps from its stored frames, in commit order, on the
-  // site's lane (the other sites go on); `done` gets the outcome. Stop
+  // site's lane (the other sites go on); `done` gets the outcome. The
+  // frames of archived sessions are read from their archives; when one is
+  // missing or not of its recorded size the rebuild is refused, naming it,
+  // before anything changes. Stop
   // cancels a rebuild in progress: it ends with an error, and the site's
   // maps are computed again from its frames at the next start.
   void Rebuild(int64_t site_id, std::function<void(const Status&)> done);
@@ -149,6 +158,10 @@ class MapFeed {
   using EngineQuery = std::function<void(const mapping::MappingEngine* engine)>;
   bool Query(int64_t site_id, const std::string& engine, EngineQuery fn, std::chrono::milliseconds timeout);
 
+  // Every engine of the site has applied and stored every item up to
+  // `commit_id` (what the retention waits for before it archives a session).
+  bool Stored(int64_t site_id, int64_t commit_id) const;
+
   // Ends the threads. flush = false drops what is applied but not stored, as
   // a crash would (for tests of recovery).
   void Stop(bool flush = true);
@@ -178,6 +191,7 @@ class MapFeed {
     int64_t site_id = 0;
     std::unique_ptr<storage::Database> db;
     std::unique_ptr<storage::Repository> repository;
+    std::unique_ptr<storage::SiteFeed> feed;  // the site's items, archived ones included
     mapping::SiteContext context;
     std::vector<EngineSlot> engines;          // the site's engines, in the factory's order
     struct Snapshot {
@@ -231,6 +245,7 @@ class MapFeed {
   // (&Lane::stored) on every site (under mutex_).
   int64_t Everywhere(int64_t Lane::*position) const;
   bool StoredOn(int64_t site_id, int64_t commit_id) const;
+  std::string ArchiveDir() const;
   void AnswerWaiters();
   void Loop();
 

@@ -38,4 +38,25 @@ std::string MapFeedPrometheus(const MapFeedStats& s, const std::vector<MapFeedSi
   return out;
 }
 
+std::string FrameRetentionPrometheus(const FrameRetentionStats& s) {
+  char text[1536];
+  std::snprintf(text, sizeof text,
+                "# HELP sonomap_retention_sessions_archived_total Sessions whose frames went to the archive.\n"
+                "# TYPE sonomap_retention_sessions_archived_total counter\nsonomap_retention_sessions_archived_total %llu\n"
+                "# HELP sonomap_retention_frames_deleted_total Archived frames deleted from the database.\n"
+                "# TYPE sonomap_retention_frames_deleted_total counter\nsonomap_retention_frames_deleted_total %llu\n"
+                "# HELP sonomap_retention_archive_bytes_total Bytes of archives written.\n"
+                "# TYPE sonomap_retention_archive_bytes_total counter\nsonomap_retention_archive_bytes_total %llu\n"
+                "# HELP sonomap_retention_pages_freed_total Database pages given back to the file system.\n"
+                "# TYPE sonomap_retention_pages_freed_total counter\nsonomap_retention_pages_freed_total %llu\n"
+                "# HELP sonomap_retention_errors_total Sessions that could not be archived (their frames stay).\n"
+                "# TYPE sonomap_retention_errors_total counter\nsonomap_retention_errors_total %llu\n"
+                "# HELP sonomap_retention_waiting_sessions Sessions past the retention whose site's maps have not stored them yet.\n"
+                "# TYPE sonomap_retention_waiting_sessions gauge\nsonomap_retention_waiting_sessions %llu\n",
+                static_cast<unsigned long long>(s.sessions_archived), static_cast<unsigned long long>(s.frames_deleted),
+                static_cast<unsigned long long>(s.bytes_archived), static_cast<unsigned long long>(s.pages_freed),
+                static_cast<unsigned long long>(s.errors), static_cast<unsigned long long>(s.waiting_for_maps));
+  return text;
+}
+
 }  // namespace sonomap::ingest

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "wire/map_conversions.h"
 #include "common/sha256.h"
@@ -57,9 +58,13 @@ void DecodePayload(std::string stored, int64_t codec, std::string& frame, Status
 constexpr const char* kSessionColumns =
     "s.id, si.name, r.name, s.started_at_ns, s.ended_at_ns, "
     "CASE WHEN s.abandoned = 1 AND s.status = 'closed' THEN 'abandoned' ELSE s.status END, "
-    "(SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id), "
-    "(SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id), s.site_id, s.closed_at_commit "
-    "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id";
+    // An archived session's frames are counted once, from its archive
+    // (the table may still hold some while the retention deletes them).
+    "COALESCE(a.frame_count, (SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id)), "
+    "COALESCE(a.last_seq, (SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id)), s.site_id, s.closed_at_commit, "
+    "s.last_activity_ns, a.session_id IS NOT NULL "
+    "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id "
+    "LEFT JOIN session_archives a ON a.session_id = s.id";
 
 SessionRecord ReadSession(const Statement& st) {
   SessionRecord r;
@@ -73,6 +78,8 @@ SessionRecord ReadSession(const Statement& st) {
   r.last_seq = st.Int(7);
   r.site_id = st.Int(8);
   if (!st.IsNull(9)) r.closed_at_commit = st.Int(9);
+  r.last_activity_ns = st.Int(10);
+  r.archived = st.Int(11) != 0;
   return r;
 }
 
@@ -219,7 +226,8 @@ Result<int64_t> Repository::LastCommitId() {
   if (next_commit_id_ > 0) return next_commit_id_ - 1;
   auto st = db_.Prepare(
       "SELECT MAX((SELECT COALESCE(MAX(commit_id), 0) FROM frames), "
-      "(SELECT COALESCE(MAX(closed_at_commit), 0) FROM sessions))");
+      "(SELECT COALESCE(MAX(closed_at_commit), 0) FROM sessions), "
+      "(SELECT COALESCE(MAX(last_commit), 0) FROM session_archives))");
   if (!st.ok()) return st.status();
   auto row = st->Step();
   if (!row.ok()) return row.status();
@@ -338,6 +346,7 @@ Result<std::vector<FeedItem>> Repository::FeedAfter(int64_t after, int64_t limit
       "        f.payload_codec AS codec"
       "   FROM frames f JOIN sessions s ON s.id = f.session_id JOIN robots r ON r.id = s.robot_id"
       "  WHERE f.commit_id > ?1 AND (?2 IS NULL OR s.site_id = ?2)"
+      "    AND NOT EXISTS (SELECT 1 FROM session_archives a WHERE a.session_id = f.session_id)"
       " UNION ALL"
       " SELECT s.closed_at_commit, s.site_id, s.id, r.name, 1, 0, NULL, 0, 0"
       "   FROM sessions s JOIN robots r ON r.id = s.robot_id"
@@ -578,6 +587,127 @@ Result<std::vector<FrameRow>> Repository::Frames(int64_t session_id, int64_t aft
   });
   if (!bad.ok()) return bad;
   return rows;
+}
+
+std::string EncodeCommitIds(const std::vector<int64_t>& ids) {
+  std::string out;
+  out.reserve(ids.size() * 2);
+  int64_t previous = 0;
+  for (const int64_t id : ids) {
+    uint64_t step = static_cast<uint64_t>(id - previous);
+    previous = id;
+    do {
+      const uint8_t low = step & 0x7f;
+      step >>= 7;
+      out.push_back(static_cast<char>(step ? (low | 0x80) : low));
+    } while (step);
+  }
+  return out;
+}
+
+Result<std::vector<int64_t>> DecodeCommitIds(const std::string& bytes, int64_t count) {
+  std::vector<int64_t> ids;
+  ids.reserve(static_cast<size_t>(std::max<int64_t>(0, count)));
+  int64_t previous = 0;
+  size_t at = 0;
+  while (at < bytes.size()) {
+    uint64_t step = 0;
+    int shift = 0;
+    while (true) {
+      if (at >= bytes.size() || shift > 56) return Status::Error("an archive's commit_ids are cut short or corrupt");
+      const uint8_t b = static_cast<uint8_t>(bytes[at++]);
+      step |= static_cast<uint64_t>(b & 0x7f) << shift;
+      shift += 7;
+      if (!(b & 0x80)) break;
+    }
+    if (step == 0 || step > static_cast<uint64_t>(std::numeric_limits<int64_t>::max() - previous))
+      return Status::Error("an archive's commit_ids do not increase");
+    previous += static_cast<int64_t>(step);
+    ids.push_back(previous);
+  }
+  if (static_cast<int64_t>(ids.size()) != count)
+    return Status::Error("an archive holds " + std::to_string(count) + " frames and " + std::to_string(ids.size()) + " commit_ids");
+  return ids;
+}
+
+Result<std::vector<SessionRecord>> Repository::SessionsToArchive(int64_t site_id, int64_t heard_before_ns,
+                                                                 int64_t after_session_id, int64_t limit) {
+  auto st = db_.Prepare(std::string("SELECT ") + kSessionColumns +
+                        " WHERE s.site_id = ? AND s.status = 'closed' AND s.closed_at_commit IS NOT NULL AND a.session_id IS NULL"
+                        " AND s.last_activity_ns < ? AND s.id > ?"
+                        " AND EXISTS (SELECT 1 FROM frames f WHERE f.session_id = s.id) ORDER BY s.id LIMIT ?");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, heard_before_ns).Bind(3, after_session_id).Bind(4, limit);
+  return ReadRows<SessionRecord>(*st, ReadSession);
+}
+
+Status Repository::AddSessionArchive(const SessionArchive& a) {
+  auto st = db_.Prepare(
+      "INSERT INTO session_archives (session_id, site_id, path, frame_count, last_seq, first_commit, last_commit, commit_ids, "
+      "bytes, sha256, archived_at_ns) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, a.session_id).Bind(2, a.site_id).Bind(3, a.path).Bind(4, a.frame_count).Bind(5, a.last_seq);
+  st->Bind(6, a.first_commit).Bind(7, a.last_commit).BindBlob(8, a.commit_ids).Bind(9, a.bytes).Bind(10, a.sha256);
+  st->Bind(11, a.archived_at_ns);
+  return st->Step().status();
+}
+
+Result<int64_t> Repository::DeleteArchivedFrames(int64_t session_id, int64_t limit) {
+  auto st = db_.Prepare(
+      "DELETE FROM frames WHERE commit_id IN (SELECT commit_id FROM frames WHERE session_id = ?1 "
+      "AND EXISTS (SELECT 1 FROM session_archives a WHERE a.session_id = ?1) LIMIT ?2)");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id).Bind(2, limit);
+  if (auto done = st->Step(); !done.ok()) return done.status();
+  return static_cast<int64_t>(db_.Changes());
+}
+
+Result<std::vector<int64_t>> Repository::ArchivedSessionsWithFrames() {
+  auto st = db_.Prepare(
+      "SELECT a.session_id FROM session_archives a WHERE EXISTS (SELECT 1 FROM frames f WHERE f.session_id = a.session_id) "
+      "ORDER BY a.session_id");
+  if (!st.ok()) return st.status();
+  return ReadRows<int64_t>(*st, [](const Statement& row) { return row.Int(0); });
+}
+
+namespace {
+constexpr const char* kArchiveColumns =
+    "SELECT session_id, site_id, path, frame_count, last_seq, first_commit, last_commit, "
+    "CASE WHEN ?9 THEN commit_ids ELSE x'' END, bytes, sha256, archived_at_ns FROM session_archives";
+SessionArchive ReadArchive(const Statement& row) {
+  return {row.Int(0), row.Int(1), row.Text(2), row.Int(3), row.Int(4), row.Int(5), row.Int(6), row.Blob(7), row.Int(8), row.Text(9),
+          row.Int(10)};
+}
+}  // namespace
+
+Result<std::vector<SessionArchive>> Repository::SiteArchives(int64_t site_id, int64_t after_commit, bool with_commit_ids) {
+  auto st = db_.Prepare(std::string(kArchiveColumns) + " WHERE site_id = ?1 AND last_commit > ?2 ORDER BY first_commit");
+  if (!st.ok()) return st.status();
+  st->Bind(1, site_id).Bind(2, after_commit).Bind(9, int64_t{with_commit_ids ? 1 : 0});
+  return ReadRows<SessionArchive>(*st, ReadArchive);
+}
+
+Result<std::optional<SessionArchive>> Repository::GetSessionArchive(int64_t session_id) {
+  auto st = db_.Prepare(std::string(kArchiveColumns) + " WHERE session_id = ?1");
+  if (!st.ok()) return st.status();
+  st->Bind(1, session_id).Bind(9, int64_t{1});
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  if (!*row) return std::optional<SessionArchive>();
+  return std::optional<SessionArchive>(ReadArchive(*st));
+}
+
+Result<int64_t> Repository::IncrementalVacuum(int64_t pages) {
+  SONOMAP_RETURN_IF_ERROR(db_.Exec("PRAGMA incremental_vacuum(" + std::to_string(std::max<int64_t>(1, pages)) + ")"));
+  return FreePages();
+}
+
+Result<int64_t> Repository::FreePages() {
+  auto st = db_.Prepare("PRAGMA freelist_count");
+  if (!st.ok()) return st.status();
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  return st->Int(0);
 }
 
 }  // namespace sonomap::storage

@@ -32,7 +32,26 @@ struct SessionRecord {
   int64_t last_seq = 0;     // highest stored seq (0: none)
   int64_t site_id = 0;
   std::optional<int64_t> closed_at_commit;  // its end's place in the feed's order
+  int64_t last_activity_ns = 0;  // the server's clock: when it was last heard from
+  bool archived = false;  // its frames are in its archive (SessionArchive), not in the frames table
 };
+
+// A session whose frames left the frames table for a frames file
+// (migrations/0009_session_archives.sql; the policy: server/ingest/frame_retention.h).
+struct SessionArchive {
+  int64_t session_id = 0, site_id = 0;
+  std::string path;  // relative to the archive directory
+  int64_t frame_count = 0, last_seq = 0, first_commit = 0, last_commit = 0;
+  std::string commit_ids;  // every frame's commit_id in seq order (EncodeCommitIds)
+  int64_t bytes = 0;
+  std::string sha256;
+  int64_t archived_at_ns = 0;
+};
+// The commit_ids of a session's frames, increasing, as the varints of their
+// differences (1 or 2 bytes a frame where a fleet's frames interleave), and
+// back; a blob that does not decode to `count` increasing ids is an error.
+std::string EncodeCommitIds(const std::vector<int64_t>& ids);
+Result<std::vector<int64_t>> DecodeCommitIds(const std::string& bytes, int64_t count);
 
 struct FrameRow {
   int64_t session_id = 0;
@@ -162,6 +181,30 @@ class Repository {
   Result<int64_t> LastSeq(int64_t session_id);
   // Frames of a session in seq order (for rebuilding maps).
   Result<std::vector<FrameRow>> Frames(int64_t session_id, int64_t after_seq = 0, int64_t limit = 1000);
+
+  // The retention (server/ingest/frame_retention.h). The site's closed
+  // sessions with frames, not archived yet, that were last heard from before
+  // `heard_before_ns`, by id from after `after_session_id`, at most `limit`.
+  Result<std::vector<SessionRecord>> SessionsToArchive(int64_t site_id, int64_t heard_before_ns, int64_t after_session_id,
+                                                       int64_t limit);
+  // Records the archive. From then on the session's frames are read from it
+  // (FeedAfter leaves out any still in the table) and may be deleted.
+  Status AddSessionArchive(const SessionArchive& archive);
+  // Deletes up to `limit` of an archived session's frames from the table;
+  // returns how many (0: none left). Refused for a session not archived.
+  Result<int64_t> DeleteArchivedFrames(int64_t session_id, int64_t limit);
+  // Archived sessions that still have frames in the table (a deletion cut
+  // short by a stop), by session id.
+  Result<std::vector<int64_t>> ArchivedSessionsWithFrames();
+  // The site's archives whose frames go past `after_commit`, by first_commit
+  // (without commit_ids unless `with_commit_ids`).
+  Result<std::vector<SessionArchive>> SiteArchives(int64_t site_id, int64_t after_commit, bool with_commit_ids);
+  Result<std::optional<SessionArchive>> GetSessionArchive(int64_t session_id);
+  // Gives back up to `pages` free pages to the file system (a database made
+  // with auto_vacuum=INCREMENTAL; otherwise they stay free for new rows).
+  // Returns the free pages left.
+  Result<int64_t> IncrementalVacuum(int64_t pages);
+  Result<int64_t> FreePages();
 
  private:
   Result<int64_t> NextCommitId();

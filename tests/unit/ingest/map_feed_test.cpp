@@ -1,7 +1,8 @@
 // The mapping feed with a trivial engine of the test's own (hits per cell of
 // the robot's position): commit order, SessionClosed after the engines,
 // recovery from the stored frames after the feed died between stores, and a
-// rebuild, each compared cell for cell with an undisturbed run.
+// rebuild, each compared cell for cell with an undisturbed run; and the
+// frames' retention, whose archives a rebuild reads back.
 
 #include "server/ingest/map_feed.h"
 
@@ -17,7 +18,10 @@
 #include <thread>
 
 #include "wire/map_conversions.h"
+#include "server/ingest/frame_retention.h"
 #include "server/ingest/frame_writer.h"
+#include "server/storage/session_archive.h"
+#include "wire/frame_file.h"
 #include "server/ingest/ingest_service.h"
 #include "tests/builders.h"
 #include "tests/test_dir.h"
@@ -420,6 +424,215 @@ TEST_F(MapFeedTest, StopCancelsARebuildAndTheNextStartMapsTheSiteAgain) {
   (*feed)->Stop();
   const std::string dump = Dump("db");
   EXPECT_NE(dump.find("f1.100 end1 \n"), std::string::npos) << dump;
+}
+
+// The retention (frame_retention.h): two closed sessions, their frames
+// interleaved in commit order with a third one's that stays open, go to
+// their archives and leave the table; the maps stay as they were; a rebuild
+// reads the archived frames back in their places among the open session's
+// (the engine's state is the order of everything it saw), and one that
+// finds an archive gone is refused before anything changes.
+TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheirPlaces) {
+  const fs::path archive = dir_ / "archive";
+  std::vector<int64_t> sessions;
+  {
+    auto feed = MapFeed::Start(Open("db"), HitCounting());
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    FrameWriter writer(Open("db"));
+    writer.SetCommitListener([f = feed->get()](int64_t c) { f->Notify(c); });
+    IngestService ingest(writer, feed->get());
+    sessions = MakeSessions(writer, 3);
+    SubmitAll(writer, sessions, 1, 40);
+    Close(ingest, sessions[0]);
+    Close(ingest, sessions[1]);
+    writer.Stop();
+    (*feed)->Stop();
+  }
+  const std::string mapped = Dump("db");
+  const auto page_count = [&] {
+    auto db = Open("db");
+    auto st = db->Prepare("PRAGMA page_count");
+    EXPECT_TRUE(*st->Step());
+    return st->Int(0);
+  };
+  const int64_t pages_before = page_count();
+
+  FrameRetentionOptions options;
+  options.keep_s = 3600;
+  options.archive_dir = archive.string();
+  options.delete_batch = 7;  // several batches a session
+  options.vacuum_pages = 2;  // several steps
+  bool maps_ready = false;
+  options.mapped = [&](int64_t, int64_t) { return maps_ready; };
+  int64_t now_ns = 0;  // an hour and a second after the frames were last heard from
+  {
+    auto db = Open("db");
+    auto st = db->Prepare("SELECT MAX(last_activity_ns) FROM sessions");
+    ASSERT_TRUE(*st->Step());
+    now_ns = st->Int(0) + 3601'000'000'000LL;
+  }
+  options.now_ns = [&] { return now_ns; };
+  auto retention = FrameRetention::Start((dir_ / "db").string(), options, /*start_thread=*/false);
+  ASSERT_TRUE(retention.ok()) << retention.message();
+  // Not before the site's engines have stored them.
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  EXPECT_EQ((*retention)->stats().sessions_archived, 0u);
+  EXPECT_EQ((*retention)->stats().waiting_for_maps, 2u);
+  maps_ready = true;
+  const Status ran = (*retention)->RunOnce();
+  ASSERT_TRUE(ran.ok()) << ran.message();
+  const auto stats = (*retention)->stats();
+  EXPECT_EQ(stats.sessions_archived, 2u);
+  EXPECT_EQ(stats.frames_archived, 80u);
+  EXPECT_EQ(stats.frames_deleted, 80u);
+  EXPECT_EQ(stats.errors, 0u);
+  {
+    auto db = Open("db");
+    storage::Repository repo(*db);
+    auto st = db->Prepare("SELECT session_id, COUNT(*) FROM frames GROUP BY session_id");
+    ASSERT_TRUE(*st->Step());
+    EXPECT_EQ(st->Int(0), sessions[2]);  // only the open session's frames stay
+    EXPECT_EQ(st->Int(1), 40);
+    EXPECT_FALSE(*st->Step());
+    // The sessions keep their records, counted from their archives.
+    const auto listed = repo.ListSessions("lab");
+    ASSERT_TRUE(listed.ok());
+    ASSERT_EQ(listed->size(), 3u);
+    for (size_t i = 0; i < 3; ++i) {
+      EXPECT_EQ((*listed)[i].frame_count, 40);
+      EXPECT_EQ((*listed)[i].last_seq, 40);
+      EXPECT_EQ((*listed)[i].archived, i < 2);
+    }
+    // The freed pages went back to the file system (a new database is
+    // made with auto_vacuum=INCREMENTAL).
+    auto free_pages = db->Prepare("PRAGMA freelist_count");
+    ASSERT_TRUE(*free_pages->Step());
+    EXPECT_EQ(free_pages->Int(0), 0);
+  }
+  EXPECT_LT(page_count(), pages_before);
+  EXPECT_GT(stats.pages_freed, 0u);
+  // Each archive is a frames file any reader takes: the session's 40 frames.
+  for (int i = 0; i < 2; ++i) {
+    const fs::path file = archive / "lab" / ("session-" + std::to_string(sessions[i]) + ".frames");
+    auto read = wire::FrameFileSession::Open(file.string());
+    ASSERT_TRUE(read.ok()) << read.message();
+    v1::Frame frame;
+    int64_t n = 0;
+    while (true) {
+      auto more = (*read)->Next(frame);
+      ASSERT_TRUE(more.ok()) << more.message();
+      if (!*more) break;
+      EXPECT_EQ(frame.SerializeAsString(), Row(sessions[i], ++n).payload);
+    }
+    EXPECT_EQ(n, 40);
+  }
+  // A second pass finds nothing more to do.
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  EXPECT_EQ((*retention)->stats().sessions_archived, 2u);
+  (*retention)->Stop();
+
+  EXPECT_EQ(Dump("db"), mapped);  // the maps stay
+  MapFeedOptions with_archive = HitCounting();
+  with_archive.archive_dir = archive.string();
+  {
+    auto feed = MapFeed::Start(Open("db"), with_archive);
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    std::promise<Status> rebuilt;
+    (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
+    const Status s = rebuilt.get_future().get();
+    EXPECT_TRUE(s.ok()) << s.message();
+    (*feed)->Stop();
+  }
+  EXPECT_EQ(Dump("db"), mapped);  // every frame again, each in its place
+  // An archive gone: refused, naming it, the maps unchanged.
+  const fs::path gone = archive / "lab" / ("session-" + std::to_string(sessions[1]) + ".frames");
+  fs::remove(gone);
+  {
+    auto feed = MapFeed::Start(Open("db"), with_archive);
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    std::promise<Status> rebuilt;
+    (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
+    const Status s = rebuilt.get_future().get();
+    EXPECT_FALSE(s.ok());
+    EXPECT_NE(s.message().find(gone.string()), std::string::npos) << s.message();
+    EXPECT_NE(s.message().find("the maps are unchanged"), std::string::npos) << s.message();
+    (*feed)->Stop();
+  }
+  EXPECT_EQ(Dump("db"), mapped);
+}
+
+// A stop between an archive's record and its last deleted row: the table's
+// rows are not read twice (the feed leaves them out), and the next pass
+// deletes them.
+TEST_F(MapFeedTest, AnArchivedSessionsRowsLeftByAStopAreNotFedAndTheNextPassDeletesThem) {
+  std::vector<int64_t> sessions;
+  {
+    FrameWriter writer(Open("db"));
+    IngestService ingest(writer, nullptr);
+    sessions = MakeSessions(writer, 2);
+    SubmitAll(writer, sessions, 1, 5);
+    Close(ingest, sessions[0]);
+    writer.Stop();
+  }
+  auto db = Open("db");
+  storage::Repository repo(*db);
+  const auto session = repo.GetSession(sessions[0]);
+  ASSERT_TRUE(session.ok() && *session);
+  auto archive = storage::WriteSessionArchive(repo, **session, (dir_ / "archive").string(), 1);
+  ASSERT_TRUE(archive.ok()) << archive.message();
+  ASSERT_TRUE(repo.AddSessionArchive(*archive).ok());
+  const auto fed = repo.FeedAfter(0, 100, 1);
+  ASSERT_TRUE(fed.ok());
+  for (const auto& item : *fed) EXPECT_TRUE(item.end || item.session_id == sessions[1]) << item.session_id;
+  // Read back from the archive in their places: ten frames and the end, in commit order.
+  storage::SiteFeed site_feed(repo, (dir_ / "archive").string(), 1);
+  const auto all = site_feed.After(0, 100);
+  ASSERT_TRUE(all.ok()) << all.message();
+  ASSERT_EQ(all->size(), 11u);
+  for (size_t i = 1; i < all->size(); ++i) EXPECT_LT((*all)[i - 1].commit_id, (*all)[i].commit_id);
+  // In pages of three, the same items.
+  storage::SiteFeed paged(repo, (dir_ / "archive").string(), 1);
+  std::vector<int64_t> commits;
+  for (int64_t after = 0;;) {
+    const auto page = paged.After(after, 3);
+    ASSERT_TRUE(page.ok()) << page.message();
+    if (page->empty()) break;
+    for (const auto& item : *page) commits.push_back(item.commit_id);
+    after = page->back().commit_id;
+  }
+  ASSERT_EQ(commits.size(), all->size());
+  for (size_t i = 0; i < commits.size(); ++i) EXPECT_EQ(commits[i], (*all)[i].commit_id);
+
+  FrameRetentionOptions options;
+  options.keep_s = 0;  // forever: the pass only finishes what was begun
+  options.archive_dir = (dir_ / "archive").string();
+  auto retention = FrameRetention::Start((dir_ / "db").string(), options, false);
+  ASSERT_TRUE(retention.ok());
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  EXPECT_EQ((*retention)->stats().frames_deleted, 5u);
+  EXPECT_EQ((*retention)->stats().sessions_archived, 0u);
+  auto left = db->Prepare("SELECT COUNT(*) FROM frames");
+  ASSERT_TRUE(*left->Step());
+  EXPECT_EQ(left->Int(0), 5);
+}
+
+TEST(FrameRetentionTest, DurationsAndSiteRetentionsParseOrNameTheBadPart) {
+  EXPECT_EQ(*ParseRetention("30d"), 30 * 86400.0);
+  EXPECT_EQ(*ParseRetention("12h"), 12 * 3600.0);
+  EXPECT_EQ(*ParseRetention("90m"), 5400.0);
+  EXPECT_EQ(*ParseRetention("45s"), 45.0);
+  EXPECT_EQ(*ParseRetention("0"), 0.0);
+  for (const char* bad : {"", "30", "d", "-1d", "1.5d", "30 d", "0d", "30w"}) {
+    const auto parsed = ParseRetention(bad);
+    EXPECT_FALSE(parsed.ok()) << bad;
+    EXPECT_NE(parsed.message().find(std::string("got \"") + bad + "\""), std::string::npos) << parsed.message();
+  }
+  const auto sites = ParseSiteRetentions("lab=7d,hall-2=0");
+  ASSERT_TRUE(sites.ok()) << sites.message();
+  EXPECT_EQ(sites->at("lab"), 7 * 86400.0);
+  EXPECT_EQ(sites->at("hall-2"), 0.0);
+  EXPECT_NE(ParseSiteRetentions("lab=7d,../x=1d").message().find("\"../x=1d\""), std::string::npos);
+  EXPECT_NE(ParseSiteRetentions("lab=7x").message().find("site lab: "), std::string::npos);
 }
 
 }  // namespace
