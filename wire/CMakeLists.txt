@@ -5,4 +5,4 @@
 # the mapping engines cannot see it.
 add_library(sonomap_wire STATIC frame_file.cpp map_conversions.cpp sensor_conversions.cpp validation.cpp)
 sonomap_expose(sonomap_wire wire)
-target_link_libraries(sonomap_wire PUBLIC sonomap_common sonomap_sensor sonomap_proto)
+target_link_libraries(sonomap_wire PUBLIC sonomap_common sonomap_sensor sonomap_proto PRIVATE PkgConfig::ZSTD)

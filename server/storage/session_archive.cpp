@@ -13,7 +13,7 @@ namespace sonomap::storage {
 namespace fs = std::filesystem;
 
 std::string ArchivePath(const std::string& site, int64_t session_id) {
-  return site + "/session-" + std::to_string(session_id) + ".frames";
+  return site + "/session-" + std::to_string(session_id) + ".frames.zst";
 }
 
 namespace {

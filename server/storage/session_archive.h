@@ -21,7 +21,7 @@ class FrameFileReader;
 
 namespace sonomap::storage {
 
-// "SITE/session-ID.frames": where a session's archive goes, relative to the
+// "SITE/session-ID.frames.zst": where a session's archive goes, relative to the
 // archive directory (a site's name is a safe path step, common/names.h).
 std::string ArchivePath(const std::string& site, int64_t session_id);
 

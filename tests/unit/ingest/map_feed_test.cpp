@@ -513,7 +513,7 @@ TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheir
   EXPECT_GT(stats.pages_freed, 0u);
   // Each archive is a frames file any reader takes: the session's 40 frames.
   for (int i = 0; i < 2; ++i) {
-    const fs::path file = archive / "lab" / ("session-" + std::to_string(sessions[i]) + ".frames");
+    const fs::path file = archive / "lab" / ("session-" + std::to_string(sessions[i]) + ".frames.zst");
     auto read = wire::FrameFileSession::Open(file.string());
     ASSERT_TRUE(read.ok()) << read.message();
     v1::Frame frame;
@@ -545,7 +545,7 @@ TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheir
   }
   EXPECT_EQ(Dump("db"), mapped);  // every frame again, each in its place
   // An archive gone: refused, naming it, the maps unchanged.
-  const fs::path gone = archive / "lab" / ("session-" + std::to_string(sessions[1]) + ".frames");
+  const fs::path gone = archive / "lab" / ("session-" + std::to_string(sessions[1]) + ".frames.zst");
   fs::remove(gone);
   {
     auto feed = MapFeed::Start(Open("db"), with_archive);
