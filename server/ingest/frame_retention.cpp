@@ -154,7 +154,8 @@ Status FrameRetention::RunOnce() {
         ++waiting;  // its engines catch up first; the next pass tries again
         continue;
       }
-      auto archive = storage::WriteSessionArchive(repository_, session, options_.archive_dir, now);
+      auto archive = storage::WriteSessionArchive(repository_, session, options_.archive_dir, now, &cancel_);
+      if (!archive.ok() && cancel_) return OkStatus();  // stopping: the next start archives it
       Status recorded = archive.ok() ? repository_.AddSessionArchive(*archive) : archive.status();
       if (!recorded.ok()) {
         refused_.insert(session.id);

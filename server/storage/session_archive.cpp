@@ -38,7 +38,7 @@ Result<std::pair<std::string, int64_t>> FileDigest(const std::string& path) {
 }  // namespace
 
 Result<SessionArchive> WriteSessionArchive(Repository& repository, const SessionRecord& session,
-                                           const std::string& archive_dir, int64_t now_ns) {
+                                           const std::string& archive_dir, int64_t now_ns, const std::atomic<bool>* cancel) {
   const std::string what = "session " + std::to_string(session.id);
   SessionArchive archive;
   archive.session_id = session.id;
@@ -48,7 +48,8 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
   std::error_code ec;
   fs::create_directories(full.parent_path(), ec);
   if (ec) return Status::Error(what + ": cannot make the folder " + full.parent_path().string() + ": " + ec.message());
-  if (fs::exists(full, ec)) return Status::Error(what + ": " + full.string() + " exists already; refusing to replace it");
+  // A file there already is what an archive cut short left (written, not
+  // recorded: nothing reads it), so it is replaced.
 
   auto hello_bytes = repository.SessionHello(session.id);
   if (!hello_bytes.ok()) return hello_bytes.status();
@@ -68,6 +69,7 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
   std::vector<int64_t> commits;
   int64_t after = 0;
   while (true) {
+    if (cancel && *cancel) return Status::Error(what + ": cancelled (the server is stopping)");
     auto rows = repository.Frames(session.id, after, 1000);
     if (!rows.ok()) return rows.status();
     if (rows->empty()) break;

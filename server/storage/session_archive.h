@@ -6,6 +6,7 @@
 // that replays the site's history (a rebuild, or an engine new to the
 // site). The policy that decides when: server/ingest/frame_retention.h.
 
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -31,9 +32,12 @@ std::string ArchivePath(const std::string& site, int64_t session_id);
 // place, the folder synced), then reads the file back as the server takes
 // a session (wire::FrameFileSession) and checks that it holds the same
 // frames. Returns the record to keep (Repository::AddSessionArchive);
-// nothing is recorded or deleted here. An error leaves no file behind.
+// nothing is recorded or deleted here. An error leaves no file behind, and
+// so does `cancel` set (checked every thousand frames: a stop need not
+// wait for a long session's archive).
 Result<SessionArchive> WriteSessionArchive(Repository& repository, const SessionRecord& session,
-                                           const std::string& archive_dir, int64_t now_ns);
+                                           const std::string& archive_dir, int64_t now_ns,
+                                           const std::atomic<bool>* cancel = nullptr);
 
 // The archive's file is there, of its recorded size: what a rebuild checks
 // of every archive before it deletes the maps it would make again.

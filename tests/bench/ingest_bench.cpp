@@ -38,6 +38,7 @@
 #include <boost/asio/strand.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -85,6 +86,7 @@ struct Shared {
   size_t frame_bytes = 0;     // one frame's AgentMessage, serialized
   uint64_t socket_bytes = 0;  // what the robots' sockets carried to the server (TCP's bytes_acked), all robots
   uint64_t frames_counted = 0;
+  uint64_t sessions_closed = 0;
 };
 
 // Where the robots and viewers connect, and as whom.
@@ -96,6 +98,7 @@ struct Target {
   // How often each robot sends a frame (an agent's 10 Hz; --rate offers
   // more frames than 200 robots at 10 Hz, for the server's capacity).
   std::chrono::nanoseconds frame_period{100'000'000};
+  double session_s = 0;  // a robot's sessions last this long (0: the whole run)
 };
 
 // The paper's robot: 16 mics at 48 kHz, 360 azimuths, two 1080-ray lasers.
@@ -142,6 +145,28 @@ double StoredFrameBytes(const std::string& db_path) {
   auto row = st->Step();
   if (!row.ok() || !*row || st->Int(1) == 0) return 0;
   return st->Double(0) / static_cast<double>(st->Int(1));
+}
+
+// What a running server's database holds: its frames (rows, and the pages
+// of the table and its index) and every other page in use, bytes.
+struct DatabaseUse {
+  int64_t frames = 0;
+  double frames_bytes = 0, other_bytes = 0;
+};
+DatabaseUse ReadDatabaseUse(const std::string& db_path) {
+  DatabaseUse use;
+  auto db = sonomap::sqlite::Connection::Open(db_path);
+  if (!db.ok()) return use;
+  auto st = (*db)->Prepare(
+      "SELECT (SELECT COUNT(*) FROM frames),"
+      " (SELECT COALESCE(SUM(pgsize), 0) FROM dbstat WHERE name IN (SELECT name FROM sqlite_schema WHERE tbl_name = 'frames')),"
+      " (SELECT COALESCE(SUM(pgsize), 0) FROM dbstat)");
+  if (!st.ok()) return use;
+  if (auto row = st->Step(); !row.ok() || !*row) return use;
+  use.frames = st->Int(0);
+  use.frames_bytes = st->Double(1);
+  use.other_bytes = st->Double(2) - st->Double(1);
+  return use;
 }
 
 std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
@@ -223,8 +248,15 @@ std::string FrameBytes(uint64_t seq, int64_t t_ns, std::mt19937& rng) {
 // One synthetic robot: Hello, then a frame every 100 ms until `end`.
 class Robot : public std::enable_shared_from_this<Robot> {
  public:
-  Robot(asio::io_context& io, int id, const Target& target, Clock::time_point end, Shared& shared)
-      : ws_(asio::make_strand(io)), timer_(ws_.get_executor()), id_(id), target_(target), end_(end), shared_(shared), rng_(id) {}
+  // With target.session_s, the robot ends its session after that long and
+  // begins the next one on a new connection (a new Robot), until `end`.
+  Robot(asio::io_context& io, int id, const Target& target, Clock::time_point end, Shared& shared, uint32_t round = 0)
+      : io_(io), ws_(asio::make_strand(io)), timer_(ws_.get_executor()), id_(id), target_(target), end_(end), shared_(shared),
+        rng_(static_cast<uint32_t>(id) + round * 1000003u),
+        session_end_(target.session_s > 0 ? std::min(end, Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                                 std::chrono::duration<double>(target.session_s)))
+                                          : Clock::time_point::max()),
+        round_(round) {}
 
   void Start() {
     beast::get_lowest_layer(ws_).async_connect(target_.endpoint, [self = shared_from_this()](beast::error_code ec) {
@@ -265,6 +297,14 @@ class Robot : public std::enable_shared_from_this<Robot> {
           it = self->in_flight_.erase(it);
         }
         self->CountSocketBytes();
+      } else if (m.has_session_closed()) {
+        // Every frame is acknowledged; the next session, on a new connection.
+        self->CountSocketBytes(true);
+        ++self->shared_.sessions_closed;
+        if (Clock::now() < self->end_)
+          std::make_shared<Robot>(self->io_, self->id_, self->target_, self->end_, self->shared_, self->round_ + 1)->Start();
+        self->ws_.async_close(websocket::close_code::normal, [self](beast::error_code) {});
+        return;
       } else if (m.has_error()) {
         std::fprintf(stderr, "robot %d: %s\n", self->id_, m.error().message().c_str());
         return self->Error();
@@ -275,8 +315,8 @@ class Robot : public std::enable_shared_from_this<Robot> {
 
   // Done and all acknowledged: what went over the socket, deflate and
   // WebSocket framing included (TCP/IP headers not).
-  void CountSocketBytes() {
-    if (Clock::now() < end_ || !in_flight_.empty() || !frames_.empty() || counted_) return;
+  void CountSocketBytes(bool session_closed = false) {
+    if ((!session_closed && Clock::now() < end_) || !in_flight_.empty() || !frames_.empty() || counted_) return;
     counted_ = true;
     const int64_t bytes = sonomap::bench::SocketBytesAcked(beast::get_lowest_layer(ws_).socket().native_handle());
     if (bytes < 0) return;
@@ -286,6 +326,14 @@ class Robot : public std::enable_shared_from_this<Robot> {
 
   void Tick() {
     if (Clock::now() >= end_) return CountSocketBytes();  // done sending; acks still read
+    if (Clock::now() >= session_end_) {
+      // The session's end, behind its frames; the SessionClosed answers it.
+      v1::AgentMessage end;
+      end.mutable_end_session()->set_last_seq(seq_);
+      frames_.push_back(end.SerializeAsString());
+      if (frames_.size() == 1) WriteFront();
+      return;
+    }
     const uint64_t seq = ++seq_;
     frames_.push_back(FrameBytes(seq, 1'700'000'000'000'000'000 + static_cast<int64_t>(seq) * target_.frame_period.count(), rng_));
     if (shared_.frame_bytes == 0) shared_.frame_bytes = frames_.back().size();
@@ -312,6 +360,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
 
   void Error() { ++shared_.errors; }
 
+  asio::io_context& io_;
   websocket::stream<beast::tcp_stream> ws_;
   asio::steady_timer timer_;
   int id_;
@@ -325,6 +374,8 @@ class Robot : public std::enable_shared_from_this<Robot> {
   std::map<uint64_t, Clock::time_point> in_flight_;
   uint64_t seq_ = 0;
   bool counted_ = false;
+  Clock::time_point session_end_;
+  uint32_t round_;
 };
 
 // One browser's worth of /ws/viewer: subscribes to the robots' site and
@@ -395,10 +446,30 @@ double Percentile(std::vector<double>& v, double q) {
   return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
 }
 
+// The database's files in `dir` (the database, its WAL and lock), and the
+// archive's (DB.archive, the retention's).
+uintmax_t DatabaseBytes(const fs::path& dir) {
+  uintmax_t bytes = 0;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.is_regular_file(ec)) bytes += e.file_size(ec);
+  return bytes;
+}
+uintmax_t ArchiveBytes(const fs::path& dir) {
+  uintmax_t bytes = 0;
+  std::error_code ec;
+  for (const auto& e : fs::recursive_directory_iterator(dir / "load.db.archive", ec))
+    if (e.is_regular_file(ec)) bytes += e.file_size(ec);
+  return bytes;
+}
+
 struct ServerProcess {
   pid_t pid = -1;
   uint16_t port = 0;
-  ServerProcess(const std::string& db) {
+  // retention_s > 0: the server keeps closed sessions' frames that long
+  // (--frames-retention), checking every second.
+  ServerProcess(const std::string& db, int retention_s = 0) {
+    const std::string retention = retention_s > 0 ? std::to_string(retention_s) + "s" : "0";
     int fds[2];
     if (pipe(fds) != 0) std::abort();
     pid = fork();
@@ -407,7 +478,8 @@ struct ServerProcess {
       close(fds[0]);
       // Every synthetic robot comes from 127.0.0.1: lift the per-address cap.
       execl(SONOMAP_SERVER, SONOMAP_SERVER, "--db", db.c_str(), "--listen", "127.0.0.1:0", "--max-connections-per-address",
-            "100000", static_cast<char*>(nullptr));
+            "100000", "--frames-retention", retention.c_str(), "--retention-check", "1", "--log-level", "warn",
+            static_cast<char*>(nullptr));
       _exit(127);
     }
     close(fds[1]);
@@ -469,6 +541,9 @@ const std::vector<sonomap::CliOption> kOptions = {
     {"viewers", "N", "with --server: /ws/viewer subscriptions to the robots' site, whose lag is reported", "0"},
     {"plain", "", "robots do not compress their links: the server's capacity without the clients' deflate on the same cores", ""},
     {"rate", "HZ", "frames each robot sends a second (1 to 100): above an agent's 10 Hz, the server's capacity past what 200 robots offer", "10"},
+    {"session", "S", "each robot ends its session after S seconds and begins the next on a new connection", "the whole run"},
+    {"retention", "S", "the server keeps closed sessions' frames S seconds (--frames-retention), then archives them; the database's and "
+                       "the archive's sizes are printed along the run", "forever"},
     {"help", "", "print this help and exit", ""},
 };
 
@@ -509,6 +584,17 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "sonomap-bench-ingest: %s\n", rate.message().c_str());
     return 2;
   }
+  auto session_s = args->GetInt("session", 0, 1, 86400);
+  auto retention_s = args->GetInt("retention", 0, 1, 86400);
+  for (const auto* r : {&session_s, &retention_s})
+    if (!r->ok()) {
+      std::fprintf(stderr, "sonomap-bench-ingest: %s\n", r->message().c_str());
+      return 2;
+    }
+  if (*retention_s > 0 && !server_address.empty()) {
+    std::fprintf(stderr, "sonomap-bench-ingest: --retention starts its own server: not with --server\n");
+    return 2;
+  }
   const std::vector<std::string>& positional = args->positional();
   if (viewers > 0 && server_address.empty()) {
     std::fprintf(stderr, "sonomap-bench-ingest: --viewers needs --server\n");
@@ -531,6 +617,7 @@ int main(int argc, char** argv) {
   target.token = token;
   target.compressed = !args->Has("plain");
   target.frame_period = std::chrono::nanoseconds(1'000'000'000 / *rate);
+  target.session_s = static_cast<double>(*session_s);
   if (!server_address.empty()) {
     const auto colon = server_address.rfind(':');
     asio::io_context resolve_io;
@@ -550,6 +637,7 @@ int main(int argc, char** argv) {
   const bool external = !server_address.empty();
   std::printf("%6s %10s %10s %12s %9s %9s %9s %8s %10s %11s %10s %12s %9s %7s", "robots", "sent", "lost", "durable/s", "p50_ms", "p99_ms",
               "max_ms", "frame_B", "wire_B/fr", "frames_B/fr", "db_B/fr", "server_MB", "engine_%", "errors");
+  std::printf(" %11s", "MB/robot-h");
   if (viewers > 0) std::printf(" %8s %9s %12s %12s %9s", "viewers", "deltas", "lag_p50_ms", "lag_p99_ms", "v_errors");
   std::printf("\n");
   for (int n : counts) {
@@ -566,10 +654,32 @@ int main(int argc, char** argv) {
       if (!external) {
         fs::remove_all(dir);
         fs::create_directories(dir);
-        server = std::make_unique<ServerProcess>((dir / "load.db").string());
+        server = std::make_unique<ServerProcess>((dir / "load.db").string(), static_cast<int>(*retention_s));
         target.endpoint = tcp::endpoint(asio::ip::make_address("127.0.0.1"), server->port);
         target.host = "127.0.0.1";
       }
+      // With --retention: the database's and the archive's sizes along the run.
+      struct SizeSample {
+        double t_s;
+        DatabaseUse use;
+        double wal_mb, archive_mb, archived;
+      };
+      std::vector<SizeSample> sizes;
+      std::atomic<bool> sampling{*retention_s > 0 && server != nullptr};
+      std::thread sampler;
+      if (sampling)
+        sampler = std::thread([&, begin = Clock::now()] {
+          const auto every = std::chrono::duration<double>(std::max(1.0, seconds / 12));
+          for (auto next = begin; sampling; next += std::chrono::duration_cast<Clock::duration>(every)) {
+            while (sampling && Clock::now() < next) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+            if (!sampling) break;
+            std::error_code ec;
+            const auto wal = fs::file_size(dir / "load.db-wal", ec);
+            sizes.push_back({std::chrono::duration<double>(Clock::now() - begin).count(), ReadDatabaseUse((dir / "load.db").string()),
+                             ec ? 0.0 : static_cast<double>(wal) / 1e6, static_cast<double>(ArchiveBytes(dir)) / 1e6,
+                             server->Metric("sonomap_retention_sessions_archived_total")});
+          }
+        });
       asio::io_context io;
       const auto start = Clock::now();
       const auto end = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
@@ -620,6 +730,17 @@ int main(int argc, char** argv) {
         io.run_for(std::chrono::milliseconds(200));
       });
       runner.join();
+      sampling = false;
+      if (sampler.joinable()) sampler.join();
+      if (!sizes.empty()) {
+        std::printf("  %d robots, sessions of %d s, retention %d s: the database's frames (rows and MB of their table and index),\n"
+                    "  its other pages in use (maps, sessions' records and what each observed), its WAL file, and the archive\n",
+                    n, static_cast<int>(*session_s), static_cast<int>(*retention_s));
+        std::printf("  %8s %10s %10s %10s %8s %12s %10s\n", "t_s", "frames", "frames_MB", "other_MB", "wal_MB", "archive_MB", "archived");
+        for (const auto& z : sizes)
+          std::printf("  %8.0f %10lld %10.1f %10.1f %8.1f %12.1f %10.0f\n", z.t_s, static_cast<long long>(z.use.frames),
+                      z.use.frames_bytes / 1e6, z.use.other_bytes / 1e6, z.wal_mb, z.archive_mb, z.archived);
+      }
       if (server) {
         peak_kb = server->PeakKb();
         // Let the feed finish what it was given, then weigh its engines' CPU
@@ -641,13 +762,15 @@ int main(int argc, char** argv) {
       const double span = std::chrono::duration<double>(shared.last_ack - shared.first_send).count();
       rate = span > 0 ? static_cast<double>(acked) / span : 0.0;
     }
-    char db_text[32] = "-", frames_text[32] = "-", mem_text[32] = "-", engine_text[32] = "-";
+    char db_text[32] = "-", frames_text[32] = "-", mem_text[32] = "-", engine_text[32] = "-", robot_hour_text[32] = "-";
     if (!external) {
       if (const double stored = StoredFrameBytes((dir / "load.db").string()); stored > 0)
         std::snprintf(frames_text, sizeof frames_text, "%.0f", stored);
-      uintmax_t db_bytes = 0;
-      for (const auto& e : fs::directory_iterator(dir)) db_bytes += e.file_size();
-      std::snprintf(db_text, sizeof db_text, "%.0f", acked ? static_cast<double>(db_bytes) / static_cast<double>(acked) : 0.0);
+      const double db_bytes = static_cast<double>(DatabaseBytes(dir));
+      std::snprintf(db_text, sizeof db_text, "%.0f", acked ? db_bytes / static_cast<double>(acked) : 0.0);
+      // The database's size over the robot-hours streamed into it.
+      const double robot_hours = static_cast<double>(acked) / (1e9 / static_cast<double>(target.frame_period.count()) * 3600.0);
+      if (robot_hours > 0) std::snprintf(robot_hour_text, sizeof robot_hour_text, "%.1f", db_bytes / robot_hours / 1e6);
       std::snprintf(mem_text, sizeof mem_text, "%.1f", static_cast<double>(peak_kb) / 1024.0);
       std::snprintf(engine_text, sizeof engine_text, "%.1f", 100.0 * engine_share);
       fs::remove_all(dir);
@@ -656,6 +779,7 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(sent), static_cast<unsigned long long>(sent - acked), rate, p50, p99, worst, frame, wire,
                 frames_text, db_text, mem_text, engine_text,
                 static_cast<unsigned long long>(errors));
+    std::printf(" %11s", robot_hour_text);
     if (viewers > 0)
       std::printf(" %8d %9llu %12.1f %12.1f %9llu", viewers, static_cast<unsigned long long>(shared.viewer_deltas),
                   Percentile(shared.viewer_lag_ms, 0.5), Percentile(shared.viewer_lag_ms, 0.99),

@@ -29,6 +29,8 @@
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/viewer.pb.h"
 #include "server/storage/repository.h"
+#include "server/storage/session_archive.h"
+#include "wire/frame_file.h"
 #include "tests/integration/process.h"
 
 namespace {
@@ -1090,6 +1092,55 @@ TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
   EXPECT_TRUE(again.AwaitAck(2));
   EXPECT_EQ(boost::json::parse(Get(port, url).body).as_object()["status"].as_string(), "open");
   EXPECT_NE(Get(port, "/metrics").body.find("sonomap_sessions_abandoned_total 1\n"), std::string::npos);
+}
+
+// The retention on a real server: a closed session past it goes to its
+// archive (a frames file any reader takes), leaves the frames table, keeps
+// its record; its timeline answers 410 and a resume of it is refused.
+TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
+  Process server = StartServer({"--frames-retention", "1s", "--retention-check", "1"});
+  const uint16_t port = Port(server);
+  uint64_t session = 0;
+  {
+    TestAgent agent(port);
+    agent.Send(HelloMessage("r1"));
+    const auto welcome = agent.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome());
+    session = welcome->welcome().session_id();
+    for (uint64_t seq = 1; seq <= 20; ++seq) agent.Send(FrameMessage(seq));
+    ASSERT_TRUE(agent.AwaitAck(20));
+    agent.Send(EndMessage(20));
+    ASSERT_TRUE(agent.AwaitSessionClosed());
+  }
+  const std::string url = "/api/v1/sessions/" + std::to_string(session);
+  bool archived = false;
+  for (int i = 0; i < 300 && !archived; ++i) {  // within 30 s (a pass a second, after 1 s)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    archived = json::parse(Get(port, url).body).at("archived").as_bool();
+  }
+  ASSERT_TRUE(archived);
+  const auto body = json::parse(Get(port, url).body);
+  EXPECT_EQ(body.at("frame_count"), 20);
+  EXPECT_EQ(body.at("status"), "closed");
+  EXPECT_EQ(StoredFrames(Path("p.db")), 0);
+  const std::string file = Path("p.db.archive") + "/" + sonomap::storage::ArchivePath("lab", static_cast<int64_t>(session));
+  auto read = sonomap::wire::FrameFileSession::Open(file);
+  ASSERT_TRUE(read.ok()) << read.message();
+  v1::Frame frame;
+  uint64_t frames = 0;
+  for (auto more = (*read)->Next(frame); more.ok() && *more; more = (*read)->Next(frame)) EXPECT_EQ(frame.seq(), ++frames);
+  EXPECT_EQ(frames, 20u);
+  const auto timeline = Get(port, url + "/timeline");
+  EXPECT_EQ(timeline.status, 410);
+  EXPECT_NE(timeline.body.find(sonomap::storage::ArchivePath("lab", static_cast<int64_t>(session))), std::string::npos) << timeline.body;
+  TestAgent again(port);
+  again.Send(HelloMessage("r1", session));
+  const auto refused = again.Receive();
+  ASSERT_TRUE(refused && refused->has_error()) << (refused ? refused->DebugString() : "closed");
+  EXPECT_NE(refused->error().message().find("was archived"), std::string::npos) << refused->error().message();
+  const std::string metrics = Get(port, "/metrics").body;
+  EXPECT_NE(metrics.find("sonomap_retention_sessions_archived_total 1\n"), std::string::npos) << metrics;
+  EXPECT_NE(metrics.find("sonomap_retention_frames_deleted_total 20\n"), std::string::npos) << metrics;
 }
 
 // CPU seconds a process has used (utime + stime from /proc).

@@ -11,6 +11,7 @@
 #include <boost/json.hpp>
 
 #include <cmath>
+#include <fstream>
 #include <future>
 #include <map>
 #include <sstream>
@@ -563,7 +564,7 @@ TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheir
 
 // A stop between an archive's record and its last deleted row: the table's
 // rows are not read twice (the feed leaves them out), and the next pass
-// deletes them.
+// deletes them; a stop before the record: the file is made again.
 TEST_F(MapFeedTest, AnArchivedSessionsRowsLeftByAStopAreNotFedAndTheNextPassDeletesThem) {
   std::vector<int64_t> sessions;
   {
@@ -578,8 +579,12 @@ TEST_F(MapFeedTest, AnArchivedSessionsRowsLeftByAStopAreNotFedAndTheNextPassDele
   storage::Repository repo(*db);
   const auto session = repo.GetSession(sessions[0]);
   ASSERT_TRUE(session.ok() && *session);
+  // What an archive cut short before its record left there is replaced.
+  fs::create_directories(dir_ / "archive" / "lab");
+  std::ofstream(dir_ / "archive" / storage::ArchivePath("lab", sessions[0])) << "half an archive";
   auto archive = storage::WriteSessionArchive(repo, **session, (dir_ / "archive").string(), 1);
   ASSERT_TRUE(archive.ok()) << archive.message();
+  EXPECT_EQ(archive->frame_count, 5);
   ASSERT_TRUE(repo.AddSessionArchive(*archive).ok());
   const auto fed = repo.FeedAfter(0, 100, 1);
   ASSERT_TRUE(fed.ok());
