@@ -48,8 +48,6 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
   std::error_code ec;
   fs::create_directories(full.parent_path(), ec);
   if (ec) return Status::Error(what + ": cannot make the folder " + full.parent_path().string() + ": " + ec.message());
-  // A file there already is what an archive cut short left (written, not
-  // recorded: nothing reads it), so it is replaced.
 
   auto hello_bytes = repository.SessionHello(session.id);
   if (!hello_bytes.ok()) return hello_bytes.status();
@@ -61,6 +59,20 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
   if (!map.ok()) return map.status();
   if (!message.mutable_hello()->mutable_prior_map()->ParseFromString(*map))
     return Status::Error(what + ": its site's stored map does not parse");
+  // A file there already is what an archive cut short left (written, not
+  // recorded: nothing reads it), and is replaced, when it is this session's;
+  // one of another session is refused (two servers' --archive-dir shared).
+  if (fs::exists(full, ec)) {
+    v1::AgentMessage first;
+    auto existing = wire::FrameFileReader::Open(full.string());
+    auto read = existing.ok() ? (*existing)->Next(first) : Result<bool>(existing.status());
+    const v1::Hello& ours = message.hello();
+    if (!read.ok() || !*read || !first.has_hello() || first.hello().robot_id() != ours.robot_id() ||
+        first.hello().site() != ours.site() || first.hello().started_at_unix_ns() != ours.started_at_unix_ns())
+      return Status::Error(what + ": " + full.string() +
+                           " exists and is not this session's archive (is --archive-dir shared with another server?); "
+                           "refusing to replace it");
+  }
   auto writer = wire::FrameFileWriter::Create(full.string());
   if (!writer.ok()) return writer.status();
   SONOMAP_RETURN_IF_ERROR((*writer)->Write(message));

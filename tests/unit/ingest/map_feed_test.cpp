@@ -579,9 +579,17 @@ TEST_F(MapFeedTest, AnArchivedSessionsRowsLeftByAStopAreNotFedAndTheNextPassDele
   storage::Repository repo(*db);
   const auto session = repo.GetSession(sessions[0]);
   ASSERT_TRUE(session.ok() && *session);
-  // What an archive cut short before its record left there is replaced.
-  fs::create_directories(dir_ / "archive" / "lab");
-  std::ofstream(dir_ / "archive" / storage::ArchivePath("lab", sessions[0])) << "half an archive";
+  // A file there that is not this session's archive is not replaced (two
+  // servers sharing an archive folder); this session's own, written before
+  // a stop and not recorded, is.
+  const fs::path target = dir_ / "archive" / storage::ArchivePath("lab", sessions[0]);
+  fs::create_directories(target.parent_path());
+  std::ofstream(target) << "another server's file";
+  const auto refused = storage::WriteSessionArchive(repo, **session, (dir_ / "archive").string(), 1);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("is not this session's archive"), std::string::npos) << refused.message();
+  fs::remove(target);
+  ASSERT_TRUE(storage::WriteSessionArchive(repo, **session, (dir_ / "archive").string(), 1).ok());  // not recorded: a stop
   auto archive = storage::WriteSessionArchive(repo, **session, (dir_ / "archive").string(), 1);
   ASSERT_TRUE(archive.ok()) << archive.message();
   EXPECT_EQ(archive->frame_count, 5);
