@@ -128,6 +128,34 @@ Status FrameRetention::Vacuum() {
   return OkStatus();
 }
 
+Status FrameRetention::ArchiveSession(const storage::SiteRecord& site, const storage::SessionRecord& session, int64_t now) {
+  auto archive = storage::WriteSessionArchive(repository_, session, options_.archive_dir, now, &cancel_);
+  if (!archive.ok() && cancel_) return OkStatus();  // stopping: the next start archives it
+  Status recorded = archive.ok() ? repository_.AddSessionArchive(*archive) : archive.status();
+  if (!recorded.ok()) {
+    // Tried again an hour on (a full disk may have room by then), said each time.
+    retry_after_ns_[session.id] = now + 3600'000'000'000LL;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++stats_.errors;
+    }
+    LogWarn("archive_failed", "frames retention: site \"" + site.name + "\", session " + std::to_string(session.id) +
+                                  ": not archived, its frames stay (tried again in an hour): " + recorded.message());
+    return OkStatus();
+  }
+  retry_after_ns_.erase(session.id);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++stats_.sessions_archived;
+    stats_.frames_archived += static_cast<uint64_t>(archive->frame_count);
+    stats_.bytes_archived += static_cast<uint64_t>(archive->bytes);
+  }
+  LogInfo("session_archived", "frames retention: site \"" + site.name + "\", session " + std::to_string(session.id) + ": " +
+                                  std::to_string(archive->frame_count) + " frames to " + options_.archive_dir + "/" +
+                                  archive->path + " (" + std::to_string(archive->bytes) + " bytes)");
+  return DeleteFrames(session.id);
+}
+
 Status FrameRetention::RunOnce() {
   std::lock_guard<std::mutex> run(run_mutex_);
   const int64_t now = options_.now_ns ? options_.now_ns() : ToUnixNanos(UnixClock::now());
@@ -142,42 +170,20 @@ Status FrameRetention::RunOnce() {
     const double keep_s = KeepSeconds(site.name);
     if (keep_s <= 0) continue;
     const int64_t heard_before = now - static_cast<int64_t>(keep_s * 1e9);
-    for (int64_t after_id = 0;;) {
-    auto due = repository_.SessionsToArchive(site.id, heard_before, after_id, 100);
-    if (!due.ok()) return due.status();
-    if (due->empty()) break;
-    after_id = due->back().id;
-    for (const auto& session : *due) {
-      if (cancel_) return OkStatus();
-      if (refused_.count(session.id)) continue;
-      if (options_.mapped && !options_.mapped(site.id, *session.closed_at_commit)) {
-        ++waiting;  // its engines catch up first; the next pass tries again
-        continue;
-      }
-      auto archive = storage::WriteSessionArchive(repository_, session, options_.archive_dir, now, &cancel_);
-      if (!archive.ok() && cancel_) return OkStatus();  // stopping: the next start archives it
-      Status recorded = archive.ok() ? repository_.AddSessionArchive(*archive) : archive.status();
-      if (!recorded.ok()) {
-        refused_.insert(session.id);
-        {
-          std::lock_guard<std::mutex> lock(mutex_);
-          ++stats_.errors;
+    for (int64_t after_id = 0;;) {  // a hundred sessions a read
+      auto due = repository_.SessionsToArchive(site.id, heard_before, after_id, 100);
+      if (!due.ok()) return due.status();
+      if (due->empty()) break;
+      after_id = due->back().id;
+      for (const auto& session : *due) {
+        if (cancel_) return OkStatus();
+        if (const auto r = retry_after_ns_.find(session.id); r != retry_after_ns_.end() && now < r->second) continue;
+        if (options_.mapped && !options_.mapped(site.id, *session.closed_at_commit)) {
+          ++waiting;  // its engines catch up first; the next pass tries again
+          continue;
         }
-        LogWarn("archive_failed", "frames retention: site \"" + site.name + "\", session " + std::to_string(session.id) +
-                                      ": not archived, its frames stay (said once): " + recorded.message());
-        continue;
+        SONOMAP_RETURN_IF_ERROR(ArchiveSession(site, session, now));
       }
-      {
-        std::lock_guard<std::mutex> lock(mutex_);
-        ++stats_.sessions_archived;
-        stats_.frames_archived += static_cast<uint64_t>(archive->frame_count);
-        stats_.bytes_archived += static_cast<uint64_t>(archive->bytes);
-      }
-      LogInfo("session_archived", "frames retention: site \"" + site.name + "\", session " + std::to_string(session.id) + ": " +
-                                      std::to_string(archive->frame_count) + " frames to " + options_.archive_dir + "/" +
-                                      archive->path + " (" + std::to_string(archive->bytes) + " bytes)");
-      SONOMAP_RETURN_IF_ERROR(DeleteFrames(session.id));
-    }
     }
   }
   SONOMAP_RETURN_IF_ERROR(Vacuum());

@@ -24,7 +24,6 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <set>
 #include <string>
 #include <thread>
 
@@ -71,7 +70,7 @@ class FrameRetention {
 
   // One pass: the deletions a stop cut short, then every session due, then
   // the vacuum. An error on one session is logged and counted, and the
-  // session is tried again at the next pass; the others go on.
+  // session is tried again an hour later; the others go on.
   Status RunOnce();
   void Stop();
   FrameRetentionStats stats() const;
@@ -80,6 +79,9 @@ class FrameRetention {
 
  private:
   FrameRetention(std::unique_ptr<storage::Database> db, FrameRetentionOptions options);
+  // Writes, records and deletes one session's frames; a failure is logged
+  // and counted, and the session tried again later.
+  Status ArchiveSession(const storage::SiteRecord& site, const storage::SessionRecord& session, int64_t now);
   Status DeleteFrames(int64_t session_id);
   Status Vacuum();
   void Loop();
@@ -93,7 +95,7 @@ class FrameRetention {
   bool stopping_ = false;
   std::atomic<bool> cancel_{false};
   FrameRetentionStats stats_;
-  std::set<int64_t> refused_;  // sessions whose archive failed (logged once each)
+  std::map<int64_t, int64_t> retry_after_ns_;  // sessions whose archive failed: when to try again
   std::thread thread_;
 };
 

@@ -18,6 +18,7 @@
 #include <chrono>
 #include <thread>
 
+#include "common/time.h"
 #include "wire/map_conversions.h"
 #include "server/ingest/frame_retention.h"
 #include "server/ingest/frame_writer.h"
@@ -624,6 +625,39 @@ TEST_F(MapFeedTest, AnArchivedSessionsRowsLeftByAStopAreNotFedAndTheNextPassDele
   ASSERT_TRUE((*retention)->RunOnce().ok());
   EXPECT_EQ((*retention)->stats().frames_deleted, 5u);
   EXPECT_EQ((*retention)->stats().sessions_archived, 0u);
+  auto left = db->Prepare("SELECT COUNT(*) FROM frames");
+  ASSERT_TRUE(*left->Step());
+  EXPECT_EQ(left->Int(0), 5);
+}
+
+// An archive that cannot be written (its folder cannot be made: a file is
+// in the way) keeps the session's frames, is counted, and is tried again an
+// hour later, not at every pass.
+TEST_F(MapFeedTest, AnArchiveThatCannotBeWrittenKeepsTheFramesAndIsTriedAgainLater) {
+  {
+    FrameWriter writer(Open("db"));
+    IngestService ingest(writer, nullptr);
+    const auto sessions = MakeSessions(writer, 1);
+    SubmitAll(writer, sessions, 1, 5);
+    Close(ingest, sessions[0]);
+    writer.Stop();
+  }
+  std::ofstream(dir_ / "not-a-folder") << "a file";
+  FrameRetentionOptions options;
+  options.keep_s = 1;
+  options.archive_dir = (dir_ / "not-a-folder" / "archive").string();
+  int64_t now_ns = ToUnixNanos(UnixClock::now()) + 10'000'000'000LL;
+  options.now_ns = [&] { return now_ns; };
+  auto retention = FrameRetention::Start((dir_ / "db").string(), options, false);
+  ASSERT_TRUE(retention.ok());
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  EXPECT_EQ((*retention)->stats().errors, 1u);
+  EXPECT_EQ((*retention)->stats().sessions_archived, 0u);
+  now_ns += 3601'000'000'000LL;
+  ASSERT_TRUE((*retention)->RunOnce().ok());
+  EXPECT_EQ((*retention)->stats().errors, 2u);
+  auto db = Open("db");
   auto left = db->Prepare("SELECT COUNT(*) FROM frames");
   ASSERT_TRUE(*left->Step());
   EXPECT_EQ(left->Int(0), 5);
