@@ -220,7 +220,7 @@ const std::vector<CliOption> kFrameOptions = {
     {"particles", "N", "particle filter size", "500"},
     {"map", "FILE.yaml", "localise on this prior map (ROS map_server YAML, e.g. a site's from GET /api/v1/sites/SITE/export/ros)",
      "the scenario's or recording's"},
-    {"out", "FILE", "write the frames to FILE (sonomap-frames/3)", "none: summary only"},
+    {"out", "FILE", "write the frames to FILE (sonomap-frames/3; a name ending in .zst: compressed with zstd)", "none: summary only"},
     {"server", "ws://HOST:PORT", "stream the frames to sonomap-server (wss://HOST:PORT: over TLS)", ""},
     {"ca", "FILE", "with a wss:// --server: trust the server's certificate if this PEM CA bundle signed it",
      "the system's CA certificates"},
