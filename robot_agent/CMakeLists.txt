@@ -20,7 +20,7 @@ add_subdirectory(capture)
 add_subdirectory(bag)
 
 add_executable(sonomap-agent main.cpp commands.cpp commands/command_common.cpp commands/agent_run.cpp commands/doa.cpp
-  commands/frames.cpp commands/import.cpp commands/inspect.cpp commands/map.cpp commands/record.cpp commands/sources.cpp commands/world.cpp outputs.cpp)
+  commands/frames.cpp commands/import.cpp commands/inspect.cpp commands/map.cpp commands/record.cpp commands/send.cpp commands/sources.cpp commands/world.cpp outputs.cpp)
 sonomap_expose(sonomap-agent robot_agent)  # the program links every folder of the agent
 target_compile_definitions(sonomap-agent PRIVATE SONOMAP_SCENARIO_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenarios")
 target_link_libraries(sonomap-agent PRIVATE sonomap_common sonomap_sim sonomap_agent_io sonomap_doa sonomap_frames sonomap_uplink sonomap_capture sonomap_bag sonomap_mapping

@@ -8,6 +8,7 @@
 #include "robot_agent/commands/inspect.h"
 #include "robot_agent/commands/map.h"
 #include "robot_agent/commands/record.h"
+#include "robot_agent/commands/send.h"
 #include "robot_agent/commands/sources.h"
 #include "robot_agent/commands/world.h"
 
@@ -79,6 +80,18 @@ const std::vector<Command>& Commands() {
        "--seed N --out FILE.json [--class NAME]", kWorldOptions, RunWorld},
       {"sources", "map frames files offline with the server's engines: every engine's sources and map picture",
        "FILE... --out DIR [options]", kSourcesOptions, RunSources, 1000},
+      {"send", "stream a frames file (an agent's --out, or a server's archive of a session) to a server as a new session",
+       "FILE --server ws://HOST:PORT [options]",
+       {{"server", "ws://HOST:PORT", "the server (wss://HOST:PORT: over TLS)", ""},
+        {"ca", "FILE", "with a wss:// --server: trust the server's certificate if this PEM CA bundle signed it",
+         "the system's CA certificates"},
+        {"site", "NAME", "the site", "the file's Hello's"},
+        {"robot", "ID", "the robot's id", "the file's Hello's"},
+        {"token", "T", "the robot's token (visible in ps: prefer --token-file or SONOMAP_TOKEN)", ""},
+        {"token-file", "FILE", "read the token from FILE (its first line)", "$SONOMAP_TOKEN, else none"},
+        {"spool", "FILE", "the store-and-forward spool", "$XDG_STATE_HOME/sonomap/spool-ROBOT.db"},
+        {"give-up-after", "S", "exit 1 after S seconds without reaching the server (frames stay spooled)", "0: retry for ever"}},
+       RunSend, 1},
       {"import", "convert a ROS 1 bag (lasers, odometry, audio_common audio) to a recording directory",
        "--bag FILE --out DIR --array FILE --start-pose X,Y,YAW_DEG [options]",
        {{"bag", "FILE", "ROS 1 bag (format 2.0; plain, bz2 or lz4 chunks)", ""},

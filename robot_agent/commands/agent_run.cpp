@@ -65,6 +65,64 @@ Result<std::string> AgentToken(const CliArgs& args) {
 // Runs the frame pipeline over a sensor source into the sinks the flags ask
 // for; the summary goes to stdout. `frames_out`, when given, is the frames
 // file instead of --out's (the demo's --out is its folder).
+}  // namespace
+
+int RefuseUplinkFlags(const char* command, const CliArgs& args) {
+  for (const char* flag : {"site", "robot", "spool", "give-up-after", "ca"})
+    if (args.Has(flag)) return Usage(command, std::string("--") + flag + " goes with --server URL (there is no server to stream to)");
+  return 0;
+}
+
+int OpenUplink(const char* command, const CliArgs& args, v1::Hello hello, const std::vector<std::string>& inputs,
+               const std::string& frames_out, std::unique_ptr<uplink::Uplink>& uplink) {
+  auto link_options = uplink::ParseServerUrl(*args.Get("server"));
+  if (!link_options.ok()) return Fail(command, link_options.message());
+  // The flags win; without them, the Hello's own (a frames file's).
+  const std::string site = args.GetOr("site", hello.site());
+  const std::string robot = args.GetOr("robot", hello.robot_id());
+  if (site.empty() || robot.empty()) return Usage(command, "--server needs --site NAME and --robot ID");
+  // The server's rule, checked here before anything is spooled (the robot
+  // id also names the default spool file).
+  for (const auto& [flag, value] : {std::pair{"--site", site}, {"--robot", robot}})
+    if (!IsValidName(value)) return Fail(command, std::string(flag) + ": expected " + kNameRule + ", got \"" + value + "\"");
+  link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(robot));
+  // The spool is written too: never an input, a device, or the frames file.
+  if (const Status s = CheckOutputPath("--spool", link_options->spool_path, inputs); !s.ok()) return Fail(command, s.message());
+  if (const Status s = CheckDistinctOutputs({{"--out", frames_out}, {"--spool", link_options->spool_path}}); !s.ok())
+    return Fail(command, s.message());
+  link_options->ca_path = args.GetOr("ca", "");
+  auto give_up = args.GetDouble("give-up-after", 0);
+  if (!give_up.ok()) return Fail(command, give_up.message());
+  if (!(*give_up >= 0 && *give_up <= 1e7))
+    return Fail(command, "--give-up-after: expected seconds in [0, 1e7], got " + *args.Get("give-up-after"));
+  link_options->give_up_after_s = *give_up;
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(link_options->spool_path).parent_path(), ec);
+  std::printf("spool: %s\n", link_options->spool_path.c_str());
+  std::fflush(stdout);
+  hello.set_site(site);
+  hello.set_robot_id(robot);
+  hello.set_resume_session_id(0);
+  auto token = AgentToken(args);
+  if (!token.ok()) return Fail(command, token.message());
+  hello.set_token(*token);
+  auto started = uplink::Uplink::Start(*link_options, hello);
+  if (!started.ok()) return Fail(command, started.message());
+  uplink = std::move(started).value();
+  return 0;
+}
+
+void PrintUplinkSummary(const uplink::UplinkStats& stats, std::chrono::steady_clock::time_point wall_start) {
+  std::printf("server: session %llu closed with %llu frames; sent %llu, acked %llu, retransmitted %llu, "
+              "reconnects %llu in %.1f s\n",
+              static_cast<unsigned long long>(stats.session_id), static_cast<unsigned long long>(stats.frame_count),
+              static_cast<unsigned long long>(stats.sent), static_cast<unsigned long long>(stats.acked),
+              static_cast<unsigned long long>(stats.retransmitted), static_cast<unsigned long long>(stats.reconnects),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count());
+}
+
+namespace {
+
 int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs& args,
                 const std::vector<std::string>& inputs, std::optional<std::string> frames_out = std::nullopt,
                 seams::FrameSink* extra_sink = nullptr) {
@@ -121,44 +179,13 @@ int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs&
     sinks.push_back(file.get());
   }
   std::unique_ptr<uplink::UplinkSink> link;
-  if (!args.Get("server"))
-    for (const char* flag : {"site", "robot", "spool", "give-up-after", "ca"})
-      if (args.Has(flag)) return Usage(command, std::string("--") + flag + " goes with --server URL (there is no server to stream to)");
-  if (const auto url = args.Get("server")) {
-    auto link_options = uplink::ParseServerUrl(*url);
-    if (!link_options.ok()) return Fail(command, link_options.message());
-    const auto site = args.Get("site");
-    const auto robot = args.Get("robot");
-    if (!site || !robot) return Usage(command, "--server needs --site NAME and --robot ID");
-    // The server's rule, checked here before anything is spooled (the robot
-    // id also names the default spool file).
-    for (const auto& [flag, value] : {std::pair{"--site", *site}, {"--robot", *robot}})
-      if (!IsValidName(value)) return Fail(command, std::string(flag) + ": expected " + kNameRule + ", got \"" + value + "\"");
-    link_options->spool_path = args.GetOr("spool", DefaultSpoolPath(*robot));
-    // The spool is written too: never an input, a device, or the frames file.
-    if (const Status s = CheckOutputPath("--spool", link_options->spool_path, inputs); !s.ok()) return Fail(command, s.message());
-    if (const Status s = CheckDistinctOutputs({{"--out", frames_out.value_or("")}, {"--spool", link_options->spool_path}}); !s.ok())
-      return Fail(command, s.message());
-    link_options->ca_path = args.GetOr("ca", "");
-    auto give_up = args.GetDouble("give-up-after", 0);
-    if (!give_up.ok()) return Fail(command, give_up.message());
-    if (!(*give_up >= 0 && *give_up <= 1e7))
-      return Fail(command, "--give-up-after: expected seconds in [0, 1e7], got " + *args.Get("give-up-after"));
-    link_options->give_up_after_s = *give_up;
-    std::error_code ec;
-    std::filesystem::create_directories(std::filesystem::path(link_options->spool_path).parent_path(), ec);
-    std::printf("spool: %s\n", link_options->spool_path.c_str());
-    std::fflush(stdout);
-    v1::Hello hello = (*builder)->MakeHello();
-    hello.set_site(*site);
-    hello.set_robot_id(*robot);
-    auto token = AgentToken(args);
-    if (!token.ok()) return Fail(command, token.message());
-    hello.set_token(*token);
-    auto started = uplink::Uplink::Start(*link_options, hello);
-    if (!started.ok()) return Fail(command, started.message());
-    link = std::make_unique<uplink::UplinkSink>(std::move(started).value());
+  if (args.Get("server")) {
+    std::unique_ptr<uplink::Uplink> started;
+    if (const int failed = OpenUplink(command, args, (*builder)->MakeHello(), inputs, frames_out.value_or(""), started)) return failed;
+    link = std::make_unique<uplink::UplinkSink>(std::move(started));
     sinks.push_back(link.get());
+  } else if (const int failed = RefuseUplinkFlags(command, args)) {
+    return failed;
   }
   const auto wall_start = std::chrono::steady_clock::now();
   Progress progress(std::string(command) + " " + setup.name, setup.expected_duration_s, args.Has("quiet"));
@@ -170,12 +197,7 @@ int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs&
   progress.Finish(summary->sensor_s);
   if (link) {
     const auto& stats = link->stats();
-    std::printf("server: session %llu closed with %llu frames; sent %llu, acked %llu, retransmitted %llu, "
-                "reconnects %llu in %.1f s\n",
-                static_cast<unsigned long long>(stats.session_id), static_cast<unsigned long long>(stats.frame_count),
-                static_cast<unsigned long long>(stats.sent), static_cast<unsigned long long>(stats.acked),
-                static_cast<unsigned long long>(stats.retransmitted), static_cast<unsigned long long>(stats.reconnects),
-                std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count());
+    PrintUplinkSummary(stats, wall_start);
     // Live sensors are timed by the system clock: how long a frame took from
     // its last sample to the server's acknowledgement.
     if (auto latency = stats.capture_to_ack_s; !latency.empty() && (std::string(command) == "live" || std::string(command) == "ros")) {

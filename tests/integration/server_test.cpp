@@ -1096,7 +1096,8 @@ TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
 
 // The retention on a real server: a closed session past it goes to its
 // archive (a frames file any reader takes), leaves the frames table, keeps
-// its record; its timeline answers 410 and a resume of it is refused.
+// its record; its timeline answers 410 and a resume of it is refused; and
+// `sonomap-agent send` streams the archive to another server.
 TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
   Process server = StartServer({"--frames-retention", "1s", "--retention-check", "1"});
   const uint16_t port = Port(server);
@@ -1141,6 +1142,21 @@ TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
   const std::string metrics = Get(port, "/metrics").body;
   EXPECT_NE(metrics.find("sonomap_retention_sessions_archived_total 1\n"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("sonomap_retention_frames_deleted_total 20\n"), std::string::npos) << metrics;
+  // The archive re-imported into another server (a site moved): a new
+  // session of the same 20 frames, under the archive's site and robot.
+  std::vector<std::string> other_args = {SONOMAP_SERVER, "--db", Path("q.db"), "--listen", "127.0.0.1:0"};
+  Process other = Process::Start(other_args);
+  ASSERT_TRUE(other.WaitFor("listening on http://127.0.0.1:")) << other.text;
+  ASSERT_TRUE(other.WaitFor("\n"));
+  const uint16_t other_port = Port(other);
+  Process send = Process::Start({SONOMAP_AGENT, "send", file, "--server", "ws://127.0.0.1:" + std::to_string(other_port),
+                                 "--spool", Path("send-spool.db")});
+  EXPECT_EQ(send.Wait(), 0) << send.text;
+  EXPECT_NE(send.text.find("20 frames sent"), std::string::npos) << send.text;
+  const auto moved = json::parse(Get(other_port, "/api/v1/sites/lab/sessions").body).as_array();
+  ASSERT_EQ(moved.size(), 1u);
+  EXPECT_EQ(moved[0].at("frame_count"), 20);
+  EXPECT_EQ(moved[0].at("robot"), "r1");
 }
 
 // CPU seconds a process has used (utime + stime from /proc).
