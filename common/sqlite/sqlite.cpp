@@ -26,6 +26,9 @@ Status Connection::Configure(Connection& c, const Options& options) {
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_mode=WAL"));
   // Checkpoint at 4 MiB of WAL, as SQLite's default of 1000 pages did at 4 KiB.
   SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA wal_autocheckpoint=256"));
+  // A WAL that a burst (or a long read holding back the checkpoint) grew
+  // is cut back to 16 MiB when it is next reset, not kept at its largest.
+  SONOMAP_RETURN_IF_ERROR(c.Exec("PRAGMA journal_size_limit=16777216"));
   SONOMAP_RETURN_IF_ERROR(c.Exec(options.synchronous_full ? "PRAGMA synchronous=FULL" : "PRAGMA synchronous=NORMAL"));
   return c.Exec("PRAGMA foreign_keys=ON");
 }
