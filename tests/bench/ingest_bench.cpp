@@ -23,6 +23,12 @@
 // one machine their deflating takes cores from the server under test, so
 // --plain measures the server without it (the wire column then shows the
 // uncompressed bytes).
+//
+// The database over time: --session S ends each robot's session every S
+// seconds (the next on a new connection), --retention S starts the server
+// with --frames-retention Ss, and along the run the database's frames, its
+// other pages in use, its WAL and the archive are printed (MB/robot-h: the
+// database over the robot-hours streamed into it).
 
 #include "common/beast/web_socket.h"
 #include "tests/builders.h"
