@@ -187,6 +187,7 @@ int main(int argc, char** argv) {
   };
   sonomap::api::RestApi rest(std::move(reader_db).value(), metrics);
   rest.SetStorageCheck([&writer] { return writer.last_failure(); });
+  rest.SetArchiveDir(archive_dir);
   sonomap::api::MapBackend maps;
   maps.sources = [f = feed->get()](int64_t site_id, const std::string& engine) { return f->Sources(site_id, engine); };
   maps.query = [f = feed->get()](int64_t site_id, const std::string& engine,

@@ -69,6 +69,9 @@ class RestApi {
   // What health reports besides its own read: "" when the writer's storage
   // is fine, else its last error (for operators: health is 503 then).
   void SetStorageCheck(std::function<std::string()> check) { storage_check_ = std::move(check); }
+  // Where the sessions' archives are (the retention's --archive-dir): an
+  // archived session's timeline is read from there.
+  void SetArchiveDir(std::string dir) { archive_dir_ = std::move(dir); }
   void SetMapBackend(MapBackend backend) { maps_ = std::move(backend); }
   // The most cells one layer answer holds (JSON or protobuf); a larger one
   // is refused (413) with the map's extent, to ask for a part with bbox=.
@@ -149,6 +152,7 @@ class RestApi {
                                         mapping::LayerGrid& out, std::string& resolved);
 
   std::function<std::string()> storage_check_;
+  std::string archive_dir_;
   size_t max_layer_cells_ = kMaxLayerCells;
   MapBackend maps_;
   std::shared_ptr<Jobs> jobs_ = std::make_shared<Jobs>();

@@ -6,9 +6,12 @@
 // them along the session (the mapping feed keeps them every 30 s of frame
 // time and at each session's end, migrations/0006_source_history.sql),
 // each from the session frame at which it stood. Read from the stored
-// frames, a page at a time, the lock released between pages.
+// frames, a page at a time, the lock released between pages; an archived
+// session's from its archive (the retention, server/storage/session_archive.h).
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <vector>
 
 #include "common/pose2.h"
@@ -64,10 +67,24 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
     if (!*record) return Error(404, "no session " + captures.at("id"));
     session = **record;
   }
-  if (session.archived)
-    return Error(410, "session " + captures.at("id") + ": its frames were archived (older than the retention of site \"" + session.site +
-                          "\"); its record and sources stay, and its frames are in the server's archive as " +
-                          storage::ArchivePath(session.site, session.id) + ", which sonomap-agent frames and sources read");
+  // An archived session's frames come from its archive (the retention).
+  std::unique_ptr<storage::ArchivedFrames> archived;
+  if (session.archived) {
+    std::optional<storage::SessionArchive> archive;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto record = storage::Repository(*db_).GetSessionArchive(*id);
+      if (!record.ok()) return StorageError("session " + captures.at("id") + "'s archive", record.status());
+      archive = std::move(record).value();
+    }
+    auto opened = archive ? storage::ArchivedFrames::Open(*archive, archive_dir_)
+                          : Result<std::unique_ptr<storage::ArchivedFrames>>(Status::Error("no archive record"));
+    if (!opened.ok())
+      return Error(410, "session " + captures.at("id") + ": its frames were archived (older than the retention of site \"" +
+                            session.site + "\") and its archive does not read: " + opened.message() +
+                            "; its record and sources stay");
+    archived = std::move(opened).value();
+  }
   // Every k-th frame, so that at most max_frames are answered.
   const int64_t stride = std::max<int64_t>(1, (session.frame_count + max_frames - 1) / max_frames);
   json::array frames;
@@ -81,7 +98,14 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
   std::vector<Step> steps;
   for (;;) {
     std::vector<storage::FrameRow> page;
-    {
+    if (archived) {
+      for (storage::FrameRow row; static_cast<int64_t>(page.size()) < kPage;) {
+        auto more = archived->Next(row);
+        if (!more.ok()) return Error(500, "session " + captures.at("id") + "'s archive: " + more.message());
+        if (!*more) break;
+        page.push_back(std::move(row));
+      }
+    } else {
       std::lock_guard<std::mutex> lock(mutex_);
       auto rows = storage::Repository(*db_).Frames(*id, after, kPage);
       if (!rows.ok()) return StorageError("the frames of session " + captures.at("id"), rows.status());

@@ -144,35 +144,40 @@ Status CheckSessionArchive(const SessionArchive& archive, const std::string& arc
   return OkStatus();
 }
 
-struct SiteFeed::OpenArchive {
-  int64_t session_id = 0;
-  std::string robot;
-  std::unique_ptr<wire::FrameFileReader> reader;
-  std::vector<int64_t> commits;
-  size_t next = 0;  // commits[next] is the commit_id of `peek`
+Result<std::unique_ptr<ArchivedFrames>> ArchivedFrames::Open(const SessionArchive& archive, const std::string& archive_dir) {
+  SONOMAP_RETURN_IF_ERROR(CheckSessionArchive(archive, archive_dir));
+  std::unique_ptr<ArchivedFrames> frames(new ArchivedFrames());
+  frames->session_id_ = archive.session_id;
+  auto commits = DecodeCommitIds(archive.commit_ids, archive.frame_count);
+  if (!commits.ok()) return Status::Error("session " + std::to_string(archive.session_id) + ": " + commits.message());
+  frames->commits_ = std::move(commits).value();
+  auto reader = wire::FrameFileReader::Open((fs::path(archive_dir) / archive.path).string());
+  if (!reader.ok()) return reader.status();
+  frames->reader_ = std::move(reader).value();
+  return frames;
+}
+
+ArchivedFrames::~ArchivedFrames() = default;
+
+Result<bool> ArchivedFrames::Next(FrameRow& row) {
   v1::AgentMessage message;
-  bool has_peek = false;
-  // Reads the next frame into `message` (has_peek false at the end).
-  Status Advance() {
-    has_peek = false;
-    while (true) {
-      auto more = reader->Next(message);
-      if (!more.ok()) return more.status();
-      if (!*more || message.has_end_session()) {
-        if (next != commits.size())
-          return Status::Error(reader->path() + ": " + std::to_string(next) + " frames, where its record keeps " +
-                               std::to_string(commits.size()) + " commit_ids");
-        return OkStatus();
-      }
-      if (!message.has_frame()) continue;  // the Hello
-      if (next >= commits.size())
-        return Status::Error(reader->path() + ": more frames than the " + std::to_string(commits.size()) + " its record keeps");
-      has_peek = true;
-      return OkStatus();
+  while (true) {
+    auto more = reader_->Next(message);
+    if (!more.ok()) return more.status();
+    if (!*more || message.has_end_session()) {
+      if (next_ != commits_.size())
+        return Status::Error(reader_->path() + ": " + std::to_string(next_) + " frames, where its record keeps " +
+                             std::to_string(commits_.size()) + " commit_ids");
+      return false;
     }
+    if (!message.has_frame()) continue;  // the Hello
+    if (next_ >= commits_.size())
+      return Status::Error(reader_->path() + ": more frames than the " + std::to_string(commits_.size()) + " its record keeps");
+    const v1::Frame& frame = message.frame();
+    row = {session_id_, static_cast<int64_t>(frame.seq()), frame.time_unix_ns(), 0, frame.SerializeAsString(), commits_[next_++]};
+    return true;
   }
-  int64_t peek_commit() const { return has_peek ? commits[next] : std::numeric_limits<int64_t>::max(); }
-};
+}
 
 SiteFeed::SiteFeed(Repository& repository, std::string archive_dir, int64_t site_id)
     : repository_(repository), archive_dir_(std::move(archive_dir)), site_id_(site_id) {}
@@ -184,22 +189,18 @@ Status SiteFeed::Open(const SessionArchive& listed, int64_t after) {
   if (!record.ok()) return record.status();
   if (!*record) return Status::Error("session " + std::to_string(listed.session_id) + ": its archive record went");
   auto open = std::make_unique<OpenArchive>();
-  open->session_id = listed.session_id;
   auto session = repository_.GetSession(listed.session_id);
   if (!session.ok()) return session.status();
   if (*session) open->robot = (*session)->robot;
-  auto commits = DecodeCommitIds((*record)->commit_ids, (*record)->frame_count);
-  if (!commits.ok()) return Status::Error("session " + std::to_string(listed.session_id) + ": " + commits.message());
-  open->commits = std::move(commits).value();
-  SONOMAP_RETURN_IF_ERROR(CheckSessionArchive(**record, archive_dir_));
-  auto reader = wire::FrameFileReader::Open((fs::path(archive_dir_) / (*record)->path).string());
-  if (!reader.ok()) return reader.status();
-  open->reader = std::move(reader).value();
-  SONOMAP_RETURN_IF_ERROR(open->Advance());
-  while (open->has_peek && open->peek_commit() <= after) {
-    ++open->next;
-    SONOMAP_RETURN_IF_ERROR(open->Advance());
-  }
+  auto frames = ArchivedFrames::Open(**record, archive_dir_);
+  if (!frames.ok()) return frames.status();
+  open->frames = std::move(frames).value();
+  // To the first frame past `after`.
+  do {
+    auto more = open->frames->Next(open->peek);
+    if (!more.ok()) return more.status();
+    if (!*more) open->peek.commit_id = 0;
+  } while (open->peek.commit_id != 0 && open->peek.commit_id <= after);
   open_[listed.session_id] = std::move(open);
   return OkStatus();
 }
@@ -225,8 +226,8 @@ Result<std::vector<FeedItem>> SiteFeed::After(int64_t after, int64_t limit) {
     if (full && from_db >= stored->size()) break;
     OpenArchive* best = nullptr;
     for (auto& [id, open] : open_)
-      if (open->has_peek && (!best || open->peek_commit() < best->peek_commit())) best = open.get();
-    const int64_t candidate = std::min(db_next, best ? best->peek_commit() : std::numeric_limits<int64_t>::max());
+      if (open->peek.commit_id != 0 && (!best || open->peek.commit_id < best->peek.commit_id)) best = open.get();
+    const int64_t candidate = std::min(db_next, best ? best->peek.commit_id : std::numeric_limits<int64_t>::max());
     // An archive that begins before the next item may hold it.
     if (next_archive < archives->size() && (*archives)[next_archive].first_commit <= candidate) {
       if (!open_.count((*archives)[next_archive].session_id)) SONOMAP_RETURN_IF_ERROR(Open((*archives)[next_archive], after));
@@ -234,18 +235,18 @@ Result<std::vector<FeedItem>> SiteFeed::After(int64_t after, int64_t limit) {
       continue;
     }
     if (candidate == std::numeric_limits<int64_t>::max()) break;
-    if (best && best->peek_commit() == candidate && candidate < db_next) {
+    if (best && best->peek.commit_id == candidate && candidate < db_next) {
       FeedItem item;
       item.commit_id = candidate;
       item.site_id = site_id_;
-      item.session_id = best->session_id;
+      item.session_id = best->peek.session_id;
       item.robot = best->robot;
-      item.seq = static_cast<int64_t>(best->message.frame().seq());
-      item.payload = best->message.frame().SerializeAsString();
+      item.seq = best->peek.seq;
+      item.payload = std::move(best->peek.payload);
       out.push_back(std::move(item));
-      ++best->next;
-      SONOMAP_RETURN_IF_ERROR(best->Advance());
-      if (!best->has_peek) open_.erase(best->session_id);
+      auto more = best->frames->Next(best->peek);
+      if (!more.ok()) return more.status();
+      if (!*more) open_.erase(out.back().session_id);
     } else {
       out.push_back(std::move((*stored)[from_db++]));
     }

@@ -43,6 +43,25 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
 // of every archive before it deletes the maps it would make again.
 Status CheckSessionArchive(const SessionArchive& archive, const std::string& archive_dir);
 
+// A session's archived frames in seq order, as the table held them (each
+// with its commit_id; received_at_ns 0: the file does not keep it). Checks
+// the file's size first, and that it holds as many frames as the record's
+// commit_ids.
+class ArchivedFrames {
+ public:
+  static Result<std::unique_ptr<ArchivedFrames>> Open(const SessionArchive& archive, const std::string& archive_dir);
+  ~ArchivedFrames();
+  // The next frame: true with it, false after the last.
+  Result<bool> Next(FrameRow& row);
+
+ private:
+  ArchivedFrames() = default;
+  std::unique_ptr<wire::FrameFileReader> reader_;
+  int64_t session_id_ = 0;
+  std::vector<int64_t> commits_;
+  size_t next_ = 0;
+};
+
 // A site's items in commit order (Repository::FeedAfter) with the frames of
 // its archived sessions read back from their files, each at its commit_id.
 // Such a frame has no received_at_ns (the file does not keep it): 0. Calls
@@ -57,7 +76,11 @@ class SiteFeed {
   Result<std::vector<FeedItem>> After(int64_t after, int64_t limit);
 
  private:
-  struct OpenArchive;
+  struct OpenArchive {
+    std::string robot;
+    std::unique_ptr<ArchivedFrames> frames;
+    FrameRow peek;  // the next frame (peek.commit_id 0: none)
+  };
   Status Open(const SessionArchive& archive, int64_t after);
   Repository& repository_;
   const std::string archive_dir_;

@@ -1096,10 +1096,10 @@ TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
 
 // The retention on a real server: a closed session past it goes to its
 // archive (a frames file any reader takes), leaves the frames table, keeps
-// its record; its timeline answers 410 and a resume of it is refused; and
-// `sonomap-agent send` streams the archive to another server.
+// its record and its timeline (read from the archive); a resume of it is
+// refused; and `sonomap-agent send` streams the archive to another server.
 TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
-  Process server = StartServer({"--frames-retention", "1s", "--retention-check", "1"});
+  Process server = StartServer({"--frames-retention", "3s", "--retention-check", "1"});
   const uint16_t port = Port(server);
   uint64_t session = 0;
   {
@@ -1114,6 +1114,8 @@ TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
     ASSERT_TRUE(agent.AwaitSessionClosed());
   }
   const std::string url = "/api/v1/sessions/" + std::to_string(session);
+  const auto timeline_stored = Get(port, url + "/timeline");  // within the 3 s, from the table
+  ASSERT_EQ(timeline_stored.status, 200) << timeline_stored.body;
   bool archived = false;
   for (int i = 0; i < 300 && !archived; ++i) {  // within 30 s (a pass a second, after 1 s)
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -1131,9 +1133,10 @@ TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
   uint64_t frames = 0;
   for (auto more = (*read)->Next(frame); more.ok() && *more; more = (*read)->Next(frame)) EXPECT_EQ(frame.seq(), ++frames);
   EXPECT_EQ(frames, 20u);
+  // Its timeline, now from the archive: the same answer.
   const auto timeline = Get(port, url + "/timeline");
-  EXPECT_EQ(timeline.status, 410);
-  EXPECT_NE(timeline.body.find(sonomap::storage::ArchivePath("lab", static_cast<int64_t>(session))), std::string::npos) << timeline.body;
+  EXPECT_EQ(timeline.status, 200) << timeline.body;
+  EXPECT_EQ(timeline.body, timeline_stored.body);
   TestAgent again(port);
   again.Send(HelloMessage("r1", session));
   const auto refused = again.Receive();
