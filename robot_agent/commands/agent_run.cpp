@@ -234,15 +234,7 @@ int BuildFrames(const char* command, seams::SensorSource& source, const CliArgs&
 
 }  // namespace
 
-const std::vector<CliOption> kFrameOptions = {
-    {"methods", "LIST", "DoA methods, one audio scan each per frame: srp, srp_phat, music, comma-separated",
-     "the scenario's or recording's, else srp,music"},
-    {"azimuths", "N", "steering directions", "the scenario's or recording's"},
-    {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the scenario's or recording's"},
-    {"particles", "N", "particle filter size", "500"},
-    {"map", "FILE.yaml", "localise on this prior map (ROS map_server YAML, e.g. a site's from GET /api/v1/sites/SITE/export/ros)",
-     "the scenario's or recording's"},
-    {"out", "FILE", "write the frames to FILE (sonomap-frames/3; a name ending in .zst: compressed with zstd)", "none: summary only"},
+const std::vector<CliOption> kUplinkOptions = {
     {"server", "ws://HOST:PORT", "stream the frames to sonomap-server (wss://HOST:PORT: over TLS)", ""},
     {"ca", "FILE", "with a wss:// --server: trust the server's certificate if this PEM CA bundle signed it",
      "the system's CA certificates"},
@@ -253,9 +245,21 @@ const std::vector<CliOption> kFrameOptions = {
     {"spool", "FILE", "with --server: the store-and-forward spool", "$XDG_STATE_HOME/sonomap/spool-ROBOT.db"},
     {"give-up-after", "S", "with --server: exit 1 after S seconds without reaching the server (frames stay spooled)",
      "0: retry for ever"},
+};
+
+const std::vector<CliOption> kFrameOptions = With(With({
+    {"methods", "LIST", "DoA methods, one audio scan each per frame: srp, srp_phat, music, comma-separated",
+     "the scenario's or recording's, else srp,music"},
+    {"azimuths", "N", "steering directions", "the scenario's or recording's"},
+    {"sources", "K", "MUSIC signal-subspace size, 0 = estimate", "the scenario's or recording's"},
+    {"particles", "N", "particle filter size", "500"},
+    {"map", "FILE.yaml", "localise on this prior map (ROS map_server YAML, e.g. a site's from GET /api/v1/sites/SITE/export/ros)",
+     "the scenario's or recording's"},
+    {"out", "FILE", "write the frames to FILE (sonomap-frames/3; a name ending in .zst: compressed with zstd)", "none: summary only"},
+}, kUplinkOptions), {
     {"realtime", "", "pace the frames to the sensor clock", ""},
     {"quiet", "", "no progress output", ""},
-};
+});
 
 int RunSimulate(const CliArgs& args) {
   const auto scenario = args.Get("scenario");

@@ -14,7 +14,9 @@
 
 namespace sonomap::agent {
 
-// The options of the frame pipeline and its sinks (simulate, replay).
+// The uplink's options (--server and what goes with it), and those of the
+// frame pipeline and its sinks (simulate, replay), which include them.
+extern const std::vector<CliOption> kUplinkOptions;
 extern const std::vector<CliOption> kFrameOptions;
 int RunReplay(const CliArgs& args);
 int RunDemo(const CliArgs& args);

@@ -9,6 +9,13 @@
 
 namespace sonomap::agent {
 
+std::vector<CliOption> SendOptions() {
+  std::vector<CliOption> options = kUplinkOptions;
+  for (CliOption& o : options)
+    if (o.name == "site" || o.name == "robot") o.default_value = "the file's Hello's";
+  return options;
+}
+
 int RunSend(const CliArgs& args) {
   const char* command = "send";
   const std::vector<std::string>& files = args.positional();
