@@ -176,6 +176,8 @@ class Repository {
   Result<std::string> SiteParameters(int64_t site_id);
   Status SetSiteParameters(int64_t site_id, const std::string& parameters_json);
   Status Begin() { return db_.Exec("BEGIN IMMEDIATE"); }
+  // A read transaction: the reads until Commit see one state of the file.
+  Status BeginRead() { return db_.Exec("BEGIN DEFERRED"); }
   Status Commit() { return db_.Exec("COMMIT"); }
   void Rollback() { (void)db_.Exec("ROLLBACK"); }
   Result<int64_t> LastSeq(int64_t session_id);

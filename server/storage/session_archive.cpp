@@ -208,9 +208,14 @@ Status SiteFeed::Open(const SessionArchive& listed, int64_t after) {
 Result<std::vector<FeedItem>> SiteFeed::After(int64_t after, int64_t limit) {
   if (after < last_after_) open_.clear();  // a replay from the start again
   last_after_ = after;
+  // The table's rows and the archives in one state of the file: a session
+  // archived between the two reads would otherwise come from both.
+  SONOMAP_RETURN_IF_ERROR(repository_.BeginRead());
   auto stored = repository_.FeedAfter(after, limit, site_id_);
+  auto archives = stored.ok() ? repository_.SiteArchives(site_id_, after, /*with_commit_ids=*/false)
+                              : Result<std::vector<SessionArchive>>(stored.status());
+  repository_.Rollback();  // nothing written: ends the read
   if (!stored.ok()) return stored.status();
-  auto archives = repository_.SiteArchives(site_id_, after, /*with_commit_ids=*/false);
   if (!archives.ok()) return archives.status();
   if (archives->empty()) {
     open_.clear();
