@@ -253,6 +253,36 @@ void BM_RaytraceEndOfTenMinutes(benchmark::State& state) {
 }
 BENCHMARK(BM_RaytraceEndOfTenMinutes)->Unit(benchmark::kMillisecond)->Iterations(2);
 
+// A frame of the three-layer engine after a history of N ended 10-minute
+// sessions (some 30,000 rays each). The engine keeps every ray (issue 26:
+// the retention bounds the frames, not the ray log); its layer 2 (every 50
+// frames) tests at most max_rays_considered of them and walks them all only
+// when the off-wall sources change, so a frame's cost should not grow with
+// the history the way the log does. Compare the rows of one run.
+void BM_RaytraceFrameAfterSessions(benchmark::State& state) {
+  SiteContext site;
+  site.prior_map = WalledRoom();
+  const auto frames = MusicFrames(6000);
+  auto engine = std::move(RaytraceEngine::Create(site, RaytraceEngine::Kind::kThreeLayer)).value();
+  ChangeSet changed;
+  const int64_t history = state.range(0);
+  for (int64_t s = 1; s <= history; ++s) {
+    for (const auto& f : frames) (void)engine->AddFrame({s, "r1", nullptr}, f, changed);
+    (void)engine->EndSession(s, changed);
+    changed.Clear();
+  }
+  const size_t rays_before = engine->rays().size();
+  size_t i = 0;
+  for (auto _ : state) {
+    changed.Clear();
+    sensor::Frame f = frames[i % frames.size()];
+    f.seq = ++i;
+    benchmark::DoNotOptimize(engine->AddFrame({history + 1, "r1", nullptr}, f, changed));
+  }
+  state.counters["rays_before"] = static_cast<double>(rays_before);
+}
+BENCHMARK(BM_RaytraceFrameAfterSessions)->Arg(0)->Arg(2)->Arg(8)->Arg(32)->Unit(benchmark::kMicrosecond)->Iterations(1000);
+
 }  // namespace
 }  // namespace sonomap::mapping
 
