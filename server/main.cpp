@@ -22,6 +22,7 @@
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
 #include "server/ingest/map_feed_metrics.h"
+#include "server/storage/session_archive.h"
 #include "server/live/viewer_hub.h"
 #include "server/net/server.h"
 #include "server/server_settings.h"
@@ -154,7 +155,7 @@ int main(int argc, char** argv) {
   // The mapping feed: committed frames to each site's engines, in commit
   // order, catching up from the stored frames first. The engines arrive with
   // their issues; until then the feed orders session ends and nothing else.
-  const std::string archive_dir = settings.archive_dir.value_or(db_path + ".archive");
+  const std::string archive_dir = settings.archive_dir.value_or(sonomap::storage::DefaultArchiveDir(db_path));
   if (std::error_code ec; std::filesystem::exists(archive_dir, ec) && !std::filesystem::is_directory(archive_dir, ec))
     return Fail(from("archive-dir") + "--archive-dir: \"" + archive_dir + "\" is not a folder");
   sonomap::ingest::MapFeedOptions feed_options;

@@ -67,10 +67,9 @@ FrameRetention::~FrameRetention() { Stop(); }
 
 void FrameRetention::Stop() {
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stopping_ = true;
+    std::lock_guard<std::mutex> lock(mutex_);  // so that Loop's wait cannot miss it
+    cancel_ = true;
   }
-  cancel_ = true;
   wake_.notify_all();
   if (thread_.joinable()) thread_.join();
 }
@@ -89,8 +88,8 @@ void FrameRetention::Loop() {
   while (true) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait_for(lock, std::chrono::duration<double>(options_.check_every_s), [&] { return stopping_; });
-      if (stopping_) return;
+      wake_.wait_for(lock, std::chrono::duration<double>(options_.check_every_s), [&] { return cancel_.load(); });
+      if (cancel_) return;
     }
     if (Status s = RunOnce(); !s.ok()) LogError("retention_failed", "frames retention: " + s.message());
   }
@@ -108,10 +107,9 @@ Status FrameRetention::DeleteFrames(int64_t session_id) {
 }
 
 Status FrameRetention::Vacuum() {
-  auto mode = db_->Prepare("PRAGMA auto_vacuum");
-  if (!mode.ok()) return mode.status();
-  if (auto row = mode->Step(); !row.ok()) return row.status();
-  if (mode->Int(0) != 2) return OkStatus();  // not incremental: the free pages are reused instead
+  auto incremental = repository_.VacuumsIncrementally();
+  if (!incremental.ok()) return incremental.status();
+  if (!*incremental) return OkStatus();  // the free pages are reused instead
   auto free_pages = repository_.FreePages();
   if (!free_pages.ok()) return free_pages.status();
   int64_t before = *free_pages;

@@ -92,8 +92,7 @@ class FrameRetention {
   std::mutex run_mutex_;  // one pass at a time (the thread's and RunOnce's)
   mutable std::mutex mutex_;
   std::condition_variable wake_;
-  bool stopping_ = false;
-  std::atomic<bool> cancel_{false};
+  std::atomic<bool> cancel_{false};  // Stop: set under mutex_, read anywhere
   FrameRetentionStats stats_;
   std::map<int64_t, int64_t> retry_after_ns_;  // sessions whose archive failed: when to try again
   std::thread thread_;

@@ -184,7 +184,7 @@ int64_t MapFeed::Everywhere(int64_t Lane::*position) const {
 }
 
 std::string MapFeed::ArchiveDir() const {
-  return options_.archive_dir.empty() ? db_->path() + ".archive" : options_.archive_dir;
+  return options_.archive_dir.empty() ? storage::DefaultArchiveDir(db_->path()) : options_.archive_dir;
 }
 
 bool MapFeed::Stored(int64_t site_id, int64_t commit_id) const {
@@ -542,7 +542,7 @@ void MapFeed::DoRebuild(Lane& lane, const RebuildRequest& request) {
   if (status.ok()) {
     auto archives = lane.repository->SiteArchives(site_id, 0, false);
     if (!archives.ok()) status = archives.status();
-    for (size_t a = 0; status.ok() && archives.ok() && a < archives->size(); ++a)
+    for (size_t a = 0; status.ok() && a < archives->size(); ++a)
       if (Status there = storage::CheckSessionArchive((*archives)[a], ArchiveDir()); !there.ok())
         status = Status::Error("refused, the maps are unchanged: " + std::to_string(archives->size()) +
                                " archived sessions are part of the site's history, and " + there.message() +

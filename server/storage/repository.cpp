@@ -62,7 +62,7 @@ constexpr const char* kSessionColumns =
     // (the table may still hold some while the retention deletes them).
     "COALESCE(a.frame_count, (SELECT COUNT(*) FROM frames f WHERE f.session_id = s.id)), "
     "COALESCE(a.last_seq, (SELECT COALESCE(MAX(seq), 0) FROM frames f WHERE f.session_id = s.id)), s.site_id, s.closed_at_commit, "
-    "s.last_activity_ns, a.session_id IS NOT NULL "
+    "a.session_id IS NOT NULL "
     "FROM sessions s JOIN sites si ON si.id = s.site_id JOIN robots r ON r.id = s.robot_id "
     "LEFT JOIN session_archives a ON a.session_id = s.id";
 
@@ -78,8 +78,7 @@ SessionRecord ReadSession(const Statement& st) {
   r.last_seq = st.Int(7);
   r.site_id = st.Int(8);
   if (!st.IsNull(9)) r.closed_at_commit = st.Int(9);
-  r.last_activity_ns = st.Int(10);
-  r.archived = st.Int(11) != 0;
+  r.archived = st.Int(10) != 0;
   return r;
 }
 
@@ -700,6 +699,14 @@ Result<std::optional<SessionArchive>> Repository::GetSessionArchive(int64_t sess
 Result<int64_t> Repository::IncrementalVacuum(int64_t pages) {
   SONOMAP_RETURN_IF_ERROR(db_.Exec("PRAGMA incremental_vacuum(" + std::to_string(std::max<int64_t>(1, pages)) + ")"));
   return FreePages();
+}
+
+Result<bool> Repository::VacuumsIncrementally() {
+  auto st = db_.Prepare("PRAGMA auto_vacuum");
+  if (!st.ok()) return st.status();
+  auto row = st->Step();
+  if (!row.ok()) return row.status();
+  return *row && st->Int(0) == 2;
 }
 
 Result<int64_t> Repository::FreePages() {

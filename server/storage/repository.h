@@ -32,7 +32,6 @@ struct SessionRecord {
   int64_t last_seq = 0;     // highest stored seq (0: none)
   int64_t site_id = 0;
   std::optional<int64_t> closed_at_commit;  // its end's place in the feed's order
-  int64_t last_activity_ns = 0;  // the server's clock: when it was last heard from
   bool archived = false;  // its frames are in its archive (SessionArchive), not in the frames table
 };
 
@@ -207,6 +206,8 @@ class Repository {
   // Returns the free pages left.
   Result<int64_t> IncrementalVacuum(int64_t pages);
   Result<int64_t> FreePages();
+  // The database gives pages back on IncrementalVacuum (auto_vacuum=INCREMENTAL).
+  Result<bool> VacuumsIncrementally();
 
  private:
   Result<int64_t> NextCommitId();

@@ -12,6 +12,8 @@
 namespace sonomap::storage {
 namespace fs = std::filesystem;
 
+std::string DefaultArchiveDir(const std::string& db_path) { return db_path + ".archive"; }
+
 std::string ArchivePath(const std::string& site, int64_t session_id) {
   return site + "/session-" + std::to_string(session_id) + ".frames.zst";
 }

@@ -22,6 +22,10 @@ class FrameFileReader;
 
 namespace sonomap::storage {
 
+// The archive directory of a database when none is given: its path with
+// ".archive" appended, beside it.
+std::string DefaultArchiveDir(const std::string& db_path);
+
 // "SITE/session-ID.frames.zst": where a session's archive goes, relative to the
 // archive directory (a site's name is a safe path step, common/names.h).
 std::string ArchivePath(const std::string& site, int64_t session_id);

@@ -722,15 +722,21 @@ TEST_F(AgentProtocolTest, AFloodDoesNotCrashOrLoseAcknowledgedFrames) {
 }
 
 // A new session of robot r1 with frames 1..n acknowledged, then the
-// connection dropped; its id (0 if anything went wrong).
-uint64_t SessionWithFrames(uint16_t port, uint64_t n) {
+// connection dropped (with `end`: the session ended and closed); its id (0
+// if anything went wrong).
+uint64_t SessionWithFrames(uint16_t port, uint64_t n, bool end = false) {
   TestAgent agent(port);
   agent.Send(HelloMessage("r1"));
   const auto welcome = agent.Receive();
   if (!welcome || !welcome->has_welcome()) return 0;
   for (uint64_t seq = 1; seq <= n; ++seq) agent.Send(FrameMessage(seq));
   if (!agent.AwaitAck(n)) return 0;
-  agent.Drop();
+  if (end) {
+    agent.Send(EndMessage(n));
+    if (!agent.AwaitSessionClosed()) return 0;
+  } else {
+    agent.Drop();
+  }
   return welcome->welcome().session_id();
 }
 
@@ -1101,18 +1107,8 @@ TEST_F(AgentProtocolTest, IdleSessionsAreAbandonedAndReopenedOnResume) {
 TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
   Process server = StartServer({"--frames-retention", "3s", "--retention-check", "1"});
   const uint16_t port = Port(server);
-  uint64_t session = 0;
-  {
-    TestAgent agent(port);
-    agent.Send(HelloMessage("r1"));
-    const auto welcome = agent.Receive();
-    ASSERT_TRUE(welcome && welcome->has_welcome());
-    session = welcome->welcome().session_id();
-    for (uint64_t seq = 1; seq <= 20; ++seq) agent.Send(FrameMessage(seq));
-    ASSERT_TRUE(agent.AwaitAck(20));
-    agent.Send(EndMessage(20));
-    ASSERT_TRUE(agent.AwaitSessionClosed());
-  }
+  const uint64_t session = SessionWithFrames(port, 20, /*end=*/true);
+  ASSERT_NE(session, 0u);
   const std::string url = "/api/v1/sessions/" + std::to_string(session);
   const auto timeline_stored = Get(port, url + "/timeline");  // within the 3 s, from the table
   ASSERT_EQ(timeline_stored.status, 200) << timeline_stored.body;
