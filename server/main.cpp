@@ -5,6 +5,7 @@
 // (server_settings.h) to the parts, in the order they start and stop.
 
 #include <charconv>
+#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -14,11 +15,13 @@
 #include "common/cpu_check.h"
 #include "common/log.h"
 #include "common/map_io.h"
+#include "common/names.h"
 #include "common/settings.h"
 #include "common/version.h"
 #include "mapping/engines.h"
 #include "server/api/rest.h"
 #include "server/ingest/frame_retention.h"
+#include "server/net/peer_directory.h"
 #include "server/ingest/frame_writer.h"
 #include "server/ingest/map_feed.h"
 #include "server/ingest/map_feed_metrics.h"
@@ -133,6 +136,19 @@ int main(int argc, char** argv) {
     site_keep_s = std::move(parsed).value();
   }
 
+  std::vector<sonomap::net::PeerShard> peers;
+  if (settings.shard_peers) {
+    if (!settings.shard_name) return Fail(from("shard-peers") + "--shard-peers needs --shard-name (this server's own)", 2);
+    auto parsed = sonomap::net::ParseShardPeers(*settings.shard_peers);
+    if (!parsed.ok()) return Fail(from("shard-peers") + "--shard-peers: " + parsed.message(), 2);
+    peers = std::move(parsed).value();
+    for (const auto& p : peers)
+      if (p.name == *settings.shard_name)
+        return Fail(from("shard-peers") + "--shard-peers: \"" + p.name + "\" is this server's --shard-name", 2);
+  }
+  if (settings.shard_name && !sonomap::IsValidName(*settings.shard_name))
+    return Fail(from("shard-name") + "--shard-name: \"" + *settings.shard_name + "\" is not " + sonomap::kNameRule, 2);
+
   const std::string& db_path = settings.db;
   // SQLite takes "" (and ":memory:") for a database that is gone on exit.
   if (db_path.empty() || db_path == ":memory:" || db_path.rfind("file:", 0) == 0)
@@ -200,6 +216,15 @@ int main(int argc, char** argv) {
     f->Rebuild({site_id, std::move(parameters), std::move(progress), std::move(done)});
   };
   rest.SetMapBackend(std::move(maps));
+  // The other shards, watched from here (server/net/peer_directory.h).
+  std::unique_ptr<sonomap::net::PeerDirectory> peer_directory;
+  if (settings.shard_name) {
+    const char* peer_token = std::getenv("SONOMAP_PEER_TOKEN");
+    if (!peers.empty()) peer_directory = std::make_unique<sonomap::net::PeerDirectory>(peers, peer_token ? peer_token : "");
+    sonomap::api::Shards shards{*settings.shard_name, {}};
+    if (peer_directory) shards.peers = [d = peer_directory.get()] { return d->Shards(); };
+    rest.SetShards(std::move(shards));
+  }
 
   // The viewer channel's publisher: told of every applied item, it reads the
   // engines between the feed's items on its own thread.

@@ -26,6 +26,7 @@ struct ServerSettings {
   std::string frames_retention = "30d";  // ingest::FrameRetentionOptions::keep_s says why
   std::optional<std::string> frames_retention_sites, archive_dir;
   double retention_check_s = 600;
+  std::optional<std::string> shard_name, shard_peers;
   net::ServerOptions options;  // the network's limits and timeouts, bound field by field
 };
 

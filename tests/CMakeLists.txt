@@ -113,16 +113,18 @@ endif()
 
 # The fleet in real containers (Podman): the image from this build's
 # binaries, the server and three agents on a container network, faults; the
-# shipped manifests; the database volume full; 50 robots and 20 viewers.
+# shipped manifests; the database volume full; 50 robots and 20 viewers;
+# three shards behind HAProxy (deploy/shards/).
 # Skips with one line where Podman cannot run (deploy/containers-setup.sh).
 if(NOT SONOMAP_SANITIZE AND SONOMAP_PYTHON3)
   add_test(NAME containers.fleet COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/fleet_test.py --build ${PROJECT_BINARY_DIR})
   add_test(NAME containers.deploy COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/deploy_test.py --build ${PROJECT_BINARY_DIR})
   add_test(NAME containers.disk_full COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/disk_full_test.py --build ${PROJECT_BINARY_DIR})
   add_test(NAME containers.load COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/load_test.py --build ${PROJECT_BINARY_DIR})
+  add_test(NAME containers.shards COMMAND ${SONOMAP_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/containers/shards_test.py --build ${PROJECT_BINARY_DIR})
   # One at a time (they build and tag one image, and the deploy test
   # publishes port 8080), beside the other tests.
-  set_tests_properties(containers.fleet containers.deploy containers.disk_full containers.load PROPERTIES LABELS "integration;containers"
+  set_tests_properties(containers.fleet containers.deploy containers.disk_full containers.load containers.shards PROPERTIES LABELS "integration;containers"
                        TIMEOUT 1800 RESOURCE_LOCK podman SKIP_RETURN_CODE 77)
 endif()
 
@@ -135,7 +137,7 @@ endif()
 # measured them (Testing/Temporary/CTestCostData.txt): otherwise CI's run
 # ends with the serial container tests alone on the machine.
 foreach(cost IN ITEMS accuracy.generated:210 accuracy.sessions:85 containers.fleet:85 containers.deploy:60
-                      containers.load:55 browser.viewer:35 accuracy.intensity_bars:25 containers.disk_full:15
+                      containers.load:55 containers.shards:150 browser.viewer:35 accuracy.intensity_bars:25 containers.disk_full:15
                       security.matrix:15 accuracy.raytrace_bars:10 security.tls:6)
   string(REPLACE ":" ";" pair ${cost})
   list(GET pair 0 name)

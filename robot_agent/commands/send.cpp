@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <thread>
 
 #include "robot_agent/commands/agent_run.h"
 #include "robot_agent/commands/command_common.h"
@@ -13,6 +14,7 @@ std::vector<CliOption> SendOptions() {
   std::vector<CliOption> options = kUplinkOptions;
   for (CliOption& o : options)
     if (o.name == "site" || o.name == "robot") o.default_value = "the file's Hello's";
+  options.push_back({"realtime", "", "send each frame when its time comes, as the robot made them (else as fast as the link takes them)", ""});
   return options;
 }
 
@@ -43,7 +45,13 @@ int RunSend(const CliArgs& args) {
   std::unique_ptr<uplink::Uplink> link;
   if (const int failed = OpenUplink(command, args, (*session)->hello(), files, "", link)) return failed;
   const auto wall_start = std::chrono::steady_clock::now();
+  const bool realtime = args.Has("realtime");
+  const int64_t first_ns = frame.time_unix_ns();
   for (bool more = *first; more;) {
+    // The file's own clock, from its first frame: a replay at the pace the
+    // robot streamed it (frames keep their recorded times).
+    if (realtime && frame.time_unix_ns() > first_ns)
+      std::this_thread::sleep_until(wall_start + std::chrono::nanoseconds(frame.time_unix_ns() - first_ns));
     link->Send(frame);
     if (const auto failure = link->failure()) return Fail(command, *failure);
     auto next = (*session)->Next(frame);

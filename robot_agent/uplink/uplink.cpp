@@ -87,10 +87,13 @@ class Connection : public std::enable_shared_from_this<Connection> {
     virtual void OnRefused(Connection& c, const std::string& reason) = 0;
   };
 
-  // `tls` (owned by the Uplink): wss://; null: ws://.
-  Connection(asio::io_context& io, const UplinkOptions& options, asio::ssl::context* tls, std::string token, Owner& owner)
+  // `tls` (owned by the Uplink): wss://; null: ws://. `site`: the Hello's,
+  // also in the upgrade's URL (/ws/agent?site=SITE), by which a proxy in
+  // front of several servers routes the connection (deploy/shards/).
+  Connection(asio::io_context& io, const UplinkOptions& options, asio::ssl::context* tls, std::string token,
+             const std::string& site, Owner& owner)
       : resolver_(io), ws_(net::MaybeTlsStream(io.get_executor(), tls)), options_(options), token_(std::move(token)),
-        owner_(owner) {}
+        target_("/ws/agent?site=" + site), owner_(owner) {}
 
   void Start() {
     resolver_.async_resolve(options_.host, std::to_string(options_.port),
@@ -174,28 +177,33 @@ class Connection : public std::enable_shared_from_this<Connection> {
         req.set(beast::http::field::authorization, "Bearer " + token);
       }));
     const bool v6 = options_.host.find(':') != std::string::npos;
-    ws_.async_handshake(upgrade_response_, (v6 ? "[" + options_.host + "]" : options_.host) + ":" + std::to_string(options_.port), "/ws/agent",
+    ws_.async_handshake(upgrade_response_, (v6 ? "[" + options_.host + "]" : options_.host) + ":" + std::to_string(options_.port), target_,
                         beast::bind_front_handler(&Connection::OnHandshake, shared_from_this()));
   }
   void OnHandshake(beast::error_code ec) {
     if (closed_) return;
     const unsigned status = upgrade_response_.result_int();
-    if (ec == websocket::error::upgrade_declined && (status == 401 || status == 403)) {
-      // The body is {"error": "..."}: say what the server said.
-      const std::string& body = upgrade_response_.body();
-      const auto key = body.find("\"error\":\"");
-      const auto end = key == std::string::npos ? key : body.find('"', key + 9);
-      return owner_.OnRefused(*this, "server refused: " + (end == std::string::npos ? "HTTP " + std::to_string(status)
-                                                                                     : body.substr(key + 9, end - key - 9)));
-    }
+    if (ec == websocket::error::upgrade_declined && (status == 401 || status == 403))
+      return owner_.OnRefused(*this, "server refused: " + DeclinedBecause(status));
     // A TLS server drops a plain-text upgrade without a word.
     if (ec == beast::http::error::end_of_stream && !ws_.next_layer().is_tls())
       return Lost("WebSocket handshake: " + ec.message() + " (if the server has --tls-cert, use wss://)");
+    // Another answer (a proxy's 503 while the site's server is down, its 404
+    // for a site it does not route) is said and tried again later.
+    if (ec == websocket::error::upgrade_declined) return Lost("WebSocket handshake: HTTP " + std::to_string(status) + ": " + DeclinedBecause(status));
     if (ec) return Lost("WebSocket handshake: " + ec.message());
     connected_ = true;
     owner_.OnConnected(*this);
     if (!closed_) Read();
     if (!closed_ && outbox_.StartWrite()) WriteFront();
+  }
+  // What a declined upgrade's body says ({"error": "..."}, the server's or
+  // its proxy's), else its HTTP status.
+  std::string DeclinedBecause(unsigned status) const {
+    const std::string& body = upgrade_response_.body();
+    const auto key = body.find("\"error\":\"");
+    const auto end = key == std::string::npos ? key : body.find('"', key + 9);
+    return end == std::string::npos ? "HTTP " + std::to_string(status) : body.substr(key + 9, end - key - 9);
   }
   void Read() { ws_.async_read(in_, beast::bind_front_handler(&Connection::OnRead, shared_from_this())); }
   void OnRead(beast::error_code ec, size_t) {
@@ -231,6 +239,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   std::string verify_error_;  // why the server's certificate was refused, if it was
   const UplinkOptions& options_;
   const std::string token_;
+  const std::string target_;
   websocket::response_type upgrade_response_;
   Owner& owner_;
   beast::flat_buffer in_;
@@ -301,7 +310,7 @@ class Uplink::Impl : public Connection::Owner {
   void Connect() {
     if (stopped_ || finished_) return;
     welcomed_ = end_sent_ = false;
-    connection_ = std::make_shared<Connection>(io_, options_, tls_.get(), hello_.token(), *this);
+    connection_ = std::make_shared<Connection>(io_, options_, tls_.get(), hello_.token(), hello_.site(), *this);
     connection_->Start();
   }
   bool Current(const Connection& c) const { return connection_.get() == &c; }

@@ -24,6 +24,7 @@ const std::vector<RestApi::Endpoint>& RestApi::Endpoints() {
       {{"GET", "/api/v1/health"}, &RestApi::Health},
       {{"GET", "/api/v1/openapi.json"}, &RestApi::OpenApi},
       {{"GET", "/api/v1/sites"}, &RestApi::ListSites},
+      {{"GET", "/api/v1/shards"}, &RestApi::ListShards},
       {{"GET", "/api/v1/sites/{site}"}, &RestApi::GetSite},
       {{"GET", "/api/v1/sites/{site}/sessions"}, &RestApi::ListSessions},
       {{"GET", "/api/v1/sites/{site}/sources"}, &RestApi::Sources},
@@ -37,6 +38,7 @@ const std::vector<RestApi::Endpoint>& RestApi::Endpoints() {
       {{"GET", "/api/v1/jobs/{id}"}, &RestApi::GetJob},
       {{"GET", "/api/v1/sessions/{id}"}, &RestApi::GetSession},
       {{"GET", "/api/v1/sessions/{id}/timeline"}, &RestApi::Timeline},
+      {{"GET", "/api/v1/sessions/{id}/frames", /*admin_only=*/true}, &RestApi::SessionFrames},
       {{"GET", "/metrics"}, &RestApi::Prometheus},
   };
   return endpoints;

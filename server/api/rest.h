@@ -20,6 +20,7 @@
 
 #include "common/status.h"
 #include "server/api/metrics.h"
+#include "server/api/shards.h"
 #include "mapping/mapping_engine.h"
 #include "server/storage/database.h"
 #include "server/storage/repository.h"
@@ -73,6 +74,9 @@ class RestApi {
   // archived session's timeline is read from there.
   void SetArchiveDir(std::string dir) { archive_dir_ = std::move(dir); }
   void SetMapBackend(MapBackend backend) { maps_ = std::move(backend); }
+  // This server as one of several shards: its name, and the others' sites
+  // and health (GET /api/v1/sites gathers them, GET /api/v1/shards).
+  void SetShards(Shards shards) { shards_ = std::move(shards); }
   // The most cells one layer answer holds (JSON or protobuf); a larger one
   // is refused (413) with the map's extent, to ask for a part with bbox=.
   static constexpr size_t kMaxLayerCells = 1 << 20;
@@ -111,6 +115,7 @@ class RestApi {
   RestResponse Health(const RestRequest&, const Captures&, const Query&);
   RestResponse OpenApi(const RestRequest&, const Captures&, const Query&);
   RestResponse ListSites(const RestRequest&, const Captures&, const Query&);
+  RestResponse ListShards(const RestRequest&, const Captures&, const Query&);
   RestResponse GetSite(const RestRequest&, const Captures&, const Query&);
   RestResponse ListSessions(const RestRequest&, const Captures&, const Query&);
   RestResponse Sources(const RestRequest&, const Captures&, const Query&);
@@ -124,6 +129,7 @@ class RestApi {
   RestResponse GetJob(const RestRequest&, const Captures&, const Query&);
   RestResponse GetSession(const RestRequest&, const Captures&, const Query&);
   RestResponse Timeline(const RestRequest&, const Captures&, const Query&);
+  RestResponse SessionFrames(const RestRequest&, const Captures&, const Query&);
   RestResponse Prometheus(const RestRequest&, const Captures&, const Query&);
 
   // The site named in the path, or the response to give instead.
@@ -132,6 +138,13 @@ class RestApi {
     RestResponse error;
   };
   SiteOrError FindSite(const std::string& name);
+  // The session of a path's {id}; with ?site= in the query it must be that
+  // site's (404 otherwise).
+  struct SessionOrError {
+    std::optional<storage::SessionRecord> record;
+    RestResponse error;
+  };
+  SessionOrError FindSession(const std::string& id_text, const Query& query);
   // Nothing when session `id` is one of the site's and has ended; else the
   // response to give, naming the query's `field` (404: not the site's; 409:
   // still open, and a session's sources are taken at its end).
@@ -153,6 +166,7 @@ class RestApi {
 
   std::function<std::string()> storage_check_;
   std::string archive_dir_;
+  Shards shards_;
   size_t max_layer_cells_ = kMaxLayerCells;
   MapBackend maps_;
   std::shared_ptr<Jobs> jobs_ = std::make_shared<Jobs>();

@@ -70,12 +70,16 @@ RestResponse RestApi::Rebuild(const RestRequest& request, const Captures& captur
                                 {"progress", 0.0}, {"status_url", "/api/v1/jobs/" + std::to_string(id)}});
 }
 
-RestResponse RestApi::GetJob(const RestRequest&, const Captures& captures, const Query&) {
+RestResponse RestApi::GetJob(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"site"})) return Error(400, *bad);
   const auto id = ParseId(captures.at("id"));
   if (!id) return Error(400, "job id: expected a positive integer, got \"" + captures.at("id") + "\"");
   std::lock_guard<std::mutex> lock(jobs_->mutex);
   const auto it = jobs_->by_id.find(*id);
-  if (it == jobs_->by_id.end()) return Error(404, "no job " + captures.at("id") + " (jobs are kept until the server restarts)");
+  // ?site= routes a job's polls through a proxy (deploy/shards/): it must be the job's site.
+  if (it == jobs_->by_id.end() || (query.count("site") && query.at("site") != it->second.site))
+    return Error(404, "no job " + captures.at("id") + (query.count("site") ? " on site \"" + query.at("site") + "\"" : "") +
+                          " (jobs are kept until the server restarts)");
   const Job& j = it->second;
   return Json(200, json::object{{"id", j.id}, {"kind", "rebuild"}, {"site", j.site}, {"state", j.state},
                                 {"progress", j.progress}, {"message", j.message}});

@@ -8,12 +8,66 @@
 
 namespace sonomap::api {
 
-RestResponse RestApi::ListSites(const RestRequest&, const Captures&, const Query&) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto sites = storage::Repository(*db_).ListSites();
-  if (!sites.ok()) return StorageError("sites", sites.status());
+RestResponse RestApi::ListSites(const RestRequest&, const Captures&, const Query& query) {
+  if (auto bad = UnknownKey(query, {"scope"})) return Error(400, *bad);
+  const std::string scope = query.count("scope") ? query.at("scope") : "all";
+  if (scope != "all" && scope != "local")
+    return Error(400, "scope: expected all (every shard's sites) or local (this server's), got \"" + scope + "\"");
   json::array a;
-  for (const auto& s : *sites) a.push_back(SiteJson(s));
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto sites = storage::Repository(*db_).ListSites();
+    if (!sites.ok()) return StorageError("sites", sites.status());
+    for (const auto& s : *sites) {
+      json::object o = SiteJson(s);
+      if (!shards_.self.empty()) o["shard"] = shards_.self;
+      a.push_back(std::move(o));
+    }
+  }
+  if (scope == "local" || !shards_.peers) return Json(200, a);
+  // The other shards' sites as each last answered; a shard that does not
+  // answer now keeps its sites listed, marked: they exist, and wait for it.
+  for (const ShardState& peer : shards_.peers()) {
+    boost::system::error_code ec;
+    const json::value sites = peer.sites_json.empty() ? json::value(json::array{}) : json::parse(peer.sites_json, ec);
+    if (ec || !sites.is_array()) continue;
+    for (const json::value& site : sites.as_array()) {
+      if (!site.is_object()) continue;
+      json::object o = site.as_object();
+      o["shard"] = peer.name;
+      if (!peer.reachable) o["shard_unreachable"] = peer.error;
+      a.push_back(std::move(o));
+    }
+  }
+  return Json(200, a);
+}
+
+RestResponse RestApi::ListShards(const RestRequest&, const Captures&, const Query& query) {
+  if (auto bad = UnknownKey(query, {})) return Error(400, *bad);
+  if (shards_.self.empty()) return Error(404, "this server is not one of several shards (--shard-name and --shard-peers)");
+  size_t own_sites = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto sites = storage::Repository(*db_).ListSites();
+    if (!sites.ok()) return StorageError("sites", sites.status());
+    own_sites = sites->size();
+  }
+  json::array a;
+  a.push_back(json::object{{"name", shards_.self}, {"self", true}, {"reachable", true}, {"sites", own_sites}});
+  if (shards_.peers)
+    for (const ShardState& peer : shards_.peers()) {
+      boost::system::error_code ec;
+      const json::value sites = peer.sites_json.empty() ? json::value(json::array{}) : json::parse(peer.sites_json, ec);
+      json::object o{{"name", peer.name},
+                     {"url", peer.url},
+                     {"self", false},
+                     {"reachable", peer.reachable},
+                     {"sites", !ec && sites.is_array() ? sites.as_array().size() : 0},
+                     {"checked_unix_ms", peer.checked_unix_ms},
+                     {"answered_unix_ms", peer.answered_unix_ms}};
+      if (!peer.reachable) o["error"] = peer.error;
+      a.push_back(std::move(o));
+    }
   return Json(200, a);
 }
 
@@ -50,14 +104,25 @@ RestResponse RestApi::ListSessions(const RestRequest&, const Captures& captures,
   return Json(200, a);
 }
 
-RestResponse RestApi::GetSession(const RestRequest&, const Captures& captures, const Query&) {
-  const auto id = ParseId(captures.at("id"));
-  if (!id) return Error(400, "session id: expected a positive integer, got \"" + captures.at("id") + "\"");
+RestResponse RestApi::GetSession(const RestRequest&, const Captures& captures, const Query& query) {
+  if (auto bad = UnknownKey(query, {"site"})) return Error(400, *bad);
+  auto session = FindSession(captures.at("id"), query);
+  if (!session.record) return session.error;
+  return Json(200, SessionJson(*session.record, true));
+}
+
+RestApi::SessionOrError RestApi::FindSession(const std::string& id_text, const Query& query) {
+  const auto id = ParseId(id_text);
+  if (!id) return {std::nullopt, Error(400, "session id: expected a positive integer, got \"" + id_text + "\"")};
   std::lock_guard<std::mutex> lock(mutex_);
   auto session = storage::Repository(*db_).GetSession(*id);
-  if (!session.ok()) return StorageError("session " + captures.at("id"), session.status());
-  if (!*session) return Error(404, "no session " + captures.at("id"));
-  return Json(200, SessionJson(**session, true));
+  if (!session.ok()) return {std::nullopt, StorageError("session " + id_text, session.status())};
+  // ?site= is how a proxy in front of several servers routes a session's
+  // requests (deploy/shards/): it must be the session's own.
+  const auto site = query.find("site");
+  if (!*session || (site != query.end() && (*session)->site != site->second))
+    return {std::nullopt, Error(404, "no session " + id_text + (site != query.end() ? " on site \"" + site->second + "\"" : ""))};
+  return {**session, {}};
 }
 
 std::optional<RestResponse> RestApi::CheckEndedSession(storage::Repository& repo, const storage::SiteRecord& site,

@@ -41,7 +41,7 @@ double Median(std::vector<float> sorted) {
 }  // namespace
 
 RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, const Query& query) {
-  if (auto bad = UnknownKey(query, {"method", "max_frames", "min_confidence"})) return Error(400, *bad);
+  if (auto bad = UnknownKey(query, {"method", "max_frames", "min_confidence", "site"})) return Error(400, *bad);
   double min_confidence = 0;
   if (auto bad = ParseMinConfidence(query, mapping::kFusedMethod, min_confidence)) return Error(400, *bad);
   const auto id = ParseId(captures.at("id"));
@@ -59,14 +59,9 @@ RestResponse RestApi::Timeline(const RestRequest&, const Captures& captures, con
       return Error(400, "max_frames: expected an integer in 2.." + std::to_string(kMostFrames) + ", got \"" + query.at("max_frames") + "\"");
     max_frames = *n;
   }
-  storage::SessionRecord session;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    auto record = storage::Repository(*db_).GetSession(*id);
-    if (!record.ok()) return StorageError("session " + captures.at("id"), record.status());
-    if (!*record) return Error(404, "no session " + captures.at("id"));
-    session = **record;
-  }
+  auto found = FindSession(captures.at("id"), query);
+  if (!found.record) return found.error;
+  const storage::SessionRecord session = *found.record;
   // An archived session's frames come from its archive (the retention).
   std::unique_ptr<storage::ArchivedFrames> archived;
   if (session.archived) {

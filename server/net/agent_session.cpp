@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include "common/time.h"
+#include "server/net/request_checks.h"
 
 namespace sonomap::net {
 
@@ -42,6 +43,7 @@ AgentSession::~AgentSession() {
 
 void AgentSession::Run(http::request<http::string_body> request) {
   shared_.agents.Join(shared_from_this());
+  url_site_ = QuerySite(request.target());
   // Small messages (acks) must not wait for Nagle's algorithm (+40 ms with delayed ACKs).
   beast::error_code ec;
   beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
@@ -159,6 +161,13 @@ void AgentSession::OnHello(const v1::Hello& hello) {
     ++shared_.metrics.auth_failures;
     return Fail(v1::Error::CODE_UNAUTHENTICATED, who ? "this token may not speak for robot \"" + hello.robot_id() + "\""
                                                      : "token refused");
+  }
+  // Behind a proxy that routed this connection by its URL's site, a Hello
+  // for another site would put that site's frames on the wrong server.
+  if (!url_site_.empty() && url_site_ != hello.site()) {
+    ++shared_.metrics.bad_messages;
+    return Fail(v1::Error::CODE_BAD_MESSAGE, "the Hello's site \"" + hello.site() + "\" is not the URL's site=\"" +
+                                                 url_site_ + "\" (a proxy routes by the URL)");
   }
   if (who->role == Role::kAgent && !who->MayWriteSite(hello.site())) {
     ++shared_.metrics.auth_failures;

@@ -74,6 +74,7 @@ class AgentSession : public std::enable_shared_from_this<AgentSession> {
   SharedState& shared_;
   std::unique_ptr<ConnectionLimits::Slot> slot_;
   std::optional<Principal> upgrade_principal_;
+  std::string url_site_;  // the upgrade URL's ?site= ("" when absent): the Hello must name it
   asio::steady_timer hello_deadline_;
   // Armed at a message's first byte, cancelled when it is whole: a message
   // trickled in a byte at a time holds a slot and message memory, and

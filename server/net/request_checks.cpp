@@ -63,4 +63,18 @@ bool OriginMatchesHost(std::string_view origin, std::string_view host) {
   return rest == Lower(Trim(host));
 }
 
+std::string QuerySite(std::string_view target) {
+  const size_t question = target.find('?');
+  if (question == std::string_view::npos) return "";
+  std::string_view query = target.substr(question + 1);
+  while (!query.empty()) {
+    const size_t amp = query.find('&');
+    const std::string_view pair = query.substr(0, amp);
+    if (pair.substr(0, 5) == "site=") return std::string(pair.substr(5));
+    if (amp == std::string_view::npos) break;
+    query.remove_prefix(amp + 1);
+  }
+  return "";
+}
+
 }  // namespace sonomap::net

@@ -26,4 +26,10 @@ bool IsLoopbackHostHeader(std::string_view host);
 // on WebSocket upgrades and cross-site writes.
 bool OriginMatchesHost(std::string_view origin, std::string_view host);
 
+// The `site` query parameter of a request target ("" when absent). A proxy
+// in front of several servers routes WebSockets by it (deploy/shards/): the
+// agent's and the viewer's sessions then hold to that site, so what the
+// proxy routed is what the server serves.
+std::string QuerySite(std::string_view target);
+
 }  // namespace sonomap::net

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <numeric>
 
+#include "server/net/request_checks.h"
 #include "sonomap/v1/viewer.pb.h"
 
 namespace sonomap::net {
@@ -22,6 +23,7 @@ ViewerSession::~ViewerSession() {
 }
 
 void ViewerSession::Run(http::request<http::string_body> request) {
+  url_site_ = QuerySite(request.target());
   beast::error_code ec;
   beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
   ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -65,8 +67,16 @@ void ViewerSession::OnRead(beast::error_code ec, size_t) {
     m.mutable_status()->set_message("this server keeps no maps");
     Push(std::make_shared<const std::string>(m.SerializeAsString()), Event::kOther);
     if (!writing_) WriteNext();
+  } else if (const auto& s = request.subscribe(); !url_site_.empty() && s.site() != url_site_) {
+    // A proxy routed this connection to the server of the URL's site; another
+    // site may live on another server.
+    v1::ViewerMessage m;
+    m.mutable_status()->set_level(v1::ServerStatus::WARNING);
+    m.mutable_status()->set_message("site \"" + s.site() + "\" is not this connection's site=\"" + url_site_ +
+                                    "\": open /ws/viewer?site=" + s.site() + " for it");
+    Push(std::make_shared<const std::string>(m.SerializeAsString()), Event::kOther);
+    if (!writing_) WriteNext();
   } else {
-    const auto& s = request.subscribe();
     shared_.viewer_hub->Subscribe(shared_from_this(), s.site(), s.engine(), s.layer());
   }
   Read();

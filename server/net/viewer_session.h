@@ -85,6 +85,7 @@ class ViewerSession : public live::ViewerSink, public std::enable_shared_from_th
   std::shared_ptr<const std::string> writing_;  // the message being written; null when idle
   std::chrono::steady_clock::time_point write_started_;
   bool closing_ = false, open_ = false;
+  std::string url_site_;  // the upgrade URL's ?site= ("" when absent): the only site it may subscribe to
 };
 
 }  // namespace sonomap::net

@@ -435,7 +435,10 @@ class TestAgent {
  public:
   // `authorization`: an Authorization header for the upgrade, if any;
   // `compressed`: offer permessage-deflate as agents do (common/beast/web_socket.h).
-  explicit TestAgent(uint16_t port, const std::string& authorization = "", bool compressed = false) : ws_(io_) {
+  // `target`: the upgrade's path and query.
+  explicit TestAgent(uint16_t port, const std::string& authorization = "", bool compressed = false,
+                     const std::string& target = "/ws/agent")
+      : ws_(io_) {
     beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
     beast::get_lowest_layer(ws_).connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
     beast::get_lowest_layer(ws_).expires_never();
@@ -443,7 +446,7 @@ class TestAgent {
       ws_.set_option(websocket::stream_base::decorator(
           [authorization](websocket::request_type& req) { req.set(http::field::authorization, authorization); }));
     if (compressed) ws_.set_option(sonomap::net::AgentLinkCompression());
-    ws_.handshake(upgrade_, "127.0.0.1", "/ws/agent");
+    ws_.handshake(upgrade_, "127.0.0.1", target);
     ws_.binary(true);
   }
   // The server's answer to the upgrade.
@@ -1156,6 +1159,94 @@ TEST_F(AgentProtocolTest, ASessionPastTheRetentionIsArchivedAndKeepsItsRecord) {
   ASSERT_EQ(moved.size(), 1u);
   EXPECT_EQ(moved[0].at("frame_count"), 20);
   EXPECT_EQ(moved[0].at("robot"), "r1");
+}
+
+// Two shards (deploy/shards/): each lists the other's sites and health;
+// a session answers only under its own ?site=; an agent whose Hello names
+// another site than its URL's is refused (a proxy routed it by the URL);
+// a session's frames download as a frames file that another shard takes
+// as the same frames (a site's move); and a shard that stops keeps its
+// sites listed, marked unreachable.
+TEST_F(AgentProtocolTest, ShardsListEachOthersSitesHoldToTheUrlsSiteAndMoveASessionsFrames) {
+  std::vector<std::string> b_args = {SONOMAP_SERVER, "--db", Path("b.db"), "--listen", "127.0.0.1:0", "--shard-name", "b"};
+  Process b = Process::Start(b_args);
+  ASSERT_TRUE(b.WaitFor("listening on http://127.0.0.1:")) << b.text;
+  ASSERT_TRUE(b.WaitFor("\n"));
+  const uint16_t b_port = Port(b);
+  Process a = StartServer({"--shard-name", "a", "--shard-peers", "b=http://127.0.0.1:" + std::to_string(b_port)});
+  const uint16_t a_port = Port(a);
+  const uint64_t session = SessionWithFrames(b_port, 20, /*end=*/true);
+  ASSERT_NE(session, 0u);
+  // a's list holds b's site once a has asked b (every 2 s).
+  json::value listed;
+  for (int i = 0; i < 200; ++i) {  // within 20 s
+    listed = json::parse(Get(a_port, "/api/v1/sites").body);
+    if (listed.as_array().size() == 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_EQ(listed.as_array().size(), 1u) << json::serialize(listed);
+  EXPECT_EQ(listed.at(0).at("name"), "lab");
+  EXPECT_EQ(listed.at(0).at("shard"), "b");
+  EXPECT_EQ(json::parse(Get(a_port, "/api/v1/sites?scope=local").body).as_array().size(), 0u);
+  EXPECT_EQ(Get(a_port, "/api/v1/sites?scope=everything").status, 400);
+  const auto shards = json::parse(Get(a_port, "/api/v1/shards").body).as_array();
+  ASSERT_EQ(shards.size(), 2u);
+  EXPECT_EQ(shards[0].at("name"), "a");
+  EXPECT_EQ(shards[1].at("name"), "b");
+  EXPECT_TRUE(shards[1].at("reachable").as_bool());
+  EXPECT_EQ(shards[1].at("sites"), 1);
+  // ?site= holds a session to its site.
+  const std::string url = "/api/v1/sessions/" + std::to_string(session);
+  EXPECT_EQ(Get(b_port, url + "?site=lab").status, 200);
+  const auto elsewhere = Get(b_port, url + "/timeline?site=hall");
+  EXPECT_EQ(elsewhere.status, 404);
+  EXPECT_NE(elsewhere.body.find("no session " + std::to_string(session) + " on site \\\"hall\\\""), std::string::npos)
+      << elsewhere.body;
+  {
+    TestAgent routed(b_port, "", false, "/ws/agent?site=hall");
+    routed.Send(HelloMessage("r2"));
+    const auto refused = routed.Receive();
+    ASSERT_TRUE(refused && refused->has_error()) << (refused ? refused->DebugString() : "closed");
+    EXPECT_NE(refused->error().message().find("is not the URL's site=\"hall\""), std::string::npos) << refused->error().message();
+  }
+  {
+    TestAgent routed(b_port, "", false, "/ws/agent?site=lab");
+    routed.Send(HelloMessage("r2"));
+    const auto welcome = routed.Receive();
+    ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  }
+  // The session's frames, as a frames file, sent to a: the same 20 frames.
+  const auto frames = Get(b_port, url + "/frames?site=lab");
+  ASSERT_EQ(frames.status, 200) << frames.body;
+  {
+    std::ofstream out(Path("moved.frames.zst"), std::ios::binary);
+    out << frames.body;
+  }
+  auto read = sonomap::wire::FrameFileSession::Open(Path("moved.frames.zst"));
+  ASSERT_TRUE(read.ok()) << read.message();
+  Process send = Process::Start({SONOMAP_AGENT, "send", Path("moved.frames.zst"), "--server",
+                                 "ws://127.0.0.1:" + std::to_string(a_port), "--spool", Path("send-spool.db")});
+  EXPECT_EQ(send.Wait(), 0) << send.text;
+  EXPECT_NE(send.text.find("20 frames sent"), std::string::npos) << send.text;
+  const auto moved = json::parse(Get(a_port, "/api/v1/sites/lab/sessions").body).as_array();
+  ASSERT_EQ(moved.size(), 1u);
+  EXPECT_EQ(moved[0].at("frame_count"), 20);
+  // An open session's frames are not answered yet.
+  const uint64_t open = SessionWithFrames(b_port, 3);
+  const auto unfinished = Get(b_port, "/api/v1/sessions/" + std::to_string(open) + "/frames");
+  EXPECT_EQ(unfinished.status, 409) << unfinished.body;
+  // b stops: a keeps its site listed, marked, and says b is unreachable.
+  b.Kill();
+  bool marked = false;
+  for (int i = 0; i < 200 && !marked; ++i) {  // within 20 s
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    const auto sites = json::parse(Get(a_port, "/api/v1/sites").body).as_array();
+    for (const auto& site : sites) marked |= site.at("shard") == "b" && site.as_object().contains("shard_unreachable");
+  }
+  EXPECT_TRUE(marked);
+  const auto after = json::parse(Get(a_port, "/api/v1/shards").body).as_array();
+  EXPECT_FALSE(after[1].at("reachable").as_bool());
+  EXPECT_FALSE(after[1].at("error").as_string().empty());
 }
 
 // CPU seconds a process has used (utime + stime from /proc).

@@ -121,7 +121,9 @@ export const api = {
     (minConfidence === undefined ? "" : `&min_confidence=${minConfidence}`),
   sources: (name: string, method: string, session?: number, minConfidence?: number) =>
     getJson<RestSource[]>(api.sourcesUrl(name, method, session, minConfidence)),
-  timeline: (session: number) => getJson<Timeline>(`/api/v1/sessions/${session}/timeline`),
+  // ?site= routes it through a proxy in front of several servers (deploy/shards/).
+  timeline: (site: string, session: number) =>
+    getJson<Timeline>(`/api/v1/sessions/${session}/timeline?site=${encodeURIComponent(site)}`),
   layerPngUrl: (name: string, engine: string, layer: string) =>
     `${site(name)}/layers/${encodeURIComponent(engine)}.png${engine === "intensity" && layer ? `?sector=${encodeURIComponent(layer)}` : ""}`,
   geojsonUrl: (name: string, method: string) => `${site(name)}/sources.geojson?method=${encodeURIComponent(method)}`,

@@ -15,6 +15,7 @@ export interface Subscription {
 export class LiveChannel {
   private ws: WebSocket | null = null;
   private wanted: Subscription | null = null;
+  private urlSite: string | null = null; // the site in the open connection's URL
   private readonly backoff = new Backoff();
   private timer: number | undefined;
   private stopped = false;
@@ -39,6 +40,17 @@ export class LiveChannel {
 
   subscribe(s: Subscription): void {
     this.wanted = s;
+    // The URL names the site (?site=): a proxy in front of several servers
+    // routes the channel by it (deploy/shards/), so another site is another
+    // connection, perhaps to another server.
+    if (this.ws && this.urlSite !== s.site) {
+      const old = this.ws;
+      this.ws = null;
+      old.close();
+      window.clearTimeout(this.timer);
+      if (!this.stopped) this.connect();
+      return;
+    }
     this.send();
   }
 
@@ -52,7 +64,8 @@ export class LiveChannel {
 
   private connect(): void {
     this.onState("connecting", "connecting…");
-    const ws = new WebSocket(this.url);
+    this.urlSite = this.wanted?.site ?? null;
+    const ws = new WebSocket(this.urlSite !== null ? `${this.url}?site=${encodeURIComponent(this.urlSite)}` : this.url);
     ws.binaryType = "arraybuffer";
     this.ws = ws;
     ws.onopen = () => {

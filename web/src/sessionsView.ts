@@ -37,7 +37,7 @@ export function drawSessions(): void {
       button.addEventListener("click", () => void showSession(s.id));
       const timeline = Object.assign(document.createElement("button"), { textContent: "timeline", disabled: !s.frame_count });
       timeline.title = `scrub through session ${s.id}: the robot's path and what it heard, frame by frame, and the site's sources as they stood`;
-      timeline.addEventListener("click", () => void openTimeline(s.id));
+      timeline.addEventListener("click", () => void openTimeline(view.site, s.id));
       td.append(button, " ", timeline);
       row.append(td);
       return row;

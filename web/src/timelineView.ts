@@ -24,9 +24,9 @@ const slider = $<HTMLInputElement>("timeline-slider");
 const kRayM = 4; // how far a ray is drawn, metres
 const kRecentS = 1; // the peaks of the last second, fainter
 
-export async function openTimeline(session: number): Promise<void> {
+export async function openTimeline(site: string, session: number): Promise<void> {
   try {
-    const t = await api.timeline(session);
+    const t = await api.timeline(site, session);
     if (!t.frames.length) return showStatus(`session ${session} has no frames yet`);
     shown = t;
     shownHistory = -1;

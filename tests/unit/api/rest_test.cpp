@@ -70,6 +70,36 @@ TEST_F(RestTest, SitesSessionsAndHealth) {
   EXPECT_EQ(one.at("last_seq"), 2);
 }
 
+// One of several shards: the peers' sites as they last answered, each with
+// its shard, a silent peer's marked; ?site= holds a session to its site.
+TEST_F(RestTest, ShardsGatherTheirSitesAndSessionsHoldToTheirSite) {
+  EXPECT_EQ(Get("/api/v1/shards", 404).at("error"), "this server is not one of several shards (--shard-name and --shard-peers)");
+  rest_->SetShards({"a", [] {
+                      return std::vector<ShardState>{{"b", "http://h:1", true, "", 1, 1, R"([{"name":"hall"}])"},
+                                                     {"c", "http://h:2", false, "Connection refused", 2, 1, R"([{"name":"yard"}])"},
+                                                     {"d", "http://h:3", false, "not asked yet", 0, 0, ""}};
+                    }});
+  const auto sites = Get("/api/v1/sites").as_array();
+  ASSERT_EQ(sites.size(), 3u);
+  EXPECT_EQ(sites[0].at("name"), "lab");
+  EXPECT_EQ(sites[0].at("shard"), "a");
+  EXPECT_EQ(sites[1].at("name"), "hall");
+  EXPECT_EQ(sites[1].at("shard"), "b");
+  EXPECT_FALSE(sites[1].as_object().contains("shard_unreachable"));
+  EXPECT_EQ(sites[2].at("shard_unreachable"), "Connection refused");
+  EXPECT_EQ(Get("/api/v1/sites?scope=local").as_array().size(), 1u);
+  const auto shards = Get("/api/v1/shards").as_array();
+  ASSERT_EQ(shards.size(), 4u);
+  EXPECT_EQ(shards[0].at("sites"), 1);
+  EXPECT_EQ(shards[2].at("error"), "Connection refused");
+  EXPECT_EQ(shards[3].at("sites"), 0);
+  const auto id = std::to_string(Get("/api/v1/sites/lab/sessions").at(0).at("id").as_int64());
+  EXPECT_EQ(Get("/api/v1/sessions/" + id + "?site=lab").at("site"), "lab");
+  EXPECT_EQ(Get("/api/v1/sessions/" + id + "?site=hall", 404).at("error").as_string(), "no session " + id + " on site \"hall\"");
+  EXPECT_EQ(Get("/api/v1/sessions/" + id + "?sight=lab", 400).at("error"), "unknown parameter \"sight\" (site)");
+  EXPECT_EQ(Get("/api/v1/jobs/1?site=lab", 404).at("error"), "no job 1 on site \"lab\" (jobs are kept until the server restarts)");
+}
+
 TEST_F(RestTest, ErrorsAreJsonWithTheRightStatus) {
   EXPECT_EQ(Get("/api/v1/sites/nowhere", 404).at("error"), "no site \"nowhere\"");
   Get("/api/v1/sessions/x1", 400);

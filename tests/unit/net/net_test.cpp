@@ -8,6 +8,8 @@
 
 #include "common/beast/write_queue.h"
 #include "server/net/auth.h"
+#include "server/net/peer_directory.h"
+#include "server/net/request_checks.h"
 #include "server/net/session_registry.h"
 #include "server/net/static_files.h"
 #include "tests/test_dir.h"
@@ -141,6 +143,37 @@ TEST(SessionRegistryTest, JoinLeaveAndSendFromManyThreads) {
 }
 
 // Every way out of the web root, refused; what is inside, served.
+TEST(QuerySiteTest, TheSiteParameterOfATarget) {
+  EXPECT_EQ(QuerySite("/ws/agent?site=lab"), "lab");
+  EXPECT_EQ(QuerySite("/ws/viewer?x=1&site=hall&y=2"), "hall");
+  EXPECT_EQ(QuerySite("/ws/agent"), "");
+  EXPECT_EQ(QuerySite("/ws/agent?website=lab"), "");  // a parameter named otherwise
+  EXPECT_EQ(QuerySite("/ws/agent?site="), "");
+}
+
+TEST(ShardPeersTest, ParseOrNameTheBadPart) {
+  auto peers = ParseShardPeers("s2=http://sonomap-s2:8080,s3=http://10.0.0.3:9000");
+  ASSERT_TRUE(peers.ok()) << peers.message();
+  ASSERT_EQ(peers->size(), 2u);
+  EXPECT_EQ((*peers)[0].name, "s2");
+  EXPECT_EQ((*peers)[0].url(), "http://sonomap-s2:8080");
+  EXPECT_EQ((*peers)[1].host, "10.0.0.3");
+  EXPECT_EQ((*peers)[1].port, 9000);
+  for (const auto& [text, says] : std::vector<std::pair<std::string, std::string>>{
+           {"s2", "expected NAME=http://HOST:PORT, got \"s2\""},
+           {"s2=https://h:1", "expected NAME=http://HOST:PORT, got \"s2=https://h:1\""},
+           {"s2=http://h", "shard \"s2\": expected http://HOST:PORT"},
+           {"s2=http://h:0", "port in [1, 65535]"},
+           {"s2=http://h:8080/api", "got \"http://h:8080/api\""},
+           {"../x=http://h:1", "a shard's name: \"../x\" is not"},
+           {"s2=http://a:1,s2=http://b:2", "shard \"s2\" is named twice"},
+           {"s2=http://a:1,", "got \"\""}}) {
+    const auto parsed = ParseShardPeers(text);
+    ASSERT_FALSE(parsed.ok()) << text;
+    EXPECT_NE(parsed.message().find(says), std::string::npos) << text << ": " << parsed.message();
+  }
+}
+
 TEST(StaticFilesTest, NothingOutsideTheRootIsReachable) {
   const auto base = ::sonomap::testing::FreshTestDir("web");
   namespace fs = std::filesystem;
