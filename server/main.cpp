@@ -235,6 +235,10 @@ int main(int argc, char** argv) {
   ingest.set_max_map_cells(static_cast<uint64_t>(settings.max_map_cells));
   sonomap::net::Server server(options, std::move(auth), rest, metrics, ingest, std::move(tls));
   server.shared().viewer_hub = &viewer_hub;
+  // One sign-in for every shard: a browser behind their proxy reaches
+  // several (net/auth.h, LoginSessions), all with this token file.
+  if (settings.shard_name && server.shared().auth.enabled())
+    server.shared().logins.ShareAcrossShards(server.shared().auth.file_key(), &server.shared().auth);
   auto bound = server.Bind();
   if (!bound.ok()) return Fail(bound.message());
   cleanup.Dismiss();

@@ -51,8 +51,10 @@ std::vector<Setting> ServerSettingsTable(ServerSettings& s) {
       OptionalTextSetting("archive-dir", "DIR", "where archived sessions go, as SITE/session-ID.frames", &s.archive_dir,
                           "the database's path with .archive appended"),
       NumberSetting("retention-check", "S", "seconds between the retention's passes", &s.retention_check_s, 1, 86400),
-      OptionalTextSetting("shard-name", "NAME", "this server's name as one of several shards behind a proxy (deploy/shards/); "
-                                                "its sites are listed with it", &s.shard_name, "none (not sharded)"),
+      OptionalTextSetting("shard-name", "NAME", "this server's name as one of several shards behind a proxy (deploy/shards/): "
+                                                "its sites are listed with it, and a viewer's sign-in is signed with a key "
+                                                "from the token file, so that it holds on every shard of the same file",
+                          &s.shard_name, "none (not sharded)"),
       OptionalTextSetting("shard-peers", "NAME=http://HOST:PORT,...",
                           "the other shards: GET /api/v1/sites lists their sites too, GET /api/v1/shards their health "
                           "(asked every 2 s with $SONOMAP_PEER_TOKEN, a viewer token they accept); needs --shard-name",

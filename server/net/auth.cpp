@@ -3,12 +3,18 @@
 #include <algorithm>
 #include <filesystem>
 
+#include <openssl/crypto.h>
+#include <openssl/evp.h>
+#include <openssl/hmac.h>
 #include <sys/random.h>
 
+#include <charconv>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 #include "common/names.h"
+#include "common/sha256.h"
 
 namespace sonomap::net {
 namespace {
@@ -28,10 +34,13 @@ bool ConstantTimeEqual(const std::string& a, const std::string& b) {
 Result<Auth> Auth::Load(const std::string& path) {
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) return Status::Error(path + ": is a folder; expected the auth file (TOKEN ROLE [ROBOT] lines)");
-  std::ifstream in(path);
-  if (!in) return Status::Error(path + ": cannot open");
+  std::ifstream file(path, std::ios::binary);
+  if (!file) return Status::Error(path + ": cannot open");
+  const std::string text((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  std::istringstream in(text);
   Auth auth;
   auth.enabled_ = true;
+  auth.file_key_ = Sha256Hex("sonomap sign-in key v1\n" + text);
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
     // A comment runs from a '#' at the start of a word to the end of the line.
@@ -71,7 +80,7 @@ Result<Auth> Auth::Load(const std::string& path) {
     } else {
       return Status::Error(where + ": role: expected agent, viewer or admin, got \"" + role + "\"");
     }
-    auth.entries_.push_back({token, p});
+    auth.entries_.push_back({token, TokenId(token), p});
   }
   if (auth.entries_.empty()) return Status::Error(path + ": no tokens");
   return auth;
@@ -86,7 +95,67 @@ std::optional<Principal> Auth::Check(const std::string& token) const {
   return entries_[match].principal;
 }
 
-std::string LoginSessions::Create(const Principal& who) {
+std::string Auth::TokenId(const std::string& token) { return Sha256Hex(token).substr(0, 32); }
+
+std::optional<Principal> Auth::CheckId(const std::string& token_id) const {
+  if (!enabled_) return Principal{Role::kAdmin, ""};
+  size_t match = entries_.size();
+  for (size_t i = 0; i < entries_.size(); ++i)
+    if (ConstantTimeEqual(entries_[i].id, token_id) && match == entries_.size()) match = i;
+  if (match == entries_.size()) return std::nullopt;
+  return entries_[match].principal;
+}
+
+void LoginSessions::ShareAcrossShards(std::string key, const Auth* auth) {
+  key_ = std::move(key);
+  auth_ = auth;
+}
+
+std::string LoginSessions::Mac(const std::string& statement) const {
+  unsigned char mac[EVP_MAX_MD_SIZE];
+  unsigned int size = 0;
+  HMAC(EVP_sha256(), key_.data(), static_cast<int>(key_.size()), reinterpret_cast<const unsigned char*>(statement.data()),
+       statement.size(), mac, &size);
+  static const char kHex[] = "0123456789abcdef";
+  std::string hex;
+  for (unsigned int i = 0; i < size; ++i) {
+    hex += kHex[mac[i] >> 4];
+    hex += kHex[mac[i] & 15];
+  }
+  return hex;
+}
+
+namespace {
+int64_t UnixSecondsNow() {
+  return std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+}  // namespace
+
+std::optional<Principal> LoginSessions::CheckSigned(const std::string& id) const {
+  // v1.EXPIRES.TOKEN_ID.MAC
+  const size_t a = id.find('.'), b = id.find('.', a + 1), c = b == std::string::npos ? b : id.find('.', b + 1);
+  if (id.compare(0, a, "v1") != 0 || c == std::string::npos) return std::nullopt;
+  const std::string statement = id.substr(0, c), mac = id.substr(c + 1);
+  const std::string expected = Mac(statement);
+  if (mac.size() != expected.size() || CRYPTO_memcmp(mac.data(), expected.data(), mac.size()) != 0) return std::nullopt;
+  int64_t expires = 0;
+  const auto parsed = std::from_chars(id.data() + a + 1, id.data() + b, expires);
+  if (parsed.ec != std::errc() || parsed.ptr != id.data() + b || expires <= UnixSecondsNow()) return std::nullopt;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (signed_out_.count(id)) return std::nullopt;
+  }
+  // The token must still be in the file, with the role it has there now.
+  auto who = auth_->CheckId(id.substr(b + 1, c - b - 1));
+  if (!who || who->role == Role::kAgent) return std::nullopt;
+  return who;
+}
+
+std::string LoginSessions::Create(const Principal& who, const std::string& token) {
+  if (!key_.empty()) {
+    const std::string statement = "v1." + std::to_string(UnixSecondsNow() + ttl_.count()) + "." + Auth::TokenId(token);
+    return statement + "." + Mac(statement);
+  }
   unsigned char bytes[32];
   for (size_t got = 0; got < sizeof bytes;) {
     const ssize_t n = getrandom(bytes + got, sizeof bytes - got, 0);
@@ -146,6 +215,7 @@ void SignInThrottle::Succeeded(const std::string& address) {
 
 std::optional<Principal> LoginSessions::Check(const std::string& id) const {
   if (id.empty()) return std::nullopt;
+  if (!key_.empty()) return CheckSigned(id);
   std::lock_guard<std::mutex> lock(mutex_);
   const auto it = sessions_.find(id);  // ids are random: a lookup reveals nothing worth timing
   if (it == sessions_.end() || it->second.expires <= Clock::now()) return std::nullopt;
@@ -153,6 +223,17 @@ std::optional<Principal> LoginSessions::Check(const std::string& id) const {
 }
 
 void LoginSessions::Remove(const std::string& id) {
+  if (!key_.empty()) {
+    if (!CheckSigned(id)) return;  // only a valid one is kept, to its expiry: a flood of made-up ones costs nothing
+    const size_t a = id.find('.');
+    int64_t expires = 0;
+    std::from_chars(id.data() + a + 1, id.data() + id.find('.', a + 1), expires);
+    const int64_t now = UnixSecondsNow();
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto it = signed_out_.begin(); it != signed_out_.end();) it = it->second <= now ? signed_out_.erase(it) : std::next(it);
+    if (signed_out_.size() < max_sessions_) signed_out_[id] = expires;
+    return;
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   sessions_.erase(id);
 }

@@ -38,13 +38,24 @@ class Auth {
   // The principal for a presented token, if any matches.
   std::optional<Principal> Check(const std::string& token) const;
 
+  // A token's id: the first 16 bytes of its SHA-256, in hex. What a shared
+  // sign-in cookie names (LoginSessions::ShareAcrossShards): not the token.
+  static std::string TokenId(const std::string& token);
+  // The principal of the token with this id, if the file still has it.
+  std::optional<Principal> CheckId(const std::string& token_id) const;
+  // A key derived from the whole file (SHA-256 of a label and its bytes):
+  // the same on every server that loads the same file, unknown to anyone who
+  // has not read it, and new whenever a token changes. "" without a file.
+  const std::string& file_key() const { return file_key_; }
+
  private:
   struct Entry {
-    std::string token;
+    std::string token, id;
     Principal principal;
   };
   bool enabled_ = false;
   std::vector<Entry> entries_;
+  std::string file_key_;
 };
 
 // Browser sign-ins (POST /api/v1/login): a token exchanged for a random
@@ -52,14 +63,26 @@ class Auth {
 // `ttl_s` seconds or until logout. Held in memory only: a restart signs
 // everyone out. At most `max_sessions` at once (expired ones are dropped
 // first), so a flood of sign-ins cannot grow the server without bound.
+//
+// Behind a proxy in front of several servers (deploy/shards/), one sign-in
+// must hold on each: ShareAcrossShards makes the cookie a signed statement
+// instead, "v1.EXPIRES.TOKEN_ID.MAC" (expiry in Unix seconds, the token's id,
+// HMAC-SHA256 under the token file's key), that every server given the same
+// token file checks alone. It holds until it expires or its token leaves
+// the file; a logout ends it on the server that gets the logout (and the
+// browser drops it), not on the others: a copy taken before the logout
+// works there until it expires.
 class LoginSessions {
  public:
   static constexpr const char* kCookie = "sonomap_session";
   explicit LoginSessions(int ttl_s, size_t max_sessions = 10000) : ttl_(ttl_s), max_sessions_(max_sessions) {}
-  // A new session id (64 hex digits from the kernel's CSPRNG), or "" when
-  // full. A tenth of the slots is kept for admins: viewers signing in over
-  // and over cannot lock an admin out.
-  std::string Create(const Principal& who);
+  // Signed cookies under `key`, their principals by token id from `auth`
+  // (which must outlive this).
+  void ShareAcrossShards(std::string key, const Auth* auth);
+  // A new session id (64 hex digits from the kernel's CSPRNG; signed: the
+  // statement above for `token`), or "" when full. A tenth of the slots is
+  // kept for admins: viewers signing in over and over cannot lock an admin out.
+  std::string Create(const Principal& who, const std::string& token = "");
   std::optional<Principal> Check(const std::string& id) const;
   void Remove(const std::string& id);
   int ttl_s() const { return static_cast<int>(ttl_.count()); }
@@ -70,10 +93,15 @@ class LoginSessions {
     Principal who;
     Clock::time_point expires;
   };
+  std::string Mac(const std::string& statement) const;
+  std::optional<Principal> CheckSigned(const std::string& id) const;
   const std::chrono::seconds ttl_;
   const size_t max_sessions_;
   mutable std::mutex mutex_;
   std::map<std::string, Entry> sessions_;
+  std::string key_;  // signed cookies: the MAC's key ("": ids in sessions_)
+  const Auth* auth_ = nullptr;
+  std::map<std::string, int64_t> signed_out_;  // signed cookies logged out here, to their expiry (Unix s)
 };
 
 // Wrong sign-ins per client address: after kFreeFailures within kWindow,

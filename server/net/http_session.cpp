@@ -181,7 +181,7 @@ void HttpSession::SignIn(const std::string& path, const std::optional<Principal>
     ++shared_.metrics.auth_failures;
     return Respond(JsonError(403, "an agent token cannot sign in to the viewer"));
   }
-  const std::string id = shared_.logins.Create(*principal);
+  const std::string id = shared_.logins.Create(*principal, std::string(presented->c_str()));
   if (id.empty()) return Respond(JsonError(503, "too many signed-in browsers; try again later"));
   ++shared_.metrics.logins;
   StringResponse res = Reply(200,

@@ -7,7 +7,7 @@ auth on), and from the host, through the proxy only:
 - the site list gathered from every shard, each site with the shard that
   sites.map gives it, and every shard healthy in /api/v1/shards;
 - a viewer's channel through the proxy (/ws/viewer?site=) gets its site's
-  snapshot;
+  snapshot, and one browser sign-in through the proxy holds on every shard;
 - one shard killed (SIGKILL) mid-session: its sites answer 503 naming it,
   the others' answer 200, the site list keeps its sites marked unreachable;
   started again on its volume, its agents resume from their spools and
@@ -167,6 +167,17 @@ def main():
               f"GET /api/v1/shards: three shards, all reachable ({[(h['name'], h['reachable']) for h in health]})")
         kind = wait("a viewer's snapshot through the proxy", lambda: viewer_snapshot(port, "hall", VIEWER) == 1, 60, every_s=2)
         check(kind, "a viewer's channel through the proxy (/ws/viewer?site=hall) gets its site's snapshot")
+        # A browser's sign-in through the proxy (to any shard) holds on every shard.
+        login = urllib.request.Request(f"http://127.0.0.1:{port}/api/v1/login", method="POST",
+                                       data=json.dumps({"token": VIEWER}).encode(), headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(login, timeout=10) as r:
+            cookie = r.headers["Set-Cookie"].split(";")[0]
+        held = {}
+        for site in routes:
+            req = urllib.request.Request(f"http://127.0.0.1:{port}/api/v1/sites/{site}/sessions", headers={"Cookie": cookie})
+            with urllib.request.urlopen(req, timeout=10) as r:
+                held[routes[site]] = r.status
+        check(held == {"s1": 200, "s2": 200, "s3": 200}, f"one sign-in through the proxy holds on every shard ({held})")
 
         # One shard killed mid-session, then started again on its volume.
         victim = "s2"
@@ -225,7 +236,8 @@ def main():
             out = podman("run", "--rm", "--network", network, "-v", f"{tmp}:/move:ro", "-e", f"SONOMAP_TOKEN={ADMIN}",
                          IMAGE, "agent", "send", f"/move/{name}", "--server", f"ws://sonomap-{new}:8080", "--site", moving,
                          "--spool", "/tmp/spool.db", timeout=300)
-            check("frames sent" in out, f"{name} sent to {new} (sonomap-agent send): {out.splitlines()[0] if out else ''}")
+            said = [line for line in out.splitlines() if "frames sent" in line]
+            check(bool(said), f"{name} sent to {new} (sonomap-agent send): {said[0] if said else out[-200:]}")
         with open(sites_map) as f:
             text = f.read()
         with open(sites_map, "w") as f:

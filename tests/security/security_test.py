@@ -241,7 +241,9 @@ def main():
                               f"{method} {path} answers without a token: {answers}")
                         continue
                     ok = answers["none"] == 401 and answers["wrong"] == 401 and answers["agent"] == 401
-                    if method == "GET":
+                    # A route that says it answers 403 is an admin's (the OpenAPI test holds it to the route table).
+                    admin_only = "403" in item[verb].get("responses", {})
+                    if method == "GET" and not admin_only:
                         ok = ok and answers["viewer"] not in (401, 403) and answers["admin"] not in (401, 403)
                     else:
                         ok = ok and answers["viewer"] == 403 and answers["admin"] not in (401, 403)

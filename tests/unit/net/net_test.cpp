@@ -89,6 +89,51 @@ TEST_F(AuthTest, AgentTokensMayBeScopedToSites) {
   EXPECT_TRUE(auth->Check("b81c44e0a9f3d2c1")->MayWriteSite("anything"));  // no sites=: any
 }
 
+// Shards' sign-ins: a cookie one server makes holds on another with the
+// same token file, not with another file, not tampered with, not once its
+// token has left the file; a logout ends it where it is given.
+TEST_F(AuthTest, ASharedSignInHoldsOnEveryServerOfTheSameFile) {
+  const std::string file = "b81c44e0a9f3d2c1 viewer\n0d7e2a5b9c1f4e83 admin\n";
+  auto auth = Load(file);
+  auto same = Load(file);
+  ASSERT_TRUE(auth.ok() && same.ok());
+  EXPECT_EQ(auth->file_key(), same->file_key());
+  EXPECT_EQ(auth->file_key().size(), 64u);
+  LoginSessions here(3600), there(3600);
+  here.ShareAcrossShards(auth->file_key(), &*auth);
+  there.ShareAcrossShards(same->file_key(), &*same);
+  const std::string cookie = here.Create(Principal{Role::kViewer, ""}, "b81c44e0a9f3d2c1");
+  EXPECT_EQ(cookie.substr(0, 3), "v1.");
+  EXPECT_EQ(cookie.find("b81c44e0a9f3d2c1"), std::string::npos);  // the token's id, not the token
+  ASSERT_TRUE(there.Check(cookie));
+  EXPECT_EQ(there.Check(cookie)->role, Role::kViewer);
+  std::string tampered = cookie;
+  tampered[3] = tampered[3] == '9' ? '8' : '9';  // another expiry
+  EXPECT_FALSE(there.Check(tampered));
+  EXPECT_FALSE(there.Check(cookie.substr(0, cookie.size() - 1)));
+  EXPECT_FALSE(there.Check("v1.9999999999." + Auth::TokenId("0d7e2a5b9c1f4e83") + "." + std::string(64, '0')));
+  // A server of another file (another key) refuses it.
+  auto other = Load("b81c44e0a9f3d2c1 viewer\n");
+  ASSERT_TRUE(other.ok());
+  LoginSessions elsewhere(3600);
+  elsewhere.ShareAcrossShards(other->file_key(), &*other);
+  EXPECT_FALSE(elsewhere.Check(cookie));
+  // The same key, the token gone from the file: refused.
+  auto without = Load("0d7e2a5b9c1f4e83 admin\n");
+  ASSERT_TRUE(without.ok());
+  LoginSessions revoked(3600);
+  revoked.ShareAcrossShards(auth->file_key(), &*without);
+  EXPECT_FALSE(revoked.Check(cookie));
+  // Expired: a lifetime of 0 s.
+  LoginSessions brief(0);
+  brief.ShareAcrossShards(auth->file_key(), &*auth);
+  EXPECT_FALSE(brief.Check(brief.Create(Principal{Role::kAdmin, ""}, "0d7e2a5b9c1f4e83")));
+  // A logout here ends it here.
+  here.Remove(cookie);
+  EXPECT_FALSE(here.Check(cookie));
+  EXPECT_TRUE(there.Check(cookie));
+}
+
 TEST(OpenAuthTest, WithoutAFileEveryoneIsAdmin) {
   const Auth open = Auth::Open();
   EXPECT_FALSE(open.enabled());
