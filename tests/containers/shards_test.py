@@ -167,6 +167,12 @@ def main():
               f"GET /api/v1/shards: three shards, all reachable ({[(h['name'], h['reachable']) for h in health]})")
         kind = wait("a viewer's snapshot through the proxy", lambda: viewer_snapshot(port, "hall", VIEWER) == 1, 60, every_s=2)
         check(kind, "a viewer's channel through the proxy (/ws/viewer?site=hall) gets its site's snapshot")
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+            s.sendall((f"GET /ws/agent HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: Upgrade\r\nUpgrade: websocket\r\n"
+                       f"Sec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n").encode())
+            answer = s.recv(4096).decode(errors="replace")
+        check(answer.startswith("HTTP/1.1 400") and "name the site" in answer,
+              f"an agent's stream without ?site= is refused by the proxy: {answer.splitlines()[0] if answer else '(nothing)'}")
         # A browser's sign-in through the proxy (to any shard) holds on every shard.
         login = urllib.request.Request(f"http://127.0.0.1:{port}/api/v1/login", method="POST",
                                        data=json.dumps({"token": VIEWER}).encode(), headers={"Content-Type": "application/json"})
