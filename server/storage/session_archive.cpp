@@ -143,6 +143,15 @@ Status CheckSessionArchive(const SessionArchive& archive, const std::string& arc
   if (static_cast<int64_t>(size) != archive.bytes)
     return Status::Error("session " + std::to_string(archive.session_id) + "'s archive " + full.string() + " holds " +
                          std::to_string(size) + " bytes, not the " + std::to_string(archive.bytes) + " it was written with");
+  // The bytes too (a read of the compressed file, a few ms a session): a
+  // damaged archive is named here, before a rebuild deletes the maps it
+  // would recompute from it, not halfway through.
+  auto digest = FileDigest(full.string());
+  if (!digest.ok()) return Status::Error("session " + std::to_string(archive.session_id) + "'s archive: " + digest.message());
+  if (digest->first != archive.sha256)
+    return Status::Error("session " + std::to_string(archive.session_id) + "'s archive " + full.string() +
+                         " holds other bytes than it was written with (SHA-256 " + digest->first.substr(0, 16) +
+                         "..., recorded " + archive.sha256.substr(0, 16) + "...)");
   return OkStatus();
 }
 

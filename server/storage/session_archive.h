@@ -43,14 +43,15 @@ Result<SessionArchive> WriteSessionArchive(Repository& repository, const Session
                                            const std::string& archive_dir, int64_t now_ns,
                                            const std::atomic<bool>* cancel = nullptr);
 
-// The archive's file is there, of its recorded size: what a rebuild checks
-// of every archive before it deletes the maps it would make again.
+// The archive's file is there, of its recorded size and SHA-256: what a
+// rebuild checks of every archive before it deletes the maps it would make
+// again, and every reader before it reads one.
 Status CheckSessionArchive(const SessionArchive& archive, const std::string& archive_dir);
 
 // A session's archived frames in seq order, as the table held them (each
 // with its commit_id; received_at_ns 0: the file does not keep it). Checks
-// the file's size first, and that it holds as many frames as the record's
-// commit_ids.
+// the file first (CheckSessionArchive), and that it holds as many frames as
+// the record's commit_ids.
 class ArchivedFrames {
  public:
   static Result<std::unique_ptr<ArchivedFrames>> Open(const SessionArchive& archive, const std::string& archive_dir);

@@ -546,8 +546,27 @@ TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheir
     (*feed)->Stop();
   }
   EXPECT_EQ(Dump("db"), mapped);  // every frame again, each in its place
-  // An archive gone: refused, naming it, the maps unchanged.
+  // An archive damaged (one byte, the same size), then gone: refused, naming
+  // it and why, the maps unchanged.
   const fs::path gone = archive / "lab" / ("session-" + std::to_string(sessions[1]) + ".frames.zst");
+  {
+    std::fstream damaged(gone, std::ios::in | std::ios::out | std::ios::binary);
+    damaged.seekg(40);
+    const char byte = static_cast<char>(damaged.get());
+    damaged.seekp(40);
+    damaged.put(static_cast<char>(byte ^ 0x20));
+  }
+  {
+    auto feed = MapFeed::Start(Open("db"), with_archive);
+    ASSERT_TRUE(feed.ok()) << feed.message();
+    std::promise<Status> rebuilt;
+    (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
+    const Status s = rebuilt.get_future().get();
+    EXPECT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("holds other bytes than it was written with"), std::string::npos) << s.message();
+    (*feed)->Stop();
+  }
+  EXPECT_EQ(Dump("db"), mapped);
   fs::remove(gone);
   {
     auto feed = MapFeed::Start(Open("db"), with_archive);
