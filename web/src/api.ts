@@ -5,6 +5,8 @@ export interface Site {
   resolution: number;
   width: number;
   height: number;
+  shard?: string; // the server that holds it, behind a proxy in front of several
+  shard_unreachable?: string; // why that server does not answer now
 }
 
 export interface Session {

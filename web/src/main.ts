@@ -22,6 +22,7 @@ import { drawSessions, refreshSessions } from "./sessionsView.js";
 import { setUpSignIn } from "./signIn.js";
 import { drawSources, forgetFused, refreshFused, unselect } from "./sourcesView.js";
 import { readHash, view, writeHash } from "./state.js";
+import { siteChoices } from "./siteList.js";
 import { mark, stats } from "./testHooks.js";
 import { closeTimeline } from "./timelineView.js";
 import type { Snapshot, ViewerMessage } from "./gen/sonomap/v1/viewer_pb.js";
@@ -171,12 +172,13 @@ async function loadSites(): Promise<void> {
     return;
   }
   showStatus("");
-  siteSelect.replaceChildren(...sites.map((s) => new Option(s.name, s.name)));
+  const choices = siteChoices(sites);
+  siteSelect.replaceChildren(...choices.map((s) => new Option(s.label, s.name)));
   const wanted = view.site;
-  if (!sites.some((s) => s.name === view.site)) {
+  if (!choices.some((s) => s.name === view.site)) {
     // A bookmarked site that is not there: said, with what there is.
-    if (wanted) showNotice(`site "${wanted}" does not exist (the sites: ${sites.map((s) => s.name).join(", ")}); showing "${sites[0].name}"`);
-    view.site = sites[0].name;
+    if (wanted) showNotice(`site "${wanted}" does not exist (the sites: ${choices.map((s) => s.name).join(", ")}); showing "${choices[0].name}"`);
+    view.site = choices[0].name;
   }
   siteSelect.value = view.site;
   if (view.site !== wanted || !subscribed) subscribe();
