@@ -536,49 +536,38 @@ TEST_F(MapFeedTest, ArchivedSessionsLeaveTheTableAndARebuildReadsThemBackInTheir
   EXPECT_EQ(Dump("db"), mapped);  // the maps stay
   MapFeedOptions with_archive = HitCounting();
   with_archive.archive_dir = archive.string();
-  {
+  // A rebuild of the site by a feed that reads the archives: how it ended.
+  const auto rebuild = [&] {
     auto feed = MapFeed::Start(Open("db"), with_archive);
-    ASSERT_TRUE(feed.ok()) << feed.message();
+    if (!feed.ok()) return feed.status();
     std::promise<Status> rebuilt;
     (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
     const Status s = rebuilt.get_future().get();
-    EXPECT_TRUE(s.ok()) << s.message();
     (*feed)->Stop();
-  }
+    return s;
+  };
+  const Status first = rebuild();
+  EXPECT_TRUE(first.ok()) << first.message();
   EXPECT_EQ(Dump("db"), mapped);  // every frame again, each in its place
   // An archive damaged (one byte, the same size), then gone: refused, naming
   // it and why, the maps unchanged.
   const fs::path gone = archive / "lab" / ("session-" + std::to_string(sessions[1]) + ".frames.zst");
   {
-    std::fstream damaged(gone, std::ios::in | std::ios::out | std::ios::binary);
-    damaged.seekg(40);
-    const char byte = static_cast<char>(damaged.get());
-    damaged.seekp(40);
-    damaged.put(static_cast<char>(byte ^ 0x20));
+    std::fstream file(gone, std::ios::in | std::ios::out | std::ios::binary);
+    file.seekg(40);
+    const char byte = static_cast<char>(file.get());
+    file.seekp(40);
+    file.put(static_cast<char>(byte ^ 0x20));
   }
-  {
-    auto feed = MapFeed::Start(Open("db"), with_archive);
-    ASSERT_TRUE(feed.ok()) << feed.message();
-    std::promise<Status> rebuilt;
-    (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
-    const Status s = rebuilt.get_future().get();
-    EXPECT_FALSE(s.ok());
-    EXPECT_NE(s.message().find("holds other bytes than it was written with"), std::string::npos) << s.message();
-    (*feed)->Stop();
-  }
+  const Status damaged = rebuild();
+  EXPECT_FALSE(damaged.ok());
+  EXPECT_NE(damaged.message().find("holds other bytes than it was written with"), std::string::npos) << damaged.message();
   EXPECT_EQ(Dump("db"), mapped);
   fs::remove(gone);
-  {
-    auto feed = MapFeed::Start(Open("db"), with_archive);
-    ASSERT_TRUE(feed.ok()) << feed.message();
-    std::promise<Status> rebuilt;
-    (*feed)->Rebuild(1, [&](const Status& s) { rebuilt.set_value(s); });
-    const Status s = rebuilt.get_future().get();
-    EXPECT_FALSE(s.ok());
-    EXPECT_NE(s.message().find(gone.string()), std::string::npos) << s.message();
-    EXPECT_NE(s.message().find("the maps are unchanged"), std::string::npos) << s.message();
-    (*feed)->Stop();
-  }
+  const Status missing = rebuild();
+  EXPECT_FALSE(missing.ok());
+  EXPECT_NE(missing.message().find(gone.string()), std::string::npos) << missing.message();
+  EXPECT_NE(missing.message().find("the maps are unchanged"), std::string::npos) << missing.message();
   EXPECT_EQ(Dump("db"), mapped);
 }
 
