@@ -8,6 +8,8 @@ auth on), and from the host, through the proxy only:
   sites.map gives it, and every shard healthy in /api/v1/shards;
 - a viewer's channel through the proxy (/ws/viewer?site=) gets its site's
   snapshot, and one browser sign-in through the proxy holds on every shard;
+  the viewer itself, in Debian's Chromium (tests/browser/proxy_viewer.mjs),
+  signs in once and opens a site on one shard, then one on another;
 - one shard killed (SIGKILL) mid-session: its sites answer 503 naming it,
   the others' answer 200, the site list keeps its sites marked unreachable;
   started again on its volume, its agents resume from their spools and
@@ -184,6 +186,18 @@ def main():
             with urllib.request.urlopen(req, timeout=10) as r:
                 held[routes[site]] = r.status
         check(held == {"s1": 200, "s2": 200, "s3": 200}, f"one sign-in through the proxy holds on every shard ({held})")
+
+        # The viewer in Chromium through the proxy: one sign-in, a site on s2, then one on s3.
+        node, chromium = shutil.which("node"), os.path.exists("/usr/bin/chromium")
+        if node and chromium and os.path.isdir(os.path.join(REPO, "web", "node_modules", "playwright-core")):
+            seen = subprocess.run([node, os.path.join(REPO, "tests", "browser", "proxy_viewer.mjs"), "--url",
+                                   f"http://127.0.0.1:{port}", "--token", VIEWER, "--sites", "hall,yard"],
+                                  capture_output=True, text=True, timeout=300)
+            print(seen.stdout.strip(), flush=True)
+            check(seen.returncode == 0, f"the viewer in Chromium through the proxy (tests/browser/proxy_viewer.mjs): "
+                                        f"exit {seen.returncode}{' ' + seen.stderr.strip()[-300:] if seen.returncode else ''}")
+        else:
+            print("skip the viewer in Chromium: no node, /usr/bin/chromium or web/node_modules here", flush=True)
 
         # One shard killed mid-session, then started again on its volume.
         victim = "s2"
