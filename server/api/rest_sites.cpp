@@ -8,6 +8,16 @@
 
 namespace sonomap::api {
 
+namespace {
+// A peer's sites as it last answered them (none before its first answer,
+// or when the answer is not a JSON array).
+json::array PeerSites(const ShardState& peer) {
+  boost::system::error_code ec;
+  json::value sites = peer.sites_json.empty() ? json::value(json::array{}) : json::parse(peer.sites_json, ec);
+  return !ec && sites.is_array() ? std::move(sites.as_array()) : json::array{};
+}
+}  // namespace
+
 RestResponse RestApi::ListSites(const RestRequest&, const Captures&, const Query& query) {
   if (auto bad = UnknownKey(query, {"scope"})) return Error(400, *bad);
   const std::string scope = query.count("scope") ? query.at("scope") : "all";
@@ -28,10 +38,7 @@ RestResponse RestApi::ListSites(const RestRequest&, const Captures&, const Query
   // The other shards' sites as each last answered; a shard that does not
   // answer now keeps its sites listed, marked: they exist, and wait for it.
   for (const ShardState& peer : shards_.peers()) {
-    boost::system::error_code ec;
-    const json::value sites = peer.sites_json.empty() ? json::value(json::array{}) : json::parse(peer.sites_json, ec);
-    if (ec || !sites.is_array()) continue;
-    for (const json::value& site : sites.as_array()) {
+    for (const json::value& site : PeerSites(peer)) {
       if (!site.is_object()) continue;
       json::object o = site.as_object();
       o["shard"] = peer.name;
@@ -56,13 +63,11 @@ RestResponse RestApi::ListShards(const RestRequest&, const Captures&, const Quer
   a.push_back(json::object{{"name", shards_.self}, {"self", true}, {"reachable", true}, {"sites", own_sites}});
   if (shards_.peers)
     for (const ShardState& peer : shards_.peers()) {
-      boost::system::error_code ec;
-      const json::value sites = peer.sites_json.empty() ? json::value(json::array{}) : json::parse(peer.sites_json, ec);
       json::object o{{"name", peer.name},
                      {"url", peer.url},
                      {"self", false},
                      {"reachable", peer.reachable},
-                     {"sites", !ec && sites.is_array() ? sites.as_array().size() : 0},
+                     {"sites", PeerSites(peer).size()},
                      {"checked_unix_ms", peer.checked_unix_ms},
                      {"answered_unix_ms", peer.answered_unix_ms}};
       if (!peer.reachable) o["error"] = peer.error;
