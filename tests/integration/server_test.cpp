@@ -58,11 +58,16 @@ Reply Request(uint16_t port, http::verb verb, const std::string& target,
   http::request<http::string_body> req{verb, target, 11};
   req.set(http::field::host, "127.0.0.1");
   for (const auto& [field, value] : headers) req.set(field, value);
-  http::write(stream, req);
+  // Asynchronous, so that the 10 s expiry bounds the exchange too.
+  beast::error_code ec;
   beast::flat_buffer buffer;
   http::response<http::string_body> res;
-  http::read(stream, buffer, res);
-  beast::error_code ec;
+  http::async_write(stream, req, [&](beast::error_code e, size_t) {
+    if ((ec = e)) return;
+    http::async_read(stream, buffer, res, [&](beast::error_code e2, size_t) { ec = e2; });
+  });
+  io.run();
+  if (ec) return {0, "no answer to " + target + ": " + ec.message()};
   stream.socket().shutdown(tcp::socket::shutdown_both, ec);
   return {static_cast<int>(res.result_int()), res.body()};
 }
@@ -430,6 +435,20 @@ TEST_F(ServerTest, BadConfigurationStopsStartUpWithOneLine) {
 namespace v1 = sonomap::v1;
 namespace websocket = beast::websocket;
 
+// One message into `buffer` within `timeout`, or the error (a timeout closes
+// the socket). A tcp_stream's expiry bounds only asynchronous operations, so
+// a blocking read would wait forever on a server that sends nothing.
+beast::error_code ReadWithin(websocket::stream<beast::tcp_stream>& ws, boost::asio::io_context& io,
+                             beast::flat_buffer& buffer, std::chrono::seconds timeout) {
+  beast::error_code result = boost::asio::error::would_block;
+  beast::get_lowest_layer(ws).expires_after(timeout);
+  ws.async_read(buffer, [&result](beast::error_code ec, size_t) { result = ec; });
+  io.restart();
+  io.run();
+  beast::get_lowest_layer(ws).expires_never();
+  return result;
+}
+
 // A minimal agent for the protocol tests: one WebSocket, blocking calls.
 class TestAgent {
  public:
@@ -461,10 +480,7 @@ class TestAgent {
   // The next message, or nothing when the server closed the connection.
   std::optional<v1::ServerMessage> Receive() {
     beast::flat_buffer buffer;
-    beast::error_code ec;
-    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(10));
-    ws_.read(buffer, ec);
-    if (ec) return std::nullopt;
+    if (ReadWithin(ws_, io_, buffer, std::chrono::seconds(10))) return std::nullopt;
     v1::ServerMessage m;
     EXPECT_TRUE(m.ParseFromArray(buffer.data().data(), static_cast<int>(buffer.size())));
     return m;
@@ -1537,22 +1553,32 @@ class TestViewer {
     r.mutable_subscribe()->set_layer(layer);
     ws_.write(boost::asio::buffer(r.SerializeAsString()));
   }
+  // A Subscribe that may find the connection gone; false then.
+  bool TrySubscribe(const std::string& site) {
+    v1::ViewerRequest r;
+    r.mutable_subscribe()->set_site(site);
+    beast::error_code ec;
+    ws_.write(boost::asio::buffer(r.SerializeAsString()), ec);
+    return !ec;
+  }
   void SendRaw(const std::string& bytes) { ws_.write(boost::asio::buffer(bytes)); }
+  // The next message; nothing when the channel ended or `timeout_s` passed
+  // (last_error() tells which; the connection is closed after either).
   std::optional<v1::ViewerMessage> Receive(int timeout_s = 10) {
     beast::flat_buffer buffer;
-    beast::error_code ec;
-    beast::get_lowest_layer(ws_).expires_after(std::chrono::seconds(timeout_s));
-    ws_.read(buffer, ec);
-    if (ec) return std::nullopt;
+    last_error_ = ReadWithin(ws_, io_, buffer, std::chrono::seconds(timeout_s));
+    if (last_error_) return std::nullopt;
     v1::ViewerMessage m;
     EXPECT_TRUE(m.ParseFromArray(buffer.data().data(), static_cast<int>(buffer.size())));
     return m;
   }
   websocket::close_reason CloseReason() const { return ws_.reason(); }
+  beast::error_code last_error() const { return last_error_; }
 
  private:
   boost::asio::io_context io_;
   websocket::stream<beast::tcp_stream> ws_;
+  beast::error_code last_error_;
 };
 
 // A Hello whose site map is 20 m x 20 m at 5 cm: snapshots of 160 kB and more.
@@ -1603,8 +1629,9 @@ TEST_F(AgentProtocolTest, ViewerChannelAndASlowViewer) {
   EXPECT_EQ(snapshot->snapshot().layer().engine(), "intensity");
   EXPECT_EQ(snapshot->snapshot().engines_size(), 4);
 
+  // A viewer that asks for snapshots of 160 kB and never reads them.
   TestViewer slow(port, 4096);
-  for (int i = 0; i < 40; ++i) slow.Subscribe("lab");  // 40 snapshots it never reads
+  for (int i = 0; i < 40; ++i) slow.Subscribe("lab");
 
   for (uint64_t seq = 1; seq <= 100; ++seq) agent.Send(FrameMessage(seq));
   ASSERT_TRUE(agent.AwaitAck(100));  // ingest goes on
@@ -1619,17 +1646,27 @@ TEST_F(AgentProtocolTest, ViewerChannelAndASlowViewer) {
     }
   }
   EXPECT_TRUE(robot_seen);
+  // The kernel takes a few MB before a write blocks (the send buffer grows up
+  // to net.ipv4.tcp_wmem's maximum), and snapshots that wait are replaced by
+  // the newest: how many of the 40 were written depends on the machine's
+  // pace. So the slow one goes on asking, as a stuck browser tab's retries
+  // would, until a write has stood for the 1 s of --viewer-slow-timeout.
   std::string metrics;
-  for (int i = 0; i < 100; ++i) {
-    metrics = Get(port, "/metrics").body;
-    if (metrics.find("sonomap_slow_viewers_closed_total 1\n") != std::string::npos) break;
+  for (int i = 0; i < 600; ++i) {  // 60 s at most
+    if (i % 5 == 0) {
+      metrics = Get(port, "/metrics").body;
+      if (metrics.find("sonomap_slow_viewers_closed_total 0\n") == std::string::npos) break;
+    }
+    if (!slow.TrySubscribe("lab")) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
+  metrics = MetricsWhen(port, "sonomap_slow_viewers_closed_total 1\n", "");
   EXPECT_NE(metrics.find("sonomap_slow_viewers_closed_total 1\n"), std::string::npos) << metrics;
-  // The slow one, reading at last, finds its channel ended.
+  // The slow one, reading at last, gets what the sockets held and then finds
+  // its channel ended: closed or cut by the server, not left open.
   int read = 0;
-  while (slow.Receive(5) && read < 1000) ++read;
-  EXPECT_LT(read, 40);
+  while (slow.Receive(10) && read < 1000) ++read;
+  EXPECT_NE(slow.last_error(), beast::error::timeout) << "after " << read << " messages";
 
   // A request that is not a ViewerRequest: a status saying so, then the close.
   TestViewer bad(port);
