@@ -47,9 +47,9 @@ DoaPipeline::DoaPipeline(const DoaOptions& options, int batch, const PeakOptions
     music_vectors_.assign(slots, std::vector<Eigen::MatrixXcf>(bins, Eigen::MatrixXcf::Zero(mics_, rank)));
     music_covariance_.resize(rank, rank);
     music_projected_.resize(mics_, rank);
-    music_tridiagonal_ = Eigen::Tridiagonalization<Eigen::MatrixXcd>(rank);
-    music_q_.resize(rank, rank);
-    music_eigenvectors_.resize(rank, rank);
+    music_tridiagonals_.assign(bins, HermitianTridiagonal(rank));
+    music_z_.assign(bins, Eigen::MatrixXd::Zero(rank, rank));
+    music_top_.resize(rank, rank);
     music_mean_eigenvalues_.assign(static_cast<size_t>(mics_), 0.0);
     music_subspace_.assign(slots, 0);
     music_c_re_.resize(pairs_, batch);
@@ -218,27 +218,13 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
       const Eigen::MatrixXcf& x = snapshots_[slot][static_cast<size_t>(k)];
       if (gram) music_covariance_ = (x.adjoint() * x).cast<std::complex<double>>();
       else music_covariance_ = (x * x.adjoint()).cast<std::complex<double>>();
-      music_tridiagonal_.compute(music_covariance_);
-      music_diagonal_ = music_tridiagonal_.diagonal();
-      music_subdiagonal_ = music_tridiagonal_.subDiagonal();
+      auto& tridiagonal = music_tridiagonals_[static_cast<size_t>(k)];
+      tridiagonal.Compute(music_covariance_);
+      music_diagonal_ = tridiagonal.diagonal();
+      music_subdiagonal_ = tridiagonal.subdiagonal();
       music_solver_.computeFromTridiagonal(music_diagonal_, music_subdiagonal_);
-      music_q_ = music_tridiagonal_.matrixQ();
-      music_eigenvectors_.noalias() = music_q_ * music_solver_.eigenvectors().cast<std::complex<double>>();
+      music_z_[static_cast<size_t>(k)] = music_solver_.eigenvectors();
       const auto& lambda = music_solver_.eigenvalues();  // ascending
-      // Columns in descending order of eigenvalue, written in place.
-      Eigen::MatrixXcf& u = music_vectors_[slot][static_cast<size_t>(k)];
-      const auto& v = music_eigenvectors_;
-      if (gram) {
-        music_projected_.noalias() = x * v.cast<std::complex<float>>();
-        for (int i = 0; i < rank; ++i) {
-          const auto column = music_projected_.col(rank - 1 - i);
-          const float norm = column.norm();
-          if (norm > 0) u.col(i) = column / norm;
-          else u.col(i) = column;
-        }
-      } else {
-        for (int i = 0; i < rank; ++i) u.col(i) = v.col(rank - 1 - i).cast<std::complex<float>>();
-      }
       const double trace = std::max(1e-30, lambda.sum());
       for (int i = 0; i < rank; ++i)
         music_mean_eigenvalues_[static_cast<size_t>(i)] += std::max(0.0, lambda(rank - 1 - i)) / trace / bins_;
@@ -246,11 +232,36 @@ void DoaPipeline::ComputeMusic(int count, std::vector<PipelineScan>& batch) {
     // At most Q - 1 sources, and fewer than the snapshots: beyond that there
     // is no noise subspace to speak of.
     const int max_sources = std::max(1, std::min(mics_ - 1, frames_per_scan_ - 1));
-    music_subspace_[slot] = options_.processing.music_sources > 0
-                                ? options_.processing.music_sources
-                                : EstimateSources(music_mean_eigenvalues_, frames_per_scan_, max_sources);
-    batch[slot].music_sources = music_subspace_[slot];
+    const int sources = options_.processing.music_sources > 0
+                            ? options_.processing.music_sources
+                            : EstimateSources(music_mean_eigenvalues_, frames_per_scan_, max_sources);
+    music_subspace_[slot] = sources;
+    batch[slot].music_sources = sources;
     std::fill(music_sum_[slot].begin(), music_sum_[slot].end(), 0.0);
+
+    // The signal subspace's unit eigenvectors, descending: Q times the
+    // tridiagonal matrix's top `sources` eigenvectors (Q applied as its
+    // reflectors, without forming it), then, from the Gram matrix, X v / |X v|.
+    const int top = std::min(sources, rank);
+    auto vectors = music_top_.leftCols(top);
+    for (int k = 0; k < bins_; ++k) {
+      const Eigen::MatrixXd& z = music_z_[static_cast<size_t>(k)];
+      for (int i = 0; i < top; ++i) vectors.col(i) = z.col(rank - 1 - i).cast<std::complex<double>>();
+      music_tridiagonals_[static_cast<size_t>(k)].ApplyQ(vectors);
+      Eigen::MatrixXcf& u = music_vectors_[slot][static_cast<size_t>(k)];
+      if (gram) {
+        const Eigen::MatrixXcf& x = snapshots_[slot][static_cast<size_t>(k)];
+        auto projected = music_projected_.leftCols(top);
+        projected.noalias() = x * vectors.cast<std::complex<float>>();
+        for (int i = 0; i < top; ++i) {
+          const float norm = projected.col(i).norm();
+          if (norm > 0) u.col(i) = projected.col(i) / norm;
+          else u.col(i) = projected.col(i);
+        }
+      } else {
+        u.leftCols(top) = vectors.cast<std::complex<float>>();
+      }
+    }
   }
 
   // Per bin, for every scan of the batch: the noise projector

@@ -34,6 +34,7 @@
 
 #include "robot_agent/doa/doa_options.h"
 #include "robot_agent/doa/harmonic_steering.h"
+#include "robot_agent/doa/hermitian_tridiagonal.h"
 #include "robot_agent/doa/peaks.h"
 #include "robot_agent/doa/steering.h"
 #include "robot_agent/doa/stft.h"
@@ -105,12 +106,17 @@ class DoaPipeline {
   // pseudo-spectrum (azimuths).
   std::vector<std::vector<Eigen::MatrixXcf>> music_vectors_;
   // The eigenproblem in double, in two steps: the Hermitian matrix to a real
-  // tridiagonal one (Householder, Q), whose eigenvectors Z are real; the
-  // matrix's are Q Z. Eigen's one-step solver applies every QL rotation to
-  // the complex Q instead (a tenth of MUSIC's time more).
-  Eigen::MatrixXcd music_covariance_, music_q_, music_eigenvectors_;
+  // tridiagonal one (Householder, Q: hermitian_tridiagonal.h), whose
+  // eigenvectors Z are real; the matrix's are Q Z. Eigen's one-step solver
+  // applies every QL rotation to the complex Q instead (a tenth of MUSIC's
+  // time more). Per bin of the slot being solved, Q (as its reflectors) and
+  // Z are kept until the subspace size is known, and then only the signal
+  // subspace's columns of Q Z are formed: K of rank (a fifth of the work for
+  // K = 2 of 10).
+  Eigen::MatrixXcd music_covariance_, music_top_;
   Eigen::MatrixXcf music_projected_;
-  Eigen::Tridiagonalization<Eigen::MatrixXcd> music_tridiagonal_;
+  std::vector<HermitianTridiagonal> music_tridiagonals_;  // per bin
+  std::vector<Eigen::MatrixXd> music_z_;                  // per bin, ascending
   Eigen::VectorXd music_diagonal_, music_subdiagonal_;
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> music_solver_;
   std::vector<double> music_mean_eigenvalues_;

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "robot_agent/doa/doa_pipeline.h"
+#include "robot_agent/doa/hermitian_tridiagonal.h"
 #include "robot_agent/sim/simulator.h"
 #include "common/pose2.h"
 #include "tests/doa_reference.h"
@@ -435,6 +436,47 @@ TEST(DoaTest, MusicFindsTheSourceInAReverberantRoom) {
   std::sort(ranges.begin(), ranges.end());
   EXPECT_LT(ranges[ranges.size() / 2], 3.0) << "the room is not reverberant enough to test this";
   EXPECT_LT(errors[errors.size() / 2], 5.0);
+}
+
+// The reduction MUSIC's eigenproblems go through: Q is unitary and
+// Q T Q^H gives the matrix back, to double rounding, on random Hermitian
+// matrices of every size up to 20, Gram matrices of fewer snapshots than
+// their size (singular), and matrices already diagonal or tridiagonal
+// (where a reflector is the identity).
+TEST(HermitianTridiagonalTest, QTQhIsTheMatrixAndQIsUnitary) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g;
+  std::vector<Eigen::MatrixXcd> cases;
+  for (int n = 1; n <= 20; ++n) {
+    Eigen::MatrixXcd x(n, n), low_rank(n, std::max(1, n / 3));
+    for (int i = 0; i < x.size(); ++i) x(i) = {g(rng), g(rng)};
+    for (int i = 0; i < low_rank.size(); ++i) low_rank(i) = {g(rng), g(rng)};
+    cases.push_back(x + x.adjoint());
+    cases.push_back(low_rank * low_rank.adjoint());
+    Eigen::MatrixXcd tridiagonal = Eigen::MatrixXcd::Zero(n, n);
+    for (int i = 0; i < n; ++i) {
+      tridiagonal(i, i) = g(rng);
+      if (i + 1 < n) tridiagonal(i + 1, i) = tridiagonal(i, i + 1) = i % 2 ? std::complex<double>(g(rng), 0) : std::complex<double>(0, 0);
+    }
+    cases.push_back(tridiagonal);
+  }
+  for (const auto& a : cases) {
+    const int n = static_cast<int>(a.rows());
+    HermitianTridiagonal reduction(n);
+    reduction.Compute(a);
+    Eigen::MatrixXcd q = Eigen::MatrixXcd::Identity(n, n);
+    reduction.ApplyQ(q);
+    Eigen::MatrixXd t = Eigen::MatrixXd::Zero(n, n);
+    t.diagonal() = reduction.diagonal();
+    if (n > 1) t.diagonal(-1) = t.diagonal(1) = reduction.subdiagonal();
+    const double scale = std::max(1.0, a.norm());
+    EXPECT_LT((q.adjoint() * q - Eigen::MatrixXcd::Identity(n, n)).norm(), 1e-13 * n) << "n = " << n;
+    EXPECT_LT((q * t.cast<std::complex<double>>() * q.adjoint() - a).norm() / scale, 1e-13 * n) << "n = " << n;
+    // The eigenvalues are the matrix's.
+    const Eigen::VectorXd of_t = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(t).eigenvalues();
+    const Eigen::VectorXd of_a = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcd>(a).eigenvalues();
+    EXPECT_LT((of_t - of_a).norm() / scale, 1e-12) << "n = " << n;
+  }
 }
 
 }  // namespace
