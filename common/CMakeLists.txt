@@ -5,6 +5,7 @@ add_library(sonomap_common STATIC
   map_io.cpp
   cli.cpp
   sha256.cpp
+  host_port.cpp
   fftw_planner.cpp
   json_reader.cpp
   json_text.cpp

@@ -13,6 +13,7 @@
 
 #include "common/beast/tls_context.h"
 #include "common/cpu_check.h"
+#include "common/host_port.h"
 #include "common/log.h"
 #include "common/map_io.h"
 #include "common/names.h"
@@ -71,18 +72,10 @@ int main(int argc, char** argv) {
   sonomap::ConfigureLog({"sonomap-server", settings.log_format == "json", *log_level});
 
   sonomap::net::ServerOptions options = settings.options;
-  const std::string& listen = settings.listen;
-  const auto colon = listen.rfind(':');
-  unsigned port = 0;
-  const char* port_end = listen.data() + listen.size();
-  const auto parsed = colon == std::string::npos ? std::from_chars_result{nullptr, std::errc::invalid_argument}
-                                                 : std::from_chars(listen.data() + colon + 1, port_end, port);
-  if (colon == std::string::npos || colon == 0 || parsed.ec != std::errc() || parsed.ptr != port_end || port > 65535)
-    return Fail(from("listen") + "--listen: expected HOST:PORT with a port in [0, 65535], got \"" + listen + "\"", 2);
-  options.host = listen.substr(0, colon);
-  if (options.host.size() > 2 && options.host.front() == '[' && options.host.back() == ']')
-    options.host = options.host.substr(1, options.host.size() - 2);
-  options.port = static_cast<uint16_t>(port);
+  auto listen = sonomap::ParseHostPort(settings.listen, 0);
+  if (!listen.ok()) return Fail(from("listen") + "--listen: " + listen.message(), 2);
+  options.host = listen->host;
+  options.port = listen->port;
 
   if (const auto& web = settings.web) {
     if (!std::filesystem::is_directory(*web)) return Fail(from("web") + "--web: \"" + *web + "\" is not a directory", 2);

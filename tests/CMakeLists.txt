@@ -16,7 +16,7 @@ endfunction()
 sonomap_test(common_test
   SOURCES unit/common/pose2_test.cpp unit/common/occupancy_grid_test.cpp
           unit/common/map_io_test.cpp unit/common/cli_test.cpp unit/common/json_reader_test.cpp
-          unit/common/settings_test.cpp unit/common/sha256_test.cpp
+          unit/common/settings_test.cpp unit/common/sha256_test.cpp unit/common/host_port_test.cpp
   LIBS sonomap_common)
 sonomap_test(proto_test
   SOURCES unit/proto/proto_roundtrip_test.cpp unit/wire/frame_file_test.cpp

@@ -21,6 +21,7 @@
 #include <optional>
 #include <random>
 
+#include "common/host_port.h"
 #include "common/beast/web_socket.h"
 #include "common/time.h"
 #include "common/beast/tls_context.h"
@@ -51,19 +52,12 @@ Result<UplinkOptions> ParseServerUrl(const std::string& url) {
       return Status::Error("--server: the agent endpoint is /ws/agent, got \"" + rest.substr(slash) + "\"");
     rest.resize(slash);
   }
-  const auto colon = rest.rfind(':');
-  unsigned port = 0;
-  if (colon == std::string::npos || colon == 0 ||
-      std::from_chars(rest.data() + colon + 1, rest.data() + rest.size(), port).ec != std::errc() || port == 0 || port > 65535)
-    return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
+  const auto host_port = ParseHostPort(rest);
+  if (!host_port.ok()) return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
   UplinkOptions o;
   o.tls = tls;
-  o.host = rest.substr(0, colon);
-  // An IPv6 address is written in brackets (ws://[::1]:8080); it is resolved without them.
-  if (o.host.size() >= 2 && o.host.front() == '[' && o.host.back() == ']') o.host = o.host.substr(1, o.host.size() - 2);
-  if (o.host.empty() || o.host.find_first_of("[]") != std::string::npos)
-    return Status::Error("--server: expected ws://HOST:PORT or wss://HOST:PORT, got \"" + url + "\"");
-  o.port = static_cast<uint16_t>(port);
+  o.host = host_port->host;
+  o.port = host_port->port;
   return o;
 }
 

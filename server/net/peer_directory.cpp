@@ -1,5 +1,7 @@
 #include "server/net/peer_directory.h"
 
+#include "common/host_port.h"
+
 // g++ 12 takes Asio's coroutine frames, which are allocated and freed by the
 // frame's own operator new and delete, for a mismatch when it inlines the
 // coroutine into its caller (a known false positive, GCC bug 109224).
@@ -55,7 +57,7 @@ asio::awaitable<void> Watch(PeerShard peer, std::string token, std::chrono::mill
       }
       if (!ec) {
         http::request<http::empty_body> request{http::verb::get, "/api/v1/sites?scope=local", 11};
-        request.set(http::field::host, peer.host + ":" + std::to_string(peer.port));
+        request.set(http::field::host, HostPort{peer.host, peer.port}.text());
         if (!token.empty()) request.set(http::field::authorization, "Bearer " + token);
         stream.expires_after(timeout);
         auto [write_ec, written] = co_await http::async_write(stream, request, kNoThrow);
@@ -100,17 +102,12 @@ Result<std::vector<PeerShard>> ParseShardPeers(const std::string& text) {
     if (!IsValidName(peer.name))
       return Status::Error("a shard's name: \"" + peer.name + "\" is not " + std::string(kNameRule));
     const std::string address = part.substr(equals + 1 + scheme.size());
-    const size_t colon = address.rfind(':');
-    const char* end = address.data() + address.size();
-    unsigned port = 0;
-    const auto parsed = colon == std::string::npos ? std::from_chars_result{address.data(), std::errc::invalid_argument}
-                                                   : std::from_chars(address.data() + colon + 1, end, port);
-    if (parsed.ec != std::errc() || parsed.ptr != end || port == 0 || port > 65535 || colon == 0 ||
-        address.find('/') != std::string::npos)
+    const auto host_port = ParseHostPort(address);
+    if (!host_port.ok() || address.find('/') != std::string::npos)
       return Status::Error("shard \"" + peer.name + "\": expected http://HOST:PORT with a port in [1, 65535], got \"" +
                            part.substr(equals + 1) + "\"");
-    peer.host = address.substr(0, colon);
-    peer.port = static_cast<uint16_t>(port);
+    peer.host = host_port->host;
+    peer.port = host_port->port;
     for (const auto& other : peers)
       if (other.name == peer.name) return Status::Error("shard \"" + peer.name + "\" is named twice");
     peers.push_back(std::move(peer));

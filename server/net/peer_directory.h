@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "common/host_port.h"
 #include "common/status.h"
 #include "server/api/shards.h"
 
@@ -30,7 +31,7 @@ struct PeerShard {
   std::string name;  // a site-like name: s1, eu-1
   std::string host;
   uint16_t port = 0;
-  std::string url() const { return "http://" + host + ":" + std::to_string(port); }
+  std::string url() const { return "http://" + HostPort{host, port}.text(); }
 };
 
 // "NAME=http://HOST:PORT,..." (the --shard-peers setting); an error names

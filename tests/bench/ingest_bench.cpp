@@ -31,6 +31,7 @@
 // database over the robot-hours streamed into it).
 
 #include "common/beast/web_socket.h"
+#include "common/host_port.h"
 #include "tests/builders.h"
 #include <signal.h>
 #include <sys/wait.h>
@@ -625,14 +626,13 @@ int main(int argc, char** argv) {
   target.frame_period = std::chrono::nanoseconds(1'000'000'000 / *rate);
   target.session_s = static_cast<double>(*session_s);
   if (!server_address.empty()) {
-    const auto colon = server_address.rfind(':');
+    const auto host_port = sonomap::ParseHostPort(server_address);
     asio::io_context resolve_io;
     tcp::resolver resolver(resolve_io);
     beast::error_code ec;
-    const auto found = colon == std::string::npos
-                           ? tcp::resolver::results_type()
-                           : resolver.resolve(server_address.substr(0, colon), server_address.substr(colon + 1), ec);
-    if (colon == std::string::npos || ec || found.empty()) {
+    const auto found = !host_port.ok() ? tcp::resolver::results_type()
+                                       : resolver.resolve(host_port->host, std::to_string(host_port->port), ec);
+    if (!host_port.ok() || ec || found.empty()) {
       std::fprintf(stderr, "sonomap-bench-ingest: --server: cannot resolve \"%s\" as HOST:PORT%s%s\n", server_address.c_str(),
                    ec ? ": " : "", ec ? ec.message().c_str() : "");
       return 2;

@@ -204,6 +204,11 @@ TEST(ShardPeersTest, ParseOrNameTheBadPart) {
   EXPECT_EQ((*peers)[0].url(), "http://sonomap-s2:8080");
   EXPECT_EQ((*peers)[1].host, "10.0.0.3");
   EXPECT_EQ((*peers)[1].port, 9000);
+  // IPv6 in brackets, as --listen takes it: resolved without them, written with them.
+  auto v6 = ParseShardPeers("s4=http://[::1]:8084");
+  ASSERT_TRUE(v6.ok()) << v6.message();
+  EXPECT_EQ((*v6)[0].host, "::1");
+  EXPECT_EQ((*v6)[0].url(), "http://[::1]:8084");
   for (const auto& [text, says] : std::vector<std::pair<std::string, std::string>>{
            {"s2", "expected NAME=http://HOST:PORT, got \"s2\""},
            {"s2=https://h:1", "expected NAME=http://HOST:PORT, got \"s2=https://h:1\""},
