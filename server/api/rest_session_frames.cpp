@@ -5,8 +5,10 @@
 // maps offline. An archived session's file is its archive, as written; any
 // other is written for the request by the retention's archiver
 // (server/storage/session_archive.h: read back and checked before it is
-// answered) into a temporary folder, under the read lock, so other REST
-// requests wait for it (about 0.3 s a thousand frames).
+// answered) into a temporary folder, about 0.3 s a thousand frames: through
+// a read connection of its own, so that other REST requests do not wait for
+// the REST's (and, as every REST request, on a REST worker, not on a thread
+// that serves the sockets: server/net/http_session.h).
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -61,9 +63,15 @@ RestResponse RestApi::SessionFrames(const RestRequest&, const Captures& captures
   std::string scratch = (fs::temp_directory_path(ec) / "sonomap-frames-XXXXXX").string();
   if (ec || !mkdtemp(scratch.data())) return Error(500, what + ": cannot make a temporary folder for its frames file");
   RestResponse answer;
+  // WAL: this connection reads while the writer commits and the REST's own
+  // connection answers other requests.
+  auto reader = storage::Database::Open(db_->path());
+  if (!reader.ok()) {
+    fs::remove_all(scratch, ec);
+    return StorageError(what + "'s frames", reader.status());
+  }
   {
-    std::lock_guard<std::mutex> lock(mutex_);
-    storage::Repository repository(*db_);
+    storage::Repository repository(**reader);
     auto written = storage::WriteSessionArchive(repository, session, scratch, ToUnixNanos(UnixClock::now()));
     auto bytes = written.ok() ? ReadWhole(fs::path(scratch) / written->path) : Result<std::string>(written.status());
     if (bytes.ok()) {

@@ -1,6 +1,7 @@
 #include "server/net/http_session.h"
 
 #include <boost/asio/dispatch.hpp>
+#include <boost/asio/post.hpp>
 #include <boost/beast/version.hpp>
 #include <boost/beast/websocket.hpp>
 #include <boost/json.hpp>
@@ -128,9 +129,20 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
     }
     admin = who->role == Role::kAdmin;
   }
-  const api::RestResponse r = shared_.rest.Handle(
-      api::RestRequest{std::string(req.method_string()), target, req.body(), std::string(req[http::field::accept]), admin});
-  StringResponse res = Reply(r.status, r.body, r.content_type);
+  api::RestRequest request{std::string(req.method_string()), target, req.body(), std::string(req[http::field::accept]), admin};
+  if (shared_.rest_workers == nullptr) return RespondRest(shared_.rest.Handle(request));
+  // On a REST worker: a request that reads for seconds (a long session's
+  // frames, a big timeline) holds no I/O thread, so agents' acks and the
+  // viewers' channels go on. The reply comes back to this connection's strand.
+  asio::post(*shared_.rest_workers, [self = shared_from_this(), request = std::move(request)] {
+    api::RestResponse response = self->shared_.rest.Handle(request);
+    asio::post(self->stream_.get_executor(),
+               [self, response = std::move(response)]() mutable { self->RespondRest(std::move(response)); });
+  });
+}
+
+void HttpSession::RespondRest(api::RestResponse r) {
+  StringResponse res = Reply(r.status, std::move(r.body), r.content_type);
   if (!r.content_disposition.empty()) res.set(http::field::content_disposition, r.content_disposition);
   Respond(std::move(res));
 }
@@ -246,6 +258,8 @@ HttpSession::StringResponse HttpSession::Reply(int status, std::string body, con
 
 void HttpSession::Respond(StringResponse res) {
   response_ = std::make_shared<http::response<http::string_body>>(std::move(res));
+  // The read's deadline may have passed while a REST request was answered.
+  beast::get_lowest_layer(stream_).expires_after(std::chrono::seconds(shared_.options.timeout_s));
   http::async_write(stream_, *response_, beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), response_->keep_alive()));
 }
 

@@ -1,7 +1,8 @@
 #pragma once
 // One HTTP connection (Beast's advanced server): requests are read one at a
 // time with a body limit and a timeout and answered in order on the
-// connection's strand; REST and /metrics go to api::RestApi, other paths to
+// connection's strand; REST and /metrics go to api::RestApi (on a REST
+// worker, the reply posted back to the strand), other paths to
 // the --web folder; an upgrade to /ws/agent becomes an AgentSession, one
 // to /ws/viewer a ViewerSession; sign-in and out set the viewer's cookie. Errors
 // end the connection quietly: nothing throws out of a handler.
@@ -37,6 +38,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   StringResponse Reply(int status, std::string body, const std::string& type);
   StringResponse JsonError(int status, const std::string& message);
   void Respond(StringResponse res);
+  void RespondRest(api::RestResponse r);
   void OnWrite(bool keep_alive, beast::error_code ec, size_t bytes);
   void Close();
 

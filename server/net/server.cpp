@@ -27,8 +27,10 @@ Server::Server(ServerOptions options, Auth auth, api::RestApi& rest, api::Metric
       tls_(std::move(tls)),
       shared_(std::make_unique<SharedState>(options_, auth_, rest, metrics, ingest)),
       io_(options_.threads),
-      sweeper_(io_) {
+      sweeper_(io_),
+      rest_workers_(static_cast<size_t>(std::max(2, options_.threads))) {
   shared_->tls = tls_.get();
+  shared_->rest_workers = &rest_workers_;
 }
 
 Server::~Server() = default;

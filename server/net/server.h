@@ -4,13 +4,16 @@
 // HttpSession (http_session.h) on its own strand; an upgrade to /ws/agent
 // becomes an AgentSession (agent_session.h). What they share, with the
 // registry of live sessions, is the SharedState (shared_state.h).
-// I/O runs on `threads` threads. Stop() (also on SIGINT/SIGTERM, see Run)
+// I/O runs on `threads` threads, REST requests on as many workers of their
+// own, two at least (a long one, a session's frames, stalls neither the
+// sockets nor the other requests). Stop() (also on SIGINT/SIGTERM, see Run)
 // stops accepting and stops the I/O threads: requests in flight are
 // abandoned, while every frame already handed to the writer is committed
 // when the writer stops (server/main.cpp).
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/steady_timer.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <memory>
 #include <string>
 
@@ -49,6 +52,10 @@ class Server {
   asio::io_context io_;
   std::shared_ptr<Listener> listener_;
   asio::steady_timer sweeper_;  // closes idle sessions (options.session_idle_timeout_s)
+  // REST requests run here, off the I/O threads (http_session.h). Declared
+  // last, so destroyed first: its destructor waits for the request being
+  // answered, whose reply is posted to io_, still alive then.
+  asio::thread_pool rest_workers_;
   void ScheduleSweep();
 };
 

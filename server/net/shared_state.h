@@ -4,6 +4,7 @@
 // Server; outlives every session.
 
 #include <boost/asio/ssl/context.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <string>
 
 #include "server/api/metrics.h"
@@ -61,6 +62,7 @@ struct SharedState {
   SessionRegistry<AgentSession> agents;
   asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
   live::ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
+  asio::thread_pool* rest_workers = nullptr;  // where REST requests run (owned by the Server); null: on the I/O thread
   LoginSessions logins{options.login_ttl_s};
   SignInThrottle sign_in_throttle;
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};

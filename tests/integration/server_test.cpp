@@ -23,6 +23,7 @@
 #include <fstream>
 #include <iterator>
 #include <sstream>
+#include <atomic>
 #include <thread>
 
 #include "common/beast/web_socket.h"
@@ -61,13 +62,15 @@ Reply Request(uint16_t port, http::verb verb, const std::string& target,
   // Asynchronous, so that the 10 s expiry bounds the exchange too.
   beast::error_code ec;
   beast::flat_buffer buffer;
-  http::response<http::string_body> res;
+  http::response_parser<http::string_body> parser;
+  parser.body_limit(1ull << 30);  // a session's frames
   http::async_write(stream, req, [&](beast::error_code e, size_t) {
     if ((ec = e)) return;
-    http::async_read(stream, buffer, res, [&](beast::error_code e2, size_t) { ec = e2; });
+    http::async_read(stream, buffer, parser, [&](beast::error_code e2, size_t) { ec = e2; });
   });
   io.run();
   if (ec) return {0, "no answer to " + target + ": " + ec.message()};
+  const http::response<http::string_body>& res = parser.get();
   stream.socket().shutdown(tcp::socket::shutdown_both, ec);
   return {static_cast<int>(res.result_int()), res.body()};
 }
@@ -1263,6 +1266,87 @@ TEST_F(AgentProtocolTest, ShardsListEachOthersSitesHoldToTheUrlsSiteAndMoveASess
   const auto after = json::parse(Get(a_port, "/api/v1/shards").body).as_array();
   EXPECT_FALSE(after[1].at("reachable").as_bool());
   EXPECT_FALSE(after[1].at("error").as_string().empty());
+}
+
+// A session's frames take a while to export (written, read back, checked):
+// on one I/O thread, other REST requests are answered meanwhile, since REST
+// runs on workers of its own and the export reads through a connection of
+// its own; before, the export held the socket thread and the REST's lock.
+TEST_F(AgentProtocolTest, AnExportHoldsNeitherTheSocketsNorOtherRequests) {
+  Process server = StartServer({"--threads", "1"});
+  const uint16_t port = Port(server);
+  TestAgent agent(port);
+  // Scans of 1,440 azimuths whose levels do not repeat: about 6 KB a frame
+  // that no compressor shrinks much, 18 MB to read, write and check.
+  sonomap::testing::RobotShape shape;
+  shape.azimuths = 1440;
+  v1::AgentMessage hello = HelloMessage("r1");
+  *hello.mutable_hello()->mutable_processing() = sonomap::testing::TestHello(shape).processing();
+  agent.Send(hello);
+  const auto welcome = agent.Receive();
+  ASSERT_TRUE(welcome && welcome->has_welcome()) << (welcome ? welcome->DebugString() : "closed");
+  constexpr uint64_t kFrames = 3000;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> level(1e-6f, 1e-3f);
+  for (uint64_t seq = 1; seq <= kFrames; ++seq) {
+    v1::AgentMessage frame;
+    *frame.mutable_frame() = sonomap::testing::TestFrame(seq, shape);
+    for (auto& scan : *frame.mutable_frame()->mutable_audio_scans())
+      for (float& p : *scan.mutable_powers()) p = level(rng);
+    agent.Send(frame);
+    if (seq % 200 == 0) {
+      ASSERT_TRUE(agent.AwaitAck(seq)) << seq;  // within the Welcome's window
+    }
+  }
+  agent.Send(EndMessage(kFrames));
+  ASSERT_TRUE(agent.AwaitSessionClosed());
+  const std::string url = "/api/v1/sessions/" + std::to_string(welcome->welcome().session_id()) + "/frames";
+  // The export's request is sent, then its answer's header awaited: until
+  // the header, the server is writing and checking the file; after it, it
+  // is only sending it (which never held a thread).
+  std::atomic<bool> sent{false}, headed{false};
+  beast::error_code export_ec;
+  int export_status = 0;
+  size_t export_bytes = 0;
+  std::thread exporter([&] {
+    boost::asio::io_context io;
+    beast::tcp_stream stream(io);
+    stream.expires_after(std::chrono::seconds(120));
+    stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+    http::request<http::string_body> req{http::verb::get, url, 11};
+    req.set(http::field::host, "127.0.0.1");
+    beast::flat_buffer buffer;
+    http::response_parser<http::string_body> parser;
+    parser.body_limit(1ull << 30);
+    http::async_write(stream, req, [&](beast::error_code e, size_t) {
+      sent = true;
+      if ((export_ec = e)) return;
+      http::async_read_header(stream, buffer, parser, [&](beast::error_code e2, size_t) {
+        headed = true;
+        if ((export_ec = e2)) return;
+        http::async_read(stream, buffer, parser, [&](beast::error_code e3, size_t) { export_ec = e3; });
+      });
+    });
+    io.run();
+    sent = headed = true;
+    export_status = static_cast<int>(parser.get().result_int());
+    export_bytes = parser.get().body().size();
+  });
+  while (!sent) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  // Requests that read the database, one after another while the file is made.
+  int answered_meanwhile = 0;
+  for (int i = 0; i < 100000 && !headed; ++i) {
+    const Reply sites = Get(port, "/api/v1/sites");
+    EXPECT_EQ(sites.status, 200) << sites.body;
+    if (!headed) ++answered_meanwhile;
+  }
+  exporter.join();
+  ASSERT_FALSE(export_ec) << export_ec.message();
+  ASSERT_EQ(export_status, 200);
+  EXPECT_GT(export_bytes, kFrames * 2000);
+  // Before, a request that came in once the export had begun waited for it:
+  // one answer at most slipped in, one that arrived just before it.
+  EXPECT_GE(answered_meanwhile, 5) << "requests were not answered while the export's file was made";
 }
 
 // CPU seconds a process has used (utime + stime from /proc).
