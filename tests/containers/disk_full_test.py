@@ -15,7 +15,6 @@ Exits 77 (skipped) with one line when Podman cannot run here, or a tmpfs
 cannot be mounted (not root).
 """
 
-import argparse
 import json
 import os
 import re
@@ -43,15 +42,9 @@ def health(port):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--build", default=os.path.join(REPO, "build"))
-    args = parser.parse_args()
-    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
-        print(f"disk_full_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
-        return 1
-    if (missing := fleet_test.podman_missing()):
-        print(f"SKIP: {missing}")
-        return 77
+    args = fleet_test.arguments(__doc__)
+    if isinstance(args, int):
+        return args
     tmp = tempfile.mkdtemp(prefix="sonomap-full-")
     data = os.path.join(tmp, "data")
     os.makedirs(data)
@@ -125,10 +118,7 @@ def main():
         fleet_test.print_logs([server, agent])
         raise
     finally:
-        for name in (agent, server):
-            podman("rm", "-f", name, check_rc=False)
-        podman("volume", "rm", "-f", spool, check_rc=False)
-        podman("network", "rm", "-f", net, check_rc=False)
+        fleet_test.remove((agent, server), [spool], [net])
         subprocess.run(["umount", data], capture_output=True)
     print(f"disk-full test: {time.monotonic() - started:.0f} s in all")
     return fleet_test.result()

@@ -85,6 +85,37 @@ def podman_missing():
     return setup.stdout.strip().splitlines()[-1] if setup.stdout.strip() else setup.stderr.strip()[-300:]
 
 
+def arguments(doc, add=None):
+    """A container test's command line (--build, and what `add` adds to the
+    parser), or the exit code it must stop with: 1 for a --build the image
+    does not take its binaries from, 77 (skipped, with one line) when Podman
+    cannot run here."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--build", default=os.path.join(REPO, "build"))
+    if add:
+        add(parser)
+    args = parser.parse_args()
+    name = os.path.basename(sys.argv[0]).removesuffix(".py")
+    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
+        print(f"{name}: the image takes its binaries from {REPO}/build (deploy/Containerfile, --target "
+              f"runtime-prebuilt); got --build {args.build}")
+        return 1
+    if (missing := podman_missing()):
+        print(f"SKIP: {missing}")
+        return 77
+    return args
+
+
+def remove(containers=(), volumes=(), networks=()):
+    """Removes what a test made, whatever state it is in."""
+    for name in containers:
+        podman("rm", "-f", name, check_rc=False)
+    for name in volumes:
+        podman("volume", "rm", "-f", name, check_rc=False)
+    for name in networks:
+        podman("network", "rm", "-f", name, check_rc=False)
+
+
 def build_image(tag=IMAGE):
     """The image from this host's build (--target runtime-prebuilt); the layers are cached between runs."""
     podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
@@ -112,16 +143,9 @@ def healthy(port):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--build", default=os.path.join(REPO, "build"))
-    args = parser.parse_args()
-    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
-        print(f"fleet_test: the image takes its binaries from {REPO}/build (deploy/Containerfile, --target runtime-prebuilt); "
-              f"got --build {args.build}")
-        return 1
-    if (missing := podman_missing()):
-        print(f"SKIP: {missing}")
-        return 77
+    args = arguments(__doc__)
+    if isinstance(args, int):
+        return args
     started = time.monotonic()
     build_image()
     print(f"image built in {time.monotonic() - started:.0f} s (cached layers reused)", flush=True)
@@ -223,11 +247,7 @@ def main():
         print_logs([server, *agents.values()])
         raise
     finally:
-        for name in [*agents.values(), server]:
-            podman("rm", "-f", name, check_rc=False)
-        for v in volumes:
-            podman("volume", "rm", "-f", v, check_rc=False)
-        podman("network", "rm", "-f", net, check_rc=False)
+        remove([*agents.values(), server], volumes, [net])
     print(f"fleet test: {time.monotonic() - started:.0f} s in all")
     return result()
 

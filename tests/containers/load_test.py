@@ -11,7 +11,6 @@ viewers' lag are printed for the report. Standard library only.
 Exits 77 (skipped) with one line when Podman cannot run here.
 """
 
-import argparse
 import json
 import os
 import sys
@@ -27,18 +26,14 @@ ADMIN = "load-admin-0123456789abcdef"
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--build", default=os.path.join(REPO, "build"))
-    parser.add_argument("--robots", type=int, default=50)
-    parser.add_argument("--viewers", type=int, default=20)
-    parser.add_argument("--seconds", type=int, default=60)
-    args = parser.parse_args()
-    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
-        print(f"load_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
-        return 1
-    if (missing := fleet_test.podman_missing()):
-        print(f"SKIP: {missing}")
-        return 77
+    def more(p):
+        p.add_argument("--robots", type=int, default=50)
+        p.add_argument("--viewers", type=int, default=20)
+        p.add_argument("--seconds", type=int, default=60)
+
+    args = fleet_test.arguments(__doc__, more)
+    if isinstance(args, int):
+        return args
     started = time.monotonic()
     fleet_test.build_image()
     tag = f"sonomap-load-{os.getpid()}"
@@ -79,10 +74,7 @@ def main():
         fleet_test.print_logs([server, load])
         raise
     finally:
-        for name in (load, server):
-            podman("rm", "-f", name, check_rc=False)
-        podman("volume", "rm", "-f", volume, check_rc=False)
-        podman("network", "rm", "-f", net, check_rc=False)
+        fleet_test.remove((load, server), [volume], [net])
     print(f"load test: {time.monotonic() - started:.0f} s in all")
     return fleet_test.result()
 

@@ -27,7 +27,6 @@ Standard library only.
 Exits 77 (skipped) with one line when Podman cannot run here.
 """
 
-import argparse
 import json
 import os
 import re
@@ -106,15 +105,9 @@ def viewer_snapshot(port, site, token, timeout_s=30):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--build", default=os.path.join(REPO, "build"))
-    args = parser.parse_args()
-    if os.path.realpath(args.build) != os.path.realpath(os.path.join(REPO, "build")):
-        print(f"shards_test: the image takes its binaries from {REPO}/build; got --build {args.build}")
-        return 1
-    if (missing := fleet_test.podman_missing()):
-        print(f"SKIP: {missing}")
-        return 77
+    args = fleet_test.arguments(__doc__)
+    if isinstance(args, int):
+        return args
     started = time.monotonic()
     fleet_test.build_image(IMAGE)
     podman("build", "-q", "--format", "docker", "-f", "deploy/Containerfile", "--build-arg", "BASE=localhost/debian:bookworm",
