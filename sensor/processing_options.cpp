@@ -87,6 +87,9 @@ Status ProcessingOptions::Validate(const ArrayGeometry& array, const std::string
   if (music_sources < 0 || music_sources >= static_cast<int>(array.channels()))
     return Bad(f("sources"), "0 or null (estimate) or an integer in [1, microphones - 1 = " +
                                  std::to_string(array.channels() - 1) + "]", music_sources);
+  if (music_sources > frames_per_scan)
+    return Bad(f("sources"), "at most frames_per_scan = " + std::to_string(frames_per_scan) +
+                                 " (a scan of L frames spans at most L directions)", music_sources);
   if (!(speed_of_sound >= 100 && speed_of_sound <= 2000))
     return Bad(f("speed_of_sound"), "a speed in [100, 2000] m/s", speed_of_sound);
   return OkStatus();

@@ -351,6 +351,25 @@ TEST(DoaTest, BadOptionsAreErrorsNamingTheField) {
   o.array.microphones.resize(1);
   EXPECT_EQ(DoaPipeline::Create(o).message(), "microphones: expected 2 to 256, got 1");
   EXPECT_EQ(ParseMethod("beamform").message(), "expected srp, srp_phat or music, got \"beamform\"");
+  // MUSIC's subspace within what a scan's frames span (it asserted on the
+  // eigenvectors it does not have before).
+  o = Array16();
+  o.method = Method::kMusic;
+  o.processing.frames_per_scan = 3;
+  o.processing.music_sources = 5;
+  EXPECT_EQ(DoaPipeline::Create(o).message(),
+            "sources: expected at most frames_per_scan = 3 (a scan of L frames spans at most L directions), got 5");
+  o.processing.music_sources = 3;
+  auto pipeline = DoaPipeline::Create(o);
+  ASSERT_TRUE(pipeline.ok()) << pipeline.message();
+  std::vector<float> noise(48000 * 16);
+  std::mt19937 rng(2);
+  std::normal_distribution<float> g(0, 0.01f);
+  for (float& v : noise) v = g(rng);
+  std::vector<PipelineScan> scans;
+  (*pipeline)->Push(noise.data(), 48000, scans);
+  EXPECT_FALSE(scans.empty());
+  for (const auto& scan : scans) EXPECT_EQ(scan.music_sources, 3);
 }
 
 TEST(PeaksTest, FindsRefinedPeaksWithWidths) {
