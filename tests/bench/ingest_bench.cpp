@@ -88,6 +88,7 @@ struct Shared {
   std::vector<double> latencies_ms, viewer_lag_ms;
   uint64_t acked = 0, sent = 0, errors = 0, viewer_deltas = 0, viewer_errors = 0;
   std::map<std::string, int> viewer_statuses;  // what the server told the viewers, and how often
+  std::map<std::string, int> failures;         // why robots' and viewers' connections failed, and how often
   double last_send_unix_ms = 0;    // when the last frame was sent (system clock)
   double viewer_newest_ms = 0;     // the newest frame any delta carried, as the server received it
   size_t frame_bytes = 0;     // one frame's AgentMessage, serialized
@@ -267,7 +268,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
 
   void Start() {
     beast::get_lowest_layer(ws_).async_connect(target_.endpoint, [self = shared_from_this()](beast::error_code ec) {
-      if (ec) return self->Error();
+      if (ec) return self->Error("robot: connect", ec);
       beast::error_code nodelay_ec;
       beast::get_lowest_layer(self->ws_).socket().set_option(tcp::no_delay(true), nodelay_ec);
       self->ws_.binary(true);
@@ -275,10 +276,10 @@ class Robot : public std::enable_shared_from_this<Robot> {
       // server inflates every frame, and that is part of what is measured.
       if (self->target_.compressed) self->ws_.set_option(sonomap::net::AgentLinkCompression());
       self->ws_.async_handshake(self->target_.host, "/ws/agent", [self](beast::error_code ec2) {
-        if (ec2) return self->Error();
+        if (ec2) return self->Error("robot: WebSocket handshake", ec2);
         self->hello_ = HelloBytes(self->id_, self->target_.token);
         self->ws_.async_write(asio::buffer(self->hello_), [self](beast::error_code ec3, size_t) {
-          if (ec3) return self->Error();
+          if (ec3) return self->Error("robot: Hello", ec3);
           self->Read();
         });
       });
@@ -313,7 +314,7 @@ class Robot : public std::enable_shared_from_this<Robot> {
         self->ws_.async_close(websocket::close_code::normal, [self](beast::error_code) {});
         return;
       } else if (m.has_error()) {
-        std::fprintf(stderr, "robot %d: %s\n", self->id_, m.error().message().c_str());
+        ++self->shared_.failures["robot: the server's Error: " + m.error().message()];
         return self->Error();
       }
       self->Read();
@@ -359,13 +360,17 @@ class Robot : public std::enable_shared_from_this<Robot> {
 
   void WriteFront() {
     ws_.async_write(asio::buffer(frames_.front()), [self = shared_from_this()](beast::error_code ec, size_t) {
-      if (ec) return self->Error();
+      if (ec) return self->Error("robot: a frame's write", ec);
       self->frames_.pop_front();
       if (!self->frames_.empty()) self->WriteFront();
     });
   }
 
   void Error() { ++shared_.errors; }
+  void Error(const std::string& step, beast::error_code ec) {
+    ++shared_.failures[step + ": " + ec.message()];
+    Error();
+  }
 
   asio::io_context& io_;
   websocket::stream<beast::tcp_stream> ws_;
@@ -393,20 +398,20 @@ class Viewer : public std::enable_shared_from_this<Viewer> {
 
   void Start() {
     beast::get_lowest_layer(ws_).async_connect(target_.endpoint, [self = shared_from_this()](beast::error_code ec) {
-      if (ec) return self->Error();
+      if (ec) return self->Error("viewer: connect", ec);
       if (!self->target_.token.empty())
         self->ws_.set_option(websocket::stream_base::decorator([token = self->target_.token](websocket::request_type& req) {
           req.set(beast::http::field::authorization, "Bearer " + token);
         }));
       self->ws_.binary(true);
       self->ws_.async_handshake(self->target_.host, "/ws/viewer", [self](beast::error_code ec2) {
-        if (ec2) return self->Error();
+        if (ec2) return self->Error("viewer: WebSocket handshake", ec2);
         v1::ViewerRequest request;
         request.mutable_subscribe()->set_site("load");
         request.mutable_subscribe()->set_engine("intensity");
         self->request_ = request.SerializeAsString();
         self->ws_.async_write(asio::buffer(self->request_), [self](beast::error_code ec3, size_t) {
-          if (ec3) return self->Error();
+          if (ec3) return self->Error("viewer: subscribe", ec3);
           self->Read();
         });
       });
@@ -438,7 +443,10 @@ class Viewer : public std::enable_shared_from_this<Viewer> {
       self->Read();
     });
   }
-  void Error() { ++shared_.viewer_errors; }
+  void Error(const std::string& step, beast::error_code ec) {
+    ++shared_.failures[step + ": " + ec.message()];
+    ++shared_.viewer_errors;
+  }
 
   websocket::stream<beast::tcp_stream> ws_;
   const Target& target_;
@@ -793,6 +801,12 @@ int main(int argc, char** argv) {
     std::printf("\n");
     for (const auto& [message, times] : shared.viewer_statuses)
       std::printf("  the viewers were told %d time(s): %s\n", times, message.c_str());
+    for (const auto& [why, times] : shared.failures) std::printf("  %d time(s): %s\n", times, why.c_str());
+    // A server started by hand keeps its default per-address limit; all of
+    // these connections come from one address.
+    if (external && !shared.failures.empty() && n + viewers > 64)
+      std::printf("  (%d connections from one address: a server's --max-connections-per-address is 64 unless set)\n",
+                  n + viewers);
     std::fflush(stdout);
   }
   if (!external)
