@@ -4,7 +4,6 @@
 // its live channel /ws/viewer. This file is the wiring: the settings
 // (server_settings.h) to the parts, in the order they start and stop.
 
-#include <charconv>
 #include <cstdlib>
 #include <cstdio>
 #include <filesystem>

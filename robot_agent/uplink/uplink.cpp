@@ -11,7 +11,6 @@
 #include <boost/beast/core/bind_handler.hpp>
 #include <boost/beast/core.hpp>
 #include <algorithm>
-#include <charconv>
 #include <openssl/x509.h>
 #include <openssl/x509_vfy.h>
 #include <chrono>

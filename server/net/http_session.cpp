@@ -130,7 +130,6 @@ void HttpSession::OnRead(beast::error_code ec, size_t) {
     admin = who->role == Role::kAdmin;
   }
   api::RestRequest request{std::string(req.method_string()), target, req.body(), std::string(req[http::field::accept]), admin};
-  if (shared_.rest_workers == nullptr) return RespondRest(shared_.rest.Handle(request));
   // On a REST worker: a request that reads for seconds (a long session's
   // frames, a big timeline) holds no I/O thread, so agents' acks and the
   // viewers' channels go on. The reply comes back to this connection's strand.

@@ -62,7 +62,7 @@ struct SharedState {
   SessionRegistry<AgentSession> agents;
   asio::ssl::context* tls = nullptr;  // every connection speaks TLS; null: plain TCP. Owned by the Server
   live::ViewerHub* viewer_hub = nullptr;  // /ws/viewer's publisher; null: no maps, the channel says so
-  asio::thread_pool* rest_workers = nullptr;  // where REST requests run (owned by the Server); null: on the I/O thread
+  asio::thread_pool* rest_workers = nullptr;  // where REST requests run: the Server's, set as it is made
   LoginSessions logins{options.login_ttl_s};
   SignInThrottle sign_in_throttle;
   ConnectionLimits limits{options.max_connections, options.max_connections_per_address};
