@@ -55,12 +55,13 @@ Reply Request(uint16_t port, http::verb verb, const std::string& target,
   boost::asio::io_context io;
   beast::tcp_stream stream(io);
   stream.expires_after(std::chrono::seconds(10));
-  stream.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port));
+  beast::error_code ec;
+  stream.socket().connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), port), ec);
+  if (ec) return {0, "no connection for " + target + ": " + ec.message()};
   http::request<http::string_body> req{verb, target, 11};
   req.set(http::field::host, "127.0.0.1");
   for (const auto& [field, value] : headers) req.set(field, value);
   // Asynchronous, so that the 10 s expiry bounds the exchange too.
-  beast::error_code ec;
   beast::flat_buffer buffer;
   http::response_parser<http::string_body> parser;
   parser.body_limit(1ull << 30);  // a session's frames
@@ -964,15 +965,13 @@ TEST_F(AgentProtocolTest, UnauthenticatedClientsCannotHoldTheServer) {
   }
   // The server frees the slots above when it reads their ends, a moment
   // later (on a loaded machine, a while): until then a new connection is
-  // over the cap, closed at accept, and reset here. Ask again until admitted.
+  // over the cap, closed at accept, and reset here (Request answers status
+  // 0 for that). Ask again until admitted.
   const auto admitted = [](const auto& request) {
     for (int attempt = 0;; ++attempt) {
-      try {
-        return request();
-      } catch (const boost::system::system_error&) {
-        if (attempt == 100) throw;
-        std::this_thread::sleep_for(std::chrono::milliseconds(100));
-      }
+      Reply reply = request();
+      if (reply.status != 0 || attempt == 100) return reply;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
   };
   // Cross-site: a browser's upgrade or write from another origin is refused.
