@@ -24,12 +24,37 @@ constexpr int kPayloadLevel = 3;
 // server/net/shared_state.h): a corrupt row is an error, not an allocation.
 constexpr size_t kMaxFrameBytes = 64 * 1024 * 1024;
 
-std::string CompressPayload(const std::string& frame) {
+// One context per thread, kept: ZSTD_compress and ZSTD_decompress make and
+// free one per call, whose set-up (a workspace allocated and its tables
+// cleared) cost more than compressing a 4 KB frame (zstd's manual: "reuse
+// the context"). A thread's contexts last as long as it does.
+struct ZstdContexts {
+  ZSTD_CCtx* compress = ZSTD_createCCtx();
+  ZSTD_DCtx* decompress = ZSTD_createDCtx();
+  ZstdContexts() = default;
+  ZstdContexts(const ZstdContexts&) = delete;
+  ZstdContexts& operator=(const ZstdContexts&) = delete;
+  ~ZstdContexts() {
+    ZSTD_freeCCtx(compress);
+    ZSTD_freeDCtx(decompress);
+  }
+};
+ZstdContexts& ThreadZstd() {
+  thread_local ZstdContexts contexts;
+  return contexts;
+}
+
+// A frame's payload as stored and its codec: compressed, or (no context
+// for want of memory, which is all that can fail into a buffer of
+// ZSTD_compressBound) the bytes themselves, which read back as well.
+std::pair<std::string, int64_t> StoredForm(const std::string& frame) {
+  ZSTD_CCtx* context = ThreadZstd().compress;
+  if (!context) return {frame, kPayloadRaw};
   std::string out(ZSTD_compressBound(frame.size()), '\0');
-  const size_t size = ZSTD_compress(out.data(), out.size(), frame.data(), frame.size(), kPayloadLevel);
-  // Compressing into a buffer of ZSTD_compressBound cannot fail.
-  out.resize(ZSTD_isError(size) ? 0 : size);
-  return out;
+  const size_t size = ZSTD_compressCCtx(context, out.data(), out.size(), frame.data(), frame.size(), kPayloadLevel);
+  if (ZSTD_isError(size)) return {frame, kPayloadRaw};
+  out.resize(size);
+  return {std::move(out), kPayloadZstd};
 }
 
 Result<std::string> StoredPayload(std::string stored, int64_t codec) {
@@ -38,8 +63,10 @@ Result<std::string> StoredPayload(std::string stored, int64_t codec) {
   const unsigned long long size = ZSTD_getFrameContentSize(stored.data(), stored.size());
   if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN || size > kMaxFrameBytes)
     return Status::Error("a stored frame's payload is not a whole zstd frame of at most 64 MiB");
+  ZSTD_DCtx* context = ThreadZstd().decompress;
+  if (!context) return Status::Error("no memory for a zstd context to read a stored frame");
   std::string frame(static_cast<size_t>(size), '\0');
-  const size_t got = ZSTD_decompress(frame.data(), frame.size(), stored.data(), stored.size());
+  const size_t got = ZSTD_decompressDCtx(context, frame.data(), frame.size(), stored.data(), stored.size());
   if (ZSTD_isError(got) || got != frame.size())
     return Status::Error(std::string("a stored frame's payload does not decompress: ") +
                          (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short"));
@@ -279,8 +306,9 @@ Result<int64_t> Repository::InsertFrames(std::vector<FrameRow>& frames, std::vec
   }
   int64_t inserted = 0, next = *first;
   for (FrameRow& f : frames) {
-    st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, CompressPayload(f.payload));
-    st->Bind(6, next).Bind(7, kPayloadZstd);
+    auto [payload, codec] = StoredForm(f.payload);
+    st->Bind(1, f.session_id).Bind(2, f.seq).Bind(3, f.time_unix_ns).Bind(4, f.received_at_ns).BindBlob(5, payload);
+    st->Bind(6, next).Bind(7, codec);
     auto done = st->Step();
     if (!done.ok()) {
       (void)db_.Exec("ROLLBACK");
