@@ -44,11 +44,9 @@ std::optional<int32_t> Millimetres(float range) {
 }
 
 // The differences summed back into codes, `order` times over (as
-// Differences wrote them), each decoded.
-template <typename Decode>
-std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differences, int order, Decode decode) {
-  std::vector<float> out;
-  out.reserve(static_cast<size_t>(differences.size()));
+// Differences wrote them), each given to `use`.
+template <typename Use>
+void ForEachCode(const google::protobuf::RepeatedField<int32_t>& differences, int order, Use use) {
   // Held within 2^40 (past any code an agent sends, which then reads as
   // NaN and validation refuses): a message of 10^5 changes of 2^31 would
   // otherwise run the sums past int64.
@@ -57,10 +55,22 @@ std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differ
   for (int32_t difference : differences) {
     step = order == 1 ? difference : std::clamp<int64_t>(step + difference, -kBound, kBound);
     code = std::clamp<int64_t>(code + step, -kBound, kBound);
-    out.push_back(decode(code));
+    use(code);
   }
+}
+
+// The codes, each decoded.
+template <typename Decode>
+std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differences, int order, Decode decode) {
+  std::vector<float> out;
+  out.reserve(static_cast<size_t>(differences.size()));
+  ForEachCode(differences, order, [&](int64_t code) { out.push_back(decode(code)); });
   return out;
 }
+
+// A level code no agent sends (below silence, or past a float's range)
+// reads as NaN; every other is a finite power >= 0.
+bool PowerCodeValid(int64_t c) { return c >= kSilentMilliDb && c <= 385000; }
 }  // namespace
 
 std::vector<float> ScanPowers(const v1::AudioScan& scan) {
@@ -68,10 +78,26 @@ std::vector<float> ScanPowers(const v1::AudioScan& scan) {
   if (!changes && scan.power_milli_db_steps_size() == 0) return {scan.powers().begin(), scan.powers().end()};
   return Summed(changes ? scan.power_milli_db_step_changes() : scan.power_milli_db_steps(), changes ? 2 : 1, [](int64_t c) {
     if (c == kSilentMilliDb) return 0.0f;
-    // A code no agent sends (below silence, or past a float) reads as NaN.
-    if (c < kSilentMilliDb || c > 385000) return std::numeric_limits<float>::quiet_NaN();
+    if (!PowerCodeValid(c)) return std::numeric_limits<float>::quiet_NaN();
     return static_cast<float>(std::pow(10.0, static_cast<double>(c) / 10000));
   });
+}
+
+std::optional<std::pair<size_t, float>> FirstBadScanPower(const v1::AudioScan& scan) {
+  const bool changes = scan.power_milli_db_step_changes_size() > 0;
+  if (!changes && scan.power_milli_db_steps_size() == 0) {
+    for (int i = 0; i < scan.powers_size(); ++i)
+      if (!std::isfinite(scan.powers(i)) || scan.powers(i) < 0) return std::pair{static_cast<size_t>(i), scan.powers(i)};
+    return std::nullopt;
+  }
+  std::optional<size_t> bad;
+  size_t i = 0;
+  ForEachCode(changes ? scan.power_milli_db_step_changes() : scan.power_milli_db_steps(), changes ? 2 : 1, [&](int64_t c) {
+    if (!bad && !PowerCodeValid(c)) bad = i;
+    ++i;
+  });
+  if (!bad) return std::nullopt;
+  return std::pair{*bad, std::numeric_limits<float>::quiet_NaN()};
 }
 
 size_t ScanPowerCount(const v1::AudioScan& scan) {

@@ -4,6 +4,9 @@
 // FromProto of a Frame converts only: the server validates a frame against
 // its session first (wire/validation.h).
 
+#include <optional>
+#include <utility>
+
 #include "common/status.h"
 #include "proto/sonomap/v1/agent.pb.h"
 #include "proto/sonomap/v1/sensors.pb.h"
@@ -41,6 +44,11 @@ inline constexpr int32_t kNoReturnMm = -1;         // a range of +inf
 std::vector<float> ScanPowers(const v1::AudioScan& scan);
 // How many powers the scan holds, in whichever form, without decoding them.
 size_t ScanPowerCount(const v1::AudioScan& scan);
+// The first of the powers (as ScanPowers decodes them) that is not a finite
+// power >= 0, with its index; none when every one is. The compact forms'
+// codes are checked without decoding them (a pow each: validation reads
+// every frame twice, at ingest and before the engines).
+std::optional<std::pair<size_t, float>> FirstBadScanPower(const v1::AudioScan& scan);
 std::vector<float> LaserRanges(const v1::LaserScan& scan);
 
 v1::AudioScan ToProto(const AudioScan& scan);

@@ -117,13 +117,11 @@ Status ValidateFrame(const v1::Frame& f, const SessionShape& shape, int64_t prev
       return Bad(scan + ".powers", "expected one form of the powers (the floats, power_milli_db_steps or power_milli_db_step_changes), got " +
                                        std::to_string(a.powers_size()) + ", " + std::to_string(a.power_milli_db_steps_size()) + " and " +
                                        std::to_string(a.power_milli_db_step_changes_size()) + " values");
-    const std::vector<float> powers = ScanPowers(a);
-    if (powers.size() != shape.azimuths)
+    if (const size_t count = ScanPowerCount(a); count != shape.azimuths)
       return Bad(scan + ".powers", "expected " + std::to_string(shape.azimuths) + " values (the session's azimuths), got " +
-                                       std::to_string(powers.size()));
-    for (size_t i = 0; i < powers.size(); ++i)
-      if (!std::isfinite(powers[i]) || powers[i] < 0)
-        return Bad(scan + ".powers[" + std::to_string(i) + "]", "expected a finite power >= 0, got " + Num(powers[i]));
+                                       std::to_string(count));
+    if (const auto bad = FirstBadScanPower(a))
+      return Bad(scan + ".powers[" + std::to_string(bad->first) + "]", "expected a finite power >= 0, got " + Num(bad->second));
     if (!(a.azimuth_start() >= 0 && a.azimuth_start() < 2 * M_PI))
       return Bad(scan + ".azimuth_start", "expected radians in [0, 2 pi), got " + Num(a.azimuth_start()));
     if (a.peaks_size() > static_cast<int>(shape.azimuths))

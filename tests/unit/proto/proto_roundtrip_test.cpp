@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <optional>
 
 #include "wire/map_conversions.h"
 #include "wire/sensor_conversions.h"
@@ -140,6 +141,40 @@ TEST(CompactFormTest, ScansAndSweepsComeBackWithinTheirTolerances) {
   for (int i = 0; i < 200'000; ++i) runaway.add_power_milli_db_step_changes(2'000'000'000);
   const auto read = sensor::ScanPowers(runaway);
   EXPECT_TRUE(std::isnan(read.back()));
+}
+
+// Validation checks the compact levels without decoding them: it finds
+// the first power that decodes to no finite power >= 0, as decoding would,
+// in every form (random codes around silence and a float's range).
+TEST(CompactFormTest, TheFirstBadPowerIsTheOneDecodingFinds) {
+  std::mt19937 rng(7);
+  const std::vector<int32_t> near{sensor::kSilentMilliDb - 1, sensor::kSilentMilliDb, sensor::kSilentMilliDb + 1, 0, 384999, 385000, 385001, -400000};
+  for (int trial = 0; trial < 300; ++trial) {
+    std::vector<int32_t> codes;
+    for (int i = 0; i < 40; ++i)
+      codes.push_back(rng() % 8 ? static_cast<int32_t>(rng() % 600000) - 250000 : near[rng() % near.size()]);
+    for (int form = 0; form < 3; ++form) {
+      v1::AudioScan a;
+      int32_t last = 0, last_step = 0;
+      for (int32_t c : codes) {
+        if (form == 0) a.add_powers(rng() % 20 ? static_cast<float>(c) / 1000 : std::numeric_limits<float>::quiet_NaN());
+        if (form == 1) a.add_power_milli_db_steps(c - last);
+        if (form == 2) a.add_power_milli_db_step_changes((c - last) - last_step);
+        last_step = c - last;
+        last = c;
+      }
+      const auto powers = sensor::ScanPowers(a);
+      std::optional<size_t> expected;
+      for (size_t i = 0; i < powers.size() && !expected; ++i)
+        if (!std::isfinite(powers[i]) || powers[i] < 0) expected = i;
+      const auto bad = sensor::FirstBadScanPower(a);
+      ASSERT_EQ(bad.has_value(), expected.has_value()) << trial << " " << form;
+      if (bad) {
+        EXPECT_EQ(bad->first, *expected);
+        EXPECT_EQ(std::isnan(bad->second), std::isnan(powers[*expected]));
+      }
+    }
+  }
 }
 
 // A scan of agents of 2026-12-24 (its levels as steps) reads as the same
