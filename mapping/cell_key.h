@@ -148,4 +148,29 @@ class SeenLevels {
 // kept with KeepLeast.
 using SeenBlocks = std::map<int64_t, float>;
 
+// How far a block's least level must fall below what was stored for it
+// before it is stored again (dB). A session looks at a place again and
+// again, and its least level creeps down with every look: the scans'
+// scatter (an SRP scan's own, about 0.2 dB) draws a new least now and
+// then, and a robot closing in on a place lowers it by 20 log10 of the
+// distance's ratio. Writing every fall wrote twice the rows (the ingest
+// bench's 80 robots: 200 rows a session a store, 110 with the step), the
+// seen rows being a sixth of the server's time. Half the scatter, a tenth
+// of the change detector's place_db (source_changes.h): a stored level
+// overstates the session's least by less than that, which no comparison
+// of places can tell from a scan's noise.
+inline constexpr float kSeenLevelStepDb = 0.1f;
+
+// One frame's seen blocks (SeenLevels by SeenBlock) into what a session
+// has yet to store: each block new to `written` (what was stored for the
+// session, packed key -> level), or whose level fell by more than
+// kSeenLevelStepDb below it, keeps its least level in `pending`.
+template <typename WrittenMap>
+void KeepFallen(const SeenLevels& frame_blocks, const WrittenMap& written, SeenBlocks& pending) {
+  for (const auto& [key, level] : frame_blocks.levels()) {
+    const int64_t b = key.Pack();
+    if (const auto w = written.find(b); w == written.end() || level < w->second - kSeenLevelStepDb) KeepLeast(pending, b, level);
+  }
+}
+
 }  // namespace sonomap::mapping

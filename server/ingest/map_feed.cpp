@@ -376,14 +376,15 @@ uint64_t MapFeed::ApplyToSite(Lane& lane, const storage::FeedItem& item, bool sk
       mapping::SeenLevels& seen = lane.seen;
       seen.Clear();
       engine.SeenCells(origin, frame, seen);
-      // In blocks, each written again only when its level falls (seen_written).
+      // In blocks (a block holds some 25 cells: reduced here, in the flat
+      // index, before the session's maps are looked up), each written again
+      // only when its level falls by kSeenLevelStepDb below what was written.
       const int block = mapping::SeenBlockCells(lane.context.prior_map.resolution());
-      auto& written = slot.seen_written[item.session_id];
-      auto& pending = slot.session_seen[item.session_id];
-      for (const auto& [key, level] : seen.levels()) {
-        const int64_t b = mapping::SeenBlock(key, block).Pack();
-        if (const auto w = written.find(b); w == written.end() || level < w->second) mapping::KeepLeast(pending, b, level);
-      }
+      mapping::SeenLevels& blocks = lane.seen_blocks;
+      blocks.Clear();
+      for (const auto& [key, level] : seen.levels()) blocks.Observe(mapping::SeenBlock(key, block), level);
+      if (!blocks.empty())
+        mapping::KeepFallen(blocks, slot.seen_written[item.session_id], slot.session_seen[item.session_id]);
     }
     if (listener && !changed.empty()) applied.changed_engines.push_back(engine.name());
   }

@@ -209,6 +209,7 @@ class MapFeed {
     std::map<int64_t, std::shared_ptr<const sensor::SessionShape>> shapes;  // by session
     std::unordered_set<int64_t> refused_sessions;  // whose refused frames were logged
     mapping::SeenLevels seen;                       // one frame's, reused (cleared) frame to frame
+    mapping::SeenLevels seen_blocks;                // the same by SeenBlock, reused
     bool rebuilding_now = false;
     int64_t since_store = 0;
 

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <map>
+#include <unordered_map>
 
 #include "common/pose2.h"
 #include "mapping/array_response.h"
@@ -249,6 +250,41 @@ TEST(SeenLevelsTest, EachCellOnceWithItsLeastLevelAcrossGrowthAndClear) {
   seen.Observe({1, 2}, 40.0f);
   ASSERT_EQ(seen.levels().size(), 1u);
   EXPECT_EQ(seen.levels()[0].second, kHeardAnything);
+}
+
+// A block is stored again only when its level fell by more than the step:
+// what is stored overstates the least by less than kSeenLevelStepDb.
+TEST(SeenLevelsTest, ABlockIsStoredAgainOnlyWhenItFellByMoreThanTheStep) {
+  std::unordered_map<int64_t, float> written{{CellKey{0, 0}.Pack(), 50.0f}, {CellKey{1, 0}.Pack(), 50.0f},
+                                             {CellKey{2, 0}.Pack(), kHeardAnything}};
+  SeenLevels frame;
+  frame.Observe({0, 0}, 50.0f - 0.5f * kSeenLevelStepDb);  // within the step: not again
+  frame.Observe({1, 0}, 50.0f - 2.0f * kSeenLevelStepDb);  // below it
+  frame.Observe({2, 0}, 10.0f);                             // heard anything stays so
+  frame.Observe({3, 0}, 60.0f);                             // new to the session
+  frame.Observe({4, 0}, kHeardAnything);                    // new, any level
+  SeenBlocks pending{{CellKey{1, 0}.Pack(), 49.5f}};        // an earlier frame's fall, not stored yet
+  KeepFallen(frame, written, pending);
+  const SeenBlocks expected{{CellKey{1, 0}.Pack(), 49.5f}, {CellKey{3, 0}.Pack(), 60.0f}, {CellKey{4, 0}.Pack(), kHeardAnything}};
+  EXPECT_EQ(pending, expected);
+  // Falls that creep below the step one at a time are caught once they add up.
+  SeenBlocks creep;
+  float level = 50.0f;
+  int stored = 0;
+  for (int look = 0; look < 100; ++look) {
+    level -= 0.01f;
+    SeenLevels one;
+    one.Observe({0, 0}, level);
+    KeepFallen(one, written, creep);
+    if (!creep.empty()) {
+      ++stored;
+      written[CellKey{0, 0}.Pack()] = creep.begin()->second;
+      creep.clear();
+    }
+    EXPECT_LE(written.at(CellKey{0, 0}.Pack()) - level, kSeenLevelStepDb + 1e-4f);
+  }
+  EXPECT_GE(stored, 8);
+  EXPECT_LE(stored, 10);
 }
 
 }  // namespace
