@@ -1,5 +1,7 @@
 #include "common/sqlite/sqlite.h"
 
+#include <thread>
+
 namespace sonomap::sqlite {
 
 sqlite3* Connection::OpenRaw(const std::string& path, Status& status) {
@@ -10,8 +12,24 @@ sqlite3* Connection::OpenRaw(const std::string& path, Status& status) {
   return raw;
 }
 
+// While another connection holds the write lock, try again every 0.5 ms
+// until the timeout. sqlite3_busy_timeout backs off to 100 ms between
+// tries, and a lock has no queue: a connection that commits again at once
+// (the mapping feed stores a transaction per session, hundreds in a row)
+// took it back each time while the frame writer slept, whose acks then
+// waited for the whole run and the rest of its last sleep.
+int Connection::WaitWhileBusy(void* connection, int attempts) {
+  auto& c = *static_cast<Connection*>(connection);
+  const auto now = std::chrono::steady_clock::now();
+  if (attempts == 0) c.busy_since_ = now;
+  if (now - c.busy_since_ >= std::chrono::milliseconds(c.busy_timeout_ms_)) return 0;  // SQLITE_BUSY for the caller
+  std::this_thread::sleep_for(std::chrono::microseconds(500));
+  return 1;
+}
+
 Status Connection::Configure(Connection& c, const Options& options) {
-  sqlite3_busy_timeout(c.db_, options.busy_timeout_ms);
+  c.busy_timeout_ms_ = options.busy_timeout_ms;
+  sqlite3_busy_handler(c.db_, &Connection::WaitWhileBusy, &c);
   // A new database's page size (an existing one keeps its own): frames of
   // about 3 KB fit a 16 KiB page five at a time, where a 4 KiB page spills
   // each to an overflow page of its own (a WITHOUT ROWID row keeps at most

@@ -12,6 +12,8 @@
 #include <string>
 #include <string_view>
 
+#include <chrono>
+
 #include "common/status.h"
 
 namespace sonomap::sqlite {
@@ -46,8 +48,13 @@ class Connection {
   static sqlite3* OpenRaw(const std::string& path, Status& status);
 
  private:
+  // SQLite's busy handler for this connection (Configure): see sqlite.cpp.
+  static int WaitWhileBusy(void* connection, int attempts);
+
   sqlite3* db_;
   std::string path_;
+  int busy_timeout_ms_ = 0;
+  std::chrono::steady_clock::time_point busy_since_;
 };
 
 // A prepared statement; bind with 1-based indexes; Step() returns true while
