@@ -1,18 +1,18 @@
 #pragma once
 // The one SQLite wrapper of Sonomap, for the server's storage and the agent's
-// spool alike: a connection in WAL mode with a busy timeout and a chosen
+// spool alike: a connection in WAL mode with a busy timeout (a try every
+// 0.5 ms, not SQLite's backoff: sqlite.cpp) and a chosen
 // durability, prepared statements with 1-based binds, and every failure a
 // returned error that names the file. A Connection is used from one thread
 // at a time.
 
 #include <sqlite3.h>
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <string_view>
-
-#include <chrono>
 
 #include "common/status.h"
 

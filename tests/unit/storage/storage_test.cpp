@@ -5,7 +5,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
+#include <thread>
 #include <tuple>
 #include <utility>
 
@@ -87,6 +89,45 @@ TEST_F(StorageTest, AnotherApplicationsDatabaseIsRefusedUntouched) {
   auto st = (*other)->Prepare("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'");
   ASSERT_TRUE(*st->Step());
   EXPECT_EQ(st->Int(0), 1);  // nothing added
+}
+
+// A connection that finds the write lock taken waits for it, trying again
+// until its busy timeout (sqlite.cpp), then gives up with SQLite's error.
+TEST_F(StorageTest, AWriterWaitsForTheLockAndGivesUpAfterItsTimeout) {
+  sqlite::Options patient;
+  patient.busy_timeout_ms = 20000;
+  auto holder = sqlite::Connection::Open(Path(), patient);
+  auto waiter = sqlite::Connection::Open(Path(), patient);
+  ASSERT_TRUE(holder.ok() && waiter.ok());
+  ASSERT_TRUE((*holder)->Exec("CREATE TABLE t (x INTEGER)").ok());
+  // Released while the other waits: it gets the lock.
+  ASSERT_TRUE((*holder)->Exec("BEGIN IMMEDIATE").ok());
+  std::thread release([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    EXPECT_TRUE((*holder)->Exec("INSERT INTO t VALUES (1)").ok());
+    EXPECT_TRUE((*holder)->Exec("COMMIT").ok());
+  });
+  const Status waited = (*waiter)->Exec("BEGIN IMMEDIATE");
+  release.join();
+  ASSERT_TRUE(waited.ok()) << waited.message();
+  ASSERT_TRUE((*waiter)->Exec("INSERT INTO t VALUES (2)").ok());
+  ASSERT_TRUE((*waiter)->Exec("COMMIT").ok());
+  // Never released: it gives up, no sooner than its timeout.
+  sqlite::Options hasty;
+  hasty.busy_timeout_ms = 300;
+  auto quick = sqlite::Connection::Open(Path(), hasty);
+  ASSERT_TRUE(quick.ok());
+  ASSERT_TRUE((*holder)->Exec("BEGIN IMMEDIATE").ok());
+  const auto start = std::chrono::steady_clock::now();
+  const Status refused = (*quick)->Exec("BEGIN IMMEDIATE");
+  const auto waited_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("locked"), std::string::npos) << refused.message();
+  EXPECT_GE(waited_ms, 300.0);
+  ASSERT_TRUE((*holder)->Exec("COMMIT").ok());
+  auto count = (*quick)->Prepare("SELECT COUNT(*) FROM t");
+  ASSERT_TRUE(count.ok() && *count->Step());
+  EXPECT_EQ(count->Int(0), 2);
 }
 
 TEST_F(StorageTest, AReadOnlyDatabaseIsRefusedAtOpen) {
