@@ -71,12 +71,24 @@ std::vector<float> Summed(const google::protobuf::RepeatedField<int32_t>& differ
 // A level code no agent sends (below silence, or past a float's range)
 // reads as NaN; every other is a finite power >= 0.
 bool PowerCodeValid(int64_t c) { return c >= kSilentMilliDb && c <= 385000; }
+
+// A scan's levels in their compact form, and how many times over they are
+// differences (sensors.proto); none when the scan holds floats.
+struct CompactLevels {
+  const google::protobuf::RepeatedField<int32_t>& differences;
+  int order;
+};
+std::optional<CompactLevels> CompactLevelsOf(const v1::AudioScan& scan) {
+  if (scan.power_milli_db_step_changes_size() > 0) return CompactLevels{scan.power_milli_db_step_changes(), 2};
+  if (scan.power_milli_db_steps_size() > 0) return CompactLevels{scan.power_milli_db_steps(), 1};
+  return std::nullopt;
+}
 }  // namespace
 
 std::vector<float> ScanPowers(const v1::AudioScan& scan) {
-  const bool changes = scan.power_milli_db_step_changes_size() > 0;
-  if (!changes && scan.power_milli_db_steps_size() == 0) return {scan.powers().begin(), scan.powers().end()};
-  return Summed(changes ? scan.power_milli_db_step_changes() : scan.power_milli_db_steps(), changes ? 2 : 1, [](int64_t c) {
+  const auto compact = CompactLevelsOf(scan);
+  if (!compact) return {scan.powers().begin(), scan.powers().end()};
+  return Summed(compact->differences, compact->order, [](int64_t c) {
     if (c == kSilentMilliDb) return 0.0f;
     if (!PowerCodeValid(c)) return std::numeric_limits<float>::quiet_NaN();
     return static_cast<float>(std::pow(10.0, static_cast<double>(c) / 10000));
@@ -84,15 +96,15 @@ std::vector<float> ScanPowers(const v1::AudioScan& scan) {
 }
 
 std::optional<std::pair<size_t, float>> FirstBadScanPower(const v1::AudioScan& scan) {
-  const bool changes = scan.power_milli_db_step_changes_size() > 0;
-  if (!changes && scan.power_milli_db_steps_size() == 0) {
+  const auto compact = CompactLevelsOf(scan);
+  if (!compact) {
     for (int i = 0; i < scan.powers_size(); ++i)
       if (!std::isfinite(scan.powers(i)) || scan.powers(i) < 0) return std::pair{static_cast<size_t>(i), scan.powers(i)};
     return std::nullopt;
   }
   std::optional<size_t> bad;
   size_t i = 0;
-  ForEachCode(changes ? scan.power_milli_db_step_changes() : scan.power_milli_db_steps(), changes ? 2 : 1, [&](int64_t c) {
+  ForEachCode(compact->differences, compact->order, [&](int64_t c) {
     if (!bad && !PowerCodeValid(c)) bad = i;
     ++i;
   });
